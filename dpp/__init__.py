@@ -1,0 +1,41 @@
+"""dpp: deceptive path planning against learning observers (core: maps, problems, trajectories)."""
+
+from .errors import (
+    DPPError,
+    InvalidProblemError,
+    InvalidTrajectoryError,
+    MapFormatError,
+    ObserverFileError,
+    PlanningError,
+    TrainingError,
+    UnreachableGoalError,
+)
+from .grid import GridMap, MapHeaderWarning, read_map, read_scen, write_map
+from .moves import MOVES, SQRT2, move_costs
+from .problem import Problem, ProblemRecord, read_problems
+from .trajectory import Trajectory
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DPPError",
+    "InvalidProblemError",
+    "InvalidTrajectoryError",
+    "MapFormatError",
+    "ObserverFileError",
+    "PlanningError",
+    "TrainingError",
+    "UnreachableGoalError",
+    "GridMap",
+    "MapHeaderWarning",
+    "read_map",
+    "read_scen",
+    "write_map",
+    "MOVES",
+    "SQRT2",
+    "move_costs",
+    "Problem",
+    "ProblemRecord",
+    "read_problems",
+    "Trajectory",
+]

@@ -1,0 +1,291 @@
+"""Numba kernels on the flat move graph.  Internal: validate inputs before calling (no bounds checks).
+
+Graph encoding shared by every kernel
+-------------------------------------
+* ``nbr[i, a]``: flat index reached from cell ``i`` by action ``a``, -1 if illegal (int64, (N, 8)).
+* ``pred[j, a]``: the cell ``i`` with ``nbr[i, a] == j``, -1 if none (int64, (N, 8)).
+* ``costs[a]``: cost of action ``a`` (float64, (8,)).
+* ``dist[g, i]``: cost-to-go from cell ``i`` to goal ``g`` (float64, (G, N)); ``inf`` if unreachable.
+
+Q-differences ``c(s, a) + d_g(s') - d_g(s)`` are snapped to multiples of 1e-6 (``snap``) so that
+optimal moves give exactly 0: the AM rule branches on "sum of scores > 0", where float noise of
+1e-15 instead of 0 would change the path (see ``shared/notes/reference.md``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Tolerance for comparing costs-to-go (V_g(s') >= V_g(s)) and entropies.
+EPS = 1e-9
+#: Grid of the snapped Q-differences.
+SNAP = 1e6
+
+
+@njit(cache=True, inline="always")
+def snap(x: float) -> float:
+    return np.rint(x * SNAP) / SNAP
+
+
+@njit(cache=True)
+def predecessor_table(nbr):
+    n = nbr.shape[0]
+    pred = np.full((n, 8), -1, dtype=np.int64)
+    for i in range(n):
+        for a in range(8):
+            j = nbr[i, a]
+            if j >= 0:
+                pred[j, a] = i
+    return pred
+
+
+@njit(cache=True)
+def _heap_push(keys, nodes, size, key, node):
+    i = size
+    keys[i] = key
+    nodes[i] = node
+    while i > 0:
+        parent = (i - 1) >> 1
+        if keys[parent] <= key:
+            break
+        keys[i] = keys[parent]
+        nodes[i] = nodes[parent]
+        i = parent
+    keys[i] = key
+    nodes[i] = node
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(keys, nodes, size):
+    top_key = keys[0]
+    top_node = nodes[0]
+    size -= 1
+    if size > 0:
+        key = keys[size]
+        node = nodes[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and keys[child + 1] < keys[child]:
+                child += 1
+            if keys[child] >= key:
+                break
+            keys[i] = keys[child]
+            nodes[i] = nodes[child]
+            i = child
+        keys[i] = key
+        nodes[i] = node
+    return top_key, top_node, size
+
+
+@njit(cache=True)
+def dijkstra_to_targets(pred, costs, targets, out):
+    """Cost-to-go to each target: ``out[g, i]`` = cheapest cost of a path from ``i`` to ``targets[g]``.
+
+    Dijkstra on the reversed graph with a lazy binary heap; exact in float64.
+    """
+    n = pred.shape[0]
+    cap = 8 * n + 1
+    keys = np.empty(cap, dtype=np.float64)
+    nodes = np.empty(cap, dtype=np.int64)
+    done = np.empty(n, dtype=np.bool_)
+    for g in range(targets.shape[0]):
+        d = out[g]
+        d[:] = np.inf
+        done[:] = False
+        t = targets[g]
+        d[t] = 0.0
+        size = _heap_push(keys, nodes, 0, 0.0, t)
+        while size > 0:
+            du, u, size = _heap_pop(keys, nodes, size)
+            if done[u]:
+                continue
+            done[u] = True
+            for a in range(8):
+                p = pred[u, a]
+                if p < 0 or done[p]:
+                    continue
+                nd = du + costs[a]
+                if nd < d[p]:
+                    d[p] = nd
+                    size = _heap_push(keys, nodes, size, nd, p)
+    return out
+
+
+@njit(cache=True)
+def q_values(dist_g, nbr, costs):
+    """Q_g(s, a) = -(c(a) + d_g(s')) for legal moves, -inf otherwise.  Shape (N, 8)."""
+    n = nbr.shape[0]
+    q = np.full((n, 8), -np.inf)
+    for i in range(n):
+        for a in range(8):
+            j = nbr[i, a]
+            if j >= 0:
+                q[i, a] = -(costs[a] + dist_g[j])
+    return q
+
+
+@njit(cache=True)
+def q_differences_along(dist, nbr_unused, costs, cells, actions):
+    """Snapped Q-differences V_g(s_t) - Q_g(s_t, a_t) for every step and goal.  Shape (T, G).
+
+    ``cells`` has T + 1 flat indices, ``actions`` T action indices (consistent with ``cells``).
+    A step whose cells cannot reach goal g gives +inf for g.
+    """
+    g_count = dist.shape[0]
+    t_count = actions.shape[0]
+    out = np.empty((t_count, g_count))
+    for t in range(t_count):
+        s = cells[t]
+        sp = cells[t + 1]
+        c = costs[actions[t]]
+        for g in range(g_count):
+            ds = dist[g, s]
+            dsp = dist[g, sp]
+            if np.isinf(ds) or np.isinf(dsp):
+                out[t, g] = np.inf
+            else:
+                out[t, g] = snap(c + dsp - ds)
+    return out
+
+
+@njit(cache=True)
+def greedy_path(dist_g, nbr, costs, start, target, max_len):
+    """Optimal path from ``start`` to ``target`` following ``dist_g``; ties to the lowest action index.
+
+    Returns the flat cells (start and target included) or an empty array if the start cannot reach it.
+    """
+    if np.isinf(dist_g[start]):
+        return np.empty(0, dtype=np.int64)
+    path = np.empty(max_len + 1, dtype=np.int64)
+    path[0] = start
+    n = 1
+    s = start
+    while s != target and n <= max_len:
+        best = -1
+        best_q = np.inf
+        for a in range(8):
+            j = nbr[s, a]
+            if j >= 0:
+                q = snap(costs[a] + dist_g[j] - dist_g[s])
+                if q < best_q:
+                    best_q = q
+                    best = a
+        s = nbr[s, best]
+        path[n] = s
+        n += 1
+    return path[:n]
+
+
+@njit(cache=True)
+def _entropy_of_scores(scores, k):
+    """Entropy (bits) of p ∝ exp(-score), after dividing the scores by their sum when it is > 0."""
+    total = 0.0
+    for i in range(k):
+        total += scores[i]
+    if total > 0.0:
+        for i in range(k):
+            scores[i] /= total
+    m = scores[0]
+    for i in range(1, k):
+        if scores[i] < m:
+            m = scores[i]
+    z = 0.0
+    for i in range(k):
+        z += np.exp(-(scores[i] - m))
+    h = 0.0
+    for i in range(k):
+        p = np.exp(-(scores[i] - m)) / z
+        if p > 0.0:
+            h -= p * np.log2(p)
+    return h
+
+
+@njit(cache=True)
+def am_walk(dist, goal_cells, real, nbr, costs, start, max_len):
+    """The AM (ambiguity model) walk of Liu et al., exactly as the reference rule.
+
+    Returns ``(cells, status)``: status 0 reached the real goal, 1 hit ``max_len``, 2 dead-ended.
+    See ``planners.am`` for the rule in words.
+    """
+    g_count = dist.shape[0]
+    n = nbr.shape[0]
+    sigma = np.zeros(g_count)
+    active = np.ones(g_count, dtype=np.bool_)
+    active[real] = False
+    passed = np.zeros(g_count, dtype=np.bool_)
+    closest = np.full(g_count, np.inf)  # smallest d_g seen; the reference's "largest V_g", which starts at 0
+    visited = np.zeros(n, dtype=np.bool_)
+    scores = np.empty(g_count)
+    path = np.empty(max_len + 1, dtype=np.int64)
+    path[0] = start
+    length = 1
+    s = start
+    target = goal_cells[real]
+    d_real = dist[real]
+    while s != target:
+        if length > max_len:
+            return path[:length], 1
+        any_active = False
+        for g in range(g_count):
+            if active[g]:
+                any_active = True
+        best_a = -1
+        best_h = -np.inf
+        best_q = np.inf  # smallest snapped Q-difference of the real goal = highest Q_rg
+        for a in range(8):
+            sp = nbr[s, a]
+            if sp < 0 or visited[sp]:
+                continue
+            if d_real[sp] > d_real[s] + EPS:  # the move would increase the real goal's cost-to-go
+                continue
+            q_real = snap(costs[a] + d_real[sp] - d_real[s])
+            if not any_active:
+                if best_a < 0 or q_real <= best_q:  # ties: the later (higher) action index wins
+                    best_a = a
+                    best_q = q_real
+                continue
+            k = 0
+            for g in range(g_count):
+                if g == real or not active[g]:
+                    continue
+                if dist[g, sp] > dist[g, s] + EPS:  # diverging from g: left out of the scores
+                    continue
+                scores[k] = sigma[g] + snap(costs[a] + dist[g, sp] - dist[g, s])
+                k += 1
+            scores[k] = sigma[real] + q_real
+            k += 1
+            h = _entropy_of_scores(scores, k)
+            if best_a < 0 or h > best_h + EPS:
+                best_a, best_h, best_q = a, h, q_real
+            elif abs(h - best_h) <= EPS and q_real <= best_q:
+                best_a, best_h, best_q = a, h, q_real
+        if best_a < 0:
+            return path[:length], 2
+        sp = nbr[s, best_a]
+        for g in range(g_count):
+            if g == real:
+                continue
+            if active[g]:
+                if s == goal_cells[g]:
+                    passed[g] = True
+                    active[g] = False
+                elif dist[g, sp] > dist[g, s] + EPS:
+                    active[g] = False
+            elif not passed[g]:
+                if dist[g, s] <= closest[g] + EPS and dist[g, sp] <= dist[g, s] + EPS:
+                    active[g] = True
+        for g in range(g_count):
+            sigma[g] += snap(costs[best_a] + dist[g, sp] - dist[g, s])
+        s = sp
+        for g in range(g_count):
+            if g != real and dist[g, s] < closest[g]:
+                closest[g] = dist[g, s]
+        visited[s] = True
+        path[length] = s
+        length += 1
+    return path[:length], 0
