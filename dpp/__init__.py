@@ -14,6 +14,7 @@ from .grid import GridMap, MapHeaderWarning, read_map, read_scen, write_map
 from .moves import MOVES, SQRT2, move_costs
 from .problem import Problem, ProblemRecord, read_problems
 from .trajectory import Trajectory
+from .scenarios import builtin_map, builtin_problem, list_builtins
 
 __version__ = "0.1.0"
 
@@ -38,4 +39,7 @@ __all__ = [
     "ProblemRecord",
     "read_problems",
     "Trajectory",
+    "builtin_map",
+    "builtin_problem",
+    "list_builtins",
 ]

@@ -1,0 +1,6 @@
+"""Observers (goal recognisers): cost-based ones here; the learned LSTM observer in ``observers.lstm``."""
+
+from .base import GoalObserver, entropy_bits, softmax_rows
+from .cost_based import AMObserver, DEAMObserver, divergence
+
+__all__ = ["GoalObserver", "entropy_bits", "softmax_rows", "AMObserver", "DEAMObserver", "divergence"]

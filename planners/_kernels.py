@@ -289,3 +289,44 @@ def am_walk(dist, goal_cells, real, nbr, costs, start, max_len):
         path[length] = s
         length += 1
     return path[:length], 0
+
+
+@njit(cache=True)
+def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
+    """A Boltzmann-rational walk toward ``target``: P(a | s) ∝ exp(-beta · (c(a) + d(s') - d(s))).
+
+    ``beta = inf`` gives an optimal path with uniformly random tie-breaking among optimal moves.
+    ``uniforms`` holds one U[0, 1) number per step (from the caller's seeded generator).
+    Moves that reach cells with infinite cost-to-go are never taken.  Returns the flat cells; the
+    walk stops at ``target`` or after ``max_len`` steps.
+    """
+    path = np.empty(max_len + 1, dtype=np.int64)
+    path[0] = start
+    n = 1
+    s = start
+    w = np.empty(8)
+    while s != target and n <= max_len:
+        total = 0.0
+        for a in range(8):
+            j = nbr[s, a]
+            w[a] = 0.0
+            if j >= 0 and not np.isinf(dist_g[j]):
+                q = snap(costs[a] + dist_g[j] - dist_g[s])
+                if np.isinf(beta):
+                    w[a] = 1.0 if q == 0.0 else 0.0
+                else:
+                    w[a] = np.exp(-beta * q)
+                total += w[a]
+        u = uniforms[n - 1] * total
+        acc = 0.0
+        choice = -1
+        for a in range(8):
+            if w[a] > 0.0:
+                choice = a
+                acc += w[a]
+                if u < acc:
+                    break
+        s = nbr[s, choice]
+        path[n] = s
+        n += 1
+    return path[:n]

@@ -1,0 +1,102 @@
+"""Metrics of deceptive paths, as used in this literature.
+
+All belief-based metrics take a posterior array of shape (T + 1, G): row ``i`` is the observer's
+P(G | cells 0..i) (row 0: the start only), and the index of the true goal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .moves import SQRT2
+from .trajectory import Trajectory
+
+__all__ = [
+    "FRACTIONS",
+    "path_cost",
+    "cost_ratio",
+    "p_true_along",
+    "prefix_index",
+    "p_true_at_fractions",
+    "accumulated_deceptiveness",
+    "steps_after_ldp",
+    "last_deceptive_point",
+    "truthful_fractions",
+]
+
+#: The ten observation points 0, 0.1, ..., 0.9 of the literature.
+FRACTIONS: tuple[float, ...] = tuple(round(0.1 * i, 1) for i in range(10))
+
+
+def path_cost(trajectory: Trajectory, diagonal_cost: float = SQRT2) -> float:
+    """Cost of a path (straight step 1, diagonal step ``diagonal_cost``)."""
+    return trajectory.cost(diagonal_cost)
+
+
+def cost_ratio(trajectory: Trajectory, optimal_cost: float, diagonal_cost: float = SQRT2) -> float:
+    """Path cost divided by the optimal cost (≥ 1 for a path between the same cells)."""
+    if not optimal_cost > 0:
+        raise ValueError(f"optimal_cost must be positive, got {optimal_cost!r}")
+    return trajectory.cost(diagonal_cost) / float(optimal_cost)
+
+
+def _check(posterior: np.ndarray, true_goal: int) -> np.ndarray:
+    p = np.asarray(posterior, dtype=np.float64)
+    if p.ndim != 2 or not 0 <= int(true_goal) < p.shape[1]:
+        raise ValueError(f"posterior must be (T + 1, G) and true_goal in [0, G); got {p.shape}, {true_goal}")
+    return p
+
+
+def p_true_along(posterior: np.ndarray, true_goal: int) -> np.ndarray:
+    """P(true goal | prefix) after every prefix, shape (T + 1,)."""
+    return _check(posterior, true_goal)[:, int(true_goal)].copy()
+
+
+def prefix_index(n_steps: int, fraction: float) -> int:
+    """Number of observed steps at path fraction ``fraction``: ``floor(fraction * T)``."""
+    return int(np.floor(float(fraction) * n_steps + 1e-9))
+
+
+def p_true_at_fractions(posterior: np.ndarray, true_goal: int, fractions=FRACTIONS) -> np.ndarray:
+    """P(true goal) after observing ``floor(f * T)`` steps, for each fraction f."""
+    p = _check(posterior, true_goal)
+    t = p.shape[0] - 1
+    return np.array([p[prefix_index(t, f), int(true_goal)] for f in fractions])
+
+
+def accumulated_deceptiveness(posterior: np.ndarray, true_goal: int, fractions=FRACTIONS) -> float:
+    """Σ (1 − P(true goal)) over the observation points (0, 0.1, ..., 0.9 by default)."""
+    return float(np.sum(1.0 - p_true_at_fractions(posterior, true_goal, fractions)))
+
+
+def steps_after_ldp(posterior: np.ndarray, true_goal: int) -> int:
+    """Steps after the last deceptive point: the number of trailing steps at which the true goal's
+    probability exceeds that of every fake goal (rows 1..T, i.e. after each move)."""
+    p = _check(posterior, true_goal)[1:]
+    if p.shape[0] == 0:
+        return 0
+    fakes = np.delete(p, int(true_goal), axis=1)
+    truthful = p[:, int(true_goal)] > fakes.max(axis=1)
+    deceptive_steps = np.flatnonzero(~truthful)
+    return int(p.shape[0] if deceptive_steps.size == 0 else p.shape[0] - 1 - deceptive_steps[-1])
+
+
+def last_deceptive_point(posterior: np.ndarray, true_goal: int) -> int:
+    """Step index (number of moves) of the last deceptive point; 0 if no step is deceptive."""
+    p = _check(posterior, true_goal)
+    return int(p.shape[0] - 1 - steps_after_ldp(p, true_goal))
+
+
+def truthful_fractions(truthful: np.ndarray) -> tuple[float, float]:
+    """Masters & Sardina's (truthful, deceptive) fractions of a path's steps.
+
+    Parameters
+    ----------
+    truthful : bool array, shape (T,)
+        Whether the cell reached by each step is truthful (``planners.masters_sardina``).
+    """
+    t = np.asarray(truthful, dtype=bool)
+    if t.size == 0:
+        return (0.0, 0.0)
+    f = float(t.mean())
+    return (f, 1.0 - f)

@@ -1,0 +1,72 @@
+"""Shared helpers of the observers: normalisation, entropy, and the observer interface."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from dpp.errors import InvalidProblemError
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+
+__all__ = ["GoalObserver", "softmax_rows", "entropy_bits", "check_prior"]
+
+
+@runtime_checkable
+class GoalObserver(Protocol):
+    """What every observer offers (cost-based or learned).
+
+    ``posterior(trajectory)`` returns P(G | prefix) after every prefix in one call, shape (T + 1, G):
+    row ``i`` is the belief after observing cells ``0..i`` (row 0: the start only).
+    ``predict(prefix)`` is the last row.  ``update(trajectory, true_goal)`` learns from a full
+    trajectory (a no-op for the static cost-based observers).
+    """
+
+    problem: Problem
+
+    def posterior(self, trajectory: Trajectory) -> np.ndarray: ...
+
+    def predict(self, prefix: Trajectory) -> np.ndarray: ...
+
+    def update(self, trajectory: Trajectory, true_goal: int) -> None: ...
+
+
+def softmax_rows(logits: np.ndarray) -> np.ndarray:
+    """Row-wise softmax; rows that are all ``-inf`` become uniform."""
+    z = np.asarray(logits, dtype=np.float64)
+    m = np.max(z, axis=-1, keepdims=True)
+    bad = ~np.isfinite(m)
+    m = np.where(bad, 0.0, m)
+    e = np.exp(z - m)
+    e = np.where(np.broadcast_to(bad, e.shape), 1.0, e)
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+def entropy_bits(p: np.ndarray) -> np.ndarray:
+    """Shannon entropy in bits along the last axis."""
+    p = np.asarray(p, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.where(p > 0, p * np.log2(np.where(p > 0, p, 1.0)), 0.0)
+    return -terms.sum(axis=-1)
+
+
+def check_prior(prior, n_goals: int) -> np.ndarray:
+    """A validated prior over the goals (uniform when None), shape (G,)."""
+    if prior is None:
+        return np.full(n_goals, 1.0 / n_goals)
+    p = np.asarray(prior, dtype=np.float64)
+    if p.shape != (n_goals,) or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
+        raise InvalidProblemError(f"prior must be {n_goals} non-negative numbers with a positive sum, got {prior!r}")
+    return p / p.sum()
+
+
+class StaticObserverMixin:
+    """``predict`` and a no-op ``update`` for observers defined by ``posterior``."""
+
+    def predict(self, prefix: Trajectory) -> np.ndarray:
+        return self.posterior(prefix)[-1]
+
+    def update(self, trajectory: Trajectory, true_goal: int) -> None:
+        """Cost-based observers do not learn."""
+        return None

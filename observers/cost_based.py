@@ -1,0 +1,101 @@
+"""Cost-based goal recognisers over exact Q-differences: AM's Boltzmann observer and DEAM's variant.
+
+Both accumulate, per goal, the Q-difference divergence of the observed moves,
+
+    Δ_g(σ) = Σ_{(s, a) ∈ σ} Q_g(s, a) − V_g(s)   (≤ 0, 0 when σ is optimal for g),
+
+with V_g(s) = −d_g(s) the negated cost-to-go (``planners.fields``).
+
+* AM (Liu et al.; paper, Preliminaries): P(g | σ) ∝ exp(β Δ_g(σ)) P(g), β = 1, uniform prior.
+* DEAM (Lewis & Miller): d̃_g = −(|Δ_g| − min_j |Δ_j|), then P(g | σ) = softmax(d̃ / T), T = 1.
+  (Subtracting the minimum does not change a softmax; it matters for numerical range and for the
+  prior-free, temperature form DEAM's entropy scores use.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+from planners.fields import problem_fields
+
+from .base import StaticObserverMixin, check_prior, entropy_bits, softmax_rows
+
+__all__ = ["AMObserver", "DEAMObserver", "divergence"]
+
+
+def divergence(problem: Problem, trajectory: Trajectory) -> np.ndarray:
+    """Accumulated Q-difference divergence Δ_g after every prefix, shape (T + 1, G), values ≤ 0.
+
+    Row 0 (start only) is 0; ``-inf`` where a move leaves the region from which g is reachable.
+    """
+    qd = problem_fields(problem).q_differences(trajectory)
+    out = np.zeros((len(trajectory) + 1, problem.n_goals))
+    np.cumsum(-qd, axis=0, out=out[1:])
+    return out
+
+
+class AMObserver(StaticObserverMixin):
+    """AM's Q-difference Boltzmann observer.
+
+    Parameters
+    ----------
+    problem : Problem
+        Gives the map and the candidate goals (the true goal index is not used).
+    beta : float
+        Rationality (1 / cost unit); 1 in the reference.
+    prior : array-like of shape (G,), optional
+        Prior over the goals; uniform by default.
+
+    Examples
+    --------
+    >>> from dpp.scenarios import builtin_problem
+    >>> from planners import honest_path
+    >>> p = builtin_problem("standard-49")
+    >>> post = AMObserver(p).posterior(honest_path(p))
+    >>> int(post[-1].argmax()) == p.true_goal
+    True
+    """
+
+    name = "am"
+
+    def __init__(self, problem: Problem, beta: float = 1.0, prior=None) -> None:
+        self.problem = problem
+        self.beta = float(beta)
+        self.prior = check_prior(prior, problem.n_goals)
+
+    def posterior(self, trajectory: Trajectory) -> np.ndarray:
+        """P(g | cells 0..i) for every prefix i, shape (T + 1, G)."""
+        with np.errstate(invalid="ignore"):
+            logits = self.beta * divergence(self.problem, trajectory) + np.log(self.prior)
+        return softmax_rows(logits)
+
+    def entropy(self, trajectory: Trajectory) -> np.ndarray:
+        """Entropy (bits) of the posterior after every prefix, shape (T + 1,)."""
+        return entropy_bits(self.posterior(trajectory))
+
+
+class DEAMObserver(StaticObserverMixin):
+    """DEAM's normalised divergence observer (temperature ``temperature``, uniform prior)."""
+
+    name = "deam"
+
+    def __init__(self, problem: Problem, temperature: float = 1.0) -> None:
+        self.problem = problem
+        self.temperature = float(temperature)
+
+    @staticmethod
+    def from_divergence(delta: np.ndarray, temperature: float = 1.0) -> np.ndarray:
+        """Posterior from divergences Δ (..., G): softmax(−(|Δ| − min |Δ|) / T)."""
+        mag = np.abs(delta)
+        with np.errstate(invalid="ignore"):
+            normalised = -(mag - np.min(mag, axis=-1, keepdims=True))
+        return softmax_rows(normalised / temperature)
+
+    def posterior(self, trajectory: Trajectory) -> np.ndarray:
+        """P(g | cells 0..i) for every prefix i, shape (T + 1, G)."""
+        return self.from_divergence(divergence(self.problem, trajectory), self.temperature)
+
+    def entropy(self, trajectory: Trajectory) -> np.ndarray:
+        return entropy_bits(self.posterior(trajectory))
