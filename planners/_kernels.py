@@ -86,33 +86,73 @@ def _heap_pop(keys, nodes, size):
 def dijkstra_to_targets(pred, costs, targets, out):
     """Cost-to-go to each target: ``out[g, i]`` = cheapest cost of a path from ``i`` to ``targets[g]``.
 
-    Dijkstra on the reversed graph with a lazy binary heap; exact in float64.
+    Dijkstra on the reversed graph, exact in float64, with one FIFO queue per distinct action cost
+    instead of a heap (2 queues on a grid: straight and diagonal).  A node reached through an edge of
+    cost ``c`` is appended to queue ``c`` with key ``d_u + c``; the nodes ``u`` are settled in
+    nondecreasing ``d_u`` and float addition is monotone, so every queue stays sorted and the
+    smallest head is the global minimum: each operation is O(1).  A node enters a given queue at most
+    once (a later entry would need a smaller key), so each queue holds at most ``N`` entries.  An
+    entry whose key is no longer ``d[node]`` is stale and skipped.  ``costs`` must be positive.
     """
     n = pred.shape[0]
-    cap = 8 * n + 1
-    keys = np.empty(cap, dtype=np.float64)
-    nodes = np.empty(cap, dtype=np.int64)
-    done = np.empty(n, dtype=np.bool_)
+    # Map each action to the queue of its cost.
+    qval = np.empty(8, dtype=np.float64)
+    qof = np.empty(8, dtype=np.int64)
+    k = 0
+    for a in range(8):
+        q = -1
+        for j in range(k):
+            if qval[j] == costs[a]:
+                q = j
+                break
+        if q < 0:
+            qval[k] = costs[a]
+            q = k
+            k += 1
+        qof[a] = q
+    cap = n + 1
+    qkeys = np.empty(k * cap, dtype=np.float64)  # queue j occupies [j * cap, (j + 1) * cap)
+    qnodes = np.empty(k * cap, dtype=np.int32)
+    head = np.empty(k, dtype=np.int64)
+    tail = np.empty(k, dtype=np.int64)
     for g in range(targets.shape[0]):
         d = out[g]
-        d[:] = np.inf
-        done[:] = False
+        for i in range(n):
+            d[i] = np.inf
         t = targets[g]
         d[t] = 0.0
-        size = _heap_push(keys, nodes, 0, 0.0, t)
-        while size > 0:
-            du, u, size = _heap_pop(keys, nodes, size)
-            if done[u]:
-                continue
-            done[u] = True
+        for j in range(k):
+            head[j] = j * cap
+            tail[j] = j * cap
+        qkeys[0] = 0.0
+        qnodes[0] = t
+        tail[0] = 1
+        while True:
+            best = -1
+            du = np.inf
+            for j in range(k):
+                h = head[j]
+                if h < tail[j] and (best < 0 or qkeys[h] < du):
+                    best = j
+                    du = qkeys[h]
+            if best < 0:
+                break
+            h = head[best]
+            u = qnodes[h]
+            head[best] = h + 1
+            if du != d[u]:
+                continue  # stale: u was reached more cheaply after this entry was queued
             for a in range(8):
                 p = pred[u, a]
-                if p < 0 or done[p]:
-                    continue
-                nd = du + costs[a]
-                if nd < d[p]:
-                    d[p] = nd
-                    size = _heap_push(keys, nodes, size, nd, p)
+                if p >= 0:
+                    nd = du + costs[a]
+                    if nd < d[p]:
+                        d[p] = nd
+                        q = qof[a]
+                        tq = tail[q]
+                        qkeys[tq] = nd
+                        qnodes[tq] = p
+                        tail[q] = tq + 1
     return out
 
 

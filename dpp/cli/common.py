@@ -1,0 +1,154 @@
+"""Shared pieces of the CLI: problem arguments, method registry, error handling.
+
+This module sits on top of every layer (it may import planners, observers, learners); nothing in
+``dpp`` below the CLI imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dpp.errors import DPPError
+from dpp.grid import GridMap, read_map
+from dpp.moves import SQRT2
+from dpp.problem import Problem
+from dpp.scenarios import SCENARIOS, builtin_map, builtin_problem
+
+__all__ = [
+    "CLIError",
+    "add_problem_args",
+    "problem_from_args",
+    "parse_cell",
+    "load_map",
+    "make_planner",
+    "METHODS",
+    "make_cost_observer",
+    "COST_OBSERVERS",
+    "print_json",
+]
+
+
+class CLIError(DPPError):
+    """Bad command-line input (exit code 2)."""
+
+
+def parse_cell(text: str) -> tuple[int, int]:
+    """Parse ``"X,Y"`` into a cell."""
+    try:
+        x, y = text.split(",")
+        return (int(x), int(y))
+    except ValueError:
+        raise CLIError(f"cell {text!r} must be written X,Y with integers, e.g. 3,40") from None
+
+
+def load_map(spec: str) -> GridMap:
+    """A ``.map`` path or a built-in map / scenario name."""
+    p = Path(spec)
+    if p.suffix == ".map" or p.exists():
+        return read_map(p)
+    return builtin_map(spec)
+
+
+def add_problem_args(parser: argparse.ArgumentParser, required: bool = True) -> None:
+    """``--scenario NAME`` or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
+    g = parser.add_argument_group("problem (a built-in scenario, or a map with start and goals)")
+    g.add_argument("--scenario", help=f"built-in scenario: {', '.join(SCENARIOS)}")
+    g.add_argument("--map", help="a MovingAI .map file or a built-in map name")
+    g.add_argument("--start", help="start cell X,Y (x = column, y = row, 0-based from the top left)")
+    g.add_argument("--goals", nargs="+", metavar="X,Y", help="candidate goals")
+    g.add_argument("--true-goal", type=int, default=None, help="index of the true goal among --goals (default 0)")
+    g.add_argument(
+        "--diagonal-cost",
+        type=float,
+        default=None,
+        help="cost of a diagonal move (default sqrt(2); 1.414 with --problems, as drl.GR)",
+    )
+    parser.set_defaults(_problem_required=required)
+
+
+def problem_from_args(args: argparse.Namespace) -> Problem:
+    """Build the problem the arguments describe (raises :class:`CLIError` / domain errors)."""
+    diag = SQRT2 if args.diagonal_cost is None else float(args.diagonal_cost)
+    if not (math.isfinite(diag) and diag > 0):
+        raise CLIError(f"--diagonal-cost must be a positive number, got {args.diagonal_cost}")
+    if args.scenario:
+        if args.map or args.start or args.goals:
+            raise CLIError("give either --scenario or --map/--start/--goals, not both")
+        p = builtin_problem(args.scenario, diag)
+        if args.true_goal is not None:
+            p = p.with_true_goal(args.true_goal)
+        return p
+    if not (args.map and args.start and args.goals):
+        raise CLIError("a problem needs --scenario NAME, or all of --map MAP --start X,Y --goals X,Y X,Y ...")
+    grid = load_map(args.map)
+    goals = tuple(parse_cell(g) for g in args.goals)
+    return Problem(grid, parse_cell(args.start), goals, 0 if args.true_goal is None else args.true_goal, diag,
+                   name=Path(args.map).stem)
+
+
+# -- planners ------------------------------------------------------------------------------------
+METHODS = ("honest", "am", "deam", "ds1", "ds2", "ds3", "ds4")
+
+
+def make_planner(method: str):
+    """A planner object with ``plan(problem, rng) -> Trajectory`` for a method name."""
+    if method == "honest":
+        from planners.honest import HonestPlanner
+
+        return HonestPlanner()
+    if method == "am":
+        from planners.am import AMPlanner
+
+        return AMPlanner()
+    if method == "deam":
+        from planners.deam import DEAMPlanner
+
+        return DEAMPlanner()
+    if method in ("ds1", "ds2", "ds3", "ds4"):
+        from planners.masters_sardina import MastersSardinaPlanner
+
+        return MastersSardinaPlanner(int(method[2]))
+    raise CLIError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+
+
+# -- cost-based observers -----------------------------------------------------------------------
+COST_OBSERVERS = ("am", "deam", "ms-simple", "ms-minimal", "ms-complex")
+
+
+def make_cost_observer(name: str, problem: Problem):
+    """A cost-based observer by name."""
+    if name == "am":
+        from observers.cost_based import AMObserver
+
+        return AMObserver(problem)
+    if name == "deam":
+        from observers.cost_based import DEAMObserver
+
+        return DEAMObserver(problem)
+    if name.startswith("ms-"):
+        from observers.masters_sardina import MastersSardinaObserver
+
+        return MastersSardinaObserver(problem, form=name[3:])
+    raise CLIError(f"unknown observer {name!r}; choose one of {', '.join(COST_OBSERVERS)}")
+
+
+def _jsonable(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def print_json(obj) -> None:
+    """One JSON object on one line of stdout."""
+    sys.stdout.write(json.dumps(obj, default=_jsonable) + "\n")
+    sys.stdout.flush()

@@ -1,0 +1,145 @@
+"""``python -m dpp maps`` and ``python -m dpp plan``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dpp.metrics import steps_after_ldp
+from dpp.problem import Problem, read_problems
+from dpp.scenarios import list_builtins
+
+from .common import (
+    COST_OBSERVERS,
+    METHODS,
+    CLIError,
+    add_problem_args,
+    make_cost_observer,
+    make_planner,
+    print_json,
+    problem_from_args,
+)
+
+__all__ = ["register", "plan_record"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("maps", help="list the built-in maps and scenarios",
+                       description="List the built-in scenarios (start, goals, true goal) and their maps.")
+    p.add_argument("--json", action="store_true", help="one JSON object per scenario")
+    p.set_defaults(func=_cmd_maps)
+
+    p = sub.add_parser(
+        "plan",
+        help="plan one deceptive path and score it with a cost-based observer",
+        description="Plan a path with a deceptive (or honest) planner and report its cost and the observer's "
+        "P(true goal) after every prefix.",
+        epilog="examples:\n  python -m dpp plan --scenario standard-49 --method am --json\n"
+        "  python -m dpp plan --map my.map --start 3,40 --goals 37,39 23,38 36,9 --method ds4 --plot p.png\n"
+        "  python -m dpp plan --problems drl.GR --method am --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_problem_args(p)
+    p.add_argument("--problems", metavar="FILE", help="a drl.GR-style file: run every problem in it")
+    p.add_argument("--method", required=True, choices=METHODS, help="planner")
+    p.add_argument("--observer", default="am", choices=COST_OBSERVERS, help="cost-based observer (default am)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object (one per line with --problems)")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the map, goals and the path coloured by P(true goal)")
+    p.set_defaults(func=_cmd_plan)
+
+
+def _cmd_maps(args) -> int:
+    rows = list_builtins()
+    if args.json:
+        for r in rows:
+            print_json(r)
+        return 0
+    print(f"{'scenario':<14}{'map':<15}{'size':<10}{'blocked':>8}  start     true goal  goals")
+    for r in rows:
+        goals = " ".join(f"{g[0]},{g[1]}" for g in r["goals"])
+        tg = r["goals"][r["true_goal"]]
+        print(f"{r['name']:<14}{r['map']:<15}{r['width']}x{r['height']:<7}{r['blocked_fraction']:>8.3f}  "
+              f"{r['start'][0]},{r['start'][1]:<7} {tg[0]},{tg[1]} (G{r['true_goal']})  {goals}")
+    return 0
+
+
+def plan_record(problem: Problem, method: str, observer: str = "am", seed: int = 0) -> tuple[dict, object, np.ndarray]:
+    """Plan and score one problem: the JSON record, the trajectory and the posterior (T + 1, G)."""
+    from planners.fields import problem_fields
+
+    planner = make_planner(method)
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    traj = planner.plan(problem, rng)
+    elapsed = time.perf_counter() - t0
+    post = make_cost_observer(observer, problem).posterior(traj)
+    optimal = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
+    cost = traj.cost(problem.diagonal_cost)
+    p_true = post[:, problem.true_goal]
+    record = {
+        "problem": problem.name,
+        "method": method,
+        "observer": observer,
+        "start": list(problem.start),
+        "goals": [list(g) for g in problem.goals],
+        "true_goal": problem.true_goal,
+        "path": traj.to_list(),
+        "steps": len(traj),
+        "cost": cost,
+        "optimal_cost": optimal,
+        "cost_ratio": cost / optimal,
+        "p_true": p_true.tolist(),
+        "steps_after_ldp": steps_after_ldp(post, problem.true_goal),
+        "planning_time_ms": elapsed * 1e3,
+    }
+    for key in ("truncated", "rmp", "target"):
+        if key in traj.info:
+            record[key] = traj.info[key]
+    return record, traj, post
+
+
+def _summary(rec: dict) -> str:
+    p = np.asarray(rec["p_true"])
+    quarts = [p[int(np.floor(f * (len(p) - 1)))] for f in (0.25, 0.5, 0.75)]
+    return (
+        f"{rec['problem']}: {rec['method']} path of {rec['steps']} steps, cost {rec['cost']:.3f} "
+        f"(optimal {rec['optimal_cost']:.3f}, ratio {rec['cost_ratio']:.3f}); "
+        f"P(true goal) at 25/50/75% = {quarts[0]:.2f}/{quarts[1]:.2f}/{quarts[2]:.2f}; "
+        f"steps after LDP {rec['steps_after_ldp']}; planned in {rec['planning_time_ms']:.1f} ms"
+    )
+
+
+def _cmd_plan(args) -> int:
+    if args.problems:
+        if args.scenario or args.map or args.start or args.goals:
+            raise CLIError("--problems runs a whole file; do not combine it with --scenario/--map/--start/--goals")
+        diag = 1.414 if args.diagonal_cost is None else args.diagonal_cost
+        records = read_problems(args.problems, diagonal_cost=diag)
+        if args.plot:
+            raise CLIError("--plot draws one problem; leave it out with --problems")
+        for r in records:
+            rec, _, _ = plan_record(r.problem, args.method, args.observer, args.seed)
+            rec["row"] = r.row
+            rec["map"] = r.map_name
+            print_json(rec) if args.json else print(_summary(rec))
+        return 0
+    problem = problem_from_args(args)
+    rec, traj, post = plan_record(problem, args.method, args.observer, args.seed)
+    if args.plot:
+        from dpp.plotting import plot_paths
+
+        plot_paths(args.plot, problem.grid, problem.goals, problem.true_goal, problem.start,
+                   {args.method: traj}, {args.method: post[:, problem.true_goal]},
+                   title=f"{problem.name or problem.grid.name}: {args.method}")
+    if args.json:
+        print_json(rec)
+    else:
+        print(_summary(rec))
+        if args.plot:
+            print(f"wrote {args.plot}", file=sys.stderr)
+    return 0

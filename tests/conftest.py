@@ -1,0 +1,37 @@
+"""Shared fixtures: the reference problem set in ../shared and small hand-made problems."""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+DRL = SHARED / "maps" / "drl"
+
+
+@pytest.fixture(scope="session")
+def drl_dir() -> Path:
+    if not (DRL / "drl.GR").exists():
+        pytest.skip("../shared/maps/drl is not available")
+    return DRL
+
+
+@pytest.fixture(scope="session")
+def drl_records(drl_dir):
+    from dpp import read_problems
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read_problems(drl_dir / "drl.GR", diagonal_cost=1.414)
+
+
+@pytest.fixture(scope="session")
+def reference_sample(drl_dir) -> list[dict]:
+    return json.loads((drl_dir / "reference_sample.json").read_text())["problems"]
