@@ -2,5 +2,14 @@
 
 from .base import GoalObserver, entropy_bits, softmax_rows
 from .cost_based import AMObserver, DEAMObserver, divergence
+from .masters_sardina import MastersSardinaObserver
 
-__all__ = ["GoalObserver", "entropy_bits", "softmax_rows", "AMObserver", "DEAMObserver", "divergence"]
+__all__ = [
+    "GoalObserver",
+    "entropy_bits",
+    "softmax_rows",
+    "AMObserver",
+    "DEAMObserver",
+    "divergence",
+    "MastersSardinaObserver",
+]

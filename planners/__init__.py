@@ -2,6 +2,22 @@
 
 from .fields import CostFields, cost_to_go, problem_fields
 from .am import AMPlanner, am_path
+from .astar import astar_path
 from .honest import HonestPlanner, honest_path
+from .masters_sardina import MastersSardinaPlanner, deception_plan, ds_path, truthful_fraction, truthful_mask
 
-__all__ = ["CostFields", "cost_to_go", "problem_fields", "AMPlanner", "am_path", "HonestPlanner", "honest_path"]
+__all__ = [
+    "CostFields",
+    "cost_to_go",
+    "problem_fields",
+    "AMPlanner",
+    "am_path",
+    "astar_path",
+    "HonestPlanner",
+    "honest_path",
+    "MastersSardinaPlanner",
+    "deception_plan",
+    "ds_path",
+    "truthful_fraction",
+    "truthful_mask",
+]
