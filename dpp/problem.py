@@ -103,7 +103,7 @@ class Problem:
         if start in goals:
             raise InvalidProblemError(f"the start {start} equals goal {goals.index(start)}; start elsewhere")
         ti = self.true_goal
-        if not isinstance(ti, (int, np.integer)) or not 0 <= int(ti) < len(goals):
+        if isinstance(ti, bool) or not isinstance(ti, (int, np.integer)) or not 0 <= int(ti) < len(goals):
             raise InvalidProblemError(f"true_goal must be an index in [0, {len(goals) - 1}], got {ti!r}")
         object.__setattr__(self, "true_goal", int(ti))
         c = float(self.diagonal_cost)

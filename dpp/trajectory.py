@@ -44,15 +44,18 @@ class Trajectory:
         InvalidTrajectoryError
             If the sequence is empty, not (n, 2), or two consecutive cells are not neighbours.
         """
-        c = np.asarray(cells, dtype=np.int64)
+        raw = np.asarray(cells)
+        if raw.dtype.kind not in "iu" and not (raw.dtype.kind == "f" and np.all(np.mod(raw, 1) == 0)):
+            raise InvalidTrajectoryError("cells must be integer (x, y) pairs; got non-integer coordinates")
+        c = raw.astype(np.int64)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
             raise InvalidTrajectoryError(f"cells must be a non-empty (n, 2) array of (x, y), got shape {c.shape}")
         step = np.diff(c, axis=0)
         if step.size and (np.abs(step).max() > 1 or np.any(np.all(step == 0, axis=1))):
             bad = int(np.flatnonzero((np.abs(step).max(axis=1) > 1) | np.all(step == 0, axis=1))[0])
             raise InvalidTrajectoryError(
-                f"cells {tuple(c[bad])} -> {tuple(c[bad + 1])} (step {bad}) are not 8-neighbours; "
-                f"a trajectory moves one cell per step"
+                f"cells {tuple(int(v) for v in c[bad])} -> {tuple(int(v) for v in c[bad + 1])} (step {bad}) are not "
+                f"8-neighbours; a trajectory moves one cell per step"
             )
         actions = _ACTION_TABLE[step[:, 1] + 1, step[:, 0] + 1] if step.size else np.empty(0, np.int64)
         c.setflags(write=False)
