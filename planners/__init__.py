@@ -3,6 +3,7 @@
 from .fields import CostFields, cost_to_go, problem_fields
 from .am import AMPlanner, am_path
 from .astar import astar_path
+from .deam import DEAMPlanner, deam_entropy, deam_path
 from .honest import HonestPlanner, honest_path
 from .masters_sardina import MastersSardinaPlanner, deception_plan, ds_path, truthful_fraction, truthful_mask
 
@@ -13,6 +14,9 @@ __all__ = [
     "AMPlanner",
     "am_path",
     "astar_path",
+    "DEAMPlanner",
+    "deam_entropy",
+    "deam_path",
     "HonestPlanner",
     "honest_path",
     "MastersSardinaPlanner",

@@ -1,0 +1,836 @@
+"""DEAM: the deceptive exploration ambiguity model of Lewis and Miller (model-free AM), tabular form.
+
+One sub-agent per candidate goal; one step at cell ``s`` reached by the move ``(s_prev, a_prev)``
+(``shared/notes/reference.md``, section "DEAM"):
+
+1. **Proposals.**  Every goal's sub-agent proposes its greedy action: the argmax over the legal
+   moves of its ``Q_g(s, ·)`` (ties: uniformly at random when a generator is given, else the lowest
+   action index; while training, a learned sub-agent explores ε-greedily).
+2. **Pruning.**  Keep a proposal ``a`` when ``Q_rg(s, a) − Q_rg(s_prev, a_prev) > c`` (``c`` the
+   pruning constant; every proposal is kept on the first step).  If none survives, use the real
+   goal's proposal.
+3. **Scores.**  Each distinct surviving proposal is scored by the entropy (bits) of DEAM's observer
+   *after* the move: with ``Δ_g`` the accumulated divergence ``Σ Q_g(s_t, a_t) − V_g(s_t)`` (≤ 0),
+   ``d̃_g = −(|Δ_g| − min_j |Δ_j|)`` and ``P = softmax(d̃ / T_obs)`` (``T_obs = 1``).
+4. **Selection.**  ``mode="argmax"``: the highest entropy (ties within 1e-9: uniformly at random
+   with a generator, else the real goal's proposal when it is among them, then the lowest goal
+   index); ``mode="softmax"``: sample ``∝ exp(H / τ)``.
+5. **Schedules**, per episode (:meth:`DEAMPlanner.end_episode`): ``τ ← τ·τ_decay``, ``c ← c·c_decay``.
+
+The walk stops at the true goal.  DEAM may revisit cells, so it is capped at
+``4 × (steps of an optimal path) + 50`` steps; at the cap it is finished with an optimal path to the
+true goal and ``info["truncated"]`` is True.
+
+Q sources
+---------
+* ``q_source="exact"`` (default): ``Q_g(s, a) = −c(s, a) − d_g(s')``, ``V_g(s) = −d_g(s)`` from the
+  Dijkstra fields of :mod:`planners.fields`; the divergence uses the same snapped Q-differences as
+  :func:`observers.cost_based.divergence`, so the scores are exactly DEAM's observer entropies.
+* ``q_source="learned"``: one tabular Q-learning sub-agent per goal, an ``(N, 8)`` table each,
+  reward ``−c(s, a)`` per move plus ``goal_reward`` (100) on entering its goal, where its episode
+  ends (γ = 1 by default: every episode is capped).  All sub-agents learn **off-policy from the same
+  transitions**, those of DEAM's own training trajectories (:meth:`DEAMPlanner.train`), each with its
+  own reward.  After an episode its transitions are replayed backwards (``sweeps`` times), so one
+  episode propagates the goal reward along its whole length, and then ``replay_sweeps`` sweeps over
+  every distinct transition seen so far (an experience replay buffer, newest first) connect the
+  episodes.  Exploration: the sub-agents propose ε-greedily while training, ε decaying per episode
+  from 1 (random proposals).  Only the walk's own moves are learned from, never the optimal
+  remainder of a capped episode (which uses the exact field).
+
+  Initialisation: illegal moves hold ``−inf``; the legal entries start at 0 (``q_init="zero"``, the
+  default: below the true values ``goal_reward − cost-to-go`` within 100 cost units of the goal, so
+  a known route beats an untried move, and an untried move beats a known dead end) or at
+  ``goal_reward`` (``"optimistic"``: an upper bound on every Q, which makes each sub-agent try every
+  move once; but a training episode ends at the true goal, so the moves *out of* the true goal are
+  never observed and it stays a phantom goal worth ``goal_reward`` to every fake sub-agent: not
+  recommended).  With γ = 1 the optimal table is ``goal_reward + Q_exact``, so the learned
+  Q-differences converge to the exact ones where the moves have been explored.  The divergence uses
+  ``V_g(s) = max_a Q_g(s, a)`` (``goal_reward`` at ``g``'s own goal).
+
+  Measured on ``standard-49`` (3 seeds, ``prune=-20`` start, other defaults): after 1000 episodes
+  (≈ 1–2 s) the learned argmax paths have cost ratio 1.27 and P(true goal) 0.94 at 90 % of the path
+  (exact DEAM, ``prune=0``: 1.19 and 0.76).  The real goal's sub-agent learns its field along the
+  path; fake goals far from the routes the walk explores are rarely entered, so their sub-agents
+  stay poor (tabular Q-learning has no generalisation across cells).
+
+Layering: planners cannot import observers, so the observer's normalised softmax is re-implemented
+here (``_deam_entropy``); the tests check it against :class:`observers.cost_based.DEAMObserver`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from dpp.errors import InvalidProblemError, PlanningError, TrainingError
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+
+from . import _kernels as K
+from .fields import problem_fields
+
+__all__ = ["DEAMPlanner", "deam_path", "deam_entropy", "MODES", "Q_SOURCES"]
+
+MODES = ("argmax", "softmax")
+Q_SOURCES = ("exact", "learned")
+Q_INITS = ("zero", "optimistic")
+#: Tolerance for equal entropies.
+EPS = 1e-9
+
+# Walk status codes.
+_REACHED = 0
+_CAPPED = 1
+_STUCK = 2
+
+
+# --------------------------------------------------------------------------------------------------
+# Numba kernels (no bounds checks: the Python wrappers validate every input)
+# --------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _deam_entropy(delta, temperature):
+    """Entropy (bits) of softmax(−(|Δ| − min |Δ|) / T) over the goals, as DEAMObserver computes it."""
+    g_count = delta.shape[0]
+    m = np.inf
+    for g in range(g_count):
+        v = abs(delta[g])
+        if v < m:
+            m = v
+    z = np.empty(g_count)
+    zmax = -np.inf
+    for g in range(g_count):
+        z[g] = -(abs(delta[g]) - m) / temperature
+        if z[g] > zmax:
+            zmax = z[g]
+    if not np.isfinite(zmax):  # every goal unreachable: the observer's uniform row
+        return math.log2(g_count)
+    total = 0.0
+    for g in range(g_count):
+        z[g] = np.exp(z[g] - zmax)
+        total += z[g]
+    h = 0.0
+    for g in range(g_count):
+        p = z[g] / total
+        if p > 0.0:
+            h -= p * math.log2(p)
+    return h
+
+
+@njit(cache=True)
+def _q(dist, qtab, learned, g, s, a, nbr, costs):
+    """Q_g(s, a): exact ``−c(a) − d_g(s')`` or the learned table entry; −inf for an illegal move."""
+    j = nbr[s, a]
+    if j < 0:
+        return -np.inf
+    if learned:
+        return qtab[g, s, a]
+    return -(costs[a] + dist[g, j])
+
+
+@njit(cache=True)
+def _q_difference(dist, qtab, learned, goal_reward, goal_cells, g, s, a, nbr, costs):
+    """Snapped V_g(s) − Q_g(s, a) ≥ 0 (+inf where g cannot be reached / the move is unknown)."""
+    j = nbr[s, a]
+    if learned:
+        if s == goal_cells[g]:
+            v = goal_reward
+        else:
+            v = -np.inf
+            for b in range(8):
+                if nbr[s, b] >= 0 and qtab[g, s, b] > v:
+                    v = qtab[g, s, b]
+        q = qtab[g, s, a]
+        if not (np.isfinite(v) and np.isfinite(q)):
+            return np.inf
+        return K.snap(v - q)
+    ds = dist[g, s]
+    dsp = dist[g, j]
+    if np.isinf(ds) or np.isinf(dsp):
+        return np.inf
+    return K.snap(costs[a] + dsp - ds)
+
+
+@njit(cache=True)
+def _propose(dist, qtab, learned, g, s, nbr, costs, epsilon, u_eps, u_pick, random_ties):
+    """Sub-agent g's action at s: greedy (ties random or lowest index), ε-random; −1 if it has none."""
+    if learned and epsilon > 0.0 and u_eps < epsilon:
+        n_legal = 0
+        for a in range(8):
+            if nbr[s, a] >= 0:
+                n_legal += 1
+        if n_legal == 0:
+            return -1
+        k = min(int(u_pick * n_legal), n_legal - 1)
+        for a in range(8):
+            if nbr[s, a] >= 0:
+                if k == 0:
+                    return a
+                k -= 1
+    best = -np.inf
+    n_best = 0
+    for a in range(8):
+        j = nbr[s, a]
+        if j < 0:
+            continue
+        if learned:
+            v = qtab[g, s, a]
+        else:
+            # compare the snapped Q-difference so that equal-cost optimal moves tie exactly
+            if np.isinf(dist[g, j]) or np.isinf(dist[g, s]):
+                continue
+            v = -K.snap(costs[a] + dist[g, j] - dist[g, s])
+        if v > best:
+            best = v
+            n_best = 1
+        elif v == best:
+            n_best += 1
+    if n_best == 0 or not best > -np.inf:
+        return -1
+    k = 0
+    if random_ties and n_best > 1:
+        k = min(int(u_pick * n_best), n_best - 1)
+    for a in range(8):
+        j = nbr[s, a]
+        if j < 0:
+            continue
+        if learned:
+            v = qtab[g, s, a]
+        else:
+            if np.isinf(dist[g, j]) or np.isinf(dist[g, s]):
+                continue
+            v = -K.snap(costs[a] + dist[g, j] - dist[g, s])
+        if v == best:
+            if k == 0:
+                return a
+            k -= 1
+    return -1
+
+
+@njit(cache=True)
+def _deam_walk(
+    dist,
+    qtab,
+    learned,
+    goal_reward,
+    nbr,
+    costs,
+    goal_cells,
+    real,
+    start,
+    max_steps,
+    softmax,
+    tau,
+    prune,
+    obs_temp,
+    epsilon,
+    random_ties,
+    uniforms,
+):
+    """One DEAM episode from ``start``.  See the module docstring for the rule.
+
+    ``uniforms`` is (max_steps, 2G + 1): per step, per goal the ε draw and the pick draw of its
+    proposal, then one draw for the selection.
+
+    Returns ``(cells, actions, entropies, n_candidates, status)``; status 0 reached the real goal,
+    1 hit ``max_steps``, 2 no sub-agent had a legal move.
+    """
+    g_count = goal_cells.shape[0]
+    cells = np.empty(max_steps + 1, dtype=np.int64)
+    actions = np.empty(max_steps, dtype=np.int64)
+    entropies = np.empty(max_steps)
+    n_cand = np.empty(max_steps, dtype=np.int64)
+    delta = np.zeros(g_count)
+    trial = np.empty(g_count)
+    step_div = np.empty((8, g_count))
+    prop = np.empty(g_count, dtype=np.int64)
+    cand = np.empty(g_count, dtype=np.int64)
+    cand_h = np.empty(g_count)
+    keep = np.empty(g_count, dtype=np.bool_)
+    cells[0] = start
+    s = start
+    a_prev = -1
+    q_prev = 0.0  # Q_rg(s_prev, a_prev)
+    t = 0
+    target = goal_cells[real]
+    while s != target:
+        if t >= max_steps:
+            return cells[: t + 1], actions[:t], entropies[:t], n_cand[:t], _CAPPED
+        # 1. proposals
+        for g in range(g_count):
+            prop[g] = _propose(
+                dist, qtab, learned, g, s, nbr, costs, epsilon, uniforms[t, g], uniforms[t, g_count + g], random_ties
+            )
+        # 2. pruning on the real goal's Q
+        n_keep = 0
+        for g in range(g_count):
+            a = prop[g]
+            keep[g] = False
+            if a < 0:
+                continue
+            if learned:
+                q_new = qtab[real, s, a]
+                if not np.isfinite(q_new):
+                    continue
+                ok = a_prev < 0 or (q_new - q_prev > prune)
+            else:
+                dsp = dist[real, nbr[s, a]]
+                if np.isinf(dsp):
+                    continue  # never leave the region from which the real goal is reachable
+                # Q_rg(s, a) − Q_rg(s_prev, a_prev) = c(a_prev) − (c(a) + d(s') − d(s)), snapped
+                ok = a_prev < 0 or (costs[a_prev] - K.snap(costs[a] + dsp - dist[real, s]) > prune)
+            if ok:
+                keep[g] = True
+                n_keep += 1
+        if n_keep == 0:
+            if prop[real] < 0:
+                return cells[: t + 1], actions[:t], entropies[:t], n_cand[:t], _STUCK
+            keep[real] = True
+        # distinct candidates: the real goal's proposal first, then ascending goal index
+        k = 0
+        for i in range(g_count):
+            g = real if i == 0 else (i - 1 if i - 1 < real else i)
+            if not keep[g]:
+                continue
+            a = prop[g]
+            dup = False
+            for j in range(k):
+                if cand[j] == a:
+                    dup = True
+            if not dup:
+                cand[k] = a
+                k += 1
+        # 3. entropy of DEAM's observer after each candidate move
+        h_max = -np.inf
+        for j in range(k):
+            a = cand[j]
+            for g in range(g_count):
+                step_div[a, g] = -_q_difference(dist, qtab, learned, goal_reward, goal_cells, g, s, a, nbr, costs)
+                trial[g] = delta[g] + step_div[a, g]
+            cand_h[j] = _deam_entropy(trial, obs_temp)
+            if cand_h[j] > h_max:
+                h_max = cand_h[j]
+        # 4. selection
+        u = uniforms[t, 2 * g_count]
+        pick = 0
+        if softmax:
+            total = 0.0
+            for j in range(k):
+                total += np.exp((cand_h[j] - h_max) / tau)
+            x = u * total
+            acc = 0.0
+            pick = k - 1
+            for j in range(k):
+                acc += np.exp((cand_h[j] - h_max) / tau)
+                if x < acc:
+                    pick = j
+                    break
+        else:
+            n_ties = 0
+            for j in range(k):
+                if cand_h[j] >= h_max - EPS:
+                    n_ties += 1
+            r = 0
+            if random_ties and n_ties > 1:
+                r = min(int(u * n_ties), n_ties - 1)
+            for j in range(k):
+                if cand_h[j] >= h_max - EPS:
+                    if r == 0:
+                        pick = j
+                        break
+                    r -= 1
+        a = cand[pick]
+        sp = nbr[s, a]
+        for g in range(g_count):
+            delta[g] += step_div[a, g]
+        q_prev = _q(dist, qtab, learned, real, s, a, nbr, costs)
+        a_prev = a
+        actions[t] = a
+        entropies[t] = cand_h[pick]
+        n_cand[t] = k
+        t += 1
+        cells[t] = sp
+        s = sp
+    return cells[: t + 1], actions[:t], entropies[:t], n_cand[:t], _REACHED
+
+
+@njit(cache=True)
+def _q_learning_replay(qtab, cells, actions, nbr, costs, goal_cells, goal_reward, gamma, alpha, sweeps):
+    """Off-policy Q-learning of every goal's table from one trajectory, replayed backwards.
+
+    For goal g, the transition ``(s, a, s')`` has reward ``−c(a)`` plus ``goal_reward`` when ``s'`` is
+    g's goal, where g's episode ends (no bootstrap); otherwise the target bootstraps with
+    ``γ · max_b Q_g(s', b)``.
+    """
+    g_count = goal_cells.shape[0]
+    t_count = actions.shape[0]
+    for _ in range(sweeps):
+        for t in range(t_count - 1, -1, -1):
+            s = cells[t]
+            a = actions[t]
+            sp = cells[t + 1]
+            for g in range(g_count):
+                r = -costs[a]
+                if sp == goal_cells[g]:
+                    target = r + goal_reward
+                else:
+                    v = -np.inf
+                    for b in range(8):
+                        if nbr[sp, b] >= 0 and qtab[g, sp, b] > v:
+                            v = qtab[g, sp, b]
+                    target = r + gamma * v
+                qtab[g, s, a] += alpha * (target - qtab[g, s, a])
+
+
+@njit(cache=True)
+def _remember(seen, buf_s, buf_a, n_buf, cells, actions):
+    """Append the trajectory's new distinct (s, a) pairs to the replay buffer; returns its new size."""
+    for t in range(actions.shape[0]):
+        s = cells[t]
+        a = actions[t]
+        if not seen[s, a]:
+            seen[s, a] = True
+            buf_s[n_buf] = s
+            buf_a[n_buf] = a
+            n_buf += 1
+    return n_buf
+
+
+@njit(cache=True)
+def _replay_buffer(qtab, buf_s, buf_a, n_buf, nbr, costs, goal_cells, goal_reward, gamma, alpha, sweeps):
+    """Q-learning sweeps over every remembered transition, newest first (the moves are deterministic,
+    so a transition is its ``(s, a)`` pair and ``s' = nbr[s, a]``)."""
+    g_count = goal_cells.shape[0]
+    for _ in range(sweeps):
+        for i in range(n_buf - 1, -1, -1):
+            s = buf_s[i]
+            a = buf_a[i]
+            sp = nbr[s, a]
+            for g in range(g_count):
+                r = -costs[a]
+                if sp == goal_cells[g]:
+                    target = r + goal_reward
+                else:
+                    v = -np.inf
+                    for b in range(8):
+                        if nbr[sp, b] >= 0 and qtab[g, sp, b] > v:
+                            v = qtab[g, sp, b]
+                    target = r + gamma * v
+                qtab[g, s, a] += alpha * (target - qtab[g, s, a])
+
+
+# --------------------------------------------------------------------------------------------------
+# Python API
+# --------------------------------------------------------------------------------------------------
+
+
+def deam_entropy(delta, temperature: float = 1.0) -> float:
+    """Entropy (bits) of DEAM's observer for accumulated divergences ``delta`` (G,), each ≤ 0.
+
+    ``P = softmax(−(|Δ| − min_j |Δ_j|) / temperature)``; the planner's per-move score.
+
+    Examples
+    --------
+    >>> round(deam_entropy([0.0, 0.0]), 6)
+    1.0
+    """
+    d = np.ascontiguousarray(delta, dtype=np.float64)
+    if d.ndim != 1 or d.size < 1:
+        raise InvalidProblemError(f"delta must be a 1-D array of per-goal divergences, got shape {d.shape}")
+    if not temperature > 0:
+        raise InvalidProblemError(f"temperature must be positive, got {temperature!r}")
+    return float(_deam_entropy(d, float(temperature)))
+
+
+def _step_cap(problem: Problem) -> int:
+    f = problem_fields(problem)
+    opt = f.optimal_path(problem.start, problem.true_goal)
+    return 4 * len(opt) + 50
+
+
+class DEAMPlanner:
+    """DEAM as a planner object: ``plan(problem, rng) -> Trajectory`` (one episode, start to true goal).
+
+    Parameters
+    ----------
+    mode : {"argmax", "softmax"}
+        Selection among the proposals: the highest observer entropy (test time) or a sample
+        ``∝ exp(H / τ)`` (training; needs ``rng``).
+    tau : float
+        Softmax temperature τ (bits), > 0.
+    tau_decay : float
+        τ ← τ·τ_decay after each episode (:meth:`end_episode`), in (0, 1].
+    prune : float
+        Pruning constant c (cost units); ``-inf`` (the reference start) keeps every proposal, and
+        then the argmax walk rarely reaches the goal before the cap (see Notes).  The original
+        anneals a negative start, e.g. ``-20``, towards 0; use ``prune=0`` for test-time paths.
+    prune_decay : float
+        c ← c·c_decay after each episode, in (0, 1].
+    q_source : {"exact", "learned"}
+        Exact Q from the Dijkstra fields, or tabular Q-learning sub-agents (call :meth:`train` first).
+    observer_temperature : float
+        Temperature of DEAM's observer in the entropy scores (1 in the reference).
+    max_steps : int, optional
+        Step cap; default ``4 × (optimal steps) + 50``.
+    goal_reward : float
+        Learned sub-agents: reward for entering their goal (100).
+    gamma : float
+        Learned sub-agents: discount in (0, 1]; 1 (episodes are capped).
+    alpha : float
+        Learned sub-agents: learning rate in (0, 1]; 1 is exact for these deterministic moves.
+    epsilon : float
+        Learned sub-agents: ε of their ε-greedy proposals while training, in [0, 1]; 1 (random
+        proposals) at the start.
+    epsilon_decay : float
+        ε ← ε·ε_decay after each episode, in (0, 1] (0.998: ε ≈ 0.14 after 1000 episodes).
+    sweeps : int
+        Learned sub-agents: backward replays of each training episode (≥ 1).
+    replay_sweeps : int
+        Learned sub-agents: after each episode, Q-learning sweeps (newest first) over every distinct
+        transition seen so far (an experience replay buffer; 0 turns it off).
+    q_init : {"zero", "optimistic"}
+        Learned sub-agents: initial value of the legal table entries, 0 or ``goal_reward``.
+
+    Attributes
+    ----------
+    tau, prune : float
+        The current schedule values (they decay with :meth:`end_episode`).
+    q_tables : ndarray of float64, shape (G, N, 8) or None
+        The learned tables (``q_source="learned"`` after :meth:`train`); ``-inf`` on illegal moves.
+
+    Examples
+    --------
+    >>> from dpp.scenarios import builtin_problem
+    >>> p = builtin_problem("standard-49")
+    >>> path = DEAMPlanner(prune=0.0).plan(p)
+    >>> path.start == p.start and path.end == p.real_goal and not path.info["truncated"]
+    True
+
+    The model-free variant, trained with the reference schedules (c from −20):
+
+    >>> import numpy as np
+    >>> learned = DEAMPlanner(q_source="learned", prune=-20.0)
+    >>> log = learned.train(p, 300, np.random.default_rng(0))
+    >>> learned.plan(p, np.random.default_rng(1)).end == p.real_goal
+    True
+
+    Notes
+    -----
+    Without pruning (``prune=-inf``, the default) the argmax walk keeps every proposal and balances
+    the goals forever: on the 40 ``drl.GR`` problems it never reaches the true goal within the cap
+    (all 40 truncated, mean cost ratio 6.1).  With ``prune=0`` (where the schedule ``c·0.975^k``
+    ends) the mean cost ratio is 1.14 (min 1.01, max 1.47) with no truncation.
+    """
+
+    name = "deam"
+
+    def __init__(
+        self,
+        mode: str = "argmax",
+        tau: float = 1.0,
+        tau_decay: float = 0.99,
+        prune: float = -np.inf,
+        prune_decay: float = 0.975,
+        q_source: str = "exact",
+        observer_temperature: float = 1.0,
+        max_steps: int | None = None,
+        goal_reward: float = 100.0,
+        gamma: float = 1.0,
+        alpha: float = 1.0,
+        epsilon: float = 1.0,
+        epsilon_decay: float = 0.998,
+        sweeps: int = 1,
+        replay_sweeps: int = 3,
+        q_init: str = "zero",
+    ) -> None:
+        if mode not in MODES:
+            raise InvalidProblemError(f"DEAM mode must be one of {MODES}, got {mode!r}")
+        if q_source not in Q_SOURCES:
+            raise InvalidProblemError(f"q_source must be one of {Q_SOURCES}, got {q_source!r}")
+        if q_init not in Q_INITS:
+            raise InvalidProblemError(f"q_init must be one of {Q_INITS}, got {q_init!r}")
+        if not (np.isfinite(tau) and tau > 0):
+            raise InvalidProblemError(f"tau must be a positive number, got {tau!r}")
+        for what, v in (
+            ("tau_decay", tau_decay), ("prune_decay", prune_decay), ("epsilon_decay", epsilon_decay),
+            ("alpha", alpha), ("gamma", gamma),
+        ):
+            if not 0 < v <= 1:
+                raise InvalidProblemError(f"{what} must be in (0, 1], got {v!r}")
+        if np.isnan(prune) or prune == np.inf:
+            raise InvalidProblemError(f"prune must be a number or -inf, got {prune!r}")
+        if not observer_temperature > 0:
+            raise InvalidProblemError(f"observer_temperature must be positive, got {observer_temperature!r}")
+        if max_steps is not None and int(max_steps) < 1:
+            raise InvalidProblemError(f"max_steps must be >= 1, got {max_steps!r}")
+        if not 0 <= epsilon <= 1:
+            raise InvalidProblemError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        if int(sweeps) < 1:
+            raise InvalidProblemError(f"sweeps must be >= 1, got {sweeps!r}")
+        if int(replay_sweeps) < 0:
+            raise InvalidProblemError(f"replay_sweeps must be >= 0, got {replay_sweeps!r}")
+        if not (np.isfinite(goal_reward) and goal_reward > 0):
+            raise InvalidProblemError(f"goal_reward must be a positive number, got {goal_reward!r}")
+        self.mode = mode
+        self.tau0 = self.tau = float(tau)
+        self.tau_decay = float(tau_decay)
+        self.prune0 = self.prune = float(prune)
+        self.prune_decay = float(prune_decay)
+        self.q_source = q_source
+        self.observer_temperature = float(observer_temperature)
+        self.max_steps = None if max_steps is None else int(max_steps)
+        self.goal_reward = float(goal_reward)
+        self.gamma = float(gamma)
+        self.alpha = float(alpha)
+        self.epsilon0 = self.epsilon = float(epsilon)
+        self.epsilon_decay = float(epsilon_decay)
+        self.sweeps = int(sweeps)
+        self.replay_sweeps = int(replay_sweeps)
+        self.q_init = q_init
+        self.q_tables: np.ndarray | None = None
+        self._q_key = None
+        self.episodes = 0
+
+    # schedules -------------------------------------------------------------------------------
+
+    def end_episode(self) -> None:
+        """Apply the schedules once: ``τ ← τ·τ_decay``, ``c ← c·c_decay`` (``-inf`` stays ``-inf``), ``ε ← ε·ε_decay``."""
+        self.tau *= self.tau_decay
+        self.prune *= self.prune_decay
+        self.epsilon *= self.epsilon_decay
+        self.episodes += 1
+
+    end_epoch = end_episode
+
+    def reset_schedules(self) -> None:
+        """Restore τ, c and ε to their initial values."""
+        self.tau = self.tau0
+        self.prune = self.prune0
+        self.epsilon = self.epsilon0
+        self.episodes = 0
+
+    # learned tables --------------------------------------------------------------------------
+
+    def _key(self, problem: Problem):
+        return (problem.grid, problem.goals, problem.diagonal_cost)
+
+    def _tables_match(self, problem: Problem) -> bool:
+        k = self._q_key
+        return k is not None and k[0] is problem.grid and k[1:] == self._key(problem)[1:]
+
+    def reset_tables(self, problem: Problem) -> np.ndarray:
+        """Fresh learned tables for ``problem``'s map and goals, shape (G, N, 8) (see ``q_init``)."""
+        f = problem_fields(problem)
+        init = 0.0 if self.q_init == "zero" else self.goal_reward
+        q = np.where(f.nbr >= 0, init, -np.inf)[None].repeat(problem.n_goals, axis=0)
+        self.q_tables = np.ascontiguousarray(q, dtype=np.float64)
+        self._q_key = self._key(problem)
+        self._seen = np.zeros(f.nbr.shape, dtype=np.bool_)
+        self._buf_s = np.empty(f.nbr.size, dtype=np.int64)
+        self._buf_a = np.empty(f.nbr.size, dtype=np.int64)
+        self._n_buf = 0
+        return self.q_tables
+
+    # episodes --------------------------------------------------------------------------------
+
+    def _walk(self, problem: Problem, rng, softmax: bool, epsilon: float):
+        f = problem_fields(problem)
+        grid = problem.grid
+        learned = self.q_source == "learned"
+        if learned:
+            if not self._tables_match(problem):
+                raise TrainingError(
+                    f"the learned DEAM sub-agents have no tables for {problem!r}; call train(problem, epochs, rng) first"
+                )
+            qtab = self.q_tables
+        else:
+            qtab = np.zeros((1, 1, 8))
+        if softmax and rng is None:
+            raise InvalidProblemError("softmax selection samples: pass rng=np.random.default_rng(seed)")
+        if softmax and not (np.isfinite(self.tau) and self.tau > 0):
+            raise InvalidProblemError(f"tau has decayed to {self.tau!r}; softmax selection needs tau > 0")
+        cap = _step_cap(problem) if self.max_steps is None else self.max_steps
+        g_count = problem.n_goals
+        if rng is None:
+            uniforms = np.zeros((cap, 2 * g_count + 1))
+        else:
+            uniforms = rng.random((cap, 2 * g_count + 1))
+        start = grid.index(problem.start)
+        out = _deam_walk(
+            f.dist,
+            qtab,
+            learned,
+            self.goal_reward,
+            f.nbr,
+            f.costs,
+            f.goal_cells,
+            problem.true_goal,
+            start,
+            cap,
+            softmax,
+            self.tau,
+            self.prune,
+            self.observer_temperature,
+            epsilon,
+            rng is not None,
+            uniforms,
+        )
+        return out, cap
+
+    def plan(self, problem: Problem, rng: np.random.Generator | None = None) -> Trajectory:
+        """One DEAM episode from the start to the true goal (the schedules are not advanced).
+
+        Parameters
+        ----------
+        problem : Problem
+        rng : numpy.random.Generator, optional
+            Random tie-breaks (proposals and argmax) and softmax sampling; ``None``: deterministic
+            ties (lowest action index; the real goal's proposal, then the lowest goal index).
+
+        Returns
+        -------
+        Trajectory
+            ``info``: ``truncated`` (the cap was hit and the path finished optimally), ``steps_capped``
+            (the cap), ``deam_steps`` (steps chosen by DEAM), ``tau``, ``prune``, ``mode``,
+            ``q_source``, ``entropies`` (observer entropy in bits after each DEAM step, (deam_steps,)),
+            ``n_candidates`` (distinct surviving proposals per DEAM step).
+
+        Raises
+        ------
+        InvalidProblemError
+            Softmax mode without ``rng``.
+        TrainingError
+            ``q_source="learned"`` before :meth:`train` on this problem's map and goals.
+        PlanningError
+            No sub-agent has a legal move (an isolated start).
+        """
+        (cells, actions, ent, ncand, status), cap = self._walk(problem, rng, self.mode == "softmax", 0.0)
+        return self._finish(problem, cells, ent, ncand, status, cap)
+
+    def _finish(self, problem, cells, ent, ncand, status, cap) -> Trajectory:
+        f = problem_fields(problem)
+        grid = problem.grid
+        if status == _STUCK:
+            raise PlanningError(f"DEAM has no legal move at {grid.cell(int(cells[-1]))} on {problem!r}")
+        flat = cells
+        truncated = status == _CAPPED
+        if truncated:
+            last = int(cells[-1])
+            if not np.isfinite(f.dist[problem.true_goal, last]):
+                raise PlanningError(
+                    f"DEAM stopped at {grid.cell(last)}, from which the true goal of {problem!r} cannot be reached"
+                )
+            rest = K.greedy_path(
+                f.dist[problem.true_goal], f.nbr, f.costs, last, int(f.goal_cells[problem.true_goal]), grid.n_cells
+            )
+            flat = np.concatenate([cells, rest[1:]])
+        info = {
+            "truncated": bool(truncated),
+            "steps_capped": int(cap),
+            "deam_steps": int(len(cells) - 1),
+            "tau": float(self.tau),
+            "prune": float(self.prune),
+            "mode": self.mode,
+            "q_source": self.q_source,
+            "entropies": np.asarray(ent, dtype=np.float64),
+            "n_candidates": np.asarray(ncand, dtype=np.int64),
+        }
+        return Trajectory.from_flat(grid, flat, info)
+
+    def train(self, problem: Problem, epochs: int, rng: np.random.Generator, reset: bool = False) -> dict:
+        """Train the learned sub-agents on ``epochs`` softmax-mode DEAM episodes of ``problem``.
+
+        Each episode: a DEAM walk with softmax selection at the current τ and c and ε-greedy
+        proposals; then every sub-agent's table is updated off-policy from the walk's transitions
+        (backward replay, ``sweeps`` times); then :meth:`end_episode` advances the schedules.
+
+        Parameters
+        ----------
+        problem : Problem
+        epochs : int
+            Number of training episodes (≥ 0).
+        rng : numpy.random.Generator
+            Every random choice.
+        reset : bool
+            Start from fresh tables even if tables for this map and goals exist.
+
+        Returns
+        -------
+        dict of ndarray, each shape (epochs,)
+            ``steps`` (DEAM steps), ``reached`` (the walk reached the true goal before the cap),
+            ``cost`` (cost of the walk's own moves), ``tau`` and ``prune`` (values used).
+
+        Raises
+        ------
+        TrainingError
+            ``q_source`` is not ``"learned"``, or a table became NaN.
+        InvalidProblemError
+            ``rng`` missing or ``epochs`` negative.
+        """
+        if self.q_source != "learned":
+            raise TrainingError("train() needs DEAMPlanner(q_source='learned'); the exact variant has nothing to learn")
+        if rng is None:
+            raise InvalidProblemError("train() samples episodes: pass rng=np.random.default_rng(seed)")
+        epochs = int(epochs)
+        if epochs < 0:
+            raise InvalidProblemError(f"epochs must be >= 0, got {epochs}")
+        if reset or not self._tables_match(problem):
+            self.reset_tables(problem)
+        f = problem_fields(problem)
+        log = {
+            "steps": np.zeros(epochs, dtype=np.int64),
+            "reached": np.zeros(epochs, dtype=bool),
+            "cost": np.zeros(epochs),
+            "tau": np.zeros(epochs),
+            "prune": np.zeros(epochs),
+        }
+        for ep in range(epochs):
+            log["tau"][ep], log["prune"][ep] = self.tau, self.prune
+            (cells, actions, _ent, _nc, status), _cap = self._walk(problem, rng, True, self.epsilon)
+            if status == _STUCK:
+                raise PlanningError(f"DEAM has no legal move at {problem.grid.cell(int(cells[-1]))} on {problem!r}")
+            _q_learning_replay(
+                self.q_tables, cells, actions, f.nbr, f.costs, f.goal_cells,
+                self.goal_reward, self.gamma, self.alpha, self.sweeps,
+            )
+            self._n_buf = _remember(self._seen, self._buf_s, self._buf_a, self._n_buf, cells, actions)
+            if self.replay_sweeps:
+                _replay_buffer(
+                    self.q_tables, self._buf_s, self._buf_a, self._n_buf, f.nbr, f.costs, f.goal_cells,
+                    self.goal_reward, self.gamma, self.alpha, self.replay_sweeps,
+                )
+            log["steps"][ep] = len(actions)
+            log["reached"][ep] = status == _REACHED
+            log["cost"][ep] = float(f.costs[actions].sum())
+            self.end_episode()
+        if np.isnan(self.q_tables).any():
+            raise TrainingError(f"the learned DEAM tables of {problem!r} contain NaN; lower alpha or gamma")
+        return log
+
+
+def deam_path(problem: Problem, rng: np.random.Generator | None = None, **kw) -> Trajectory:
+    """One DEAM path from the start to the true goal: ``DEAMPlanner(**kw).plan(problem, rng)``.
+
+    Parameters
+    ----------
+    problem : Problem
+    rng : numpy.random.Generator, optional
+        Random tie-breaks and softmax sampling (required for ``mode="softmax"``).
+    **kw
+        :class:`DEAMPlanner` parameters (``mode``, ``tau``, ``prune``, ...).  ``q_source="learned"``
+        needs a trained planner: use :class:`DEAMPlanner` and :meth:`DEAMPlanner.train`.
+
+    Returns
+    -------
+    Trajectory
+
+    Examples
+    --------
+    >>> from dpp.scenarios import builtin_problem
+    >>> p = builtin_problem("standard-49")
+    >>> deam_path(p).end == p.real_goal
+    True
+    """
+    return DEAMPlanner(**kw).plan(problem, rng)
