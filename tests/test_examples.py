@@ -20,8 +20,8 @@ def test_compare_runs_every_planner_and_writes_png(tmp_path, capsys):
     assert compare.main(["--out", str(png), "--json", str(table)]) == 0
     rows = json.loads(table.read_text())
     assert [r["method"] for r in rows] == ["honest", "am", "deam", "ds1", "ds2", "ds3", "ds4"]
-    assert rows[0]["cost_ratio"] == 1.0
-    assert all(r["cost_ratio"] >= 1.0 for r in rows)
+    assert abs(rows[0]["cost_ratio"] - 1.0) < 1e-12
+    assert all(r["cost_ratio"] >= 1.0 - 1e-12 for r in rows)
     assert png.read_bytes()[:4] == b"\x89PNG"
     out = capsys.readouterr().out
     assert "ds4" in out and "P@50%" in out
