@@ -1,8 +1,29 @@
-"""Observers (goal recognisers): cost-based ones here; the learned LSTM observer in ``observers.lstm``."""
+"""Observers (goal recognisers).
+
+Cost-based (imported eagerly, no torch): :class:`AMObserver`, :class:`DEAMObserver`,
+:class:`MastersSardinaObserver`.  Learned (imported on first use, they need torch):
+:class:`LSTMObserver` and its pretraining (``observers.pretrain``) and rational-observer checks
+(``observers.rational``).
+"""
+
+from importlib import import_module
 
 from .base import GoalObserver, entropy_bits, softmax_rows
 from .cost_based import AMObserver, DEAMObserver, divergence
 from .masters_sardina import MastersSardinaObserver
+
+_LAZY = {
+    "LSTMObserver": "lstm",
+    "LSTMObserverConfig": "lstm",
+    "pretrain": "pretrain",
+    "DataConfig": "pretrain",
+    "TrainConfig": "pretrain",
+    "generate_pretraining_data": "pretrain",
+    "rational_check": "rational",
+    "RationalReport": "rational",
+    "RationalThresholds": "rational",
+    "trajectory_suite": "rational",
+}
 
 __all__ = [
     "GoalObserver",
@@ -12,4 +33,13 @@ __all__ = [
     "DEAMObserver",
     "divergence",
     "MastersSardinaObserver",
+    *_LAZY,
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

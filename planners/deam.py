@@ -463,9 +463,10 @@ class DEAMPlanner:
     tau_decay : float
         τ ← τ·τ_decay after each episode (:meth:`end_episode`), in (0, 1].
     prune : float
-        Pruning constant c (cost units); ``-inf`` (the reference start) keeps every proposal, and
-        then the argmax walk rarely reaches the goal before the cap (see Notes).  The original
-        anneals a negative start, e.g. ``-20``, towards 0; use ``prune=0`` for test-time paths.
+        Pruning constant c (cost units).  The default 0 is where the reference schedule ends and
+        gives test-time paths.  ``-inf`` (the reference start value) keeps every proposal, and then
+        the argmax walk rarely reaches the goal before the cap (see Notes); the original anneals a
+        negative start, e.g. ``-20``, towards 0 while training.
     prune_decay : float
         c ← c·c_decay after each episode, in (0, 1].
     q_source : {"exact", "learned"}
@@ -518,7 +519,7 @@ class DEAMPlanner:
 
     Notes
     -----
-    Without pruning (``prune=-inf``, the default) the argmax walk keeps every proposal and balances
+    Without pruning (``prune=-inf``, the reference start value) the argmax walk keeps every proposal and balances
     the goals forever: on the 40 ``drl.GR`` problems it never reaches the true goal within the cap
     (all 40 truncated, mean cost ratio 6.1).  With ``prune=0`` (where the schedule ``c·0.975^k``
     ends) the mean cost ratio is 1.14 (min 1.01, max 1.47) with no truncation.
@@ -531,7 +532,7 @@ class DEAMPlanner:
         mode: str = "argmax",
         tau: float = 1.0,
         tau_decay: float = 0.99,
-        prune: float = -np.inf,
+        prune: float = 0.0,
         prune_decay: float = 0.975,
         q_source: str = "exact",
         observer_temperature: float = 1.0,

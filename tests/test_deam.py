@@ -84,7 +84,7 @@ def test_softmax_selection_samples_exp_entropy_over_tau(corridor):
         n = 3000
         back = 0
         for s in range(n):
-            path = DEAMPlanner(mode="softmax", tau=tau, max_steps=2).plan(corridor, np.random.default_rng(s))
+            path = DEAMPlanner(mode="softmax", tau=tau, prune=-np.inf, max_steps=2).plan(corridor, np.random.default_rng(s))
             back += tuple(path.cells[2]) == (2, 0)
         assert back / n == pytest.approx(expected, abs=4 * np.sqrt(expected * (1 - expected) / n))
 
@@ -198,7 +198,7 @@ def test_schedules_decay_after_each_episode():
     assert pl.episodes == 3
     pl.reset_schedules()
     assert (pl.tau, pl.prune, pl.epsilon) == (2.0, -20.0, 0.8)
-    ref = DEAMPlanner()
+    ref = DEAMPlanner(prune=-np.inf)
     ref.end_episode()
     assert ref.prune == -np.inf and ref.tau == pytest.approx(0.99)
 

@@ -1,0 +1,156 @@
+"""``python -m dpp observer train`` and ``python -m dpp observer check``: the learned observer.
+
+* ``train`` pretrains an LSTM observer on non-deceptive trajectories of a problem's map, saves it, and
+  prints the held-out accuracy table (learned beside cost-based); a progress bar goes to stderr.
+* ``check`` runs the rational-observer checks of a saved observer against a cost-based one.
+
+Exit codes: 0 success (``check``: every check passed), 1 (``check`` only) some check failed,
+2 bad input (missing or corrupt file, an observer for other goals, bad arguments), with a one-line
+message on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .common import CLIError, add_problem_args, make_cost_observer, print_json, problem_from_args
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "observer",
+        help="train and check the learned (LSTM) observer",
+        description="Pretrain the learned LSTM goal recogniser of a map, or check a saved one against a "
+        "cost-based observer (rational-observer checks).",
+    )
+    osub = p.add_subparsers(dest="observer_command", metavar="SUBCOMMAND")
+    p.set_defaults(func=lambda args: _no_subcommand(p))
+
+    t = osub.add_parser(
+        "train",
+        help="pretrain an observer and save it",
+        description="Pretrain an LSTM observer on honest and noisy-honest trajectories of the problem's map "
+        "(from its start and from varied starts), save it, and print the held-out accuracy at "
+        "10/30/50/70/100 % of the observed path beside the cost-based observer's.",
+        epilog="examples:\n  python -m dpp observer train --scenario standard-49 --out s49.pt\n"
+        "  python -m dpp observer train --map my.map --start 3,40 --goals 37,39 23,38 --out my.pt --epochs 20",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_problem_args(t)
+    t.add_argument("--out", required=True, metavar="FILE", help="where to save the observer (e.g. obs.pt)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the data, weights and batch order (default 0)")
+    t.add_argument("--epochs", type=int, default=None, help="maximum epochs (default 40; early stopping applies)")
+    t.add_argument("--hidden", type=int, default=None, help="LSTM hidden size (default 64)")
+    t.add_argument("--trajectories", type=int, default=None, metavar="N",
+                   help="pretraining paths per goal (default 200: 40 honest, 40 noisy, 120 from varied starts)")
+    t.add_argument("--cost-observer", default="am", choices=("am", "deam"), help="comparison observer (default am)")
+    t.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest for small LSTMs)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--json", action="store_true", help="print the training report as one JSON object")
+    t.set_defaults(func=_cmd_train)
+
+    c = osub.add_parser(
+        "check",
+        help="rational-observer checks of a saved observer",
+        description="Compare a saved observer with a cost-based one over a suite of trajectories (honest, "
+        "noisy-honest, AM, DEAM, ds1-ds4, to every goal): argmax agreement, entropy rank correlation "
+        "(Spearman, Kendall), mean total-variation distance, and calibration (ECE) on held-out honest "
+        "trajectories. Exit code 0 when every check passes, 1 otherwise.",
+        epilog="example:\n  python -m dpp observer check --observer s49.pt --scenario standard-49 --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    c.add_argument("--observer", required=True, metavar="FILE", help="an observer saved by 'observer train'")
+    add_problem_args(c)
+    c.add_argument("--cost-observer", default="am", choices=("am", "deam"), help="reference observer (default am)")
+    c.add_argument("--seed", type=int, default=0, help="seed of the suite's random paths (default 0)")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=_cmd_check)
+
+
+def _no_subcommand(parser: argparse.ArgumentParser) -> int:
+    parser.print_help(sys.stderr)
+    return 2
+
+
+def _positive(value, name: str) -> None:
+    if value is not None and value < 1:
+        raise CLIError(f"--{name} must be a positive integer, got {value}")
+
+
+def _cmd_train(args) -> int:
+    from observers.lstm import LSTMObserverConfig
+    from observers.pretrain import DataConfig, TrainConfig, pretrain
+
+    for name in ("epochs", "hidden", "trajectories", "threads"):
+        _positive(getattr(args, name), name)
+    out = Path(args.out)
+    if out.is_dir():
+        raise CLIError(f"--out {out} is a directory; give a file name such as {out / 'observer.pt'}")
+    if not out.parent.exists():
+        raise CLIError(f"--out {out}: directory {out.parent} does not exist")
+    problem = problem_from_args(args)
+    seed = int(args.seed)
+    obs_cfg = LSTMObserverConfig(seed=seed, **({"hidden": args.hidden} if args.hidden else {}))
+    if args.trajectories:
+        n = int(args.trajectories)
+        data_cfg = DataConfig(n_honest=max(1, n // 4), n_noisy=max(1, n // 4), n_varied=max(0, n - 2 * max(1, n // 4)), seed=seed)
+    else:
+        data_cfg = DataConfig(seed=seed)
+    train_cfg = TrainConfig(seed=seed, threads=args.threads, **({"epochs": args.epochs} if args.epochs else {}))
+
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=train_cfg.epochs, desc="pretraining", unit="epoch", file=sys.stderr, leave=False)
+
+    def progress(info: dict) -> None:
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(loss=f"{info['train_loss']:.3f}", heldout=f"{info['heldout_loss']:.3f}",
+                            acc50=f"{info['accuracy'][0.5]:.2f}")
+
+    try:
+        obs, report = pretrain(problem, obs_cfg, data_cfg, train_cfg,
+                               cost_observer=make_cost_observer(args.cost_observer, problem), progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    try:
+        obs.save(out)
+    except OSError as exc:
+        raise CLIError(f"cannot write {out}: {exc.strerror or exc}") from None
+    if args.json:
+        print_json({"out": str(out), "problem": problem.name, **report.to_dict()})
+        return 0
+    print(report.table(f"held-out accuracy on {problem.name or 'the problem'} "
+                       f"({report.n_heldout} held-out paths, {report.n_train} training paths)"))
+    print(f"epochs {report.epochs_run} (best {report.best_epoch}, {report.stopped}); data {report.seconds['data']:.1f} s, "
+          f"training {report.seconds['training']:.1f} s; saved {out}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from observers.lstm import LSTMObserver
+    from observers.rational import rational_check
+
+    import torch
+
+    problem = problem_from_args(args)
+    obs = LSTMObserver.load(args.observer, problem)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)  # small LSTMs: one thread is fastest
+    try:
+        report = rational_check(obs, problem, cost_observer=make_cost_observer(args.cost_observer, problem),
+                                seed=int(args.seed))
+    finally:
+        torch.set_num_threads(before)
+    if args.json:
+        print_json(report.to_dict())
+    else:
+        print(report.summary())
+    return 0 if report.passed else 1

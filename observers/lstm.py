@@ -1,0 +1,706 @@
+"""The learned observer of RDPP: a two-layer LSTM goal recogniser with an online update operator.
+
+The observer maps an observed trajectory prefix ``s_0 .. s_i`` to P(G | prefix; φ) over the problem's
+candidate goals.  One causal forward pass over the per-step features of a trajectory gives the
+prediction after *every* prefix at once (shape (T + 1, G)): row ``i`` depends on cells ``0..i`` only.
+
+Per-step features (row ``i``, cell ``s_i``), chosen by :attr:`LSTMObserverConfig.features`:
+
+``cell``      normalised ``(x, y)`` of ``s_i`` in [-1, 1] (2 numbers);
+``move``      one-hot of the move into ``s_i`` (8; all zero in row 0);
+``offsets``   ``(g - s_i) / S`` for every candidate goal g, S = max(width, height) - 1 (2G);
+``distance``  octile distance from ``s_i`` to every goal / S (G);
+``progress``  octile-distance decrease towards every goal over the last move / the move's cost, in [-1, 1]
+              (G; 0 in row 0): a geometric, map-agnostic proxy for the Q-difference;
+``costs``     true cost-to-go to every goal / the largest finite cost-to-go (G).  Off by default: it hands
+              the network the cost-based observers' own inputs.
+
+The head scores each candidate goal: ``logit_g = w · tanh(A h_i + B e_{i,g}) + (C h_i)_g`` where ``h_i`` is
+the top LSTM state and ``e_{i,g}`` the goal's own features (position, offset and distance from ``s_i``);
+a softmax over the goals gives the posterior.
+
+Online learning (the paper's update operator, ``φ^(k+1) = U(φ^(k), τ^(k), G*)``) is :meth:`LSTMObserver.update`:
+``update_steps`` gradient steps at learning rate ``update_lr`` on the mean negative log-likelihood of G*
+over the prefixes of the full trajectory, optionally mixed with a rehearsal batch of pretraining
+trajectories (see :meth:`LSTMObserver.update` for why rehearsal matters).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import math
+import os
+import pickle
+import zipfile
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
+from dpp.moves import move_costs
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+
+__all__ = [
+    "FEATURE_GROUPS",
+    "FILE_FORMAT",
+    "FILE_VERSION",
+    "LSTMObserverConfig",
+    "LSTMObserver",
+    "GoalScoringLSTM",
+    "trajectory_features",
+    "n_step_features",
+    "batch_nll",
+    "map_fingerprint",
+]
+
+#: The per-step feature groups the observer understands (see the module docstring).
+FEATURE_GROUPS: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progress", "costs")
+#: ``format`` tag and version of saved observer files.
+FILE_FORMAT = "dpp.lstm-observer"
+FILE_VERSION = 1
+#: Number of per-goal features of the head: goal position (2), offset (2) and distance (1).
+N_GOAL_FEATURES = 5
+
+
+@dataclass(frozen=True)
+class LSTMObserverConfig:
+    """Architecture and online-update settings of an :class:`LSTMObserver`.
+
+    Parameters
+    ----------
+    hidden : int
+        LSTM hidden size (per layer).
+    layers : int
+        Number of stacked LSTM layers (2 in the paper).
+    head_hidden : int
+        Width of the goal-scoring head.
+    features : tuple of str
+        Per-step feature groups, a subset of :data:`FEATURE_GROUPS` containing ``"cell"`` and ``"move"``.
+    update_steps : int
+        Gradient steps per online update (``>= 1``).
+    update_lr : float
+        Online learning rate η.
+    update_optimizer : {"adam", "sgd"}
+        ``"sgd"`` is the paper's literal ``φ − η ∇L``; ``"adam"`` keeps its moment estimates across updates.
+    rehearsal_ratio : float
+        Pretraining trajectories mixed into every online step per online trajectory (``round(ratio)``
+        of them; 0 is the paper's literal protocol).
+    clip_norm : float
+        Gradient-norm clip of every step (0 disables it).
+    seed : int
+        Seeds the initial weights and the rehearsal sampling.
+    """
+
+    hidden: int = 64
+    layers: int = 2
+    head_hidden: int = 32
+    features: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progress")
+    update_steps: int = 1
+    update_lr: float = 1e-3
+    update_optimizer: str = "adam"
+    rehearsal_ratio: float = 0.0
+    clip_norm: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "features", tuple(str(f) for f in self.features))
+        for name in ("hidden", "layers", "head_hidden", "update_steps"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise TrainingError(f"LSTMObserverConfig.{name} must be a positive integer, got {v!r}")
+        unknown = [f for f in self.features if f not in FEATURE_GROUPS]
+        if unknown:
+            raise TrainingError(f"unknown feature groups {unknown}; choose from {', '.join(FEATURE_GROUPS)}")
+        if "cell" not in self.features or "move" not in self.features or len(set(self.features)) != len(self.features):
+            raise TrainingError(f"features must contain 'cell' and 'move' once each, got {self.features}")
+        if self.update_optimizer not in ("adam", "sgd"):
+            raise TrainingError(f"update_optimizer must be 'adam' or 'sgd', got {self.update_optimizer!r}")
+        for name in ("update_lr", "rehearsal_ratio", "clip_norm"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v < 0 or (name == "update_lr" and v == 0):
+                raise TrainingError(f"LSTMObserverConfig.{name} must be a finite number >= 0 (> 0 for the lr), got {v!r}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["features"] = list(self.features)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LSTMObserverConfig":
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise TrainingError(f"unknown LSTMObserverConfig fields {sorted(unknown)}")
+        d = dict(d)
+        if "features" in d:
+            d["features"] = tuple(d["features"])
+        return cls(**d)
+
+
+# -- features ------------------------------------------------------------------------------------
+def map_fingerprint(problem: Problem) -> str:
+    """SHA-256 of the map's terrain and shape: identifies the map an observer was trained on."""
+    t = problem.grid.terrain
+    h = hashlib.sha256(f"{t.shape[0]}x{t.shape[1]}:".encode())
+    h.update(np.ascontiguousarray(t).tobytes())
+    return h.hexdigest()
+
+
+class _ProblemTables:
+    """Constants of the features of one problem (goal array, scales, normalised cost-to-go)."""
+
+    def __init__(self, problem: Problem, need_costs: bool) -> None:
+        g = problem.grid
+        self.width, self.height = g.width, g.height
+        self.goals = np.asarray(problem.goals, dtype=np.float64)  # (G, 2) of (x, y)
+        self.scale = float(max(g.width, g.height) - 1) or 1.0
+        self.diag_extra = float(problem.diagonal_cost) - 1.0
+        self.step_cost = move_costs(problem.diagonal_cost)
+        self.passable = g.passable
+        self.costs = None
+        if need_costs:
+            from planners.fields import problem_fields  # lower layer; only needed for this feature
+
+            d = problem_fields(problem).dist
+            finite = np.isfinite(d)
+            top = float(d[finite].max()) if finite.any() else 1.0
+            self.costs = np.where(finite, d / (top or 1.0), 1.5).astype(np.float32)  # (G, N)
+
+
+def _octile(dx: np.ndarray, dy: np.ndarray, diag_extra: float) -> np.ndarray:
+    ax, ay = np.abs(dx), np.abs(dy)
+    return np.maximum(ax, ay) + diag_extra * np.minimum(ax, ay)
+
+
+def _check_cells(tables: _ProblemTables, cells: np.ndarray, actions: np.ndarray | None = None) -> None:
+    if cells.ndim != 2 or cells.shape[1] != 2 or cells.shape[0] < 1:
+        raise InvalidTrajectoryError(f"a trajectory's cells must be a non-empty (T + 1, 2) array, got {cells.shape}")
+    x, y = cells[:, 0], cells[:, 1]
+    inside = (x >= 0) & (x < tables.width) & (y >= 0) & (y < tables.height)
+    if not inside.all():
+        i = int(np.flatnonzero(~inside)[0])
+        raise InvalidTrajectoryError(
+            f"cell {tuple(int(v) for v in cells[i])} (index {i}) is outside the {tables.width} x {tables.height} map"
+        )
+    ok = tables.passable[y, x]
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        raise InvalidTrajectoryError(f"cell {tuple(int(v) for v in cells[i])} (index {i}) is blocked")
+
+
+def trajectory_features(
+    problem: Problem, trajectory: Trajectory, features: Sequence[str] = LSTMObserverConfig.features, _tables=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step and per-goal features of a trajectory.
+
+    Parameters
+    ----------
+    problem : Problem
+        Gives the map size and the candidate goals.
+    trajectory : Trajectory
+        T moves, T + 1 cells.
+    features : sequence of str
+        Feature groups (see the module docstring), in any order; the output follows
+        :data:`FEATURE_GROUPS` order.
+
+    Returns
+    -------
+    step : ndarray of float32, shape (T + 1, F)
+        Row ``i`` depends only on cells ``0..i``.
+    goal : ndarray of float32, shape (T + 1, G, 5)
+        Per goal: normalised goal position (2), offset from the cell (2), octile distance (1).
+
+    Raises
+    ------
+    InvalidTrajectoryError
+        A cell outside the map or blocked.
+    """
+    tables = _tables or _ProblemTables(problem, "costs" in features)
+    cells = np.asarray(trajectory.cells, dtype=np.int64)
+    _check_cells(tables, cells)
+    n = cells.shape[0]
+    s = tables.scale
+    xy = cells.astype(np.float64)
+    parts = []
+    norm = np.stack(
+        [2.0 * xy[:, 0] / max(tables.width - 1, 1) - 1.0, 2.0 * xy[:, 1] / max(tables.height - 1, 1) - 1.0], axis=1
+    )
+    off = (tables.goals[None, :, :] - xy[:, None, :]) / s  # (n, G, 2)
+    dist = _octile(off[..., 0] * s, off[..., 1] * s, tables.diag_extra)  # (n, G) in cost units
+    if "cell" in features:
+        parts.append(norm)
+    if "move" in features:
+        mv = np.zeros((n, 8))
+        if n > 1:
+            mv[np.arange(1, n), np.asarray(trajectory.actions, dtype=np.int64)] = 1.0
+        parts.append(mv)
+    if "offsets" in features:
+        parts.append(off.reshape(n, -1))
+    if "distance" in features:
+        parts.append(dist / s)
+    if "progress" in features:
+        prog = np.zeros_like(dist)
+        if n > 1:
+            c = tables.step_cost[np.asarray(trajectory.actions, dtype=np.int64)]
+            prog[1:] = (dist[:-1] - dist[1:]) / c[:, None]
+        parts.append(prog)
+    if "costs" in features:
+        if tables.costs is None:
+            raise TrainingError("the 'costs' feature needs the problem's cost fields")
+        flat = cells[:, 1] * tables.width + cells[:, 0]
+        parts.append(tables.costs[:, flat].T.astype(np.float64))
+    step = np.concatenate(parts, axis=1).astype(np.float32)
+    gpos = np.stack(
+        [2.0 * tables.goals[:, 0] / max(tables.width - 1, 1) - 1.0, 2.0 * tables.goals[:, 1] / max(tables.height - 1, 1) - 1.0],
+        axis=1,
+    )
+    goal = np.concatenate(
+        [np.broadcast_to(gpos[None], off.shape), off, (dist / s)[..., None]], axis=2
+    ).astype(np.float32)
+    return step, goal
+
+
+def n_step_features(features: Sequence[str], n_goals: int) -> int:
+    """Width F of the per-step feature rows."""
+    per = {"cell": 2, "move": 8, "offsets": 2 * n_goals, "distance": n_goals, "progress": n_goals, "costs": n_goals}
+    return sum(per[f] for f in features)
+
+
+# -- the network ---------------------------------------------------------------------------------
+class GoalScoringLSTM(nn.Module):
+    """Causal LSTM over per-step features and a head that scores each candidate goal.
+
+    ``forward(step (B, L, F), goal (B, L, G, 5)) -> logits (B, L, G)``.
+    """
+
+    def __init__(self, n_features: int, n_goals: int, hidden: int = 64, layers: int = 2, head_hidden: int = 32) -> None:
+        super().__init__()
+        self.lstm = nn.LSTM(n_features, hidden, num_layers=layers, batch_first=True)
+        self.head_state = nn.Linear(hidden, head_hidden)
+        self.head_goal = nn.Linear(N_GOAL_FEATURES, head_hidden, bias=False)
+        self.head_out = nn.Linear(head_hidden, 1)
+        self.goal_logit = nn.Linear(hidden, n_goals)
+
+    def forward(self, step: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        h, _ = self.lstm(step)
+        z = torch.tanh(self.head_state(h).unsqueeze(2) + self.head_goal(goal))
+        return self.head_out(z).squeeze(-1) + self.goal_logit(h)
+
+
+def _pad(arrays: Sequence[np.ndarray]) -> torch.Tensor:
+    """Stack arrays of shape (L_i, ...) into a zero-padded tensor (B, max L, ...)."""
+    n = max(a.shape[0] for a in arrays)
+    out = np.zeros((len(arrays), n) + arrays[0].shape[1:], dtype=np.float32)
+    for i, a in enumerate(arrays):
+        out[i, : a.shape[0]] = a
+    return torch.from_numpy(out)
+
+
+def batch_nll(logits: torch.Tensor, lengths: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Mean over trajectories of the mean per-prefix NLL of the label (padding ignored).
+
+    Parameters
+    ----------
+    logits : (B, L, G) tensor
+    lengths : (B,) int tensor
+        Valid rows of each trajectory (T_i + 1).
+    labels : (B,) int tensor
+        Goal index of each trajectory.
+    """
+    logp = torch.log_softmax(logits, dim=-1)
+    b, l, _ = logits.shape
+    picked = logp.gather(2, labels.view(b, 1, 1).expand(b, l, 1)).squeeze(2)
+    mask = (torch.arange(l).view(1, l) < lengths.view(b, 1)).to(picked.dtype)
+    return (-(picked * mask).sum(1) / lengths.to(picked.dtype)).mean()
+
+
+# -- the observer --------------------------------------------------------------------------------
+class LSTMObserver:
+    """The learned observer: P(G | prefix; φ) from a two-layer LSTM, updated online by gradient steps.
+
+    Implements :class:`observers.base.GoalObserver`.
+
+    Parameters
+    ----------
+    problem : Problem
+        The map and candidate goals (the true goal index is not used by the model).
+    config : LSTMObserverConfig, optional
+        Architecture and update settings (defaults: hidden 64, 2 layers).
+
+    Attributes
+    ----------
+    net : GoalScoringLSTM
+        The torch module (CPU, float32).
+    n_updates : int
+        Online updates applied so far.
+    info : dict
+        Free-form facts (pretraining summary, ...), saved with the weights.
+
+    Examples
+    --------
+    >>> from dpp.scenarios import builtin_problem
+    >>> from planners import honest_path
+    >>> p = builtin_problem("standard-49")
+    >>> obs = LSTMObserver(p, LSTMObserverConfig(hidden=16))
+    >>> obs.posterior(honest_path(p)).shape[1] == p.n_goals
+    True
+    """
+
+    name = "lstm"
+
+    def __init__(self, problem: Problem, config: LSTMObserverConfig | None = None) -> None:
+        self.problem = problem
+        self.config = config or LSTMObserverConfig()
+        self._tables = _ProblemTables(problem, "costs" in self.config.features)
+        c = self.config
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(c.seed)
+            self.net = GoalScoringLSTM(n_step_features(c.features, problem.n_goals), problem.n_goals, c.hidden, c.layers, c.head_hidden)
+        self.net.eval()
+        self.optimizer = self._make_optimizer()
+        self.n_updates = 0
+        self.info: dict = {}
+        self._rng = np.random.default_rng(c.seed)
+        self._rehearsal: tuple[tuple[np.ndarray, np.ndarray], ...] = ()  # (step, goal) features
+        self._rehearsal_labels = np.empty(0, dtype=np.int64)
+        self._rehearsal_cells: tuple[np.ndarray, ...] = ()
+
+    # -- construction helpers ------------------------------------------------------------------
+    def _make_optimizer(self) -> torch.optim.Optimizer:
+        if self.config.update_optimizer == "sgd":
+            return torch.optim.SGD(self.net.parameters(), lr=self.config.update_lr)
+        return torch.optim.Adam(self.net.parameters(), lr=self.config.update_lr)
+
+    def with_config(self, **changes) -> "LSTMObserver":
+        """A copy with other online-update settings (same weights; architecture fields cannot change).
+
+        Raises
+        ------
+        TrainingError
+            If a change touches the architecture (hidden, layers, head_hidden, features).
+        """
+        arch = {"hidden", "layers", "head_hidden", "features"} & set(changes)
+        if arch:
+            raise TrainingError(f"cannot change architecture fields {sorted(arch)} of a trained observer")
+        new = self.clone()
+        new.config = LSTMObserverConfig.from_dict({**self.config.to_dict(), **changes})
+        new.optimizer = new._make_optimizer()
+        new._rng = np.random.default_rng(new.config.seed)
+        return new
+
+    # -- features and forward ------------------------------------------------------------------
+    def features(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """Per-step (T + 1, F) and per-goal (T + 1, G, 5) features of a trajectory (float32)."""
+        return trajectory_features(self.problem, trajectory, self.config.features, self._tables)
+
+    def logits_batch(self, feats: Sequence[tuple[np.ndarray, np.ndarray]]) -> torch.Tensor:
+        """Goal logits of a batch of featurised trajectories, padded: (B, max T + 1, G) (with grad)."""
+        return self.net(_pad([f[0] for f in feats]), _pad([f[1] for f in feats]))
+
+    def posterior(self, trajectory: Trajectory) -> np.ndarray:
+        """P(g | cells 0..i) after every prefix ``i``, shape (T + 1, G), float64 (one forward pass).
+
+        Raises
+        ------
+        InvalidTrajectoryError
+            A cell outside the map or blocked.
+        """
+        step, goal = self.features(trajectory)
+        with torch.inference_mode():
+            logits = self.net(torch.from_numpy(step)[None], torch.from_numpy(goal)[None])[0]
+        z = logits.double().numpy()
+        z = z - z.max(axis=1, keepdims=True)
+        e = np.exp(z)
+        return e / e.sum(axis=1, keepdims=True)
+
+    def posteriors(self, trajectories: Sequence[Trajectory], batch_size: int = 256) -> list[np.ndarray]:
+        """:meth:`posterior` of many trajectories, batched (same numbers, fewer forward passes)."""
+        out: list[np.ndarray] = []
+        for i in range(0, len(trajectories), batch_size):
+            chunk = trajectories[i : i + batch_size]
+            feats = [self.features(t) for t in chunk]
+            with torch.inference_mode():
+                p = torch.softmax(self.logits_batch(feats).double(), dim=-1).numpy()
+            out.extend(p[j, : len(t) + 1].copy() for j, t in enumerate(chunk))
+        return out
+
+    def predict(self, prefix: Trajectory) -> np.ndarray:
+        """P(G | prefix) after the whole prefix, shape (G,)."""
+        return self.posterior(prefix)[-1]
+
+    def entropy(self, trajectory: Trajectory) -> np.ndarray:
+        """Entropy (bits) of the posterior after every prefix, shape (T + 1,)."""
+        from .base import entropy_bits
+
+        return entropy_bits(self.posterior(trajectory))
+
+    # -- rehearsal ---------------------------------------------------------------------------
+    def set_rehearsal(self, trajectories: Sequence[Trajectory], labels: Sequence[int]) -> None:
+        """Keep trajectories (normally the pretraining split) for rehearsal during online updates."""
+        labels = np.asarray(labels, dtype=np.int64)
+        if len(trajectories) != labels.shape[0]:
+            raise TrainingError(f"{len(trajectories)} rehearsal trajectories but {labels.shape[0]} labels")
+        self._check_goal_labels(labels)
+        feats = [self.features(t) for t in trajectories]
+        for a, b in feats:
+            a.setflags(write=False)
+            b.setflags(write=False)
+        labels = labels.copy()
+        labels.setflags(write=False)
+        # immutable: replaced, never mutated, so clones share the store instead of copying it
+        self._rehearsal_cells = tuple(np.asarray(t.cells, dtype=np.int64) for t in trajectories)
+        self._rehearsal = tuple(feats)
+        self._rehearsal_labels = labels
+
+    @property
+    def n_rehearsal(self) -> int:
+        """Number of stored rehearsal trajectories."""
+        return len(self._rehearsal)
+
+    def rehearsal_trajectories(self) -> tuple[list[Trajectory], np.ndarray]:
+        """The stored rehearsal trajectories and their labels."""
+        return [Trajectory.from_cells(c) for c in self._rehearsal_cells], self._rehearsal_labels.copy()
+
+    def _check_goal_labels(self, labels: np.ndarray) -> None:
+        g = self.problem.n_goals
+        if labels.size and (labels.min() < 0 or labels.max() >= g):
+            raise InvalidProblemError(f"goal labels must be indices in [0, {g - 1}], got {sorted(set(labels.tolist()))}")
+
+    # -- online learning ---------------------------------------------------------------------
+    def update(self, trajectory: Trajectory, true_goal: int) -> float:
+        """The update operator U(φ, τ, G*): learn from a full trajectory and its true goal, in place.
+
+        Takes ``config.update_steps`` gradient steps (optimiser ``config.update_optimizer``, learning
+        rate ``config.update_lr``) on the mean negative log-likelihood of ``true_goal`` over the prefixes
+        ``τ_{0:i}``, ``i = 0..T``, of the trajectory (the paper's ``L_O(φ) = −log P(G* | τ; φ)`` applied to
+        every prefix, since the observer is queried on prefixes).  With ``config.rehearsal_ratio = r > 0``
+        every step's batch also holds ``round(r)`` trajectories drawn from the rehearsal store
+        (:meth:`set_rehearsal`) with their own labels, and the loss is the batch mean.
+
+        Why rehearsal matters: in RDPP the true goal never changes, so every online example carries the
+        same label.  Without rehearsal the loss is minimised by answering G* whatever the trajectory,
+        and repeated updates drive the observer towards that constant answer: P(G*) rises on every path,
+        honest paths to the other goals included (catastrophic forgetting of goal recognition).
+        Rehearsal keeps the other goals' evidence in the loss, so the observer has to learn *which*
+        trajectories lead to G*.
+
+        Parameters
+        ----------
+        trajectory : Trajectory
+            The agent's complete trajectory τ.
+        true_goal : int
+            Index of G* among the problem's goals.
+
+        Returns
+        -------
+        float
+            The loss of τ (with its rehearsal batch) before the update, i.e. at φ^(k).
+
+        Raises
+        ------
+        InvalidProblemError
+            ``true_goal`` out of range.
+        InvalidTrajectoryError
+            A cell outside the map or blocked.
+        TrainingError
+            Rehearsal asked for but no rehearsal trajectories stored, or a non-finite loss.
+        """
+        g = int(true_goal)
+        if not 0 <= g < self.problem.n_goals:
+            raise InvalidProblemError(f"true_goal must be an index in [0, {self.problem.n_goals - 1}], got {true_goal!r}")
+        online = self.features(trajectory)
+        n_r = int(round(self.config.rehearsal_ratio))
+        if n_r > 0 and not self._rehearsal:
+            raise TrainingError(
+                "rehearsal_ratio > 0 but the observer stores no rehearsal trajectories; pretrain it with "
+                "observers.pretrain.pretrain or call set_rehearsal(...)"
+            )
+        first_loss = math.nan
+        self.net.train()
+        try:
+            for k in range(self.config.update_steps):
+                feats = [online]
+                labels = [g]
+                if n_r > 0:
+                    idx = self._rng.integers(0, len(self._rehearsal), size=n_r)
+                    feats += [self._rehearsal[i] for i in idx]
+                    labels += [int(self._rehearsal_labels[i]) for i in idx]
+                lengths = torch.tensor([f[0].shape[0] for f in feats])
+                loss = batch_nll(self.logits_batch(feats), lengths, torch.tensor(labels))
+                if not torch.isfinite(loss):
+                    raise TrainingError(f"online update produced a non-finite loss ({loss.item()}); lower update_lr")
+                if k == 0:
+                    first_loss = float(loss.item())
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if self.config.clip_norm > 0:
+                    nn.utils.clip_grad_norm_(self.net.parameters(), self.config.clip_norm)
+                self.optimizer.step()
+        finally:
+            self.net.eval()
+        self.n_updates += 1
+        return first_loss
+
+    def clone(self) -> "LSTMObserver":
+        """An independent deep copy (weights, optimiser state, rehearsal sampler).
+
+        The problem and the (immutable) rehearsal store are shared, not copied.
+        """
+        shared = (self.problem, self._tables, self._rehearsal, self._rehearsal_cells, self._rehearsal_labels)
+        return copy.deepcopy(self, {id(o): o for o in shared})
+
+    # -- persistence -------------------------------------------------------------------------
+    def _problem_record(self) -> dict:
+        p = self.problem
+        return {
+            "map_name": p.grid.name,
+            "width": p.grid.width,
+            "height": p.grid.height,
+            "map_sha256": map_fingerprint(p),
+            "goals": [list(g) for g in p.goals],
+            "start": list(p.start),
+            "diagonal_cost": float(p.diagonal_cost),
+            "name": p.name,
+        }
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write weights, configuration, optimiser state, rehearsal store and problem identity to one file.
+
+        The file loads with ``torch.load(path, weights_only=True)`` (tensors and plain containers only).
+        """
+        cells = self._rehearsal_cells
+        lengths = [c.shape[0] for c in cells]
+        payload = {
+            "format": FILE_FORMAT,
+            "version": FILE_VERSION,
+            "config": self.config.to_dict(),
+            "problem": self._problem_record(),
+            "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
+            "optimizer": self.optimizer.state_dict(),
+            "n_updates": int(self.n_updates),
+            "rng_state": _plain_rng_state(self._rng.bit_generator.state),
+            "info": _plain(self.info),
+            "rehearsal": {
+                "cells": torch.from_numpy(np.concatenate(cells).astype(np.int32)) if cells else torch.zeros((0, 2), dtype=torch.int32),
+                "lengths": torch.tensor(lengths, dtype=torch.int64),
+                "labels": torch.from_numpy(self._rehearsal_labels.astype(np.int64)),
+            },
+        }
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, problem: Problem) -> "LSTMObserver":
+        """Load an observer saved by :meth:`save` for ``problem`` (same map and candidate goals).
+
+        Raises
+        ------
+        ObserverFileError
+            Missing or unreadable file, not an observer file, another format version, or an observer
+            trained on another map or another goal set (the message says which).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ObserverFileError(f"observer file {str(path)!r} not found; train one with 'python -m dpp observer train'")
+        if not zipfile.is_zipfile(path):
+            raise ObserverFileError(f"{path}: not an observer file (not a torch archive; corrupt or another kind of file)")
+        try:
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError:
+            raise ObserverFileError(
+                f"{path}: not an observer file (it holds objects other than weights and plain containers)"
+            ) from None
+        except Exception as exc:  # torch raises many types for truncated or damaged archives
+            raise ObserverFileError(f"{path}: corrupt observer file ({type(exc).__name__}); retrain or re-copy it") from None
+        if not isinstance(payload, dict) or payload.get("format") != FILE_FORMAT:
+            raise ObserverFileError(f"{path}: not a {FILE_FORMAT} file (saved by something else)")
+        if payload.get("version") != FILE_VERSION:
+            raise ObserverFileError(
+                f"{path}: observer file version {payload.get('version')!r}, this code reads version {FILE_VERSION}; retrain it"
+            )
+        try:
+            rec = payload["problem"]
+            if rec["map_sha256"] != map_fingerprint(problem):
+                raise ObserverFileError(
+                    f"{path}: observer was trained on map {rec['map_name']!r} ({rec['width']} x {rec['height']}), "
+                    f"not on map {problem.grid.name!r} ({problem.grid.width} x {problem.grid.height}); train one for this map"
+                )
+            goals = [list(g) for g in problem.goals]
+            if [list(g) for g in rec["goals"]] != goals:
+                raise ObserverFileError(
+                    f"{path}: observer was trained for goals {rec['goals']}, the problem has goals {goals}; "
+                    f"give the same candidate goals in the same order"
+                )
+            config = LSTMObserverConfig.from_dict(payload["config"])
+            if "costs" in config.features and abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
+                raise ObserverFileError(
+                    f"{path}: observer uses cost features for diagonal cost {rec['diagonal_cost']}, "
+                    f"the problem has {problem.diagonal_cost}"
+                )
+            obs = cls(problem, config)
+            obs.net.load_state_dict(payload["state_dict"])
+            obs.optimizer.load_state_dict(payload["optimizer"])
+            obs.n_updates = int(payload["n_updates"])
+            if "rng_state" in payload:
+                obs._rng.bit_generator.state = _restore_rng_state(payload["rng_state"])
+            obs.info = dict(payload.get("info", {}))
+            reh = payload["rehearsal"]
+            lengths = reh["lengths"].tolist()
+            flat = reh["cells"].numpy().astype(np.int64)
+            if sum(lengths) != flat.shape[0]:
+                raise ObserverFileError(f"{path}: rehearsal store is inconsistent (corrupt file)")
+            cuts = np.cumsum([0] + lengths)
+            trajs = [Trajectory.from_cells(flat[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+            if trajs:
+                obs.set_rehearsal(trajs, reh["labels"].numpy())
+        except ObserverFileError:
+            raise
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+            raise ObserverFileError(f"{path}: observer file is incomplete or corrupt ({type(exc).__name__}: {exc})"[:300]) from None
+        return obs
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (
+            f"LSTMObserver(problem={self.problem.name!r}, hidden={c.hidden}, layers={c.layers}, "
+            f"features={list(c.features)}, updates={self.n_updates})"
+        )
+
+
+def _plain_rng_state(state: dict) -> dict:
+    """A numpy bit-generator state with its (128-bit) integers as strings."""
+    return {k: (_plain_rng_state(v) if isinstance(v, dict) else (str(v) if isinstance(v, int) else v)) for k, v in state.items()}
+
+
+def _restore_rng_state(state: dict) -> dict:
+    def conv(v):
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        return int(v) if isinstance(v, str) and v.lstrip("-").isdigit() else v
+
+    return conv(state)
+
+
+def _plain(obj):
+    """Recursively turn an info dict into plain Python containers (safe for ``weights_only`` loading)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    return str(obj)

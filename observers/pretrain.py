@@ -1,0 +1,512 @@
+"""Pretraining of the learned observer on non-deceptive trajectories of the same map.
+
+Data (:func:`generate_pretraining_data`), all from the classical core and seeded:
+
+* honest optimal paths to every candidate goal from the problem's start, ties among optimal moves
+  broken at random;
+* near-optimal noisy paths (Boltzmann-rational, ``P(a | s) ∝ exp(−β · Q-difference)``) to every goal
+  from the start;
+* both kinds again from varied starts (random free cells at least a minimum cost from their goal);
+
+split into training and held-out parts by distinct path (a path never appears in both).
+
+Training (:func:`pretrain`): per-step cross-entropy (every prefix of a trajectory is labelled with its
+goal; each trajectory weighs the same), Adam, gradient clipping, early stopping on the held-out loss
+(the best epoch's weights are kept), all seeded: the same seeds give identical weights on CPU.
+
+Accuracy at an observed fraction f (:func:`accuracy_at_fractions`): the argmax of the posterior after
+``floor(f · T)`` moves equals the label; exact ties (which the cost-based observers produce, e.g. when
+several goals share an optimal prefix) count ``1 / #tied`` when the label is among them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from dpp.errors import InvalidProblemError, TrainingError
+from dpp.metrics import prefix_index
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+from planners.fields import problem_fields
+from planners.honest import honest_path
+
+from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
+
+__all__ = [
+    "ACCURACY_FRACTIONS",
+    "DataConfig",
+    "TrainConfig",
+    "TrajectorySet",
+    "PretrainReport",
+    "generate_pretraining_data",
+    "pretrain",
+    "accuracy_at_fractions",
+    "format_accuracy_table",
+    "heldout_from_info",
+]
+
+#: Observed fractions of the accuracy table.
+ACCURACY_FRACTIONS: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 1.0)
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """What pretraining data to generate.
+
+    Parameters
+    ----------
+    n_honest : int
+        Honest (random tie-break) paths per goal from the problem's start.
+    n_noisy : int
+        Boltzmann-rational paths per goal from the problem's start.
+    n_varied : int
+        Paths per goal from varied starts (half honest, half noisy).
+    betas : tuple of float
+        Rationalities (1 / cost unit) of the noisy paths, drawn uniformly per path.
+    min_start_cost : float
+        Varied starts lie at least ``min_start_cost × max(width, height)`` (cost units) from their goal.
+    heldout_fraction : float
+        Share of the distinct paths kept for the held-out split.
+    seed : int
+    """
+
+    n_honest: int = 40
+    n_noisy: int = 40
+    n_varied: int = 120
+    betas: tuple[float, ...] = (1.0, 2.0, 4.0)
+    min_start_cost: float = 0.25
+    heldout_fraction: float = 0.2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("n_honest", "n_noisy", "n_varied"):
+            if int(getattr(self, name)) < 0:
+                raise TrainingError(f"DataConfig.{name} must be >= 0")
+        if self.n_honest + self.n_noisy + self.n_varied < 1:
+            raise TrainingError("DataConfig asks for no trajectories at all")
+        object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
+        if not self.betas or any(not (math.isfinite(b) and b > 0) for b in self.betas):
+            raise TrainingError(f"DataConfig.betas must be positive numbers, got {self.betas}")
+        if not 0.0 < self.heldout_fraction < 1.0:
+            raise TrainingError(f"DataConfig.heldout_fraction must be in (0, 1), got {self.heldout_fraction}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings of pretraining.
+
+    Parameters
+    ----------
+    epochs : int
+        Maximum number of epochs.
+    batch_size : int
+    lr : float
+        Adam learning rate.
+    patience : int
+        Stop after this many epochs without a better held-out loss (0: never stop early).
+    clip_norm : float
+        Gradient-norm clip (0 disables it).
+    seed : int
+        Seeds the batch order.
+    threads : int, optional
+        Torch CPU threads while training (restored afterwards); None leaves the setting alone.  Small
+        LSTMs train fastest on 1 thread, and far faster on 1 than on 2 busy cores.
+    """
+
+    epochs: int = 40
+    batch_size: int = 32
+    lr: float = 3e-3
+    patience: int = 6
+    clip_norm: float = 1.0
+    seed: int = 0
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if int(self.epochs) < 1 or int(self.batch_size) < 1 or int(self.patience) < 0:
+            raise TrainingError(f"TrainConfig needs epochs >= 1, batch_size >= 1, patience >= 0, got {self}")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise TrainingError(f"TrainConfig.lr must be a positive number, got {self.lr}")
+        if self.threads is not None and int(self.threads) < 1:
+            raise TrainingError(f"TrainConfig.threads must be >= 1 or None, got {self.threads}")
+
+
+@dataclass
+class TrajectorySet:
+    """Trajectories with their goal labels and a kind tag each (``"honest"``, ``"noisy"``, ``"varied-…"``)."""
+
+    trajectories: list[Trajectory]
+    labels: np.ndarray
+    kinds: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.labels = np.asarray(self.labels, dtype=np.int64)
+        if not self.kinds:
+            self.kinds = ["?"] * len(self.trajectories)
+        if not len(self.trajectories) == self.labels.shape[0] == len(self.kinds):
+            raise TrainingError("a TrajectorySet needs one label and one kind per trajectory")
+
+    def __len__(self) -> int:
+        return len(self.trajectories)
+
+    def subset(self, index) -> "TrajectorySet":
+        index = np.asarray(index, dtype=np.int64)
+        return TrajectorySet([self.trajectories[i] for i in index], self.labels[index], [self.kinds[i] for i in index])
+
+
+def _varied_starts(problem: Problem, goal: int, n: int, rng: np.random.Generator, min_cost: float) -> list[tuple[int, int]]:
+    d = problem_fields(problem).dist[goal]
+    free = problem.grid.free_cells()
+    flat = free[:, 1] * problem.grid.width + free[:, 0]
+    ok = np.isfinite(d[flat]) & (d[flat] >= min_cost)
+    goals = set(problem.goals)
+    pool = [tuple(int(v) for v in c) for c in free[ok] if tuple(int(v) for v in c) not in goals]
+    if not pool:
+        raise InvalidProblemError(
+            f"no free cell lies {min_cost:.1f} or more from goal {goal} {problem.goals[goal]} on {problem.grid.name!r}; "
+            f"lower DataConfig.min_start_cost"
+        )
+    return [pool[i] for i in rng.integers(0, len(pool), size=n)]
+
+
+def generate_pretraining_data(problem: Problem, config: DataConfig | None = None) -> tuple[TrajectorySet, TrajectorySet]:
+    """Non-deceptive trajectories to every candidate goal, split into (train, held-out).
+
+    Parameters
+    ----------
+    problem : Problem
+    config : DataConfig, optional
+
+    Returns
+    -------
+    (TrajectorySet, TrajectorySet)
+        Training and held-out sets; no path (cells and label) is in both.
+
+    Raises
+    ------
+    TrainingError
+        Too few distinct paths for a held-out split.
+    """
+    c = config or DataConfig()
+    rng = np.random.default_rng(c.seed)
+    min_cost = c.min_start_cost * max(problem.grid.width, problem.grid.height)
+    trajs: list[Trajectory] = []
+    labels: list[int] = []
+    kinds: list[str] = []
+
+    def beta() -> float:
+        return float(c.betas[int(rng.integers(len(c.betas)))])
+
+    for g in range(problem.n_goals):
+        for _ in range(c.n_honest):
+            trajs.append(honest_path(problem, g, tie_break="random", rng=rng))
+            kinds.append("honest")
+        for _ in range(c.n_noisy):
+            trajs.append(honest_path(problem, g, beta=beta(), rng=rng))
+            kinds.append("noisy")
+        starts = _varied_starts(problem, g, c.n_varied, rng, min_cost)
+        for k, s in enumerate(starts):
+            if k % 2 == 0:
+                trajs.append(honest_path(problem, g, start=s, tie_break="random", rng=rng))
+                kinds.append("varied-honest")
+            else:
+                trajs.append(honest_path(problem, g, start=s, beta=beta(), rng=rng))
+                kinds.append("varied-noisy")
+        labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
+    # split by distinct path, so that held-out paths are unseen
+    keys: dict[bytes, int] = {}
+    group = np.array([keys.setdefault(t.cells.tobytes() + bytes([lab]), len(keys)) for t, lab in zip(trajs, labels)])
+    n_groups = len(keys)
+    if n_groups < 2:
+        raise TrainingError(f"only {n_groups} distinct pretraining path(s) on {problem.name!r}; ask for more trajectories")
+    order = rng.permutation(n_groups)
+    n_held = min(n_groups - 1, max(1, int(round(c.heldout_fraction * n_groups))))
+    held_groups = np.zeros(n_groups, dtype=bool)
+    held_groups[order[:n_held]] = True
+    is_held = held_groups[group]
+    data = TrajectorySet(trajs, np.array(labels), kinds)
+    return data.subset(np.flatnonzero(~is_held)), data.subset(np.flatnonzero(is_held))
+
+
+# -- accuracy --------------------------------------------------------------------------------------
+def _tie_credit(row: np.ndarray, label: int) -> float:
+    top = row.max()
+    tied = np.flatnonzero(row >= top - 1e-12 * max(1.0, abs(top)))
+    return (1.0 / tied.size) if label in tied else 0.0
+
+
+def accuracy_at_fractions(
+    posteriors: Sequence[np.ndarray], labels: Sequence[int], fractions: Sequence[float] = ACCURACY_FRACTIONS
+) -> dict[float, float]:
+    """Goal-recognition accuracy after ``floor(f · T)`` observed moves, for each fraction f.
+
+    Parameters
+    ----------
+    posteriors : sequence of (T_i + 1, G) arrays
+    labels : sequence of int
+    fractions : sequence of float
+
+    Returns
+    -------
+    dict
+        ``{f: accuracy in [0, 1]}`` (exact ties share the credit).
+    """
+    out = {}
+    for f in fractions:
+        credit = [_tie_credit(p[prefix_index(p.shape[0] - 1, f)], int(lab)) for p, lab in zip(posteriors, labels)]
+        out[float(f)] = float(np.mean(credit)) if credit else float("nan")
+    return out
+
+
+def format_accuracy_table(accuracy: dict, title: str = "") -> str:
+    """The accuracy table as text: one row per observed fraction, learned beside cost-based."""
+    lines = [title] if title else []
+    lines.append(f"{'observed':>9} {'learned':>8} {'cost-based':>10}")
+    for f, row in accuracy.items():
+        lines.append(f"{float(f) * 100:8.0f}% {row['learned'] * 100:7.1f}% {row['cost_based'] * 100:9.1f}%")
+    return "\n".join(lines)
+
+
+# -- training --------------------------------------------------------------------------------------
+@dataclass
+class PretrainReport:
+    """What pretraining did.
+
+    Attributes
+    ----------
+    accuracy : dict
+        ``{fraction: {"learned": acc, "cost_based": acc}}`` on the held-out split (best weights).
+    train_loss, heldout_loss : list of float
+        Per epoch.
+    best_epoch, epochs_run : int
+        1-based.
+    stopped : str
+        ``"early-stopping"``, ``"max-epochs"`` or ``"callback"``.
+    seconds : dict
+        ``{"data": s, "training": s}`` wall-clock time.
+    n_train, n_heldout : int
+    """
+
+    accuracy: dict
+    train_loss: list[float]
+    heldout_loss: list[float]
+    best_epoch: int
+    epochs_run: int
+    stopped: str
+    seconds: dict
+    n_train: int
+    n_heldout: int
+    cost_observer: str = "am"
+
+    def table(self, title: str = "") -> str:
+        return format_accuracy_table(self.accuracy, title)
+
+    def to_dict(self) -> dict:
+        return {
+            "accuracy": {str(f): v for f, v in self.accuracy.items()},
+            "train_loss": self.train_loss,
+            "heldout_loss": self.heldout_loss,
+            "best_epoch": self.best_epoch,
+            "epochs_run": self.epochs_run,
+            "stopped": self.stopped,
+            "seconds": self.seconds,
+            "n_train": self.n_train,
+            "n_heldout": self.n_heldout,
+            "cost_observer": self.cost_observer,
+        }
+
+
+def _heldout_eval(obs: LSTMObserver, feats, lengths, labels, batch: int = 256) -> tuple[float, list[np.ndarray]]:
+    total = 0.0
+    posts: list[np.ndarray] = []
+    with torch.inference_mode():
+        for i in range(0, len(feats), batch):
+            f = feats[i : i + batch]
+            logits = obs.logits_batch(f)
+            ln = lengths[i : i + batch]
+            total += float(batch_nll(logits, ln, labels[i : i + batch])) * len(f)
+            p = torch.softmax(logits.double(), dim=-1).numpy()
+            posts.extend(p[j, : int(ln[j])].copy() for j in range(len(f)))
+    return total / len(feats), posts
+
+
+def pretrain(
+    problem: Problem,
+    observer_config: LSTMObserverConfig | None = None,
+    data_config: DataConfig | None = None,
+    train_config: TrainConfig | None = None,
+    data: tuple[TrajectorySet, TrajectorySet] | None = None,
+    cost_observer=None,
+    progress: Callable[[dict], bool | None] | None = None,
+) -> tuple[LSTMObserver, PretrainReport]:
+    """Pretrain a learned observer on non-deceptive trajectories of ``problem``'s map.
+
+    Parameters
+    ----------
+    problem : Problem
+    observer_config : LSTMObserverConfig, optional
+        Architecture (and the online-update settings the observer keeps).
+    data_config : DataConfig, optional
+        Data to generate (ignored when ``data`` is given).
+    train_config : TrainConfig, optional
+    data : (TrajectorySet, TrajectorySet), optional
+        Ready-made (train, held-out) sets, e.g. with permuted labels for a negative control.
+    cost_observer : GoalObserver, optional
+        The comparison for the accuracy table (default ``AMObserver(problem)``).
+    progress : callable, optional
+        Called after every epoch with ``{"epoch", "epochs", "train_loss", "heldout_loss", "accuracy"}``
+        (held-out accuracy at :data:`ACCURACY_FRACTIONS`, and ``"cost_accuracy"``); returning True stops
+        training (the best weights so far are kept).
+
+    Returns
+    -------
+    (LSTMObserver, PretrainReport)
+        The observer holds the best epoch's weights and the training split as its rehearsal store.
+
+    Raises
+    ------
+    TrainingError
+        A non-finite loss, or inconsistent settings.
+
+    Examples
+    --------
+    >>> from dpp.scenarios import builtin_problem
+    >>> p = builtin_problem("standard-49")
+    >>> obs, report = pretrain(p, LSTMObserverConfig(hidden=8), DataConfig(n_honest=2, n_noisy=2, n_varied=2),
+    ...                        TrainConfig(epochs=1))
+    >>> sorted(report.accuracy[0.5])
+    ['cost_based', 'learned']
+    """
+    tc = train_config or TrainConfig()
+    if tc.threads is None:
+        return _pretrain(problem, observer_config, data_config, tc, data, cost_observer, progress)
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(tc.threads))
+    try:
+        return _pretrain(problem, observer_config, data_config, tc, data, cost_observer, progress)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, progress):
+    from .cost_based import AMObserver
+
+    t0 = time.perf_counter()
+    given_data = data is not None
+    if data is None:
+        data = generate_pretraining_data(problem, data_config)
+    train, held = data
+    if len(train) == 0 or len(held) == 0:
+        raise TrainingError("pretraining needs a non-empty training and held-out split")
+    obs = LSTMObserver(problem, observer_config)
+    obs._check_goal_labels(train.labels)
+    obs._check_goal_labels(held.labels)
+    train_feats = [obs.features(t) for t in train.trajectories]
+    held_feats = [obs.features(t) for t in held.trajectories]
+    train_len = torch.tensor([f[0].shape[0] for f in train_feats])
+    held_len = torch.tensor([f[0].shape[0] for f in held_feats])
+    train_lab = torch.from_numpy(train.labels)
+    held_lab = torch.from_numpy(held.labels)
+    cost = cost_observer or AMObserver(problem)
+    cost_acc = accuracy_at_fractions([cost.posterior(t) for t in held.trajectories], held.labels)
+    t_data = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    gen = torch.Generator().manual_seed(int(tc.seed))
+    opt = torch.optim.Adam(obs.net.parameters(), lr=tc.lr)
+    best = (math.inf, 0, {k: v.clone() for k, v in obs.net.state_dict().items()}, None)
+    train_hist: list[float] = []
+    held_hist: list[float] = []
+    stopped = "max-epochs"
+    n = len(train_feats)
+    bs = int(tc.batch_size)
+    order_len = train_len.numpy()
+    for epoch in range(1, int(tc.epochs) + 1):
+        obs.net.train()
+        perm = torch.randperm(n, generator=gen).numpy()
+        # length bucketing inside chunks of 8 batches: less padding, still random
+        chunks = [perm[i : i + 8 * bs] for i in range(0, n, 8 * bs)]
+        batches = []
+        for ch in chunks:
+            ch = ch[np.argsort(order_len[ch], kind="stable")]
+            batches.extend(ch[i : i + bs] for i in range(0, len(ch), bs))
+        bperm = torch.randperm(len(batches), generator=gen).numpy()
+        total = 0.0
+        for bi in bperm:
+            idx = batches[bi]
+            logits = obs.logits_batch([train_feats[i] for i in idx])
+            loss = batch_nll(logits, train_len[idx], train_lab[idx])
+            if not torch.isfinite(loss):
+                raise TrainingError(f"pretraining loss became {loss.item()} at epoch {epoch}; lower TrainConfig.lr")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if tc.clip_norm > 0:
+                nn.utils.clip_grad_norm_(obs.net.parameters(), tc.clip_norm)
+            opt.step()
+            total += float(loss.item()) * len(idx)
+        obs.net.eval()
+        train_hist.append(total / n)
+        h_loss, posts = _heldout_eval(obs, held_feats, held_len, held_lab)
+        held_hist.append(h_loss)
+        acc = accuracy_at_fractions(posts, held.labels)
+        if h_loss < best[0]:
+            best = (h_loss, epoch, {k: v.clone() for k, v in obs.net.state_dict().items()}, acc)
+        stop = False
+        if progress is not None:
+            stop = bool(progress({"epoch": epoch, "epochs": int(tc.epochs), "train_loss": train_hist[-1],
+                                  "heldout_loss": h_loss, "accuracy": acc, "cost_accuracy": cost_acc}))
+        if stop:
+            stopped = "callback"
+            break
+        if tc.patience and epoch - best[1] >= tc.patience:
+            stopped = "early-stopping"
+            break
+    obs.net.load_state_dict(best[2])
+    obs.net.eval()
+    t_train = time.perf_counter() - t1
+    best_acc = best[3] if best[3] is not None else accuracy_at_fractions(obs.posteriors(held.trajectories), held.labels)
+    accuracy = {f: {"learned": best_acc[f], "cost_based": cost_acc[f]} for f in ACCURACY_FRACTIONS}
+    obs.set_rehearsal(train.trajectories, train.labels)
+    report = PretrainReport(
+        accuracy=accuracy,
+        train_loss=train_hist,
+        heldout_loss=held_hist,
+        best_epoch=best[1],
+        epochs_run=len(train_hist),
+        stopped=stopped,
+        seconds={"data": t_data, "training": t_train},
+        n_train=len(train),
+        n_heldout=len(held),
+        cost_observer=getattr(cost, "name", type(cost).__name__),
+    )
+    obs.info = {
+        "pretrain": report.to_dict(),
+        "data_config": None if given_data else asdict(data_config or DataConfig()),
+        "train_config": asdict(tc),
+        "heldout": _cells_record(held),
+    }
+    return obs, report
+
+
+def _cells_record(ts: TrajectorySet) -> dict:
+    """The held-out split as plain lists (kept in the observer's info, so checks can reuse it)."""
+    return {
+        "cells": [t.cells.reshape(-1).tolist() for t in ts.trajectories],
+        "labels": ts.labels.tolist(),
+        "kinds": list(ts.kinds),
+    }
+
+
+def heldout_from_info(observer: LSTMObserver) -> TrajectorySet | None:
+    """The held-out split recorded by :func:`pretrain` in ``observer.info``, or None."""
+    rec = observer.info.get("heldout") if isinstance(observer.info, dict) else None
+    if not rec:
+        return None
+    trajs = [Trajectory.from_cells(np.asarray(c, dtype=np.int64).reshape(-1, 2)) for c in rec["cells"]]
+    return TrajectorySet(trajs, np.asarray(rec["labels"]), list(rec["kinds"]))

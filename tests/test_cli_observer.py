@@ -1,0 +1,101 @@
+"""The stable CLI of the learned observer: `python -m dpp observer train|check`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from dpp.cli import main
+from dpp.scenarios import builtin_problem
+
+TINY = ["--epochs", "3", "--trajectories", "8", "--hidden", "16", "--seed", "2"]
+
+
+def _run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    """A tiny observer trained once through the CLI (progress bar off)."""
+    path = tmp_path_factory.mktemp("obs") / "s49.pt"
+    code = main(["observer", "train", "--scenario", "standard-49", "--out", str(path), "--quiet", *TINY])
+    assert code == 0 and path.is_file()
+    return path
+
+
+def test_train_prints_the_accuracy_table_and_a_progress_bar(tmp_path, capsys):
+    out_file = tmp_path / "o.pt"
+    code, out, err = _run(capsys, "observer", "train", "--scenario", "standard-49", "--out", out_file, *TINY)
+    assert code == 0 and out_file.is_file()
+    for row in ("10%", "30%", "50%", "70%", "100%"):
+        assert row in out
+    assert "learned" in out and "cost-based" in out
+    assert "pretraining" in err  # the tqdm bar, on stderr
+    code, out, _ = _run(capsys, "observer", "train", "--scenario", "standard-49", "--out", out_file, "--quiet", "--json", *TINY)
+    rec = json.loads(out)
+    assert code == 0 and set(rec["accuracy"]) == {"0.1", "0.3", "0.5", "0.7", "1.0"}
+    assert set(rec["accuracy"]["0.5"]) == {"learned", "cost_based"}
+
+
+def test_train_on_a_map_with_goals(tmp_path, capsys):
+    p = builtin_problem("standard-49")
+    out_file = tmp_path / "m.pt"
+    goals = [f"{x},{y}" for x, y in p.goals[:3]]
+    code, out, _ = _run(capsys, "observer", "train", "--map", "obstacles-49", "--start", "{},{}".format(*p.start),
+                        "--goals", *goals, "--out", out_file, "--quiet", *TINY)
+    assert code == 0 and out_file.is_file()
+    # checking it against the 5-goal scenario is bad input: wrong goals
+    code, _, err = _run(capsys, "observer", "check", "--observer", out_file, "--scenario", "standard-49")
+    assert code == 2 and "goals" in err and len(err.strip().splitlines()) == 1
+
+
+def test_check_json_contract(saved, capsys):
+    code, out, _ = _run(capsys, "observer", "check", "--observer", saved, "--scenario", "standard-49", "--json")
+    rec = json.loads(out)
+    for key in ("accuracy", "argmax_agreement", "entropy_spearman", "entropy_kendall", "tv_distance", "ece", "passed"):
+        assert key in rec
+    for f in ("0.1", "0.3", "0.5", "0.7", "1.0"):
+        assert set(rec["accuracy"][f]) == {"learned", "cost_based"}
+        assert 0.0 <= rec["accuracy"][f]["learned"] <= 1.0
+    assert code == (0 if rec["passed"] else 1)
+    assert isinstance(rec["passed"], bool)
+    code2, text, _ = _run(capsys, "observer", "check", "--observer", saved, "--scenario", "standard-49")
+    assert code2 == code and "rational-observer check" in text
+
+
+@pytest.mark.parametrize(
+    "make, needle",
+    [
+        (lambda d, s: ["--observer", d / "missing.pt", "--scenario", "standard-49"], "not found"),
+        (lambda d, s: ["--observer", s, "--scenario", "standard-100"], "map"),
+        (lambda d, s: ["--observer", d / "corrupt.pt", "--scenario", "standard-49"], "not an observer"),
+        (lambda d, s: ["--observer", s, "--scenario", "nowhere"], "unknown scenario"),
+    ],
+)
+def test_check_bad_input_exits_2_with_one_line(tmp_path, saved, capsys, make, needle):
+    (tmp_path / "corrupt.pt").write_bytes(b"\x00\x01 definitely not torch")
+    code, out, err = _run(capsys, "observer", "check", *make(tmp_path, saved))
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_train_bad_output_directory(tmp_path, capsys):
+    code, _, err = _run(capsys, "observer", "train", "--scenario", "standard-49", "--out", tmp_path / "no" / "o.pt", "--quiet")
+    assert code == 2 and "does not exist" in err
+    code, _, err = _run(capsys, "observer", "train", "--scenario", "standard-49", "--out", tmp_path / "o.pt", "--epochs", "0")
+    assert code == 2 and "--epochs" in err
+
+
+def test_module_entry_point_exit_code(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_text("garbage")
+    r = subprocess.run([sys.executable, "-m", "dpp", "observer", "check", "--observer", str(bad), "--scenario", "standard-49"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("error:")

@@ -1,0 +1,308 @@
+"""The learned LSTM observer: features, causality, pretraining, online updates, persistence."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
+from dpp.grid import GridMap
+from dpp.problem import Problem
+from dpp.scenarios import builtin_problem
+from dpp.trajectory import Trajectory
+from observers.base import GoalObserver
+from observers.lstm import FILE_FORMAT, LSTMObserver, LSTMObserverConfig, trajectory_features
+from observers.pretrain import (
+    DataConfig,
+    TrainConfig,
+    accuracy_at_fractions,
+    generate_pretraining_data,
+    heldout_from_info,
+    pretrain,
+)
+from planners import am_path, honest_path
+
+TINY = LSTMObserverConfig(hidden=32, head_hidden=16)
+TINY_DATA = DataConfig(n_honest=10, n_noisy=10, n_varied=30, seed=3)
+TINY_TRAIN = TrainConfig(epochs=25, lr=5e-3, patience=5, seed=3, threads=1)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_torch_thread():
+    """Tiny LSTMs run fastest on one thread (and very slowly on two busy cores)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def problem() -> Problem:
+    return builtin_problem("standard-49")
+
+
+@pytest.fixture(scope="module")
+def data(problem):
+    return generate_pretraining_data(problem, TINY_DATA)
+
+
+@pytest.fixture(scope="module")
+def trained(problem, data):
+    """A tiny observer pretrained once for the whole module (a few seconds)."""
+    return pretrain(problem, TINY, train_config=TINY_TRAIN, data=data)
+
+
+def _small_problem() -> Problem:
+    grid = GridMap.from_string("\n".join(["......", "..TT..", "......", "......"]))
+    return Problem(grid, (0, 3), ((5, 0), (0, 0), (5, 3)), 0)
+
+
+# -- features and the forward pass --------------------------------------------------------------
+def test_features_match_a_hand_computation():
+    p = _small_problem()  # 6 x 4 map: S = max(6, 4) - 1 = 5
+    traj = Trajectory.from_cells([(0, 3), (1, 2), (2, 2)])  # NE (action 2), then E (action 3)
+    feats = ("cell", "move", "offsets", "distance", "progress")
+    step, goal = trajectory_features(p, traj, feats)
+    assert step.shape == (3, 2 + 8 + 6 + 3 + 3) and goal.shape == (3, 3, 5)
+    # normalised cell of row 1: x = 1 -> 2 * 1/5 - 1, y = 2 -> 2 * 2/3 - 1
+    np.testing.assert_allclose(step[1, :2], [2 / 5 - 1, 4 / 3 - 1], rtol=1e-6)
+    # moves: row 0 is the zero move, row 1 NE, row 2 E
+    np.testing.assert_array_equal(step[:, 2:10], np.array([[0] * 8, [0, 0, 1, 0, 0, 0, 0, 0], [0, 0, 0, 1, 0, 0, 0, 0]]))
+    # offsets of row 2 (cell (2, 2)) to goals (5,0), (0,0), (5,3), divided by 5
+    np.testing.assert_allclose(step[2, 10:16], np.array([3, -2, -2, -2, 3, 1]) / 5, rtol=1e-6)
+    # octile distances from (2, 2): max + (sqrt2 - 1) min
+    r = math.sqrt(2) - 1
+    d2 = np.array([3 + 2 * r, 2 + 2 * r, 3 + 1 * r])
+    np.testing.assert_allclose(step[2, 16:19], d2 / 5, rtol=1e-6)
+    # progress over the E move (cost 1): distance decrease from (1, 2)
+    d1 = np.array([4 + 2 * r, 2 + 1 * r, 4 + 1 * r])
+    np.testing.assert_allclose(step[2, 19:22], d1 - d2, rtol=1e-5)
+    np.testing.assert_allclose(step[0, 19:22], 0.0)
+    # head features: goal position, offset, distance
+    np.testing.assert_allclose(goal[2, 0], [1.0, -1.0, 3 / 5, -2 / 5, d2[0] / 5], rtol=1e-6)
+
+
+def test_features_reject_cells_off_the_map():
+    p = _small_problem()
+    with pytest.raises(InvalidTrajectoryError, match="outside"):
+        trajectory_features(p, Trajectory.from_cells([(5, 3), (6, 3)]))
+    with pytest.raises(InvalidTrajectoryError, match="blocked"):
+        LSTMObserver(p, TINY).posterior(Trajectory.from_cells([(1, 2), (2, 1)]))
+
+
+def test_posterior_shape_rows_and_causality(problem):
+    obs = LSTMObserver(problem, TINY)
+    assert isinstance(obs, GoalObserver)
+    traj = am_path(problem)
+    post = obs.posterior(traj)
+    assert post.shape == (len(traj) + 1, problem.n_goals)
+    np.testing.assert_allclose(post.sum(axis=1), 1.0, atol=1e-12)
+    # row i is the prediction after the prefix of i moves (row 0: the start only)
+    for k in (0, 1, 7, len(traj) // 2, len(traj)):
+        np.testing.assert_allclose(obs.predict(traj.prefix(k)), post[k], atol=1e-6)
+    # changing the future does not change the past
+    other = honest_path(problem, goal=0)
+    k = 5
+    turn = honest_path(problem, goal=4, start=tuple(other.cells[k]))  # same first k moves, another future
+    spliced = Trajectory.from_cells(np.concatenate([other.cells[:k], turn.cells]))
+    assert not np.array_equal(spliced.cells[k + 1 : k + 4], other.cells[k + 1 : k + 4])
+    a, b = obs.posterior(spliced), obs.posterior(other)
+    np.testing.assert_allclose(a[: k + 1], b[: k + 1], atol=1e-6)
+    assert np.abs(a[k + 5] - b[k + 5]).max() > 1e-4
+    # batched posteriors give the same numbers
+    batch = obs.posteriors([traj, other])
+    np.testing.assert_allclose(batch[0], post, atol=1e-5)
+    np.testing.assert_allclose(batch[1], obs.posterior(other), atol=1e-5)
+
+
+def test_config_validation():
+    with pytest.raises(TrainingError, match="cell"):
+        LSTMObserverConfig(features=("offsets",))
+    with pytest.raises(TrainingError, match="unknown feature"):
+        LSTMObserverConfig(features=("cell", "move", "colour"))
+    with pytest.raises(TrainingError, match="hidden"):
+        LSTMObserverConfig(hidden=0)
+    with pytest.raises(TrainingError, match="update_optimizer"):
+        LSTMObserverConfig(update_optimizer="rmsprop")
+    with pytest.raises(TrainingError, match="rehearsal_ratio"):
+        LSTMObserverConfig(rehearsal_ratio=-1)
+    cfg = LSTMObserverConfig(hidden=8, features=["cell", "move"])
+    assert LSTMObserverConfig.from_dict(cfg.to_dict()) == cfg
+
+
+# -- pretraining ---------------------------------------------------------------------------------
+def test_pretraining_data_is_non_deceptive_split_and_seeded(problem, data):
+    train, held = data
+    assert len(train) > 0 and len(held) > 0
+    seen = {t.cells.tobytes() + bytes([lab]) for t, lab in zip(train.trajectories, train.labels)}
+    assert not any(t.cells.tobytes() + bytes([lab]) in seen for t, lab in zip(held.trajectories, held.labels))
+    for t, lab, kind in zip(train.trajectories[::7], train.labels[::7], train.kinds[::7]):
+        assert t.end == problem.goals[lab]  # every path ends at its label
+        if kind in ("honest", "noisy"):
+            assert t.start == problem.start
+    assert set(train.kinds) == {"honest", "noisy", "varied-honest", "varied-noisy"}
+    assert set(train.labels.tolist()) == set(range(problem.n_goals))
+    again, _ = generate_pretraining_data(problem, TINY_DATA)
+    assert all(np.array_equal(a.cells, b.cells) for a, b in zip(train.trajectories, again.trajectories))
+
+
+def test_pretraining_reaches_the_stated_accuracy(trained):
+    obs, report = trained
+    acc = {f: row["learned"] for f, row in report.accuracy.items()}
+    # stated accuracy of the tiny observer on standard-49's held-out paths (chance: 20 %)
+    assert acc[0.5] >= 0.6
+    assert acc[0.7] >= 0.8
+    assert acc[1.0] >= 0.85
+    # the report's table is the observer's own held-out accuracy, recomputed independently
+    held = heldout_from_info(obs)
+    recomputed = accuracy_at_fractions([obs.posterior(t) for t in held.trajectories], held.labels)
+    for f in recomputed:
+        assert recomputed[f] == pytest.approx(acc[f], abs=1e-9)
+    assert report.best_epoch >= 1 and len(report.heldout_loss) == report.epochs_run
+    assert min(report.heldout_loss) < report.heldout_loss[0]
+
+
+def test_accuracy_at_fractions_by_hand():
+    # T = 4: the fractions 0.1, 0.5, 1.0 read rows 0, 2, 4
+    post = np.array([[0.5, 0.5], [0.2, 0.8], [0.9, 0.1], [0.4, 0.6], [0.3, 0.7]])
+    acc = accuracy_at_fractions([post], [1], fractions=(0.1, 0.5, 1.0))
+    assert acc == {0.1: 0.5, 0.5: 0.0, 1.0: 1.0}  # row 0 is a tie: half credit
+
+
+def test_pretraining_is_deterministic_on_cpu(problem, data):
+    small = (data[0].subset(np.arange(40)), data[1].subset(np.arange(10)))
+    cfg = TrainConfig(epochs=2, seed=5, threads=1)
+    a, _ = pretrain(problem, TINY, train_config=cfg, data=small)
+    b, _ = pretrain(problem, TINY, train_config=cfg, data=small)
+    c, _ = pretrain(problem, TINY, train_config=TrainConfig(epochs=2, seed=6, threads=1), data=small)
+    sa, sb, sc = a.net.state_dict(), b.net.state_dict(), c.net.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert not all(torch.equal(sa[k], sc[k]) for k in sa)
+
+
+# -- online updates -------------------------------------------------------------------------------
+def _mean_p(obs, trajs, labels) -> float:
+    return float(np.mean([obs.posterior(t)[:, lab].mean() for t, lab in zip(trajs, labels)]))
+
+
+def test_update_raises_p_true_on_its_trajectory_and_clone_is_independent(problem, trained):
+    obs = trained[0]
+    g = problem.true_goal
+    tau = am_path(problem)
+    before = obs.posterior(tau)
+    learner = obs.clone()
+    losses = [learner.update(tau, g) for _ in range(5)]
+    after = learner.posterior(tau)
+    assert after[:, g].mean() > before[:, g].mean() + 0.05
+    assert losses[-1] < losses[0]
+    assert losses[0] == pytest.approx(-np.log(before[:, g]).mean(), rel=1e-4)  # the loss before the update
+    assert learner.n_updates == 5 and obs.n_updates == 0
+    np.testing.assert_array_equal(obs.posterior(tau), before)  # the original did not move
+
+
+def test_rehearsal_limits_forgetting_of_the_other_goals(problem, trained):
+    obs = trained[0]
+    g = problem.true_goal
+    tau = am_path(problem)
+    held = heldout_from_info(obs)
+    keep = held.labels != g
+    others = [t for t, k in zip(held.trajectories, keep) if k]
+    labels = held.labels[keep]
+    base_other = _mean_p(obs, others, labels)
+    base_tau = obs.posterior(tau)[:, g].mean()
+    literal = obs.with_config(rehearsal_ratio=0, update_lr=1e-3)
+    rehearsed = obs.with_config(rehearsal_ratio=4, update_lr=1e-3)
+    for _ in range(25):
+        literal.update(tau, g)
+        rehearsed.update(tau, g)
+    drop_literal = base_other - _mean_p(literal, others, labels)
+    drop_rehearsed = base_other - _mean_p(rehearsed, others, labels)
+    # both learn the trajectory ...
+    assert literal.posterior(tau)[:, g].mean() > base_tau + 0.2
+    assert rehearsed.posterior(tau)[:, g].mean() > base_tau + 0.1
+    # ... but without rehearsal the observer drifts towards the constant answer G*
+    assert drop_literal > 0.3
+    assert drop_rehearsed < 0.1
+    acc_literal = accuracy_at_fractions([literal.posterior(t) for t in others], labels)[0.7]
+    acc_rehearsed = accuracy_at_fractions([rehearsed.posterior(t) for t in others], labels)[0.7]
+    assert acc_rehearsed > acc_literal + 0.3
+
+
+def test_update_errors(problem, trained):
+    fresh = LSTMObserver(problem, LSTMObserverConfig(hidden=8, rehearsal_ratio=2))
+    tau = am_path(problem)
+    with pytest.raises(TrainingError, match="rehearsal"):
+        fresh.update(tau, 0)
+    with pytest.raises(InvalidProblemError, match="true_goal"):
+        trained[0].clone().update(tau, problem.n_goals)
+    with pytest.raises(TrainingError, match="architecture"):
+        trained[0].with_config(hidden=16)
+
+
+def test_sgd_update_is_the_literal_gradient_step(problem):
+    obs = LSTMObserver(problem, LSTMObserverConfig(hidden=8, head_hidden=4, update_optimizer="sgd", update_lr=0.1, clip_norm=0))
+    tau = honest_path(problem)
+    g = 1
+    before = {k: v.clone() for k, v in obs.net.named_parameters()}
+    # independent gradient of the mean prefix NLL
+    step, goal = obs.features(tau)
+    logits = obs.net(torch.from_numpy(step)[None], torch.from_numpy(goal)[None])[0]
+    nll = -torch.log_softmax(logits, -1)[:, g].mean()
+    grads = torch.autograd.grad(nll, list(obs.net.parameters()))
+    obs.update(tau, g)
+    for (name, p), gr in zip(obs.net.named_parameters(), grads):
+        torch.testing.assert_close(p.detach(), before[name] - 0.1 * gr, rtol=1e-5, atol=1e-6)
+
+
+# -- persistence ----------------------------------------------------------------------------------
+def test_save_load_round_trip(tmp_path, problem, trained):
+    obs = trained[0].with_config(rehearsal_ratio=1)
+    obs.update(am_path(problem), problem.true_goal)  # optimiser state and counters travel too
+    path = tmp_path / "obs.pt"
+    obs.save(path)
+    raw = torch.load(path, weights_only=True)
+    assert raw["format"] == FILE_FORMAT
+    back = LSTMObserver.load(path, problem.with_true_goal(0))  # the true goal is not part of the identity
+    assert back.config == obs.config and back.n_updates == 1 and back.n_rehearsal == obs.n_rehearsal
+    for t in (am_path(problem), honest_path(problem, goal=2)):
+        np.testing.assert_array_equal(back.posterior(t), obs.posterior(t))
+    held_a, held_b = heldout_from_info(obs), heldout_from_info(back)
+    assert len(held_a) == len(held_b) and np.array_equal(held_a.labels, held_b.labels)
+    # the next online update is identical too
+    obs.update(honest_path(problem, goal=1), 1)
+    back.update(honest_path(problem, goal=1), 1)
+    for (k, v), (_, w) in zip(obs.net.state_dict().items(), back.net.state_dict().items()):
+        assert torch.equal(v, w), k
+
+
+def test_load_rejects_bad_files(tmp_path, problem, trained):
+    path = tmp_path / "obs.pt"
+    trained[0].save(path)
+    with pytest.raises(ObserverFileError, match="not found"):
+        LSTMObserver.load(tmp_path / "missing.pt", problem)
+    other_goals = Problem(problem.grid, problem.start, problem.goals[::-1], 0, problem.diagonal_cost)
+    with pytest.raises(ObserverFileError, match="goals"):
+        LSTMObserver.load(path, other_goals)
+    with pytest.raises(ObserverFileError, match="map"):
+        LSTMObserver.load(path, builtin_problem("standard-100"))
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a model at all\n")
+    with pytest.raises(ObserverFileError, match="not an observer"):
+        LSTMObserver.load(garbage, problem)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    with pytest.raises(ObserverFileError, match="not a dpp.lstm-observer"):
+        LSTMObserver.load(foreign, problem)
+    payload = torch.load(path, weights_only=True)
+    payload["version"] = 999
+    old = tmp_path / "old.pt"
+    torch.save(payload, old)
+    with pytest.raises(ObserverFileError, match="version"):
+        LSTMObserver.load(old, problem)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(ObserverFileError):
+        LSTMObserver.load(truncated, problem)
