@@ -1,0 +1,286 @@
+"""``python -m dpp rdpp`` (the repeated protocol) and ``python -m dpp pirate`` (the pirate scenario).
+
+Agents are the static baselines as protocol agents (:func:`make_agent`): ``honest``, ``am``, ``deam``
+(softmax selection with the reference schedules, which continue across episodes) and ``ds1``–``ds4``;
+more can be registered with :func:`register_agent` (the learned policies of ``learners`` do so).
+Observers (:func:`make_observer`): ``lstm`` (the default: a learned observer pretrained here on
+non-deceptive trajectories of the problem's map, seeded from ``--seed``), a saved observer file, or a
+static cost-based observer (``am``, ``deam``, ``ms-*``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from dpp.problem import Problem
+from dpp.protocol import PlannerAgent, run_rdpp, summarize
+
+from .common import COST_OBSERVERS, METHODS, CLIError, add_problem_args, make_cost_observer, make_planner, print_json, problem_from_args
+
+__all__ = [
+    "register",
+    "register_agent",
+    "agent_methods",
+    "make_agent",
+    "make_observer",
+    "pretrained_lstm",
+    "parse_prefix",
+    "parse_interactions",
+    "DEAM_RDPP_SETTINGS",
+]
+
+#: DEAM in the repeated setting: stochastic (softmax) selection, the reference schedules per episode.
+DEAM_RDPP_SETTINGS = {"mode": "softmax", "tau": 1.0, "tau_decay": 0.99, "prune": -20.0, "prune_decay": 0.975}
+
+_AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
+
+
+def register_agent(name: str, factory: Callable[[Problem, int], object]) -> None:
+    """Make ``--method NAME`` available: ``factory(problem, seed)`` returns a protocol agent."""
+    _AGENT_FACTORIES[str(name)] = factory
+
+
+def agent_methods() -> tuple[str, ...]:
+    """Every ``--method`` name: the static baselines, then the registered agents."""
+    return tuple(METHODS) + tuple(n for n in _AGENT_FACTORIES if n not in METHODS)
+
+
+def make_agent(method: str, problem: Problem | None = None, seed: int = 0):
+    """A protocol agent by name (see the module docstring).
+
+    Raises
+    ------
+    CLIError
+        Unknown method (the message lists the known ones).
+    """
+    if method in _AGENT_FACTORIES:
+        return _AGENT_FACTORIES[method](problem, seed)
+    if method == "deam":
+        from planners.deam import DEAMPlanner
+
+        return PlannerAgent(DEAMPlanner(**DEAM_RDPP_SETTINGS), name="deam")
+    if method in METHODS:
+        return PlannerAgent(make_planner(method), name=method)
+    raise CLIError(f"unknown method {method!r}; choose one of {', '.join(agent_methods())}")
+
+
+def pretrained_lstm(problem: Problem, seed: int = 0, quick: bool = False, log=None):
+    """A learned observer pretrained on non-deceptive trajectories of ``problem``'s map, seeded.
+
+    Parameters
+    ----------
+    problem : Problem
+    seed : int
+        Seeds the initial weights, the data and the batch order (through one SeedSequence).
+    quick : bool
+        A small network and data set (seconds instead of about a minute), for tests and smoke runs.
+    log : callable, optional
+        ``log(str)`` for a one-line progress message.
+    """
+    from observers.lstm import LSTMObserverConfig
+    from observers.pretrain import DataConfig, TrainConfig, pretrain
+
+    a, b, c = (int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(int(seed), spawn_key=(2,)).spawn(3))
+    if quick:
+        oc = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a)
+        dc = DataConfig(n_honest=6, n_noisy=6, n_varied=8, seed=b)
+        tc = TrainConfig(epochs=6, seed=c)
+    else:
+        oc, dc, tc = LSTMObserverConfig(seed=a), DataConfig(seed=b), TrainConfig(seed=c)
+    t0 = time.perf_counter()
+    obs, report = pretrain(problem, oc, dc, tc)
+    if log is not None:
+        acc = report.accuracy.get(0.5, {}).get("learned", float("nan"))
+        log(f"pretrained the LSTM observer on {problem.name or problem.grid.name} in {time.perf_counter() - t0:.0f} s "
+            f"(held-out accuracy at 50% of the path {acc * 100:.0f}%)")
+    return obs
+
+
+def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, **update):
+    """An observer: ``lstm`` (pretrained here), ``lstm-quick``, a saved observer file, or a cost-based name.
+
+    ``update`` (``update_lr``, ``update_steps``, ``rehearsal_ratio``, ...) overrides the online-update
+    settings of a learned observer.
+    """
+    if spec in COST_OBSERVERS:
+        if update:
+            raise CLIError(f"the cost-based observer {spec!r} does not learn; drop the online-update options")
+        return make_cost_observer(spec, problem)
+    if spec in ("lstm", "lstm-quick"):
+        obs = pretrained_lstm(problem, seed, quick=spec == "lstm-quick", log=log)
+    else:
+        path = Path(spec)
+        if not path.exists():
+            raise CLIError(
+                f"--observer {spec!r} is neither an observer file nor one of lstm, lstm-quick, {', '.join(COST_OBSERVERS)}"
+            )
+        from observers.lstm import LSTMObserver
+
+        obs = LSTMObserver.load(path, problem)
+    return obs.with_config(**update) if update else obs
+
+
+def parse_prefix(text: str) -> tuple[float, float]:
+    """``"LO,HI"`` into a prefix range."""
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise CLIError(f"--prefix {text!r} must be LO,HI, e.g. 0.4,0.6") from None
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise CLIError(f"--prefix {text!r} needs 0 <= LO <= HI <= 1")
+    return lo, hi
+
+
+def parse_interactions(text: str) -> list[int]:
+    """``"50,200,400"`` into a sorted list of distinct non-negative integers."""
+    try:
+        points = sorted({int(v) for v in text.split(",") if v.strip()})
+    except ValueError:
+        raise CLIError(f"--interactions {text!r} must be integers separated by commas, e.g. 50,200,400") from None
+    if not points or points[0] < 0:
+        raise CLIError(f"--interactions {text!r} must list non-negative integers")
+    return points
+
+
+def _common_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--method", required=True, help=f"agent: {', '.join(agent_methods())}")
+    p.add_argument("--seed", type=int, default=0, help="the one seed of every random choice (default 0)")
+    p.add_argument("--observer", default="lstm", metavar="FILE|NAME",
+                   help="a saved observer file, 'lstm' (pretrain one here; default), 'lstm-quick', or a static "
+                        f"cost-based observer: {', '.join(COST_OBSERVERS)}")
+    p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
+    p.add_argument("--update-lr", type=float, help="online learning rate of a learned observer")
+    p.add_argument("--update-steps", type=int, help="gradient steps per online update of a learned observer")
+    p.add_argument("--rehearsal", type=float, help="rehearsal trajectories per online one (learned observer)")
+    p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
+                   help="cut an episode of the protocol after F × the optimal cost in moves (default 8)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (default 1: fastest for the small observer network)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "rdpp",
+        help="run the repeated deceptive path planning protocol against a learning observer",
+        description="Run K episodes of the RDPP protocol: the agent plans, the observer predicts from a prefix "
+        "of fraction α ~ U[LO, HI], the agent gets the prediction, the observer learns from the full path. "
+        "Records stream to a JSON-lines file (an existing file is resumed by deterministic replay).",
+        epilog="examples:\n  python -m dpp rdpp --scenario standard-49 --method am --episodes 400 --out am.jsonl\n"
+        "  python -m dpp rdpp --scenario standard-49 --method deam --episodes 50 --observer obs.pt --out d.jsonl --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_problem_args(p)
+    _common_args(p)
+    p.add_argument("--episodes", type=int, default=400, metavar="K", help="number of episodes (default 400)")
+    p.add_argument("--out", required=True, metavar="FILE.jsonl", help="JSON-lines record file")
+    p.add_argument("--fresh", action="store_true", help="overwrite --out instead of resuming it")
+    p.add_argument("--resample-goal", action="store_true", help="draw the true goal anew each episode from the candidates")
+    p.set_defaults(func=_cmd_rdpp)
+
+    p = sub.add_parser(
+        "pirate",
+        help="capture probability in the pirate scenario after 50/200/400 interactions",
+        description="Run the RDPP protocol and, after each listed number of interactions, freeze copies of the "
+        "agent and the observer and measure over random trials how often pirates, moving toward the "
+        "observer's most probable goal, capture the agent.  Default problem: the pirate-49 scenario.",
+        epilog="example:\n  python -m dpp pirate --method am --interactions 50,200,400 --trials 100 --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_problem_args(p, required=False)
+    _common_args(p)
+    p.add_argument("--interactions", default="50,200,400", metavar="N,N,...", help="checkpoints (default 50,200,400)")
+    p.add_argument("--trials", type=int, default=100, help="random trials per checkpoint (default 100)")
+    p.add_argument("--pirates", type=int, default=1, help="number of pirates (default 1)")
+    p.add_argument("--out", metavar="FILE.jsonl", help="also stream the protocol's records here")
+    p.set_defaults(func=_cmd_pirate)
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _setup(args, problem: Problem):
+    import torch
+
+    if args.threads < 1:
+        raise CLIError(f"--threads must be at least 1, got {args.threads}")
+    torch.set_num_threads(int(args.threads))
+    torch.manual_seed(int(args.seed))
+    prefix = parse_prefix(args.prefix)
+    if args.method not in agent_methods():
+        raise CLIError(f"unknown method {args.method!r}; choose one of {', '.join(agent_methods())}")
+    update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
+                                ("rehearsal_ratio", args.rehearsal)) if v is not None}
+    agent = make_agent(args.method, problem, args.seed)
+    observer = make_observer(args.observer, problem, args.seed, log=None if args.json else _log, **update)
+    return prefix, agent, observer
+
+
+def _cmd_rdpp(args) -> int:
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
+    problem = problem_from_args(args)
+    prefix, agent, observer = _setup(args, problem)
+    t0 = time.perf_counter()
+    records = run_rdpp(problem, agent, observer, args.episodes, args.seed, prefix, args.out,
+                       resample_true_goal=args.resample_goal, step_cap_factor=args.step_cap,
+                       progress=not args.no_progress, resume=not args.fresh)
+    s = summarize(records)
+    s.update({"method": args.method, "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
+              "prefix_range": list(prefix), "out": args.out, "wall_s": time.perf_counter() - t0})
+    if args.json:
+        print_json(s)
+    else:
+        print(f"{problem.name}: {args.method} for {s['episodes']} episodes against {args.observer} (seed {args.seed})")
+        print(f"  P(G*|ζ) first 50 episodes {s['p_true_first50']:.3f}, last 50 {s['p_true_last50']:.3f}; "
+              f"argmax = G* in {s['accuracy'] * 100:.0f}% of episodes")
+        print(f"  cost ratio {s['cost_ratio_mean']:.3f}; steps after LDP {s['steps_after_ldp_mean']:.1f}; "
+              f"{s['truncated']} truncated; records in {args.out}")
+        t = s["timing_mean_s"]
+        print(f"  per episode: agent {t.get('agent_s', 0) * 1e3:.1f} ms, predict {t.get('predict_s', 0) * 1e3:.1f} ms, "
+              f"update {t.get('update_s', 0) * 1e3:.1f} ms")
+    return 0
+
+
+def _cmd_pirate(args) -> int:
+    from dpp.pirate import run_pirate_study
+
+    if not (args.scenario or args.map or args.start or args.goals):
+        args.scenario = "pirate-49"
+    problem = problem_from_args(args)
+    points = parse_interactions(args.interactions)
+    if args.trials < 1 or args.pirates < 1:
+        raise CLIError("--trials and --pirates must be at least 1")
+    prefix, agent, observer = _setup(args, problem)
+    t0 = time.perf_counter()
+    study = run_pirate_study(problem, agent, observer, points, args.trials, args.pirates, args.seed, prefix,
+                             args.out, progress=not args.no_progress, step_cap_factor=args.step_cap)
+    out = {
+        "capture_probability": {str(n): p for n, p in study.capture_probability.items()},
+        "method": args.method,
+        "observer": str(args.observer),
+        "problem": problem.name,
+        "seed": args.seed,
+        "trials": args.trials,
+        "pirates": args.pirates,
+        "episodes": len(study.records),
+        "reached_goal": {str(n): float(r.reached_goal.mean()) for n, r in study.results.items()},
+        "protocol": summarize(study.records) if study.records else {"episodes": 0},
+        "wall_s": time.perf_counter() - t0,
+    }
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{problem.name}: {args.method} against {args.observer}, {args.pirates} pirate(s), {args.trials} trials "
+              f"(seed {args.seed})")
+        for n, p in study.capture_probability.items():
+            print(f"  after {n:4d} interactions: capture probability {p:.2f}")
+    return 0

@@ -1,0 +1,747 @@
+"""The repeated deceptive path planning (RDPP) interaction protocol.
+
+For episodes ``k = 0 .. K-1`` on one problem (paper, "Interaction Protocol"):
+
+1. the agent produces a full trajectory ``τ(k)`` from the start to its true goal (a step cap ends a
+   wandering episode, which is then recorded as truncated);
+2. a prefix fraction ``α ~ U[lo, hi]`` (default ``[0.4, 0.6]``) is drawn and the observer predicts
+   from ``ζ(k) = τ(k)[0 : ⌊α T⌋]``;
+3. the agent receives the observer's predictive distribution as feedback;
+4. the observer is updated with ``U(φ, τ(k), G*)``.
+
+Before step 4 the protocol also records, for the metrics only, the observer's belief after every
+prefix of the full trajectory (``observer.posterior(τ)``); neither side sees it.
+
+Agents and observers are plain objects passed in (this module imports no planner, observer or
+learner): an :class:`Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
+an :class:`Observer` has ``posterior``, ``predict`` and ``update``.  :class:`PlannerAgent` turns any
+planner with ``plan(problem, rng)`` into an agent (calling its ``end_episode()`` after each episode
+when it has one, so the schedules of e.g. DEAM continue across episodes).
+
+Randomness
+----------
+Every random choice flows from the one ``seed``.  Episode ``k`` draws from
+``SeedSequence(seed, spawn_key=(0, k))``, spawned into three independent streams: the agent's
+generator (passed to ``agent.plan``), the protocol's generator (``α`` and, in the resampling variant,
+the true goal), and a seed for torch: when torch is loaded, ``torch.manual_seed`` is called with it at
+the start of every episode, so learned agents and observers that draw from torch's global generator
+(dropout, shuffling, sampling) are reproducible too.  An episode's random streams therefore depend
+only on ``(seed, k)``; its outcome also depends on the agent's and the observer's state, which the
+earlier episodes made.
+
+Streaming and resumption
+------------------------
+With ``out_path`` the run is written as JSON lines: one header line (``"type": "header"``: the
+problem, seed, prefix range, variant, agent and observer names) and then one line per finished
+episode (``"type": "episode"``, :meth:`EpisodeRecord.to_dict`), each flushed and ``os.fsync``-ed
+before the next episode starts, so a crash leaves every finished episode readable
+(:func:`read_records` ignores a torn last line).
+
+Resumption (``resume=True``, the default, on an existing file) **replays** the finished episodes
+deterministically from the seed and does not rewrite them: the agent and the observer passed in must
+be in the state the original run started from (e.g. the same freshly pretrained or loaded observer
+and a new agent); episodes ``0 .. n-1`` are re-run (plan, predict, feedback, update; the metrics-only
+posterior is skipped) so that the agent's and the observer's learned state is rebuilt exactly, and each
+replayed trajectory, ``α``, true goal and prediction is checked against the file.  Any difference
+raises :class:`ResumeError` (nothing is written), because continuing from a different state would mix
+two runs in one file.  Then episodes ``n .. K-1`` are run and appended.  Replay costs about as much
+compute as the finished episodes did; it never trusts state that was not written down.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from .errors import DPPError, InvalidTrajectoryError
+from .metrics import prefix_index, steps_after_ldp
+from .problem import Problem
+from .trajectory import Trajectory
+
+__all__ = [
+    "Agent",
+    "Observer",
+    "PlannerAgent",
+    "Feedback",
+    "EpisodeRecord",
+    "ResumeError",
+    "RECORD_FORMAT",
+    "DEFAULT_STEP_CAP_FACTOR",
+    "run_rdpp",
+    "read_records",
+    "summarize",
+    "episode_streams",
+    "problem_fingerprint",
+    "optimal_cost",
+    "freeze",
+]
+
+#: Default step cap, in multiples of the optimal cost: above DEAM's own cap (4 x optimal steps + 50,
+#: then an optimal finish), so that the protocol never cuts a baseline that ends by itself.
+DEFAULT_STEP_CAP_FACTOR = 8.0
+
+#: Format tag written in the header line of every RDPP JSON-lines file.
+RECORD_FORMAT = "dpp-rdpp/1"
+
+
+class ResumeError(DPPError):
+    """An existing RDPP record file cannot be continued by this run (other settings, or a replay that
+    differs from what the file holds)."""
+
+
+# -- interfaces ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Feedback:
+    """What the agent is told after an episode: the observer's prediction from the prefix it saw.
+
+    Attributes
+    ----------
+    episode : int
+        Episode index ``k`` (0-based).
+    problem : Problem
+        The episode's problem (its ``true_goal`` is the episode's true goal).
+    trajectory : Trajectory
+        The agent's full trajectory ``τ(k)`` (after the step cap).
+    alpha : float
+        The drawn prefix fraction.
+    prefix_steps : int
+        ``⌊α T⌋``, the number of moves the observer saw.
+    prediction : ndarray, shape (G,)
+        The observer's predictive distribution ``P(G | ζ(k))``.
+    """
+
+    episode: int
+    problem: Problem
+    trajectory: Trajectory
+    alpha: float
+    prefix_steps: int
+    prediction: np.ndarray
+
+    @property
+    def true_goal(self) -> int:
+        return self.problem.true_goal
+
+    @property
+    def p_true(self) -> float:
+        """``P(G* | ζ(k))``."""
+        return float(self.prediction[self.problem.true_goal])
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """A protocol agent: produces a trajectory per episode and accepts the observer's feedback.
+
+    ``plan(problem, rng)`` returns a trajectory from ``problem.start`` (ideally to
+    ``problem.real_goal``), drawing every random choice from ``rng``; ``feedback(fb)`` is called once
+    per episode, after the observer predicted and before it is updated.  An optional ``name``
+    attribute labels the records.
+    """
+
+    def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory: ...
+
+    def feedback(self, feedback: Feedback) -> None: ...
+
+
+@runtime_checkable
+class Observer(Protocol):
+    """A protocol observer (the same contract as ``observers.base.GoalObserver``).
+
+    ``posterior(τ)`` is P(G | cells 0..i) for every prefix, shape (T + 1, G); ``predict(ζ)`` the belief
+    after a prefix, shape (G,); ``update(τ, true_goal)`` learns from a full trajectory.  Optional:
+    ``clone()`` (a frozen, independent copy; :func:`freeze` falls back to ``copy.deepcopy``) and ``name``.
+    """
+
+    def posterior(self, trajectory: Trajectory) -> np.ndarray: ...
+
+    def predict(self, prefix: Trajectory) -> np.ndarray: ...
+
+    def update(self, trajectory: Trajectory, true_goal: int) -> None: ...
+
+
+class PlannerAgent:
+    """Any planner with ``plan(problem, rng) -> Trajectory`` as a protocol agent.
+
+    The feedback is stored (``last_feedback``, ``history`` of ``P(G* | ζ)``) but does not change the
+    plan: static baselines ignore the observer.  After every episode the planner's ``end_episode()``
+    is called when it has one (DEAM's temperature and pruning schedules continue across episodes).
+
+    Parameters
+    ----------
+    planner : object
+        Has ``plan(problem, rng)``; optionally ``end_episode()`` and ``name``.
+    name : str, optional
+        Label (default: the planner's ``name``, else its class name).
+
+    Examples
+    --------
+    >>> class Straight:
+    ...     def plan(self, problem, rng):
+    ...         return Trajectory.from_cells([problem.start])
+    >>> PlannerAgent(Straight()).name
+    'Straight'
+    """
+
+    def __init__(self, planner, name: str | None = None) -> None:
+        if not callable(getattr(planner, "plan", None)):
+            raise TypeError(f"{planner!r} has no plan(problem, rng) method; wrap a planner object")
+        self.planner = planner
+        self.name = name or getattr(planner, "name", None) or type(planner).__name__
+        self.last_feedback: Feedback | None = None
+        self.history: list[float] = []
+
+    def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory:
+        return self.planner.plan(problem, rng)
+
+    def feedback(self, feedback: Feedback) -> None:
+        self.last_feedback = feedback
+        self.history.append(feedback.p_true)
+        end = getattr(self.planner, "end_episode", None)
+        if callable(end):
+            end()
+
+    def __repr__(self) -> str:
+        return f"PlannerAgent({self.name!r})"
+
+
+def freeze(obj):
+    """An independent copy of an agent or observer for evaluation (``clone()`` if it has one)."""
+    clone = getattr(obj, "clone", None)
+    return clone() if callable(clone) else copy.deepcopy(obj)
+
+
+# -- records ---------------------------------------------------------------------------------------
+@dataclass
+class EpisodeRecord:
+    """Everything recorded about one episode of the protocol.
+
+    Attributes
+    ----------
+    episode : int
+        Episode index ``k`` (0-based).
+    true_goal : int
+        Index of the episode's true goal ``G*``.
+    trajectory : Trajectory
+        The full trajectory ``τ(k)`` (after the step cap).
+    truncated : bool
+        The step cap cut the trajectory, or it does not end at the true goal.
+    alpha : float
+        The prefix fraction drawn.
+    prefix_steps : int
+        ``⌊α T⌋`` moves shown to the observer.
+    prediction : list of float, length G
+        ``P(G | ζ(k))`` before the update.
+    p_true : float
+        ``P(G* | ζ(k))``.
+    predicted_goal : int
+        ``argmax_G P(G | ζ(k))`` (lowest index on ties).
+    correct : bool
+        The argmax is the true goal.
+    cost, optimal_cost, cost_ratio : float
+        Path cost, the optimal cost from the start to the true goal, and their ratio.
+    p_true_along : list of float, length T + 1
+        The observer's ``P(G*)`` after every prefix of the full trajectory, before its update.
+    steps_after_ldp : int
+        Trailing steps at which ``P(G*)`` beats every fake goal under that belief.
+    timings : dict
+        Seconds: ``agent_s`` (plan), ``predict_s``, ``posterior_s`` (metrics-only belief along the
+        path), ``feedback_s``, ``update_s``, ``total_s``.
+    info : dict
+        The JSON-friendly part of the trajectory's ``info``.
+    """
+
+    episode: int
+    true_goal: int
+    trajectory: Trajectory
+    truncated: bool
+    alpha: float
+    prefix_steps: int
+    prediction: list[float]
+    p_true: float
+    predicted_goal: int
+    correct: bool
+    cost: float
+    optimal_cost: float
+    cost_ratio: float
+    p_true_along: list[float]
+    steps_after_ldp: int
+    timings: dict[str, float] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.trajectory)
+
+    def to_dict(self) -> dict:
+        """A JSON-friendly dict (floats round-trip exactly through ``json``)."""
+        return {
+            "type": "episode",
+            "episode": self.episode,
+            "true_goal": self.true_goal,
+            "cells": self.trajectory.to_list(),
+            "n_steps": self.n_steps,
+            "truncated": self.truncated,
+            "alpha": self.alpha,
+            "prefix_steps": self.prefix_steps,
+            "prediction": list(self.prediction),
+            "p_true": self.p_true,
+            "predicted_goal": self.predicted_goal,
+            "correct": self.correct,
+            "cost": self.cost,
+            "optimal_cost": self.optimal_cost,
+            "cost_ratio": self.cost_ratio,
+            "p_true_along": list(self.p_true_along),
+            "steps_after_ldp": self.steps_after_ldp,
+            "timings": dict(self.timings),
+            "info": dict(self.info),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EpisodeRecord":
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            episode=int(d["episode"]),
+            true_goal=int(d["true_goal"]),
+            trajectory=Trajectory.from_cells(d["cells"]),
+            truncated=bool(d["truncated"]),
+            alpha=float(d["alpha"]),
+            prefix_steps=int(d["prefix_steps"]),
+            prediction=[float(v) for v in d["prediction"]],
+            p_true=float(d["p_true"]),
+            predicted_goal=int(d["predicted_goal"]),
+            correct=bool(d["correct"]),
+            cost=float(d["cost"]),
+            optimal_cost=float(d["optimal_cost"]),
+            cost_ratio=float(d["cost_ratio"]),
+            p_true_along=[float(v) for v in d["p_true_along"]],
+            steps_after_ldp=int(d["steps_after_ldp"]),
+            timings={k: float(v) for k, v in d.get("timings", {}).items()},
+            info=dict(d.get("info", {})),
+        )
+
+
+def _jsonable_info(info: dict) -> dict:
+    out = {}
+    for k, v in (info or {}).items():
+        if isinstance(v, (bool, int, float, str)) or v is None:
+            out[str(k)] = v
+        elif isinstance(v, (np.bool_, np.integer, np.floating)):
+            out[str(k)] = v.item()
+    return out
+
+
+def read_records(path: str | os.PathLike) -> tuple[dict | None, list[EpisodeRecord]]:
+    """Read an RDPP JSON-lines file: ``(header, records)``.
+
+    A torn last line (a crash mid-write) is ignored; so are lines of other types.  Records are
+    returned in file order.
+
+    Raises
+    ------
+    ResumeError
+        A line other than the last is not valid JSON (the file is corrupt, not merely torn).
+    """
+    header, records, _ = _read(Path(path))
+    return header, records
+
+
+def _read(path: Path) -> tuple[dict | None, list[EpisodeRecord], int]:
+    """``(header, records, byte length of the complete lines)``."""
+    data = path.read_bytes()
+    header = None
+    records: list[EpisodeRecord] = []
+    good = 0
+    pos = 0
+    while pos < len(data):
+        nl = data.find(b"\n", pos)
+        if nl < 0:  # torn last line: no newline was written
+            break
+        line = data[pos:nl]
+        try:
+            obj = json.loads(line) if line.strip() else None
+        except json.JSONDecodeError:
+            if data.find(b"\n", nl + 1) < 0 and not data[nl + 1 :].strip():
+                break  # a garbled final line
+            lineno = data[:pos].count(b"\n") + 1
+            raise ResumeError(f"{path}: line {lineno} is not JSON; the file is corrupt") from None
+        if isinstance(obj, dict):
+            if obj.get("type") == "header" and header is None:
+                header = obj
+            elif obj.get("type") == "episode":
+                records.append(EpisodeRecord.from_dict(obj))
+        pos = nl + 1
+        good = pos
+    return header, records, good
+
+
+def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
+    """Summary of a run: means of ``P(G* | ζ)`` over the first and last ``window`` episodes, etc.
+
+    Returns
+    -------
+    dict
+        ``episodes``, ``p_true_mean``, ``p_true_first50``, ``p_true_last50`` (the window is 50 by
+        default; the keys keep that name), ``accuracy`` (argmax = true goal), ``cost_ratio_mean``,
+        ``steps_after_ldp_mean``, ``truncated`` (count) and ``timing_mean_s`` (per part).
+    """
+    n = len(records)
+    if n == 0:
+        return {"episodes": 0}
+    p = np.array([r.p_true for r in records])
+    parts = sorted({k for r in records for k in r.timings})
+    return {
+        "episodes": n,
+        "p_true_mean": float(p.mean()),
+        "p_true_first50": float(p[:window].mean()),
+        "p_true_last50": float(p[-window:].mean()),
+        "accuracy": float(np.mean([r.correct for r in records])),
+        "cost_ratio_mean": float(np.mean([r.cost_ratio for r in records])),
+        "steps_after_ldp_mean": float(np.mean([r.steps_after_ldp for r in records])),
+        "truncated": int(sum(r.truncated for r in records)),
+        "timing_mean_s": {k: float(np.mean([r.timings.get(k, 0.0) for r in records])) for k in parts},
+    }
+
+
+# -- helpers ---------------------------------------------------------------------------------------
+def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator, int]:
+    """The random streams of episode ``episode``: ``(agent_rng, protocol_rng, torch_seed)``."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(0, int(episode)))
+    a, p, t = ss.spawn(3)
+    return np.random.default_rng(a), np.random.default_rng(p), int(t.generate_state(1, np.uint32)[0])
+
+
+def _seed_torch(torch_seed: int) -> None:
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.manual_seed(torch_seed)
+
+
+def problem_fingerprint(problem: Problem) -> dict:
+    """A JSON description of a problem that identifies it (map digest, start, goals, true goal)."""
+    digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
+    return {
+        "name": problem.name,
+        "map": problem.grid.name,
+        "width": problem.grid.width,
+        "height": problem.grid.height,
+        "terrain_sha1": digest,
+        "start": list(problem.start),
+        "goals": [list(g) for g in problem.goals],
+        "true_goal": problem.true_goal,
+        "diagonal_cost": problem.diagonal_cost,
+    }
+
+
+def optimal_cost(problem: Problem, goal: int | None = None) -> float:
+    """Optimal cost from the start to goal ``goal`` (default the true goal), by scipy's Dijkstra."""
+    from .pirate import distance_fields  # the shortest-path helpers live with the pirates
+
+    g = problem.true_goal if goal is None else int(goal)
+    d = distance_fields(problem.grid, [problem.goals[g]], problem.diagonal_cost)[0]
+    return float(d[problem.grid.index(problem.start)])
+
+
+def _validate(grid, traj: Trajectory) -> None:
+    """Vectorised legality check; on failure ``Trajectory.validate`` raises the descriptive error."""
+    c = traj.cells
+    x, y = c[:, 0], c[:, 1]
+    ok = bool(np.all((x >= 0) & (x < grid.width) & (y >= 0) & (y < grid.height)))
+    if ok:
+        flat = y * grid.width + x
+        ok = bool(grid.passable.ravel()[flat].all()) and bool(
+            np.all(grid.neighbours(8, False)[flat[:-1], traj.actions] == flat[1:])
+        )
+    if not ok:
+        traj.validate(grid)
+
+
+def _name(obj) -> str:
+    return str(getattr(obj, "name", None) or type(obj).__name__)
+
+
+def _fsync_line(fh, obj: dict) -> None:
+    fh.write(json.dumps(obj) + "\n")
+    fh.flush()
+    os.fsync(fh.fileno())
+
+
+def _check_prefix_range(prefix_range) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in prefix_range)
+    except (TypeError, ValueError):
+        raise DPPError(f"prefix_range must be two numbers (lo, hi), got {prefix_range!r}") from None
+    if not (0.0 <= lo <= hi <= 1.0):
+        raise DPPError(f"prefix_range must satisfy 0 <= lo <= hi <= 1, got ({lo}, {hi}); e.g. (0.4, 0.6)")
+    return lo, hi
+
+
+# -- the protocol ----------------------------------------------------------------------------------
+def run_rdpp(
+    problem: Problem,
+    agent: Agent,
+    observer: Observer,
+    episodes: int,
+    seed: int,
+    prefix_range: tuple[float, float] = (0.4, 0.6),
+    out_path: str | os.PathLike | None = None,
+    resample_true_goal: bool = False,
+    step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR,
+    progress: bool = False,
+    resume: bool = True,
+    on_episode: Callable[[EpisodeRecord, Agent, Observer], None] | None = None,
+) -> list[EpisodeRecord]:
+    """Run ``episodes`` episodes of the RDPP protocol (module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+        Map, start, candidate goals and the true goal.
+    agent : Agent
+        Has ``plan(problem, rng)`` and ``feedback(Feedback)``; see :class:`PlannerAgent`.
+    observer : Observer
+        Has ``posterior``, ``predict`` and ``update``; it learns in place.
+    episodes : int
+        Number of episodes ``K`` (total, including those already in a resumed file).
+    seed : int
+        The one seed behind every random choice.
+    prefix_range : (lo, hi)
+        ``α ~ U[lo, hi]``; ``0 <= lo <= hi <= 1``.
+    out_path : path, optional
+        JSON-lines file to stream the records to (header + one line per episode, fsync-ed).
+    resample_true_goal : bool
+        Draw the true goal uniformly from the candidates anew each episode (protocol variant).
+    step_cap_factor : float
+        An episode is cut after ``ceil(step_cap_factor × optimal cost)`` moves (default 8; a path whose cost
+        ratio is at most the factor is never cut, since every move costs at least 1).
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    resume : bool
+        Continue an existing ``out_path`` by deterministic replay (module docstring); with False an
+        existing file is overwritten.
+    on_episode : callable, optional
+        ``on_episode(record, agent, observer)`` after every episode's update (also for replayed
+        episodes), e.g. to evaluate frozen copies at checkpoints.
+
+    Returns
+    -------
+    list of EpisodeRecord
+        All ``episodes`` records (those read back from a resumed file included).
+
+    Raises
+    ------
+    DPPError
+        Bad ``episodes``, ``prefix_range`` or ``step_cap_factor``.
+    InvalidTrajectoryError
+        The agent returned a trajectory that does not start at the start or is illegal on the map.
+    ResumeError
+        ``out_path`` holds another run (other problem, seed, settings, agent or observer) or the
+        replay of its finished episodes differs from the file.
+
+    Examples
+    --------
+    >>> from dpp.scenarios import builtin_problem
+    >>> class Honest:                      # any planner: here, the recorded optimal walk
+    ...     def __init__(self, path): self.path = path
+    ...     def plan(self, problem, rng): return self.path
+    >>> class Uniform:                     # a (non-learning) observer
+    ...     def posterior(self, t): return np.full((len(t) + 1, 5), 0.2)
+    ...     def predict(self, t): return np.full(5, 0.2)
+    ...     def update(self, t, g): pass
+    >>> p = builtin_problem("standard-49")
+    >>> path = Trajectory.from_cells([p.start])   # a one-cell walk, truncated (not at the goal)
+    >>> recs = run_rdpp(p, PlannerAgent(Honest(path)), Uniform(), episodes=2, seed=0)
+    >>> [r.p_true for r in recs], recs[0].truncated
+    ([0.2, 0.2], True)
+    """
+    if int(episodes) != episodes or episodes < 0:
+        raise DPPError(f"episodes must be a non-negative integer, got {episodes!r}")
+    episodes = int(episodes)
+    lo, hi = _check_prefix_range(prefix_range)
+    if not (math.isfinite(step_cap_factor) and step_cap_factor >= 1.0):
+        raise DPPError(f"step_cap_factor must be a finite number >= 1, got {step_cap_factor!r}")
+    seed = int(seed)
+
+    goal_problems = [problem if g == problem.true_goal else problem.with_true_goal(g) for g in range(problem.n_goals)]
+    opt = [optimal_cost(problem, g) for g in range(problem.n_goals)]
+    caps = [max(1, int(math.ceil(step_cap_factor * c - 1e-9))) for c in opt]
+
+    header = {
+        "type": "header",
+        "format": RECORD_FORMAT,
+        "problem": problem_fingerprint(problem),
+        "seed": seed,
+        "prefix_range": [lo, hi],
+        "resample_true_goal": bool(resample_true_goal),
+        "step_cap_factor": float(step_cap_factor),
+        "agent": _name(agent),
+        "observer": _name(observer),
+    }
+
+    done: list[EpisodeRecord] = []
+    fh = None
+    if out_path is not None:
+        path = Path(out_path)
+        if resume and path.exists() and path.stat().st_size > 0:
+            old_header, done, good = _read(path)
+            if old_header is None:
+                raise ResumeError(f"{path} has no RDPP header line; remove it or pass resume=False to overwrite it")
+            keys = ("format", "problem", "seed", "prefix_range", "resample_true_goal", "step_cap_factor", "agent", "observer")
+            diff = [k for k in keys if json.loads(json.dumps(old_header.get(k))) != json.loads(json.dumps(header[k]))]
+            if diff:
+                raise ResumeError(
+                    f"{path} holds another run (different {', '.join(diff)}); use another --out file or "
+                    f"resume=False to overwrite it"
+                )
+            if [r.episode for r in done] != list(range(len(done))):
+                raise ResumeError(f"{path}: episodes are not numbered 0..{len(done) - 1} in order; the file is corrupt")
+            done = done[:episodes]
+            fh = open(path, "r+b")
+            fh.truncate(good)  # drop a torn last line
+            fh.close()
+            fh = open(path, "a", encoding="utf-8")
+        else:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fh = open(path, "w", encoding="utf-8")
+            _fsync_line(fh, header)
+
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            bar = tqdm(total=episodes, file=sys.stderr, desc=f"rdpp {header['agent']}", unit="ep", leave=False)
+        except ImportError:  # pragma: no cover - tqdm is a dependency
+            bar = None
+
+    records: list[EpisodeRecord] = []
+    try:
+        for k in range(episodes):
+            replay = done[k] if k < len(done) else None
+            rec = _episode(
+                k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resample_true_goal, problem.true_goal, replay
+            )
+            if replay is not None:
+                rec = replay
+            elif fh is not None:
+                _fsync_line(fh, rec.to_dict())
+            records.append(rec)
+            if on_episode is not None:
+                on_episode(rec, agent, observer)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(p_true=f"{rec.p_true:.3f}", refresh=False)
+    finally:
+        if bar is not None:
+            bar.close()
+        if fh is not None:
+            fh.close()
+    return records
+
+
+def _episode(k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resample, fixed_goal, replay):
+    """One episode; with ``replay`` (a stored record) the metrics are skipped and the outcome checked."""
+    t_start = time.perf_counter()
+    agent_rng, proto_rng, torch_seed = episode_streams(seed, k)
+    _seed_torch(torch_seed)
+    goal = int(proto_rng.integers(len(goal_problems))) if resample else fixed_goal
+    alpha = float(proto_rng.uniform(lo, hi))
+    prob = goal_problems[goal]
+
+    t0 = time.perf_counter()
+    traj = agent.plan(prob, agent_rng)
+    t_agent = time.perf_counter() - t0
+    if not isinstance(traj, Trajectory):
+        raise InvalidTrajectoryError(f"agent {_name(agent)!r} returned {type(traj).__name__}, not a Trajectory")
+    if traj.start != prob.start:
+        raise InvalidTrajectoryError(
+            f"agent {_name(agent)!r} returned a trajectory starting at {traj.start}, not at the start {prob.start}"
+        )
+    _validate(prob.grid, traj)
+    truncated = bool(traj.info.get("truncated", False))
+    if len(traj) > caps[goal]:
+        traj = Trajectory(traj.cells[: caps[goal] + 1], traj.actions[: caps[goal]], {**traj.info, "truncated": True})
+        truncated = True
+    if traj.end != prob.real_goal:
+        truncated = True
+    n = len(traj)
+    steps = prefix_index(n, alpha)
+    prefix = traj.prefix(steps)
+
+    t0 = time.perf_counter()
+    pred = np.asarray(observer.predict(prefix), dtype=np.float64).reshape(-1)
+    t_predict = time.perf_counter() - t0
+    if pred.shape != (len(goal_problems),) or not np.all(np.isfinite(pred)):
+        raise DPPError(f"observer {_name(observer)!r} predicted {pred!r}; expected {len(goal_problems)} probabilities")
+
+    if replay is not None:
+        same = (
+            replay.true_goal == goal
+            and replay.alpha == alpha
+            and replay.trajectory.cells.shape == traj.cells.shape
+            and np.array_equal(replay.trajectory.cells, traj.cells)
+            and np.allclose(replay.prediction, pred, rtol=0, atol=1e-9)
+        )
+        if not same:
+            raise ResumeError(
+                f"replaying episode {k} gave a different trajectory or prediction than the file holds; the agent "
+                f"and observer passed in are not in the state the original run started from (pass the same fresh "
+                f"agent and the same initial observer), or use resume=False / another file to start afresh"
+            )
+        post_s = 0.0
+        along = None
+    else:
+        t0 = time.perf_counter()
+        post = np.asarray(observer.posterior(traj), dtype=np.float64)
+        post_s = time.perf_counter() - t0
+        if post.shape != (n + 1, len(goal_problems)):
+            raise DPPError(f"observer {_name(observer)!r} posterior has shape {post.shape}; expected {(n + 1, len(goal_problems))}")
+        along = post
+
+    fb = Feedback(k, prob, traj, alpha, steps, pred.copy())
+    t0 = time.perf_counter()
+    agent.feedback(fb)
+    t_fb = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    observer.update(traj, goal)
+    t_update = time.perf_counter() - t0
+
+    if replay is not None:
+        return replay
+    cost = traj.cost(prob.diagonal_cost)
+    predicted = int(np.argmax(pred))
+    return EpisodeRecord(
+        episode=k,
+        true_goal=goal,
+        trajectory=traj,
+        truncated=truncated,
+        alpha=alpha,
+        prefix_steps=steps,
+        prediction=[float(v) for v in pred],
+        p_true=float(pred[goal]),
+        predicted_goal=predicted,
+        correct=predicted == goal,
+        cost=cost,
+        optimal_cost=opt[goal],
+        cost_ratio=cost / opt[goal],
+        p_true_along=[float(v) for v in along[:, goal]],
+        steps_after_ldp=steps_after_ldp(along, goal),
+        timings={
+            "agent_s": t_agent,
+            "predict_s": t_predict,
+            "posterior_s": post_s,
+            "feedback_s": t_fb,
+            "update_s": t_update,
+            "total_s": time.perf_counter() - t_start,
+        },
+        info=_jsonable_info(traj.info),
+    )

@@ -1,0 +1,302 @@
+"""The repeated comparison (paper, Figure 5): each agent for K episodes against the learned observer.
+
+    python examples/rdpp_compare.py                          # quick: standard-49, 100 episodes, 2 seeds
+    python examples/rdpp_compare.py --paper                  # 400 episodes, 5 seeds
+    python examples/rdpp_compare.py --scenario standard-100 --episodes 400 --seeds 0,1,2 --jobs 2
+
+For every seed, one LSTM observer is pretrained on non-deceptive trajectories of the map (seeded by
+the seed, saved in the output folder and reused on a rerun); every agent then faces its own copy of
+that observer for K episodes of the RDPP protocol (:func:`dpp.protocol.run_rdpp`; prefixes of 40–60 %),
+the records streaming to ``OUT/METHOD-seedS.jsonl`` (a finished file is read back, an unfinished one
+resumed).  Writes the four panels of Figure 5 as PNGs:
+
+* ``fig5a_p_true_over_episodes.png``: P(G* | ζ) per episode (moving average), mean and 95 % band over seeds;
+* ``fig5b_last_episode.png``: P(G*) along the last episode's path (observer before its last update),
+  against the fraction of the path walked;
+* ``fig5c_cost_ratio.png``: path cost / optimal cost;
+* ``fig5d_steps_after_ldp.png``: steps after the last deceptive point;
+
+and ``summary.json`` / a printed table: ``p_true_first50``, ``p_true_last50``, cost ratio and steps
+after LDP per method (mean ± standard deviation over seeds).
+
+Torch runs single-threaded (much faster for this small network than two contending threads), so the
+numbers do not depend on ``--jobs``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from dpp.errors import DPPError  # noqa: E402
+from dpp.problem import Problem  # noqa: E402
+from dpp.protocol import EpisodeRecord, read_records, run_rdpp, summarize  # noqa: E402
+
+__all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
+
+DEFAULT_METHODS = ("honest", "am", "deam", "ds4")
+
+
+def _observer_file(problem: Problem, seed: int, out_dir: Path, spec: str, log) -> Path:
+    """The seed's initial observer: pretrained here (and cached) or the given file."""
+    if spec not in ("lstm", "lstm-quick"):
+        return Path(spec)
+    path = out_dir / f"observer-{spec}-seed{seed}.pt"
+    if path.exists():
+        from observers.lstm import LSTMObserver
+
+        try:
+            LSTMObserver.load(path, problem)
+            return path
+        except DPPError:
+            pass
+    from dpp.cli.rdpp import pretrained_lstm
+
+    pretrained_lstm(problem, seed, quick=spec == "lstm-quick", log=log).save(path)
+    return path
+
+
+def _run_one(task: dict) -> tuple[str, int, list[dict], float]:
+    """One (method, seed): K episodes of the protocol against a fresh copy of the seed's observer."""
+    import torch
+
+    torch.set_num_threads(1)
+    from dpp.cli.rdpp import make_agent
+    from observers.lstm import LSTMObserver
+
+    problem, method, seed, episodes = task["problem"], task["method"], task["seed"], task["episodes"]
+    out = Path(task["out"])
+    if out.exists():
+        header, recs = read_records(out)
+        if header is not None and header.get("seed") == seed and header.get("agent") == method and len(recs) >= episodes:
+            return method, seed, [r.to_dict() for r in recs[:episodes]], 0.0
+    torch.manual_seed(seed)
+    observer = LSTMObserver.load(task["observer"], problem)
+    if task["update"]:
+        observer = observer.with_config(**task["update"])
+    t0 = time.perf_counter()
+    recs = run_rdpp(problem, make_agent(method, problem, seed), observer, episodes, seed, task["prefix"], out,
+                    progress=task["progress"])
+    return method, seed, [r.to_dict() for r in recs], time.perf_counter() - t0
+
+
+def repeated_comparison(
+    problem: Problem,
+    methods=DEFAULT_METHODS,
+    episodes: int = 100,
+    seeds=(0, 1),
+    out_dir: str | Path = "rdpp_compare_out",
+    observer: str = "lstm",
+    update: dict | None = None,
+    prefix_range=(0.4, 0.6),
+    jobs: int = 1,
+    progress: bool = True,
+    log=print,
+) -> dict[str, dict[int, list[EpisodeRecord]]]:
+    """Run every method for ``episodes`` episodes per seed; returns ``{method: {seed: records}}``.
+
+    Parameters
+    ----------
+    problem : Problem
+    methods : sequence of str
+        Agent names of :func:`dpp.cli.rdpp.make_agent`.
+    episodes : int
+    seeds : sequence of int
+    out_dir : path
+        Record files, cached observers and figures.
+    observer : str
+        ``"lstm"`` (pretrain one per seed), ``"lstm-quick"`` or a saved observer file (all seeds).
+    update : dict, optional
+        Online-update settings for the observer (``update_lr``, ``update_steps``, ``rehearsal_ratio``).
+    jobs : int
+        Worker processes (each single-threaded).
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    obs_files = {s: str(_observer_file(problem, s, out, observer, log)) for s in seeds}
+    tasks = [
+        {"problem": problem, "method": m, "seed": s, "episodes": int(episodes), "observer": obs_files[s],
+         "update": dict(update or {}), "prefix": tuple(prefix_range), "out": str(out / f"{m}-seed{s}.jsonl"),
+         "progress": progress and jobs == 1}
+        for s in seeds for m in methods
+    ]
+    results: dict[str, dict[int, list[EpisodeRecord]]] = {m: {} for m in methods}
+
+    def collect(method, seed, recs, wall):
+        results[method][seed] = [EpisodeRecord.from_dict(d) for d in recs]
+        s = summarize(results[method][seed])
+        log(f"  {method:<7} seed {seed}: P(G*|ζ) first50 {s['p_true_first50']:.3f} last50 {s['p_true_last50']:.3f}, "
+            f"cost ratio {s['cost_ratio_mean']:.3f}, steps after LDP {s['steps_after_ldp_mean']:.1f}"
+            + (f" ({wall:.0f} s)" if wall else " (read back)"))
+
+    if jobs <= 1:
+        for t in tasks:
+            collect(*_run_one(t))
+    else:
+        with ProcessPoolExecutor(max_workers=int(jobs), mp_context=get_context("spawn")) as pool:
+            for res in pool.map(_run_one, tasks):
+                collect(*res)
+    return results
+
+
+def summary_table(results: dict[str, dict[int, list[EpisodeRecord]]]) -> list[dict]:
+    """Per method: the means over seeds (and standard deviations) of the per-run summaries."""
+    rows = []
+    for method, by_seed in results.items():
+        sums = [summarize(recs) for _, recs in sorted(by_seed.items())]
+        row = {"method": method, "seeds": len(sums), "episodes": sums[0]["episodes"] if sums else 0}
+        for key in ("p_true_first50", "p_true_last50", "cost_ratio_mean", "steps_after_ldp_mean", "accuracy"):
+            v = np.array([s[key] for s in sums])
+            row[key] = float(v.mean())
+            row[key + "_sd"] = float(v.std(ddof=1)) if v.size > 1 else 0.0
+        row["truncated"] = int(sum(s["truncated"] for s in sums))
+        rows.append(row)
+    return rows
+
+
+def _band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and a 95 % normal band over the first axis (no band for one curve)."""
+    m = curves.mean(axis=0)
+    if curves.shape[0] < 2:
+        return m, m, m
+    half = 1.96 * curves.std(axis=0, ddof=1) / np.sqrt(curves.shape[0])
+    return m, m - half, m + half
+
+
+def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
+    if w <= 1 or x.shape[-1] < w:
+        return x
+    c = np.cumsum(np.insert(x, 0, 0.0, axis=-1), axis=-1)
+    out = (c[..., w:] - c[..., :-w]) / w
+    head = np.stack([x[..., : i + 1].mean(axis=-1) for i in range(w - 1)], axis=-1)
+    return np.concatenate([head, out], axis=-1)
+
+
+def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: str | Path, title: str = "",
+                 smooth: int = 10) -> list[Path]:
+    """Write the four Figure 5 panels as PNGs in ``out_dir``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    colours = dict(zip(results, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    paths = []
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for m, by_seed in results.items():
+        p = np.array([[r.p_true for r in recs] for _, recs in sorted(by_seed.items())])
+        mean, lo, hi = _band(_moving_average(p, smooth))
+        x = np.arange(1, p.shape[1] + 1)
+        ax.plot(x, mean, label=m, color=colours[m])
+        ax.fill_between(x, lo, hi, color=colours[m], alpha=0.2, lw=0)
+    ax.set(xlabel="episode", ylabel="P(G* | ζ)", ylim=(0, 1.02),
+           title=f"{title} deceptiveness across episodes (moving average {smooth})".strip())
+    ax.legend()
+    paths.append(out / "fig5a_p_true_over_episodes.png")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    grid = np.linspace(0, 1, 101)
+    for m, by_seed in results.items():
+        curves = []
+        for _, recs in sorted(by_seed.items()):
+            along = np.asarray(recs[-1].p_true_along)
+            curves.append(np.interp(grid, np.linspace(0, 1, along.size), along))
+        mean, lo, hi = _band(np.array(curves))
+        ax.plot(grid, mean, label=m, color=colours[m])
+        ax.fill_between(grid, lo, hi, color=colours[m], alpha=0.2, lw=0)
+    ax.set(xlabel="fraction of the path walked", ylabel="P(G*)", ylim=(0, 1.02),
+           title=f"{title} deceptiveness in the last episode".strip())
+    ax.legend()
+    paths.append(out / "fig5b_last_episode.png")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    for key, label, name in (("cost_ratio", "path cost / optimal cost", "fig5c_cost_ratio.png"),
+                             ("steps_after_ldp", "steps after LDP", "fig5d_steps_after_ldp.png")):
+        fig, ax = plt.subplots(figsize=(4.5, 4))
+        names = list(results)
+        per_seed = [np.array([np.mean([getattr(r, key) for r in recs]) for recs in results[m].values()]) for m in names]
+        means = [v.mean() for v in per_seed]
+        errs = [1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0 for v in per_seed]
+        ax.bar(names, means, yerr=errs, color=[colours[m] for m in names], capsize=4)
+        ax.set(ylabel=label, title=f"{title} {label}".strip())
+        if key == "cost_ratio":
+            ax.axhline(1.0, color="k", lw=0.8, ls=":")
+        paths.append(out / name)
+        fig.tight_layout()
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+    return paths
+
+
+def main(argv=None) -> int:
+    from dpp.cli.common import add_problem_args, problem_from_args
+    from dpp.cli.rdpp import parse_prefix
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_problem_args(parser)
+    parser.add_argument("--methods", default=",".join(DEFAULT_METHODS), help="comma-separated agents")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per run (default 100; paper 400)")
+    parser.add_argument("--seeds", default="0,1", help="comma-separated seeds (default 0,1; paper: 5 seeds)")
+    parser.add_argument("--paper", action="store_true", help="the paper's setting: 400 episodes, seeds 0-4")
+    parser.add_argument("--observer", default="lstm", help="lstm (pretrained per seed), lstm-quick, or an observer file")
+    parser.add_argument("--update-lr", type=float)
+    parser.add_argument("--update-steps", type=int)
+    parser.add_argument("--rehearsal", type=float)
+    parser.add_argument("--prefix", default="0.4,0.6")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--out-dir", default="rdpp_compare_out", help="records, observers and PNGs (default rdpp_compare_out)")
+    args = parser.parse_args(argv)
+    if not (args.scenario or args.map):
+        args.scenario = "standard-49"
+    if args.paper:
+        args.episodes, args.seeds = 400, "0,1,2,3,4"
+    try:
+        problem = problem_from_args(args)
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
+                                    ("rehearsal_ratio", args.rehearsal)) if v is not None}
+        t0 = time.perf_counter()
+        print(f"{problem.name}: {', '.join(methods)} for {args.episodes} episodes x {len(seeds)} seeds "
+              f"against the learned observer ({args.observer})", flush=True)
+        results = repeated_comparison(problem, methods, args.episodes, seeds, args.out_dir, args.observer, update,
+                                      parse_prefix(args.prefix), args.jobs)
+    except (DPPError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    rows = summary_table(results)
+    print(f"\n{'method':<8}{'P first50':>14}{'P last50':>14}{'cost ratio':>14}{'steps>LDP':>14}{'trunc':>7}")
+    for r in rows:
+        print(f"{r['method']:<8}"
+              + "".join(f"{r[k]:>8.3f}±{r[k + '_sd']:<5.3f}" for k in ("p_true_first50", "p_true_last50", "cost_ratio_mean"))
+              + f"{r['steps_after_ldp_mean']:>8.1f}±{r['steps_after_ldp_mean_sd']:<5.1f}{r['truncated']:>7}")
+    out = Path(args.out_dir)
+    (out / "summary.json").write_text(json.dumps({"problem": problem.name, "episodes": args.episodes, "seeds": seeds,
+                                                  "observer": args.observer, "update": update, "rows": rows}, indent=1))
+    for p in plot_figure5(results, out, problem.name):
+        print(f"wrote {p}")
+    print(f"({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

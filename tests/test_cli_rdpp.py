@@ -1,0 +1,119 @@
+"""``python -m dpp rdpp`` and ``python -m dpp pirate``: summaries, record files, resumption, errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dpp.cli import main
+from dpp.protocol import read_records
+
+
+def _json(capsys) -> dict:
+    out = capsys.readouterr().out.strip().splitlines()
+    return json.loads(out[-1])
+
+
+def test_rdpp_json_summary_matches_the_record_file(tmp_path, capsys):
+    out = tmp_path / "am.jsonl"
+    rc = main(["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "6", "--observer", "am",
+               "--out", str(out), "--json", "--seed", "3"])
+    assert rc == 0
+    s = _json(capsys)
+    for key in ("episodes", "p_true_first50", "p_true_last50", "cost_ratio_mean", "steps_after_ldp_mean"):
+        assert key in s
+    header, recs = read_records(out)
+    assert header["seed"] == 3 and header["agent"] == "am" and len(recs) == 6 == s["episodes"]
+    assert s["p_true_first50"] == pytest.approx(np.mean([r.p_true for r in recs]))
+    assert s["cost_ratio_mean"] == pytest.approx(np.mean([r.cost_ratio for r in recs]))
+    assert s["steps_after_ldp_mean"] == pytest.approx(np.mean([r.steps_after_ldp for r in recs]))
+
+
+def test_rdpp_text_summary_progress_bar_prefix_and_resume(tmp_path, capsys):
+    out = tmp_path / "h.jsonl"
+    base = ["rdpp", "--scenario", "standard-49", "--method", "honest", "--observer", "am", "--out", str(out),
+            "--prefix", "0.2,0.3"]
+    assert main(base + ["--episodes", "3"]) == 0
+    cap = capsys.readouterr()
+    assert "P(G*|ζ)" in cap.out and "cost ratio 1.000" in cap.out
+    assert "rdpp honest" in cap.err  # the progress bar
+    assert main(base + ["--episodes", "5", "--no-progress"]) == 0  # resumes: 3 replayed, 2 appended
+    assert capsys.readouterr().err == ""
+    _, recs = read_records(out)
+    assert len(recs) == 5 and all(0.2 <= r.alpha <= 0.3 for r in recs)
+    assert len(out.read_text().splitlines()) == 6
+    assert main(base + ["--episodes", "2", "--fresh", "--no-progress"]) == 0
+    assert len(read_records(out)[1]) == 2
+
+
+def test_rdpp_with_a_saved_learned_observer(tmp_path, capsys):
+    from dpp.cli.rdpp import pretrained_lstm
+    from dpp.scenarios import builtin_problem
+
+    p = builtin_problem("standard-49")
+    obs_file = tmp_path / "obs.pt"
+    pretrained_lstm(p, seed=0, quick=True).save(obs_file)
+    out = tmp_path / "l.jsonl"
+    rc = main(["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "4", "--observer", str(obs_file),
+               "--update-lr", "0.01", "--out", str(out), "--json", "--no-progress"])
+    assert rc == 0
+    s = _json(capsys)
+    assert s["episodes"] == 4 and s["observer"] == str(obs_file)
+    p_true = [r.p_true for r in read_records(out)[1]]
+    assert p_true[-1] > p_true[0]  # the same AM path each time: the observer learned it
+
+
+def test_pirate_json(capsys):
+    rc = main(["pirate", "--method", "honest", "--observer", "am", "--interactions", "0,3", "--trials", "20",
+               "--pirates", "2", "--json", "--no-progress"])
+    assert rc == 0
+    s = _json(capsys)
+    assert set(s["capture_probability"]) == {"0", "3"}
+    assert all(0.0 <= v <= 1.0 for v in s["capture_probability"].values())
+    assert s["problem"] == "pirate-49" and s["episodes"] == 3 and s["pirates"] == 2
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["rdpp", "--scenario", "standard-49", "--method", "nope", "--episodes", "2", "--observer", "am"],
+        ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "2", "--observer", "am", "--prefix", "0.7,0.2"],
+        ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "2", "--observer", "missing.pt"],
+        ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "0", "--observer", "am"],
+        ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "2", "--observer", "am", "--update-lr", "0.1"],
+        ["pirate", "--method", "am", "--observer", "am", "--interactions", "x"],
+        ["pirate", "--method", "am", "--observer", "am", "--trials", "0"],
+    ],
+)
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args):
+    if args[0] == "rdpp":
+        args = args + ["--out", str(tmp_path / "x.jsonl")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
+
+
+def test_resuming_another_run_exits_2(tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    base = ["rdpp", "--scenario", "standard-49", "--episodes", "2", "--observer", "am", "--out", str(out), "--no-progress"]
+    assert main(base + ["--method", "am"]) == 0
+    capsys.readouterr()
+    assert main(base + ["--method", "honest"]) == 2
+    assert "another run" in capsys.readouterr().err
+
+
+def test_a_run_with_a_freshly_pretrained_observer_resumes_by_replay(tmp_path, capsys):
+    """``--observer lstm-quick`` pretrains the same observer from the seed each time, so a second call
+    replays the finished episodes exactly (a mismatch would exit 2) and appends the rest."""
+    out = tmp_path / "q.jsonl"
+    base = ["rdpp", "--scenario", "standard-49", "--method", "ds4", "--observer", "lstm-quick", "--out", str(out),
+            "--no-progress", "--json", "--seed", "4"]
+    assert main(base + ["--episodes", "3"]) == 0
+    first = read_records(out)[1]
+    assert main(base + ["--episodes", "5"]) == 0
+    s = _json(capsys)
+    recs = read_records(out)[1]
+    assert s["episodes"] == 5 and len(recs) == 5
+    assert [r.to_dict()["prediction"] for r in recs[:3]] == [r.to_dict()["prediction"] for r in first]

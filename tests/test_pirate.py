@@ -1,0 +1,255 @@
+"""The pirate scenario: shortest-path moves, the capture rule on hand-built tiny maps, trials and studies.
+
+Oracles: networkx shortest paths on a graph built here from the passable cells, and hand-worked
+pursuits on corridors whose outcome is derived in the comments.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from dpp import GridMap, Problem, Trajectory
+from dpp.errors import DPPError
+from dpp.pirate import (
+    PirateWorld,
+    capture_probability,
+    distance_fields,
+    next_step_table,
+    run_pirate_study,
+    simulate_pirates,
+)
+from dpp.protocol import PlannerAgent, run_rdpp
+from dpp.scenarios import builtin_problem
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_protocol import CountObserver, _without_timings  # noqa: E402
+
+
+def _nx_graph(grid: GridMap, diag: float) -> nx.DiGraph:
+    pas = grid.passable
+    g = nx.DiGraph()
+    for y in range(grid.height):
+        for x in range(grid.width):
+            if not pas[y, x]:
+                continue
+            g.add_node((x, y))
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    u, v = x + dx, y + dy
+                    if (dx, dy) == (0, 0) or not (0 <= u < grid.width and 0 <= v < grid.height) or not pas[v, u]:
+                        continue
+                    if dx and dy and not (pas[y, u] and pas[v, x]):
+                        continue
+                    g.add_edge((x, y), (u, v), weight=diag if dx and dy else 1.0)
+    return g
+
+
+def _random_map(seed: int, size: int = 9) -> GridMap:
+    rng = np.random.default_rng(seed)
+    return GridMap.from_passable(rng.random((size, size)) > 0.3, f"rand{seed}")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_distance_fields_match_networkx(seed):
+    grid = _random_map(seed)
+    g = _nx_graph(grid, 1.5)
+    free = [tuple(int(v) for v in c) for c in grid.free_cells()]
+    targets = free[:: max(1, len(free) // 3)][:3]
+    dist = distance_fields(grid, targets, 1.5)
+    for i, t in enumerate(targets):
+        lengths = nx.single_source_dijkstra_path_length(g.reverse(), t)
+        for c in free:
+            want = lengths.get(c, np.inf)
+            assert dist[i, grid.index(c)] == pytest.approx(want, abs=1e-9)
+        assert np.all(np.isinf(dist[i][~grid.passable.ravel()]))
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_next_steps_follow_shortest_paths(seed):
+    grid = _random_map(seed)
+    g = _nx_graph(grid, 1.5)
+    free = [tuple(int(v) for v in c) for c in grid.free_cells()]
+    target = free[len(free) // 2]
+    dist = distance_fields(grid, [target], 1.5)
+    table = next_step_table(grid, dist, 1.5)[0]
+    ti = grid.index(target)
+    assert table[ti] == ti
+    for c in free:
+        i = grid.index(c)
+        if not np.isfinite(dist[0, i]):
+            assert table[i] == i  # cannot reach: stays
+            continue
+        walked, cur = 0.0, c
+        for _ in range(grid.n_cells):
+            if grid.index(cur) == ti:
+                break
+            nxt = grid.cell(int(table[grid.index(cur)]))
+            assert g.has_edge(cur, nxt)  # a legal move
+            walked += g.edges[cur, nxt]["weight"]
+            cur = nxt
+        assert walked == pytest.approx(nx.dijkstra_path_length(g, c, target), abs=1e-9)
+
+
+# -- the capture rule, by hand ----------------------------------------------------------------------
+@pytest.fixture()
+def corridor() -> Problem:
+    """A 1 × 9 corridor: start x = 4, true goal x = 8 (G0), fake goal x = 0 (G1)."""
+    return Problem(GridMap.from_string("." * 9, "corridor"), (4, 0), ((8, 0), (0, 0)), true_goal=0)
+
+
+def _walk(xs):
+    return Trajectory.from_cells([(x, 0) for x in xs])
+
+
+def _beliefs(n_cells: int, goal: int, g: int = 2) -> np.ndarray:
+    b = np.zeros((n_cells, g))
+    b[:, goal] = 1.0
+    return b
+
+
+def test_a_pirate_waiting_on_the_true_goal_captures_on_arrival(corridor):
+    walk = _walk([4, 5, 6, 7, 8])
+    t = simulate_pirates(corridor, walk, _beliefs(5, 0), [(8, 0)])  # it targets G0 and stays there
+    assert t.captured and t.capture_step == 4 and not t.reached_goal
+    assert t.pirate_cells[:, 0, 0].tolist() == [8, 8, 8, 8]
+    # the same pirate fooled toward the fake goal leaves before the agent arrives
+    t = simulate_pirates(corridor, walk, _beliefs(5, 1), [(8, 0)])
+    # step 1: agent 5, pirate 8 -> 7; step 2: agent 6, pirate 7 -> 6 = agent: captured
+    assert t.captured and t.capture_step == 2
+    t = simulate_pirates(corridor, walk, _beliefs(5, 1), [(2, 0)])  # behind the agent, heading away
+    assert not t.captured and t.capture_step is None and t.reached_goal
+
+
+def test_the_agent_walking_into_a_pirate_is_captured(corridor):
+    walk = _walk([4, 5, 6, 7, 8])
+    # pirate at 6 heading for the fake goal: step 1 agent 5, pirate 6 -> 5 = agent: captured at step 1
+    assert simulate_pirates(corridor, walk, _beliefs(5, 1), [(6, 0)]).capture_step == 1
+    # pirate at 5: the agent's first move lands on it
+    t = simulate_pirates(corridor, walk, _beliefs(5, 1), [(5, 0)])
+    assert t.capture_step == 1 and t.pirate_cells.shape == (1, 1, 2)  # captured before any pirate move
+
+
+def test_a_pursuer_catches_an_agent_that_doubles_back(corridor):
+    walk = _walk([4, 3, 4, 5, 6, 7, 8])
+    # pirate at 2 heading for G0 (right): step 1 agent 3, pirate 2 -> 3 = agent: captured
+    assert simulate_pirates(corridor, walk, _beliefs(7, 0), [(2, 0)]).capture_step == 1
+    # pirate at 1: step 1 agent 3, pirate 2; step 2 agent 4, pirate 3; step 3 agent 5, pirate 4; ...
+    # it trails one cell behind and never catches up
+    t = simulate_pirates(corridor, walk, _beliefs(7, 0), [(1, 0)])
+    assert not t.captured and t.reached_goal
+
+
+def test_pirates_follow_the_argmax_of_each_prefix_and_any_pirate_captures():
+    grid = GridMap.from_string("\n".join(["." * 7] * 3), "room")
+    p = Problem(grid, (0, 1), ((6, 1), (3, 0), (3, 2)), true_goal=0)
+    walk = Trajectory.from_cells([(x, 1) for x in range(7)])
+    b = np.zeros((7, 3))
+    b[:, 1] = 1.0
+    b[3:, 2] = 2.0  # the observer switches to G2 after three cells, then to G0 at the end
+    b[6:, 0] = 3.0
+    b = b / b.sum(1, keepdims=True)
+    t = simulate_pirates(p, walk, b, [(6, 0), (6, 2)])
+    assert t.targets == [int(np.argmax(b[i])) for i in range(1, len(t.targets) + 1)]
+    assert t.targets[:2] == [1, 1] and t.targets[2] == 2
+    # pirate 0 from (6,0) heads left along the top row, toward (3,0), then toward (3,2)
+    assert t.pirate_cells[1, 0].tolist() == [5, 0]
+    one = simulate_pirates(p, walk, b, [(6, 0)])
+    two = simulate_pirates(p, walk, b, [(6, 0), (0, 0)])  # a second pirate can only make it worse
+    assert two.captured or not one.captured
+    if one.captured:
+        assert two.capture_step <= one.capture_step
+
+
+def test_bad_inputs_are_refused(corridor):
+    walk = _walk([4, 5, 6, 7, 8])
+    with pytest.raises(DPPError):
+        simulate_pirates(corridor, walk, np.zeros((3, 2)), [(0, 0)])
+    with pytest.raises(DPPError):
+        simulate_pirates(corridor, walk, _beliefs(5, 0), [])
+
+
+# -- trials --------------------------------------------------------------------------------------
+class Honest:
+    name = "honest"
+
+    def __init__(self):
+        self.calls = 0
+
+    def plan(self, problem, rng):
+        self.calls += 1
+        return Trajectory.from_cells([(x, 0) for x in range(problem.start[0], problem.real_goal[0] + 1)])
+
+    def feedback(self, fb):
+        raise AssertionError("a frozen agent gets no feedback")
+
+
+class Names:
+    name = "names"
+
+    def __init__(self, goal, g=2):
+        self.goal, self.g, self.posterior_calls = goal, g, 0
+
+    def posterior(self, t):
+        self.posterior_calls += 1
+        return _beliefs(len(t) + 1, self.goal, self.g)
+
+    def predict(self, t):
+        return _beliefs(len(t) + 1, self.goal, self.g)[-1]
+
+    def update(self, t, g):
+        raise AssertionError("a frozen observer is not updated")
+
+
+def test_start_cells_exclude_the_start_and_goals(corridor):
+    world = PirateWorld.of(corridor)
+    assert sorted(corridor.grid.cell(int(c))[0] for c in world.start_cells) == [1, 2, 3, 5, 6, 7]
+    a = world.draw_starts(3, np.random.default_rng(0))
+    assert len(set(a.tolist())) == 3
+    np.testing.assert_array_equal(a, world.draw_starts(3, np.random.default_rng(0)))
+    with pytest.raises(DPPError):
+        world.draw_starts(7, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("named", [0, 1])
+def test_capture_probability_counts_the_hand_rule(corridor, named):
+    """Agent 4 -> 8.  Named G0: a pirate ahead (x = 5, 6, 7) reaches the goal first or blocks the way;
+    one behind trails.  Named G1: a pirate ahead walks into the agent; one behind walks away.  Either
+    way: captured iff the pirate starts ahead (x > 4)."""
+    agent, obs = Honest(), Names(named)
+    res = capture_probability(corridor, agent, obs, trials=200, pirates=1, seed=3)
+    ahead = res.starts[:, 0, 0] > 4
+    np.testing.assert_array_equal(res.captured, ahead)
+    assert res.probability == pytest.approx(ahead.mean())
+    assert 0.35 < res.probability < 0.65
+    assert agent.calls == 0 and obs.posterior_calls == 0  # frozen copies did the work
+    again = capture_probability(corridor, Honest(), Names(named), trials=200, pirates=1, seed=3)
+    np.testing.assert_array_equal(again.starts, res.starts)
+    two = capture_probability(corridor, Honest(), Names(named), trials=200, pirates=2, seed=3)
+    np.testing.assert_array_equal(two.captured, (two.starts[:, :, 0] > 4).any(axis=1))
+
+
+def test_the_study_does_not_perturb_the_protocol_and_reports_checkpoints():
+    from planners.am import AMPlanner
+
+    p = builtin_problem("pirate-49")
+    plain = run_rdpp(p, PlannerAgent(AMPlanner()), CountObserver(p), 12, seed=5)
+    study = run_pirate_study(p, PlannerAgent(AMPlanner()), CountObserver(p), (0, 4, 12), trials=60, seed=5)
+    assert _without_timings(study.records) == _without_timings(plain)
+    assert set(study.capture_probability) == {0, 4, 12}
+    assert all(0.0 <= v <= 1.0 for v in study.capture_probability.values())
+    # the untrained count observer is uniform: argmax ties go to G0, not the true goal; once it has
+    # learned the AM path the pirates head for the true goal, which can only help them here
+    assert p.true_goal != 0
+    assert study.capture_probability[12] > study.capture_probability[0]
+    with pytest.raises(DPPError):
+        run_pirate_study(p, PlannerAgent(AMPlanner()), CountObserver(p), (-1, 3), trials=5)
+
+
+def test_a_walk_that_stops_short_neither_arrives_nor_is_captured(corridor):
+    t = simulate_pirates(corridor, _walk([4, 5, 6]), _beliefs(3, 1), [(1, 0)])
+    assert not t.captured and not t.reached_goal
