@@ -1,12 +1,19 @@
 """Compare the deceptive planners on one problem: cost, deceptiveness, steps after LDP, time.
 
-    python examples/compare.py                       # built-in scenario standard-49
+    python examples/compare.py                       # built-in scenario standard-49 (seconds)
     python examples/compare.py --scenario standard-100 --observer deam
     python examples/compare.py --map ../shared/maps/drl/49_low.map --start 32,38 --goals 23,3 11,9 44,30
+    python examples/compare.py --repeated            # + the repeated comparison (RDPP, a few minutes)
+    python examples/compare.py --paper --jobs 2      # + the paper's 400 episodes x 5 seeds
 
-Runs honest, AM, DEAM and Masters & Sardina ds1-ds4, prints a table (cost ratio, P(true goal) at
-25/50/75 % of the path, steps after the last deceptive point, planning time) and writes one PNG with
-the paths and the P(true goal) curves under the chosen cost-based observer.
+Single shot: runs honest, AM, DEAM and Masters & Sardina ds1-ds4, prints a table (cost ratio,
+P(true goal) at 25/50/75 % of the path, steps after the last deceptive point, planning time) and
+writes one PNG with the paths and the P(true goal) curves under the chosen cost-based observer.
+
+Repeated (``--repeated`` / ``--paper``): honest, AM, DEAM and ds4 for K episodes of the RDPP protocol
+against the learned LSTM observer, which is fine-tuned after every episode; writes the paper's
+Figure 5 panels as PNGs (``--learned-observer`` picks it; see ``examples/rdpp_compare.py``, whose options ``--episodes``, ``--seeds``,
+``--jobs``, ``--out-dir``, ``--methods``, ``--rehearsal``, ... are passed through).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from dpp.cli.common import COST_OBSERVERS, METHODS, add_problem_args, make_cost_observer, make_planner, problem_from_args  # noqa: E402
 from dpp.errors import DPPError  # noqa: E402
@@ -67,7 +75,15 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="compare.png", help="PNG to write (default compare.png)")
     parser.add_argument("--json", metavar="FILE", help="also write the table as JSON")
-    args = parser.parse_args(argv)
+    parser.add_argument("--repeated", action="store_true",
+                        help="also run the repeated comparison against the learned observer (a few minutes)")
+    parser.add_argument("--paper", action="store_true", help="the repeated comparison at the paper's 400 episodes x 5 seeds")
+    parser.add_argument("--learned-observer", default="lstm", metavar="SPEC",
+                        help="observer of the repeated comparison: lstm (pretrained per seed), lstm-quick, or a file")
+    args, passthrough = parser.parse_known_args(argv)
+    repeated = args.repeated or args.paper
+    if passthrough and not repeated:
+        parser.error(f"unrecognized arguments: {' '.join(passthrough)} (options of the repeated comparison need --repeated)")
     if not (args.scenario or args.map):
         args.scenario = "standard-49"
     try:
@@ -87,7 +103,23 @@ def main(argv=None) -> int:
     print(f"wrote {args.out}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
+    if repeated:
+        import rdpp_compare
+
+        print()
+        extra = ["--observer", args.learned_observer] + (["--paper"] if args.paper else [])
+        return rdpp_compare.main(_problem_argv(args) + passthrough + extra)
     return 0
+
+
+def _problem_argv(args) -> list[str]:
+    """The problem options again, for the repeated comparison."""
+    out = ["--scenario", args.scenario] if args.scenario else ["--map", args.map, "--start", args.start, "--goals", *args.goals]
+    if args.true_goal is not None:
+        out += ["--true-goal", str(args.true_goal)]
+    if args.diagonal_cost is not None:
+        out += ["--diagonal-cost", str(args.diagonal_cost)]
+    return out
 
 
 if __name__ == "__main__":

@@ -334,12 +334,17 @@ def test_planner_agent_ends_each_episode_and_deam_schedules_continue(small):
     assert calls == ["plan", "end"] * 4 and agent.name == "P"
     assert agent.history == [pytest.approx(1 / 3)] * 4
 
-    deam = make_agent("deam")
+    deam = make_agent("deam", deam_warmup=0)
     recs = run_rdpp(small, deam, Uniform(3), 5, seed=0)
     assert deam.planner.mode == "softmax"
     assert deam.planner.tau == pytest.approx(0.99 ** 5)
     assert deam.planner.prune == pytest.approx(-20.0 * 0.975 ** 5)
     assert [r.info["tau"] for r in recs] == pytest.approx([0.99 ** k for k in range(5)])
+
+    trained = make_agent("deam")  # default: the schedules start as after 200 training episodes
+    recs = run_rdpp(small, trained, Uniform(3), 3, seed=0)
+    assert [r.info["tau"] for r in recs] == pytest.approx([0.99 ** k for k in range(200, 203)])
+    assert trained.planner.prune == pytest.approx(-20.0 * 0.975 ** 203)
 
 
 @pytest.mark.parametrize("method", ["honest", "am", "deam", "ds4"])

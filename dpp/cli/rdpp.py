@@ -37,6 +37,12 @@ __all__ = [
 
 #: DEAM in the repeated setting: stochastic (softmax) selection, the reference schedules per episode.
 DEAM_RDPP_SETTINGS = {"mode": "softmax", "tau": 1.0, "tau_decay": 0.99, "prune": -20.0, "prune_decay": 0.975}
+#: DEAM enters the repeated game as a trained agent: its schedules start where this many training
+#: episodes of the reference schedule leave them (τ = 0.99^200 ≈ 0.134, c = −20·0.975^200 ≈ −0.126) and
+#: keep decaying across RDPP episodes.  With exact Q fields, DEAM's training only anneals τ and c, so
+#: this equals a DEAM agent trained for 200 episodes.  From the untrained start (0) most of the first
+#: hundred walks wander to the step cap (cost ratio ≈ 5).
+DEAM_RDPP_WARMUP = 200
 
 _AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
 
@@ -51,8 +57,11 @@ def agent_methods() -> tuple[str, ...]:
     return tuple(METHODS) + tuple(n for n in _AGENT_FACTORIES if n not in METHODS)
 
 
-def make_agent(method: str, problem: Problem | None = None, seed: int = 0):
+def make_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_warmup: int = DEAM_RDPP_WARMUP):
     """A protocol agent by name (see the module docstring).
+
+    ``deam_warmup`` is the number of reference-schedule episodes DEAM's τ and c are advanced by before
+    the first RDPP episode (see :data:`DEAM_RDPP_WARMUP`).
 
     Raises
     ------
@@ -64,7 +73,12 @@ def make_agent(method: str, problem: Problem | None = None, seed: int = 0):
     if method == "deam":
         from planners.deam import DEAMPlanner
 
-        return PlannerAgent(DEAMPlanner(**DEAM_RDPP_SETTINGS), name="deam")
+        if deam_warmup < 0:
+            raise CLIError(f"--deam-warmup must be >= 0, got {deam_warmup}")
+        planner = DEAMPlanner(**DEAM_RDPP_SETTINGS)
+        for _ in range(int(deam_warmup)):
+            planner.end_episode()
+        return PlannerAgent(planner, name="deam")
     if method in METHODS:
         return PlannerAgent(make_planner(method), name=method)
     raise CLIError(f"unknown method {method!r}; choose one of {', '.join(agent_methods())}")
@@ -160,6 +174,9 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rehearsal", type=float, help="rehearsal trajectories per online one (learned observer)")
     p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
                    help="cut an episode of the protocol after F × the optimal cost in moves (default 8)")
+    p.add_argument("--deam-warmup", type=int, default=DEAM_RDPP_WARMUP, metavar="N",
+                   help=f"DEAM's schedules start as after N reference training episodes (default {DEAM_RDPP_WARMUP}; "
+                        "0 = untrained)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1: fastest for the small observer network)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -219,7 +236,7 @@ def _setup(args, problem: Problem):
         raise CLIError(f"unknown method {args.method!r}; choose one of {', '.join(agent_methods())}")
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
                                 ("rehearsal_ratio", args.rehearsal)) if v is not None}
-    agent = make_agent(args.method, problem, args.seed)
+    agent = make_agent(args.method, problem, args.seed, deam_warmup=args.deam_warmup)
     observer = make_observer(args.observer, problem, args.seed, log=None if args.json else _log, **update)
     return prefix, agent, observer
 
