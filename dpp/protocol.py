@@ -450,20 +450,6 @@ def optimal_cost(problem: Problem, goal: int | None = None) -> float:
     return float(d[problem.grid.index(problem.start)])
 
 
-def _validate(grid, traj: Trajectory) -> None:
-    """Vectorised legality check; on failure ``Trajectory.validate`` raises the descriptive error."""
-    c = traj.cells
-    x, y = c[:, 0], c[:, 1]
-    ok = bool(np.all((x >= 0) & (x < grid.width) & (y >= 0) & (y < grid.height)))
-    if ok:
-        flat = y * grid.width + x
-        ok = bool(grid.passable.ravel()[flat].all()) and bool(
-            np.all(grid.neighbours(8, False)[flat[:-1], traj.actions] == flat[1:])
-        )
-    if not ok:
-        traj.validate(grid)
-
-
 def _name(obj) -> str:
     return str(getattr(obj, "name", None) or type(obj).__name__)
 
@@ -665,7 +651,7 @@ def _episode(k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resampl
         raise InvalidTrajectoryError(
             f"agent {_name(agent)!r} returned a trajectory starting at {traj.start}, not at the start {prob.start}"
         )
-    _validate(prob.grid, traj)
+    traj.validate(prob.grid)
     truncated = bool(traj.info.get("truncated", False))
     if len(traj) > caps[goal]:
         traj = Trajectory(traj.cells[: caps[goal] + 1], traj.actions[: caps[goal]], {**traj.info, "truncated": True})

@@ -95,11 +95,15 @@ class Trajectory:
 
     def invalid_reason(self, grid: GridMap, connectivity: int = 8, corner_cutting: bool = False) -> str | None:
         """Why this walk is illegal on ``grid`` (None when it is legal)."""
-        for i, cell in enumerate(self.cells):
-            if not grid.in_bounds(cell):
-                return f"cell {tuple(int(v) for v in cell)} (index {i}) is outside the {grid.width} x {grid.height} map"
-            if not grid.is_passable(cell):
-                return f"cell {tuple(int(v) for v in cell)} (index {i}) is blocked"
+        x, y = self.cells[:, 0], self.cells[:, 1]
+        inside = (x >= 0) & (x < grid.width) & (y >= 0) & (y < grid.height)
+        if not inside.all():
+            i = int(np.flatnonzero(~inside)[0])
+            return f"cell {(int(x[i]), int(y[i]))} (index {i}) is outside the {grid.width} x {grid.height} map"
+        free = grid.passable[y, x]
+        if not free.all():
+            i = int(np.flatnonzero(~free)[0])
+            return f"cell {(int(x[i]), int(y[i]))} (index {i}) is blocked"
         nbr = grid.neighbours(connectivity, corner_cutting)
         flat = self.flat(grid)
         ok = nbr[flat[:-1], self.actions] == flat[1:]
