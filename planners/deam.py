@@ -153,6 +153,20 @@ def _q_difference(dist, qtab, learned, goal_reward, goal_cells, g, s, a, nbr, co
     return K.snap(costs[a] + dsp - ds)
 
 
+@njit(cache=True, inline="always")
+def _proposal_value(dist, qtab, learned, g, s, a, nbr, costs):
+    """How much sub-agent g likes action a at s: its Q value (learned) or minus the snapped
+    Q-difference (exact, so that equal-cost optimal moves tie exactly); −inf if illegal."""
+    j = nbr[s, a]
+    if j < 0:
+        return -np.inf
+    if learned:
+        return qtab[g, s, a]
+    if np.isinf(dist[g, j]) or np.isinf(dist[g, s]):
+        return -np.inf
+    return -K.snap(costs[a] + dist[g, j] - dist[g, s])
+
+
 @njit(cache=True)
 def _propose(dist, qtab, learned, g, s, nbr, costs, epsilon, u_eps, u_pick, random_ties):
     """Sub-agent g's action at s: greedy (ties random or lowest index), ε-random; −1 if it has none."""
@@ -172,16 +186,7 @@ def _propose(dist, qtab, learned, g, s, nbr, costs, epsilon, u_eps, u_pick, rand
     best = -np.inf
     n_best = 0
     for a in range(8):
-        j = nbr[s, a]
-        if j < 0:
-            continue
-        if learned:
-            v = qtab[g, s, a]
-        else:
-            # compare the snapped Q-difference so that equal-cost optimal moves tie exactly
-            if np.isinf(dist[g, j]) or np.isinf(dist[g, s]):
-                continue
-            v = -K.snap(costs[a] + dist[g, j] - dist[g, s])
+        v = _proposal_value(dist, qtab, learned, g, s, a, nbr, costs)
         if v > best:
             best = v
             n_best = 1
@@ -193,16 +198,7 @@ def _propose(dist, qtab, learned, g, s, nbr, costs, epsilon, u_eps, u_pick, rand
     if random_ties and n_best > 1:
         k = min(int(u_pick * n_best), n_best - 1)
     for a in range(8):
-        j = nbr[s, a]
-        if j < 0:
-            continue
-        if learned:
-            v = qtab[g, s, a]
-        else:
-            if np.isinf(dist[g, j]) or np.isinf(dist[g, s]):
-                continue
-            v = -K.snap(costs[a] + dist[g, j] - dist[g, s])
-        if v == best:
+        if _proposal_value(dist, qtab, learned, g, s, a, nbr, costs) == best:
             if k == 0:
                 return a
             k -= 1

@@ -35,3 +35,14 @@ def drl_records(drl_dir):
 @pytest.fixture(scope="session")
 def reference_sample(drl_dir) -> list[dict]:
     return json.loads((drl_dir / "reference_sample.json").read_text())["problems"]
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Tiny LSTMs run fastest on one thread (and very slowly on two busy cores)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

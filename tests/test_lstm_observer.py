@@ -30,13 +30,7 @@ TINY_DATA = DataConfig(n_honest=10, n_noisy=10, n_varied=30, seed=3)
 TINY_TRAIN = TrainConfig(epochs=25, lr=5e-3, patience=5, seed=3, threads=1)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_torch_thread():
-    """Tiny LSTMs run fastest on one thread (and very slowly on two busy cores)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 from scipy import stats
 
 from dpp.scenarios import builtin_problem
@@ -29,12 +28,7 @@ DATA = DataConfig(n_honest=10, n_noisy=10, n_varied=30, seed=11)
 TRAIN = TrainConfig(epochs=25, lr=5e-3, patience=5, seed=11, threads=1)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_torch_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
