@@ -454,6 +454,62 @@ def _name(obj) -> str:
     return str(getattr(obj, "name", None) or type(obj).__name__)
 
 
+def describe(obj) -> dict:
+    """The settings of an agent or observer, as recorded in the header of a run.
+
+    Uses ``obj.describe()`` when it exists; otherwise ``obj.config.to_dict()`` (learned observers) and
+    the public scalar attributes of ``obj`` and of a wrapped ``obj.planner`` (e.g. DEAM's starting
+    τ and c).  Two runs with different settings thus never pass for one another on resume.
+    """
+    if callable(getattr(obj, "describe", None)):
+        return dict(obj.describe())
+    out: dict = {"class": type(obj).__name__}
+    config = getattr(obj, "config", None)
+    if callable(getattr(config, "to_dict", None)):
+        out["config"] = config.to_dict()
+    for owner, prefix in ((obj, ""), (getattr(obj, "planner", None), "planner.")):
+        if owner is None:
+            continue
+        if prefix:
+            out["planner.class"] = type(owner).__name__
+        for k, v in sorted(vars(owner).items()):
+            if not k.startswith("_") and isinstance(v, (bool, int, float, str)) and k != "name":
+                out[prefix + k] = v if not isinstance(v, float) or math.isfinite(v) else str(v)
+    return out
+
+
+#: Header keys that must agree for a file to be resumed or read back as the same run.
+RUN_KEYS = ("format", "problem", "seed", "prefix_range", "resample_true_goal", "step_cap_factor", "agent",
+            "observer", "agent_settings", "observer_settings")
+
+
+def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 0.6), resample_true_goal: bool = False,
+               step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR) -> dict:
+    """The header line :func:`run_rdpp` writes for these arguments (before the first episode)."""
+    lo, hi = _check_prefix_range(prefix_range)
+    return {
+        "type": "header",
+        "format": RECORD_FORMAT,
+        "problem": problem_fingerprint(problem),
+        "seed": int(seed),
+        "prefix_range": [lo, hi],
+        "resample_true_goal": bool(resample_true_goal),
+        "step_cap_factor": float(step_cap_factor),
+        "agent": _name(agent),
+        "observer": _name(observer),
+        "agent_settings": describe(agent),
+        "observer_settings": describe(observer),
+    }
+
+
+def header_differences(old: dict | None, new: dict) -> list[str]:
+    """The :data:`RUN_KEYS` on which two headers disagree (all of them when ``old`` is None)."""
+    if old is None:
+        return list(RUN_KEYS)
+    norm = lambda v: json.loads(json.dumps(v))  # noqa: E731 - tuples vs lists, as written to the file
+    return [k for k in RUN_KEYS if norm(old.get(k)) != norm(new.get(k))]
+
+
 def _fsync_line(fh, obj: dict) -> None:
     fh.write(json.dumps(obj) + "\n")
     fh.flush()
@@ -560,17 +616,7 @@ def run_rdpp(
     opt = [optimal_cost(problem, g) for g in range(problem.n_goals)]
     caps = [max(1, int(math.ceil(step_cap_factor * c - 1e-9))) for c in opt]
 
-    header = {
-        "type": "header",
-        "format": RECORD_FORMAT,
-        "problem": problem_fingerprint(problem),
-        "seed": seed,
-        "prefix_range": [lo, hi],
-        "resample_true_goal": bool(resample_true_goal),
-        "step_cap_factor": float(step_cap_factor),
-        "agent": _name(agent),
-        "observer": _name(observer),
-    }
+    header = run_header(problem, agent, observer, seed, (lo, hi), resample_true_goal, step_cap_factor)
 
     done: list[EpisodeRecord] = []
     fh = None
@@ -580,8 +626,7 @@ def run_rdpp(
             old_header, done, good = _read(path)
             if old_header is None:
                 raise ResumeError(f"{path} has no RDPP header line; remove it or pass resume=False to overwrite it")
-            keys = ("format", "problem", "seed", "prefix_range", "resample_true_goal", "step_cap_factor", "agent", "observer")
-            diff = [k for k in keys if json.loads(json.dumps(old_header.get(k))) != json.loads(json.dumps(header[k]))]
+            diff = header_differences(old_header, header)
             if diff:
                 raise ResumeError(
                     f"{path} holds another run (different {', '.join(diff)}); use another --out file or "

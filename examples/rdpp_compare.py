@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dpp.errors import DPPError  # noqa: E402
 from dpp.problem import Problem  # noqa: E402
-from dpp.protocol import EpisodeRecord, read_records, run_rdpp, summarize  # noqa: E402
+from dpp.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
 
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
 
@@ -71,20 +71,22 @@ def _run_one(task: dict) -> tuple[str, int, list[dict], float]:
 
     torch.set_num_threads(1)
     from dpp.cli.rdpp import make_agent
+    from dpp.cli.rdpp import with_update_settings as make_observer_settings
     from observers.lstm import LSTMObserver
 
     problem, method, seed, episodes = task["problem"], task["method"], task["seed"], task["episodes"]
     out = Path(task["out"])
-    if out.exists():
-        header, recs = read_records(out)
-        if header is not None and header.get("seed") == seed and header.get("agent") == method and len(recs) >= episodes:
-            return method, seed, [r.to_dict() for r in recs[:episodes]], 0.0
     torch.manual_seed(seed)
     observer = LSTMObserver.load(task["observer"], problem)
-    if task["update"]:
-        observer = observer.with_config(**task["update"])
+    observer = make_observer_settings(observer, task["update"])
+    agent = make_agent(method, problem, seed)
+    if out.exists():  # a finished run with the same settings is read back instead of replayed
+        header, recs = read_records(out)
+        same = not header_differences(header, run_header(problem, agent, observer, seed, task["prefix"]))
+        if same and len(recs) >= episodes:
+            return method, seed, [r.to_dict() for r in recs[:episodes]], 0.0
     t0 = time.perf_counter()
-    recs = run_rdpp(problem, make_agent(method, problem, seed), observer, episodes, seed, task["prefix"], out,
+    recs = run_rdpp(problem, agent, observer, episodes, seed, task["prefix"], out,
                     progress=task["progress"])
     return method, seed, [r.to_dict() for r in recs], time.perf_counter() - t0
 
@@ -260,7 +262,8 @@ def main(argv=None) -> int:
     parser.add_argument("--observer", default="lstm", help="lstm (pretrained per seed), lstm-quick, or an observer file")
     parser.add_argument("--update-lr", type=float)
     parser.add_argument("--update-steps", type=int)
-    parser.add_argument("--rehearsal", type=float)
+    parser.add_argument("--rehearsal", type=float, default=None,
+                        help="pretraining paths rehearsed per online update (default 4; 0 = the paper's literal protocol)")
     parser.add_argument("--prefix", default="0.4,0.6")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--out-dir", default="rdpp_compare_out", help="records, observers and PNGs (default rdpp_compare_out)")
@@ -273,8 +276,10 @@ def main(argv=None) -> int:
         problem = problem_from_args(args)
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-        update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
-                                    ("rehearsal_ratio", args.rehearsal)) if v is not None}
+        from dpp.cli.rdpp import RDPP_REHEARSAL
+
+        update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps)) if v is not None}
+        update["rehearsal_ratio"] = RDPP_REHEARSAL if args.rehearsal is None else args.rehearsal
         t0 = time.perf_counter()
         print(f"{problem.name}: {', '.join(methods)} for {args.episodes} episodes x {len(seeds)} seeds "
               f"against the learned observer ({args.observer})", flush=True)

@@ -25,3 +25,25 @@ def test_compare_runs_every_planner_and_writes_png(tmp_path, capsys):
     assert png.read_bytes()[:4] == b"\x89PNG"
     out = capsys.readouterr().out
     assert "ds4" in out and "P@50%" in out
+
+
+def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, capsys):
+    compare = _load("compare")
+    out = tmp_path / "rq"
+    argv = ["--out", str(tmp_path / "c.png"), "--repeated", "--episodes", "4", "--seeds", "0",
+            "--methods", "honest,am", "--learned-observer", "lstm-quick", "--out-dir", str(out)]
+    assert compare.main(argv) == 0
+    pngs = sorted(p.name for p in out.glob("fig5*.png"))
+    assert pngs == ["fig5a_p_true_over_episodes.png", "fig5b_last_episode.png", "fig5c_cost_ratio.png",
+                    "fig5d_steps_after_ldp.png"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["method"] for r in summary["rows"]] == ["honest", "am"]
+    assert summary["update"]["rehearsal_ratio"] == 4.0
+    capsys.readouterr()
+    assert compare.main(argv) == 0  # same settings: the finished runs are read back
+    assert "read back" in capsys.readouterr().out
+    # other settings: never mistaken for the old runs (refused, nothing overwritten)
+    before = (out / "honest-seed0.jsonl").read_bytes()
+    assert compare.main(argv + ["--rehearsal", "0"]) == 2
+    assert "different observer_settings" in capsys.readouterr().err
+    assert (out / "honest-seed0.jsonl").read_bytes() == before

@@ -33,6 +33,9 @@ __all__ = [
     "parse_prefix",
     "parse_interactions",
     "DEAM_RDPP_SETTINGS",
+    "DEAM_RDPP_WARMUP",
+    "RDPP_REHEARSAL",
+    "with_update_settings",
 ]
 
 #: DEAM in the repeated setting: stochastic (softmax) selection, the reference schedules per episode.
@@ -43,6 +46,12 @@ DEAM_RDPP_SETTINGS = {"mode": "softmax", "tau": 1.0, "tau_decay": 0.99, "prune":
 #: this equals a DEAM agent trained for 200 episodes.  From the untrained start (0) most of the first
 #: hundred walks wander to the step cap (cost ratio ≈ 5).
 DEAM_RDPP_WARMUP = 200
+#: Rehearsal pretraining paths mixed into each online update of a learned observer in the experiments.
+#: With 0 (the paper's literal protocol) the true goal never changes, so the observer's best answer is
+#: a constant: on standard-49 it says G* from the start cell on within ~20 episodes for every agent
+#: (P(G*|ζ) = 1.000 over the last 50 of 400 episodes, P(G*) = 0.99 before the first move).  With 4 it
+#: keeps recognising the other goals and learns gradually, as in the paper's Figure 5.
+RDPP_REHEARSAL = 4.0
 
 _AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
 
@@ -120,9 +129,11 @@ def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, **update
     """An observer: ``lstm`` (pretrained here), ``lstm-quick``, a saved observer file, or a cost-based name.
 
     ``update`` (``update_lr``, ``update_steps``, ``rehearsal_ratio``, ...) overrides the online-update
-    settings of a learned observer.
+    settings of a learned observer; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`.
     """
     if spec in COST_OBSERVERS:
+        if update.get("rehearsal_ratio") is None:
+            update.pop("rehearsal_ratio", None)
         if update:
             raise CLIError(f"the cost-based observer {spec!r} does not learn; drop the online-update options")
         return make_cost_observer(spec, problem)
@@ -137,7 +148,15 @@ def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, **update
         from observers.lstm import LSTMObserver
 
         obs = LSTMObserver.load(path, problem)
-    return obs.with_config(**update) if update else obs
+    return with_update_settings(obs, update)
+
+
+def with_update_settings(observer, update: dict):
+    """A learned observer with its online-update settings overridden (rehearsal default :data:`RDPP_REHEARSAL`)."""
+    update = dict(update)
+    if update.get("rehearsal_ratio") is None:
+        update["rehearsal_ratio"] = RDPP_REHEARSAL
+    return observer.with_config(**update)
 
 
 def parse_prefix(text: str) -> tuple[float, float]:
@@ -171,7 +190,10 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
     p.add_argument("--update-lr", type=float, help="online learning rate of a learned observer")
     p.add_argument("--update-steps", type=int, help="gradient steps per online update of a learned observer")
-    p.add_argument("--rehearsal", type=float, help="rehearsal trajectories per online one (learned observer)")
+    p.add_argument("--rehearsal", type=float, metavar="R",
+                   help=f"pretraining paths rehearsed per online update of a learned observer (default "
+                        f"{RDPP_REHEARSAL:g}; 0 = the paper's literal protocol, where the observer collapses to a "
+                        "constant answer)")
     p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
                    help="cut an episode of the protocol after F × the optimal cost in moves (default 8)")
     p.add_argument("--deam-warmup", type=int, default=DEAM_RDPP_WARMUP, metavar="N",
