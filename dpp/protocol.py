@@ -84,6 +84,10 @@ __all__ = [
     "problem_fingerprint",
     "optimal_cost",
     "freeze",
+    "describe",
+    "run_header",
+    "header_differences",
+    "RUN_KEYS",
 ]
 
 #: Default step cap, in multiples of the optimal cost: above DEAM's own cap (4 x optimal steps + 50,
