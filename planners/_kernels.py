@@ -202,7 +202,7 @@ def q_values(dist_g, nbr, costs):
 
 
 @njit(cache=True)
-def q_differences_along(dist, nbr_unused, costs, cells, actions):
+def q_differences_along(dist, costs, cells, actions):
     """Snapped Q-differences V_g(s_t) - Q_g(s_t, a_t) for every step and goal.  Shape (T, G).
 
     ``cells`` has T + 1 flat indices, ``actions`` T action indices (consistent with ``cells``).

@@ -74,11 +74,9 @@ def cost_to_go(
     3.0
     """
     targets = _goal_indices(grid, goals)
-    nbr = grid.neighbours(connectivity, corner_cutting)
     pred = _pred_table(grid, connectivity, corner_cutting)
     out = np.empty((targets.size, grid.n_cells), dtype=np.float64)
     K.dijkstra_to_targets(pred, move_costs(diagonal_cost), targets, out)
-    del nbr
     return out.reshape(targets.size, grid.height, grid.width)
 
 
@@ -161,7 +159,7 @@ class CostFields:
             If the trajectory leaves the map or makes an illegal move.
         """
         trajectory.validate(self.grid)
-        return K.q_differences_along(self.dist, self.nbr, self.costs, trajectory.flat(self.grid), trajectory.actions)
+        return K.q_differences_along(self.dist, self.costs, trajectory.flat(self.grid), trajectory.actions)
 
     def optimal_path(self, start, goal: int) -> Trajectory:
         """An optimal path from ``start`` to goal ``goal`` (ties to the lowest action index).
