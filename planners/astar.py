@@ -158,7 +158,7 @@ def astar_path(
             raise InvalidProblemError(f"A* avoid mask must have the map's shape {grid.shape}, got {av.shape}")
         pruned = av.ravel().tolist()
     nbr = _graph(grid)
-    si, ti = s[1] * w + s[0], t[1] * w + t[0]
+    ti = t[1] * w + t[0]
     closed: dict[int, int] = {}  # flat cell -> flat parent (-1 for the start)
     heap: list = [(octile(s, t, diagonal_cost), 0.0, s[0], s[1], -1, -1)]
     while heap:

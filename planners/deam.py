@@ -352,6 +352,24 @@ def _deam_walk(
     return cells[: t + 1], actions[:t], entropies[:t], n_cand[:t], _REACHED
 
 
+@njit(cache=True, inline="always")
+def _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma, alpha):
+    """One off-policy Q-learning update of every sub-agent g on the transition (s, a, s'):
+    Q_g(s, a) += α (r_g + γ max_b Q_g(s', b) − Q_g(s, a)), r_g = −c(a) (+ goal_reward, and no
+    bootstrap, when s' is g's goal: its episode ends there)."""
+    for g in range(goal_cells.shape[0]):
+        r = -costs[a]
+        if sp == goal_cells[g]:
+            target = r + goal_reward
+        else:
+            v = -np.inf
+            for b in range(8):
+                if nbr[sp, b] >= 0 and qtab[g, sp, b] > v:
+                    v = qtab[g, sp, b]
+            target = r + gamma * v
+        qtab[g, s, a] += alpha * (target - qtab[g, s, a])
+
+
 @njit(cache=True)
 def _q_learning_replay(qtab, cells, actions, nbr, costs, goal_cells, goal_reward, gamma, alpha, sweeps):
     """Off-policy Q-learning of every goal's table from one trajectory, replayed backwards.
@@ -360,24 +378,13 @@ def _q_learning_replay(qtab, cells, actions, nbr, costs, goal_cells, goal_reward
     g's goal, where g's episode ends (no bootstrap); otherwise the target bootstraps with
     ``γ · max_b Q_g(s', b)``.
     """
-    g_count = goal_cells.shape[0]
     t_count = actions.shape[0]
     for _ in range(sweeps):
         for t in range(t_count - 1, -1, -1):
             s = cells[t]
             a = actions[t]
             sp = cells[t + 1]
-            for g in range(g_count):
-                r = -costs[a]
-                if sp == goal_cells[g]:
-                    target = r + goal_reward
-                else:
-                    v = -np.inf
-                    for b in range(8):
-                        if nbr[sp, b] >= 0 and qtab[g, sp, b] > v:
-                            v = qtab[g, sp, b]
-                    target = r + gamma * v
-                qtab[g, s, a] += alpha * (target - qtab[g, s, a])
+            _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma, alpha)
 
 
 @njit(cache=True)
@@ -398,23 +405,12 @@ def _remember(seen, buf_s, buf_a, n_buf, cells, actions):
 def _replay_buffer(qtab, buf_s, buf_a, n_buf, nbr, costs, goal_cells, goal_reward, gamma, alpha, sweeps):
     """Q-learning sweeps over every remembered transition, newest first (the moves are deterministic,
     so a transition is its ``(s, a)`` pair and ``s' = nbr[s, a]``)."""
-    g_count = goal_cells.shape[0]
     for _ in range(sweeps):
         for i in range(n_buf - 1, -1, -1):
             s = buf_s[i]
             a = buf_a[i]
             sp = nbr[s, a]
-            for g in range(g_count):
-                r = -costs[a]
-                if sp == goal_cells[g]:
-                    target = r + goal_reward
-                else:
-                    v = -np.inf
-                    for b in range(8):
-                        if nbr[sp, b] >= 0 and qtab[g, sp, b] > v:
-                            v = qtab[g, sp, b]
-                    target = r + gamma * v
-                qtab[g, s, a] += alpha * (target - qtab[g, s, a])
+            _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma, alpha)
 
 
 # --------------------------------------------------------------------------------------------------

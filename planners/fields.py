@@ -11,7 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
-from dpp.errors import InvalidProblemError, InvalidTrajectoryError
+from dpp.errors import InvalidProblemError
 from dpp.grid import GridMap
 from dpp.moves import SQRT2, move_costs
 from dpp.problem import Problem

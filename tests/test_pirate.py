@@ -27,26 +27,7 @@ from dpp.protocol import PlannerAgent, run_rdpp
 from dpp.scenarios import builtin_problem
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_protocol import CountObserver, _without_timings  # noqa: E402
-
-
-def _nx_graph(grid: GridMap, diag: float) -> nx.DiGraph:
-    pas = grid.passable
-    g = nx.DiGraph()
-    for y in range(grid.height):
-        for x in range(grid.width):
-            if not pas[y, x]:
-                continue
-            g.add_node((x, y))
-            for dx in (-1, 0, 1):
-                for dy in (-1, 0, 1):
-                    u, v = x + dx, y + dy
-                    if (dx, dy) == (0, 0) or not (0 <= u < grid.width and 0 <= v < grid.height) or not pas[v, u]:
-                        continue
-                    if dx and dy and not (pas[y, u] and pas[v, x]):
-                        continue
-                    g.add_edge((x, y), (u, v), weight=diag if dx and dy else 1.0)
-    return g
+from test_protocol import CountObserver, _nx_graph, _without_timings  # noqa: E402
 
 
 def _random_map(seed: int, size: int = 9) -> GridMap:

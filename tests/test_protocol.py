@@ -9,11 +9,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -27,7 +25,6 @@ from dpp.errors import DPPError, InvalidTrajectoryError
 from dpp.metrics import steps_after_ldp
 from dpp.protocol import (
     Agent,
-    EpisodeRecord,
     Observer,
     PlannerAgent,
     ResumeError,
@@ -150,24 +147,30 @@ def _without_timings(records):
     return out
 
 
-def _nx_cost(problem: Problem, goal: int) -> float:
-    """Optimal cost by networkx on a graph built here from the passable cells (no corner cutting)."""
-    grid = problem.grid
+def _nx_graph(grid: GridMap, diag: float) -> nx.DiGraph:
+    """The move graph built here from the passable cells (8-connected, no corner cutting): an oracle
+    independent of ``GridMap.neighbours`` and of scipy."""
     pas = grid.passable
     g = nx.DiGraph()
     for y in range(grid.height):
         for x in range(grid.width):
             if not pas[y, x]:
                 continue
+            g.add_node((x, y))
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
-                    nx_, ny = x + dx, y + dy
-                    if (dx, dy) == (0, 0) or not (0 <= nx_ < grid.width and 0 <= ny < grid.height) or not pas[ny, nx_]:
+                    u, v = x + dx, y + dy
+                    if (dx, dy) == (0, 0) or not (0 <= u < grid.width and 0 <= v < grid.height) or not pas[v, u]:
                         continue
-                    if dx and dy and not (pas[y, nx_] and pas[ny, x]):
+                    if dx and dy and not (pas[y, u] and pas[v, x]):
                         continue
-                    g.add_edge((x, y), (nx_, ny), weight=problem.diagonal_cost if dx and dy else 1.0)
-    return nx.dijkstra_path_length(g, problem.start, problem.goals[goal])
+                    g.add_edge((x, y), (u, v), weight=diag if dx and dy else 1.0)
+    return g
+
+
+def _nx_cost(problem: Problem, goal: int) -> float:
+    """Optimal cost by networkx on the oracle graph."""
+    return nx.dijkstra_path_length(_nx_graph(problem.grid, problem.diagonal_cost), problem.start, problem.goals[goal])
 
 
 # -- the protocol's steps ----------------------------------------------------------------------------
