@@ -186,6 +186,22 @@ def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
     return np.concatenate([head, out], axis=-1)
 
 
+def _plot_band(ax, x: np.ndarray, curves: np.ndarray, label: str, colour) -> None:
+    """The mean of ``curves`` (seeds × points) with its 95 % band."""
+    mean, lo, hi = _band(curves)
+    ax.plot(x, mean, label=label, color=colour)
+    ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: str | Path, title: str = "",
                  smooth: int = 10) -> list[Path]:
     """Write the four Figure 5 panels as PNGs in ``out_dir``; returns their paths."""
@@ -201,17 +217,11 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
     fig, ax = plt.subplots(figsize=(6, 4))
     for m, by_seed in results.items():
         p = np.array([[r.p_true for r in recs] for _, recs in sorted(by_seed.items())])
-        mean, lo, hi = _band(_moving_average(p, smooth))
-        x = np.arange(1, p.shape[1] + 1)
-        ax.plot(x, mean, label=m, color=colours[m])
-        ax.fill_between(x, lo, hi, color=colours[m], alpha=0.2, lw=0)
+        _plot_band(ax, np.arange(1, p.shape[1] + 1), _moving_average(p, smooth), m, colours[m])
     ax.set(xlabel="episode", ylabel="P(G* | ζ)", ylim=(0, 1.02),
            title=f"{title} deceptiveness across episodes (moving average {smooth})".strip())
     ax.legend()
-    paths.append(out / "fig5a_p_true_over_episodes.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(_save(fig, out / "fig5a_p_true_over_episodes.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4))
     grid = np.linspace(0, 1, 101)
@@ -220,16 +230,11 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
         for _, recs in sorted(by_seed.items()):
             along = np.asarray(recs[-1].p_true_along)
             curves.append(np.interp(grid, np.linspace(0, 1, along.size), along))
-        mean, lo, hi = _band(np.array(curves))
-        ax.plot(grid, mean, label=m, color=colours[m])
-        ax.fill_between(grid, lo, hi, color=colours[m], alpha=0.2, lw=0)
+        _plot_band(ax, grid, np.array(curves), m, colours[m])
     ax.set(xlabel="fraction of the path walked", ylabel="P(G*)", ylim=(0, 1.02),
            title=f"{title} deceptiveness in the last episode".strip())
     ax.legend()
-    paths.append(out / "fig5b_last_episode.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(_save(fig, out / "fig5b_last_episode.png"))
 
     for key, label, name in (("cost_ratio", "path cost / optimal cost", "fig5c_cost_ratio.png"),
                              ("steps_after_ldp", "steps after LDP", "fig5d_steps_after_ldp.png")):
@@ -242,10 +247,7 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
         ax.set(ylabel=label, title=f"{title} {label}".strip())
         if key == "cost_ratio":
             ax.axhline(1.0, color="k", lw=0.8, ls=":")
-        paths.append(out / name)
-        fig.tight_layout()
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / name))
     return paths
 
 
