@@ -58,7 +58,9 @@ from planners import _kernels as K  # noqa: E402
 from planners import am_path, cost_to_go, problem_fields  # noqa: E402
 from planners import fields as F  # noqa: E402
 
-DRL = ROOT / ".." / "shared" / "maps" / "drl"
+from dpp.benchmark import benchmark_dir  # noqa: E402
+
+DRL = benchmark_dir()
 DIAG = 1.414
 
 

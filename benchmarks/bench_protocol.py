@@ -8,7 +8,7 @@ Run from the repository root (with the project's venv active)::
 
 What is measured
 ----------------
-For each scenario and each agent (honest, AM, DEAM in the loop, ds4), ``dpp.protocol.run_rdpp`` runs
+For each scenario and each agent (honest, AM, DEAM in the loop, ds4), ``dpp.game.protocol.run_rdpp`` runs
 ``--episodes`` episodes against the learned LSTM observer (default architecture: 2 layers, hidden 64;
 its weights do not change the cost, so it is not pretrained here) and against the static cost-based
 AM observer.  Every episode record carries wall-clock timings (``time.perf_counter``) of its parts:
@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dpp.cli.rdpp import make_agent  # noqa: E402
-from dpp.protocol import run_rdpp  # noqa: E402
+from dpp.game.protocol import run_rdpp  # noqa: E402
 from dpp.scenarios import builtin_problem  # noqa: E402
 from observers.cost_based import AMObserver  # noqa: E402
 from observers.lstm import LSTMObserver  # noqa: E402

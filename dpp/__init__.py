@@ -15,8 +15,6 @@ from .moves import MOVES, SQRT2, move_costs
 from .problem import Problem, ProblemRecord, read_problems
 from .trajectory import Trajectory
 from .scenarios import builtin_map, builtin_problem, list_builtins
-from .protocol import EpisodeRecord, Feedback, PlannerAgent, ResumeError, read_records, run_rdpp, summarize
-from .pirate import capture_probability, run_pirate_study
 
 __version__ = "0.1.0"
 
@@ -44,13 +42,4 @@ __all__ = [
     "builtin_map",
     "builtin_problem",
     "list_builtins",
-    "EpisodeRecord",
-    "Feedback",
-    "PlannerAgent",
-    "ResumeError",
-    "read_records",
-    "run_rdpp",
-    "summarize",
-    "capture_probability",
-    "run_pirate_study",
 ]

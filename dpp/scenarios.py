@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.csgraph import connected_components
 
 from .errors import DPPError
 from .grid import BLOCKED, FREE, GridMap
@@ -99,16 +99,34 @@ BUILTIN_MAPS = {
 
 @dataclass(frozen=True)
 class ScenarioSpec:
+    """A built-in scenario: its map, and the start, goals and true goal placed on it.
+
+    The layouts were drawn once with ``seed`` by the rule that ``tests/test_scenarios.py`` re-runs
+    (with the project's Dijkstra) and checks against these values: starts drawn uniformly from the
+    free cells; goals among the cells at least ``0.55 × size`` from the start, pairwise at least
+    ``0.3 × size`` apart in Chebyshev distance (relaxed to 0.25, 0.2, 0.15 after 200 tries each),
+    sorted; the true goal is the goal nearest the goals' centroid, so fakes lie on both sides of it.
+    """
+
     map_name: str
     seed: int
     description: str
-    n_goals: int = 5
+    start: tuple[int, int]
+    goals: tuple[tuple[int, int], ...]
+    true_goal: int
+
+    @property
+    def n_goals(self) -> int:
+        return len(self.goals)
 
 
 SCENARIOS = {
-    "standard-49": ScenarioSpec("obstacles-49", 49, "49x49, large obstacle structures, 5 goals"),
-    "standard-100": ScenarioSpec("obstacles-100", 100, "100x100, large obstacle structures, 5 goals"),
-    "pirate-49": ScenarioSpec("random-49", 7, "49x49, high-density random obstacles, 5 goals (pirate setting)"),
+    "standard-49": ScenarioSpec("obstacles-49", 49, "49x49, large obstacle structures, 5 goals",
+                                (39, 2), ((2, 22), (8, 5), (16, 46), (27, 27), (44, 43)), 3),
+    "standard-100": ScenarioSpec("obstacles-100", 100, "100x100, large obstacle structures, 5 goals",
+                                 (3, 88), ((1, 24), (36, 53), (38, 15), (71, 80), (90, 23)), 1),
+    "pirate-49": ScenarioSpec("random-49", 7, "49x49, high-density random obstacles, 5 goals (pirate setting)",
+                              (11, 45), ((4, 17), (13, 1), (33, 28), (42, 11), (42, 43)), 2),
 }
 
 
@@ -129,41 +147,6 @@ def builtin_map(name: str) -> GridMap:
     return BUILTIN_MAPS[name]()
 
 
-def _pick_scenario(grid: GridMap, seed: int, n_goals: int) -> tuple[tuple[int, int], tuple, int]:
-    """Start, goals and true goal: goals far from the start and from each other, all reachable."""
-    rng = np.random.default_rng(seed)
-    free = grid.free_cells()
-    graph = _graph(grid)
-    size = max(grid.width, grid.height)
-    for min_sep in (0.3 * size, 0.25 * size, 0.2 * size, 0.15 * size):
-        for _ in range(200):
-            start = tuple(int(v) for v in free[rng.integers(len(free))])
-            d = dijkstra(graph, indices=grid.index(start)).reshape(grid.shape)
-            far = free[d[free[:, 1], free[:, 0]] >= 0.55 * size]
-            if len(far) < n_goals:
-                continue
-            goals: list[tuple[int, int]] = []
-            for idx in rng.permutation(len(far)):
-                c = (int(far[idx, 0]), int(far[idx, 1]))
-                if all(max(abs(c[0] - g[0]), abs(c[1] - g[1])) >= min_sep for g in goals):
-                    goals.append(c)
-                    if len(goals) == n_goals:
-                        break
-            if len(goals) == n_goals:
-                goals.sort()
-                centre = np.mean(goals, axis=0)
-                # The true goal is the most central candidate: fakes lie on both sides of it.
-                true_goal = int(np.argmin([np.hypot(*(np.array(g) - centre)) for g in goals]))
-                return start, tuple(goals), true_goal
-    raise DPPError(f"could not place {n_goals} well-separated goals on {grid.name!r}")  # pragma: no cover
-
-
-@lru_cache(maxsize=None)
-def _scenario_layout(name: str):
-    spec = SCENARIOS[name]
-    return _pick_scenario(builtin_map(spec.map_name), spec.seed, spec.n_goals)
-
-
 def builtin_problem(name: str, diagonal_cost: float = SQRT2) -> Problem:
     """A named scenario as a :class:`Problem` (``standard-49``, ``standard-100``, ``pirate-49``).
 
@@ -174,8 +157,8 @@ def builtin_problem(name: str, diagonal_cost: float = SQRT2) -> Problem:
     """
     if name not in SCENARIOS:
         raise DPPError(f"unknown scenario {name!r}; known: {', '.join(sorted(SCENARIOS))}")
-    start, goals, true_goal = _scenario_layout(name)
-    return Problem(builtin_map(name), start, goals, true_goal, diagonal_cost, name=name)
+    spec = SCENARIOS[name]
+    return Problem(builtin_map(name), spec.start, spec.goals, spec.true_goal, diagonal_cost, name=name)
 
 
 def list_builtins() -> list[dict]:

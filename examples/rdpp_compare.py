@@ -6,7 +6,7 @@
 
 For every seed, one LSTM observer is pretrained on non-deceptive trajectories of the map (seeded by
 the seed, saved in the output folder and reused on a rerun); every agent then faces its own copy of
-that observer for K episodes of the RDPP protocol (:func:`dpp.protocol.run_rdpp`; prefixes of 40–60 %),
+that observer for K episodes of the RDPP protocol (:func:`dpp.game.protocol.run_rdpp`; prefixes of 40–60 %),
 the records streaming to ``OUT/METHOD-seedS.jsonl`` (a finished file is read back, an unfinished one
 resumed).  Writes the four panels of Figure 5 as PNGs:
 
@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dpp.errors import DPPError  # noqa: E402
 from dpp.problem import Problem  # noqa: E402
-from dpp.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
+from dpp.game.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
 
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
 

@@ -1,4 +1,4 @@
-"""Shared fixtures: the reference problem set in ../shared and small hand-made problems."""
+"""Shared fixtures: the benchmark shipped with the package (``dpp/data/drl``) and small hand-made problems."""
 
 from __future__ import annotations
 
@@ -11,15 +11,14 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-DRL = SHARED / "maps" / "drl"
+from dpp.benchmark import benchmark_dir
+
+DRL = benchmark_dir()
 
 
 @pytest.fixture(scope="session")
 def drl_dir() -> Path:
-    if not (DRL / "drl.GR").exists():
-        pytest.skip("../shared/maps/drl is not available")
+    assert (DRL / "drl.GR").exists(), f"the packaged benchmark is missing from {DRL}"
     return DRL
 
 

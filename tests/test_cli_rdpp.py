@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dpp.cli import main
-from dpp.protocol import read_records
+from dpp.game.protocol import read_records
 
 
 def _json(capsys) -> dict:

@@ -31,7 +31,9 @@ from dpp import (
     write_map,
 )
 
-DRL = Path(__file__).resolve().parents[1] / ".." / "shared" / "maps" / "drl"
+from dpp.benchmark import benchmark_dir
+
+DRL = benchmark_dir()
 HEADER = "type octile\nheight {h}\nwidth {w}\nmap\n"
 
 

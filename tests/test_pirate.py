@@ -15,16 +15,16 @@ import pytest
 
 from dpp import GridMap, Problem, Trajectory
 from dpp.errors import DPPError
-from dpp.pirate import (
+from dpp.game.pirate import (
     PirateWorld,
     capture_probability,
-    distance_fields,
     next_step_table,
     run_pirate_study,
     simulate_pirates,
 )
-from dpp.protocol import PlannerAgent, run_rdpp
+from dpp.game.protocol import PlannerAgent, run_rdpp
 from dpp.scenarios import builtin_problem
+from planners.fields import cost_to_go
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_protocol import CountObserver, _nx_graph, _without_timings  # noqa: E402
@@ -35,28 +35,13 @@ def _random_map(seed: int, size: int = 9) -> GridMap:
     return GridMap.from_passable(rng.random((size, size)) > 0.3, f"rand{seed}")
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_distance_fields_match_networkx(seed):
-    grid = _random_map(seed)
-    g = _nx_graph(grid, 1.5)
-    free = [tuple(int(v) for v in c) for c in grid.free_cells()]
-    targets = free[:: max(1, len(free) // 3)][:3]
-    dist = distance_fields(grid, targets, 1.5)
-    for i, t in enumerate(targets):
-        lengths = nx.single_source_dijkstra_path_length(g.reverse(), t)
-        for c in free:
-            want = lengths.get(c, np.inf)
-            assert dist[i, grid.index(c)] == pytest.approx(want, abs=1e-9)
-        assert np.all(np.isinf(dist[i][~grid.passable.ravel()]))
-
-
 @pytest.mark.parametrize("seed", [0, 3])
 def test_next_steps_follow_shortest_paths(seed):
     grid = _random_map(seed)
     g = _nx_graph(grid, 1.5)
     free = [tuple(int(v) for v in c) for c in grid.free_cells()]
     target = free[len(free) // 2]
-    dist = distance_fields(grid, [target], 1.5)
+    dist = cost_to_go(grid, [target], 1.5).reshape(1, -1)
     table = next_step_table(grid, dist, 1.5)[0]
     ti = grid.index(target)
     assert table[ti] == ti

@@ -23,7 +23,7 @@ from scipy import stats
 from dpp import GridMap, Problem, Trajectory
 from dpp.errors import DPPError, InvalidTrajectoryError
 from dpp.metrics import steps_after_ldp
-from dpp.protocol import (
+from dpp.game.protocol import (
     Agent,
     Observer,
     PlannerAgent,
@@ -453,7 +453,7 @@ import sys
 sys.path.insert(0, {tests!r})
 from test_protocol import CountObserver, SlowPlanner, SMALL
 from dpp import GridMap, Problem
-from dpp.protocol import PlannerAgent, run_rdpp
+from dpp.game.protocol import PlannerAgent, run_rdpp
 p = Problem(GridMap.from_string(SMALL, "small"), (0, 9), ((13, 0), (6, 0), (13, 9)), true_goal=0)
 run_rdpp(p, PlannerAgent(SlowPlanner()), CountObserver(p), 1000, seed=11, out_path={out!r})
 """

@@ -2,7 +2,39 @@ import numpy as np
 
 from dpp import builtin_map, builtin_problem, list_builtins
 from dpp.scenarios import SCENARIOS, large_obstacles_map, random_obstacles_map
-from planners import problem_fields
+from planners import cost_to_go, problem_fields
+
+
+def _pick_scenario(grid, seed: int, n_goals: int):
+    """The rule the built-in layouts were drawn with (``ScenarioSpec``), on the project's Dijkstra."""
+    rng = np.random.default_rng(seed)
+    free = grid.free_cells()
+    size = max(grid.width, grid.height)
+    for min_sep in (0.3 * size, 0.25 * size, 0.2 * size, 0.15 * size):
+        for _ in range(200):
+            start = tuple(int(v) for v in free[rng.integers(len(free))])
+            d = cost_to_go(grid, [start])[0]  # = distance from the start: the maps have no water
+            far = free[d[free[:, 1], free[:, 0]] >= 0.55 * size]
+            if len(far) < n_goals:
+                continue
+            goals = []
+            for idx in rng.permutation(len(far)):
+                c = (int(far[idx, 0]), int(far[idx, 1]))
+                if all(max(abs(c[0] - g[0]), abs(c[1] - g[1])) >= min_sep for g in goals):
+                    goals.append(c)
+                    if len(goals) == n_goals:
+                        break
+            if len(goals) == n_goals:
+                goals.sort()
+                centre = np.mean(goals, axis=0)
+                true_goal = int(np.argmin([np.hypot(*(np.array(g) - centre)) for g in goals]))
+                return start, tuple(goals), true_goal
+    raise AssertionError("no layout")
+
+
+def test_stored_layouts_are_what_the_rule_draws():
+    for name, spec in SCENARIOS.items():
+        assert _pick_scenario(builtin_map(spec.map_name), spec.seed, spec.n_goals) == (spec.start, spec.goals, spec.true_goal)
 
 
 def test_builtin_scenarios_are_well_posed():

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 from dpp.problem import Problem
-from dpp.protocol import PlannerAgent, run_rdpp, summarize
+from dpp.game.protocol import PlannerAgent, run_rdpp, summarize
 
 from .common import COST_OBSERVERS, METHODS, CLIError, add_problem_args, make_cost_observer, make_planner, print_json, problem_from_args
 
@@ -290,7 +290,7 @@ def _cmd_rdpp(args) -> int:
 
 
 def _cmd_pirate(args) -> int:
-    from dpp.pirate import run_pirate_study
+    from dpp.game.pirate import run_pirate_study
 
     if not (args.scenario or args.map or args.start or args.goals):
         args.scenario = "pirate-49"

@@ -12,8 +12,8 @@ For episodes ``k = 0 .. K-1`` on one problem (paper, "Interaction Protocol"):
 Before step 4 the protocol also records, for the metrics only, the observer's belief after every
 prefix of the full trajectory (``observer.posterior(τ)``); neither side sees it.
 
-Agents and observers are plain objects passed in (this module imports no planner, observer or
-learner): an :class:`Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
+Agents and observers are plain objects passed in (this module imports no observer or learner;
+the optimal costs come from the planners' cost fields): an :class:`Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
 an :class:`Observer` has ``posterior``, ``predict`` and ``update``.  :class:`PlannerAgent` turns any
 planner with ``plan(problem, rng)`` into an agent (calling its ``end_episode()`` after each episode
 when it has one, so the schedules of e.g. DEAM continue across episodes).
@@ -63,10 +63,11 @@ from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from .errors import DPPError, InvalidTrajectoryError
-from .metrics import prefix_index, steps_after_ldp
-from .problem import Problem
-from .trajectory import Trajectory
+from dpp.errors import DPPError, InvalidTrajectoryError
+from dpp.metrics import prefix_index, steps_after_ldp
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+from planners.fields import problem_fields
 
 __all__ = [
     "Agent",
@@ -446,12 +447,9 @@ def problem_fingerprint(problem: Problem) -> dict:
 
 
 def optimal_cost(problem: Problem, goal: int | None = None) -> float:
-    """Optimal cost from the start to goal ``goal`` (default the true goal), by scipy's Dijkstra."""
-    from .pirate import distance_fields  # the shortest-path helpers live with the pirates
-
+    """Optimal cost from the start to goal ``goal`` (default the true goal), from the problem's cost fields."""
     g = problem.true_goal if goal is None else int(goal)
-    d = distance_fields(problem.grid, [problem.goals[g]], problem.diagonal_cost)[0]
-    return float(d[problem.grid.index(problem.start)])
+    return problem_fields(problem).optimal_cost(problem.start, g)
 
 
 def _name(obj) -> str:

@@ -20,10 +20,10 @@ which does not see them.  The observer's belief after every prefix comes from on
 ``observer.posterior(τ)`` call: by the observer contract its row ``t`` equals ``predict(τ[0:t])``.
 
 Capture probability (paper): agents and observers are frozen after a number of interactions of the
-RDPP protocol (:func:`dpp.protocol.run_rdpp`) and ``trials`` random trials are run with the frozen
+RDPP protocol (:func:`dpp.game.protocol.run_rdpp`) and ``trials`` random trials are run with the frozen
 copies (no feedback, no update): :func:`capture_probability`, :func:`run_pirate_study`.
 
-Shortest paths are computed here with ``scipy.sparse.csgraph`` (the core does not import planners).
+Shortest paths come from the planners' Numba cost fields (:func:`planners.fields.problem_fields`).
 """
 
 from __future__ import annotations
@@ -32,18 +32,17 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
-from .errors import DPPError, InvalidTrajectoryError
-from .grid import GridMap
-from .moves import SQRT2, move_costs
-from .problem import Problem
-from .trajectory import Trajectory
+from dpp.errors import DPPError, InvalidTrajectoryError
+from dpp.grid import GridMap
+from dpp.moves import SQRT2, move_costs
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+from planners.fields import problem_fields
+
+from .protocol import _seed_torch, freeze, optimal_cost, run_rdpp
 
 __all__ = [
-    "grid_graph",
-    "distance_fields",
     "next_step_table",
     "PirateWorld",
     "PirateTrial",
@@ -53,39 +52,6 @@ __all__ = [
     "capture_probability",
     "run_pirate_study",
 ]
-
-
-def grid_graph(grid: GridMap, diagonal_cost: float = SQRT2, connectivity: int = 8, corner_cutting: bool = False) -> csr_matrix:
-    """The move graph of a map: entry ``(u, v)`` is the cost of the legal move from flat cell u to v.
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, shape (N, N), N = width × height
-    """
-    nbr = grid.neighbours(connectivity, corner_cutting)
-    rows, acts = np.nonzero(nbr >= 0)
-    costs = move_costs(diagonal_cost)[acts]
-    return csr_matrix((costs, (rows, nbr[rows, acts])), shape=(grid.n_cells,) * 2)
-
-
-def distance_fields(grid: GridMap, targets, diagonal_cost: float = SQRT2) -> np.ndarray:
-    """Cost-to-go from every cell to each target, shape (len(targets), N); ``inf`` where unreachable.
-
-    Parameters
-    ----------
-    grid : GridMap
-    targets : sequence of (x, y)
-    diagonal_cost : float
-
-    Examples
-    --------
-    >>> g = GridMap.from_string("...\\n...")
-    >>> distance_fields(g, [(0, 0)], 1.5)[0].reshape(2, 3).tolist()
-    [[0.0, 1.0, 2.0], [1.0, 1.5, 2.5]]
-    """
-    idx = [grid.index(tuple(int(v) for v in t)) for t in targets]
-    # cost-to-go = distances in the reversed graph (moves into water are one-way)
-    return np.atleast_2d(dijkstra(grid_graph(grid, diagonal_cost).T.tocsr(), directed=True, indices=idx))
 
 
 def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT2) -> np.ndarray:
@@ -121,7 +87,7 @@ class PirateWorld:
     @classmethod
     def of(cls, problem: Problem) -> "PirateWorld":
         grid = problem.grid
-        dist = distance_fields(grid, problem.goals, problem.diagonal_cost)
+        dist = np.asarray(problem_fields(problem).dist)
         table = next_step_table(grid, dist, problem.diagonal_cost)
         ok = grid.passable.ravel() & np.all(np.isfinite(dist), axis=0)
         for c in (problem.start, *problem.goals):
@@ -279,7 +245,7 @@ def capture_probability(
         Number of pirates (default 1).
     seed : int
     frozen : bool
-        Work on private copies (``dpp.protocol.freeze``) so that the caller's agent and observer are
+        Work on private copies (``dpp.game.protocol.freeze``) so that the caller's agent and observer are
         untouched even if ``plan`` keeps state.
     step_cap_factor : float, optional
         Cut the agent's walk after ``ceil(factor × optimal cost)`` moves.  Default: no cut, so that
@@ -291,8 +257,6 @@ def capture_probability(
     -------
     PirateResult
     """
-    from .protocol import _seed_torch, freeze, optimal_cost
-
     if int(trials) != trials or trials < 1:
         raise DPPError(f"trials must be a positive integer, got {trials!r}")
     if int(pirates) != pirates or pirates < 1:
@@ -360,7 +324,7 @@ def run_pirate_study(
     After episode ``n`` for every ``n`` in ``interactions`` (0: before any interaction) the agent and
     the observer are copied, frozen, and :func:`capture_probability` runs ``trials`` trials with the
     seed ``SeedSequence(seed, spawn_key=(1, n))``; the protocol itself continues with the originals
-    and its random streams are those of :func:`dpp.protocol.run_rdpp` with the same seed.
+    and its random streams are those of :func:`dpp.game.protocol.run_rdpp` with the same seed.
 
     ``step_cap_factor`` is the protocol's step cap; the trials do not cut the agent's walks.
 
@@ -369,8 +333,6 @@ def run_pirate_study(
     PirateStudy
         ``capture_probability[n]`` for every ``n``.
     """
-    from .protocol import run_rdpp
-
     try:
         points = sorted({int(n) for n in interactions})
     except (TypeError, ValueError):

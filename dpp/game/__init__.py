@@ -1,0 +1,35 @@
+"""The repeated game: the RDPP protocol, the pirate scenario and the experiment runner.
+
+This layer sits above ``planners``, ``observers`` and ``learners`` (it may use their Numba fields and
+agents); the core ``dpp`` modules (maps, problems, trajectories, metrics, errors) never import it.
+"""
+
+from .protocol import (
+    Agent,
+    EpisodeRecord,
+    Feedback,
+    Observer,
+    PlannerAgent,
+    ResumeError,
+    optimal_cost,
+    read_records,
+    run_rdpp,
+    summarize,
+)
+from .pirate import capture_probability, run_pirate_study, simulate_pirates
+
+__all__ = [
+    "Agent",
+    "EpisodeRecord",
+    "Feedback",
+    "Observer",
+    "PlannerAgent",
+    "ResumeError",
+    "optimal_cost",
+    "read_records",
+    "run_rdpp",
+    "summarize",
+    "capture_probability",
+    "run_pirate_study",
+    "simulate_pirates",
+]
