@@ -13,10 +13,18 @@ Scenarios
 ---------
 ``standard-49``, ``standard-100`` (on the obstacle maps) and ``pirate-49`` (on the random map): a start
 and 5 reachable, well-separated candidate goals, and a true goal.
+
+Problem names
+-------------
+:func:`builtin_problem` also knows the public benchmark: ``drl-N`` is row ``N`` (1-based) of
+``drl.GR`` (:func:`dpp.benchmark.benchmark_problem`, diagonal cost 1.414).  Any name takes a suffix
+``/gK`` that makes candidate goal ``K`` (0-based, the order of the goals) the true goal, e.g.
+``drl-13/g2`` or ``standard-49/g0``.  Named suites of problems are in :mod:`dpp.suites`.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -24,6 +32,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .benchmark import BENCHMARK_DIAGONAL_COST, BENCHMARK_MAPS, benchmark_map, benchmark_problem, benchmark_records
 from .errors import DPPError
 from .grid import BLOCKED, FREE, GridMap
 from .moves import SQRT2, move_costs
@@ -34,6 +43,8 @@ __all__ = [
     "random_obstacles_map",
     "builtin_map",
     "builtin_problem",
+    "problem_names",
+    "parse_problem_name",
     "BUILTIN_MAPS",
     "SCENARIOS",
     "ScenarioSpec",
@@ -132,7 +143,9 @@ SCENARIOS = {
 
 @lru_cache(maxsize=None)
 def builtin_map(name: str) -> GridMap:
-    """A built-in map by name (see :data:`BUILTIN_MAPS`); scenario names give their map.
+    """A built-in map by name (see :data:`BUILTIN_MAPS`), or a benchmark map (``49_low``, ...).
+
+    Scenario and benchmark problem names (``standard-49``, ``drl-13``) give their map.
 
     Raises
     ------
@@ -141,24 +154,78 @@ def builtin_map(name: str) -> GridMap:
     """
     if name in SCENARIOS:
         name = SCENARIOS[name].map_name
+    elif _DRL_NAME.fullmatch(name):
+        n = int(name[4:])
+        records = benchmark_records()
+        if 1 <= n <= len(records):
+            name = records[n - 1].map_name
+    if name in BENCHMARK_MAPS:
+        return benchmark_map(name)
     if name not in BUILTIN_MAPS:
-        known = ", ".join(sorted(BUILTIN_MAPS) + sorted(SCENARIOS))
+        known = ", ".join(sorted(BUILTIN_MAPS) + list(BENCHMARK_MAPS) + sorted(SCENARIOS))
         raise DPPError(f"unknown built-in map {name!r}; known: {known} (or give a path to a .map file)")
     return BUILTIN_MAPS[name]()
 
 
-def builtin_problem(name: str, diagonal_cost: float = SQRT2) -> Problem:
-    """A named scenario as a :class:`Problem` (``standard-49``, ``standard-100``, ``pirate-49``).
+_DRL_NAME = re.compile(r"drl-[0-9]+")
+_GOAL_SUFFIX = re.compile(r"(?P<base>.+)/g(?P<goal>[0-9]+)")
+
+
+def parse_problem_name(name: str) -> tuple[str, int | None]:
+    """Split a problem name into its base name and the ``/gK`` true-goal index (None without one).
+
+    Examples
+    --------
+    >>> parse_problem_name("drl-13/g2"), parse_problem_name("standard-49")
+    (('drl-13', 2), ('standard-49', None))
+    """
+    m = _GOAL_SUFFIX.fullmatch(str(name))
+    if m is None:
+        return str(name), None
+    return m["base"], int(m["goal"])
+
+
+def problem_names() -> tuple[str, ...]:
+    """Every base problem name :func:`builtin_problem` knows: the scenarios, then ``drl-1`` .. ``drl-40``."""
+    return tuple(SCENARIOS) + tuple(f"drl-{n}" for n in range(1, len(benchmark_records()) + 1))
+
+
+def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
+    """A named problem: a scenario (``standard-49``, ``standard-100``, ``pirate-49``) or ``drl-N``.
+
+    Parameters
+    ----------
+    name : str
+        A scenario name, ``drl-N`` (row ``N`` of ``drl.GR``, 1-based), either with an optional
+        ``/gK`` suffix that makes candidate goal ``K`` (0-based) the true goal.  The problem's
+        ``name`` is ``name`` as given.
+    diagonal_cost : float, optional
+        Cost of a diagonal move; default √2 for the scenarios and 1.414 (as ``drl.GR``) for ``drl-N``.
 
     Raises
     ------
     DPPError
-        Unknown scenario name (the message lists the known ones).
+        Unknown name (the message lists the known ones), or a ``/gK`` index that is not a goal.
     """
-    if name not in SCENARIOS:
-        raise DPPError(f"unknown scenario {name!r}; known: {', '.join(sorted(SCENARIOS))}")
-    spec = SCENARIOS[name]
-    return Problem(builtin_map(name), spec.start, spec.goals, spec.true_goal, diagonal_cost, name=name)
+    base, goal = parse_problem_name(name)
+    if base in SCENARIOS:
+        spec = SCENARIOS[base]
+        diag = SQRT2 if diagonal_cost is None else diagonal_cost
+        p = Problem(builtin_map(base), spec.start, spec.goals, spec.true_goal, diag, name=name)
+    elif _DRL_NAME.fullmatch(base):
+        diag = BENCHMARK_DIAGONAL_COST if diagonal_cost is None else diagonal_cost
+        p = benchmark_problem(int(base[4:]), diag)  # raises for N outside 1..40
+        p = Problem(p.grid, p.start, p.goals, p.true_goal, p.diagonal_cost, name=name)
+    else:
+        raise DPPError(
+            f"unknown scenario {name!r}; known: {', '.join(sorted(SCENARIOS))}, drl-1 .. drl-{len(benchmark_records())} "
+            f"(the drl.GR benchmark), each optionally with /gK to make goal K the true goal"
+        )
+    if goal is not None:
+        if goal >= p.n_goals:
+            raise DPPError(f"{name!r}: problem {base} has goals g0 .. g{p.n_goals - 1}; there is no g{goal}")
+        p = p.with_true_goal(goal)
+    return p
 
 
 def list_builtins() -> list[dict]:

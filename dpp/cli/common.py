@@ -58,7 +58,8 @@ def load_map(spec: str) -> GridMap:
 def add_problem_args(parser: argparse.ArgumentParser, required: bool = True) -> None:
     """``--scenario NAME`` or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
     g = parser.add_argument_group("problem (a built-in scenario, or a map with start and goals)")
-    g.add_argument("--scenario", help=f"built-in scenario: {', '.join(SCENARIOS)}")
+    g.add_argument("--scenario", help=f"built-in problem: {', '.join(SCENARIOS)}, drl-1 .. drl-40 (the drl.GR "
+                   "benchmark), optionally NAME/gK for goal K as the true goal ('python -m dpp maps' lists them)")
     g.add_argument("--map", help="a MovingAI .map file or a built-in map name")
     g.add_argument("--start", help="start cell X,Y (x = column, y = row, 0-based from the top left)")
     g.add_argument("--goals", nargs="+", metavar="X,Y", help="candidate goals")
@@ -67,7 +68,7 @@ def add_problem_args(parser: argparse.ArgumentParser, required: bool = True) -> 
         "--diagonal-cost",
         type=float,
         default=None,
-        help="cost of a diagonal move (default sqrt(2); 1.414 with --problems, as drl.GR)",
+        help="cost of a diagonal move (default sqrt(2); 1.414 for drl-N and with --problems, as drl.GR)",
     )
     parser.set_defaults(_problem_required=required)
 
@@ -80,7 +81,7 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
     if args.scenario:
         if args.map or args.start or args.goals:
             raise CLIError("give either --scenario or --map/--start/--goals, not both")
-        p = builtin_problem(args.scenario, diag)
+        p = builtin_problem(args.scenario, args.diagonal_cost)  # None: the problem's own default
         if args.true_goal is not None:
             p = p.with_true_goal(args.true_goal)
         return p

@@ -11,6 +11,7 @@ import numpy as np
 from dpp.metrics import steps_after_ldp
 from dpp.problem import Problem, read_problems
 from dpp.scenarios import list_builtins
+from dpp.suites import GOALS_PREFIX, list_suites
 
 from .common import (
     COST_OBSERVERS,
@@ -27,9 +28,11 @@ __all__ = ["register", "plan_record"]
 
 
 def register(sub) -> None:
-    p = sub.add_parser("maps", help="list the built-in maps and scenarios",
-                       description="List the built-in scenarios (start, goals, true goal) and their maps.")
-    p.add_argument("--json", action="store_true", help="one JSON object per scenario")
+    p = sub.add_parser("maps", help="list the built-in scenarios, benchmark problems and suites",
+                       description="List the built-in scenarios (start, goals, true goal) and their maps, the drl.GR "
+                       "benchmark problems drl-1 .. drl-40, and the named suites of 'python -m dpp experiment'.")
+    p.add_argument("--json", action="store_true",
+                   help="one JSON object per scenario, benchmark problem and suite (key 'kind')")
     p.set_defaults(func=_cmd_maps)
 
     p = sub.add_parser(
@@ -52,11 +55,29 @@ def register(sub) -> None:
     p.set_defaults(func=_cmd_plan)
 
 
+def _benchmark_rows() -> list[dict]:
+    from dpp.benchmark import benchmark_records
+
+    rows = []
+    for n, r in enumerate(benchmark_records(), start=1):
+        p = r.problem
+        rows.append({"kind": "benchmark", "name": f"drl-{n}", "map": r.map_name, "width": p.grid.width,
+                     "height": p.grid.height, "start": list(p.start), "goals": [list(g) for g in p.goals],
+                     "true_goal": p.true_goal, "optimal_cost": r.optcost})
+    return rows
+
+
 def _cmd_maps(args) -> int:
     rows = list_builtins()
+    bench = _benchmark_rows()
+    suites = list_suites()
     if args.json:
         for r in rows:
+            print_json({"kind": "scenario", **r})
+        for r in bench:
             print_json(r)
+        for r in suites:
+            print_json({"kind": "suite", **r})
         return 0
     print(f"{'scenario':<14}{'map':<15}{'size':<10}{'blocked':>8}  start     true goal  goals")
     for r in rows:
@@ -64,6 +85,19 @@ def _cmd_maps(args) -> int:
         tg = r["goals"][r["true_goal"]]
         print(f"{r['name']:<14}{r['map']:<15}{r['width']}x{r['height']:<7}{r['blocked_fraction']:>8.3f}  "
               f"{r['start'][0]},{r['start'][1]:<7} {tg[0]},{tg[1]} (G{r['true_goal']})  {goals}")
+    print("\nbenchmark problems (drl.GR, diagonal cost 1.414; the true goal is goal 0):")
+    by_map: dict[tuple[str, int], list[int]] = {}
+    for r in bench:
+        by_map.setdefault((r["map"], len(r["goals"])), []).append(int(r["name"][4:]))
+    for (m, g), ns in by_map.items():
+        span = f"drl-{ns[0]}..{ns[-1]}"
+        print(f"  {span:<12} {m:<11} {g} candidate goals")
+    print("\nsuites (python -m dpp experiment --suite NAME):")
+    for r in suites:
+        print(f"  {r['name']:<9} {len(r['problems']):>2} problems: {r['description']}")
+    print(f"  any problem name above is a one-problem suite; NAME/gK makes goal K (0-based) the true goal;\n"
+          f"  {GOALS_PREFIX}NAME runs every candidate goal of suite or problem NAME as the true goal "
+          f"(e.g. {GOALS_PREFIX}drl-13 = drl-13/g0 .. drl-13/g4)")
     return 0
 
 
