@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from dpp.errors import DPPError
+from dpp.game.registry import COST_OBSERVERS, PLANNER_METHODS, make_cost_observer, make_planner
 from dpp.grid import GridMap, read_map
 from dpp.moves import SQRT2
 from dpp.problem import Problem
@@ -93,53 +94,8 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
                    name=Path(args.map).stem)
 
 
-# -- planners ------------------------------------------------------------------------------------
-METHODS = ("honest", "am", "deam", "ds1", "ds2", "ds3", "ds4")
-
-
-def make_planner(method: str):
-    """A planner object with ``plan(problem, rng) -> Trajectory`` for a method name."""
-    if method == "honest":
-        from planners.honest import HonestPlanner
-
-        return HonestPlanner()
-    if method == "am":
-        from planners.am import AMPlanner
-
-        return AMPlanner()
-    if method == "deam":
-        from planners.deam import DEAMPlanner
-
-        # Test-time DEAM: argmax selection with pruning constant 0 (the end point of the reference
-        # schedule c <- c * 0.975).  The reference start value -inf never prunes, and argmax DEAM then
-        # balances the goals back and forth until the step cap on every drl.GR problem.
-        return DEAMPlanner(mode="argmax", prune=0.0)
-    if method in ("ds1", "ds2", "ds3", "ds4"):
-        from planners.masters_sardina import MastersSardinaPlanner
-
-        return MastersSardinaPlanner(int(method[2]))
-    raise CLIError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-
-
-# -- cost-based observers -----------------------------------------------------------------------
-COST_OBSERVERS = ("am", "deam", "ms-simple", "ms-minimal", "ms-complex")
-
-
-def make_cost_observer(name: str, problem: Problem):
-    """A cost-based observer by name."""
-    if name == "am":
-        from observers.cost_based import AMObserver
-
-        return AMObserver(problem)
-    if name == "deam":
-        from observers.cost_based import DEAMObserver
-
-        return DEAMObserver(problem)
-    if name.startswith("ms-"):
-        from observers.masters_sardina import MastersSardinaObserver
-
-        return MastersSardinaObserver(problem, form=name[3:])
-    raise CLIError(f"unknown observer {name!r}; choose one of {', '.join(COST_OBSERVERS)}")
+# -- planners and cost-based observers: one registry, in dpp.game.registry ----------------------
+METHODS = PLANNER_METHODS
 
 
 def _jsonable(o):

@@ -20,6 +20,8 @@ import numpy as np
 
 from dpp.problem import Problem
 from dpp.game.protocol import PlannerAgent, run_rdpp, summarize
+from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_methods, make_agent,
+                               register_agent, with_update_settings)
 
 from .common import COST_OBSERVERS, METHODS, CLIError, add_problem_args, make_cost_observer, make_planner, print_json, problem_from_args
 
@@ -37,61 +39,6 @@ __all__ = [
     "RDPP_REHEARSAL",
     "with_update_settings",
 ]
-
-#: DEAM in the repeated setting: stochastic (softmax) selection, the reference schedules per episode.
-DEAM_RDPP_SETTINGS = {"mode": "softmax", "tau": 1.0, "tau_decay": 0.99, "prune": -20.0, "prune_decay": 0.975}
-#: DEAM enters the repeated game as a trained agent: its schedules start where this many training
-#: episodes of the reference schedule leave them (τ = 0.99^200 ≈ 0.134, c = −20·0.975^200 ≈ −0.126) and
-#: keep decaying across RDPP episodes.  With exact Q fields, DEAM's training only anneals τ and c, so
-#: this equals a DEAM agent trained for 200 episodes.  From the untrained start (0) most of the first
-#: hundred walks wander to the step cap (cost ratio ≈ 5).
-DEAM_RDPP_WARMUP = 200
-#: Rehearsal pretraining paths mixed into each online update of a learned observer in the experiments.
-#: With 0 (the paper's literal protocol) the true goal never changes, so the observer's best answer is
-#: a constant: on standard-49 it says G* from the start cell on within ~20 episodes for every agent
-#: (P(G*|ζ) = 1.000 over the last 50 of 400 episodes, P(G*) = 0.99 before the first move).  With 4 it
-#: keeps recognising the other goals and learns gradually, as in the paper's Figure 5.
-RDPP_REHEARSAL = 4.0
-
-_AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
-
-
-def register_agent(name: str, factory: Callable[[Problem, int], object]) -> None:
-    """Make ``--method NAME`` available: ``factory(problem, seed)`` returns a protocol agent."""
-    _AGENT_FACTORIES[str(name)] = factory
-
-
-def agent_methods() -> tuple[str, ...]:
-    """Every ``--method`` name: the static baselines, then the registered agents."""
-    return tuple(METHODS) + tuple(n for n in _AGENT_FACTORIES if n not in METHODS)
-
-
-def make_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_warmup: int = DEAM_RDPP_WARMUP):
-    """A protocol agent by name (see the module docstring).
-
-    ``deam_warmup`` is the number of reference-schedule episodes DEAM's τ and c are advanced by before
-    the first RDPP episode (see :data:`DEAM_RDPP_WARMUP`).
-
-    Raises
-    ------
-    CLIError
-        Unknown method (the message lists the known ones).
-    """
-    if method in _AGENT_FACTORIES:
-        return _AGENT_FACTORIES[method](problem, seed)
-    if method == "deam":
-        from planners.deam import DEAMPlanner
-
-        if deam_warmup < 0:
-            raise CLIError(f"--deam-warmup must be >= 0, got {deam_warmup}")
-        planner = DEAMPlanner(**DEAM_RDPP_SETTINGS)
-        for _ in range(int(deam_warmup)):
-            planner.end_episode()
-        return PlannerAgent(planner, name="deam")
-    if method in METHODS:
-        return PlannerAgent(make_planner(method), name=method)
-    raise CLIError(f"unknown method {method!r}; choose one of {', '.join(agent_methods())}")
-
 
 def pretrained_lstm(problem: Problem, seed: int = 0, quick: bool = False, log=None):
     """A learned observer pretrained on non-deceptive trajectories of ``problem``'s map, seeded.

@@ -1,0 +1,209 @@
+"""Planners, agents and observers of the repeated game by name.
+
+The command line (``dpp.cli``), the experiment runner (:mod:`dpp.game.experiment`) and the examples
+build their players here, so that one name means one configuration everywhere.
+
+* :func:`make_planner`: the single-shot planners ``honest``, ``am``, ``deam`` (test-time DEAM: argmax
+  selection, pruning constant 0) and ``ds1``–``ds4``.
+* :func:`make_agent`: protocol agents.  The static baselines wrap their planner in a
+  :class:`~dpp.game.protocol.PlannerAgent`; ``deam`` is the softmax form with the reference
+  schedules (:data:`DEAM_RDPP_SETTINGS`), which continue across episodes.  More agents (the learned
+  policies) are added with :func:`register_agent`.
+* :func:`make_cost_observer`: the static cost-based observers; :func:`with_update_settings` sets the
+  online-update options of a learned one.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+from typing import Callable
+
+from dpp.errors import DPPError
+from dpp.problem import Problem
+
+from .protocol import PlannerAgent
+
+__all__ = [
+    "UnknownMethodError",
+    "PLANNER_METHODS",
+    "PAPER_METHODS",
+    "COST_OBSERVERS",
+    "DEAM_RDPP_SETTINGS",
+    "DEAM_RDPP_WARMUP",
+    "RDPP_REHEARSAL",
+    "make_planner",
+    "make_cost_observer",
+    "register_agent",
+    "agent_methods",
+    "agent_factory",
+    "make_agent",
+    "with_update_settings",
+]
+
+
+class UnknownMethodError(DPPError):
+    """A planner, agent or observer name that is not known (or not built yet)."""
+
+
+#: The static planners by name.
+PLANNER_METHODS = ("honest", "am", "deam", "ds1", "ds2", "ds3", "ds4")
+#: The agents compared in the paper's experiments, in its order.
+PAPER_METHODS = ("honest", "am", "deam", "naive", "demp")
+#: Agents of the paper that this version may not provide yet: name -> what it is.
+_PLANNED = {
+    "naive": "the naive agent (SAC with the observer's prediction in the reward, per-episode updates)",
+    "demp": "Deceptive Meta Planning (DeMP)",
+}
+#: The cost-based observers by name.
+COST_OBSERVERS = ("am", "deam", "ms-simple", "ms-minimal", "ms-complex")
+
+#: DEAM in the repeated setting: stochastic (softmax) selection, the reference schedules per episode.
+DEAM_RDPP_SETTINGS = {"mode": "softmax", "tau": 1.0, "tau_decay": 0.99, "prune": -20.0, "prune_decay": 0.975}
+#: DEAM enters the repeated game as a trained agent: its schedules start where this many training
+#: episodes of the reference schedule leave them (τ = 0.99^200 ≈ 0.134, c = −20·0.975^200 ≈ −0.126) and
+#: keep decaying across RDPP episodes.  With exact Q fields, DEAM's training only anneals τ and c, so
+#: this equals a DEAM agent trained for 200 episodes.  From the untrained start (0) most of the first
+#: hundred walks wander to the step cap (cost ratio ≈ 5).
+DEAM_RDPP_WARMUP = 200
+#: Rehearsal pretraining paths mixed into each online update of a learned observer in the experiments.
+#: With 0 (the paper's literal protocol) the true goal never changes, so the observer's best answer is
+#: a constant: on standard-49 it says G* from the start cell on within ~20 episodes for every agent
+#: (P(G*|ζ) = 1.000 over the last 50 of 400 episodes, P(G*) = 0.99 before the first move).  With 4 it
+#: keeps recognising the other goals and learns gradually, as in the paper's Figure 5.
+RDPP_REHEARSAL = 4.0
+
+_AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
+
+
+def make_planner(method: str):
+    """A single-shot planner object with ``plan(problem, rng) -> Trajectory`` for a method name.
+
+    Raises
+    ------
+    UnknownMethodError
+        Not one of :data:`PLANNER_METHODS`.
+    """
+    if method == "honest":
+        from planners.honest import HonestPlanner
+
+        return HonestPlanner()
+    if method == "am":
+        from planners.am import AMPlanner
+
+        return AMPlanner()
+    if method == "deam":
+        from planners.deam import DEAMPlanner
+
+        # Test-time DEAM: argmax selection with pruning constant 0 (the end point of the reference
+        # schedule c <- c * 0.975).  The reference start value -inf never prunes, and argmax DEAM then
+        # balances the goals back and forth until the step cap on every drl.GR problem.
+        return DEAMPlanner(mode="argmax", prune=0.0)
+    if method in ("ds1", "ds2", "ds3", "ds4"):
+        from planners.masters_sardina import MastersSardinaPlanner
+
+        return MastersSardinaPlanner(int(method[2]))
+    raise UnknownMethodError(f"unknown method {method!r}; choose one of {', '.join(PLANNER_METHODS)}")
+
+
+def make_cost_observer(name: str, problem: Problem):
+    """A cost-based observer by name (:data:`COST_OBSERVERS`).
+
+    Raises
+    ------
+    UnknownMethodError
+        Unknown observer name.
+    """
+    if name == "am":
+        from observers.cost_based import AMObserver
+
+        return AMObserver(problem)
+    if name == "deam":
+        from observers.cost_based import DEAMObserver
+
+        return DEAMObserver(problem)
+    if name in ("ms-simple", "ms-minimal", "ms-complex"):
+        from observers.masters_sardina import MastersSardinaObserver
+
+        return MastersSardinaObserver(problem, form=name[3:])
+    raise UnknownMethodError(f"unknown observer {name!r}; choose one of {', '.join(COST_OBSERVERS)}")
+
+
+def register_agent(name: str, factory: Callable[[Problem, int], object] | str) -> None:
+    """Make agent ``name`` available: ``factory(problem, seed)`` returns a protocol agent.
+
+    ``factory`` may also be a string ``"module:function"``, imported when first used; a module-level
+    function or such a string also works in the worker processes of the experiment runner (it is
+    sent by reference and imported there).
+    """
+    _AGENT_FACTORIES[str(name)] = factory
+
+
+def agent_methods() -> tuple[str, ...]:
+    """Every agent name: the static baselines, then the registered agents."""
+    return tuple(PLANNER_METHODS) + tuple(n for n in _AGENT_FACTORIES if n not in PLANNER_METHODS)
+
+
+def _unknown(method: str) -> UnknownMethodError:
+    if method in _PLANNED:
+        return UnknownMethodError(
+            f"method {method!r} ({_PLANNED[method]}) is not built in this version yet; available: "
+            f"{', '.join(agent_methods())}"
+        )
+    return UnknownMethodError(f"unknown method {method!r}; choose one of {', '.join(agent_methods())}")
+
+
+def _call_by_path(path: str, problem: Problem | None = None, seed: int = 0):
+    module, _, attr = path.partition(":")
+    return getattr(importlib.import_module(module), attr)(problem, seed)
+
+
+def _baseline_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_warmup: int = DEAM_RDPP_WARMUP):
+    if method == "deam":
+        from planners.deam import DEAMPlanner
+
+        if int(deam_warmup) != deam_warmup or deam_warmup < 0:
+            raise DPPError(f"deam_warmup (--deam-warmup) must be an integer >= 0, got {deam_warmup}")
+        planner = DEAMPlanner(**DEAM_RDPP_SETTINGS)
+        for _ in range(int(deam_warmup)):
+            planner.end_episode()
+        return PlannerAgent(planner, name="deam")
+    return PlannerAgent(make_planner(method), name=method)
+
+
+def agent_factory(method: str, deam_warmup: int = DEAM_RDPP_WARMUP) -> Callable[[Problem, int], object]:
+    """A picklable ``factory(problem, seed) -> agent`` for ``method`` (for worker processes).
+
+    Raises
+    ------
+    UnknownMethodError
+        Unknown method, or one of the paper's agents not built yet (the message says which).
+    """
+    if method in _AGENT_FACTORIES:
+        factory = _AGENT_FACTORIES[method]
+        return functools.partial(_call_by_path, factory) if isinstance(factory, str) else factory
+    if method in PLANNER_METHODS:
+        return functools.partial(_baseline_agent, method, deam_warmup=deam_warmup)
+    raise _unknown(method)
+
+
+def make_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_warmup: int = DEAM_RDPP_WARMUP):
+    """A protocol agent by name (see the module docstring).
+
+    ``deam_warmup`` is the number of reference-schedule episodes DEAM's τ and c are advanced by before
+    the first RDPP episode (see :data:`DEAM_RDPP_WARMUP`).
+
+    Raises
+    ------
+    UnknownMethodError
+        Unknown method (the message lists the known ones), or one not built yet.
+    """
+    return agent_factory(method, deam_warmup)(problem, seed)
+
+
+def with_update_settings(observer, update: dict):
+    """A learned observer with its online-update settings overridden (rehearsal default :data:`RDPP_REHEARSAL`)."""
+    update = dict(update)
+    if update.get("rehearsal_ratio") is None:
+        update["rehearsal_ratio"] = RDPP_REHEARSAL
+    return observer.with_config(**update)
