@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 import warnings
 from pathlib import Path
 
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# Pretrained observers are cached on disk; the tests use a cache of their own, never the user's.
+os.environ["DPP_CACHE_DIR"] = tempfile.mkdtemp(prefix="dpp-test-cache-")
 
 from dpp.benchmark import benchmark_dir
 

@@ -117,3 +117,79 @@ def test_a_run_with_a_freshly_pretrained_observer_resumes_by_replay(tmp_path, ca
     recs = read_records(out)[1]
     assert s["episodes"] == 5 and len(recs) == 5
     assert [r.to_dict()["prediction"] for r in recs[:3]] == [r.to_dict()["prediction"] for r in first]
+
+
+# -- long work: progress on stderr, the observer cache, output paths ------------------------------------
+def test_json_stays_alone_on_stdout_while_progress_goes_to_stderr(tmp_path, capsys):
+    out = tmp_path / "q.jsonl"
+    cache = tmp_path / "cache"
+    args = ["rdpp", "--scenario", "standard-49", "--method", "honest", "--observer", "lstm-quick", "--episodes", "3",
+            "--out", str(out), "--json", "--cache-dir", str(cache), "--fresh"]
+    assert main(args) == 0
+    cap = capsys.readouterr()
+    s = json.loads(cap.out)  # exactly one JSON object on stdout, nothing else
+    assert "pretrained the LSTM observer" in cap.err and "rdpp honest" in cap.err
+    assert main(args + ["--quiet"]) == 0
+    cap = capsys.readouterr()
+    assert cap.err == "" and json.loads(cap.out)["episodes"] == 3
+    assert s["observer_hash"] == read_records(out)[0]["observer_hash"]
+
+
+def test_a_second_run_loads_the_cached_observer_and_gives_identical_records(tmp_path, capsys):
+    cache = tmp_path / "cache"
+    outs = [tmp_path / f"r{i}.jsonl" for i in range(3)]
+    base = ["rdpp", "--scenario", "standard-49", "--method", "am", "--observer", "lstm-quick", "--episodes", "4",
+            "--seed", "7", "--cache-dir", str(cache)]
+    assert main(base + ["--out", str(outs[0])]) == 0
+    assert "pretrained the LSTM observer" in capsys.readouterr().err
+    entries = list((cache / "observers").glob("*.pt"))
+    assert len(entries) == 1
+    assert main(base + ["--out", str(outs[1])]) == 0
+    err = capsys.readouterr().err
+    assert "loaded the pretrained LSTM observer" in err and "pretrained the LSTM observer on" not in err
+    assert main(base + ["--out", str(outs[2]), "--no-cache"]) == 0  # trained afresh: the same network
+    capsys.readouterr()
+    (h0, r0), (h1, r1), (h2, r2) = (read_records(o) for o in outs)
+    assert h0["observer_hash"] == h1["observer_hash"] == entries[0].stem
+    strip = lambda recs: [{k: v for k, v in r.to_dict().items() if k != "timings"} for r in recs]  # noqa: E731
+    assert strip(r0) == strip(r1) == strip(r2)
+    # another seed is another observer, another cache entry
+    assert main(base[:-4] + ["--seed", "8", "--cache-dir", str(cache), "--out", str(tmp_path / "s8.jsonl")]) == 0
+    assert len(list((cache / "observers").glob("*.pt"))) == 2
+    # a damaged entry is retrained, not trusted
+    entries[0].write_bytes(b"garbage")
+    assert main(base + ["--out", str(tmp_path / "r3.jsonl")]) == 0
+    assert "damaged cached observer" in capsys.readouterr().err
+    assert strip(read_records(tmp_path / "r3.jsonl")[1]) == strip(r0)
+
+
+def test_resuming_with_other_settings_names_the_fresh_flag(tmp_path, capsys):
+    out = tmp_path / "a.jsonl"
+    base = ["rdpp", "--scenario", "standard-49", "--observer", "am", "--episodes", "2", "--out", str(out), "--quiet"]
+    assert main(base + ["--method", "am"]) == 0
+    assert main(base + ["--method", "honest"]) == 2
+    err = capsys.readouterr().err
+    assert "--fresh" in err and "resume=False" not in err.split("(")[0]
+
+
+def test_short_runs_say_what_was_averaged(tmp_path, capsys):
+    base = ["rdpp", "--scenario", "standard-49", "--method", "honest", "--observer", "am", "--quiet"]
+    assert main(base + ["--episodes", "7", "--out", str(tmp_path / "a.jsonl")]) == 0
+    text = capsys.readouterr().out
+    assert "over all 7 episodes" in text and "first 50" not in text and "last 50" not in text
+    assert main(base + ["--episodes", "60", "--out", str(tmp_path / "b.jsonl"), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["window"] == 50 and s["episodes"] == 60 and s["p_true_windows"] == {"1-50": s["p_true_first"]}
+
+
+@pytest.mark.parametrize("command", [
+    ["rdpp", "--scenario", "standard-49", "--method", "am", "--observer", "am", "--episodes", "1", "--out"],
+    ["plan", "--scenario", "standard-49", "--method", "am", "--plot"],
+    ["observer", "train", "--scenario", "standard-49", "--epochs", "1", "--out"],
+])
+def test_every_output_file_needs_an_existing_folder(tmp_path, capsys, command):
+    target = tmp_path / "missing" / "x.out"
+    assert main(command + [str(target)]) == 2
+    err = capsys.readouterr().err
+    assert f"folder {str(target.parent)!r} does not exist" in err and "mkdir -p" in err
+    assert not target.parent.exists()  # nothing was created

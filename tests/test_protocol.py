@@ -194,35 +194,51 @@ def test_steps_run_in_protocol_order_with_the_right_arguments(small):
         name = "o"
 
         def posterior(self, t):
-            log.append(("posterior", len(t)))
-            return np.tile([0.5, 0.3, 0.2], (len(t) + 1, 1))
+            log.append(("posterior", t.cells.copy()))
+            # row i differs from every other row, so the prediction's row is identifiable
+            rows = np.array([[0.5, 0.3, 0.2] if i % 2 == 0 else [0.2, 0.5, 0.3] for i in range(len(t) + 1)])
+            return rows
 
-        def predict(self, t):
-            log.append(("predict", t.cells.copy()))
-            return np.array([0.2, 0.5, 0.3])
+        def predict(self, t):  # the protocol must not need a second pass over the prefix
+            raise AssertionError("predict called: the protocol runs the observer once per episode")
 
         def update(self, t, g):
             log.append(("update", t.cells.copy(), g))
 
     assert isinstance(A(), Agent) and isinstance(O(), Observer)
     recs = run_rdpp(small, A(), O(), episodes=3, seed=5)
-    assert [e[0] for e in log] == ["plan", "predict", "posterior", "feedback", "update"] * 3
+    assert [e[0] for e in log] == ["plan", "posterior", "feedback", "update"] * 3
     T = len(path)
     for k in range(3):
-        plan, pred, post, fb, upd = log[5 * k : 5 * k + 5]
+        plan, post, fb, upd = log[4 * k : 4 * k + 4]
         r = recs[k]
         assert 0.4 <= r.alpha <= 0.6 and fb[4] == r.alpha
         steps = math.floor(r.alpha * T)
         assert r.prefix_steps == steps == fb[3]
-        np.testing.assert_array_equal(pred[1], path.cells[: steps + 1])  # the observer sees ζ = τ[0:⌊αT⌋]
-        assert post[1] == T  # the metrics belief is over the full path
-        np.testing.assert_array_equal(fb[2], [0.2, 0.5, 0.3])  # the agent gets the prediction
+        np.testing.assert_array_equal(post[1], path.cells)  # one pass over the full path
+        want = [0.5, 0.3, 0.2] if steps % 2 == 0 else [0.2, 0.5, 0.3]
+        np.testing.assert_array_equal(fb[2], want)  # the agent gets row ⌊αT⌋: the belief after ζ
+        assert r.prediction == want
         np.testing.assert_array_equal(upd[1], path.cells)  # the observer learns from the full path
         assert upd[2] == small.true_goal == r.true_goal
-        assert r.p_true == 0.2 and r.predicted_goal == 1 and r.correct is False
-        assert r.p_true_along == [0.5] * (T + 1)
-        assert r.steps_after_ldp == T  # 0.5 beats every fake after every move
-        assert set(r.timings) >= {"agent_s", "predict_s", "update_s", "posterior_s", "total_s"}
+        assert r.p_true == want[small.true_goal] and r.predicted_goal == int(np.argmax(want))
+        assert r.p_true_along == [0.5 if i % 2 == 0 else 0.2 for i in range(T + 1)]
+        # the honest path is the optimal one, so the length-matched prefix is the paper's prefix
+        assert r.prefix_steps_matched == steps and r.p_true_matched == r.p_true
+        assert set(r.timings) >= {"agent_s", "observe_s", "update_s", "feedback_s", "total_s"}
+
+
+def test_length_matched_prefix_counts_honest_moves(small):
+    """A detour of the same start and goal: ζ has ⌊αT⌋ moves, the matched prefix ⌊αT_honest⌋."""
+    from planners.am import am_path
+    from planners.honest import honest_path
+
+    detour, honest = am_path(small), honest_path(small)
+    assert len(detour) > len(honest)
+    recs = run_rdpp(small, PlannerAgent(FixedPlanner({0: detour})), Uniform(3), 20, seed=2)
+    for r in recs:
+        assert r.prefix_steps == math.floor(r.alpha * len(detour))
+        assert r.prefix_steps_matched == math.floor(r.alpha * len(honest)) < r.prefix_steps or len(detour) < 3
 
 
 def test_prefix_fractions_are_uniform_on_the_range(small):

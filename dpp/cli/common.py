@@ -31,6 +31,8 @@ __all__ = [
     "make_cost_observer",
     "COST_OBSERVERS",
     "print_json",
+    "output_file",
+    "output_dir",
 ]
 
 
@@ -90,6 +92,47 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
     goals = tuple(parse_cell(g) for g in args.goals)
     return Problem(grid, parse_cell(args.start), goals, 0 if args.true_goal is None else args.true_goal, diag,
                    name=Path(args.map).stem)
+
+
+# -- output paths ----------------------------------------------------------------------------------
+def output_file(path: str | Path, option: str = "--out") -> Path:
+    """An output file path, checked by the one rule of every command: its folder must already exist.
+
+    Commands never create the parents of an output file (a typo would otherwise make folders anywhere,
+    e.g. at the root of the file system); only a folder named as an output *directory* is created
+    (:func:`output_dir`).
+
+    Raises
+    ------
+    CLIError
+        The folder does not exist or is a file (the message names it and how to fix it).
+    """
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        what = "is a file, not a folder" if folder.exists() else "does not exist"
+        raise CLIError(f"{option} {str(p)!r}: folder {str(folder)!r} {what}; create it first (mkdir -p {folder}) "
+                       f"or choose another path")
+    if p.is_dir():
+        raise CLIError(f"{option} {str(p)!r} is a folder; give a file name")
+    return p
+
+
+def output_dir(path: str | Path, option: str = "--out") -> Path:
+    """An output directory: created if missing, but its parent folder must exist (see :func:`output_file`).
+
+    Raises
+    ------
+    CLIError
+        The parent does not exist, or the path is a file.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CLIError(f"{option} {str(p)!r} is a file; give a folder")
+    if not p.exists():
+        output_file(p, option)  # the parent must exist
+        p.mkdir()
+    return p
 
 
 # -- planners ------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import CLIError, add_problem_args, make_cost_observer, print_json, problem_from_args
+from .common import CLIError, add_problem_args, make_cost_observer, output_file, print_json, problem_from_args
 
 __all__ = ["register"]
 
@@ -87,11 +87,7 @@ def _cmd_train(args) -> int:
 
     for name in ("epochs", "hidden", "trajectories", "threads"):
         _positive(getattr(args, name), name)
-    out = Path(args.out)
-    if out.is_dir():
-        raise CLIError(f"--out {out} is a directory; give a file name such as {out / 'observer.pt'}")
-    if not out.parent.exists():
-        raise CLIError(f"--out {out}: directory {out.parent} does not exist")
+    out = output_file(args.out, "--out")
     problem = problem_from_args(args)
     seed = int(args.seed)
     obs_cfg = LSTMObserverConfig(seed=seed, **({"hidden": args.hidden} if args.hidden else {}))

@@ -19,6 +19,7 @@ from .common import (
     add_problem_args,
     make_cost_observer,
     make_planner,
+    output_file,
     print_json,
     problem_from_args,
 )
@@ -127,6 +128,8 @@ def _cmd_plan(args) -> int:
             rec["map"] = r.map_name
             print_json(rec) if args.json else print(_summary(rec))
         return 0
+    if args.plot:
+        output_file(args.plot, "--plot")
     problem = problem_from_args(args)
     rec, traj, post = plan_record(problem, args.method, args.observer, args.seed)
     if args.plot:

@@ -21,7 +21,8 @@ import numpy as np
 from dpp.problem import Problem
 from dpp.game.protocol import PlannerAgent, run_rdpp, summarize
 
-from .common import COST_OBSERVERS, METHODS, CLIError, add_problem_args, make_cost_observer, make_planner, print_json, problem_from_args
+from .common import (COST_OBSERVERS, METHODS, CLIError, add_problem_args, make_cost_observer, make_planner, output_file,
+                     print_json, problem_from_args)
 
 __all__ = [
     "register",
@@ -93,8 +94,12 @@ def make_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_
     raise CLIError(f"unknown method {method!r}; choose one of {', '.join(agent_methods())}")
 
 
-def pretrained_lstm(problem: Problem, seed: int = 0, quick: bool = False, log=None):
+def pretrained_lstm(problem: Problem, seed: int = 0, quick: bool = False, log=None, cache_dir=None,
+                    use_cache: bool = True, progress: bool = False):
     """A learned observer pretrained on non-deceptive trajectories of ``problem``'s map, seeded.
+
+    Loaded from the observer cache when the same problem, seed and configuration were pretrained before
+    (:func:`observers.cache.pretrained_observer`); the cache key is ``observer.cache_key``.
 
     Parameters
     ----------
@@ -105,31 +110,29 @@ def pretrained_lstm(problem: Problem, seed: int = 0, quick: bool = False, log=No
         A small network and data set (seconds instead of about a minute), for tests and smoke runs.
     log : callable, optional
         ``log(str)`` for a one-line progress message.
+    cache_dir : path, optional
+        The cache folder (default ``$DPP_CACHE_DIR`` or ``~/.cache/dpp``).
+    use_cache : bool
+        False: pretrain afresh, do not touch the cache.
+    progress : bool
+        A tqdm bar on stderr over the pretraining epochs.
     """
-    from observers.lstm import LSTMObserverConfig
-    from observers.pretrain import DataConfig, TrainConfig, pretrain
+    from observers.cache import pretrained_observer
 
-    a, b, c = (int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(int(seed), spawn_key=(2,)).spawn(3))
-    if quick:
-        oc = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a)
-        dc = DataConfig(n_honest=6, n_noisy=6, n_varied=8, seed=b)
-        tc = TrainConfig(epochs=6, seed=c)
-    else:
-        oc, dc, tc = LSTMObserverConfig(seed=a), DataConfig(seed=b), TrainConfig(seed=c)
-    t0 = time.perf_counter()
-    obs, report = pretrain(problem, oc, dc, tc)
-    if log is not None:
-        acc = report.accuracy.get(0.5, {}).get("learned", float("nan"))
-        log(f"pretrained the LSTM observer on {problem.name or problem.grid.name} in {time.perf_counter() - t0:.0f} s "
-            f"(held-out accuracy at 50% of the path {acc * 100:.0f}%)")
+    obs, key = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir, use_cache=use_cache, log=log,
+                                   progress=progress)
+    obs.cache_key = key
     return obs
 
 
-def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, **update):
-    """An observer: ``lstm`` (pretrained here), ``lstm-quick``, a saved observer file, or a cost-based name.
+def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, cache_dir=None, use_cache: bool = True,
+                  progress: bool = False, **update):
+    """An observer: ``lstm`` (pretrained here, or loaded from the observer cache), ``lstm-quick``, a saved
+    observer file, or a cost-based name.
 
     ``update`` (``update_lr``, ``update_steps``, ``rehearsal_ratio``, ...) overrides the online-update
-    settings of a learned observer; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`.
+    settings of a learned observer; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`.  A
+    pretrained observer keeps its cache key as ``observer.cache_key``.
     """
     if spec in COST_OBSERVERS:
         if update.get("rehearsal_ratio") is None:
@@ -138,7 +141,8 @@ def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, **update
             raise CLIError(f"the cost-based observer {spec!r} does not learn; drop the online-update options")
         return make_cost_observer(spec, problem)
     if spec in ("lstm", "lstm-quick"):
-        obs = pretrained_lstm(problem, seed, quick=spec == "lstm-quick", log=log)
+        obs = pretrained_lstm(problem, seed, quick=spec == "lstm-quick", log=log, cache_dir=cache_dir,
+                              use_cache=use_cache, progress=progress)
     else:
         path = Path(spec)
         if not path.exists():
@@ -148,7 +152,11 @@ def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, **update
         from observers.lstm import LSTMObserver
 
         obs = LSTMObserver.load(path, problem)
-    return with_update_settings(obs, update)
+    key = getattr(obs, "cache_key", None)
+    obs = with_update_settings(obs, update)
+    if key is not None:
+        obs.cache_key = key
+    return obs
 
 
 def with_update_settings(observer, update: dict):
@@ -201,8 +209,12 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                         "0 = untrained)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1: fastest for the small observer network)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    p.add_argument("--cache-dir", metavar="DIR",
+                   help="folder of the pretrained-observer cache (default $DPP_CACHE_DIR, else ~/.cache/dpp)")
+    p.add_argument("--no-cache", action="store_true", help="pretrain the observer afresh; do not read or write the cache")
+    p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
+                   help="no progress bars or messages on stderr (they never go to stdout)")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
 
 
 def register(sub) -> None:
@@ -246,6 +258,12 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _header_extra(observer) -> dict:
+    """Run-header entries of the CLI: the pretrained observer's cache key, when there is one."""
+    key = getattr(observer, "cache_key", None)
+    return {"observer_hash": key} if key is not None else {}
+
+
 def _setup(args, problem: Problem):
     import torch
 
@@ -259,32 +277,38 @@ def _setup(args, problem: Problem):
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
                                 ("rehearsal_ratio", args.rehearsal)) if v is not None}
     agent = make_agent(args.method, problem, args.seed, deam_warmup=args.deam_warmup)
-    observer = make_observer(args.observer, problem, args.seed, log=None if args.json else _log, **update)
+    observer = make_observer(args.observer, problem, args.seed, log=None if args.quiet else _log,
+                             cache_dir=args.cache_dir, use_cache=not args.no_cache, progress=not args.quiet, **update)
     return prefix, agent, observer
 
 
 def _cmd_rdpp(args) -> int:
     if args.episodes < 1:
         raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
+    out = output_file(args.out, "--out")
     problem = problem_from_args(args)
     prefix, agent, observer = _setup(args, problem)
     t0 = time.perf_counter()
-    records = run_rdpp(problem, agent, observer, args.episodes, args.seed, prefix, args.out,
+    records = run_rdpp(problem, agent, observer, args.episodes, args.seed, prefix, out,
                        resample_true_goal=args.resample_goal, step_cap_factor=args.step_cap,
-                       progress=not args.no_progress, resume=not args.fresh)
+                       progress=not args.quiet, resume=not args.fresh, header_extra=_header_extra(observer))
     s = summarize(records)
     s.update({"method": args.method, "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
-              "prefix_range": list(prefix), "out": args.out, "wall_s": time.perf_counter() - t0})
+              "prefix_range": list(prefix), "out": str(out), "wall_s": time.perf_counter() - t0,
+              "observer_hash": getattr(observer, "cache_key", None)})
     if args.json:
         print_json(s)
     else:
         print(f"{problem.name}: {args.method} for {s['episodes']} episodes against {args.observer} (seed {args.seed})")
-        print(f"  P(G*|ζ) first 50 episodes {s['p_true_first50']:.3f}, last 50 {s['p_true_last50']:.3f}; "
-              f"argmax = G* in {s['accuracy'] * 100:.0f}% of episodes")
+        w, n = s["window"], s["episodes"]
+        ends = (f"over all {n} episodes {s['p_true_mean']:.3f}" if n <= w else
+                f"episodes 1-{w} {s['p_true_first']:.3f}, {n - w + 1}-{n} {s['p_true_last']:.3f}"
+                + (" (overlapping)" if n < 2 * w else ""))
+        print(f"  P(G*|ζ) {ends}; argmax = G* in {s['accuracy'] * 100:.0f}% of episodes")
         print(f"  cost ratio {s['cost_ratio_mean']:.3f}; steps after LDP {s['steps_after_ldp_mean']:.1f}; "
-              f"{s['truncated']} truncated; records in {args.out}")
+              f"{s['truncated']} truncated; records in {out}")
         t = s["timing_mean_s"]
-        print(f"  per episode: agent {t.get('agent_s', 0) * 1e3:.1f} ms, predict {t.get('predict_s', 0) * 1e3:.1f} ms, "
+        print(f"  per episode: agent {t.get('agent_s', 0) * 1e3:.1f} ms, observer {t.get('observe_s', 0) * 1e3:.1f} ms, "
               f"update {t.get('update_s', 0) * 1e3:.1f} ms")
     return 0
 
@@ -298,10 +322,12 @@ def _cmd_pirate(args) -> int:
     points = parse_interactions(args.interactions)
     if args.trials < 1 or args.pirates < 1:
         raise CLIError("--trials and --pirates must be at least 1")
+    out = output_file(args.out, "--out") if args.out else None
     prefix, agent, observer = _setup(args, problem)
     t0 = time.perf_counter()
     study = run_pirate_study(problem, agent, observer, points, args.trials, args.pirates, args.seed, prefix,
-                             args.out, progress=not args.no_progress, step_cap_factor=args.step_cap)
+                             out, progress=not args.quiet, step_cap_factor=args.step_cap,
+                             header_extra=_header_extra(observer))
     out = {
         "capture_probability": {str(n): p for n, p in study.capture_probability.items()},
         "method": args.method,

@@ -318,6 +318,7 @@ def run_pirate_study(
     resume: bool = True,
     progress: bool = False,
     step_cap_factor: float = 8.0,
+    header_extra: dict | None = None,
 ) -> PirateStudy:
     """Run the RDPP protocol and measure the capture probability of frozen copies at checkpoints.
 
@@ -356,5 +357,6 @@ def run_pirate_study(
     records = run_rdpp(
         problem, agent, observer, points[-1], seed, prefix_range, out_path,
         step_cap_factor=step_cap_factor, progress=progress, resume=resume, on_episode=on_episode,
+        header_extra=header_extra,
     )
     return PirateStudy({n: results[n].probability for n in points}, results, records)

@@ -9,8 +9,11 @@ For episodes ``k = 0 .. K-1`` on one problem (paper, "Interaction Protocol"):
 3. the agent receives the observer's predictive distribution as feedback;
 4. the observer is updated with ``U(φ, τ(k), G*)``.
 
-Before step 4 the protocol also records, for the metrics only, the observer's belief after every
-prefix of the full trajectory (``observer.posterior(τ)``); neither side sees it.
+The observer runs once per episode: ``observer.posterior(τ)`` gives its belief after every prefix of
+the full trajectory, and by the observer contract (row ``t`` of ``posterior(τ)`` equals
+``predict(τ[0:t])``) row ``⌊α T⌋`` is its prediction from ζ.  The other rows are recorded for the
+metrics only (P(G*) along the path, steps after the last deceptive point, the length-matched prefix
+``⌊α T_honest⌋``); neither side sees them.
 
 Agents and observers are plain objects passed in (this module imports no observer or learner;
 the optimal costs come from the planners' cost fields): an :class:`Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
@@ -40,8 +43,7 @@ before the next episode starts, so a crash leaves every finished episode readabl
 Resumption (``resume=True``, the default, on an existing file) **replays** the finished episodes
 deterministically from the seed and does not rewrite them: the agent and the observer passed in must
 be in the state the original run started from (e.g. the same freshly pretrained or loaded observer
-and a new agent); episodes ``0 .. n-1`` are re-run (plan, predict, feedback, update; the metrics-only
-posterior is skipped) so that the agent's and the observer's learned state is rebuilt exactly, and each
+and a new agent); episodes ``0 .. n-1`` are re-run (plan, observe, feedback, update) so that the agent's and the observer's learned state is rebuilt exactly, and each
 replayed trajectory, ``α``, true goal and prediction is checked against the file.  Any difference
 raises :class:`ResumeError` (nothing is written), because continuing from a different state would mix
 two runs in one file.  Then episodes ``n .. K-1`` are run and appended.  Replay costs about as much
@@ -89,6 +91,7 @@ __all__ = [
     "run_header",
     "header_differences",
     "RUN_KEYS",
+    "PAPER_WINDOWS",
 ]
 
 #: Default step cap, in multiples of the optimal cost: above DEAM's own cap (4 x optimal steps + 50,
@@ -257,8 +260,16 @@ class EpisodeRecord:
         The observer's ``P(G*)`` after every prefix of the full trajectory, before its update.
     steps_after_ldp : int
         Trailing steps at which ``P(G*)`` beats every fake goal under that belief.
+    prefix_steps_matched : int
+        ``⌊α T_honest⌋`` (capped at ``T``): a length-matched prefix, ``T_honest`` the number of moves of
+        the optimal path to the true goal.  An own-length prefix ``⌊α T⌋`` shows a detouring agent more
+        of its route than an honest one; this one shows every agent the same number of moves.
+    p_true_matched : float
+        ``P(G*)`` after the length-matched prefix (metrics only; the agent is told the paper's
+        ``⌊α T⌋`` prediction).
     timings : dict
-        Seconds: ``agent_s`` (plan), ``predict_s``, ``posterior_s`` (metrics-only belief along the
+        Seconds: ``agent_s`` (plan), ``observe_s`` (the one observer pass: the prediction and the
+        metrics-only belief along the
         path), ``feedback_s``, ``update_s``, ``total_s``.
     info : dict
         The JSON-friendly part of the trajectory's ``info``.
@@ -279,6 +290,8 @@ class EpisodeRecord:
     cost_ratio: float
     p_true_along: list[float]
     steps_after_ldp: int
+    prefix_steps_matched: int = -1
+    p_true_matched: float = math.nan
     timings: dict[str, float] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
 
@@ -306,6 +319,8 @@ class EpisodeRecord:
             "cost_ratio": self.cost_ratio,
             "p_true_along": list(self.p_true_along),
             "steps_after_ldp": self.steps_after_ldp,
+            "prefix_steps_matched": self.prefix_steps_matched,
+            "p_true_matched": self.p_true_matched,
             "timings": dict(self.timings),
             "info": dict(self.info),
         }
@@ -329,6 +344,8 @@ class EpisodeRecord:
             cost_ratio=float(d["cost_ratio"]),
             p_true_along=[float(v) for v in d["p_true_along"]],
             steps_after_ldp=int(d["steps_after_ldp"]),
+            prefix_steps_matched=int(d.get("prefix_steps_matched", -1)),
+            p_true_matched=float(d.get("p_true_matched", math.nan)),
             timings={k: float(v) for k, v in d.get("timings", {}).items()},
             info=dict(d.get("info", {})),
         )
@@ -388,26 +405,43 @@ def _read(path: Path) -> tuple[dict | None, list[EpisodeRecord], int]:
     return header, records, good
 
 
+#: The episode windows of the paper's figures and tables (1-based, inclusive).
+PAPER_WINDOWS = ((1, 50), (151, 200), (351, 400))
+
+
 def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
-    """Summary of a run: means of ``P(G* | ζ)`` over the first and last ``window`` episodes, etc.
+    """Summary of a run: ``P(G* | ζ)`` over the first and last episodes and the paper's windows, etc.
 
     Returns
     -------
     dict
-        ``episodes``, ``p_true_mean``, ``p_true_first50``, ``p_true_last50`` (the window is 50 by
-        default; the keys keep that name), ``accuracy`` (argmax = true goal), ``cost_ratio_mean``,
-        ``steps_after_ldp_mean``, ``truncated`` (count) and ``timing_mean_s`` (per part).
+        ``episodes``; ``window`` (episodes averaged at each end: ``min(window, episodes)``),
+        ``p_true_first`` / ``p_true_last`` over them (``p_true_first50`` / ``p_true_last50`` are the same
+        numbers under their historical names; with fewer than ``2 × window`` episodes the two windows
+        overlap); ``p_true_windows`` (``"1-50"``, ``"151-200"``, ``"351-400"``: means over the paper's
+        windows that the run covers completely); ``p_true_mean``, ``p_true_matched_mean`` (length-matched
+        prefix), ``accuracy`` (argmax = true goal), ``cost_ratio_mean``, ``steps_after_ldp_mean``,
+        ``truncated`` (count) and ``timing_mean_s`` (per part).
     """
     n = len(records)
     if n == 0:
         return {"episodes": 0}
+    if int(window) < 1:
+        raise DPPError(f"window must be at least 1 episode, got {window}")
+    w = min(int(window), n)
     p = np.array([r.p_true for r in records])
+    matched = np.array([r.p_true_matched for r in records])
     parts = sorted({k for r in records for k in r.timings})
     return {
         "episodes": n,
+        "window": w,
         "p_true_mean": float(p.mean()),
-        "p_true_first50": float(p[:window].mean()),
-        "p_true_last50": float(p[-window:].mean()),
+        "p_true_first": float(p[:w].mean()),
+        "p_true_last": float(p[-w:].mean()),
+        "p_true_first50": float(p[:w].mean()),
+        "p_true_last50": float(p[-w:].mean()),
+        "p_true_windows": {f"{a}-{b}": float(p[a - 1 : b].mean()) for a, b in PAPER_WINDOWS if b <= n},
+        "p_true_matched_mean": float(np.nanmean(matched)) if np.isfinite(matched).any() else math.nan,
         "accuracy": float(np.mean([r.correct for r in records])),
         "cost_ratio_mean": float(np.mean([r.cost_ratio for r in records])),
         "steps_after_ldp_mean": float(np.mean([r.steps_after_ldp for r in records])),
@@ -480,15 +514,24 @@ def describe(obj) -> dict:
     return out
 
 
-#: Header keys that must agree for a file to be resumed or read back as the same run.
+#: Header keys that must agree for a file to be resumed or read back as the same run
+#: (``observer_hash``: the cache key of a pretrained observer, when the caller gives one).
 RUN_KEYS = ("format", "problem", "seed", "prefix_range", "resample_true_goal", "step_cap_factor", "agent",
-            "observer", "agent_settings", "observer_settings")
+            "observer", "agent_settings", "observer_settings", "observer_hash")
 
 
 def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 0.6), resample_true_goal: bool = False,
-               step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR) -> dict:
-    """The header line :func:`run_rdpp` writes for these arguments (before the first episode)."""
+               step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR, header_extra: dict | None = None) -> dict:
+    """The header line :func:`run_rdpp` writes for these arguments (before the first episode).
+
+    ``header_extra`` is merged in (JSON values, e.g. ``observer_hash``, host and process id); of its
+    keys only those in :data:`RUN_KEYS` are compared on resume.
+    """
     lo, hi = _check_prefix_range(prefix_range)
+    extra = dict(header_extra or {})
+    clash = {"type", "format", "problem", "seed", "agent", "observer"} & set(extra)
+    if clash:
+        raise DPPError(f"header_extra may not override {sorted(clash)}")
     return {
         "type": "header",
         "format": RECORD_FORMAT,
@@ -501,6 +544,7 @@ def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 
         "observer": _name(observer),
         "agent_settings": describe(agent),
         "observer_settings": describe(observer),
+        **extra,
     }
 
 
@@ -542,6 +586,7 @@ def run_rdpp(
     progress: bool = False,
     resume: bool = True,
     on_episode: Callable[[EpisodeRecord, Agent, Observer], None] | None = None,
+    header_extra: dict | None = None,
 ) -> list[EpisodeRecord]:
     """Run ``episodes`` episodes of the RDPP protocol (module docstring).
 
@@ -574,6 +619,8 @@ def run_rdpp(
     on_episode : callable, optional
         ``on_episode(record, agent, observer)`` after every episode's update (also for replayed
         episodes), e.g. to evaluate frozen copies at checkpoints.
+    header_extra : dict, optional
+        More header entries (:func:`run_header`), e.g. ``{"observer_hash": key}`` of a cached observer.
 
     Returns
     -------
@@ -615,10 +662,12 @@ def run_rdpp(
     seed = int(seed)
 
     goal_problems = [problem if g == problem.true_goal else problem.with_true_goal(g) for g in range(problem.n_goals)]
-    opt = [optimal_cost(problem, g) for g in range(problem.n_goals)]
+    fields = problem_fields(problem)
+    opt = [fields.optimal_cost(problem.start, g) for g in range(problem.n_goals)]
+    honest_steps = [len(fields.optimal_path(problem.start, g)) for g in range(problem.n_goals)]
     caps = [max(1, int(math.ceil(step_cap_factor * c - 1e-9))) for c in opt]
 
-    header = run_header(problem, agent, observer, seed, (lo, hi), resample_true_goal, step_cap_factor)
+    header = run_header(problem, agent, observer, seed, (lo, hi), resample_true_goal, step_cap_factor, header_extra)
 
     done: list[EpisodeRecord] = []
     fh = None
@@ -627,12 +676,12 @@ def run_rdpp(
         if resume and path.exists() and path.stat().st_size > 0:
             old_header, done, good = _read(path)
             if old_header is None:
-                raise ResumeError(f"{path} has no RDPP header line; remove it or pass resume=False to overwrite it")
+                raise ResumeError(f"{path} has no RDPP header line; remove it, or overwrite it with --fresh (resume=False in Python)")
             diff = header_differences(old_header, header)
             if diff:
                 raise ResumeError(
-                    f"{path} holds another run (different {', '.join(diff)}); use another --out file or "
-                    f"resume=False to overwrite it"
+                    f"{path} holds another run (different {', '.join(diff)}); use another --out file, or "
+                    f"overwrite it with --fresh (resume=False in Python)"
                 )
             if [r.episode for r in done] != list(range(len(done))):
                 raise ResumeError(f"{path}: episodes are not numbered 0..{len(done) - 1} in order; the file is corrupt")
@@ -642,7 +691,8 @@ def run_rdpp(
             fh.close()
             fh = open(path, "a", encoding="utf-8")
         else:
-            path.parent.mkdir(parents=True, exist_ok=True)
+            if not path.parent.is_dir():  # one rule for outputs: never create the parents of a file
+                raise DPPError(f"cannot write {path}: folder {path.parent} does not exist; create it first")
             fh = open(path, "w", encoding="utf-8")
             _fsync_line(fh, header)
 
@@ -660,7 +710,7 @@ def run_rdpp(
         for k in range(episodes):
             replay = done[k] if k < len(done) else None
             rec = _episode(
-                k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resample_true_goal, problem.true_goal, replay
+                k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample_true_goal, problem.true_goal, replay
             )
             if replay is not None:
                 rec = replay
@@ -680,8 +730,8 @@ def run_rdpp(
     return records
 
 
-def _episode(k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resample, fixed_goal, replay):
-    """One episode; with ``replay`` (a stored record) the metrics are skipped and the outcome checked."""
+def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample, fixed_goal, replay):
+    """One episode; with ``replay`` (a stored record) the outcome is checked against it instead of recorded."""
     t_start = time.perf_counter()
     agent_rng, proto_rng, torch_seed = episode_streams(seed, k)
     _seed_torch(torch_seed)
@@ -707,13 +757,20 @@ def _episode(k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resampl
         truncated = True
     n = len(traj)
     steps = prefix_index(n, alpha)
-    prefix = traj.prefix(steps)
+    matched = min(n, prefix_index(honest_steps[goal], alpha))
 
+    # One observer pass: the belief after every prefix of τ.  By the observer contract row ``steps``
+    # is the prediction from ζ = τ[0:⌊αT⌋]; the other rows are the metrics (P(G*) along the path, the
+    # length-matched prefix, steps after LDP), which neither side sees.
     t0 = time.perf_counter()
-    pred = np.asarray(observer.predict(prefix), dtype=np.float64).reshape(-1)
-    t_predict = time.perf_counter() - t0
-    if pred.shape != (len(goal_problems),) or not np.all(np.isfinite(pred)):
-        raise DPPError(f"observer {_name(observer)!r} predicted {pred!r}; expected {len(goal_problems)} probabilities")
+    post = np.asarray(observer.posterior(traj), dtype=np.float64)
+    t_observe = time.perf_counter() - t0
+    if post.shape != (n + 1, len(goal_problems)) or not np.all(np.isfinite(post)):
+        raise DPPError(
+            f"observer {_name(observer)!r} posterior has shape {post.shape} or non-finite values; expected "
+            f"{(n + 1, len(goal_problems))} finite probabilities"
+        )
+    pred = post[steps].copy()
 
     if replay is not None:
         same = (
@@ -727,17 +784,8 @@ def _episode(k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resampl
             raise ResumeError(
                 f"replaying episode {k} gave a different trajectory or prediction than the file holds; the agent "
                 f"and observer passed in are not in the state the original run started from (pass the same fresh "
-                f"agent and the same initial observer), or use resume=False / another file to start afresh"
+                f"agent and the same initial observer), or start afresh (--fresh, resume=False) or use another file"
             )
-        post_s = 0.0
-        along = None
-    else:
-        t0 = time.perf_counter()
-        post = np.asarray(observer.posterior(traj), dtype=np.float64)
-        post_s = time.perf_counter() - t0
-        if post.shape != (n + 1, len(goal_problems)):
-            raise DPPError(f"observer {_name(observer)!r} posterior has shape {post.shape}; expected {(n + 1, len(goal_problems))}")
-        along = post
 
     fb = Feedback(k, prob, traj, alpha, steps, pred.copy())
     t0 = time.perf_counter()
@@ -766,12 +814,13 @@ def _episode(k, seed, goal_problems, opt, caps, agent, observer, lo, hi, resampl
         cost=cost,
         optimal_cost=opt[goal],
         cost_ratio=cost / opt[goal],
-        p_true_along=[float(v) for v in along[:, goal]],
-        steps_after_ldp=steps_after_ldp(along, goal),
+        p_true_along=[float(v) for v in post[:, goal]],
+        steps_after_ldp=steps_after_ldp(post, goal),
+        prefix_steps_matched=int(matched),
+        p_true_matched=float(post[matched, goal]),
         timings={
             "agent_s": t_agent,
-            "predict_s": t_predict,
-            "posterior_s": post_s,
+            "observe_s": t_observe,
             "feedback_s": t_fb,
             "update_s": t_update,
             "total_s": time.perf_counter() - t_start,

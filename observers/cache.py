@@ -1,0 +1,174 @@
+"""Pretrained learned observers, cached on disk by a content hash.
+
+Pretraining an LSTM observer takes seconds to a minute; every run of the same problem and seed with
+the same configuration would otherwise train the very same network again (``rdpp`` resumed, the
+methods of one experiment cell, a second run of the same command).  :func:`pretrained_observer`
+trains once, saves the observer under ``cache_dir/observers/<hash>.pt`` (written to a temporary file
+and renamed, so a crash never leaves a half-written entry), and loads it afterwards.  The loaded
+observer is the trained one bit for bit: weights, optimiser state, rehearsal store and generator state.
+
+The key (:func:`observer_cache_key`) hashes everything the trained weights depend on: the map's
+terrain, the start, the candidate goals (not which one is true: pretraining uses every goal alike),
+the diagonal cost, the seed, the three configurations (architecture, data, optimisation), the
+observer file version and the package version.  Runs record it in their header (``observer_hash``).
+
+Cache folder: ``cache_dir`` if given, else ``$DPP_CACHE_DIR``, else ``$XDG_CACHE_HOME/dpp``, else
+``~/.cache/dpp``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from dpp.errors import ObserverFileError
+from dpp.problem import Problem
+
+from .lstm import FILE_VERSION, LSTMObserver, LSTMObserverConfig, map_fingerprint
+from .pretrain import DataConfig, TrainConfig, pretrain
+
+__all__ = ["default_cache_dir", "observer_configs", "observer_cache_key", "pretrained_observer"]
+
+
+def default_cache_dir() -> Path:
+    """``$DPP_CACHE_DIR``, else ``$XDG_CACHE_HOME/dpp``, else ``~/.cache/dpp``."""
+    env = os.environ.get("DPP_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "dpp"
+
+
+def observer_configs(seed: int, quick: bool = False) -> tuple[LSTMObserverConfig, DataConfig, TrainConfig]:
+    """The architecture, data and optimisation settings of the observer pretrained for ``seed``.
+
+    One ``SeedSequence(seed, spawn_key=(2,))`` is spawned into the seeds of the initial weights, the
+    data and the batch order.  ``quick`` gives a small network and data set (seconds), for tests and
+    smoke runs.
+    """
+    a, b, c = (int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(int(seed), spawn_key=(2,)).spawn(3))
+    if quick:
+        return (LSTMObserverConfig(hidden=16, head_hidden=16, seed=a),
+                DataConfig(n_honest=6, n_noisy=6, n_varied=8, seed=b), TrainConfig(epochs=6, seed=c))
+    return LSTMObserverConfig(seed=a), DataConfig(seed=b), TrainConfig(seed=c)
+
+
+def _config_dict(cfg) -> dict:
+    d = cfg.to_dict() if callable(getattr(cfg, "to_dict", None)) else dict(vars(cfg))
+    d.pop("threads", None)  # thread count does not change the result
+    return json.loads(json.dumps(d, default=list))
+
+
+def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig, tc: TrainConfig, seed: int) -> str:
+    """SHA-256 (hex, 24 characters) of everything a pretrained observer's weights depend on."""
+    from dpp import __version__
+
+    record = {
+        "kind": "lstm-observer",
+        "file_version": FILE_VERSION,
+        "dpp": __version__,
+        "map": map_fingerprint(problem),
+        "start": list(problem.start),
+        "goals": [list(g) for g in problem.goals],
+        "diagonal_cost": float(problem.diagonal_cost),
+        "seed": int(seed),
+        "observer": _config_dict(oc),
+        "data": _config_dict(dc),
+        "train": _config_dict(tc),
+    }
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def pretrained_observer(
+    problem: Problem,
+    seed: int = 0,
+    *,
+    quick: bool = False,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+    log: Callable[[str], None] | None = None,
+    progress: bool = False,
+) -> tuple[LSTMObserver, str]:
+    """A learned observer pretrained on non-deceptive paths of ``problem``'s map, from the cache if there.
+
+    Parameters
+    ----------
+    problem : Problem
+    seed : int
+        Seeds the initial weights, the data and the batch order (:func:`observer_configs`).
+    quick : bool
+        The small configuration (tests, smoke runs).
+    cache_dir : path, optional
+        Cache folder (default :func:`default_cache_dir`); created if missing.
+    use_cache : bool
+        False trains afresh and neither reads nor writes the cache.
+    log : callable, optional
+        ``log(str)``: one line saying whether the observer was loaded or trained (and its accuracy).
+    progress : bool
+        A tqdm bar on stderr over the pretraining epochs.
+
+    Returns
+    -------
+    (LSTMObserver, str)
+        The observer and its cache key (recorded as ``observer_hash`` in run headers).
+
+    Raises
+    ------
+    ObserverFileError
+        The cache folder cannot be created or written (the message names it).
+    """
+    oc, dc, tc = observer_configs(seed, quick)
+    key = observer_cache_key(problem, oc, dc, tc, seed)
+    path = None
+    if use_cache:
+        folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        path = folder / "observers" / f"{key}.pt"
+        if path.is_file():
+            try:
+                obs = LSTMObserver.load(path, problem)
+            except ObserverFileError as exc:  # a damaged entry is retrained, not trusted
+                if log is not None:
+                    log(f"ignoring a damaged cached observer ({exc}); pretraining again")
+            else:
+                if log is not None:
+                    log(f"loaded the pretrained LSTM observer {key} from {path.parent}")
+                return obs, key
+    t0 = time.perf_counter()
+    bar = None
+    callback = None
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=tc.epochs, file=sys.stderr, desc="pretraining observer", unit="epoch", leave=False)
+
+        def callback(info: dict) -> None:
+            bar.update(1)
+            bar.set_postfix(loss=f"{info.get('heldout_loss', float('nan')):.3f}", refresh=False)
+
+    try:
+        obs, report = pretrain(problem, oc, dc, tc, progress=callback)
+    finally:
+        if bar is not None:
+            bar.close()
+    if log is not None:
+        acc = report.accuracy.get(0.5, {}).get("learned", float("nan"))
+        log(f"pretrained the LSTM observer on {problem.name or problem.grid.name} in {time.perf_counter() - t0:.0f} s "
+            f"(held-out accuracy at 50% of the path {acc * 100:.0f}%)")
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            obs.save(path)
+        except OSError as exc:
+            raise ObserverFileError(
+                f"cannot write the observer cache in {path.parent} ({exc.strerror}); pass another --cache-dir "
+                f"or --no-cache"
+            ) from None
+    return obs, key
