@@ -1,0 +1,114 @@
+"""Statistics of experiments: percentile bootstrap confidence intervals and α-averaged beliefs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dpp.errors import DPPError
+
+__all__ = ["bootstrap_ci", "mean_ci", "alpha_averaged", "DEFAULT_RESAMPLES"]
+
+#: Bootstrap resamples used by the experiment summaries.
+DEFAULT_RESAMPLES = 10_000
+
+
+def bootstrap_ci(values, confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPLES, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean.
+
+    Draws ``n_resamples`` resamples of size ``n`` with replacement, as one call
+    ``numpy.random.default_rng(seed).integers(0, n, size=(n_resamples, n))``, takes each resample's
+    mean and returns the ``(1 - confidence) / 2`` and ``(1 + confidence) / 2`` quantiles of those
+    means (numpy's default linear interpolation between order statistics).
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        The observations (finite numbers), e.g. one per (problem, seed) run.
+    confidence : float
+        In (0, 1); 0.95 by default.
+    n_resamples : int
+        Number of bootstrap resamples (at least 1).
+    seed : int
+        Seed of the resampling generator (the same seed gives the same interval).
+
+    Returns
+    -------
+    (lo, hi) : tuple of float
+        ``(nan, nan)`` for an empty sample; ``(x, x)`` for a single observation ``x``.
+
+    Raises
+    ------
+    DPPError
+        A non-finite value, ``confidence`` outside (0, 1) or ``n_resamples < 1``.
+    """
+    x = np.asarray(values, dtype=np.float64).reshape(-1)
+    if not 0.0 < confidence < 1.0:
+        raise DPPError(f"confidence must be in (0, 1), got {confidence!r}; e.g. 0.95")
+    if int(n_resamples) != n_resamples or n_resamples < 1:
+        raise DPPError(f"n_resamples must be a positive integer, got {n_resamples!r}")
+    if not np.all(np.isfinite(x)):
+        raise DPPError("bootstrap_ci needs finite values; drop missing (NaN) observations first")
+    n = x.shape[0]
+    if n == 0:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(int(seed))
+    idx = rng.integers(0, n, size=(int(n_resamples), n))
+    means = x[idx].mean(axis=1)
+    lo, hi = np.quantile(means, [(1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0])
+    return (float(lo), float(hi))
+
+
+def mean_ci(values, confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPLES, seed: int = 0) -> dict:
+    """``{"mean", "ci_lo", "ci_hi", "n"}`` of the finite entries of ``values`` (None and NaN are dropped).
+
+    ``mean`` and the interval are None when no value is left (JSON ``null``).
+    """
+    x = np.array([v for v in values if v is not None and math.isfinite(float(v))], dtype=np.float64)
+    if x.size == 0:
+        return {"mean": None, "ci_lo": None, "ci_hi": None, "n": 0}
+    lo, hi = bootstrap_ci(x, confidence, n_resamples, seed)
+    return {"mean": float(x.mean()), "ci_lo": lo, "ci_hi": hi, "n": int(x.size)}
+
+
+def alpha_averaged(p_along, base_steps: int, lo: float, hi: float) -> float:
+    """``E_α[p[⌊α · base_steps⌋]]`` for ``α ~ U[lo, hi]``, exactly.
+
+    ``p[i]`` is a belief after observing ``i`` moves (e.g. ``P(G*)`` along a path, length ``T + 1``).
+    Index ``i`` is observed for the α in ``[i / base_steps, (i + 1) / base_steps) ∩ [lo, hi]``; the
+    result weighs each ``p[i]`` by that interval's length over ``hi - lo``.  Indices past the path's
+    end are clipped to its last cell.
+
+    Parameters
+    ----------
+    p_along : array_like, shape (T + 1,)
+    base_steps : int
+        The length the fraction applies to: the path's own ``T``, or another length (the honest
+        path's, for a length-matched prefix).
+    lo, hi : float
+        ``0 <= lo <= hi <= 1``.
+
+    Returns
+    -------
+    float
+        For ``lo == hi``, ``p[⌊lo · base_steps⌋]``.
+    """
+    p = np.asarray(p_along, dtype=np.float64).reshape(-1)
+    if p.size == 0:
+        raise DPPError("alpha_averaged needs at least one belief value")
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise DPPError(f"need 0 <= lo <= hi <= 1, got ({lo}, {hi})")
+    L = int(base_steps)
+    if L < 0:
+        raise DPPError(f"base_steps must be >= 0, got {base_steps}")
+    last = p.size - 1
+    if L == 0:
+        return float(p[0])
+    if hi == lo:
+        return float(p[min(int(np.floor(lo * L + 1e-9)), last)])
+    i = np.arange(L + 1)
+    left = np.maximum(i / L, lo)
+    right = np.minimum((i + 1) / L, hi)
+    w = np.clip(right - left, 0.0, None)
+    return float(np.dot(w, p[np.minimum(i, last)]) / (hi - lo))
