@@ -16,7 +16,7 @@ from dpp.errors import DPPError
 __all__ = ["main", "build_parser"]
 
 #: Modules that register subcommands, in help order.  A module that is absent is skipped.
-COMMAND_MODULES = ("dpp.cli.plan", "dpp.cli.observer", "dpp.cli.rdpp")
+COMMAND_MODULES = ("dpp.cli.plan", "dpp.cli.observer", "dpp.cli.rdpp", "dpp.cli.experiment")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,152 @@
+"""``python -m dpp experiment``: a suite × methods × seeds grid of RDPP runs, resumable, and its summary."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from dpp.game.experiment import LEARNED_OBSERVERS, ExperimentConfig, run_experiment
+from dpp.game.registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, PAPER_METHODS, RDPP_REHEARSAL, agent_methods
+from dpp.suites import GOALS_PREFIX, SUITES
+
+from .common import CLIError, output_dir, print_json
+from .rdpp import parse_prefix
+
+__all__ = ["register", "format_tables"]
+
+_EPILOG = f"""\
+suites: {', '.join(SUITES)}, any problem name (standard-49, drl-13, drl-13/g2, ...), or {GOALS_PREFIX}NAME
+(every candidate goal of suite or problem NAME as the true goal); 'python -m dpp maps' lists them.
+
+examples:
+  python -m dpp experiment --suite drl-49 --methods honest,am,deam --seeds 2 --episodes 50 --out exp49
+  python -m dpp experiment --suite goals:drl-13 --methods honest,am --seeds 3 --episodes 400 --out g13 --workers 2
+  python -m dpp experiment --suite drl-100 --methods honest,am --seeds 10 --episodes 400 --out exp100 \\
+      --scheduler tcp://10.0.0.1:8786 --json
+
+Each (method, problem, seed) is one run with its own JSON-lines file in OUT/runs/; rerunning the same
+command skips finished runs and resumes torn ones.  OUT/summary.json, summary.csv, runs.csv and
+initial_condition.csv hold the results.
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "experiment",
+        help="run a suite x methods x seeds grid of RDPP runs (resumable) and summarise it",
+        description="Run every (method, problem, seed) of a suite as one RDPP run against a learned observer "
+        "pretrained once per (problem, seed), on a local process pool or a Dask cluster; then write suite-level "
+        "means with 95% bootstrap intervals over problems x seeds, per method.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--suite", required=True, help="suite name (see below)")
+    p.add_argument("--methods", required=True, metavar="M,M,...",
+                   help=f"comma-separated agents: {', '.join(agent_methods())} (the paper's: {', '.join(PAPER_METHODS)})")
+    p.add_argument("--seeds", required=True, type=int, metavar="N", help="seeds 0 .. N-1 per problem")
+    p.add_argument("--episodes", required=True, type=int, metavar="K", help="episodes per run")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; its parent must exist)")
+    p.add_argument("--problems", metavar="P,P,...", help="run only these problems of the suite")
+    ex = p.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, metavar="W",
+                    help="local worker processes (default: the number of cores; 0 = in this process)")
+    ex.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786, instead of local workers")
+    p.add_argument("--observer", default="lstm", choices=LEARNED_OBSERVERS + COST_OBSERVERS,
+                   help="the observer: 'lstm' (pretrained per problem and seed; default), 'lstm-quick' (small, for "
+                        "smoke runs) or a static cost-based one")
+    p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
+    p.add_argument("--rehearsal", type=float, metavar="R",
+                   help=f"pretraining paths rehearsed per online update (default {RDPP_REHEARSAL:g}; 0 = the paper's literal protocol)")
+    p.add_argument("--update-lr", type=float, help="online learning rate of the learned observer")
+    p.add_argument("--update-steps", type=int, help="gradient steps per online update of the learned observer")
+    p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
+                   help="cut an episode after F x the optimal cost in moves (default 8)")
+    p.add_argument("--deam-warmup", type=int, default=DEAM_RDPP_WARMUP, metavar="N",
+                   help=f"DEAM's schedules start as after N reference training episodes (default {DEAM_RDPP_WARMUP})")
+    p.add_argument("--cache-dir", metavar="DIR", help="pretrained-observer cache (default: OUT itself, OUT/observers/)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object: runs, runs_skipped, runs_failed, executor, summary, out, wall_s")
+    p.set_defaults(func=_cmd_experiment)
+
+
+def _fmt(r: dict | None, digits: int = 3) -> str:
+    if not r or r.get("mean") is None:
+        return "-"
+    return f"{r['mean']:.{digits}f} [{r['ci_lo']:.{digits}f}, {r['ci_hi']:.{digits}f}]"
+
+
+def format_tables(summary: dict) -> str:
+    """The suite table (per method) and the initial-condition table (per problem), as text."""
+    lines = []
+    windows = [k[len("p_true_"):] for k in summary["methods"][next(iter(summary["methods"]))]
+               if k.startswith("p_true_") and not k.startswith("p_true_matched_")]
+    covered = [w for w in windows if any(m[f"p_true_{w}"]["n"] for m in summary["methods"].values())]
+    head = ["method", "runs"] + [f"P(G*|ζ) {w}" for w in covered] + [f"matched {w}" for w in covered] + \
+        ["cost ratio", "steps after LDP", "truncated"]
+    rows = []
+    for m, r in summary["methods"].items():
+        rows.append([m, str(r["runs"])] + [_fmt(r[f"p_true_{w}"]) for w in covered] +
+                    [_fmt(r[f"p_true_matched_{w}"]) for w in covered] +
+                    [_fmt(r["cost_ratio"]), _fmt(r["steps_after_ldp"], 1), _fmt(r["truncated_fraction"])])
+    lines.append(f"suite {summary.get('suite')}: {len(summary.get('problems', []))} problems x {len(summary.get('seeds', []))} "
+                 f"seeds, {summary.get('episodes')} episodes; mean [95% bootstrap CI over problems x seeds]")
+    lines += _table(head, rows)
+    ic = summary["initial_condition"]
+    lines.append("")
+    lines.append("initial condition: " + ic["note"])
+    if ic.get("per_problem"):
+        head = ["problem", "seeds", "honest", "AM", "AM-honest", "holds", "AM matched", "matched-honest", "holds"]
+        rows = [[p, str(r["seeds"]), f"{r['honest']:.3f}", f"{r['am']:.3f}", f"{r['am_minus_honest']:+.3f}",
+                 "yes" if r["holds"] else "no", f"{r['am_matched']:.3f}", f"{r['am_matched_minus_honest']:+.3f}",
+                 "yes" if r["holds_matched"] else "no"] for p, r in ic["per_problem"].items()]
+        s = ic["suite"]
+        rows.append(["suite", str(s["honest"]["n"]), _fmt(s["honest"]), _fmt(s["am"]), _fmt(s["am_minus_honest"]),
+                     f"{s['holds_on']}/{s['problems']}", _fmt(s["am_matched"]), _fmt(s["am_matched_minus_honest"]),
+                     f"{s['holds_matched_on']}/{s['problems']}"])
+        lines += _table(head, rows)
+    if summary.get("missing"):
+        lines.append(f"\n{len(summary['missing'])} run(s) not finished: {', '.join(summary['missing'][:10])}"
+                     + (" ..." if len(summary["missing"]) > 10 else ""))
+    return "\n".join(lines)
+
+
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
+    out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    return out
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _cmd_experiment(args) -> int:
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.seeds < 1:
+        raise CLIError(f"--seeds must be at least 1, got {args.seeds}")
+    if args.workers is not None and args.workers < 0:
+        raise CLIError(f"--workers must be >= 0, got {args.workers}")
+    config = ExperimentConfig(observer=args.observer, prefix_range=parse_prefix(args.prefix),
+                              step_cap_factor=args.step_cap, rehearsal=args.rehearsal, update_lr=args.update_lr,
+                              update_steps=args.update_steps, deam_warmup=args.deam_warmup)
+    methods = [m for m in args.methods.split(",") if m.strip()]
+    problems = args.problems.split(",") if args.problems else None
+    from dpp.game.experiment import plan_runs
+
+    plan_runs(args.suite, methods, args.seeds, problems)  # bad suite/method/problem: exit 2 before any folder is made
+    out = output_dir(args.out, "--out")
+    result = run_experiment(args.suite, methods, args.seeds, args.episodes, out, problems=problems, config=config,
+                            workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache_dir,
+                            log=None if args.quiet else _log)
+    if args.json:
+        print_json(result.to_dict())
+    else:
+        print(format_tables(result.summary))
+        print(f"\n{result.runs} run(s) done, {result.runs_skipped} skipped (finished before), "
+              f"{len(result.runs_failed)} failed; {result.executor}; {result.wall_s:.1f} s; results in {out}")
+    for f in result.runs_failed:
+        print(f"error: run {f['run']} failed: {f['error']}", file=sys.stderr)
+    return 1 if result.runs_failed else 0
