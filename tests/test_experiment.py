@@ -290,3 +290,17 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, changes, message)
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_a_run_locked_by_a_live_writer_is_not_touched(tmp_path):
+    fcntl = pytest.importorskip("fcntl")
+    out = tmp_path / "exp"
+    spec = RunSpec(SUITE, "honest", 0)
+    path = run_file(out, spec)
+    path.parent.mkdir(parents=True)
+    with open(str(path) + ".lock", "w") as fh:  # as an orphaned worker still writing this run would
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        r = run_experiment(SUITE, ["honest"], 1, 2, out, config=ExperimentConfig(observer="am"), workers=0)
+    assert r.runs == 0 and "being written" in r.runs_failed[0]["error"] and not path.exists()
+    r = run_experiment(SUITE, ["honest"], 1, 2, out, config=ExperimentConfig(observer="am"), workers=0)
+    assert r.runs == 1 and len(read_records(path)[1]) == 2

@@ -308,14 +308,72 @@ def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) ->
             "wall_s": time.perf_counter() - t0}
 
 
+class _RunLock:
+    """An exclusive ``flock`` on ``<run file>.lock`` while a run writes its file.
+
+    Two processes never append to one run file (e.g. a rerun started while an orphaned worker of a
+    killed runner still finishes its run).  The operating system drops the lock when its holder dies, so
+    a crash leaves no stale lock; where ``fcntl`` is missing the lock is a no-op.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path.with_name(path.name + ".lock")
+        self.fh = None
+
+    def __enter__(self) -> "_RunLock":
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        self.fh = open(self.path, "a+")
+        try:
+            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.seek(0)
+            holder = self.fh.read().strip() or "another process"
+            self.fh.close()
+            raise ExperimentError(f"{self.path.with_suffix('')} is being written by {holder}; wait for it or stop it") from None
+        self.fh.seek(0)
+        self.fh.truncate()
+        self.fh.write(f"{socket.gethostname()}:{os.getpid()}\n")
+        self.fh.flush()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fh is not None:
+            self.fh.close()  # releases the lock; the file stays (removing it would race a waiting locker)
+
+
+def _stop_if_orphaned(runner_pid: int | None) -> Callable | None:
+    """An ``on_episode`` hook for local pool workers: stop after the current episode if the runner died."""
+    if runner_pid is None:
+        return None
+
+    def check(*_args) -> None:
+        try:
+            os.kill(runner_pid, 0)
+        except ProcessLookupError:
+            raise SystemExit(f"the experiment runner (pid {runner_pid}) is gone; stopping this run") from None
+        except PermissionError:  # pragma: no cover - alive, owned by someone else
+            pass
+
+    return check
+
+
 def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str, cache_dir: str,
-              factory: Callable[[Problem, int], object]) -> dict:
+              factory: Callable[[Problem, int], object], runner_pid: int | None = None) -> dict:
     """One run: build the agent and observer, run (or resume) the protocol, return its metrics."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with _RunLock(out):
+        return _run_locked(spec, config, episodes, out, cache_dir, factory, runner_pid)
+
+
+def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pid) -> dict:
     _one_thread()
     t0 = time.perf_counter()
     problem = builtin_problem(spec.problem)
     identity = _identity(spec, config)
-    out = Path(path)
     header, before = _file_state(out)
     if header is not None and _norm(header.get("experiment")) != _norm(identity):
         raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
@@ -330,9 +388,9 @@ def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str,
     else:
         observer = make_cost_observer(config.observer, problem)
     agent = factory(problem, spec.seed)
-    out.parent.mkdir(parents=True, exist_ok=True)
     records = run_rdpp(problem, agent, observer, episodes, spec.seed, config.prefix_range, out,
-                       step_cap_factor=config.step_cap_factor, resume=True, header_extra=extra)
+                       step_cap_factor=config.step_cap_factor, resume=True, header_extra=extra,
+                       on_episode=_stop_if_orphaned(runner_pid))
     return {"host": extra["host"], "pid": extra["pid"], "wall_s": time.perf_counter() - t0,
             "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
             "metrics": run_metrics(records[:episodes], problem, config.prefix_range)}
@@ -543,6 +601,8 @@ def _initial_csv(summary: dict) -> str:
 class _Inline:
     """Runs each task at submission, in this process."""
 
+    runner_pid = None
+
     def __init__(self) -> None:
         self.description = f"inline (this process, {socket.gethostname()}:{os.getpid()})"
 
@@ -565,6 +625,7 @@ class _LocalPool:
     """A pool of worker processes on this machine (forkserver or spawn, never fork)."""
 
     def __init__(self, workers: int) -> None:
+        self.runner_pid = os.getpid()  # workers stop when this process is gone
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         self.pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx)
@@ -583,6 +644,8 @@ class _LocalPool:
 class _Dask:
     """A Dask distributed cluster (``dask.distributed.Client``)."""
 
+    runner_pid = None  # the scheduler cancels the tasks of a client that went away
+
     def __init__(self, scheduler) -> None:
         try:
             from dask.distributed import Client
@@ -592,7 +655,7 @@ class _Dask:
             self.client, self._own = scheduler, False
         else:
             try:
-                self.client, self._own = Client(str(scheduler), timeout=30), True
+                self.client, self._own = Client(str(scheduler), timeout=20), True
             except (OSError, TimeoutError) as exc:
                 raise ExperimentError(
                     f"cannot reach the Dask scheduler at {scheduler!r} ({exc}); start one with 'dask scheduler' and "
@@ -866,7 +929,8 @@ def run_experiment(
             run_file(out, spec).parent.mkdir(parents=True, exist_ok=True)
 
         def submit_run(spec: RunSpec) -> None:
-            fut = executor.submit(_run_task, spec, config, episodes, str(run_file(out, spec)), cache, factories[spec.method])
+            fut = executor.submit(_run_task, spec, config, episodes, str(run_file(out, spec)), cache, factories[spec.method],
+                                  executor.runner_pid)
             pending[fut] = ("run", spec)
             index.setdefault(spec.run_id, {}).update({"file": spec.relpath(), "status": "submitted"})
 
