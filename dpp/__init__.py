@@ -15,6 +15,7 @@ from .moves import MOVES, SQRT2, move_costs
 from .problem import Problem, ProblemRecord, read_problems
 from .trajectory import Trajectory
 from .scenarios import builtin_map, builtin_problem, list_builtins
+from .suites import list_suites, suite_problems
 
 __version__ = "0.1.0"
 
@@ -42,4 +43,6 @@ __all__ = [
     "builtin_map",
     "builtin_problem",
     "list_builtins",
+    "list_suites",
+    "suite_problems",
 ]

@@ -14,17 +14,13 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Callable
-
-import numpy as np
 
 from dpp.problem import Problem
-from dpp.game.protocol import PlannerAgent, run_rdpp, summarize
+from dpp.game.protocol import run_rdpp, summarize
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_methods, make_agent,
                                register_agent, with_update_settings)
 
-from .common import (COST_OBSERVERS, METHODS, CLIError, add_problem_args, make_cost_observer, make_planner, output_file,
-                     print_json, problem_from_args)
+from .common import COST_OBSERVERS, CLIError, add_problem_args, make_cost_observer, output_file, print_json, problem_from_args
 
 __all__ = [
     "register",
@@ -40,6 +36,7 @@ __all__ = [
     "RDPP_REHEARSAL",
     "with_update_settings",
 ]
+
 
 def pretrained_lstm(problem: Problem, seed: int = 0, quick: bool = False, log=None, cache_dir=None,
                     use_cache: bool = True, progress: bool = False):

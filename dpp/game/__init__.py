@@ -17,6 +17,8 @@ from .protocol import (
     summarize,
 )
 from .pirate import capture_probability, run_pirate_study, simulate_pirates
+from .registry import agent_methods, make_agent, register_agent
+from .experiment import ExperimentConfig, ExperimentResult, read_experiment, run_experiment
 
 __all__ = [
     "Agent",
@@ -32,4 +34,11 @@ __all__ = [
     "capture_probability",
     "run_pirate_study",
     "simulate_pirates",
+    "agent_methods",
+    "make_agent",
+    "register_agent",
+    "ExperimentConfig",
+    "ExperimentResult",
+    "read_experiment",
+    "run_experiment",
 ]
