@@ -200,16 +200,19 @@ def test_a_killed_run_resumes_with_identical_records(cache, tmp_path, one_torch_
     assert _records(path) == _records(run_file(ref, RunSpec(SUITE, "am", 0)))
 
 
-def test_a_two_worker_dask_cluster_gives_the_same_records(inline, cache, tmp_path):
+def test_a_two_worker_dask_cluster_gives_the_same_records(tmp_path):
+    """A real two-worker LocalCluster runs the tiny suite (against a cost-based observer, so the workers
+    need not load torch; the learned observer's determinism across processes is checked above)."""
     from dask.distributed import Client, LocalCluster
 
-    src, _ = inline
+    config = ExperimentConfig(observer="am")
+    ref = run_experiment(SUITE, METHODS, SEEDS, K, tmp_path / "inline", config=config, workers=0)
     out = tmp_path / "dask"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
         worker_pids = set(client.run(os.getpid).values())
-        r = run_experiment(SUITE, METHODS, SEEDS, K, out, config=QUICK, scheduler=cluster.scheduler_address,
-                           cache_dir=cache)
+        r = run_experiment(SUITE, METHODS, SEEDS, K, out, config=config, scheduler=cluster.scheduler_address)
+    assert len(worker_pids) == 2 and os.getpid() not in worker_pids
     assert r.executor.startswith("dask (") and "2 workers" in r.executor
     assert (r.runs, r.runs_skipped, r.runs_failed) == (4, 0, [])
     for m in METHODS:
@@ -217,8 +220,8 @@ def test_a_two_worker_dask_cluster_gives_the_same_records(inline, cache, tmp_pat
             spec = RunSpec(SUITE, m, s)
             header = read_records(run_file(out, spec))[0]
             assert header["pid"] in worker_pids and r.index[spec.run_id]["pid"] == header["pid"]
-            assert _records(run_file(out, spec)) == _records(run_file(src, spec))
-    assert r.summary["methods"] == json.loads((src / "summary.json").read_text())["methods"]
+            assert _records(run_file(out, spec)) == _records(run_file(tmp_path / "inline", spec))
+    assert r.summary["methods"] == ref.summary["methods"]
 
 
 def test_a_run_file_of_another_run_is_never_overwritten(inline, cache, tmp_path):

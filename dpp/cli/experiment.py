@@ -82,6 +82,8 @@ def format_tables(summary: dict) -> str:
     windows = [k[len("p_true_"):] for k in summary["methods"][next(iter(summary["methods"]))]
                if k.startswith("p_true_") and not k.startswith("p_true_matched_")]
     covered = [w for w in windows if any(m[f"p_true_{w}"]["n"] for m in summary["methods"].values())]
+    if f"1-{summary.get('episodes')}" in covered:  # the one paper window is the whole run
+        covered.remove("all")
     head = ["method", "runs"] + [f"P(G*|ζ) {w}" for w in covered] + [f"matched {w}" for w in covered] + \
         ["cost ratio", "steps after LDP", "truncated"]
     rows = []

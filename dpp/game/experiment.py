@@ -41,7 +41,7 @@ Executors
 else ``spawn``: forking a process that has loaded torch can deadlock).  ``workers = 0``: in this
 process, one run after another.  ``scheduler = "tcp://host:port"`` (or a ``dask.distributed.Client``):
 a Dask cluster; its workers must import this package and see ``DIR`` at the same path (a shared file
-system).  Every task sets torch to one thread.
+system).  Every task that uses torch sets it to one thread.
 
 Metrics
 -------
@@ -282,10 +282,16 @@ def _file_state(path: Path) -> tuple[dict | None, int]:
 
 
 # -- per-run work (runs in worker processes) ------------------------------------------------------
-def _one_thread() -> None:
-    import torch
+def _one_thread(load: bool = True) -> None:
+    """One torch thread in this worker (tiny networks run fastest so, and workers share the cores).
 
-    torch.set_num_threads(1)
+    With ``load=False`` torch is only configured if something already imported it (a run against a
+    cost-based observer with a static agent never needs it).
+    """
+    if load or "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(1)
 
 
 def _observer_key(problem: Problem, seed: int, quick: bool) -> str:
@@ -370,7 +376,7 @@ def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str,
 
 
 def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pid) -> dict:
-    _one_thread()
+    _one_thread(load=config.learned)
     t0 = time.perf_counter()
     problem = builtin_problem(spec.problem)
     identity = _identity(spec, config)
@@ -388,6 +394,7 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
     else:
         observer = make_cost_observer(config.observer, problem)
     agent = factory(problem, spec.seed)
+    _one_thread(load=False)  # a learned agent may have loaded torch
     records = run_rdpp(problem, agent, observer, episodes, spec.seed, config.prefix_range, out,
                        step_cap_factor=config.step_cap_factor, resume=True, header_extra=extra,
                        on_episode=_stop_if_orphaned(runner_pid))
@@ -510,8 +517,7 @@ def summarize_experiment(run_results: dict[RunSpec, dict], methods: Iterable[str
             by_method[m][name] = mean_ci([get(r) for r in runs], confidence, n_resamples, bootstrap_seed)
         for p in problems:
             rs = [run_results[RunSpec(p, m, s)] for s in seeds if RunSpec(p, m, s) in run_results]
-            per_problem[p][m] = {name: mean_ci([get(r) for r in rs], confidence, n_resamples, bootstrap_seed)["mean"]
-                                 for name, (_, get) in table.items()}
+            per_problem[p][m] = {name: _mean(get(r) for r in rs) for name, (_, get) in table.items()}
             per_problem[p][m]["runs"] = len(rs)
     missing = [RunSpec(p, m, s).run_id for m in methods for p in problems for s in seeds
                if RunSpec(p, m, s) not in run_results]
@@ -526,6 +532,12 @@ def summarize_experiment(run_results: dict[RunSpec, dict], methods: Iterable[str
         "metric_descriptions": {k: v[0] for k, v in table.items()},
         "missing": missing,
     }
+
+
+def _mean(values) -> float | None:
+    """Mean of the finite entries (None when there is none)."""
+    x = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.mean(x)) if x else None
 
 
 def _initial_condition(run_results, problems, seeds, confidence, n_resamples, bootstrap_seed) -> dict:
