@@ -314,6 +314,10 @@ def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) ->
             "wall_s": time.perf_counter() - t0}
 
 
+#: Seconds a run waits for the lock of its file (a killed writer may take a moment to die).
+LOCK_WAIT_S = 5.0
+
+
 class _RunLock:
     """An exclusive ``flock`` on ``<run file>.lock`` while a run writes its file.
 
@@ -332,13 +336,20 @@ class _RunLock:
         except ImportError:  # pragma: no cover - not POSIX
             return self
         self.fh = open(self.path, "a+")
-        try:
-            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self.fh.seek(0)
-            holder = self.fh.read().strip() or "another process"
-            self.fh.close()
-            raise ExperimentError(f"{self.path.with_suffix('')} is being written by {holder}; wait for it or stop it") from None
+        deadline = time.monotonic() + LOCK_WAIT_S
+        while True:
+            try:
+                fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except OSError:
+                if time.monotonic() >= deadline:
+                    self.fh.seek(0)
+                    holder = self.fh.read().strip() or "another process"
+                    self.fh.close()
+                    raise ExperimentError(
+                        f"{self.path.with_suffix('')} is being written by {holder}; wait for it or stop it"
+                    ) from None
+                time.sleep(0.05)
         self.fh.seek(0)
         self.fh.truncate()
         self.fh.write(f"{socket.gethostname()}:{os.getpid()}\n")
