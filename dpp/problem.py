@@ -204,7 +204,7 @@ def read_problems(path: str | os.PathLike, diagonal_cost: float = 1.414, map_dir
         start = (nums[0], nums[1])
         goals = tuple((nums[i], nums[i + 1]) for i in range(2, len(nums), 2))
         try:
-            problem = Problem(maps[name], start, goals, 0, diagonal_cost, name=f"{p.stem}:{lineno - 1}")
+            problem = Problem(maps[name], start, goals, 0, diagonal_cost, name=f"{p.stem}-{lineno - 1}")
         except InvalidProblemError as exc:
             raise type(exc)(f"{p}, line {lineno}: {exc}") from None
         records.append(ProblemRecord(lineno - 2, name, optcost, problem))

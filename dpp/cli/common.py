@@ -26,6 +26,7 @@ __all__ = [
     "problem_from_args",
     "parse_cell",
     "load_map",
+    "problems_file",
     "make_planner",
     "METHODS",
     "make_cost_observer",
@@ -50,18 +51,33 @@ def parse_cell(text: str) -> tuple[int, int]:
 
 
 def load_map(spec: str) -> GridMap:
-    """A ``.map`` path or a built-in map / scenario name."""
+    """A ``.map`` path, a benchmark map name (``49_low``, ... shipped with the package) or a built-in map /
+    scenario name."""
+    from dpp.benchmark import BENCHMARK_MAPS, benchmark_map
+
     p = Path(spec)
     if p.suffix == ".map" or p.exists():
         return read_map(p)
+    if spec in BENCHMARK_MAPS:
+        return benchmark_map(spec)
     return builtin_map(spec)
+
+
+def problems_file(spec: str) -> Path:
+    """A ``drl.GR``-style problem file: a path, or ``drl`` / ``drl.GR`` for the benchmark shipped with the package."""
+    from dpp.benchmark import benchmark_dir
+
+    p = Path(spec)
+    if not p.exists() and spec in ("drl", "drl.GR"):
+        return benchmark_dir() / "drl.GR"
+    return p
 
 
 def add_problem_args(parser: argparse.ArgumentParser, required: bool = True) -> None:
     """``--scenario NAME`` or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
     g = parser.add_argument_group("problem (a built-in scenario, or a map with start and goals)")
     g.add_argument("--scenario", help=f"built-in scenario: {', '.join(SCENARIOS)}")
-    g.add_argument("--map", help="a MovingAI .map file or a built-in map name")
+    g.add_argument("--map", help="a MovingAI .map file, a benchmark map (49_low, 49_high, 100_island, 100_maze, empty) or a built-in map name")
     g.add_argument("--start", help="start cell X,Y (x = column, y = row, 0-based from the top left)")
     g.add_argument("--goals", nargs="+", metavar="X,Y", help="candidate goals")
     g.add_argument("--true-goal", type=int, default=None, help="index of the true goal among --goals (default 0)")

@@ -22,6 +22,7 @@ from .common import (
     output_file,
     print_json,
     problem_from_args,
+    problems_file,
 )
 
 __all__ = ["register", "plan_record"]
@@ -40,11 +41,11 @@ def register(sub) -> None:
         "P(true goal) after every prefix.",
         epilog="examples:\n  python -m dpp plan --scenario standard-49 --method am --json\n"
         "  python -m dpp plan --map my.map --start 3,40 --goals 37,39 23,38 36,9 --method ds4 --plot p.png\n"
-        "  python -m dpp plan --problems drl.GR --method am --json",
+        "  python -m dpp plan --problems drl --method am --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_problem_args(p)
-    p.add_argument("--problems", metavar="FILE", help="a drl.GR-style file: run every problem in it")
+    p.add_argument("--problems", metavar="FILE", help="a drl.GR-style file: run every problem in it ('drl': the benchmark shipped with the package)")
     p.add_argument("--method", required=True, choices=METHODS, help="planner")
     p.add_argument("--observer", default="am", choices=COST_OBSERVERS, help="cost-based observer (default am)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
@@ -119,7 +120,7 @@ def _cmd_plan(args) -> int:
         if args.scenario or args.map or args.start or args.goals:
             raise CLIError("--problems runs a whole file; do not combine it with --scenario/--map/--start/--goals")
         diag = 1.414 if args.diagonal_cost is None else args.diagonal_cost
-        records = read_problems(args.problems, diagonal_cost=diag)
+        records = read_problems(problems_file(args.problems), diagonal_cost=diag)
         if args.plot:
             raise CLIError("--plot draws one problem; leave it out with --problems")
         for r in records:
