@@ -1,21 +1,27 @@
 """DEAM: the deceptive exploration ambiguity model of Lewis and Miller (model-free AM), tabular form.
 
 One sub-agent per candidate goal; one step at cell ``s`` reached by the move ``(s_prev, a_prev)``
-(``shared/notes/reference.md``, section "DEAM"):
+(A. Lewis and T. Miller, "Deceptive reinforcement learning in model-free domains", ICAPS 2023; the
+rule follows their published code):
 
 1. **Proposals.**  Every goal's sub-agent proposes its greedy action: the argmax over the legal
    moves of its ``Q_g(s, ·)`` (ties: uniformly at random when a generator is given, else the lowest
    action index; while training, a learned sub-agent explores ε-greedily).
 2. **Pruning.**  Keep a proposal ``a`` when ``Q_rg(s, a) − Q_rg(s_prev, a_prev) > c`` (``c`` the
-   pruning constant; every proposal is kept on the first step).  If none survives, use the real
-   goal's proposal.
-3. **Scores.**  Each distinct surviving proposal is scored by the entropy (bits) of DEAM's observer
-   *after* the move: with ``Δ_g`` the accumulated divergence ``Σ Q_g(s_t, a_t) − V_g(s_t)`` (≤ 0),
-   ``d̃_g = −(|Δ_g| − min_j |Δ_j|)`` and ``P = softmax(d̃ / T_obs)`` (``T_obs = 1``).
+   pruning constant).  The reference ``Q_rg(s_prev, a_prev)`` starts at −∞, so the first step is
+   never pruned.  If none survives, use the real goal's proposal.
+3. **Scores.**  Every surviving proposal is scored by the entropy (natural log, nats, as the
+   original's ``scipy.stats.entropy``) of DEAM's observer *after* the move: with ``Δ_g`` the
+   accumulated divergence ``Σ Q_g(s_t, a_t) − V_g(s_t)`` (≤ 0), ``d̃_g = −(|Δ_g| − min_j |Δ_j|)``
+   and ``P = softmax(d̃ / T_obs)`` (``T_obs = 1``).  Duplicate proposals are kept, one entry per
+   sub-agent, as in the original: an action proposed by two sub-agents weighs twice in the softmax
+   and in a random tie-break.
 4. **Selection.**  ``mode="argmax"``: the highest entropy (ties within 1e-9: uniformly at random
-   with a generator, else the real goal's proposal when it is among them, then the lowest goal
-   index); ``mode="softmax"``: sample ``∝ exp(H / τ)``.
+   over the tied entries with a generator, else the real goal's proposal when it is among them,
+   then the lowest goal index); ``mode="softmax"``: sample an entry ``∝ exp(H / τ)``.
 5. **Schedules**, per episode (:meth:`DEAMPlanner.end_episode`): ``τ ← τ·τ_decay``, ``c ← c·c_decay``.
+   The original starts ``c`` at −20 (its default; its experiments also use −100 and 0) with decay
+   0.975, τ at 1 with decay 0.99, and uses ``c = 0`` at test time.
 
 The walk stops at the true goal.  DEAM may revisit cells, so it is capped at
 ``4 × (steps of an optimal path) + 50`` steps; at the cap it is finished with an optimal path to the
@@ -48,8 +54,9 @@ Q sources
   ``V_g(s) = max_a Q_g(s, a)`` (``goal_reward`` at ``g``'s own goal).
 
   Measured on ``standard-49`` (3 seeds, ``prune=-20`` start, other defaults): after 1000 episodes
-  (≈ 1–2 s) the learned argmax paths have cost ratio 1.27 and P(true goal) 0.94 at 90 % of the path
-  (exact DEAM, ``prune=0``: 1.19 and 0.76).  The real goal's sub-agent learns its field along the
+  (≈ 1–2 s) the learned argmax paths (random ties) have cost ratio 1.15 and AM-observer P(true goal)
+  0.93 at 90 % of the path (exact DEAM, ``prune=0``: 1.13 and 0.82 with random ties, 1.19 and 0.76
+  with deterministic ties).  The real goal's sub-agent learns its field along the
   path; fake goals far from the routes the walk explores are rarely entered, so their sub-agents
   stay poor (tabular Q-learning has no generalisation across cells).
 
@@ -92,7 +99,7 @@ _STUCK = 2
 
 @njit(cache=True)
 def _deam_entropy(delta, temperature):
-    """Entropy (bits) of softmax(−(|Δ| − min |Δ|) / T) over the goals, as DEAMObserver computes it."""
+    """Entropy (nats) of softmax(−(|Δ| − min |Δ|) / T) over the goals: DEAMObserver's belief."""
     g_count = delta.shape[0]
     m = np.inf
     for g in range(g_count):
@@ -106,7 +113,7 @@ def _deam_entropy(delta, temperature):
         if z[g] > zmax:
             zmax = z[g]
     if not np.isfinite(zmax):  # every goal unreachable: the observer's uniform row
-        return math.log2(g_count)
+        return math.log(g_count)
     total = 0.0
     for g in range(g_count):
         z[g] = np.exp(z[g] - zmax)
@@ -115,7 +122,7 @@ def _deam_entropy(delta, temperature):
     for g in range(g_count):
         p = z[g] / total
         if p > 0.0:
-            h -= p * math.log2(p)
+            h -= p * math.log(p)
     return h
 
 
@@ -284,19 +291,13 @@ def _deam_walk(
             if prop[real] < 0:
                 return cells[: t + 1], actions[:t], entropies[:t], n_cand[:t], _STUCK
             keep[real] = True
-        # distinct candidates: the real goal's proposal first, then ascending goal index
+        # candidates, one per surviving sub-agent (duplicates kept, as in the original): the real
+        # goal's proposal first, then ascending goal index
         k = 0
         for i in range(g_count):
             g = real if i == 0 else (i - 1 if i - 1 < real else i)
-            if not keep[g]:
-                continue
-            a = prop[g]
-            dup = False
-            for j in range(k):
-                if cand[j] == a:
-                    dup = True
-            if not dup:
-                cand[k] = a
+            if keep[g]:
+                cand[k] = prop[g]
                 k += 1
         # 3. entropy of DEAM's observer after each candidate move
         h_max = -np.inf
@@ -419,14 +420,16 @@ def _replay_buffer(qtab, buf_s, buf_a, n_buf, nbr, costs, goal_cells, goal_rewar
 
 
 def deam_entropy(delta, temperature: float = 1.0) -> float:
-    """Entropy (bits) of DEAM's observer for accumulated divergences ``delta`` (G,), each ≤ 0.
+    """Entropy (nats) of DEAM's observer for accumulated divergences ``delta`` (G,), each ≤ 0.
 
-    ``P = softmax(−(|Δ| − min_j |Δ_j|) / temperature)``; the planner's per-move score.
+    ``P = softmax(−(|Δ| − min_j |Δ_j|) / temperature)``, ``H = −Σ P ln P``: the planner's per-move
+    score (natural log, as the original; :meth:`observers.cost_based.DEAMObserver.entropy` reports
+    the same belief's entropy in bits).
 
     Examples
     --------
-    >>> round(deam_entropy([0.0, 0.0]), 6)
-    1.0
+    >>> round(deam_entropy([0.0, 0.0]), 6)  # ln 2
+    0.693147
     """
     d = np.ascontiguousarray(delta, dtype=np.float64)
     if d.ndim != 1 or d.size < 1:
@@ -451,14 +454,16 @@ class DEAMPlanner:
         Selection among the proposals: the highest observer entropy (test time) or a sample
         ``∝ exp(H / τ)`` (training; needs ``rng``).
     tau : float
-        Softmax temperature τ (bits), > 0.
+        Softmax temperature τ (in nats, the unit of the entropy scores), > 0.
     tau_decay : float
         τ ← τ·τ_decay after each episode (:meth:`end_episode`), in (0, 1].
     prune : float
-        Pruning constant c (cost units).  The default 0 is where the reference schedule ends and
-        gives test-time paths.  ``-inf`` (the reference start value) keeps every proposal, and then
-        the argmax walk rarely reaches the goal before the cap (see Notes); the original anneals a
-        negative start, e.g. ``-20``, towards 0 while training.
+        Pruning constant c (cost units).  The default 0 is the original's test-time value (where
+        its training schedule ``c·0.975^k`` ends).  The original trains from ``-20`` (its default;
+        ``-100`` and ``0`` in its experiments).  ``-inf`` keeps every proposal (no pruning; the
+        original's ``-inf`` is the start value of the reference ``Q_rg(s_prev, a_prev)``, which only
+        makes the first step unprunable), and then the argmax walk rarely reaches the goal before
+        the cap (see Notes).
     prune_decay : float
         c ← c·c_decay after each episode, in (0, 1].
     q_source : {"exact", "learned"}
@@ -511,10 +516,12 @@ class DEAMPlanner:
 
     Notes
     -----
-    Without pruning (``prune=-inf``, the reference start value) the argmax walk keeps every proposal and balances
-    the goals forever: on the 40 ``drl.GR`` problems it never reaches the true goal within the cap
-    (all 40 truncated, mean cost ratio 6.1).  With ``prune=0`` (where the schedule ``c·0.975^k``
-    ends) the mean cost ratio is 1.14 (min 1.01, max 1.47) with no truncation.
+    Without pruning (``prune=-inf``) the argmax walk keeps every proposal and balances the goals
+    forever: on the 40 ``drl.GR`` problems it never reaches the true goal within the cap (all 40
+    truncated, mean cost ratio 6.1).  With ``prune=0`` (test time) and no truncation, the mean cost
+    ratio is 1.14 (min 1.01, max 1.47) with deterministic ties (``rng=None``) and 1.165 with random
+    ties (``rng`` given; sd 0.006 over 20 seeds, 1.171 with ``default_rng(0)``, what
+    ``python -m dpp plan --method deam`` uses).
     """
 
     name = "deam"
@@ -687,8 +694,8 @@ class DEAMPlanner:
         Trajectory
             ``info``: ``truncated`` (the cap was hit and the path finished optimally), ``steps_capped``
             (the cap), ``deam_steps`` (steps chosen by DEAM), ``tau``, ``prune``, ``mode``,
-            ``q_source``, ``entropies`` (observer entropy in bits after each DEAM step, (deam_steps,)),
-            ``n_candidates`` (distinct surviving proposals per DEAM step).
+            ``q_source``, ``entropies`` (observer entropy in nats after each DEAM step, (deam_steps,)),
+            ``n_candidates`` (surviving proposals per DEAM step, one per sub-agent, duplicates counted).
 
         Raises
         ------

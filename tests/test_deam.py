@@ -1,6 +1,7 @@
-"""DEAM (Lewis and Miller): hand-computed pruning cases, an independent re-statement of the step rule
-built on observers.cost_based.DEAMObserver, schedules, seeding, the 40 drl.GR problems, and the
-model-free (tabular Q-learning) variant against the exact Dijkstra fields."""
+"""DEAM (Lewis and Miller): hand-computed cases (proposals, pruning, natural-log entropies, duplicate
+proposals), an independent re-statement of the step rule built on observers.cost_based.DEAMObserver,
+schedules, seeding, the 40 drl.GR problems, and the model-free (tabular Q-learning) variant against
+the exact Dijkstra fields."""
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from dpp import GridMap, Problem
 from dpp.errors import InvalidProblemError, TrainingError
 from dpp.scenarios import builtin_problem
 from dpp.trajectory import Trajectory
-from observers.base import entropy_bits, softmax_rows
+from observers.base import entropy_bits
 from observers.cost_based import DEAMObserver
 from planners.deam import DEAMPlanner, deam_entropy, deam_path
 from planners.fields import problem_fields
@@ -18,11 +19,11 @@ from planners.fields import problem_fields
 # A 5 x 1 corridor: start in the middle, real goal at the east end, fake goal at the west end.
 #
 # Step 1 (no previous move, every proposal kept): real proposes E, fake proposes W.  After E the
-# divergences are (real 0, fake -2), after W (-2, 0): equal entropies H(softmax(0, -2)) = 0.527 bit;
+# divergences are (real 0, fake -2), after W (-2, 0): equal entropies H(softmax(0, -2)) = 0.3653 nat;
 # the deterministic tie goes to the real goal's proposal, E.
 # Step 2 at (3, 0) after E: Q_rg(s, E) - Q_rg(s_prev, E) = -1 - (-2) = +1 and
 # Q_rg(s, W) - Q_rg(s_prev, E) = -3 - (-2) = -1.  With c < -1, W survives; after W the divergences
-# are (-2, -2) (entropy 1 bit) against (0, -4) after E (0.130 bit), so DEAM steps back, and repeats
+# are (-2, -2) (entropy ln 2) against (0, -4) after E (0.0901 nat), so DEAM steps back, and repeats
 # forever (E, W, E, W, ...) until the cap 4 * 2 + 50 = 58; the path is then finished optimally.
 # With -1 <= c < 1 only E survives; with c >= 1 nothing survives and the real goal's proposal (E) is
 # used: either way the path is the direct one.
@@ -35,7 +36,14 @@ def corridor():
 
 
 def _h(*logits):
-    return float(entropy_bits(softmax_rows(np.array(logits, dtype=float))))
+    """Natural-log entropy of softmax(logits), written out here (independent of the project's code)."""
+    z = np.array(logits, dtype=float)
+    p = np.exp(z - z.max())
+    p /= p.sum()
+    return float(-(p * np.log(p)).sum())
+
+
+LN2 = float(np.log(2.0))
 
 
 @pytest.mark.parametrize("c", [0.0, -1.0, 0.99, 1.0, 5.0])
@@ -45,7 +53,8 @@ def test_pruning_keeps_only_the_approaching_move_on_the_corridor(corridor, c):
     assert not path.info["truncated"]
     assert path.info["n_candidates"].tolist() == [2, 1]  # step 1 keeps both, step 2 only E (or the fallback)
     np.testing.assert_allclose(path.info["entropies"], [_h(0, -2), _h(0, -4)], atol=1e-12)
-    assert path.info["entropies"][0] == pytest.approx(0.527065, abs=1e-6)
+    # p = (1, e^-2) / (1 + e^-2) = (0.880797, 0.119203): H = 0.365334 nat (0.527 bit)
+    assert path.info["entropies"][0] == pytest.approx(0.365334, abs=1e-6)
 
 
 def test_deterministic_ties_prefer_the_real_goals_proposal_whatever_its_index():
@@ -65,8 +74,8 @@ def test_without_pruning_deam_oscillates_until_the_cap(corridor, c):
     expected = [[2 + (i % 2), 0] for i in range(cap + 1)] + [[3, 0], [4, 0]]
     assert path.to_list() == expected
     assert path.cost(1.5) == cap + 2
-    # after a step back the goals are balanced (1 bit); after a step east they are (0, -2) apart
-    np.testing.assert_allclose(path.info["entropies"][:4], [_h(0, -2), 1.0, _h(0, -2), 1.0], atol=1e-12)
+    # after a step back the goals are balanced (ln 2); after a step east they are (0, -2) apart
+    np.testing.assert_allclose(path.info["entropies"][:4], [_h(0, -2), LN2, _h(0, -2), LN2], atol=1e-12)
 
 
 def test_argmax_ties_are_broken_at_random_with_a_generator(corridor):
@@ -77,16 +86,96 @@ def test_argmax_ties_are_broken_at_random_with_a_generator(corridor):
 
 
 def test_softmax_selection_samples_exp_entropy_over_tau(corridor):
-    # From either first move, the move back to the centre has entropy 1 bit, the other H(0, -4).
+    # From either first move, the move back to the centre has entropy ln 2 (nats, as the original's
+    # scipy.stats.entropy), the other H(0, -4).
     h_other = _h(0, -4)
     for tau in (1.0, 0.25):
-        expected = np.exp(1.0 / tau) / (np.exp(1.0 / tau) + np.exp(h_other / tau))
+        expected = np.exp(LN2 / tau) / (np.exp(LN2 / tau) + np.exp(h_other / tau))
         n = 3000
         back = 0
         for s in range(n):
             path = DEAMPlanner(mode="softmax", tau=tau, prune=-np.inf, max_steps=2).plan(corridor, np.random.default_rng(s))
             back += tuple(path.cells[2]) == (2, 0)
         assert back / n == pytest.approx(expected, abs=4 * np.sqrt(expected * (1 - expected) / n))
+
+
+# --------------------------------------------------------------------------------------------------
+# Three goals on a 7 x 1 corridor: duplicate proposals.  Start x = 3, real goal G0 at x = 6, fakes
+# G1 at x = 0 and G2 at x = 1.  Costs-to-go at x: d0 = 6 - x, d1 = x, d2 = |x - 1|.
+#
+# Step 1 (never pruned): G0 proposes E, G1 and G2 both propose W: three entries [E, W, W].
+#   after E (to x = 4): Q-differences 1 + d(4) - d(3) = (0, 2, 2)  -> Δ = (0, -2, -2)
+#   after W (to x = 2):                                  (2, 0, 0)  -> Δ = (-2, 0, 0)
+#   normalised d̃ = -(|Δ| - min|Δ|) is Δ itself here; H_E = H(0, -2, -2) = 0.6656 nat,
+#   H_W = H(-2, 0, 0) = 0.8854 nat, so argmax goes W.
+# Step 2 at x = 2 after W (c(a_prev) = 1), c = 0: keep a iff 1 - δ_G0(a) > 0 with δ_G0(E) = 0 and
+#   δ_G0(W) = 1 + d0(1) - d0(2) = 2: only E survives (one entry).  After E (to x = 3) the
+#   Q-differences are (0, 2, 2): Δ = (-2, -2, -2), uniform, H = ln 3.
+# Steps 3-5: W is pruned again (1 - 2 < 0); E, E, E with Δ = (-2, -4, -4), (-2, -6, -6), (-2, -8, -8).
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def corridor3():
+    return Problem(GridMap.from_string("......."), (3, 0), [(6, 0), (0, 0), (1, 0)], true_goal=0, diagonal_cost=1.5)
+
+
+def test_hand_computed_three_goal_corridor(corridor3):
+    path = deam_path(corridor3, prune=0.0)
+    assert path.to_list() == [[3, 0], [2, 0], [3, 0], [4, 0], [5, 0], [6, 0]]
+    assert not path.info["truncated"] and path.cost(1.5) == 5.0
+    assert path.info["n_candidates"].tolist() == [3, 1, 1, 1, 1]  # the duplicate W proposal counts
+    expected = [_h(-2, 0, 0), np.log(3.0), _h(0, -2, -2), _h(0, -4, -4), _h(0, -6, -6)]
+    np.testing.assert_allclose(path.info["entropies"], expected, atol=1e-12)
+    assert path.info["entropies"][0] == pytest.approx(0.885382, abs=1e-6)  # nats, not 1.2773 bits
+
+
+@pytest.mark.parametrize("tau", [1.0, 0.25])
+def test_softmax_weighs_a_proposal_once_per_sub_agent(corridor3, tau):
+    # Step 1 samples among the entries [E, W, W] with weights exp(H / τ): P(E) is
+    # e^{H_E/τ} / (e^{H_E/τ} + 2 e^{H_W/τ}) (0.2864 at τ = 1, 0.1719 at τ = 0.25); merging the two W
+    # entries would give 0.4453 / 0.2933, and entropies in bits 0.2669 / 0.1233.
+    h_e, h_w = _h(0, -2, -2), _h(-2, 0, 0)
+    expected = np.exp(h_e / tau) / (np.exp(h_e / tau) + 2 * np.exp(h_w / tau))
+    n = 3000
+    east = 0
+    for s in range(n):
+        path = DEAMPlanner(mode="softmax", tau=tau, prune=0.0, max_steps=1).plan(corridor3, np.random.default_rng(s))
+        east += tuple(path.cells[1]) == (4, 0)
+    assert east / n == pytest.approx(expected, abs=4 * np.sqrt(expected * (1 - expected) / n))
+
+
+# --------------------------------------------------------------------------------------------------
+# A 4 x 3 room, diagonal cost 1.5: lowest-index proposals and the pruning boundary.
+# Start (0, 1), real goal G0 (3, 1), fake G1 (3, 0).
+#   d0: (0,1) 3, (1,1) 2, (2,1) 1, (1,0) 2.5, (2,0) 1.5, (3,0) 1
+#   d1: (0,1) 3.5, (1,1) 2.5, (2,1) 1.5, (1,0) 2, (2,0) 1, (3,1) 1
+# Step 1 at (0, 1): G0 proposes E; for G1 both NE (1.5 + d1(1,0) = 3.5) and E (1 + d1(1,1) = 3.5) are
+#   optimal and the lowest action index (NW N NE E ...) wins: NE.  After E: Q-differences (0, 0),
+#   H = ln 2; after NE: (1.5 + 2.5 - 3, 0) = (1, 0), H(-1, 0) < ln 2: E.
+# Step 2 at (1, 1) after E (cost 1): G1 proposes NE again (1.5 + d1(2,0) = 2.5 = d1(1,1), index 2 < E).
+#   Pruning gain Q_rg(s, NE) - Q_rg(s_prev, E) = c(E) - δ_G0(NE) = 1 - (1.5 + 1.5 - 2) = 0: kept only
+#   if 0 > c (strict).  Whatever survives, E scores ln 2 against H(-1, 0) for NE: E.
+# Step 3 at (2, 1) after E: G1 proposes NE (1.5 + d1(3,0)=0 = d1(2,1)); gain 1 - (1.5 + 1 - 1) = -0.5.
+#   After E: Q-differences (0, 1 + 1 - 1.5) = (0, 0.5), H(0, -0.5); after NE (1.5, 0): H(-1.5, 0),
+#   smaller: E.  The path is straight whatever c; the number of surviving entries is not.
+# --------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def room():
+    return Problem(GridMap.from_string("....\n....\n...."), (0, 1), [(3, 1), (3, 0)], true_goal=0, diagonal_cost=1.5)
+
+
+@pytest.mark.parametrize("c", [0.0, -0.25, -0.5, -1.0, 2.0])
+def test_hand_computed_pruning_in_a_room(room, c):
+    gain2 = 1.0 - (1.5 + 1.5 - 2.0)
+    gain3 = 1.0 - (1.5 + 1.0 - 1.0)
+    path = deam_path(room, prune=c)
+    assert path.to_list() == [[0, 1], [1, 1], [2, 1], [3, 1]]
+    # step 1 keeps both; later steps keep E iff its gain c(E) - 0 = 1 > c, else fall back to G0's E
+    assert path.info["n_candidates"].tolist() == [2, 1 + (gain2 > c) * (1 > c), 1 + (gain3 > c) * (1 > c)]
+    np.testing.assert_allclose(path.info["entropies"], [LN2, LN2, _h(0, -0.5)], atol=1e-12)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -114,10 +203,7 @@ def _oracle_actions(problem: Problem, path: Trajectory, c: float) -> list[int]:
         if not keep:
             keep = [rg]
         order = [rg] + [g for g in range(problem.n_goals) if g != rg]
-        cands = []
-        for g in order:
-            if g in keep and props[g] not in cands:
-                cands.append(props[g])
+        cands = [props[g] for g in order if g in keep]  # one entry per sub-agent, duplicates kept
         hs = []
         for a in cands:
             nxt = grid.cell(int(f.nbr[s, a]))
@@ -144,7 +230,7 @@ def test_entropy_scores_equal_deam_observer_on_the_produced_paths(drl_records):
         ]:
             path = planner.plan(p, rng)
             n = path.info["deam_steps"]
-            h_obs = DEAMObserver(p).entropy(path)[1 : n + 1]
+            h_obs = DEAMObserver(p).entropy(path)[1 : n + 1] * LN2  # the observer reports bits
             np.testing.assert_allclose(path.info["entropies"], h_obs, rtol=0, atol=1e-12)
 
 
@@ -152,9 +238,10 @@ def test_deam_entropy_helper_is_the_observer_formula():
     rng = np.random.default_rng(3)
     for _ in range(20):
         delta = -rng.exponential(3.0, size=int(rng.integers(2, 7)))
-        expected = entropy_bits(DEAMObserver.from_divergence(delta[None])[0])
+        expected = entropy_bits(DEAMObserver.from_divergence(delta[None])[0]) * LN2
         assert deam_entropy(delta) == pytest.approx(float(expected), abs=1e-12)
-    assert deam_entropy([0.0, 0.0, 0.0, 0.0]) == pytest.approx(2.0)
+        assert deam_entropy(delta) == pytest.approx(_h(*(-(np.abs(delta) - np.abs(delta).min()))), abs=1e-12)
+    assert deam_entropy([0.0, 0.0, 0.0, 0.0]) == pytest.approx(np.log(4.0))
 
 
 # --------------------------------------------------------------------------------------------------

@@ -109,8 +109,8 @@ def make_planner(method: str):
     if method == "deam":
         from planners.deam import DEAMPlanner
 
-        # Test-time DEAM: argmax selection with pruning constant 0 (the end point of the reference
-        # schedule c <- c * 0.975).  The reference start value -inf never prunes, and argmax DEAM then
+        # Test-time DEAM as in Lewis & Miller's code: argmax selection with pruning constant c = 0
+        # (training anneals c from -20 by c <- c * 0.975).  Without pruning (c = -inf) argmax DEAM
         # balances the goals back and forth until the step cap on every drl.GR problem.
         return DEAMPlanner(mode="argmax", prune=0.0)
     if method in ("ds1", "ds2", "ds3", "ds4"):

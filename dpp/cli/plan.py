@@ -44,7 +44,9 @@ def register(sub) -> None:
     )
     add_problem_args(p)
     p.add_argument("--problems", metavar="FILE", help="a drl.GR-style file: run every problem in it")
-    p.add_argument("--method", required=True, choices=METHODS, help="planner")
+    p.add_argument("--method", required=True, choices=METHODS,
+                   help="planner (deam: test-time DEAM, argmax selection with pruning constant c = 0; "
+                        "ties are broken at random from --seed)")
     p.add_argument("--observer", default="am", choices=COST_OBSERVERS, help="cost-based observer (default am)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object (one per line with --problems)")
