@@ -605,7 +605,9 @@ class LSTMObserver:
         ------
         ObserverFileError
             Missing or unreadable file, not an observer file, another format version, or an observer
-            trained on another map or another goal set (the message says which).
+            trained on another map (its terrain is fingerprinted, so a map of the same size with other
+            obstacles is refused), another goal set, or another diagonal cost (its octile-distance
+            features depend on it); the message says which.
         """
         path = Path(path)
         if not path.is_file():
@@ -629,10 +631,13 @@ class LSTMObserver:
         try:
             rec = payload["problem"]
             if rec["map_sha256"] != map_fingerprint(problem):
-                raise ObserverFileError(
-                    f"{path}: observer was trained on map {rec['map_name']!r} ({rec['width']} x {rec['height']}), "
-                    f"not on map {problem.grid.name!r} ({problem.grid.width} x {problem.grid.height}); train one for this map"
-                )
+                g = problem.grid
+                if (rec["width"], rec["height"]) == (g.width, g.height):
+                    which = (f"another {g.width} x {g.height} map ({rec['map_name']!r}; the terrain differs from "
+                             f"{g.name!r})")
+                else:
+                    which = f"map {rec['map_name']!r} ({rec['width']} x {rec['height']}), not on {g.name!r} ({g.width} x {g.height})"
+                raise ObserverFileError(f"{path}: observer was trained on {which}; train one for this map")
             goals = [list(g) for g in problem.goals]
             if [list(g) for g in rec["goals"]] != goals:
                 raise ObserverFileError(
@@ -640,10 +645,13 @@ class LSTMObserver:
                     f"give the same candidate goals in the same order"
                 )
             config = LSTMObserverConfig.from_dict(payload["config"])
-            if "costs" in config.features and abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
+            # the head's per-goal octile distances (and the distance, progress and costs step
+            # features) are measured with the diagonal cost, so every observer depends on it
+            if abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
                 raise ObserverFileError(
-                    f"{path}: observer uses cost features for diagonal cost {rec['diagonal_cost']}, "
-                    f"the problem has {problem.diagonal_cost}"
+                    f"{path}: observer was trained with diagonal cost {rec['diagonal_cost']:g} (its distance "
+                    f"features depend on it), the problem has {problem.diagonal_cost:g}; use diagonal cost "
+                    f"{rec['diagonal_cost']:g} (--diagonal-cost) or train one for this cost"
                 )
             obs = cls(problem, config)
             obs.net.load_state_dict(payload["state_dict"])

@@ -14,7 +14,7 @@ from dpp.problem import Problem
 from dpp.scenarios import builtin_problem
 from dpp.trajectory import Trajectory
 from observers.base import GoalObserver
-from observers.lstm import FILE_FORMAT, LSTMObserver, LSTMObserverConfig, trajectory_features
+from observers.lstm import FILE_FORMAT, LSTMObserver, LSTMObserverConfig, batch_nll, trajectory_features
 from observers.pretrain import (
     DataConfig,
     TrainConfig,
@@ -300,3 +300,57 @@ def test_load_rejects_bad_files(tmp_path, problem, trained):
     truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     with pytest.raises(ObserverFileError):
         LSTMObserver.load(truncated, problem)
+
+
+def test_load_refuses_a_map_of_the_same_size_with_other_terrain(tmp_path):
+    rows = ["......", "..TT..", "......", "......"]
+    a = Problem(GridMap.from_string("\n".join(rows), "a"), (0, 3), ((5, 0), (0, 0), (5, 3)), 0)
+    rows[2] = ".@...."  # one more obstacle, same size, same name
+    b = Problem(GridMap.from_string("\n".join(rows), "a"), (0, 3), ((5, 0), (0, 0), (5, 3)), 0)
+    path = tmp_path / "a.pt"
+    LSTMObserver(a, LSTMObserverConfig(hidden=4, head_hidden=4)).save(path)
+    with pytest.raises(ObserverFileError, match="terrain differs"):
+        LSTMObserver.load(path, b)
+    # the identity is the terrain, not the GridMap object or its name
+    same = Problem(GridMap.from_string(a.grid.to_string(), "renamed"), (1, 3), a.goals, 1)
+    assert LSTMObserver.load(path, same).problem is same
+
+
+@pytest.mark.parametrize(
+    "features", [("cell", "move", "offsets", "distance", "progress"), ("cell", "move", "costs"), ("cell", "move")]
+)
+def test_load_checks_the_diagonal_cost(tmp_path, features):
+    p = _small_problem()
+    obs = LSTMObserver(p, LSTMObserverConfig(hidden=4, head_hidden=4, features=features))
+    path = tmp_path / "d.pt"
+    obs.save(path)
+    other = Problem(p.grid, p.start, p.goals, p.true_goal, diagonal_cost=1.5)
+    walk = honest_path(other)
+    # the same weights give other numbers under another diagonal cost (the head's octile distances)
+    clone = LSTMObserver(other, obs.config)
+    clone.net.load_state_dict(obs.net.state_dict())
+    assert not np.allclose(clone.posterior(walk), obs.posterior(walk))
+    with pytest.raises(ObserverFileError, match="diagonal cost 1.41421"):
+        LSTMObserver.load(path, other)
+    np.testing.assert_array_equal(LSTMObserver.load(path, p).posterior(walk), obs.posterior(walk))
+
+
+def test_batch_nll_ignores_padding_rows():
+    rng = np.random.default_rng(0)
+    lengths = [5, 2, 3]
+    labels = [2, 0, 1]
+    logits = rng.normal(0.0, 3.0, size=(3, 5, 4))
+    # by hand: per trajectory, the mean over its own rows of -log softmax(row)[label]; then the mean
+    per = []
+    for z, n, y in zip(logits, lengths, labels):
+        rows = z[:n]
+        logp = rows[:, y] - np.log(np.exp(rows).sum(axis=1))
+        per.append(-logp.mean())
+    got = batch_nll(torch.tensor(logits), torch.tensor(lengths), torch.tensor(labels))
+    assert float(got) == pytest.approx(float(np.mean(per)), rel=1e-12)
+    # whatever the padding holds
+    padded = logits.copy()
+    padded[1, 2:] = 50.0 * rng.normal(size=(3, 4))
+    padded[2, 3:] = -50.0
+    again = batch_nll(torch.tensor(padded), torch.tensor(lengths), torch.tensor(labels))
+    assert float(again) == pytest.approx(float(got), rel=1e-12)

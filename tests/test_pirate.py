@@ -23,6 +23,7 @@ from dpp.game.pirate import (
     simulate_pirates,
 )
 from dpp.game.protocol import PlannerAgent, run_rdpp
+from dpp.moves import MOVES
 from dpp.scenarios import builtin_problem
 from planners.fields import cost_to_go
 
@@ -59,6 +60,48 @@ def test_next_steps_follow_shortest_paths(seed):
             walked += g.edges[cur, nxt]["weight"]
             cur = nxt
         assert walked == pytest.approx(nx.dijkstra_path_length(g, c, target), abs=1e-9)
+
+
+@pytest.mark.parametrize("diagonal_cost", [1.414, float(np.sqrt(2.0))])
+def test_next_steps_break_ties_to_the_lowest_action_index(diagonal_cost):
+    # Oracle: networkx distances to the target; the optimal moves of a cell are those with
+    # c(a) + d(s') = d(s) (to 1e-9), and the table must take the first in MOVES order (NW N NE E SE S SW W).
+    for seed in range(4):
+        grid = GridMap.from_passable(np.random.default_rng(seed).random((12, 12)) > 0.25, f"r{seed}")
+        g = _nx_graph(grid, diagonal_cost)
+        free = [tuple(int(v) for v in c) for c in grid.free_cells()]
+        target = free[len(free) // 3]
+        d = nx.single_source_dijkstra_path_length(g.reverse(), target)
+        table = next_step_table(grid, cost_to_go(grid, [target], diagonal_cost).reshape(1, -1), diagonal_cost)[0]
+        ties = 0
+        for c in free:
+            if c == target or c not in d:
+                continue
+            optimal = []
+            for dx, dy in MOVES.tolist():
+                nxt = (c[0] + dx, c[1] + dy)
+                if g.has_edge(c, nxt) and nxt in d and abs(g.edges[c, nxt]["weight"] + d[nxt] - d[c]) < 1e-9:
+                    optimal.append(nxt)
+            ties += len(optimal) > 1
+            assert grid.cell(int(table[grid.index(c)])) == optimal[0], (seed, c, optimal)
+        assert ties > 10  # the maps do exercise the tie rule
+    # by hand, an open 3 x 3 room toward (1, 2): from (0, 0) both SE and S start a shortest path
+    # (√2 + 1 either way); SE comes first in MOVES
+    room = GridMap.from_string("...\n...\n...")
+    t = next_step_table(room, cost_to_go(room, [(1, 2)], diagonal_cost).reshape(1, -1), diagonal_cost)[0]
+    assert room.cell(int(t[room.index((0, 0))])) == (1, 1)
+
+
+def test_pirates_target_the_lowest_goal_index_on_tied_beliefs(corridor):
+    walk = _walk([4, 5, 6, 7, 8])
+    uniform = np.full((5, 2), 0.5)
+    # tied beliefs name G0 (x = 8): the pirate waiting there stays and captures on arrival; had it
+    # taken G1 it would have walked left and met the agent at step 2 (see the test above)
+    t = simulate_pirates(corridor, walk, uniform, [(8, 0)])
+    assert t.targets == [0, 0, 0] and t.capture_step == 4
+    swapped = Problem(corridor.grid, corridor.start, corridor.goals[::-1], true_goal=1)
+    t = simulate_pirates(swapped, walk, uniform, [(8, 0)])  # now G0 is x = 0: the pirate walks left
+    assert t.targets == [0, 0] and t.capture_step == 2
 
 
 # -- the capture rule, by hand ----------------------------------------------------------------------

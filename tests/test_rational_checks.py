@@ -146,3 +146,17 @@ def test_thresholds_decide(problem, learned, suite):
     strict = RationalThresholds(min_argmax_agreement=1.01)
     rep = rational_check(learned, problem, suite=suite[0], thresholds=strict)
     assert not rep.passed and rep.checks == {**{k: True for k in rep.checks}, "argmax_agreement": False}
+
+
+def test_the_ece_criterion_decides(problem, suite, data):
+    am = AMObserver(problem)
+    held = data[1]
+    ece = expected_calibration_error([am.posterior(t) for t in held.trajectories], held.labels)
+    assert ece > 0
+    loose = rational_check(am, problem, cost_observer=AMObserver(problem), suite=suite[0], heldout=held)
+    assert loose.ece == pytest.approx(ece, abs=1e-12) and loose.passed
+    # the same observer with an ECE limit below its own ECE: only that check fails, and it decides
+    strict = rational_check(am, problem, cost_observer=AMObserver(problem), suite=suite[0], heldout=held,
+                            thresholds=RationalThresholds(max_ece=ece / 2))
+    assert strict.checks == {**{k: True for k in strict.checks}, "ece": False}
+    assert not strict.passed and "FAILED" in strict.summary()

@@ -38,6 +38,7 @@ from dpp.grid import GridMap
 from dpp.moves import SQRT2, move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
+from planners._kernels import SNAP
 from planners.fields import problem_fields
 
 from .protocol import _seed_torch, freeze, optimal_cost, run_rdpp
@@ -58,7 +59,10 @@ def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT
     """For each target and cell, the next cell of a shortest path toward the target, shape (G, N).
 
     The successor minimises ``move cost + cost-to-go`` (lowest action index on ties); a target cell,
-    and a cell from which the target cannot be reached, map to themselves.
+    and a cell from which the target cannot be reached, map to themselves.  Ties are exact: the
+    Q-differences ``c(a) + d(s') − d(s)`` are snapped to multiples of 1e-6 first (as the planners
+    do), since routes of equal cost in exact arithmetic (sums of 1 and √2 accumulated in other
+    orders) can differ by float rounding.
     """
     nbr = grid.neighbours(8, False)
     costs = move_costs(diagonal_cost)
@@ -67,7 +71,9 @@ def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT
     table = np.empty(dist.shape, dtype=np.int64)
     safe = np.where(nbr >= 0, nbr, 0)
     for g in range(dist.shape[0]):
-        through = np.where(nbr >= 0, costs[None, :] + dist[g][safe], np.inf)  # (N, 8)
+        here = np.where(np.isfinite(dist[g]), dist[g], 0.0)[:, None]
+        qdiff = np.where(nbr >= 0, costs[None, :] + dist[g][safe] - here, np.inf)  # (N, 8)
+        through = np.rint(qdiff * SNAP) / SNAP  # inf stays inf
         best = np.argmin(through, axis=1)
         nxt = nbr[np.arange(n), best]
         stay = ~np.isfinite(through[np.arange(n), best]) | (dist[g] == 0) | ~np.isfinite(dist[g])
