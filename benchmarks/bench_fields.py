@@ -22,6 +22,10 @@ What is measured, side by side in one process on the same maps and goals
 * **One AM path** (``planners.am.am_path``) on the 100x100 ``drl.GR`` problems with 5 candidates,
   with the field cache cleared before every call (fields included) and with the fields cached.
   Target: < 5 ms.
+* **Masters & Sardina ds1–ds4 paths** (``planners.masters_sardina.ds_path``) on all 40 ``drl.GR``
+  problems, the deception plan (rmp, target) computed once per problem and not timed; best of 3 per
+  problem, then the median and the worst over the problems.  Target: worst < 1 s (this was once an
+  assertion in the tests; speed belongs here).
 * **First-call compile time** of the kernels, in a fresh subprocess with ``NUMBA_CACHE_DIR`` set to
   a new temporary directory (cold: Numba compiles), then again with the same directory (warm cache).
 
@@ -168,6 +172,18 @@ def bench_am(records, repeat: int) -> list[dict]:
     return out
 
 
+def bench_ds(records, repeat: int) -> dict:
+    from planners.masters_sardina import deception_plan, ds_path
+
+    times = {k: [] for k in (1, 2, 3, 4)}
+    for rec in records:
+        plan = deception_plan(rec.problem)
+        for k in times:
+            ds_path(rec.problem, k, plan)  # warm-up
+            times[k].append(timeit(lambda: ds_path(rec.problem, k, plan), repeat)[0])
+    return {k: np.array(v) for k, v in times.items()}
+
+
 _COMPILE_SCRIPT = r"""
 import json, sys, time, warnings
 t0 = time.perf_counter()
@@ -268,6 +284,16 @@ def main(argv: list[str] | None = None) -> int:
         f"worst median: {worst_full:.3f} ms with fields, {worst_cached:.3f} ms cached "
         f"(target < 5 ms: {'met' if worst_full < 5 else 'MISSED'} / {'met' if worst_cached < 5 else 'MISSED'})"
     )
+
+    print("\nMasters & Sardina paths (ds_path, plan precomputed) on the 40 drl.GR problems, ms, best of 3 per problem")
+    hdr = f"{'strategy':<10}{'median':>10}{'worst':>10}"
+    print(hdr)
+    print("-" * len(hdr))
+    ds = bench_ds(records, 3)
+    for k, t in ds.items():
+        print(f"{'ds' + str(k):<10}{np.median(t):10.3f}{t.max():10.3f}")
+    worst_ds = max(t.max() for t in ds.values())
+    print(f"worst {worst_ds:.3f} ms (target < 1000 ms: {'met' if worst_ds < 1000 else 'MISSED'})")
 
     if not args.no_compile:
         print("\nFirst calls in a fresh process, NUMBA_CACHE_DIR = a new temporary directory, seconds")

@@ -89,3 +89,48 @@ def test_module_entry_point_help_and_error():
     r = subprocess.run([sys.executable, "-m", "dpp", "plan", "--scenario", "x", "--method", "am"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and r.stderr.startswith("error:")
+
+
+def _posterior_of(observer, problem, cells):
+    from dpp.trajectory import Trajectory
+
+    return observer(problem).posterior(Trajectory.from_cells(cells))
+
+
+def test_plan_json_p_true_is_the_true_goals_column(capsys):
+    from dpp import builtin_problem
+    from observers.cost_based import AMObserver
+
+    p = builtin_problem("standard-49").with_true_goal(2)
+    code, out, _ = _run(capsys, "plan", "--scenario", "standard-49", "--true-goal", "2", "--method", "honest",
+                        "--json")
+    assert code == 0
+    rec = json.loads(out)
+    assert rec["true_goal"] == 2 and rec["path"][-1] == list(p.goals[2])
+    post = _posterior_of(AMObserver, p, rec["path"])
+    assert rec["p_true"] == pytest.approx(post[:, 2].tolist(), abs=1e-12)
+    assert rec["p_true"][-1] > 0.9 and post[-1, 0] < 0.1  # goal 0's column would look nothing like it
+
+
+@pytest.mark.parametrize("form", ["simple", "minimal"])
+def test_plan_observer_option_picks_the_observer(capsys, form):
+    # (the deam observer equals am's belief here: both are softmax(-Q-difference sums) with T = 1)
+    from dpp import builtin_problem
+    from observers.cost_based import AMObserver
+    from observers.masters_sardina import MastersSardinaObserver
+
+    p = builtin_problem("standard-49")
+    observer = f"ms-{form}"
+
+    def make(q):
+        return MastersSardinaObserver(q, form)
+
+    argv = ["plan", "--scenario", "standard-49", "--method", "am", "--json"]
+    code, out, _ = _run(capsys, *argv, "--observer", observer)
+    assert code == 0
+    rec = json.loads(out)
+    assert rec["observer"] == observer
+    post = _posterior_of(make, p, rec["path"])
+    assert rec["p_true"] == pytest.approx(post[:, p.true_goal].tolist(), abs=1e-12)
+    am = _posterior_of(AMObserver, p, rec["path"])[:, p.true_goal]
+    assert max(abs(a - b) for a, b in zip(rec["p_true"], am)) > 0.05  # not the default observer's numbers

@@ -9,6 +9,7 @@ import pytest
 
 from dpp.cli import main
 from dpp.game.protocol import read_records
+from dpp.scenarios import builtin_problem
 
 
 def _json(capsys) -> dict:
@@ -117,3 +118,22 @@ def test_a_run_with_a_freshly_pretrained_observer_resumes_by_replay(tmp_path, ca
     recs = read_records(out)[1]
     assert s["episodes"] == 5 and len(recs) == 5
     assert [r.to_dict()["prediction"] for r in recs[:3]] == [r.to_dict()["prediction"] for r in first]
+
+
+def test_rdpp_resample_goal_draws_the_true_goal_each_episode(tmp_path, capsys):
+    base = ["rdpp", "--scenario", "standard-49", "--method", "honest", "--episodes", "12", "--observer", "am",
+            "--no-progress", "--json", "--seed", "1"]
+    fixed, drawn = tmp_path / "fixed.jsonl", tmp_path / "drawn.jsonl"
+    assert main(base + ["--out", str(fixed)]) == 0
+    assert main(base + ["--out", str(drawn), "--resample-goal"]) == 0
+    capsys.readouterr()
+    h_fixed, r_fixed = read_records(fixed)
+    h_drawn, r_drawn = read_records(drawn)
+    assert not h_fixed["resample_true_goal"] and h_drawn["resample_true_goal"]
+    p = builtin_problem("standard-49")
+    assert {r.true_goal for r in r_fixed} == {p.true_goal}
+    goals = [r.true_goal for r in r_drawn]
+    assert len(set(goals)) > 1, goals  # 12 seeded draws among the candidates
+    goal_cells = p.goals
+    for r in r_drawn:  # every episode's honest path ends at its own true goal, optimally
+        assert r.trajectory.end == goal_cells[r.true_goal] and r.cost_ratio == pytest.approx(1.0)

@@ -300,6 +300,77 @@ def test_q_differences_are_exactly_zero_on_optimal_paths(drl_records):
             assert np.all(qd >= 0.0)
 
 
+@pytest.mark.parametrize("diagonal_cost", DIAGONALS)
+def test_q_differences_are_exactly_zero_on_every_optimal_move(diagonal_cost):
+    # Walks that take a random optimal move at every step (optimal by the scipy oracle's distances, to
+    # 1e-9), not only the lowest-index one: sums of 1 and the diagonal cost reached in other orders
+    # differ by float rounding (~1e-16), which the snap to 1e-6 must remove.
+    rng = np.random.default_rng(11)
+    nonzero_unsnapped = 0
+    for _ in range(3):
+        terrain = random_terrain(rng, 20, 20, 0.2, 0.0)
+        goals = random_goals(rng, terrain, 3)
+        grid = GridMap(terrain)
+        f = CostFields.compute(grid, goals, diagonal_cost)
+        ref = scipy_cost_to_go(terrain, goals, diagonal_cost, 8, False).reshape(len(goals), -1)
+        out = {}
+        for s_, d_, c in oracle_edges(terrain, diagonal_cost, 8, False):
+            out.setdefault(s_, []).append((d_, c))
+        free = np.flatnonzero(terrain.ravel() != BLOCKED)
+        for g in range(len(goals)):
+            for s0 in rng.choice(free, size=8, replace=False):
+                if not np.isfinite(ref[g, s0]):
+                    continue
+                walk, step_costs = [int(s0)], []
+                while ref[g, walk[-1]] > 0:
+                    best = [(d_, c) for d_, c in out[walk[-1]] if abs(c + ref[g, d_] - ref[g, walk[-1]]) < 1e-9]
+                    d_, c = best[rng.integers(len(best))]
+                    walk.append(int(d_))
+                    step_costs.append(c)
+                cells = [(i % grid.width, i // grid.width) for i in walk]
+                qd = f.q_differences(Trajectory.from_cells(cells))
+                assert np.all(qd[:, g] == 0.0), qd[:, g][qd[:, g] != 0.0]
+                d = f.dist[g]  # the same difference without the snap
+                nonzero_unsnapped += int(np.sum(np.array(step_costs) + d[walk[1:]] - d[walk[:-1]] != 0.0))
+    assert nonzero_unsnapped > 0  # the walks do meet float rounding that only the snap removes
+
+
+# NW N NE E SE S SW W: the action order of the original AM code (README, "Conventions")
+_REFERENCE_ORDER = [(-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0)]
+
+
+@pytest.mark.parametrize("diagonal_cost", DIAGONALS)
+def test_optimal_paths_take_the_lowest_index_optimal_move(diagonal_cost):
+    # At every cell the path's next move is the first of the reference order among the moves that are
+    # optimal by the scipy oracle (to 1e-9): float rounding must not decide equal-cost ties.
+    rng = np.random.default_rng(5)
+    ties = 0
+    for _ in range(3):
+        terrain = random_terrain(rng, 20, 20, 0.2, 0.0)
+        goals = random_goals(rng, terrain, 3)
+        grid = GridMap(terrain)
+        f = CostFields.compute(grid, goals, diagonal_cost)
+        ref = scipy_cost_to_go(terrain, goals, diagonal_cost, 8, False).reshape(len(goals), -1)
+        cost = {(s_, d_): c for s_, d_, c in oracle_edges(terrain, diagonal_cost, 8, False)}
+        w = grid.width
+        free = np.flatnonzero(terrain.ravel() != BLOCKED)
+        for g in range(len(goals)):
+            for s0 in rng.choice(free, size=8, replace=False):
+                if not np.isfinite(ref[g, s0]) or ref[g, s0] == 0:
+                    continue
+                path = f.optimal_path((int(s0 % w), int(s0 // w)), g).to_list()
+                for (x, y), nxt in zip(path[:-1], path[1:]):
+                    s_ = y * w + x
+                    optimal = [
+                        [x + dx, y + dy] for dx, dy in _REFERENCE_ORDER
+                        if (s_, (y + dy) * w + x + dx) in cost
+                        and abs(cost[s_, (y + dy) * w + x + dx] + ref[g, (y + dy) * w + x + dx] - ref[g, s_]) < 1e-9
+                    ]
+                    ties += len(optimal) > 1
+                    assert nxt == optimal[0], ((x, y), optimal)
+    assert ties > 10
+
+
 def test_q_differences_of_a_detour_are_positive(drl_records):
     rng = np.random.default_rng(3)
     oracle = {}

@@ -8,7 +8,6 @@ hand-computed small cases.
 from __future__ import annotations
 
 import math
-import time
 
 import networkx as nx
 import numpy as np
@@ -176,31 +175,22 @@ def test_planner_objects(sample_plans):
 @pytest.fixture(scope="module")
 def all_ratios(drl_records):
     ratios = {k: [] for k in (1, 2, 3, 4)}
-    worst = 0.0
     for rec in drl_records:
         plan = deception_plan(rec.problem)
         for k in ratios:
-            t0 = time.perf_counter()
             traj = ds_path(rec.problem, k, plan)
-            worst = max(worst, time.perf_counter() - t0)
             traj.validate(rec.problem.grid)
             assert traj.start == rec.problem.start and traj.end == rec.problem.real_goal
             ratios[k].append(traj.cost(1.414) / rec.optcost)
-    return ratios, worst
+    return ratios  # (speed: benchmarks/bench_fields.py)
 
 
 @pytest.mark.parametrize("strategy", [1, 2, 3, 4])
 def test_mean_cost_ratios_match_notes(all_ratios, strategy):
-    ratios, _ = all_ratios
-    r = np.asarray(ratios[strategy])
+    r = np.asarray(all_ratios[strategy])
     assert r.size == 40
     assert r.min() >= 1.0 - 1e-9
     assert abs(r.mean() - NOTES_RATIOS[strategy]) <= 0.01, r.mean()
-
-
-def test_ds_paths_are_fast(all_ratios):
-    _, worst = all_ratios
-    assert worst < 1.0
 
 
 # -- truthful cells ------------------------------------------------------------------------------
