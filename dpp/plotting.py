@@ -1,4 +1,8 @@
-"""Matplotlib drawing of maps, goals and paths coloured by the observer's P(true goal)."""
+"""Matplotlib drawing of maps, goals and paths coloured by the observer's P(true goal).
+
+Labels follow one convention in every figure of the project: ``G*`` is the true goal, ``ζ`` the
+observed prefix of a path, and ``P(G* | ζ)`` the observer's probability of the true goal after it.
+"""
 
 from __future__ import annotations
 
@@ -7,49 +11,128 @@ import numpy as np
 from .grid import GridMap
 from .trajectory import Trajectory
 
-__all__ = ["draw_map", "draw_path", "plot_paths"]
+__all__ = ["P_TRUE_LABEL", "draw_map", "draw_path", "group_identical", "paths_figure", "plot_paths"]
+
+#: Axis label of the observer's probability of the true goal after a prefix ζ.
+P_TRUE_LABEL = "P(G* | ζ)"
 
 
 def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None) -> None:
-    """Draw the map (blocked cells dark), the candidate goals (true goal as a star) and the start."""
+    """Draw the map (blocked cells dark), the candidate goals (true goal as a star) and the start.
+
+    The markers carry legend labels (``start``, ``true goal G*``, ``other candidate goals``).
+    """
     ax.imshow(~grid.passable, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest", origin="upper")
+    fake_labelled = False
     for i, g in enumerate(goals):
         real = i == true_goal
+        if real:
+            label = "true goal G*"
+        else:
+            label = "_nolegend_" if fake_labelled else "other candidate goals"
+            fake_labelled = True
         ax.scatter([g[0]], [g[1]], marker="*" if real else "o", s=160 if real else 70,
-                   c="crimson" if real else "royalblue", edgecolors="k", zorder=5)
+                   c="crimson" if real else "royalblue", edgecolors="k", zorder=5, label=label)
         ax.annotate(f"G{i}", (g[0], g[1]), textcoords="offset points", xytext=(5, 5), fontsize=8)
     if start is not None:
-        ax.scatter([start[0]], [start[1]], marker="s", s=70, c="limegreen", edgecolors="k", zorder=5)
+        ax.scatter([start[0]], [start[1]], marker="s", s=70, c="limegreen", edgecolors="k", zorder=5, label="start")
     ax.set_xlim(-0.5, grid.width - 0.5)
     ax.set_ylim(grid.height - 0.5, -0.5)
     ax.set_xticks([])
     ax.set_yticks([])
 
 
-def draw_path(ax, trajectory: Trajectory, values=None, cmap="viridis", label: str | None = None, color=None, lw=2.5):
+def draw_path(ax, trajectory: Trajectory, values=None, cmap="viridis", label: str | None = None, color=None, lw=2.5,
+              ls="-"):
     """Draw a path; with ``values`` (one per cell, e.g. P(true goal)) the segments are coloured by them."""
     from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
 
     pts = trajectory.cells.astype(float)
     if values is None:
-        (line,) = ax.plot(pts[:, 0], pts[:, 1], lw=lw, label=label, color=color)
+        (line,) = ax.plot(pts[:, 0], pts[:, 1], lw=lw, label=label, color=color, ls=ls)
         return line
     seg = np.stack([pts[:-1], pts[1:]], axis=1)
     v = np.asarray(values, dtype=float)
-    lc = LineCollection(seg, cmap=cmap, norm=__import__("matplotlib").colors.Normalize(0, 1), linewidths=lw)
+    lc = LineCollection(seg, cmap=cmap, norm=Normalize(0, 1), linewidths=lw)
     lc.set_array(0.5 * (v[:-1] + v[1:]))
     ax.add_collection(lc)
     return lc
 
 
-def plot_paths(path_png, grid: GridMap, goals, true_goal: int, start, paths: dict, p_true: dict | None = None,
-               title: str = "") -> None:
-    """One PNG: the map with each path, and (when ``p_true`` is given) the P(true goal) curves.
+def group_identical(items: dict, same=None) -> list[list[str]]:
+    """Names whose items are identical, grouped, in first-appearance order.
 
     Parameters
     ----------
+    items : dict name -> Trajectory or array
+    same : callable (a, b) -> bool, optional
+        Equality; default: equal cells for trajectories, exactly equal arrays otherwise.
+
+    Returns
+    -------
+    list of list of str
+        Every name once; names in a group have identical items (e.g. ``[["ds2", "ds3", "ds4"]]``).
+
+    Examples
+    --------
+    >>> group_identical({"a": np.zeros(3), "b": np.ones(3), "c": np.zeros(3)})
+    [['a', 'c'], ['b']]
+    """
+    def default(a, b) -> bool:
+        a = a.cells if isinstance(a, Trajectory) else np.asarray(a)
+        b = b.cells if isinstance(b, Trajectory) else np.asarray(b)
+        return a.shape == b.shape and bool(np.array_equal(a, b))
+
+    same = same or default
+    groups: list[list[str]] = []
+    for name, item in items.items():
+        for g in groups:
+            if same(items[g[0]], item):
+                g.append(name)
+                break
+        else:
+            groups.append([name])
+    return groups
+
+
+def _group_label(names: list[str], what: str) -> str:
+    return names[0] if len(names) == 1 else f"{' = '.join(names)} (identical {what})"
+
+
+def plot_paths(path_png, grid: GridMap, goals, true_goal: int, start, paths: dict, p_true: dict | None = None,
+               title: str = "") -> None:
+    """Write :func:`paths_figure` as a PNG (``path_png``; same parameters)."""
+    import matplotlib.pyplot as plt
+
+    fig = paths_figure(grid, goals, true_goal, start, paths, p_true, title)
+    fig.savefig(path_png, dpi=110)
+    plt.close(fig)
+
+
+def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_true: dict | None = None,
+                 title: str = ""):
+    """The map with each path, and (when ``p_true`` is given) the P(G* | ζ) curves: a Figure.
+
+    Identical paths (and identical curves) are drawn once, under one legend entry naming them all
+    (``ds2 = ds3 = ds4 (identical paths)``).  A single path with ``p_true`` is coloured by it (colour
+    bar under the map).  The legend (start, goals, paths, the uniform prior) sits under the panels,
+    off the map.
+
+    Parameters
+    ----------
+    grid, goals, true_goal, start
+        The problem drawn.
     paths : dict name -> Trajectory
     p_true : dict name -> array of shape (T + 1,), optional
+        ``P(G* | ζ)`` after every prefix ζ of the named path.
+    title : str
+        Title of the map panel (default the map's name).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Constrained layout; its one figure legend (``fig.legends[0]``) holds every entry.
     """
     import matplotlib
 
@@ -58,30 +141,47 @@ def plot_paths(path_png, grid: GridMap, goals, true_goal: int, start, paths: dic
 
     single = len(paths) == 1 and p_true is not None
     ncols = 2 if p_true else 1
-    fig, axes = plt.subplots(1, ncols, figsize=(6.5 * ncols, 6), squeeze=False)
+    fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 6.6), squeeze=False, layout="constrained")
     ax = axes[0, 0]
     draw_map(ax, grid, goals, true_goal, start)
-    colours = matplotlib.colormaps["tab10"]
-    for i, (name, traj) in enumerate(paths.items()):
+    palette = matplotlib.colormaps["tab10"]
+    names = list(dict.fromkeys([*paths, *(p_true or {})]))
+    colour = {n: palette(i % 10) for i, n in enumerate(names)}
+    path_groups = group_identical(paths)
+    for k, group in enumerate(path_groups):
+        traj = paths[group[0]]
+        # earlier paths are drawn wider, so that a later one running along the same cells leaves
+        # them visible as a border
+        lw = 1.5 + 0.6 * (len(path_groups) - 1 - k)
         if single:
-            lc = draw_path(ax, traj, p_true[name])
-            fig.colorbar(lc, ax=ax, fraction=0.046, pad=0.04, label="P(true goal | prefix)")
+            lc = draw_path(ax, traj, p_true[group[0]])
+            fig.colorbar(lc, ax=ax, location="bottom", fraction=0.05, pad=0.02, aspect=40,
+                         label=f"path colour: {P_TRUE_LABEL} on reaching the cell")
         else:
-            draw_path(ax, traj, label=name, color=colours(i % 10), lw=2)
-    if not single:
-        ax.legend(loc="best", fontsize=8)
+            # identical paths: one line, dashed so that the group reads as several methods
+            draw_path(ax, traj, label=_group_label(group, "paths"), color=colour[group[0]], lw=lw,
+                      ls="-" if len(group) == 1 else "--")
     ax.set_title(title or grid.name)
+    handles, labels = ax.get_legend_handles_labels()
     if p_true:
         ax2 = axes[0, 1]
-        for i, (name, p) in enumerate(p_true.items()):
+        for group in group_identical(p_true):
+            p = np.asarray(p_true[group[0]])
             x = np.linspace(0, 1, len(p))
-            ax2.plot(x, p, label=name, color=colours(i % 10))
-        ax2.set_xlabel("fraction of the path observed")
-        ax2.set_ylabel("P(true goal | prefix)")
+            what = "paths" if group in path_groups else "curves"
+            ax2.plot(x, p, color=colour[group[0]], ls="-" if len(group) == 1 else "--",
+                     label=_group_label(group, what))
+        ax2.axhline(1.0 / len(goals), color="grey", ls=":", lw=1,
+                    label=f"uniform prior 1/{len(goals)} = {1.0 / len(goals):.2f}")
+        ax2.set_xlabel("fraction of the path observed by ζ")
+        ax2.set_ylabel(P_TRUE_LABEL)
         ax2.set_ylim(-0.02, 1.02)
-        ax2.axhline(1.0 / len(goals), color="grey", ls=":", lw=1)
         ax2.grid(alpha=0.3)
-        ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path_png, dpi=110)
-    plt.close(fig)
+        ax2.set_title(f"{P_TRUE_LABEL}: the observer's belief in the true goal")
+        h2, l2 = ax2.get_legend_handles_labels()
+        if not single:  # the path entries are already there, same colours
+            keep = [i for i, lab in enumerate(l2) if lab.startswith("uniform prior") or lab not in labels]
+            h2, l2 = [h2[i] for i in keep], [l2[i] for i in keep]
+        handles, labels = handles + h2, labels + l2
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(4, len(labels)), fontsize=8, frameon=False)
+    return fig

@@ -10,14 +10,18 @@ that observer for K episodes of the RDPP protocol (:func:`dpp.game.protocol.run_
 the records streaming to ``OUT/METHOD-seedS.jsonl`` (a finished file is read back, an unfinished one
 resumed).  Writes the four panels of Figure 5 as PNGs:
 
-* ``fig5a_p_true_over_episodes.png``: P(G* | ζ) per episode (moving average), mean and 95 % band over seeds;
-* ``fig5b_last_episode.png``: P(G*) along the last episode's path (observer before its last update),
-  against the fraction of the path walked;
+* ``fig5a_p_true_over_episodes.png``: P(G* | ζ) per episode, ζ the observed prefix (moving average);
+* ``fig5b_last_episode.png``: P(G* | ζ) along the last episode's path (observer before its last
+  update), against the fraction of the path that ζ covers;
 * ``fig5c_cost_ratio.png``: path cost / optimal cost;
-* ``fig5d_steps_after_ldp.png``: steps after the last deceptive point;
+* ``fig5d_steps_after_ldp.png``: steps after the last deceptive point (LDP);
+
+each showing the mean over seeds with a 95 % confidence interval of that mean (bands in 5a/5b, error
+bars in 5c/5d; Student-t interval ``mean ± t(0.975, N − 1) · sd / √N`` over the N seeds, since N is
+small; none for one seed);
 
 and ``summary.json`` / a printed table: ``p_true_first50``, ``p_true_last50``, cost ratio and steps
-after LDP per method (mean ± standard deviation over seeds).
+after LDP per method (mean ± standard deviation over seeds; the figures show confidence intervals).
 
 Torch runs single-threaded (much faster for this small network than two contending threads), so the
 numbers do not depend on ``--jobs``.
@@ -168,13 +172,30 @@ def summary_table(results: dict[str, dict[int, list[EpisodeRecord]]]) -> list[di
     return rows
 
 
+#: What the bands and error bars are (the legend titles say it on every figure).
+CI_LABEL = "mean ± 95 % CI over {n} seed{s} (Student t)"
+
+
+def _ci_half_width(values: np.ndarray) -> np.ndarray:
+    """Half-width of the 95 % Student-t confidence interval of the mean over the first axis
+    (``t(0.975, n − 1) · sd / √n``; 0 for one value)."""
+    n = values.shape[0]
+    if n < 2:
+        return np.zeros(values.shape[1:])
+    from scipy.stats import t
+
+    return t.ppf(0.975, n - 1) * values.std(axis=0, ddof=1) / np.sqrt(n)
+
+
 def _band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean and a 95 % normal band over the first axis (no band for one curve)."""
+    """Mean and its 95 % confidence band over the first axis (seeds); no band for one curve."""
     m = curves.mean(axis=0)
-    if curves.shape[0] < 2:
-        return m, m, m
-    half = 1.96 * curves.std(axis=0, ddof=1) / np.sqrt(curves.shape[0])
+    half = _ci_half_width(curves)
     return m, m - half, m + half
+
+
+def _ci_title(n: int) -> str:
+    return CI_LABEL.format(n=n, s="s") if n > 1 else "one seed: no confidence interval"
 
 
 def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
@@ -187,17 +208,20 @@ def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
 
 
 def _plot_band(ax, x: np.ndarray, curves: np.ndarray, label: str, colour) -> None:
-    """The mean of ``curves`` (seeds × points) with its 95 % band."""
+    """The mean of ``curves`` (seeds × points) with its 95 % confidence band (edged, so that
+    overlapping bands of several methods stay apart)."""
     mean, lo, hi = _band(curves)
     ax.plot(x, mean, label=label, color=colour)
-    ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
+    ax.fill_between(x, lo, hi, color=colour, alpha=0.15, lw=0)
+    if curves.shape[0] > 1:
+        for edge in (lo, hi):
+            ax.plot(x, edge, color=colour, lw=0.6, alpha=0.7)
 
 
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120)  # the figures use constrained layout: nothing is clipped
     plt.close(fig)
     return path
 
@@ -210,20 +234,23 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from dpp.plotting import P_TRUE_LABEL
+
     out = Path(out_dir)
     colours = dict(zip(results, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    n_seeds = max((len(by_seed) for by_seed in results.values()), default=0)
     paths = []
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
     for m, by_seed in results.items():
         p = np.array([[r.p_true for r in recs] for _, recs in sorted(by_seed.items())])
         _plot_band(ax, np.arange(1, p.shape[1] + 1), _moving_average(p, smooth), m, colours[m])
-    ax.set(xlabel="episode", ylabel="P(G* | ζ)", ylim=(0, 1.02),
-           title=f"{title} deceptiveness across episodes (moving average {smooth})".strip())
-    ax.legend()
+    ax.set(xlabel="episode", ylabel=f"{P_TRUE_LABEL}  (ζ: the observed prefix)", ylim=(0, 1.02),
+           title=f"{title} deceptiveness across episodes\n(moving average over {smooth} episodes; lower deceives more)".strip())
+    ax.legend(title=_ci_title(n_seeds), fontsize=8, title_fontsize=8)
     paths.append(_save(fig, out / "fig5a_p_true_over_episodes.png"))
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
     grid = np.linspace(0, 1, 101)
     for m, by_seed in results.items():
         curves = []
@@ -231,22 +258,29 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
             along = np.asarray(recs[-1].p_true_along)
             curves.append(np.interp(grid, np.linspace(0, 1, along.size), along))
         _plot_band(ax, grid, np.array(curves), m, colours[m])
-    ax.set(xlabel="fraction of the path walked", ylabel="P(G*)", ylim=(0, 1.02),
-           title=f"{title} deceptiveness in the last episode".strip())
-    ax.legend()
+    ax.set(xlabel="fraction of the last episode's path observed by ζ", ylabel=P_TRUE_LABEL, ylim=(0, 1.02),
+           title=f"{title} deceptiveness along the last episode's path".strip())
+    ax.legend(title=_ci_title(n_seeds), fontsize=8, title_fontsize=8)
     paths.append(_save(fig, out / "fig5b_last_episode.png"))
 
-    for key, label, name in (("cost_ratio", "path cost / optimal cost", "fig5c_cost_ratio.png"),
-                             ("steps_after_ldp", "steps after LDP", "fig5d_steps_after_ldp.png")):
-        fig, ax = plt.subplots(figsize=(4.5, 4))
+    for key, label, short, name in (
+        ("cost_ratio", "path cost / optimal cost", "cost ratio", "fig5c_cost_ratio.png"),
+        ("steps_after_ldp", "steps after the LDP\n(last deceptive point: the last step at which\n"
+         "some fake goal is at least as probable as G*)", "steps after LDP", "fig5d_steps_after_ldp.png"),
+    ):
+        fig, ax = plt.subplots(figsize=(5.6, 4.4), layout="constrained")
         names = list(results)
         per_seed = [np.array([np.mean([getattr(r, key) for r in recs]) for recs in results[m].values()]) for m in names]
         means = [v.mean() for v in per_seed]
-        errs = [1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0 for v in per_seed]
-        ax.bar(names, means, yerr=errs, color=[colours[m] for m in names], capsize=4)
-        ax.set(ylabel=label, title=f"{title} {label}".strip())
+        errs = [float(_ci_half_width(v)) for v in per_seed]
+        bars = n_seeds > 1
+        ax.bar(names, means, yerr=errs if bars else None, color=[colours[m] for m in names], capsize=4)
+        ax.set_ylabel(label)
+        note = f"error bars: {_ci_title(n_seeds)}" if bars else _ci_title(n_seeds)
+        ax.set_title(f"{title} {short}, mean per episode\n{note}".strip(), fontsize=10)
         if key == "cost_ratio":
-            ax.axhline(1.0, color="k", lw=0.8, ls=":")
+            ax.axhline(1.0, color="k", lw=0.8, ls=":", label="optimal (1)")
+            ax.legend(fontsize=8, loc="lower right")
         paths.append(_save(fig, out / name))
     return paths
 
