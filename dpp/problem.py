@@ -8,20 +8,53 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order
 
 from .errors import InvalidProblemError, MapFormatError, UnreachableGoalError
-from .grid import GridMap, read_map
+from .grid import WATER, GridMap, read_map
 from .moves import SQRT2
 
-__all__ = ["Problem", "ProblemRecord", "read_problems", "reachable_mask"]
+__all__ = ["Problem", "ProblemRecord", "read_problems", "reachable_mask", "region_labels"]
 
 Cell = tuple[int, int]
 
+_FOUR = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]])
+_EIGHT = np.ones((3, 3), dtype=int)
+
+
+def region_labels(grid: GridMap, connectivity: int = 8, corner_cutting: bool = False) -> np.ndarray | None:
+    """Connected regions of a map without water: int array ``[y, x]``, 0 on blocked cells, equal
+    positive labels for cells that reach each other; ``None`` for a map with water.
+
+    Without water every move can be reversed, so reachability is symmetric and is the connected
+    component.  Without corner cutting a diagonal move needs both orthogonal neighbours free, so it
+    joins cells that two straight moves already join: 8-connected reachability is then 4-connected
+    labelling (``scipy.ndimage.label``, linear time, no move graph to build).  Water is entered only
+    from water, which makes the graph directed: ``None`` then (use :func:`reachable_mask`).
+    """
+    if connectivity not in (4, 8):
+        raise ValueError(f"connectivity must be 4 or 8, got {connectivity}")
+    if (grid.terrain == WATER).any():
+        return None
+    from scipy import ndimage  # imported on first use: keeps `import dpp` light
+
+    structure = _EIGHT if connectivity == 8 and corner_cutting else _FOUR
+    labels, _ = ndimage.label(grid.passable, structure=structure)
+    return labels
+
 
 def reachable_mask(grid: GridMap, start: Cell, connectivity: int = 8, corner_cutting: bool = False) -> np.ndarray:
-    """Boolean array ``[y, x]`` of the cells reachable from ``start`` with the project's moves."""
+    """Boolean array ``[y, x]`` of the cells reachable from ``start`` with the project's moves.
+
+    Maps without water: the start's region (:func:`region_labels`); maps with water: a breadth-first
+    search of the directed move graph (``scipy.sparse.csgraph``).
+    """
+    labels = region_labels(grid, connectivity, corner_cutting)
+    x, y = int(start[0]), int(start[1])
+    if labels is not None:
+        return (labels == labels[y, x]) & grid.passable
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+
     nbr = grid.neighbours(connectivity, corner_cutting)
     rows, acts = np.nonzero(nbr >= 0)
     graph = csr_matrix((np.ones(rows.size, dtype=np.int8), (rows, nbr[rows, acts])), shape=(grid.n_cells,) * 2)
@@ -110,9 +143,15 @@ class Problem:
         if not np.isfinite(c) or c <= 0:
             raise InvalidProblemError(f"diagonal_cost must be a positive number, got {self.diagonal_cost!r}")
         object.__setattr__(self, "diagonal_cost", c)
-        reach = reachable_mask(grid, start)
+        labels = region_labels(grid)
+        if labels is not None:  # no water: a goal is reachable iff it lies in the start's region
+            home = labels[start[1], start[0]]
+            reached = [labels[g[1], g[0]] == home for g in goals]
+        else:
+            reach = reachable_mask(grid, start)
+            reached = [reach[g[1], g[0]] for g in goals]
         for i, g in enumerate(goals):
-            if not reach[g[1], g[0]]:
+            if not reached[i]:
                 raise UnreachableGoalError(
                     f"goal {i} {g} cannot be reached from the start {start} on map {grid.name!r}; "
                     f"move it into the start's connected region"

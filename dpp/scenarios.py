@@ -21,13 +21,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from .errors import DPPError
 from .grid import BLOCKED, FREE, GridMap
-from .moves import SQRT2, move_costs
-from .problem import Problem
+from .moves import SQRT2
+from .problem import Problem, region_labels
 
 __all__ = [
     "large_obstacles_map",
@@ -41,17 +39,13 @@ __all__ = [
 ]
 
 
-def _graph(grid: GridMap) -> csr_matrix:
-    nbr = grid.neighbours(8, False)
-    rows, acts = np.nonzero(nbr >= 0)
-    return csr_matrix((move_costs(SQRT2)[acts], (rows, nbr[rows, acts])), shape=(grid.n_cells,) * 2)
-
-
 def _keep_largest_region(terrain: np.ndarray, name: str) -> GridMap:
+    """Block every free cell outside the largest region of the 8-move graph (these maps have no
+    water, so the regions are :func:`dpp.problem.region_labels`)."""
     grid = GridMap(terrain, name)
-    n, labels = connected_components(_graph(grid), directed=True, connection="strong")
-    free = grid.passable.ravel()
-    counts = np.bincount(labels[free], minlength=n)
+    labels = region_labels(grid).ravel()
+    counts = np.bincount(labels)
+    counts[0] = 0  # label 0: blocked cells
     keep = labels == int(np.argmax(counts))
     t = terrain.copy().ravel()
     t[~keep] = BLOCKED

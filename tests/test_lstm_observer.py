@@ -354,3 +354,50 @@ def test_batch_nll_ignores_padding_rows():
     padded[2, 3:] = -50.0
     again = batch_nll(torch.tensor(padded), torch.tensor(lengths), torch.tensor(labels))
     assert float(again) == pytest.approx(float(got), rel=1e-12)
+
+
+def test_an_observer_that_only_predicts_never_imports_torch_dynamo(tmp_path):
+    # Creating a torch optimiser imports torch._dynamo (seconds); the observer creates its optimiser on
+    # the first update only.  A fresh process tells whether anything imported it.
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import sys\n"
+        "from dpp import GridMap, Problem, Trajectory\n"
+        "from observers.lstm import LSTMObserver, LSTMObserverConfig\n"
+        "p = Problem(GridMap.from_string('.....'), (2, 0), [(4, 0), (0, 0)])\n"
+        "walk = Trajectory.from_cells([(2, 0), (3, 0), (4, 0)])\n"
+        "obs = LSTMObserver(p, LSTMObserverConfig(hidden=4, head_hidden=4))\n"
+        "obs.posterior(walk)\n"
+        f"obs.save({str(tmp_path / 'o.pt')!r})\n"
+        f"back = LSTMObserver.load({str(tmp_path / 'o.pt')!r}, p)\n"
+        "back.posterior(walk)\n"
+        "print('before update', 'torch._dynamo' in sys.modules)\n"
+        "back.update(walk, 0)\n"
+        "print('after update', 'torch._dynamo' in sys.modules)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True,
+                         env={**__import__("os").environ, "PYTHONPATH": str(root)}).stdout
+    assert "before update False" in out and "after update True" in out
+
+
+def test_saved_before_any_update_resumes_like_a_fresh_observer(tmp_path):
+    p = _small_problem()
+    cfg = LSTMObserverConfig(hidden=4, head_hidden=4)
+    obs = LSTMObserver(p, cfg)
+    obs.save(tmp_path / "fresh.pt")
+    back = LSTMObserver.load(tmp_path / "fresh.pt", p)
+    walk = honest_path(p)
+    assert obs.update(walk, 0) == back.update(walk, 0)
+    for (k, v), (_, w) in zip(obs.net.state_dict().items(), back.net.state_dict().items()):
+        assert torch.equal(v, w), k
+    # and after an update the Adam moments travel: one more step stays identical
+    obs.save(tmp_path / "one.pt")
+    again = LSTMObserver.load(tmp_path / "one.pt", p)
+    obs.update(walk, 1)
+    again.update(walk, 1)
+    for (k, v), (_, w) in zip(obs.net.state_dict().items(), again.net.state_dict().items()):
+        assert torch.equal(v, w), k

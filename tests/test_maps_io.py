@@ -336,6 +336,38 @@ def test_problem_unreachable_goal():
     with pytest.raises(UnreachableGoalError, match=r"goal 1 \(2, 0\) cannot be reached"):
         Problem(pool, (0, 0), [(1, 1), (2, 0)])
     assert issubclass(UnreachableGoalError, InvalidProblemError)
+    # From water, land can be reached (water may be left); a diagonal between land cells across water
+    # corners is legal (water is passable, so no corner is cut).
+    assert Problem(GridMap.from_string("W..\nW.."), (0, 0), [(2, 1), (1, 0)]).n_goals == 2
+    assert Problem(GridMap.from_string(".W.\nW.."), (0, 0), [(1, 1), (2, 0)]).n_goals == 2
+
+
+@pytest.mark.parametrize("water", [0.0, 0.15])
+@pytest.mark.parametrize("connectivity, corner_cutting", [(8, False), (8, True), (4, False)])
+def test_reachable_mask_matches_a_networkx_search(water, connectivity, corner_cutting):
+    import sys
+
+    import networkx as nx
+
+    from dpp.problem import reachable_mask, region_labels
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_fields import oracle_edges, random_terrain
+
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        terrain = random_terrain(rng, 17, 23, 0.35, water)
+        grid = GridMap(terrain)
+        graph = nx.DiGraph()
+        graph.add_nodes_from(range(terrain.size))
+        graph.add_edges_from((a, b) for a, b, _ in oracle_edges(terrain, 1.5, connectivity, corner_cutting))
+        free = np.flatnonzero(grid.passable.ravel())
+        for s in rng.choice(free, size=5, replace=False):
+            expected = np.zeros(terrain.size, dtype=bool)
+            expected[list(nx.descendants(graph, int(s)) | {int(s)})] = True
+            got = reachable_mask(grid, grid.cell(int(s)), connectivity, corner_cutting)
+            np.testing.assert_array_equal(got.ravel(), expected)
+        assert (region_labels(grid, connectivity, corner_cutting) is None) == bool((terrain == 2).any())
 
 
 def test_valid_problem():

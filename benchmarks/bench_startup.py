@@ -1,0 +1,234 @@
+"""Start-up costs, the old way against the new way, each measured in a fresh Python process.
+
+Run from the repository root (with the project's venv active)::
+
+    python benchmarks/bench_startup.py             # 1-2 minutes (every case starts a fresh interpreter)
+    python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best reported
+
+What is measured
+----------------
+* **Problem validation of a 512 × 512 map** (seeded, 25 % blocked, start and 5 goals in the largest
+  region), wall time in ms of the first call in the process (imports the check needs included) and
+  the best of 5 further calls on fresh ``GridMap`` objects (nothing cached):
+
+  - ``Python loop``: a breadth-first search over the cells in plain Python (``collections.deque``,
+    the move rules written out), the naive baseline;
+  - ``old (move graph + BFS)``: what ``Problem()`` did before: the 8-move neighbour table, a CSR
+    matrix of it and ``scipy.sparse.csgraph.breadth_first_order``;
+  - ``new (Problem())``: ``dpp.Problem`` now (``scipy.ndimage.label`` regions on water-free maps);
+  - for scale, the five cost-to-go fields of the problem (``planners.fields.problem_fields``).
+
+  The three checks are first verified to agree (every goal reachable; a walled-off goal refused).
+* **The learned observer's optimiser.**  Creating any torch optimiser imports ``torch._dynamo``
+  (torch 2.x decorates ``Optimizer.add_param_group`` with ``torch._disable_dynamo``, whatever
+  ``foreach`` / ``fused`` say).  Per case: the seconds to build an ``LSTMObserver`` and predict once,
+  whether ``torch._dynamo`` is imported then, and the seconds of the first online update:
+
+  - ``old: Adam() at construction``: the observer plus ``torch.optim.Adam(params, lr)`` built
+    eagerly, as ``LSTMObserver.__init__`` did;
+  - ``Adam(foreach=False)``: the same with ``foreach=False`` (it does not avoid the import);
+  - ``new: optimiser on first update``: ``LSTMObserver`` now;
+  - ``load + predict``: ``LSTMObserver.load`` of a saved file and one prediction, old (the state
+    loaded into an eagerly built Adam) and new.
+
+Interpreter start and ``import torch`` are outside the timed spans (printed separately).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_MAP = r"""
+import numpy as np
+from dpp import GridMap
+def make_grid():
+    rng = np.random.default_rng(512)
+    free = rng.random((512, 512)) >= 0.25
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = True  # a free ring: one large region
+    return GridMap.from_passable(free, "random512")
+START = (0, 0)
+GOALS = [(511, 511), (0, 511), (511, 0), (256, 0), (0, 256)]
+"""
+
+_VALIDATION = r"""
+import json, sys, time
+t0 = time.perf_counter()
+sys.path.insert(0, sys.argv[1])
+METHOD = sys.argv[2]
+import numpy as np
+from dpp import GridMap
+t_import = time.perf_counter() - t0
+exec(open(sys.argv[3]).read())
+
+def python_loop(grid, start, goals):
+    from collections import deque
+    t = grid.terrain.tolist()
+    h, w = grid.height, grid.width
+    moves = [(-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0)]
+    seen = [[False] * w for _ in range(h)]
+    seen[start[1]][start[0]] = True
+    todo = deque([start])
+    while todo:
+        x, y = todo.popleft()
+        for dx, dy in moves:
+            u, v = x + dx, y + dy
+            if not (0 <= u < w and 0 <= v < h) or seen[v][u] or t[v][u] == 1:
+                continue
+            if t[v][u] == 2 and t[y][x] != 2:
+                continue  # water only from water
+            if dx and dy and (t[y][u] == 1 or t[v][x] == 1):
+                continue  # no corner cutting
+            seen[v][u] = True
+            todo.append((u, v))
+    return all(seen[g[1]][g[0]] for g in goals)
+
+def old_graph_bfs(grid, start, goals):
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+    nbr = grid.neighbours(8, False)
+    rows, acts = np.nonzero(nbr >= 0)
+    graph = csr_matrix((np.ones(rows.size, dtype=np.int8), (rows, nbr[rows, acts])), shape=(grid.n_cells,) * 2)
+    order = breadth_first_order(graph, grid.index(start), directed=True, return_predecessors=False)
+    mask = np.zeros(grid.n_cells, dtype=bool)
+    mask[order] = True
+    return all(mask[grid.index(g)] for g in goals)
+
+def new_problem(grid, start, goals):
+    from dpp import Problem, UnreachableGoalError
+    try:
+        Problem(grid, start, goals)
+        return True
+    except UnreachableGoalError:
+        return False
+
+def fields(grid, start, goals):
+    from planners.fields import CostFields
+    CostFields.compute(grid, goals, 2 ** 0.5)
+    return True
+
+fn = {"loop": python_loop, "old": old_graph_bfs, "new": new_problem, "fields": fields}[METHOD]
+grid = make_grid()
+t = time.perf_counter(); ok = fn(grid, START, GOALS); first = time.perf_counter() - t
+best = float("inf")
+for _ in range(5):
+    g = make_grid()
+    t = time.perf_counter(); fn(g, START, GOALS); best = min(best, time.perf_counter() - t)
+walled = np.array(grid.passable)
+walled[300:305, :] = False  # cut the map in two: the goals in the bottom row are now unreachable
+wall_ok = fn(GridMap.from_passable(walled, "cut"), START, GOALS) if METHOD != "fields" else False
+print(json.dumps({"import": t_import, "first": first, "best": best, "ok": ok, "walled_ok": wall_ok}))
+"""
+
+_OPTIMISER = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+CASE, FILE = sys.argv[2], sys.argv[3]
+t0 = time.perf_counter()
+import torch
+t_torch = time.perf_counter() - t0
+torch.set_num_threads(1)
+from dpp import GridMap, Problem, Trajectory
+from observers.lstm import LSTMObserver, LSTMObserverConfig
+p = Problem(GridMap.from_string("......\n..TT..\n......\n......"), (0, 3), [(5, 0), (0, 0), (5, 3)])
+walk = Trajectory.from_cells([(0, 3), (1, 3), (2, 3), (3, 2), (4, 1), (5, 0)])
+cfg = LSTMObserverConfig()
+if CASE == "save":
+    obs = LSTMObserver(p, cfg)
+    obs.update(walk, 0)
+    obs.save(FILE)
+    print(json.dumps({}))
+    raise SystemExit
+t = time.perf_counter()
+if CASE.startswith("load"):
+    obs = LSTMObserver.load(FILE, p)
+else:
+    obs = LSTMObserver(p, cfg)
+if CASE in ("eager", "load-eager"):  # what LSTMObserver.__init__ / load did before
+    obs._optimizer = torch.optim.Adam(obs.net.parameters(), lr=cfg.update_lr)
+    if obs._optimizer_state is not None:
+        obs._optimizer.load_state_dict(obs._optimizer_state)
+        obs._optimizer_state = None
+elif CASE == "foreach":
+    obs._optimizer = torch.optim.Adam(obs.net.parameters(), lr=cfg.update_lr, foreach=False)
+obs.posterior(walk)
+ready = time.perf_counter() - t
+dynamo = "torch._dynamo" in sys.modules
+t = time.perf_counter(); obs.update(walk, 0); update = time.perf_counter() - t
+print(json.dumps({"torch": t_torch, "ready": ready, "dynamo": dynamo, "update": update,
+                  "dynamo_after": "torch._dynamo" in sys.modules}))
+"""
+
+
+def _run(script: str, *args: str) -> dict:
+    cp = subprocess.run([sys.executable, "-c", script, str(ROOT), *args], capture_output=True, text=True,
+                        env={**os.environ, "PYTHONPATH": str(ROOT)})
+    if cp.returncode:
+        raise SystemExit(f"benchmark subprocess failed:\n{cp.stderr}")
+    return json.loads(cp.stdout.strip().splitlines()[-1])
+
+
+def _best(script: str, repeat: int, *args: str) -> dict:
+    """The run with the smallest first-call time of ``repeat`` fresh processes."""
+    runs = [_run(script, *args) for _ in range(repeat)]
+    key = "first" if "first" in runs[0] else "ready"
+    return min(runs, key=lambda r: r[key])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=1, help="fresh processes per case; the best is reported (default 1)")
+    args = ap.parse_args(argv)
+    import numpy
+    import scipy
+    import torch
+
+    print(f"python {platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, "
+          f"torch {torch.__version__}; {os.cpu_count()} CPUs; {args.repeat} fresh process(es) per case")
+    with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
+        map_file = Path(tmp) / "map.py"
+        map_file.write_text(_MAP)
+        print("\nProblem validation of a 512 x 512 map (5 goals), ms; fresh process per row")
+        hdr = f"{'check':<28}{'first call':>12}{'best of 5':>11}  {'agrees':>6}"
+        print(hdr)
+        print("-" * len(hdr))
+        rows = {}
+        for method, label in (("loop", "Python loop (naive)"), ("old", "old (move graph + BFS)"),
+                              ("new", "new (Problem())"), ("fields", "five cost fields (scale)")):
+            r = _best(_VALIDATION, args.repeat, method, str(map_file))
+            rows[method] = r
+            agrees = "" if method == "fields" else ("yes" if r["ok"] and not r["walled_ok"] else "NO")
+            print(f"{label:<28}{r['first'] * 1e3:12.1f}{r['best'] * 1e3:11.1f}  {agrees:>6}")
+        print(f"new / old: first call {rows['new']['first'] / rows['old']['first']:.2f}x, "
+              f"repeated {rows['new']['best'] / rows['old']['best']:.3f}x "
+              f"(first calls include importing scipy.ndimage / scipy.sparse.csgraph)")
+
+        obs_file = str(Path(tmp) / "obs.pt")
+        _run(_OPTIMISER, "save", obs_file)
+        print("\nLearned observer: build (or load) + one prediction, then the first online update; seconds")
+        hdr = f"{'case':<36}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}"
+        print(hdr)
+        print("-" * len(hdr))
+        cases = (("eager", "old: Adam() at construction"), ("foreach", "Adam(foreach=False) at construction"),
+                 ("lazy", "new: optimiser on first update"), ("load-eager", "old: load + predict"),
+                 ("load", "new: load + predict"))
+        res = {}
+        for case, label in cases:
+            r = _best(_OPTIMISER, args.repeat, case, obs_file)
+            res[case] = r
+            print(f"{label:<36}{r['ready']:14.3f}{'imported' if r['dynamo'] else 'not imported':>15}{r['update']:14.3f}")
+        print(f"(import torch, not timed above: {min(r['torch'] for r in res.values()):.2f} s; the first update of "
+              f"the new observer creates the optimiser and pays the torch._dynamo import then)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
