@@ -2,7 +2,7 @@
 
     python examples/compare.py                       # built-in scenario standard-49 (seconds)
     python examples/compare.py --scenario standard-100 --observer deam
-    python examples/compare.py --map ../shared/maps/drl/49_low.map --start 32,38 --goals 23,3 11,9 44,30
+    python examples/compare.py --map dpp/data/drl/49_low.map --start 32,38 --goals 23,3 11,9 44,30
     python examples/compare.py --repeated            # + the repeated comparison (RDPP, a few minutes)
     python examples/compare.py --paper --jobs 2      # + the paper's 400 episodes x 5 seeds
 

@@ -1,7 +1,9 @@
 """Masters & Sardina's cost-difference goal recogniser, in its three forms.
 
 For observations ``O`` = cells ``0..i`` of a trajectory (``s0`` the start, ``n`` = cell ``i``) and a goal
-``g`` (``shared/notes/reference.md``, "Cost-based observers"):
+``g`` (P. Masters and S. Sardina, "Deceptive Path-Planning", IJCAI 2017, and "Cost-Based Goal
+Recognition in Navigational Domains", JAIR 2019; M. Ramírez and H. Geffner, "Probabilistic Plan
+Recognition Using Off-the-Shelf Classical Planners", AAAI 2010):
 
 * ``"minimal"`` (Masters & Sardina): ``Δ_g = optc(n, g) − optc(s0, g)``, only the last observed cell;
 * ``"simple"``: ``Δ_g = optc(s0, O, g) − optc(s0, g)``, the cheapest cost through the observations;
@@ -9,7 +11,7 @@ For observations ``O`` = cells ``0..i`` of a trajectory (``s0`` the start, ``n``
 
 The likelihood is ``e^{−βΔ} / (1 + e^{−βΔ})`` (β = 0.1), times the prior, normalised over the goals.
 
-Choices made here (documented, not in the notes):
+Choices made here (the papers leave them open):
 
 * The observations are a contiguous walk, so ``optc(s0, O, g)`` is the cost of the observed prefix plus
   ``optc(n, g)`` (the cheapest path between two adjacent cells is the direct step while the diagonal

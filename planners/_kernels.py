@@ -9,7 +9,7 @@ Graph encoding shared by every kernel
 
 Q-differences ``c(s, a) + d_g(s') - d_g(s)`` are snapped to multiples of 1e-6 (``snap``) so that
 optimal moves give exactly 0: the AM rule branches on "sum of scores > 0", where float noise of
-1e-15 instead of 0 would change the path (see ``shared/notes/reference.md``).
+1e-15 instead of 0 would change the path (see :mod:`planners.am`).
 """
 
 from __future__ import annotations

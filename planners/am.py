@@ -1,6 +1,7 @@
-"""AM: the ambiguity model of Liu, Yang, Masters and Miller (tabular form), exactly as the reference rule.
+"""AM: the ambiguity model of Liu, Yang, Miller and Masters (tabular form), exactly as the reference rule.
 
-One step at cell s (``shared/notes/reference.md``):
+One step at cell s (Liu et al., "Deceptive Reinforcement Learning for Privacy-Preserving Planning",
+AAMAS 2021; the rule of their published code, whose paths ``dpp/data/drl/reference_sample.json`` holds):
 
 1. Candidates: legal moves to unvisited s' that never increase the real goal's cost-to-go.
 2. No active fake goal: take the highest Q_rg(s, a), then the highest action index.

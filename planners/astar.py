@@ -1,7 +1,8 @@
 """The reference A* of the Masters & Sardina code base, reproduced convention for convention.
 
 Every optimal leg of the deceptive strategies ds1–ds4 (and their ``optc``) comes from this search,
-because the exact cells of a path depend on how A* breaks ties (``shared/notes/reference.md``):
+because the exact cells of a path depend on how A* breaks ties (checked against the original paths in
+``dpp/data/drl/reference_sample.json``):
 
 * heuristic: octile ``h = max(|dx|, |dy|) + (diag - 1) · min(|dx|, |dy|)``, where ``diag - 1`` is
   ``diagonal_cost - 1`` computed in float (0.41399999999999992 for 1.414).  The float value matters:

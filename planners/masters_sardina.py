@@ -1,6 +1,6 @@
 """Deceptive strategies ds1–ds4 of Masters & Sardina (IJCAI 2017), exactly as the reference code.
 
-Definitions (``shared/notes/reference.md``, section "Masters & Sardina strategies"), with ``s`` the
+Definitions (Masters & Sardina, "Deceptive Path-Planning", IJCAI 2017, and their published code), with ``s`` the
 start, ``rg`` the real goal and every ``optc`` the cost of the reference A* (:mod:`planners.astar`):
 
 * ``g*``: the fake goal nearest the real goal (smallest ``optc(g, rg)``, first in goal order on ties).

@@ -184,7 +184,7 @@ def test_hand_computed_pruning_in_a_room(room, c):
 
 
 def _oracle_actions(problem: Problem, path: Trajectory, c: float) -> list[int]:
-    """Replay a deterministic argmax DEAM path step by step with the rule of the reference notes."""
+    """Replay a deterministic argmax DEAM path step by step with the rule of Lewis & Miller's code."""
     f = problem_fields(problem)
     grid = problem.grid
     rg = problem.true_goal

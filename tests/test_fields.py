@@ -2,7 +2,7 @@
 
 The oracle graph is built here directly from the terrain array (own move list, own legality rules),
 never from ``GridMap.neighbours()``; distances come from ``scipy.sparse.csgraph.dijkstra`` and
-networkx.  Conventions (``shared/notes/reference.md``): straight moves cost 1, diagonals
+networkx.  Conventions (README, "Conventions"): straight moves cost 1, diagonals
 ``diagonal_cost``; without corner cutting a diagonal needs both orthogonal neighbours not blocked
 (water is not blocked); water is entered only from water.
 """

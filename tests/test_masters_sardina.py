@@ -1,8 +1,8 @@
 """Masters & Sardina: the reference A*, strategies ds1–ds4 and the cost-difference observer.
 
 Oracles: the original ds1–ds4 outputs in ``reference_sample.json``, the ``optcost`` column of
-``drl.GR``, networkx shortest paths, the mean cost ratios of ``shared/notes/reference.md`` and
-hand-computed small cases.
+``drl.GR``, networkx shortest paths, the mean cost ratios of the original code on the 40 ``drl.GR``
+problems and hand-computed small cases.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ from planners.masters_sardina import (
     truthful_mask,
 )
 
-NOTES_RATIOS = {1: 1.24, 2: 1.12, 3: 1.13, 4: 1.14}
+# mean path cost / optimal cost of the original ds1-ds4 code on the 40 drl.GR problems
+REFERENCE_RATIOS = {1: 1.24, 2: 1.12, 3: 1.13, 4: 1.14}
 
 
 def _sigmoid_lik(delta: float, beta: float = 0.1) -> float:
@@ -186,11 +187,11 @@ def all_ratios(drl_records):
 
 
 @pytest.mark.parametrize("strategy", [1, 2, 3, 4])
-def test_mean_cost_ratios_match_notes(all_ratios, strategy):
+def test_mean_cost_ratios_match_the_original(all_ratios, strategy):
     r = np.asarray(all_ratios[strategy])
     assert r.size == 40
     assert r.min() >= 1.0 - 1e-9
-    assert abs(r.mean() - NOTES_RATIOS[strategy]) <= 0.01, r.mean()
+    assert abs(r.mean() - REFERENCE_RATIOS[strategy]) <= 0.01, r.mean()
 
 
 # -- truthful cells ------------------------------------------------------------------------------
