@@ -337,6 +337,11 @@ class LSTMObserver:
     ----------
     net : GoalScoringLSTM
         The torch module (CPU, float32).
+    optimizer : torch.optim.Optimizer
+        The online-update optimiser (``config.update_optimizer``), created on first use: creating any
+        torch optimiser imports ``torch._dynamo`` (about 1.6 s; torch 2.x does it in
+        ``Optimizer.add_param_group`` whatever ``foreach``/``fused`` say), which an observer that only
+        predicts never needs.  A state loaded from a file is applied when it is created.
     n_updates : int
         Online updates applied so far.
     info : dict
@@ -363,7 +368,8 @@ class LSTMObserver:
             torch.manual_seed(c.seed)
             self.net = GoalScoringLSTM(n_step_features(c.features, problem.n_goals), problem.n_goals, c.hidden, c.layers, c.head_hidden)
         self.net.eval()
-        self.optimizer = self._make_optimizer()
+        self._optimizer: torch.optim.Optimizer | None = None
+        self._optimizer_state: dict | None = None  # from a file, applied when the optimiser is created
         self.n_updates = 0
         self.info: dict = {}
         self._rng = np.random.default_rng(c.seed)
@@ -376,6 +382,27 @@ class LSTMObserver:
         if self.config.update_optimizer == "sgd":
             return torch.optim.SGD(self.net.parameters(), lr=self.config.update_lr)
         return torch.optim.Adam(self.net.parameters(), lr=self.config.update_lr)
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer:
+        """The online-update optimiser, created (and given its saved state) on first access."""
+        if self._optimizer is None:
+            opt = self._make_optimizer()
+            if self._optimizer_state is not None:
+                try:
+                    opt.load_state_dict(self._optimizer_state)
+                except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+                    raise TrainingError(
+                        f"the saved optimiser state does not fit this observer ({type(exc).__name__}: {exc})"[:300]
+                    ) from None
+            self._optimizer, self._optimizer_state = opt, None
+        return self._optimizer
+
+    def _optimizer_state_dict(self) -> dict:
+        """What :meth:`save` stores: the optimiser's state, the pending one, or ``{}`` (a fresh optimiser)."""
+        if self._optimizer is not None:
+            return self._optimizer.state_dict()
+        return self._optimizer_state if self._optimizer_state is not None else {}
 
     def with_config(self, **changes) -> "LSTMObserver":
         """A copy with other online-update settings (same weights; architecture fields cannot change).
@@ -390,7 +417,7 @@ class LSTMObserver:
             raise TrainingError(f"cannot change architecture fields {sorted(arch)} of a trained observer")
         new = self.clone()
         new.config = LSTMObserverConfig.from_dict({**self.config.to_dict(), **changes})
-        new.optimizer = new._make_optimizer()
+        new._optimizer, new._optimizer_state = None, None  # a fresh optimiser with the new settings
         new._rng = np.random.default_rng(new.config.seed)
         return new
 
@@ -582,7 +609,7 @@ class LSTMObserver:
             "config": self.config.to_dict(),
             "problem": self._problem_record(),
             "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": self._optimizer_state_dict(),
             "n_updates": int(self.n_updates),
             "rng_state": _plain_rng_state(self._rng.bit_generator.state),
             "info": _plain(self.info),
@@ -605,7 +632,9 @@ class LSTMObserver:
         ------
         ObserverFileError
             Missing or unreadable file, not an observer file, another format version, or an observer
-            trained on another map or another goal set (the message says which).
+            trained on another map (its terrain is fingerprinted, so a map of the same size with other
+            obstacles is refused), another goal set, or another diagonal cost (its octile-distance
+            features depend on it); the message says which.
         """
         path = Path(path)
         if not path.is_file():
@@ -629,10 +658,13 @@ class LSTMObserver:
         try:
             rec = payload["problem"]
             if rec["map_sha256"] != map_fingerprint(problem):
-                raise ObserverFileError(
-                    f"{path}: observer was trained on map {rec['map_name']!r} ({rec['width']} x {rec['height']}), "
-                    f"not on map {problem.grid.name!r} ({problem.grid.width} x {problem.grid.height}); train one for this map"
-                )
+                g = problem.grid
+                if (rec["width"], rec["height"]) == (g.width, g.height):
+                    which = (f"another {g.width} x {g.height} map ({rec['map_name']!r}; the terrain differs from "
+                             f"{g.name!r})")
+                else:
+                    which = f"map {rec['map_name']!r} ({rec['width']} x {rec['height']}), not on {g.name!r} ({g.width} x {g.height})"
+                raise ObserverFileError(f"{path}: observer was trained on {which}; train one for this map")
             goals = [list(g) for g in problem.goals]
             if [list(g) for g in rec["goals"]] != goals:
                 raise ObserverFileError(
@@ -640,14 +672,23 @@ class LSTMObserver:
                     f"give the same candidate goals in the same order"
                 )
             config = LSTMObserverConfig.from_dict(payload["config"])
-            if "costs" in config.features and abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
+            # the head's per-goal octile distances (and the distance, progress and costs step
+            # features) are measured with the diagonal cost, so every observer depends on it
+            if abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
                 raise ObserverFileError(
-                    f"{path}: observer uses cost features for diagonal cost {rec['diagonal_cost']}, "
-                    f"the problem has {problem.diagonal_cost}"
+                    f"{path}: observer was trained with diagonal cost {rec['diagonal_cost']:g} (its distance "
+                    f"features depend on it), the problem has {problem.diagonal_cost:g}; use diagonal cost "
+                    f"{rec['diagonal_cost']:g} (--diagonal-cost) or train one for this cost"
                 )
             obs = cls(problem, config)
             obs.net.load_state_dict(payload["state_dict"])
-            obs.optimizer.load_state_dict(payload["optimizer"])
+            opt_state = payload["optimizer"]
+            if opt_state:  # {}: saved before any update, a fresh optimiser
+                groups = opt_state["param_groups"]
+                n_params = len(list(obs.net.parameters()))
+                if not (isinstance(opt_state["state"], dict) and len(groups) == 1 and len(groups[0]["params"]) == n_params):
+                    raise ObserverFileError(f"{path}: the optimiser state does not match the network (corrupt file)")
+                obs._optimizer_state = opt_state
             obs.n_updates = int(payload["n_updates"])
             if "rng_state" in payload:
                 obs._rng.bit_generator.state = _restore_rng_state(payload["rng_state"])
