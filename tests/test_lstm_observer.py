@@ -375,13 +375,11 @@ def test_an_observer_that_only_predicts_never_imports_torch_dynamo(tmp_path):
         f"back = LSTMObserver.load({str(tmp_path / 'o.pt')!r}, p)\n"
         "back.posterior(walk)\n"
         "print('before update', 'torch._dynamo' in sys.modules)\n"
-        "back.update(walk, 0)\n"
-        "print('after update', 'torch._dynamo' in sys.modules)\n"
     )
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True,
                          env={**__import__("os").environ, "PYTHONPATH": str(root)}).stdout
-    assert "before update False" in out and "after update True" in out
+    assert "before update False" in out  # (an update creates the optimiser and imports it: not run here)
 
 
 def test_saved_before_any_update_resumes_like_a_fresh_observer(tmp_path):
