@@ -10,7 +10,15 @@ from dpp.errors import InvalidProblemError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-__all__ = ["GoalObserver", "softmax_rows", "entropy_bits", "check_prior"]
+__all__ = ["GoalObserver", "TIE_RTOL", "softmax_rows", "entropy_bits", "check_prior", "tied_maxima"]
+
+#: Relative tolerance under which two posterior values count as tied.  The planners snap every
+#: Q-difference to a multiple of 1e-6 (``planners._kernels.SNAP``), so two goals whose divergences
+#: are equal in exact arithmetic (one diagonal detour for one, a straight move plus a 45-degree turn for
+#: the other) can differ by a few 1e-6 after a path's worth of sums: posteriors of 0.333145 and
+#: 0.333145 + 3e-7.  1e-4 covers up to 200 such snaps; a real difference is larger (the smallest
+#: non-zero combination of moves within 400 steps differs by ~1e-3 of a move).
+TIE_RTOL = 1e-4
 
 
 @runtime_checkable
@@ -49,6 +57,25 @@ def entropy_bits(p: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         terms = np.where(p > 0, p * np.log2(np.where(p > 0, p, 1.0)), 0.0)
     return -terms.sum(axis=-1)
+
+
+def tied_maxima(rows: np.ndarray, rtol: float = TIE_RTOL) -> np.ndarray:
+    """Boolean mask of the entries within ``rtol`` (relative) of their row's maximum.
+
+    Parameters
+    ----------
+    rows : ndarray, shape (..., G)
+        Posteriors (non-negative).
+    rtol : float
+
+    Returns
+    -------
+    ndarray of bool, shape (..., G)
+        At least one True per row (the maximum itself).
+    """
+    rows = np.asarray(rows, dtype=np.float64)
+    top = rows.max(axis=-1, keepdims=True)
+    return rows >= top - rtol * np.abs(top)
 
 
 def check_prior(prior, n_goals: int) -> np.ndarray:

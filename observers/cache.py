@@ -12,6 +12,10 @@ terrain, the start, the candidate goals (not which one is true: pretraining uses
 the diagonal cost, the seed, the three configurations (architecture, data, optimisation), the
 observer file version and the package version.  Runs record it in their header (``observer_hash``).
 
+:func:`checked_observer` adds the rational-observer check (:func:`observers.rational.rational_check`
+against AM's observer): its report is cached beside the observer as ``<hash>.check.json`` (same key),
+so a run can record it in its header without checking again.
+
 Cache folder: ``cache_dir`` if given, else ``$DPP_CACHE_DIR``, else ``$XDG_CACHE_HOME/dpp``, else
 ``~/.cache/dpp``.
 """
@@ -20,8 +24,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
@@ -33,7 +39,12 @@ from dpp.problem import Problem
 from .lstm import FILE_VERSION, LSTMObserver, LSTMObserverConfig, map_fingerprint
 from .pretrain import DataConfig, TrainConfig, pretrain
 
-__all__ = ["default_cache_dir", "observer_configs", "observer_cache_key", "pretrained_observer"]
+__all__ = ["CHECK_VERSION", "default_cache_dir", "observer_configs", "observer_cache_key", "pretrained_observer",
+           "checked_observer"]
+
+#: Version of the cached check reports: bump it when the check's figures or suite change meaning, so
+#: that reports cached by older code are computed again.
+CHECK_VERSION = 2
 
 
 def default_cache_dir() -> Path:
@@ -172,3 +183,102 @@ def pretrained_observer(
                 f"or --no-cache"
             ) from None
     return obs, key
+
+
+def _json_safe(obj):
+    """NaN and infinities as None (strict JSON), recursively."""
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return _json_safe(obj.item())
+    return obj
+
+
+def checked_observer(
+    problem: Problem,
+    seed: int = 0,
+    *,
+    quick: bool = False,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+    log: Callable[[str], None] | None = None,
+    progress: bool = False,
+    check_seed: int = 0,
+) -> tuple[LSTMObserver, str, dict]:
+    """:func:`pretrained_observer` plus its rational-observer check, both cached under the same key.
+
+    The check is :func:`observers.rational.rational_check` against AM's observer with the default
+    thresholds and suite seed ``check_seed``.  Its report is saved as ``<key>.check.json`` beside the
+    observer and reused while the key, :data:`CHECK_VERSION`, the thresholds and ``check_seed`` match;
+    otherwise (or when the file is missing or unreadable) the check runs again and the file is
+    rewritten.  The observer is not changed by the check.
+
+    Parameters
+    ----------
+    problem, seed, quick, cache_dir, use_cache, log, progress
+        As for :func:`pretrained_observer` (``use_cache=False`` neither reads nor writes either file).
+    check_seed : int
+        Seed of the check's random suite paths.
+
+    Returns
+    -------
+    (LSTMObserver, str, dict)
+        The observer, its cache key, and the check report
+        (:meth:`observers.rational.RationalReport.to_dict`, strict JSON) with ``observer_hash``,
+        ``check_version``, ``check_seed`` and ``check_seconds`` added.
+
+    Raises
+    ------
+    ObserverFileError
+        The cache folder cannot be created or written.
+
+    Examples
+    --------
+    >>> from dpp.scenarios import builtin_problem
+    >>> obs, key, report = checked_observer(builtin_problem("standard-49"), quick=True)  # doctest: +SKIP
+    >>> report["passed"], report["observer_hash"] == key                                # doctest: +SKIP
+    (True, True)
+    """
+    from .rational import RationalThresholds, rational_check
+
+    obs, key = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir, use_cache=use_cache, log=log,
+                                   progress=progress)
+    wanted = {"observer_hash": key, "check_version": CHECK_VERSION, "check_seed": int(check_seed),
+              "thresholds": _json_safe(asdict(RationalThresholds()))}
+    path = None
+    if use_cache:
+        folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        path = folder / "observers" / f"{key}.check.json"
+        if path.is_file():
+            try:
+                record = json.loads(path.read_text())
+            except (OSError, ValueError):
+                record = None
+            if isinstance(record, dict) and all(record.get(k) == v for k, v in wanted.items()):
+                record["problem"] = problem.name or record.get("problem")
+                if log is not None:
+                    log(f"loaded the rational-observer check of {key} ({'passed' if record.get('passed') else 'FAILED'})")
+                return obs, key, record
+    t0 = time.perf_counter()
+    report = rational_check(obs, problem, seed=int(check_seed))
+    record = {**_json_safe(report.to_dict()), **wanted, "check_seconds": time.perf_counter() - t0}
+    if log is not None:
+        log(f"rational-observer check of {key}: {'passed' if report.passed else 'FAILED'} "
+            f"(agreement {report.argmax_agreement:.2f}, entropy Spearman {report.entropy_spearman:.2f}, "
+            f"TV {report.tv_distance:.2f}) in {record['check_seconds']:.0f} s")
+    if path is not None:
+        tmp = path.with_name(path.name + ".tmp")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise ObserverFileError(
+                f"cannot write the check report in {path.parent} ({exc.strerror}); pass another --cache-dir "
+                f"or --no-cache"
+            ) from None
+    return obs, key, record

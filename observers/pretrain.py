@@ -15,8 +15,9 @@ goal; each trajectory weighs the same), Adam, gradient clipping, early stopping 
 (the best epoch's weights are kept), all seeded: the same seeds give identical weights on CPU.
 
 Accuracy at an observed fraction f (:func:`accuracy_at_fractions`): the argmax of the posterior after
-``floor(f · T)`` moves equals the label; exact ties (which the cost-based observers produce, e.g. when
-several goals share an optimal prefix) count ``1 / #tied`` when the label is among them.
+``floor(f · T)`` moves equals the label; ties (which the cost-based observers produce, e.g. when
+several goals share an optimal prefix; within :data:`observers.base.TIE_RTOL`) count ``1 / #tied`` when
+the label is among them.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from dpp.trajectory import Trajectory
 from planners.fields import problem_fields
 from planners.honest import honest_path
 
+from .base import tied_maxima
 from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
 
 __all__ = [
@@ -111,6 +113,18 @@ class TrainConfig:
         Adam learning rate.
     patience : int
         Stop after this many epochs without a better held-out loss (0: never stop early).
+    lr_factor : float
+        Learning-rate schedule (reduce on plateau): after ``lr_patience`` epochs without a better
+        held-out loss the network goes back to its best weights and the learning rate is multiplied by
+        ``lr_factor`` (1 disables the schedule).  At a constant rate the held-out loss jumps by several
+        per cent from epoch to epoch, so early stopping would keep a lucky epoch rather than a converged
+        network; smaller steps settle it.
+    lr_patience : int
+        Epochs without improvement before the learning rate is reduced.
+    min_lr : float
+        The rate is never reduced below this.
+    min_delta : float
+        An epoch is an improvement when its held-out loss is lower than the best by more than this.
     clip_norm : float
         Gradient-norm clip (0 disables it).
     seed : int
@@ -124,6 +138,10 @@ class TrainConfig:
     batch_size: int = 32
     lr: float = 3e-3
     patience: int = 6
+    lr_factor: float = 1.0
+    lr_patience: int = 2
+    min_lr: float = 1e-4
+    min_delta: float = 0.0
     clip_norm: float = 1.0
     seed: int = 0
     threads: int | None = None
@@ -133,6 +151,10 @@ class TrainConfig:
             raise TrainingError(f"TrainConfig needs epochs >= 1, batch_size >= 1, patience >= 0, got {self}")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise TrainingError(f"TrainConfig.lr must be a positive number, got {self.lr}")
+        if not (0.0 < self.lr_factor <= 1.0) or int(self.lr_patience) < 1:
+            raise TrainingError(f"TrainConfig needs 0 < lr_factor <= 1 and lr_patience >= 1, got {self.lr_factor}, {self.lr_patience}")
+        if not (math.isfinite(self.min_lr) and 0.0 < self.min_lr <= self.lr) or not (math.isfinite(self.min_delta) and self.min_delta >= 0):
+            raise TrainingError(f"TrainConfig needs 0 < min_lr <= lr and min_delta >= 0, got {self.min_lr}, {self.min_delta}")
         if self.threads is not None and int(self.threads) < 1:
             raise TrainingError(f"TrainConfig.threads must be >= 1 or None, got {self.threads}")
 
@@ -236,8 +258,7 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
 
 # -- accuracy --------------------------------------------------------------------------------------
 def _tie_credit(row: np.ndarray, label: int) -> float:
-    top = row.max()
-    tied = np.flatnonzero(row >= top - 1e-12 * max(1.0, abs(top)))
+    tied = np.flatnonzero(tied_maxima(row))  # ties within the rounding of snapped Q-differences
     return (1.0 / tied.size) if label in tied else 0.0
 
 
@@ -284,6 +305,8 @@ class PretrainReport:
         ``{fraction: {"learned": acc, "cost_based": acc}}`` on the held-out split (best weights).
     train_loss, heldout_loss : list of float
         Per epoch.
+    lr : list of float
+        The learning rate after each epoch (the schedule's reductions).
     best_epoch, epochs_run : int
         1-based.
     stopped : str
@@ -303,6 +326,7 @@ class PretrainReport:
     n_train: int
     n_heldout: int
     cost_observer: str = "am"
+    lr: list[float] = field(default_factory=list)
 
     def table(self, title: str = "") -> str:
         return format_accuracy_table(self.accuracy, title)
@@ -319,6 +343,7 @@ class PretrainReport:
             "n_train": self.n_train,
             "n_heldout": self.n_heldout,
             "cost_observer": self.cost_observer,
+            "lr": self.lr,
         }
 
 
@@ -421,6 +446,9 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
     gen = torch.Generator().manual_seed(int(tc.seed))
     opt = torch.optim.Adam(obs.net.parameters(), lr=tc.lr)
     best = (math.inf, 0, {k: v.clone() for k, v in obs.net.state_dict().items()}, None)
+    lr = float(tc.lr)
+    since_reduce = 0
+    lr_hist: list[float] = []
     train_hist: list[float] = []
     held_hist: list[float] = []
     stopped = "max-epochs"
@@ -455,8 +483,17 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
         h_loss, posts = _heldout_eval(obs, held_feats, held_len, held_lab)
         held_hist.append(h_loss)
         acc = accuracy_at_fractions(posts, held.labels)
-        if h_loss < best[0]:
+        if h_loss < best[0] - tc.min_delta:
             best = (h_loss, epoch, {k: v.clone() for k, v in obs.net.state_dict().items()}, acc)
+            since_reduce = epoch
+        elif tc.lr_factor < 1.0 and lr > tc.min_lr and epoch - max(best[1], since_reduce) >= tc.lr_patience:
+            # plateau: back to the best weights, smaller steps (the optimiser's moments are kept)
+            lr = max(tc.min_lr, lr * tc.lr_factor)
+            obs.net.load_state_dict(best[2])
+            for group in opt.param_groups:
+                group["lr"] = lr
+            since_reduce = epoch
+        lr_hist.append(lr)
         stop = False
         if progress is not None:
             stop = bool(progress({"epoch": epoch, "epochs": int(tc.epochs), "train_loss": train_hist[-1],
@@ -477,6 +514,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
         accuracy=accuracy,
         train_loss=train_hist,
         heldout_loss=held_hist,
+        lr=lr_hist,
         best_epoch=best[1],
         epochs_run=len(train_hist),
         stopped=stopped,

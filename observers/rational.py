@@ -7,10 +7,16 @@ suite of trajectories (:func:`trajectory_suite`: honest, noisy-honest, AM, DEAM,
 candidate goal as the true goal), at every prefix of every trajectory:
 
 ``argmax_agreement``  share of prefixes where the learned argmax is among the cost-based argmaxes
-                      (exact ties of the cost-based posterior all count);
+                      (ties of the cost-based posterior all count, within the rounding of its
+                      snapped Q-differences: :data:`observers.base.TIE_RTOL`);
 ``entropy_spearman``, ``entropy_kendall``
                       rank correlation of the two observers' posterior entropies across all prefixes
                       of the suite (the uncertainty ordering; Kendall's τ-b, ties handled);
+``argmax_agreement_by_kind``
+                      the argmax agreement of each suite kind alone (honest, noisy, AM, ...): a learned
+                      observer can agree on 90 % of all prefixes and still on far fewer of the
+                      deceptive ones, the paths RDPP puts in front of it; every kind must reach
+                      ``min_kind_argmax_agreement``;
 ``tv_distance``       mean total-variation distance ½ Σ_g |P_learned − P_cost| over the prefixes;
 
 Every trajectory weighs the same: a prefix of a T-step trajectory has weight 1 / (T + 1) in the
@@ -38,7 +44,7 @@ from dpp.trajectory import Trajectory
 from planners.am import am_path
 from planners.honest import honest_path
 
-from .base import entropy_bits
+from .base import entropy_bits, tied_maxima
 
 __all__ = [
     "SUITE_KINDS",
@@ -62,6 +68,9 @@ class RationalThresholds:
     Parameters
     ----------
     min_argmax_agreement : float
+        Over the whole suite.
+    min_kind_argmax_agreement : float
+        For every suite kind alone (``argmax_agreement_by_kind``).
     min_entropy_spearman : float
     min_entropy_kendall : float
     max_tv_distance : float
@@ -69,6 +78,7 @@ class RationalThresholds:
     """
 
     min_argmax_agreement: float = 0.7
+    min_kind_argmax_agreement: float = 0.6
     min_entropy_spearman: float = 0.5
     min_entropy_kendall: float = 0.35
     max_tv_distance: float = 0.3
@@ -82,6 +92,8 @@ class RationalReport:
     Attributes
     ----------
     argmax_agreement, entropy_spearman, entropy_kendall, tv_distance, ece : float
+    argmax_agreement_by_kind : dict
+        ``{kind: agreement}`` over the prefixes of that suite kind alone (also in ``by_kind``).
     ece_cost_based : float
         The reference observer's ECE on the same held-out trajectories (for context; not checked).
     accuracy : dict
@@ -114,6 +126,7 @@ class RationalReport:
     passed: bool
     skipped: list = field(default_factory=list)
     n_heldout: int = 0
+    argmax_agreement_by_kind: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """JSON-friendly dict (accuracy keyed by the fraction as a string, e.g. ``"0.5"``)."""
@@ -121,11 +134,17 @@ class RationalReport:
         d["accuracy"] = {str(f): v for f, v in self.accuracy.items()}
         return d
 
+    def _worst_kind(self) -> str:
+        by = self.argmax_agreement_by_kind
+        return min(by, key=by.get) if by else "-"
+
     def summary(self) -> str:
         """A readable multi-line summary."""
         t = self.thresholds
         rows = [
             ("argmax agreement", self.argmax_agreement, f">= {t.min_argmax_agreement}", "argmax_agreement"),
+            (f"  worst kind ({self._worst_kind()})", min(self.argmax_agreement_by_kind.values(), default=float("nan")),
+             f">= {t.min_kind_argmax_agreement}", "argmax_agreement_by_kind"),
             ("entropy Spearman", self.entropy_spearman, f">= {t.min_entropy_spearman}", "entropy_spearman"),
             ("entropy Kendall", self.entropy_kendall, f">= {t.min_entropy_kendall}", "entropy_kendall"),
             ("mean TV distance", self.tv_distance, f"<= {t.max_tv_distance}", "tv_distance"),
@@ -137,7 +156,8 @@ class RationalReport:
             f"  suite: {self.n_trajectories} trajectories, {self.n_prefixes} prefixes; held-out: {self.n_heldout}",
         ]
         for label, value, rule, key in rows:
-            out.append(f"  {label:<17} {value:7.3f}  ({rule})  {'ok' if self.checks[key] else 'FAIL'}")
+            if key in self.checks:
+                out.append(f"  {label:<17} {value:7.3f}  ({rule})  {'ok' if self.checks[key] else 'FAIL'}")
         out.append(f"  (cost-based ECE on the same held-out trajectories: {self.ece_cost_based:.3f})")
         out.append("  per kind:        n  agree    TV  H_learned  H_cost")
         for kind, k in self.by_kind.items():
@@ -311,9 +331,14 @@ def weighted_kendall(x: np.ndarray, y: np.ndarray, w: np.ndarray | None = None, 
 
 
 def _agreement(learned: np.ndarray, cost: np.ndarray) -> np.ndarray:
-    """Per row: the learned argmax is among the cost-based (tied) argmaxes."""
-    top = cost.max(axis=1, keepdims=True)
-    tied = cost >= top - 1e-9 * np.maximum(1.0, np.abs(top))
+    """Per row: the learned argmax is among the cost-based argmaxes, ties within :data:`TIE_RTOL`.
+
+    The tolerance matters: the cost-based posteriors come from Q-differences snapped to 1e-6, and on
+    the ambiguous stretches of AM and DEAM paths (two or three goals exactly tied in exact arithmetic)
+    a 1e-9 tolerance broke the tie by that rounding and counted a learned observer that picked another
+    of the tied goals as disagreeing.
+    """
+    tied = tied_maxima(cost)
     return tied[np.arange(learned.shape[0]), learned.argmax(axis=1)]
 
 
@@ -392,6 +417,7 @@ def rational_check(
             "entropy_learned": wmean([h_l[i] for i in idx]),
             "entropy_cost": wmean([h_c[i] for i in idx]),
         }
+    agreement_by_kind = {kind: k["argmax_agreement"] for kind, k in by_kind.items()}
     if heldout is None and hasattr(observer, "info"):
         heldout = heldout_from_info(observer)
     if heldout is None:
@@ -412,6 +438,7 @@ def rational_check(
     }
     checks = {
         "argmax_agreement": figures["argmax_agreement"] >= th.min_argmax_agreement,
+        "argmax_agreement_by_kind": all(v >= th.min_kind_argmax_agreement for v in agreement_by_kind.values()),
         "entropy_spearman": figures["entropy_spearman"] >= th.min_entropy_spearman,
         "entropy_kendall": figures["entropy_kendall"] >= th.min_entropy_kendall,
         "tv_distance": figures["tv_distance"] <= th.max_tv_distance,
@@ -431,5 +458,6 @@ def rational_check(
         passed=all(checks.values()),
         skipped=skipped,
         n_heldout=len(h_trajs),
+        argmax_agreement_by_kind=agreement_by_kind,
         **figures,
     )
