@@ -66,7 +66,8 @@ def observer_configs(seed: int, quick: bool = False) -> tuple[LSTMObserverConfig
     a, b, c = (int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(int(seed), spawn_key=(2,)).spawn(3))
     if quick:
         return (LSTMObserverConfig(hidden=16, head_hidden=16, seed=a),
-                DataConfig(n_honest=6, n_noisy=6, n_varied=8, seed=b), TrainConfig(epochs=6, seed=c))
+                DataConfig(n_honest=6, n_noisy=6, n_varied=8, seed=b),
+                TrainConfig(epochs=6, lr_schedule="constant", seed=c))  # 6 epochs: no time to decay
     return LSTMObserverConfig(seed=a), DataConfig(seed=b), TrainConfig(seed=c)
 
 

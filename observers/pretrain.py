@@ -11,8 +11,11 @@ Data (:func:`generate_pretraining_data`), all from the classical core and seeded
 split into training and held-out parts by distinct path (a path never appears in both).
 
 Training (:func:`pretrain`): per-step cross-entropy (every prefix of a trajectory is labelled with its
-goal; each trajectory weighs the same), Adam, gradient clipping, early stopping on the held-out loss
-(the best epoch's weights are kept), all seeded: the same seeds give identical weights on CPU.
+goal; each trajectory weighs the same), Adam with a cosine learning-rate decay over the epoch cap,
+gradient clipping, early stopping on the held-out loss (the best epoch's weights are kept), all seeded:
+the same seeds give identical weights on CPU.  (At the former constant rate the held-out loss jumped
+by several per cent between epochs, and ``standard-49`` and ``standard-100`` ran into the 40-epoch
+cap still improving; with the decay they stop early at a settled loss.)
 
 Accuracy at an observed fraction f (:func:`accuracy_at_fractions`): the argmax of the posterior after
 ``floor(f · T)`` moves equals the label; ties (which the cost-based observers produce, e.g. when
@@ -113,14 +116,11 @@ class TrainConfig:
         Adam learning rate.
     patience : int
         Stop after this many epochs without a better held-out loss (0: never stop early).
-    lr_factor : float
-        Learning-rate schedule (reduce on plateau): after ``lr_patience`` epochs without a better
-        held-out loss the network goes back to its best weights and the learning rate is multiplied by
-        ``lr_factor`` (1 disables the schedule).  At a constant rate the held-out loss jumps by several
-        per cent from epoch to epoch, so early stopping would keep a lucky epoch rather than a converged
-        network; smaller steps settle it.
-    lr_patience : int
-        Epochs without improvement before the learning rate is reduced.
+    lr_schedule : {"constant", "cosine"}
+        ``"cosine"``: the learning rate falls from ``lr`` to ``min_lr`` along half a cosine over the
+        ``epochs`` (epoch e, 1-based, trains at ``min_lr + (lr - min_lr)(1 + cos(π (e - 1) / (epochs - 1))) / 2``).
+        At a constant rate the held-out loss jumps by several per cent from epoch to epoch, so early
+        stopping keeps a lucky epoch rather than a settled network; the falling rate settles it.
     min_lr : float
         The rate is never reduced below this.
     min_delta : float
@@ -134,12 +134,11 @@ class TrainConfig:
         LSTMs train fastest on 1 thread, and far faster on 1 than on 2 busy cores.
     """
 
-    epochs: int = 40
+    epochs: int = 50
     batch_size: int = 32
     lr: float = 3e-3
-    patience: int = 6
-    lr_factor: float = 1.0
-    lr_patience: int = 2
+    patience: int = 8
+    lr_schedule: str = "cosine"
     min_lr: float = 1e-4
     min_delta: float = 0.0
     clip_norm: float = 1.0
@@ -151,8 +150,8 @@ class TrainConfig:
             raise TrainingError(f"TrainConfig needs epochs >= 1, batch_size >= 1, patience >= 0, got {self}")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise TrainingError(f"TrainConfig.lr must be a positive number, got {self.lr}")
-        if not (0.0 < self.lr_factor <= 1.0) or int(self.lr_patience) < 1:
-            raise TrainingError(f"TrainConfig needs 0 < lr_factor <= 1 and lr_patience >= 1, got {self.lr_factor}, {self.lr_patience}")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise TrainingError(f"TrainConfig.lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
         if not (math.isfinite(self.min_lr) and 0.0 < self.min_lr <= self.lr) or not (math.isfinite(self.min_delta) and self.min_delta >= 0):
             raise TrainingError(f"TrainConfig needs 0 < min_lr <= lr and min_delta >= 0, got {self.min_lr}, {self.min_delta}")
         if self.threads is not None and int(self.threads) < 1:
@@ -306,7 +305,7 @@ class PretrainReport:
     train_loss, heldout_loss : list of float
         Per epoch.
     lr : list of float
-        The learning rate after each epoch (the schedule's reductions).
+        The learning rate of each epoch.
     best_epoch, epochs_run : int
         1-based.
     stopped : str
@@ -419,6 +418,14 @@ def pretrain(
         torch.set_num_threads(before)
 
 
+def _epoch_lr(tc: TrainConfig, epoch: int) -> float:
+    """The learning rate of 1-based ``epoch`` under ``tc.lr_schedule``."""
+    if tc.lr_schedule == "constant" or tc.epochs < 2:
+        return float(tc.lr)
+    t = (epoch - 1) / (int(tc.epochs) - 1)
+    return float(tc.min_lr + 0.5 * (tc.lr - tc.min_lr) * (1.0 + math.cos(math.pi * t)))
+
+
 def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, progress):
     from .cost_based import AMObserver
 
@@ -446,8 +453,6 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
     gen = torch.Generator().manual_seed(int(tc.seed))
     opt = torch.optim.Adam(obs.net.parameters(), lr=tc.lr)
     best = (math.inf, 0, {k: v.clone() for k, v in obs.net.state_dict().items()}, None)
-    lr = float(tc.lr)
-    since_reduce = 0
     lr_hist: list[float] = []
     train_hist: list[float] = []
     held_hist: list[float] = []
@@ -456,6 +461,10 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
     bs = int(tc.batch_size)
     order_len = train_len.numpy()
     for epoch in range(1, int(tc.epochs) + 1):
+        lr = _epoch_lr(tc, epoch)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        lr_hist.append(lr)
         obs.net.train()
         perm = torch.randperm(n, generator=gen).numpy()
         # length bucketing inside chunks of 8 batches: less padding, still random
@@ -485,15 +494,6 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
         acc = accuracy_at_fractions(posts, held.labels)
         if h_loss < best[0] - tc.min_delta:
             best = (h_loss, epoch, {k: v.clone() for k, v in obs.net.state_dict().items()}, acc)
-            since_reduce = epoch
-        elif tc.lr_factor < 1.0 and lr > tc.min_lr and epoch - max(best[1], since_reduce) >= tc.lr_patience:
-            # plateau: back to the best weights, smaller steps (the optimiser's moments are kept)
-            lr = max(tc.min_lr, lr * tc.lr_factor)
-            obs.net.load_state_dict(best[2])
-            for group in opt.param_groups:
-                group["lr"] = lr
-            since_reduce = epoch
-        lr_hist.append(lr)
         stop = False
         if progress is not None:
             stop = bool(progress({"epoch": epoch, "epochs": int(tc.epochs), "train_loss": train_hist[-1],

@@ -16,7 +16,9 @@ import pytest
 from dpp import GridMap, Problem, Trajectory
 from dpp.errors import DPPError
 from dpp.game.pirate import (
+    PIRATE_RULES,
     PirateWorld,
+    wilson_interval,
     capture_probability,
     next_step_table,
     run_pirate_study,
@@ -219,3 +221,73 @@ def test_the_study_does_not_perturb_the_protocol_and_reports_checkpoints():
 def test_a_walk_that_stops_short_neither_arrives_nor_is_captured(corridor):
     t = simulate_pirates(corridor, _walk([4, 5, 6]), _beliefs(3, 1), [(1, 0)])
     assert not t.captured and not t.reached_goal
+
+
+# -- pirate rules ------------------------------------------------------------------------------------
+def _xs(world: PirateWorld) -> list[tuple[int, int]]:
+    return sorted(world.problem.grid.cell(int(c)) for c in world.start_cells)
+
+
+def test_start_cells_of_each_rule_by_hand(corridor):
+    # corridor: start x = 4, true goal x = 8, fake x = 0; every cell is 4 or more from the true goal iff x <= 4
+    assert [c[0] for c in _xs(PirateWorld.of(corridor, "anywhere"))] == [1, 2, 3, 5, 6, 7]
+    assert [c[0] for c in _xs(PirateWorld.of(corridor, "en-route"))] == [1, 2, 3, 5, 6, 7]
+    assert [c[0] for c in _xs(PirateWorld.of(corridor, "no-head-start"))] == [1, 2, 3]
+    # no cell but the start is 4 or more from both ends of a 9-cell corridor
+    with pytest.raises(DPPError, match="no-closer"):
+        PirateWorld.of(corridor, "no-closer")
+    # a 2 x 9 room, same start and goals: (4, 1) is 1 + 3 + sqrt2 - 1 = 3 + sqrt2 >= 4 from both goals; (3, 1) is
+    # 2 + sqrt2 < 4 from the fake goal, (5, 1) likewise from the true one
+    room = Problem(GridMap.from_string("\n".join(["." * 9] * 2), "room"), (4, 0), ((8, 0), (0, 0)), true_goal=0)
+    assert _xs(PirateWorld.of(room, "no-closer")) == [(4, 1)]
+    with pytest.raises(DPPError, match="unknown pirate rule"):
+        PirateWorld.of(room, "nowhere")
+
+
+def test_en_route_the_true_goal_is_a_harbour(corridor):
+    walk = _walk([4, 5, 6, 7, 8])
+    # waiting on the true goal captures under the other rules, not en route
+    t = simulate_pirates(corridor, walk, _beliefs(5, 0), [(8, 0)], rule="en-route")
+    assert not t.captured and t.reached_goal
+    assert simulate_pirates(corridor, walk, _beliefs(5, 0), [(8, 0)], rule="anywhere").capture_step == 4
+    # meeting the agent on its way still captures: fooled toward G1 it walks into the agent at x = 6
+    t = simulate_pirates(corridor, walk, _beliefs(5, 1), [(8, 0)], rule="en-route")
+    assert t.captured and t.capture_step == 2
+    # named G0, a pirate ahead at x = 7 steps onto the goal after the agent's first move and waits there:
+    # harmless; one at x = 5 is stepped on by the agent's first move: captured at step 1
+    assert not simulate_pirates(corridor, walk, _beliefs(5, 0), [(7, 0)], rule="en-route").captured
+    assert simulate_pirates(corridor, walk, _beliefs(5, 0), [(5, 0)], rule="en-route").capture_step == 1
+
+
+@pytest.mark.parametrize("named", [0, 1])
+def test_no_head_start_pirates_never_catch_the_honest_walk_on_a_corridor(corridor, named):
+    """Under no-head-start every pirate starts behind the agent (x < 4): named G0 it trails one cell
+    behind, named G1 it walks away; captured never, whatever the observer says."""
+    res = capture_probability(corridor, Honest(), Names(named), trials=60, pirates=1, seed=2, rule="no-head-start")
+    assert res.rule == "no-head-start" and (res.starts[:, 0, 0] < 4).all()
+    assert res.probability == 0.0 and res.reached_goal.all()
+    assert res.ci[0] == 0.0 and 0.0 < res.ci[1] < 0.1
+    assert res.to_dict()["capture_ci"] == list(res.ci) and res.to_dict()["pirate_rule"] == "no-head-start"
+
+
+def test_every_rule_runs_a_study_and_reports_intervals():
+    from planners.am import AMPlanner
+
+    p = builtin_problem("pirate-49")
+    for rule in PIRATE_RULES:
+        study = run_pirate_study(p, PlannerAgent(AMPlanner()), CountObserver(p), (2,), trials=20, seed=1, rule=rule)
+        r = study.results[2]
+        assert r.rule == rule
+        lo, hi = study.capture_ci[2]
+        assert lo <= study.capture_probability[2] <= hi
+        assert study.to_dict()["capture_ci"]["2"] == [lo, hi]
+
+
+@pytest.mark.parametrize("k,n", [(0, 100), (3, 100), (50, 100), (97, 100), (100, 100), (1, 1), (7, 20)])
+def test_wilson_interval_matches_scipy(k, n):
+    from scipy import stats
+
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-9)
+    with pytest.raises(DPPError):
+        wilson_interval(5, 4)

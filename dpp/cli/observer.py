@@ -43,7 +43,7 @@ def register(sub) -> None:
     add_problem_args(t)
     t.add_argument("--out", required=True, metavar="FILE", help="where to save the observer (e.g. obs.pt)")
     t.add_argument("--seed", type=int, default=0, help="seed of the data, weights and batch order (default 0)")
-    t.add_argument("--epochs", type=int, default=None, help="maximum epochs (default 40; early stopping applies)")
+    t.add_argument("--epochs", type=int, default=None, help="maximum epochs (default 50; cosine learning-rate decay over them, early stopping applies)")
     t.add_argument("--hidden", type=int, default=None, help="LSTM hidden size (default 64)")
     t.add_argument("--trajectories", type=int, default=None, metavar="N",
                    help="pretraining paths per goal (default 200: 40 honest, 40 noisy, 120 from varied starts)")

@@ -250,6 +250,9 @@ def register(sub) -> None:
     p.add_argument("--interactions", default="50,200,400", metavar="N,N,...", help="checkpoints (default 50,200,400)")
     p.add_argument("--trials", type=int, default=100, help="random trials per checkpoint (default 100)")
     p.add_argument("--pirates", type=int, default=1, help="number of pirates (default 1)")
+    p.add_argument("--pirate-rule", default=None, metavar="NAME",
+                   help="where pirates may start and what counts as a capture: "
+                        "anywhere, no-closer, no-head-start, en-route (default: dpp.game.pirate.DEFAULT_PIRATE_RULE)")
     p.add_argument("--out", metavar="FILE.jsonl", help="also stream the protocol's records here")
     p.set_defaults(func=_cmd_pirate)
 
@@ -314,7 +317,7 @@ def _cmd_rdpp(args) -> int:
 
 
 def _cmd_pirate(args) -> int:
-    from dpp.game.pirate import run_pirate_study
+    from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, run_pirate_study
 
     if not (args.scenario or args.map or args.start or args.goals):
         args.scenario = "pirate-49"
@@ -322,14 +325,19 @@ def _cmd_pirate(args) -> int:
     points = parse_interactions(args.interactions)
     if args.trials < 1 or args.pirates < 1:
         raise CLIError("--trials and --pirates must be at least 1")
+    rule = args.pirate_rule or DEFAULT_PIRATE_RULE
+    if rule not in PIRATE_RULES:
+        raise CLIError(f"unknown --pirate-rule {rule!r}; choose one of {', '.join(PIRATE_RULES)}")
     out = output_file(args.out, "--out") if args.out else None
     prefix, agent, observer = _setup(args, problem)
     t0 = time.perf_counter()
     study = run_pirate_study(problem, agent, observer, points, args.trials, args.pirates, args.seed, prefix,
                              out, progress=not args.quiet, step_cap_factor=args.step_cap,
-                             header_extra=_header_extra(observer))
+                             header_extra={**_header_extra(observer), "pirate_rule": rule}, rule=rule)
     out = {
         "capture_probability": {str(n): p for n, p in study.capture_probability.items()},
+        "capture_ci": {str(n): list(ci) for n, ci in study.capture_ci.items()},  # 95 % Wilson
+        "pirate_rule": rule,
         "method": args.method,
         "observer": str(args.observer),
         "problem": problem.name,
@@ -347,5 +355,6 @@ def _cmd_pirate(args) -> int:
         print(f"{problem.name}: {args.method} against {args.observer}, {args.pirates} pirate(s), {args.trials} trials "
               f"(seed {args.seed})")
         for n, p in study.capture_probability.items():
-            print(f"  after {n:4d} interactions: capture probability {p:.2f}")
+            lo, hi = study.capture_ci[n]
+            print(f"  after {n:4d} interactions: capture probability {p:.2f} (95% CI {lo:.2f}-{hi:.2f}, rule {rule})")
     return 0

@@ -13,9 +13,29 @@ a shortest path toward the candidate goal with the highest predicted probability
    there; ties between equally short moves go to the lowest action index of ``dpp.moves.MOVES``);
 4. if a pirate now stands on ``c_t`` the agent is captured.
 
-Moves alternate (agent, then pirates), so the two can never swap cells unnoticed.  Pirate start cells are drawn uniformly, without replacement, from the free cells
-other than the start and the candidate goals from which every candidate goal can be reached.  The
-pirates move with the agent's moves (8-connected, no corner cutting) and do not affect the agent,
+Moves alternate (agent, then pirates), so the two can never swap cells unnoticed.  Pirate start cells
+are drawn uniformly, without replacement, from the free cells other than the start and the candidate
+goals from which every candidate goal can be reached, restricted further by the *pirate rule*
+(:data:`PIRATE_RULES`, parameter ``rule``):
+
+``"anywhere"``      any such cell; capture as above (the rule of the first implementation).  A pirate
+                    that starts near the true goal gets there first whenever the observer names it
+                    in time, so against a learned observer nearly every agent that detours is caught
+                    (capture 0.9-1.0 for every method on ``pirate-49``): the study cannot rank methods.
+``"no-closer"``     only cells whose cost-to-go to *every* candidate goal is at least the agent's
+                    start's: no pirate starts with a head start to any goal, and the placement does
+                    not depend on which goal is true.  Where the agent starts in a corner few cells
+                    qualify (4 on ``pirate-49``).
+``"no-head-start"`` only cells whose cost-to-go to the *true* goal is at least the agent's start's.
+                    A pirate can then reach the goal first only if the observer names it while the
+                    agent's detour still leaves the time: capture measures deception's cost (the
+                    detour) against its benefit (late recognition), and an honest walk is safe except
+                    for ties of step counts (a pirate's shortest path can take fewer moves than the
+                    agent's for the same cost).
+``"en-route"``      any cell, but the true goal is a harbour: an agent that arrives there is safe even
+                    if a pirate stands on it, so a pirate captures only by meeting the agent on its way.
+
+The pirates move with the agent's moves (8-connected, no corner cutting) and do not affect the agent,
 which does not see them.  The observer's belief after every prefix comes from one
 ``observer.posterior(τ)`` call: by the observer contract its row ``t`` equals ``predict(τ[0:t])``.
 
@@ -29,6 +49,7 @@ Shortest paths come from the planners' Numba cost fields (:func:`planners.fields
 from __future__ import annotations
 
 import os
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +64,9 @@ from planners.fields import problem_fields
 from .protocol import _seed_torch, freeze, optimal_cost, run_rdpp
 
 __all__ = [
+    "PIRATE_RULES",
+    "DEFAULT_PIRATE_RULE",
+    "wilson_interval",
     "next_step_table",
     "PirateWorld",
     "PirateTrial",
@@ -52,6 +76,44 @@ __all__ = [
     "capture_probability",
     "run_pirate_study",
 ]
+
+
+#: Pirate rules (start cells and what counts as a capture); see the module docstring.
+PIRATE_RULES: tuple[str, ...] = ("anywhere", "no-closer", "no-head-start", "en-route")
+#: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise.
+DEFAULT_PIRATE_RULE = "anywhere"
+
+
+def _check_rule(rule: str) -> str:
+    if rule not in PIRATE_RULES:
+        raise DPPError(f"unknown pirate rule {rule!r}; choose one of {', '.join(PIRATE_RULES)}")
+    return rule
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % for the default ``z``).
+
+    Parameters
+    ----------
+    successes, trials : int
+        ``0 <= successes <= trials``, ``trials >= 1``.
+    z : float
+        Standard-normal quantile of the two-sided level.
+
+    Returns
+    -------
+    (float, float)
+        Lower and upper bound in [0, 1]; unlike the normal approximation it stays informative at 0
+        and ``trials`` successes (e.g. 0 of 100 gives (0, 0.037)).
+    """
+    n, k = int(trials), int(successes)
+    if n < 1 or not 0 <= k <= n:
+        raise DPPError(f"a Wilson interval needs 0 <= successes <= trials and trials >= 1, got {k} of {n}")
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT2) -> np.ndarray:
@@ -77,25 +139,45 @@ def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT
 
 @dataclass
 class PirateWorld:
-    """Precomputed pirate moves for a problem: distance fields and next-step tables of its goals."""
+    """Precomputed pirate moves for a problem: distance fields and next-step tables of its goals.
+
+    ``rule`` (one of :data:`PIRATE_RULES`) decides the start cells and whether the true goal is a
+    harbour; see the module docstring.
+    """
 
     problem: Problem
     dist: np.ndarray
     table: np.ndarray
     start_cells: np.ndarray
+    rule: str = "anywhere"
 
     @classmethod
-    def of(cls, problem: Problem) -> "PirateWorld":
+    def of(cls, problem: Problem, rule: str = DEFAULT_PIRATE_RULE) -> "PirateWorld":
+        """The world of ``problem`` under pirate rule ``rule``.
+
+        Raises
+        ------
+        DPPError
+            An unknown rule, or no cell the rule allows.
+        """
+        _check_rule(rule)
         grid = problem.grid
         dist = np.asarray(problem_fields(problem).dist)
         table = next_step_table(grid, dist, problem.diagonal_cost)
         ok = grid.passable.ravel() & np.all(np.isfinite(dist), axis=0)
         for c in (problem.start, *problem.goals):
             ok[grid.index(c)] = False
+        s = grid.index(problem.start)
+        with np.errstate(invalid="ignore"):
+            if rule == "no-closer":  # no closer to any goal than the agent's start (float-noise slack)
+                ok &= np.all(dist >= dist[:, s : s + 1] - 1e-9, axis=0)
+            elif rule == "no-head-start":
+                ok &= dist[problem.true_goal] >= dist[problem.true_goal, s] - 1e-9
         cells = np.flatnonzero(ok)
         if cells.size == 0:
-            raise DPPError(f"no free cell of {problem!r} can start a pirate (every goal must be reachable from it)")
-        return cls(problem, dist, table, cells)
+            raise DPPError(f"no free cell of {problem!r} can start a pirate under rule {rule!r} "
+                           f"(every goal must be reachable from it); choose another --pirate-rule")
+        return cls(problem, dist, table, cells, rule)
 
     def draw_starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` distinct random pirate start cells (flat indices)."""
@@ -128,7 +210,8 @@ class PirateTrial:
     targets: list[int] = field(default_factory=list)
 
 
-def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarray, pirate_starts, world: PirateWorld | None = None) -> PirateTrial:
+def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarray, pirate_starts,
+                     world: PirateWorld | None = None, rule: str | None = None) -> PirateTrial:
     """Run one pirate trial for a fixed agent trajectory and the observer's beliefs along it.
 
     Parameters
@@ -141,7 +224,10 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
     pirate_starts : sequence of (x, y)
         One start cell per pirate.
     world : PirateWorld, optional
-        Precomputed tables (``PirateWorld.of(problem)``).
+        Precomputed tables (``PirateWorld.of(problem, rule)``).
+    rule : str, optional
+        Pirate rule (:data:`PIRATE_RULES`); default ``world.rule``, else :data:`DEFAULT_PIRATE_RULE`.
+        Only ``"en-route"`` changes a trial with given start cells (the true goal is a harbour).
 
     Returns
     -------
@@ -156,6 +242,9 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
     >>> simulate_pirates(p, walk, b, [(3, 0)]).capture_step   # the pirate waits at the goal
     4
     """
+    if rule is None:
+        rule = world.rule if world is not None else DEFAULT_PIRATE_RULE
+    _check_rule(rule)
     world = world or PirateWorld.of(problem)
     grid = problem.grid
     b = np.asarray(beliefs, dtype=np.float64)
@@ -179,9 +268,12 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
         cells = np.stack([h % grid.width, h // grid.width], axis=-1)
         return PirateTrial(captured, step, reached, cells, targets)
 
+    harbour = rule == "en-route"
     if np.any(pos == agent[0]):
         return result(True, 0, False)
     for t in range(1, n + 1):
+        if harbour and agent[t] == goal_cell:
+            break  # safe in the harbour, whoever stands there
         if np.any(pos == agent[t]):
             return result(True, t, False)
         if t == n:
@@ -197,7 +289,7 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
 
 @dataclass
 class PirateResult:
-    """Capture statistics over random trials."""
+    """Capture statistics over random trials (``ci``: 95 % Wilson interval of ``probability``)."""
 
     probability: float
     captured: np.ndarray
@@ -206,10 +298,18 @@ class PirateResult:
     trials: int
     pirates: int
     starts: np.ndarray | None = None  # (trials, pirates, 2) pirate start cells (x, y)
+    rule: str = DEFAULT_PIRATE_RULE
+
+    @property
+    def ci(self) -> tuple[float, float]:
+        """95 % Wilson score interval of the capture probability."""
+        return wilson_interval(int(self.captured.sum()), self.trials)
 
     def to_dict(self) -> dict:
         return {
             "capture_probability": self.probability,
+            "capture_ci": list(self.ci),
+            "pirate_rule": self.rule,
             "trials": self.trials,
             "pirates": self.pirates,
             "captured": int(self.captured.sum()),
@@ -227,6 +327,7 @@ def capture_probability(
     frozen: bool = True,
     step_cap_factor: float | None = None,
     world: PirateWorld | None = None,
+    rule: str | None = None,
 ) -> PirateResult:
     """Capture probability of an agent against pirates guided by an observer, over ``trials`` trials.
 
@@ -252,16 +353,24 @@ def capture_probability(
         every walk the agent finishes reaches its goal (a walk cut short would "escape" the pirates by
         never arriving); ``reached_goal`` tells how many arrived.
     world : PirateWorld, optional
+        Precomputed tables; its rule is used unless ``rule`` is given.
+    rule : str, optional
+        Pirate rule (:data:`PIRATE_RULES`), default :data:`DEFAULT_PIRATE_RULE`.
 
     Returns
     -------
     PirateResult
+        With ``ci``, the 95 % Wilson interval of the capture probability.
     """
     if int(trials) != trials or trials < 1:
         raise DPPError(f"trials must be a positive integer, got {trials!r}")
     if int(pirates) != pirates or pirates < 1:
         raise DPPError(f"pirates must be a positive integer, got {pirates!r}")
-    world = world or PirateWorld.of(problem)
+    if rule is None:
+        rule = world.rule if world is not None else DEFAULT_PIRATE_RULE
+    _check_rule(rule)
+    if world is None or world.rule != rule:
+        world = PirateWorld.of(problem, rule)
     if frozen:
         agent, observer = freeze(agent), freeze(observer)
     cap = None if step_cap_factor is None else max(1, int(np.ceil(step_cap_factor * optimal_cost(problem) - 1e-9)))
@@ -280,13 +389,13 @@ def capture_probability(
         starts = world.draw_starts(int(pirates), np.random.default_rng(p_ss))
         cells = [problem.grid.cell(int(s)) for s in starts]
         all_starts.append(cells)
-        trial = simulate_pirates(problem, traj, cache[key], cells, world)
+        trial = simulate_pirates(problem, traj, cache[key], cells, world, rule)
         captured.append(trial.captured)
         steps.append(trial.capture_step)
         reached.append(trial.reached_goal)
     cap_arr = np.array(captured, dtype=bool)
     return PirateResult(float(cap_arr.mean()), cap_arr, steps, np.array(reached, dtype=bool), int(trials), int(pirates),
-                        np.array(all_starts, dtype=np.int64))
+                        np.array(all_starts, dtype=np.int64), rule)
 
 
 @dataclass
@@ -297,9 +406,15 @@ class PirateStudy:
     results: dict[int, PirateResult]
     records: list
 
+    @property
+    def capture_ci(self) -> dict[int, tuple[float, float]]:
+        """95 % Wilson interval of the capture probability at every checkpoint."""
+        return {n: r.ci for n, r in self.results.items()}
+
     def to_dict(self) -> dict:
         return {
             "capture_probability": {str(k): v for k, v in self.capture_probability.items()},
+            "capture_ci": {str(k): list(v) for k, v in self.capture_ci.items()},
             "results": {str(k): r.to_dict() for k, r in self.results.items()},
             "episodes": len(self.records),
         }
@@ -319,6 +434,7 @@ def run_pirate_study(
     progress: bool = False,
     step_cap_factor: float = 8.0,
     header_extra: dict | None = None,
+    rule: str = DEFAULT_PIRATE_RULE,
 ) -> PirateStudy:
     """Run the RDPP protocol and measure the capture probability of frozen copies at checkpoints.
 
@@ -328,6 +444,7 @@ def run_pirate_study(
     and its random streams are those of :func:`dpp.game.protocol.run_rdpp` with the same seed.
 
     ``step_cap_factor`` is the protocol's step cap; the trials do not cut the agent's walks.
+    ``rule`` is the pirate rule of the trials (:data:`PIRATE_RULES`).
 
     Returns
     -------
@@ -340,12 +457,12 @@ def run_pirate_study(
         raise DPPError(f"interactions must be integers, e.g. 50,200,400; got {interactions!r}") from None
     if not points or points[0] < 0:
         raise DPPError(f"interactions must be non-negative integers, got {interactions!r}")
-    world = PirateWorld.of(problem)
+    world = PirateWorld.of(problem, rule)
     results: dict[int, PirateResult] = {}
 
     def evaluate(n: int, ag, ob) -> None:
         s = int(np.random.SeedSequence(int(seed), spawn_key=(1, n)).generate_state(1, np.uint32)[0])
-        results[n] = capture_probability(problem, ag, ob, trials, pirates, s, True, None, world)
+        results[n] = capture_probability(problem, ag, ob, trials, pirates, s, True, None, world, rule)
 
     if 0 in points:
         evaluate(0, agent, observer)
