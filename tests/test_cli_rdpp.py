@@ -73,17 +73,17 @@ def test_pirate_json(capsys):
     assert set(s["capture_probability"]) == {"0", "3"}
     assert all(0.0 <= v <= 1.0 for v in s["capture_probability"].values())
     assert s["problem"] == "pirate-49" and s["episodes"] == 3 and s["pirates"] == 2
-    assert set(s["capture_ci"]) == {"0", "3"} and s["pirate_rule"] == "anywhere"
+    assert set(s["capture_ci"]) == {"0", "3"} and s["pirate_rule"] == "no-head-start"  # the default
     for n, (lo, hi) in s["capture_ci"].items():
         assert 0.0 <= lo <= s["capture_probability"][n] <= hi <= 1.0
 
 
 def test_pirate_rule_option(capsys):
     rc = main(["pirate", "--method", "honest", "--observer", "am", "--interactions", "2", "--trials", "10",
-               "--pirate-rule", "no-head-start", "--json", "--no-progress"])
+               "--pirate-rule", "anywhere", "--json", "--no-progress"])
     assert rc == 0
     s = _json(capsys)
-    assert s["pirate_rule"] == "no-head-start" and set(s["capture_ci"]) == {"2"}
+    assert s["pirate_rule"] == "anywhere" and set(s["capture_ci"]) == {"2"}
 
 
 @pytest.mark.parametrize(

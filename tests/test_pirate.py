@@ -174,7 +174,7 @@ class Names:
 
 
 def test_start_cells_exclude_the_start_and_goals(corridor):
-    world = PirateWorld.of(corridor)
+    world = PirateWorld.of(corridor, "anywhere")
     assert sorted(corridor.grid.cell(int(c))[0] for c in world.start_cells) == [1, 2, 3, 5, 6, 7]
     a = world.draw_starts(3, np.random.default_rng(0))
     assert len(set(a.tolist())) == 3
@@ -189,15 +189,15 @@ def test_capture_probability_counts_the_hand_rule(corridor, named):
     one behind trails.  Named G1: a pirate ahead walks into the agent; one behind walks away.  Either
     way: captured iff the pirate starts ahead (x > 4)."""
     agent, obs = Honest(), Names(named)
-    res = capture_probability(corridor, agent, obs, trials=200, pirates=1, seed=3)
+    res = capture_probability(corridor, agent, obs, trials=200, pirates=1, seed=3, rule="anywhere")
     ahead = res.starts[:, 0, 0] > 4
     np.testing.assert_array_equal(res.captured, ahead)
     assert res.probability == pytest.approx(ahead.mean())
     assert 0.35 < res.probability < 0.65
     assert agent.calls == 0 and obs.posterior_calls == 0  # frozen copies did the work
-    again = capture_probability(corridor, Honest(), Names(named), trials=200, pirates=1, seed=3)
+    again = capture_probability(corridor, Honest(), Names(named), trials=200, pirates=1, seed=3, rule="anywhere")
     np.testing.assert_array_equal(again.starts, res.starts)
-    two = capture_probability(corridor, Honest(), Names(named), trials=200, pirates=2, seed=3)
+    two = capture_probability(corridor, Honest(), Names(named), trials=200, pirates=2, seed=3, rule="anywhere")
     np.testing.assert_array_equal(two.captured, (two.starts[:, :, 0] > 4).any(axis=1))
 
 
@@ -206,7 +206,8 @@ def test_the_study_does_not_perturb_the_protocol_and_reports_checkpoints():
 
     p = builtin_problem("pirate-49")
     plain = run_rdpp(p, PlannerAgent(AMPlanner()), CountObserver(p), 12, seed=5)
-    study = run_pirate_study(p, PlannerAgent(AMPlanner()), CountObserver(p), (0, 4, 12), trials=60, seed=5)
+    study = run_pirate_study(p, PlannerAgent(AMPlanner()), CountObserver(p), (0, 4, 12), trials=60, seed=5,
+                             rule="anywhere")
     assert _without_timings(study.records) == _without_timings(plain)
     assert set(study.capture_probability) == {0, 4, 12}
     assert all(0.0 <= v <= 1.0 for v in study.capture_probability.values())

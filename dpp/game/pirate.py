@@ -18,7 +18,8 @@ are drawn uniformly, without replacement, from the free cells other than the sta
 goals from which every candidate goal can be reached, restricted further by the *pirate rule*
 (:data:`PIRATE_RULES`, parameter ``rule``):
 
-``"anywhere"``      any such cell; capture as above (the rule of the first implementation).  A pirate
+``"anywhere"``      any such cell; capture as above (the rule of the first implementation, kept by
+                    name).  A pirate
                     that starts near the true goal gets there first whenever the observer names it
                     in time, so against a learned observer nearly every agent that detours is caught
                     (capture 0.9-1.0 for every method on ``pirate-49``): the study cannot rank methods.
@@ -26,7 +27,9 @@ goals from which every candidate goal can be reached, restricted further by the 
                     start's: no pirate starts with a head start to any goal, and the placement does
                     not depend on which goal is true.  Where the agent starts in a corner few cells
                     qualify (4 on ``pirate-49``).
-``"no-head-start"`` only cells whose cost-to-go to the *true* goal is at least the agent's start's.
+``"no-head-start"`` (the default, :data:`DEFAULT_PIRATE_RULE`) only cells whose cost-to-go to the
+                    *true* goal is at least the agent's start's (the placement knows the true goal;
+                    the pirates' moves still follow the observer alone).
                     A pirate can then reach the goal first only if the observer names it while the
                     agent's detour still leaves the time: capture measures deception's cost (the
                     detour) against its benefit (late recognition), and an honest walk is safe except
@@ -80,8 +83,11 @@ __all__ = [
 
 #: Pirate rules (start cells and what counts as a capture); see the module docstring.
 PIRATE_RULES: tuple[str, ...] = ("anywhere", "no-closer", "no-head-start", "en-route")
-#: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise.
-DEFAULT_PIRATE_RULE = "anywhere"
+#: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise.  On
+#: ``pirate-49`` against the learned observer (100 trials after 50/200/400 interactions) it separates the
+#: methods where ``"anywhere"`` does not: honest 0.05-0.08, DEAM 0.62-0.70, ds4 0.88-1.00, AM 1.00
+#: (``"anywhere"``: 0.91-1.00 for all four; ``"en-route"``: 0.00-0.06 for all four).
+DEFAULT_PIRATE_RULE = "no-head-start"
 
 
 def _check_rule(rule: str) -> str:
@@ -245,7 +251,7 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
     if rule is None:
         rule = world.rule if world is not None else DEFAULT_PIRATE_RULE
     _check_rule(rule)
-    world = world or PirateWorld.of(problem)
+    world = world or PirateWorld.of(problem, "anywhere")  # only its move tables are needed here
     grid = problem.grid
     b = np.asarray(beliefs, dtype=np.float64)
     n = len(trajectory)
