@@ -58,7 +58,8 @@ def test_train_on_a_map_with_goals(tmp_path, capsys):
 def test_check_json_contract(saved, capsys):
     code, out, _ = _run(capsys, "observer", "check", "--observer", saved, "--scenario", "standard-49", "--json")
     rec = json.loads(out)
-    for key in ("accuracy", "argmax_agreement", "entropy_spearman", "entropy_kendall", "tv_distance", "ece", "passed"):
+    for key in ("accuracy", "argmax_agreement", "argmax_agreement_by_kind", "entropy_spearman", "entropy_kendall",
+                "tv_distance", "ece", "passed"):
         assert key in rec
     for f in ("0.1", "0.3", "0.5", "0.7", "1.0"):
         assert set(rec["accuracy"][f]) == {"learned", "cost_based"}
