@@ -11,12 +11,16 @@ Data (:func:`generate_pretraining_data`), all from the classical core and seeded
 split into training and held-out parts by distinct path (a path never appears in both).
 
 Training (:func:`pretrain`): per-step cross-entropy (every prefix of a trajectory is labelled with its
-goal; each trajectory weighs the same), Adam, gradient clipping, early stopping on the held-out loss
-(the best epoch's weights are kept), all seeded: the same seeds give identical weights on CPU.
+goal; each trajectory weighs the same), Adam with a cosine learning-rate decay over the epoch cap,
+gradient clipping, early stopping on the held-out loss (the best epoch's weights are kept), all seeded:
+the same seeds give identical weights on CPU.  (At the former constant rate the held-out loss jumped
+by several per cent between epochs, and ``standard-49`` and ``standard-100`` ran into the 40-epoch
+cap still improving; with the decay they stop early at a settled loss.)
 
 Accuracy at an observed fraction f (:func:`accuracy_at_fractions`): the argmax of the posterior after
-``floor(f · T)`` moves equals the label; exact ties (which the cost-based observers produce, e.g. when
-several goals share an optimal prefix) count ``1 / #tied`` when the label is among them.
+``floor(f · T)`` moves equals the label; ties (which the cost-based observers produce, e.g. when
+several goals share an optimal prefix; within :data:`observers.base.TIE_RTOL`) count ``1 / #tied`` when
+the label is among them.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from dpp.trajectory import Trajectory
 from planners.fields import problem_fields
 from planners.honest import honest_path
 
+from .base import tied_maxima
 from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
 
 __all__ = [
@@ -111,6 +116,15 @@ class TrainConfig:
         Adam learning rate.
     patience : int
         Stop after this many epochs without a better held-out loss (0: never stop early).
+    lr_schedule : {"constant", "cosine"}
+        ``"cosine"``: the learning rate falls from ``lr`` to ``min_lr`` along half a cosine over the
+        ``epochs`` (epoch e, 1-based, trains at ``min_lr + (lr - min_lr)(1 + cos(π (e - 1) / (epochs - 1))) / 2``).
+        At a constant rate the held-out loss jumps by several per cent from epoch to epoch, so early
+        stopping keeps a lucky epoch rather than a settled network; the falling rate settles it.
+    min_lr : float
+        The rate is never reduced below this.
+    min_delta : float
+        An epoch is an improvement when its held-out loss is lower than the best by more than this.
     clip_norm : float
         Gradient-norm clip (0 disables it).
     seed : int
@@ -120,10 +134,13 @@ class TrainConfig:
         LSTMs train fastest on 1 thread, and far faster on 1 than on 2 busy cores.
     """
 
-    epochs: int = 40
+    epochs: int = 50
     batch_size: int = 32
     lr: float = 3e-3
-    patience: int = 6
+    patience: int = 8
+    lr_schedule: str = "cosine"
+    min_lr: float = 1e-4
+    min_delta: float = 0.0
     clip_norm: float = 1.0
     seed: int = 0
     threads: int | None = None
@@ -133,6 +150,10 @@ class TrainConfig:
             raise TrainingError(f"TrainConfig needs epochs >= 1, batch_size >= 1, patience >= 0, got {self}")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise TrainingError(f"TrainConfig.lr must be a positive number, got {self.lr}")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise TrainingError(f"TrainConfig.lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
+        if not (math.isfinite(self.min_lr) and 0.0 < self.min_lr <= self.lr) or not (math.isfinite(self.min_delta) and self.min_delta >= 0):
+            raise TrainingError(f"TrainConfig needs 0 < min_lr <= lr and min_delta >= 0, got {self.min_lr}, {self.min_delta}")
         if self.threads is not None and int(self.threads) < 1:
             raise TrainingError(f"TrainConfig.threads must be >= 1 or None, got {self.threads}")
 
@@ -236,8 +257,7 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
 
 # -- accuracy --------------------------------------------------------------------------------------
 def _tie_credit(row: np.ndarray, label: int) -> float:
-    top = row.max()
-    tied = np.flatnonzero(row >= top - 1e-12 * max(1.0, abs(top)))
+    tied = np.flatnonzero(tied_maxima(row))  # ties within the rounding of snapped Q-differences
     return (1.0 / tied.size) if label in tied else 0.0
 
 
@@ -284,6 +304,8 @@ class PretrainReport:
         ``{fraction: {"learned": acc, "cost_based": acc}}`` on the held-out split (best weights).
     train_loss, heldout_loss : list of float
         Per epoch.
+    lr : list of float
+        The learning rate of each epoch.
     best_epoch, epochs_run : int
         1-based.
     stopped : str
@@ -303,6 +325,7 @@ class PretrainReport:
     n_train: int
     n_heldout: int
     cost_observer: str = "am"
+    lr: list[float] = field(default_factory=list)
 
     def table(self, title: str = "") -> str:
         return format_accuracy_table(self.accuracy, title)
@@ -319,6 +342,7 @@ class PretrainReport:
             "n_train": self.n_train,
             "n_heldout": self.n_heldout,
             "cost_observer": self.cost_observer,
+            "lr": self.lr,
         }
 
 
@@ -394,6 +418,14 @@ def pretrain(
         torch.set_num_threads(before)
 
 
+def _epoch_lr(tc: TrainConfig, epoch: int) -> float:
+    """The learning rate of 1-based ``epoch`` under ``tc.lr_schedule``."""
+    if tc.lr_schedule == "constant" or tc.epochs < 2:
+        return float(tc.lr)
+    t = (epoch - 1) / (int(tc.epochs) - 1)
+    return float(tc.min_lr + 0.5 * (tc.lr - tc.min_lr) * (1.0 + math.cos(math.pi * t)))
+
+
 def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, progress):
     from .cost_based import AMObserver
 
@@ -421,6 +453,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
     gen = torch.Generator().manual_seed(int(tc.seed))
     opt = torch.optim.Adam(obs.net.parameters(), lr=tc.lr)
     best = (math.inf, 0, {k: v.clone() for k, v in obs.net.state_dict().items()}, None)
+    lr_hist: list[float] = []
     train_hist: list[float] = []
     held_hist: list[float] = []
     stopped = "max-epochs"
@@ -428,6 +461,10 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
     bs = int(tc.batch_size)
     order_len = train_len.numpy()
     for epoch in range(1, int(tc.epochs) + 1):
+        lr = _epoch_lr(tc, epoch)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        lr_hist.append(lr)
         obs.net.train()
         perm = torch.randperm(n, generator=gen).numpy()
         # length bucketing inside chunks of 8 batches: less padding, still random
@@ -455,7 +492,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
         h_loss, posts = _heldout_eval(obs, held_feats, held_len, held_lab)
         held_hist.append(h_loss)
         acc = accuracy_at_fractions(posts, held.labels)
-        if h_loss < best[0]:
+        if h_loss < best[0] - tc.min_delta:
             best = (h_loss, epoch, {k: v.clone() for k, v in obs.net.state_dict().items()}, acc)
         stop = False
         if progress is not None:
@@ -477,6 +514,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
         accuracy=accuracy,
         train_loss=train_hist,
         heldout_loss=held_hist,
+        lr=lr_hist,
         best_epoch=best[1],
         epochs_run=len(train_hist),
         stopped=stopped,
