@@ -1,0 +1,26 @@
+"""Learned RDPP agents: discrete SAC on Dijkstra-field features, behaviour cloning of AM, the naive
+adapter (the paper's baseline 4) and Deceptive Meta Planning (DeMP).
+
+Modules: ``config`` (settings), ``features`` (state features), ``networks`` (MLPs, NumPy policy),
+``sac`` (discrete SAC losses and learner), ``buffer`` (replay), ``rollout`` (sampled walks with the
+honest finish), ``imitation`` (behaviour cloning, critic warm start, fidelity), ``meta`` (functional
+inner steps, second- and first-order meta-gradients), ``agents`` (:class:`NaiveAgent`,
+:class:`DeMPAgent`).  This layer sits above ``planners`` and ``observers`` and below ``dpp.game``,
+which it never imports.  The torch-based modules are imported on first use.
+"""
+
+from importlib import import_module
+
+from .config import INITS, LearnerConfig
+
+_LAZY = {"SACAgent": "agents", "NaiveAgent": "agents", "DeMPAgent": "agents", "load_agent": "agents"}
+
+__all__ = ["LearnerConfig", "INITS", *_LAZY]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

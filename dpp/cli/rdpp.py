@@ -203,6 +203,7 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                    help="torch threads (default 1: fastest for the small observer network)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    add_learner_args(p)
 
 
 def register(sub) -> None:
@@ -254,6 +255,7 @@ def _setup(args, problem: Problem):
     torch.set_num_threads(int(args.threads))
     torch.manual_seed(int(args.seed))
     prefix = parse_prefix(args.prefix)
+    register_learners(args)
     if args.method not in agent_methods():
         raise CLIError(f"unknown method {args.method!r}; choose one of {', '.join(agent_methods())}")
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
@@ -287,6 +289,11 @@ def _cmd_rdpp(args) -> int:
         print(f"  per episode: agent {t.get('agent_s', 0) * 1e3:.1f} ms, predict {t.get('predict_s', 0) * 1e3:.1f} ms, "
               f"update {t.get('update_s', 0) * 1e3:.1f} ms")
     return 0
+
+
+from .learner_args import add_learner_args, register_learners  # noqa: E402  (naive, demp: learners registers itself)
+
+register_learners()
 
 
 def _cmd_pirate(args) -> int:

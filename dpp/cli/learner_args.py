@@ -1,0 +1,89 @@
+"""Command-line options of the learned agents (``--method naive`` and ``--method demp``).
+
+:func:`add_learner_args` adds the options to the ``rdpp`` / ``pirate`` parsers; :func:`register_learners`
+registers the two methods with :func:`dpp.cli.rdpp.register_agent`, with the settings given on the
+command line (or the defaults of :class:`learners.LearnerConfig`).  Every setting is recorded in the
+run header through the agent's ``describe()``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from learners.config import INITS, LearnerConfig
+
+from .common import CLIError
+
+__all__ = ["LEARNER_METHODS", "add_learner_args", "learner_config_from_args", "register_learners"]
+
+LEARNER_METHODS = ("naive", "demp")
+
+#: option -> (LearnerConfig field, type, help).
+_OPTIONS = {
+    "--init": ("init", str, "teacher of the behaviour-cloning initialisation: am (default) or honest"),
+    "--meta-episodes": ("meta_episodes", int, "M, episodes per meta-level update of DeMP (default 2)"),
+    "--alpha": ("alpha", float, "episode-level learning rate α (default 1e-3)"),
+    "--beta": ("beta", float, "meta-level learning rate β of DeMP (default 1e-4)"),
+    "--lam": ("lam", float, "λ, weight of the KL(O(ζ) ‖ Unif) regulariser (default 0.1)"),
+    "--inner-steps": ("inner_steps", int, "gradient steps per episode-level adaptation (default 1)"),
+    "--hidden": ("hidden", int, "width of the two hidden layers of actor and critics (default 128)"),
+    "--gamma": ("gamma", float, "discount factor (default 0.99)"),
+    "--budget": ("budget", float, "the agent's cost budget in multiples of the optimal cost; past it the honest "
+                                  "planner finishes the walk (default 2)"),
+    "--critic-updates": ("critic_updates", int, "SAC critic/temperature steps after each episode (default 8)"),
+    "--batch-size": ("batch_size", int, "replay batch size (default 64)"),
+    "--buffer-size": ("buffer_size", int, "replay capacity in transitions (default 50000)"),
+    "--critic-lr": ("critic_lr", float, "Adam learning rate of the critics (default 3e-4)"),
+    "--temperature-lr": ("temperature_lr", float, "Adam learning rate of log α_H (default 3e-4)"),
+    "--init-temperature": ("init_temperature", float, "initial SAC temperature α_H (default 0.02)"),
+    "--target-entropy": ("target_entropy", float, "target entropy as a fraction of log(legal moves) (default 0.3)"),
+    "--polyak": ("polyak", float, "Polyak rate ρ of the target critics (default 0.005)"),
+    "--bc-starts": ("bc_starts", int, "random starts of the imitation data (default 120)"),
+    "--bc-steps": ("bc_steps", int, "behaviour-cloning Adam steps (default 1500)"),
+    "--warm-steps": ("warm_steps", int, "critic warm-start steps (default 400)"),
+}
+
+
+def add_learner_args(parser: argparse.ArgumentParser) -> None:
+    """The options of ``--method naive|demp`` (an option left out keeps the :class:`LearnerConfig` default)."""
+    g = parser.add_argument_group("learned agents (--method naive or demp)")
+    for opt, (field, typ, help_) in _OPTIONS.items():
+        kw = {"choices": INITS} if field == "init" else {}
+        g.add_argument(opt, dest=f"learner_{field}", type=typ, default=None, help=help_,
+                       metavar="|".join(INITS) if field == "init" else ("N" if typ is int else "X"), **kw)
+    g.add_argument("--first-order", dest="learner_first_order", action="store_true", default=None,
+                   help="DeMP's first-order variant (meta-gradient without the Hessian terms)")
+
+
+def learner_config_from_args(args) -> LearnerConfig:
+    """The :class:`LearnerConfig` of the options given (CLIError on a bad value or a misplaced option)."""
+    given = {k[len("learner_"):]: v for k, v in vars(args).items() if k.startswith("learner_") and v is not None}
+    method = getattr(args, "method", None)
+    if given and method not in LEARNER_METHODS:
+        raise CLIError(f"options of the learned agents ({', '.join(sorted(given))}) need --method naive or demp, "
+                       f"not {method!r}")
+    meta_only = {"meta_episodes", "beta", "first_order"} & set(given)
+    if meta_only and method == "naive":
+        raise CLIError(f"{', '.join(sorted(meta_only))} only apply to --method demp (the naive agent has no meta level)")
+    try:
+        return LearnerConfig(**given)
+    except Exception as exc:  # TrainingError: a bad value, named with its range
+        raise CLIError(str(exc)) from None
+
+
+def register_learners(args=None) -> None:
+    """Register ``naive`` and ``demp`` with the settings of ``args`` (defaults when None)."""
+    from .rdpp import register_agent
+
+    config = LearnerConfig() if args is None else learner_config_from_args(args)
+
+    def factory(cls_name: str):
+        def make(problem, seed):
+            from learners import agents  # torch is imported only when a learned agent is made
+
+            return getattr(agents, cls_name)(problem, config, seed)
+
+        return make
+
+    register_agent("naive", factory("NaiveAgent"))
+    register_agent("demp", factory("DeMPAgent"))

@@ -1,0 +1,94 @@
+"""A replay buffer of the agent's own transitions (a ring of fixed capacity).
+
+An episode's transitions are added once its terminal reward is known, i.e. when the observer's
+feedback arrives (``learners.agents``); until then they wait in the agent's pending episode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .networks import N_ACTIONS
+
+__all__ = ["ReplayBuffer"]
+
+
+class ReplayBuffer:
+    """Transitions ``(s, a, r, s', done)`` with the legal-move masks of ``s`` and ``s'``.
+
+    Parameters
+    ----------
+    capacity : int
+        Transitions kept; the oldest are overwritten first.
+    n_features : int
+    dtype : torch.dtype
+        Of the sampled state and reward tensors.
+    """
+
+    def __init__(self, capacity: int, n_features: int, dtype: torch.dtype = torch.float32) -> None:
+        self.capacity = int(capacity)
+        self.n_features = int(n_features)
+        self.dtype = dtype
+        c, f = self.capacity, self.n_features
+        self.states = np.zeros((c, f), dtype=np.float32)
+        self.next_states = np.zeros((c, f), dtype=np.float32)
+        self.actions = np.zeros(c, dtype=np.int64)
+        self.rewards = np.zeros(c, dtype=np.float64)
+        self.dones = np.zeros(c, dtype=np.float64)
+        self.masks = np.zeros((c, N_ACTIONS), dtype=bool)
+        self.next_masks = np.zeros((c, N_ACTIONS), dtype=bool)
+        self.size = 0
+        self.pos = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, states, actions, rewards, next_states, dones, masks, next_masks) -> None:
+        """Append ``n`` transitions (arrays with a leading axis of length ``n``)."""
+        n = len(actions)
+        if n > self.capacity:  # keep the newest
+            sl = slice(n - self.capacity, n)
+            states, actions, rewards, next_states, dones, masks, next_masks = (
+                x[sl] for x in (states, actions, rewards, next_states, dones, masks, next_masks))
+            n = self.capacity
+        idx = (self.pos + np.arange(n)) % self.capacity
+        self.states[idx] = states
+        self.actions[idx] = actions
+        self.rewards[idx] = rewards
+        self.next_states[idx] = next_states
+        self.dones[idx] = dones
+        self.masks[idx] = masks
+        self.next_masks[idx] = next_masks
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = int(min(self.capacity, self.size + n))
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """A uniform batch (with replacement) as tensors: ``states``, ``actions``, ``rewards``,
+        ``next_states``, ``dones``, ``masks``, ``next_masks``."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        idx = rng.integers(0, self.size, size=int(batch_size))
+        return {
+            "states": torch.from_numpy(self.states[idx]).to(self.dtype),
+            "actions": torch.from_numpy(self.actions[idx]),
+            "rewards": torch.from_numpy(self.rewards[idx]).to(self.dtype),
+            "next_states": torch.from_numpy(self.next_states[idx]).to(self.dtype),
+            "dones": torch.from_numpy(self.dones[idx]).to(self.dtype),
+            "masks": torch.from_numpy(self.masks[idx]),
+            "next_masks": torch.from_numpy(self.next_masks[idx]),
+        }
+
+    def state_dict(self) -> dict:
+        n = self.size
+        return {"capacity": self.capacity, "size": n, "pos": self.pos,
+                **{k: torch.from_numpy(getattr(self, k)[:n].copy()) for k in
+                   ("states", "next_states", "actions", "rewards", "dones", "masks", "next_masks")}}
+
+    def load_state_dict(self, d: dict) -> None:
+        if int(d["capacity"]) != self.capacity:
+            raise ValueError(f"replay capacity {d['capacity']} differs from {self.capacity}")
+        n = int(d["size"])
+        for k in ("states", "next_states", "actions", "rewards", "dones", "masks", "next_masks"):
+            getattr(self, k)[:n] = d[k].numpy()
+        self.size, self.pos = n, int(d["pos"])

@@ -1,0 +1,171 @@
+"""Settings of the learned agents (discrete SAC, behaviour cloning, the naive adapter and DeMP).
+
+Every hyperparameter lives in :class:`LearnerConfig`; the run header of the RDPP protocol records
+all of them (``agent.describe()``), so a run is never resumed with other settings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+from dpp.errors import TrainingError
+
+__all__ = ["LearnerConfig", "INITS"]
+
+#: Teachers of the behaviour-cloning initialisation.
+INITS = ("am", "honest")
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Hyperparameters of :class:`learners.agents.NaiveAgent` and :class:`learners.agents.DeMPAgent`.
+
+    Parameters
+    ----------
+    hidden : int
+        Width of the two hidden layers of the actor and of each critic.
+    gamma : float
+        Discount factor of the deceptive MDP, in (0, 1].
+    budget : float
+        The agent's own cost budget, in multiples of the optimal cost ``C*``: a sampled move that
+        would make (cost walked + remaining optimal cost) exceed ``budget · C*`` is not taken, and the
+        honest planner finishes the walk.  Must not exceed the protocol's step cap factor (default 8).
+    lam : float
+        λ, the weight of the regulariser ``KL(O(ζ) ‖ Unif(G))``, entered as ``−λ · KL`` in the
+        terminal reward.
+    arrival_reward : float
+        ``r(G*)``, the reward on arrival at the true goal; the deceptive reward is
+        ``(1 − P(G* | ζ)) · r(G*)``.
+    alpha : float
+        Episode-level learning rate α (plain gradient descent on the SAC actor loss).
+    beta : float
+        Meta-level learning rate β (DeMP only).
+    meta_episodes : int
+        M, the episodes per meta-level update (DeMP only).
+    inner_steps : int
+        Gradient steps of each episode-level adaptation.
+    first_order : bool
+        DeMP's first-order variant: the Hessian terms of the meta-gradient are dropped.
+    critic_lr, temperature_lr : float
+        Adam learning rates of the twin critics and of log α (the SAC temperature).
+    init_temperature : float
+        Initial SAC temperature α_H.
+    target_entropy : float
+        Target entropy of the automatic temperature, as a fraction of ``log(number of legal moves)``
+        at each state (CleanRL's discrete SAC uses 0.89 of ``log |A|``; an imitation policy needs a
+        much smaller target or the temperature drives it to a random walk).
+    critic_updates : int
+        SAC critic (and temperature) gradient steps after each episode, on replay batches.
+    batch_size : int
+        Replay batch size.
+    buffer_size : int
+        Replay capacity in transitions.
+    polyak : float
+        ρ of the target critics, ``Q̄ ← (1 − ρ) Q̄ + ρ Q`` after every critic step.
+    init : {"am", "honest"}
+        Teacher of the behaviour cloning.
+    bc_starts : int
+        Random start cells of the imitation data (besides the problem's own start).
+    bc_start_copies : int
+        Copies of the problem's own start's teacher paths in the imitation data.
+    bc_steps, bc_batch, bc_lr : int, int, float
+        Adam steps, batch size and learning rate of the behaviour cloning.
+    warm_episodes : int
+        Rollouts of the cloned policy per candidate goal for the critics' warm start.
+    warm_steps : int
+        Regression steps of the critics' warm start.
+    warm_prefix : (float, float)
+        Prefix range of the cost-based AM observer's prediction in the warm start's terminal reward.
+    """
+
+    hidden: int = 128
+    gamma: float = 0.99
+    budget: float = 2.0
+    lam: float = 0.1
+    arrival_reward: float = 1.0
+    alpha: float = 1e-3
+    beta: float = 1e-4
+    meta_episodes: int = 2
+    inner_steps: int = 1
+    first_order: bool = False
+    critic_lr: float = 3e-4
+    temperature_lr: float = 3e-4
+    init_temperature: float = 0.02
+    target_entropy: float = 0.3
+    critic_updates: int = 8
+    batch_size: int = 64
+    buffer_size: int = 50_000
+    polyak: float = 0.005
+    init: str = "am"
+    bc_starts: int = 120
+    bc_start_copies: int = 10
+    bc_steps: int = 1500
+    bc_batch: int = 256
+    bc_lr: float = 1e-3
+    warm_episodes: int = 24
+    warm_steps: int = 400
+    warm_prefix: tuple = (0.4, 0.6)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "warm_prefix", tuple(float(v) for v in self.warm_prefix))
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`TrainingError` naming the first bad setting and its valid range."""
+        def bad(name, why):
+            raise TrainingError(f"learner setting {name}={getattr(self, name)!r} is invalid: {why}")
+
+        for name in ("hidden", "meta_episodes", "inner_steps", "critic_updates", "batch_size", "buffer_size",
+                     "bc_steps", "bc_batch", "warm_steps", "warm_episodes", "bc_starts", "bc_start_copies"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int):
+                bad(name, "must be an integer")
+        for name in ("hidden", "meta_episodes", "inner_steps", "batch_size", "buffer_size", "bc_batch"):
+            if getattr(self, name) < 1:
+                bad(name, "must be at least 1" + (" (M = 1 is a meta-update after every episode)" if name == "meta_episodes" else ""))
+        for name in ("critic_updates", "bc_steps", "warm_steps", "warm_episodes", "bc_starts", "bc_start_copies"):
+            if getattr(self, name) < 0:
+                bad(name, "must be >= 0")
+        floats = ("gamma", "budget", "lam", "arrival_reward", "alpha", "beta", "critic_lr", "temperature_lr",
+                  "init_temperature", "target_entropy", "polyak", "bc_lr")
+        for name in floats:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                bad(name, "must be a finite number")
+        for name in ("alpha", "beta", "lam", "critic_lr", "temperature_lr", "bc_lr", "target_entropy"):
+            if getattr(self, name) < 0:
+                bad(name, "must be >= 0 (a learning rate or weight cannot be negative)")
+        if not 0 < self.gamma <= 1:
+            bad("gamma", "must be in (0, 1]")
+        if not 1.0 <= self.budget <= 8.0:
+            bad("budget", "must be in [1, 8] x the optimal cost (at most the protocol's default step cap factor)")
+        if not self.init_temperature > 0:
+            bad("init_temperature", "must be > 0")
+        if not 0 <= self.polyak <= 1:
+            bad("polyak", "must be in [0, 1]")
+        if self.target_entropy > 1:
+            bad("target_entropy", "is a fraction of log(number of legal moves): must be in [0, 1]")
+        if self.init not in INITS:
+            bad("init", f"must be one of {', '.join(INITS)}")
+        lo, hi = self.warm_prefix
+        if not 0 <= lo <= hi <= 1:
+            bad("warm_prefix", "must satisfy 0 <= lo <= hi <= 1")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["warm_prefix"] = list(self.warm_prefix)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LearnerConfig":
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise TrainingError(f"unknown learner settings {sorted(unknown)}; known: {sorted(names)}")
+        return cls(**d)
+
+    def replace(self, **changes) -> "LearnerConfig":
+        d = asdict(self)
+        d.update(changes)
+        return LearnerConfig.from_dict(d)

@@ -1,0 +1,279 @@
+"""Discrete-action soft actor-critic (Christodoulou 2019, "Soft Actor-Critic for Discrete Action
+Settings"; Haarnoja et al. 2018), with masked moves, written as its formulas.
+
+Notation: a categorical policy π(·|s) over the legal moves, twin critics Q₁, Q₂ (one value per move),
+target critics Q̄ᵢ, temperature α_H (``alpha`` below; not the episode-level rate α of DeMP).  Each
+loss is a pure function of tensors, readable beside its equation:
+
+* soft state value (an exact expectation over the moves, no sampling)::
+
+      V̄(s') = Σ_a' π(a'|s') [ minᵢ Q̄ᵢ(s', a') − α_H log π(a'|s') ]                 soft_state_value
+
+* critic target, detached::
+
+      y = r + γ (1 − done) V̄(s')                                                     critic_target
+
+* critic loss::
+
+      J_Q = Σᵢ ½ E[(Qᵢ(s, a) − y)²]                                                   critic_loss
+
+* actor loss, critics detached::
+
+      J_π = E_s Σ_a π(a|s) [ α_H log π(a|s) − minᵢ Qᵢ(s, a) ]                          actor_objective
+
+* temperature loss, π detached, optimised in log α_H::
+
+      J_α = E_s Σ_a π(a|s) [ −α_H (log π(a|s) + H̄(s)) ],  H̄(s) = κ log n_legal(s)     temperature_loss
+
+* targets: Polyak averaging ``Q̄ ← (1 − ρ) Q̄ + ρ Q`` after every critic step.
+
+Illegal moves have probability exactly 0 (masked logits) and their ``π log π`` terms are set to 0
+explicitly (``torch.where``) in every loss.  :func:`actor_loss` is the actor loss as a pure function
+of the actor's parameters (``torch.func.functional_call``), so it can be differentiated through (the
+meta-gradients of ``learners.meta``).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.func import functional_call
+
+from dpp.errors import TrainingError
+
+from .networks import MASKED_LOGIT, N_ACTIONS, MLP, make_mlp
+
+__all__ = [
+    "masked_log_probs",
+    "soft_state_value",
+    "critic_target",
+    "critic_loss",
+    "actor_objective",
+    "temperature_loss",
+    "entropy_targets",
+    "ActorBatch",
+    "ActorLoss",
+    "SACLearner",
+    "check_finite",
+]
+
+
+def check_finite(value: torch.Tensor, what: str) -> torch.Tensor:
+    """``value`` unchanged, or :class:`TrainingError` when it is NaN or infinite."""
+    if not bool(torch.isfinite(value).all()):
+        raise TrainingError(
+            f"training diverged: the {what} is {float(value.detach().reshape(-1)[0])!r}; lower the learning "
+            f"rates (--alpha, --beta, --critic-lr, --temperature-lr) or check the rewards"
+        )
+    return value
+
+
+def masked_log_probs(logits: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(π, log π)`` of the masked softmax; shape of ``logits`` (..., 8).
+
+    Illegal moves get the logit ``-1e9``, so ``π = 0`` exactly, and ``log π`` is set to 0 there so
+    that ``π log π`` is 0 rather than ``0 · (−inf) = NaN``.
+    """
+    z = torch.where(mask, logits, torch.full_like(logits, MASKED_LOGIT))
+    logp = torch.log_softmax(z, dim=-1)
+    probs = logp.exp()
+    return probs, torch.where(mask, logp, torch.zeros_like(logp))
+
+
+def soft_state_value(probs: torch.Tensor, logp: torch.Tensor, q: torch.Tensor, alpha: float | torch.Tensor) -> torch.Tensor:
+    """``V(s) = Σ_a π(a|s) [Q(s, a) − α_H log π(a|s)]``, shape (...,)."""
+    return (probs * (q - alpha * logp)).sum(dim=-1)
+
+
+def critic_target(reward: torch.Tensor, done: torch.Tensor, gamma: float, next_value: torch.Tensor) -> torch.Tensor:
+    """``y = r + γ (1 − done) V̄(s')``, detached."""
+    return (reward + gamma * (1.0 - done) * next_value).detach()
+
+
+def critic_loss(q1_sa: torch.Tensor, q2_sa: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``Σᵢ ½ mean (Qᵢ(s, a) − y)²``."""
+    return 0.5 * ((q1_sa - target) ** 2).mean() + 0.5 * ((q2_sa - target) ** 2).mean()
+
+
+def actor_objective(probs: torch.Tensor, logp: torch.Tensor, qmin: torch.Tensor, alpha: float | torch.Tensor) -> torch.Tensor:
+    """``mean_s Σ_a π(a|s) [α_H log π(a|s) − min_i Q_i(s, a)]`` (``qmin`` detached by the caller)."""
+    return (probs * (alpha * logp - qmin)).sum(dim=-1).mean()
+
+
+def temperature_loss(log_alpha: torch.Tensor, probs: torch.Tensor, logp: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``mean_s Σ_a π(a|s) [−α_H (log π(a|s) + H̄(s))]`` with ``α_H = exp(log α_H)``; π detached."""
+    p, lp = probs.detach(), logp.detach()
+    return (p * (-log_alpha.exp() * (lp + target[..., None]))).sum(dim=-1).mean()
+
+
+def entropy_targets(mask: torch.Tensor, fraction: float, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """``H̄(s) = fraction · log(number of legal moves at s)``, shape (...,)."""
+    return fraction * torch.log(mask.sum(dim=-1).clamp(min=1).to(dtype))
+
+
+@dataclass
+class ActorBatch:
+    """Fixed data of one actor loss: states (B, F), legal masks (B, 8), ``min_i Q_i(s, ·)`` (B, 8,
+    detached, from the critics of that moment) and the temperature α_H of that moment."""
+
+    states: torch.Tensor
+    masks: torch.Tensor
+    qmin: torch.Tensor
+    alpha: float
+
+    def __len__(self) -> int:
+        return int(self.states.shape[0])
+
+    @staticmethod
+    def cat(batches: list["ActorBatch"], qmin: torch.Tensor, alpha: float) -> "ActorBatch":
+        return ActorBatch(torch.cat([b.states for b in batches]), torch.cat([b.masks for b in batches]), qmin, alpha)
+
+
+class ActorLoss:
+    """The SAC actor loss as a pure function of the actor's parameters: ``loss(params, batch)``.
+
+    ``functional_call(actor, params, states)`` evaluates the network with ``params`` in place of its
+    own parameters, so ``params`` may be any tensors (e.g. θ(k) of DeMP's episode-level chain, which
+    depend on θ(0) through the graph).
+    """
+
+    def __init__(self, actor: MLP) -> None:
+        self.actor = actor
+
+    def __call__(self, params: dict[str, torch.Tensor], batch: ActorBatch) -> torch.Tensor:
+        logits = functional_call(self.actor, params, (batch.states,))
+        probs, logp = masked_log_probs(logits, batch.masks)
+        return actor_objective(probs, logp, batch.qmin, batch.alpha)
+
+
+class SACLearner:
+    """Actor, twin critics, target critics, optimisers and the automatic temperature of discrete SAC.
+
+    The actor's parameters in use are ``theta`` (a dict of tensors, see :class:`ActorLoss`); the
+    actor module only gives the architecture (and holds the initial weights).  The critics and log α_H
+    are trained here by Adam on replay batches (:meth:`update_critics`); how ``theta`` moves is the
+    agents' business (plain gradient steps, ``learners.meta``).
+
+    Parameters
+    ----------
+    n_features : int
+    hidden : int
+    seed : int
+        Seeds the initial weights of the actor and critics.
+    critic_lr, temperature_lr, init_temperature, target_entropy, gamma, polyak : float
+        See :class:`learners.config.LearnerConfig`.
+    dtype : torch.dtype
+    """
+
+    def __init__(self, n_features: int, hidden: int, seed: int, critic_lr: float = 3e-4, temperature_lr: float = 3e-4,
+                 init_temperature: float = 0.02, target_entropy: float = 0.3, gamma: float = 0.99, polyak: float = 0.005,
+                 dtype: torch.dtype = torch.float32) -> None:
+        s = np.random.SeedSequence(int(seed)).generate_state(3)
+        self.actor = make_mlp(n_features, N_ACTIONS, hidden, int(s[0]), dtype)
+        self.q1 = make_mlp(n_features, N_ACTIONS, hidden, int(s[1]), dtype)
+        self.q2 = make_mlp(n_features, N_ACTIONS, hidden, int(s[2]), dtype)
+        self.q1_target = copy.deepcopy(self.q1).requires_grad_(False)
+        self.q2_target = copy.deepcopy(self.q2).requires_grad_(False)
+        self.critic_opt = torch.optim.Adam(list(self.q1.parameters()) + list(self.q2.parameters()), lr=critic_lr, fused=True)
+        self.log_alpha = torch.tensor(math.log(init_temperature), dtype=dtype, requires_grad=True)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=temperature_lr, fused=True)
+        self.target_entropy = float(target_entropy)
+        self.gamma = float(gamma)
+        self.polyak = float(polyak)
+        self.dtype = dtype
+        self.theta: dict[str, torch.Tensor] = {k: v.detach().clone() for k, v in self.actor.named_parameters()}
+        self.loss = ActorLoss(self.actor)
+        self.n_critic_steps = 0
+
+    @property
+    def alpha(self) -> float:
+        """The current temperature α_H."""
+        return float(self.log_alpha.detach().exp())
+
+    def policy(self, states: torch.Tensor, masks: torch.Tensor, params: dict | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(π, log π)`` at ``states`` under ``params`` (default ``theta``), detached."""
+        p = {k: v.detach() for k, v in (params or self.theta).items()}
+        with torch.no_grad():
+            return masked_log_probs(functional_call(self.actor, p, (states,)), masks)
+
+    def qmin(self, states: torch.Tensor) -> torch.Tensor:
+        """``min_i Q_i(s, ·)`` of the online critics, detached, shape (B, 8)."""
+        with torch.no_grad():
+            return torch.minimum(self.q1(states), self.q2(states))
+
+    def actor_batch(self, states: torch.Tensor, masks: torch.Tensor) -> ActorBatch:
+        """The data of an actor loss at ``states`` with the critics and temperature of this moment."""
+        return ActorBatch(states, masks, self.qmin(states), self.alpha)
+
+    def critic_step(self, batch: dict[str, torch.Tensor]) -> float:
+        """One Adam step of ``J_Q`` on a replay batch; returns the loss."""
+        with torch.no_grad():
+            probs, logp = self.policy(batch["next_states"], batch["next_masks"])
+            qbar = torch.minimum(self.q1_target(batch["next_states"]), self.q2_target(batch["next_states"]))
+            y = critic_target(batch["rewards"], batch["dones"], self.gamma, soft_state_value(probs, logp, qbar, self.alpha))
+        a = batch["actions"][:, None]
+        loss = check_finite(critic_loss(self.q1(batch["states"]).gather(1, a)[:, 0], self.q2(batch["states"]).gather(1, a)[:, 0], y),
+                            "SAC critic loss")
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        self.n_critic_steps += 1
+        return float(loss.detach())
+
+    def temperature_step(self, states: torch.Tensor, masks: torch.Tensor) -> float:
+        """One Adam step of ``J_α`` at ``states``; returns the loss."""
+        probs, logp = self.policy(states, masks)
+        loss = check_finite(temperature_loss(self.log_alpha, probs, logp, entropy_targets(masks, self.target_entropy, self.dtype)),
+                            "SAC temperature loss")
+        self.alpha_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.alpha_opt.step()
+        return float(loss.detach())
+
+    def update_targets(self, rho: float | None = None) -> None:
+        """Polyak averaging ``Q̄ ← (1 − ρ) Q̄ + ρ Q`` (ρ = 1: copy)."""
+        rho = self.polyak if rho is None else float(rho)
+        with torch.no_grad():
+            for net, target in ((self.q1, self.q1_target), (self.q2, self.q2_target)):
+                for p, tp in zip(net.parameters(), target.parameters()):
+                    tp.mul_(1.0 - rho).add_(p, alpha=rho)
+
+    def update_critics(self, buffer, steps: int, batch_size: int, rng: np.random.Generator) -> dict[str, float]:
+        """``steps`` SAC steps on replay batches: critic, temperature, targets.  Returns mean losses."""
+        if steps <= 0 or len(buffer) == 0:
+            return {}
+        lq = la = 0.0
+        for _ in range(int(steps)):
+            b = buffer.sample(batch_size, rng)
+            lq += self.critic_step(b)
+            la += self.temperature_step(b["states"], b["masks"])
+            self.update_targets()
+        return {"critic_loss": lq / steps, "temperature_loss": la / steps}
+
+    # -- persistence -------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {
+            "actor": self.actor.state_dict(),
+            "theta": {k: v.detach().clone() for k, v in self.theta.items()},
+            "q1": self.q1.state_dict(), "q2": self.q2.state_dict(),
+            "q1_target": self.q1_target.state_dict(), "q2_target": self.q2_target.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+            "n_critic_steps": int(self.n_critic_steps),
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        self.actor.load_state_dict(d["actor"])
+        self.theta = {k: v.detach().clone() for k, v in d["theta"].items()}
+        for name in ("q1", "q2", "q1_target", "q2_target"):
+            getattr(self, name).load_state_dict(d[name])
+        self.critic_opt.load_state_dict(d["critic_opt"])
+        with torch.no_grad():
+            self.log_alpha.copy_(d["log_alpha"])
+        self.alpha_opt.load_state_dict(d["alpha_opt"])
+        self.n_critic_steps = int(d["n_critic_steps"])
