@@ -1,0 +1,198 @@
+"""The naive and DeMP agents in the RDPP protocol: imitation of AM, determinism, the meta-update,
+persistence, the feedback check, bad settings and the command line."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import torch
+
+from dpp import GridMap, Problem, TrainingError
+from dpp.cli import main
+from dpp.game.protocol import read_records, run_rdpp
+from learners import DeMPAgent, LearnerConfig, NaiveAgent, load_agent
+from learners.agents import read_feedback
+from learners.meta import leaf_copy, meta_gradient
+from observers.cost_based import AMObserver
+from planners import am_path
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+MAP = """\
+............
+............
+....@@@@....
+............
+..@.....@...
+..@.....@...
+..@.....@...
+............
+....@@@@....
+............
+............
+............"""
+
+TINY = LearnerConfig(hidden=32, bc_starts=40, bc_steps=600, bc_batch=128, warm_episodes=4, warm_steps=30,
+                     critic_updates=2, batch_size=16)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return Problem(GridMap.from_string(MAP), (1, 11), [(10, 0), (1, 0), (10, 10)], true_goal=0)
+
+
+@pytest.fixture(scope="module")
+def demp(problem):
+    return DeMPAgent(problem, TINY, seed=0)
+
+
+def _strip(records):
+    out = []
+    for r in records:
+        d = r.to_dict()
+        d.pop("timings")
+        out.append(d)
+    return out
+
+
+def test_the_cloned_policy_reproduces_am_on_a_small_map(problem, demp):
+    fid = demp.pretrain_report["fidelity"]
+    assert fid["move_agreement_problem"] == 1.0 and fid["policy_same_path"]
+    assert fid["policy_cost_ratio"] == pytest.approx(fid["teacher_cost_ratio"])
+    assert fid["move_agreement_held_out"] > 0.6  # off AM's path too (held-out starts)
+    assert fid["teacher_cost_ratio"] == pytest.approx(am_path(problem).cost(problem.diagonal_cost) / 14.242640687119284, rel=0.2)
+
+
+def test_honest_init_clones_the_optimal_walk(problem):
+    a = NaiveAgent(problem, TINY.replace(init="honest", warm_steps=0), seed=0)
+    fid = a.pretrain_report["fidelity"]
+    assert fid["teacher_cost_ratio"] == pytest.approx(1.0) and fid["move_agreement_problem"] >= 0.9
+
+
+def test_same_seed_gives_identical_records_and_another_seed_differs(problem, demp):
+    runs = []
+    for seed in (0, 0, 1):
+        agent = DeMPAgent(problem, TINY, seed=seed) if seed else demp.clone()
+        runs.append(_strip(run_rdpp(problem, agent, AMObserver(problem), episodes=5, seed=seed)))
+    assert runs[0] == runs[1]
+    assert runs[0] != runs[2]
+    assert all(r["cells"][-1] == list(problem.real_goal) for r in runs[0])
+    assert all({"policy_steps", "planner_steps", "planner_from"} <= set(r["info"]) for r in runs[0])
+
+
+def test_a_demp_meta_update_is_theta0_minus_beta_times_the_meta_gradient(problem, demp):
+    seen = {}
+
+    class Spy(DeMPAgent):
+        def _meta_update(self):
+            seen["theta0"] = {k: v.detach().clone() for k, v in self._theta0.items()}
+            seen["block"] = list(self._block)
+            seen["meta"] = self.learner.actor_batch(torch.cat([b.states for b in self._block]),
+                                                    torch.cat([b.masks for b in self._block]))
+            super()._meta_update()
+
+    cfg = TINY.replace(alpha=0.05, beta=0.5)
+    agent = Spy(problem, cfg, seed=0, pretrain=False)
+    agent.load_state_dict(demp.state_dict())
+    run_rdpp(problem, agent, AMObserver(problem), episodes=2, seed=3)
+    g = meta_gradient(leaf_copy(seen["theta0"]), agent.learner.loss, seen["block"], seen["meta"], cfg.alpha)
+    for k, v in agent.learner.theta.items():
+        torch.testing.assert_close(v, seen["theta0"][k] - cfg.beta * g[k], rtol=1e-5, atol=1e-7)
+    log = agent.meta_log[-1]
+    assert log["meta_cos_first_order"] < 1.0 and np.isfinite(log["meta_norm_ratio"])
+
+
+def test_naive_agent_keeps_its_episode_level_updates(problem, demp):
+    agent = NaiveAgent(problem, TINY.replace(alpha=0.05), seed=0, pretrain=False)
+    agent.load_state_dict(demp.state_dict())
+    before = {k: v.clone() for k, v in agent.learner.theta.items()}
+    run_rdpp(problem, agent, AMObserver(problem), episodes=2, seed=0)
+    assert any(not torch.equal(before[k], v) for k, v in agent.learner.theta.items())
+    assert not agent.meta_log and agent.timings["critic_s"] > 0
+
+
+def test_save_and_load_mid_block_continue_identically(problem, demp, tmp_path):
+    cfg = TINY.replace(alpha=0.05, meta_episodes=3)
+    a = DeMPAgent(problem, cfg, seed=0, pretrain=False)
+    a.load_state_dict(demp.state_dict())
+    obs = AMObserver(problem)
+    run_rdpp(problem, a, obs, episodes=1, seed=0)  # one episode into a block of three
+    path = tmp_path / "a.pt"
+    a.save(path)
+    torch.load(path, weights_only=True)
+    b = load_agent(path, problem)
+    assert isinstance(b, DeMPAgent) and b._theta0 is not None
+    for agent in (a, b):
+        agent.rest = _strip(run_rdpp(problem, agent, obs, episodes=3, seed=5))
+    assert a.rest == b.rest
+    for k in a.learner.theta:
+        torch.testing.assert_close(a.learner.theta[k], b.learner.theta[k])
+    other = Problem(problem.grid, (0, 11), problem.goals, 0)
+    with pytest.raises(TrainingError, match="another problem"):
+        DeMPAgent.load(path, other)
+    with pytest.raises(TrainingError, match="not a NaiveAgent"):
+        NaiveAgent.load(path, problem)
+
+
+@dataclass
+class _Fb:
+    episode: int
+    problem: Problem
+    trajectory: object
+    alpha: float
+    prefix_steps: int
+    prediction: object
+
+
+def test_the_agent_reads_only_the_protocol_feedback(problem):
+    traj = am_path(problem)
+    ok = read_feedback(_Fb(0, problem, traj, 0.5, 3, np.array([0.2, 0.3, 0.5])), 3)
+    assert ok.p_true == pytest.approx(0.2)
+
+    class Leaky(_Fb):
+        observer = None
+
+    with pytest.raises(TrainingError, match="never the observer"):
+        read_feedback(Leaky(0, problem, traj, 0.5, 3, np.array([0.2, 0.3, 0.5])), 3)
+    attached = torch.tensor([0.2, 0.3, 0.5], requires_grad=True) * 1.0
+    with pytest.raises(TrainingError, match="autograd graph"):
+        read_feedback(_Fb(0, problem, traj, 0.5, 3, attached), 3)
+    with pytest.raises(TrainingError, match="not a distribution"):
+        read_feedback(_Fb(0, problem, traj, 0.5, 3, np.array([np.nan, 0.5, 0.5])), 3)
+
+
+@pytest.mark.parametrize("bad", [dict(meta_episodes=0), dict(alpha=-1e-3), dict(beta=-1.0), dict(inner_steps=0),
+                                 dict(lam=float("nan")), dict(budget=0.5), dict(init="ds4"), dict(gamma=0.0)])
+def test_bad_hyperparameters_raise_a_clear_error(bad):
+    name = next(iter(bad))
+    with pytest.raises(TrainingError, match=name):
+        LearnerConfig(**bad)
+
+
+def test_cli_runs_demp_and_records_its_settings(tmp_path, capsys):
+    out = tmp_path / "d.jsonl"
+    small = ["--hidden", "16", "--bc-starts", "4", "--bc-steps", "50", "--warm-steps", "10", "--critic-updates", "1"]
+    args = ["rdpp", "--scenario", "standard-49", "--method", "demp", "--episodes", "3", "--observer", "am", "--out",
+            str(out), "--json", "--no-progress", "--meta-episodes", "2", "--first-order", *small]
+    assert main(args) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    header, recs = read_records(out)
+    assert s["episodes"] == 3 == len(recs)
+    st = header["agent_settings"]
+    assert header["agent"] == "demp" and st["meta_episodes"] == 2 and st["first_order"] and st["hidden"] == 16
+    assert "meta_grad_norm" in recs[2].info  # the first meta-update happened after episode 2
+    assert main(args[:-len(small) - 1] + ["--hidden", "17"]) == 2  # resume with other settings: refused
+    assert "another run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra", [["--method", "demp", "--meta-episodes", "0"], ["--method", "naive", "--beta", "1e-3"],
+                                   ["--method", "am", "--alpha", "0.1"], ["--method", "demp", "--alpha", "-1"]])
+def test_cli_bad_learner_options_exit_2(tmp_path, capsys, extra):
+    args = ["rdpp", "--scenario", "standard-49", "--episodes", "2", "--observer", "am", "--out", str(tmp_path / "x.jsonl"),
+            "--no-progress", *extra]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
