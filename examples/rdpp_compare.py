@@ -1,6 +1,7 @@
 """The repeated comparison (paper, Figure 5): each agent for K episodes against the learned observer.
 
     python examples/rdpp_compare.py                          # quick: standard-49, 100 episodes, 2 seeds
+    python examples/rdpp_compare.py --methods naive,demp,demp-fo --paper   # the learned agents only
     python examples/rdpp_compare.py --paper                  # 400 episodes, 5 seeds
     python examples/rdpp_compare.py --scenario standard-100 --episodes 400 --seeds 0,1,2 --jobs 2
 
@@ -8,7 +9,9 @@ For every seed, one LSTM observer is pretrained on non-deceptive trajectories of
 the seed, saved in the output folder and reused on a rerun); every agent then faces its own copy of
 that observer for K episodes of the RDPP protocol (:func:`dpp.game.protocol.run_rdpp`; prefixes of 40–60 %),
 the records streaming to ``OUT/METHOD-seedS.jsonl`` (a finished file is read back, an unfinished one
-resumed).  Writes the four panels of Figure 5 as PNGs:
+resumed).  The agents are those of ``python -m dpp rdpp --method``: by default honest, AM, DEAM,
+ds4 and the learned naive adapter and DeMP (``learners``; each pretrained from the seed by behaviour
+cloning of AM, a few seconds); ``demp-fo`` is DeMP's first-order variant.  Writes the four panels of Figure 5 as PNGs:
 
 * ``fig5a_p_true_over_episodes.png``: P(G* | ζ) per episode (moving average), mean and 95 % band over seeds;
 * ``fig5b_last_episode.png``: P(G*) along the last episode's path (observer before its last update),
@@ -43,7 +46,7 @@ from dpp.game.protocol import EpisodeRecord, header_differences, read_records, r
 
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
 
-DEFAULT_METHODS = ("honest", "am", "deam", "ds4")
+DEFAULT_METHODS = ("honest", "am", "deam", "ds4", "naive", "demp")
 
 
 def _observer_file(problem: Problem, seed: int, out_dir: Path, spec: str, log) -> Path:

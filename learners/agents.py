@@ -362,6 +362,8 @@ class DeMPAgent(SACAgent):
 
     def __init__(self, problem: Problem, config: LearnerConfig | None = None, seed: int = 0, pretrain: bool = True) -> None:
         super().__init__(problem, config, seed, pretrain)
+        if self.config.first_order:
+            self.name = "demp-fo"
         self._theta0: dict[str, torch.Tensor] | None = None
         self._block: list[ActorBatch] = []
 

@@ -41,7 +41,7 @@ from .config import LearnerConfig
 from .features import FeatureCache, StateFeatures
 from .networks import NumpyPolicy
 from .rollout import Episode, rollout
-from .sac import SACLearner, check_finite, masked_log_probs
+from .sac import SACLearner, check_finite, critic_loss, masked_log_probs
 
 __all__ = [
     "teacher_walk",
@@ -217,8 +217,8 @@ def warm_start_critics(learner: SACLearner, problem: Problem, cache: FeatureCach
     for i in range(config.warm_steps):
         idx = torch.from_numpy(rng.integers(0, len(y_all), size=min(4 * config.batch_size, len(y_all))))
         x, a, y = x_all[idx], a_all[idx], y_all[idx]
-        loss = 0.5 * ((learner.q1(x).gather(1, a)[:, 0] - y) ** 2).mean() + 0.5 * ((learner.q2(x).gather(1, a)[:, 0] - y) ** 2).mean()
-        check_finite(loss, "critic warm-start loss")
+        q1, q2 = learner.q_values(x)
+        loss = check_finite(critic_loss(q1.gather(1, a)[:, 0], q2.gather(1, a)[:, 0], y), "critic warm-start loss")
         learner.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         learner.critic_opt.step()

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["MLP", "make_mlp", "NumpyPolicy", "N_ACTIONS"]
+__all__ = ["MLP", "TwinMLP", "make_mlp", "make_twin", "NumpyPolicy", "N_ACTIONS"]
 
 #: Number of moves (8-connected grid).
 N_ACTIONS = 8
@@ -32,6 +32,38 @@ class MLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.l3(torch.relu(self.l2(torch.relu(self.l1(x)))))
+
+
+class TwinMLP(nn.Module):
+    """Two independent :class:`MLP` s evaluated in one batched pass (the twin critics Q₁, Q₂).
+
+    Layer ``i`` of network ``j`` is ``weight_i[j]`` (in, out) and ``bias_i[j]`` (1, out); each is
+    initialised as ``nn.Linear`` initialises its own (uniform on ±1/√in).  One ``baddbmm`` per layer
+    instead of two matrix products halves the per-step overhead of the critic updates.
+    ``forward(x)`` returns shape (2, B, out).
+    """
+
+    def __init__(self, n_in: int, n_out: int, hidden: int) -> None:
+        super().__init__()
+        dims = [(n_in, hidden), (hidden, hidden), (hidden, n_out)]
+        for i, (a, b) in enumerate(dims, start=1):
+            bound = 1.0 / a ** 0.5
+            self.register_parameter(f"weight{i}", nn.Parameter(torch.empty(2, a, b).uniform_(-bound, bound)))
+            self.register_parameter(f"bias{i}", nn.Parameter(torch.empty(2, 1, b).uniform_(-bound, bound)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = x.unsqueeze(0).expand(2, *x.shape)
+        h = torch.relu(torch.baddbmm(self.bias1, h, self.weight1))
+        h = torch.relu(torch.baddbmm(self.bias2, h, self.weight2))
+        return torch.baddbmm(self.bias3, h, self.weight3)
+
+
+def make_twin(n_in: int, n_out: int, hidden: int, seed: int, dtype: torch.dtype = torch.float32) -> TwinMLP:
+    """A :class:`TwinMLP` initialised from ``seed`` without touching torch's global random generator."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(seed))
+        net = TwinMLP(int(n_in), int(n_out), int(hidden))
+    return net.to(dtype)
 
 
 def make_mlp(n_in: int, n_out: int, hidden: int, seed: int, dtype: torch.dtype = torch.float32) -> MLP:

@@ -45,7 +45,7 @@ from torch.func import functional_call
 
 from dpp.errors import TrainingError
 
-from .networks import MASKED_LOGIT, N_ACTIONS, MLP, make_mlp
+from .networks import MASKED_LOGIT, N_ACTIONS, MLP, make_mlp, make_twin
 
 __all__ = [
     "masked_log_probs",
@@ -172,13 +172,11 @@ class SACLearner:
     def __init__(self, n_features: int, hidden: int, seed: int, critic_lr: float = 3e-4, temperature_lr: float = 3e-4,
                  init_temperature: float = 0.02, target_entropy: float = 0.3, gamma: float = 0.99, polyak: float = 0.005,
                  dtype: torch.dtype = torch.float32) -> None:
-        s = np.random.SeedSequence(int(seed)).generate_state(3)
+        s = np.random.SeedSequence(int(seed)).generate_state(2)
         self.actor = make_mlp(n_features, N_ACTIONS, hidden, int(s[0]), dtype)
-        self.q1 = make_mlp(n_features, N_ACTIONS, hidden, int(s[1]), dtype)
-        self.q2 = make_mlp(n_features, N_ACTIONS, hidden, int(s[2]), dtype)
-        self.q1_target = copy.deepcopy(self.q1).requires_grad_(False)
-        self.q2_target = copy.deepcopy(self.q2).requires_grad_(False)
-        self.critic_opt = torch.optim.Adam(list(self.q1.parameters()) + list(self.q2.parameters()), lr=critic_lr, fused=True)
+        self.critics = make_twin(n_features, N_ACTIONS, hidden, int(s[1]), dtype)  # Q₁, Q₂
+        self.critics_target = copy.deepcopy(self.critics).requires_grad_(False)  # Q̄₁, Q̄₂
+        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=critic_lr, fused=True)
         self.log_alpha = torch.tensor(math.log(init_temperature), dtype=dtype, requires_grad=True)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=temperature_lr, fused=True)
         self.target_entropy = float(target_entropy)
@@ -200,10 +198,15 @@ class SACLearner:
         with torch.no_grad():
             return masked_log_probs(functional_call(self.actor, p, (states,)), masks)
 
+    def q_values(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(Q₁(s, ·), Q₂(s, ·))`` of the online critics (with gradients), each (B, 8)."""
+        q = self.critics(states)
+        return q[0], q[1]
+
     def qmin(self, states: torch.Tensor) -> torch.Tensor:
         """``min_i Q_i(s, ·)`` of the online critics, detached, shape (B, 8)."""
         with torch.no_grad():
-            return torch.minimum(self.q1(states), self.q2(states))
+            return self.critics(states).amin(dim=0)
 
     def actor_batch(self, states: torch.Tensor, masks: torch.Tensor) -> ActorBatch:
         """The data of an actor loss at ``states`` with the critics and temperature of this moment."""
@@ -213,20 +216,24 @@ class SACLearner:
         """One Adam step of ``J_Q`` on a replay batch; returns the loss."""
         with torch.no_grad():
             probs, logp = self.policy(batch["next_states"], batch["next_masks"])
-            qbar = torch.minimum(self.q1_target(batch["next_states"]), self.q2_target(batch["next_states"]))
-            y = critic_target(batch["rewards"], batch["dones"], self.gamma, soft_state_value(probs, logp, qbar, self.alpha))
-        a = batch["actions"][:, None]
-        loss = check_finite(critic_loss(self.q1(batch["states"]).gather(1, a)[:, 0], self.q2(batch["states"]).gather(1, a)[:, 0], y),
-                            "SAC critic loss")
+            qbar = self.critics_target(batch["next_states"]).amin(dim=0)
+        return self._critic_update(batch, probs, logp, qbar)
+
+    def _critic_update(self, batch, next_probs, next_logp, qbar) -> float:
+        y = critic_target(batch["rewards"], batch["dones"], self.gamma, soft_state_value(next_probs, next_logp, qbar, self.alpha))
+        a = batch["actions"][None, :, None].expand(2, -1, 1)
+        q_sa = self.critics(batch["states"]).gather(2, a)[..., 0]
+        loss = check_finite(critic_loss(q_sa[0], q_sa[1], y), "SAC critic loss")
         self.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.critic_opt.step()
         self.n_critic_steps += 1
         return float(loss.detach())
 
-    def temperature_step(self, states: torch.Tensor, masks: torch.Tensor) -> float:
-        """One Adam step of ``J_α`` at ``states``; returns the loss."""
-        probs, logp = self.policy(states, masks)
+    def temperature_step(self, states: torch.Tensor, masks: torch.Tensor, probs=None, logp=None) -> float:
+        """One Adam step of ``J_α`` at ``states`` (``probs``, ``logp``: π there, if already computed)."""
+        if probs is None:
+            probs, logp = self.policy(states, masks)
         loss = check_finite(temperature_loss(self.log_alpha, probs, logp, entropy_targets(masks, self.target_entropy, self.dtype)),
                             "SAC temperature loss")
         self.alpha_opt.zero_grad(set_to_none=True)
@@ -234,13 +241,26 @@ class SACLearner:
         self.alpha_opt.step()
         return float(loss.detach())
 
+    def sac_step(self, batch: dict[str, torch.Tensor]) -> tuple[float, float]:
+        """One SAC step on a replay batch: critics (``J_Q``), then temperature (``J_α``), then the targets.
+
+        The actor is evaluated once, on the batch's states and next states together.
+        """
+        n = batch["states"].shape[0]
+        with torch.no_grad():
+            probs, logp = self.policy(torch.cat([batch["states"], batch["next_states"]]),
+                                      torch.cat([batch["masks"], batch["next_masks"]]))
+            qbar = self.critics_target(batch["next_states"]).amin(dim=0)
+        lq = self._critic_update(batch, probs[n:], logp[n:], qbar)
+        la = self.temperature_step(batch["states"], batch["masks"], probs[:n], logp[:n])
+        self.update_targets()
+        return lq, la
+
     def update_targets(self, rho: float | None = None) -> None:
         """Polyak averaging ``Q̄ ← (1 − ρ) Q̄ + ρ Q`` (ρ = 1: copy)."""
         rho = self.polyak if rho is None else float(rho)
         with torch.no_grad():
-            for net, target in ((self.q1, self.q1_target), (self.q2, self.q2_target)):
-                for p, tp in zip(net.parameters(), target.parameters()):
-                    tp.mul_(1.0 - rho).add_(p, alpha=rho)
+            torch._foreach_lerp_(list(self.critics_target.parameters()), list(self.critics.parameters()), rho)
 
     def update_critics(self, buffer, steps: int, batch_size: int, rng: np.random.Generator) -> dict[str, float]:
         """``steps`` SAC steps on replay batches: critic, temperature, targets.  Returns mean losses."""
@@ -248,10 +268,8 @@ class SACLearner:
             return {}
         lq = la = 0.0
         for _ in range(int(steps)):
-            b = buffer.sample(batch_size, rng)
-            lq += self.critic_step(b)
-            la += self.temperature_step(b["states"], b["masks"])
-            self.update_targets()
+            q, a = self.sac_step(buffer.sample(batch_size, rng))
+            lq, la = lq + q, la + a
         return {"critic_loss": lq / steps, "temperature_loss": la / steps}
 
     # -- persistence -------------------------------------------------------------------------------
@@ -259,8 +277,7 @@ class SACLearner:
         return {
             "actor": self.actor.state_dict(),
             "theta": {k: v.detach().clone() for k, v in self.theta.items()},
-            "q1": self.q1.state_dict(), "q2": self.q2.state_dict(),
-            "q1_target": self.q1_target.state_dict(), "q2_target": self.q2_target.state_dict(),
+            "critics": self.critics.state_dict(), "critics_target": self.critics_target.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "log_alpha": self.log_alpha.detach().clone(),
             "alpha_opt": self.alpha_opt.state_dict(),
@@ -270,7 +287,7 @@ class SACLearner:
     def load_state_dict(self, d: dict) -> None:
         self.actor.load_state_dict(d["actor"])
         self.theta = {k: v.detach().clone() for k, v in d["theta"].items()}
-        for name in ("q1", "q2", "q1_target", "q2_target"):
+        for name in ("critics", "critics_target"):
             getattr(self, name).load_state_dict(d[name])
         self.critic_opt.load_state_dict(d["critic_opt"])
         with torch.no_grad():

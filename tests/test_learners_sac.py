@@ -121,12 +121,12 @@ def test_critic_step_minimises_the_hand_computed_td_loss():
         s, s2 = b["states"], b["next_states"]
         logits2 = L.actor(s2).numpy()
         p2, lp2 = _np_masked(logits2, b["next_masks"].numpy())
-        qbar = np.minimum(L.q1_target(s2).numpy(), L.q2_target(s2).numpy())
+        qt = L.critics_target(s2).numpy()
+        qbar = np.minimum(qt[0], qt[1])
         v2 = (p2 * (qbar - 0.2 * lp2)).sum(axis=1)
         y = b["rewards"].numpy() + 0.95 * (1 - b["dones"].numpy()) * v2
         a = b["actions"].numpy()
-        q1 = L.q1(s).numpy()[np.arange(8), a]
-        q2 = L.q2(s).numpy()[np.arange(8), a]
+        q1, q2 = (q.numpy()[np.arange(8), a] for q in L.q_values(s))
         want = 0.5 * np.mean((q1 - y) ** 2) + 0.5 * np.mean((q2 - y) ** 2)
     assert L.critic_step(b) == pytest.approx(want, rel=1e-10)
 

@@ -1,4 +1,4 @@
-"""Command-line options of the learned agents (``--method naive`` and ``--method demp``).
+"""Command-line options of the learned agents (``--method naive``, ``demp`` and ``demp-fo``).
 
 :func:`add_learner_args` adds the options to the ``rdpp`` / ``pirate`` parsers; :func:`register_learners`
 registers the two methods with :func:`dpp.cli.rdpp.register_agent`, with the settings given on the
@@ -16,7 +16,8 @@ from .common import CLIError
 
 __all__ = ["LEARNER_METHODS", "add_learner_args", "learner_config_from_args", "register_learners"]
 
-LEARNER_METHODS = ("naive", "demp")
+#: ``demp-fo`` is DeMP with ``--first-order`` preset (a method name for comparisons).
+LEARNER_METHODS = ("naive", "demp", "demp-fo")
 
 #: option -> (LearnerConfig field, type, help).
 _OPTIONS = {
@@ -63,7 +64,7 @@ def learner_config_from_args(args) -> LearnerConfig:
         raise CLIError(f"options of the learned agents ({', '.join(sorted(given))}) need --method naive or demp, "
                        f"not {method!r}")
     meta_only = {"meta_episodes", "beta", "first_order"} & set(given)
-    if meta_only and method == "naive":
+    if meta_only and method == "naive":  # (demp-fo takes them: it is DeMP)
         raise CLIError(f"{', '.join(sorted(meta_only))} only apply to --method demp (the naive agent has no meta level)")
     try:
         return LearnerConfig(**given)
@@ -77,13 +78,14 @@ def register_learners(args=None) -> None:
 
     config = LearnerConfig() if args is None else learner_config_from_args(args)
 
-    def factory(cls_name: str):
+    def factory(cls_name: str, cfg: LearnerConfig):
         def make(problem, seed):
             from learners import agents  # torch is imported only when a learned agent is made
 
-            return getattr(agents, cls_name)(problem, config, seed)
+            return getattr(agents, cls_name)(problem, cfg, seed)
 
         return make
 
-    register_agent("naive", factory("NaiveAgent"))
-    register_agent("demp", factory("DeMPAgent"))
+    register_agent("naive", factory("NaiveAgent", config))
+    register_agent("demp", factory("DeMPAgent", config))
+    register_agent("demp-fo", factory("DeMPAgent", config.replace(first_order=True)))

@@ -1,0 +1,100 @@
+"""Benchmark of the learned agents: one K-episode RDPP run per scenario and agent, split into parts.
+
+Run from the repository root (with the project's venv active)::
+
+    python benchmarks/bench_learners.py                       # standard-49 and standard-100, naive and demp, 400 episodes
+    python benchmarks/bench_learners.py --scenarios standard-49 --methods demp --episodes 100
+    python benchmarks/bench_learners.py --json out.json       # the rows as JSON as well
+
+What is measured
+----------------
+For each scenario, a learned LSTM observer is pretrained once from ``--seed`` (``dpp.cli.rdpp.pretrained_lstm``;
+not timed; ``--observer lstm-quick`` for a small one) and every agent faces a fresh copy of it, with the
+online-update settings of the experiments (one Adam step, 4 rehearsal paths).  The agent is built and
+pretrained (behaviour cloning of AM and the critic warm start: ``pretrain``), then
+``dpp.game.protocol.run_rdpp`` runs ``--episodes`` episodes (``run``, wall clock).  The run is split into
+
+* ``rollout``: the agent's walks (``agent.plan``);
+* ``observer``: the observer's prediction, its belief along the path (metrics) and its update;
+* ``episode``: the agent's episode-level update (the critics' and the temperature's SAC steps, ``critic``,
+  plus the actor's episode-level step, ``actor``);
+* ``meta``: DeMP's meta-level updates;
+
+all in seconds over the whole run.  ``total`` = ``pretrain + run`` is the figure the targets refer to
+(one core: DeMP under 60 s on standard-49 and 150 s on standard-100, the observer's pretraining
+excluded).  Torch runs on one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import torch  # noqa: E402
+
+from dpp.cli.rdpp import make_agent, pretrained_lstm, with_update_settings  # noqa: E402
+from dpp.game.protocol import run_rdpp, summarize  # noqa: E402
+from dpp.scenarios import builtin_problem  # noqa: E402
+
+TARGETS = {("demp", "standard-49"): 60.0, ("demp", "standard-100"): 150.0}
+
+
+def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
+    t0 = time.perf_counter()
+    agent = make_agent(method, problem, seed)
+    pretrain = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    recs = run_rdpp(problem, agent, observer.clone(), episodes, seed)
+    run = time.perf_counter() - t0
+    tm = agent.timings
+    obs = sum(r.timings["predict_s"] + r.timings["posterior_s"] + r.timings["update_s"] for r in recs)
+    s = summarize(recs)
+    return {
+        "scenario": problem.name, "method": method, "episodes": episodes, "pretrain_s": pretrain, "run_s": run,
+        "total_s": pretrain + run, "rollout_s": tm["rollout_s"], "observer_s": obs,
+        "episode_s": tm["critic_s"] + tm["episode_update_s"], "critic_s": tm["critic_s"], "actor_s": tm["episode_update_s"],
+        "meta_s": tm.get("meta_update_s", 0.0), "p_true_mean": s["p_true_mean"], "cost_ratio_mean": s["cost_ratio_mean"],
+        "bc_fidelity_problem": agent.pretrain_report["fidelity"]["move_agreement_problem"],
+        "target_s": TARGETS.get((method, problem.name)),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenarios", default="standard-49,standard-100")
+    ap.add_argument("--methods", default="naive,demp")
+    ap.add_argument("--episodes", type=int, default=400)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--observer", default="lstm", choices=("lstm", "lstm-quick"))
+    ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, 1 thread, {args.episodes} episodes")
+    rows = []
+    for name in args.scenarios.split(","):
+        problem = builtin_problem(name)
+        t0 = time.perf_counter()
+        observer = with_update_settings(pretrained_lstm(problem, args.seed, quick=args.observer == "lstm-quick"), {})
+        print(f"# {name}: observer pretrained in {time.perf_counter() - t0:.0f} s (not counted)", flush=True)
+        for method in args.methods.split(","):
+            row = bench(problem, method, observer, args.episodes, args.seed)
+            rows.append(row)
+            tgt = f" (target {row['target_s']:.0f} s)" if row["target_s"] else ""
+            print(f"{name:<13}{method:<8} total {row['total_s']:6.1f} s{tgt} = pretrain {row['pretrain_s']:5.1f} + run "
+                  f"{row['run_s']:6.1f} | rollout {row['rollout_s']:5.1f}  observer {row['observer_s']:5.1f}  episode-level "
+                  f"{row['episode_s']:5.1f} (critic {row['critic_s']:5.1f}, actor {row['actor_s']:4.1f})  meta {row['meta_s']:4.1f}",
+                  flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
