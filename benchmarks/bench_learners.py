@@ -22,7 +22,8 @@ pretrained (behaviour cloning of AM and the critic warm start: ``pretrain``), th
 
 all in seconds over the whole run.  ``total`` = ``pretrain + run`` is the figure the targets refer to
 (one core: DeMP under 60 s on standard-49 and 150 s on standard-100, the observer's pretraining
-excluded).  Torch runs on one thread.
+excluded).  ``run_cpu_s`` is the run's CPU time (``time.process_time``): on a shared machine the
+wall-clock parts include waiting for the core.  Torch runs on one thread.
 """
 
 from __future__ import annotations
@@ -50,15 +51,15 @@ def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
     t0 = time.perf_counter()
     agent = make_agent(method, problem, seed)
     pretrain = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     recs = run_rdpp(problem, agent, observer.clone(), episodes, seed)
-    run = time.perf_counter() - t0
+    run, cpu = time.perf_counter() - t0, time.process_time() - c0
     tm = agent.timings
     obs = sum(r.timings["predict_s"] + r.timings["posterior_s"] + r.timings["update_s"] for r in recs)
     s = summarize(recs)
     return {
         "scenario": problem.name, "method": method, "episodes": episodes, "pretrain_s": pretrain, "run_s": run,
-        "total_s": pretrain + run, "rollout_s": tm["rollout_s"], "observer_s": obs,
+        "total_s": pretrain + run, "run_cpu_s": cpu, "rollout_s": tm["rollout_s"], "observer_s": obs,
         "episode_s": tm["critic_s"] + tm["episode_update_s"], "critic_s": tm["critic_s"], "actor_s": tm["episode_update_s"],
         "meta_s": tm.get("meta_update_s", 0.0), "p_true_mean": s["p_true_mean"], "cost_ratio_mean": s["cost_ratio_mean"],
         "bc_fidelity_problem": agent.pretrain_report["fidelity"]["move_agreement_problem"],
@@ -88,7 +89,7 @@ def main(argv=None) -> int:
             rows.append(row)
             tgt = f" (target {row['target_s']:.0f} s)" if row["target_s"] else ""
             print(f"{name:<13}{method:<8} total {row['total_s']:6.1f} s{tgt} = pretrain {row['pretrain_s']:5.1f} + run "
-                  f"{row['run_s']:6.1f} | rollout {row['rollout_s']:5.1f}  observer {row['observer_s']:5.1f}  episode-level "
+                  f"{row['run_s']:6.1f} (cpu {row['run_cpu_s']:6.1f}) | rollout {row['rollout_s']:5.1f}  observer {row['observer_s']:5.1f}  episode-level "
                   f"{row['episode_s']:5.1f} (critic {row['critic_s']:5.1f}, actor {row['actor_s']:4.1f})  meta {row['meta_s']:4.1f}",
                   flush=True)
     if args.json:

@@ -38,7 +38,7 @@ from planners import _kernels as K
 from planners.fields import problem_fields
 
 from .config import LearnerConfig
-from .features import FeatureCache, StateFeatures
+from .features import FeatureCache
 from .networks import NumpyPolicy
 from .rollout import Episode, rollout
 from .sac import SACLearner, check_finite, critic_loss, masked_log_probs
