@@ -154,6 +154,8 @@ class SACAgent:
     buffer : ReplayBuffer
     pretrain_report : dict
         Behaviour-cloning loss, fidelity figures (``imitation.fidelity``), warm-start loss, seconds.
+        The fidelity figures also go into the first episode's trajectory ``info`` (``bc_*`` keys), so
+        they are in the first record of a protocol run.
     timings : dict
         Accumulated seconds: ``rollout_s``, ``critic_s``, ``episode_update_s``, ``meta_update_s``.
     meta_log : list of dict
@@ -223,6 +225,10 @@ class SACAgent:
                 "planner_from": ep.policy_steps if ep.planner_steps else -1,
                 "temperature": self.learner.alpha, **self._last_info}
         self._last_info = {}
+        if self.episodes == 0 and self.pretrain_report:  # the imitation figures, once, in the first record
+            fid = self.pretrain_report["fidelity"]
+            info.update({f"bc_{k}": v for k, v in fid.items() if isinstance(v, (bool, int, float))})
+            info["bc_loss"] = self.pretrain_report["bc_loss"]
         return Trajectory.from_flat(problem.grid, ep.flat, info)
 
     def feedback(self, fb) -> None:

@@ -205,7 +205,7 @@ def test_meta_gradient_equals_finite_differences_and_differs_from_first_order():
         for k, shape, n in shapes:
             p[k] = vec[i: i + n].reshape(shape).clone().requires_grad_(True)
             i += n
-        return float(meta_objective(p, loss, batches, meta, lr, steps)[0])
+        return float(meta_objective(p, loss, batches, meta, lr, steps)[0].detach())
 
     eps = 1e-6
     fd = torch.empty_like(base)
