@@ -275,7 +275,6 @@ def test_cli_json_and_problem_filter(tmp_path, capsys):
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({"--methods": "honest,naive"}, "'naive'"),
         ({"--methods": "honest,nope"}, "unknown method 'nope'"),
         ({"--suite": "drl-50"}, "unknown suite 'drl-50'"),
         ({"--problems": "drl-1"}, "not in suite"),

@@ -21,6 +21,7 @@ from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEAR
                                register_agent, with_update_settings)
 
 from .common import COST_OBSERVERS, CLIError, add_problem_args, make_cost_observer, output_file, print_json, problem_from_args
+from .learner_args import add_learner_args, register_learners
 
 __all__ = [
     "register",
@@ -159,6 +160,7 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
                    help="no progress bars or messages on stderr (they never go to stdout)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    add_learner_args(p)
 
 
 def register(sub) -> None:
@@ -219,6 +221,7 @@ def _setup(args, problem: Problem):
     torch.set_num_threads(int(args.threads))
     torch.manual_seed(int(args.seed))
     prefix = parse_prefix(args.prefix)
+    register_learners(args)
     if args.method not in agent_methods():
         raise CLIError(f"unknown method {args.method!r}; choose one of {', '.join(agent_methods())}")
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),

@@ -752,7 +752,7 @@ def plan_runs(suite: str, methods: Iterable[str], seeds: int | Iterable[int], pr
     Raises
     ------
     UnknownSuiteError, UnknownMethodError, ExperimentError
-        An unknown suite or method (one of the paper's not built yet is named as such), a problem not
+        An unknown suite or method, a problem not
         in the suite, an empty or repeated list.
     """
     names = list(suite_problems(suite))

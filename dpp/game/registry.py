@@ -43,18 +43,13 @@ __all__ = [
 
 
 class UnknownMethodError(DPPError):
-    """A planner, agent or observer name that is not known (or not built yet)."""
+    """A planner, agent or observer name that is not known."""
 
 
 #: The static planners by name.
 PLANNER_METHODS = ("honest", "am", "deam", "ds1", "ds2", "ds3", "ds4")
 #: The agents compared in the paper's experiments, in its order.
 PAPER_METHODS = ("honest", "am", "deam", "naive", "demp")
-#: Agents of the paper that this version may not provide yet: name -> what it is.
-_PLANNED = {
-    "naive": "the naive agent (SAC with the observer's prediction in the reward, per-episode updates)",
-    "demp": "Deceptive Meta Planning (DeMP)",
-}
 #: The cost-based observers by name.
 COST_OBSERVERS = ("am", "deam", "ms-simple", "ms-minimal", "ms-complex")
 
@@ -145,11 +140,6 @@ def agent_methods() -> tuple[str, ...]:
 
 
 def _unknown(method: str) -> UnknownMethodError:
-    if method in _PLANNED:
-        return UnknownMethodError(
-            f"method {method!r} ({_PLANNED[method]}) is not built in this version yet; available: "
-            f"{', '.join(agent_methods())}"
-        )
     return UnknownMethodError(f"unknown method {method!r}; choose one of {', '.join(agent_methods())}")
 
 
@@ -177,7 +167,7 @@ def agent_factory(method: str, deam_warmup: int = DEAM_RDPP_WARMUP) -> Callable[
     Raises
     ------
     UnknownMethodError
-        Unknown method, or one of the paper's agents not built yet (the message says which).
+        Unknown method (the message lists the known ones).
     """
     if method in _AGENT_FACTORIES:
         factory = _AGENT_FACTORIES[method]
@@ -196,7 +186,7 @@ def make_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_
     Raises
     ------
     UnknownMethodError
-        Unknown method (the message lists the known ones), or one not built yet.
+        Unknown method (the message lists the known ones).
     """
     return agent_factory(method, deam_warmup)(problem, seed)
 
@@ -207,3 +197,11 @@ def with_update_settings(observer, update: dict):
     if update.get("rehearsal_ratio") is None:
         update["rehearsal_ratio"] = RDPP_REHEARSAL
     return observer.with_config(**update)
+
+
+# The learned agents (``learners``) with their default settings, by reference: imported on first use
+# (torch loads only then), and picklable for the experiment runner's worker processes.  The CLI
+# re-registers them with the settings given on its command line.
+register_agent("naive", "learners.agents:make_naive")
+register_agent("demp", "learners.agents:make_demp")
+register_agent("demp-fo", "learners.agents:make_demp_fo")
