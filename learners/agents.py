@@ -46,6 +46,7 @@ import torch
 from dpp.errors import DPPError, TrainingError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
+from observers.lstm import plain_rng_state, restore_rng_state
 
 from .buffer import ReplayBuffer
 from .config import LearnerConfig
@@ -120,19 +121,6 @@ def _problem_key(problem: Problem) -> dict:
         "goals": [list(g) for g in problem.goals], "start": list(problem.start),
         "true_goal": problem.true_goal, "diagonal_cost": problem.diagonal_cost,
     }
-
-
-def _plain_rng_state(state: dict) -> dict:
-    return {k: (_plain_rng_state(v) if isinstance(v, dict) else (str(v) if isinstance(v, int) else v)) for k, v in state.items()}
-
-
-def _restore_rng_state(state: dict) -> dict:
-    def conv(v):
-        if isinstance(v, dict):
-            return {k: conv(x) for k, x in v.items()}
-        return int(v) if isinstance(v, str) and v.lstrip("-").isdigit() else v
-
-    return conv(state)
 
 
 class SACAgent:
@@ -285,7 +273,7 @@ class SACAgent:
         return {
             "format": AGENT_FILE_FORMAT, "class": type(self).__name__, "config": self.config.to_dict(), "seed": self.seed,
             "problem": _problem_key(self.problem), "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
-            "rng_state": _plain_rng_state(self._rng.bit_generator.state), "episodes": self.episodes,
+            "rng_state": plain_rng_state(self._rng.bit_generator.state), "episodes": self.episodes,
             "meta_log": [dict(m) for m in self.meta_log], "pretrain_report": _plain(self.pretrain_report),
             "extra": self._extra_state(),
         }
@@ -293,7 +281,7 @@ class SACAgent:
     def load_state_dict(self, d: dict) -> None:
         self.learner.load_state_dict(d["learner"])
         self.buffer.load_state_dict(d["buffer"])
-        self._rng.bit_generator.state = _restore_rng_state(d["rng_state"])
+        self._rng.bit_generator.state = restore_rng_state(d["rng_state"])
         self.episodes = int(d["episodes"])
         self.meta_log = [dict(m) for m in d["meta_log"]]
         self.pretrain_report = dict(d["pretrain_report"])

@@ -50,6 +50,8 @@ __all__ = [
     "FEATURE_GROUPS",
     "FILE_FORMAT",
     "FILE_VERSION",
+    "plain_rng_state",
+    "restore_rng_state",
     "LSTMObserverConfig",
     "LSTMObserver",
     "GoalScoringLSTM",
@@ -611,7 +613,7 @@ class LSTMObserver:
             "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
             "optimizer": self._optimizer_state_dict(),
             "n_updates": int(self.n_updates),
-            "rng_state": _plain_rng_state(self._rng.bit_generator.state),
+            "rng_state": plain_rng_state(self._rng.bit_generator.state),
             "info": _plain(self.info),
             "rehearsal": {
                 "cells": torch.from_numpy(np.concatenate(cells).astype(np.int32)) if cells else torch.zeros((0, 2), dtype=torch.int32),
@@ -691,7 +693,7 @@ class LSTMObserver:
                 obs._optimizer_state = opt_state
             obs.n_updates = int(payload["n_updates"])
             if "rng_state" in payload:
-                obs._rng.bit_generator.state = _restore_rng_state(payload["rng_state"])
+                obs._rng.bit_generator.state = restore_rng_state(payload["rng_state"])
             obs.info = dict(payload.get("info", {}))
             reh = payload["rehearsal"]
             lengths = reh["lengths"].tolist()
@@ -716,12 +718,14 @@ class LSTMObserver:
         )
 
 
-def _plain_rng_state(state: dict) -> dict:
+def plain_rng_state(state: dict) -> dict:
     """A numpy bit-generator state with its (128-bit) integers as strings."""
-    return {k: (_plain_rng_state(v) if isinstance(v, dict) else (str(v) if isinstance(v, int) else v)) for k, v in state.items()}
+    return {k: (plain_rng_state(v) if isinstance(v, dict) else (str(v) if isinstance(v, int) else v)) for k, v in state.items()}
 
 
-def _restore_rng_state(state: dict) -> dict:
+def restore_rng_state(state: dict) -> dict:
+    """Inverse of :func:`plain_rng_state`: a state to assign to ``Generator.bit_generator.state``."""
+
     def conv(v):
         if isinstance(v, dict):
             return {k: conv(x) for k, x in v.items()}
