@@ -4,6 +4,7 @@ Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_startup.py             # 1-2 minutes (every case starts a fresh interpreter)
     python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best reported
+    python benchmarks/bench_startup.py --only observer,rdpp --rdpp-cache ~/.cache/dpp
 
 What is measured
 ----------------
@@ -19,19 +20,30 @@ What is measured
   - for scale, the five cost-to-go fields of the problem (``planners.fields.problem_fields``).
 
   The three checks are first verified to agree (every goal reachable; a walled-off goal refused).
-* **The learned observer's optimiser.**  Creating any torch optimiser imports ``torch._dynamo``
-  (torch 2.x decorates ``Optimizer.add_param_group`` with ``torch._disable_dynamo``, whatever
-  ``foreach`` / ``fused`` say).  Per case: the seconds to build an ``LSTMObserver`` and predict once,
-  whether ``torch._dynamo`` is imported then, and the seconds of the first online update:
+* **The learned observer's optimiser.**  Building or stepping any ``torch.optim`` optimiser imports
+  ``torch._dynamo`` (torch 2.x decorates ``Optimizer.add_param_group``, ``load_state_dict`` and ``step``
+  with it, whatever ``foreach`` / ``fused`` say); ``observers.optim.Adam`` gives the same numbers without
+  it.  Per case: the seconds to build an ``LSTMObserver`` (or load a saved one) and predict once,
+  whether ``torch._dynamo`` is imported then, the seconds of the first online update, and the total
+  (build or load + predict + first update):
 
-  - ``old: Adam() at construction``: the observer plus ``torch.optim.Adam(params, lr)`` built
-    eagerly, as ``LSTMObserver.__init__`` did;
-  - ``Adam(foreach=False)``: the same with ``foreach=False`` (it does not avoid the import);
-  - ``new: optimiser on first update``: ``LSTMObserver`` now;
-  - ``load + predict``: ``LSTMObserver.load`` of a saved file and one prediction, old (the state
-    loaded into an eagerly built Adam) and new.
+  - ``torch Adam at construction``: ``torch.optim.Adam`` built with the observer (as before the lazy
+    optimiser);
+  - ``torch Adam on first update``: ``torch.optim.Adam`` built at the first update (the previous
+    ``LSTMObserver``, which deferred it);
+  - ``observers.optim.Adam``: ``LSTMObserver`` now;
+  - the same three for ``LSTMObserver.load`` of a saved, once-updated observer (the state loaded into
+    the optimiser).
 
-Interpreter start and ``import torch`` are outside the timed spans (printed separately).
+* **A second ``rdpp`` run.**  ``python -m dpp rdpp --scenario standard-49 --method am --episodes 1
+  --observer lstm --cache-dir D`` in a fresh process, the observer already pretrained and cached in D by a
+  first run: wall seconds from starting the process to its end (the end of episode 0, its record
+  written), with ``torch.optim.Adam`` in the observer (patched in, the old way) and with
+  ``observers.optim.Adam`` (now).  The first run (pretraining, a minute or more) is made once, unless
+  ``--rdpp-cache D`` names a cache that holds the observer already.
+
+Interpreter start and ``import torch`` are outside the observer cases' timed spans (printed
+separately); the ``rdpp`` case times the whole process.
 """
 
 from __future__ import annotations
@@ -43,6 +55,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -147,24 +160,41 @@ if CASE == "save":
     obs.save(FILE)
     print(json.dumps({}))
     raise SystemExit
+KIND = CASE.split("-")[-1]  # eager: torch Adam at construction; lazy: at the first update; new: ours
 t = time.perf_counter()
-if CASE.startswith("load"):
-    obs = LSTMObserver.load(FILE, p)
-else:
-    obs = LSTMObserver(p, cfg)
-if CASE in ("eager", "load-eager"):  # what LSTMObserver.__init__ / load did before
-    obs._optimizer = torch.optim.Adam(obs.net.parameters(), lr=cfg.update_lr)
-    if obs._optimizer_state is not None:
-        obs._optimizer.load_state_dict(obs._optimizer_state)
-        obs._optimizer_state = None
-elif CASE == "foreach":
-    obs._optimizer = torch.optim.Adam(obs.net.parameters(), lr=cfg.update_lr, foreach=False)
+obs = LSTMObserver.load(FILE, p) if CASE.startswith("load") else LSTMObserver(p, cfg)
+
+def torch_adam():
+    opt = torch.optim.Adam(obs.net.parameters(), lr=cfg.update_lr)
+    opt.load_state_dict(obs.optimizer.state_dict())  # the loaded state (or a fresh one), into torch's Adam
+    return opt
+
+if KIND == "eager":
+    obs.optimizer = torch_adam()
 obs.posterior(walk)
 ready = time.perf_counter() - t
 dynamo = "torch._dynamo" in sys.modules
-t = time.perf_counter(); obs.update(walk, 0); update = time.perf_counter() - t
+t = time.perf_counter()
+if KIND == "lazy":
+    obs.optimizer = torch_adam()
+obs.update(walk, 0)
+update = time.perf_counter() - t
 print(json.dumps({"torch": t_torch, "ready": ready, "dynamo": dynamo, "update": update,
-                  "dynamo_after": "torch._dynamo" in sys.modules}))
+                  "total": ready + update, "dynamo_after": "torch._dynamo" in sys.modules,
+                  "optimizer": type(obs.optimizer).__module__ + "." + type(obs.optimizer).__name__}))
+"""
+
+# A second rdpp run in a fresh process; "torch" patches torch.optim's Adam/SGD into the observer (the
+# old way: it is built when the cached observer is loaded), "new" runs the code as it is.
+_RDPP = r"""
+import sys
+sys.path.insert(0, sys.argv[1])
+if sys.argv[2] == "torch":
+    import torch.optim
+    import observers.lstm
+    observers.lstm.Adam, observers.lstm.SGD = torch.optim.Adam, torch.optim.SGD
+from dpp.cli import main
+raise SystemExit(main(sys.argv[3:]))
 """
 
 
@@ -177,16 +207,38 @@ def _run(script: str, *args: str) -> dict:
 
 
 def _best(script: str, repeat: int, *args: str) -> dict:
-    """The run with the smallest first-call time of ``repeat`` fresh processes."""
+    """The run with the smallest first-call time (or total) of ``repeat`` fresh processes."""
     runs = [_run(script, *args) for _ in range(repeat)]
-    key = "first" if "first" in runs[0] else "ready"
+    key = "first" if "first" in runs[0] else "total"
     return min(runs, key=lambda r: r[key])
+
+
+def _rdpp_seconds(mode: str, cache: Path, out: Path) -> float:
+    """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes 1`` process (``mode``: torch / new)."""
+    argv = ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "1", "--observer", "lstm",
+            "--cache-dir", str(cache), "--quiet", "--fresh", "--out", str(out)]
+    t = time.perf_counter()
+    cp = subprocess.run([sys.executable, "-c", _RDPP, str(ROOT), mode, *argv], capture_output=True, text=True,
+                        env={**os.environ, "PYTHONPATH": str(ROOT)})
+    wall = time.perf_counter() - t
+    if cp.returncode:
+        raise SystemExit(f"rdpp run failed:\n{cp.stderr}")
+    return wall
+
+
+SECTIONS = ("validation", "observer", "rdpp")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=1, help="fresh processes per case; the best is reported (default 1)")
+    ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections to run (default {','.join(SECTIONS)})")
+    ap.add_argument("--rdpp-cache", type=Path, default=None, metavar="DIR",
+                    help="observer cache of the rdpp case (default: a temporary folder, filled by a first run)")
     args = ap.parse_args(argv)
+    only = set(args.only.split(","))
+    if not only <= set(SECTIONS):
+        ap.error(f"--only takes {', '.join(SECTIONS)}, got {args.only!r}")
     import numpy
     import scipy
     import torch
@@ -194,39 +246,58 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python {platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, "
           f"torch {torch.__version__}; {os.cpu_count()} CPUs; {args.repeat} fresh process(es) per case")
     with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
-        map_file = Path(tmp) / "map.py"
-        map_file.write_text(_MAP)
-        print("\nProblem validation of a 512 x 512 map (5 goals), ms; fresh process per row")
-        hdr = f"{'check':<28}{'first call':>12}{'best of 5':>11}  {'agrees':>6}"
-        print(hdr)
-        print("-" * len(hdr))
-        rows = {}
-        for method, label in (("loop", "Python loop (naive)"), ("old", "old (move graph + BFS)"),
-                              ("new", "new (Problem())"), ("fields", "five cost fields (scale)")):
-            r = _best(_VALIDATION, args.repeat, method, str(map_file))
-            rows[method] = r
-            agrees = "" if method == "fields" else ("yes" if r["ok"] and not r["walled_ok"] else "NO")
-            print(f"{label:<28}{r['first'] * 1e3:12.1f}{r['best'] * 1e3:11.1f}  {agrees:>6}")
-        print(f"new / old: first call {rows['new']['first'] / rows['old']['first']:.2f}x, "
-              f"repeated {rows['new']['best'] / rows['old']['best']:.3f}x "
-              f"(first calls include importing scipy.ndimage / scipy.sparse.csgraph)")
+        if "validation" in only:
+            map_file = Path(tmp) / "map.py"
+            map_file.write_text(_MAP)
+            print("\nProblem validation of a 512 x 512 map (5 goals), ms; fresh process per row")
+            hdr = f"{'check':<28}{'first call':>12}{'best of 5':>11}  {'agrees':>6}"
+            print(hdr)
+            print("-" * len(hdr))
+            rows = {}
+            for method, label in (("loop", "Python loop (naive)"), ("old", "old (move graph + BFS)"),
+                                  ("new", "new (Problem())"), ("fields", "five cost fields (scale)")):
+                r = _best(_VALIDATION, args.repeat, method, str(map_file))
+                rows[method] = r
+                agrees = "" if method == "fields" else ("yes" if r["ok"] and not r["walled_ok"] else "NO")
+                print(f"{label:<28}{r['first'] * 1e3:12.1f}{r['best'] * 1e3:11.1f}  {agrees:>6}")
+            print(f"new / old: first call {rows['new']['first'] / rows['old']['first']:.2f}x, "
+                  f"repeated {rows['new']['best'] / rows['old']['best']:.3f}x "
+                  f"(first calls include importing scipy.ndimage / scipy.sparse.csgraph)")
 
-        obs_file = str(Path(tmp) / "obs.pt")
-        _run(_OPTIMISER, "save", obs_file)
-        print("\nLearned observer: build (or load) + one prediction, then the first online update; seconds")
-        hdr = f"{'case':<36}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}"
-        print(hdr)
-        print("-" * len(hdr))
-        cases = (("eager", "old: Adam() at construction"), ("foreach", "Adam(foreach=False) at construction"),
-                 ("lazy", "new: optimiser on first update"), ("load-eager", "old: load + predict"),
-                 ("load", "new: load + predict"))
-        res = {}
-        for case, label in cases:
-            r = _best(_OPTIMISER, args.repeat, case, obs_file)
-            res[case] = r
-            print(f"{label:<36}{r['ready']:14.3f}{'imported' if r['dynamo'] else 'not imported':>15}{r['update']:14.3f}")
-        print(f"(import torch, not timed above: {min(r['torch'] for r in res.values()):.2f} s; the first update of "
-              f"the new observer creates the optimiser and pays the torch._dynamo import then)")
+        if "observer" in only:
+            obs_file = str(Path(tmp) / "obs.pt")
+            _run(_OPTIMISER, "save", obs_file)
+            print("\nLearned observer: build (or load) + one prediction, then the first online update; seconds")
+            hdr = f"{'case':<40}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}{'total':>8}"
+            print(hdr)
+            print("-" * len(hdr))
+            cases = (("build-eager", "build: torch Adam at construction"), ("build-lazy", "build: torch Adam on first update"),
+                     ("build-new", "build: observers.optim.Adam"), ("load-eager", "load: torch Adam at construction"),
+                     ("load-lazy", "load: torch Adam on first update"), ("load-new", "load: observers.optim.Adam"))
+            res = {}
+            for case, label in cases:
+                r = _best(_OPTIMISER, args.repeat, case, obs_file)
+                res[case] = r
+                print(f"{label:<40}{r['ready']:14.3f}{'imported' if r['dynamo'] else 'not imported':>15}"
+                      f"{r['update']:14.3f}{r['total']:8.3f}")
+            print(f"(import torch, not timed above: {min(r['torch'] for r in res.values()):.2f} s; torch._dynamo imported "
+                  f"by the end: " + ", ".join(f"{c} {'yes' if r['dynamo_after'] else 'no'}" for c, r in res.items()) + ")")
+
+        if "rdpp" in only:
+            cache = args.rdpp_cache or Path(tmp) / "cache"
+            out = Path(tmp) / "run.jsonl"
+            t = time.perf_counter()
+            _rdpp_seconds("new", cache, out)  # the first run: pretrains the observer unless cached already
+            print(f"\nA second 'python -m dpp rdpp --scenario standard-49 --method am --episodes 1 --observer lstm "
+                  f"--cache-dir D' (observer cached by a first run, {time.perf_counter() - t:.1f} s); wall seconds of "
+                  f"the fresh process, start to the end of episode 0")
+            walls = {"torch": [], "new": []}
+            for _ in range(args.repeat):  # interleaved: the machine's load drifts
+                for mode in walls:
+                    walls[mode].append(_rdpp_seconds(mode, cache, out))
+            for mode, label in (("torch", "torch.optim.Adam (before)"), ("new", "observers.optim.Adam (now)")):
+                w = walls[mode]
+                print(f"{label:<30} best {min(w):6.2f}   all " + " ".join(f"{x:.2f}" for x in w))
     return 0
 
 

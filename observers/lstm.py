@@ -46,6 +46,8 @@ from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
+from .optim import SGD, Adam
+
 __all__ = [
     "FEATURE_GROUPS",
     "FILE_FORMAT",
@@ -337,11 +339,10 @@ class LSTMObserver:
     ----------
     net : GoalScoringLSTM
         The torch module (CPU, float32).
-    optimizer : torch.optim.Optimizer
-        The online-update optimiser (``config.update_optimizer``), created on first use: creating any
-        torch optimiser imports ``torch._dynamo`` (about 1.6 s; torch 2.x does it in
-        ``Optimizer.add_param_group`` whatever ``foreach``/``fused`` say), which an observer that only
-        predicts never needs.  A state loaded from a file is applied when it is created.
+    optimizer : observers.optim.Adam or observers.optim.SGD
+        The online-update optimiser (``config.update_optimizer``).  These give ``torch.optim.Adam`` /
+        ``torch.optim.SGD``'s numbers bit for bit and their state-dict format, without the
+        ``torch._dynamo`` import (seconds) that building or stepping any ``torch.optim`` optimiser costs.
     n_updates : int
         Online updates applied so far.
     info : dict
@@ -368,8 +369,7 @@ class LSTMObserver:
             torch.manual_seed(c.seed)
             self.net = GoalScoringLSTM(n_step_features(c.features, problem.n_goals), problem.n_goals, c.hidden, c.layers, c.head_hidden)
         self.net.eval()
-        self._optimizer: torch.optim.Optimizer | None = None
-        self._optimizer_state: dict | None = None  # from a file, applied when the optimiser is created
+        self.optimizer = self._make_optimizer()
         self.n_updates = 0
         self.info: dict = {}
         self._rng = np.random.default_rng(c.seed)
@@ -378,31 +378,10 @@ class LSTMObserver:
         self._rehearsal_cells: tuple[np.ndarray, ...] = ()
 
     # -- construction helpers ------------------------------------------------------------------
-    def _make_optimizer(self) -> torch.optim.Optimizer:
+    def _make_optimizer(self) -> Adam | SGD:
         if self.config.update_optimizer == "sgd":
-            return torch.optim.SGD(self.net.parameters(), lr=self.config.update_lr)
-        return torch.optim.Adam(self.net.parameters(), lr=self.config.update_lr)
-
-    @property
-    def optimizer(self) -> torch.optim.Optimizer:
-        """The online-update optimiser, created (and given its saved state) on first access."""
-        if self._optimizer is None:
-            opt = self._make_optimizer()
-            if self._optimizer_state is not None:
-                try:
-                    opt.load_state_dict(self._optimizer_state)
-                except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-                    raise TrainingError(
-                        f"the saved optimiser state does not fit this observer ({type(exc).__name__}: {exc})"[:300]
-                    ) from None
-            self._optimizer, self._optimizer_state = opt, None
-        return self._optimizer
-
-    def _optimizer_state_dict(self) -> dict:
-        """What :meth:`save` stores: the optimiser's state, the pending one, or ``{}`` (a fresh optimiser)."""
-        if self._optimizer is not None:
-            return self._optimizer.state_dict()
-        return self._optimizer_state if self._optimizer_state is not None else {}
+            return SGD(self.net.parameters(), lr=self.config.update_lr)
+        return Adam(self.net.parameters(), lr=self.config.update_lr)
 
     def with_config(self, **changes) -> "LSTMObserver":
         """A copy with other online-update settings (same weights; architecture fields cannot change).
@@ -417,7 +396,7 @@ class LSTMObserver:
             raise TrainingError(f"cannot change architecture fields {sorted(arch)} of a trained observer")
         new = self.clone()
         new.config = LSTMObserverConfig.from_dict({**self.config.to_dict(), **changes})
-        new._optimizer, new._optimizer_state = None, None  # a fresh optimiser with the new settings
+        new.optimizer = new._make_optimizer()  # a fresh optimiser with the new settings
         new._rng = np.random.default_rng(new.config.seed)
         return new
 
@@ -609,7 +588,7 @@ class LSTMObserver:
             "config": self.config.to_dict(),
             "problem": self._problem_record(),
             "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
-            "optimizer": self._optimizer_state_dict(),
+            "optimizer": self.optimizer.state_dict(),
             "n_updates": int(self.n_updates),
             "rng_state": _plain_rng_state(self._rng.bit_generator.state),
             "info": _plain(self.info),
@@ -683,12 +662,12 @@ class LSTMObserver:
             obs = cls(problem, config)
             obs.net.load_state_dict(payload["state_dict"])
             opt_state = payload["optimizer"]
-            if opt_state:  # {}: saved before any update, a fresh optimiser
-                groups = opt_state["param_groups"]
-                n_params = len(list(obs.net.parameters()))
-                if not (isinstance(opt_state["state"], dict) and len(groups) == 1 and len(groups[0]["params"]) == n_params):
-                    raise ObserverFileError(f"{path}: the optimiser state does not match the network (corrupt file)")
-                obs._optimizer_state = opt_state
+            if opt_state:  # {}: saved (by older versions) before any update, a fresh optimiser
+                try:
+                    # files saved with torch.optim.Adam / SGD states load too (the same format)
+                    obs.optimizer.load_state_dict(opt_state)
+                except TrainingError as exc:
+                    raise ObserverFileError(f"{path}: the optimiser state does not match the network ({exc})"[:300]) from None
             obs.n_updates = int(payload["n_updates"])
             if "rng_state" in payload:
                 obs._rng.bit_generator.state = _restore_rng_state(payload["rng_state"])

@@ -38,6 +38,7 @@ from planners.fields import problem_fields
 from planners.honest import honest_path
 
 from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
+from .optim import Adam
 
 __all__ = [
     "ACCURACY_FRACTIONS",
@@ -419,7 +420,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
 
     t1 = time.perf_counter()
     gen = torch.Generator().manual_seed(int(tc.seed))
-    opt = torch.optim.Adam(obs.net.parameters(), lr=tc.lr)
+    opt = Adam(obs.net.parameters(), lr=tc.lr)  # torch.optim.Adam's numbers, without its torch._dynamo import
     best = (math.inf, 0, {k: v.clone() for k, v in obs.net.state_dict().items()}, None)
     train_hist: list[float] = []
     held_hist: list[float] = []

@@ -356,9 +356,10 @@ def test_batch_nll_ignores_padding_rows():
     assert float(again) == pytest.approx(float(got), rel=1e-12)
 
 
-def test_an_observer_that_only_predicts_never_imports_torch_dynamo(tmp_path):
-    # Creating a torch optimiser imports torch._dynamo (seconds); the observer creates its optimiser on
-    # the first update only.  A fresh process tells whether anything imported it.
+def test_the_observer_never_imports_torch_dynamo(tmp_path):
+    # Building or stepping any torch.optim optimiser imports torch._dynamo (seconds); the observer's
+    # optimisers (observers.optim) do not.  Pretraining, predictions, updates, save and load of an
+    # updated observer in a fresh process: nothing may import it.
     import subprocess
     import sys
     from pathlib import Path
@@ -367,19 +368,22 @@ def test_an_observer_that_only_predicts_never_imports_torch_dynamo(tmp_path):
         "import sys\n"
         "from dpp import GridMap, Problem, Trajectory\n"
         "from observers.lstm import LSTMObserver, LSTMObserverConfig\n"
-        "p = Problem(GridMap.from_string('.....'), (2, 0), [(4, 0), (0, 0)])\n"
+        "from observers.pretrain import DataConfig, TrainConfig, pretrain\n"
+        "p = Problem(GridMap.from_string('.....\\n.....'), (2, 0), [(4, 0), (0, 0)])\n"
         "walk = Trajectory.from_cells([(2, 0), (3, 0), (4, 0)])\n"
-        "obs = LSTMObserver(p, LSTMObserverConfig(hidden=4, head_hidden=4))\n"
+        "cfg = LSTMObserverConfig(hidden=4, head_hidden=4, rehearsal_ratio=1)\n"
+        "obs, _ = pretrain(p, cfg, DataConfig(n_honest=3, n_noisy=3, n_varied=2), TrainConfig(epochs=1))\n"
         "obs.posterior(walk)\n"
+        "obs.update(walk, 0)\n"
         f"obs.save({str(tmp_path / 'o.pt')!r})\n"
         f"back = LSTMObserver.load({str(tmp_path / 'o.pt')!r}, p)\n"
-        "back.posterior(walk)\n"
-        "print('before update', 'torch._dynamo' in sys.modules)\n"
+        "back.update(walk, 1)\n"
+        "print('dynamo imported:', 'torch._dynamo' in sys.modules)\n"
     )
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True,
                          env={**__import__("os").environ, "PYTHONPATH": str(root)}).stdout
-    assert "before update False" in out  # (an update creates the optimiser and imports it: not run here)
+    assert "dynamo imported: False" in out
 
 
 def test_saved_before_any_update_resumes_like_a_fresh_observer(tmp_path):
@@ -399,3 +403,37 @@ def test_saved_before_any_update_resumes_like_a_fresh_observer(tmp_path):
     again.update(walk, 1)
     for (k, v), (_, w) in zip(obs.net.state_dict().items(), again.net.state_dict().items()):
         assert torch.equal(v, w), k
+
+
+def test_files_with_a_torch_optim_state_load_and_go_on_identically(tmp_path):
+    # Observer files written while the observer used torch.optim.Adam hold torch's state dict; they
+    # load into observers.optim.Adam, and the next update equals torch.optim.Adam's continuation.
+    p = _small_problem()
+    old = LSTMObserver(p, LSTMObserverConfig(hidden=4, head_hidden=4))
+    old.optimizer = torch.optim.Adam(old.net.parameters(), lr=old.config.update_lr)  # the old observer
+    walk = honest_path(p)
+    old.update(walk, 0)
+    old.update(am_path(p), 1)
+    old.save(tmp_path / "old.pt")
+    back = LSTMObserver.load(tmp_path / "old.pt", p)
+    assert type(back.optimizer).__module__ == "observers.optim"
+    assert back.optimizer.state_dict()["state"][0]["step"].item() == 2.0
+    assert old.update(walk, 1) == back.update(walk, 1)
+    for (k, v), (_, w) in zip(old.net.state_dict().items(), back.net.state_dict().items()):
+        assert torch.equal(v, w), k
+    # and what the observer saves now loads into torch.optim.Adam
+    back.save(tmp_path / "new.pt")
+    state = torch.load(tmp_path / "new.pt", weights_only=True)["optimizer"]
+    torch.optim.Adam(back.net.parameters()).load_state_dict(state)
+
+
+def test_a_corrupt_optimiser_state_is_an_observer_file_error(tmp_path):
+    p = _small_problem()
+    obs = LSTMObserver(p, LSTMObserverConfig(hidden=4, head_hidden=4))
+    obs.update(honest_path(p), 0)
+    obs.save(tmp_path / "o.pt")
+    payload = torch.load(tmp_path / "o.pt", weights_only=True)
+    payload["optimizer"]["state"][0]["exp_avg"] = torch.zeros(2, 2)
+    torch.save(payload, tmp_path / "bad.pt")
+    with pytest.raises(ObserverFileError, match="optimiser state does not match"):
+        LSTMObserver.load(tmp_path / "bad.pt", p)
