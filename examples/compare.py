@@ -1,19 +1,25 @@
 """Compare the deceptive planners on one problem: cost, deceptiveness, steps after LDP, time.
 
-    python examples/compare.py                       # built-in scenario standard-49 (seconds)
+    python examples/compare.py                       # built-in scenario standard-49 (seconds): out/compare.png
     python examples/compare.py --scenario standard-100 --observer deam
     python examples/compare.py --map dpp/data/drl/49_low.map --start 32,38 --goals 23,3 11,9 44,30
-    python examples/compare.py --repeated            # + the repeated comparison (RDPP, a few minutes)
+    python examples/compare.py --json --out results  # results/compare.png and results/compare.json
+    python examples/compare.py --repeated            # + the repeated comparison (RDPP, a few minutes): out/repeated/
     python examples/compare.py --paper --jobs 2      # + the paper's 400 episodes x 5 seeds
 
 Single shot: runs honest, AM, DEAM and Masters & Sardina ds1-ds4, prints a table (cost ratio,
 P(true goal) at 25/50/75 % of the path, steps after the last deceptive point, planning time) and
 writes one PNG with the paths and the P(true goal) curves under the chosen cost-based observer.
 
+Everything goes under one folder, ``--out DIR`` (default ``out``; created if missing, its parent must
+exist): ``DIR/compare.png``, ``DIR/compare.json`` (``--json``; ``--json FILE`` writes the table to FILE
+instead) and, with ``--repeated``, ``DIR/repeated/`` (records, observers, figures).  The older form
+``--out FILE.png`` still names the figure itself (its folder must exist; the other outputs go next to it).
+
 Repeated (``--repeated`` / ``--paper``): honest, AM, DEAM and ds4 for K episodes of the RDPP protocol
 against the learned LSTM observer, which is fine-tuned after every episode; writes the paper's
 Figure 5 panels as PNGs (``--learned-observer`` picks it; see ``examples/rdpp_compare.py``, whose options ``--episodes``, ``--seeds``,
-``--jobs``, ``--out-dir``, ``--methods``, ``--rehearsal``, ... are passed through).
+``--jobs``, ``--out-dir`` (default ``DIR/repeated``), ``--methods``, ``--rehearsal``, ... are passed through).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from dpp.cli.common import COST_OBSERVERS, METHODS, add_problem_args, make_cost_observer, make_planner, problem_from_args  # noqa: E402
+from dpp.cli.common import output_dir, output_file  # noqa: E402
 from dpp.errors import DPPError  # noqa: E402
 from dpp.metrics import steps_after_ldp  # noqa: E402
 from dpp.plotting import plot_paths  # noqa: E402
@@ -73,8 +80,11 @@ def main(argv=None) -> int:
     add_problem_args(parser)
     parser.add_argument("--observer", default="am", choices=COST_OBSERVERS, help="cost-based observer (default am)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default="compare.png", help="PNG to write (default compare.png)")
-    parser.add_argument("--json", metavar="FILE", help="also write the table as JSON")
+    parser.add_argument("--out", default="out", metavar="DIR",
+                        help="output folder: compare.png, compare.json (--json), repeated/ (--repeated); created if "
+                        "missing, its parent must exist (default out; a FILE.png names the figure itself, the older form)")
+    parser.add_argument("--json", nargs="?", const=True, default=None, metavar="FILE",
+                        help="also write the table as JSON: DIR/compare.json, or FILE if given")
     parser.add_argument("--repeated", action="store_true",
                         help="also run the repeated comparison against the learned observer (a few minutes)")
     parser.add_argument("--paper", action="store_true", help="the repeated comparison at the paper's 400 episodes x 5 seeds")
@@ -87,6 +97,7 @@ def main(argv=None) -> int:
     if not (args.scenario or args.map):
         args.scenario = "standard-49"
     try:
+        out_dir, png, table = _output_paths(args)  # checked before the work
         problem = problem_from_args(args)
         rows, paths, curves = compare(problem, args.observer, args.seed)
     except DPPError as exc:
@@ -98,18 +109,37 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"{r['method']:<8}{r['steps']:>6}{r['cost']:>9.2f}{r['cost_ratio']:>7.3f}{r['p_true_25']:>7.2f}"
               f"{r['p_true_50']:>7.2f}{r['p_true_75']:>7.2f}{r['steps_after_ldp']:>6}{r['planning_ms']:>9.2f}")
-    plot_paths(args.out, problem.grid, problem.goals, problem.true_goal, problem.start, paths, curves,
+    plot_paths(png, problem.grid, problem.goals, problem.true_goal, problem.start, paths, curves,
                title=f"{problem.name or problem.grid.name}: paths (observer: {args.observer})")
-    print(f"wrote {args.out}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+    print(f"wrote {png}")
+    if table is not None:
+        table.write_text(json.dumps(rows, indent=1))
+        print(f"wrote {table}")
     if repeated:
         import rdpp_compare
 
         print()
         extra = ["--observer", args.learned_observer] + (["--paper"] if args.paper else [])
-        return rdpp_compare.main(_problem_argv(args) + passthrough + extra)
+        # DIR/repeated unless the passed-through options name another --out-dir (the last one wins)
+        return rdpp_compare.main(_problem_argv(args) + ["--out-dir", str(out_dir / "repeated")] + passthrough + extra)
     return 0
+
+
+def _output_paths(args) -> tuple[Path, Path, Path | None]:
+    """The output folder, the figure and the JSON table (None without ``--json``), by the CLI's one rule."""
+    if args.out.lower().endswith(".png"):  # the older form: --out names the figure
+        png = output_file(args.out, "--out")
+        out_dir = png.parent
+    else:
+        out_dir = output_dir(args.out, "--out")
+        png = out_dir / "compare.png"
+    if args.json is None:
+        table = None
+    elif args.json is True:
+        table = out_dir / "compare.json"
+    else:
+        table = output_file(args.json, "--json")
+    return out_dir, png, table
 
 
 def _problem_argv(args) -> list[str]:

@@ -7,8 +7,8 @@
 For every seed, one LSTM observer is pretrained on non-deceptive trajectories of the map (seeded by
 the seed, saved in the output folder and reused on a rerun); every agent then faces its own copy of
 that observer for K episodes of the RDPP protocol (:func:`dpp.game.protocol.run_rdpp`; prefixes of 40–60 %),
-the records streaming to ``OUT/METHOD-seedS.jsonl`` (a finished file is read back, an unfinished one
-resumed).  Writes the four panels of Figure 5 as PNGs:
+the records streaming to ``OUT/METHOD-seedS.jsonl`` (``--out-dir OUT`` or ``--out OUT``, default
+``out/rdpp_compare``; a finished file is read back, an unfinished one resumed).  Writes the four panels of Figure 5 as PNGs:
 
 * ``fig5a_p_true_over_episodes.png``: P(G* | ζ) per episode, ζ the observed prefix (moving average);
 * ``fig5b_last_episode.png``: P(G* | ζ) along the last episode's path (observer before its last
@@ -48,6 +48,8 @@ from dpp.game.protocol import EpisodeRecord, header_differences, read_records, r
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
 
 DEFAULT_METHODS = ("honest", "am", "deam", "ds4")
+#: Where the records, observers and figures go by default (``--out-dir`` / ``--out``).
+DEFAULT_OUT_DIR = "out/rdpp_compare"
 
 
 def _observer_file(problem: Problem, seed: int, out_dir: Path, spec: str, log) -> Path:
@@ -100,7 +102,7 @@ def repeated_comparison(
     methods=DEFAULT_METHODS,
     episodes: int = 100,
     seeds=(0, 1),
-    out_dir: str | Path = "rdpp_compare_out",
+    out_dir: str | Path = "out/rdpp_compare",
     observer: str = "lstm",
     update: dict | None = None,
     prefix_range=(0.4, 0.6),
@@ -118,7 +120,8 @@ def repeated_comparison(
     episodes : int
     seeds : sequence of int
     out_dir : path
-        Record files, cached observers and figures.
+        Record files, cached observers and figures; created if missing, its parent must exist
+        (:func:`dpp.cli.common.output_dir`).
     observer : str
         ``"lstm"`` (pretrain one per seed), ``"lstm-quick"`` or a saved observer file (all seeds).
     update : dict, optional
@@ -129,8 +132,9 @@ def repeated_comparison(
     import torch
 
     torch.set_num_threads(1)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from dpp.cli.common import output_dir
+
+    out = output_dir(out_dir, "--out-dir")
     obs_files = {s: str(_observer_file(problem, s, out, observer, log)) for s in seeds}
     tasks = [
         {"problem": problem, "method": m, "seed": s, "episodes": int(episodes), "observer": obs_files[s],
@@ -286,7 +290,7 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
 
 
 def main(argv=None) -> int:
-    from dpp.cli.common import add_problem_args, problem_from_args
+    from dpp.cli.common import add_problem_args, output_dir, problem_from_args
     from dpp.cli.rdpp import parse_prefix
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -302,7 +306,8 @@ def main(argv=None) -> int:
                         help="pretraining paths rehearsed per online update (default 4; 0 = the paper's literal protocol)")
     parser.add_argument("--prefix", default="0.4,0.6")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
-    parser.add_argument("--out-dir", default="rdpp_compare_out", help="records, observers and PNGs (default rdpp_compare_out)")
+    parser.add_argument("--out-dir", "--out", dest="out_dir", default=DEFAULT_OUT_DIR, metavar="DIR",
+                        help=f"records, observers and PNGs; created if missing, its parent must exist (default {DEFAULT_OUT_DIR})")
     args = parser.parse_args(argv)
     if not (args.scenario or args.map):
         args.scenario = "standard-49"
@@ -310,6 +315,9 @@ def main(argv=None) -> int:
         args.episodes, args.seeds = 400, "0,1,2,3,4"
     try:
         problem = problem_from_args(args)
+        if args.out_dir == DEFAULT_OUT_DIR:  # the default's parent is the examples' output root: made too
+            output_dir(Path(DEFAULT_OUT_DIR).parent, "--out-dir")
+        output_dir(args.out_dir, "--out-dir")  # checked before the work
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
         from dpp.cli.rdpp import RDPP_REHEARSAL

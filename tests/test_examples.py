@@ -1,8 +1,10 @@
-"""The main job runs end to end and writes its PNG."""
+"""The main job runs end to end and writes its outputs under one folder (``--out DIR``)."""
 
 import importlib.util
 import json
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -16,23 +18,57 @@ def _load(name):
 
 def test_compare_runs_every_planner_and_writes_png(tmp_path, capsys):
     compare = _load("compare")
-    png, table = tmp_path / "c.png", tmp_path / "c.json"
-    assert compare.main(["--out", str(png), "--json", str(table)]) == 0
-    rows = json.loads(table.read_text())
+    out = tmp_path / "o"  # created (its parent exists)
+    assert compare.main(["--out", str(out), "--json"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["compare.json", "compare.png"]
+    rows = json.loads((out / "compare.json").read_text())
     assert [r["method"] for r in rows] == ["honest", "am", "deam", "ds1", "ds2", "ds3", "ds4"]
     assert abs(rows[0]["cost_ratio"] - 1.0) < 1e-12
     assert all(r["cost_ratio"] >= 1.0 - 1e-12 for r in rows)
-    assert png.read_bytes()[:4] == b"\x89PNG"
-    out = capsys.readouterr().out
-    assert "ds4" in out and "P@50%" in out
+    assert (out / "compare.png").read_bytes()[:4] == b"\x89PNG"
+    printed = capsys.readouterr().out
+    assert "ds4" in printed and "P@50%" in printed
+    assert f"wrote {out / 'compare.png'}" in printed
+
+
+_TINY = ["--map", "empty", "--start", "1,1", "--goals", "6,6", "1,6"]  # a small map: the outputs, not the planners
+
+
+def test_compare_keeps_the_older_file_forms(tmp_path, monkeypatch):
+    compare = _load("compare")
+    monkeypatch.chdir(tmp_path)
+    png, table = tmp_path / "c.png", tmp_path / "t" / "c.json"
+    table.parent.mkdir()
+    assert compare.main(_TINY + ["--out", str(png), "--json", str(table)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG" and json.loads(table.read_text())[0]["method"] == "honest"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.png", "t"]  # nothing else, no out/
+    # the default folder is ./out, created in the working directory
+    assert compare.main(_TINY) == 0
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["compare.png"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--out", "{tmp}/missing/o"], "folder '{tmp}/missing' does not exist"),
+    (["--out", "{tmp}/missing/c.png"], "folder '{tmp}/missing' does not exist"),
+    (["--json", "{tmp}/missing/c.json", "--out", "{tmp}/o"], "--json '{tmp}/missing/c.json'"),
+    (["--out", "{tmp}/file"], "is a file; give a folder"),
+])
+def test_compare_refuses_output_paths_by_the_one_rule(tmp_path, capsys, argv, message):
+    compare = _load("compare")
+    (tmp_path / "file").write_text("x")
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert compare.main(_TINY + argv) == 2
+    assert message.format(tmp=tmp_path) in capsys.readouterr().err
+    assert not (tmp_path / "missing").exists()
 
 
 def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, capsys):
     compare = _load("compare")
-    out = tmp_path / "rq"
-    argv = ["--out", str(tmp_path / "c.png"), "--repeated", "--episodes", "4", "--seeds", "0",
-            "--methods", "honest,am", "--learned-observer", "lstm-quick", "--out-dir", str(out)]
+    out = tmp_path / "o" / "repeated"  # under --out DIR by default
+    argv = ["--out", str(tmp_path / "o"), "--repeated", "--episodes", "4", "--seeds", "0",
+            "--methods", "honest,am", "--learned-observer", "lstm-quick"]
     assert compare.main(argv) == 0
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["compare.png", "repeated"]
     pngs = sorted(p.name for p in out.glob("fig5*.png"))
     assert pngs == ["fig5a_p_true_over_episodes.png", "fig5b_last_episode.png", "fig5c_cost_ratio.png",
                     "fig5d_steps_after_ldp.png"]
@@ -47,3 +83,16 @@ def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, 
     assert compare.main(argv + ["--rehearsal", "0"]) == 2
     assert "different observer_settings" in capsys.readouterr().err
     assert (out / "honest-seed0.jsonl").read_bytes() == before
+
+
+def test_rdpp_compare_writes_under_out_by_default_and_takes_out_as_an_alias(tmp_path, capsys, monkeypatch):
+    rdpp_compare = _load("rdpp_compare")
+    run = ["--episodes", "1", "--seeds", "0", "--methods", "honest", "--observer", "lstm-quick"]
+    missing = tmp_path / "missing" / "r"
+    assert rdpp_compare.main(["--out", str(missing)] + run) == 2  # refused before any work
+    assert f"--out-dir '{missing}'" in capsys.readouterr().err
+    assert not missing.parent.exists()
+    monkeypatch.chdir(tmp_path)
+    assert rdpp_compare.main(run) == 0  # ./out/rdpp_compare, ./out made too
+    assert (tmp_path / "out" / "rdpp_compare" / "summary.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
