@@ -11,15 +11,16 @@ Single shot: runs honest, AM, DEAM and Masters & Sardina ds1-ds4, prints a table
 P(true goal) at 25/50/75 % of the path, steps after the last deceptive point, planning time) and
 writes one PNG with the paths and the P(true goal) curves under the chosen cost-based observer.
 
-Everything goes under one folder, ``--out DIR`` (default ``out``; created if missing, its parent must
-exist): ``DIR/compare.png``, ``DIR/compare.json`` (``--json``; ``--json FILE`` writes the table to FILE
-instead) and, with ``--repeated``, ``DIR/repeated/`` (records, observers, figures).  The older form
-``--out FILE.png`` still names the figure itself (its folder must exist; the other outputs go next to it).
-
 Repeated (``--repeated`` / ``--paper``): honest, AM, DEAM and ds4 for K episodes of the RDPP protocol
 against the learned LSTM observer, which is fine-tuned after every episode; writes the paper's
 Figure 5 panels as PNGs (``--learned-observer`` picks it; see ``examples/rdpp_compare.py``, whose options ``--episodes``, ``--seeds``,
-``--jobs``, ``--out-dir`` (default ``DIR/repeated``), ``--methods``, ``--rehearsal``, ... are passed through).
+``--jobs``, ``--out-dir``, ``--methods``, ``--rehearsal``, ... are passed through).
+
+Everything goes under one folder, ``--out DIR`` (default ``out``; created if missing, its parent must
+exist): ``DIR/compare.png``, ``DIR/compare.json`` (``--json``; ``--json FILE`` writes the table to FILE
+instead) and, with ``--repeated``, ``DIR/repeated/`` (records, observers, figures; a passed-through
+``--out-dir`` picks another folder).  The older form ``--out FILE.png`` still names the figure itself
+(its folder must exist; the other outputs go next to it).
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@
 For every seed, one LSTM observer is pretrained on non-deceptive trajectories of the map (seeded by
 the seed, saved in the output folder and reused on a rerun); every agent then faces its own copy of
 that observer for K episodes of the RDPP protocol (:func:`dpp.game.protocol.run_rdpp`; prefixes of 40–60 %),
-the records streaming to ``OUT/METHOD-seedS.jsonl`` (``--out-dir OUT`` or ``--out OUT``, default
-``out/rdpp_compare``; a finished file is read back, an unfinished one resumed).  Writes the four panels of Figure 5 as PNGs:
+the records streaming to ``OUT/METHOD-seedS.jsonl`` (a finished file is read back, an unfinished one
+resumed).  Writes the four panels of Figure 5 as PNGs:
 
 * ``fig5a_p_true_over_episodes.png``: P(G* | ζ) per episode, ζ the observed prefix (moving average);
 * ``fig5b_last_episode.png``: P(G* | ζ) along the last episode's path (observer before its last
@@ -25,6 +25,9 @@ after LDP per method (mean ± standard deviation over seeds; the figures show co
 
 Torch runs single-threaded (much faster for this small network than two contending threads), so the
 numbers do not depend on ``--jobs``.
+
+Everything is written under ``OUT`` (``--out-dir OUT``, or ``--out OUT``; default ``out/rdpp_compare``),
+created if missing; its parent must exist (``out/`` is made for the default).
 """
 
 from __future__ import annotations
@@ -45,11 +48,12 @@ from dpp.errors import DPPError  # noqa: E402
 from dpp.problem import Problem  # noqa: E402
 from dpp.game.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
 
+#: Where the records, observers and figures go by default (``--out-dir`` / ``--out``).
+DEFAULT_OUT_DIR = "out/rdpp_compare"
+
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
 
 DEFAULT_METHODS = ("honest", "am", "deam", "ds4")
-#: Where the records, observers and figures go by default (``--out-dir`` / ``--out``).
-DEFAULT_OUT_DIR = "out/rdpp_compare"
 
 
 def _observer_file(problem: Problem, seed: int, out_dir: Path, spec: str, log) -> Path:
