@@ -28,6 +28,9 @@ after LDP per method (mean ± standard deviation over seeds; the figures show co
 
 Torch runs single-threaded (much faster for this small network than two contending threads), so the
 numbers do not depend on ``--jobs``.
+
+Everything is written under ``OUT`` (``--out-dir OUT``, or ``--out OUT``; default ``out/rdpp_compare``),
+created if missing; its parent must exist (``out/`` is made for the default).
 """
 
 from __future__ import annotations
@@ -47,6 +50,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dpp.errors import DPPError  # noqa: E402
 from dpp.problem import Problem  # noqa: E402
 from dpp.game.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
+
+#: Where the records, observers and figures go by default (``--out-dir`` / ``--out``).
+DEFAULT_OUT_DIR = "out/rdpp_compare"
 
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
 
@@ -103,7 +109,7 @@ def repeated_comparison(
     methods=DEFAULT_METHODS,
     episodes: int = 100,
     seeds=(0, 1),
-    out_dir: str | Path = "rdpp_compare_out",
+    out_dir: str | Path = "out/rdpp_compare",
     observer: str = "lstm",
     update: dict | None = None,
     prefix_range=(0.4, 0.6),
@@ -121,7 +127,8 @@ def repeated_comparison(
     episodes : int
     seeds : sequence of int
     out_dir : path
-        Record files, cached observers and figures.
+        Record files, cached observers and figures; created if missing, its parent must exist
+        (:func:`dpp.cli.common.output_dir`).
     observer : str
         ``"lstm"`` (pretrain one per seed), ``"lstm-quick"`` or a saved observer file (all seeds).
     update : dict, optional
@@ -132,8 +139,9 @@ def repeated_comparison(
     import torch
 
     torch.set_num_threads(1)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from dpp.cli.common import output_dir
+
+    out = output_dir(out_dir, "--out-dir")
     obs_files = {s: str(_observer_file(problem, s, out, observer, log)) for s in seeds}
     tasks = [
         {"problem": problem, "method": m, "seed": s, "episodes": int(episodes), "observer": obs_files[s],
@@ -289,7 +297,7 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
 
 
 def main(argv=None) -> int:
-    from dpp.cli.common import add_problem_args, problem_from_args
+    from dpp.cli.common import add_problem_args, output_dir, problem_from_args
     from dpp.cli.rdpp import parse_prefix
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -305,7 +313,8 @@ def main(argv=None) -> int:
                         help="pretraining paths rehearsed per online update (default 4; 0 = the paper's literal protocol)")
     parser.add_argument("--prefix", default="0.4,0.6")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
-    parser.add_argument("--out-dir", default="rdpp_compare_out", help="records, observers and PNGs (default rdpp_compare_out)")
+    parser.add_argument("--out-dir", "--out", dest="out_dir", default=DEFAULT_OUT_DIR, metavar="DIR",
+                        help=f"records, observers and PNGs; created if missing, its parent must exist (default {DEFAULT_OUT_DIR})")
     args = parser.parse_args(argv)
     if not (args.scenario or args.map):
         args.scenario = "standard-49"
@@ -313,6 +322,9 @@ def main(argv=None) -> int:
         args.episodes, args.seeds = 400, "0,1,2,3,4"
     try:
         problem = problem_from_args(args)
+        if args.out_dir == DEFAULT_OUT_DIR:  # the default's parent is the examples' output root: made too
+            output_dir(Path(DEFAULT_OUT_DIR).parent, "--out-dir")
+        output_dir(args.out_dir, "--out-dir")  # checked before the work
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
         from dpp.cli.rdpp import RDPP_REHEARSAL
