@@ -469,16 +469,17 @@ def _plain(obj):
 
 # -- factories by name (the registry of the repeated game refers to these by "module:function", so that
 # worker processes of the experiment runner can build the agents from a picklable reference) --------
-def make_naive(problem: Problem, seed: int = 0) -> NaiveAgent:
-    """The naive adapter with the default :class:`LearnerConfig`."""
-    return NaiveAgent(problem, LearnerConfig(), seed)
+def make_naive(problem: Problem, seed: int = 0, **overrides) -> NaiveAgent:
+    """The naive adapter with the default :class:`LearnerConfig`, changed by ``overrides`` (its fields)."""
+    return NaiveAgent(problem, LearnerConfig().replace(**overrides), seed)
 
 
-def make_demp(problem: Problem, seed: int = 0) -> DeMPAgent:
-    """DeMP (second-order meta-gradient) with the default :class:`LearnerConfig` (M = 2, α = 1e-3, β = 1e-4)."""
-    return DeMPAgent(problem, LearnerConfig(), seed)
+def make_demp(problem: Problem, seed: int = 0, **overrides) -> DeMPAgent:
+    """DeMP (second-order meta-gradient) with the default :class:`LearnerConfig` (M = 2, α = 1e-3, β = 1e-4),
+    changed by ``overrides`` (its fields, e.g. ``meta_episodes=4``)."""
+    return DeMPAgent(problem, LearnerConfig().replace(**overrides), seed)
 
 
-def make_demp_fo(problem: Problem, seed: int = 0) -> DeMPAgent:
-    """DeMP's first-order variant (the Hessian terms of the meta-gradient dropped)."""
-    return DeMPAgent(problem, LearnerConfig(first_order=True), seed)
+def make_demp_fo(problem: Problem, seed: int = 0, **overrides) -> DeMPAgent:
+    """DeMP's first-order variant (the Hessian terms of the meta-gradient dropped), changed by ``overrides``."""
+    return DeMPAgent(problem, LearnerConfig(first_order=True).replace(**overrides), seed)

@@ -11,7 +11,8 @@ from dataclasses import asdict, dataclass, fields
 
 from dpp.errors import TrainingError
 
-__all__ = ["LearnerConfig", "INITS"]
+__all__ = ["LearnerConfig", "INITS", "SETTING_ALIASES", "META_SETTINGS", "settings_from_strings", "naive_settings",
+           "demp_settings", "demp_fo_settings"]
 
 #: Teachers of the behaviour-cloning initialisation.
 INITS = ("am", "honest")
@@ -169,3 +170,93 @@ class LearnerConfig:
         d = asdict(self)
         d.update(changes)
         return LearnerConfig.from_dict(d)
+
+
+# -- settings written in a method name (``demp:M=4``; see dpp.game.registry) ------------------------
+#: Short names accepted in a method name besides the field names of :class:`LearnerConfig`.
+SETTING_ALIASES = {"M": "meta_episodes"}
+#: Settings of DeMP's meta level (refused for the naive adapter, which has none).
+META_SETTINGS = ("meta_episodes", "beta", "first_order")
+_TRUE, _FALSE = ("true", "1", "yes"), ("false", "0", "no")
+
+
+def _convert(name: str, text: str, default):
+    """``text`` as the type of the field's default (bool, int, float or str)."""
+    t = text.strip()
+    if isinstance(default, bool):
+        if t.lower() in _TRUE:
+            return True
+        if t.lower() in _FALSE:
+            return False
+        raise TrainingError(f"learner setting {name}={text!r} is invalid: must be true or false")
+    if isinstance(default, int):
+        try:
+            return int(t)
+        except ValueError:
+            raise TrainingError(f"learner setting {name}={text!r} is invalid: must be an integer") from None
+    if isinstance(default, float):
+        try:
+            return float(t)
+        except ValueError:
+            raise TrainingError(f"learner setting {name}={text!r} is invalid: must be a number") from None
+    if isinstance(default, str):
+        return t
+    raise TrainingError(f"learner setting {name} cannot be given in a method name; set it in Python "
+                        f"(LearnerConfig.replace)")
+
+
+def settings_from_strings(pairs: dict[str, str], refused: tuple[str, ...] = (), why: str = "",
+                          base: "LearnerConfig | None" = None) -> dict:
+    """Typed and validated :class:`LearnerConfig` overrides from the ``KEY=VALUE`` strings of a method name.
+
+    Parameters
+    ----------
+    pairs : dict str -> str
+        Keys are field names of :class:`LearnerConfig` or :data:`SETTING_ALIASES` (``M``).
+    refused : tuple of str
+        Fields this agent does not take (``why`` says why).
+    base : LearnerConfig, optional
+        The configuration the overrides apply to when validating (default ``LearnerConfig()``).
+
+    Returns
+    -------
+    dict
+        ``{field: value}``, typed as the field (int, float, bool or str).
+
+    Raises
+    ------
+    TrainingError
+        An unknown or refused key, a key given twice, a value of the wrong type or out of range
+        (the message names the key and the valid choices or range).
+    """
+    base = base or LearnerConfig()
+    defaults = base.to_dict()
+    out: dict = {}
+    for key, text in pairs.items():
+        name = SETTING_ALIASES.get(key, key)
+        if name not in defaults:
+            known = sorted(set(defaults) - {"warm_prefix"}) + sorted(SETTING_ALIASES)
+            raise TrainingError(f"unknown learner setting {key!r}; known: {', '.join(known)}")
+        if name in refused:
+            raise TrainingError(f"learner setting {key!r} does not apply here{why}")
+        if name in out:
+            raise TrainingError(f"learner setting {name} is given twice")
+        out[name] = _convert(name, text, defaults[name])
+    base.replace(**out)  # validates every value against its range (TrainingError names it)
+    return out
+
+
+def naive_settings(pairs: dict[str, str]) -> dict:
+    """:func:`settings_from_strings` for the naive adapter (no meta-level settings)."""
+    return settings_from_strings(pairs, META_SETTINGS, " (the naive agent has no meta level; use demp)")
+
+
+def demp_settings(pairs: dict[str, str]) -> dict:
+    """:func:`settings_from_strings` for DeMP."""
+    return settings_from_strings(pairs)
+
+
+def demp_fo_settings(pairs: dict[str, str]) -> dict:
+    """:func:`settings_from_strings` for DeMP's first-order variant (``first_order`` is fixed)."""
+    return settings_from_strings(pairs, ("first_order",), " (demp-fo is first-order by definition; use demp)",
+                                 LearnerConfig(first_order=True))

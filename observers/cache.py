@@ -39,12 +39,16 @@ from dpp.problem import Problem
 from .lstm import FILE_VERSION, LSTMObserver, LSTMObserverConfig, map_fingerprint
 from .pretrain import DataConfig, TrainConfig, pretrain
 
-__all__ = ["CHECK_VERSION", "default_cache_dir", "observer_configs", "observer_cache_key", "pretrained_observer",
-           "checked_observer"]
+__all__ = ["CHECK_VERSION", "CHECK_SUMMARY_KEYS", "default_cache_dir", "observer_configs", "observer_cache_key",
+           "pretrained_observer", "checked_observer", "cached_check", "check_summary"]
 
 #: Version of the cached check reports: bump it when the check's figures or suite change meaning, so
 #: that reports cached by older code are computed again.
 CHECK_VERSION = 2
+#: The entries of a check report that :func:`check_summary` keeps (what a run header records).
+CHECK_SUMMARY_KEYS = ("passed", "checks", "argmax_agreement", "argmax_agreement_by_kind", "entropy_spearman",
+                      "entropy_kendall", "tv_distance", "ece", "cost_observer", "n_trajectories", "n_prefixes",
+                      "observer_hash", "check_version", "check_seed", "thresholds")
 
 
 def default_cache_dir() -> Path:
@@ -244,26 +248,20 @@ def checked_observer(
     >>> report["passed"], report["observer_hash"] == key                                # doctest: +SKIP
     (True, True)
     """
-    from .rational import RationalThresholds, rational_check
+    from .rational import rational_check
 
     obs, key = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir, use_cache=use_cache, log=log,
                                    progress=progress)
-    wanted = {"observer_hash": key, "check_version": CHECK_VERSION, "check_seed": int(check_seed),
-              "thresholds": _json_safe(asdict(RationalThresholds()))}
+    wanted = _wanted(key, check_seed)
     path = None
     if use_cache:
-        folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-        path = folder / "observers" / f"{key}.check.json"
-        if path.is_file():
-            try:
-                record = json.loads(path.read_text())
-            except (OSError, ValueError):
-                record = None
-            if isinstance(record, dict) and all(record.get(k) == v for k, v in wanted.items()):
-                record["problem"] = problem.name or record.get("problem")
-                if log is not None:
-                    log(f"loaded the rational-observer check of {key} ({'passed' if record.get('passed') else 'FAILED'})")
-                return obs, key, record
+        path = _check_path(key, cache_dir)
+        record = _read_check(path, wanted)
+        if record is not None:
+            record["problem"] = problem.name or record.get("problem")
+            if log is not None:
+                log(f"loaded the rational-observer check of {key} ({'passed' if record.get('passed') else 'FAILED'})")
+            return obs, key, record
     t0 = time.perf_counter()
     report = rational_check(obs, problem, seed=int(check_seed))
     record = {**_json_safe(report.to_dict()), **wanted, "check_seconds": time.perf_counter() - t0}
@@ -283,3 +281,46 @@ def checked_observer(
                 f"or --no-cache"
             ) from None
     return obs, key, record
+
+
+def _wanted(key: str, check_seed: int) -> dict:
+    """What a cached check report must match to be reused."""
+    from .rational import RationalThresholds
+
+    return {"observer_hash": key, "check_version": CHECK_VERSION, "check_seed": int(check_seed),
+            "thresholds": _json_safe(asdict(RationalThresholds()))}
+
+
+def _check_path(key: str, cache_dir) -> Path:
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    return folder / "observers" / f"{key}.check.json"
+
+
+def _read_check(path: Path, wanted: dict) -> dict | None:
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if isinstance(record, dict) and all(record.get(k) == v for k, v in wanted.items()):
+        return record
+    return None
+
+
+def cached_check(problem: Problem, seed: int = 0, *, quick: bool = False, cache_dir: str | os.PathLike | None = None,
+                 check_seed: int = 0) -> dict | None:
+    """The cached check report that :func:`checked_observer` would reuse for these arguments, else None.
+
+    Neither trains nor checks: it tells whether :func:`checked_observer` will be quick (the observer
+    file must exist as well; see :func:`observer_cache_key`).
+    """
+    key = observer_cache_key(problem, *observer_configs(seed, quick), seed)
+    return _read_check(_check_path(key, cache_dir), _wanted(key, check_seed))
+
+
+def check_summary(report: dict) -> dict:
+    """The part of a check report (:func:`checked_observer`) that a run records: ``passed``, the
+    figures and their per-figure verdicts (``checks``), the thresholds and the report's identity;
+    without timings, so that it is the same every time the cached report is read."""
+    return {k: report[k] for k in CHECK_SUMMARY_KEYS if k in report}

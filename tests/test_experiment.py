@@ -309,3 +309,92 @@ def test_a_run_locked_by_a_live_writer_is_not_touched(tmp_path, monkeypatch):
     assert r.runs == 0 and "being written" in r.runs_failed[0]["error"] and not path.exists()
     r = run_experiment(SUITE, ["honest"], 1, 2, out, config=ExperimentConfig(observer="am"), workers=0)
     assert r.runs == 1 and len(read_records(path)[1]) == 2
+
+
+# -- the observer check behind each run ------------------------------------------------------------
+def test_every_run_records_its_observers_check(inline, cache):
+    """The header, the index, runs.csv and summary.json carry the cached check report of the run's observer."""
+    import csv
+
+    from observers.cache import cached_check, check_summary
+    from dpp.scenarios import builtin_problem
+
+    out, result = inline
+    problem = builtin_problem(SUITE)
+    rows = {(r["method"], int(r["seed"])): r for r in csv.DictReader((out / "runs.csv").open())}
+    passed = {}
+    for s in range(SEEDS):
+        report = cached_check(problem, s, quick=True, cache_dir=cache)
+        assert report is not None and report["observer_hash"]
+        passed[s] = report["passed"]
+        for m in METHODS:
+            header = read_records(run_file(out, RunSpec(SUITE, m, s)))[0]
+            assert header["observer_check"] == check_summary(report)
+            assert header["observer_check"]["observer_hash"] == header["observer_hash"]
+            assert "check_seconds" not in header["observer_check"]  # the same whenever the cache is read
+            assert result.index[RunSpec(SUITE, m, s).run_id]["observer_check"] == check_summary(report)
+            row = rows[m, s]
+            assert row["observer_check_passed"] == str(report["passed"]).lower()
+            assert float(row["observer_tv_distance"]) == report["tv_distance"]
+            assert float(row["observer_min_kind_agreement"]) == min(report["argmax_agreement_by_kind"].values())
+    oc = result.summary["observer_checks"]
+    n_failed = sum(not p for p in passed.values())
+    assert oc["checked"] and oc["observers"] == SEEDS and oc["failed"] == n_failed
+    assert oc["runs_flagged"] == n_failed * len(METHODS) and len(oc["failed_observers"]) == n_failed
+
+
+def _loose_or_impossible(monkeypatch, impossible: bool):
+    """Rational-check thresholds that every observer fails (or passes); the cached reports are redone."""
+    from dataclasses import dataclass
+
+    from observers import rational
+
+    value = 2.0 if impossible else -1.0
+
+    @dataclass(frozen=True)
+    class Thresholds(rational.RationalThresholds):
+        min_argmax_agreement: float = value
+        min_kind_argmax_agreement: float = value if impossible else -1.0
+        min_entropy_spearman: float = -2.0
+        min_entropy_kendall: float = -2.0
+        max_tv_distance: float = 2.0
+        max_ece: float = 2.0
+
+    monkeypatch.setattr(rational, "RationalThresholds", Thresholds)
+
+
+@pytest.mark.parametrize("impossible", [True, False])
+def test_a_run_behind_a_failed_check_is_run_flagged_and_warned_about(inline, cache, tmp_path, monkeypatch, capsys,
+                                                                     impossible):
+    # a cache of its own (the thresholds change the cached reports) with the pretrained observer in it
+    own = tmp_path / "cache"
+    shutil.copytree(cache / "observers", own / "observers")
+    _loose_or_impossible(monkeypatch, impossible)
+    out = tmp_path / "exp"
+    argv = ["experiment", "--suite", SUITE, "--methods", "honest", "--seeds", "1", "--episodes", "2",
+            "--observer", "lstm-quick", "--cache-dir", str(own), "--out", str(out), "--workers", "0", "--quiet"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    header, recs = read_records(run_file(out, RunSpec(SUITE, "honest", 0)))
+    assert len(recs) == 2  # run all the same
+    assert header["observer_check"]["passed"] is (not impossible)
+    assert header["observer_check"]["thresholds"]["max_ece"] == 2.0  # checked under these thresholds
+    oc = json.loads((out / "summary.json").read_text())["observer_checks"]
+    assert (oc["observers"], oc["failed"], oc["runs_flagged"]) == (1, int(impossible), int(impossible))
+    row = (out / "runs.csv").read_text().splitlines()[1]
+    assert (",false," in row) is impossible and (",true," in row) is (not impossible)
+    assert ("WARNING: 1 of 1 observer(s) failed the rational-observer check" in text) is impossible
+    if impossible:
+        assert "argmax_agreement" in oc["failed_observers"][0]["failed_checks"]
+    else:
+        assert "all 1 observer(s) passed" in text
+
+
+def test_cost_based_observers_are_not_checked(tmp_path):
+    r = run_experiment(SUITE, ["honest"], 1, 2, tmp_path / "exp", config=ExperimentConfig(observer="am"), workers=0)
+    oc = r.summary["observer_checks"]
+    assert oc["checked"] is False and "not checked" in oc["note"] and oc["failed"] == 0
+    header = read_records(run_file(tmp_path / "exp", RunSpec(SUITE, "honest", 0)))[0]
+    assert "observer_check" not in header
+    row = dict(zip(*[ln.split(",") for ln in (tmp_path / "exp" / "runs.csv").read_text().splitlines()]))
+    assert row["observer_check_passed"] == "" and row["observer_hash"] == ""

@@ -12,7 +12,7 @@ from dpp.suites import GOALS_PREFIX, SUITES
 from .common import CLIError, output_dir, print_json
 from .rdpp import parse_prefix
 
-__all__ = ["register", "format_tables"]
+__all__ = ["register", "format_tables", "observer_check_text"]
 
 _EPILOG = f"""\
 suites: {', '.join(SUITES)}, any problem name (standard-49, drl-13, drl-13/g2, ...), or {GOALS_PREFIX}NAME
@@ -26,7 +26,11 @@ examples:
 
 Each (method, problem, seed) is one run with its own JSON-lines file in OUT/runs/; rerunning the same
 command skips finished runs and resumes torn ones.  OUT/summary.json, summary.csv, runs.csv and
-initial_condition.csv hold the results.
+initial_condition.csv hold the results.  Each (problem, seed) observer is checked against AM's cost-based
+observer (the rational-observer check); a run behind an observer that fails it is run and flagged.
+
+Methods may carry settings: demp:M=4 is DeMP with M = 4 episodes per meta-update (run files
+demp_M=4-seedS.jsonl); keys are the fields of learners.LearnerConfig, M short for meta_episodes.
 """
 
 
@@ -42,7 +46,8 @@ def register(sub) -> None:
     )
     p.add_argument("--suite", required=True, help="suite name (see below)")
     p.add_argument("--methods", required=True, metavar="M,M,...",
-                   help=f"comma-separated agents: {', '.join(agent_methods())} (the paper's: {', '.join(PAPER_METHODS)})")
+                   help=f"comma-separated agents: {', '.join(agent_methods())} (the paper's: {', '.join(PAPER_METHODS)}); "
+                        "the learned ones take settings in the name, e.g. demp:M=1,demp:M=4 (NAME:KEY=VALUE[:KEY=VALUE])")
     p.add_argument("--seeds", required=True, type=int, metavar="N", help="seeds 0 .. N-1 per problem")
     p.add_argument("--episodes", required=True, type=int, metavar="K", help="episodes per run")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; its parent must exist)")
@@ -107,10 +112,31 @@ def format_tables(summary: dict) -> str:
                      f"{s['holds_on']}/{s['problems']}", _fmt(s["am_matched"]), _fmt(s["am_matched_minus_honest"]),
                      f"{s['holds_matched_on']}/{s['problems']}"])
         lines += _table(head, rows)
+    check_line = observer_check_text(summary)
+    if check_line:
+        lines.append("")
+        lines.append(check_line)
     if summary.get("missing"):
         lines.append(f"\n{len(summary['missing'])} run(s) not finished: {', '.join(summary['missing'][:10])}"
                      + (" ..." if len(summary["missing"]) > 10 else ""))
     return "\n".join(lines)
+
+
+def observer_check_text(summary: dict) -> str:
+    """One paragraph on the rational-observer checks behind the runs (a warning when one failed)."""
+    oc = summary.get("observer_checks")
+    if not oc:
+        return ""
+    if not oc.get("checked"):
+        return f"observer check: {oc.get('note', 'none')}"
+    if oc.get("failed"):
+        which = "; ".join(f"{f['problem']} seed {f['seed']} ({', '.join(f['failed_checks']) or '?'})"
+                          for f in oc["failed_observers"][:8]) + (" ..." if len(oc["failed_observers"]) > 8 else "")
+        return (f"WARNING: {oc['failed']} of {oc['observers']} observer(s) failed the rational-observer check: {which}; "
+                f"the {oc['runs_flagged']} run(s) behind them were run and are flagged "
+                f"(observer_check_passed = false in runs.csv)")
+    more = f" ({oc['unknown']} run(s) without a recorded check)" if oc.get("unknown") else ""
+    return f"rational-observer check: all {oc['observers']} observer(s) passed{more}"
 
 
 def _table(head: list[str], rows: list[list[str]]) -> list[str]:
@@ -145,6 +171,8 @@ def _cmd_experiment(args) -> int:
                             log=None if args.quiet else _log)
     if args.json:
         print_json(result.to_dict())
+        if result.summary.get("observer_checks", {}).get("failed"):
+            print(observer_check_text(result.summary), file=sys.stderr)
     else:
         print(format_tables(result.summary))
         print(f"\n{result.runs} run(s) done, {result.runs_skipped} skipped (finished before), "

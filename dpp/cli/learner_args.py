@@ -1,5 +1,8 @@
 """Command-line options of the learned agents (``--method naive``, ``demp`` and ``demp-fo``).
 
+The method name may carry settings too (``--method demp:M=4``; :mod:`dpp.game.registry`); they apply on
+top of the options, and a setting given both ways must agree.
+
 :func:`add_learner_args` adds the options to the ``rdpp`` / ``pirate`` parsers; :func:`register_learners`
 registers the three methods with :func:`dpp.game.registry.register_agent`, with the settings given on the
 command line (or the defaults of :class:`learners.LearnerConfig`).  Every setting is recorded in the
@@ -11,6 +14,8 @@ from __future__ import annotations
 import argparse
 
 from learners.config import INITS, LearnerConfig
+
+from dpp.errors import DPPError
 
 from .common import CLIError
 
@@ -56,10 +61,33 @@ def add_learner_args(parser: argparse.ArgumentParser) -> None:
                    help="DeMP's first-order variant (meta-gradient without the Hessian terms)")
 
 
+def _method_name(method: str | None) -> tuple[str | None, dict]:
+    """The agent name of ``--method`` and the settings written in it (``demp:M=4``), unvalidated."""
+    if method is None:
+        return None, {}
+    from dpp.game.registry import parse_method
+
+    return parse_method(method)
+
+
 def learner_config_from_args(args) -> LearnerConfig:
-    """The :class:`LearnerConfig` of the options given (CLIError on a bad value or a misplaced option)."""
+    """The :class:`LearnerConfig` of the options given (CLIError on a bad value or a misplaced option).
+
+    Settings written in the method name (``--method demp:M=4``) are applied later, by the registry; a
+    setting given both ways must agree.
+    """
+    from learners.config import settings_from_strings
+
     given = {k[len("learner_"):]: v for k, v in vars(args).items() if k.startswith("learner_") and v is not None}
-    method = getattr(args, "method", None)
+    method, in_name = _method_name(getattr(args, "method", None))
+    try:
+        typed = settings_from_strings(in_name) if in_name else {}
+    except DPPError:
+        typed = {}  # the registry reports a bad setting in the name, with the method's name
+    for name, value in typed.items():
+        if name in given and given[name] != value:
+            raise CLIError(f"{name} is given both in --method {args.method!r} ({value}) and as an option "
+                           f"({given[name]}); give it once")
     if given and method not in LEARNER_METHODS:
         raise CLIError(f"options of the learned agents ({', '.join(sorted(given))}) need --method naive or demp, "
                        f"not {method!r}")
@@ -83,13 +111,15 @@ def register_learners(args=None) -> None:
     config = LearnerConfig() if args is None else learner_config_from_args(args)
 
     def factory(cls_name: str, cfg: LearnerConfig):
-        def make(problem, seed):
+        def make(problem, seed, **overrides):  # overrides: the settings of a method name (demp:M=4)
             from learners import agents  # torch is imported only when a learned agent is made
 
-            return getattr(agents, cls_name)(problem, cfg, seed)
+            return getattr(agents, cls_name)(problem, cfg.replace(**overrides), seed)
 
         return make
 
-    register_agent("naive", factory("NaiveAgent", config))
-    register_agent("demp", factory("DeMPAgent", config))
-    register_agent("demp-fo", factory("DeMPAgent", config.replace(first_order=True)))
+    from learners.config import demp_fo_settings, demp_settings, naive_settings
+
+    register_agent("naive", factory("NaiveAgent", config), settings=naive_settings)
+    register_agent("demp", factory("DeMPAgent", config), settings=demp_settings)
+    register_agent("demp-fo", factory("DeMPAgent", config.replace(first_order=True)), settings=demp_fo_settings)

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from dpp.problem import Problem
 from dpp.game.protocol import run_rdpp, summarize
-from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_methods, make_agent,
-                               register_agent, with_update_settings)
+from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_factory, agent_methods,
+                               make_agent, register_agent, with_update_settings)
 
 from .common import COST_OBSERVERS, CLIError, add_problem_args, make_cost_observer, output_file, print_json, problem_from_args
 from .learner_args import add_learner_args, register_learners
@@ -135,7 +135,9 @@ def parse_interactions(text: str) -> list[int]:
 
 
 def _common_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", required=True, help=f"agent: {', '.join(agent_methods())}")
+    p.add_argument("--method", required=True,
+                   help=f"agent: {', '.join(agent_methods())}; the learned ones take settings in the name, "
+                        "NAME:KEY=VALUE[:KEY=VALUE], e.g. demp:M=4 (M = meta_episodes)")
     p.add_argument("--seed", type=int, default=0, help="the one seed of every random choice (default 0)")
     p.add_argument("--observer", default="lstm", metavar="FILE|NAME",
                    help="a saved observer file, 'lstm' (pretrain one here; default), 'lstm-quick', or a static "
@@ -222,8 +224,7 @@ def _setup(args, problem: Problem):
     torch.manual_seed(int(args.seed))
     prefix = parse_prefix(args.prefix)
     register_learners(args)
-    if args.method not in agent_methods():
-        raise CLIError(f"unknown method {args.method!r}; choose one of {', '.join(agent_methods())}")
+    agent_factory(args.method)  # an unknown method or bad settings in its name: one line, exit 2
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
                                 ("rehearsal_ratio", args.rehearsal)) if v is not None}
     agent = make_agent(args.method, problem, args.seed, deam_warmup=args.deam_warmup)

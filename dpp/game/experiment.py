@@ -13,12 +13,15 @@ Output folder ``DIR``
     last invocation (suite, problems, methods, seeds, episodes).  A folder holds one configuration;
     reruns may add problems, methods, seeds or episodes.
 ``runs/<problem>/<method>-seed<S>.jsonl``
-    One RDPP record file per run (``/`` in a problem name becomes ``_``).  Its header holds, besides the
-    protocol's fields, ``experiment`` (the run's identity: problem, method, seed, configuration),
-    ``observer_hash`` (the pretrained observer's cache key), and the ``host`` and ``pid`` of the process
-    that started it.
-``observers/<hash>.pt``
-    The pretrained observers (the default cache folder is ``DIR`` itself; see ``cache_dir``).
+    One RDPP record file per run (``/`` in a problem name becomes ``_``; a method name's settings
+    ``demp:M=4`` are written ``demp_M=4``, :func:`~dpp.game.registry.method_file_name`).  Its header
+    holds, besides the protocol's fields, ``experiment`` (the run's identity: problem, method, seed,
+    configuration), ``observer_hash`` (the pretrained observer's cache key), ``observer_check`` (the
+    summary of its rational-observer check, below), and the ``host`` and ``pid`` of the process that
+    started it.
+``observers/<hash>.pt``, ``observers/<hash>.check.json``
+    The pretrained observers and their full check reports (the default cache folder is ``DIR`` itself;
+    see ``cache_dir``).
 ``index.json``
     Per run: file, status, the host and process id that last ran it, wall time, the episodes found
     before it started (a resumed run), and its metrics.  A cache and a log: whether a run is finished
@@ -26,6 +29,19 @@ Output folder ``DIR``
 ``summary.json``, ``summary.csv``, ``runs.csv``, ``initial_condition.csv``
     The summary (:func:`summarize_experiment`): per method, suite-level means with 95 % percentile
     bootstrap intervals over runs (problems × seeds); per-run metrics; the initial condition.
+
+The observer behind each run is checked
+---------------------------------------
+A learned observer is pretrained once per (problem, seed) and checked there against AM's cost-based
+observer (:func:`observers.cache.checked_observer`: the rational-observer check of the paper's
+Assumption 1, :func:`observers.rational.rational_check`; the report is cached beside the observer).
+Every run records the check's summary (:func:`observers.cache.check_summary`: ``passed``, the
+figures and their verdicts) in its header as ``observer_check``; ``runs.csv`` has
+``observer_check_passed`` and the figures per run, and ``summary.json`` has ``observer_checks``: how
+many observers were checked and failed, and which runs they are behind.  A run whose observer fails
+the check is still run, and flagged (``observer_check_passed`` false); the command line warns.  A
+cost-based observer is not checked (it is the kind of observer the check measures against):
+``observer_checks`` says so and ``observer_check_passed`` is empty.
 
 Crash safety and resumption
 ---------------------------
@@ -80,7 +96,7 @@ from dpp.suites import suite_problems
 
 from .protocol import DEFAULT_STEP_CAP_FACTOR, PAPER_WINDOWS, EpisodeRecord, ResumeError, read_records, run_rdpp
 from .registry import (COST_OBSERVERS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, UnknownMethodError, agent_factory,
-                       make_cost_observer, with_update_settings)
+                       make_cost_observer, method_file_name, with_update_settings)
 from .stats import DEFAULT_RESAMPLES, alpha_averaged, mean_ci
 
 __all__ = [
@@ -95,7 +111,9 @@ __all__ = [
     "summarize_experiment",
     "run_file",
     "read_experiment",
+    "observer_checks",
     "METRICS",
+    "CHECK_COLUMNS",
 ]
 
 #: Format tag of ``experiment.json`` and of the ``experiment`` block in run headers.
@@ -193,7 +211,7 @@ class RunSpec:
         return f"{self.problem}|{self.method}|{self.seed}"
 
     def relpath(self) -> str:
-        return f"runs/{_slug(self.problem)}/{self.method}-seed{self.seed}.jsonl"
+        return f"runs/{_slug(self.problem)}/{method_file_name(self.method)}-seed{self.seed}.jsonl"
 
 
 def _slug(name: str) -> str:
@@ -301,17 +319,39 @@ def _observer_key(problem: Problem, seed: int, quick: bool) -> str:
 
 
 def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) -> dict:
-    """Pretrain (or find in the cache) the observer of ``(problem, seed)``; returns its key and where it ran."""
-    from observers.cache import pretrained_observer
+    """Pretrain and check (or find in the cache) the observer of ``(problem, seed)``; returns its key,
+    the check's summary and where it ran."""
+    from observers.cache import check_summary, checked_observer
 
     _one_thread()
     t0 = time.perf_counter()
     problem = builtin_problem(problem_name)
     key = _observer_key(problem, seed, quick)
     cached = (Path(cache_dir) / "observers" / f"{key}.pt").is_file()
-    _, got = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir)
+    _, got, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir)
     return {"observer_hash": got, "trained": not cached, "host": socket.gethostname(), "pid": os.getpid(),
-            "wall_s": time.perf_counter() - t0}
+            "wall_s": time.perf_counter() - t0, "observer_check": check_summary(report)}
+
+
+def _check_ready(problem: Problem, seed: int, quick: bool, cache_dir: str) -> bool:
+    """Whether the observer of ``(problem, seed)`` and its check report are both in the cache."""
+    from observers.cache import cached_check
+
+    key = _observer_key(problem, seed, quick)
+    return ((Path(cache_dir) / "observers" / f"{key}.pt").is_file()
+            and cached_check(problem, seed, quick=quick, cache_dir=cache_dir) is not None)
+
+
+def _check_line(check: dict | None) -> str:
+    """A few words on an observer's check for the log."""
+    if not check:
+        return "no rational-observer check"
+    figures = (f"argmax agreement {check.get('argmax_agreement', float('nan')):.2f}, entropy Spearman "
+               f"{check.get('entropy_spearman', float('nan')):.2f}, TV {check.get('tv_distance', float('nan')):.2f}")
+    if check.get("passed"):
+        return f"rational-observer check passed ({figures})"
+    failed = [k for k, ok in check.get("checks", {}).items() if not ok]
+    return f"rational-observer check FAILED on {', '.join(failed) or '?'} ({figures}); its runs are flagged"
 
 
 #: Seconds a run waits for the lock of its file (a killed writer may take a moment to die).
@@ -396,12 +436,13 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
         raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
     extra = {"experiment": identity, "host": socket.gethostname(), "pid": os.getpid()}
     if config.learned:
-        from observers.cache import pretrained_observer
+        from observers.cache import check_summary, checked_observer
 
-        observer, key = pretrained_observer(problem, spec.seed, quick=config.observer == "lstm-quick",
-                                            cache_dir=cache_dir)
+        observer, key, report = checked_observer(problem, spec.seed, quick=config.observer == "lstm-quick",
+                                                 cache_dir=cache_dir)
         observer = with_update_settings(observer, config.update_settings())
         extra["observer_hash"] = key
+        extra["observer_check"] = check_summary(report)
     else:
         observer = make_cost_observer(config.observer, problem)
     agent = factory(problem, spec.seed)
@@ -411,6 +452,7 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
                        on_episode=_stop_if_orphaned(runner_pid))
     return {"host": extra["host"], "pid": extra["pid"], "wall_s": time.perf_counter() - t0,
             "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
+            "observer_check": extra.get("observer_check"),
             "metrics": run_metrics(records[:episodes], problem, config.prefix_range)}
 
 
@@ -597,17 +639,79 @@ def _summary_csv(summary: dict) -> str:
     return buf.getvalue()
 
 
-def _runs_csv(run_results: dict[RunSpec, dict], index: dict) -> str:
+#: Columns of ``runs.csv`` from the observer check behind the run (empty: no check, a cost-based observer).
+CHECK_COLUMNS = ("observer_check_passed", "observer_argmax_agreement", "observer_min_kind_agreement",
+                 "observer_entropy_spearman", "observer_entropy_kendall", "observer_tv_distance", "observer_ece")
+
+
+def _check_row(check: dict | None) -> list:
+    if not check:
+        return [""] * len(CHECK_COLUMNS)
+    kinds = check.get("argmax_agreement_by_kind") or {}
+    vals = [check.get("argmax_agreement"), min(kinds.values()) if kinds else None, check.get("entropy_spearman"),
+            check.get("entropy_kendall"), check.get("tv_distance"), check.get("ece")]
+    return [str(bool(check.get("passed"))).lower()] + ["" if v is None else repr(float(v)) for v in vals]
+
+
+def _runs_csv(run_results: dict[RunSpec, dict], index: dict, checks: dict[RunSpec, dict | None] | None = None) -> str:
     table = _metric_table()
+    checks = checks or {}
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table))
+    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table) + ["observer_hash", *CHECK_COLUMNS])
     for spec in sorted(run_results, key=lambda s: (s.problem, s.method, s.seed)):
         r = run_results[spec]
         vals = [get(r) for _, get in table.values()]
-        w.writerow([spec.problem, spec.method, spec.seed, index.get(spec.run_id, {}).get("file", spec.relpath()),
-                    r.get("episodes")] + ["" if v is None else repr(float(v)) for v in vals])
+        entry = index.get(spec.run_id, {})
+        check = checks.get(spec)
+        w.writerow([spec.problem, spec.method, spec.seed, entry.get("file", spec.relpath()), r.get("episodes")]
+                   + ["" if v is None else repr(float(v)) for v in vals]
+                   + [entry.get("observer_hash") or (check or {}).get("observer_hash") or ""] + _check_row(check))
     return buf.getvalue()
+
+
+def observer_checks(checks: dict[RunSpec, dict | None], config: ExperimentConfig) -> dict:
+    """The ``observer_checks`` block of ``summary.json``: the rational-observer checks behind the runs.
+
+    Returns
+    -------
+    dict
+        ``checked`` (False for a cost-based observer, with a ``note``), ``observers`` (distinct observers
+        behind the runs), ``failed`` (how many of them failed the check), ``unknown`` (runs whose check
+        is not on record), ``runs_flagged`` (runs behind a failed observer) and ``failed_observers``:
+        ``[{"problem", "seed", "observer_hash", "checks", "argmax_agreement", ..., "runs"}]``.
+    """
+    if not config.learned:
+        return {"checked": False, "observers": 0, "failed": 0, "runs_flagged": 0, "failed_observers": [],
+                "note": f"the cost-based observer {config.observer!r} is not checked: the rational-observer check "
+                        "measures a learned observer against a cost-based one"}
+    by_key: dict[str, dict] = {}
+    unknown = 0
+    for spec, check in sorted(checks.items(), key=lambda kv: (kv[0].problem, kv[0].seed, kv[0].method)):
+        if not check:
+            unknown += 1
+            continue
+        key = check.get("observer_hash") or f"{spec.problem}|{spec.seed}"
+        entry = by_key.setdefault(key, {"problem": spec.problem, "seed": spec.seed, "check": check, "runs": []})
+        entry["runs"].append(spec.run_id)
+    failed = [e for e in by_key.values() if not e["check"].get("passed")]
+    return {
+        "checked": True,
+        "observers": len(by_key),
+        "failed": len(failed),
+        "unknown": unknown,
+        "runs_flagged": sum(len(e["runs"]) for e in failed),
+        "failed_observers": [
+            {"problem": e["problem"], "seed": e["seed"], "observer_hash": e["check"].get("observer_hash"),
+             "failed_checks": [k for k, ok in e["check"].get("checks", {}).items() if not ok],
+             **{k: e["check"].get(k) for k in ("argmax_agreement", "entropy_spearman", "entropy_kendall",
+                                               "tv_distance", "ece")},
+             "runs": e["runs"]}
+            for e in failed
+        ],
+        "note": "rational-observer check of each (problem, seed) observer against AM's cost-based observer "
+                "(observers.rational.rational_check); a run behind a failed observer is run and flagged",
+    }
 
 
 def _initial_csv(summary: dict) -> str:
@@ -770,7 +874,13 @@ def plan_runs(suite: str, methods: Iterable[str], seeds: int | Iterable[int], pr
     if len(set(methods)) != len(methods):
         raise ExperimentError(f"methods {methods} repeat a name")
     for m in methods:
-        agent_factory(m)  # raises UnknownMethodError by name
+        agent_factory(m)  # raises UnknownMethodError by name (and for bad settings in the name)
+    files: dict[str, str] = {}
+    for m in methods:
+        other = files.setdefault(method_file_name(m), m)
+        if other != m:
+            raise ExperimentError(f"methods {other!r} and {m!r} would share the run file name "
+                                  f"{method_file_name(m)!r}; rename one")
     if isinstance(seeds, (int, np.integer)):
         if seeds < 1:
             raise ExperimentError(f"seeds must be at least 1, got {seeds}")
@@ -897,6 +1007,7 @@ def run_experiment(
     index_path = out / "index.json"
     index: dict[str, dict] = (_load_json(index_path) or {}).get("runs", {})
     results: dict[RunSpec, dict] = {}
+    checks: dict[RunSpec, dict | None] = {}  # the observer check behind each finished run
     todo: list[RunSpec] = []
     skipped = 0
     problem_cache: dict[str, Problem] = {}
@@ -921,6 +1032,13 @@ def run_experiment(
             continue
         skipped += 1
         entry = index.get(spec.run_id, {})
+        checks[spec] = header.get("observer_check") or entry.get("observer_check")
+        if checks[spec] is None and config.learned:  # a run written before runs recorded their check
+            from observers.cache import cached_check, check_summary
+
+            found = cached_check(problem_of(spec.problem), spec.seed, quick=config.observer == "lstm-quick",
+                                 cache_dir=cache)
+            checks[spec] = check_summary(found) if found else None
         st = path.stat()
         stamp = [st.st_size, st.st_mtime_ns, episodes]
         if entry.get("stamp") == stamp and entry.get("metrics"):
@@ -931,6 +1049,8 @@ def run_experiment(
             index[spec.run_id] = {**entry, "file": spec.relpath(), "status": "finished", "stamp": stamp,
                                   "metrics": results[spec]}
         index[spec.run_id]["status"] = "finished"
+        if checks[spec] is not None:
+            index[spec.run_id]["observer_check"] = checks[spec]
 
     executor = (_Dask(scheduler) if scheduler is not None else
                 _Inline() if workers == 0 else _LocalPool(workers or _default_workers()))
@@ -962,7 +1082,7 @@ def run_experiment(
             for spec in todo:  # one pretraining task per observer (cache key), then its runs
                 groups[_observer_key(problem_of(spec.problem), spec.seed, quick)].append(spec)
             for key, specs in groups.items():
-                if (Path(cache) / "observers" / f"{key}.pt").is_file():
+                if _check_ready(problem_of(specs[0].problem), specs[0].seed, quick, cache):
                     for spec in specs:
                         submit_run(spec)
                 else:
@@ -989,7 +1109,7 @@ def run_experiment(
                 if kind == "pretrain":
                     verb = "pretrained" if res["trained"] else "found"
                     say(f"{verb} observer {res['observer_hash']} for {what[0].problem} seed {what[0].seed} "
-                        f"in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}")
+                        f"in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}; {_check_line(res['observer_check'])}")
                     for spec in what:
                         submit_run(spec)
                     continue
@@ -997,14 +1117,16 @@ def run_experiment(
                 path = run_file(out, spec)
                 st = path.stat()
                 results[spec] = res["metrics"]
+                checks[spec] = res.get("observer_check")
                 done_runs += 1
                 index[spec.run_id] = {"file": spec.relpath(), "status": "finished", "host": res["host"], "pid": res["pid"],
                                       "wall_s": res["wall_s"], "episodes_before": res["episodes_before"],
-                                      "observer_hash": res["observer_hash"],
+                                      "observer_hash": res["observer_hash"], "observer_check": checks[spec],
                                       "stamp": [st.st_size, st.st_mtime_ns, episodes], "metrics": res["metrics"]}
                 resumed = f" (resumed after {res['episodes_before']})" if res["episodes_before"] else ""
+                flag = "" if not checks[spec] or checks[spec].get("passed") else " [observer FAILED its check]"
                 say(f"[{done_runs + len(failed)}/{total}] {spec.problem} {spec.method} seed {spec.seed}: "
-                    f"{episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}")
+                    f"{episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}{flag}")
                 write_index()
     except BaseException:
         executor.close(cancel=True)
@@ -1015,10 +1137,10 @@ def run_experiment(
 
     summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
     summary.update({"suite": suite, "problems": names, "seeds": seeds, "episodes": episodes, "config": config.to_dict(),
-                    "method_order": methods})
+                    "method_order": methods, "observer_checks": observer_checks(checks, config)})
     _write_atomic(out / "summary.json", _dump(summary))
     _write_atomic(out / "summary.csv", _summary_csv(summary))
-    _write_atomic(out / "runs.csv", _runs_csv(results, index))
+    _write_atomic(out / "runs.csv", _runs_csv(results, index, checks))
     _write_atomic(out / "initial_condition.csv", _initial_csv(summary))
     return ExperimentResult(done_runs, skipped, failed, executor.description, _clean(summary), out,
                             time.perf_counter() - t_start, index)

@@ -11,6 +11,20 @@ build their players here, so that one name means one configuration everywhere.
   policies) are added with :func:`register_agent`.
 * :func:`make_cost_observer`: the static cost-based observers; :func:`with_update_settings` sets the
   online-update options of a learned one.
+
+Settings in a method name
+-------------------------
+A registered agent that declares settings (``register_agent(..., settings=...)``: the learned ``naive``,
+``demp`` and ``demp-fo``) takes them in its name, ``NAME:KEY=VALUE[:KEY=VALUE ...]``, e.g. ``demp:M=4``
+(DeMP with M = 4 episodes per meta-update; ``M`` is short for ``meta_episodes``) or
+``demp:meta_episodes=8:beta=1e-3``.  The keys are the fields of :class:`learners.LearnerConfig`.  Such a
+name is a method of its own everywhere a method name goes (``python -m dpp experiment --methods
+demp:M=1,demp:M=2,demp:M=4,demp:M=8``, ``python -m dpp rdpp --method demp:M=4``); :func:`parse_method`
+splits it, :func:`agent_factory` validates it and resolves it to a picklable factory (a
+``functools.partial`` of the registered module-level factory with the settings as keyword arguments).
+Unknown keys, keys an agent does not take and bad values raise :class:`UnknownMethodError` naming them.
+The name contains no shell metacharacters (no quoting needed); the experiment runner names its files by
+:func:`method_file_name`.
 """
 
 from __future__ import annotations
@@ -36,6 +50,9 @@ __all__ = [
     "make_cost_observer",
     "register_agent",
     "agent_methods",
+    "parse_method",
+    "method_settings",
+    "method_file_name",
     "agent_factory",
     "make_agent",
     "with_update_settings",
@@ -69,6 +86,9 @@ DEAM_RDPP_WARMUP = 200
 RDPP_REHEARSAL = 4.0
 
 _AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
+_AGENT_SETTINGS: dict[str, Callable[[dict], dict] | str] = {}
+#: Separates a method's name from its settings, and the settings from each other.
+SETTINGS_SEPARATOR = ":"
 
 
 def make_planner(method: str):
@@ -124,14 +144,27 @@ def make_cost_observer(name: str, problem: Problem):
     raise UnknownMethodError(f"unknown observer {name!r}; choose one of {', '.join(COST_OBSERVERS)}")
 
 
-def register_agent(name: str, factory: Callable[[Problem, int], object] | str) -> None:
+def register_agent(name: str, factory: Callable[[Problem, int], object] | str,
+                   settings: Callable[[dict], dict] | str | None = None) -> None:
     """Make agent ``name`` available: ``factory(problem, seed)`` returns a protocol agent.
 
     ``factory`` may also be a string ``"module:function"``, imported when first used; a module-level
     function or such a string also works in the worker processes of the experiment runner (it is
     sent by reference and imported there).
+
+    ``settings`` (a callable or ``"module:function"``) makes the agent take settings in its name
+    (``NAME:KEY=VALUE``, module docstring): ``settings({key: text})`` returns the typed keyword
+    arguments of ``factory(problem, seed, **kwargs)`` or raises a :class:`~dpp.errors.DPPError`
+    naming the bad key or value.  Without it (the default) the agent takes none.
     """
-    _AGENT_FACTORIES[str(name)] = factory
+    name = str(name)
+    if not name or any(c in name for c in f"{SETTINGS_SEPARATOR}=, "):
+        raise DPPError(f"agent name {name!r} must be non-empty without ':', '=', ',' or spaces")
+    _AGENT_FACTORIES[name] = factory
+    if settings is None:
+        _AGENT_SETTINGS.pop(name, None)
+    else:
+        _AGENT_SETTINGS[name] = settings
 
 
 def agent_methods() -> tuple[str, ...]:
@@ -143,9 +176,87 @@ def _unknown(method: str) -> UnknownMethodError:
     return UnknownMethodError(f"unknown method {method!r}; choose one of {', '.join(agent_methods())}")
 
 
-def _call_by_path(path: str, problem: Problem | None = None, seed: int = 0):
-    module, _, attr = path.partition(":")
-    return getattr(importlib.import_module(module), attr)(problem, seed)
+def _resolve(ref):
+    if isinstance(ref, str):
+        module, _, attr = ref.partition(":")
+        return getattr(importlib.import_module(module), attr)
+    return ref
+
+
+def _call_by_path(path: str, problem: Problem | None = None, seed: int = 0, **settings):
+    return _resolve(path)(problem, seed, **settings)
+
+
+def _call_with_settings(factory: Callable, settings: dict, problem: Problem | None = None, seed: int = 0):
+    return factory(problem, seed, **settings)
+
+
+def parse_method(method: str) -> tuple[str, dict[str, str]]:
+    """Split ``NAME:KEY=VALUE:...`` into ``(NAME, {KEY: VALUE})`` (the values as written).
+
+    Only the syntax is checked here; :func:`method_settings` checks the keys and values.
+
+    Raises
+    ------
+    UnknownMethodError
+        An empty name, a setting without ``=``, an empty key or value, or a key given twice.
+
+    Examples
+    --------
+    >>> parse_method("demp:M=4:beta=1e-3")
+    ('demp', {'M': '4', 'beta': '1e-3'})
+    >>> parse_method("am")
+    ('am', {})
+    """
+    text = str(method).strip()
+    name, *parts = text.split(SETTINGS_SEPARATOR)
+    if not name:
+        raise UnknownMethodError(f"method {text!r} has no name before {SETTINGS_SEPARATOR!r}; e.g. demp:M=4")
+    pairs: dict[str, str] = {}
+    for part in parts:
+        key, eq, value = part.partition("=")
+        if not eq or not key.strip() or not value.strip():
+            raise UnknownMethodError(
+                f"method {text!r}: setting {part!r} must be KEY=VALUE, e.g. {name}:M=4 (settings are separated "
+                f"by {SETTINGS_SEPARATOR!r})"
+            )
+        if key.strip() in pairs:
+            raise UnknownMethodError(f"method {text!r} gives {key.strip()!r} twice")
+        pairs[key.strip()] = value.strip()
+    return name, pairs
+
+
+def method_settings(method: str) -> tuple[str, dict]:
+    """``(NAME, typed settings)`` of a method name, validated (``("demp", {"meta_episodes": 4})`` for
+    ``demp:M=4``).
+
+    Raises
+    ------
+    UnknownMethodError
+        An unknown name, settings for an agent that takes none, an unknown key or a bad value.
+    """
+    name, pairs = parse_method(method)
+    if name not in _AGENT_FACTORIES and name not in PLANNER_METHODS:
+        raise _unknown(name if pairs else method)
+    if not pairs:
+        return name, {}
+    if name not in _AGENT_SETTINGS:
+        takes = [n for n in agent_methods() if n in _AGENT_SETTINGS]
+        raise UnknownMethodError(
+            f"method {method!r}: {name!r} takes no settings (those that do: {', '.join(takes) or 'none'})"
+        )
+    try:
+        return name, dict(_resolve(_AGENT_SETTINGS[name])(pairs))
+    except UnknownMethodError:
+        raise
+    except DPPError as exc:
+        raise UnknownMethodError(f"method {method!r}: {exc}") from None
+
+
+def method_file_name(method: str) -> str:
+    """A file-name-safe form of a method name: letters, digits and ``- _ . =`` kept, anything else
+    (the ``:`` of the settings) written ``_`` (``demp:M=4`` -> ``demp_M=4``)."""
+    return "".join(c if (c.isalnum() or c in "-_.=") else "_" for c in str(method))
 
 
 def _baseline_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_warmup: int = DEAM_RDPP_WARMUP):
@@ -164,17 +275,21 @@ def _baseline_agent(method: str, problem: Problem | None = None, seed: int = 0, 
 def agent_factory(method: str, deam_warmup: int = DEAM_RDPP_WARMUP) -> Callable[[Problem, int], object]:
     """A picklable ``factory(problem, seed) -> agent`` for ``method`` (for worker processes).
 
+    ``method`` may carry settings (``demp:M=4``, module docstring): the factory is then a
+    ``functools.partial`` of the registered factory with the settings as keyword arguments.
+
     Raises
     ------
     UnknownMethodError
-        Unknown method (the message lists the known ones).
+        Unknown method (the message lists the known ones), or bad settings.
     """
-    if method in _AGENT_FACTORIES:
-        factory = _AGENT_FACTORIES[method]
-        return functools.partial(_call_by_path, factory) if isinstance(factory, str) else factory
-    if method in PLANNER_METHODS:
-        return functools.partial(_baseline_agent, method, deam_warmup=deam_warmup)
-    raise _unknown(method)
+    name, settings = method_settings(method)
+    if name in _AGENT_FACTORIES:
+        factory = _AGENT_FACTORIES[name]
+        if isinstance(factory, str):
+            return functools.partial(_call_by_path, factory, **settings)
+        return functools.partial(_call_with_settings, factory, settings) if settings else factory
+    return functools.partial(_baseline_agent, name, deam_warmup=deam_warmup)
 
 
 def make_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_warmup: int = DEAM_RDPP_WARMUP):
@@ -202,6 +317,6 @@ def with_update_settings(observer, update: dict):
 # The learned agents (``learners``) with their default settings, by reference: imported on first use
 # (torch loads only then), and picklable for the experiment runner's worker processes.  The CLI
 # re-registers them with the settings given on its command line.
-register_agent("naive", "learners.agents:make_naive")
-register_agent("demp", "learners.agents:make_demp")
-register_agent("demp-fo", "learners.agents:make_demp_fo")
+register_agent("naive", "learners.agents:make_naive", settings="learners.config:naive_settings")
+register_agent("demp", "learners.agents:make_demp", settings="learners.config:demp_settings")
+register_agent("demp-fo", "learners.agents:make_demp_fo", settings="learners.config:demp_fo_settings")
