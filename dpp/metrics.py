@@ -22,6 +22,7 @@ __all__ = [
     "steps_after_ldp",
     "last_deceptive_point",
     "truthful_fractions",
+    "path_waypoints",
 ]
 
 #: The ten observation points 0, 0.1, ..., 0.9 of the literature.
@@ -100,3 +101,50 @@ def truthful_fractions(truthful: np.ndarray) -> tuple[float, float]:
         return (0.0, 0.0)
     f = float(t.mean())
     return (f, 1.0 - f)
+
+
+def path_waypoints(cells, k: int = 16, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """``k`` waypoints spaced uniformly along a path's length, in normalised coordinates.
+
+    The path is the polyline through its cell centres; waypoint ``j`` lies at arc length
+    ``j · L / (k − 1)`` (``L`` the Euclidean length: a diagonal step counts √2), linearly interpolated
+    between cells, so the first is the start and the last the end.  Flattened, this is the trajectory
+    encoding of the paper's t-SNE figure ("a trajectory encoded by uniformly sampled 2D waypoints").
+
+    Parameters
+    ----------
+    cells : Trajectory or array (T + 1, 2) of (x, y)
+    k : int
+        Number of waypoints, at least 2.
+    shape : (width, height), optional
+        The map's size: coordinates are divided by ``(width − 1, height − 1)`` so that they lie in
+        [0, 1] (default: left as cell coordinates).
+
+    Returns
+    -------
+    ndarray, shape (k, 2)
+        ``(x, y)`` of every waypoint.
+
+    Examples
+    --------
+    >>> path_waypoints([(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)], k=3)
+    array([[0., 0.],
+           [2., 0.],
+           [2., 2.]])
+    """
+    c = np.asarray(cells.cells if isinstance(cells, Trajectory) else cells, dtype=np.float64)
+    if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
+        raise ValueError(f"cells must be a non-empty (n, 2) array of (x, y), got shape {c.shape}")
+    if int(k) != k or k < 2:
+        raise ValueError(f"k must be an integer >= 2, got {k!r}")
+    seg = np.hypot(*np.diff(c, axis=0).T) if c.shape[0] > 1 else np.zeros(0)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] == 0.0:  # a path that never moves: every waypoint is its cell
+        out = np.repeat(c[:1], int(k), axis=0)
+    else:
+        t = np.linspace(0.0, s[-1], int(k))
+        out = np.stack([np.interp(t, s, c[:, 0]), np.interp(t, s, c[:, 1])], axis=1)
+    if shape is not None:
+        w, h = shape
+        out = out / np.array([max(w - 1, 1), max(h - 1, 1)], dtype=np.float64)
+    return out

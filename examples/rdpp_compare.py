@@ -46,6 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dpp.errors import DPPError  # noqa: E402
 from dpp.problem import Problem  # noqa: E402
+from dpp.game import figures  # noqa: E402  (the plotting shared with examples/reproduce.py)
 from dpp.game.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
 
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
@@ -175,117 +176,11 @@ def summary_table(results: dict[str, dict[int, list[EpisodeRecord]]]) -> list[di
     return rows
 
 
-#: What the bands and error bars are (the legend titles say it on every figure).
-CI_LABEL = "mean ± 95 % CI over {n} seed{s} (Student t)"
-
-
-def _ci_half_width(values: np.ndarray) -> np.ndarray:
-    """Half-width of the 95 % Student-t confidence interval of the mean over the first axis
-    (``t(0.975, n − 1) · sd / √n``; 0 for one value)."""
-    n = values.shape[0]
-    if n < 2:
-        return np.zeros(values.shape[1:])
-    from scipy.stats import t
-
-    return t.ppf(0.975, n - 1) * values.std(axis=0, ddof=1) / np.sqrt(n)
-
-
-def _band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean and its 95 % confidence band over the first axis (seeds); no band for one curve."""
-    m = curves.mean(axis=0)
-    half = _ci_half_width(curves)
-    return m, m - half, m + half
-
-
-def _ci_title(n: int) -> str:
-    return CI_LABEL.format(n=n, s="s") if n > 1 else "one seed: no confidence interval"
-
-
-def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
-    if w <= 1 or x.shape[-1] < w:
-        return x
-    c = np.cumsum(np.insert(x, 0, 0.0, axis=-1), axis=-1)
-    out = (c[..., w:] - c[..., :-w]) / w
-    head = np.stack([x[..., : i + 1].mean(axis=-1) for i in range(w - 1)], axis=-1)
-    return np.concatenate([head, out], axis=-1)
-
-
-def _plot_band(ax, x: np.ndarray, curves: np.ndarray, label: str, colour) -> None:
-    """The mean of ``curves`` (seeds × points) with its 95 % confidence band (edged, so that
-    overlapping bands of several methods stay apart)."""
-    mean, lo, hi = _band(curves)
-    ax.plot(x, mean, label=label, color=colour)
-    ax.fill_between(x, lo, hi, color=colour, alpha=0.15, lw=0)
-    if curves.shape[0] > 1:
-        for edge in (lo, hi):
-            ax.plot(x, edge, color=colour, lw=0.6, alpha=0.7)
-
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig.savefig(path, dpi=120)  # the figures use constrained layout: nothing is clipped
-    plt.close(fig)
-    return path
-
-
 def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: str | Path, title: str = "",
                  smooth: int = 10) -> list[Path]:
-    """Write the four Figure 5 panels as PNGs in ``out_dir``; returns their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from dpp.plotting import P_TRUE_LABEL
-
-    out = Path(out_dir)
-    colours = dict(zip(results, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
-    n_seeds = max((len(by_seed) for by_seed in results.values()), default=0)
-    paths = []
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
-    for m, by_seed in results.items():
-        p = np.array([[r.p_true for r in recs] for _, recs in sorted(by_seed.items())])
-        _plot_band(ax, np.arange(1, p.shape[1] + 1), _moving_average(p, smooth), m, colours[m])
-    ax.set(xlabel="episode", ylabel=f"{P_TRUE_LABEL}  (ζ: the observed prefix)", ylim=(0, 1.02),
-           title=f"{title} deceptiveness across episodes\n(moving average over {smooth} episodes; lower deceives more)".strip())
-    ax.legend(title=_ci_title(n_seeds), fontsize=8, title_fontsize=8)
-    paths.append(_save(fig, out / "fig5a_p_true_over_episodes.png"))
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
-    grid = np.linspace(0, 1, 101)
-    for m, by_seed in results.items():
-        curves = []
-        for _, recs in sorted(by_seed.items()):
-            along = np.asarray(recs[-1].p_true_along)
-            curves.append(np.interp(grid, np.linspace(0, 1, along.size), along))
-        _plot_band(ax, grid, np.array(curves), m, colours[m])
-    ax.set(xlabel="fraction of the last episode's path observed by ζ", ylabel=P_TRUE_LABEL, ylim=(0, 1.02),
-           title=f"{title} deceptiveness along the last episode's path".strip())
-    ax.legend(title=_ci_title(n_seeds), fontsize=8, title_fontsize=8)
-    paths.append(_save(fig, out / "fig5b_last_episode.png"))
-
-    for key, label, short, name in (
-        ("cost_ratio", "path cost / optimal cost", "cost ratio", "fig5c_cost_ratio.png"),
-        ("steps_after_ldp", "steps after the LDP\n(last deceptive point: the last step at which\n"
-         "some fake goal is at least as probable as G*)", "steps after LDP", "fig5d_steps_after_ldp.png"),
-    ):
-        fig, ax = plt.subplots(figsize=(5.6, 4.4), layout="constrained")
-        names = list(results)
-        per_seed = [np.array([np.mean([getattr(r, key) for r in recs]) for recs in results[m].values()]) for m in names]
-        means = [v.mean() for v in per_seed]
-        errs = [float(_ci_half_width(v)) for v in per_seed]
-        bars = n_seeds > 1
-        ax.bar(names, means, yerr=errs if bars else None, color=[colours[m] for m in names], capsize=4)
-        ax.set_ylabel(label)
-        note = f"error bars: {_ci_title(n_seeds)}" if bars else _ci_title(n_seeds)
-        ax.set_title(f"{title} {short}, mean per episode\n{note}".strip(), fontsize=10)
-        if key == "cost_ratio":
-            ax.axhline(1.0, color="k", lw=0.8, ls=":", label="optimal (1)")
-            ax.legend(fontsize=8, loc="lower right")
-        paths.append(_save(fig, out / name))
-    return paths
+    """Write the four Figure 5 panels as PNGs in ``out_dir`` (:func:`dpp.game.figures.plot_figure5`, one
+    curve per seed); returns their paths."""
+    return figures.plot_figure5(results, out_dir, title, smooth, unit="seed")
 
 
 def main(argv=None) -> int:

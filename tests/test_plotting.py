@@ -68,15 +68,20 @@ def test_single_path_colour_bar_lies_under_the_map(tmp_path, problem):
 
 
 def test_repeated_figures_use_a_student_t_interval_of_the_mean():
-    spec = importlib.util.spec_from_file_location("rdpp_compare", ROOT / "examples" / "rdpp_compare.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    from dpp.game import figures as mod
+
     # two seeds 0 and 2: sd = √2, sd / √2 = 1, t(0.975, 1) = 12.7062
-    assert float(mod._ci_half_width(np.array([0.0, 2.0]))) == pytest.approx(12.7062, abs=1e-4)
+    assert float(mod.ci_half_width(np.array([0.0, 2.0]))) == pytest.approx(12.7062, abs=1e-4)
     # five seeds: t(0.975, 4) = 2.7764
     v = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
-    assert float(mod._ci_half_width(v)) == pytest.approx(2.7764 * np.std(v, ddof=1) / np.sqrt(5), abs=1e-4)
-    mean, lo, hi = mod._band(np.array([[0.0, 1.0], [2.0, 1.0]]))
+    assert float(mod.ci_half_width(v)) == pytest.approx(2.7764 * np.std(v, ddof=1) / np.sqrt(5), abs=1e-4)
+    mean, lo, hi = mod.band(np.array([[0.0, 1.0], [2.0, 1.0]]))
     assert mean.tolist() == [1.0, 1.0] and hi[1] == lo[1] == 1.0
-    assert mod._ci_half_width(np.array([3.0])) == 0.0
-    assert "95 % CI over 5 seeds" in mod._ci_title(5)
+    assert mod.ci_half_width(np.array([3.0])) == 0.0
+    assert "95 % CI over 5 seeds" in mod.ci_title(5)
+    assert mod.ci_title(8, "run") == "mean ± 95 % CI over 8 runs (Student t)"
+    # the example script draws with the shared code (one implementation)
+    spec = importlib.util.spec_from_file_location("rdpp_compare", ROOT / "examples" / "rdpp_compare.py")
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    assert ex.figures is mod and not hasattr(ex, "_ci_half_width")

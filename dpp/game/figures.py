@@ -1,0 +1,447 @@
+"""The figures of the repeated game (paper, Figures 2, 5, 6 and 7), drawn with matplotlib.
+
+Every function takes plain results (episode records of :func:`dpp.game.protocol.run_rdpp`, or the
+compact :class:`RunSeries` made from them) and writes one PNG; every axis is labelled and every band or
+error bar says in its legend or title what it is.
+
+* :func:`plot_figure5`: the four panels of Figure 5 (P(G* | ζ) over episodes; P(G* | ζ) along the last
+  episode's path; cost ratio; steps after the LDP), bands and error bars the mean ± 95 % Student-t
+  confidence interval over the N runs (:func:`ci_half_width`);
+* :func:`plot_p_true_over_episodes`: panel (a) alone, e.g. for the ablation of DeMP's M;
+* :func:`plot_visit_heatmaps`: the cells each method visits in two episode windows, on the map;
+* :func:`plot_tsne`: a t-SNE (scikit-learn) of the paths encoded by waypoints
+  (:func:`dpp.metrics.path_waypoints`), methods side by side, coloured by episode;
+* :func:`plot_pirate_capture`: capture probability after N interactions with 95 % Wilson intervals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from dpp.grid import GridMap
+from dpp.metrics import path_waypoints
+from dpp.plotting import P_TRUE_LABEL, draw_map
+
+__all__ = [
+    "CI_LABEL",
+    "RunSeries",
+    "ci_half_width",
+    "band",
+    "ci_title",
+    "moving_average",
+    "plot_band",
+    "plot_figure5",
+    "plot_p_true_over_episodes",
+    "visit_shares",
+    "plot_visit_heatmaps",
+    "tsne_embedding",
+    "plot_tsne",
+    "plot_pirate_capture",
+    "FIGURE5_FILES",
+]
+
+#: What the bands and error bars are (the legend titles say it on every figure).
+CI_LABEL = "mean ± 95 % CI over {n} {units} (Student t)"
+#: The file names of :func:`plot_figure5` (after an optional prefix).
+FIGURE5_FILES = ("fig5a_p_true_over_episodes.png", "fig5b_last_episode.png", "fig5c_cost_ratio.png",
+                 "fig5d_steps_after_ldp.png")
+
+
+@dataclass(frozen=True)
+class RunSeries:
+    """What the Figure 5 panels need of one run, compactly (a 400-episode run is ~2 MB of records).
+
+    Attributes
+    ----------
+    p_true : ndarray (K,)
+        ``P(G* | ζ)`` of every episode.
+    last_along : ndarray (T + 1,)
+        ``P(G*)`` after every prefix of the last episode's path (before the observer's last update).
+    cost_ratio, steps_after_ldp : ndarray (K,)
+    """
+
+    p_true: np.ndarray
+    last_along: np.ndarray
+    cost_ratio: np.ndarray
+    steps_after_ldp: np.ndarray
+
+    @classmethod
+    def from_records(cls, records: Sequence) -> "RunSeries":
+        """From a run's :class:`~dpp.game.protocol.EpisodeRecord` list (at least one)."""
+        if not records:
+            raise ValueError("a run needs at least one episode record")
+        return cls(np.array([r.p_true for r in records], dtype=np.float64),
+                   np.asarray(records[-1].p_true_along, dtype=np.float64),
+                   np.array([r.cost_ratio for r in records], dtype=np.float64),
+                   np.array([r.steps_after_ldp for r in records], dtype=np.float64))
+
+
+def _series(run) -> RunSeries:
+    return run if isinstance(run, RunSeries) else RunSeries.from_records(run)
+
+
+def ci_half_width(values: np.ndarray) -> np.ndarray:
+    """Half-width of the 95 % Student-t confidence interval of the mean over the first axis
+    (``t(0.975, n − 1) · sd / √n``; 0 for one value)."""
+    values = np.asarray(values, dtype=np.float64)
+    n = values.shape[0]
+    if n < 2:
+        return np.zeros(values.shape[1:])
+    from scipy.stats import t
+
+    return t.ppf(0.975, n - 1) * values.std(axis=0, ddof=1) / np.sqrt(n)
+
+
+def band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and its 95 % confidence band over the first axis (runs); no band for one curve."""
+    curves = np.asarray(curves, dtype=np.float64)
+    m = curves.mean(axis=0)
+    half = ci_half_width(curves)
+    return m, m - half, m + half
+
+
+def ci_title(n: int, unit: str = "seed") -> str:
+    """The legend title that says what the bands are (``unit``: what one of the N curves is)."""
+    return CI_LABEL.format(n=n, units=unit + ("s" if n != 1 else "")) if n > 1 else f"one {unit}: no confidence interval"
+
+
+def moving_average(x: np.ndarray, w: int) -> np.ndarray:
+    """Trailing moving average over the last axis (the first ``w − 1`` points average what there is)."""
+    x = np.asarray(x, dtype=np.float64)
+    if w <= 1 or x.shape[-1] < w:
+        return x
+    c = np.cumsum(np.insert(x, 0, 0.0, axis=-1), axis=-1)
+    out = (c[..., w:] - c[..., :-w]) / w
+    head = np.stack([x[..., : i + 1].mean(axis=-1) for i in range(w - 1)], axis=-1)
+    return np.concatenate([head, out], axis=-1)
+
+
+def plot_band(ax, x: np.ndarray, curves: np.ndarray, label: str, colour) -> None:
+    """The mean of ``curves`` (runs × points) with its 95 % confidence band (edged, so that
+    overlapping bands of several methods stay apart)."""
+    mean, lo, hi = band(curves)
+    ax.plot(x, mean, label=label, color=colour)
+    ax.fill_between(x, lo, hi, color=colour, alpha=0.15, lw=0)
+    if np.asarray(curves).shape[0] > 1:
+        for edge in (lo, hi):
+            ax.plot(x, edge, color=colour, lw=0.6, alpha=0.7)
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=120)  # the figures use constrained layout: nothing is clipped
+    plt.close(fig)
+    return Path(path)
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colours(names: Iterable[str], colours: Mapping[str, object] | None = None) -> dict:
+    plt = _pyplot()
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    names = list(names)
+    out = {m: cycle[i % len(cycle)] for i, m in enumerate(names)}
+    out.update(colours or {})
+    return out
+
+
+def _label(labels: Mapping[str, str] | None, m: str) -> str:
+    return (labels or {}).get(m, m)
+
+
+def _n_runs(results: Mapping) -> int:
+    return max((len(by_run) for by_run in results.values()), default=0)
+
+
+def plot_p_true_over_episodes(results: Mapping[str, Mapping], path: str | Path, title: str = "", smooth: int = 10,
+                              unit: str = "seed", labels: Mapping[str, str] | None = None,
+                              colours: Mapping[str, object] | None = None, note: str = "") -> Path:
+    """Figure 5(a): ``P(G* | ζ)`` per episode (trailing moving average), mean ± 95 % CI over the runs.
+
+    Parameters
+    ----------
+    results : {method: {run key: records or RunSeries}}
+    path : path of the PNG
+    smooth : int
+        Episodes of the moving average (each run is smoothed before the mean and the interval).
+    unit : str
+        What one run is, for the legend title (``seed``, ``run``).
+    labels, colours : dict, optional
+        Legend label and colour per method.
+    note : str
+        A last line for the title (e.g. the observer).
+    """
+    plt = _pyplot()
+    colours = _colours(results, colours)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+    for m, by_run in results.items():
+        runs = [_series(r) for r in by_run.values()]
+        if not runs:
+            continue
+        k = min(r.p_true.size for r in runs)
+        p = np.array([r.p_true[:k] for r in runs])
+        plot_band(ax, np.arange(1, k + 1), moving_average(p, smooth), _label(labels, m), colours[m])
+    lines = [f"{title} deceptiveness across episodes".strip(),
+             f"(moving average over {smooth} episodes; lower deceives more)"] + ([note] if note else [])
+    ax.set(xlabel="episode", ylabel=f"{P_TRUE_LABEL}  (ζ: the observed prefix)", ylim=(0, 1.02))
+    ax.set_title("\n".join(lines), fontsize=10)
+    ax.legend(title=ci_title(_n_runs(results), unit), fontsize=8, title_fontsize=8)
+    return _save(fig, Path(path))
+
+
+def plot_figure5(results: Mapping[str, Mapping], out_dir: str | Path, title: str = "", smooth: int = 10,
+                 unit: str = "seed", prefix: str = "", labels: Mapping[str, str] | None = None,
+                 note: str = "") -> list[Path]:
+    """Write the four Figure 5 panels as PNGs in ``out_dir`` (:data:`FIGURE5_FILES`, after ``prefix``).
+
+    Parameters
+    ----------
+    results : {method: {run key: records or RunSeries}}
+        A run's key is anything (a seed, a (problem, seed) pair); each run is one curve of the mean.
+    out_dir : path
+        An existing folder.
+    title : str
+        Leads every panel's title (e.g. the problem or suite).
+    smooth : int
+        Moving average of panel (a), in episodes.
+    unit : str
+        What one run is, in the legend titles (``"seed"``, ``"run"``).
+    prefix : str
+        Prepended to the file names (one set of panels per suite in one folder).
+    labels : dict, optional
+        Legend label per method.
+    note : str
+        A last title line for panel (a) (e.g. the observer).
+
+    Returns
+    -------
+    list of Path
+        The four PNGs: (a) ``P(G* | ζ)`` over episodes; (b) ``P(G* | ζ)`` along the last episode's path
+        (observer before its last update) against the fraction of the path that ζ covers; (c) path cost
+        / optimal cost; (d) steps after the last deceptive point.  Bands (a, b) and error bars (c, d):
+        the mean over the runs ± the 95 % Student-t interval of that mean (:func:`ci_half_width`).
+    """
+    plt = _pyplot()
+    out = Path(out_dir)
+    series = {m: {k: _series(r) for k, r in by_run.items()} for m, by_run in results.items()}
+    series = {m: by_run for m, by_run in series.items() if by_run}
+    colours = _colours(series)
+    n_runs = _n_runs(series)
+    paths = [plot_p_true_over_episodes(series, out / f"{prefix}{FIGURE5_FILES[0]}", title, smooth, unit, labels, colours,
+                                       note)]
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+    grid = np.linspace(0, 1, 101)
+    for m, by_run in series.items():
+        curves = [np.interp(grid, np.linspace(0, 1, r.last_along.size), r.last_along) for r in by_run.values()]
+        plot_band(ax, grid, np.array(curves), _label(labels, m), colours[m])
+    ax.set(xlabel="fraction of the last episode's path observed by ζ", ylabel=P_TRUE_LABEL, ylim=(0, 1.02))
+    ax.set_title(f"{title} deceptiveness along the last episode's path".strip(), fontsize=10)
+    ax.legend(title=ci_title(n_runs, unit), fontsize=8, title_fontsize=8)
+    paths.append(_save(fig, out / f"{prefix}{FIGURE5_FILES[1]}"))
+
+    for key, label, short, name in (
+        ("cost_ratio", "path cost / optimal cost", "cost ratio", FIGURE5_FILES[2]),
+        ("steps_after_ldp", "steps after the LDP\n(last deceptive point: the last step at which\n"
+         "some fake goal is at least as probable as G*)", "steps after LDP", FIGURE5_FILES[3]),
+    ):
+        fig, ax = plt.subplots(figsize=(5.6, 4.6), layout="constrained")
+        names = list(series)
+        per_run = [np.array([getattr(r, key).mean() for r in series[m].values()]) for m in names]
+        means = [v.mean() for v in per_run]
+        errs = [float(ci_half_width(v)) for v in per_run]
+        bars = n_runs > 1
+        ax.bar([_label(labels, m) for m in names], means, yerr=errs if bars else None,
+               color=[colours[m] for m in names], capsize=4)
+        ax.set_ylabel(label)
+        ax.set_xlabel("method")
+        if len(names) > 4:
+            ax.tick_params(axis="x", labelrotation=30)
+        note_ = f"error bars: {ci_title(n_runs, unit)}" if bars else ci_title(n_runs, unit)
+        ax.set_title(f"{title} {short}, mean per episode\n{note_}".strip(), fontsize=10)
+        if key == "cost_ratio":
+            ax.axhline(1.0, color="k", lw=0.8, ls=":", label="optimal (1)")
+            ax.legend(fontsize=8, loc="lower right")
+        paths.append(_save(fig, out / f"{prefix}{name}"))
+    return paths
+
+
+# -- state-visit heatmaps ---------------------------------------------------------------------------
+def visit_shares(trajectories: Sequence, shape: tuple[int, int]) -> np.ndarray:
+    """Share of ``trajectories`` that visit each cell (a cell counts once per path), shape (height, width).
+
+    Examples
+    --------
+    >>> from dpp.trajectory import Trajectory
+    >>> a, b = Trajectory.from_cells([(0, 0), (1, 0), (0, 0)]), Trajectory.from_cells([(0, 0), (0, 1)])
+    >>> visit_shares([a, b], (2, 2)).tolist()
+    [[1.0, 0.5], [0.5, 0.0]]
+    """
+    w, h = shape
+    counts = np.zeros((h, w), dtype=np.float64)
+    for t in trajectories:
+        c = np.asarray(t.cells if hasattr(t, "cells") else t, dtype=np.int64)
+        flat = np.unique(c[:, 1] * w + c[:, 0])
+        counts.flat[flat] += 1.0
+    return counts / max(len(trajectories), 1)
+
+
+def plot_visit_heatmaps(grid: GridMap, goals, true_goal: int, start, paths: Mapping[str, Mapping[str, Sequence]],
+                        path: str | Path, title: str = "", labels: Mapping[str, str] | None = None) -> Path:
+    """State-visit heatmaps: one panel per method (columns) and episode window (rows), on one map.
+
+    Parameters
+    ----------
+    grid, goals, true_goal, start
+        The problem (obstacles drawn dark, goals and start marked).
+    paths : {method: {window label: [trajectories]}}
+        E.g. ``{"demp": {"episodes 1-50": [...], "episodes 351-400": [...]}}``; the colour of a cell is
+        the share of the window's paths that visit it (0 to 1, one scale for all panels), and the
+        window's last path is drawn dashed.
+    path : path of the PNG
+    """
+    plt = _pyplot()
+    import matplotlib
+
+    methods = list(paths)
+    windows = list(dict.fromkeys(w for m in methods for w in paths[m]))
+    fig, axes = plt.subplots(len(windows), len(methods), figsize=(2.7 * len(methods) + 0.4, 2.9 * len(windows) + 1.3),
+                             squeeze=False, layout="constrained")
+    cmap = matplotlib.colormaps["viridis"]
+    image = None
+    for j, m in enumerate(methods):
+        for i, w in enumerate(windows):
+            ax = axes[i, j]
+            trajs = list(paths[m].get(w, []))
+            draw_map(ax, grid, goals, true_goal, start)
+            if trajs:
+                share = visit_shares(trajs, (grid.width, grid.height))
+                image = ax.imshow(np.ma.masked_equal(share, 0.0), cmap=cmap, vmin=0.0, vmax=1.0,
+                                  interpolation="nearest", origin="upper", zorder=2)
+                last = np.asarray(trajs[-1].cells, dtype=float)
+                ax.plot(last[:, 0], last[:, 1], lw=1.6, color="white", zorder=3, alpha=0.8)  # a halo under the dashes
+                ax.plot(last[:, 0], last[:, 1], lw=1.0, color="crimson", zorder=3, dashes=(2, 1.5),
+                        label="the window's last path (dashed)")
+            ax.set_title(f"{_label(labels, m)}\n{w} ({len(trajs)} paths)", fontsize=8)
+            if j == 0:
+                ax.set_ylabel(w, fontsize=8)
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    keep = dict(zip(names, handles))
+    fig.legend(list(keep.values()), list(keep), loc="outside lower center", ncols=4, fontsize=8, frameon=False)
+    if image is not None:
+        fig.colorbar(image, ax=axes, location="bottom", fraction=0.04, pad=0.01, aspect=50,
+                     label="share of the window's paths that visit the cell (dark cells: obstacles)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(fig, Path(path))
+
+
+# -- t-SNE of path features -------------------------------------------------------------------------
+def tsne_embedding(features: np.ndarray, seed: int = 0, perplexity: float | None = None) -> np.ndarray:
+    """A seeded 2-D t-SNE (scikit-learn, PCA initialisation) of the rows of ``features``.
+
+    ``perplexity`` defaults to ``min(30, (n − 1) / 3)`` (at least 1), which scikit-learn accepts for any
+    ``n >= 2`` rows.
+    """
+    from sklearn.manifold import TSNE
+
+    x = np.asarray(features, dtype=np.float64)
+    n = x.shape[0]
+    if n < 2:
+        return np.zeros((n, 2))
+    perp = perplexity if perplexity is not None else max(1.0, min(30.0, (n - 1) / 3.0))
+    perp = min(perp, n - 1 - 1e-6)
+    return TSNE(n_components=2, perplexity=perp, init="pca", random_state=int(seed)).fit_transform(x)
+
+
+def plot_tsne(paths: Mapping[str, Sequence], shape: tuple[int, int], path: str | Path, waypoints: int = 16,
+              seed: int = 0, title: str = "", labels: Mapping[str, str] | None = None) -> Path:
+    """t-SNE of path features, one panel per method side by side, points coloured by episode.
+
+    Each path is encoded by ``waypoints`` 2-D waypoints spaced uniformly along its length in normalised
+    map coordinates (:func:`dpp.metrics.path_waypoints`); the paths of all methods are embedded in one
+    seeded t-SNE (so that distances compare across the panels), then drawn per method.
+
+    Parameters
+    ----------
+    paths : {method: [trajectories in episode order]}
+    shape : (width, height) of the map
+    path : path of the PNG
+    """
+    plt = _pyplot()
+    methods = [m for m in paths if len(paths[m])]
+    feats, owner, episode = [], [], []
+    for m in methods:
+        for k, t in enumerate(paths[m]):
+            feats.append(path_waypoints(t, waypoints, shape).ravel())
+            owner.append(m)
+            episode.append(k + 1)
+    emb = tsne_embedding(np.array(feats), seed) if feats else np.zeros((0, 2))
+    owner, episode = np.array(owner), np.array(episode)
+    k_max = int(episode.max()) if episode.size else 1
+    fig, axes = plt.subplots(1, max(len(methods), 1), figsize=(4.6 * max(len(methods), 1) + 0.6, 4.8),
+                             squeeze=False, sharex=True, sharey=True, layout="constrained")
+    sc = None
+    for j, m in enumerate(methods):
+        ax = axes[0, j]
+        sel = owner == m
+        sc = ax.scatter(emb[sel, 0], emb[sel, 1], c=episode[sel], cmap="viridis", vmin=1, vmax=max(k_max, 2), s=12,
+                        edgecolors="none")
+        ax.set_title(f"{_label(labels, m)}: {int(sel.sum())} paths", fontsize=10)
+        ax.set_xlabel("t-SNE 1")
+        if j == 0:
+            ax.set_ylabel("t-SNE 2")
+    if sc is not None:
+        fig.colorbar(sc, ax=axes, location="right", label="episode")
+    fig.suptitle((f"{title}\n" if title else "") + f"t-SNE of path features ({waypoints} waypoints uniformly along "
+                 f"each path, normalised coordinates; one embedding, seed {seed})", fontsize=9)
+    return _save(fig, Path(path))
+
+
+# -- pirates ----------------------------------------------------------------------------------------
+def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, float]]], path: str | Path,
+                        trials: int, title: str = "", labels: Mapping[str, str] | None = None,
+                        note: str = "") -> Path:
+    """Capture probability after each number of interactions, per method, with 95 % Wilson intervals.
+
+    Parameters
+    ----------
+    studies : {method: {interactions: (probability, ci_lo, ci_hi)}}
+    path : path of the PNG
+    trials : int
+        Trials behind each probability (in the legend title).
+    note : str
+        A last title line (e.g. the pirate rule and the observer).
+    """
+    plt = _pyplot()
+    colours = _colours(studies)
+    points = sorted({int(n) for s in studies.values() for n in s})
+    x = np.arange(len(points), dtype=float)
+    width = 0.8 / max(len(studies), 1)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+    for i, (m, s) in enumerate(studies.items()):
+        ns = [n for n in points if n in s]
+        xi = np.array([x[points.index(n)] for n in ns]) + (i - (len(studies) - 1) / 2) * width
+        p = np.array([s[n][0] for n in ns])
+        lo = np.array([s[n][1] for n in ns])
+        hi = np.array([s[n][2] for n in ns])
+        ax.errorbar(xi, p, yerr=[p - lo, hi - p], fmt="o-", capsize=3, color=colours[m], label=_label(labels, m), lw=1)
+    ax.set_xticks(x, [str(n) for n in points])
+    ax.set(xlabel="interactions (RDPP episodes) before the trials; agent and observer then frozen",
+           ylabel="capture probability", ylim=(-0.02, 1.02))
+    ax.set_title("\n".join(filter(None, [f"{title} pirate capture probability".strip(), note])), fontsize=10)
+    ax.legend(title=f"error bars: 95 % Wilson interval over {trials} trials", fontsize=8, title_fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    return _save(fig, Path(path))
