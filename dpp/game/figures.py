@@ -317,8 +317,9 @@ def plot_visit_heatmaps(grid: GridMap, goals, true_goal: int, start, paths: Mapp
 
     methods = list(paths)
     windows = list(dict.fromkeys(w for m in methods for w in paths[m]))
-    fig, axes = plt.subplots(len(windows), len(methods), figsize=(2.7 * len(methods) + 0.4, 2.9 * len(windows) + 1.3),
+    fig, axes = plt.subplots(len(windows), len(methods), figsize=(2.7 * len(methods) + 0.4, 3.2 * len(windows) + 1.5),
                              squeeze=False, layout="constrained")
+    fig.get_layout_engine().set(h_pad=0.08, w_pad=0.04)  # room for each panel's two-line title
     cmap = matplotlib.colormaps["viridis"]
     image = None
     for j, m in enumerate(methods):

@@ -53,6 +53,7 @@ __all__ = [
     "parse_method",
     "method_settings",
     "method_file_name",
+    "takes_settings",
     "agent_factory",
     "make_agent",
     "with_update_settings",
@@ -251,6 +252,11 @@ def method_settings(method: str) -> tuple[str, dict]:
         raise
     except DPPError as exc:
         raise UnknownMethodError(f"method {method!r}: {exc}") from None
+
+
+def takes_settings(name: str) -> bool:
+    """Whether the agent ``name`` takes settings in its name (``demp`` does, ``am`` does not)."""
+    return str(name) in _AGENT_SETTINGS
 
 
 def method_file_name(method: str) -> str:

@@ -1,0 +1,496 @@
+"""Every figure of the paper's experiments, in one command.
+
+    python examples/reproduce.py --quick                 # all figures in minutes (small observer, few runs)
+    python examples/reproduce.py --paper --workers 16    # the full grid (hours of CPU)
+    python examples/reproduce.py --paper --scheduler tcp://10.0.0.1:8786 --out /shared/repro
+
+The experiments run through the experiment runner (:mod:`dpp.game.experiment`): every (method,
+problem, seed) is one resumable RDPP run, every (problem, seed) observer is pretrained once, checked
+against AM's cost-based observer and cached in ``DIR/observers/``.  Rerunning the same command skips
+what is finished and resumes what was interrupted, then draws the figures again.
+
+``DIR/`` (``--out``, default ``reproduce-quick`` or ``reproduce-paper``):
+
+* ``experiments/<suite>/``: one experiment per suite (the methods of the paper: honest, AM, DEAM, the
+  naive adapter, DeMP) with its summary (``summary.json``, ``runs.csv``);
+* ``experiments/ablation-M/``: DeMP with M = 1, 2, 4, 8 (methods ``demp:M=1`` ... of one experiment) on
+  the first suite;
+* ``pirates/``: the pirate studies on ``pirate-49`` (:func:`dpp.game.experiment.run_pirate_experiment`);
+* ``figures/*.png`` and ``figures/README.md`` / ``figures/captions.json``: what each figure shows and
+  what its bands and error bars are.
+
+Figures: Figure 5 (a)-(d) per suite (``<suite>_fig5a_p_true_over_episodes.png`` ...: P(G* | ζ) over the
+episodes, P(G* | ζ) along the last episode's path, cost ratio, steps after the LDP; bands and error bars
+the mean ± 95 % Student-t interval over the N runs = problems × seeds); ``heatmap_visits.png`` (the
+cells each method visits in the first and the last window of episodes, on the suite's first problem);
+``tsne_paths.png`` (t-SNE of the paths of the naive agent beside DeMP's, each path encoded by waypoints
+uniformly along it, coloured by episode); ``pirate_capture.png`` (capture probability after 50 / 200 /
+400 interactions, 95 % Wilson intervals); ``ablation_M.png`` (P(G* | ζ) over the episodes for DeMP with
+M = 1, 2, 4, 8).  A method the registry does not know is left out with a note (and appears once it
+exists).
+
+``--quick``: suite drl-49 restricted to drl-13 and drl-21 (one problem per map), 2 seeds, 60 episodes,
+the small learned observer ``lstm-quick`` (seconds to pretrain; it does not pass the rational-observer
+check, so the runs are flagged and the captions say so), heatmap windows of 15 episodes, pirates after
+10 / 30 / 60 interactions with 40 trials, the ablation on drl-13.  ``--paper``: suites drl-49 and
+drl-100 (all 8 problems each), 20 seeds, 400 episodes, the learned observer ``lstm``, windows 1-50 and
+351-400, pirates after 50 / 200 / 400 interactions with 100 trials, the ablation on drl-49.  The other
+options override single settings of either (e.g. a tiny dry run of the paper grid:
+``--paper --episodes 4 --seeds 1 --max-problems 1``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from dpp.errors import DPPError  # noqa: E402
+
+__all__ = ["Profile", "QUICK", "PAPER", "reproduce", "main"]
+
+
+@dataclass(frozen=True)
+class Profile:
+    """What :func:`reproduce` runs (``--quick`` / ``--paper``; the options override single fields)."""
+
+    name: str
+    suites: tuple[str, ...]
+    problems: dict = field(default_factory=dict)  # suite -> the problems kept (missing: all of the suite)
+    max_problems: int | None = None  # keep the first N problems of each suite
+    seeds: int = 2
+    episodes: int = 60
+    observer: str = "lstm-quick"
+    methods: tuple[str, ...] = ("honest", "am", "deam", "naive", "demp")
+    window: int = 15  # episodes of each heatmap window
+    smooth: int = 5  # moving average of the P(G*|ζ) curves
+    ablation_m: tuple[int, ...] = (1, 2, 4, 8)
+    ablation_problems: tuple[str, ...] | None = ("drl-13",)  # None: the first suite's problems
+    pirate_problem: str = "pirate-49"
+    pirate_seeds: int = 1
+    pirate_interactions: tuple[int, ...] = (10, 30, 60)
+    pirate_trials: int = 40
+    waypoints: int = 16
+    learner_settings: str = ""  # appended to every learned method (smoke runs: tiny networks)
+
+
+QUICK = Profile("quick", ("drl-49",), {"drl-49": ("drl-13", "drl-21")})
+PAPER = Profile("paper", ("drl-49", "drl-100"), {}, None, 20, 400, "lstm", window=50, smooth=10,
+                ablation_problems=None, pirate_interactions=(50, 200, 400), pirate_trials=100)
+
+
+# -- progress and notes ----------------------------------------------------------------------------
+class _Stage:
+    """A tqdm bar on stderr over the finished runs of one stage; the runner's lines are written above it."""
+
+    def __init__(self, desc: str, total: int, quiet: bool) -> None:
+        self.bar = None
+        if not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="run", file=sys.stderr, leave=True)
+
+    def log(self, msg: str) -> None:
+        if self.bar is None:
+            return
+        if msg.startswith("[") or msg.startswith("pirates ") or msg.startswith("FAILED"):
+            self.bar.update(1)
+        self.bar.write(msg, file=sys.stderr)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _observer_words(observer: str) -> str:
+    if observer == "lstm":
+        return "the learned LSTM observer (pretrained per problem and seed, fine-tuned online)"
+    if observer == "lstm-quick":
+        return ("the small learned LSTM observer 'lstm-quick' (pretrained per problem and seed in seconds, fine-tuned "
+                "online; a stand-in for the paper's observer)")
+    return f"the static cost-based observer '{observer}' (it does not learn)"
+
+
+def _check_words(oc: dict | None) -> str:
+    if not oc:
+        return "rational-observer check: not on record"
+    if not oc.get("checked"):
+        return "no rational-observer check (a cost-based observer)"
+    if oc.get("failed"):
+        return (f"rational-observer check against AM's observer: {oc['failed']} of {oc['observers']} observers FAILED "
+                f"(their runs are flagged in runs.csv)")
+    return f"rational-observer check against AM's observer: all {oc['observers']} observers passed"
+
+
+# -- the experiments -------------------------------------------------------------------------------
+def _learned(m: str) -> bool:
+    from dpp.game.registry import parse_method, takes_settings
+
+    return takes_settings(parse_method(m)[0])
+
+
+def _with_settings(m: str, settings: str) -> str:
+    return f"{m}:{settings}" if settings and _learned(m) else m
+
+
+def _available(methods, notes: list[str]) -> list[str]:
+    """The methods the registry knows; the others are left out with a note."""
+    from dpp.game.registry import UnknownMethodError, agent_factory, parse_method
+
+    out = []
+    for m in methods:
+        try:
+            parse_method(m)
+            agent_factory(m)
+        except UnknownMethodError as exc:
+            notes.append(f"method {m!r} is left out: {exc}")
+            continue
+        out.append(m)
+    return out
+
+
+def _suite_problems(profile: Profile, suite: str) -> list[str]:
+    from dpp.suites import suite_problems
+
+    names = list(profile.problems.get(suite) or suite_problems(suite))
+    return names[: profile.max_problems] if profile.max_problems else names
+
+
+def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int):
+    """``({method: {(problem, seed): RunSeries}}, {method: {seed: [trajectories]}} of one problem)``."""
+    from dpp.game.experiment import read_experiment
+    from dpp.game.figures import RunSeries
+    from dpp.game.protocol import read_records
+
+    series: dict[str, dict] = {}
+    paths: dict[str, dict] = {}
+    for run in read_experiment(exp_dir)["runs"]:
+        p = Path(run["path"])
+        if not p.is_file():
+            continue
+        _, recs = read_records(p)
+        recs = recs[:episodes]
+        if len(recs) < episodes:
+            continue  # not finished (a failed run): left out of the figures
+        series.setdefault(run["method"], {})[(run["problem"], run["seed"])] = RunSeries.from_records(recs)
+        if run["problem"] == keep_paths_of:
+            paths.setdefault(run["method"], {})[run["seed"]] = [r.trajectory for r in recs]
+    return series, paths
+
+
+def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler=None, quiet: bool = False) -> dict:
+    """Run (or resume) the experiments of ``profile`` in ``out`` and draw every figure into ``out/figures``.
+
+    Returns
+    -------
+    dict
+        ``figures`` (caption entries, as in ``figures/captions.json``), ``notes`` and ``wall_s``.
+    """
+    from dpp.game.experiment import ExperimentConfig, run_experiment, run_pirate_experiment
+
+    t0 = time.perf_counter()
+    load0 = os.getloadavg()
+    notes: list[str] = []
+    config = ExperimentConfig(observer=profile.observer)
+    methods = _available(profile.methods, notes)
+    run_methods = [_with_settings(m, profile.learner_settings) for m in methods]
+    labels = {_with_settings(m, profile.learner_settings): m for m in methods}
+    if profile.learner_settings:
+        notes.append(f"the learned agents ran with the settings {profile.learner_settings} (a smoke run)")
+    (out / "experiments").mkdir(exist_ok=True)
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    kw = {"workers": workers, "scheduler": scheduler, "cache_dir": out}
+    suites = {}
+    for suite in profile.suites:
+        problems = _suite_problems(profile, suite)
+        stage = _Stage(f"{suite}: {len(methods)} methods", len(problems) * profile.seeds * len(run_methods), quiet)
+        try:
+            res = run_experiment(suite, run_methods, profile.seeds, profile.episodes, out / "experiments" / suite,
+                                 problems=problems, config=config, log=stage.log, **kw)
+        finally:
+            stage.close()
+        notes += [f"{suite}: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
+        suites[suite] = (problems, res.summary)
+
+    ablation = None
+    if "demp" in methods and profile.ablation_m:
+        suite = profile.suites[0]
+        in_suite = suites[suite][0]
+        # the profile's ablation problems that the (possibly restricted) suite holds, else its first
+        problems = ([p for p in profile.ablation_problems if p in in_suite] or in_suite[:1]
+                    if profile.ablation_problems else list(in_suite))
+        ab_methods = [_with_settings(f"demp:M={m}", profile.learner_settings) for m in profile.ablation_m]
+        labels.update({a: f"DeMP, M = {m}" for a, m in zip(ab_methods, profile.ablation_m)})
+        stage = _Stage(f"ablation of M on {suite}", len(problems) * profile.seeds * len(ab_methods), quiet)
+        try:
+            res = run_experiment(suite, ab_methods, profile.seeds, profile.episodes, out / "experiments" / "ablation-M",
+                                 problems=problems, config=config, log=stage.log, **kw)
+        finally:
+            stage.close()
+        notes += [f"ablation: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
+        ablation = (suite, problems, ab_methods, res.summary)
+    elif profile.ablation_m:
+        notes.append("the M ablation is left out: it needs the method 'demp'")
+
+    pirates = None
+    if profile.pirate_interactions:
+        stage = _Stage(f"pirates on {profile.pirate_problem}", len(run_methods) * profile.pirate_seeds, quiet)
+        try:
+            pirates = run_pirate_experiment(profile.pirate_problem, run_methods, profile.pirate_seeds,
+                                            profile.pirate_interactions, profile.pirate_trials, out / "pirates",
+                                            config=config, log=stage.log, **kw)
+        finally:
+            stage.close()
+        notes += [f"pirates: study {f['run']} failed: {f['error']}" for f in pirates["failed"]]
+
+    captions = _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet)
+    wall = time.perf_counter() - t0
+    info = {"profile": profile.name, "wall_s": wall, "load_average_start": list(load0),
+            "load_average_end": list(os.getloadavg()), "cpus": len(os.sched_getaffinity(0)),
+            "notes": notes, "figures": captions}
+    (figs / "captions.json").write_text(json.dumps(info, indent=1) + "\n")
+    (figs / "README.md").write_text(_readme(profile, info))
+    return info
+
+
+# -- the figures -----------------------------------------------------------------------------------
+def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet) -> list[dict]:
+    from dpp.game import figures as F
+    from dpp.scenarios import builtin_problem
+
+    captions: list[dict] = []
+    obs = _observer_words(profile.observer)
+    k = profile.episodes
+    window = max(1, min(profile.window, k // 2 if k > 1 else 1))
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(suites) * 4 + 4, desc="figures", unit="png", file=sys.stderr)
+
+    def done(entry: dict) -> None:
+        captions.append(entry)
+        if bar is not None:
+            bar.update(1)
+
+    first_suite = profile.suites[0]
+    heat_problem = suites[first_suite][0][0]
+    heat_paths = {}
+    for suite, (problems, summary) in suites.items():
+        series, paths = _read_runs(out / "experiments" / suite, heat_problem if suite == first_suite else None, k)
+        if suite == first_suite:
+            heat_paths = paths
+        series = {m: series[m] for m in run_methods if m in series}
+        n = max((len(v) for v in series.values()), default=0)
+        check = _check_words(summary.get("observer_checks"))
+        files = F.plot_figure5(series, figs, title=suite, smooth=profile.smooth, unit="run", prefix=f"{suite}_",
+                               labels=labels, note=f"observer: {profile.observer}")
+        band = (f"mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
+                f"({len(problems)} problems × {profile.seeds} seeds)" if n > 1 else "one run: no interval")
+        what = [
+            f"P(G*|ζ) of every episode (moving average over {profile.smooth} episodes, ζ the observed 40-60 % prefix)",
+            "P(G*|ζ) along the last episode's path against the fraction of the path observed (the observer before "
+            "its last update)",
+            "path cost / optimal cost, mean per episode of each run",
+            "steps after the last deceptive point (LDP), mean per episode of each run",
+        ]
+        for f, w, kind in zip(files, what, ("bands", "bands", "error bars", "error bars")):
+            done({"file": f.name, "figure": f"Figure 5 ({suite})", "shows": w,
+                  "bands": f"{kind}: {band}", "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; "
+                  f"methods {', '.join(labels.get(m, m) for m in series)}; {obs}; {check}"})
+
+    # heatmaps: first and last window on the first problem, every seed
+    problem = builtin_problem(heat_problem)
+    a, b = f"episodes 1-{window}", f"episodes {k - window + 1}-{k}"
+    windows = {labels.get(m, m): {a: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][:window]],
+                                  b: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][k - window:]]}
+               for m in run_methods if m in heat_paths}
+    f = F.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
+                              figs / "heatmap_visits.png",
+                              title=f"{heat_problem}: cells visited in the first and the last {window} episodes "
+                                    f"(all seeds; observer {profile.observer})")
+    done({"file": f.name, "figure": "state-visit heatmaps (paper, Figure 2)",
+          "shows": f"per method (columns), the share of the paths of episodes 1-{window} (top) and "
+                   f"{k - window + 1}-{k} (bottom) that visit each cell, over all {profile.seeds} seeds; the "
+                   f"window's last path dashed; obstacles dark", "bands": "none (counts)",
+          "data": f"problem {heat_problem}; {obs}"})
+
+    # t-SNE: naive beside DeMP, seed 0 of the first problem
+    pair = [m for m in run_methods if labels.get(m, m) in ("naive", "demp")]
+    if len(pair) == 2 and all(m in heat_paths and 0 in heat_paths[m] for m in pair):
+        f = F.plot_tsne({labels[m]: heat_paths[m][0] for m in pair}, (problem.grid.width, problem.grid.height),
+                        figs / "tsne_paths.png", profile.waypoints, seed=0,
+                        title=f"{heat_problem}, seed 0, {k} episodes each", labels=None)
+        done({"file": f.name, "figure": "t-SNE of path features (paper, Figure 6)",
+              "shows": f"every path of the naive agent (left) and of DeMP (right) on {heat_problem}, seed 0, encoded "
+                       f"by {profile.waypoints} waypoints spaced uniformly along its length (normalised map "
+                       f"coordinates), embedded by one seeded scikit-learn t-SNE; colour = episode",
+              "bands": "none", "data": obs})
+    else:
+        notes.append("the t-SNE figure is left out: it needs the methods 'naive' and 'demp' (finished runs)")
+        if bar is not None:
+            bar.update(1)
+
+    # pirates
+    if pirates is not None and any(pirates["results"].values()):
+        from dpp.game.pirate import wilson_interval
+
+        studies = {}
+        for m, by_seed in pirates["results"].items():
+            if not by_seed:
+                continue
+            studies[labels.get(m, m)] = {}
+            for n in pirates["interactions"]:
+                cap = sum(r["results"][str(n)]["captured"] for r in by_seed.values())
+                tri = sum(r["results"][str(n)]["trials"] for r in by_seed.values())
+                lo, hi = wilson_interval(cap, tri)
+                studies[labels.get(m, m)][n] = (cap / tri, lo, hi)
+        trials = pirates["trials"] * pirates_seeds(pirates)
+        f = F.plot_pirate_capture(studies, figs / "pirate_capture.png", trials, title=pirates["problem"],
+                                  note=f"rule {pirates['rule']}, {pirates['pirates']} pirate(s); observer {profile.observer}")
+        done({"file": f.name, "figure": "pirate capture probability (paper, Figure 7a)",
+              "shows": f"share of {trials} random trials in which a pirate guided by the observer's most probable goal "
+                       f"captures the agent, with agent and observer frozen after "
+                       f"{', '.join(map(str, pirates['interactions']))} interactions (rule {pirates['rule']})",
+              "bands": f"error bars: 95 % Wilson score interval over the {trials} trials",
+              "data": f"problem {pirates['problem']}; {obs}; {_check_words(pirates.get('observer_checks'))}"})
+    else:
+        notes.append("the pirate figure is left out: no finished pirate study")
+        if bar is not None:
+            bar.update(1)
+
+    # the ablation of M
+    if ablation is not None:
+        suite, problems, ab_methods, summary = ablation
+        series, _ = _read_runs(out / "experiments" / "ablation-M", None, k)
+        series = {m: series[m] for m in ab_methods if m in series}
+        n = max((len(v) for v in series.values()), default=0)
+        f = F.plot_p_true_over_episodes(series, figs / "ablation_M.png", f"DeMP's M on {', '.join(problems)}:",
+                                        profile.smooth, "run", labels, note=f"observer: {profile.observer}")
+        done({"file": f.name, "figure": "ablation of DeMP's meta-episodes M (paper, Figure 7b)",
+              "shows": f"P(G*|ζ) over the episodes (moving average over {profile.smooth}) for DeMP with "
+                       f"M = {', '.join(map(str, profile.ablation_m))} episodes per meta-update",
+              "bands": (f"mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
+                        f"({len(problems)} problems × {profile.seeds} seeds)" if n > 1 else "one run: no interval"),
+              "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; {obs}; "
+                      f"{_check_words(summary.get('observer_checks'))}"})
+    else:
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return captions
+
+
+def pirates_seeds(pirates: dict) -> int:
+    return len(pirates.get("seeds", [])) or 1
+
+
+def _readme(profile: Profile, info: dict) -> str:
+    lines = [f"# Figures ({profile.name})", "",
+             f"Made by `python examples/reproduce.py --{profile.name}` in {info['wall_s']:.0f} s on {info['cpus']} "
+             f"CPU(s) (load average {info['load_average_start'][0]:.1f} at the start, "
+             f"{info['load_average_end'][0]:.1f} at the end).", ""]
+    for c in info["figures"]:
+        lines += [f"## `{c['file']}` — {c['figure']}", "", f"* shows: {c['shows']}", f"* {c['bands']}",
+                  f"* data: {c['data']}", ""]
+    if info["notes"]:
+        lines += ["## Notes", ""] + [f"* {n}" for n in info["notes"]] + [""]
+    return "\n".join(lines)
+
+
+# -- the command line ------------------------------------------------------------------------------
+def _ints(text: str, what: str) -> tuple[int, ...]:
+    try:
+        vals = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise DPPError(f"{what} {text!r} must be integers separated by commas") from None
+    if any(v < 0 for v in vals):
+        raise DPPError(f"{what} {text!r} must be non-negative")
+    return vals
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_true", help="all figures in minutes (the default)")
+    mode.add_argument("--paper", action="store_true", help="the full grid: 400 episodes, 20 seeds, both suites")
+    parser.add_argument("--out", metavar="DIR", help="output folder (created; its parent must exist; default "
+                                                     "reproduce-quick or reproduce-paper)")
+    ex = parser.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, metavar="W", help="local worker processes (default: the cores; 0: this process)")
+    ex.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://host:8786) instead of local workers")
+    o = parser.add_argument_group("overrides of single settings of --quick / --paper")
+    o.add_argument("--episodes", type=int, metavar="K")
+    o.add_argument("--seeds", type=int, metavar="N")
+    o.add_argument("--max-problems", type=int, metavar="P", help="keep the first P problems of each suite")
+    o.add_argument("--suites", metavar="S,S", help="suites (default drl-49 for --quick, drl-49,drl-100 for --paper)")
+    o.add_argument("--methods", metavar="M,M", help="methods (default honest,am,deam,naive,demp)")
+    o.add_argument("--observer", help="lstm, lstm-quick or a cost-based observer (am, deam, ms-...)")
+    o.add_argument("--ablation-m", metavar="M,M", help="values of DeMP's M (default 1,2,4,8; empty: no ablation)")
+    o.add_argument("--pirate-interactions", metavar="N,N", help="pirate checkpoints (empty: no pirate study)")
+    o.add_argument("--pirate-trials", type=int, metavar="T")
+    o.add_argument("--window", type=int, metavar="W", help="episodes per heatmap window")
+    o.add_argument("--learner-settings", metavar="KEY=VALUE:...",
+                   help="settings appended to every learned method (smoke runs, e.g. hidden=8:bc_steps=2)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
+    args = parser.parse_args(argv)
+    profile = PAPER if args.paper else QUICK
+    try:
+        from dpp.cli.common import output_dir
+
+        changes = {}
+        if args.episodes is not None:
+            changes["episodes"] = args.episodes
+        if args.seeds is not None:
+            changes["seeds"] = args.seeds
+        if args.max_problems is not None:
+            if args.max_problems < 1:
+                raise DPPError(f"--max-problems must be at least 1, got {args.max_problems}")
+            changes["max_problems"] = args.max_problems
+        if args.suites:
+            changes["suites"] = tuple(s.strip() for s in args.suites.split(",") if s.strip())
+            changes["problems"] = {s: v for s, v in profile.problems.items() if s in changes["suites"]}
+        if args.methods:
+            changes["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+        if args.observer:
+            changes["observer"] = args.observer
+        if args.ablation_m is not None:
+            changes["ablation_m"] = _ints(args.ablation_m, "--ablation-m")
+        if args.pirate_interactions is not None:
+            changes["pirate_interactions"] = _ints(args.pirate_interactions, "--pirate-interactions")
+        if args.pirate_trials is not None:
+            changes["pirate_trials"] = args.pirate_trials
+        if args.window is not None:
+            changes["window"] = args.window
+        if args.learner_settings:
+            changes["learner_settings"] = args.learner_settings.strip(":")
+        profile = replace(profile, **changes)
+        if not profile.suites:
+            raise DPPError("--suites lists no suite")
+        out = output_dir(args.out or f"reproduce-{profile.name}", "--out")
+        import torch
+
+        torch.set_num_threads(1)
+        info = reproduce(profile, out, args.workers, args.scheduler, args.quiet)
+    except DPPError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for c in info["figures"]:
+        print(f"{out / 'figures' / c['file']}: {c['figure']}")
+    for n in info["notes"]:
+        print(f"note: {n}")
+    print(f"{len(info['figures'])} figures in {out / 'figures'} (captions in README.md) in {info['wall_s']:.0f} s; "
+          f"load average {info['load_average_start'][0]:.1f} -> {info['load_average_end'][0]:.1f} on {info['cpus']} CPUs")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
