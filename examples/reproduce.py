@@ -13,8 +13,8 @@ what is finished and resumes what was interrupted, then draws the figures again.
 
 * ``experiments/<suite>/``: one experiment per suite (the methods of the paper: honest, AM, DEAM, the
   naive adapter, DeMP) with its summary (``summary.json``, ``runs.csv``);
-* ``experiments/ablation-M/``: DeMP with M = 1, 2, 4, 8 (methods ``demp:M=1`` ... of one experiment) on
-  the first suite;
+* ``experiments/ablation-M/``: DeMP with M = 1, 4, 8 (methods ``demp:M=1`` ... of one experiment) on
+  the first suite; M = 2, DeMP's default, is the suite's own ``demp`` runs;
 * ``pirates/``: the pirate studies on ``pirate-49`` (:func:`dpp.game.experiment.run_pirate_experiment`);
 * ``figures/*.png`` and ``figures/README.md`` / ``figures/captions.json``: what each figure shows and
   what its bands and error bars are.
@@ -226,16 +226,26 @@ def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler
         # the profile's ablation problems that the (possibly restricted) suite holds, else its first
         problems = ([p for p in profile.ablation_problems if p in in_suite] or in_suite[:1]
                     if profile.ablation_problems else list(in_suite))
-        ab_methods = [_with_settings(f"demp:M={m}", profile.learner_settings) for m in profile.ablation_m]
-        labels.update({a: f"DeMP, M = {m}" for a, m in zip(ab_methods, profile.ablation_m)})
-        stage = _Stage(f"ablation of M on {suite}", len(problems) * profile.seeds * len(ab_methods), quiet)
-        try:
-            res = run_experiment(suite, ab_methods, profile.seeds, profile.episodes, out / "experiments" / "ablation-M",
-                                 problems=problems, config=config, log=stage.log, **kw)
-        finally:
-            stage.close()
-        notes += [f"ablation: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
-        ablation = (suite, problems, ab_methods, res.summary)
+        # DeMP's own M (the default) is the suite's 'demp' runs: the same agent, not run twice
+        from learners.config import LearnerConfig
+
+        own_m = LearnerConfig().meta_episodes
+        demp = _with_settings("demp", profile.learner_settings)
+        ab_methods = {m: (demp if m == own_m else _with_settings(f"demp:M={m}", profile.learner_settings))
+                      for m in profile.ablation_m}
+        ab_labels = {a: f"DeMP, M = {m}" + (" (the default: the suite's DeMP runs)" if a == demp else "")
+                     for m, a in ab_methods.items()}
+        to_run = [a for a in ab_methods.values() if a != demp]
+        res = None
+        if to_run:
+            stage = _Stage(f"ablation of M on {suite}", len(problems) * profile.seeds * len(to_run), quiet)
+            try:
+                res = run_experiment(suite, to_run, profile.seeds, profile.episodes, out / "experiments" / "ablation-M",
+                                     problems=problems, config=config, log=stage.log, **kw)
+            finally:
+                stage.close()
+            notes += [f"ablation: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
+        ablation = (suite, problems, ab_methods, ab_labels, demp, res.summary if res else suites[suite][1])
     elif profile.ablation_m:
         notes.append("the M ablation is left out: it needs the method 'demp'")
 
@@ -368,17 +378,25 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
 
     # the ablation of M
     if ablation is not None:
-        suite, problems, ab_methods, summary = ablation
-        series, _ = _read_runs(out / "experiments" / "ablation-M", None, k)
-        series = {m: series[m] for m in ab_methods if m in series}
+        suite, problems, ab_methods, ab_labels, demp, summary = ablation
+        own, _ = _read_runs(out / "experiments" / suite, None, k)
+        series = {}
+        if any(a != demp for a in ab_methods.values()):
+            series, _ = _read_runs(out / "experiments" / "ablation-M", None, k)
+        series[demp] = {key: r for key, r in own.get(demp, {}).items() if key[0] in problems}
+        series = {a: series[a] for a in ab_methods.values() if series.get(a)}
         n = max((len(v) for v in series.values()), default=0)
         f = F.plot_p_true_over_episodes(series, figs / "ablation_M.png", f"DeMP's M on {', '.join(problems)}:",
-                                        profile.smooth, "run", labels, note=f"observer: {profile.observer}")
+                                        profile.smooth, "run", ab_labels, note=f"observer: {profile.observer}")
+        reused = (f"; M = {[m for m, a in ab_methods.items() if a == demp][0]} is DeMP's default, its curve the "
+                  f"suite's DeMP runs" if demp in ab_methods.values() else "")
         done({"file": f.name, "figure": "ablation of DeMP's meta-episodes M (paper, Figure 7b)",
               "shows": f"P(G*|ζ) over the episodes (moving average over {profile.smooth}) for DeMP with "
-                       f"M = {', '.join(map(str, profile.ablation_m))} episodes per meta-update",
+                       f"M = {', '.join(map(str, ab_methods))} episodes per meta-update{reused}",
               "bands": (f"mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
-                        f"({len(problems)} problems × {profile.seeds} seeds)" if n > 1 else "one run: no interval"),
+                        f"({len(problems)} problem(s) × {profile.seeds} seeds"
+                        + ("; with N = 2 the t factor is 12.7, so the band is wide)" if n == 2 else ")")
+                        if n > 1 else "one run: no interval"),
               "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; {obs}; "
                       f"{_check_words(summary.get('observer_checks'))}"})
     else:
@@ -471,7 +489,13 @@ def main(argv=None) -> int:
         if args.window is not None:
             changes["window"] = args.window
         if args.learner_settings:
-            changes["learner_settings"] = args.learner_settings.strip(":")
+            from dpp.game.registry import method_settings, parse_method
+
+            settings = args.learner_settings.strip(":")
+            if {"M", "meta_episodes"} & set(parse_method(f"demp:{settings}")[1]):
+                raise DPPError("--learner-settings may not set M (meta_episodes): the ablation varies it")
+            method_settings(f"demp:{settings}")  # bad keys or values: one line, exit 2
+            changes["learner_settings"] = settings
         profile = replace(profile, **changes)
         if not profile.suites:
             raise DPPError("--suites lists no suite")

@@ -335,7 +335,7 @@ def plot_visit_heatmaps(grid: GridMap, goals, true_goal: int, start, paths: Mapp
                 ax.plot(last[:, 0], last[:, 1], lw=1.6, color="white", zorder=3, alpha=0.8)  # a halo under the dashes
                 ax.plot(last[:, 0], last[:, 1], lw=1.0, color="crimson", zorder=3, dashes=(2, 1.5),
                         label="the window's last path (dashed)")
-            ax.set_title(f"{_label(labels, m)}\n{w} ({len(trajs)} paths)", fontsize=8)
+            ax.set_title(f"{_label(labels, m)}\n{w} ({len(trajs)} path{'s' if len(trajs) != 1 else ''})", fontsize=8)
             if j == 0:
                 ax.set_ylabel(w, fontsize=8)
     handles, names = axes[0, 0].get_legend_handles_labels()
