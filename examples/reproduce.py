@@ -117,14 +117,14 @@ def _observer_words(observer: str) -> str:
     return f"the static cost-based observer '{observer}' (it does not learn)"
 
 
-def _check_words(oc: dict | None) -> str:
+def _check_words(oc: dict | None, where: str = "runs.csv") -> str:
     if not oc:
         return "rational-observer check: not on record"
     if not oc.get("checked"):
         return "no rational-observer check (a cost-based observer)"
     if oc.get("failed"):
         return (f"rational-observer check against AM's observer: {oc['failed']} of {oc['observers']} observers FAILED "
-                f"(their runs are flagged in runs.csv)")
+                f"(their runs are flagged in {where})")
     return f"rational-observer check against AM's observer: all {oc['observers']} observers passed"
 
 
@@ -303,7 +303,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         files = F.plot_figure5(series, figs, title=suite, smooth=profile.smooth, unit="run", prefix=f"{suite}_",
                                labels=labels, note=f"observer: {profile.observer}")
         band = (f"mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
-                f"({len(problems)} problems × {profile.seeds} seeds)" if n > 1 else "one run: no interval")
+                f"({len(problems)} problems × {profile.seeds} seeds)" if n > 1 else "none (one run)")
         what = [
             f"P(G*|ζ) of every episode (moving average over {profile.smooth} episodes, ζ the observed 40-60 % prefix)",
             "P(G*|ζ) along the last episode's path against the fraction of the path observed (the observer before "
@@ -329,7 +329,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
     done({"file": f.name, "figure": "state-visit heatmaps (paper, Figure 2)",
           "shows": f"per method (columns), the share of the paths of episodes 1-{window} (top) and "
                    f"{k - window + 1}-{k} (bottom) that visit each cell, over all {profile.seeds} seeds; the "
-                   f"window's last path dashed; obstacles dark", "bands": "none (counts)",
+                   f"window's last path dashed; obstacles dark", "bands": "bands: none (a share per cell)",
           "data": f"problem {heat_problem}; {obs}"})
 
     # t-SNE: naive beside DeMP, seed 0 of the first problem
@@ -342,7 +342,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
               "shows": f"every path of the naive agent (left) and of DeMP (right) on {heat_problem}, seed 0, encoded "
                        f"by {profile.waypoints} waypoints spaced uniformly along its length (normalised map "
                        f"coordinates), embedded by one seeded scikit-learn t-SNE; colour = episode",
-              "bands": "none", "data": obs})
+              "bands": "bands: none", "data": obs})
     else:
         notes.append("the t-SNE figure is left out: it needs the methods 'naive' and 'demp' (finished runs)")
         if bar is not None:
@@ -370,7 +370,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
                        f"captures the agent, with agent and observer frozen after "
                        f"{', '.join(map(str, pirates['interactions']))} interactions (rule {pirates['rule']})",
               "bands": f"error bars: 95 % Wilson score interval over the {trials} trials",
-              "data": f"problem {pirates['problem']}; {obs}; {_check_words(pirates.get('observer_checks'))}"})
+              "data": f"problem {pirates['problem']}; {obs}; {_check_words(pirates.get('observer_checks'), 'pirates.json')}"})
     else:
         notes.append("the pirate figure is left out: no finished pirate study")
         if bar is not None:
@@ -393,10 +393,10 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         done({"file": f.name, "figure": "ablation of DeMP's meta-episodes M (paper, Figure 7b)",
               "shows": f"P(G*|ζ) over the episodes (moving average over {profile.smooth}) for DeMP with "
                        f"M = {', '.join(map(str, ab_methods))} episodes per meta-update{reused}",
-              "bands": (f"mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
+              "bands": (f"bands: mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
                         f"({len(problems)} problem(s) × {profile.seeds} seeds"
                         + ("; with N = 2 the t factor is 12.7, so the band is wide)" if n == 2 else ")")
-                        if n > 1 else "one run: no interval"),
+                        if n > 1 else "bands: none (one run)"),
               "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; {obs}; "
                       f"{_check_words(summary.get('observer_checks'))}"})
     else:

@@ -76,6 +76,7 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     assert all(c["shows"] and c["bands"] and c["data"] for c in info["figures"])
     assert any("95 % Wilson" in c["bands"] for c in info["figures"])
     assert sum("Student-t" in c["bands"] or "one run" in c["bands"] for c in info["figures"]) == 9
+    assert all(c["bands"].startswith(("bands: ", "error bars: ")) for c in info["figures"])
     readme = (out / "figures" / "README.md").read_text()
     assert all(f"`{p}`" in readme for p in expected) and "no rational-observer check" in readme
     # the M ablation ran as methods of one experiment, its run files named safely

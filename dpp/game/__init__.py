@@ -18,7 +18,7 @@ from .protocol import (
 )
 from .pirate import capture_probability, run_pirate_study, simulate_pirates
 from .registry import agent_methods, make_agent, register_agent
-from .experiment import ExperimentConfig, ExperimentResult, read_experiment, run_experiment
+from .experiment import ExperimentConfig, ExperimentResult, read_experiment, run_experiment, run_pirate_experiment
 
 __all__ = [
     "Agent",
@@ -41,4 +41,5 @@ __all__ = [
     "ExperimentResult",
     "read_experiment",
     "run_experiment",
+    "run_pirate_experiment",
 ]

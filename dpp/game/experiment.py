@@ -949,7 +949,8 @@ def run_experiment(
     suite : str
         A suite name (:func:`dpp.suites.suite_problems`).
     methods : iterable of str
-        Agent names (:func:`dpp.game.registry.agent_methods`).
+        Agent names (:func:`dpp.game.registry.agent_methods`), possibly with settings (``demp:M=4``,
+        :func:`dpp.game.registry.parse_method`): each name is a method of its own.
     seeds : int or iterable of int
         ``N`` (seeds ``0 .. N-1``) or the seeds.
     episodes : int
