@@ -1,8 +1,11 @@
 """Command-line options of the learned agents (``--method naive``, ``demp`` and ``demp-fo``).
 
-:func:`add_learner_args` adds the options to the ``rdpp`` / ``pirate`` parsers; :func:`register_learners`
-registers the three methods with :func:`dpp.game.registry.register_agent`, with the settings given on the
-command line (or the defaults of :class:`learners.LearnerConfig`).  Every setting is recorded in the
+The method name may carry settings too (``--method demp:M=4``; :mod:`dpp.game.registry`); they apply on
+top of the options, and a setting given both ways must agree.
+
+:func:`add_learner_args` adds the options to the ``rdpp`` / ``pirate`` parsers; :func:`learner_agent`
+builds the agent with the settings given on the command line (the registry of :mod:`dpp.game.registry`
+builds it when none differs from the defaults of :class:`learners.LearnerConfig`).  Every setting is recorded in the
 run header through the agent's ``describe()``.
 """
 
@@ -12,9 +15,11 @@ import argparse
 
 from learners.config import INITS, LearnerConfig
 
+from dpp.errors import DPPError
+
 from .common import CLIError
 
-__all__ = ["LEARNER_METHODS", "add_learner_args", "learner_config_from_args", "register_learners"]
+__all__ = ["LEARNER_METHODS", "add_learner_args", "learner_config_from_args", "learner_agent"]
 
 #: ``demp-fo`` is DeMP with ``--first-order`` preset (a method name for comparisons).
 LEARNER_METHODS = ("naive", "demp", "demp-fo")
@@ -56,10 +61,33 @@ def add_learner_args(parser: argparse.ArgumentParser) -> None:
                    help="DeMP's first-order variant (meta-gradient without the Hessian terms)")
 
 
+def _method_name(method: str | None) -> tuple[str | None, dict]:
+    """The agent name of ``--method`` and the settings written in it (``demp:M=4``), unvalidated."""
+    if method is None:
+        return None, {}
+    from dpp.game.registry import parse_method
+
+    return parse_method(method)
+
+
 def learner_config_from_args(args) -> LearnerConfig:
-    """The :class:`LearnerConfig` of the options given (CLIError on a bad value or a misplaced option)."""
+    """The :class:`LearnerConfig` of the options given (CLIError on a bad value or a misplaced option).
+
+    Settings written in the method name (``--method demp:M=4``) are applied later, by the registry; a
+    setting given both ways must agree.
+    """
+    from learners.config import settings_from_strings
+
     given = {k[len("learner_"):]: v for k, v in vars(args).items() if k.startswith("learner_") and v is not None}
-    method = getattr(args, "method", None)
+    method, in_name = _method_name(getattr(args, "method", None))
+    try:
+        typed = settings_from_strings(in_name) if in_name else {}
+    except DPPError:
+        typed = {}  # the registry reports a bad setting in the name, with the method's name
+    for name, value in typed.items():
+        if name in given and given[name] != value:
+            raise CLIError(f"{name} is given both in --method {args.method!r} ({value}) and as an option "
+                           f"({given[name]}); give it once")
     if given and method not in LEARNER_METHODS:
         raise CLIError(f"options of the learned agents ({', '.join(sorted(given))}) need --method naive or demp, "
                        f"not {method!r}")
@@ -72,24 +100,25 @@ def learner_config_from_args(args) -> LearnerConfig:
         raise CLIError(str(exc)) from None
 
 
-def register_learners(args=None) -> None:
-    """Register ``naive``, ``demp`` and ``demp-fo`` with the settings of ``args`` (defaults when None).
+def _make_configured(function: str, fields: dict, problem, seed: int = 0, **overrides):
+    """Build a learned agent with the command line's settings (``fields``) and a method name's (``overrides``)."""
+    from learners import agents  # torch is imported only when a learned agent is made
 
-    The registry of the repeated game already knows the three with their default settings
-    (:mod:`dpp.game.registry`); this replaces them, in this process, by the command line's settings.
+    return getattr(agents, function)(problem, seed, **{**fields, **overrides})
+
+
+def learner_agent(args, problem, seed: int):
+    """The learned agent of ``--method`` built with the command line's learner options, or None.
+
+    None when ``--method`` is not a learned agent or no learner option differs from the defaults: the
+    registry (:mod:`dpp.game.registry`) then builds the agent, settings in the method name included.
+    The registry itself is never changed, so one command's options cannot leak into the next.
     """
-    from dpp.game.registry import register_agent
+    from dpp.game.registry import method_settings
 
-    config = LearnerConfig() if args is None else learner_config_from_args(args)
-
-    def factory(cls_name: str, cfg: LearnerConfig):
-        def make(problem, seed):
-            from learners import agents  # torch is imported only when a learned agent is made
-
-            return getattr(agents, cls_name)(problem, cfg, seed)
-
-        return make
-
-    register_agent("naive", factory("NaiveAgent", config))
-    register_agent("demp", factory("DeMPAgent", config))
-    register_agent("demp-fo", factory("DeMPAgent", config.replace(first_order=True)))
+    given = learner_config_from_args(args).changed_fields()
+    name, in_name = method_settings(args.method)
+    if name not in LEARNER_METHODS or not given:
+        return None
+    function = {"naive": "make_naive", "demp": "make_demp", "demp-fo": "make_demp_fo"}[name]
+    return _make_configured(function, given, problem, seed, **in_name)

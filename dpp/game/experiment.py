@@ -13,12 +13,15 @@ Output folder ``DIR``
     last invocation (suite, problems, methods, seeds, episodes).  A folder holds one configuration;
     reruns may add problems, methods, seeds or episodes.
 ``runs/<problem>/<method>-seed<S>.jsonl``
-    One RDPP record file per run (``/`` in a problem name becomes ``_``).  Its header holds, besides the
-    protocol's fields, ``experiment`` (the run's identity: problem, method, seed, configuration),
-    ``observer_hash`` (the pretrained observer's cache key), and the ``host`` and ``pid`` of the process
-    that started it.
-``observers/<hash>.pt``
-    The pretrained observers (the default cache folder is ``DIR`` itself; see ``cache_dir``).
+    One RDPP record file per run (``/`` in a problem name becomes ``_``; a method name's settings
+    ``demp:M=4`` are written ``demp_M=4``, :func:`~dpp.game.registry.method_file_name`).  Its header
+    holds, besides the protocol's fields, ``experiment`` (the run's identity: problem, method, seed,
+    configuration), ``observer_hash`` (the pretrained observer's cache key), ``observer_check`` (the
+    summary of its rational-observer check, below), and the ``host`` and ``pid`` of the process that
+    started it.
+``observers/<hash>.pt``, ``observers/<hash>.check.json``
+    The pretrained observers and their full check reports (the default cache folder is ``DIR`` itself;
+    see ``cache_dir``).
 ``index.json``
     Per run: file, status, the host and process id that last ran it, wall time, the episodes found
     before it started (a resumed run), and its metrics.  A cache and a log: whether a run is finished
@@ -26,6 +29,19 @@ Output folder ``DIR``
 ``summary.json``, ``summary.csv``, ``runs.csv``, ``initial_condition.csv``
     The summary (:func:`summarize_experiment`): per method, suite-level means with 95 % percentile
     bootstrap intervals over runs (problems × seeds); per-run metrics; the initial condition.
+
+The observer behind each run is checked
+---------------------------------------
+A learned observer is pretrained once per (problem, seed) and checked there against AM's cost-based
+observer (:func:`observers.cache.checked_observer`: the rational-observer check of the paper's
+Assumption 1, :func:`observers.rational.rational_check`; the report is cached beside the observer).
+Every run records the check's summary (:func:`observers.cache.check_summary`: ``passed``, the
+figures and their verdicts) in its header as ``observer_check``; ``runs.csv`` has
+``observer_check_passed`` and the figures per run, and ``summary.json`` has ``observer_checks``: how
+many observers were checked and failed, and which runs they are behind.  A run whose observer fails
+the check is still run, and flagged (``observer_check_passed`` false); the command line warns.  A
+cost-based observer is not checked (it is the kind of observer the check measures against):
+``observer_checks`` says so and ``observer_check_passed`` is empty.
 
 Crash safety and resumption
 ---------------------------
@@ -80,7 +96,7 @@ from dpp.suites import suite_problems
 
 from .protocol import DEFAULT_STEP_CAP_FACTOR, PAPER_WINDOWS, EpisodeRecord, ResumeError, read_records, run_rdpp
 from .registry import (COST_OBSERVERS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, UnknownMethodError, agent_factory,
-                       make_cost_observer, with_update_settings)
+                       make_cost_observer, method_file_name, with_update_settings)
 from .stats import DEFAULT_RESAMPLES, alpha_averaged, mean_ci
 
 __all__ = [
@@ -95,7 +111,10 @@ __all__ = [
     "summarize_experiment",
     "run_file",
     "read_experiment",
+    "observer_checks",
+    "run_pirate_experiment",
     "METRICS",
+    "CHECK_COLUMNS",
 ]
 
 #: Format tag of ``experiment.json`` and of the ``experiment`` block in run headers.
@@ -193,7 +212,7 @@ class RunSpec:
         return f"{self.problem}|{self.method}|{self.seed}"
 
     def relpath(self) -> str:
-        return f"runs/{_slug(self.problem)}/{self.method}-seed{self.seed}.jsonl"
+        return f"runs/{_slug(self.problem)}/{method_file_name(self.method)}-seed{self.seed}.jsonl"
 
 
 def _slug(name: str) -> str:
@@ -301,17 +320,39 @@ def _observer_key(problem: Problem, seed: int, quick: bool) -> str:
 
 
 def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) -> dict:
-    """Pretrain (or find in the cache) the observer of ``(problem, seed)``; returns its key and where it ran."""
-    from observers.cache import pretrained_observer
+    """Pretrain and check (or find in the cache) the observer of ``(problem, seed)``; returns its key,
+    the check's summary and where it ran."""
+    from observers.cache import check_summary, checked_observer
 
     _one_thread()
     t0 = time.perf_counter()
     problem = builtin_problem(problem_name)
     key = _observer_key(problem, seed, quick)
     cached = (Path(cache_dir) / "observers" / f"{key}.pt").is_file()
-    _, got = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir)
+    _, got, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir)
     return {"observer_hash": got, "trained": not cached, "host": socket.gethostname(), "pid": os.getpid(),
-            "wall_s": time.perf_counter() - t0}
+            "wall_s": time.perf_counter() - t0, "observer_check": check_summary(report)}
+
+
+def _check_ready(problem: Problem, seed: int, quick: bool, cache_dir: str) -> bool:
+    """Whether the observer of ``(problem, seed)`` and its check report are both in the cache."""
+    from observers.cache import cached_check
+
+    key = _observer_key(problem, seed, quick)
+    return ((Path(cache_dir) / "observers" / f"{key}.pt").is_file()
+            and cached_check(problem, seed, quick=quick, cache_dir=cache_dir) is not None)
+
+
+def _check_line(check: dict | None) -> str:
+    """A few words on an observer's check for the log."""
+    if not check:
+        return "no rational-observer check"
+    figures = (f"argmax agreement {check.get('argmax_agreement', float('nan')):.2f}, entropy Spearman "
+               f"{check.get('entropy_spearman', float('nan')):.2f}, TV {check.get('tv_distance', float('nan')):.2f}")
+    if check.get("passed"):
+        return f"rational-observer check passed ({figures})"
+    failed = [k for k, ok in check.get("checks", {}).items() if not ok]
+    return f"rational-observer check FAILED on {', '.join(failed) or '?'} ({figures}); its runs are flagged"
 
 
 #: Seconds a run waits for the lock of its file (a killed writer may take a moment to die).
@@ -377,6 +418,18 @@ def _stop_if_orphaned(runner_pid: int | None) -> Callable | None:
     return check
 
 
+def _observer_for(problem: Problem, seed: int, config: ExperimentConfig, cache_dir: str) -> tuple[object, dict]:
+    """The observer a run of ``(problem, seed)`` faces, and its header entries (``observer_hash`` and
+    ``observer_check`` for a learned one, from the cache when there)."""
+    if not config.learned:
+        return make_cost_observer(config.observer, problem), {}
+    from observers.cache import check_summary, checked_observer
+
+    observer, key, report = checked_observer(problem, seed, quick=config.observer == "lstm-quick", cache_dir=cache_dir)
+    return with_update_settings(observer, config.update_settings()), {"observer_hash": key,
+                                                                      "observer_check": check_summary(report)}
+
+
 def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str, cache_dir: str,
               factory: Callable[[Problem, int], object], runner_pid: int | None = None) -> dict:
     """One run: build the agent and observer, run (or resume) the protocol, return its metrics."""
@@ -395,15 +448,8 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
     if header is not None and _norm(header.get("experiment")) != _norm(identity):
         raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
     extra = {"experiment": identity, "host": socket.gethostname(), "pid": os.getpid()}
-    if config.learned:
-        from observers.cache import pretrained_observer
-
-        observer, key = pretrained_observer(problem, spec.seed, quick=config.observer == "lstm-quick",
-                                            cache_dir=cache_dir)
-        observer = with_update_settings(observer, config.update_settings())
-        extra["observer_hash"] = key
-    else:
-        observer = make_cost_observer(config.observer, problem)
+    observer, more = _observer_for(problem, spec.seed, config, cache_dir)
+    extra.update(more)
     agent = factory(problem, spec.seed)
     _one_thread(load=False)  # a learned agent may have loaded torch
     records = run_rdpp(problem, agent, observer, episodes, spec.seed, config.prefix_range, out,
@@ -411,6 +457,7 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
                        on_episode=_stop_if_orphaned(runner_pid))
     return {"host": extra["host"], "pid": extra["pid"], "wall_s": time.perf_counter() - t0,
             "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
+            "observer_check": extra.get("observer_check"),
             "metrics": run_metrics(records[:episodes], problem, config.prefix_range)}
 
 
@@ -597,17 +644,79 @@ def _summary_csv(summary: dict) -> str:
     return buf.getvalue()
 
 
-def _runs_csv(run_results: dict[RunSpec, dict], index: dict) -> str:
+#: Columns of ``runs.csv`` from the observer check behind the run (empty: no check, a cost-based observer).
+CHECK_COLUMNS = ("observer_check_passed", "observer_argmax_agreement", "observer_min_kind_agreement",
+                 "observer_entropy_spearman", "observer_entropy_kendall", "observer_tv_distance", "observer_ece")
+
+
+def _check_row(check: dict | None) -> list:
+    if not check:
+        return [""] * len(CHECK_COLUMNS)
+    kinds = check.get("argmax_agreement_by_kind") or {}
+    vals = [check.get("argmax_agreement"), min(kinds.values()) if kinds else None, check.get("entropy_spearman"),
+            check.get("entropy_kendall"), check.get("tv_distance"), check.get("ece")]
+    return [str(bool(check.get("passed"))).lower()] + ["" if v is None else repr(float(v)) for v in vals]
+
+
+def _runs_csv(run_results: dict[RunSpec, dict], index: dict, checks: dict[RunSpec, dict | None] | None = None) -> str:
     table = _metric_table()
+    checks = checks or {}
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table))
+    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table) + ["observer_hash", *CHECK_COLUMNS])
     for spec in sorted(run_results, key=lambda s: (s.problem, s.method, s.seed)):
         r = run_results[spec]
         vals = [get(r) for _, get in table.values()]
-        w.writerow([spec.problem, spec.method, spec.seed, index.get(spec.run_id, {}).get("file", spec.relpath()),
-                    r.get("episodes")] + ["" if v is None else repr(float(v)) for v in vals])
+        entry = index.get(spec.run_id, {})
+        check = checks.get(spec)
+        w.writerow([spec.problem, spec.method, spec.seed, entry.get("file", spec.relpath()), r.get("episodes")]
+                   + ["" if v is None else repr(float(v)) for v in vals]
+                   + [entry.get("observer_hash") or (check or {}).get("observer_hash") or ""] + _check_row(check))
     return buf.getvalue()
+
+
+def observer_checks(checks: dict[RunSpec, dict | None], config: ExperimentConfig) -> dict:
+    """The ``observer_checks`` block of ``summary.json``: the rational-observer checks behind the runs.
+
+    Returns
+    -------
+    dict
+        ``checked`` (False for a cost-based observer, with a ``note``), ``observers`` (distinct observers
+        behind the runs), ``failed`` (how many of them failed the check), ``unknown`` (runs whose check
+        is not on record), ``runs_flagged`` (runs behind a failed observer) and ``failed_observers``:
+        ``[{"problem", "seed", "observer_hash", "checks", "argmax_agreement", ..., "runs"}]``.
+    """
+    if not config.learned:
+        return {"checked": False, "observers": 0, "failed": 0, "runs_flagged": 0, "failed_observers": [],
+                "note": f"the cost-based observer {config.observer!r} is not checked: the rational-observer check "
+                        "measures a learned observer against a cost-based one"}
+    by_key: dict[str, dict] = {}
+    unknown = 0
+    for spec, check in sorted(checks.items(), key=lambda kv: (kv[0].problem, kv[0].seed, kv[0].method)):
+        if not check:
+            unknown += 1
+            continue
+        key = check.get("observer_hash") or f"{spec.problem}|{spec.seed}"
+        entry = by_key.setdefault(key, {"problem": spec.problem, "seed": spec.seed, "check": check, "runs": []})
+        entry["runs"].append(spec.run_id)
+    failed = [e for e in by_key.values() if not e["check"].get("passed")]
+    return {
+        "checked": True,
+        "observers": len(by_key),
+        "failed": len(failed),
+        "unknown": unknown,
+        "runs_flagged": sum(len(e["runs"]) for e in failed),
+        "failed_observers": [
+            {"problem": e["problem"], "seed": e["seed"], "observer_hash": e["check"].get("observer_hash"),
+             "failed_checks": [k for k, ok in e["check"].get("checks", {}).items() if not ok],
+             **{k: e["check"].get(k) for k in ("argmax_agreement", "entropy_spearman", "entropy_kendall",
+                                               "tv_distance", "ece")},
+             "runs": e["runs"]}
+            for e in failed
+        ],
+        "note": "rational-observer check of each (problem, seed) observer against AM's cost-based observer "
+                "(observers.rational.rational_check); a run behind a failed observer is run and flagged",
+    }
 
 
 def _initial_csv(summary: dict) -> str:
@@ -770,7 +879,13 @@ def plan_runs(suite: str, methods: Iterable[str], seeds: int | Iterable[int], pr
     if len(set(methods)) != len(methods):
         raise ExperimentError(f"methods {methods} repeat a name")
     for m in methods:
-        agent_factory(m)  # raises UnknownMethodError by name
+        agent_factory(m)  # raises UnknownMethodError by name (and for bad settings in the name)
+    files: dict[str, str] = {}
+    for m in methods:
+        other = files.setdefault(method_file_name(m), m)
+        if other != m:
+            raise ExperimentError(f"methods {other!r} and {m!r} would share the run file name "
+                                  f"{method_file_name(m)!r}; rename one")
     if isinstance(seeds, (int, np.integer)):
         if seeds < 1:
             raise ExperimentError(f"seeds must be at least 1, got {seeds}")
@@ -834,7 +949,8 @@ def run_experiment(
     suite : str
         A suite name (:func:`dpp.suites.suite_problems`).
     methods : iterable of str
-        Agent names (:func:`dpp.game.registry.agent_methods`).
+        Agent names (:func:`dpp.game.registry.agent_methods`), possibly with settings (``demp:M=4``,
+        :func:`dpp.game.registry.parse_method`): each name is a method of its own.
     seeds : int or iterable of int
         ``N`` (seeds ``0 .. N-1``) or the seeds.
     episodes : int
@@ -897,6 +1013,7 @@ def run_experiment(
     index_path = out / "index.json"
     index: dict[str, dict] = (_load_json(index_path) or {}).get("runs", {})
     results: dict[RunSpec, dict] = {}
+    checks: dict[RunSpec, dict | None] = {}  # the observer check behind each finished run
     todo: list[RunSpec] = []
     skipped = 0
     problem_cache: dict[str, Problem] = {}
@@ -921,6 +1038,13 @@ def run_experiment(
             continue
         skipped += 1
         entry = index.get(spec.run_id, {})
+        checks[spec] = header.get("observer_check") or entry.get("observer_check")
+        if checks[spec] is None and config.learned:  # a run written before runs recorded their check
+            from observers.cache import cached_check, check_summary
+
+            found = cached_check(problem_of(spec.problem), spec.seed, quick=config.observer == "lstm-quick",
+                                 cache_dir=cache)
+            checks[spec] = check_summary(found) if found else None
         st = path.stat()
         stamp = [st.st_size, st.st_mtime_ns, episodes]
         if entry.get("stamp") == stamp and entry.get("metrics"):
@@ -931,6 +1055,8 @@ def run_experiment(
             index[spec.run_id] = {**entry, "file": spec.relpath(), "status": "finished", "stamp": stamp,
                                   "metrics": results[spec]}
         index[spec.run_id]["status"] = "finished"
+        if checks[spec] is not None:
+            index[spec.run_id]["observer_check"] = checks[spec]
 
     executor = (_Dask(scheduler) if scheduler is not None else
                 _Inline() if workers == 0 else _LocalPool(workers or _default_workers()))
@@ -962,7 +1088,7 @@ def run_experiment(
             for spec in todo:  # one pretraining task per observer (cache key), then its runs
                 groups[_observer_key(problem_of(spec.problem), spec.seed, quick)].append(spec)
             for key, specs in groups.items():
-                if (Path(cache) / "observers" / f"{key}.pt").is_file():
+                if _check_ready(problem_of(specs[0].problem), specs[0].seed, quick, cache):
                     for spec in specs:
                         submit_run(spec)
                 else:
@@ -989,7 +1115,7 @@ def run_experiment(
                 if kind == "pretrain":
                     verb = "pretrained" if res["trained"] else "found"
                     say(f"{verb} observer {res['observer_hash']} for {what[0].problem} seed {what[0].seed} "
-                        f"in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}")
+                        f"in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}; {_check_line(res['observer_check'])}")
                     for spec in what:
                         submit_run(spec)
                     continue
@@ -997,14 +1123,16 @@ def run_experiment(
                 path = run_file(out, spec)
                 st = path.stat()
                 results[spec] = res["metrics"]
+                checks[spec] = res.get("observer_check")
                 done_runs += 1
                 index[spec.run_id] = {"file": spec.relpath(), "status": "finished", "host": res["host"], "pid": res["pid"],
                                       "wall_s": res["wall_s"], "episodes_before": res["episodes_before"],
-                                      "observer_hash": res["observer_hash"],
+                                      "observer_hash": res["observer_hash"], "observer_check": checks[spec],
                                       "stamp": [st.st_size, st.st_mtime_ns, episodes], "metrics": res["metrics"]}
                 resumed = f" (resumed after {res['episodes_before']})" if res["episodes_before"] else ""
+                flag = "" if not checks[spec] or checks[spec].get("passed") else " [observer FAILED its check]"
                 say(f"[{done_runs + len(failed)}/{total}] {spec.problem} {spec.method} seed {spec.seed}: "
-                    f"{episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}")
+                    f"{episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}{flag}")
                 write_index()
     except BaseException:
         executor.close(cancel=True)
@@ -1015,10 +1143,187 @@ def run_experiment(
 
     summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
     summary.update({"suite": suite, "problems": names, "seeds": seeds, "episodes": episodes, "config": config.to_dict(),
-                    "method_order": methods})
+                    "method_order": methods, "observer_checks": observer_checks(checks, config)})
     _write_atomic(out / "summary.json", _dump(summary))
     _write_atomic(out / "summary.csv", _summary_csv(summary))
-    _write_atomic(out / "runs.csv", _runs_csv(results, index))
+    _write_atomic(out / "runs.csv", _runs_csv(results, index, checks))
     _write_atomic(out / "initial_condition.csv", _initial_csv(summary))
     return ExperimentResult(done_runs, skipped, failed, executor.description, _clean(summary), out,
                             time.perf_counter() - t_start, index)
+
+
+# -- pirate studies --------------------------------------------------------------------------------
+#: Format tag of the pirate study results (``<method>-seed<S>.json`` and ``pirates.json``).
+PIRATE_FORMAT = "dpp-pirate-experiment/1"
+
+
+def _pirate_identity(problem: str, method: str, seed: int, config: ExperimentConfig, interactions: list[int],
+                     trials: int, pirates: int, rule: str) -> dict:
+    return {"format": PIRATE_FORMAT, "problem": problem, "method": method, "seed": int(seed), "config": config.to_dict(),
+            "interactions": list(interactions), "trials": int(trials), "pirates": int(pirates), "rule": rule}
+
+
+def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, result_path: str, cache_dir: str,
+                 factory: Callable[[Problem, int], object]) -> dict:
+    """One pirate study (:func:`dpp.game.pirate.run_pirate_study`): the protocol's records resume by replay."""
+    from .pirate import run_pirate_study
+
+    out = Path(record_path)
+    with _RunLock(out):
+        _one_thread(load=config.learned)
+        t0 = time.perf_counter()
+        problem = builtin_problem(identity["problem"])
+        seed = identity["seed"]
+        run_identity = _identity(RunSpec(identity["problem"], identity["method"], seed), config)
+        header, _ = _file_state(out)
+        if header is not None and _norm(header.get("experiment")) != _norm(run_identity):
+            raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
+        observer, extra = _observer_for(problem, seed, config, cache_dir)
+        agent = factory(problem, seed)
+        _one_thread(load=False)
+        study = run_pirate_study(problem, agent, observer, identity["interactions"], identity["trials"],
+                                 identity["pirates"], seed, config.prefix_range, out, resume=True,
+                                 step_cap_factor=config.step_cap_factor,
+                                 header_extra={"experiment": run_identity, "host": socket.gethostname(),
+                                               "pid": os.getpid(), **extra}, rule=identity["rule"])
+    result = {"identity": identity, **study.to_dict(), "observer_hash": extra.get("observer_hash"),
+              "observer_check": extra.get("observer_check"), "host": socket.gethostname(), "pid": os.getpid(),
+              "wall_s": time.perf_counter() - t0, "records": out.name}
+    _write_atomic(Path(result_path), _dump(result))
+    return result
+
+
+def run_pirate_experiment(
+    problem: str,
+    methods: Iterable[str],
+    seeds: int | Iterable[int],
+    interactions: Iterable[int],
+    trials: int,
+    out_dir: str | os.PathLike,
+    *,
+    config: ExperimentConfig | None = None,
+    pirates: int = 1,
+    rule: str | None = None,
+    workers: int | None = None,
+    scheduler=None,
+    cache_dir: str | os.PathLike | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Pirate studies of several methods and seeds on one problem, on the runner's executors (resumable).
+
+    Each (method, seed) runs the RDPP protocol against the (problem, seed) observer of ``config``
+    (pretrained and checked once, cached) and measures the capture probability of frozen copies after
+    each number of ``interactions`` over ``trials`` trials (:func:`dpp.game.pirate.run_pirate_study`).
+
+    Output folder ``OUT``: ``<method>-seed<S>.jsonl`` (the protocol's records; a torn file resumes by
+    replay), ``<method>-seed<S>.json`` (the study: ``capture_probability``, ``capture_ci`` (95 % Wilson
+    intervals), ``results``, the observer's hash and check; a finished study with the same settings is
+    read back, not rerun) and ``pirates.json`` (all of them).
+
+    Parameters
+    ----------
+    problem : str
+        A problem name (e.g. ``pirate-49``).
+    methods, seeds, config, workers, scheduler, cache_dir, log
+        As for :func:`run_experiment`.
+    interactions : iterable of int
+        Checkpoints (e.g. 50, 200, 400).
+    trials, pirates : int
+        Random trials per checkpoint, pirates per trial.
+    rule : str, optional
+        Pirate rule (default :data:`dpp.game.pirate.DEFAULT_PIRATE_RULE`).
+
+    Returns
+    -------
+    dict
+        The content of ``pirates.json``: ``results`` ``{method: {seed: study}}`` (seeds as strings),
+        ``failed`` (``{"run", "error"}``), the settings, and ``observer_checks``.
+
+    Raises
+    ------
+    ExperimentError, UnknownMethodError, DPPError
+        Bad settings (nothing is run).
+    """
+    from .pirate import DEFAULT_PIRATE_RULE, _check_rule
+
+    config = config or ExperimentConfig()
+    rule = _check_rule(rule or DEFAULT_PIRATE_RULE)
+    _, methods, seeds, _ = plan_runs(problem, methods, seeds)
+    try:
+        points = sorted({int(n) for n in interactions})
+    except (TypeError, ValueError):
+        raise ExperimentError(f"interactions must be integers, e.g. 50,200,400; got {interactions!r}") from None
+    if not points or points[0] < 0:
+        raise ExperimentError(f"interactions must be non-negative integers, got {interactions!r}")
+    for name, v in (("trials", trials), ("pirates", pirates)):
+        if int(v) != v or v < 1:
+            raise ExperimentError(f"{name} must be a positive integer, got {v!r}")
+    if workers is not None and scheduler is not None:
+        raise ExperimentError("give either workers (a local pool) or a Dask scheduler, not both")
+    out = Path(out_dir)
+    if not out.exists():
+        if not out.parent.is_dir():
+            raise ExperimentError(f"cannot create {out}: its folder {out.parent} does not exist; create it first")
+        out.mkdir()
+    cache = str(Path(cache_dir) if cache_dir is not None else out)
+    say = log or (lambda _msg: None)
+    prob = builtin_problem(problem)
+    quick = config.observer == "lstm-quick"
+
+    def paths(m: str, s: int) -> tuple[Path, Path]:
+        stem = f"{method_file_name(m)}-seed{s}"
+        return out / f"{stem}.jsonl", out / f"{stem}.json"
+
+    results: dict[str, dict[str, dict]] = {m: {} for m in methods}
+    todo: list[tuple[str, int]] = []
+    for m in methods:
+        for s in seeds:
+            done = _load_json(paths(m, s)[1])
+            ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule)
+            if done is not None and _norm(done.get("identity")) == _norm(ident):
+                results[m][str(s)] = done
+            else:
+                todo.append((m, s))
+    executor = (_Dask(scheduler) if scheduler is not None else
+                _Inline() if workers == 0 else _LocalPool(workers or _default_workers()))
+    failed: list[dict] = []
+    try:
+        factories = {m: agent_factory(m, config.deam_warmup) for m in methods}
+        if config.learned:  # one pretraining (and check) per seed before the studies that share it
+            pre = {executor.submit(_pretrain_task, problem, s, quick, cache): s
+                   for s in sorted({s for _, s in todo}) if not _check_ready(prob, s, quick, cache)}
+            while pre:
+                done, _ = executor.wait_first(list(pre))
+                for fut in done:
+                    s = pre.pop(fut)
+                    res = fut.result()
+                    say(f"{'pretrained' if res['trained'] else 'found'} observer {res['observer_hash']} for {problem} "
+                        f"seed {s}; {_check_line(res['observer_check'])}")
+        pending = {}
+        for m, s in todo:
+            rec, res = paths(m, s)
+            ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule)
+            pending[executor.submit(_pirate_task, ident, config, str(rec), str(res), cache, factories[m])] = (m, s)
+        while pending:
+            done, _ = executor.wait_first(list(pending))
+            for fut in done:
+                m, s = pending.pop(fut)
+                try:
+                    res = fut.result()
+                except Exception as exc:  # one failed study must not stop the others
+                    failed.append({"run": f"{problem}|{m}|{s}", "error": f"{type(exc).__name__}: {exc}"})
+                    say(f"FAILED pirate study {m} seed {s}: {type(exc).__name__}: {exc}")
+                    continue
+                results[m][str(s)] = res
+                cp = ", ".join(f"{n}: {p:.2f}" for n, p in res["capture_probability"].items())
+                say(f"pirates {problem} {m} seed {s}: capture probability after {cp} ({res['wall_s']:.1f} s)")
+    except BaseException:
+        executor.close(cancel=True)
+        raise
+    executor.close()
+    checks = {RunSpec(problem, m, int(s)): r.get("observer_check") for m, by in results.items() for s, r in by.items()}
+    summary = {"format": PIRATE_FORMAT, "problem": problem, "methods": methods, "seeds": seeds, "interactions": points,
+               "trials": int(trials), "pirates": int(pirates), "rule": rule, "config": config.to_dict(),
+               "results": results, "failed": failed, "observer_checks": observer_checks(checks, config)}
+    _write_atomic(out / "pirates.json", _dump(summary))
+    return _clean(summary)
