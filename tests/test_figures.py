@@ -78,7 +78,8 @@ def test_every_figure_labels_its_axes_and_says_what_its_bands_are(tmp_path, monk
                                                                   "demp": {"first": walks[1:], "last": walks}},
                           tmp_path / "h.png", title="heat")
     F.plot_tsne({"naive": walks * 3, "demp": walks[::-1] * 3}, (5, 3), tmp_path / "t.png", waypoints=4)
-    F.plot_pirate_capture({"am": {50: (0.5, 0.3, 0.7), 200: (0.6, 0.4, 0.8)}, "demp": {50: (0.1, 0.0, 0.3)}},
+    # Wilson bounds a rounding error past p (p = 0 and p = 1) are drawn, not refused
+    F.plot_pirate_capture({"am": {50: (0.5, 0.3, 0.7), 200: (1.0, 0.9, 1.0 - 1e-17)}, "demp": {50: (0.0, 3e-17, 0.3)}},
                           tmp_path / "p.png", trials=40)
     names = [s[0] for s in saved]
     assert names == [f"x_{n}" for n in F.FIGURE5_FILES] + ["h.png", "t.png", "p.png"]
@@ -105,4 +106,4 @@ def test_every_figure_labels_its_axes_and_says_what_its_bands_are(tmp_path, monk
     # pirates: Wilson intervals named
     (xl, yl, _, legend), = by["p.png"][1]
     assert "interactions" in xl and yl == "capture probability"
-    assert legend.get_title().get_text() == "error bars: 95 % Wilson interval over 40 trials"
+    assert " ".join(legend.get_title().get_text().split()) == "error bars: 95 % Wilson interval over 40 trials"

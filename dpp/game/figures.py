@@ -131,6 +131,10 @@ def plot_band(ax, x: np.ndarray, curves: np.ndarray, label: str, colour) -> None
             ax.plot(x, edge, color=colour, lw=0.6, alpha=0.7)
 
 
+#: A legend right of the axes, off the curves (constrained layout makes room for it).
+_OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0.0, "fontsize": 8, "title_fontsize": 8}
+
+
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
@@ -185,19 +189,22 @@ def plot_p_true_over_episodes(results: Mapping[str, Mapping], path: str | Path, 
     """
     plt = _pyplot()
     colours = _colours(results, colours)
-    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.2, 4.6), layout="constrained")
+    shortest = None
     for m, by_run in results.items():
         runs = [_series(r) for r in by_run.values()]
         if not runs:
             continue
         k = min(r.p_true.size for r in runs)
+        shortest = k if shortest is None else min(shortest, k)
         p = np.array([r.p_true[:k] for r in runs])
         plot_band(ax, np.arange(1, k + 1), moving_average(p, smooth), _label(labels, m), colours[m])
-    lines = [f"{title} deceptiveness across episodes".strip(),
-             f"(moving average over {smooth} episodes; lower deceives more)"] + ([note] if note else [])
+    smoothed = smooth > 1 and shortest is not None and shortest >= smooth  # moving_average leaves shorter runs as they are
+    how = f"moving average over {smooth} episodes" if smoothed else "per episode"
+    lines = [f"{title} deceptiveness across episodes".strip(), f"({how}; lower deceives more)"] + ([note] if note else [])
     ax.set(xlabel="episode", ylabel=f"{P_TRUE_LABEL}  (ζ: the observed prefix)", ylim=(0, 1.02))
     ax.set_title("\n".join(lines), fontsize=10)
-    ax.legend(title=ci_title(_n_runs(results), unit), fontsize=8, title_fontsize=8)
+    ax.legend(title=ci_title(_n_runs(results), unit), **_OUTSIDE)
     return _save(fig, Path(path))
 
 
@@ -242,14 +249,14 @@ def plot_figure5(results: Mapping[str, Mapping], out_dir: str | Path, title: str
     paths = [plot_p_true_over_episodes(series, out / f"{prefix}{FIGURE5_FILES[0]}", title, smooth, unit, labels, colours,
                                        note)]
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.2, 4.6), layout="constrained")
     grid = np.linspace(0, 1, 101)
     for m, by_run in series.items():
         curves = [np.interp(grid, np.linspace(0, 1, r.last_along.size), r.last_along) for r in by_run.values()]
         plot_band(ax, grid, np.array(curves), _label(labels, m), colours[m])
     ax.set(xlabel="fraction of the last episode's path observed by ζ", ylabel=P_TRUE_LABEL, ylim=(0, 1.02))
     ax.set_title(f"{title} deceptiveness along the last episode's path".strip(), fontsize=10)
-    ax.legend(title=ci_title(n_runs, unit), fontsize=8, title_fontsize=8)
+    ax.legend(title=ci_title(n_runs, unit), **_OUTSIDE)
     paths.append(_save(fig, out / f"{prefix}{FIGURE5_FILES[1]}"))
 
     for key, label, short, name in (
@@ -431,18 +438,20 @@ def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, f
     points = sorted({int(n) for s in studies.values() for n in s})
     x = np.arange(len(points), dtype=float)
     width = 0.8 / max(len(studies), 1)
-    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.0, 4.6), layout="constrained")
     for i, (m, s) in enumerate(studies.items()):
         ns = [n for n in points if n in s]
         xi = np.array([x[points.index(n)] for n in ns]) + (i - (len(studies) - 1) / 2) * width
         p = np.array([s[n][0] for n in ns])
         lo = np.array([s[n][1] for n in ns])
         hi = np.array([s[n][2] for n in ns])
-        ax.errorbar(xi, p, yerr=[p - lo, hi - p], fmt="o-", capsize=3, color=colours[m], label=_label(labels, m), lw=1)
+        # clipped: a Wilson bound can miss p = 0 or 1 by a rounding error
+        ax.errorbar(xi, p, yerr=[np.clip(p - lo, 0, None), np.clip(hi - p, 0, None)], fmt="o-", capsize=3, color=colours[m], label=_label(labels, m), lw=1)
     ax.set_xticks(x, [str(n) for n in points])
     ax.set(xlabel="interactions (RDPP episodes) before the trials; agent and observer then frozen",
            ylabel="capture probability", ylim=(-0.02, 1.02))
     ax.set_title("\n".join(filter(None, [f"{title} pirate capture probability".strip(), note])), fontsize=10)
-    ax.legend(title=f"error bars: 95 % Wilson interval over {trials} trials", fontsize=8, title_fontsize=8)
+    ax.set_xlim(-0.5, len(points) - 0.5)
+    ax.legend(title=f"error bars: 95 % Wilson\ninterval over {trials} trials", **_OUTSIDE)
     ax.grid(alpha=0.3, axis="y")
     return _save(fig, Path(path))
