@@ -16,6 +16,16 @@ from dpp.game.registry import (UnknownMethodError, agent_factory, make_agent, me
                                parse_method)
 from dpp.scenarios import builtin_problem
 
+@pytest.fixture(autouse=True)
+def default_learners():
+    """The registry's own learned agents (a command-line test before may have replaced them in-process)."""
+    from dpp.game.registry import register_default_agents
+
+    register_default_agents()
+    yield
+    register_default_agents()
+
+
 #: Settings that make a learned agent's initialisation take a fraction of a second (tiny networks, no
 #: imitation data beyond the start, few steps).
 CHEAP = "hidden=8:bc_steps=2:bc_starts=0:bc_start_copies=1:warm_episodes=1:warm_steps=1:critic_updates=1"

@@ -54,6 +54,7 @@ __all__ = [
     "method_settings",
     "method_file_name",
     "takes_settings",
+    "register_default_agents",
     "agent_factory",
     "make_agent",
     "with_update_settings",
@@ -323,6 +324,15 @@ def with_update_settings(observer, update: dict):
 # The learned agents (``learners``) with their default settings, by reference: imported on first use
 # (torch loads only then), and picklable for the experiment runner's worker processes.  The CLI
 # re-registers them with the settings given on its command line.
-register_agent("naive", "learners.agents:make_naive", settings="learners.config:naive_settings")
-register_agent("demp", "learners.agents:make_demp", settings="learners.config:demp_settings")
-register_agent("demp-fo", "learners.agents:make_demp_fo", settings="learners.config:demp_fo_settings")
+def register_default_agents() -> None:
+    """(Re-)register the learned agents ``naive``, ``demp`` and ``demp-fo`` with their default settings.
+
+    Done at import; call it again to undo an in-process re-registration (e.g. the command line's,
+    :func:`dpp.cli.learner_args.register_learners`).
+    """
+    register_agent("naive", "learners.agents:make_naive", settings="learners.config:naive_settings")
+    register_agent("demp", "learners.agents:make_demp", settings="learners.config:demp_settings")
+    register_agent("demp-fo", "learners.agents:make_demp_fo", settings="learners.config:demp_fo_settings")
+
+
+register_default_agents()
