@@ -9,7 +9,8 @@ problem, seed) is one resumable RDPP run, every (problem, seed) observer is pret
 against AM's cost-based observer and cached in ``DIR/observers/``.  Rerunning the same command skips
 what is finished and resumes what was interrupted, then draws the figures again.
 
-``DIR/`` (``--out``, default ``reproduce-quick`` or ``reproduce-paper``):
+``DIR/`` (``--out``, created, its parent must exist; default ``out/reproduce-quick`` or
+``out/reproduce-paper``, ``out/`` made too):
 
 * ``experiments/<suite>/``: one experiment per suite (the methods of the paper: honest, AM, DEAM, the
   naive adapter, DeMP) with its summary (``summary.json``, ``runs.csv``);
@@ -372,7 +373,8 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
               "bands": f"error bars: 95 % Wilson score interval over the {trials} trials",
               "data": f"problem {pirates['problem']}; {obs}; {_check_words(pirates.get('observer_checks'), 'pirates.json')}"})
     else:
-        notes.append("the pirate figure is left out: no finished pirate study")
+        notes.append("the pirate figure is left out: " + ("no finished pirate study" if pirates is not None else
+                                                           "no pirate checkpoints asked for (--pirate-interactions)"))
         if bar is not None:
             bar.update(1)
 
@@ -441,7 +443,7 @@ def main(argv=None) -> int:
     mode.add_argument("--quick", action="store_true", help="all figures in minutes (the default)")
     mode.add_argument("--paper", action="store_true", help="the full grid: 400 episodes, 20 seeds, both suites")
     parser.add_argument("--out", metavar="DIR", help="output folder (created; its parent must exist; default "
-                                                     "reproduce-quick or reproduce-paper)")
+                                                     "out/reproduce-quick or out/reproduce-paper)")
     ex = parser.add_mutually_exclusive_group()
     ex.add_argument("--workers", type=int, metavar="W", help="local worker processes (default: the cores; 0: this process)")
     ex.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://host:8786) instead of local workers")
@@ -499,7 +501,9 @@ def main(argv=None) -> int:
         profile = replace(profile, **changes)
         if not profile.suites:
             raise DPPError("--suites lists no suite")
-        out = output_dir(args.out or f"reproduce-{profile.name}", "--out")
+        if args.out is None:  # the default lies under the examples' output root, out/: made too
+            output_dir("out", "--out")
+        out = output_dir(args.out or f"out/reproduce-{profile.name}", "--out")
         import torch
 
         torch.set_num_threads(1)

@@ -90,3 +90,22 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     assert reproduce.main(argv) == 0  # everything finished: read back, figures drawn again
     assert {p: p.read_bytes() for p in runs} == runs
     assert "12 figures" in capsys.readouterr().out
+
+
+def test_reproduce_leaves_out_what_does_not_exist_with_a_note(tmp_path, capsys):
+    reproduce = _load("reproduce")
+    out = tmp_path / "r"
+    argv = ["--out", str(out), "--workers", "0", "--observer", "am", "--max-problems", "1", "--seeds", "1",
+            "--episodes", "2", "--methods", "honest,future-agent", "--ablation-m", "", "--pirate-interactions", "",
+            "--quiet"]
+    assert reproduce.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "note: method 'future-agent' is left out: unknown method 'future-agent'" in text
+    assert "t-SNE figure is left out" in text and "no pirate checkpoints asked for" in text
+    pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert pngs == ["drl-49_fig5a_p_true_over_episodes.png", "drl-49_fig5b_last_episode.png", "drl-49_fig5c_cost_ratio.png",
+                    "drl-49_fig5d_steps_after_ldp.png", "heatmap_visits.png"]
+    notes = json.loads((out / "figures" / "captions.json").read_text())["notes"]
+    assert any("future-agent" in n for n in notes)
+    assert reproduce.main(["--out", str(tmp_path / "missing" / "r"), "--quiet"]) == 2  # the output-path rule
+    assert "does not exist" in capsys.readouterr().err
