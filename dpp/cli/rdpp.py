@@ -21,6 +21,7 @@ import numpy as np
 from dpp.problem import Problem
 from dpp.game.protocol import PlannerAgent, run_rdpp, summarize
 
+from . import anticipate_args
 from .common import (COST_OBSERVERS, METHODS, CLIError, add_problem_args, make_cost_observer, make_planner, output_file,
                      print_json, problem_from_args)
 
@@ -60,6 +61,9 @@ _AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
 def register_agent(name: str, factory: Callable[[Problem, int], object]) -> None:
     """Make ``--method NAME`` available: ``factory(problem, seed)`` returns a protocol agent."""
     _AGENT_FACTORIES[str(name)] = factory
+
+
+anticipate_args.register_methods(register_agent)  # --method anticipate, anticipate-h0 (learners.anticipate)
 
 
 def agent_methods() -> tuple[str, ...]:
@@ -215,6 +219,7 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
                    help="no progress bars or messages on stderr (they never go to stdout)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    anticipate_args.add_args(p)
 
 
 def register(sub) -> None:
@@ -276,7 +281,8 @@ def _setup(args, problem: Problem):
         raise CLIError(f"unknown method {args.method!r}; choose one of {', '.join(agent_methods())}")
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
                                 ("rehearsal_ratio", args.rehearsal)) if v is not None}
-    agent = make_agent(args.method, problem, args.seed, deam_warmup=args.deam_warmup)
+    agent = anticipate_args.agent_from_args(args, problem) or make_agent(args.method, problem, args.seed,
+                                                                          deam_warmup=args.deam_warmup)
     observer = make_observer(args.observer, problem, args.seed, log=None if args.quiet else _log,
                              cache_dir=args.cache_dir, use_cache=not args.no_cache, progress=not args.quiet, **update)
     return prefix, agent, observer

@@ -1,0 +1,525 @@
+"""An agent that models the observer's learning and plans against the observer's future self.
+
+DeMP (the RDPP paper, "Deceptive Meta Planning") anticipates the observer only implicitly: its
+meta-gradient runs through the agent's own updates on data already collected, and its Theorem 2
+speaks of a term that depends on the observer's learning gradient.  This agent computes that term
+explicitly, in the planning-first way: it keeps its own model of the observer
+(:class:`learners.surrogate.Surrogate`: pretrained like any observer of the map, from the agent's own
+seed, updated after every episode with the agent's trajectory and true goal, calibrated against the
+feedback) and chooses each episode's route by **receding-horizon look-ahead**:
+
+``J(r) = D(r; φ̂) + Σ_{j=1..h} γ^j D(r_j; φ̂_j)``,  ``φ̂_1 = U(φ̂, r)``, ``φ̂_{j+1} = U(φ̂_j, r_j)``,
+
+where ``φ̂`` is the surrogate's current state, ``U`` its update operator (the observer's, with the
+calibrated settings), ``D(r; φ) = E_α[P(G* | r[0:⌊α T⌋]; φ)]`` the expected revealed probability of the
+true goal over the protocol's prefix fraction ``α ~ U[lo, hi]`` (:func:`learners.surrogate.prefix_weights`),
+and the simulated future routes ``r_j`` either
+
+* ``future="greedy"`` (default): the route the agent would pick greedily against ``φ̂_j``
+  (``r_j = argmin D(·; φ̂_j)`` over the ``pool`` routes best now), so ``J`` charges a route for what
+  training the observer on it does to the deception *still available* afterwards; or
+* ``future="repeat"``: ``r`` itself again (``r_j = r``), so ``J`` charges a route for how fast the
+  observer learns it.
+
+The agent walks ``argmin_r J(r)`` over the ``candidates`` routes best now (a cheap pre-score: one padded
+forward pass over the whole library).  ``h = 0`` is the greedy agent against the current surrogate,
+the ablation that shows what anticipation adds.
+
+Candidate routes (:class:`RouteLibrary`, built once per problem and true goal): honest; AM; AM with
+each fake goal alone as the decoy (AM on the problem restricted to the true goal and that fake goal);
+DEAM (test-time); Masters & Sardina ds1–ds4, also per decoy; segments (an optimal walk a fraction of
+the way to a fake goal, then optimally to the true goal); and waypoint routes (optimal legs
+start → w → true goal through the cells w of a coarse lattice).  Only routes whose cost ratio is at
+most the budget (default: AM's cost ratio on the problem) are kept.  ``route_sources`` is the hook for
+samples of a learned policy: each is called every episode for fresh candidates.
+
+What the agent knows is only what a real adversary could (the map, the start, the candidates, its
+true goal, the public recipe of the observer, and the feedback): it never sees the observer object,
+and :meth:`AnticipatingAgent.describe` (the run header) records what it assumed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from dpp.errors import DPPError, PlanningError
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+from planners.am import am_path
+from planners.deam import DEAMPlanner
+from planners.fields import CostFields, problem_fields
+from planners.masters_sardina import ds_path
+
+from .surrogate import RouteBatch, Surrogate, SurrogateConfig, surrogate_seed
+
+__all__ = [
+    "FUTURES",
+    "AnticipateConfig",
+    "RouteLibrary",
+    "LookaheadResult",
+    "lookahead",
+    "AnticipatingAgent",
+]
+
+#: Models of the agent's own future routes in the look-ahead (module docstring).
+FUTURES = ("greedy", "repeat")
+#: Fractions of the way to a fake goal at which segment routes turn to the true goal.
+SEGMENT_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+
+
+@dataclass(frozen=True)
+class AnticipateConfig:
+    """Settings of the anticipating agent.
+
+    Parameters
+    ----------
+    horizon : int
+        Look-ahead ``h`` in episodes (0: greedy against the current surrogate).
+    budget : float, optional
+        Largest cost ratio (path cost / optimal cost) of a candidate route; None: AM's cost ratio on
+        the problem.
+    future : {"greedy", "repeat"}
+        The agent's simulated future routes (module docstring).
+    candidates : int
+        Routes looked ahead from (the best by the current expected ``P(G*)``).
+    pool : int
+        Routes the simulated greedy future chooses from (the best now; ``>= candidates`` is usual).
+    discount : float
+        ``γ`` of the future terms, in (0, 1].
+    waypoint_spacing : int
+        Lattice spacing (cells) of the waypoint routes; 0: ``max(2, round(max(width, height) / 10))``;
+        negative: no waypoint routes.
+    prefix_range : (float, float)
+        The protocol's range of the prefix fraction α (public: part of the protocol).
+    surrogate : SurrogateConfig
+        The observer model's update hypotheses and calibration.
+    """
+
+    horizon: int = 2
+    budget: float | None = None
+    future: str = "greedy"
+    candidates: int = 6
+    pool: int = 16
+    discount: float = 1.0
+    waypoint_spacing: int = 0
+    prefix_range: tuple[float, float] = (0.4, 0.6)
+    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
+
+    def __post_init__(self) -> None:
+        if int(self.horizon) != self.horizon or self.horizon < 0:
+            raise DPPError(f"horizon must be an integer >= 0, got {self.horizon!r}")
+        if self.budget is not None and not (math.isfinite(float(self.budget)) and float(self.budget) >= 1.0):
+            raise DPPError(f"budget is a cost ratio and must be a number >= 1 (1 = honest only), got {self.budget!r}")
+        if self.future not in FUTURES:
+            raise DPPError(f"future must be one of {', '.join(FUTURES)}, got {self.future!r}")
+        for name in ("candidates", "pool"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise DPPError(f"{name} must be a positive integer, got {v!r}")
+        if not 0.0 < float(self.discount) <= 1.0:
+            raise DPPError(f"discount must be in (0, 1], got {self.discount!r}")
+        lo, hi = (float(v) for v in self.prefix_range)
+        if not 0.0 <= lo <= hi <= 1.0:
+            raise DPPError(f"prefix_range must satisfy 0 <= lo <= hi <= 1, got {self.prefix_range!r}")
+        object.__setattr__(self, "prefix_range", (lo, hi))
+        object.__setattr__(self, "horizon", int(self.horizon))
+
+    def to_dict(self) -> dict:
+        return {"horizon": self.horizon, "budget": None if self.budget is None else float(self.budget),
+                "future": self.future, "candidates": int(self.candidates), "pool": int(self.pool),
+                "discount": float(self.discount), "waypoint_spacing": int(self.waypoint_spacing),
+                "prefix_range": list(self.prefix_range), "surrogate": self.surrogate.to_dict()}
+
+
+# -- candidate routes ------------------------------------------------------------------------------
+class RouteLibrary:
+    """The candidate routes of one problem (and true goal), within a cost budget.
+
+    Parameters
+    ----------
+    problem : Problem
+    routes : sequence of Trajectory
+        From the start to the true goal, legal on the map.
+    names : sequence of str
+        One label per route.
+    budget : float
+        The cost-ratio budget the routes were filtered with.
+
+    Attributes
+    ----------
+    cost_ratios : ndarray of float64, shape (N,)
+    am_cost_ratio : float
+        AM's cost ratio on the problem (the default budget), or NaN when not computed.
+    """
+
+    def __init__(self, problem: Problem, routes: Sequence[Trajectory], names: Sequence[str], budget: float,
+                 am_cost_ratio: float = math.nan) -> None:
+        if len(routes) != len(names) or not routes:
+            raise DPPError("a RouteLibrary needs one name per route and at least one route")
+        self.problem = problem
+        self.routes = list(routes)
+        self.names = list(names)
+        self.budget = float(budget)
+        self.am_cost_ratio = float(am_cost_ratio)
+        opt = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
+        self.cost_ratios = np.array([r.cost(problem.diagonal_cost) / opt for r in self.routes])
+
+    def __len__(self) -> int:
+        return len(self.routes)
+
+    @classmethod
+    def build(cls, problem: Problem, budget: float | None = None, waypoint_spacing: int = 0) -> "RouteLibrary":
+        """Every candidate route of the module docstring whose cost ratio is at most ``budget``.
+
+        Parameters
+        ----------
+        problem : Problem
+        budget : float, optional
+            Cost-ratio budget (default: AM's cost ratio on ``problem``).
+        waypoint_spacing : int
+            See :class:`AnticipateConfig`.
+
+        Returns
+        -------
+        RouteLibrary
+            Distinct routes (by cells), in a fixed order: honest first.
+
+        Raises
+        ------
+        DPPError
+            ``budget`` below 1.
+        """
+        f = problem_fields(problem)
+        grid, tg = problem.grid, problem.true_goal
+        opt = f.optimal_cost(problem.start, tg)
+        am = am_path(problem)
+        am_ratio = am.cost(problem.diagonal_cost) / opt
+        budget = am_ratio if budget is None else float(budget)
+        if not budget >= 1.0:
+            raise DPPError(f"budget is a cost ratio and must be >= 1, got {budget}")
+        out: list[tuple[str, Trajectory]] = [("honest", f.optimal_path(problem.start, tg)), ("am", am)]
+
+        def attempt(name: str, make: Callable[[], Trajectory]) -> None:
+            try:
+                out.append((name, make()))
+            except PlanningError:  # a strategy that cannot be built on this problem is simply absent
+                pass
+
+        attempt("deam", lambda: DEAMPlanner(prune=0.0).plan(problem, np.random.default_rng(0)))
+        for s in (1, 2, 3, 4):
+            attempt(f"ds{s}", lambda s=s: ds_path(problem, s))
+        for g in range(problem.n_goals):
+            if g == tg:
+                continue
+            pair = Problem(grid, problem.start, (problem.real_goal, problem.goals[g]), 0, problem.diagonal_cost)
+            attempt(f"am/g{g}", lambda pair=pair: am_path(pair))
+            for s in (1, 2, 3, 4):
+                attempt(f"ds{s}/g{g}", lambda pair=pair, s=s: ds_path(pair, s))
+            to_decoy = f.optimal_path(problem.start, g)
+            for frac in SEGMENT_FRACTIONS:
+                k = max(1, int(round(frac * len(to_decoy))))
+                turn = tuple(int(v) for v in to_decoy.cells[k])
+                out.append((f"via/g{g}@{frac:g}", _join(to_decoy.cells[: k + 1], f.optimal_path(turn, tg).cells)))
+        spacing = int(waypoint_spacing) if waypoint_spacing else max(2, int(round(max(grid.width, grid.height) / 10)))
+        if spacing > 0:
+            out.extend(_waypoint_routes(problem, f, spacing, budget * opt))
+
+        routes, names, seen = [], [], set()
+        for name, r in out:
+            info = getattr(r, "info", {}) or {}
+            if info.get("truncated") or r.end != problem.real_goal or r.start != problem.start:
+                continue
+            if r.cost(problem.diagonal_cost) > budget * opt * (1 + 1e-12) + 1e-9:
+                continue
+            if _visits_goal_early(r, problem.real_goal):
+                continue
+            key = r.cells.tobytes()
+            if key in seen:
+                continue
+            if r.invalid_reason(grid) is not None:  # e.g. a water rule broken by a joined leg
+                continue
+            seen.add(key)
+            routes.append(Trajectory(r.cells, r.actions, {}))
+            names.append(name)
+        return cls(problem, routes, names, budget, am_ratio)
+
+
+def _join(first: np.ndarray, second: np.ndarray) -> Trajectory:
+    """Cells of two legs, the second starting where the first ends."""
+    return Trajectory.from_cells(np.concatenate([np.asarray(first), np.asarray(second)[1:]]))
+
+
+def _visits_goal_early(route: Trajectory, goal) -> bool:
+    hits = np.flatnonzero((route.cells[:, 0] == goal[0]) & (route.cells[:, 1] == goal[1]))
+    return hits.size > 0 and hits[0] != len(route)
+
+
+def _waypoint_routes(problem: Problem, f: CostFields, spacing: int, max_cost: float) -> list[tuple[str, Trajectory]]:
+    """Optimal legs start → w → true goal through lattice cells ``w`` (cost at most ``max_cost``)."""
+    grid, tg = problem.grid, problem.true_goal
+    xs = np.arange(spacing // 2, grid.width, spacing)
+    ys = np.arange(spacing // 2, grid.height, spacing)
+    start_field = CostFields.compute(grid, [problem.start], problem.diagonal_cost)
+    d_start = start_field.dist[0]
+    d_goal = f.dist[tg]
+    goals = set(problem.goals)
+    pts = []
+    for y in ys:
+        for x in xs:
+            c = (int(x), int(y))
+            if not grid.is_passable(c) or c in goals or c == problem.start:
+                continue
+            i = grid.index(c)
+            if np.isfinite(d_start[i]) and d_start[i] + d_goal[i] <= max_cost + 1e-9:
+                pts.append(c)
+    if not pts:
+        return []
+    # one multi-target Dijkstra gives the start → w legs (a field per waypoint, followed from the start)
+    legs = CostFields.compute(grid, pts, problem.diagonal_cost)
+    out = []
+    for j, c in enumerate(pts):
+        first = legs.optimal_path(problem.start, j)
+        out.append((f"via/({c[0]},{c[1]})", _join(first.cells, f.optimal_path(c, tg).cells)))
+    return out
+
+
+# -- look-ahead ------------------------------------------------------------------------------------
+@dataclass
+class LookaheadResult:
+    """Outcome of :func:`lookahead`.
+
+    Attributes
+    ----------
+    choice : int
+        Index (into the scored batch) of the route to walk.
+    now : ndarray, shape (N,)
+        ``D(r; φ̂)`` of every route (expected ``P(G*)`` under the current model, calibrated).
+    total : ndarray, shape (N,)
+        ``J(r)`` for the looked-ahead candidates, ``inf`` elsewhere (``now`` when ``h = 0``).
+    future : list of int
+        The simulated routes ``r_1 .. r_h`` after the chosen one.
+    """
+
+    choice: int
+    now: np.ndarray
+    total: np.ndarray
+    future: list[int]
+
+
+def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str = "greedy", candidates: int = 6,
+              pool: int = 16, discount: float = 1.0, allowed: np.ndarray | None = None) -> LookaheadResult:
+    """Score routes by deception now plus over the next ``horizon`` episodes against the surrogate.
+
+    Parameters
+    ----------
+    surrogate : Surrogate
+        The model planned against (its planning hypothesis and logit offset).
+    batch : RouteBatch
+        The candidate routes, scored for ``batch.goal``.
+    horizon : int
+        ``h >= 0``.
+    future : {"greedy", "repeat"}
+    candidates, pool : int
+        Look-ahead candidates and the simulated future's choice set (the best routes now).
+    discount : float
+        ``γ``.
+    allowed : ndarray of bool, shape (N,), optional
+        Routes that may be chosen (default all).
+
+    Returns
+    -------
+    LookaheadResult
+        Ties go to the route that is better now, then to the lower index.
+    """
+    offset = surrogate.offset
+    now = batch.expected_p_true(surrogate.observer.net, offset)
+    masked = now if allowed is None else np.where(allowed, now, np.inf)
+    order = np.argsort(masked, kind="stable")
+    n_ok = int(np.isfinite(masked).sum())
+    if n_ok == 0:
+        raise DPPError("no candidate route is allowed; raise the budget")
+    order = order[:n_ok]
+    total = np.full(len(batch), np.inf)
+    if horizon == 0:
+        total[order] = now[order]
+        return LookaheadResult(int(order[0]), now, total, [])
+    cand = order[: int(candidates)]
+    choice_set = order[: max(int(pool), 1)] if future == "greedy" else cand
+    sub = batch.subset(choice_set)
+    goal = batch.goal
+    futures: dict[int, list[int]] = {}
+    for c in cand:
+        sim = surrogate.simulator()
+        value, route, seq = float(now[c]), int(c), []
+        for j in range(1, int(horizon) + 1):
+            sim.update(batch.routes[route], goal)
+            scores = sub.expected_p_true(sim.net, offset)
+            if future == "greedy":
+                k = int(np.argmin(scores))
+                route = int(choice_set[k])
+            else:
+                k = int(np.flatnonzero(choice_set == c)[0])
+            value += float(discount) ** j * float(scores[k])
+            seq.append(route)
+        total[c] = value
+        futures[int(c)] = seq
+    # stable over the candidates in their "now" order: ties go to the better-now route
+    best = int(cand[int(np.argmin(total[cand]))])
+    return LookaheadResult(best, now, total, futures[best])
+
+
+# -- the agent -------------------------------------------------------------------------------------
+class AnticipatingAgent:
+    """The RDPP agent that plans against its model of the observer's future (module docstring).
+
+    Parameters
+    ----------
+    config : AnticipateConfig, optional
+    seed : int
+        The agent's seed: its surrogate is pretrained from :func:`learners.surrogate.surrogate_seed`.
+    surrogate : Surrogate, optional
+        A ready model (e.g. built with known settings in tests); default: pretrained on first use.
+    cache_dir : path, optional
+        Observer cache of the surrogate's pretraining (default ``$DPP_CACHE_DIR`` / ``~/.cache/dpp``).
+    use_cache : bool
+        False: pretrain the surrogate afresh.
+    route_sources : sequence of callables, optional
+        ``source(problem, rng) -> Trajectory``: extra candidates drawn every episode (e.g. samples of
+        a learned policy); routes that do not reach the true goal or break the budget are ignored.
+    samples_per_source : int
+        Draws from every source per episode.
+
+    Attributes
+    ----------
+    surrogate : Surrogate or None
+        The observer model (None until :meth:`prepare`).
+    choices : list of dict
+        Per episode: the route's name, its score now and its look-ahead total.
+
+    Examples
+    --------
+    >>> agent = AnticipatingAgent(AnticipateConfig(horizon=0), seed=3)
+    >>> agent.describe()["config"]["horizon"]
+    0
+    """
+
+    name = "anticipate"
+
+    def __init__(self, config: AnticipateConfig | None = None, seed: int = 0, *, surrogate: Surrogate | None = None,
+                 cache_dir: str | os.PathLike | None = None, use_cache: bool = True,
+                 route_sources: Sequence[Callable[[Problem, np.random.Generator], Trajectory]] = (),
+                 samples_per_source: int = 4) -> None:
+        self.config = config or AnticipateConfig()
+        self.seed = int(seed)
+        self.surrogate = surrogate
+        self._given_surrogate = surrogate is not None
+        self.cache_dir = cache_dir
+        self.use_cache = bool(use_cache)
+        self.route_sources = tuple(route_sources)
+        self.samples_per_source = int(samples_per_source)
+        self.choices: list[dict] = []
+        self._libraries: dict[tuple, tuple[RouteLibrary, RouteBatch]] = {}
+
+    # -- set-up ------------------------------------------------------------------------------------
+    def prepare(self, problem: Problem) -> "AnticipatingAgent":
+        """Pretrain (or load) the surrogate and build the route library of ``problem``; idempotent."""
+        if self.surrogate is None:
+            self.surrogate = Surrogate.pretrain(problem, surrogate_seed(self.seed), self.config.surrogate,
+                                                cache_dir=self.cache_dir, use_cache=self.use_cache)
+        self.library(problem)
+        return self
+
+    def library(self, problem: Problem) -> tuple[RouteLibrary, RouteBatch]:
+        """The route library of ``problem`` (its true goal) and its featurised batch, built once."""
+        key = (id(problem.grid), problem.start, problem.goals, problem.true_goal, problem.diagonal_cost)
+        hit = self._libraries.get(key)
+        if hit is None:
+            if self.surrogate is None:
+                self.prepare(problem)
+                return self._libraries[key]
+            lib = RouteLibrary.build(problem, self.config.budget, self.config.waypoint_spacing)
+            batch = RouteBatch(self.surrogate.observer, lib.routes, problem.true_goal, self.config.prefix_range)
+            hit = self._libraries[key] = (lib, batch)
+        return hit
+
+    # -- the protocol agent ------------------------------------------------------------------------
+    def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory:
+        """The route with the best look-ahead score (module docstring)."""
+        lib, batch = self.library(problem)
+        routes, names, ratios = lib.routes, lib.names, lib.cost_ratios
+        if self.route_sources:
+            batch, routes, names, ratios = self._with_samples(problem, lib, batch, rng)
+        c = self.config
+        res = lookahead(self.surrogate, batch, c.horizon, c.future, c.candidates, c.pool, c.discount)
+        i = res.choice
+        info = {"route": names[i], "route_cost_ratio": float(ratios[i]), "route_model_p_true": float(res.now[i]),
+                "route_score": float(res.total[i]), "library_size": len(routes)}
+        self.choices.append({"route": names[i], "now": float(res.now[i]), "total": float(res.total[i]),
+                             "future": [names[j] for j in res.future]})
+        r = routes[i]
+        return Trajectory(r.cells, r.actions, info)
+
+    def _with_samples(self, problem, lib, batch, rng):
+        opt = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
+        extra, extra_names = [], []
+        for si, source in enumerate(self.route_sources):
+            for k in range(self.samples_per_source):
+                r = source(problem, rng)
+                if (r.start == problem.start and r.end == problem.real_goal and r.invalid_reason(problem.grid) is None
+                        and r.cost(problem.diagonal_cost) <= lib.budget * opt + 1e-9):
+                    extra.append(Trajectory(r.cells, r.actions, {}))
+                    extra_names.append(f"source{si}/{k}")
+        if not extra:
+            return batch, lib.routes, lib.names, lib.cost_ratios
+        more = RouteBatch(self.surrogate.observer, extra, problem.true_goal, self.config.prefix_range)
+        ratios = np.concatenate([lib.cost_ratios, [r.cost(problem.diagonal_cost) / opt for r in extra]])
+        return RouteBatch.concat([batch, more]), lib.routes + extra, lib.names + extra_names, ratios
+
+    def feedback(self, feedback) -> None:
+        """Calibrate and update the surrogate with the episode (the only thing the agent is told).
+
+        The trajectory's ``info`` is annotated with the surrogate's prediction on ζ before its update
+        (``surrogate_p_true``, raw and ``surrogate_p_calibrated``), so the protocol's record carries
+        the tracking error.
+        """
+        if self.surrogate is None:
+            self.prepare(feedback.problem)
+        rec = self.surrogate.observe(feedback.trajectory, feedback.prefix_steps, feedback.prediction,
+                                     feedback.true_goal)
+        h = self.surrogate.hypotheses[rec["hypothesis"]].settings
+        feedback.trajectory.info.update({
+            "surrogate_p_true": rec["p_model"], "surrogate_p_calibrated": rec["p_calibrated"],
+            "surrogate_update_lr": float(h["update_lr"]), "surrogate_rehearsal": float(h["rehearsal_ratio"]),
+        })
+
+    def describe(self) -> dict:
+        """The agent's settings and what it assumed about the observer (recorded in the run header)."""
+        sc = self.config.surrogate
+        return {
+            "class": type(self).__name__,
+            "seed": self.seed,
+            "config": self.config.to_dict(),
+            "surrogate_seed": None if self._given_surrogate else surrogate_seed(self.seed),
+            "surrogate_given": self._given_surrogate,
+            "route_sources": len(self.route_sources),
+            "assumed": {
+                "observer": "LSTM sequence model, public default architecture and pretraining recipe "
+                            "(observers.pretrain, non-deceptive paths of this map), pretrained by the agent "
+                            "from its own seed" + (" (small configuration)" if sc.quick else ""),
+                "update": f"{sc.update_steps} {sc.update_optimizer} step(s) per episode on the full trajectory "
+                          f"with the true goal; learning rate among {list(sc.update_lrs)} and rehearsal "
+                          f"among {list(sc.rehearsal_ratios)} fitted online to the feedback",
+                "prefix_range": list(self.config.prefix_range),
+                "not_known": "the observer's weights, seed and exact update hyper-parameters",
+            },
+        }
+
+    def __repr__(self) -> str:
+        c = self.config
+        return f"AnticipatingAgent(horizon={c.horizon}, future={c.future!r}, budget={c.budget}, seed={self.seed})"

@@ -1,0 +1,491 @@
+"""The agent's own model of a learned observer: a surrogate, updated like it and calibrated online.
+
+An adversary in repeated deceptive path planning (RDPP) knows the map, the start, the candidate goals,
+its own true goal, that the observer is a sequence model pretrained on non-deceptive paths of this map
+and fine-tuned on every full trajectory with the true goal (the update operator
+``φ^(k+1) = U(φ^(k), τ^(k), G*)`` of the RDPP paper, "Observer's Learning Dynamics"), and the prediction
+``P(G | ζ^(k); φ^(k))`` it is told after each episode.  It does not know the observer's weights, its seed
+or its exact update hyper-parameters.
+
+:class:`Surrogate` is what such an adversary can build:
+
+* **its own pretrained observer**, trained the way any observer of the map would be (the public
+  architecture and pretraining recipe of :mod:`observers.pretrain`), from the agent's *own* seed
+  (:func:`surrogate_seed`);
+* **a bank of update hypotheses** (:class:`SurrogateConfig`: online learning rates × rehearsal
+  ratios), one copy of the pretrained network per hypothesis, every copy updated after every episode
+  with the agent's own trajectory and true goal;
+* **online calibration against the feedback**: each hypothesis' prediction on the prefix ζ the real
+  observer saw is compared with the prediction received (before either updates); the hypothesis with
+  the smallest exponentially weighted squared error is the one planned against, and a logit offset on
+  ``P(G*)``, the weighted mean of the residual ``logit P_real(G*|ζ) − logit P_model(G*|ζ)``, corrects its
+  level.  The offset is a monotone map of ``P(G*)``: it never changes which of two routes the model finds
+  less revealing now, only how present and future terms add up and how well the model tracks the
+  feedback.
+
+:class:`SimulatedObserver` is a scratch copy used to look ahead: reset it to the planning hypothesis,
+apply simulated updates (the same update operator, the same rehearsal draws for every simulated
+branch: common random numbers), score routes, reset again.  Resetting copies tensors into
+preallocated ones, which is far cheaper than deep-copying the observer for every branch.
+
+:class:`RouteBatch` holds the features of a fixed set of routes, padded once, and scores all of them in
+one forward pass: the expected ``P(G* | ζ)`` over the protocol's prefix fraction ``α ~ U[lo, hi]``
+(:func:`prefix_weights`).
+
+Given the real observer's seed and update settings (:meth:`Surrogate.pretrain` with ``seed`` and a
+one-hypothesis bank), the surrogate *is* the real observer: same weights, same updates, same rehearsal
+draws, so its predictions on ζ equal the feedback.  The tests check this.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from dpp.errors import DPPError, InvalidProblemError, TrainingError
+from dpp.metrics import prefix_index
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+from observers.lstm import LSTMObserver
+
+__all__ = [
+    "SURROGATE_SPAWN_KEY",
+    "surrogate_seed",
+    "prefix_weights",
+    "SurrogateConfig",
+    "RouteBatch",
+    "SimulatedObserver",
+    "Surrogate",
+]
+
+#: Spawn key of the agent's surrogate seed: ``SeedSequence(agent_seed, spawn_key=(SURROGATE_SPAWN_KEY,))``
+#: (the protocol's episode streams use key 0 and the observers pretrained by the CLI key 2, so the
+#: surrogate's seed never coincides with the observer's for the same run seed).
+SURROGATE_SPAWN_KEY = 7
+
+_LOGIT_CLIP = 1e-6
+
+
+def surrogate_seed(agent_seed: int) -> int:
+    """The seed the agent pretrains its surrogate observer from (its own; not the observer's).
+
+    Examples
+    --------
+    >>> surrogate_seed(0) == surrogate_seed(0) != surrogate_seed(1)
+    True
+    """
+    ss = np.random.SeedSequence(int(agent_seed), spawn_key=(SURROGATE_SPAWN_KEY,))
+    return int(ss.generate_state(1, np.uint32)[0])
+
+
+def prefix_weights(n_steps: int, prefix_range: tuple[float, float]) -> np.ndarray:
+    """Probability of every prefix length when ``α ~ U[lo, hi]`` and the observer sees ``⌊α T⌋`` moves.
+
+    Parameters
+    ----------
+    n_steps : int
+        ``T``, the number of moves of the full trajectory.
+    prefix_range : (lo, hi)
+        ``0 <= lo <= hi <= 1``; ``lo == hi`` is a point mass at ``⌊lo T⌋``.
+
+    Returns
+    -------
+    ndarray of float64, shape (T + 1,)
+        ``w[k] = P(⌊α T⌋ = k)`` (the floor as :func:`dpp.metrics.prefix_index`); sums to 1.
+
+    Examples
+    --------
+    >>> prefix_weights(10, (0.4, 0.6)).round(3).tolist()
+    [0.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    """
+    lo, hi = (float(v) for v in prefix_range)
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise DPPError(f"prefix_range must satisfy 0 <= lo <= hi <= 1, got ({lo}, {hi}); e.g. (0.4, 0.6)")
+    t = int(n_steps)
+    if t < 0:
+        raise DPPError(f"n_steps must be >= 0, got {n_steps}")
+    w = np.zeros(t + 1)
+    if t == 0:
+        w[0] = 1.0
+        return w
+    if hi - lo < 1e-12:
+        w[prefix_index(t, lo)] = 1.0
+        return w
+    # prefix_index floors α T + 1e-9: k is observed for α in [(k - 1e-9) / T, (k + 1 - 1e-9) / T)
+    k = np.arange(t + 1, dtype=np.float64)
+    a = np.maximum(lo, (k - 1e-9) / t)
+    b = np.minimum(hi, (k + 1 - 1e-9) / t)
+    w = np.clip(b - a, 0.0, None)
+    w[w < 1e-8 * (hi - lo)] = 0.0  # lengths of ~1e-10 left by the 1e-9 guard: measure-zero events
+    return w / w.sum()
+
+
+@dataclass(frozen=True)
+class SurrogateConfig:
+    """What the agent assumes about the observer's online update, and how it calibrates.
+
+    Parameters
+    ----------
+    update_lrs : tuple of float
+        Candidate online learning rates (a log grid around Adam's customary 1e-3).
+    rehearsal_ratios : tuple of float
+        Candidate numbers of pretraining paths mixed into every online update (0: none).  The bank is
+        the product ``update_lrs × rehearsal_ratios``.
+    update_steps : int
+        Gradient steps per online update assumed (1: one step per episode).
+    update_optimizer : {"adam", "sgd"}
+        The optimiser assumed for the online update.
+    error_decay : float
+        Weight of the past in the exponentially weighted squared tracking error of each hypothesis
+        (and in the logit offset), in [0, 1).
+    calibrate_offset : bool
+        Correct the planning hypothesis' ``P(G*)`` by the logit offset (module docstring).
+    quick : bool
+        Pretrain the small observer of :func:`observers.cache.observer_configs` (tests, smoke runs).
+    """
+
+    update_lrs: tuple[float, ...] = (3e-4, 1e-3, 3e-3)
+    rehearsal_ratios: tuple[float, ...] = (2.0,)
+    update_steps: int = 1
+    update_optimizer: str = "adam"
+    error_decay: float = 0.9
+    calibrate_offset: bool = True
+    quick: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "update_lrs", tuple(float(v) for v in self.update_lrs))
+        object.__setattr__(self, "rehearsal_ratios", tuple(float(v) for v in self.rehearsal_ratios))
+        if not self.update_lrs or any(not (math.isfinite(v) and v > 0) for v in self.update_lrs):
+            raise TrainingError(f"SurrogateConfig.update_lrs must be positive numbers, got {self.update_lrs}")
+        if not self.rehearsal_ratios or any(not (math.isfinite(v) and v >= 0) for v in self.rehearsal_ratios):
+            raise TrainingError(f"SurrogateConfig.rehearsal_ratios must be numbers >= 0, got {self.rehearsal_ratios}")
+        if int(self.update_steps) != self.update_steps or self.update_steps < 1:
+            raise TrainingError(f"SurrogateConfig.update_steps must be a positive integer, got {self.update_steps}")
+        if self.update_optimizer not in ("adam", "sgd"):
+            raise TrainingError(f"SurrogateConfig.update_optimizer must be 'adam' or 'sgd', got {self.update_optimizer!r}")
+        if not 0.0 <= float(self.error_decay) < 1.0:
+            raise TrainingError(f"SurrogateConfig.error_decay must be in [0, 1), got {self.error_decay}")
+
+    def hypotheses(self) -> list[dict]:
+        """The bank of online-update settings, as ``LSTMObserver.with_config`` keyword arguments."""
+        return [{"update_lr": lr, "rehearsal_ratio": r, "update_steps": int(self.update_steps),
+                 "update_optimizer": self.update_optimizer}
+                for r in self.rehearsal_ratios for lr in self.update_lrs]
+
+    def to_dict(self) -> dict:
+        return {"update_lrs": list(self.update_lrs), "rehearsal_ratios": list(self.rehearsal_ratios),
+                "update_steps": int(self.update_steps), "update_optimizer": self.update_optimizer,
+                "error_decay": float(self.error_decay), "calibrate_offset": bool(self.calibrate_offset),
+                "quick": bool(self.quick)}
+
+
+class RouteBatch:
+    """A fixed set of routes, featurised and padded once, scored in one forward pass.
+
+    Only the rows a prefix of fraction ``α <= hi`` can show are kept (``⌊hi T⌋ + 1`` per route):
+    row ``i`` of the observer's output depends on cells ``0..i`` only.
+
+    Parameters
+    ----------
+    observer : LSTMObserver
+        Any observer of the problem (its feature settings are used; its weights are not).
+    routes : sequence of Trajectory
+        Non-empty.
+    goal : int
+        The goal whose probability is scored (the agent's true goal).
+    prefix_range : (lo, hi)
+        The protocol's range of α.
+
+    Attributes
+    ----------
+    weights : torch.Tensor, shape (N, L)
+        ``P(⌊α T_n⌋ = i)`` for route ``n`` (:func:`prefix_weights`), zero on padding.
+    """
+
+    def __init__(self, observer: LSTMObserver, routes: Sequence[Trajectory], goal: int,
+                 prefix_range: tuple[float, float] = (0.4, 0.6)) -> None:
+        if len(routes) == 0:
+            raise DPPError("a RouteBatch needs at least one route")
+        if not 0 <= int(goal) < observer.problem.n_goals:
+            raise InvalidProblemError(f"goal must be an index in [0, {observer.problem.n_goals - 1}], got {goal!r}")
+        self.goal = int(goal)
+        self.prefix_range = (float(prefix_range[0]), float(prefix_range[1]))
+        self.routes = list(routes)
+        steps, goals, weights = [], [], []
+        for r in self.routes:
+            w = prefix_weights(len(r), self.prefix_range)
+            keep = int(np.flatnonzero(w)[-1]) + 1
+            s, g = observer.features(r)
+            steps.append(s[:keep])
+            goals.append(g[:keep])
+            weights.append(w[:keep])
+        n = max(s.shape[0] for s in steps)
+        self.step = torch.zeros((len(steps), n, steps[0].shape[1]), dtype=torch.float32)
+        self.goal_features = torch.zeros((len(steps), n) + goals[0].shape[1:], dtype=torch.float32)
+        w_all = np.zeros((len(steps), n))
+        for i, (s, g, w) in enumerate(zip(steps, goals, weights)):
+            self.step[i, : s.shape[0]] = torch.from_numpy(s)
+            self.goal_features[i, : g.shape[0]] = torch.from_numpy(g)
+            w_all[i, : w.shape[0]] = w
+        self.weights = torch.from_numpy(w_all)
+
+    def __len__(self) -> int:
+        return len(self.routes)
+
+    def subset(self, index: Sequence[int]) -> "RouteBatch":
+        """The same batch restricted to routes ``index`` (shares no tensors with this one)."""
+        idx = torch.as_tensor(np.asarray(index, dtype=np.int64))
+        out = object.__new__(RouteBatch)
+        out.goal, out.prefix_range = self.goal, self.prefix_range
+        out.routes = [self.routes[int(i)] for i in idx]
+        out.step = self.step[idx].clone()
+        out.goal_features = self.goal_features[idx].clone()
+        out.weights = self.weights[idx].clone()
+        return out
+
+    @staticmethod
+    def concat(batches: Sequence["RouteBatch"]) -> "RouteBatch":
+        """One batch of the routes of several (same goal and prefix range), re-padded."""
+        if not batches or any(b.goal != batches[0].goal or b.prefix_range != batches[0].prefix_range for b in batches):
+            raise DPPError("RouteBatch.concat needs at least one batch, all for the same goal and prefix range")
+        n = max(b.step.shape[1] for b in batches)
+
+        def pad(t: torch.Tensor) -> torch.Tensor:
+            extra = n - t.shape[1]
+            if extra == 0:
+                return t
+            return torch.cat([t, torch.zeros((t.shape[0], extra) + tuple(t.shape[2:]), dtype=t.dtype)], dim=1)
+
+        out = object.__new__(RouteBatch)
+        out.goal, out.prefix_range = batches[0].goal, batches[0].prefix_range
+        out.routes = [r for b in batches for r in b.routes]
+        out.step = torch.cat([pad(b.step) for b in batches])
+        out.goal_features = torch.cat([pad(b.goal_features) for b in batches])
+        out.weights = torch.cat([pad(b.weights) for b in batches])
+        return out
+
+    def expected_p_true(self, net: torch.nn.Module, offset: float = 0.0) -> np.ndarray:
+        """``E_α[P(goal | ζ)]`` of every route under ``net``, shape (N,), float64.
+
+        ``offset`` is added to the goal's logit against the others (a calibration), i.e.
+        ``P' = σ(logit P + offset)`` row by row, before averaging over α.
+        """
+        with torch.inference_mode():
+            logits = net(self.step, self.goal_features).double()
+        p = torch.softmax(logits, dim=-1)[..., self.goal]
+        if offset:
+            p = _shift(p, offset)
+        return (p * self.weights).sum(dim=1).numpy()
+
+
+def _shift(p, offset: float):
+    """``σ(logit p + offset)`` for a tensor or array of probabilities."""
+    if isinstance(p, torch.Tensor):
+        q = p.clamp(_LOGIT_CLIP, 1 - _LOGIT_CLIP)
+        return torch.sigmoid(torch.log(q) - torch.log1p(-q) + offset)
+    q = np.clip(p, _LOGIT_CLIP, 1 - _LOGIT_CLIP)
+    return 1.0 / (1.0 + np.exp(-(np.log(q) - np.log1p(-q) + offset)))
+
+
+def _logit(p: float) -> float:
+    q = min(max(float(p), _LOGIT_CLIP), 1 - _LOGIT_CLIP)
+    return math.log(q) - math.log1p(-q)
+
+
+class SimulatedObserver:
+    """A scratch copy of an :class:`LSTMObserver` for simulated futures (reset cheaply, then update).
+
+    Parameters
+    ----------
+    template : LSTMObserver
+        Copied once (architecture, rehearsal store, update settings).
+
+    Examples
+    --------
+    ``sim.reset(obs); sim.update(route, g); batch.expected_p_true(sim.net)`` scores routes against
+    ``U(φ, route, g)`` while ``obs`` stays as it is.
+    """
+
+    def __init__(self, template: LSTMObserver) -> None:
+        self.observer = template.clone()
+        self._params = list(self.observer.net.parameters())
+
+    @property
+    def net(self) -> torch.nn.Module:
+        return self.observer.net
+
+    def reset(self, source: LSTMObserver) -> "SimulatedObserver":
+        """Make this copy equal to ``source``: weights, optimiser state, rehearsal sampler, settings."""
+        dst = self.observer
+        if source.config != dst.config:
+            dst.config = source.config
+            dst.optimizer = dst._make_optimizer()
+        src_params = list(source.net.parameters())
+        with torch.no_grad():
+            for p_dst, p_src in zip(self._params, src_params):
+                p_dst.copy_(p_src)
+        opt_state = dst.optimizer.state
+        opt_state.clear()
+        for p_dst, p_src in zip(self._params, src_params):
+            st = source.optimizer.state.get(p_src)
+            if st:
+                opt_state[p_dst] = {k: (v.clone() if isinstance(v, torch.Tensor) else v) for k, v in st.items()}
+        dst._rng.bit_generator.state = source._rng.bit_generator.state
+        dst.n_updates = source.n_updates
+        return self
+
+    def update(self, trajectory: Trajectory, true_goal: int) -> None:
+        """The observer's update operator on the scratch copy (:meth:`LSTMObserver.update`)."""
+        self.observer.update(trajectory, true_goal)
+
+
+@dataclass
+class _Hypothesis:
+    settings: dict
+    observer: LSTMObserver
+    sq_error: float = 0.0     # exponentially weighted squared error of P(G*|ζ)
+    weight: float = 0.0       # total weight of the weighted mean (bias-corrected EMA)
+    offset_num: float = 0.0   # weighted sum of logit residuals
+    history: list = field(default_factory=list)
+
+
+class Surrogate:
+    """The agent's model of the learned observer (module docstring).
+
+    Build it with :meth:`pretrain` (the agent's use) or from an observer you already have
+    (``Surrogate(observer, config)``: every hypothesis starts from a copy of ``observer``).
+
+    Parameters
+    ----------
+    observer : LSTMObserver
+        The pretrained starting point (not modified; each hypothesis gets its own copy).
+    config : SurrogateConfig, optional
+    hypotheses : list of dict, optional
+        Online-update settings of the bank (default ``config.hypotheses()``), e.g.
+        ``[{"update_lr": 1e-3, "rehearsal_ratio": 4}]``.
+
+    Attributes
+    ----------
+    records : list of dict
+        One entry per observed episode: ``p_real`` (the feedback's ``P(G*|ζ)``), ``p_model`` (the
+        planning hypothesis' raw prediction on ζ), ``p_calibrated`` (with the logit offset), and
+        ``hypothesis`` (the index planned against in that episode).
+    """
+
+    def __init__(self, observer: LSTMObserver, config: SurrogateConfig | None = None,
+                 hypotheses: list[dict] | None = None) -> None:
+        if not isinstance(observer, LSTMObserver):
+            raise TrainingError(f"a Surrogate starts from a pretrained LSTMObserver, got {type(observer).__name__}")
+        self.config = config or SurrogateConfig()
+        settings = list(hypotheses) if hypotheses is not None else self.config.hypotheses()
+        if not settings:
+            raise TrainingError("a Surrogate needs at least one update hypothesis")
+        self.problem = observer.problem
+        self.seed = int(observer.config.seed)
+        self.hypotheses = [_Hypothesis(dict(s), observer.with_config(**s)) for s in settings]
+        self.best = 0
+        self.records: list[dict] = []
+        self._sims: dict[int, SimulatedObserver] = {}
+
+    @classmethod
+    def pretrain(cls, problem: Problem, seed: int, config: SurrogateConfig | None = None,
+                 hypotheses: list[dict] | None = None, cache_dir: str | os.PathLike | None = None,
+                 use_cache: bool = True) -> "Surrogate":
+        """Pretrain (or load from the observer cache) an observer of ``problem``'s map from ``seed``.
+
+        Uses the public recipe of :func:`observers.cache.pretrained_observer` (default architecture,
+        non-deceptive data of the map); the agent passes its own seed (:func:`surrogate_seed`).
+        """
+        from observers.cache import pretrained_observer
+
+        config = config or SurrogateConfig()
+        with torch.random.fork_rng(devices=[]):  # leave the caller's torch stream alone
+            obs, _ = pretrained_observer(problem, int(seed), quick=config.quick, cache_dir=cache_dir,
+                                         use_cache=use_cache)
+        return cls(obs, config, hypotheses)
+
+    # -- the planning hypothesis -----------------------------------------------------------------
+    @property
+    def observer(self) -> LSTMObserver:
+        """The hypothesis planned against (smallest weighted tracking error so far)."""
+        return self.hypotheses[self.best].observer
+
+    @property
+    def offset(self) -> float:
+        """The logit offset on ``P(G*)`` of the planning hypothesis (0 when calibration is off)."""
+        h = self.hypotheses[self.best]
+        if not self.config.calibrate_offset or h.weight == 0.0:
+            return 0.0
+        return h.offset_num / h.weight
+
+    def settings(self) -> dict:
+        """The planning hypothesis' update settings."""
+        return dict(self.hypotheses[self.best].settings)
+
+    def simulator(self) -> SimulatedObserver:
+        """A scratch copy reset to the planning hypothesis (reused across calls)."""
+        sim = self._sims.get(self.best)
+        if sim is None:
+            sim = self._sims[self.best] = SimulatedObserver(self.observer)
+        return sim.reset(self.observer)
+
+    def p_true(self, trajectory: Trajectory, prefix_steps: int, goal: int, calibrated: bool = True) -> float:
+        """The planning hypothesis' ``P(goal | τ[0:prefix_steps])``."""
+        p = float(self.observer.posterior(trajectory)[int(prefix_steps), int(goal)])
+        return float(_shift(np.array(p), self.offset)) if calibrated and self.offset else p
+
+    # -- learning from an episode ----------------------------------------------------------------
+    def observe(self, trajectory: Trajectory, prefix_steps: int, prediction: np.ndarray, true_goal: int) -> dict:
+        """Calibrate against the feedback of one episode, then update every hypothesis like the observer.
+
+        Parameters
+        ----------
+        trajectory : Trajectory
+            The agent's full trajectory τ.
+        prefix_steps : int
+            ``⌊α T⌋``, the moves the real observer saw.
+        prediction : ndarray, shape (G,)
+            The real observer's ``P(G | ζ)`` (the protocol's feedback).
+        true_goal : int
+
+        Returns
+        -------
+        dict
+            This episode's entry of :attr:`records`.
+        """
+        g = int(true_goal)
+        p_real = float(np.asarray(prediction, dtype=np.float64)[g])
+        d = float(self.config.error_decay)
+        best_before, offset_before = self.best, self.offset
+        p_model = math.nan
+        for i, h in enumerate(self.hypotheses):
+            p = float(h.observer.posterior(trajectory)[int(prefix_steps), g])
+            if i == best_before:
+                p_model = p
+            h.sq_error = d * h.sq_error + (p - p_real) ** 2
+            h.offset_num = d * h.offset_num + (_logit(p_real) - _logit(p))
+            h.weight = d * h.weight + 1.0
+            h.history.append(p)
+        p_cal = float(_shift(np.array(p_model), offset_before)) if offset_before else p_model
+        rec = {"p_real": p_real, "p_model": p_model, "p_calibrated": p_cal, "hypothesis": best_before}
+        self.records.append(rec)
+        for h in self.hypotheses:
+            h.observer.update(trajectory, g)
+        # the next episode plans against the hypothesis that has tracked the feedback best (first on ties)
+        self.best = int(np.argmin([h.sq_error for h in self.hypotheses]))
+        return rec
+
+    def tracking_error(self, window: int = 50, calibrated: bool = True) -> list[float]:
+        """Mean ``|P_model(G*|ζ) − P_real(G*|ζ)|`` per window of ``window`` observed episodes."""
+        key = "p_calibrated" if calibrated else "p_model"
+        e = np.array([abs(r[key] - r["p_real"]) for r in self.records])
+        return [float(e[i : i + window].mean()) for i in range(0, e.size, int(window))]
+
+    def describe(self) -> dict:
+        return {"seed": self.seed, "config": self.config.to_dict(),
+                "hypotheses": [dict(h.settings) for h in self.hypotheses]}
