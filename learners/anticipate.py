@@ -69,6 +69,8 @@ __all__ = [
 
 #: Models of the agent's own future routes in the look-ahead (module docstring).
 FUTURES = ("greedy", "repeat")
+#: How the look-ahead simulates the observer: every future update (exact) or one-step sensitivities (linear).
+DYNAMICS = ("exact", "linear")
 #: Fractions of the way to a fake goal at which segment routes turn to the true goal.
 SEGMENT_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 
@@ -110,12 +112,15 @@ class AnticipateConfig:
     waypoint_spacing: int = 0
     prefix_range: tuple[float, float] = (0.4, 0.6)
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
+    dynamics: str = "exact"
 
     def __post_init__(self) -> None:
         if int(self.horizon) != self.horizon or self.horizon < 0:
             raise DPPError(f"horizon must be an integer >= 0, got {self.horizon!r}")
         if self.budget is not None and not (math.isfinite(float(self.budget)) and float(self.budget) >= 1.0):
             raise DPPError(f"budget is a cost ratio and must be a number >= 1 (1 = honest only), got {self.budget!r}")
+        if self.dynamics not in DYNAMICS:
+            raise DPPError(f"dynamics must be one of {', '.join(DYNAMICS)}, got {self.dynamics!r}")
         if self.future not in FUTURES:
             raise DPPError(f"future must be one of {', '.join(FUTURES)}, got {self.future!r}")
         for name in ("candidates", "pool"):
@@ -134,7 +139,8 @@ class AnticipateConfig:
         return {"horizon": self.horizon, "budget": None if self.budget is None else float(self.budget),
                 "future": self.future, "candidates": int(self.candidates), "pool": int(self.pool),
                 "discount": float(self.discount), "waypoint_spacing": int(self.waypoint_spacing),
-                "prefix_range": list(self.prefix_range), "surrogate": self.surrogate.to_dict()}
+                "prefix_range": list(self.prefix_range), "surrogate": self.surrogate.to_dict(),
+                "dynamics": self.dynamics}
 
 
 # -- candidate routes ------------------------------------------------------------------------------
@@ -313,13 +319,14 @@ class LookaheadResult:
 
 
 def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str = "greedy", candidates: int = 6,
-              pool: int = 16, discount: float = 1.0, allowed: np.ndarray | None = None) -> LookaheadResult:
+              pool: int = 16, discount: float = 1.0, allowed: np.ndarray | None = None,
+              dynamics: str = "exact") -> LookaheadResult:
     """Score routes by deception now plus over the next ``horizon`` episodes against the surrogate.
 
     Parameters
     ----------
     surrogate : Surrogate
-        The model planned against (its planning hypothesis and logit offset).
+        The model planned against (its planning hypothesis and logit offsets).
     batch : RouteBatch
         The candidate routes, scored for ``batch.goal``.
     horizon : int
@@ -337,7 +344,7 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
     LookaheadResult
         Ties go to the route that is better now, then to the lower index.
     """
-    offset = surrogate.offset
+    offset = surrogate.offsets(batch)
     now = batch.expected_p_true(surrogate.observer.net, offset)
     masked = now if allowed is None else np.where(allowed, now, np.inf)
     order = np.argsort(masked, kind="stable")
@@ -350,6 +357,8 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
         total[order] = now[order]
         return LookaheadResult(int(order[0]), now, total, [])
     cand = order[: int(candidates)]
+    if dynamics == "linear":
+        return _lookahead_linear(surrogate, batch, now, cand, int(horizon), future, float(discount), offset)
     choice_set = order[: max(int(pool), 1)] if future == "greedy" else cand
     sub = batch.subset(choice_set)
     goal = batch.goal
@@ -359,7 +368,7 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
         value, route, seq = float(now[c]), int(c), []
         for j in range(1, int(horizon) + 1):
             sim.update(batch.routes[route], goal)
-            scores = sub.expected_p_true(sim.net, offset)
+            scores = sub.expected_p_true(sim.net, offset[choice_set])
             if future == "greedy":
                 k = int(np.argmin(scores))
                 route = int(choice_set[k])
@@ -370,6 +379,42 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
         total[c] = value
         futures[int(c)] = seq
     # stable over the candidates in their "now" order: ties go to the better-now route
+    best = int(cand[int(np.argmin(total[cand]))])
+    return LookaheadResult(best, now, total, futures[best])
+
+
+def _logit_array(p: np.ndarray) -> np.ndarray:
+    q = np.clip(p, 1e-6, 1 - 1e-6)
+    return np.log(q) - np.log1p(-q)
+
+
+def _lookahead_linear(surrogate, batch, now, cand, horizon, future, discount, offset) -> LookaheadResult:
+    """The look-ahead with first-order dynamics: one simulated update per candidate, then rollouts.
+
+    ``S[a, b] = logit D(b; U(φ̂, a)) − logit D(b; φ̂)`` (a, b among the candidates) is the change one
+    episode on route ``a`` makes to route ``b``'s revealed probability, in logits; a simulated future is
+    rolled out by adding rows of ``S`` (held fixed over the horizon), which costs no further updates.
+    """
+    sub = batch.subset(cand)
+    base = _logit_array(now[cand])
+    n = len(cand)
+    shift = np.empty((n, n))
+    for a, c in enumerate(cand):
+        sim = surrogate.simulator()
+        sim.update(batch.routes[int(c)], batch.goal)
+        shift[a] = _logit_array(sub.expected_p_true(sim.net, offset[cand])) - base
+    total = np.full(len(batch), np.inf)
+    futures: dict[int, list[int]] = {}
+    for a, c in enumerate(cand):
+        state = base + shift[a]
+        value, seq = float(now[c]), []
+        for j in range(1, horizon + 1):
+            k = int(np.argmin(state)) if future == "greedy" else a
+            value += discount ** j / (1.0 + math.exp(-state[k]))
+            seq.append(int(cand[k]))
+            state = state + shift[k]
+        total[c] = value
+        futures[int(c)] = seq
     best = int(cand[int(np.argmin(total[cand]))])
     return LookaheadResult(best, now, total, futures[best])
 
@@ -456,7 +501,8 @@ class AnticipatingAgent:
         if self.route_sources:
             batch, routes, names, ratios = self._with_samples(problem, lib, batch, rng)
         c = self.config
-        res = lookahead(self.surrogate, batch, c.horizon, c.future, c.candidates, c.pool, c.discount)
+        res = lookahead(self.surrogate, batch, c.horizon, c.future, c.candidates, c.pool, c.discount,
+                        dynamics=c.dynamics)
         i = res.choice
         info = {"route": names[i], "route_cost_ratio": float(ratios[i]), "route_model_p_true": float(res.now[i]),
                 "route_score": float(res.total[i]), "library_size": len(routes)}

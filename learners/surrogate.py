@@ -55,6 +55,7 @@ from observers.lstm import LSTMObserver
 
 __all__ = [
     "SURROGATE_SPAWN_KEY",
+    "CALIBRATIONS",
     "surrogate_seed",
     "prefix_weights",
     "SurrogateConfig",
@@ -69,6 +70,8 @@ __all__ = [
 SURROGATE_SPAWN_KEY = 7
 
 _LOGIT_CLIP = 1e-6
+#: Calibrations of the model's P(G*) against the feedback (SurrogateConfig.calibrate).
+CALIBRATIONS = ("route", "overall", "none")
 
 
 def surrogate_seed(agent_seed: int) -> int:
@@ -143,8 +146,9 @@ class SurrogateConfig:
     error_decay : float
         Weight of the past in the exponentially weighted squared tracking error of each hypothesis
         (and in the logit offset), in [0, 1).
-    calibrate_offset : bool
-        Correct the planning hypothesis' ``P(G*)`` by the logit offset (module docstring).
+    calibrate : {"route", "overall", "none"}
+        Logit offsets on the model's ``P(G*)`` (module docstring): per route walked before (others get
+        the overall one), one overall offset, or none.
     quick : bool
         Pretrain the small observer of :func:`observers.cache.observer_configs` (tests, smoke runs).
     """
@@ -154,7 +158,7 @@ class SurrogateConfig:
     update_steps: int = 1
     update_optimizer: str = "adam"
     error_decay: float = 0.9
-    calibrate_offset: bool = True
+    calibrate: str = "route"
     quick: bool = False
 
     def __post_init__(self) -> None:
@@ -168,6 +172,8 @@ class SurrogateConfig:
             raise TrainingError(f"SurrogateConfig.update_steps must be a positive integer, got {self.update_steps}")
         if self.update_optimizer not in ("adam", "sgd"):
             raise TrainingError(f"SurrogateConfig.update_optimizer must be 'adam' or 'sgd', got {self.update_optimizer!r}")
+        if self.calibrate not in CALIBRATIONS:
+            raise TrainingError(f"SurrogateConfig.calibrate must be one of {', '.join(CALIBRATIONS)}, got {self.calibrate!r}")
         if not 0.0 <= float(self.error_decay) < 1.0:
             raise TrainingError(f"SurrogateConfig.error_decay must be in [0, 1), got {self.error_decay}")
 
@@ -180,7 +186,7 @@ class SurrogateConfig:
     def to_dict(self) -> dict:
         return {"update_lrs": list(self.update_lrs), "rehearsal_ratios": list(self.rehearsal_ratios),
                 "update_steps": int(self.update_steps), "update_optimizer": self.update_optimizer,
-                "error_decay": float(self.error_decay), "calibrate_offset": bool(self.calibrate_offset),
+                "error_decay": float(self.error_decay), "calibrate": self.calibrate,
                 "quick": bool(self.quick)}
 
 
@@ -216,6 +222,7 @@ class RouteBatch:
         self.goal = int(goal)
         self.prefix_range = (float(prefix_range[0]), float(prefix_range[1]))
         self.routes = list(routes)
+        self.keys = [_key(r) for r in self.routes]
         steps, goals, weights = [], [], []
         for r in self.routes:
             w = prefix_weights(len(r), self.prefix_range)
@@ -243,6 +250,7 @@ class RouteBatch:
         out = object.__new__(RouteBatch)
         out.goal, out.prefix_range = self.goal, self.prefix_range
         out.routes = [self.routes[int(i)] for i in idx]
+        out.keys = [self.keys[int(i)] for i in idx]
         out.step = self.step[idx].clone()
         out.goal_features = self.goal_features[idx].clone()
         out.weights = self.weights[idx].clone()
@@ -264,32 +272,39 @@ class RouteBatch:
         out = object.__new__(RouteBatch)
         out.goal, out.prefix_range = batches[0].goal, batches[0].prefix_range
         out.routes = [r for b in batches for r in b.routes]
+        out.keys = [k for b in batches for k in b.keys]
         out.step = torch.cat([pad(b.step) for b in batches])
         out.goal_features = torch.cat([pad(b.goal_features) for b in batches])
         out.weights = torch.cat([pad(b.weights) for b in batches])
         return out
 
-    def expected_p_true(self, net: torch.nn.Module, offset: float = 0.0) -> np.ndarray:
+    def expected_p_true(self, net: torch.nn.Module, offset: float | np.ndarray = 0.0) -> np.ndarray:
         """``E_α[P(goal | ζ)]`` of every route under ``net``, shape (N,), float64.
 
-        ``offset`` is added to the goal's logit against the others (a calibration), i.e.
-        ``P' = σ(logit P + offset)`` row by row, before averaging over α.
+        ``offset`` (a number, or one per route) is added to the goal's logit against the others (a
+        calibration), i.e. ``P' = σ(logit P + offset)`` row by row, before averaging over α.
         """
         with torch.inference_mode():
             logits = net(self.step, self.goal_features).double()
         p = torch.softmax(logits, dim=-1)[..., self.goal]
-        if offset:
-            p = _shift(p, offset)
+        off = np.asarray(offset, dtype=np.float64)
+        if np.any(off != 0):
+            p = _shift(p, torch.from_numpy(off.reshape(-1, 1)) if off.ndim else float(off))
         return (p * self.weights).sum(dim=1).numpy()
 
 
-def _shift(p, offset: float):
-    """``σ(logit p + offset)`` for a tensor or array of probabilities."""
+def _shift(p, offset):
+    """``σ(logit p + offset)`` for a tensor or array of probabilities (``offset`` broadcasts)."""
     if isinstance(p, torch.Tensor):
         q = p.clamp(_LOGIT_CLIP, 1 - _LOGIT_CLIP)
         return torch.sigmoid(torch.log(q) - torch.log1p(-q) + offset)
     q = np.clip(p, _LOGIT_CLIP, 1 - _LOGIT_CLIP)
     return 1.0 / (1.0 + np.exp(-(np.log(q) - np.log1p(-q) + offset)))
+
+
+def _key(trajectory: Trajectory) -> bytes:
+    """A route's identity for its calibration offset: its cells."""
+    return np.ascontiguousarray(trajectory.cells, dtype=np.int64).tobytes()
 
 
 def _logit(p: float) -> float:
@@ -345,13 +360,36 @@ class SimulatedObserver:
 
 
 @dataclass
+class _Offset:
+    """Exponentially weighted mean of logit residuals (bias-corrected: the weights are normalised)."""
+
+    num: float = 0.0
+    weight: float = 0.0
+
+    def add(self, residual: float, decay: float) -> None:
+        self.num = decay * self.num + residual
+        self.weight = decay * self.weight + 1.0
+
+    @property
+    def value(self) -> float:
+        return self.num / self.weight if self.weight else 0.0
+
+
+@dataclass
 class _Hypothesis:
     settings: dict
     observer: LSTMObserver
-    sq_error: float = 0.0     # exponentially weighted squared error of P(G*|ζ)
-    weight: float = 0.0       # total weight of the weighted mean (bias-corrected EMA)
-    offset_num: float = 0.0   # weighted sum of logit residuals
+    sq_error: float = 0.0     # exponentially weighted squared error of the calibrated P(G*|ζ)
+    overall: _Offset = field(default_factory=_Offset)
+    routes: dict = field(default_factory=dict)  # route key (cells bytes) -> _Offset
     history: list = field(default_factory=list)
+
+    def offset_for(self, key: bytes, mode: str) -> float:
+        if mode == "none":
+            return 0.0
+        if mode == "route" and key in self.routes:
+            return self.routes[key].value
+        return self.overall.value
 
 
 class Surrogate:
@@ -373,7 +411,7 @@ class Surrogate:
     ----------
     records : list of dict
         One entry per observed episode: ``p_real`` (the feedback's ``P(G*|ζ)``), ``p_model`` (the
-        planning hypothesis' raw prediction on ζ), ``p_calibrated`` (with the logit offset), and
+        planning hypothesis' raw prediction on ζ), ``p_calibrated`` (with its logit offset), and
         ``hypothesis`` (the index planned against in that episode).
     """
 
@@ -417,11 +455,19 @@ class Surrogate:
 
     @property
     def offset(self) -> float:
-        """The logit offset on ``P(G*)`` of the planning hypothesis (0 when calibration is off)."""
-        h = self.hypotheses[self.best]
-        if not self.config.calibrate_offset or h.weight == 0.0:
+        """The overall logit offset on ``P(G*)`` of the planning hypothesis (0 when calibration is off)."""
+        if self.config.calibrate == "none":
             return 0.0
-        return h.offset_num / h.weight
+        return self.hypotheses[self.best].overall.value
+
+    def offsets(self, batch: "RouteBatch") -> np.ndarray:
+        """The planning hypothesis' logit offset of every route of ``batch``, shape (N,).
+
+        With ``calibrate="route"`` a route walked before has the offset of its own residuals; any other
+        route the overall one.
+        """
+        h, mode = self.hypotheses[self.best], self.config.calibrate
+        return np.array([h.offset_for(k, mode) for k in batch.keys])
 
     def settings(self) -> dict:
         """The planning hypothesis' update settings."""
@@ -435,13 +481,20 @@ class Surrogate:
         return sim.reset(self.observer)
 
     def p_true(self, trajectory: Trajectory, prefix_steps: int, goal: int, calibrated: bool = True) -> float:
-        """The planning hypothesis' ``P(goal | τ[0:prefix_steps])``."""
-        p = float(self.observer.posterior(trajectory)[int(prefix_steps), int(goal)])
-        return float(_shift(np.array(p), self.offset)) if calibrated and self.offset else p
+        """The planning hypothesis' ``P(goal | τ[0:prefix_steps])`` (with the route's logit offset)."""
+        h = self.hypotheses[self.best]
+        p = float(h.observer.posterior(trajectory)[int(prefix_steps), int(goal)])
+        off = h.offset_for(_key(trajectory), self.config.calibrate) if calibrated else 0.0
+        return float(_shift(np.array(p), off)) if off else p
 
     # -- learning from an episode ----------------------------------------------------------------
     def observe(self, trajectory: Trajectory, prefix_steps: int, prediction: np.ndarray, true_goal: int) -> dict:
         """Calibrate against the feedback of one episode, then update every hypothesis like the observer.
+
+        For every hypothesis: its calibrated prediction on ζ (made before this feedback) is scored
+        against the feedback, its residual ``logit P_real(G*|ζ) − logit P_model(G*|ζ)`` joins its overall
+        and this route's offsets, and then it is updated with ``(τ, G*)``.  The next episode plans
+        against the hypothesis with the smallest exponentially weighted squared error.
 
         Parameters
         ----------
@@ -460,19 +513,21 @@ class Surrogate:
         """
         g = int(true_goal)
         p_real = float(np.asarray(prediction, dtype=np.float64)[g])
-        d = float(self.config.error_decay)
-        best_before, offset_before = self.best, self.offset
-        p_model = math.nan
+        d, mode = float(self.config.error_decay), self.config.calibrate
+        key = _key(trajectory)
+        best_before = self.best
+        rec = {"p_real": p_real, "hypothesis": best_before}
         for i, h in enumerate(self.hypotheses):
             p = float(h.observer.posterior(trajectory)[int(prefix_steps), g])
+            off = h.offset_for(key, mode)
+            p_cal = float(_shift(np.array(p), off)) if off else p
             if i == best_before:
-                p_model = p
-            h.sq_error = d * h.sq_error + (p - p_real) ** 2
-            h.offset_num = d * h.offset_num + (_logit(p_real) - _logit(p))
-            h.weight = d * h.weight + 1.0
+                rec["p_model"], rec["p_calibrated"] = p, p_cal
+            h.sq_error = d * h.sq_error + (p_cal - p_real) ** 2
+            residual = _logit(p_real) - _logit(p)
+            h.overall.add(residual, d)
+            h.routes.setdefault(key, _Offset()).add(residual, d)
             h.history.append(p)
-        p_cal = float(_shift(np.array(p_model), offset_before)) if offset_before else p_model
-        rec = {"p_real": p_real, "p_model": p_model, "p_calibrated": p_cal, "hypothesis": best_before}
         self.records.append(rec)
         for h in self.hypotheses:
             h.observer.update(trajectory, g)

@@ -139,7 +139,7 @@ def test_surrogate_with_the_real_settings_reproduces_the_real_observer(tiny):
 
     fast = {"update_lr": 0.03, "rehearsal_ratio": 4.0}  # a fast learner, so that the agent changes routes
     real = make_observer("lstm-quick", tiny, 11, update_lr=0.03)
-    sur = _surrogate(tiny, 11, [fast], calibrate_offset=False)
+    sur = _surrogate(tiny, 11, [fast], calibrate="none")
     agent = AnticipatingAgent(AnticipateConfig(horizon=1, candidates=3, pool=4), seed=5, surrogate=sur)
     recs = run_rdpp(tiny, agent, real, 25, seed=2)
     err = [abs(r.info["surrogate_p_true"] - r.p_true) for r in recs]
@@ -169,18 +169,24 @@ def test_calibration_picks_the_hypothesis_that_tracks_the_feedback(tiny, real_ob
     assert [h.sq_error for h in sur.hypotheses][0] > 0 and [h.sq_error for h in sur.hypotheses][2] > 0
 
 
-def test_logit_offset_corrects_a_level_error(tiny, real_observer):
-    sur = _surrogate(tiny, 11, [REAL], error_decay=0.5)
+def test_logit_offsets_correct_level_errors_per_route(tiny):
     lib = RouteLibrary.build(tiny)
-    r = lib.routes[0]
-    steps = prefix_index(len(r), 0.5)
-    for _ in range(6):
-        p = sur.observer.posterior(r)[steps].copy()
-        lg = np.log(p[0] / (1 - p[0])) + 1.0  # the "real" observer says G* more confidently: logit + 1
-        q = p.copy()
-        q[0] = 1 / (1 + np.exp(-lg))
-        sur.observe(r, steps, q, 0)
-    assert sur.offset == pytest.approx(1.0, abs=1e-6)
+    a, b, unseen = lib.routes[0], lib.routes[1], lib.routes[2]
+    ema = sum(0.5 ** i * (-1) ** (i + 1) for i in range(6)) / sum(0.5 ** i for i in range(6))  # +1, -1, ... last -1
+    for mode, want in (("route", (1.0, -1.0, ema)), ("overall", (ema,) * 3), ("none", (0.0,) * 3)):
+        sur = _surrogate(tiny, 11, [REAL], error_decay=0.5, calibrate=mode)
+        for _ in range(3):
+            for r, shift in ((a, 1.0), (b, -1.0)):  # the "real" observer: the model's logit of G* ± 1
+                steps = prefix_index(len(r), 0.5)
+                p = sur.observer.posterior(r)[steps].copy()
+                q = p.copy()
+                q[0] = 1 / (1 + np.exp(-(np.log(p[0] / (1 - p[0])) + shift)))
+                sur.observe(r, steps, q, 0)
+        off = sur.offsets(RouteBatch(sur.observer, [a, b, unseen], 0))
+        np.testing.assert_allclose(off, want, atol=1e-4)
+        if mode == "route":  # the calibrated predictions then track the feedback
+            assert abs(sur.records[-1]["p_calibrated"] - sur.records[-1]["p_real"]) < 0.02
+            assert abs(sur.records[-1]["p_model"] - sur.records[-1]["p_real"]) > 0.05
 
 
 # -- the look-ahead --------------------------------------------------------------------------------
