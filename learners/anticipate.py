@@ -25,6 +25,16 @@ The agent walks ``argmin_r J(r)`` over the ``candidates`` routes best now (a che
 forward pass over the whole library).  ``h = 0`` is the greedy agent against the current surrogate,
 the ablation that shows what anticipation adds.
 
+How the future observer is simulated (``dynamics``):
+
+* ``"exact"``: every simulated episode is a real update of a scratch copy of the surrogate (the same
+  operator, the same rehearsal draws in every branch); ``candidates × h`` updates per episode.
+* ``"linear"``: one simulated update per candidate gives the one-step sensitivities
+  ``S[a, b] = logit D(b; U(φ̂, a)) − logit D(b; φ̂)`` among the candidates; futures are rolled out by
+  adding rows of ``S`` (held fixed over the horizon).  ``candidates`` updates per episode whatever
+  ``h``, so long horizons (tens of episodes, the time scale on which the observer learns a route) cost
+  no more than ``h = 1``.
+
 Candidate routes (:class:`RouteLibrary`, built once per problem and true goal): honest; AM; AM with
 each fake goal alone as the decoy (AM on the problem restricted to the true goal and that fake goal);
 DEAM (test-time); Masters & Sardina ds1–ds4, also per decoy; segments (an optimal walk a fraction of
@@ -101,18 +111,20 @@ class AnticipateConfig:
         The protocol's range of the prefix fraction α (public: part of the protocol).
     surrogate : SurrogateConfig
         The observer model's update hypotheses and calibration.
+    dynamics : {"linear", "exact"}
+        How the look-ahead simulates the observer's learning (module docstring).
     """
 
-    horizon: int = 2
+    horizon: int = 10
     budget: float | None = None
     future: str = "greedy"
-    candidates: int = 6
+    candidates: int = 8
     pool: int = 16
     discount: float = 1.0
     waypoint_spacing: int = 0
     prefix_range: tuple[float, float] = (0.4, 0.6)
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
-    dynamics: str = "exact"
+    dynamics: str = "linear"
 
     def __post_init__(self) -> None:
         if int(self.horizon) != self.horizon or self.horizon < 0:

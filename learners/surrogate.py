@@ -15,13 +15,16 @@ or its exact update hyper-parameters.
 * **a bank of update hypotheses** (:class:`SurrogateConfig`: online learning rates × rehearsal
   ratios), one copy of the pretrained network per hypothesis, every copy updated after every episode
   with the agent's own trajectory and true goal;
-* **online calibration against the feedback**: each hypothesis' prediction on the prefix ζ the real
-  observer saw is compared with the prediction received (before either updates); the hypothesis with
-  the smallest exponentially weighted squared error is the one planned against, and a logit offset on
-  ``P(G*)``, the weighted mean of the residual ``logit P_real(G*|ζ) − logit P_model(G*|ζ)``, corrects its
-  level.  The offset is a monotone map of ``P(G*)``: it never changes which of two routes the model finds
-  less revealing now, only how present and future terms add up and how well the model tracks the
-  feedback.
+* **online calibration against the feedback**: before either model learns from an episode, each
+  hypothesis' prediction on the prefix ζ the real observer saw is compared with the prediction
+  received.  The residual ``logit P_real(G*|ζ) − logit P_model(G*|ζ)`` feeds exponentially weighted
+  logit offsets: one per route walked (``calibrate="route"``, the default: the two networks come from
+  different seeds and disagree most on deceptive routes, which neither was pretrained on, and
+  differently on each) and one overall, used for routes never walked.  The hypothesis whose
+  *calibrated* predictions have the smallest exponentially weighted squared error is the one planned
+  against: the offsets absorb the level, so the choice among update settings rests on how well each
+  predicts the *changes* the observer's learning makes.  An offset is a monotone map of ``P(G*)`` on
+  its route: the observer model supplies the dynamics, the feedback the level.
 
 :class:`SimulatedObserver` is a scratch copy used to look ahead: reset it to the planning hypothesis,
 apply simulated updates (the same update operator, the same rehearsal draws for every simulated
@@ -146,6 +149,14 @@ class SurrogateConfig:
     error_decay : float
         Weight of the past in the exponentially weighted squared tracking error of each hypothesis
         (and in the logit offset), in [0, 1).
+    distill_lr : float
+        Learning rate of a distillation step per episode (0: none): every hypothesis takes one Adam
+        step on the cross-entropy between the predictions received and its own on the last
+        ``distill_buffer`` prefixes ζ, before it learns the episode like the observer.  It pulls the
+        model towards the real observer on the routes the agent walks (the ones that matter), which
+        the logit offsets alone cannot do for the *changes* the observer's learning makes.
+    distill_buffer : int
+        Feedback pairs ``(ζ, P_real(·|ζ))`` kept for distillation (the most recent).
     calibrate : {"route", "overall", "none"}
         Logit offsets on the model's ``P(G*)`` (module docstring): per route walked before (others get
         the overall one), one overall offset, or none.
@@ -159,6 +170,8 @@ class SurrogateConfig:
     update_optimizer: str = "adam"
     error_decay: float = 0.9
     calibrate: str = "route"
+    distill_lr: float = 3e-3
+    distill_buffer: int = 16
     quick: bool = False
 
     def __post_init__(self) -> None:
@@ -172,6 +185,10 @@ class SurrogateConfig:
             raise TrainingError(f"SurrogateConfig.update_steps must be a positive integer, got {self.update_steps}")
         if self.update_optimizer not in ("adam", "sgd"):
             raise TrainingError(f"SurrogateConfig.update_optimizer must be 'adam' or 'sgd', got {self.update_optimizer!r}")
+        if not (math.isfinite(float(self.distill_lr)) and self.distill_lr >= 0):
+            raise TrainingError(f"SurrogateConfig.distill_lr must be a number >= 0, got {self.distill_lr}")
+        if int(self.distill_buffer) != self.distill_buffer or self.distill_buffer < 1:
+            raise TrainingError(f"SurrogateConfig.distill_buffer must be a positive integer, got {self.distill_buffer}")
         if self.calibrate not in CALIBRATIONS:
             raise TrainingError(f"SurrogateConfig.calibrate must be one of {', '.join(CALIBRATIONS)}, got {self.calibrate!r}")
         if not 0.0 <= float(self.error_decay) < 1.0:
@@ -187,6 +204,7 @@ class SurrogateConfig:
         return {"update_lrs": list(self.update_lrs), "rehearsal_ratios": list(self.rehearsal_ratios),
                 "update_steps": int(self.update_steps), "update_optimizer": self.update_optimizer,
                 "error_decay": float(self.error_decay), "calibrate": self.calibrate,
+                "distill_lr": float(self.distill_lr), "distill_buffer": int(self.distill_buffer),
                 "quick": bool(self.quick)}
 
 
@@ -383,6 +401,7 @@ class _Hypothesis:
     overall: _Offset = field(default_factory=_Offset)
     routes: dict = field(default_factory=dict)  # route key (cells bytes) -> _Offset
     history: list = field(default_factory=list)
+    distill_opt: object = None
 
     def offset_for(self, key: bytes, mode: str) -> float:
         if mode == "none":
@@ -429,6 +448,7 @@ class Surrogate:
         self.best = 0
         self.records: list[dict] = []
         self._sims: dict[int, SimulatedObserver] = {}
+        self._feedback: list[tuple[tuple[np.ndarray, np.ndarray], np.ndarray]] = []  # (ζ features, P_real)
 
     @classmethod
     def pretrain(cls, problem: Problem, seed: int, config: SurrogateConfig | None = None,
@@ -529,11 +549,38 @@ class Surrogate:
             h.routes.setdefault(key, _Offset()).add(residual, d)
             h.history.append(p)
         self.records.append(rec)
+        if self.config.distill_lr > 0:
+            step, goal_f = self.hypotheses[0].observer.features(trajectory)
+            n = int(prefix_steps) + 1
+            self._feedback.append(((step[:n], goal_f[:n]), np.asarray(prediction, dtype=np.float64).copy()))
+            del self._feedback[: -int(self.config.distill_buffer)]
+            for h in self.hypotheses:
+                self._distill(h)
         for h in self.hypotheses:
             h.observer.update(trajectory, g)
         # the next episode plans against the hypothesis that has tracked the feedback best (first on ties)
         self.best = int(np.argmin([h.sq_error for h in self.hypotheses]))
         return rec
+
+    def _distill(self, h: _Hypothesis) -> None:
+        """One Adam step of ``h`` towards the predictions received on the recent prefixes."""
+        obs = h.observer
+        if h.distill_opt is None:
+            h.distill_opt = torch.optim.Adam(obs.net.parameters(), lr=float(self.config.distill_lr))
+        feats = [f for f, _ in self._feedback]
+        target = torch.from_numpy(np.stack([q for _, q in self._feedback])).float()
+        rows = torch.tensor([f[0].shape[0] - 1 for f in feats])
+        obs.net.train()
+        try:
+            logits = obs.logits_batch(feats)[torch.arange(len(feats)), rows]
+            loss = -(target * torch.log_softmax(logits, dim=-1)).sum(-1).mean()
+            h.distill_opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if obs.config.clip_norm > 0:
+                torch.nn.utils.clip_grad_norm_(obs.net.parameters(), obs.config.clip_norm)
+            h.distill_opt.step()
+        finally:
+            obs.net.eval()
 
     def tracking_error(self, window: int = 50, calibrated: bool = True) -> list[float]:
         """Mean ``|P_model(G*|ζ) − P_real(G*|ζ)|`` per window of ``window`` observed episodes."""

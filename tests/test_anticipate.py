@@ -54,6 +54,7 @@ def real_observer(tiny):
 
 
 def _surrogate(problem, seed, hypotheses=None, **config) -> Surrogate:
+    config.setdefault("distill_lr", 0.0)  # exact comparisons; distillation has a test of its own
     cfg = SurrogateConfig(quick=True, **config)
     return Surrogate.pretrain(problem, seed, cfg, hypotheses=hypotheses)
 
@@ -189,6 +190,22 @@ def test_logit_offsets_correct_level_errors_per_route(tiny):
             assert abs(sur.records[-1]["p_model"] - sur.records[-1]["p_real"]) > 0.05
 
 
+def test_distillation_pulls_the_model_towards_the_feedback(tiny, real_observer):
+    lib = RouteLibrary.build(tiny)
+    routes = lib.routes[:4]
+
+    def error_after(distill_lr):
+        sur = _surrogate(tiny, surrogate_seed(2), [REAL], calibrate="none", distill_lr=distill_lr)
+        for _ in range(5):
+            for r in routes:  # the real observer does not learn here: a fixed target
+                steps = prefix_index(len(r), 0.5)
+                sur.observe(r, steps, real_observer.posterior(r)[steps], 0)
+        return np.mean([np.abs(sur.observer.posterior(r)[prefix_index(len(r), 0.5)]
+                               - real_observer.posterior(r)[prefix_index(len(r), 0.5)]).sum() for r in routes])
+
+    assert error_after(1e-2) < 0.7 * error_after(0.0)
+
+
 # -- the look-ahead --------------------------------------------------------------------------------
 def _simple_paths_within_budget(problem: Problem, budget: float) -> list[Trajectory]:
     g = problem.grid
@@ -250,9 +267,34 @@ def test_lookahead_totals_equal_simulation_with_copies(tiny, future):
     np.testing.assert_array_equal(batch.expected_p_true(sur.observer.net), now)
 
 
+def test_linear_lookahead_equals_rollouts_of_one_step_sensitivities(tiny):
+    sur = _surrogate(tiny, 4, [REAL])
+    lib = RouteLibrary.build(tiny)
+    batch = RouteBatch(sur.observer, lib.routes, 0)
+    res = lookahead(sur, batch, horizon=6, candidates=4, dynamics="linear")
+    now = batch.expected_p_true(sur.observer.net)
+    cand = [int(i) for i in np.argsort(now, kind="stable")[:4]]
+    logit = lambda p: np.log(p / (1 - p))  # noqa: E731
+    base = logit(now[cand])
+    shift = []
+    for c in cand:
+        obs = sur.observer.clone()
+        obs.update(lib.routes[c], 0)
+        shift.append(logit(np.array([_expected_p_true_oracle(obs, lib.routes[b], 0, n=2001) for b in cand])) - base)
+    shift = np.array(shift)
+    for a, c in enumerate(cand):
+        state, total = base + shift[a], now[c]
+        for _ in range(6):
+            k = int(np.argmin(state))
+            total += 1 / (1 + np.exp(-state[k]))
+            state = state + shift[k]
+        assert res.total[c] == pytest.approx(total, abs=1e-2)
+    assert res.choice in cand and len(res.future) == 6
+
+
 def test_config_rejects_bad_settings():
     for kw, word in (({"horizon": -1}, "horizon"), ({"budget": 0.5}, "budget"), ({"future": "x"}, "future"),
-                     ({"candidates": 0}, "candidates"), ({"discount": 0.0}, "discount")):
+                     ({"candidates": 0}, "candidates"), ({"discount": 0.0}, "discount"), ({"dynamics": "x"}, "dynamics")):
         with pytest.raises(DPPError, match=word):
             AnticipateConfig(**kw)
 
@@ -355,14 +397,21 @@ def test_cli_method_anticipate(tmp_path, capsys):
     args = ["rdpp", "--map", str(tmp_path / "tiny.map"), "--start", "0,3", "--goals", "9,0", "9,5", "5,0",
             "--observer", "lstm-quick", "--surrogate", "quick", "--episodes", "4", "--out", str(out), "--json",
             "--no-progress", "--diagonal-cost", "1.414"]
-    assert main(args + ["--method", "anticipate", "--horizon", "1", "--budget", "1.2", "--candidates", "2"]) == 0
+    assert main(args + ["--method", "anticipate", "--horizon", "1", "--dynamics", "exact", "--budget", "1.2",
+                        "--candidates", "2"]) == 0
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     header, recs = read_records(out)
-    assert s["episodes"] == 4 and header["agent"] == "anticipate-h1"
+    assert s["episodes"] == 4 and header["agent"] == "anticipate-h1-exact"
     assert header["agent_settings"]["config"]["budget"] == 1.2
     assert all(r.cost_ratio <= 1.2 + 1e-9 and "surrogate_p_true" in r.info for r in recs)
     assert main(args + ["--method", "anticipate", "--horizon", "-1", "--fresh"]) == 2
     assert "--horizon" in capsys.readouterr().err
+    from dpp.cli.anticipate_args import HELP_DEFAULTS
     from dpp.cli.rdpp import agent_methods
 
-    assert {"anticipate", "anticipate-h0"} <= set(agent_methods())
+    from dpp.cli.anticipate_args import agent_name
+
+    assert {"anticipate", "anticipate-h0", "anticipate-h2"} <= set(agent_methods())
+    assert (agent_name(10), agent_name(0, "exact"), agent_name(2, "exact"), agent_name(2)) == (
+        "anticipate", "anticipate-h0", "anticipate-h2", "anticipate-h2-linear")
+    assert all(getattr(AnticipateConfig(), k) == v for k, v in HELP_DEFAULTS.items())
