@@ -244,6 +244,31 @@ def test_horizon_zero_picks_the_least_revealing_route_brute_force(tiny):
     assert choice.info["route_model_p_true"] == pytest.approx(scores[chosen], abs=1e-3)
 
 
+def test_route_sources_join_the_candidates(tiny):
+    """The hook for samples of a learned policy: fresh routes every episode, filtered like the library."""
+    from planners import honest_path
+
+    def sampler(problem, rng):  # a noisy-rational walker stands in for a learned policy
+        return honest_path(problem, beta=2.0, rng=rng)
+
+    def wanderer(problem, rng):  # never reaches the goal: always dropped
+        return Trajectory.from_cells([problem.start, (1, 3)])
+
+    sur = _surrogate(tiny, 6, [REAL])
+    agent = AnticipatingAgent(AnticipateConfig(horizon=0), seed=0, surrogate=sur, route_sources=[sampler, wanderer],
+                              samples_per_source=5)
+    lib, _ = agent.library(tiny)
+    rng = np.random.default_rng(3)
+    choice = agent.plan(tiny, rng)
+    rng = np.random.default_rng(3)  # the same draws again, for the oracle
+    drawn = [sampler(tiny, rng) for _ in range(5)]
+    kept = [r for r in drawn if r.cost(1.414) <= lib.budget * (6 + 3 * 1.414) + 1e-9]
+    assert 1 <= len(kept) and choice.info["library_size"] == len(lib) + len(kept)
+    pool = lib.routes + kept
+    scores = [_expected_p_true_oracle(sur.observer, r, 0, n=2001) for r in pool]
+    assert choice.info["route_model_p_true"] == pytest.approx(min(scores), abs=2e-3)
+
+
 @pytest.mark.parametrize("future", ["greedy", "repeat"])
 def test_lookahead_totals_equal_simulation_with_copies(tiny, future):
     sur = _surrogate(tiny, 4, [REAL])
