@@ -56,7 +56,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
-import torch
 
 from dpp.errors import DPPError, PlanningError
 from dpp.problem import Problem
@@ -229,7 +228,8 @@ class RouteLibrary:
             except PlanningError:  # a strategy that cannot be built on this problem is simply absent
                 pass
 
-        attempt("deam", lambda: DEAMPlanner(prune=0.0).plan(problem, np.random.default_rng(0)))
+        # test-time DEAM (argmax, pruning 0); its random tie-breaks are fixed so the library is too
+        attempt("deam", lambda: DEAMPlanner(mode="argmax", prune=0.0).plan(problem, np.random.default_rng(0)))
         for s in (1, 2, 3, 4):
             attempt(f"ds{s}", lambda s=s: ds_path(problem, s))
         for g in range(problem.n_goals):
@@ -331,8 +331,7 @@ class LookaheadResult:
 
 
 def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str = "greedy", candidates: int = 6,
-              pool: int = 16, discount: float = 1.0, allowed: np.ndarray | None = None,
-              dynamics: str = "exact") -> LookaheadResult:
+              pool: int = 16, discount: float = 1.0, dynamics: str = "exact") -> LookaheadResult:
     """Score routes by deception now plus over the next ``horizon`` episodes against the surrogate.
 
     Parameters
@@ -348,8 +347,8 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
         Look-ahead candidates and the simulated future's choice set (the best routes now).
     discount : float
         ``γ``.
-    allowed : ndarray of bool, shape (N,), optional
-        Routes that may be chosen (default all).
+    dynamics : {"exact", "linear"}
+        Simulate every future update, or roll out one-step sensitivities (module docstring).
 
     Returns
     -------
@@ -358,12 +357,7 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
     """
     offset = surrogate.offsets(batch)
     now = batch.expected_p_true(surrogate.observer.net, offset)
-    masked = now if allowed is None else np.where(allowed, now, np.inf)
-    order = np.argsort(masked, kind="stable")
-    n_ok = int(np.isfinite(masked).sum())
-    if n_ok == 0:
-        raise DPPError("no candidate route is allowed; raise the budget")
-    order = order[:n_ok]
+    order = np.argsort(now, kind="stable")
     total = np.full(len(batch), np.inf)
     if horizon == 0:
         total[order] = now[order]

@@ -500,13 +500,6 @@ class Surrogate:
             sim = self._sims[self.best] = SimulatedObserver(self.observer)
         return sim.reset(self.observer)
 
-    def p_true(self, trajectory: Trajectory, prefix_steps: int, goal: int, calibrated: bool = True) -> float:
-        """The planning hypothesis' ``P(goal | τ[0:prefix_steps])`` (with the route's logit offset)."""
-        h = self.hypotheses[self.best]
-        p = float(h.observer.posterior(trajectory)[int(prefix_steps), int(goal)])
-        off = h.offset_for(_key(trajectory), self.config.calibrate) if calibrated else 0.0
-        return float(_shift(np.array(p), off)) if off else p
-
     # -- learning from an episode ----------------------------------------------------------------
     def observe(self, trajectory: Trajectory, prefix_steps: int, prediction: np.ndarray, true_goal: int) -> dict:
         """Calibrate against the feedback of one episode, then update every hypothesis like the observer.

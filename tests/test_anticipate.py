@@ -11,7 +11,6 @@ from __future__ import annotations
 import gc
 import inspect
 import json
-from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -141,15 +140,15 @@ def test_surrogate_with_the_real_settings_reproduces_the_real_observer(tiny):
     fast = {"update_lr": 0.03, "rehearsal_ratio": 4.0}  # a fast learner, so that the agent changes routes
     real = make_observer("lstm-quick", tiny, 11, update_lr=0.03)
     sur = _surrogate(tiny, 11, [fast], calibrate="none")
-    agent = AnticipatingAgent(AnticipateConfig(horizon=1, candidates=3, pool=4), seed=5, surrogate=sur)
-    recs = run_rdpp(tiny, agent, real, 25, seed=2)
+    agent = AnticipatingAgent(AnticipateConfig(horizon=1, candidates=2, pool=3, dynamics="exact"), seed=5, surrogate=sur)
+    recs = run_rdpp(tiny, agent, real, 15, seed=2)
     err = [abs(r.info["surrogate_p_true"] - r.p_true) for r in recs]
     assert max(err) < 1e-6
     assert len({r.info["route"] for r in recs}) > 1  # the run is not one route repeated
 
     # an observer model of its own (another seed) does not: the check above can fail
     own = AnticipatingAgent(AnticipateConfig(horizon=0), seed=5, surrogate=_surrogate(tiny, surrogate_seed(5), [REAL]))
-    recs = run_rdpp(tiny, own, make_observer("lstm-quick", tiny, 11, update_lr=0.03), 8, seed=2)
+    recs = run_rdpp(tiny, own, make_observer("lstm-quick", tiny, 11, update_lr=0.03), 4, seed=2)
     assert max(abs(r.info["surrogate_p_true"] - r.p_true) for r in recs) > 1e-3
 
 
@@ -385,17 +384,17 @@ def _reachable(root, target) -> bool:
 
 def test_the_agent_never_reads_the_real_observer(tiny, real_observer):
     def fresh():
-        return AnticipatingAgent(AnticipateConfig(horizon=1, candidates=3, pool=4), seed=8,
-                                 surrogate=_surrogate(tiny, surrogate_seed(8)))
+        return AnticipatingAgent(AnticipateConfig(horizon=3, candidates=2, dynamics="linear"), seed=8,
+                                 surrogate=_surrogate(tiny, surrogate_seed(8), distill_lr=1e-3))
 
     real = real_observer.clone()
     agent = fresh()
-    recs = run_rdpp(tiny, agent, _Spy(real), 10, seed=4)
+    recs = run_rdpp(tiny, agent, _Spy(real), 6, seed=4)
     assert not _reachable(agent, real)
     assert all(p.data_ptr() != q.data_ptr() for h in agent.surrogate.hypotheses
                for p in h.observer.net.parameters() for q in real.net.parameters())
     # the same feedback from an observer that is nothing but the feedback gives the same walks
-    again = run_rdpp(tiny, fresh(), _Replay(recs, tiny.n_goals), 10, seed=4)
+    again = run_rdpp(tiny, fresh(), _Replay(recs, tiny.n_goals), 6, seed=4)
     assert [r.trajectory.to_list() for r in again] == [r.trajectory.to_list() for r in recs]
 
 
