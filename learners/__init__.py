@@ -5,7 +5,9 @@ Modules: ``config`` (settings), ``features`` (state features), ``networks`` (MLP
 ``sac`` (discrete SAC losses and learner), ``buffer`` (replay), ``rollout`` (sampled walks with the
 honest finish), ``imitation`` (behaviour cloning, critic warm start, fidelity), ``meta`` (functional
 inner steps, second- and first-order meta-gradients), ``agents`` (:class:`NaiveAgent`,
-:class:`DeMPAgent`).  This layer sits above ``planners`` and ``observers`` and below ``dpp.game``,
+:class:`DeMPAgent`), ``surrogate`` (the anticipating agent's own model of the observer) and
+``anticipate`` (:class:`AnticipatingAgent`: receding-horizon look-ahead over routes against the
+surrogate's future).  This layer sits above ``planners`` and ``observers`` and below ``dpp.game``,
 which it never imports.  The torch-based modules are imported on first use.
 """
 
@@ -13,7 +15,13 @@ from importlib import import_module
 
 from .config import INITS, LearnerConfig
 
-_LAZY = {"SACAgent": "agents", "NaiveAgent": "agents", "DeMPAgent": "agents", "load_agent": "agents"}
+_LAZY = {
+    "SACAgent": "agents", "NaiveAgent": "agents", "DeMPAgent": "agents", "load_agent": "agents",
+    "AnticipateConfig": "anticipate", "AnticipatingAgent": "anticipate", "RouteLibrary": "anticipate",
+    "lookahead": "anticipate", "make_anticipating_agent": "anticipate",
+    "RouteBatch": "surrogate", "SimulatedObserver": "surrogate", "Surrogate": "surrogate",
+    "SurrogateConfig": "surrogate", "prefix_weights": "surrogate", "surrogate_seed": "surrogate",
+}
 
 __all__ = ["LearnerConfig", "INITS", *_LAZY]
 

@@ -34,8 +34,6 @@ _OPTIONS = {
     "--inner-steps": ("inner_steps", int, "gradient steps per episode-level adaptation (default 1)"),
     "--hidden": ("hidden", int, "width of the two hidden layers of actor and critics (default 128)"),
     "--gamma": ("gamma", float, "discount factor (default 0.99)"),
-    "--budget": ("budget", float, "the agent's cost budget in multiples of the optimal cost; past it the honest "
-                                  "planner finishes the walk (default 2)"),
     "--critic-updates": ("critic_updates", int, "SAC critic/temperature steps after each episode (default 8)"),
     "--batch-size": ("batch_size", int, "replay batch size (default 64)"),
     "--buffer-size": ("buffer_size", int, "replay capacity in transitions (default 50000)"),
@@ -57,6 +55,10 @@ def add_learner_args(parser: argparse.ArgumentParser) -> None:
         kw = {"choices": INITS} if field == "init" else {}
         g.add_argument(opt, dest=f"learner_{field}", type=typ, default=None, help=help_,
                        metavar="|".join(INITS) if field == "init" else ("N" if typ is int else "X"), **kw)
+    parser.add_argument("--budget", type=float, metavar="C",
+                        help="the agent's cost budget as a cost ratio: a learned agent (naive, demp) lets the honest "
+                             "planner finish its walk past it (default 2); the anticipating agent picks only routes "
+                             "within it (default: AM's cost ratio on the problem)")
     g.add_argument("--first-order", dest="learner_first_order", action="store_true", default=None,
                    help="DeMP's first-order variant (meta-gradient without the Hessian terms)")
 
@@ -70,6 +72,11 @@ def _method_name(method: str | None) -> tuple[str | None, dict]:
     return parse_method(method)
 
 
+def parse_method_name(method: str | None) -> str | None:
+    """The agent name of ``--method`` without the settings written in it."""
+    return _method_name(method)[0]
+
+
 def learner_config_from_args(args) -> LearnerConfig:
     """The :class:`LearnerConfig` of the options given (CLIError on a bad value or a misplaced option).
 
@@ -79,6 +86,9 @@ def learner_config_from_args(args) -> LearnerConfig:
     from learners.config import settings_from_strings
 
     given = {k[len("learner_"):]: v for k, v in vars(args).items() if k.startswith("learner_") and v is not None}
+    method_name = parse_method_name(getattr(args, "method", None))
+    if getattr(args, "budget", None) is not None and method_name in LEARNER_METHODS:
+        given["budget"] = args.budget  # --budget is shared with the anticipating agent
     method, in_name = _method_name(getattr(args, "method", None))
     try:
         typed = settings_from_strings(in_name) if in_name else {}

@@ -20,6 +20,7 @@ from dpp.game.protocol import run_rdpp, summarize
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_factory, agent_methods,
                                make_agent, register_agent, with_update_settings)
 
+from . import anticipate_args
 from .common import COST_OBSERVERS, CLIError, add_problem_args, make_cost_observer, output_file, print_json, problem_from_args
 from .learner_args import add_learner_args, learner_agent
 
@@ -163,6 +164,7 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                    help="no progress bars or messages on stderr (they never go to stdout)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     add_learner_args(p)
+    anticipate_args.add_args(p)
 
 
 def register(sub) -> None:
@@ -226,7 +228,9 @@ def _setup(args, problem: Problem):
     agent_factory(args.method)  # an unknown method or bad settings in its name: one line, exit 2
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
                                 ("rehearsal_ratio", args.rehearsal)) if v is not None}
-    agent = learner_agent(args, problem, args.seed)
+    agent = anticipate_args.agent_from_args(args, problem)
+    if agent is None:
+        agent = learner_agent(args, problem, args.seed)
     if agent is None:
         agent = make_agent(args.method, problem, args.seed, deam_warmup=args.deam_warmup)
     observer = make_observer(args.observer, problem, args.seed, log=None if args.quiet else _log,

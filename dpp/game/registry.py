@@ -325,14 +325,18 @@ def with_update_settings(observer, update: dict):
 # (torch loads only then), and picklable for the experiment runner's worker processes.  The CLI
 # re-registers them with the settings given on its command line.
 def register_default_agents() -> None:
-    """(Re-)register the learned agents ``naive``, ``demp`` and ``demp-fo`` with their default settings.
+    """(Re-)register the learned agents with their default settings, by reference: ``naive``, ``demp``,
+    ``demp-fo`` (:mod:`learners.agents`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
+    (:mod:`learners.anticipate`).
 
-    Done at import; call it again to undo an in-process re-registration (e.g. the command line's,
-    :func:`dpp.cli.learner_args.register_learners`).
+    Done at import; call it again to undo an in-process re-registration.
     """
     register_agent("naive", "learners.agents:make_naive", settings="learners.config:naive_settings")
     register_agent("demp", "learners.agents:make_demp", settings="learners.config:demp_settings")
     register_agent("demp-fo", "learners.agents:make_demp_fo", settings="learners.config:demp_fo_settings")
+    register_agent("anticipate", "learners.anticipate:make_anticipate")
+    register_agent("anticipate-h0", "learners.anticipate:make_anticipate_h0")
+    register_agent("anticipate-h2", "learners.anticipate:make_anticipate_h2")
 
 
 register_default_agents()

@@ -1,0 +1,64 @@
+"""Command-line pieces of the anticipating agent (``--method anticipate``; :mod:`learners.anticipate`).
+
+``dpp.cli.rdpp`` hooks these in with two calls: :func:`add_args` (the flags) and :func:`agent_from_args`
+(the agent with the flags applied).  The method names are registered in :mod:`dpp.game.registry` (by
+reference to :mod:`learners.anticipate`, so the experiment runner's workers can build them); ``--budget``
+is shared with the learned agents (``dpp.cli.learner_args``).
+
+Methods: ``anticipate`` (look-ahead ``h = 10`` with first-order dynamics by default, or ``--horizon``,
+``--dynamics``), ``anticipate-h0`` (the greedy ablation, ``h = 0``) and ``anticipate-h2`` (``h = 2``,
+every future update simulated), so that a comparison can list them without flags.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Callable
+
+from dpp.problem import Problem
+
+from .common import CLIError
+
+__all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "add_args", "agent_from_args"]
+
+#: Method names of the anticipating agent (their settings: ``learners.anticipate.ANTICIPATE_METHODS``;
+#: the registry of the repeated game builds them by reference with the defaults).
+METHODS = ("anticipate", "anticipate-h0", "anticipate-h2")
+#: Look-ahead of ``--method anticipate`` without ``--horizon``.
+DEFAULT_HORIZON = 10
+#: Defaults of :class:`learners.anticipate.AnticipateConfig` shown in ``--help`` (kept equal by a test;
+#: the help does not import torch to read them).
+HELP_DEFAULTS = {"horizon": DEFAULT_HORIZON, "dynamics": "linear", "candidates": 8, "pool": 16}
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    """The flags of ``--method anticipate`` (ignored by the other methods)."""
+    g = p.add_argument_group("anticipating agent (--method anticipate / anticipate-h0)")
+    g.add_argument("--horizon", type=int, metavar="H",
+                   help=f"episodes of look-ahead against the agent's model of the observer (default {DEFAULT_HORIZON}; "
+                        "0 = greedy against the current model)")
+    g.add_argument("--future", choices=("greedy", "repeat"),
+                   help="the agent's simulated future routes: its own greedy choices (default) or the same route again")
+    g.add_argument("--dynamics", choices=("exact", "linear"),
+                   help="simulate every future update of the observer model (exact) or roll out one-step "
+                        f"sensitivities (linear; cheap for long horizons) (default {HELP_DEFAULTS['dynamics']})")
+    g.add_argument("--candidates", type=int, metavar="N",
+                   help=f"routes looked ahead from (default {HELP_DEFAULTS['candidates']})")
+    g.add_argument("--pool", type=int, metavar="N",
+                   help=f"routes the simulated greedy future chooses from (default {HELP_DEFAULTS['pool']})")
+    g.add_argument("--surrogate", choices=("full", "quick"), default="full",
+                   help="the agent's own observer model: the default recipe (full) or the small one (quick; tests)")
+
+
+def agent_from_args(args: argparse.Namespace, problem: Problem):
+    """The anticipating agent the flags describe, or None when ``args.method`` is another method."""
+    if args.method not in METHODS:
+        return None
+    from learners.anticipate import ANTICIPATE_METHODS, make_anticipating_agent
+
+    horizon = args.horizon if args.horizon is not None else ANTICIPATE_METHODS[args.method][0]
+    dynamics = args.dynamics if args.dynamics is not None else ANTICIPATE_METHODS[args.method][1]
+    return make_anticipating_agent(problem, args.seed, horizon, args.budget, args.future, args.candidates, args.pool,
+                                   dynamics, quick=args.surrogate == "quick", cache_dir=args.cache_dir,
+                                   use_cache=not args.no_cache)
+
