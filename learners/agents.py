@@ -46,7 +46,7 @@ import torch
 from dpp.errors import DPPError, TrainingError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from observers.lstm import plain_rng_state, restore_rng_state
+from observers.lstm import plain_rng_state, restore_rng_state, save_atomically
 
 from .buffer import ReplayBuffer
 from .config import LearnerConfig
@@ -290,10 +290,7 @@ class SACAgent:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the agent to one file, loadable with ``torch.load(path, weights_only=True)``."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(self.state_dict(), tmp)
-        os.replace(tmp, path)
+        save_atomically(self.state_dict(), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, problem: Problem) -> "SACAgent":

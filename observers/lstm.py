@@ -53,6 +53,7 @@ __all__ = [
     "FILE_FORMAT",
     "FILE_VERSION",
     "plain_rng_state",
+    "save_atomically",
     "restore_rng_state",
     "LSTMObserverConfig",
     "LSTMObserver",
@@ -600,10 +601,7 @@ class LSTMObserver:
                 "labels": torch.from_numpy(self._rehearsal_labels.astype(np.int64)),
             },
         }
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
+        save_atomically(payload, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, problem: Problem) -> "LSTMObserver":
@@ -695,6 +693,14 @@ class LSTMObserver:
             f"LSTMObserver(problem={self.problem.name!r}, hidden={c.hidden}, layers={c.layers}, "
             f"features={list(c.features)}, updates={self.n_updates})"
         )
+
+
+def save_atomically(obj, path: str | os.PathLike) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then rename: a crash never leaves a torn file."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
 
 
 def plain_rng_state(state: dict) -> dict:

@@ -146,6 +146,37 @@ class _Optimizer:
             raise TrainingError("some parameters appear in more than one parameter group")
         self.param_groups.append(group)
 
+    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
+        """One step on every parameter that has a gradient (under ``torch.no_grad``).
+
+        Parameters
+        ----------
+        closure : callable, optional
+            Re-evaluates the model and returns the loss (called with gradients enabled, first).
+
+        Returns
+        -------
+        torch.Tensor or None
+            The closure's loss, if a closure was given.
+
+        Raises
+        ------
+        TrainingError
+            A gradient the algorithm does not support (e.g. sparse), or for Adam ``amsgrad`` switched on
+            after steps without it.
+        """
+        loss = None
+        if closure is not None:
+            with torch.enable_grad():
+                loss = closure()
+        with torch.no_grad():
+            for group in self.param_groups:
+                self._step_group(group)
+        return loss
+
+    def _step_group(self, group: dict[str, Any]) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
     def zero_grad(self, set_to_none: bool = True) -> None:
         """Clear the gradients of every parameter: set them to ``None`` (default) or zero them in place."""
         for group in self.param_groups:
@@ -382,33 +413,6 @@ class Adam(_Optimizer):
                 got = tuple(t.shape) if isinstance(t, torch.Tensor) else type(t).__name__
                 raise TrainingError(f"the Adam {key} of parameter {name} has shape {got}, the parameter {tuple(param.shape)}")
 
-    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
-        """One Adam step on every parameter that has a gradient (under ``torch.no_grad``).
-
-        Parameters
-        ----------
-        closure : callable, optional
-            Re-evaluates the model and returns the loss (called with gradients enabled, first).
-
-        Returns
-        -------
-        torch.Tensor or None
-            The closure's loss, if a closure was given.
-
-        Raises
-        ------
-        TrainingError
-            A sparse gradient, or ``amsgrad`` switched on after steps without it.
-        """
-        loss = None
-        if closure is not None:
-            with torch.enable_grad():
-                loss = closure()
-        with torch.no_grad():
-            for group in self.param_groups:
-                self._step_group(group)
-        return loss
-
     def _step_group(self, group: dict[str, Any]) -> None:
         # torch/optim/adam.py, _single_tensor_adam (capturable=False, differentiable=False): the same
         # operations in the same order, so that every rounding is the same
@@ -533,28 +537,6 @@ class SGD(_Optimizer):
         if buf is not None and (not isinstance(buf, torch.Tensor) or buf.shape != param.shape):
             got = tuple(buf.shape) if isinstance(buf, torch.Tensor) else type(buf).__name__
             raise TrainingError(f"the SGD momentum buffer of parameter {name} has shape {got}, the parameter {tuple(param.shape)}")
-
-    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
-        """One SGD step on every parameter that has a gradient (under ``torch.no_grad``).
-
-        Parameters
-        ----------
-        closure : callable, optional
-            Re-evaluates the model and returns the loss (called with gradients enabled, first).
-
-        Returns
-        -------
-        torch.Tensor or None
-            The closure's loss, if a closure was given.
-        """
-        loss = None
-        if closure is not None:
-            with torch.enable_grad():
-                loss = closure()
-        with torch.no_grad():
-            for group in self.param_groups:
-                self._step_group(group)
-        return loss
 
     def _step_group(self, group: dict[str, Any]) -> None:
         # torch/optim/sgd.py, _single_tensor_sgd: the same operations in the same order
