@@ -312,6 +312,22 @@ def test_a_run_locked_by_a_live_writer_is_not_touched(tmp_path, monkeypatch):
 
 
 # -- the observer check behind each run ------------------------------------------------------------
+def test_the_index_records_task_times_of_runs_and_pretrainings(inline):
+    """index.json keeps every run's and every pretraining's wall and CPU seconds (a wall-time projection
+    for more workers replays them: benchmarks/bench_experiment.py)."""
+    out, _ = inline
+    exp = read_experiment(out)
+    for s in range(SEEDS):
+        for m in METHODS:
+            entry = exp["index"][RunSpec(SUITE, m, s).run_id]
+            assert entry["wall_s"] > 0 and 0 < entry["cpu_s"] < entry["wall_s"] + 1.0
+    pre = exp["pretrainings"]
+    assert sorted((v["problem"], v["seed"]) for v in pre.values()) == [(SUITE, s) for s in range(SEEDS)]
+    headers = {read_records(run_file(out, RunSpec(SUITE, "am", s)))[0]["observer_hash"] for s in range(SEEDS)}
+    assert set(pre) == headers
+    assert all(v["wall_s"] > 0 and v["cpu_s"] > 0 and v["pid"] == os.getpid() for v in pre.values())
+
+
 def test_every_run_records_its_observers_check(inline, cache):
     """The header, the index, runs.csv and summary.json carry the cached check report of the run's observer."""
     import csv

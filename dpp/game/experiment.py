@@ -23,9 +23,10 @@ Output folder ``DIR``
     The pretrained observers and their full check reports (the default cache folder is ``DIR`` itself;
     see ``cache_dir``).
 ``index.json``
-    Per run: file, status, the host and process id that last ran it, wall time, the episodes found
-    before it started (a resumed run), and its metrics.  A cache and a log: whether a run is finished
-    is always decided from its record file.
+    Per run (``runs``): file, status, the host and process id that last ran it, wall and CPU time of its
+    task (seconds), the episodes found before it started (a resumed run), and its metrics; per observer
+    pretrained here (``observers``): problem, seed, host, process id, wall and CPU time.  A cache and a
+    log: whether a run is finished is always decided from its record file.
 ``summary.json``, ``summary.csv``, ``runs.csv``, ``initial_condition.csv``
     The summary (:func:`summarize_experiment`): per method, suite-level means with 95 % percentile
     bootstrap intervals over runs (problems × seeds); per-run metrics; the initial condition.
@@ -325,13 +326,14 @@ def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) ->
     from observers.cache import check_summary, checked_observer
 
     _one_thread()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     problem = builtin_problem(problem_name)
     key = _observer_key(problem, seed, quick)
     cached = (Path(cache_dir) / "observers" / f"{key}.pt").is_file()
     _, got, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir)
     return {"observer_hash": got, "trained": not cached, "host": socket.gethostname(), "pid": os.getpid(),
-            "wall_s": time.perf_counter() - t0, "observer_check": check_summary(report)}
+            "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+            "observer_check": check_summary(report)}
 
 
 def _check_ready(problem: Problem, seed: int, quick: bool, cache_dir: str) -> bool:
@@ -441,7 +443,7 @@ def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str,
 
 def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pid) -> dict:
     _one_thread(load=config.learned)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     problem = builtin_problem(spec.problem)
     identity = _identity(spec, config)
     header, before = _file_state(out)
@@ -456,7 +458,7 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
                        step_cap_factor=config.step_cap_factor, resume=True, header_extra=extra,
                        on_episode=_stop_if_orphaned(runner_pid))
     return {"host": extra["host"], "pid": extra["pid"], "wall_s": time.perf_counter() - t0,
-            "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
+            "cpu_s": time.process_time() - c0, "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
             "observer_check": extra.get("observer_check"),
             "metrics": run_metrics(records[:episodes], problem, config.prefix_range)}
 
@@ -911,7 +913,9 @@ def read_experiment(out_dir: str | os.PathLike) -> dict:
     Returns
     -------
     dict
-        ``experiment``, ``index`` (``run id -> entry`` with ``file`` relative to ``out_dir``), ``summary``
+        ``experiment``, ``index`` (``run id -> entry`` with ``file`` relative to ``out_dir``, ``wall_s`` and
+        ``cpu_s`` of the run's task), ``pretrainings`` (``observer key -> {"problem", "seed", "host", "pid",
+        "wall_s", "cpu_s"}`` of the observers this folder's runs pretrained), ``summary``
         (None where a file is missing), and ``runs``: ``[{"problem", "method", "seed", "path"}]`` of the
         last invocation's grid, ``path`` absolute.
     """
@@ -922,7 +926,8 @@ def read_experiment(out_dir: str | os.PathLike) -> dict:
     inv = exp.get("invocation", {})
     runs = [{"problem": p, "method": m, "seed": s, "path": str(run_file(d, RunSpec(p, m, s)))}
             for p in inv.get("problems", []) for s in inv.get("seeds", []) for m in inv.get("methods", [])]
-    return {"experiment": exp, "index": (_load_json(d / "index.json") or {}).get("runs", {}),
+    index = _load_json(d / "index.json") or {}
+    return {"experiment": exp, "index": index.get("runs", {}), "pretrainings": index.get("observers", {}),
             "summary": _load_json(d / "summary.json"), "runs": runs}
 
 
@@ -1011,7 +1016,11 @@ def run_experiment(
     _write_atomic(exp_path, _dump({"format": EXPERIMENT_FORMAT, "config": config.to_dict(), "invocation": invocation}))
 
     index_path = out / "index.json"
-    index: dict[str, dict] = (_load_json(index_path) or {}).get("runs", {})
+    old_index = _load_json(index_path) or {}
+    index: dict[str, dict] = old_index.get("runs", {})
+    # observer key -> where and how long its pretraining (and check) ran: the task durations a
+    # wall-time projection for more workers needs (benchmarks/bench_experiment.py)
+    pretrainings: dict[str, dict] = old_index.get("observers", {})
     results: dict[RunSpec, dict] = {}
     checks: dict[RunSpec, dict | None] = {}  # the observer check behind each finished run
     todo: list[RunSpec] = []
@@ -1067,7 +1076,7 @@ def run_experiment(
     def write_index(force: bool = False) -> None:
         nonlocal last_write
         if force or time.monotonic() - last_write > 2.0:
-            _write_atomic(index_path, _dump({"format": EXPERIMENT_FORMAT, "runs": index}))
+            _write_atomic(index_path, _dump({"format": EXPERIMENT_FORMAT, "runs": index, "observers": pretrainings}))
             last_write = time.monotonic()
 
     try:
@@ -1114,6 +1123,10 @@ def run_experiment(
                     continue
                 if kind == "pretrain":
                     verb = "pretrained" if res["trained"] else "found"
+                    if res["trained"]:
+                        pretrainings[res["observer_hash"]] = {
+                            "problem": what[0].problem, "seed": what[0].seed, "host": res["host"], "pid": res["pid"],
+                            "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s")}
                     say(f"{verb} observer {res['observer_hash']} for {what[0].problem} seed {what[0].seed} "
                         f"in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}; {_check_line(res['observer_check'])}")
                     for spec in what:
@@ -1126,7 +1139,8 @@ def run_experiment(
                 checks[spec] = res.get("observer_check")
                 done_runs += 1
                 index[spec.run_id] = {"file": spec.relpath(), "status": "finished", "host": res["host"], "pid": res["pid"],
-                                      "wall_s": res["wall_s"], "episodes_before": res["episodes_before"],
+                                      "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s"),
+                                      "episodes_before": res["episodes_before"],
                                       "observer_hash": res["observer_hash"], "observer_check": checks[spec],
                                       "stamp": [st.st_size, st.st_mtime_ns, episodes], "metrics": res["metrics"]}
                 resumed = f" (resumed after {res['episodes_before']})" if res["episodes_before"] else ""
