@@ -17,6 +17,9 @@ what is finished and resumes what was interrupted, then draws the figures again.
 * ``experiments/ablation-M/``: DeMP with M = 1, 4, 8 (methods ``demp:M=1`` ... of one experiment) on
   the first suite; M = 2, DeMP's default, is the suite's own ``demp`` runs;
 * ``pirates/``: the pirate studies on ``pirate-49`` (:func:`dpp.game.experiment.run_pirate_experiment`);
+* ``tables.md``: the suite tables (per method: P(G* | ζ) over the paper's windows, on the own-length and
+  the length-matched prefix, cost ratio, steps after the LDP, truncations; 95 % bootstrap intervals) with
+  the initial condition per problem, the M ablation's table and the pirate capture table;
 * ``figures/*.png`` and ``figures/README.md`` / ``figures/captions.json``: what each figure shows and
   what its bands and error bars are.
 
@@ -262,6 +265,7 @@ def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler
         notes += [f"pirates: study {f['run']} failed: {f['error']}" for f in pirates["failed"]]
 
     captions = _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet)
+    (out / "tables.md").write_text(_tables(profile, out, suites, ablation, pirates, labels))
     wall = time.perf_counter() - t0
     info = {"profile": profile.name, "wall_s": wall, "load_average_start": list(load0),
             "load_average_end": list(os.getloadavg()), "cpus": len(os.sched_getaffinity(0)),
@@ -269,6 +273,80 @@ def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler
     (figs / "captions.json").write_text(json.dumps(info, indent=1) + "\n")
     (figs / "README.md").write_text(_readme(profile, info))
     return info
+
+
+# -- the tables ------------------------------------------------------------------------------------
+def _finished_metrics(exp_dir: Path, problems, seeds) -> dict:
+    """``RunSpec -> run metrics`` of the finished runs of ``exp_dir`` (from its ``index.json``)."""
+    from dpp.game.experiment import RunSpec, read_experiment
+
+    got = {}
+    for run_id, e in read_experiment(exp_dir)["index"].items():
+        problem, method, seed = run_id.rsplit("|", 2)
+        if e.get("status") == "finished" and e.get("metrics") and problem in problems and int(seed) in seeds:
+            got[RunSpec(problem, method, int(seed))] = e["metrics"]
+    return got
+
+
+def _pirate_rows(pirates: dict, labels: dict) -> list[str]:
+    from dpp.game.pirate import wilson_interval
+
+    ns = list(pirates["interactions"])
+    rows = ["| method | " + " | ".join(f"after {n}" for n in ns) + " |", "|---|" + "---|" * len(ns)]
+    for m, by_seed in pirates["results"].items():
+        if not by_seed:
+            continue
+        cells = []
+        for n in ns:
+            cap = sum(r["results"][str(n)]["captured"] for r in by_seed.values())
+            tri = sum(r["results"][str(n)]["trials"] for r in by_seed.values())
+            lo, hi = wilson_interval(cap, tri)
+            cells.append(f"{cap / tri:.2f} [{lo:.2f}, {hi:.2f}]")
+        rows.append(f"| {labels.get(m, m)} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def _tables(profile: Profile, out: Path, suites: dict, ablation, pirates, labels: dict) -> str:
+    """``DIR/tables.md``: the suite tables and initial conditions, the ablation of M and the pirate study."""
+    from dpp.cli.experiment import format_initial_condition, format_method_table
+    from dpp.game.experiment import summarize_experiment
+
+    lines = [f"# Tables ({profile.name})", "",
+             f"Made by `python examples/reproduce.py --{profile.name}`: {profile.episodes} episodes, seeds "
+             f"0-{profile.seeds - 1}, observer {profile.observer}. Means with 95 % percentile-bootstrap intervals "
+             "over the runs (a run = one problem and seed); the figures are in `figures/`.", ""]
+    for suite, (problems, summary) in suites.items():
+        summary = {**summary, "methods": {labels.get(m, m): r for m, r in summary["methods"].items()}}
+        lines += [f"## Suite {suite} ({', '.join(problems)})", "", "```text", format_method_table(summary), "",
+                  format_initial_condition(summary), "```", ""]
+    if ablation is not None:
+        suite, problems, ab_methods, ab_labels, demp, _ = ablation
+        seeds = list(range(profile.seeds))
+        results = _finished_metrics(out / "experiments" / suite, problems, seeds)
+        results = {k: v for k, v in results.items() if k.method == demp}
+        if (out / "experiments" / "ablation-M" / "experiment.json").is_file():
+            results.update(_finished_metrics(out / "experiments" / "ablation-M", problems, seeds))
+        methods = list(ab_methods.values())
+        summary = summarize_experiment(results, methods, problems, seeds)
+        summary.update({"suite": f"{suite}, DeMP's M", "problems": problems, "seeds": seeds,
+                        "episodes": profile.episodes})
+        named = {f"M = {m}": summary["methods"][a] for m, a in ab_methods.items()}
+        summary["methods"] = named
+        lines += [f"## DeMP's meta-episodes M ({suite}: {', '.join(problems)})", "",
+                  f"M = {_default_m()} (DeMP's default) is the suite's DeMP runs.", "",
+                  "```text", format_method_table(summary), "```", ""]
+    if pirates is not None and any(pirates["results"].values()):
+        lines += [f"## Pirates ({pirates['problem']}, rule {pirates['rule']}, {pirates['pirates']} pirate(s))", "",
+                  f"Capture probability over {pirates['trials'] * pirates_seeds(pirates)} trials with agent and "
+                  "observer frozen after N interactions, with its 95 % Wilson interval.", ""]
+        lines += _pirate_rows(pirates, labels) + [""]
+    return "\n".join(lines)
+
+
+def _default_m() -> int:
+    from learners.config import LearnerConfig
+
+    return LearnerConfig().meta_episodes
 
 
 # -- the figures -----------------------------------------------------------------------------------

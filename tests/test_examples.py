@@ -134,6 +134,18 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     ab = next(c for c in info["figures"] if c["file"] == "ablation_M.png")
     assert "M = 1, 2, 4, 8" in ab["shows"] and "suite's DeMP runs" in ab["shows"]
     assert (out / "pirates" / "pirates.json").is_file()
+    # tables.md: each suite's table and initial condition, the ablation (every M) and the pirates
+    tables = (out / "tables.md").read_text()
+    for suite in ("drl-49", "drl-100"):
+        summary = json.loads((out / "experiments" / suite / "summary.json").read_text())
+        am = summary["methods"]["am"]["cost_ratio"]
+        row = next(line for line in tables.split(f"## Suite {suite}")[1].splitlines() if line.startswith("am "))
+        assert f"{am['mean']:.3f} [{am['ci_lo']:.3f}, {am['ci_hi']:.3f}]" in row
+    ablation_part = tables.split("## DeMP's meta-episodes M")[1].split("## Pirates")[0]
+    assert all(f"M = {m} " in ablation_part for m in (1, 2, 4, 8))
+    pirate_rows = [line for line in tables.split("## Pirates")[1].splitlines() if line.startswith("| ")]
+    assert pirate_rows[0] == "| method | after 1 | after 4 |" and len(pirate_rows) == 1 + 5
+    assert [r.split(" | ")[0] for r in pirate_rows[1:]] == ["| honest", "| am", "| deam", "| naive", "| demp"]
     runs = {p: p.read_bytes() for p in out.rglob("*.jsonl")}
     capsys.readouterr()
     assert reproduce.main(argv) == 0  # everything finished: read back, figures drawn again

@@ -12,7 +12,7 @@ from dpp.suites import GOALS_PREFIX, SUITES
 from .common import CLIError, output_dir, print_json
 from .rdpp import parse_prefix
 
-__all__ = ["register", "format_tables", "observer_check_text"]
+__all__ = ["register", "format_tables", "format_method_table", "format_initial_condition", "observer_check_text"]
 
 _EPILOG = f"""\
 suites: {', '.join(SUITES)}, any problem name (standard-49, drl-13, drl-13/g2, ...), or {GOALS_PREFIX}NAME
@@ -83,6 +83,12 @@ def _fmt(r: dict | None, digits: int = 3) -> str:
 
 def format_tables(summary: dict) -> str:
     """The suite table (per method) and the initial-condition table (per problem), as text."""
+    return format_method_table(summary) + "\n\n" + format_initial_condition(summary)
+
+
+def format_method_table(summary: dict) -> str:
+    """The suite table of a summary (:func:`dpp.game.experiment.summarize_experiment`): per method, the
+    means with their bootstrap intervals, as text."""
     lines = []
     windows = [k[len("p_true_"):] for k in summary["methods"][next(iter(summary["methods"]))]
                if k.startswith("p_true_") and not k.startswith("p_true_matched_")]
@@ -99,8 +105,14 @@ def format_tables(summary: dict) -> str:
     lines.append(f"suite {summary.get('suite')}: {len(summary.get('problems', []))} problems x {len(summary.get('seeds', []))} "
                  f"seeds, {summary.get('episodes')} episodes; mean [95% bootstrap CI over problems x seeds]")
     lines += _table(head, rows)
+    return "\n".join(lines)
+
+
+def format_initial_condition(summary: dict) -> str:
+    """The initial-condition table of a summary (episode-0 P(G*) of AM against honest, per problem), the
+    observer-check line and the unfinished runs, as text."""
+    lines = []
     ic = summary["initial_condition"]
-    lines.append("")
     lines.append("initial condition: " + ic["note"])
     if ic.get("per_problem"):
         head = ["problem", "seeds", "honest", "AM", "AM-honest", "holds", "AM matched", "matched-honest", "holds"]
