@@ -123,15 +123,12 @@ def read_tasks(dirs: list[Path], pretrain_s: float | None) -> tuple[list[dict], 
     seeds_seen: set[int] = set()
     for d in dirs:
         exp = read_experiment(d)
-        inv = exp["experiment"].get("invocation", {})
         by_obs = {(v["problem"], v["seed"]): v.get("cpu_s") or v.get("wall_s") for v in exp["pretrainings"].values()}
         for run_id, e in exp["index"].items():
             if e.get("status") != "finished":
                 continue
-            # runs/<problem>/<method>-seed<S>.jsonl ('/' of a problem name written '_')
-            folder = e["file"].split("/")[1]
-            seed = int(Path(e["file"]).stem.rsplit("-seed", 1)[1])
-            problem = next((p for p in inv.get("problems", []) if p.replace("/", "_") == folder), folder)
+            problem, _method, seed = run_id.rsplit("|", 2)  # RunSpec.run_id
+            seed = int(seed)
             g = groups.setdefault((str(d), problem, seed), {"folder": str(d), "problem": problem, "seed": seed,
                                                             "runs": [], "pretrain_s": by_obs.get((problem, seed))})
             g["runs"].append(float(e.get("cpu_s") or e.get("wall_s") or 0.0))
