@@ -23,6 +23,7 @@ __all__ = [
     "last_deceptive_point",
     "truthful_fractions",
     "path_waypoints",
+    "path_spread",
 ]
 
 #: The ten observation points 0, 0.1, ..., 0.9 of the literature.
@@ -148,3 +149,41 @@ def path_waypoints(cells, k: int = 16, shape: tuple[int, int] | None = None) -> 
         w, h = shape
         out = out / np.array([max(w - 1, 1), max(h - 1, 1)], dtype=np.float64)
     return out
+
+
+def path_spread(paths, k: int = 16, shape: tuple[int, int] | None = None) -> float:
+    """Mean distance between the paths of a set: how varied an agent's routes are.
+
+    Every path is encoded by :func:`path_waypoints` (``k`` waypoints uniformly along its length, the
+    encoding of the paper's t-SNE figure); the distance of two paths is the root mean square, over the
+    ``k`` waypoints, of the Euclidean distance between corresponding waypoints; the spread is its mean
+    over all unordered pairs.  0 for a set of identical paths; a fixed route (AM) gives 0, a policy
+    that keeps changing its route a large value.
+
+    Parameters
+    ----------
+    paths : sequence of Trajectory or arrays (T + 1, 2) of (x, y)
+        At least two paths.
+    k : int
+        Waypoints per path.
+    shape : (width, height), optional
+        The map's size; with it the spread is in normalised map units (a fraction of the map's side),
+        comparable between maps of different sizes; without it in cells.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> path_spread([[(0, 0), (4, 0)], [(0, 1), (4, 1)], [(0, 2), (4, 2)]], k=3)  # pairs 1, 1 and 2 apart
+    1.3333333333333333
+    """
+    if len(paths) < 2:
+        raise ValueError(f"path_spread needs at least two paths, got {len(paths)}")
+    w = np.stack([path_waypoints(p, k, shape) for p in paths])  # (n, k, 2)
+    total, n = 0.0, len(w)
+    for i in range(n - 1):  # row by row: memory O(n k), not O(n^2 k)
+        d = np.sqrt(((w[i + 1:] - w[i]) ** 2).sum(axis=2).mean(axis=1))
+        total += float(d.sum())
+    return total / (n * (n - 1) / 2)

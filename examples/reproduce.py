@@ -53,6 +53,8 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dpp.errors import DPPError  # noqa: E402
@@ -166,14 +168,23 @@ def _suite_problems(profile: Profile, suite: str) -> list[str]:
     return names[: profile.max_problems] if profile.max_problems else names
 
 
-def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int):
-    """``({method: {(problem, seed): RunSeries}}, {method: {seed: [trajectories]}} of one problem)``."""
+def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_window: int | None = None,
+               spreads: dict | None = None):
+    """``({method: {(problem, seed): RunSeries}}, {method: {seed: [trajectories]}} of one problem)``.
+
+    With ``spread_window`` W and a dict ``spreads``, also fills ``spreads[method][(problem, seed)]`` with
+    the run's path spread (:func:`dpp.metrics.path_spread`, normalised map units) over its first and its
+    last W episodes and the share of distinct paths among all its episodes.
+    """
     from dpp.game.experiment import read_experiment
     from dpp.game.figures import RunSeries
     from dpp.game.protocol import read_records
+    from dpp.metrics import path_spread
+    from dpp.scenarios import builtin_problem
 
     series: dict[str, dict] = {}
     paths: dict[str, dict] = {}
+    shapes: dict[str, tuple[int, int]] = {}
     for run in read_experiment(exp_dir)["runs"]:
         p = Path(run["path"])
         if not p.is_file():
@@ -183,6 +194,16 @@ def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int):
         if len(recs) < episodes:
             continue  # not finished (a failed run): left out of the figures
         series.setdefault(run["method"], {})[(run["problem"], run["seed"])] = RunSeries.from_records(recs)
+        w = min(spread_window or 0, episodes // 2)
+        if spreads is not None and w >= 2:  # a spread needs two paths per window
+            if run["problem"] not in shapes:
+                grid = builtin_problem(run["problem"]).grid
+                shapes[run["problem"]] = (grid.width, grid.height)
+            trajs = [r.trajectory for r in recs]
+            distinct = len({tuple(map(tuple, t.cells.tolist())) for t in trajs}) / len(trajs)
+            spreads.setdefault(run["method"], {})[(run["problem"], run["seed"])] = (
+                path_spread(trajs[:w], shape=shapes[run["problem"]]),
+                path_spread(trajs[-w:], shape=shapes[run["problem"]]), distinct)
         if run["problem"] == keep_paths_of:
             paths.setdefault(run["method"], {})[run["seed"]] = [r.trajectory for r in recs]
     return series, paths
@@ -264,8 +285,9 @@ def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler
             stage.close()
         notes += [f"pirates: study {f['run']} failed: {f['error']}" for f in pirates["failed"]]
 
-    captions = _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet)
-    (out / "tables.md").write_text(_tables(profile, out, suites, ablation, pirates, labels))
+    diversity: dict = {}
+    captions = _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet, diversity)
+    (out / "tables.md").write_text(_tables(profile, out, suites, ablation, pirates, labels, diversity))
     wall = time.perf_counter() - t0
     info = {"profile": profile.name, "wall_s": wall, "load_average_start": list(load0),
             "load_average_end": list(os.getloadavg()), "cpus": len(os.sched_getaffinity(0)),
@@ -306,8 +328,26 @@ def _pirate_rows(pirates: dict, labels: dict) -> list[str]:
     return rows
 
 
-def _tables(profile: Profile, out: Path, suites: dict, ablation, pirates, labels: dict) -> str:
-    """``DIR/tables.md``: the suite tables and initial conditions, the ablation of M and the pirate study."""
+def _diversity_rows(div: dict, labels: dict) -> list[str]:
+    from dpp.game.stats import mean_ci
+
+    w = div["window"]
+    rows = [f"| method | runs | spread, episodes 1-{w} | spread, last {w} | distinct paths (share of episodes) |",
+            "|---|---|---|---|---|"]
+    for m, per_run in div["methods"].items():
+        vals = np.array(list(per_run.values()), dtype=float)
+        cells = []
+        for j in range(3):
+            c = mean_ci(vals[:, j].tolist())
+            cells.append(f"{c['mean']:.3f} [{c['ci_lo']:.3f}, {c['ci_hi']:.3f}]")
+        rows.append(f"| {labels.get(m, m)} | {len(vals)} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def _tables(profile: Profile, out: Path, suites: dict, ablation, pirates, labels: dict,
+            diversity: dict | None = None) -> str:
+    """``DIR/tables.md``: the suite tables and initial conditions, the path diversity behind the t-SNE
+    figure, the ablation of M and the pirate study."""
     from dpp.cli.experiment import format_initial_condition, format_method_table
     from dpp.game.experiment import summarize_experiment
 
@@ -319,6 +359,14 @@ def _tables(profile: Profile, out: Path, suites: dict, ablation, pirates, labels
         summary = {**summary, "methods": {labels.get(m, m): r for m, r in summary["methods"].items()}}
         lines += [f"## Suite {suite} ({', '.join(problems)})", "", "```text", format_method_table(summary), "",
                   format_initial_condition(summary), "```", ""]
+        div = (diversity or {}).get(suite)
+        if div and div["methods"]:
+            lines += [f"Path diversity on {suite} (the t-SNE figure in numbers): the mean distance between a run's "
+                      f"paths (16 waypoints uniformly along each path, RMS distance of corresponding waypoints, in "
+                      f"fractions of the map's side; `dpp.metrics.path_spread`) over its first and its last "
+                      f"{div['window']} episodes, and its share of distinct paths; mean [95 % bootstrap CI] over "
+                      "the runs.", ""]
+            lines += _diversity_rows(div, labels) + [""]
     if ablation is not None:
         suite, problems, ab_methods, ab_labels, demp, _ = ablation
         seeds = list(range(profile.seeds))
@@ -350,7 +398,12 @@ def _default_m() -> int:
 
 
 # -- the figures -----------------------------------------------------------------------------------
-def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet) -> list[dict]:
+def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet,
+          diversity: dict | None = None) -> list[dict]:
+    """Every figure into ``figs``; returns their caption entries.  ``diversity`` (a dict) receives the
+    path spreads of every suite's runs (``{suite: {"window": W, "methods": {method: {(problem, seed):
+    (first, last, distinct share)}}}}``) for the tables."""
+    diversity = {} if diversity is None else diversity
     from dpp.game import figures as F
     from dpp.scenarios import builtin_problem
 
@@ -373,7 +426,9 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
     heat_problem = suites[first_suite][0][0]
     heat_paths = {}
     for suite, (problems, summary) in suites.items():
-        series, paths = _read_runs(out / "experiments" / suite, heat_problem if suite == first_suite else None, k)
+        spreads = diversity.setdefault(suite, {"window": window, "methods": {}})["methods"]
+        series, paths = _read_runs(out / "experiments" / suite, heat_problem if suite == first_suite else None, k,
+                                   window, spreads)
         if suite == first_suite:
             heat_paths = paths
         series = {m: series[m] for m in run_methods if m in series}

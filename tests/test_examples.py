@@ -141,6 +141,10 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
         am = summary["methods"]["am"]["cost_ratio"]
         row = next(line for line in tables.split(f"## Suite {suite}")[1].splitlines() if line.startswith("am "))
         assert f"{am['mean']:.3f} [{am['ci_lo']:.3f}, {am['ci_hi']:.3f}]" in row
+    # the path diversity per method: AM's fixed route has no spread, every path the same
+    div = [line for line in tables.split("## Suite drl-49")[1].split("## Suite drl-100")[0].splitlines()
+           if line.startswith("| am |")]
+    assert div == ["| am | 1 | 0.000 [0.000, 0.000] | 0.000 [0.000, 0.000] | 0.250 [0.250, 0.250] |"]
     ablation_part = tables.split("## DeMP's meta-episodes M")[1].split("## Pirates")[0]
     assert all(f"M = {m} " in ablation_part for m in (1, 2, 4, 8))
     pirate_rows = [line for line in tables.split("## Pirates")[1].splitlines() if line.startswith("| ")]

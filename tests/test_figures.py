@@ -8,7 +8,7 @@ import pytest
 
 from dpp import GridMap, Problem, Trajectory
 from dpp.game import figures as F
-from dpp.metrics import path_waypoints
+from dpp.metrics import path_spread, path_waypoints
 
 
 def _walk(*cells):
@@ -30,6 +30,25 @@ def test_waypoints_are_uniform_along_the_length():
     assert path_waypoints(np.array([[0, 0], [4, 0]]), 2, shape=(5, 3)).tolist() == [[0, 0], [1, 0]]
     with pytest.raises(ValueError, match="k must be"):
         path_waypoints(_walk((0, 0)), k=1)
+
+
+def test_path_spread_against_hand_cases_and_scipy():
+    # three parallel straight paths 1 apart: pair distances 1, 1, 2
+    rows = [[(0, y), (4, y)] for y in range(3)]
+    assert path_spread(rows, k=3) == pytest.approx(4 / 3)
+    assert path_spread([_walk((0, 0), (1, 0), (2, 1))] * 5) == 0.0  # one route repeated: no spread
+    # normalised units: the same paths on a 5 x 11 map (height - 1 = 10)
+    assert path_spread(rows, k=3, shape=(5, 11)) == pytest.approx(4 / 30)
+    # random walks against scipy: the Euclidean distance of flattened waypoints is sqrt(k) x the RMS distance
+    from scipy.spatial.distance import pdist
+
+    rng = np.random.default_rng(0)
+    walks = [np.cumsum(rng.integers(-1, 2, size=(int(rng.integers(2, 30)), 2)), axis=0) for _ in range(12)]
+    k = 9
+    flat = np.stack([path_waypoints(w, k, (40, 40)).ravel() for w in walks])
+    assert path_spread(walks, k, (40, 40)) == pytest.approx(pdist(flat).mean() / np.sqrt(k), rel=1e-12)
+    with pytest.raises(ValueError, match="at least two"):
+        path_spread(rows[:1])
 
 
 def test_visit_shares_count_a_cell_once_per_path():
