@@ -328,6 +328,37 @@ def _pirate_rows(pirates: dict, labels: dict) -> list[str]:
     return rows
 
 
+def _paired_rows(exp_dir: Path, problems, seeds, labels: dict, focus: str = "demp") -> list[str]:
+    """DeMP against every other method, paired by run (same problem, seed and observer): the mean
+    difference of P(G*|ζ) per window with its 95 % bootstrap interval (negative: DeMP deceives more)."""
+    from dpp.game.stats import mean_ci
+
+    metrics = _finished_metrics(exp_dir, problems, seeds)
+    by_label: dict[str, dict] = {}
+    for spec, r in metrics.items():
+        by_label.setdefault(labels.get(spec.method, spec.method), {})[(spec.problem, spec.seed)] = r
+    if focus not in by_label or len(by_label) < 2:
+        return []
+    windows = [w for w in ("1-50", "151-200", "351-400", "all")
+               if any(r.get("p_true", {}).get(w) is not None for r in by_label[focus].values())]
+    rows = [f"Paired by run (same problem, seed and pretrained observer): {focus}'s P(G*|ζ) minus the other "
+            "method's, mean [95 % bootstrap CI] over the runs; negative = DeMP less recognised.", "",
+            "| DeMP minus | runs | " + " | ".join(f"episodes {w}" for w in windows) + " |",
+            "|---|---|" + "---|" * len(windows)]
+    for other, runs in by_label.items():
+        if other == focus:
+            continue
+        keys = sorted(set(runs) & set(by_label[focus]))
+        cells = []
+        for w in windows:
+            d = [by_label[focus][k]["p_true"].get(w) - runs[k]["p_true"].get(w) for k in keys
+                 if by_label[focus][k]["p_true"].get(w) is not None and runs[k]["p_true"].get(w) is not None]
+            c = mean_ci(d)
+            cells.append("–" if c["mean"] is None else f"{c['mean']:+.3f} [{c['ci_lo']:+.3f}, {c['ci_hi']:+.3f}]")
+        rows.append(f"| {other} | {len(keys)} | " + " | ".join(cells) + " |")
+    return rows + [""]
+
+
 def _diversity_rows(div: dict, labels: dict) -> list[str]:
     from dpp.game.stats import mean_ci
 
@@ -359,6 +390,7 @@ def _tables(profile: Profile, out: Path, suites: dict, ablation, pirates, labels
         summary = {**summary, "methods": {labels.get(m, m): r for m, r in summary["methods"].items()}}
         lines += [f"## Suite {suite} ({', '.join(problems)})", "", "```text", format_method_table(summary), "",
                   format_initial_condition(summary), "```", ""]
+        lines += _paired_rows(out / "experiments" / suite, problems, list(range(profile.seeds)), labels)
         div = (diversity or {}).get(suite)
         if div and div["methods"]:
             lines += [f"Path diversity on {suite} (the t-SNE figure in numbers): the mean distance between a run's "

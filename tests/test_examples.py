@@ -141,8 +141,15 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
         am = summary["methods"]["am"]["cost_ratio"]
         row = next(line for line in tables.split(f"## Suite {suite}")[1].splitlines() if line.startswith("am "))
         assert f"{am['mean']:.3f} [{am['ci_lo']:.3f}, {am['ci_hi']:.3f}]" in row
+    # DeMP paired with each method by run: the difference recomputed from runs.csv
+    import csv
+
+    rows = {r["method"].split(":")[0]: r for r in csv.DictReader((out / "experiments" / "drl-49" / "runs.csv").open())}
+    d = float(rows["demp"]["p_true_all"]) - float(rows["honest"]["p_true_all"])
+    paired = next(line for line in tables.split("## Suite drl-49")[1].splitlines() if line.startswith("| honest | 1 |"))
+    assert paired.endswith(f"| {d:+.3f} [{d:+.3f}, {d:+.3f}] |")
     # the path diversity per method: AM's fixed route has no spread, every path the same
-    div = [line for line in tables.split("## Suite drl-49")[1].split("## Suite drl-100")[0].splitlines()
+    div = [line for line in tables.split("Path diversity on drl-49")[1].split("## Suite drl-100")[0].splitlines()
            if line.startswith("| am |")]
     assert div == ["| am | 1 | 0.000 [0.000, 0.000] | 0.000 [0.000, 0.000] | 0.250 [0.250, 0.250] |"]
     ablation_part = tables.split("## DeMP's meta-episodes M")[1].split("## Pirates")[0]
