@@ -22,10 +22,12 @@ the script checks it before printing.
 **Projection.**  The runner submits one pretraining task per (problem, seed) observer first and the
 runs of a (problem, seed) when its observer is ready; workers take tasks first come, first served.
 ``--project DIR ...`` reads the task durations of finished experiments (``index.json``: every run's
-and every pretraining's CPU seconds; folders written before CPU times were recorded give wall
-seconds, and pretraining times then come from ``--pretrain-s``), replays that schedule for W workers
-(an event simulation of the same queue) and prints the projected wall time, speed-up and efficiency
-for W = 1, 2, 4, ..., 64.  ``--seeds N`` projects a grid of N seeds per problem by reusing the measured
+and every pretraining's CPU seconds; runs written before CPU times were recorded give wall seconds, an
+observer whose pretraining was not recorded takes the mean of its problem's recorded ones, else
+``--pretrain-s``), replays that schedule for W workers (an event simulation of the same queue; one
+stage per folder in the order given, as ``reproduce.py`` runs its experiments one after the other with
+one observer cache, so an observer is pretrained in the first stage that needs it) and prints the
+projected wall time, speed-up and efficiency for W = 1, 2, 4, ..., 64.  ``--seeds N`` projects a grid of N seeds per problem by reusing the measured
 seeds' task durations in turn (seed s takes the durations of measured seed s mod n).  A projection,
 not a measurement: it assumes every worker runs as fast as the measured ones (no memory-bandwidth or
 start-up contention) and ignores the runner's own few seconds.
@@ -44,6 +46,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -115,32 +119,61 @@ def measure(suite: str, problems: list[str], methods: list[str], seeds: int, epi
 
 
 # -- projection ------------------------------------------------------------------------------------
-def read_tasks(dirs: list[Path], pretrain_s: float | None) -> tuple[list[dict], list[int]]:
-    """``[{"problem", "seed", "pretrain_s", "runs": [seconds ...]}]`` per (suite folder, problem, seed)."""
+def read_tasks(dirs: list[Path], pretrain_s: float | None) -> tuple[list[dict], dict, list[int]]:
+    """The measured tasks of finished experiment folders.
+
+    Returns ``(groups, pretrain, seeds)``: ``groups`` one entry ``{"folder", "problem", "seed", "runs":
+    [seconds ...]}`` per (folder, problem, seed) with finished runs; ``pretrain`` ``(problem, seed) ->
+    seconds`` of its observer's pretraining — recorded in any folder's ``index.json``, else the mean of
+    the problem's recorded pretrainings, else ``pretrain_s``; ``seeds`` the seeds seen.
+    """
     from dpp.game.experiment import read_experiment
 
     groups: dict[tuple, dict] = {}
-    seeds_seen: set[int] = set()
+    recorded: dict[tuple[str, int], float] = {}
     for d in dirs:
         exp = read_experiment(d)
-        by_obs = {(v["problem"], v["seed"]): v.get("cpu_s") or v.get("wall_s") for v in exp["pretrainings"].values()}
+        for v in exp["pretrainings"].values():
+            recorded[(v["problem"], int(v["seed"]))] = float(v.get("cpu_s") or v.get("wall_s"))
         for run_id, e in exp["index"].items():
             if e.get("status") != "finished":
                 continue
             problem, _method, seed = run_id.rsplit("|", 2)  # RunSpec.run_id
-            seed = int(seed)
-            g = groups.setdefault((str(d), problem, seed), {"folder": str(d), "problem": problem, "seed": seed,
-                                                            "runs": [], "pretrain_s": by_obs.get((problem, seed))})
+            g = groups.setdefault((str(d), problem, int(seed)), {"folder": str(d), "problem": problem,
+                                                                 "seed": int(seed), "runs": []})
             g["runs"].append(float(e.get("cpu_s") or e.get("wall_s") or 0.0))
-            seeds_seen.add(seed)
-    missing = [g for g in groups.values() if g["pretrain_s"] is None]
-    if missing:
-        if pretrain_s is None:
-            raise SystemExit(f"{len(missing)} (problem, seed) groups have no recorded pretraining time (a folder "
-                             "written before they were recorded); give --pretrain-s SECONDS")
-        for g in missing:
-            g["pretrain_s"] = pretrain_s
-    return list(groups.values()), sorted(seeds_seen)
+    per_problem: dict[str, list[float]] = {}
+    for (problem, _seed), t in recorded.items():
+        per_problem.setdefault(problem, []).append(t)
+    pretrain: dict[tuple[str, int], float] = {}
+    for g in groups.values():
+        key = (g["problem"], g["seed"])
+        if key in recorded:
+            pretrain[key] = recorded[key]
+        elif g["problem"] in per_problem:
+            pretrain[key] = float(np.mean(per_problem[g["problem"]]))
+        elif pretrain_s is not None:
+            pretrain[key] = pretrain_s
+        else:
+            raise SystemExit(f"no pretraining time recorded for {g['problem']} (a folder written before they were "
+                             "recorded); give --pretrain-s SECONDS")
+    return list(groups.values()), pretrain, sorted({g["seed"] for g in groups.values()})
+
+
+def stages(groups: list[dict], pretrain: dict, dirs: list[Path]) -> list[list[dict]]:
+    """One stage per folder, in the order given (``reproduce.py`` runs its experiments one after the other,
+    all sharing one observer cache): a (problem, seed) observer is pretrained in the first stage that
+    needs it and found in the cache (0 s) later."""
+    seen: set[tuple[str, int]] = set()
+    out = []
+    for d in dirs:
+        stage = []
+        for g in (g for g in groups if g["folder"] == str(d)):
+            key = (g["problem"], g["seed"])
+            stage.append({**g, "pretrain_s": 0.0 if key in seen else pretrain[key]})
+            seen.add(key)
+        out.append(stage)
+    return out
 
 
 def simulate(groups: list[dict], workers: int) -> float:
@@ -169,18 +202,19 @@ def simulate(groups: list[dict], workers: int) -> float:
 
 
 def replicate(groups: list[dict], measured_seeds: list[int], seeds: int) -> list[dict]:
-    """A grid of ``seeds`` seeds per (folder, problem), seed s taking measured seed s mod n's durations."""
+    """A grid of ``seeds`` seeds per (folder, problem), seed s taking measured seed s mod n's durations
+    (and its pretraining key, so that a replicated observer is still pretrained once)."""
     if seeds <= 0:
         return groups
-    by = {}
+    by: dict[tuple, dict] = {}
     for g in groups:
-        by.setdefault((g["problem"], g.get("folder")), {})[g["seed"]] = g
+        by.setdefault((g["folder"], g["problem"]), {})[g["seed"]] = g
     out = []
     n = len(measured_seeds)
-    for (_problem, _folder), per_seed in by.items():
+    for per_seed in by.values():
         for s in range(seeds):
             src = per_seed.get(measured_seeds[s % n]) or next(iter(per_seed.values()))
-            out.append({**src, "seed": s})
+            out.append({**src, "seed": s, "source_seed": src["seed"]})
     return out
 
 
@@ -222,24 +256,28 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['efficiency']:.2f} |")
         result["measured"] = rows
     if args.project:
-        groups, seeds = read_tasks([Path(d) for d in args.project], args.pretrain_s)
+        dirs = [Path(d) for d in args.project]
+        groups, pretrain, seeds = read_tasks(dirs, args.pretrain_s)
         grid = replicate(groups, seeds, args.seeds)
-        n_runs = sum(len(g["runs"]) for g in grid)
-        total = sum(g["pretrain_s"] + sum(g["runs"]) for g in grid)
-        longest = max(g["pretrain_s"] + max(g["runs"], default=0.0) for g in grid)
-        print(f"\n## projected: {', '.join(args.project)}; {len(grid)} observers, {n_runs} runs "
-              f"({args.seeds or len(seeds)} seeds; measured seeds {seeds}); task time {total / 3600:.2f} h in all, "
-              f"the longest pretraining + run chain {longest:.0f} s\n")
+        # a replicated seed's observer costs what its source seed's did
+        cost = {(g["problem"], g["seed"]): pretrain[(g["problem"], g.get("source_seed", g["seed"]))] for g in grid}
+        plan = stages(grid, cost, dirs)
+        n_runs = sum(len(g["runs"]) for st in plan for g in st)
+        n_obs = sum(1 for st in plan for g in st if g["pretrain_s"] > 0)
+        total = sum(g["pretrain_s"] + sum(g["runs"]) for st in plan for g in st)
+        print(f"\n## projected: {', '.join(args.project)} (one stage each, in this order); {n_obs} observers "
+              f"pretrained, {n_runs} runs ({args.seeds or len(seeds)} seeds; measured seeds {seeds}); task time "
+              f"{total / 3600:.2f} h in all\n")
         print("| workers | projected wall | speed-up | efficiency |")
         print("|---|---|---|---|")
         proj = []
-        t1 = simulate(grid, 1)  # = the summed task time
+        t1 = sum(simulate(st, 1) for st in plan)  # = the summed task time
         for w in (1, 2, 4, 8, 16, 32, 64):
-            t = simulate(grid, w)
+            t = sum(simulate(st, w) for st in plan)
             proj.append({"workers": w, "wall_s": t, "speedup": t1 / t, "efficiency": t1 / t / w})
             print(f"| {w} | {t / 60:.1f} min | {t1 / t:.2f} | {t1 / t / w:.2f} |")
         result["projected"] = {"folders": args.project, "seeds": args.seeds or len(seeds), "runs": n_runs,
-                               "observers": len(grid), "task_s": total, "rows": proj}
+                               "observers": n_obs, "task_s": total, "rows": proj}
     load1 = os.getloadavg()
     print(f"\n# load average {load1[0]:.2f} at the end")
     result["load_end"] = list(load1)
