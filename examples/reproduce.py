@@ -38,7 +38,8 @@ the small learned observer ``lstm-quick`` (seconds to pretrain; it does not pass
 check, so the runs are flagged and the captions say so), heatmap windows of 15 episodes, pirates after
 10 / 30 / 60 interactions with 40 trials, the ablation on drl-13.  ``--paper``: suites drl-49 and
 drl-100 (all 8 problems each), 20 seeds, 400 episodes, the learned observer ``lstm``, windows 1-50 and
-351-400, pirates after 50 / 200 / 400 interactions with 100 trials, the ablation on drl-49.  The other
+351-400, pirates after 50 / 200 / 400 interactions with 100 trials for each of 5 seeds (observer and agent
+seeds 0-4; --quick: 1 seed), the ablation on drl-49.  The other
 options override single settings of either (e.g. a tiny dry run of the paper grid:
 ``--paper --episodes 4 --seeds 1 --max-problems 1``).
 """
@@ -88,7 +89,7 @@ class Profile:
 
 QUICK = Profile("quick", ("drl-49",), {"drl-49": ("drl-13", "drl-21")})
 PAPER = Profile("paper", ("drl-49", "drl-100"), {}, None, 20, 400, "lstm", window=50, smooth=10,
-                ablation_problems=None, pirate_interactions=(50, 200, 400), pirate_trials=100)
+                ablation_problems=None, pirate_interactions=(50, 200, 400), pirate_trials=100, pirate_seeds=5)
 
 
 # -- progress and notes ----------------------------------------------------------------------------
@@ -621,7 +622,8 @@ def main(argv=None) -> int:
     o.add_argument("--observer", help="lstm, lstm-quick or a cost-based observer (am, deam, ms-...)")
     o.add_argument("--ablation-m", metavar="M,M", help="values of DeMP's M (default 1,2,4,8; empty: no ablation)")
     o.add_argument("--pirate-interactions", metavar="N,N", help="pirate checkpoints (empty: no pirate study)")
-    o.add_argument("--pirate-trials", type=int, metavar="T")
+    o.add_argument("--pirate-trials", type=int, metavar="T", help="pirate trials per method and seed")
+    o.add_argument("--pirate-seeds", type=int, metavar="N", help="seeds of the pirate study (0 .. N-1)")
     o.add_argument("--window", type=int, metavar="W", help="episodes per heatmap window")
     o.add_argument("--learner-settings", metavar="KEY=VALUE:...",
                    help="settings appended to every learned method (smoke runs, e.g. hidden=8:bc_steps=2)")
@@ -653,6 +655,10 @@ def main(argv=None) -> int:
             changes["pirate_interactions"] = _ints(args.pirate_interactions, "--pirate-interactions")
         if args.pirate_trials is not None:
             changes["pirate_trials"] = args.pirate_trials
+        if args.pirate_seeds is not None:
+            if args.pirate_seeds < 1:
+                raise DPPError(f"--pirate-seeds must be at least 1, got {args.pirate_seeds}")
+            changes["pirate_seeds"] = args.pirate_seeds
         if args.window is not None:
             changes["window"] = args.window
         if args.learner_settings:

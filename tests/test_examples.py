@@ -110,7 +110,8 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     reproduce = _load("reproduce")
     out = tmp_path / "repro"
     argv = ["--paper", "--out", str(out), "--workers", "0", "--observer", "am", "--max-problems", "1", "--seeds", "1",
-            "--episodes", "4", "--pirate-interactions", "1,4", "--pirate-trials", "5", "--learner-settings", _CHEAP,
+            "--episodes", "4", "--pirate-interactions", "1,4", "--pirate-trials", "5", "--pirate-seeds", "2",
+            "--learner-settings", _CHEAP,
             "--quiet"]
     assert reproduce.main(argv) == 0
     expected = {f"{suite}_{name}" for suite in ("drl-49", "drl-100") for name in
@@ -155,6 +156,7 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     ablation_part = tables.split("## DeMP's meta-episodes M")[1].split("## Pirates")[0]
     assert all(f"M = {m} " in ablation_part for m in (1, 2, 4, 8))
     pirate_rows = [line for line in tables.split("## Pirates")[1].splitlines() if line.startswith("| ")]
+    assert "over 10 trials" in tables.split("## Pirates")[1]  # 5 trials x 2 seeds, pooled
     assert pirate_rows[0] == "| method | after 1 | after 4 |" and len(pirate_rows) == 1 + 5
     assert [r.split(" | ")[0] for r in pirate_rows[1:]] == ["| honest", "| am", "| deam", "| naive", "| demp"]
     runs = {p: p.read_bytes() for p in out.rglob("*.jsonl")}
