@@ -554,7 +554,8 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         series[demp] = {key: r for key, r in own.get(demp, {}).items() if key[0] in problems}
         series = {a: series[a] for a in ab_methods.values() if series.get(a)}
         n = max((len(v) for v in series.values()), default=0)
-        f = F.plot_p_true_over_episodes(series, figs / "ablation_M.png", f"DeMP's M on {', '.join(problems)}:",
+        where = ", ".join(problems) if len(problems) <= 3 else f"{suite} ({len(problems)} problems)"  # a title that fits
+        f = F.plot_p_true_over_episodes(series, figs / "ablation_M.png", f"DeMP's M on {where}:",
                                         profile.smooth, "run", ab_labels, note=f"observer: {profile.observer}")
         reused = (f"; M = {[m for m, a in ab_methods.items() if a == demp][0]} is DeMP's default, its curve the "
                   f"suite's DeMP runs" if demp in ab_methods.values() else "")
