@@ -19,7 +19,8 @@ what is finished and resumes what was interrupted, then draws the figures again.
 * ``pirates/``: the pirate studies on ``pirate-49`` (:func:`dpp.game.experiment.run_pirate_experiment`);
 * ``tables.md``: the suite tables (per method: P(G* | ζ) over the paper's windows, on the own-length and
   the length-matched prefix, cost ratio, steps after the LDP, truncations; 95 % bootstrap intervals) with
-  the initial condition per problem, the M ablation's table and the pirate capture table;
+  the initial condition per problem, DeMP paired by run against every other method, every method's path
+  diversity (:func:`dpp.metrics.path_spread`), the M ablation's table and the pirate capture table;
 * ``figures/*.png`` and ``figures/README.md`` / ``figures/captions.json``: what each figure shows and
   what its bands and error bars are.
 
@@ -311,21 +312,28 @@ def _finished_metrics(exp_dir: Path, problems, seeds) -> dict:
     return got
 
 
-def _pirate_rows(pirates: dict, labels: dict) -> list[str]:
+def _pirate_capture(pirates: dict, labels: dict) -> dict[str, dict[int, tuple[float, float, float]]]:
+    """``{method label: {interactions: (capture probability, Wilson lo, hi)}}``, the trials of every seed pooled."""
     from dpp.game.pirate import wilson_interval
 
-    ns = list(pirates["interactions"])
-    rows = ["| method | " + " | ".join(f"after {n}" for n in ns) + " |", "|---|" + "---|" * len(ns)]
+    studies = {}
     for m, by_seed in pirates["results"].items():
         if not by_seed:
             continue
-        cells = []
-        for n in ns:
+        studies[labels.get(m, m)] = {}
+        for n in pirates["interactions"]:
             cap = sum(r["results"][str(n)]["captured"] for r in by_seed.values())
             tri = sum(r["results"][str(n)]["trials"] for r in by_seed.values())
             lo, hi = wilson_interval(cap, tri)
-            cells.append(f"{cap / tri:.2f} [{lo:.2f}, {hi:.2f}]")
-        rows.append(f"| {labels.get(m, m)} | " + " | ".join(cells) + " |")
+            studies[labels.get(m, m)][n] = (cap / tri, lo, hi)
+    return studies
+
+
+def _pirate_rows(pirates: dict, labels: dict) -> list[str]:
+    ns = list(pirates["interactions"])
+    rows = ["| method | " + " | ".join(f"after {n}" for n in ns) + " |", "|---|" + "---|" * len(ns)]
+    for label, by_n in _pirate_capture(pirates, labels).items():
+        rows.append(f"| {label} | " + " | ".join(f"{p:.2f} [{lo:.2f}, {hi:.2f}]" for p, lo, hi in by_n.values()) + " |")
     return rows
 
 
@@ -517,18 +525,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
 
     # pirates
     if pirates is not None and any(pirates["results"].values()):
-        from dpp.game.pirate import wilson_interval
-
-        studies = {}
-        for m, by_seed in pirates["results"].items():
-            if not by_seed:
-                continue
-            studies[labels.get(m, m)] = {}
-            for n in pirates["interactions"]:
-                cap = sum(r["results"][str(n)]["captured"] for r in by_seed.values())
-                tri = sum(r["results"][str(n)]["trials"] for r in by_seed.values())
-                lo, hi = wilson_interval(cap, tri)
-                studies[labels.get(m, m)][n] = (cap / tri, lo, hi)
+        studies = _pirate_capture(pirates, labels)
         trials = pirates["trials"] * pirates_seeds(pirates)
         f = F.plot_pirate_capture(studies, figs / "pirate_capture.png", trials, title=pirates["problem"],
                                   note=f"rule {pirates['rule']}, {pirates['pirates']} pirate(s); observer {profile.observer}")
