@@ -58,13 +58,19 @@ def _summary_key(summary: dict) -> str:
     return json.dumps(keep, sort_keys=True, default=str)
 
 
+def _task_s(entry: dict) -> float:
+    """A task's seconds from its ``index.json`` entry: CPU time, or wall time in folders written before
+    CPU times were recorded."""
+    return float(entry.get("cpu_s") or entry.get("wall_s") or 0.0)
+
+
 def _task_seconds(out: Path) -> tuple[float, int]:
     from dpp.game.experiment import read_experiment
 
     exp = read_experiment(out)
-    runs = [e.get("cpu_s") or e.get("wall_s") or 0.0 for e in exp["index"].values() if e.get("status") == "finished"]
-    pre = [e.get("cpu_s") or e.get("wall_s") or 0.0 for e in exp["pretrainings"].values()]
-    return float(sum(runs) + sum(pre)), len(runs) + len(pre)
+    tasks = [_task_s(e) for e in exp["index"].values() if e.get("status") == "finished"]
+    tasks += [_task_s(e) for e in exp["pretrainings"].values()]
+    return float(sum(tasks)), len(tasks)
 
 
 def measure(suite: str, problems: list[str], methods: list[str], seeds: int, episodes: int, worker_counts: list[int],
@@ -127,21 +133,21 @@ def read_tasks(dirs: list[Path], pretrain_s: float | None) -> tuple[list[dict], 
     seconds`` of its observer's pretraining — recorded in any folder's ``index.json``, else the mean of
     the problem's recorded pretrainings, else ``pretrain_s``; ``seeds`` the seeds seen.
     """
-    from dpp.game.experiment import read_experiment
+    from dpp.game.experiment import RunSpec, read_experiment
 
     groups: dict[tuple, dict] = {}
     recorded: dict[tuple[str, int], float] = {}
     for d in dirs:
         exp = read_experiment(d)
         for v in exp["pretrainings"].values():
-            recorded[(v["problem"], int(v["seed"]))] = float(v.get("cpu_s") or v.get("wall_s"))
+            recorded[(v["problem"], int(v["seed"]))] = _task_s(v)
         for run_id, e in exp["index"].items():
             if e.get("status") != "finished":
                 continue
-            problem, _method, seed = run_id.rsplit("|", 2)  # RunSpec.run_id
-            g = groups.setdefault((str(d), problem, int(seed)), {"folder": str(d), "problem": problem,
-                                                                 "seed": int(seed), "runs": []})
-            g["runs"].append(float(e.get("cpu_s") or e.get("wall_s") or 0.0))
+            spec = RunSpec.from_run_id(run_id)
+            g = groups.setdefault((str(d), spec.problem, spec.seed), {"folder": str(d), "problem": spec.problem,
+                                                                      "seed": spec.seed, "runs": []})
+            g["runs"].append(_task_s(e))
     per_problem: dict[str, list[float]] = {}
     for (problem, _seed), t in recorded.items():
         per_problem.setdefault(problem, []).append(t)

@@ -306,9 +306,9 @@ def _finished_metrics(exp_dir: Path, problems, seeds) -> dict:
 
     got = {}
     for run_id, e in read_experiment(exp_dir)["index"].items():
-        problem, method, seed = run_id.rsplit("|", 2)
-        if e.get("status") == "finished" and e.get("metrics") and problem in problems and int(seed) in seeds:
-            got[RunSpec(problem, method, int(seed))] = e["metrics"]
+        spec = RunSpec.from_run_id(run_id)
+        if e.get("status") == "finished" and e.get("metrics") and spec.problem in problems and spec.seed in seeds:
+            got[spec] = e["metrics"]
     return got
 
 

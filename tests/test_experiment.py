@@ -317,6 +317,7 @@ def test_the_index_records_task_times_of_runs_and_pretrainings(inline):
     for more workers replays them: benchmarks/bench_experiment.py)."""
     out, _ = inline
     exp = read_experiment(out)
+    assert {RunSpec.from_run_id(r) for r in exp["index"]} == {RunSpec(SUITE, m, s) for m in METHODS for s in range(SEEDS)}
     for s in range(SEEDS):
         for m in METHODS:
             entry = exp["index"][RunSpec(SUITE, m, s).run_id]

@@ -212,6 +212,12 @@ class RunSpec:
     def run_id(self) -> str:
         return f"{self.problem}|{self.method}|{self.seed}"
 
+    @classmethod
+    def from_run_id(cls, run_id: str) -> "RunSpec":
+        """The spec of a :attr:`run_id` (``problem|method|seed``, the keys of ``index.json``)."""
+        problem, method, seed = run_id.rsplit("|", 2)
+        return cls(problem, method, int(seed))
+
     def relpath(self) -> str:
         return f"runs/{_slug(self.problem)}/{method_file_name(self.method)}-seed{self.seed}.jsonl"
 
