@@ -20,7 +20,9 @@ from dpp.game.pirate import (
     PirateWorld,
     wilson_interval,
     capture_probability,
+    moves_to_targets,
     next_step_table,
+    pirate_rule,
     run_pirate_study,
     simulate_pirates,
 )
@@ -28,6 +30,7 @@ from dpp.game.protocol import PlannerAgent, run_rdpp
 from dpp.moves import MOVES
 from dpp.scenarios import builtin_problem
 from planners.fields import cost_to_go
+from planners.honest import HonestPlanner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_protocol import CountObserver, _nx_graph, _without_timings  # noqa: E402
@@ -335,3 +338,130 @@ def test_wilson_interval_matches_scipy(k, n):
     assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-9)
     with pytest.raises(DPPError):
         wilson_interval(5, 4)
+
+
+# -- the reach rules, the reference pirates and the calibration ------------------------------------
+def test_moves_to_targets_count_the_table_paths():
+    # oracle: follow the next-step table cell by cell and count
+    for seed in (0, 5):
+        grid = _random_map(seed, 11)
+        free = [tuple(int(v) for v in c) for c in grid.free_cells()]
+        targets = [free[0], free[len(free) // 2]]
+        dist = np.stack([cost_to_go(grid, [t], float(np.sqrt(2.0))).reshape(-1) for t in targets])
+        table = next_step_table(grid, dist)
+        moves = moves_to_targets(table, dist)
+        for g, t in enumerate(targets):
+            for c in free:
+                i = grid.index(c)
+                if not np.isfinite(dist[g, i]):
+                    assert moves[g, i] == -1
+                    continue
+                k, cur = 0, i
+                while cur != grid.index(t):
+                    cur, k = int(table[g, cur]), k + 1
+                assert moves[g, i] == k
+
+
+def test_reach_rules_place_pirates_by_their_moves_to_the_true_goal(corridor):
+    # corridor: start x = 4, G* x = 8, T* = 4 moves; reach-F keeps the cells F·4 ± 0.2 moves from G*
+    assert [c[0] for c in _xs(PirateWorld.of(corridor, "reach-25"))] == [7]
+    assert [c[0] for c in _xs(PirateWorld.of(corridor, "reach-50"))] == [6]
+    assert [c[0] for c in _xs(PirateWorld.of(corridor, "reach-75"))] == [5]
+    assert pirate_rule("reach-50-r1").radius == 1 and pirate_rule("reach-50").radius == 0
+    # pirate-49: T* = 38; reach-50 keeps 17.1..20.9 moves, and no start or goal cell
+    p = builtin_problem("pirate-49")
+    w = PirateWorld.of(p, "reach-50")
+    t_star = w.moves[p.true_goal, p.grid.index(p.start)]
+    assert t_star == 38
+    got = w.moves[p.true_goal, w.start_cells]
+    assert got.min() >= 17 and got.max() <= 20 and w.start_cells.size > 100
+    assert not set(w.start_cells.tolist()) & {p.grid.index(c) for c in (p.start, *p.goals)}
+
+
+def test_guards_stand_on_every_wrong_goal():
+    p = builtin_problem("pirate-49")
+    w = PirateWorld.of(p, "guards")
+    wrong = sorted(p.grid.index(c) for i, c in enumerate(p.goals) if i != p.true_goal)
+    assert sorted(w.draw_starts(1, np.random.default_rng(0)).tolist()) == wrong and w.n_pirates(1) == 4
+    res = capture_probability(p, PlannerAgent(HonestPlanner()), CountObserver(p), trials=3, rule="guards")
+    assert res.pirates == 4 and res.starts.shape == (3, 4, 2)
+
+
+def test_a_capture_radius_reaches_the_neighbouring_cells():
+    room = Problem(GridMap.from_string("\n".join(["." * 9] * 3), "room"), (0, 1), ((8, 1), (0, 0)), true_goal=0)
+    walk = Trajectory.from_cells([(x, 1) for x in range(9)])
+    fooled = _beliefs(9, 1)  # the pirate heads for G1 = (0, 0)
+    # step 1: the agent moves to (1, 1); the pirate at (3, 2) is 2 away (Chebyshev); it moves NW to (2, 1)
+    # radius 1: now 1 away, captured at step 1; radius 0: step 2 the agent walks onto (2, 1)
+    assert simulate_pirates(room, walk, fooled, [(3, 2)], rule="reach-50-r1").capture_step == 1
+    assert simulate_pirates(room, walk, fooled, [(3, 2)], rule="reach-50").capture_step == 2
+    # a pirate that stays two rows below the agent's row never comes within radius 1
+    far = Problem(GridMap.from_string("\n".join(["." * 9] * 4), "room4"), (0, 0), ((8, 0), (8, 3)), true_goal=0)
+    walk = Trajectory.from_cells([(x, 0) for x in range(9)])
+    t = simulate_pirates(far, walk, np.tile([0.0, 1.0], (9, 1)), [(1, 3)], rule="reach-50-r1")
+    assert not t.captured and t.reached_goal
+
+
+def test_reference_pirates_are_one_hot_observers_on_the_same_trials():
+    """The omniscient pirate is simulate_pirates with G* in every row, the blind one with the goal drawn
+    from the trial's third stream, the told pirate at φ = 0 / 1 is the omniscient / blind one."""
+    from planners.am import AMPlanner
+
+    p = builtin_problem("pirate-49")
+    seed, trials = 4, 30
+    for rule in ("reach-50", "anywhere", "reach-50-r1"):
+        res = capture_probability(p, PlannerAgent(AMPlanner()), CountObserver(p), trials=trials, seed=seed, rule=rule,
+                                  told=(0.0, 0.5, 1.0))
+        walk = AMPlanner().plan(p)
+        world = PirateWorld.of(p, rule)
+        for i, child in enumerate(np.random.SeedSequence(seed).spawn(trials)):
+            blind_goal = int(np.random.default_rng(child.spawn(3)[2]).integers(p.n_goals))
+            starts = [tuple(c) for c in res.starts[i]]
+            for goal, got in ((p.true_goal, res.reference["omniscient"][i]), (blind_goal, res.reference["blind"][i])):
+                b = np.zeros((len(walk) + 1, p.n_goals))
+                b[:, goal] = 1.0
+                assert simulate_pirates(p, walk, b, starts, world).captured == got
+        np.testing.assert_array_equal(res.told[0.0], res.reference["omniscient"])
+        np.testing.assert_array_equal(res.told[1.0], res.reference["blind"])
+        assert res.to_dict()["reference_capture"] == res.reference_capture
+    with pytest.raises(DPPError, match="told"):
+        capture_probability(p, PlannerAgent(AMPlanner()), CountObserver(p), trials=2, told=(1.5,))
+
+
+@pytest.mark.parametrize("rule", ["reach-25", "reach-50", "reach-75", "reach-50-r1"])
+def test_the_omniscient_pirate_always_catches_under_the_reach_rules(rule):
+    # it needs at most 80 % of T* moves to G*, and every walk to G* takes at least T* moves
+    from planners.am import AMPlanner
+
+    p = builtin_problem("pirate-49")
+    for agent in (PlannerAgent(HonestPlanner()), PlannerAgent(AMPlanner())):
+        res = capture_probability(p, agent, CountObserver(p), trials=40, seed=1, rule=rule)
+        assert res.reference_capture["omniscient"] == 1.0
+
+
+def test_capture_by_rule_runs_every_rule_on_the_same_walks():
+    p = builtin_problem("pirate-49")
+    from dpp.game.pirate import capture_by_rule
+
+    by = capture_by_rule(p, PlannerAgent(HonestPlanner()), CountObserver(p), PIRATE_RULES, trials=15, seed=2)
+    assert set(by) == set(PIRATE_RULES)
+    for rule, res in by.items():
+        alone = capture_probability(p, PlannerAgent(HonestPlanner()), CountObserver(p), trials=15, seed=2, rule=rule)
+        np.testing.assert_array_equal(res.captured, alone.captured)
+        np.testing.assert_array_equal(res.starts, alone.starts)
+        np.testing.assert_array_equal(res.moves, by["anywhere"].moves)
+
+
+def test_a_calibrated_study_holds_every_rule_and_the_per_trial_data():
+    from planners.am import AMPlanner
+
+    p = builtin_problem("pirate-49")
+    study = run_pirate_study(p, PlannerAgent(AMPlanner()), CountObserver(p), (0, 3), trials=12, seed=1,
+                             rule="reach-50", calibrate=True)
+    d = study.to_dict()
+    assert set(d["by_rule"]) == set(PIRATE_RULES) and d["pirate_rule"] == "reach-50"
+    assert d["by_rule"]["reach-50"]["3"]["captured"] == d["results"]["3"]["captured"]
+    assert set(d["reference_capture"]) == {"omniscient", "blind"} and set(d["reference_capture"]["blind"]) == {"0", "3"}
+    per = d["results"]["3"]["per_trial"]
+    assert len(per["captured"]) == 12 and len(per["ldp"]) == 12 and per["moves"] == [len(AMPlanner().plan(p))] * 12
+    assert set(d["by_rule"]["guards"]["0"]["told_captured"]) == {f"{i / 10:g}" for i in range(11)}

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from dpp.problem import Problem
+from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule, run_pirate_study
 from dpp.game.protocol import run_rdpp, summarize
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_factory, agent_methods,
                                make_agent, register_agent, with_update_settings)
@@ -199,10 +200,11 @@ def register(sub) -> None:
     _common_args(p)
     p.add_argument("--interactions", default="50,200,400", metavar="N,N,...", help="checkpoints (default 50,200,400)")
     p.add_argument("--trials", type=int, default=100, help="random trials per checkpoint (default 100)")
-    p.add_argument("--pirates", type=int, default=1, help="number of pirates (default 1)")
+    p.add_argument("--pirates", type=int, default=None,
+                   help="number of pirates (default 1; the rule 'guards' places one on every wrong goal)")
     p.add_argument("--pirate-rule", default=None, metavar="NAME",
-                   help="where pirates may start and what counts as a capture: "
-                        "anywhere, no-closer, no-head-start, en-route (default: dpp.game.pirate.DEFAULT_PIRATE_RULE)")
+                   help="where pirates may start and what counts as a capture: one of "
+                        f"{', '.join(PIRATE_RULES)} (default {DEFAULT_PIRATE_RULE}; see dpp.game.pirate)")
     p.add_argument("--out", metavar="FILE.jsonl", help="also stream the protocol's records here")
     p.set_defaults(func=_cmd_pirate)
 
@@ -270,33 +272,38 @@ def _cmd_rdpp(args) -> int:
 
 
 def _cmd_pirate(args) -> int:
-    from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, run_pirate_study
-
     if not (args.scenario or args.map or args.start or args.goals):
         args.scenario = "pirate-49"
     problem = problem_from_args(args)
     points = parse_interactions(args.interactions)
-    if args.trials < 1 or args.pirates < 1:
+    if args.trials < 1 or (args.pirates is not None and args.pirates < 1):
         raise CLIError("--trials and --pirates must be at least 1")
     rule = args.pirate_rule or DEFAULT_PIRATE_RULE
     if rule not in PIRATE_RULES:
         raise CLIError(f"unknown --pirate-rule {rule!r}; choose one of {', '.join(PIRATE_RULES)}")
+    if args.pirates is not None and pirate_rule(rule).fixed_starts:
+        raise CLIError(f"--pirate-rule {rule} places one pirate on every wrong goal; leave out --pirates")
+    pirates = 1 if args.pirates is None else args.pirates
     out = output_file(args.out, "--out") if args.out else None
     prefix, agent, observer = _setup(args, problem)
     t0 = time.perf_counter()
-    study = run_pirate_study(problem, agent, observer, points, args.trials, args.pirates, args.seed, prefix,
+    study = run_pirate_study(problem, agent, observer, points, args.trials, pirates, args.seed, prefix,
                              out, progress=not args.quiet, step_cap_factor=args.step_cap,
                              header_extra={**_header_extra(observer), "pirate_rule": rule}, rule=rule)
     out = {
         "capture_probability": {str(n): p for n, p in study.capture_probability.items()},
         "capture_ci": {str(n): list(ci) for n, ci in study.capture_ci.items()},  # 95 % Wilson
+        # the omniscient and the blind pirate on the same trials (same walks and start cells)
+        "reference_capture": {name: {str(n): p for n, p in by.items()} for name, by in study.reference_capture.items()},
+        "reference_ci": {name: {str(n): list(r.to_dict()["reference_ci"][name]) for n, r in study.results.items()}
+                         for name in study.reference_capture},
         "pirate_rule": rule,
         "method": args.method,
         "observer": str(args.observer),
         "problem": problem.name,
         "seed": args.seed,
         "trials": args.trials,
-        "pirates": args.pirates,
+        "pirates": next(iter(study.results.values())).pirates,
         "episodes": len(study.records),
         "reached_goal": {str(n): float(r.reached_goal.mean()) for n, r in study.results.items()},
         "protocol": summarize(study.records) if study.records else {"episodes": 0},
@@ -305,9 +312,11 @@ def _cmd_pirate(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{problem.name}: {args.method} against {args.observer}, {args.pirates} pirate(s), {args.trials} trials "
-              f"(seed {args.seed})")
+        print(f"{problem.name}: {args.method} against {args.observer}, {out['pirates']} pirate(s), {args.trials} trials "
+              f"(seed {args.seed}, rule {rule})")
         for n, p in study.capture_probability.items():
             lo, hi = study.capture_ci[n]
-            print(f"  after {n:4d} interactions: capture probability {p:.2f} (95% CI {lo:.2f}-{hi:.2f}, rule {rule})")
+            ref = study.results[n].reference_capture
+            print(f"  after {n:4d} interactions: capture probability {p:.2f} (95% CI {lo:.2f}-{hi:.2f}); "
+                  f"omniscient pirate {ref['omniscient']:.2f}, blind pirate {ref['blind']:.2f}")
     return 0

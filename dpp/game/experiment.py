@@ -1178,9 +1178,10 @@ PIRATE_FORMAT = "dpp-pirate-experiment/1"
 
 
 def _pirate_identity(problem: str, method: str, seed: int, config: ExperimentConfig, interactions: list[int],
-                     trials: int, pirates: int, rule: str) -> dict:
-    return {"format": PIRATE_FORMAT, "problem": problem, "method": method, "seed": int(seed), "config": config.to_dict(),
-            "interactions": list(interactions), "trials": int(trials), "pirates": int(pirates), "rule": rule}
+                     trials: int, pirates: int, rule: str, calibrate: bool = False) -> dict:
+    ident = {"format": PIRATE_FORMAT, "problem": problem, "method": method, "seed": int(seed), "config": config.to_dict(),
+             "interactions": list(interactions), "trials": int(trials), "pirates": int(pirates), "rule": rule}
+    return {**ident, "calibrate": True} if calibrate else ident  # without the key: studies made before it
 
 
 def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, result_path: str, cache_dir: str,
@@ -1205,7 +1206,8 @@ def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, res
                                  identity["pirates"], seed, config.prefix_range, out, resume=True,
                                  step_cap_factor=config.step_cap_factor,
                                  header_extra={"experiment": run_identity, "host": socket.gethostname(),
-                                               "pid": os.getpid(), **extra}, rule=identity["rule"])
+                                               "pid": os.getpid(), **extra}, rule=identity["rule"],
+                                 calibrate=bool(identity.get("calibrate")))
     result = {"identity": identity, **study.to_dict(), "observer_hash": extra.get("observer_hash"),
               "observer_check": extra.get("observer_check"), "host": socket.gethostname(), "pid": os.getpid(),
               "wall_s": time.perf_counter() - t0, "records": out.name}
@@ -1228,6 +1230,7 @@ def run_pirate_experiment(
     scheduler=None,
     cache_dir: str | os.PathLike | None = None,
     log: Callable[[str], None] | None = None,
+    calibrate: bool = False,
 ) -> dict:
     """Pirate studies of several methods and seeds on one problem, on the runner's executors (resumable).
 
@@ -1252,6 +1255,9 @@ def run_pirate_experiment(
         Random trials per checkpoint, pirates per trial.
     rule : str, optional
         Pirate rule (default :data:`dpp.game.pirate.DEFAULT_PIRATE_RULE`).
+    calibrate : bool
+        Also run every pirate rule and the pirates told at φ on the same trials (``by_rule`` of each
+        study; :mod:`dpp.game.pirate_calibration` reads them).
 
     Returns
     -------
@@ -1299,7 +1305,7 @@ def run_pirate_experiment(
     for m in methods:
         for s in seeds:
             done = _load_json(paths(m, s)[1])
-            ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule)
+            ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule, calibrate)
             if done is not None and _norm(done.get("identity")) == _norm(ident):
                 results[m][str(s)] = done
             else:
@@ -1322,7 +1328,7 @@ def run_pirate_experiment(
         pending = {}
         for m, s in todo:
             rec, res = paths(m, s)
-            ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule)
+            ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule, calibrate)
             pending[executor.submit(_pirate_task, ident, config, str(rec), str(res), cache, factories[m])] = (m, s)
         while pending:
             done, _ = executor.wait_first(list(pending))
@@ -1343,7 +1349,8 @@ def run_pirate_experiment(
     executor.close()
     checks = {RunSpec(problem, m, int(s)): r.get("observer_check") for m, by in results.items() for s, r in by.items()}
     summary = {"format": PIRATE_FORMAT, "problem": problem, "methods": methods, "seeds": seeds, "interactions": points,
-               "trials": int(trials), "pirates": int(pirates), "rule": rule, "config": config.to_dict(),
+               "trials": int(trials), "pirates": int(pirates), "rule": rule, "calibrate": bool(calibrate),
+               "config": config.to_dict(),
                "results": results, "failed": failed, "observer_checks": observer_checks(checks, config)}
     _write_atomic(out / "pirates.json", _dump(summary))
     return _clean(summary)

@@ -11,7 +11,10 @@ error bar says in its legend or title what it is.
 * :func:`plot_visit_heatmaps`: the cells each method visits in two episode windows, on the map;
 * :func:`plot_tsne`: a t-SNE (scikit-learn) of the paths encoded by waypoints
   (:func:`dpp.metrics.path_waypoints`), methods side by side, coloured by episode;
-* :func:`plot_pirate_capture`: capture probability after N interactions with 95 % Wilson intervals.
+* :func:`plot_pirate_capture`: capture probability after N interactions with 95 % Wilson intervals
+  (and the omniscient and blind reference pirates beside it);
+* :func:`plot_pirate_calibration`: per pirate rule, the capture of a pirate told the true goal after
+  a share φ of the walk (the calibration of ``results/pirates/``).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ __all__ = [
     "tsne_embedding",
     "plot_tsne",
     "plot_pirate_capture",
+    "plot_pirate_calibration",
     "FIGURE5_FILES",
 ]
 
@@ -421,7 +425,7 @@ def plot_tsne(paths: Mapping[str, Sequence], shape: tuple[int, int], path: str |
 # -- pirates ----------------------------------------------------------------------------------------
 def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, float]]], path: str | Path,
                         trials: int, title: str = "", labels: Mapping[str, str] | None = None,
-                        note: str = "") -> Path:
+                        note: str = "", references: Mapping[str, Mapping[int, Mapping[str, float]]] | None = None) -> Path:
     """Capture probability after each number of interactions, per method, with 95 % Wilson intervals.
 
     Parameters
@@ -432,13 +436,16 @@ def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, f
         Trials behind each probability (in the legend title).
     note : str
         A last title line (e.g. the pirate rule and the observer).
+    references : {method: {interactions: {"omniscient": p, "blind": p}}}, optional
+        The reference pirates on the same trials, drawn beside each method's point (open triangles:
+        ▲ omniscient, ▼ blind).
     """
     plt = _pyplot()
     colours = _colours(studies)
     points = sorted({int(n) for s in studies.values() for n in s})
     x = np.arange(len(points), dtype=float)
     width = 0.8 / max(len(studies), 1)
-    fig, ax = plt.subplots(figsize=(8.0, 4.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.6, 4.8), layout="constrained")
     for i, (m, s) in enumerate(studies.items()):
         ns = [n for n in points if n in s]
         xi = np.array([x[points.index(n)] for n in ns]) + (i - (len(studies) - 1) / 2) * width
@@ -447,6 +454,13 @@ def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, f
         hi = np.array([s[n][2] for n in ns])
         # clipped: a Wilson bound can miss p = 0 or 1 by a rounding error
         ax.errorbar(xi, p, yerr=[np.clip(p - lo, 0, None), np.clip(hi - p, 0, None)], fmt="o-", capsize=3, color=colours[m], label=_label(labels, m), lw=1)
+        ref = (references or {}).get(m)
+        if ref:
+            for name, marker in (("omniscient", "^"), ("blind", "v")):
+                ax.plot(xi, [ref[n][name] for n in ns], marker, mfc="none", color=colours[m], ms=6, ls="none")
+    if references:
+        ax.plot([], [], "^", mfc="none", color="0.3", ls="none", label="omniscient pirate")
+        ax.plot([], [], "v", mfc="none", color="0.3", ls="none", label="blind pirate")
     ax.set_xticks(x, [str(n) for n in points])
     ax.set(xlabel="interactions (RDPP episodes) before the trials; agent and observer then frozen",
            ylabel="capture probability", ylim=(-0.02, 1.02))
@@ -454,4 +468,53 @@ def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, f
     ax.set_xlim(-0.5, len(points) - 0.5)
     ax.legend(title=f"error bars: 95 % Wilson\ninterval over {trials} trials", **_OUTSIDE)
     ax.grid(alpha=0.3, axis="y")
+    return _save(fig, Path(path))
+
+
+def plot_pirate_calibration(rows: Sequence[Mapping], path: str | Path, title: str = "",
+                            labels: Mapping[str, str] | None = None) -> Path:
+    """One panel per pirate rule: the capture of the pirate told G* after a fraction φ of the walk.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        :func:`dpp.game.pirate_calibration.calibration_rows` (``rule``, ``method``, ``told`` {φ: p},
+        ``observer`` (p, lo, hi), ``phi_half``).
+    path : path of the PNG
+    title : str
+
+    Each method is a line over φ (φ = 0: the omniscient pirate, φ = 1: the blind one); its
+    observer-guided capture is a dot at the φ where the told curve meets it, on the right margin.
+    """
+    plt = _pyplot()
+    rules = list(dict.fromkeys(r["rule"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    colours = _colours(methods)
+    cols = min(3, len(rules))
+    nrows = int(np.ceil(len(rules) / cols))
+    fig, axes = plt.subplots(nrows, cols, figsize=(3.6 * cols + 1.8, 2.9 * nrows), sharex=True, sharey=True,
+                             layout="constrained", squeeze=False)
+    for ax, rule in zip(axes.ravel(), rules):
+        for r in (r for r in rows if r["rule"] == rule):
+            phis = sorted(r["told"])
+            c = colours[r["method"]]
+            ax.plot(phis, [r["told"][p] for p in phis], "-", color=c, lw=1.2, label=_label(labels, r["method"]))
+            ax.plot([1.04], [r["observer"][0]], "o", color=c, ms=4, clip_on=False)
+            if r.get("phi_half") is not None:
+                ax.axvline(r["phi_half"], color=c, lw=0.6, ls=":")
+        ax.set_title(rule, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlim(0, 1.06)
+    for ax in axes.ravel()[len(rules):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("φ: share of the walk before the pirate is told G*")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("capture probability")
+    handles, names = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, names, title="dotted: φ½; dot at right:\nobserver-guided capture",
+               loc="outside right upper", fontsize=8, title_fontsize=8)
+    fig.suptitle(title or "pirate rules: capture of a pirate told the true goal after a share φ of the walk",
+                 fontsize=10)
     return _save(fig, Path(path))

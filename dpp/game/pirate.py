@@ -1,42 +1,67 @@
 """The pirate deception scenario (Nichols et al.; paper, "Results of Pirate Deception Experiment").
 
-Pirates start on random free cells.  The agent walks its trajectory ``c_0 .. c_T``; at each step of
-the agent the observer predicts from the agent's prefix so far, and every pirate moves one step along
-a shortest path toward the candidate goal with the highest predicted probability.  One step
-``t = 1 .. T`` is, in order:
+Pirates start on free cells chosen by the *pirate rule*.  The agent walks its trajectory
+``c_0 .. c_T``; at each step of the agent the observer predicts from the agent's prefix so far, and
+every pirate moves one step along a shortest path toward the candidate goal with the highest predicted
+probability (the pirates re-target after every move of the agent).  One step ``t = 1 .. T`` is, in order:
 
-1. the agent moves to ``c_t``; if a pirate stands on ``c_t`` the agent is captured (this includes a
-   pirate standing on the true goal when the agent arrives there);
+1. the agent moves to ``c_t``; if a pirate stands on ``c_t`` (within the rule's capture radius) the
+   agent is captured (this includes a pirate standing on the true goal when the agent arrives there);
 2. if ``t == T`` the agent has arrived and escaped;
 3. the observer's belief after cells ``0..t`` names the target ``argmax_G P(G | c_0..c_t)`` (lowest
    index on ties); every pirate steps to the neighbour on a shortest path toward it (it stays once
    there; ties between equally short moves go to the lowest action index of ``dpp.moves.MOVES``);
-4. if a pirate now stands on ``c_t`` the agent is captured.
+4. if a pirate now stands on ``c_t`` (within the radius) the agent is captured.
 
-Moves alternate (agent, then pirates), so the two can never swap cells unnoticed.  Pirate start cells
-are drawn uniformly, without replacement, from the free cells other than the start and the candidate
-goals from which every candidate goal can be reached, restricted further by the *pirate rule*
-(:data:`PIRATE_RULES`, parameter ``rule``):
+Moves alternate (agent, then pirates), so the two can never swap cells unnoticed.  Times are counted in
+moves: both sides make one move per step, whatever the move's cost.
 
-``"anywhere"``      any such cell; capture as above (the rule of the first implementation, kept by
-                    name).  A pirate
+Pirate rules
+------------
+Start cells are drawn uniformly, without replacement, from the free cells other than the start and the
+candidate goals from which every candidate goal can be reached, restricted further by the rule
+(:data:`PIRATE_RULES`, parameter ``rule``; :func:`pirate_rule` gives a rule's parts).  ``T*`` below is
+the number of moves a pirate standing on the agent's start needs to reach the true goal G\\* (along the
+pirates' own shortest paths; on ``pirate-49`` 38, the agent's honest walk).
+
+``"reach-50"``      (the default, :data:`DEFAULT_PIRATE_RULE`) cells from which a pirate needs
+                    50 % ± 5 % of ``T*`` moves to reach G\\*.  A pirate that heads for G\\* early enough
+                    always gets there first (every walk of the agent takes at least ``T*`` moves); one
+                    that learns the goal only when less than half of ``T*`` moves of the walk are left
+                    arrives too late.  Capture therefore follows *when the observer commits to G\\**
+                    relative to what is left of the walk (the steps after the last deceptive point),
+                    not the length of the detour alone.  Chosen by the criterion of
+                    ``results/pirates/CRITERION.md`` (calibration in ``results/pirates/``).
+``"reach-25"``, ``"reach-75"``
+                    the same at 25 % and 75 % of ``T*``.
+``"reach-50-r1"``   ``reach-50`` with a capture radius of one cell: a pirate on any of the 8 cells
+                    around the agent (Chebyshev distance 1, walls or not) captures.
+``"guards"``        one pirate on every wrong goal (no random placement; |G| − 1 pirates, whatever
+                    ``pirates`` says).
+``"anywhere"``      any allowed cell (the rule of the first implementation, kept by name).  A pirate
                     that starts near the true goal gets there first whenever the observer names it
-                    in time, so against a learned observer nearly every agent that detours is caught
-                    (capture 0.9-1.0 for every method on ``pirate-49``): the study cannot rank methods.
+                    even in the last moves, so against a learned observer nearly every agent is
+                    caught: the study cannot rank methods.
 ``"no-closer"``     only cells whose cost-to-go to *every* candidate goal is at least the agent's
-                    start's: no pirate starts with a head start to any goal, and the placement does
-                    not depend on which goal is true.  Where the agent starts in a corner few cells
-                    qualify (4 on ``pirate-49``).
-``"no-head-start"`` (the default, :data:`DEFAULT_PIRATE_RULE`) only cells whose cost-to-go to the
-                    *true* goal is at least the agent's start's (the placement knows the true goal;
-                    the pirates' moves still follow the observer alone).
-                    A pirate can then reach the goal first only if the observer names it while the
-                    agent's detour still leaves the time: capture measures deception's cost (the
-                    detour) against its benefit (late recognition), and an honest walk is safe except
-                    for ties of step counts (a pirate's shortest path can take fewer moves than the
-                    agent's for the same cost).
+                    start's.  Where the agent starts in a corner few cells qualify (4 on ``pirate-49``).
+``"no-head-start"`` (the default before the calibration) only cells whose cost-to-go to the true
+                    goal is at least the agent's start's.  Not even an omniscient pirate catches an
+                    honest walk (except for ties of step counts), so honest is least captured by
+                    construction, whatever the observer believes; capture follows the detour's length.
 ``"en-route"``      any cell, but the true goal is a harbour: an agent that arrives there is safe even
                     if a pirate stands on it, so a pirate captures only by meeting the agent on its way.
+
+The rules that use the true goal for the placement (``reach-*``, ``no-head-start``) do not tell it to
+the pirates: their moves follow the observer alone.
+
+Reference pirates
+-----------------
+Every trial is also run, on the same walk and from the same start cells, with pirates that ignore the
+observer (:data:`REFERENCE_PIRATES`): ``"omniscient"`` targets G\\* from the first step (an observer that
+recognises the goal at once), ``"blind"`` targets one candidate goal drawn uniformly per trial (an
+observer that knows nothing).  A rule measures deception only if the first nearly always captures and
+the second about 1/|G| of the time or less.  With ``told=(φ, ...)`` the trials also run the pirate
+*told at φ*: blind for the agent's first ⌈φ·T⌉ moves, then targeting G\\* (φ = 0 omniscient, 1 blind).
 
 The pirates move with the agent's moves (8-connected, no corner cutting) and do not affect the agent,
 which does not see them.  The observer's belief after every prefix comes from one
@@ -44,21 +69,23 @@ which does not see them.  The observer's belief after every prefix comes from on
 
 Capture probability (paper): agents and observers are frozen after a number of interactions of the
 RDPP protocol (:func:`dpp.game.protocol.run_rdpp`) and ``trials`` random trials are run with the frozen
-copies (no feedback, no update): :func:`capture_probability`, :func:`run_pirate_study`.
+copies (no feedback, no update): :func:`capture_probability`, :func:`capture_by_rule`,
+:func:`run_pirate_study`.
 
 Shortest paths come from the planners' Numba cost fields (:func:`planners.fields.problem_fields`).
 """
 
 from __future__ import annotations
 
-import os
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from dpp.errors import DPPError, InvalidTrajectoryError
 from dpp.grid import GridMap
+from dpp.metrics import last_deceptive_point, steps_after_ldp
 from dpp.moves import SQRT2, move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -70,31 +97,97 @@ from .protocol import _seed_torch, freeze, optimal_cost, run_rdpp
 __all__ = [
     "PIRATE_RULES",
     "DEFAULT_PIRATE_RULE",
+    "REFERENCE_PIRATES",
+    "TOLD_FRACTIONS",
+    "REACH_BAND",
+    "PirateRule",
+    "pirate_rule",
     "wilson_interval",
     "next_step_table",
+    "moves_to_targets",
     "PirateWorld",
     "PirateTrial",
     "PirateResult",
     "PirateStudy",
     "simulate_pirates",
     "capture_probability",
+    "capture_by_rule",
     "run_pirate_study",
 ]
 
 
+@dataclass(frozen=True)
+class PirateRule:
+    """The parts of a pirate rule (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+    placement : str
+        ``"free"`` (any allowed cell), ``"no-closer"``, ``"no-head-start"``, ``"reach"`` (cells
+        ``reach ± REACH_BAND`` of ``T*`` moves from G*) or ``"guards"`` (one pirate on every wrong goal).
+    reach : float or None
+        For ``placement == "reach"``: the pirate's moves to G* as a fraction of ``T*``.
+    radius : int
+        Capture radius in cells (Chebyshev distance; 0: the same cell).
+    harbour : bool
+        The true goal is safe: arriving there ends the trial uncaptured.
+    """
+
+    name: str
+    placement: str = "free"
+    reach: float | None = None
+    radius: int = 0
+    harbour: bool = False
+
+    @property
+    def fixed_starts(self) -> bool:
+        """The start cells are fixed by the problem (no random draw)."""
+        return self.placement == "guards"
+
+
+#: Half-width of the ``reach`` rules' band, as a fraction of ``T*`` (50 % ± 5 %: 17-21 moves of 38
+#: on ``pirate-49``, 144 cells).
+REACH_BAND = 0.05
+
+_RULES = {r.name: r for r in (
+    PirateRule("anywhere"),
+    PirateRule("no-closer", "no-closer"),
+    PirateRule("no-head-start", "no-head-start"),
+    PirateRule("en-route", harbour=True),
+    PirateRule("reach-25", "reach", 0.25),
+    PirateRule("reach-50", "reach", 0.50),
+    PirateRule("reach-75", "reach", 0.75),
+    PirateRule("reach-50-r1", "reach", 0.50, radius=1),
+    PirateRule("guards", "guards"),
+)}
+
 #: Pirate rules (start cells and what counts as a capture); see the module docstring.
-PIRATE_RULES: tuple[str, ...] = ("anywhere", "no-closer", "no-head-start", "en-route")
-#: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise.  On
-#: ``pirate-49`` against the learned observer (100 trials after 50/200/400 interactions) it separates the
-#: methods where ``"anywhere"`` does not: honest 0.05-0.08, DEAM 0.62-0.70, ds4 0.88-1.00, AM 1.00
-#: (``"anywhere"``: 0.91-1.00 for all four; ``"en-route"``: 0.00-0.06 for all four).
+PIRATE_RULES: tuple[str, ...] = tuple(_RULES)
+#: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise.
 DEFAULT_PIRATE_RULE = "no-head-start"
+#: The pirates every trial also runs beside the observer-guided one (``reference_capture``).
+REFERENCE_PIRATES: tuple[str, ...] = ("omniscient", "blind")
+#: The φ of the pirates told at φ in a calibration (:func:`run_pirate_study` with ``calibrate=True``).
+TOLD_FRACTIONS: tuple[float, ...] = tuple(i / 10 for i in range(11))
+
+
+def pirate_rule(rule: str) -> PirateRule:
+    """The parts of pirate rule ``rule``.
+
+    Raises
+    ------
+    DPPError
+        An unknown rule (the message lists the known ones).
+    """
+    try:
+        return _RULES[rule]
+    except (KeyError, TypeError):
+        raise DPPError(f"unknown pirate rule {rule!r}; choose one of {', '.join(PIRATE_RULES)}") from None
 
 
 def _check_rule(rule: str) -> str:
-    if rule not in PIRATE_RULES:
-        raise DPPError(f"unknown pirate rule {rule!r}; choose one of {', '.join(PIRATE_RULES)}")
-    return rule
+    return pirate_rule(rule).name
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -149,12 +242,33 @@ def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT
     return table
 
 
+def moves_to_targets(table: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Number of moves from every cell to every target along the paths of ``table``, shape (G, N).
+
+    ``table`` is :func:`next_step_table` of the cost-to-go fields ``dist`` (G, N); a cell that cannot
+    reach the target gets -1.  Each successor lies strictly closer in cost than its cell (move costs
+    are positive), so one pass in order of increasing cost-to-go counts every path.
+    """
+    table = np.atleast_2d(table)
+    dist = np.atleast_2d(dist)
+    moves = np.full(dist.shape, -1, dtype=np.int64)
+    for g in range(dist.shape[0]):
+        reach = np.flatnonzero(np.isfinite(dist[g]))
+        order = reach[np.argsort(dist[g, reach], kind="stable")]
+        row, nxt = moves[g], table[g]
+        for c in order.tolist():
+            n = nxt[c]
+            row[c] = 0 if n == c else row[n] + 1
+    return moves
+
+
 @dataclass
 class PirateWorld:
-    """Precomputed pirate moves for a problem: distance fields and next-step tables of its goals.
+    """Precomputed pirate moves for a problem: distance fields, next-step tables and start cells.
 
-    ``rule`` (one of :data:`PIRATE_RULES`) decides the start cells and whether the true goal is a
-    harbour; see the module docstring.
+    ``rule`` (one of :data:`PIRATE_RULES`) decides the start cells, the capture radius and whether the
+    true goal is a harbour; see the module docstring.  ``moves[g, c]``: the pirate moves from cell ``c``
+    to goal ``g`` (:func:`moves_to_targets`).
     """
 
     problem: Problem
@@ -162,6 +276,7 @@ class PirateWorld:
     table: np.ndarray
     start_cells: np.ndarray
     rule: str = "anywhere"
+    moves: np.ndarray | None = None
 
     @classmethod
     def of(cls, problem: Problem, rule: str = DEFAULT_PIRATE_RULE) -> "PirateWorld":
@@ -172,30 +287,110 @@ class PirateWorld:
         DPPError
             An unknown rule, or no cell the rule allows.
         """
-        _check_rule(rule)
+        spec = pirate_rule(rule)
         grid = problem.grid
         dist = np.asarray(problem_fields(problem).dist)
         table = next_step_table(grid, dist, problem.diagonal_cost)
+        moves = moves_to_targets(table, dist)
+        s, g = grid.index(problem.start), problem.true_goal
+        if spec.placement == "guards":
+            cells = np.array([grid.index(c) for i, c in enumerate(problem.goals) if i != g], dtype=np.int64)
+            if cells.size == 0:
+                raise DPPError(f"rule 'guards' needs a wrong goal to guard; {problem!r} has one goal")
+            return cls(problem, dist, table, cells, spec.name, moves)
         ok = grid.passable.ravel() & np.all(np.isfinite(dist), axis=0)
         for c in (problem.start, *problem.goals):
             ok[grid.index(c)] = False
-        s = grid.index(problem.start)
         with np.errstate(invalid="ignore"):
-            if rule == "no-closer":  # no closer to any goal than the agent's start (float-noise slack)
+            if spec.placement == "no-closer":  # no closer to any goal than the agent's start (float-noise slack)
                 ok &= np.all(dist >= dist[:, s : s + 1] - 1e-9, axis=0)
-            elif rule == "no-head-start":
-                ok &= dist[problem.true_goal] >= dist[problem.true_goal, s] - 1e-9
+            elif spec.placement == "no-head-start":
+                ok &= dist[g] >= dist[g, s] - 1e-9
+            elif spec.placement == "reach":
+                lo, hi = (spec.reach - REACH_BAND) * moves[g, s], (spec.reach + REACH_BAND) * moves[g, s]
+                ok &= (moves[g] >= lo - 1e-9) & (moves[g] <= hi + 1e-9)
         cells = np.flatnonzero(ok)
         if cells.size == 0:
             raise DPPError(f"no free cell of {problem!r} can start a pirate under rule {rule!r} "
                            f"(every goal must be reachable from it); choose another --pirate-rule")
-        return cls(problem, dist, table, cells, rule)
+        return cls(problem, dist, table, cells, spec.name, moves)
+
+    @property
+    def spec(self) -> PirateRule:
+        """The parts of the world's rule."""
+        return pirate_rule(self.rule)
+
+    def n_pirates(self, requested: int) -> int:
+        """Pirates per trial: ``requested``, or the rule's own number where it fixes the start cells."""
+        return int(self.start_cells.size) if self.spec.fixed_starts else int(requested)
 
     def draw_starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` distinct random pirate start cells (flat indices)."""
+        """``n`` distinct random pirate start cells (flat indices); the fixed ones under ``guards``."""
+        if self.spec.fixed_starts:
+            return self.start_cells.copy()
         if n > self.start_cells.size:
-            raise DPPError(f"{n} pirates need {n} free start cells; {self.problem!r} has {self.start_cells.size}")
+            raise DPPError(f"{n} pirates need {n} free start cells; {self.problem!r} has {self.start_cells.size} "
+                           f"under rule {self.rule!r}")
         return rng.choice(self.start_cells, size=n, replace=False).astype(np.int64)
+
+
+def _pursue(width: int, table: np.ndarray, agent: np.ndarray, targets: np.ndarray, starts: np.ndarray,
+            radius: int = 0, harbour: int | None = None, history: list | None = None,
+            moved_to: list | None = None) -> np.ndarray:
+    """The pursuit of the module docstring for ``V`` variants of one walk at once.
+
+    Parameters
+    ----------
+    width : int
+        Map width (flat index = y * width + x).
+    table : (G, N) next-step table.
+    agent : (T + 1,) flat cells of the walk.
+    targets : (V, T + 1) int
+        Row ``v``, column ``t``: the goal variant ``v``'s pirates head for after the agent's move ``t``.
+    starts : (V, P) flat pirate start cells.
+    radius : int
+        Capture radius (Chebyshev, cells).
+    harbour : int, optional
+        A flat cell where the agent is safe (``en-route``'s true goal).
+    history, moved_to : list, optional
+        For ``V == 1``: receive the pirate cells after each move and the target of each move.
+
+    Returns
+    -------
+    (V,) int
+        The agent step at which each variant captures, -1 where it does not.
+    """
+    pos = np.array(starts, dtype=np.int64, copy=True)
+    n = agent.size - 1
+    step = np.full(pos.shape[0], -1, dtype=np.int64)
+
+    def near(cell: int) -> np.ndarray:
+        if radius == 0:
+            return (pos == cell).any(axis=1)
+        cheb = np.maximum(np.abs(pos % width - cell % width), np.abs(pos // width - cell // width))
+        return (cheb <= radius).any(axis=1)
+
+    live = np.ones(pos.shape[0], dtype=bool)
+
+    def catch(t: int) -> None:
+        hit = live & near(int(agent[t]))
+        step[hit] = t
+        live[hit] = False
+
+    catch(0)
+    for t in range(1, n + 1):
+        if not live.any() or (harbour is not None and agent[t] == harbour):
+            break  # every variant decided, or safe in the harbour, whoever stands there
+        catch(t)
+        if t == n or not live.any():
+            break
+        target = targets[:, t]
+        pos = np.where(live[:, None], table[target[:, None], pos], pos)
+        if history is not None:
+            history.append(pos[0].copy())
+            moved_to.append(int(target[0]))
+        catch(t)
+    return step
 
 
 @dataclass
@@ -222,6 +417,12 @@ class PirateTrial:
     targets: list[int] = field(default_factory=list)
 
 
+def _walk_cells(problem: Problem, trajectory: Trajectory) -> np.ndarray:
+    if trajectory.start != problem.start:
+        raise InvalidTrajectoryError(f"the trajectory starts at {trajectory.start}, not at the start {problem.start}")
+    return trajectory.flat(problem.grid)
+
+
 def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarray, pirate_starts,
                      world: PirateWorld | None = None, rule: str | None = None) -> PirateTrial:
     """Run one pirate trial for a fixed agent trajectory and the observer's beliefs along it.
@@ -232,14 +433,15 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
     trajectory : Trajectory
         The agent's walk ``c_0 .. c_T``.
     beliefs : ndarray, shape (T + 1, G)
-        Row ``t``: the observer's P(G | c_0..c_t).
+        Row ``t``: the observer's P(G | c_0..c_t).  (A reference pirate is a one-hot belief: G* in
+        every row for the omniscient one.)
     pirate_starts : sequence of (x, y)
         One start cell per pirate.
     world : PirateWorld, optional
         Precomputed tables (``PirateWorld.of(problem, rule)``).
     rule : str, optional
         Pirate rule (:data:`PIRATE_RULES`); default ``world.rule``, else :data:`DEFAULT_PIRATE_RULE`.
-        Only ``"en-route"`` changes a trial with given start cells (the true goal is a harbour).
+        With given start cells only the capture radius and the harbour of the rule matter.
 
     Returns
     -------
@@ -256,52 +458,54 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
     """
     if rule is None:
         rule = world.rule if world is not None else DEFAULT_PIRATE_RULE
-    _check_rule(rule)
+    spec = pirate_rule(rule)
     world = world or PirateWorld.of(problem, "anywhere")  # only its move tables are needed here
     grid = problem.grid
     b = np.asarray(beliefs, dtype=np.float64)
     n = len(trajectory)
     if b.shape != (n + 1, problem.n_goals):
         raise DPPError(f"beliefs must have shape {(n + 1, problem.n_goals)} for a {n}-step trajectory, got {b.shape}")
-    if trajectory.start != problem.start:
-        raise InvalidTrajectoryError(f"the trajectory starts at {trajectory.start}, not at the start {problem.start}")
-    agent = trajectory.flat(grid)
+    agent = _walk_cells(problem, trajectory)
     pos = np.array([grid.index(tuple(int(v) for v in c)) for c in pirate_starts], dtype=np.int64)
     if pos.size == 0:
         raise DPPError("a pirate trial needs at least one pirate")
     if not np.all(grid.passable.ravel()[pos]):
         raise DPPError(f"pirate start cells {list(pirate_starts)} must be free cells of the map")
     goal_cell = grid.index(problem.real_goal)
-    history = [pos.copy()]
-    targets: list[int] = []
-
-    def result(captured: bool, step: int | None, reached: bool) -> PirateTrial:
-        h = np.stack(history)
-        cells = np.stack([h % grid.width, h // grid.width], axis=-1)
-        return PirateTrial(captured, step, reached, cells, targets)
-
-    harbour = rule == "en-route"
-    if np.any(pos == agent[0]):
-        return result(True, 0, False)
-    for t in range(1, n + 1):
-        if harbour and agent[t] == goal_cell:
-            break  # safe in the harbour, whoever stands there
-        if np.any(pos == agent[t]):
-            return result(True, t, False)
-        if t == n:
-            break
-        target = int(np.argmax(b[t]))
-        targets.append(target)
-        pos = world.table[target, pos]
-        history.append(pos.copy())
-        if np.any(pos == agent[t]):
-            return result(True, t, False)
-    return result(False, None, bool(agent[-1] == goal_cell))
+    history, targets = [pos.copy()], []
+    step = int(_pursue(grid.width, world.table, agent, np.argmax(b, axis=1)[None, :], pos[None, :], spec.radius,
+                       goal_cell if spec.harbour else None, history, targets)[0])
+    h = np.stack(history)
+    cells = np.stack([h % grid.width, h // grid.width], axis=-1)
+    if step >= 0:
+        return PirateTrial(True, step, False, cells, targets)
+    return PirateTrial(False, None, bool(agent[-1] == goal_cell), cells, targets)
 
 
 @dataclass
 class PirateResult:
-    """Capture statistics over random trials (``ci``: 95 % Wilson interval of ``probability``)."""
+    """Capture statistics over random trials (``ci``: 95 % Wilson interval of ``probability``).
+
+    Attributes
+    ----------
+    probability : float
+        Share of the trials in which the observer-guided pirates captured the agent.
+    captured : (trials,) bool
+    capture_steps : list of int or None
+    reached_goal : (trials,) bool
+    trials, pirates : int
+    starts : (trials, pirates, 2) int, optional
+        Pirate start cells (x, y).
+    rule : str
+    reference : dict
+        ``{name: (trials,) bool}``: the reference pirates' captures on the same trials
+        (:data:`REFERENCE_PIRATES`).
+    told : dict
+        ``{φ: (trials,) bool}``: the captures of the pirates told at φ (empty unless asked for).
+    moves, ldp, steps_after_ldp : (trials,) int, optional
+        Per trial: the agent's moves, the step of the last deceptive point of the observer's beliefs
+        along the walk (:func:`dpp.metrics.last_deceptive_point`) and the steps after it.
+    """
 
     probability: float
     captured: np.ndarray
@@ -309,16 +513,32 @@ class PirateResult:
     reached_goal: np.ndarray
     trials: int
     pirates: int
-    starts: np.ndarray | None = None  # (trials, pirates, 2) pirate start cells (x, y)
+    starts: np.ndarray | None = None
     rule: str = DEFAULT_PIRATE_RULE
+    reference: dict = field(default_factory=dict)
+    told: dict = field(default_factory=dict)
+    moves: np.ndarray | None = None
+    ldp: np.ndarray | None = None
+    steps_after_ldp: np.ndarray | None = None
 
     @property
     def ci(self) -> tuple[float, float]:
         """95 % Wilson score interval of the capture probability."""
         return wilson_interval(int(self.captured.sum()), self.trials)
 
-    def to_dict(self) -> dict:
-        return {
+    @property
+    def reference_capture(self) -> dict[str, float]:
+        """``{reference pirate: capture probability}``."""
+        return {k: float(np.mean(v)) for k, v in self.reference.items()}
+
+    def to_dict(self, per_trial: bool | str = False) -> dict:
+        """JSON-friendly figures.
+
+        ``per_trial=True`` adds ``per_trial``: every trial's capture by the observer-guided and the
+        reference pirates (``"0110..."`` strings, one character per trial), its moves, last deceptive
+        point and steps after it; ``per_trial="captures"`` the capture strings alone.
+        """
+        d = {
             "capture_probability": self.probability,
             "capture_ci": list(self.ci),
             "pirate_rule": self.rule,
@@ -326,7 +546,153 @@ class PirateResult:
             "pirates": self.pirates,
             "captured": int(self.captured.sum()),
             "reached_goal": int(self.reached_goal.sum()),
+            "reference_capture": self.reference_capture,
+            "reference_ci": {k: list(wilson_interval(int(np.sum(v)), self.trials)) for k, v in self.reference.items()},
+            "reference_captured": {k: int(np.sum(v)) for k, v in self.reference.items()},
         }
+        if self.told:
+            d["told_captured"] = {f"{phi:g}": int(np.sum(v)) for phi, v in self.told.items()}
+        if per_trial:
+            bits = lambda a: "".join("1" if x else "0" for x in np.asarray(a, dtype=bool))  # noqa: E731
+            d["per_trial"] = {"captured": bits(self.captured), **{k: bits(v) for k, v in self.reference.items()}}
+            for k in ("moves", "ldp", "steps_after_ldp") if per_trial is True else ():
+                v = getattr(self, k)
+                if v is not None:
+                    d["per_trial"][k] = [int(x) for x in v]
+        return d
+
+
+def _check_counts(trials, pirates) -> None:
+    if int(trials) != trials or trials < 1:
+        raise DPPError(f"trials must be a positive integer, got {trials!r}")
+    if int(pirates) != pirates or pirates < 1:
+        raise DPPError(f"pirates must be a positive integer, got {pirates!r}")
+
+
+def _told_targets(n: int, fake: int, true_goal: int, phi: float) -> np.ndarray:
+    """Targets (T + 1,) of a pirate told at φ: ``fake`` for the agent's first ⌈φ·T⌉ moves, then G*."""
+    k = int(math.ceil(float(phi) * n - 1e-9))
+    row = np.full(n + 1, true_goal, dtype=np.int64)
+    row[:k] = fake
+    return row
+
+
+def capture_by_rule(
+    problem: Problem,
+    agent,
+    observer,
+    rules=PIRATE_RULES,
+    trials: int = 100,
+    pirates: int = 1,
+    seed: int = 0,
+    frozen: bool = True,
+    step_cap_factor: float | None = None,
+    worlds: dict | None = None,
+    told=(),
+) -> dict[str, PirateResult]:
+    """Capture probabilities under several pirate rules on the same trials (same walks and beliefs).
+
+    Trial ``i`` draws the agent's walk (``agent.plan(problem, rng)``), the pirate start cells and the
+    blind reference's goal from the three children of trial ``i``'s stream of ``SeedSequence(seed)``
+    (the first two as before the references existed, so earlier results reproduce); every rule draws
+    its own start cells from the same stream.  The observer's beliefs come from
+    ``observer.posterior`` (cached per distinct walk).  Neither side learns: no feedback, no update.
+    Every trial also runs the reference pirates (:data:`REFERENCE_PIRATES`) and the pirates told at
+    each φ of ``told`` from the same start cells.
+
+    Parameters
+    ----------
+    problem : Problem
+    agent : object with ``plan(problem, rng)``
+    observer : object with ``posterior(trajectory)``
+    rules : sequence of str
+        Pirate rules (:data:`PIRATE_RULES`).
+    trials : int
+        Number of random trials (paper: 100).
+    pirates : int
+        Pirates per trial (default 1; ``guards`` places its own).
+    seed : int
+    frozen : bool
+        Work on private copies (``dpp.game.protocol.freeze``) so that the caller's agent and observer are
+        untouched even if ``plan`` keeps state.
+    step_cap_factor : float, optional
+        Cut the agent's walk after ``ceil(factor × optimal cost)`` moves.  Default: no cut, so that
+        every walk the agent finishes reaches its goal (a walk cut short would "escape" the pirates by
+        never arriving); ``reached_goal`` tells how many arrived.
+    worlds : dict, optional
+        ``{rule: PirateWorld}`` precomputed.
+    told : sequence of float
+        φ in [0, 1] of the pirates told at φ (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``{rule: PirateResult}``.
+    """
+    _check_counts(trials, pirates)
+    rules = [_check_rule(r) for r in rules]
+    told = tuple(float(phi) for phi in told)
+    if any(not 0.0 <= phi <= 1.0 for phi in told):
+        raise DPPError(f"told fractions must lie in [0, 1], got {told}")
+    worlds = dict(worlds or {})
+    for r in rules:
+        if r not in worlds or worlds[r].rule != r:
+            worlds[r] = PirateWorld.of(problem, r)
+    if frozen:
+        agent, observer = freeze(agent), freeze(observer)
+    cap = None if step_cap_factor is None else max(1, int(np.ceil(step_cap_factor * optimal_cost(problem) - 1e-9)))
+    root = np.random.SeedSequence(int(seed))
+    _seed_torch(int(root.generate_state(1, np.uint32)[0]))
+    grid, g_true, n_goals = problem.grid, problem.true_goal, problem.n_goals
+    goal_cell = grid.index(problem.real_goal)
+    cache: dict[bytes, np.ndarray] = {}
+    rows = {r: {"captured": [], "steps": [], "reached": [], "starts": [], "ref": [], "told": []} for r in rules}
+    moves, ldp, after = [], [], []
+    for child in root.spawn(int(trials)):
+        a_ss, p_ss, r_ss = child.spawn(3)
+        traj = agent.plan(problem, np.random.default_rng(a_ss))
+        if cap is not None and len(traj) > cap:
+            traj = traj.prefix(cap)
+        key = traj.cells.tobytes()
+        if key not in cache:
+            cache[key] = np.asarray(observer.posterior(traj), dtype=np.float64)
+        beliefs = cache[key]
+        if beliefs.shape != (len(traj) + 1, n_goals):
+            raise DPPError(f"the observer's posterior has shape {beliefs.shape}, not {(len(traj) + 1, n_goals)}")
+        walk = _walk_cells(problem, traj)
+        n = walk.size - 1
+        moves.append(n)
+        ldp.append(last_deceptive_point(beliefs, g_true))
+        after.append(steps_after_ldp(beliefs, g_true))
+        blind_goal = int(np.random.default_rng(r_ss).integers(n_goals))
+        variants = [np.argmax(beliefs, axis=1), np.full(n + 1, g_true), np.full(n + 1, blind_goal)]
+        variants += [_told_targets(n, blind_goal, g_true, phi) for phi in told]
+        targets = np.stack(variants).astype(np.int64)
+        for r in rules:
+            world, spec = worlds[r], worlds[r].spec
+            starts = world.draw_starts(world.n_pirates(pirates), np.random.default_rng(p_ss))
+            step = _pursue(grid.width, world.table, walk, targets, np.tile(starts, (targets.shape[0], 1)),
+                           spec.radius, goal_cell if spec.harbour else None)
+            row = rows[r]
+            row["captured"].append(step[0] >= 0)
+            row["steps"].append(int(step[0]) if step[0] >= 0 else None)
+            row["reached"].append(step[0] < 0 and walk[-1] == goal_cell)
+            row["starts"].append([grid.cell(int(s)) for s in starts])
+            row["ref"].append(step[1:3] >= 0)
+            row["told"].append(step[3:] >= 0)
+    out = {}
+    for r in rules:
+        row = rows[r]
+        cap_arr = np.array(row["captured"], dtype=bool)
+        ref = np.array(row["ref"], dtype=bool).reshape(-1, 2)
+        tld = np.array(row["told"], dtype=bool).reshape(int(trials), len(told))
+        out[r] = PirateResult(
+            float(cap_arr.mean()), cap_arr, row["steps"], np.array(row["reached"], dtype=bool), int(trials),
+            int(worlds[r].n_pirates(pirates)), np.array(row["starts"], dtype=np.int64), r,
+            {name: ref[:, i] for i, name in enumerate(REFERENCE_PIRATES)},
+            {phi: tld[:, i] for i, phi in enumerate(told)},
+            np.array(moves, dtype=np.int64), np.array(ldp, dtype=np.int64), np.array(after, dtype=np.int64))
+    return out
 
 
 def capture_probability(
@@ -340,30 +706,15 @@ def capture_probability(
     step_cap_factor: float | None = None,
     world: PirateWorld | None = None,
     rule: str | None = None,
+    told=(),
 ) -> PirateResult:
     """Capture probability of an agent against pirates guided by an observer, over ``trials`` trials.
 
-    Each trial draws the pirate starts and the agent's trajectory (``agent.plan(problem, rng)``)
-    from trial ``i``'s stream of ``SeedSequence(seed)``; the observer's beliefs come from
-    ``observer.posterior`` (cached per distinct trajectory).  Neither side learns: no feedback, no update.
+    :func:`capture_by_rule` for one rule: see there for the random streams, the reference pirates
+    (``reference_capture`` of the result) and the parameters.
 
     Parameters
     ----------
-    problem : Problem
-    agent : object with ``plan(problem, rng)``
-    observer : object with ``posterior(trajectory)``
-    trials : int
-        Number of random trials (paper: 100).
-    pirates : int
-        Number of pirates (default 1).
-    seed : int
-    frozen : bool
-        Work on private copies (``dpp.game.protocol.freeze``) so that the caller's agent and observer are
-        untouched even if ``plan`` keeps state.
-    step_cap_factor : float, optional
-        Cut the agent's walk after ``ceil(factor × optimal cost)`` moves.  Default: no cut, so that
-        every walk the agent finishes reaches its goal (a walk cut short would "escape" the pirates by
-        never arriving); ``reached_goal`` tells how many arrived.
     world : PirateWorld, optional
         Precomputed tables; its rule is used unless ``rule`` is given.
     rule : str, optional
@@ -374,62 +725,52 @@ def capture_probability(
     PirateResult
         With ``ci``, the 95 % Wilson interval of the capture probability.
     """
-    if int(trials) != trials or trials < 1:
-        raise DPPError(f"trials must be a positive integer, got {trials!r}")
-    if int(pirates) != pirates or pirates < 1:
-        raise DPPError(f"pirates must be a positive integer, got {pirates!r}")
+    _check_counts(trials, pirates)
     if rule is None:
         rule = world.rule if world is not None else DEFAULT_PIRATE_RULE
-    _check_rule(rule)
-    if world is None or world.rule != rule:
-        world = PirateWorld.of(problem, rule)
-    if frozen:
-        agent, observer = freeze(agent), freeze(observer)
-    cap = None if step_cap_factor is None else max(1, int(np.ceil(step_cap_factor * optimal_cost(problem) - 1e-9)))
-    root = np.random.SeedSequence(int(seed))
-    _seed_torch(int(root.generate_state(1, np.uint32)[0]))
-    cache: dict[bytes, np.ndarray] = {}
-    captured, steps, reached, all_starts = [], [], [], []
-    for child in root.spawn(int(trials)):
-        a_ss, p_ss = child.spawn(2)
-        traj = agent.plan(problem, np.random.default_rng(a_ss))
-        if cap is not None and len(traj) > cap:
-            traj = traj.prefix(cap)
-        key = traj.cells.tobytes()
-        if key not in cache:
-            cache[key] = np.asarray(observer.posterior(traj), dtype=np.float64)
-        starts = world.draw_starts(int(pirates), np.random.default_rng(p_ss))
-        cells = [problem.grid.cell(int(s)) for s in starts]
-        all_starts.append(cells)
-        trial = simulate_pirates(problem, traj, cache[key], cells, world, rule)
-        captured.append(trial.captured)
-        steps.append(trial.capture_step)
-        reached.append(trial.reached_goal)
-    cap_arr = np.array(captured, dtype=bool)
-    return PirateResult(float(cap_arr.mean()), cap_arr, steps, np.array(reached, dtype=bool), int(trials), int(pirates),
-                        np.array(all_starts, dtype=np.int64), rule)
+    rule = _check_rule(rule)
+    worlds = {rule: world} if world is not None and world.rule == rule else None
+    return capture_by_rule(problem, agent, observer, (rule,), trials, pirates, seed, frozen, step_cap_factor,
+                           worlds, told)[rule]
 
 
 @dataclass
 class PirateStudy:
-    """Capture probability after each number of interactions, and the protocol's records."""
+    """Capture probability after each number of interactions, and the protocol's records.
+
+    ``by_rule`` holds, when the study calibrated the rules, ``{rule: {interactions: PirateResult}}``
+    for every rule of :data:`PIRATE_RULES` (``results`` is ``by_rule[rule]`` then).
+    """
 
     capture_probability: dict[int, float]
     results: dict[int, PirateResult]
     records: list
+    rule: str = DEFAULT_PIRATE_RULE
+    by_rule: dict = field(default_factory=dict)
 
     @property
     def capture_ci(self) -> dict[int, tuple[float, float]]:
         """95 % Wilson interval of the capture probability at every checkpoint."""
         return {n: r.ci for n, r in self.results.items()}
 
+    @property
+    def reference_capture(self) -> dict[str, dict[int, float]]:
+        """``{reference pirate: {interactions: capture probability}}``."""
+        return {name: {n: r.reference_capture[name] for n, r in self.results.items()} for name in REFERENCE_PIRATES}
+
     def to_dict(self) -> dict:
-        return {
+        d = {
             "capture_probability": {str(k): v for k, v in self.capture_probability.items()},
             "capture_ci": {str(k): list(v) for k, v in self.capture_ci.items()},
-            "results": {str(k): r.to_dict() for k, r in self.results.items()},
+            "reference_capture": {name: {str(n): p for n, p in by.items()} for name, by in self.reference_capture.items()},
+            "pirate_rule": self.rule,
+            "results": {str(k): r.to_dict(per_trial=True) for k, r in self.results.items()},
             "episodes": len(self.records),
         }
+        if self.by_rule:  # per trial only the captures: the walks are those of ``results``
+            d["by_rule"] = {rule: {str(k): r.to_dict(per_trial="captures") for k, r in by.items()}
+                            for rule, by in self.by_rule.items()}
+        return d
 
 
 def run_pirate_study(
@@ -447,16 +788,19 @@ def run_pirate_study(
     step_cap_factor: float = 8.0,
     header_extra: dict | None = None,
     rule: str = DEFAULT_PIRATE_RULE,
+    calibrate: bool = False,
 ) -> PirateStudy:
     """Run the RDPP protocol and measure the capture probability of frozen copies at checkpoints.
 
     After episode ``n`` for every ``n`` in ``interactions`` (0: before any interaction) the agent and
-    the observer are copied, frozen, and :func:`capture_probability` runs ``trials`` trials with the
+    the observer are copied, frozen, and :func:`capture_by_rule` runs ``trials`` trials with the
     seed ``SeedSequence(seed, spawn_key=(1, n))``; the protocol itself continues with the originals
     and its random streams are those of :func:`dpp.game.protocol.run_rdpp` with the same seed.
 
     ``step_cap_factor`` is the protocol's step cap; the trials do not cut the agent's walks.
-    ``rule`` is the pirate rule of the trials (:data:`PIRATE_RULES`).
+    ``rule`` is the pirate rule of the trials (:data:`PIRATE_RULES`).  With ``calibrate`` every rule
+    of :data:`PIRATE_RULES` runs on the same trials, each with the pirates told at every φ of
+    :data:`TOLD_FRACTIONS` (``by_rule``; the calibration of ``results/pirates/CRITERION.md``).
 
     Returns
     -------
@@ -469,12 +813,17 @@ def run_pirate_study(
         raise DPPError(f"interactions must be integers, e.g. 50,200,400; got {interactions!r}") from None
     if not points or points[0] < 0:
         raise DPPError(f"interactions must be non-negative integers, got {interactions!r}")
-    world = PirateWorld.of(problem, rule)
-    results: dict[int, PirateResult] = {}
+    _check_counts(trials, pirates)
+    rule = _check_rule(rule)
+    rules = list(PIRATE_RULES) if calibrate else [rule]
+    worlds = {r: PirateWorld.of(problem, r) for r in rules}
+    by_rule: dict[str, dict[int, PirateResult]] = {r: {} for r in rules}
+    told = TOLD_FRACTIONS if calibrate else ()
 
     def evaluate(n: int, ag, ob) -> None:
         s = int(np.random.SeedSequence(int(seed), spawn_key=(1, n)).generate_state(1, np.uint32)[0])
-        results[n] = capture_probability(problem, ag, ob, trials, pirates, s, True, None, world, rule)
+        for r, res in capture_by_rule(problem, ag, ob, rules, trials, pirates, s, True, None, worlds, told).items():
+            by_rule[r][n] = res
 
     if 0 in points:
         evaluate(0, agent, observer)
@@ -488,4 +837,6 @@ def run_pirate_study(
         step_cap_factor=step_cap_factor, progress=progress, resume=resume, on_episode=on_episode,
         header_extra=header_extra,
     )
-    return PirateStudy({n: results[n].probability for n in points}, results, records)
+    results = by_rule[rule]
+    return PirateStudy({n: results[n].probability for n in points}, results, records, rule,
+                       by_rule if calibrate else {})

@@ -1,0 +1,175 @@
+"""The pirate study of ``examples/reproduce.py`` alone, with the calibration of every pirate rule.
+
+    python examples/pirate_study.py --quick                    # minutes: 1 seed, lstm-quick, 10/30/60
+    python examples/pirate_study.py --paper --workers 2        # reproduce.py --paper's study: 5 seeds, lstm
+
+Runs the profile's pirate study (:func:`dpp.game.experiment.run_pirate_experiment`, resumable: a
+finished study is read back, a torn one resumes) with ``calibrate=True``: every rule of
+:data:`dpp.game.pirate.PIRATE_RULES` on the same trials, each with the omniscient and blind reference
+pirates and the pirates told the true goal after a share φ of the walk.  Then applies the criterion
+of ``results/pirates/CRITERION.md`` (:mod:`dpp.game.pirate_calibration`).
+
+``DIR/`` (``--out``; default ``out/pirate-study-<profile>``):
+
+* ``pirates/``: the studies (``<method>-seed<S>.json``, ``pirates.json``), the records, the observers;
+* ``calibration.md`` / ``calibration.json``: the calibration table (every rule × method: observer-guided,
+  omniscient and blind capture with 95 % Wilson intervals, the told pirates, φ½), the criterion's
+  verdict per rule and the chosen rule, the capture table of ``--rule`` per checkpoint, and what its
+  capture tracks (correlation with the step of the last deceptive point, per method);
+* ``figures/pirate_capture.png`` (``--rule``, with the reference pirates) and
+  ``figures/pirate_calibration.png`` (the told curves of every rule).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from dpp.errors import DPPError  # noqa: E402
+
+__all__ = ["run", "main"]
+
+
+def _capture_rows(pooled: dict) -> list[str]:
+    ns = sorted({n for by in pooled.values() for n in by})
+    rows = ["| method | " + " | ".join(f"after {n}: observer / omniscient / blind" for n in ns) + " |",
+            "|---|" + "---|" * len(ns)]
+    for m, by in pooled.items():
+        cells = []
+        for n in ns:
+            o, a, b = by[n]["observer"], by[n]["omniscient"], by[n]["blind"]
+            cells.append(f"{o[0]:.2f} [{o[1]:.2f}, {o[2]:.2f}] / {a[0]:.2f} / {b[0]:.2f}")
+        rows.append(f"| {m} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def run(profile, out: Path, methods, rule: str, workers: int | None = None, quiet: bool = False) -> dict:
+    """Run (or resume) the calibrated pirate study of ``profile`` into ``out``; write its tables and figures.
+
+    Returns
+    -------
+    dict
+        ``calibration.json``'s content: ``rows``, ``choice``, ``correlation``, ``capture`` and the settings.
+    """
+    from dpp.game import figures as F
+    from dpp.game.experiment import ExperimentConfig, run_pirate_experiment
+    from dpp.game.pirate_calibration import (calibration_rows, choose_rule, format_calibration,
+                                             format_ldp_correlation, ldp_correlation, pooled_capture)
+    from dpp.scenarios import builtin_problem
+    from reproduce import _Stage, _available
+
+    t0 = time.perf_counter()
+    notes: list[str] = []
+    methods = _available(methods, notes)
+    config = ExperimentConfig(observer=profile.observer)
+    stage = _Stage(f"pirates on {profile.pirate_problem}", len(methods) * profile.pirate_seeds, quiet)
+    try:
+        pirates = run_pirate_experiment(profile.pirate_problem, methods, profile.pirate_seeds,
+                                        profile.pirate_interactions, profile.pirate_trials, out / "pirates",
+                                        config=config, rule=rule, workers=workers, cache_dir=out / "pirates",
+                                        log=stage.log, calibrate=True)
+    finally:
+        stage.close()
+    notes += [f"study {f['run']} failed: {f['error']}" for f in pirates["failed"]]
+    problem = builtin_problem(profile.pirate_problem)
+    rows = calibration_rows(pirates)
+    choice = choose_rule(rows, problem.n_goals)
+    corr = ldp_correlation(pirates, rule)
+    pooled = pooled_capture(pirates, rule)
+    trials = profile.pirate_trials * profile.pirate_seeds
+    seeds = f"seeds 0-{profile.pirate_seeds - 1}" if profile.pirate_seeds > 1 else "seed 0"
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    F.plot_pirate_capture({m: {n: v["observer"] for n, v in by.items()} for m, by in pooled.items()},
+                          figs / "pirate_capture.png", trials, title=profile.pirate_problem,
+                          note=f"rule {rule}, 1 pirate; observer {profile.observer}; {seeds} pooled",
+                          references={m: {n: {k: v[k][0] for k in ("omniscient", "blind")} for n, v in by.items()}
+                                      for m, by in pooled.items()})
+    F.plot_pirate_calibration(rows, figs / "pirate_calibration.png",
+                              title=f"{profile.pirate_problem}: capture of a pirate told G* after a share φ of the "
+                                    f"walk, per rule ({trials} trials × {len(profile.pirate_interactions)} "
+                                    f"checkpoints per method)")
+    check = pirates.get("observer_checks") or {}
+    text = [f"# Pirate rules on {profile.pirate_problem}: calibration ({profile.name} profile)", "",
+            f"Made by `python examples/pirate_study.py --{profile.name}`: methods {', '.join(methods)}; observer "
+            f"{profile.observer} ({seeds}; rational-observer check: "
+            f"{check.get('failed', '?')} of {check.get('observers', '?')} failed); "
+            f"{profile.pirate_trials} trials per seed after {', '.join(map(str, profile.pirate_interactions))} "
+            "interactions. Every rule ran on the same trials (the same walks and beliefs). Figures pooled over "
+            "the seeds and checkpoints; 95 % Wilson intervals in brackets. Criterion: `results/pirates/CRITERION.md`.",
+            "", "## Calibration (every rule × method) and the criterion", "",
+            format_calibration(rows, choice), f"## Capture under `{rule}` per checkpoint "
+            f"({trials} trials each: observer-guided [95 % Wilson] / omniscient / blind)", ""]
+    text += _capture_rows(pooled) + ["", f"## What the capture under `{rule}` tracks", "",
+                                     "Point-biserial correlation over the trials (all seeds and checkpoints) of being "
+                                     "captured with the step of the last deceptive point (LDP) of the observer's "
+                                     "beliefs along the walk, with the steps after it and with the walk's moves; "
+                                     "95 % bootstrap intervals over the trials.", ""]
+    text += [format_ldp_correlation(corr)]
+    if notes:
+        text += ["", "Notes:", ""] + [f"* {n}" for n in notes]
+    (out / "calibration.md").write_text("\n".join(text).rstrip() + "\n")
+    info = {"profile": profile.name, "problem": profile.pirate_problem, "methods": methods, "rule": rule,
+            "seeds": profile.pirate_seeds, "interactions": list(profile.pirate_interactions),
+            "trials": profile.pirate_trials, "observer": profile.observer, "rows": rows, "choice": choice,
+            "correlation": corr, "capture": {m: {str(n): v for n, v in by.items()} for m, by in pooled.items()},
+            "notes": notes, "wall_s": time.perf_counter() - t0}
+    (out / "calibration.json").write_text(json.dumps(info, indent=1, default=str) + "\n")
+    return info
+
+
+def main(argv=None) -> int:
+    from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES
+    from reproduce import PAPER, QUICK
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_true", help="1 seed, lstm-quick, 10/30/60 interactions (the default)")
+    mode.add_argument("--paper", action="store_true", help="reproduce.py --paper's study: 5 seeds, lstm, 50/200/400")
+    parser.add_argument("--out", metavar="DIR", help="output folder (created; its parent must exist)")
+    parser.add_argument("--methods", metavar="M,M", help="methods (default: the profile's; unknown ones left out)")
+    parser.add_argument("--rule", default=DEFAULT_PIRATE_RULE,
+                        help=f"the rule of the capture table and figure (default {DEFAULT_PIRATE_RULE}; every rule is "
+                             "calibrated anyway)")
+    parser.add_argument("--seeds", type=int, metavar="N", help="seeds 0 .. N-1 (default: the profile's)")
+    parser.add_argument("--workers", type=int, metavar="W", help="local worker processes (default: the cores; 0: inline)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
+    args = parser.parse_args(argv)
+    from dataclasses import replace
+
+    profile = PAPER if args.paper else QUICK
+    try:
+        from dpp.cli.common import output_dir
+
+        if args.rule not in PIRATE_RULES:
+            raise DPPError(f"unknown --rule {args.rule!r}; choose one of {', '.join(PIRATE_RULES)}")
+        if args.seeds is not None:
+            if args.seeds < 1:
+                raise DPPError(f"--seeds must be at least 1, got {args.seeds}")
+            profile = replace(profile, pirate_seeds=args.seeds)
+        methods = (tuple(m.strip() for m in args.methods.split(",") if m.strip()) if args.methods
+                   else profile.methods)
+        if args.out is None:
+            output_dir("out", "--out")
+        out = output_dir(args.out or f"out/pirate-study-{profile.name}", "--out")
+        import torch
+
+        torch.set_num_threads(1)
+        info = run(profile, out, methods, args.rule, args.workers, args.quiet)
+    except DPPError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{out / 'calibration.md'}: {info['choice']['reason']} ({info['wall_s']:.0f} s)")
+    for n in info["notes"]:
+        print(f"note: {n}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
