@@ -49,7 +49,8 @@ def _capture_rows(pooled: dict) -> list[str]:
     return rows
 
 
-def run(profile, out: Path, methods, rule: str, workers: int | None = None, quiet: bool = False) -> dict:
+def run(profile, out: Path, methods, rule: str, workers: int | None = None, quiet: bool = False,
+        cache_dir=None) -> dict:
     """Run (or resume) the calibrated pirate study of ``profile`` into ``out``; write its tables and figures.
 
     Returns
@@ -72,7 +73,8 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
     try:
         pirates = run_pirate_experiment(profile.pirate_problem, methods, profile.pirate_seeds,
                                         profile.pirate_interactions, profile.pirate_trials, out / "pirates",
-                                        config=config, rule=rule, workers=workers, cache_dir=out / "pirates",
+                                        config=config, rule=rule, workers=workers,
+                                        cache_dir=Path(cache_dir) if cache_dir else out / "pirates",
                                         log=stage.log, calibrate=True)
     finally:
         stage.close()
@@ -138,6 +140,9 @@ def main(argv=None) -> int:
                         help=f"the rule of the capture table and figure (default {DEFAULT_PIRATE_RULE}; every rule is "
                              "calibrated anyway)")
     parser.add_argument("--seeds", type=int, metavar="N", help="seeds 0 .. N-1 (default: the profile's)")
+    parser.add_argument("--interactions", metavar="N,N", help="checkpoints (default: the profile's; 0: before any)")
+    parser.add_argument("--trials", type=int, metavar="T", help="trials per checkpoint and seed (default: the profile's)")
+    parser.add_argument("--cache-dir", metavar="DIR", help="where the pretrained observers live (default DIR/pirates)")
     parser.add_argument("--workers", type=int, metavar="W", help="local worker processes (default: the cores; 0: inline)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
     args = parser.parse_args(argv)
@@ -153,6 +158,17 @@ def main(argv=None) -> int:
             if args.seeds < 1:
                 raise DPPError(f"--seeds must be at least 1, got {args.seeds}")
             profile = replace(profile, pirate_seeds=args.seeds)
+        if args.interactions is not None:
+            from reproduce import _ints
+
+            points = _ints(args.interactions, "--interactions")
+            if not points:
+                raise DPPError("--interactions lists no checkpoint")
+            profile = replace(profile, pirate_interactions=points)
+        if args.trials is not None:
+            if args.trials < 1:
+                raise DPPError(f"--trials must be at least 1, got {args.trials}")
+            profile = replace(profile, pirate_trials=args.trials)
         methods = (tuple(m.strip() for m in args.methods.split(",") if m.strip()) if args.methods
                    else profile.methods)
         if args.out is None:
@@ -161,7 +177,7 @@ def main(argv=None) -> int:
         import torch
 
         torch.set_num_threads(1)
-        info = run(profile, out, methods, args.rule, args.workers, args.quiet)
+        info = run(profile, out, methods, args.rule, args.workers, args.quiet, args.cache_dir)
     except DPPError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -18,6 +18,9 @@ candidate goal as the true goal), at every prefix of every trajectory:
                       deceptive ones, the paths RDPP puts in front of it; every kind must reach
                       ``min_kind_argmax_agreement``;
 ``tv_distance``       mean total-variation distance ½ Σ_g |P_learned − P_cost| over the prefixes;
+``true_goal_rank_agreement``
+                      share of prefixes where the true goal holds the same rank among the goals in both
+                      posteriors (tied cost-based values: any of their ranks counts);
 
 Every trajectory weighs the same: a prefix of a T-step trajectory has weight 1 / (T + 1) in the
 means and in the (weighted) rank correlations, so that a long, looping path (DEAM's can run to
@@ -26,8 +29,27 @@ Spearman ρ and Kendall τ-b (:func:`weighted_spearman`, :func:`weighted_kendall
 ``ece``               expected calibration error of the learned observer's top-goal confidence on
                       held-out honest trajectories (every prefix; 10 equal-width bins).
 
-:class:`RationalThresholds` decide pass or fail; :class:`RationalReport` holds the figures, the per-kind
-breakdown, the held-out accuracy table and a readable :meth:`~RationalReport.summary`.
+The reference's temperature
+---------------------------
+A cost-based observer has a temperature that nothing in the problem fixes (AM's β = 1 per cost unit).
+On a map with large obstacles a β = 1 posterior is sharp enough; on an open map, where every route to
+a goal is nearly straight and the Q-differences stay small, it stays far more uncertain than the
+evidence warrants: on ``open-49`` (``tests/test_rational_checks.py``) the cost-based observer itself
+predicts the held-out honest paths' goals best at β ≈ 3-4, not 1, and a learned observer that is
+calibrated and more accurate than it failed the β-dependent figures (entropy Spearman 0.48, TV 0.32).
+So the figures that depend on the temperature, ``entropy_spearman``, ``entropy_kendall`` and
+``tv_distance``, compare the learned observer with the reference *tempered* to it
+(:func:`tempered`: ``P_β ∝ P_ref^β``, which for AM's observer under a uniform prior is AM's observer
+at rationality β): ``β`` (:func:`fit_temperature`) maximises the likelihood of the learned observer's
+predictions (its posteriors as soft labels) under ``P_β`` on the held-out honest paths, a
+one-dimensional maximum-likelihood fit.  The figures at the reference's own temperature stay in the
+report (``unfitted``), with ``beta_label``: the β at which the reference best predicts the held-out
+true goals (how sharp the evidence on this map is).  The temperature-free figures (argmax agreement,
+the true goal's rank, ECE) need no fit.  ``fit_temperature=False`` gives the unfitted check.
+
+:class:`RationalThresholds` decide pass or fail (each threshold's reason in its docstring);
+:class:`RationalReport` holds the figures, the per-kind breakdown, the held-out accuracy table and a
+readable :meth:`~RationalReport.summary`.
 """
 
 from __future__ import annotations
@@ -44,10 +66,14 @@ from dpp.trajectory import Trajectory
 from planners.am import am_path
 from planners.honest import honest_path
 
-from .base import entropy_bits, tied_maxima
+from .base import TIE_RTOL, entropy_bits, tied_maxima
 
 __all__ = [
     "SUITE_KINDS",
+    "BETA_BOUNDS",
+    "tempered",
+    "fit_temperature",
+    "true_goal_rank_agreement",
     "RationalThresholds",
     "RationalReport",
     "trajectory_suite",
@@ -59,26 +85,48 @@ __all__ = [
 
 #: Trajectory kinds of the default suite (DEAM and ds1–ds4 when their planners are importable).
 SUITE_KINDS: tuple[str, ...] = ("honest", "noisy", "am", "deam", "ds1", "ds2", "ds3", "ds4")
+#: The range of the fitted temperature β (a fit at a bound is reported as such: ``beta_at_bound``).
+BETA_BOUNDS: tuple[float, float] = (1e-2, 1e2)
 
 
 @dataclass(frozen=True)
 class RationalThresholds:
-    """Pass/fail thresholds of the rational-observer checks.
+    """Pass/fail thresholds of the rational-observer checks, and why each lies where it does.
+
+    Measured in ``results/observer-check/`` on the open map ``open-49`` and on the benchmark problems
+    (default ``lstm`` observers, seed 0) beside two negative controls: the same network trained on
+    permuted goal labels, and a constant observer (uniform posterior).
 
     Parameters
     ----------
     min_argmax_agreement : float
-        Over the whole suite.
+        Over the whole suite.  0.7: the learned observers agree on 0.85-0.97 of the prefixes, the
+        shuffled-label control on about 0.3 and a uniform one on 1/|G| plus the ties; 0.7 leaves a
+        margin below the weakest sound observer and far above chance.
     min_kind_argmax_agreement : float
-        For every suite kind alone (``argmax_agreement_by_kind``).
+        For every suite kind alone (``argmax_agreement_by_kind``).  0.6: the deceptive kinds (AM,
+        DEAM, ds1-ds4) are ambiguous for long stretches by design, where two observers may name
+        different tied goals; the weakest sound kind is 0.7-0.8, a control's far lower.
+    min_true_goal_rank_agreement : float
+        0.5: the true goal's rank agrees on most prefixes of sound observers (0.7-0.9); with five
+        goals an observer that ranks at random agrees on about 1/|G| of them.
     min_entropy_spearman : float
+        Against the tempered reference.  0.5: sound observers reach 0.7-0.95; the controls are near 0
+        (a uniform posterior has constant entropy: 0 by definition).
     min_entropy_kendall : float
+        0.35: Kendall's τ is about two thirds of Spearman's ρ for monotone relations with noise
+        (τ ≈ (2/π) arcsin ρ for normal scores), so the same bar as ρ ≥ 0.5.
     max_tv_distance : float
+        Against the tempered reference.  0.3: sound observers lie at 0.1-0.25 after the fit; the
+        shuffled control at 0.5 and more.
     max_ece : float
+        0.15: sound observers are calibrated to 0.02-0.06 on the held-out honest paths, AM's own
+        observer to 0.03-0.15 depending on the map; the bar rejects a confidently wrong observer.
     """
 
     min_argmax_agreement: float = 0.7
     min_kind_argmax_agreement: float = 0.6
+    min_true_goal_rank_agreement: float = 0.5
     min_entropy_spearman: float = 0.5
     min_entropy_kendall: float = 0.35
     max_tv_distance: float = 0.3
@@ -94,6 +142,25 @@ class RationalReport:
     argmax_agreement, entropy_spearman, entropy_kendall, tv_distance, ece : float
     argmax_agreement_by_kind : dict
         ``{kind: agreement}`` over the prefixes of that suite kind alone (also in ``by_kind``).
+    true_goal_rank_agreement : float
+        Share of prefixes where the true goal has the same rank in both posteriors.
+    beta : float or None
+        The reference's fitted temperature: the β at which it best predicts the true goals of the
+        held-out paths (:func:`fit_temperature`); ``entropy_spearman``, ``entropy_kendall`` and
+        ``tv_distance`` are against the reference tempered by it.  None: not fitted (``fit_beta=False``).
+    beta_at_bound : bool
+        The fit hit :data:`BETA_BOUNDS`.
+    beta_to_learned : float
+        For context: the β that fits the reference to the learned observer's posteriors themselves
+        (soft labels).  Far from ``beta`` when the two are confident in different places rather than
+        to different degrees (the cross-entropy fit flattens the reference wherever it is sure and
+        the learned observer hedges).
+    unfitted : dict
+        ``entropy_spearman``, ``entropy_kendall``, ``tv_distance`` against the reference at its own
+        temperature, their ``checks`` and ``passed`` (the check as it was before the fit).
+    log_loss : dict
+        Mean per-prefix negative log-likelihood (nats) of the held-out true goals: ``learned``,
+        ``cost_based`` (own temperature), ``cost_based_fitted`` (at ``beta``).
     ece_cost_based : float
         The reference observer's ECE on the same held-out trajectories (for context; not checked).
     accuracy : dict
@@ -127,6 +194,12 @@ class RationalReport:
     skipped: list = field(default_factory=list)
     n_heldout: int = 0
     argmax_agreement_by_kind: dict = field(default_factory=dict)
+    true_goal_rank_agreement: float = float("nan")
+    beta: float | None = None
+    beta_at_bound: bool = False
+    beta_to_learned: float | None = None
+    unfitted: dict = field(default_factory=dict)
+    log_loss: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """JSON-friendly dict (accuracy keyed by the fraction as a string, e.g. ``"0.5"``)."""
@@ -145,6 +218,8 @@ class RationalReport:
             ("argmax agreement", self.argmax_agreement, f">= {t.min_argmax_agreement}", "argmax_agreement"),
             (f"  worst kind ({self._worst_kind()})", min(self.argmax_agreement_by_kind.values(), default=float("nan")),
              f">= {t.min_kind_argmax_agreement}", "argmax_agreement_by_kind"),
+            ("true-goal rank", self.true_goal_rank_agreement, f">= {t.min_true_goal_rank_agreement}",
+             "true_goal_rank_agreement"),
             ("entropy Spearman", self.entropy_spearman, f">= {t.min_entropy_spearman}", "entropy_spearman"),
             ("entropy Kendall", self.entropy_kendall, f">= {t.min_entropy_kendall}", "entropy_kendall"),
             ("mean TV distance", self.tv_distance, f"<= {t.max_tv_distance}", "tv_distance"),
@@ -155,15 +230,26 @@ class RationalReport:
             f"{'PASSED' if self.passed else 'FAILED'}",
             f"  suite: {self.n_trajectories} trajectories, {self.n_prefixes} prefixes; held-out: {self.n_heldout}",
         ]
+        if self.beta is not None:
+            out.append(f"  reference at its maximum-likelihood temperature on the held-out goals: beta = {self.beta:.3g}"
+                       + (" (at the bound of the fit)" if self.beta_at_bound else "")
+                       + f" (fitted to the learned posteriors instead: {self.beta_to_learned:.3g})")
         for label, value, rule, key in rows:
             if key in self.checks:
-                out.append(f"  {label:<17} {value:7.3f}  ({rule})  {'ok' if self.checks[key] else 'FAIL'}")
+                own = ""
+                if self.beta is not None and key in self.unfitted.get("checks", {}):
+                    own = f"   (beta 1: {self.unfitted[key]:.3f} {'ok' if self.unfitted['checks'][key] else 'FAIL'})"
+                out.append(f"  {label:<17} {value:7.3f}  ({rule})  {'ok' if self.checks[key] else 'FAIL'}{own}")
         out.append(f"  (cost-based ECE on the same held-out trajectories: {self.ece_cost_based:.3f})")
-        out.append("  per kind:        n  agree    TV  H_learned  H_cost")
+        if self.log_loss:
+            ll = self.log_loss
+            out.append(f"  held-out log loss (nats): learned {ll['learned']:.3f}, cost-based {ll['cost_based']:.3f}, "
+                       f"at the fitted beta {ll['cost_based_fitted']:.3f}")
+        out.append("  per kind:        n  agree  rank    TV  H_learned  H_cost")
         for kind, k in self.by_kind.items():
             out.append(
-                f"    {kind:<12} {k['n']:4d}  {k['argmax_agreement']:5.2f}  {k['tv_distance']:4.2f}"
-                f"  {k['entropy_learned']:9.2f}  {k['entropy_cost']:6.2f}"
+                f"    {kind:<12} {k['n']:4d}  {k['argmax_agreement']:5.2f}  {k.get('true_goal_rank_agreement', float('nan')):4.2f}"
+                f"  {k['tv_distance']:4.2f}  {k['entropy_learned']:9.2f}  {k['entropy_cost']:6.2f}"
             )
         out.append("  held-out accuracy:  observed  learned  cost-based")
         for f, row in self.accuracy.items():
@@ -342,6 +428,86 @@ def _agreement(learned: np.ndarray, cost: np.ndarray) -> np.ndarray:
     return tied[np.arange(learned.shape[0]), learned.argmax(axis=1)]
 
 
+def tempered(posterior: np.ndarray, beta: float) -> np.ndarray:
+    """The posterior at inverse temperature ``beta``: each row ``∝ P^β``, shape as ``posterior``.
+
+    For AM's observer under a uniform prior this is exactly AM's observer at rationality β (its
+    logits are β times the Q-differences); zero probabilities stay zero, ties stay tied and the
+    ordering of the goals in every row is kept.
+    """
+    p = np.asarray(posterior, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        logits = float(beta) * np.log(p)
+    logits -= np.max(logits, axis=-1, keepdims=True)
+    e = np.exp(logits)
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+def _cross_entropy(reference: Sequence[np.ndarray], target: Sequence[np.ndarray], beta: float) -> float:
+    """Mean over the trajectories of the mean over prefixes of ``−Σ_g target · log P_β`` (nats)."""
+    total = 0.0
+    for ref, tgt in zip(reference, target):
+        with np.errstate(divide="ignore"):
+            logits = beta * np.log(np.asarray(ref, dtype=np.float64))
+        m = np.max(logits, axis=1, keepdims=True)
+        log_z = m[:, 0] + np.log(np.exp(logits - m).sum(axis=1))
+        # a goal the reference rules out (P = 0) but the target gives mass: floored at log 1e-12
+        log_p = np.maximum(logits - log_z[:, None], np.log(1e-12))
+        total += float(-(np.asarray(tgt) * log_p).sum(axis=1).mean())
+    return total / max(len(reference), 1)
+
+
+def fit_temperature(reference: Sequence[np.ndarray], target: Sequence, bounds: tuple[float, float] = BETA_BOUNDS) -> float:
+    """One-dimensional maximum-likelihood temperature of a reference observer.
+
+    Parameters
+    ----------
+    reference : sequence of (T_i + 1, G) arrays
+        The reference's posteriors after every prefix of each trajectory.
+    target : sequence of (T_i + 1, G) arrays, or of int
+        Soft labels (another observer's posteriors: the reference is fitted *to* that observer) or
+        one goal per trajectory (the true goals: the reference is fitted to the data).
+    bounds : (float, float)
+        The search range of β.
+
+    Returns
+    -------
+    float
+        β maximising the mean per-prefix log-likelihood ``Σ_g target · log P_β`` with ``P_β ∝ P^β``
+        (:func:`tempered`), every trajectory weighing the same (bounded Brent search on log β).
+    """
+    from scipy.optimize import minimize_scalar
+
+    if len(reference) == 0:
+        raise TrainingError("a temperature fit needs at least one trajectory")
+    soft = [_one_hot([ref], [tgt])[0] if np.ndim(tgt) == 0 else np.asarray(tgt, dtype=np.float64)
+            for ref, tgt in zip(reference, target)]
+    lo, hi = np.log(bounds[0]), np.log(bounds[1])
+    res = minimize_scalar(lambda lb: _cross_entropy(reference, soft, float(np.exp(lb))), bounds=(lo, hi),
+                          method="bounded", options={"xatol": 1e-7})
+    return float(np.exp(res.x))
+
+
+def true_goal_rank_agreement(learned: np.ndarray, cost: np.ndarray, goal: int) -> np.ndarray:
+    """Per row: the true goal's rank among the goals is the same in both posteriors.
+
+    Ranks count the goals strictly more probable (0: the most probable).  Values of the cost-based
+    posterior within :data:`observers.base.TIE_RTOL` of each other are tied, and any rank the tie
+    allows counts (as :func:`_agreement` does for the argmax).  Temperature-free: tempering
+    (:func:`tempered`) keeps every row's order.
+    """
+    learned = np.asarray(learned, dtype=np.float64)
+    cost = np.asarray(cost, dtype=np.float64)
+    g = int(goal)
+    rank_l = np.sum(learned > learned[:, g : g + 1], axis=1)
+    scale = np.maximum(np.abs(cost[:, g : g + 1]), 1e-300)
+    above = cost > cost[:, g : g + 1] + TIE_RTOL * scale
+    tied = np.abs(cost - cost[:, g : g + 1]) <= TIE_RTOL * scale
+    lo = above.sum(axis=1)
+    hi = lo + tied.sum(axis=1) - 1
+    return (rank_l >= lo) & (rank_l <= hi)
+
+
 def rational_check(
     observer,
     problem: Problem | None = None,
@@ -350,6 +516,7 @@ def rational_check(
     heldout=None,
     thresholds: RationalThresholds | None = None,
     seed: int = 0,
+    fit_beta: bool = True,
 ) -> RationalReport:
     """Check a learned observer against a cost-based one (see the module docstring).
 
@@ -364,10 +531,15 @@ def rational_check(
     suite : sequence of (kind, Trajectory, goal), optional
         Default :func:`trajectory_suite` ``(problem, seed=seed)``.
     heldout : TrajectorySet, optional
-        Held-out honest trajectories for ECE and accuracy: default the split recorded by pretraining
-        (``observers.pretrain.heldout_from_info``), else freshly generated ones (seed ``seed + 1``).
+        Held-out honest trajectories for ECE, accuracy and the temperature fit: default the split
+        recorded by pretraining (``observers.pretrain.heldout_from_info``), else freshly generated
+        ones (seed ``seed + 1``).
     thresholds : RationalThresholds, optional
     seed : int
+    fit_beta : bool
+        Compare the temperature-dependent figures with the reference tempered to the learned
+        observer (:func:`fit_temperature` on the held-out paths; the default), else with the
+        reference at its own temperature.
 
     Returns
     -------
@@ -393,31 +565,13 @@ def rational_check(
         suite, skipped = trajectory_suite(problem, seed=seed)
     if not suite:
         raise TrainingError("the rational-observer check needs a non-empty trajectory suite")
-    trajs = [t for _, t, _ in suite]
-    learned = observer.posteriors(trajs) if hasattr(observer, "posteriors") else [observer.posterior(t) for t in trajs]
-    ref = [cost.posterior(t) for t in trajs]
-    agree = [_agreement(a, b) for a, b in zip(learned, ref)]
-    h_l = [entropy_bits(a) for a in learned]
-    h_c = [entropy_bits(b) for b in ref]
-    tv = [0.5 * np.abs(a - b).sum(axis=1) for a, b in zip(learned, ref)]
-    hl, hc = np.concatenate(h_l), np.concatenate(h_c)
-    w = np.concatenate([np.full(a.shape[0], 1.0 / a.shape[0]) for a in learned])
-    rho = weighted_spearman(hl, hc, w)  # 0 for a constant entropy: it carries no ordering
-    tau = weighted_kendall(hl, hc, w)
 
-    def wmean(values: list[np.ndarray]) -> float:
-        return float(np.mean([v.mean() for v in values]))
-    by_kind: dict = {}
-    for kind in dict.fromkeys(k for k, _, _ in suite):
-        idx = [i for i, (k, _, _) in enumerate(suite) if k == kind]
-        by_kind[kind] = {
-            "n": len(idx),
-            "argmax_agreement": wmean([agree[i] for i in idx]),
-            "tv_distance": wmean([tv[i] for i in idx]),
-            "entropy_learned": wmean([h_l[i] for i in idx]),
-            "entropy_cost": wmean([h_c[i] for i in idx]),
-        }
-    agreement_by_kind = {kind: k["argmax_agreement"] for kind, k in by_kind.items()}
+    def posteriors(obs, trajs: list) -> list[np.ndarray]:
+        return obs.posteriors(trajs) if hasattr(obs, "posteriors") else [obs.posterior(t) for t in trajs]
+
+    trajs = [t for _, t, _ in suite]
+    learned = posteriors(observer, trajs)
+    own = [cost.posterior(t) for t in trajs]  # the reference at its own temperature
     if heldout is None and hasattr(observer, "info"):
         heldout = heldout_from_info(observer)
     if heldout is None:
@@ -425,24 +579,74 @@ def rational_check(
             problem, DataConfig(n_honest=6, n_noisy=6, n_varied=8, heldout_fraction=0.5, seed=seed + 1)
         )
     h_trajs = list(heldout.trajectories)
-    h_learned = observer.posteriors(h_trajs) if hasattr(observer, "posteriors") else [observer.posterior(t) for t in h_trajs]
+    h_learned = posteriors(observer, h_trajs)
     h_cost = [cost.posterior(t) for t in h_trajs]
+    # the reference at its maximum-likelihood temperature on the held-out paths' goals: the same data
+    # the learned observer was fitted and calibrated on, and a β the observer under test cannot move
+    beta_label = fit_temperature(h_cost, list(heldout.labels))
+    beta = beta_label if fit_beta else None
+    beta_to_learned = fit_temperature(h_cost, h_learned)
+    ref = [tempered(b, beta) for b in own] if fit_beta else own
+    # temperature-free: tempering keeps every row's order
+    agree = [_agreement(a, b) for a, b in zip(learned, own)]
+    rank = [true_goal_rank_agreement(a, b, g) for a, b, (_, _, g) in zip(learned, own, suite)]
+    h_l = [entropy_bits(a) for a in learned]
+    hl = np.concatenate(h_l)
+    w = np.concatenate([np.full(a.shape[0], 1.0 / a.shape[0]) for a in learned])
+
+    def wmean(values: list[np.ndarray]) -> float:
+        return float(np.mean([v.mean() for v in values]))
+
+    def against(reference: list[np.ndarray]) -> tuple[dict, list, list]:
+        """The temperature-dependent figures against ``reference``."""
+        h_c = [entropy_bits(b) for b in reference]
+        tv = [0.5 * np.abs(a - b).sum(axis=1) for a, b in zip(learned, reference)]
+        hc = np.concatenate(h_c)
+        # 0 for a constant entropy: it carries no ordering
+        return ({"entropy_spearman": weighted_spearman(hl, hc, w), "entropy_kendall": weighted_kendall(hl, hc, w),
+                 "tv_distance": wmean(tv)}, h_c, tv)
+
+    fitted, h_c, tv = against(ref)
+    unfitted, h_c_own, tv_own = against(own) if fit_beta else (dict(fitted), h_c, tv)
+    by_kind: dict = {}
+    for kind in dict.fromkeys(k for k, _, _ in suite):
+        idx = [i for i, (k, _, _) in enumerate(suite) if k == kind]
+        by_kind[kind] = {
+            "n": len(idx),
+            "argmax_agreement": wmean([agree[i] for i in idx]),
+            "true_goal_rank_agreement": wmean([rank[i] for i in idx]),
+            "tv_distance": wmean([tv[i] for i in idx]),
+            "entropy_learned": wmean([h_l[i] for i in idx]),
+            "entropy_cost": wmean([h_c[i] for i in idx]),
+            "tv_distance_unfitted": wmean([tv_own[i] for i in idx]),
+            "entropy_cost_unfitted": wmean([h_c_own[i] for i in idx]),
+        }
+    agreement_by_kind = {kind: k["argmax_agreement"] for kind, k in by_kind.items()}
     acc_l = accuracy_at_fractions(h_learned, heldout.labels)
     acc_c = accuracy_at_fractions(h_cost, heldout.labels)
+    labels = list(heldout.labels)
+    log_loss = {"learned": _cross_entropy(h_learned, _one_hot(h_learned, labels), 1.0),
+                "cost_based": _cross_entropy(h_cost, _one_hot(h_cost, labels), 1.0),
+                "cost_based_fitted": _cross_entropy(h_cost, _one_hot(h_cost, labels), beta_label)}
     figures = {
         "argmax_agreement": wmean(agree),
-        "entropy_spearman": rho,
-        "entropy_kendall": tau,
-        "tv_distance": wmean(tv),
+        "true_goal_rank_agreement": wmean(rank),
+        **fitted,
         "ece": expected_calibration_error(h_learned, heldout.labels),
     }
     checks = {
         "argmax_agreement": figures["argmax_agreement"] >= th.min_argmax_agreement,
         "argmax_agreement_by_kind": all(v >= th.min_kind_argmax_agreement for v in agreement_by_kind.values()),
+        "true_goal_rank_agreement": figures["true_goal_rank_agreement"] >= th.min_true_goal_rank_agreement,
         "entropy_spearman": figures["entropy_spearman"] >= th.min_entropy_spearman,
         "entropy_kendall": figures["entropy_kendall"] >= th.min_entropy_kendall,
         "tv_distance": figures["tv_distance"] <= th.max_tv_distance,
         "ece": figures["ece"] <= th.max_ece,
+    }
+    unfitted_checks = {
+        "entropy_spearman": unfitted["entropy_spearman"] >= th.min_entropy_spearman,
+        "entropy_kendall": unfitted["entropy_kendall"] >= th.min_entropy_kendall,
+        "tv_distance": unfitted["tv_distance"] <= th.max_tv_distance,
     }
     return RationalReport(
         problem=problem.name or repr(problem),
@@ -459,5 +663,19 @@ def rational_check(
         skipped=skipped,
         n_heldout=len(h_trajs),
         argmax_agreement_by_kind=agreement_by_kind,
+        beta=beta,
+        beta_at_bound=beta is not None and not BETA_BOUNDS[0] * 1.01 < beta < BETA_BOUNDS[1] / 1.01,
+        beta_to_learned=beta_to_learned,
+        unfitted={**unfitted, "checks": unfitted_checks, "passed": all({**checks, **unfitted_checks}.values())},
+        log_loss=log_loss,
         **figures,
     )
+
+
+def _one_hot(posteriors: Sequence[np.ndarray], labels: Sequence[int]) -> list[np.ndarray]:
+    out = []
+    for p, g in zip(posteriors, labels):
+        one = np.zeros(np.shape(p))
+        one[:, int(g)] = 1.0
+        out.append(one)
+    return out

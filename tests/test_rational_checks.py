@@ -17,8 +17,11 @@ from observers.rational import (
     RationalThresholds,
     _agreement,
     expected_calibration_error,
+    fit_temperature,
     rational_check,
+    tempered,
     trajectory_suite,
+    true_goal_rank_agreement,
     weighted_kendall,
     weighted_spearman,
 )
@@ -110,13 +113,78 @@ def test_suite_holds_every_kind_for_every_goal(problem, suite):
     assert not [s for s in skipped if "not importable" not in s]
 
 
+def test_tempering_is_ams_rationality_and_the_fit_recovers_it(problem, suite):
+    trajs = [t for _, t, _ in suite[0][::7]]
+    one = [AMObserver(problem).posterior(t) for t in trajs]
+    three = [AMObserver(problem, beta=3.0).posterior(t) for t in trajs]
+    for a, b in zip(one, three):  # uniform prior: P^β normalised is AM's observer at rationality β
+        np.testing.assert_allclose(tempered(a, 3.0), b, atol=1e-12)
+    assert fit_temperature(one, three) == pytest.approx(3.0, rel=1e-3)
+    assert fit_temperature(one, one) == pytest.approx(1.0, rel=1e-3)  # KL(P || P_β) is 0 at β = 1 only
+
+
+def test_the_label_fit_maximises_the_likelihood():
+    # oracle: the log-likelihood on a fine grid of β, computed with scipy's log_softmax
+    from scipy.special import log_softmax
+
+    rng = np.random.default_rng(3)
+    refs = [np.exp(log_softmax(rng.normal(0, 1, (n, 4)), axis=1)) for n in (5, 9, 14)]
+    labels = [0, 2, 1]
+    beta = fit_temperature(refs, labels)
+
+    def loglik(b):
+        return np.mean([log_softmax(b * np.log(r), axis=1)[:, g].mean() for r, g in zip(refs, labels)])
+
+    grid = np.exp(np.linspace(np.log(0.01), np.log(100), 4001))
+    best = grid[np.argmax([loglik(b) for b in grid])]
+    assert beta == pytest.approx(best, rel=5e-3)
+    assert loglik(beta) >= loglik(best) - 1e-9
+
+
+def test_true_goal_rank_agreement_by_hand():
+    cost = np.array([[0.5, 0.3, 0.2], [0.4, 0.4, 0.2], [0.2, 0.3, 0.5], [0.6, 0.3, 0.1]])
+    learned = np.array([[0.2, 0.7, 0.1], [0.6, 0.3, 0.1], [0.5, 0.3, 0.2], [0.1, 0.8, 0.1]])
+    # true goal 1: cost ranks 1, {0, 1} (tied with goal 0), 1, 1; learned ranks 0, 1, 1, 0
+    assert true_goal_rank_agreement(learned, cost, 1).tolist() == [False, True, True, False]
+    # tempering keeps the order: the same with the reference at β = 5
+    np.testing.assert_array_equal(true_goal_rank_agreement(learned, tempered(cost, 5.0), 1),
+                                  true_goal_rank_agreement(learned, cost, 1))
+
+
+def test_the_reference_is_tempered_to_the_held_out_goals_not_to_the_observer(problem, suite, data):
+    """β is the reference's maximum-likelihood temperature on the held-out goals: the same for every
+    observer under test (a flat observer cannot flatten its reference), the figures at AM's own β = 1
+    stay in ``unfitted``, and the temperature-free figures do not depend on the fit."""
+    held = data[1]
+    beta = fit_temperature([AMObserver(problem).posterior(t) for t in held.trajectories], list(held.labels))
+    for obs in (AMObserver(problem, beta=6.0), AMObserver(problem, beta=0.2)):
+        rep = rational_check(obs, problem, cost_observer=AMObserver(problem), suite=suite[0], heldout=held)
+        assert rep.beta == pytest.approx(beta) and not rep.beta_at_bound
+        assert rep.argmax_agreement == 1.0 and rep.true_goal_rank_agreement == 1.0  # a tempered AM observer
+        own = rational_check(obs, problem, cost_observer=AMObserver(problem), suite=suite[0], heldout=held,
+                             fit_beta=False)
+        assert own.beta is None and own.tv_distance == pytest.approx(rep.unfitted["tv_distance"])
+        assert own.argmax_agreement == rep.argmax_agreement and own.ece == rep.ece
+        assert own.true_goal_rank_agreement == rep.true_goal_rank_agreement
+        assert rep.log_loss["cost_based_fitted"] <= rep.log_loss["cost_based"] + 1e-12
+    # the observer at exactly the fitted β: identical to the tempered reference
+    same = rational_check(AMObserver(problem, beta=beta), problem, cost_observer=AMObserver(problem), suite=suite[0],
+                          heldout=held)
+    assert same.tv_distance == pytest.approx(0.0, abs=1e-9) and same.passed
+    assert same.beta_to_learned == pytest.approx(beta, rel=1e-3)  # fitted to it, the reference finds it too
+    assert f"beta = {beta:.3g}" in same.summary()
+
+
 # -- the checks can pass and fail -----------------------------------------------------------------
 def test_a_cost_based_observer_passes_against_itself(problem, suite):
     am = AMObserver(problem)
-    rep = rational_check(am, problem, cost_observer=AMObserver(problem), suite=suite[0])
+    rep = rational_check(am, problem, cost_observer=AMObserver(problem), suite=suite[0], fit_beta=False)
     assert rep.argmax_agreement == 1.0 and rep.tv_distance == pytest.approx(0.0, abs=1e-12)
+    assert rep.true_goal_rank_agreement == 1.0
     assert rep.entropy_spearman == pytest.approx(1.0) and rep.entropy_kendall == pytest.approx(1.0)
     assert rep.passed
+    # against its own tempered self (β fitted to the held-out goals) it passes too
+    assert rational_check(am, problem, cost_observer=AMObserver(problem), suite=suite[0]).passed
 
 
 def test_learned_observer_passes_against_am(problem, learned, suite):
