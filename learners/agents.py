@@ -1,28 +1,35 @@
-"""The learned RDPP agents: the naive adapter (baseline 4 of the paper) and DeMP.
+"""The learned RDPP agents: the naive adapter (baseline 4 of the paper) and the frozen control; the
+shared SAC machinery of them and of DeMP (``learners.demp``).
 
-Both are agents of the RDPP protocol (``plan(problem, rng) -> Trajectory`` and ``feedback(fb)``), on
+All are agents of the RDPP protocol (``plan(problem, rng) -> Trajectory`` and ``feedback(fb)``), on
 one discrete SAC (``learners.sac``) initialised as a pretrained DPP agent (``learners.imitation``:
 behaviour cloning of AM, critic warm start).  They differ only in how the actor's parameters move.
 
-After every episode, both
-1. fill in the episode's rewards (``imitation.episode_rewards``: ``−c/C*`` per move; on arrival
-   ``r(G*) + (1 − P(G*|ζ)) r(G*) − λ KL(O(ζ) ‖ Unif(G))`` from the observer's prediction they were given)
-   and append its transitions to the replay buffer;
-2. take ``critic_updates`` ordinary SAC steps of the twin critics and the temperature on replay batches
-   (Adam; Polyak targets).  These are outside DeMP's meta-graph: the critics and the temperature are
-   the "environment" of the actor's losses, which see ``min_i Q_i`` of that moment as constants;
-3. take the episode-level actor step ``θ(k+1) = θ(k) − α ∇_θ L(k)(θ(k))`` (``inner_steps`` plain
-   gradient steps), ``L(k)`` being the SAC actor loss on the states where the policy chose the move in
-   that episode (the honest planner's finishing moves are in the buffer but not in ``L(k)``).
+After every episode, a learning agent
+1. fills in the episode's rewards (``imitation.episode_rewards``: ``−c/C*`` per move; on arrival
+   ``r(G*) + (1 − P(G*|ζ)) r(G*) − λ KL(O(ζ) ‖ Unif(G))`` from the observer's prediction it was given)
+   and appends its transitions, with the soft Monte-Carlo return each earned, to the replay buffer;
+2. takes ``critic_updates`` ordinary SAC steps of the twin critics and the temperature on replay batches
+   (Adam; Polyak targets; the target optionally mixed with the Monte-Carlo return, ``mc_mix``).  These
+   are outside DeMP's meta-graph: the critics and the temperature are the "environment" of the actor's
+   losses, which see ``min_i Q_i`` of that moment as constants;
+3. takes the episode-level actor step ``θ(k+1) = θ(k) − α ∇_θ L(k)(θ(k))`` (``inner_steps`` steps of a
+   functional optimiser, ``learners.meta``: plain SGD as the paper's equation, or Adam), ``L(k)`` the SAC
+   actor loss on the states where the policy chose the move in that episode (``actor_data="episode"``,
+   the paper; the honest planner's finishing moves are in the buffer but not in ``L(k)``) or on fresh
+   replay batches (``actor_data="replay"``, standard SAC practice).
 
-:class:`NaiveAgent` keeps θ(k+1) and goes on: episode-level updates only.  :class:`DeMPAgent` computes
-θ(k+1) functionally with ``create_graph=True`` and, after every M episodes, takes the meta-level step
-``θ(0) ← θ(0) − β ∇_{θ(0)} L(M)(θ(M)(θ(0)))``, ``L(M)`` the actor loss at θ(M) on all the block's
-policy states with the critics of that moment; the next block starts from the new θ(0), so the
-episode-level adaptations of a block are used for acting in the block and then discarded (paper,
-Algorithm 1).  With ``first_order=True`` the inner gradients are detached (the Hessian terms dropped).
-In the second-order variant every meta-update also measures the cosine and the norm ratio between the
-second-order and the first-order meta-gradient (``meta_log``; the next trajectory's ``info``).
+:class:`NaiveAgent` keeps θ(k+1) and goes on: episode-level updates only.  :class:`FrozenAgent` is the
+control every learner is measured against: the same imitation-initialised policy (same seed, same
+θ(0)), sampled, never updated.  :class:`learners.demp.DeMPAgent` adds the meta-level update.
+
+Learning diagnostics (``learners.diagnostics``) go into every episode's record (``info``): of the
+policy that walked the episode, over the states it visited, the mean KL and total variation from the
+run's initial policy (``kl_init``, ``tv_init``) and from the previous episode's (``kl_prev``,
+``tv_prev``), the parameter distances (``theta_dist_init``, ``theta_dist_prev``); of the update after
+it, the actor loss before and after (``actor_loss``, ``actor_loss_after``), the temperature
+(``temperature``), the episode's soft return (``return``) and the critics' explained variance of the
+returns the episode earned, measured before they trained on it (``critic_ev``).
 
 The agent never reads the observer: it is built from the problem alone, and :func:`read_feedback`
 takes exactly the protocol's six feedback fields, copies the prediction into a NumPy array (so no
@@ -49,19 +56,19 @@ from dpp.trajectory import Trajectory
 from observers.lstm import plain_rng_state, restore_rng_state, save_atomically
 
 from .buffer import ReplayBuffer
-from .config import LearnerConfig
+from .config import LearnerConfig, profile_config
+from .diagnostics import explained_variance, parameter_distance, policy_divergence
 from .features import FeatureCache, n_features
-from .imitation import behaviour_cloning, episode_rewards, fidelity, imitation_data, random_starts, warm_start_critics
-from .meta import adapt, alignment, leaf_copy
+from .imitation import behaviour_cloning, episode_rewards, fidelity, imitation_data, random_starts, soft_returns, warm_start_critics
+from .meta import adapt_sequence, detach_state, leaf_copy, make_optimizer
 from .networks import NumpyPolicy
 from .rollout import Episode, rollout
-from .sac import ActorBatch, SACLearner, check_finite
+from .sac import ActorBatch, SACLearner
 
-__all__ = ["FeedbackView", "read_feedback", "SACAgent", "NaiveAgent", "DeMPAgent", "AGENT_FILE_FORMAT", "load_agent",
-           "make_naive", "make_demp", "make_demp_fo"]
+__all__ = ["FeedbackView", "read_feedback", "SACAgent", "NaiveAgent", "FrozenAgent", "AGENT_FILE_FORMAT", "learner_config"]
 
 #: Format tag of saved agent files.
-AGENT_FILE_FORMAT = "dpp-learner/1"
+AGENT_FILE_FORMAT = "dpp-learner/2"
 
 _FEEDBACK_FIELDS = ("episode", "problem", "trajectory", "alpha", "prefix_steps", "prediction")
 _OBSERVER_LIKE = ("observer", "phi", "observer_params", "net", "model")
@@ -123,6 +130,15 @@ def _problem_key(problem: Problem) -> dict:
     }
 
 
+def learner_config(profile: str = "paper", **overrides) -> LearnerConfig:
+    """The :class:`LearnerConfig` of a named profile (``learners.config.PROFILES``) changed by ``overrides``."""
+    return profile_config(profile).replace(**overrides)
+
+
+#: Every agent class by name (filled by subclassing), for loading a file of any of them.
+_AGENT_CLASSES: dict[str, type] = {}
+
+
 class SACAgent:
     """The shared machinery of the learned agents (module docstring); subclasses define
     :meth:`_actor_update`.
@@ -133,7 +149,8 @@ class SACAgent:
         The map, the candidate goals and the start of the protocol (episodes may change the true goal).
     config : LearnerConfig, optional
     seed : int
-        Seeds the networks, the imitation data, the warm start and the replay sampling.
+        Seeds the networks, the imitation data, the warm start and the replay sampling.  Agents of any
+        class built with the same seed and the same cloning settings start from the same θ(0).
     pretrain : bool
         Run the behaviour cloning and the critic warm start now (False: untrained, e.g. before :meth:`load`).
 
@@ -141,6 +158,8 @@ class SACAgent:
     ----------
     learner : SACLearner
     buffer : ReplayBuffer
+    theta_init : dict of Tensor
+        The actor's parameters at the start of the run (after the imitation), the reference of ``kl_init``.
     pretrain_report : dict
         Behaviour-cloning loss, fidelity figures (``imitation.fidelity``), warm-start loss, seconds.
         The fidelity figures also go into the first episode's trajectory ``info`` (``bc_*`` keys), so
@@ -151,7 +170,13 @@ class SACAgent:
         One entry per meta-update (DeMP).
     """
 
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        _AGENT_CLASSES[cls.__name__] = cls
+
     name = "sac"
+    #: Whether the agent trains (the frozen control does not: no critic or actor updates at all).
+    learns = True
 
     def __init__(self, problem: Problem, config: LearnerConfig | None = None, seed: int = 0, pretrain: bool = True) -> None:
         self.problem = problem
@@ -163,17 +188,22 @@ class SACAgent:
         c = self.config
         self.n_features = n_features(problem.n_goals)
         self.learner = SACLearner(self.n_features, c.hidden, int(init_s.generate_state(1)[0]), c.critic_lr, c.temperature_lr,
-                                  c.init_temperature, c.target_entropy, c.gamma, c.polyak)
+                                  c.init_temperature, c.target_entropy, c.gamma, c.polyak, mc_mix=c.mc_mix)
         self.buffer = ReplayBuffer(c.buffer_size, self.n_features)
+        self.optimizer = make_optimizer(c.actor_optimizer, c.alpha)
+        self._opt_state: dict | None = None  # the actor optimiser's state (Adam moments), kept across episodes
         self._rng = np.random.default_rng(replay_s)
         self._pending: Episode | None = None
         self._last_info: dict = {}
+        self._update_info: dict = {}
         self.episodes = 0
         self.timings: dict[str, float] = defaultdict(float)
         self.meta_log: list[dict] = []
         self.pretrain_report: dict = {}
         if pretrain:
             self._pretrain(np.random.default_rng(data_s), np.random.default_rng(warm_s), np.random.default_rng(held_s))
+        self.theta_init = {k: v.detach().clone() for k, v in self.learner.theta.items()}
+        self._theta_prev = self.theta_init  # the parameters that walked the previous episode
         self._policy = NumpyPolicy(self.learner.theta)
 
     # -- pretraining -------------------------------------------------------------------------------
@@ -210,9 +240,15 @@ class SACAgent:
         ep = rollout(self.features.for_problem(problem), self._policy, rng, self.config.budget)
         self.timings["rollout_s"] += time.perf_counter() - t0
         self._pending = ep
+        theta = self.learner.theta
+        kl0, tv0 = policy_divergence(self.learner, theta, self.theta_init, ep.states[:-1], ep.masks[:-1])
+        kl1, tv1 = policy_divergence(self.learner, theta, self._theta_prev, ep.states[:-1], ep.masks[:-1])
         info = {"policy_steps": ep.policy_steps, "planner_steps": ep.planner_steps,
                 "planner_from": ep.policy_steps if ep.planner_steps else -1,
-                "temperature": self.learner.alpha, **self._last_info}
+                "temperature": self.learner.alpha, "kl_init": kl0, "tv_init": tv0, "kl_prev": kl1, "tv_prev": tv1,
+                "theta_dist_init": parameter_distance(theta, self.theta_init),
+                "theta_dist_prev": parameter_distance(theta, self._theta_prev), **self._last_info}
+        self._theta_prev = {k: v.detach().clone() for k, v in theta.items()}
         self._last_info = {}
         if self.episodes == 0 and self.pretrain_report:  # the imitation figures, once, in the first record
             fid = self.pretrain_report["fidelity"]
@@ -232,31 +268,63 @@ class SACAgent:
         self._pending = None
         c = self.config
         rewards = episode_rewards(ep, view.prediction, view.true_goal, c.lam, c.arrival_reward)
-        dones = np.zeros(ep.n_steps)
-        dones[-1] = 1.0
-        self.buffer.add(ep.states[:-1], ep.actions, rewards, ep.states[1:], dones, ep.masks[:-1], ep.masks[1:])
-        t0 = time.perf_counter()
-        self.learner.update_critics(self.buffer, c.critic_updates, c.batch_size, self._rng)
-        t1 = time.perf_counter()
-        self.timings["critic_s"] += t1 - t0
-        k = ep.policy_steps
-        batch = self.learner.actor_batch(torch.from_numpy(ep.states[:k]), torch.from_numpy(ep.masks[:k]))
-        self._actor_update(batch)
-        self._policy = NumpyPolicy(self.learner.theta)
+        x = torch.from_numpy(ep.states[:-1]).to(self.learner.dtype)
+        _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:-1]))
+        taken = logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
+        returns = soft_returns(rewards, taken, ep.policy_steps, c.gamma, self.learner.alpha)
+        info = {"return": float(returns[0]) if returns.size else 0.0}
+        if self.learns:
+            with torch.no_grad():  # the critics' fit to what this episode earned, before they see it
+                q = self.learner.critics(x).amin(dim=0).gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0]
+            info["critic_ev"] = explained_variance(q.double().numpy(), returns)
+            dones = np.zeros(ep.n_steps)
+            dones[-1] = 1.0
+            self.buffer.add(ep.states[:-1], ep.actions, rewards, ep.states[1:], dones, ep.masks[:-1], ep.masks[1:], returns)
+            t0 = time.perf_counter()
+            info.update(self.learner.update_critics(self.buffer, c.critic_updates, c.batch_size, self._rng))
+            self.timings["critic_s"] += time.perf_counter() - t0
+            info.update(self._actor_update(ep))
+            self._policy = NumpyPolicy(self.learner.theta)
+        self._update_info = info
         self.episodes += 1
 
-    def _episode_step(self, batch: ActorBatch, first_order: bool = True) -> None:
-        """θ ← θ − α ∇L(k)(θ) (``inner_steps`` times), outside any graph; an episode without policy
-        moves leaves θ."""
-        if len(batch) == 0 or self.config.alpha == 0:
-            return
-        t0 = time.perf_counter()
-        theta = adapt(leaf_copy(self.learner.theta), self.learner.loss, batch, self.config.alpha,
-                      self.config.inner_steps, first_order)
-        self.learner.theta = {k: v.detach() for k, v in theta.items()}
-        self.timings["episode_update_s"] += time.perf_counter() - t0
+    def episode_info(self) -> dict:
+        """Diagnostics of the update after the episode just given feedback (module docstring); the
+        protocol adds them to the episode's record."""
+        return dict(self._update_info)
 
-    def _actor_update(self, batch: ActorBatch) -> None:
+    # -- the actor's episode-level step ------------------------------------------------------------
+    def _episode_batch(self, ep: Episode) -> ActorBatch:
+        """The actor loss's data on the episode's own policy states, with the critics of this moment."""
+        k = ep.policy_steps
+        return self.learner.actor_batch(torch.from_numpy(ep.states[:k]).to(self.learner.dtype), torch.from_numpy(ep.masks[:k]))
+
+    def _actor_batches(self, ep: Episode) -> list[ActorBatch]:
+        """The data of each of the ``inner_steps`` actor steps after episode ``ep`` (``actor_data``)."""
+        c = self.config
+        if c.actor_data == "episode":
+            b = self._episode_batch(ep)
+            return [b] * c.inner_steps if len(b) else []
+        if len(self.buffer) == 0:
+            return []
+        out = []
+        for _ in range(c.inner_steps):
+            s = self.buffer.sample(c.batch_size, self._rng)
+            out.append(self.learner.actor_batch(s["states"], s["masks"]))
+        return out
+
+    def _adapt(self, theta: dict, batches: list[ActorBatch], state: dict | None, first_order: bool = True):
+        """The episode-level steps from ``theta`` on ``batches``: ``(θ', optimiser state, info)``."""
+        if not batches or self.config.alpha == 0:
+            return theta, state, {}
+        t0 = time.perf_counter()
+        start = leaf_copy(theta) if first_order else theta
+        new, state, losses = adapt_sequence(start, self.learner.loss, batches, self.optimizer, state, first_order)
+        after = float(self.learner.loss({k: v.detach() for k, v in new.items()}, batches[-1]).detach())
+        self.timings["episode_update_s"] += time.perf_counter() - t0
+        return new, state, {"actor_loss": losses[0], "actor_loss_after": after, "actor_steps": len(batches)}
+
+    def _actor_update(self, ep: Episode) -> dict:
         raise NotImplementedError
 
     # -- persistence -------------------------------------------------------------------------------
@@ -275,7 +343,9 @@ class SACAgent:
             "problem": _problem_key(self.problem), "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
             "rng_state": plain_rng_state(self._rng.bit_generator.state), "episodes": self.episodes,
             "meta_log": [dict(m) for m in self.meta_log], "pretrain_report": _plain(self.pretrain_report),
-            "extra": self._extra_state(),
+            "theta_init": {k: v.clone() for k, v in self.theta_init.items()},
+            "theta_prev": {k: v.clone() for k, v in self._theta_prev.items()},
+            "opt_state": _state_to_plain(self._opt_state), "extra": self._extra_state(),
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -285,6 +355,9 @@ class SACAgent:
         self.episodes = int(d["episodes"])
         self.meta_log = [dict(m) for m in d["meta_log"]]
         self.pretrain_report = dict(d["pretrain_report"])
+        self.theta_init = {k: v.clone() for k, v in d["theta_init"].items()}
+        self._theta_prev = {k: v.clone() for k, v in d["theta_prev"].items()}
+        self._opt_state = _state_from_plain(d["opt_state"])
         self._load_extra_state(d["extra"])
         self._policy = NumpyPolicy(self.learner.theta)
 
@@ -318,13 +391,16 @@ class SACAgent:
             raise TrainingError(f"{where} holds a {d['class']}, not a {cls.__name__}")
         if d["problem"] != _problem_key(problem):
             raise TrainingError(f"{where}: the agent was built for another problem ({d['problem']}); pass that problem")
+        if cls is SACAgent and d["class"] not in _AGENT_CLASSES:
+            raise TrainingError(f"{where} holds a {d['class']}, whose module is not imported; load it with "
+                                f"learners.factories.load_agent")
         klass = _AGENT_CLASSES[d["class"]] if cls is SACAgent else cls
         agent = klass(problem, LearnerConfig.from_dict(d["config"]), int(d["seed"]), pretrain=False)
         agent.load_state_dict(d)
         return agent
 
     def clone(self) -> "SACAgent":
-        """An independent copy (through :meth:`state_dict`, so a DeMP block's graph is rebuilt)."""
+        """An independent copy (through :meth:`state_dict`)."""
         buf = io.BytesIO()
         torch.save(self.state_dict(), buf)
         buf.seek(0)
@@ -337,103 +413,37 @@ class SACAgent:
 class NaiveAgent(SACAgent):
     """Baseline 4 of the paper: the same SAC and initialisation as DeMP, the observer's P(G*) in the
     reward, ordinary updates after each episode (critics, temperature, and the episode-level actor step
-    θ ← θ − α ∇L(k)(θ), kept), nothing else."""
+    θ ← θ − α ∇L(k)(θ), kept; with Adam its moments carry over too), nothing else."""
 
     name = "naive"
 
-    def _actor_update(self, batch: ActorBatch) -> None:
-        self._episode_step(batch, first_order=True)  # no meta-graph: the plain step
+    def _actor_update(self, ep: Episode) -> dict:
+        theta, self._opt_state, info = self._adapt(self.learner.theta, self._actor_batches(ep), self._opt_state)
+        self.learner.theta = {k: v.detach() for k, v in theta.items()}
+        if self._opt_state is not None:
+            self._opt_state = detach_state(self._opt_state)
+        return info
 
 
-class DeMPAgent(SACAgent):
-    """Deceptive Meta Planning: episode-level adaptation within blocks of M episodes and a meta-level
-    update of the block's initial parameters θ(0) (module docstring)."""
+class FrozenAgent(SACAgent):
+    """The control of every learned agent: the imitation-initialised policy of the same seed, sampled
+    every episode, never updated (no critic, temperature or actor step).  A learner's result means
+    something only beside this agent's on the same problem, seed and observer."""
 
-    name = "demp"
+    name = "frozen"
+    learns = False
 
-    def __init__(self, problem: Problem, config: LearnerConfig | None = None, seed: int = 0, pretrain: bool = True) -> None:
-        super().__init__(problem, config, seed, pretrain)
-        if self.config.first_order:
-            self.name = "demp-fo"
-        self._theta0: dict[str, torch.Tensor] | None = None
-        self._block: list[ActorBatch] = []
-
-    def describe(self) -> dict:
-        return {**super().describe(), "variant": "first-order" if self.config.first_order else "second-order"}
-
-    def _actor_update(self, batch: ActorBatch) -> None:
-        c = self.config
-        if self._theta0 is None:  # a block starts: θ(0) as leaves of the meta-graph
-            self._theta0 = leaf_copy(self.learner.theta)
-            self.learner.theta = dict(self._theta0)
-        t0 = time.perf_counter()
-        if len(batch) and c.alpha > 0:
-            self.learner.theta = adapt(self.learner.theta, self.learner.loss, batch, c.alpha, c.inner_steps, c.first_order)
-        self.timings["episode_update_s"] += time.perf_counter() - t0
-        self._block.append(batch)
-        if len(self._block) == c.meta_episodes:
-            self._meta_update()
-
-    def _meta_update(self) -> None:
-        c = self.config
-        t0 = time.perf_counter()
-        theta0, theta_m = self._theta0, self.learner.theta
-        nonempty = [b for b in self._block if len(b)]
-        entry: dict = {"episode": self.episodes, "block_states": int(sum(len(b) for b in nonempty))}
-        new = {k: v.detach().clone() for k, v in theta0.items()}
-        if nonempty:
-            states = torch.cat([b.states for b in nonempty])
-            meta_batch = self.learner.actor_batch(states, torch.cat([b.masks for b in nonempty]))
-            loss = check_finite(self.learner.loss(theta_m, meta_batch), "meta-level actor loss")
-            names = list(theta0)
-            want_fo = not c.first_order and any(theta_m[k] is not theta0[k] for k in names)
-            inputs = [theta0[k] for k in names] + ([theta_m[k] for k in names] if want_fo else [])
-            grads = torch.autograd.grad(loss, inputs, allow_unused=True)
-            g0 = {k: (torch.zeros_like(theta0[k]) if g is None else g) for k, g in zip(names, grads[:len(names)])}
-            for k in names:
-                check_finite(g0[k], "meta-gradient")
-                new[k] = new[k] - c.beta * g0[k]
-            entry["meta_loss"] = float(loss.detach())
-            entry["meta_grad_norm"] = float(torch.cat([g.reshape(-1) for g in g0.values()]).norm())
-            if want_fo:
-                g_fo = dict(zip(names, grads[len(names):]))
-                cos, ratio = alignment(g0, g_fo)
-                entry["meta_cos_first_order"] = cos
-                entry["meta_norm_ratio"] = ratio
-        self.learner.theta = new
-        self._theta0 = None
-        self._block = []
-        self.timings["meta_update_s"] += time.perf_counter() - t0
-        self.meta_log.append(entry)
-        self._last_info = {k: v for k, v in entry.items() if k != "episode"}
-
-    def _extra_state(self) -> dict:
-        if self._theta0 is None:
-            return {"theta0": None, "block": []}
-        return {"theta0": {k: v.detach().clone() for k, v in self._theta0.items()},
-                "block": [{"states": b.states, "masks": b.masks, "qmin": b.qmin, "alpha": b.alpha} for b in self._block]}
-
-    def _load_extra_state(self, d: dict) -> None:
-        self._theta0, self._block = None, []
-        if d.get("theta0") is None:
-            return
-        # rebuild the block's meta-graph: θ(0) as leaves, then the same episode-level steps again
-        self._theta0 = leaf_copy(d["theta0"])
-        self._block = [ActorBatch(b["states"], b["masks"], b["qmin"], float(b["alpha"])) for b in d["block"]]
-        theta = dict(self._theta0)
-        c = self.config
-        for b in self._block:
-            if len(b) and c.alpha > 0:
-                theta = adapt(theta, self.learner.loss, b, c.alpha, c.inner_steps, c.first_order)
-        self.learner.theta = theta
+    def _actor_update(self, ep: Episode) -> dict:
+        return {}
 
 
-_AGENT_CLASSES = {"NaiveAgent": NaiveAgent, "DeMPAgent": DeMPAgent}
+def _state_to_plain(state: dict | None):
+    """An optimiser state for ``torch.save(weights_only=True)`` (tensors and plain containers)."""
+    return None if state is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in state.items()}
 
 
-def load_agent(path: str | os.PathLike, problem: Problem) -> SACAgent:
-    """Load a saved :class:`NaiveAgent` or :class:`DeMPAgent` (whichever the file holds)."""
-    return SACAgent.load(path, problem)
+def _state_from_plain(state):
+    return None if state is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in state.items()}
 
 
 def _plain(obj):
@@ -450,21 +460,3 @@ def _plain(obj):
     if obj is None or isinstance(obj, (bool, int, float, str)):
         return obj
     return str(obj)
-
-
-# -- factories by name (the registry of the repeated game refers to these by "module:function", so that
-# worker processes of the experiment runner can build the agents from a picklable reference) --------
-def make_naive(problem: Problem, seed: int = 0, **overrides) -> NaiveAgent:
-    """The naive adapter with the default :class:`LearnerConfig`, changed by ``overrides`` (its fields)."""
-    return NaiveAgent(problem, LearnerConfig().replace(**overrides), seed)
-
-
-def make_demp(problem: Problem, seed: int = 0, **overrides) -> DeMPAgent:
-    """DeMP (second-order meta-gradient) with the default :class:`LearnerConfig` (M = 2, α = 1e-3, β = 1e-4),
-    changed by ``overrides`` (its fields, e.g. ``meta_episodes=4``)."""
-    return DeMPAgent(problem, LearnerConfig().replace(**overrides), seed)
-
-
-def make_demp_fo(problem: Problem, seed: int = 0, **overrides) -> DeMPAgent:
-    """DeMP's first-order variant (the Hessian terms of the meta-gradient dropped), changed by ``overrides``."""
-    return DeMPAgent(problem, LearnerConfig(first_order=True).replace(**overrides), seed)

@@ -13,9 +13,12 @@ from .networks import N_ACTIONS
 
 __all__ = ["ReplayBuffer"]
 
+_FIELDS = ("states", "next_states", "actions", "rewards", "returns", "dones", "masks", "next_masks")
+
 
 class ReplayBuffer:
-    """Transitions ``(s, a, r, s', done)`` with the legal-move masks of ``s`` and ``s'``.
+    """Transitions ``(s, a, r, s', done)`` with the legal-move masks of ``s`` and ``s'`` and the
+    Monte-Carlo return ``G`` the episode earned from ``s`` (the mixed Monte-Carlo critic target).
 
     Parameters
     ----------
@@ -35,6 +38,7 @@ class ReplayBuffer:
         self.next_states = np.zeros((c, f), dtype=np.float32)
         self.actions = np.zeros(c, dtype=np.int64)
         self.rewards = np.zeros(c, dtype=np.float64)
+        self.returns = np.zeros(c, dtype=np.float64)
         self.dones = np.zeros(c, dtype=np.float64)
         self.masks = np.zeros((c, N_ACTIONS), dtype=bool)
         self.next_masks = np.zeros((c, N_ACTIONS), dtype=bool)
@@ -44,18 +48,20 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def add(self, states, actions, rewards, next_states, dones, masks, next_masks) -> None:
-        """Append ``n`` transitions (arrays with a leading axis of length ``n``)."""
+    def add(self, states, actions, rewards, next_states, dones, masks, next_masks, returns=None) -> None:
+        """Append ``n`` transitions (arrays with a leading axis of length ``n``; ``returns`` default 0)."""
         n = len(actions)
+        returns = np.zeros(n) if returns is None else returns
         if n > self.capacity:  # keep the newest
             sl = slice(n - self.capacity, n)
-            states, actions, rewards, next_states, dones, masks, next_masks = (
-                x[sl] for x in (states, actions, rewards, next_states, dones, masks, next_masks))
+            states, actions, rewards, next_states, dones, masks, next_masks, returns = (
+                x[sl] for x in (states, actions, rewards, next_states, dones, masks, next_masks, returns))
             n = self.capacity
         idx = (self.pos + np.arange(n)) % self.capacity
         self.states[idx] = states
         self.actions[idx] = actions
         self.rewards[idx] = rewards
+        self.returns[idx] = returns
         self.next_states[idx] = next_states
         self.dones[idx] = dones
         self.masks[idx] = masks
@@ -73,6 +79,7 @@ class ReplayBuffer:
             "states": torch.from_numpy(self.states[idx]).to(self.dtype),
             "actions": torch.from_numpy(self.actions[idx]),
             "rewards": torch.from_numpy(self.rewards[idx]).to(self.dtype),
+            "returns": torch.from_numpy(self.returns[idx]).to(self.dtype),
             "next_states": torch.from_numpy(self.next_states[idx]).to(self.dtype),
             "dones": torch.from_numpy(self.dones[idx]).to(self.dtype),
             "masks": torch.from_numpy(self.masks[idx]),
@@ -83,12 +90,12 @@ class ReplayBuffer:
         n = self.size
         return {"capacity": self.capacity, "size": n, "pos": self.pos,
                 **{k: torch.from_numpy(getattr(self, k)[:n].copy()) for k in
-                   ("states", "next_states", "actions", "rewards", "dones", "masks", "next_masks")}}
+                   _FIELDS}}
 
     def load_state_dict(self, d: dict) -> None:
         if int(d["capacity"]) != self.capacity:
             raise ValueError(f"replay capacity {d['capacity']} differs from {self.capacity}")
         n = int(d["size"])
-        for k in ("states", "next_states", "actions", "rewards", "dones", "masks", "next_masks"):
+        for k in _FIELDS:
             getattr(self, k)[:n] = d[k].numpy()
         self.size, self.pos = n, int(d["pos"])

@@ -11,11 +11,18 @@ from dataclasses import asdict, dataclass, fields
 
 from dpp.errors import TrainingError
 
-__all__ = ["LearnerConfig", "INITS", "SETTING_ALIASES", "META_SETTINGS", "settings_from_strings", "naive_settings",
-           "demp_settings", "demp_fo_settings"]
+__all__ = ["LearnerConfig", "INITS", "ACTOR_OPTIMIZERS", "ACTOR_DATA", "META_QUERIES", "PROFILES", "profile_config",
+           "SETTING_ALIASES", "META_SETTINGS", "settings_from_strings", "naive_settings", "demp_settings",
+           "demp_fo_settings", "frozen_settings"]
 
 #: Teachers of the behaviour-cloning initialisation.
 INITS = ("am", "honest")
+#: Optimisers of the episode-level actor step (``learners.meta``): the paper's plain step, or Adam.
+ACTOR_OPTIMIZERS = ("sgd", "adam")
+#: Data of the episode-level actor loss: the episode's own policy states (the paper), or replay batches.
+ACTOR_DATA = ("episode", "replay")
+#: Data of DeMP's meta-loss L(M)(θ(M)): the block's own policy states, or the next episode's (query set).
+META_QUERIES = ("block", "next")
 
 
 @dataclass(frozen=True)
@@ -45,9 +52,30 @@ class LearnerConfig:
     meta_episodes : int
         M, the episodes per meta-level update (DeMP only).
     inner_steps : int
-        Gradient steps of each episode-level adaptation.
+        Actor steps of each episode-level adaptation (each on the episode's states, or on a fresh replay
+        batch with ``actor_data="replay"``).
+    actor_optimizer : {"sgd", "adam"}
+        The episode-level step: ``θ ← θ − α ∇L`` (the paper's equation), or Adam at learning rate α
+        (functional, so DeMP's meta-gradient flows through it; ``learners.meta.FunctionalAdam``).  The
+        naive adapter keeps its Adam moments across episodes; DeMP starts them afresh with every block.
+    actor_data : {"episode", "replay"}
+        Data of the actor loss L(k): the states where the policy chose the move in episode k (the
+        paper), or ``batch_size`` states drawn from the replay buffer for every actor step (standard
+        SAC practice, CleanRL / Stable-Baselines3).
+    mc_mix : float
+        Weight m of the Monte-Carlo return in the critics' target, ``y = (1 − m) y_TD + m G_t``
+        (mixed Monte-Carlo, Ostrovski et al. 2017): ``G_t`` is the soft discounted return the episode
+        actually earned from step t (the terminal deceptive reward reaches every step at once instead
+        of one step per bootstrapping pass).  0 is SAC's one-step target.
     first_order : bool
         DeMP's first-order variant: the Hessian terms of the meta-gradient are dropped.
+    meta_query : {"block", "next"}
+        DeMP's meta-loss L(M) at θ(M): on the policy states of the block's own M episodes, or on the
+        states of one more episode walked with θ(M) after the block (the MAML query-set reading; a
+        cycle then has M + 1 episodes).
+    meta_carry : bool
+        DeMP: start the next block from ``θ(M) − β ∇_{θ(0)} L(M)`` (carry the adaptation forward)
+        instead of the meta-updated ``θ(0) − β ∇_{θ(0)} L(M)`` (the paper's Algorithm 1).
     critic_lr, temperature_lr : float
         Adam learning rates of the twin critics and of log α (the SAC temperature).
     init_temperature : float
@@ -89,7 +117,12 @@ class LearnerConfig:
     beta: float = 1e-4
     meta_episodes: int = 2
     inner_steps: int = 1
+    actor_optimizer: str = "sgd"
+    actor_data: str = "episode"
+    mc_mix: float = 0.0
     first_order: bool = False
+    meta_query: str = "block"
+    meta_carry: bool = False
     critic_lr: float = 3e-4
     temperature_lr: float = 3e-4
     init_temperature: float = 0.02
@@ -149,6 +182,14 @@ class LearnerConfig:
             bad("target_entropy", "is a fraction of log(number of legal moves): must be in [0, 1]")
         if self.init not in INITS:
             bad("init", f"must be one of {', '.join(INITS)}")
+        for name, choices in (("actor_optimizer", ACTOR_OPTIMIZERS), ("actor_data", ACTOR_DATA),
+                              ("meta_query", META_QUERIES)):
+            if getattr(self, name) not in choices:
+                bad(name, f"must be one of {', '.join(choices)}")
+        if not isinstance(self.meta_carry, bool):
+            bad("meta_carry", "must be true or false")
+        if isinstance(self.mc_mix, bool) or not isinstance(self.mc_mix, (int, float)) or not 0 <= self.mc_mix <= 1:
+            bad("mc_mix", "must be in [0, 1] (0: one-step TD targets, 1: Monte-Carlo returns)")
         lo, hi = self.warm_prefix
         if not 0 <= lo <= hi <= 1:
             bad("warm_prefix", "must satisfy 0 <= lo <= hi <= 1")
@@ -175,6 +216,30 @@ class LearnerConfig:
         """The fields whose values differ from the defaults, as a dict (JSON-friendly values)."""
         default = asdict(LearnerConfig())
         return {k: v for k, v in asdict(self).items() if v != default[k]}
+
+
+#: Named settings profiles of the learned agents.  ``paper``: the paper's literal settings (plain SGD
+#: episode-level step at α = 1e-3 on the episode's own states, β = 1e-4, M = 2, one inner step, reset to
+#: θ(0) after each block) = the defaults of :class:`LearnerConfig`.  ``adaptive``: a learner that
+#: measurably learns within 400 episodes, chosen on tuning seeds by the rule in ``results/learning/``.
+PROFILES: dict[str, dict] = {
+    "paper": {},
+    "adaptive": {"actor_optimizer": "adam", "alpha": 3e-4, "actor_data": "replay", "inner_steps": 32,
+                 "critic_updates": 32, "batch_size": 128, "mc_mix": 0.5},
+}
+
+
+def profile_config(name: str) -> LearnerConfig:
+    """The :class:`LearnerConfig` of profile ``name`` (:data:`PROFILES`).
+
+    Raises
+    ------
+    TrainingError
+        Not a known profile (the message lists them).
+    """
+    if name not in PROFILES:
+        raise TrainingError(f"unknown learner profile {name!r}; known: {', '.join(PROFILES)}")
+    return LearnerConfig().replace(**PROFILES[name])
 
 
 # -- settings written in a method name (``demp:M=4``; see dpp.game.registry) ------------------------
@@ -217,7 +282,8 @@ def settings_from_strings(pairs: dict[str, str], refused: tuple[str, ...] = (), 
     Parameters
     ----------
     pairs : dict str -> str
-        Keys are field names of :class:`LearnerConfig` or :data:`SETTING_ALIASES` (``M``).
+        Keys are field names of :class:`LearnerConfig` or :data:`SETTING_ALIASES` (``M``), or
+        ``profile`` (a name of :data:`PROFILES`, the base the other keys change).
     refused : tuple of str
         Fields this agent does not take (``why`` says why).
     base : LearnerConfig, optional
@@ -226,7 +292,7 @@ def settings_from_strings(pairs: dict[str, str], refused: tuple[str, ...] = (), 
     Returns
     -------
     dict
-        ``{field: value}``, typed as the field (int, float, bool or str).
+        ``{field: value}``, typed as the field (int, float, bool or str), and ``profile`` when given.
 
     Raises
     ------
@@ -234,9 +300,14 @@ def settings_from_strings(pairs: dict[str, str], refused: tuple[str, ...] = (), 
         An unknown or refused key, a key given twice, a value of the wrong type or out of range
         (the message names the key and the valid choices or range).
     """
+    out: dict = {}
+    pairs = dict(pairs)
+    if "profile" in pairs:  # a named profile is the base the other settings change
+        name = pairs.pop("profile").strip()
+        base = profile_config(name).replace(**{k: v for k, v in (base or LearnerConfig()).changed_fields().items()})
+        out["profile"] = name
     base = base or LearnerConfig()
     defaults = base.to_dict()
-    out: dict = {}
     for key, text in pairs.items():
         name = SETTING_ALIASES.get(key, key)
         if name not in defaults:
@@ -247,7 +318,7 @@ def settings_from_strings(pairs: dict[str, str], refused: tuple[str, ...] = (), 
         if name in out:
             raise TrainingError(f"learner setting {name} is given twice")
         out[name] = _convert(name, text, defaults[name])
-    base.replace(**out)  # validates every value against its range (TrainingError names it)
+    base.replace(**{k: v for k, v in out.items() if k != "profile"})  # validates every value (TrainingError names it)
     return out
 
 
@@ -265,3 +336,12 @@ def demp_fo_settings(pairs: dict[str, str]) -> dict:
     """:func:`settings_from_strings` for DeMP's first-order variant (``first_order`` is fixed)."""
     return settings_from_strings(pairs, ("first_order",), " (demp-fo is first-order by definition; use demp)",
                                  LearnerConfig(first_order=True))
+
+
+def frozen_settings(pairs: dict[str, str]) -> dict:
+    """:func:`settings_from_strings` for the frozen control (its policy never moves: no learning-rate,
+    critic or meta-level settings).  ``profile`` is accepted (it changes nothing the frozen agent uses
+    but the cloning settings), so ``frozen`` can stand beside any profile's learners."""
+    learning = ("alpha", "beta", "meta_episodes", "first_order", "inner_steps", "actor_optimizer", "actor_data",
+                "mc_mix", "critic_updates", "meta_query", "meta_carry")
+    return settings_from_strings(pairs, learning, " (the frozen control never updates its policy)")

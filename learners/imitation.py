@@ -51,6 +51,7 @@ __all__ = [
     "behaviour_cloning",
     "episode_rewards",
     "kl_to_uniform",
+    "soft_returns",
     "warm_start_critics",
     "fidelity",
 ]
@@ -170,8 +171,12 @@ def episode_rewards(episode: Episode, prediction: np.ndarray, true_goal: int, la
     return r
 
 
-def _soft_returns(rewards: np.ndarray, logp_taken: np.ndarray, policy_steps: int, gamma: float, temp: float) -> np.ndarray:
-    """``G_t = r_t + Σ_{k≥1} γ^k (r_{t+k} − α_H log π(a_{t+k}|s_{t+k}))``; the bonus only on policy moves."""
+def soft_returns(rewards: np.ndarray, logp_taken: np.ndarray, policy_steps: int, gamma: float, temp: float) -> np.ndarray:
+    """``G_t = r_t + Σ_{k≥1} γ^k (r_{t+k} − α_H log π(a_{t+k}|s_{t+k}))``; the bonus only on policy moves.
+
+    The soft Monte-Carlo return of every step of one walk (the critics' regression target of the warm
+    start, and the Monte-Carlo part of the mixed critic target); shape of ``rewards`` (T,).
+    """
     bonus = np.zeros_like(rewards)
     bonus[:policy_steps] = -temp * logp_taken[:policy_steps]
     out = np.empty_like(rewards)
@@ -209,7 +214,7 @@ def warm_start_critics(learner: SACLearner, problem: Problem, cache: FeatureCach
             taken = logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
             xs.append(ep.states[:-1])
             acts.append(ep.actions)
-            targets.append(_soft_returns(r, taken, ep.policy_steps, config.gamma, temp))
+            targets.append(soft_returns(r, taken, ep.policy_steps, config.gamma, temp))
     x_all = torch.from_numpy(np.concatenate(xs)).to(learner.dtype)
     a_all = torch.from_numpy(np.concatenate(acts))[:, None]
     y_all = torch.from_numpy(np.concatenate(targets)).to(learner.dtype)

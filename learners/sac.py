@@ -13,6 +13,9 @@ loss is a pure function of tensors, readable beside its equation:
 
       y = r + γ (1 − done) V̄(s')                                                     critic_target
 
+  optionally mixed with the Monte-Carlo return the episode earned, ``y ← (1 − m) y + m G``
+  (mixed Monte-Carlo targets, Ostrovski et al. 2017, for the sparse terminal reward)  mixed_target
+
 * critic loss::
 
       J_Q = Σᵢ ½ E[(Qᵢ(s, a) − y)²]                                                   critic_loss
@@ -51,6 +54,7 @@ __all__ = [
     "masked_log_probs",
     "soft_state_value",
     "critic_target",
+    "mixed_target",
     "critic_loss",
     "actor_objective",
     "temperature_loss",
@@ -92,6 +96,13 @@ def soft_state_value(probs: torch.Tensor, logp: torch.Tensor, q: torch.Tensor, a
 def critic_target(reward: torch.Tensor, done: torch.Tensor, gamma: float, next_value: torch.Tensor) -> torch.Tensor:
     """``y = r + γ (1 − done) V̄(s')``, detached."""
     return (reward + gamma * (1.0 - done) * next_value).detach()
+
+
+def mixed_target(td_target: torch.Tensor, mc_return: torch.Tensor, mix: float) -> torch.Tensor:
+    """``(1 − m) y_TD + m G``: the one-step target mixed with the Monte-Carlo return (m = ``mix``)."""
+    if mix == 0:
+        return td_target
+    return ((1.0 - mix) * td_target + mix * mc_return).detach()
 
 
 def critic_loss(q1_sa: torch.Tensor, q2_sa: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -164,14 +175,14 @@ class SACLearner:
     hidden : int
     seed : int
         Seeds the initial weights of the actor and critics.
-    critic_lr, temperature_lr, init_temperature, target_entropy, gamma, polyak : float
+    critic_lr, temperature_lr, init_temperature, target_entropy, gamma, polyak, mc_mix : float
         See :class:`learners.config.LearnerConfig`.
     dtype : torch.dtype
     """
 
     def __init__(self, n_features: int, hidden: int, seed: int, critic_lr: float = 3e-4, temperature_lr: float = 3e-4,
                  init_temperature: float = 0.02, target_entropy: float = 0.3, gamma: float = 0.99, polyak: float = 0.005,
-                 dtype: torch.dtype = torch.float32) -> None:
+                 dtype: torch.dtype = torch.float32, mc_mix: float = 0.0) -> None:
         s = np.random.SeedSequence(int(seed)).generate_state(2)
         self.actor = make_mlp(n_features, N_ACTIONS, hidden, int(s[0]), dtype)
         self.critics = make_twin(n_features, N_ACTIONS, hidden, int(s[1]), dtype)  # Q₁, Q₂
@@ -182,6 +193,7 @@ class SACLearner:
         self.target_entropy = float(target_entropy)
         self.gamma = float(gamma)
         self.polyak = float(polyak)
+        self.mc_mix = float(mc_mix)
         self.dtype = dtype
         self.theta: dict[str, torch.Tensor] = {k: v.detach().clone() for k, v in self.actor.named_parameters()}
         self.loss = ActorLoss(self.actor)
@@ -221,6 +233,8 @@ class SACLearner:
 
     def _critic_update(self, batch, next_probs, next_logp, qbar) -> float:
         y = critic_target(batch["rewards"], batch["dones"], self.gamma, soft_state_value(next_probs, next_logp, qbar, self.alpha))
+        if self.mc_mix:
+            y = mixed_target(y, batch["returns"], self.mc_mix)
         a = batch["actions"][None, :, None].expand(2, -1, 1)
         q_sa = self.critics(batch["states"]).gather(2, a)[..., 0]
         loss = check_finite(critic_loss(q_sa[0], q_sa[1], y), "SAC critic loss")

@@ -13,9 +13,9 @@ import torch
 from dpp import GridMap, Problem, TrainingError
 from dpp.cli import main
 from dpp.game.protocol import read_records, run_rdpp
-from learners import DeMPAgent, LearnerConfig, NaiveAgent, load_agent
+from learners import DeMPAgent, FrozenAgent, LearnerConfig, NaiveAgent, load_agent
 from learners.agents import read_feedback
-from learners.meta import leaf_copy, meta_gradient
+from learners.meta import FunctionalAdam, flatten, leaf_copy, meta_gradient
 from observers.cost_based import AMObserver
 from planners import am_path
 
@@ -83,26 +83,79 @@ def test_same_seed_gives_identical_records_and_another_seed_differs(problem, dem
     assert all({"policy_steps", "planner_steps", "planner_from"} <= set(r["info"]) for r in runs[0])
 
 
-def test_a_demp_meta_update_is_theta0_minus_beta_times_the_meta_gradient(problem, demp):
-    seen = {}
+class _Spy(DeMPAgent):
+    """Records θ(0), the block's steps and the meta batch of the last meta-update."""
 
-    class Spy(DeMPAgent):
-        def _meta_update(self):
-            seen["theta0"] = {k: v.detach().clone() for k, v in self._theta0.items()}
-            seen["block"] = list(self._block)
-            seen["meta"] = self.learner.actor_batch(torch.cat([b.states for b in self._block]),
-                                                    torch.cat([b.masks for b in self._block]))
-            super()._meta_update()
+    def _meta_update(self, meta_batch):
+        self.seen = {"theta0": {k: v.clone() for k, v in self._theta0.items()}, "steps": list(self._steps),
+                     "meta": meta_batch, "theta_m": {k: v.clone() for k, v in self.learner.theta.items()}}
+        return super()._meta_update(meta_batch)
 
-    cfg = TINY.replace(alpha=0.05, beta=0.5)
-    agent = Spy(problem, cfg, seed=0, pretrain=False)
+
+@pytest.mark.parametrize("variant", [dict(), dict(actor_optimizer="adam", alpha=0.01, actor_data="replay", inner_steps=3),
+                                     dict(meta_carry=True), dict(meta_query="next")])
+def test_a_demp_meta_update_is_theta0_minus_beta_times_the_meta_gradient(problem, demp, variant):
+    cfg = TINY.replace(**{"alpha": 0.05, "beta": 0.5, **variant})
+    agent = _Spy(problem, cfg, seed=0, pretrain=False)
     agent.load_state_dict(demp.state_dict())
-    run_rdpp(problem, agent, AMObserver(problem), episodes=2, seed=3)
-    g = meta_gradient(leaf_copy(seen["theta0"]), agent.learner.loss, seen["block"], seen["meta"], cfg.alpha)
+    episodes = 3 if cfg.meta_query == "next" else 2  # the query set is one more episode walked with θ(M)
+    run_rdpp(problem, agent, AMObserver(problem), episodes=episodes, seed=3)
+    seen = agent.seen
+    assert len(agent.meta_log) == 1 and len(seen["steps"]) == 2 * cfg.inner_steps
+    opt = FunctionalAdam(cfg.alpha) if cfg.actor_optimizer == "adam" else None
+    g = meta_gradient(leaf_copy(seen["theta0"]), agent.learner.loss, seen["steps"], seen["meta"], cfg.alpha, optimizer=opt)
+    base = seen["theta_m"] if cfg.meta_carry else seen["theta0"]
     for k, v in agent.learner.theta.items():
-        torch.testing.assert_close(v, seen["theta0"][k] - cfg.beta * g[k], rtol=1e-5, atol=1e-7)
+        torch.testing.assert_close(v, base[k] - cfg.beta * g[k], rtol=1e-5, atol=1e-7)
     log = agent.meta_log[-1]
     assert log["meta_cos_first_order"] < 1.0 and np.isfinite(log["meta_norm_ratio"])
+    assert log["meta_batch_states"] == len(seen["meta"]) > 0
+
+
+def test_the_walks_of_a_block_use_the_chain_the_meta_gradient_differentiates(problem, demp):
+    """θ(M) acted with (taken without a graph) equals θ(M) of the meta-gradient's functional chain."""
+    from learners.meta import meta_objective
+
+    cfg = TINY.replace(alpha=0.02, actor_optimizer="adam", actor_data="replay", inner_steps=2, meta_episodes=3)
+    agent = _Spy(problem, cfg, seed=0, pretrain=False)
+    agent.load_state_dict(demp.state_dict())
+    run_rdpp(problem, agent, AMObserver(problem), episodes=3, seed=1)
+    seen = agent.seen
+    _, theta_m = meta_objective(leaf_copy(seen["theta0"]), agent.learner.loss, seen["steps"], seen["meta"],
+                                optimizer=FunctionalAdam(cfg.alpha))
+    torch.testing.assert_close(flatten(theta_m).detach(), flatten(seen["theta_m"]), rtol=1e-5, atol=1e-7)
+
+
+def test_frozen_control_starts_where_the_learners_start_and_never_moves(problem, demp):
+    frozen = FrozenAgent(problem, TINY, seed=0)
+    naive = NaiveAgent(problem, TINY.replace(alpha=0.05), seed=0)
+    for k, v in demp.learner.theta.items():  # same seed, same cloning settings: the same θ(0)
+        torch.testing.assert_close(frozen.learner.theta[k], v, rtol=0, atol=0)
+        torch.testing.assert_close(naive.learner.theta[k], v, rtol=0, atol=0)
+    recs = run_rdpp(problem, frozen, AMObserver(problem), episodes=4, seed=0)
+    assert all(r.info["kl_init"] == 0.0 and r.info["theta_dist_init"] == 0.0 for r in recs)
+    for k, v in demp.learner.theta.items():
+        assert torch.equal(frozen.learner.theta[k], v)
+    assert frozen.learner.n_critic_steps == 0 and len(frozen.buffer) == 0
+    first = run_rdpp(problem, naive, AMObserver(problem), episodes=1, seed=0)[0]
+    assert first.trajectory.cells.tolist() == recs[0].trajectory.cells.tolist()  # episode 0: the same policy
+
+
+def test_learning_diagnostics_measure_how_far_the_policy_moved(problem, demp):
+    agent = NaiveAgent(problem, TINY.replace(alpha=0.01, actor_optimizer="adam", actor_data="replay", inner_steps=4),
+                       seed=0, pretrain=False)
+    agent.load_state_dict(demp.state_dict())
+    recs = run_rdpp(problem, agent, AMObserver(problem), episodes=4, seed=0)
+    assert recs[0].info["kl_init"] == 0.0 and recs[0].info["tv_prev"] == 0.0
+    assert all(r.info["kl_init"] > 0 and 0 < r.info["tv_init"] <= 1 and r.info["theta_dist_init"] > 0 for r in recs[1:])
+    assert all({"actor_loss", "actor_loss_after", "critic_ev", "return", "critic_loss"} <= set(r.info) for r in recs)
+    # an independent recomputation of the last episode's TV from the initial policy
+    last = recs[-1]
+    table = agent.features.for_problem(problem)
+    states, masks = table.along(last.trajectory.flat(problem.grid), last.trajectory.actions)
+    p_now = agent.learner.policy(torch.from_numpy(states[:-1]), torch.from_numpy(masks[:-1]), agent._theta_prev)[0]
+    p_0 = agent.learner.policy(torch.from_numpy(states[:-1]), torch.from_numpy(masks[:-1]), agent.theta_init)[0]
+    assert last.info["tv_init"] == pytest.approx(float(0.5 * (p_now - p_0).abs().sum(-1).mean()), rel=1e-5)
 
 
 def test_naive_agent_keeps_its_episode_level_updates(problem, demp):
@@ -124,7 +177,7 @@ def test_save_and_load_mid_block_continue_identically(problem, demp, tmp_path):
     a.save(path)
     torch.load(path, weights_only=True)
     b = load_agent(path, problem)
-    assert isinstance(b, DeMPAgent) and b._theta0 is not None
+    assert isinstance(b, DeMPAgent) and b._theta0 is not None and len(b._steps) == 1
     for agent in (a, b):
         agent.rest = _strip(run_rdpp(problem, agent, obs, episodes=3, seed=5))
     assert a.rest == b.rest

@@ -13,7 +13,8 @@ from dpp import GridMap, Problem, TrainingError
 from dpp.trajectory import Trajectory
 from learners.buffer import ReplayBuffer
 from learners.features import StateFeatures, feature_names, n_features
-from learners.meta import adapt, alignment, flatten, leaf_copy, meta_gradient, meta_objective
+from learners.meta import (FunctionalAdam, adapt, adapt_sequence, alignment, flatten, leaf_copy, meta_gradient,
+                           meta_objective)
 from learners.networks import NumpyPolicy, make_mlp
 from learners.rollout import rollout
 from learners.sac import (ActorBatch, ActorLoss, SACLearner, actor_objective, check_finite, critic_loss, critic_target,
@@ -192,11 +193,13 @@ def _meta_setup():
     return loss, batches, meta, theta0
 
 
-def test_meta_gradient_equals_finite_differences_and_differs_from_first_order():
+@pytest.mark.parametrize("inner", ["sgd", "adam"])
+def test_meta_gradient_equals_finite_differences_and_differs_from_first_order(inner):
     loss, batches, meta, theta0 = _meta_setup()
-    lr, steps = 0.5, 2  # large enough that the Hessian terms are visible
-    g2 = flatten(meta_gradient(theta0, loss, batches, meta, lr, steps))
-    g1 = flatten(meta_gradient(theta0, loss, batches, meta, lr, steps, first_order=True))
+    lr, steps = (0.5, 2) if inner == "sgd" else (0.05, 2)  # large enough that the Hessian terms are visible
+    opt = FunctionalAdam(lr) if inner == "adam" else None
+    g2 = flatten(meta_gradient(theta0, loss, batches, meta, lr, steps, optimizer=opt))
+    g1 = flatten(meta_gradient(theta0, loss, batches, meta, lr, steps, first_order=True, optimizer=opt))
     base = flatten(theta0).detach()
     shapes = [(k, v.shape, v.numel()) for k, v in theta0.items()]
 
@@ -205,7 +208,7 @@ def test_meta_gradient_equals_finite_differences_and_differs_from_first_order():
         for k, shape, n in shapes:
             p[k] = vec[i: i + n].reshape(shape).clone().requires_grad_(True)
             i += n
-        return float(meta_objective(p, loss, batches, meta, lr, steps)[0].detach())
+        return float(meta_objective(p, loss, batches, meta, lr, steps, optimizer=opt)[0].detach())
 
     eps = 1e-6
     fd = torch.empty_like(base)
@@ -231,3 +234,19 @@ def test_first_order_meta_gradient_is_the_gradient_at_the_adapted_parameters():
     want = torch.autograd.grad(loss(p_m, meta), list(p_m.values()))
     for got, w in zip(g1.values(), want):
         torch.testing.assert_close(got, w, rtol=1e-12, atol=1e-12)
+
+
+def test_functional_adam_takes_torch_adams_steps():
+    """Detached, the functional Adam of the inner loop is torch.optim.Adam (an independent implementation)."""
+    loss, batches, _, theta0 = _meta_setup()
+    chain = [b for b in batches for _ in range(3)]
+    mine, state, _ = adapt_sequence(leaf_copy(theta0), loss, chain, FunctionalAdam(0.01), first_order=True)
+    ref = leaf_copy(theta0)
+    opt = torch.optim.Adam(list(ref.values()), lr=0.01, foreach=False)
+    for b in chain:
+        opt.zero_grad()
+        loss(ref, b).backward()
+        opt.step()
+    assert state["t"] == len(chain)
+    for k in ref:
+        torch.testing.assert_close(mine[k].detach(), ref[k].detach(), rtol=1e-12, atol=1e-14)

@@ -69,7 +69,7 @@ def test_settings_are_typed_validated_and_named_in_errors():
 def test_a_parametrised_factory_is_picklable_and_builds_the_configured_agent():
     factory = agent_factory(f"demp:M=4:{CHEAP}")
     assert isinstance(factory, functools.partial)
-    assert factory.func.__module__ == "dpp.game.registry" and factory.args == ("learners.agents:make_demp",)
+    assert factory.func.__module__ == "dpp.game.registry" and factory.args == ("learners.factories:make_demp",)
     assert factory.keywords["meta_episodes"] == 4 and factory.keywords["hidden"] == 8
     copy = pickle.loads(pickle.dumps(factory))
     agent = copy(builtin_problem("drl-13"), 0)
@@ -78,7 +78,7 @@ def test_a_parametrised_factory_is_picklable_and_builds_the_configured_agent():
     fo = make_agent(f"demp-fo:M=3:{CHEAP}", builtin_problem("drl-13"), 0)
     assert fo.config.first_order and fo.config.meta_episodes == 3
     # the learners' module-level factories take the same overrides
-    from learners.agents import make_naive
+    from learners.factories import make_naive
 
     naive = make_naive(builtin_problem("drl-13"), 0, **method_settings(f"naive:{CHEAP}")[1])
     assert naive.config.hidden == 8 and type(naive).__name__ == "NaiveAgent"
@@ -95,7 +95,7 @@ def test_run_files_are_named_safely_and_never_shared():
 
     # an agent whose settings take any text: two values that differ only in characters a file name
     # cannot hold would share a file
-    registry.register_agent("toy-test-agent", "learners.agents:make_demp", settings=lambda pairs: {})
+    registry.register_agent("toy-test-agent", "learners.factories:make_demp", settings=lambda pairs: {})
     try:
         assert method_file_name("toy-test-agent:a=x+y") == method_file_name("toy-test-agent:a=x/y")
         with pytest.raises(ExperimentError, match="share the run file name"):

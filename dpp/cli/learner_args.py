@@ -1,4 +1,4 @@
-"""Command-line options of the learned agents (``--method naive``, ``demp`` and ``demp-fo``).
+"""Command-line options of the learned agents (``--method frozen``, ``naive``, ``demp`` and ``demp-fo``).
 
 The method name may carry settings too (``--method demp:M=4``; :mod:`dpp.game.registry`); they apply on
 top of the options, and a setting given both ways must agree.
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from learners.config import INITS, LearnerConfig
+from learners.config import ACTOR_DATA, ACTOR_OPTIMIZERS, INITS, META_QUERIES, PROFILES, LearnerConfig, profile_config
 
 from dpp.errors import DPPError
 
@@ -22,7 +22,7 @@ from .common import CLIError
 __all__ = ["LEARNER_METHODS", "add_learner_args", "learner_config_from_args", "learner_agent"]
 
 #: ``demp-fo`` is DeMP with ``--first-order`` preset (a method name for comparisons).
-LEARNER_METHODS = ("naive", "demp", "demp-fo")
+LEARNER_METHODS = ("frozen", "naive", "demp", "demp-fo")
 
 #: option -> (LearnerConfig field, type, help).
 _OPTIONS = {
@@ -31,7 +31,13 @@ _OPTIONS = {
     "--alpha": ("alpha", float, "episode-level learning rate α (default 1e-3)"),
     "--beta": ("beta", float, "meta-level learning rate β of DeMP (default 1e-4)"),
     "--lam": ("lam", float, "λ, weight of the KL(O(ζ) ‖ Unif) regulariser (default 0.1)"),
-    "--inner-steps": ("inner_steps", int, "gradient steps per episode-level adaptation (default 1)"),
+    "--inner-steps": ("inner_steps", int, "actor steps per episode-level adaptation (default 1)"),
+    "--actor-optimizer": ("actor_optimizer", str, "episode-level actor step: sgd (the paper's plain step; default) or adam"),
+    "--actor-data": ("actor_data", str, "data of the actor loss: episode (the episode's own states; default) or replay "
+                                        "(a replay batch per actor step)"),
+    "--mc-mix": ("mc_mix", float, "weight of the Monte-Carlo return in the critic target (default 0: one-step TD)"),
+    "--meta-query": ("meta_query", str, "DeMP's meta-loss data: block (the block's own states; default) or next "
+                                        "(one more episode walked with θ(M))"),
     "--hidden": ("hidden", int, "width of the two hidden layers of actor and critics (default 128)"),
     "--gamma": ("gamma", float, "discount factor (default 0.99)"),
     "--critic-updates": ("critic_updates", int, "SAC critic/temperature steps after each episode (default 8)"),
@@ -50,17 +56,23 @@ _OPTIONS = {
 
 def add_learner_args(parser: argparse.ArgumentParser) -> None:
     """The options of ``--method naive|demp`` (an option left out keeps the :class:`LearnerConfig` default)."""
-    g = parser.add_argument_group("learned agents (--method naive or demp)")
+    g = parser.add_argument_group("learned agents (--method frozen, naive or demp)")
+    g.add_argument("--profile", dest="learner_profile", choices=tuple(PROFILES), default=None,
+                   help="named settings the other learner options change: paper (the paper's literal settings; "
+                        "default) or adaptive (a learner that learns within 400 episodes); also NAME:profile=P")
+    choices = {"init": INITS, "actor_optimizer": ACTOR_OPTIMIZERS, "actor_data": ACTOR_DATA, "meta_query": META_QUERIES}
     for opt, (field, typ, help_) in _OPTIONS.items():
-        kw = {"choices": INITS} if field == "init" else {}
+        kw = {"choices": choices[field]} if field in choices else {}
         g.add_argument(opt, dest=f"learner_{field}", type=typ, default=None, help=help_,
-                       metavar="|".join(INITS) if field == "init" else ("N" if typ is int else "X"), **kw)
+                       metavar="|".join(choices[field]) if field in choices else ("N" if typ is int else "X"), **kw)
     parser.add_argument("--budget", type=float, metavar="C",
                         help="the agent's cost budget as a cost ratio: a learned agent (naive, demp) lets the honest "
                              "planner finish its walk past it (default 2); the anticipating agent picks only routes "
                              "within it (default: AM's cost ratio on the problem)")
     g.add_argument("--first-order", dest="learner_first_order", action="store_true", default=None,
                    help="DeMP's first-order variant (meta-gradient without the Hessian terms)")
+    g.add_argument("--meta-carry", dest="learner_meta_carry", action="store_true", default=None,
+                   help="DeMP: start each block from θ(M) − β∇ (carry the adaptation) instead of the meta-updated θ(0)")
 
 
 def _method_name(method: str | None) -> tuple[str | None, dict]:
@@ -86,6 +98,7 @@ def learner_config_from_args(args) -> LearnerConfig:
     from learners.config import settings_from_strings
 
     given = {k[len("learner_"):]: v for k, v in vars(args).items() if k.startswith("learner_") and v is not None}
+    profile = given.pop("profile", None)
     method_name = parse_method_name(getattr(args, "method", None))
     if getattr(args, "budget", None) is not None and method_name in LEARNER_METHODS:
         given["budget"] = args.budget  # --budget is shared with the anticipating agent
@@ -98,21 +111,28 @@ def learner_config_from_args(args) -> LearnerConfig:
         if name in given and given[name] != value:
             raise CLIError(f"{name} is given both in --method {args.method!r} ({value}) and as an option "
                            f"({given[name]}); give it once")
-    if given and method not in LEARNER_METHODS:
-        raise CLIError(f"options of the learned agents ({', '.join(sorted(given))}) need --method naive or demp, "
+    if (given or profile) and method not in LEARNER_METHODS:
+        named = sorted(given) + (["profile"] if profile else [])
+        raise CLIError(f"options of the learned agents ({', '.join(named)}) need --method frozen, naive or demp, "
                        f"not {method!r}")
-    meta_only = {"meta_episodes", "beta", "first_order"} & set(given)
-    if meta_only and method == "naive":  # (demp-fo takes them: it is DeMP)
-        raise CLIError(f"{', '.join(sorted(meta_only))} only apply to --method demp (the naive agent has no meta level)")
+    if profile and "profile" in typed and typed["profile"] != profile:
+        raise CLIError(f"profile is given both in --method {args.method!r} ({typed['profile']}) and as --profile "
+                       f"({profile}); give it once")
+    meta_only = {"meta_episodes", "beta", "first_order", "meta_query", "meta_carry"} & set(given)
+    if meta_only and method in ("naive", "frozen"):  # (demp-fo takes them: it is DeMP)
+        raise CLIError(f"{', '.join(sorted(meta_only))} only apply to --method demp (the {method} agent has no meta level)")
+    learning = {"alpha", "inner_steps", "actor_optimizer", "actor_data", "mc_mix", "critic_updates"} & set(given)
+    if learning and method == "frozen":
+        raise CLIError(f"{', '.join(sorted(learning))} do not apply to --method frozen (its policy never updates)")
     try:
-        return LearnerConfig(**given)
+        return profile_config(profile or "paper").replace(**given)
     except Exception as exc:  # TrainingError: a bad value, named with its range
         raise CLIError(str(exc)) from None
 
 
 def _make_configured(function: str, fields: dict, problem, seed: int = 0, **overrides):
     """Build a learned agent with the command line's settings (``fields``) and a method name's (``overrides``)."""
-    from learners import agents  # torch is imported only when a learned agent is made
+    from learners import factories as agents  # torch is imported only when a learned agent is made
 
     return getattr(agents, function)(problem, seed, **{**fields, **overrides})
 
@@ -130,5 +150,5 @@ def learner_agent(args, problem, seed: int):
     name, in_name = method_settings(args.method)
     if name not in LEARNER_METHODS or not given:
         return None
-    function = {"naive": "make_naive", "demp": "make_demp", "demp-fo": "make_demp_fo"}[name]
+    function = {"frozen": "make_frozen", "naive": "make_naive", "demp": "make_demp", "demp-fo": "make_demp_fo"}[name]
     return _make_configured(function, given, problem, seed, **in_name)

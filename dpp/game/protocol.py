@@ -152,7 +152,8 @@ class Agent(Protocol):
     ``plan(problem, rng)`` returns a trajectory from ``problem.start`` (ideally to
     ``problem.real_goal``), drawing every random choice from ``rng``; ``feedback(fb)`` is called once
     per episode, after the observer predicted and before it is updated.  An optional ``name``
-    attribute labels the records.
+    attribute labels the records; an optional ``episode_info() -> dict``, called after ``feedback``,
+    adds JSON-friendly entries to the episode's record ``info`` (a learner's update diagnostics).
     """
 
     def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory: ...
@@ -791,6 +792,8 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
     t0 = time.perf_counter()
     agent.feedback(fb)
     t_fb = time.perf_counter() - t0
+    # an agent may report what its update did (a learner's diagnostics); it joins the record's info
+    update_info = agent.episode_info() if callable(getattr(agent, "episode_info", None)) else {}
 
     t0 = time.perf_counter()
     observer.update(traj, goal)
@@ -825,5 +828,5 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
             "update_s": t_update,
             "total_s": time.perf_counter() - t_start,
         },
-        info=_jsonable_info(traj.info),
+        info=_jsonable_info({**traj.info, **update_info}),
     )

@@ -325,15 +325,16 @@ def with_update_settings(observer, update: dict):
 # (torch loads only then), and picklable for the experiment runner's worker processes.  The CLI
 # re-registers them with the settings given on its command line.
 def register_default_agents() -> None:
-    """(Re-)register the learned agents with their default settings, by reference: ``naive``, ``demp``,
-    ``demp-fo`` (:mod:`learners.agents`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
+    """(Re-)register the learned agents with their default settings, by reference: ``frozen`` (the
+    learners' control), ``naive``, ``demp``, ``demp-fo`` (:mod:`learners.factories`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
     (:mod:`learners.anticipate`).
 
     Done at import; call it again to undo an in-process re-registration.
     """
-    register_agent("naive", "learners.agents:make_naive", settings="learners.config:naive_settings")
-    register_agent("demp", "learners.agents:make_demp", settings="learners.config:demp_settings")
-    register_agent("demp-fo", "learners.agents:make_demp_fo", settings="learners.config:demp_fo_settings")
+    register_agent("frozen", "learners.factories:make_frozen", settings="learners.config:frozen_settings")
+    register_agent("naive", "learners.factories:make_naive", settings="learners.config:naive_settings")
+    register_agent("demp", "learners.factories:make_demp", settings="learners.config:demp_settings")
+    register_agent("demp-fo", "learners.factories:make_demp_fo", settings="learners.config:demp_fo_settings")
     register_agent("anticipate", "learners.anticipate:make_anticipate")
     register_agent("anticipate-h0", "learners.anticipate:make_anticipate_h0")
     register_agent("anticipate-h2", "learners.anticipate:make_anticipate_h2")
