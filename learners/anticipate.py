@@ -197,6 +197,35 @@ class RouteLibrary:
     def __len__(self) -> int:
         return len(self.routes)
 
+    def expected_p_true(self, observer, prefix_range: tuple[float, float] = (0.4, 0.6)) -> np.ndarray:
+        """``D(r) = E_α[P(G* | r[0:⌊α T⌋])]`` of every route under a static ``observer``, exactly over
+        ``α ~ U[prefix_range]`` (:func:`learners.surrogate.prefix_weights`); shape (N,).
+
+        Against an observer that never learns this is what walking the route every episode earns.
+        """
+        from .surrogate import prefix_weights
+
+        tg = self.problem.true_goal
+        return np.array([float(prefix_weights(len(r), prefix_range) @ np.asarray(observer.posterior(r))[:, tg])
+                         for r in self.routes])
+
+    def best_route(self, observer, prefix_range: tuple[float, float] = (0.4, 0.6)) -> dict:
+        """The route of least :meth:`expected_p_true` under a static ``observer`` (a reference for how low
+        a learner walking one route could go at this budget).
+
+        Returns
+        -------
+        dict
+            ``name``, ``index``, ``p_true`` (its D), ``cost_ratio``, and ``honest_p_true`` /
+            ``am_p_true`` (D of the library's honest and AM routes; NaN where AM is over the budget).
+        """
+        d = self.expected_p_true(observer, prefix_range)
+        i = int(np.argmin(d))
+        am = self.names.index("am") if "am" in self.names else None
+        return {"name": self.names[i], "index": i, "p_true": float(d[i]), "cost_ratio": float(self.cost_ratios[i]),
+                "honest_p_true": float(d[self.names.index("honest")]),
+                "am_p_true": float(d[am]) if am is not None else math.nan, "routes": len(self)}
+
     @classmethod
     def build(cls, problem: Problem, budget: float | None = None, waypoint_spacing: int = 0) -> "RouteLibrary":
         """Every candidate route of the module docstring whose cost ratio is at most ``budget``.

@@ -439,3 +439,24 @@ def test_cli_method_anticipate(tmp_path, capsys):
     assert (agent_name(10), agent_name(0, "exact"), agent_name(2, "exact"), agent_name(2)) == (
         "anticipate", "anticipate-h0", "anticipate-h2", "anticipate-h2-linear")
     assert all(getattr(AnticipateConfig(), k) == v for k, v in HELP_DEFAULTS.items())
+
+
+def test_route_reference_is_the_alpha_average_of_each_routes_revealed_probability():
+    """RouteLibrary.expected_p_true against a brute-force average over a fine grid of α."""
+    from dpp.metrics import prefix_index
+    from dpp.scenarios import builtin_problem
+    from observers.cost_based import AMObserver
+
+    p = builtin_problem("drl-21")
+    lib = RouteLibrary.build(p, budget=1.5)
+    obs = AMObserver(p)
+    d = lib.expected_p_true(obs, (0.4, 0.6))
+    alphas = np.linspace(0.4, 0.6, 20001)[:-1] + 0.5e-5  # midpoints of a fine grid
+    for i in (0, 1, len(lib) - 1):
+        r = lib.routes[i]
+        post = obs.posterior(r)[:, p.true_goal]
+        brute = np.mean([post[prefix_index(len(r), a)] for a in alphas])
+        assert d[i] == pytest.approx(brute, abs=2e-4)
+    best = lib.best_route(obs)
+    assert best["p_true"] == pytest.approx(d.min()) and best["cost_ratio"] <= 1.5 + 1e-9
+    assert best["p_true"] < best["am_p_true"] and best["p_true"] < best["honest_p_true"]

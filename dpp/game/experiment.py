@@ -485,7 +485,10 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         only when the run covers it completely; None where the records lack the matched prefix);
         ``cost_ratio``, ``steps_after_ldp``, ``truncated`` (count), ``truncated_fraction``;
         ``ep0_p_true`` (episode 0's realised ``P(G*|ζ)``), ``ep0_p_true_alpha`` and
-        ``ep0_p_true_matched_alpha`` (averaged over α exactly, own-length and length-matched prefix).
+        ``ep0_p_true_matched_alpha`` (averaged over α exactly, own-length and length-matched prefix);
+        for a learned agent, its learning diagnostics per window (:data:`LEARNING_DIAGNOSTICS`, from the
+        records' ``info``: how far the policy moved from the run's initial one, and the critics' fit;
+        ``{}`` for agents that record none).
     """
     from planners.fields import problem_fields
 
@@ -520,7 +523,20 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         "ep0_p_true_alpha": alpha_averaged(first.p_true_along, first.n_steps, lo, hi),
         "ep0_p_true_matched_alpha": alpha_averaged(first.p_true_along, t_honest, lo, hi),
         "honest_steps": t_honest,
+        "learning": {key: windowed(_info_series(records, key)) for key in LEARNING_DIAGNOSTICS
+                     if any(key in r.info for r in records)},
     }
+
+
+#: Per-episode learning diagnostics of the learned agents (``learners.agents``) that the run metrics
+#: and the suite summary average per window: KL and total variation of the policy from the run's
+#: initial policy over the states each episode visited, the parameter distance, and the critics'
+#: explained variance of the returns earned.
+LEARNING_DIAGNOSTICS = ("kl_init", "tv_init", "theta_dist_init", "tv_prev", "critic_ev")
+
+
+def _info_series(records: list[EpisodeRecord], key: str) -> np.ndarray:
+    return np.array([float(r.info[key]) if r.info.get(key) is not None else np.nan for r in records], dtype=np.float64)
 
 
 def _metric_table(windows: Iterable[tuple[int, int]] = PAPER_WINDOWS) -> dict[str, tuple[str, Callable[[dict], float | None]]]:
@@ -533,6 +549,9 @@ def _metric_table(windows: Iterable[tuple[int, int]] = PAPER_WINDOWS) -> dict[st
                                 lambda r, w=w: r.get("p_true", {}).get(w))
         table[f"p_true_matched_{w}"] = (f"P(G*) on the length-matched prefix floor(alpha*T_honest), {label}",
                                         lambda r, w=w: r.get("p_true_matched", {}).get(w))
+        for key in ("tv_init", "kl_init"):
+            table[f"{key}_{w}"] = (f"learning: mean {key[:2].upper()} of the policy from its initial one over the "
+                                   f"visited states, {label}", lambda r, w=w, key=key: r.get("learning", {}).get(key, {}).get(w))
     table["cost_ratio"] = ("path cost / optimal cost", lambda r: r.get("cost_ratio"))
     table["steps_after_ldp"] = ("steps after the last deceptive point", lambda r: r.get("steps_after_ldp"))
     table["truncated_fraction"] = ("fraction of episodes cut by the step cap or not ending at G*",
