@@ -249,3 +249,32 @@ def test_cli_bad_learner_options_exit_2(tmp_path, capsys, extra):
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:")
+
+
+def test_paired_t_interval_matches_scipys_paired_test():
+    from scipy.stats import ttest_rel
+
+    from dpp.game.stats import paired_t_interval
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(0.3, 0.1, 5), rng.normal(0.4, 0.1, 5)
+    r = paired_t_interval(a, b)
+    ci = ttest_rel(a, b).confidence_interval(0.95)
+    assert r["mean"] == pytest.approx(float(np.mean(a - b)))
+    assert (r["ci_lo"], r["ci_hi"]) == pytest.approx((ci.low, ci.high), rel=1e-9)
+    assert r["excludes_zero"] == (ci.low > 0 or ci.high < 0)
+
+
+def test_diagnostics_figure_and_summary_of_a_learning_run(problem, demp, tmp_path):
+    from dpp.game.figures import plot_learning_diagnostics
+    from dpp.game.protocol import summarize
+
+    agent = NaiveAgent(problem, TINY.replace(alpha=0.01, actor_optimizer="adam", actor_data="replay"), seed=0, pretrain=False)
+    agent.load_state_dict(demp.state_dict())
+    recs = run_rdpp(problem, agent, AMObserver(problem), episodes=3, seed=0)
+    frozen = run_rdpp(problem, FrozenAgent(problem, TINY, seed=0), AMObserver(problem), episodes=3, seed=0)
+    s = summarize(recs, window=2)
+    assert s["learning"]["tv_init"]["first"] == pytest.approx(np.mean([r.info["tv_init"] for r in recs[:2]]))
+    assert summarize(frozen, window=2)["learning"]["tv_init"]["last"] == 0.0
+    out = plot_learning_diagnostics({"naive": [recs], "frozen": [frozen]}, tmp_path / "d.png")
+    assert out.stat().st_size > 10_000

@@ -35,6 +35,8 @@ __all__ = [
     "moving_average",
     "plot_band",
     "plot_figure5",
+    "plot_learning_diagnostics",
+    "DIAGNOSTIC_PANELS",
     "plot_p_true_over_episodes",
     "visit_shares",
     "plot_visit_heatmaps",
@@ -454,4 +456,71 @@ def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, f
     ax.set_xlim(-0.5, len(points) - 0.5)
     ax.legend(title=f"error bars: 95 % Wilson\ninterval over {trials} trials", **_OUTSIDE)
     ax.grid(alpha=0.3, axis="y")
+    return _save(fig, Path(path))
+
+
+#: The panels of :func:`plot_learning_diagnostics`: record ``info`` key (or ``p_true``) -> axis label.
+DIAGNOSTIC_PANELS = {"p_true": "P(G*|ζ)", "tv_init": "TV from the initial policy", "kl_init": "KL from the initial policy (nats)",
+                     "tv_prev": "TV from the previous episode's policy", "critic_ev": "critics' explained variance",
+                     "temperature": "SAC temperature α_H"}
+
+
+def plot_learning_diagnostics(runs: Mapping[str, Sequence[Sequence]], path: str | Path, title: str = "",
+                              smooth: int = 10, labels: Mapping[str, str] | None = None) -> Path:
+    """How far each learned agent's policy moved, per episode: one panel per :data:`DIAGNOSTIC_PANELS`.
+
+    Parameters
+    ----------
+    runs : mapping method -> list of runs
+        Each run is its list of :class:`~dpp.game.protocol.EpisodeRecord` (the learned agents record
+        their diagnostics in ``info``; see ``learners.agents``).  Methods whose records lack a key are
+        left out of that panel.
+    path : path
+        The PNG to write.
+    smooth : int
+        Trailing moving-average window (episodes) of every curve.
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    colours = _colours(runs)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), layout="constrained")
+    n_runs = max((len(v) for v in runs.values()), default=0)
+    for ax, (key, ylabel) in zip(axes.ravel(), DIAGNOSTIC_PANELS.items()):
+        for m, rs in runs.items():
+            curves = []
+            for rec in rs:
+                if key == "p_true":
+                    x = [r.p_true for r in rec]
+                else:
+                    x = [r.info.get(key) for r in rec]
+                    if any(v is None for v in x):
+                        curves = []
+                        break
+                curves.append(moving_average(np.asarray(x, dtype=np.float64), smooth))
+            if curves and len({c.size for c in curves}) == 1:
+                c = np.vstack(curves)
+                x = np.arange(1, c.shape[1] + 1)
+                # every run as a thin line and their mean thick: readable at few seeds, where a t band
+                # (t = 12.7 at two runs) would cover the whole axis
+                for run in c:
+                    ax.plot(x, run, color=colours[m], lw=0.5, alpha=0.3)
+                ax.plot(x, np.nanmean(c, axis=0), color=colours[m], lw=1.8, label=_label(labels, m))
+        if key in ("p_true", "tv_init", "tv_prev"):
+            ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("episode")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    handles, names = [], []
+    for ax in axes.ravel():
+        for h, n in zip(*ax.get_legend_handles_labels()):
+            if n not in names:
+                handles.append(h)
+                names.append(n)
+    if handles:
+        fig.legend(handles, names, loc="outside lower center", ncols=min(4, len(names)), fontsize=8,
+                   title=f"thick: mean over {n_runs} runs; thin: each run", title_fontsize=8)
+    fig.suptitle(title or f"learning diagnostics (moving average over {smooth} episodes)")
     return _save(fig, Path(path))

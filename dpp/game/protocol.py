@@ -422,7 +422,9 @@ def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
         overlap); ``p_true_windows`` (``"1-50"``, ``"151-200"``, ``"351-400"``: means over the paper's
         windows that the run covers completely); ``p_true_mean``, ``p_true_matched_mean`` (length-matched
         prefix), ``accuracy`` (argmax = true goal), ``cost_ratio_mean``, ``steps_after_ldp_mean``,
-        ``truncated`` (count) and ``timing_mean_s`` (per part).
+        ``truncated`` (count), ``timing_mean_s`` (per part) and, for a learned agent, ``learning``: its
+        diagnostics (``learners.agents``) averaged over the first and the last ``window`` episodes
+        (``{"tv_init": {"first": ..., "last": ...}, ...}``; how far the policy moved from its start).
     """
     n = len(records)
     if n == 0:
@@ -448,7 +450,18 @@ def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
         "steps_after_ldp_mean": float(np.mean([r.steps_after_ldp for r in records])),
         "truncated": int(sum(r.truncated for r in records)),
         "timing_mean_s": {k: float(np.mean([r.timings.get(k, 0.0) for r in records])) for k in parts},
+        "learning": {k: {"first": _info_mean(records[:w], k), "last": _info_mean(records[-w:], k)}
+                     for k in SUMMARY_DIAGNOSTICS if any(k in r.info for r in records)},
     }
+
+
+#: The learned agents' per-episode diagnostics that :func:`summarize` averages (``learners.agents``).
+SUMMARY_DIAGNOSTICS = ("kl_init", "tv_init", "theta_dist_init", "tv_prev", "critic_ev", "actor_loss")
+
+
+def _info_mean(records: list[EpisodeRecord], key: str) -> float | None:
+    x = [float(r.info[key]) for r in records if isinstance(r.info.get(key), (int, float)) and math.isfinite(r.info[key])]
+    return float(np.mean(x)) if x else None
 
 
 # -- helpers ---------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ import numpy as np
 
 from dpp.errors import DPPError
 
-__all__ = ["bootstrap_ci", "mean_ci", "alpha_averaged", "DEFAULT_RESAMPLES"]
+__all__ = ["bootstrap_ci", "mean_ci", "paired_t_interval", "alpha_averaged", "DEFAULT_RESAMPLES"]
 
 #: Bootstrap resamples used by the experiment summaries.
 DEFAULT_RESAMPLES = 10_000
@@ -70,6 +70,49 @@ def mean_ci(values, confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPL
         return {"mean": None, "ci_lo": None, "ci_hi": None, "n": 0}
     lo, hi = bootstrap_ci(x, confidence, n_resamples, seed)
     return {"mean": float(x.mean()), "ci_lo": lo, "ci_hi": hi, "n": int(x.size)}
+
+
+def paired_t_interval(a, b, confidence: float = 0.95) -> dict:
+    """Mean of the paired differences ``a − b`` with its Student-t confidence interval.
+
+    For few pairs (e.g. 5 seeds of one problem) a percentile bootstrap is too narrow; the t interval
+    ``d̄ ± t((1 + c) / 2, n − 1) · s_d / √n`` is the textbook paired interval.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (n,)
+        Paired observations (e.g. a learner's and its frozen control's P(G*) on the same seeds).
+    confidence : float
+        In (0, 1).
+
+    Returns
+    -------
+    dict
+        ``mean``, ``ci_lo``, ``ci_hi``, ``n`` (the interval is ``(mean, mean)`` for one pair, None for none),
+        ``excludes_zero``.
+
+    Examples
+    --------
+    >>> r = paired_t_interval([1.0, 2.0, 3.0], [0.0, 0.0, 0.0])
+    >>> round(r["mean"], 3), round(r["ci_lo"], 3), round(r["ci_hi"], 3)
+    (2.0, -0.484, 4.484)
+    """
+    from scipy.stats import t
+
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    if d.ndim != 1:
+        raise DPPError("paired_t_interval needs two 1-D samples of the same length")
+    if not 0.0 < confidence < 1.0:
+        raise DPPError(f"confidence must be in (0, 1), got {confidence!r}; e.g. 0.95")
+    n = d.size
+    if n == 0:
+        return {"mean": None, "ci_lo": None, "ci_hi": None, "n": 0, "excludes_zero": False}
+    m = float(d.mean())
+    if n == 1:
+        return {"mean": m, "ci_lo": m, "ci_hi": m, "n": 1, "excludes_zero": False}
+    half = float(t.ppf((1.0 + confidence) / 2.0, n - 1) * d.std(ddof=1) / math.sqrt(n))
+    lo, hi = m - half, m + half
+    return {"mean": m, "ci_lo": lo, "ci_hi": hi, "n": int(n), "excludes_zero": bool(lo > 0 or hi < 0)}
 
 
 def alpha_averaged(p_along, base_steps: int, lo: float, hi: float) -> float:

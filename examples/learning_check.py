@@ -1,0 +1,187 @@
+"""Do the learned agents learn?  The fixed-observer test of issue 14, section 2.
+
+Against a static cost-based observer (AM's, which never learns) the RDPP episode is ordinary RL, so a
+learner must end clearly below its frozen control there before any claim about a learning observer
+means something.  For every problem of a suite and every (problem, seed) this script runs the
+``frozen`` control and the learners (default: ``naive`` and ``demp`` with the ``adaptive`` profile)
+with the experiment runner (resumable), and reports per problem
+
+* P(G*|ζ) over the last 50 episodes of each method (mean over seeds) and its cost ratio;
+* each learner's difference from ``frozen`` paired by seed (same problem, seed, θ(0) and observer)
+  with a 95 % Student-t interval (:func:`dpp.game.stats.paired_t_interval`);
+* a reference for how low one fixed route could go: the best route of the anticipating agent's route
+  library at the learners' budget against the same observer (``RouteLibrary.best_route``), and each
+  learner's gap to it;
+* the criterion of issue 14: at least 0.05 below ``frozen`` with the interval excluding 0 at a cost
+  ratio within the budget — counted per learner.
+
+It writes ``OUT/OBSERVER/`` (the runner's folder), ``OUT/fixed_observer.md`` / ``.json`` (the tables)
+and ``OUT/OBSERVER/diagnostics.png`` (how far each policy moved: KL/TV from the initial policy, the
+critics' explained variance, per episode).
+
+Example::
+
+    python examples/learning_check.py --suite drl-49 --observers am,ms-simple --seeds 5 --episodes 400 \\
+        --out results/learning/fixed
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_METHODS = ("frozen", "naive:profile=adaptive", "demp:profile=adaptive")
+#: Issue 14's bar: a learner at least this far below frozen (paired, interval excluding 0).
+MARGIN = 0.05
+
+
+def _last_window(metrics: dict, episodes: int, window: int = 50) -> float | None:
+    key = f"{episodes - window + 1}-{episodes}"
+    return (metrics.get("p_true") or {}).get(key)
+
+
+def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: int = 50) -> dict:
+    """Per problem and method: the last-window P(G*), cost ratio, the paired difference from frozen and
+    the route-library reference (module docstring), from a finished experiment folder."""
+    from dpp.game.experiment import read_experiment
+    from dpp.game.protocol import read_records
+    from dpp.game.registry import make_cost_observer
+    from dpp.game.stats import paired_t_interval
+    from dpp.scenarios import builtin_problem
+    from learners.anticipate import RouteLibrary
+
+    exp = read_experiment(out_dir)
+    inv = exp["experiment"]["invocation"]
+    methods, problems, seeds = inv["methods"], inv["problems"], inv["seeds"]
+    episodes = int(exp["experiment"].get("episodes", inv.get("episodes", 0)) or 0)
+    per: dict = {}
+    records_by_method: dict[str, list] = {m: [] for m in methods}
+    for prob_name in problems:
+        prob = builtin_problem(prob_name)
+        lib = RouteLibrary.build(prob, budget=budget)
+        ref = lib.best_route(make_cost_observer(observer, prob))
+        row = {"reference": ref, "methods": {}}
+        vals: dict[str, dict[int, tuple[float, float]]] = {m: {} for m in methods}
+        for run in exp["runs"]:
+            if run["problem"] != prob_name or not Path(run["path"]).is_file():
+                continue
+            _, recs = read_records(run["path"])
+            if not recs:
+                continue
+            episodes = max(episodes, len(recs))
+            p_last = float(np.mean([r.p_true for r in recs[-window:]]))
+            cr_last = float(np.mean([r.cost_ratio for r in recs[-window:]]))
+            vals[run["method"]][int(run["seed"])] = (p_last, cr_last)
+            records_by_method[run["method"]].append(recs)
+        frozen = vals.get("frozen", {})
+        for m in methods:
+            v = vals[m]
+            if not v:
+                continue
+            common = sorted(set(v) & set(frozen))
+            entry = {"p_true": float(np.mean([x[0] for x in v.values()])),
+                     "cost_ratio": float(np.mean([x[1] for x in v.values()])), "seeds": len(v)}
+            if m != "frozen" and common:
+                d = paired_t_interval([v[s][0] for s in common], [frozen[s][0] for s in common])
+                entry["vs_frozen"] = d
+                entry["gap_to_reference"] = entry["p_true"] - ref["p_true"]
+                entry["meets_bar"] = bool(d["mean"] is not None and d["mean"] <= -MARGIN and d["excludes_zero"]
+                                          and entry["cost_ratio"] <= budget + 1e-9)
+            row["methods"][m] = entry
+        per[prob_name] = row
+    learners = [m for m in methods if m != "frozen"]
+    counts = {m: sum(1 for r in per.values() if r["methods"].get(m, {}).get("meets_bar")) for m in learners}
+    return {"observer": observer, "budget": budget, "window": min(window, episodes), "episodes": episodes, "seeds": seeds,
+            "methods": methods, "problems": per, "meets_bar": counts}, records_by_method
+
+
+def format_table(t: dict) -> str:
+    """A Markdown table of :func:`fixed_observer_table`."""
+    ms = t["methods"]
+    learners = [m for m in ms if m != "frozen"]
+    w = t["window"]
+    n = t["episodes"]
+    lines = [f"### Observer `{t['observer']}` (static), budget {t['budget']:g}, P(G*|ζ) over episodes {n - w + 1}–{n}, "
+             f"seeds {', '.join(map(str, t['seeds']))}", ""]
+    head = ["problem", "route reference (P, cost)"] + [f"{m} P (cost)" for m in ms] + [f"{m} − frozen [95 % t CI]" for m in learners]
+    lines.append("| " + " | ".join(head) + " |")
+    lines.append("|" + "---|" * len(head))
+    for prob, row in t["problems"].items():
+        ref = row["reference"]
+        cells = [prob, f"{ref['p_true']:.3f} ({ref['cost_ratio']:.2f}, `{ref['name']}`)"]
+        for m in ms:
+            e = row["methods"].get(m)
+            cells.append("–" if e is None else f"{e['p_true']:.3f} ({e['cost_ratio']:.2f})")
+        for m in learners:
+            e = row["methods"].get(m, {})
+            d = e.get("vs_frozen")
+            if not d or d["mean"] is None:
+                cells.append("–")
+            else:
+                mark = " ✓" if e.get("meets_bar") else ""
+                cells.append(f"{d['mean']:+.3f} [{d['ci_lo']:+.3f}, {d['ci_hi']:+.3f}]{mark}")
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    for m in learners:
+        gaps = [r["methods"][m]["gap_to_reference"] for r in t["problems"].values() if "gap_to_reference" in r["methods"].get(m, {})]
+        lines.append(f"- `{m}`: meets the bar (≥ {MARGIN} below frozen, interval excluding 0, cost within the budget) on "
+                     f"**{t['meets_bar'][m]} of {len(t['problems'])}** problems; mean gap to the route reference "
+                     f"{np.mean(gaps):+.3f}" if gaps else f"- `{m}`: no runs")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="Writes OUT/OBSERVER/ (runs), OUT/fixed_observer.md and .json, OUT/OBSERVER/diagnostics.png.")
+    ap.add_argument("--suite", default="drl-49")
+    ap.add_argument("--problems", default=None, help="comma-separated problems of the suite (default: all)")
+    ap.add_argument("--observers", default="am", help="comma-separated static observers (default am)")
+    ap.add_argument("--methods", default=",".join(DEFAULT_METHODS), help="comma-separated methods; must include frozen")
+    ap.add_argument("--seeds", default="5", help="N (seeds 0..N-1) or a comma-separated list")
+    ap.add_argument("--episodes", type=int, default=400)
+    ap.add_argument("--budget", type=float, default=2.0, help="the learners' cost budget (their default 2)")
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--out", default="out/learning_check")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+
+    from dpp.errors import DPPError
+    from dpp.game.experiment import ExperimentConfig, run_experiment
+    from dpp.game.figures import plot_learning_diagnostics
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    if "frozen" not in methods:
+        print("error: --methods must include frozen (every learner is measured against it)", file=sys.stderr)
+        return 2
+    seeds = [int(s) for s in args.seeds.split(",")] if "," in args.seeds else int(args.seeds)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tables, md = [], ["# Learned agents against a fixed observer", ""]
+    try:
+        for obs in [o.strip() for o in args.observers.split(",") if o.strip()]:
+            d = out / obs
+            run_experiment(args.suite, methods, seeds, args.episodes, d,
+                           problems=args.problems.split(",") if args.problems else None,
+                           config=ExperimentConfig(observer=obs), workers=args.workers,
+                           log=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
+            t, recs = fixed_observer_table(d, obs, args.budget)
+            tables.append(t)
+            md.append(format_table(t))
+            plot_learning_diagnostics({m: r for m, r in recs.items() if r}, d / "diagnostics.png",
+                                      title=f"{args.suite}, observer {obs}: learning diagnostics")
+    except DPPError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    (out / "fixed_observer.md").write_text("\n".join(md))
+    (out / "fixed_observer.json").write_text(json.dumps(tables, indent=1, default=lambda o: None if isinstance(o, float) and math.isnan(o) else str(o)))
+    print("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
