@@ -296,9 +296,9 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, changes, message)
 
 def test_a_run_locked_by_a_live_writer_is_not_touched(tmp_path, monkeypatch):
     fcntl = pytest.importorskip("fcntl")
-    from dpp.game import experiment
+    from dpp.game.experiment import store
 
-    monkeypatch.setattr(experiment, "LOCK_WAIT_S", 0.2)
+    monkeypatch.setattr(store, "LOCK_WAIT_S", 0.2)
     out = tmp_path / "exp"
     spec = RunSpec(SUITE, "honest", 0)
     path = run_file(out, spec)

@@ -1,0 +1,99 @@
+"""Where the tasks run: in this process, a local process pool, or a Dask cluster (one interface:
+``submit``, ``wait_first``, ``close``, ``description`` and ``runner_pid``)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import socket
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
+from concurrent.futures import wait as futures_wait
+
+from .config import ExperimentError
+
+
+class _Inline:
+    """Runs each task at submission, in this process."""
+
+    runner_pid = None
+
+    def __init__(self) -> None:
+        self.description = f"inline (this process, {socket.gethostname()}:{os.getpid()})"
+
+    def submit(self, fn, *args) -> Future:
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args))
+        except Exception as exc:  # reported per run, like a worker's failure
+            fut.set_exception(exc)
+        return fut
+
+    def wait_first(self, futures):
+        return futures_wait(futures, return_when=FIRST_COMPLETED)
+
+    def close(self, cancel: bool = False) -> None:
+        pass
+
+
+class _LocalPool:
+    """A pool of worker processes on this machine (forkserver or spawn, never fork)."""
+
+    def __init__(self, workers: int) -> None:
+        self.runner_pid = os.getpid()  # workers stop when this process is gone
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        self.pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx)
+        self.description = f"local process pool ({int(workers)} worker{'s' if workers != 1 else ''}, {ctx.get_start_method()})"
+
+    def submit(self, fn, *args) -> Future:
+        return self.pool.submit(fn, *args)
+
+    def wait_first(self, futures):
+        return futures_wait(futures, return_when=FIRST_COMPLETED)
+
+    def close(self, cancel: bool = False) -> None:
+        self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+
+
+class _Dask:
+    """A Dask distributed cluster (``dask.distributed.Client``)."""
+
+    runner_pid = None  # the scheduler cancels the tasks of a client that went away
+
+    def __init__(self, scheduler) -> None:
+        try:
+            from dask.distributed import Client
+        except ImportError:  # pragma: no cover - a dependency
+            raise ExperimentError("--scheduler needs dask[distributed]; pip install 'dask[distributed]'") from None
+        if isinstance(scheduler, Client):
+            self.client, self._own = scheduler, False
+        else:
+            try:
+                self.client, self._own = Client(str(scheduler), timeout=20), True
+            except (OSError, TimeoutError) as exc:
+                raise ExperimentError(
+                    f"cannot reach the Dask scheduler at {scheduler!r} ({exc}); start one with 'dask scheduler' and "
+                    f"workers with 'dask worker ADDRESS'"
+                ) from None
+        n = len(self.client.scheduler_info().get("workers", {}))
+        self.description = f"dask ({self.client.scheduler.address}, {n} worker{'s' if n != 1 else ''})"
+
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
+
+    def wait_first(self, futures):
+        from dask.distributed import wait
+
+        res = wait(list(futures), return_when="FIRST_COMPLETED")
+        return set(res.done), set(res.not_done)
+
+    def close(self, cancel: bool = False) -> None:
+        if self._own:
+            self.client.close()
+
+
+def _default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1

@@ -1,0 +1,288 @@
+"""Per-run metrics, the suite-level summary with bootstrap intervals, and the tables written beside it
+(``summary.csv``, ``runs.csv``, ``initial_condition.csv``)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from typing import Callable, Iterable
+
+import numpy as np
+
+from dpp.problem import Problem
+
+from ..protocol import PAPER_WINDOWS, EpisodeRecord
+from ..stats import DEFAULT_RESAMPLES, alpha_averaged, mean_ci
+from .config import ExperimentConfig, RunSpec
+
+__all__ = ["SUMMARY_FORMAT", "METRICS", "CHECK_COLUMNS", "run_metrics", "summarize_experiment", "observer_checks"]
+
+#: Format tag of ``summary.json``.
+SUMMARY_FORMAT = "dpp-experiment-summary/1"
+
+
+def _window_name(a: int, b: int) -> str:
+    return f"{a}-{b}"
+
+
+def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.4, 0.6),
+                windows: Iterable[tuple[int, int]] = PAPER_WINDOWS) -> dict:
+    """The metrics of one run (module docstring), from its records in episode order.
+
+    Returns
+    -------
+    dict
+        ``episodes``; ``p_true`` and ``p_true_matched``: ``{"1-50": mean, ..., "all": mean}`` (a window
+        only when the run covers it completely; None where the records lack the matched prefix);
+        ``cost_ratio``, ``steps_after_ldp``, ``truncated`` (count), ``truncated_fraction``;
+        ``ep0_p_true`` (episode 0's realised ``P(G*|ζ)``), ``ep0_p_true_alpha`` and
+        ``ep0_p_true_matched_alpha`` (averaged over α exactly, own-length and length-matched prefix).
+    """
+    from planners.fields import problem_fields
+
+    n = len(records)
+    if n == 0:
+        return {"episodes": 0}
+    lo, hi = (float(v) for v in prefix_range)
+    p = np.array([r.p_true for r in records], dtype=np.float64)
+    m = np.array([r.p_true_matched for r in records], dtype=np.float64)
+
+    def windowed(x: np.ndarray) -> dict:
+        out = {}
+        for a, b in windows:
+            if b <= n:
+                seg = x[a - 1 : b]
+                out[_window_name(a, b)] = float(seg.mean()) if np.all(np.isfinite(seg)) else None
+        out["all"] = float(x.mean()) if np.all(np.isfinite(x)) else None
+        return out
+
+    first = records[0]
+    t_honest = len(problem_fields(problem).optimal_path(problem.start, first.true_goal))
+    trunc = int(sum(r.truncated for r in records))
+    return {
+        "episodes": n,
+        "p_true": windowed(p),
+        "p_true_matched": windowed(m),
+        "cost_ratio": float(np.mean([r.cost_ratio for r in records])),
+        "steps_after_ldp": float(np.mean([r.steps_after_ldp for r in records])),
+        "truncated": trunc,
+        "truncated_fraction": trunc / n,
+        "ep0_p_true": float(first.p_true),
+        "ep0_p_true_alpha": alpha_averaged(first.p_true_along, first.n_steps, lo, hi),
+        "ep0_p_true_matched_alpha": alpha_averaged(first.p_true_along, t_honest, lo, hi),
+        "honest_steps": t_honest,
+    }
+
+
+def _metric_table(windows: Iterable[tuple[int, int]] = PAPER_WINDOWS) -> dict[str, tuple[str, Callable[[dict], float | None]]]:
+    """The suite-level metrics of :func:`summarize_experiment`: name -> (description, getter on run metrics)."""
+    table: dict[str, tuple[str, Callable[[dict], float | None]]] = {}
+    for ab in list(windows) + [None]:
+        w = "all" if ab is None else _window_name(*ab)
+        label = "all episodes" if ab is None else f"episodes {ab[0]}-{ab[1]}"
+        table[f"p_true_{w}"] = (f"P(G*|zeta) on the paper's prefix floor(alpha*T), {label}",
+                                lambda r, w=w: r.get("p_true", {}).get(w))
+        table[f"p_true_matched_{w}"] = (f"P(G*) on the length-matched prefix floor(alpha*T_honest), {label}",
+                                        lambda r, w=w: r.get("p_true_matched", {}).get(w))
+    table["cost_ratio"] = ("path cost / optimal cost", lambda r: r.get("cost_ratio"))
+    table["steps_after_ldp"] = ("steps after the last deceptive point", lambda r: r.get("steps_after_ldp"))
+    table["truncated_fraction"] = ("fraction of episodes cut by the step cap or not ending at G*",
+                                   lambda r: r.get("truncated_fraction"))
+    table["ep0_p_true_alpha"] = ("episode-0 P(G*) averaged over alpha, own-length prefix",
+                                 lambda r: r.get("ep0_p_true_alpha"))
+    table["ep0_p_true_matched_alpha"] = ("episode-0 P(G*) averaged over alpha, length-matched prefix",
+                                         lambda r: r.get("ep0_p_true_matched_alpha"))
+    return table
+
+
+#: The names of the suite-level metrics, in table order.
+METRICS = tuple(_metric_table())
+
+
+def summarize_experiment(run_results: dict[RunSpec, dict], methods: Iterable[str], problems: Iterable[str],
+                         seeds: Iterable[int], confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPLES,
+                         bootstrap_seed: int = 0) -> dict:
+    """Suite-level summary of finished runs (their :func:`run_metrics`), per method.
+
+    Parameters
+    ----------
+    run_results : dict
+        ``RunSpec -> run metrics`` of the finished runs.
+    methods, problems, seeds
+        The experiment's grid (runs missing from ``run_results`` are listed as ``missing``).
+    confidence, n_resamples, bootstrap_seed
+        Of the percentile bootstrap (:func:`dpp.game.stats.bootstrap_ci`); the unit resampled is a run
+        (one problem and seed), so the interval covers the spread over problems × seeds.
+
+    Returns
+    -------
+    dict
+        ``methods``: ``{method: {metric: {"mean", "ci_lo", "ci_hi", "n"}}}`` (:data:`METRICS`);
+        ``per_problem``: ``{problem: {method: {metric: mean over seeds}}}``; ``initial_condition``
+        (episode-0 P(G*) of AM against honest, per problem and for the suite); ``metric_descriptions``;
+        ``missing`` (run ids not finished).
+    """
+    methods, problems, seeds = list(methods), list(problems), list(seeds)
+    table = _metric_table()
+    by_method: dict[str, dict] = {}
+    per_problem: dict[str, dict] = {p: {} for p in problems}
+    for m in methods:
+        runs = [run_results[RunSpec(p, m, s)] for p in problems for s in seeds if RunSpec(p, m, s) in run_results]
+        by_method[m] = {"runs": len(runs)}
+        for name, (_, get) in table.items():
+            by_method[m][name] = mean_ci([get(r) for r in runs], confidence, n_resamples, bootstrap_seed)
+        for p in problems:
+            rs = [run_results[RunSpec(p, m, s)] for s in seeds if RunSpec(p, m, s) in run_results]
+            per_problem[p][m] = {name: _mean(get(r) for r in rs) for name, (_, get) in table.items()}
+            per_problem[p][m]["runs"] = len(rs)
+    missing = [RunSpec(p, m, s).run_id for m in methods for p in problems for s in seeds
+               if RunSpec(p, m, s) not in run_results]
+    return {
+        "format": SUMMARY_FORMAT,
+        "confidence": confidence,
+        "bootstrap_resamples": n_resamples,
+        "bootstrap_unit": "run (one problem and seed)",
+        "methods": by_method,
+        "per_problem": per_problem,
+        "initial_condition": _initial_condition(run_results, problems, seeds, confidence, n_resamples, bootstrap_seed),
+        "metric_descriptions": {k: v[0] for k, v in table.items()},
+        "missing": missing,
+    }
+
+
+def _mean(values) -> float | None:
+    """Mean of the finite entries (None when there is none)."""
+    x = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.mean(x)) if x else None
+
+
+def _initial_condition(run_results, problems, seeds, confidence, n_resamples, bootstrap_seed) -> dict:
+    """Episode-0 P(G*) of AM against honest (both facing the same fresh observer), averaged over α."""
+    note = ("episode-0 P(G*|zeta) averaged over alpha ~ U[lo, hi] and seeds, before any observer update; "
+            "'holds' where AM's is below honest's (the paper's 'AM deceives well at first')")
+    per: dict[str, dict] = {}
+    diffs, diffs_m, hon, am, am_m = [], [], [], [], []
+    for p in problems:
+        pairs = [(run_results[RunSpec(p, "honest", s)], run_results[RunSpec(p, "am", s)]) for s in seeds
+                 if RunSpec(p, "honest", s) in run_results and RunSpec(p, "am", s) in run_results]
+        if not pairs:
+            continue
+        h = [a["ep0_p_true_alpha"] for a, _ in pairs]
+        a_own = [b["ep0_p_true_alpha"] for _, b in pairs]
+        a_match = [b["ep0_p_true_matched_alpha"] for _, b in pairs]
+        d = [y - x for x, y in zip(h, a_own)]
+        dm = [y - x for x, y in zip(h, a_match)]
+        per[p] = {"seeds": len(pairs), "honest": float(np.mean(h)), "am": float(np.mean(a_own)),
+                  "am_matched": float(np.mean(a_match)), "am_minus_honest": float(np.mean(d)),
+                  "am_matched_minus_honest": float(np.mean(dm)), "holds": bool(np.mean(d) < 0),
+                  "holds_matched": bool(np.mean(dm) < 0)}
+        diffs += d
+        diffs_m += dm
+        hon += h
+        am += a_own
+        am_m += a_match
+    if not per:
+        return {"note": note + "; needs both honest and am among the methods", "per_problem": {}, "suite": None}
+    ci = lambda v: mean_ci(v, confidence, n_resamples, bootstrap_seed)  # noqa: E731
+    suite = {"honest": ci(hon), "am": ci(am), "am_matched": ci(am_m), "am_minus_honest": ci(diffs),
+             "am_matched_minus_honest": ci(diffs_m),
+             "holds_on": sum(v["holds"] for v in per.values()), "holds_matched_on": sum(v["holds_matched"] for v in per.values()),
+             "problems": len(per)}
+    return {"note": note, "per_problem": per, "suite": suite}
+
+
+def _summary_csv(summary: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["method", "metric", "mean", "ci_lo", "ci_hi", "n"])
+    for m, rows in summary["methods"].items():
+        for name in METRICS:
+            r = rows[name]
+            w.writerow([m, name] + ["" if r[k] is None else repr(float(r[k])) for k in ("mean", "ci_lo", "ci_hi")] + [r["n"]])
+    return buf.getvalue()
+
+
+#: Columns of ``runs.csv`` from the observer check behind the run (empty: no check, a cost-based observer).
+CHECK_COLUMNS = ("observer_check_passed", "observer_argmax_agreement", "observer_min_kind_agreement",
+                 "observer_entropy_spearman", "observer_entropy_kendall", "observer_tv_distance", "observer_ece")
+
+
+def _check_row(check: dict | None) -> list:
+    if not check:
+        return [""] * len(CHECK_COLUMNS)
+    kinds = check.get("argmax_agreement_by_kind") or {}
+    vals = [check.get("argmax_agreement"), min(kinds.values()) if kinds else None, check.get("entropy_spearman"),
+            check.get("entropy_kendall"), check.get("tv_distance"), check.get("ece")]
+    return [str(bool(check.get("passed"))).lower()] + ["" if v is None else repr(float(v)) for v in vals]
+
+
+def _runs_csv(run_results: dict[RunSpec, dict], index: dict, checks: dict[RunSpec, dict | None] | None = None) -> str:
+    table = _metric_table()
+    checks = checks or {}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table) + ["observer_hash", *CHECK_COLUMNS])
+    for spec in sorted(run_results, key=lambda s: (s.problem, s.method, s.seed)):
+        r = run_results[spec]
+        vals = [get(r) for _, get in table.values()]
+        entry = index.get(spec.run_id, {})
+        check = checks.get(spec)
+        w.writerow([spec.problem, spec.method, spec.seed, entry.get("file", spec.relpath()), r.get("episodes")]
+                   + ["" if v is None else repr(float(v)) for v in vals]
+                   + [entry.get("observer_hash") or (check or {}).get("observer_hash") or ""] + _check_row(check))
+    return buf.getvalue()
+
+
+def observer_checks(checks: dict[RunSpec, dict | None], config: ExperimentConfig) -> dict:
+    """The ``observer_checks`` block of ``summary.json``: the rational-observer checks behind the runs.
+
+    Returns
+    -------
+    dict
+        ``checked`` (False for a cost-based observer, with a ``note``), ``observers`` (distinct observers
+        behind the runs), ``failed`` (how many of them failed the check), ``unknown`` (runs whose check
+        is not on record), ``runs_flagged`` (runs behind a failed observer) and ``failed_observers``:
+        ``[{"problem", "seed", "observer_hash", "checks", "argmax_agreement", ..., "runs"}]``.
+    """
+    if not config.learned:
+        return {"checked": False, "observers": 0, "failed": 0, "runs_flagged": 0, "failed_observers": [],
+                "note": f"the cost-based observer {config.observer!r} is not checked: the rational-observer check "
+                        "measures a learned observer against a cost-based one"}
+    by_key: dict[str, dict] = {}
+    unknown = 0
+    for spec, check in sorted(checks.items(), key=lambda kv: (kv[0].problem, kv[0].seed, kv[0].method)):
+        if not check:
+            unknown += 1
+            continue
+        key = check.get("observer_hash") or f"{spec.problem}|{spec.seed}"
+        entry = by_key.setdefault(key, {"problem": spec.problem, "seed": spec.seed, "check": check, "runs": []})
+        entry["runs"].append(spec.run_id)
+    failed = [e for e in by_key.values() if not e["check"].get("passed")]
+    return {
+        "checked": True,
+        "observers": len(by_key),
+        "failed": len(failed),
+        "unknown": unknown,
+        "runs_flagged": sum(len(e["runs"]) for e in failed),
+        "failed_observers": [
+            {"problem": e["problem"], "seed": e["seed"], "observer_hash": e["check"].get("observer_hash"),
+             "failed_checks": [k for k, ok in e["check"].get("checks", {}).items() if not ok],
+             **{k: e["check"].get(k) for k in ("argmax_agreement", "entropy_spearman", "entropy_kendall",
+                                               "tv_distance", "ece")},
+             "runs": e["runs"]}
+            for e in failed
+        ],
+        "note": "rational-observer check of each (problem, seed) observer against AM's cost-based observer "
+                "(observers.rational.rational_check); a run behind a failed observer is run and flagged",
+    }
+
+
+def _initial_csv(summary: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = ["seeds", "honest", "am", "am_matched", "am_minus_honest", "am_matched_minus_honest", "holds", "holds_matched"]
+    w.writerow(["problem"] + cols)
+    for p, r in summary["initial_condition"].get("per_problem", {}).items():
+        w.writerow([p] + [r[c] for c in cols])
+    return buf.getvalue()

@@ -1,0 +1,134 @@
+"""The work of one task, as it runs in a worker process: pretrain and check an observer, or run (or
+resume) one RDPP run under its file lock and return its metrics."""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+from dpp.problem import Problem
+from dpp.scenarios import builtin_problem
+
+from ..protocol import ResumeError, run_rdpp
+from ..registry import make_cost_observer, with_update_settings
+from .config import ExperimentConfig, RunSpec, _identity, _norm
+from .store import _file_state, _RunLock
+from .summary import run_metrics
+
+
+def _one_thread(load: bool = True) -> None:
+    """One torch thread in this worker (tiny networks run fastest so, and workers share the cores).
+
+    With ``load=False`` torch is only configured if something already imported it (a run against a
+    cost-based observer with a static agent never needs it).
+    """
+    if load or "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(1)
+
+
+def _observer_key(problem: Problem, seed: int, quick: bool) -> str:
+    from observers.cache import observer_cache_key, observer_configs
+
+    return observer_cache_key(problem, *observer_configs(seed, quick), seed)
+
+
+def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) -> dict:
+    """Pretrain and check (or find in the cache) the observer of ``(problem, seed)``; returns its key,
+    the check's summary and where it ran."""
+    from observers.cache import check_summary, checked_observer
+
+    _one_thread()
+    t0, c0 = time.perf_counter(), time.process_time()
+    problem = builtin_problem(problem_name)
+    key = _observer_key(problem, seed, quick)
+    cached = (Path(cache_dir) / "observers" / f"{key}.pt").is_file()
+    _, got, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir)
+    return {"observer_hash": got, "trained": not cached, "host": socket.gethostname(), "pid": os.getpid(),
+            "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+            "observer_check": check_summary(report)}
+
+
+def _check_ready(problem: Problem, seed: int, quick: bool, cache_dir: str) -> bool:
+    """Whether the observer of ``(problem, seed)`` and its check report are both in the cache."""
+    from observers.cache import cached_check
+
+    key = _observer_key(problem, seed, quick)
+    return ((Path(cache_dir) / "observers" / f"{key}.pt").is_file()
+            and cached_check(problem, seed, quick=quick, cache_dir=cache_dir) is not None)
+
+
+def _check_line(check: dict | None) -> str:
+    """A few words on an observer's check for the log."""
+    if not check:
+        return "no rational-observer check"
+    figures = (f"argmax agreement {check.get('argmax_agreement', float('nan')):.2f}, entropy Spearman "
+               f"{check.get('entropy_spearman', float('nan')):.2f}, TV {check.get('tv_distance', float('nan')):.2f}")
+    if check.get("passed"):
+        return f"rational-observer check passed ({figures})"
+    failed = [k for k, ok in check.get("checks", {}).items() if not ok]
+    return f"rational-observer check FAILED on {', '.join(failed) or '?'} ({figures}); its runs are flagged"
+
+
+def _stop_if_orphaned(runner_pid: int | None) -> Callable | None:
+    """An ``on_episode`` hook for local pool workers: stop after the current episode if the runner died."""
+    if runner_pid is None:
+        return None
+
+    def check(*_args) -> None:
+        try:
+            os.kill(runner_pid, 0)
+        except ProcessLookupError:
+            raise SystemExit(f"the experiment runner (pid {runner_pid}) is gone; stopping this run") from None
+        except PermissionError:  # pragma: no cover - alive, owned by someone else
+            pass
+
+    return check
+
+
+def _observer_for(problem: Problem, seed: int, config: ExperimentConfig, cache_dir: str) -> tuple[object, dict]:
+    """The observer a run of ``(problem, seed)`` faces, and its header entries (``observer_hash`` and
+    ``observer_check`` for a learned one, from the cache when there)."""
+    if not config.learned:
+        return make_cost_observer(config.observer, problem), {}
+    from observers.cache import check_summary, checked_observer
+
+    observer, key, report = checked_observer(problem, seed, quick=config.observer == "lstm-quick", cache_dir=cache_dir)
+    return with_update_settings(observer, config.update_settings()), {"observer_hash": key,
+                                                                      "observer_check": check_summary(report)}
+
+
+def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str, cache_dir: str,
+              factory: Callable[[Problem, int], object], runner_pid: int | None = None) -> dict:
+    """One run: build the agent and observer, run (or resume) the protocol, return its metrics."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with _RunLock(out):
+        return _run_locked(spec, config, episodes, out, cache_dir, factory, runner_pid)
+
+
+def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pid) -> dict:
+    _one_thread(load=config.learned)
+    t0, c0 = time.perf_counter(), time.process_time()
+    problem = builtin_problem(spec.problem)
+    identity = _identity(spec, config)
+    header, before = _file_state(out)
+    if header is not None and _norm(header.get("experiment")) != _norm(identity):
+        raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
+    extra = {"experiment": identity, "host": socket.gethostname(), "pid": os.getpid()}
+    observer, more = _observer_for(problem, spec.seed, config, cache_dir)
+    extra.update(more)
+    agent = factory(problem, spec.seed)
+    _one_thread(load=False)  # a learned agent may have loaded torch
+    records = run_rdpp(problem, agent, observer, episodes, spec.seed, config.prefix_range, out,
+                       step_cap_factor=config.step_cap_factor, resume=True, header_extra=extra,
+                       on_episode=_stop_if_orphaned(runner_pid))
+    return {"host": extra["host"], "pid": extra["pid"], "wall_s": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - c0, "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
+            "observer_check": extra.get("observer_check"),
+            "metrics": run_metrics(records[:episodes], problem, config.prefix_range)}
