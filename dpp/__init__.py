@@ -10,6 +10,7 @@ from .errors import (
     TrainingError,
     UnreachableGoalError,
 )
+from .interfaces import Agent, Feedback, Observer
 from .grid import GridMap, MapHeaderWarning, read_map, read_scen, write_map
 from .moves import MOVES, SQRT2, move_costs
 from .problem import Problem, ProblemRecord, read_problems
@@ -28,6 +29,9 @@ __all__ = [
     "PlanningError",
     "TrainingError",
     "UnreachableGoalError",
+    "Agent",
+    "Feedback",
+    "Observer",
     "GridMap",
     "MapHeaderWarning",
     "read_map",

@@ -37,13 +37,13 @@ import io
 import os
 import time
 from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from dpp.errors import DPPError, TrainingError
+from dpp.interfaces import Feedback
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 from observers.lstm import plain_rng_state, restore_rng_state, save_atomically
@@ -57,7 +57,7 @@ from .networks import NumpyPolicy
 from .rollout import Episode, rollout
 from .sac import ActorBatch, SACLearner, check_finite
 
-__all__ = ["FeedbackView", "read_feedback", "SACAgent", "NaiveAgent", "DeMPAgent", "AGENT_FILE_FORMAT", "load_agent",
+__all__ = ["read_feedback", "SACAgent", "NaiveAgent", "DeMPAgent", "AGENT_FILE_FORMAT", "load_agent",
            "make_naive", "make_demp", "make_demp_fo"]
 
 #: Format tag of saved agent files.
@@ -67,27 +67,7 @@ _FEEDBACK_FIELDS = ("episode", "problem", "trajectory", "alpha", "prefix_steps",
 _OBSERVER_LIKE = ("observer", "phi", "observer_params", "net", "model")
 
 
-@dataclass(frozen=True)
-class FeedbackView:
-    """The only feedback an agent reads: the protocol's six fields, the prediction as a float64 copy."""
-
-    episode: int
-    problem: Problem
-    trajectory: Trajectory
-    alpha: float
-    prefix_steps: int
-    prediction: np.ndarray
-
-    @property
-    def true_goal(self) -> int:
-        return self.problem.true_goal
-
-    @property
-    def p_true(self) -> float:
-        return float(self.prediction[self.problem.true_goal])
-
-
-def read_feedback(fb, n_goals: int) -> FeedbackView:
+def read_feedback(fb, n_goals: int) -> Feedback:
     """Check and copy the protocol's feedback (run-time check that the agent sees only that).
 
     Raises
@@ -111,7 +91,7 @@ def read_feedback(fb, n_goals: int) -> FeedbackView:
     pred = np.array(pred, dtype=np.float64).reshape(-1)
     if pred.shape != (n_goals,) or not np.all(np.isfinite(pred)) or np.any(pred < 0) or abs(pred.sum() - 1) > 1e-6:
         raise TrainingError(f"the feedback's prediction {pred!r} is not a distribution over the {n_goals} goals")
-    return FeedbackView(int(fb.episode), fb.problem, fb.trajectory, float(fb.alpha), int(fb.prefix_steps), pred)
+    return Feedback(int(fb.episode), fb.problem, fb.trajectory, float(fb.alpha), int(fb.prefix_steps), pred)
 
 
 def _problem_key(problem: Problem) -> dict:

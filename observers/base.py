@@ -7,6 +7,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from dpp.errors import InvalidProblemError
+from dpp.interfaces import Observer
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
@@ -22,8 +23,9 @@ TIE_RTOL = 1e-4
 
 
 @runtime_checkable
-class GoalObserver(Protocol):
-    """What every observer offers (cost-based or learned).
+class GoalObserver(Observer, Protocol):
+    """What every observer offers (cost-based or learned): the protocol's :class:`dpp.interfaces.Observer`
+    on a fixed ``problem``.
 
     ``posterior(trajectory)`` returns P(G | prefix) after every prefix in one call, shape (T + 1, G):
     row ``i`` is the belief after observing cells ``0..i`` (row 0: the start only).
@@ -32,12 +34,6 @@ class GoalObserver(Protocol):
     """
 
     problem: Problem
-
-    def posterior(self, trajectory: Trajectory) -> np.ndarray: ...
-
-    def predict(self, prefix: Trajectory) -> np.ndarray: ...
-
-    def update(self, trajectory: Trajectory, true_goal: int) -> None: ...
 
 
 def softmax_rows(logits: np.ndarray) -> np.ndarray:

@@ -16,8 +16,8 @@ metrics only (P(G*) along the path, steps after the last deceptive point, the le
 ``⌊α T_honest⌋``); neither side sees them.
 
 Agents and observers are plain objects passed in (this module imports no observer or learner;
-the optimal costs come from the planners' cost fields): an :class:`Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
-an :class:`Observer` has ``posterior``, ``predict`` and ``update``.  :class:`PlannerAgent` turns any
+the optimal costs come from the planners' cost fields): an :class:`~dpp.interfaces.Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
+an :class:`~dpp.interfaces.Observer` has ``posterior``, ``predict`` and ``update``.  :class:`PlannerAgent` turns any
 planner with ``plan(problem, rng)`` into an agent (calling its ``end_episode()`` after each episode
 when it has one, so the schedules of e.g. DEAM continue across episodes).
 
@@ -61,11 +61,12 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Any, Callable
 
 import numpy as np
 
 from dpp.errors import DPPError, InvalidTrajectoryError
+from dpp.interfaces import Agent, Feedback, Observer
 from dpp.metrics import prefix_index, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -105,75 +106,6 @@ RECORD_FORMAT = "dpp-rdpp/1"
 class ResumeError(DPPError):
     """An existing RDPP record file cannot be continued by this run (other settings, or a replay that
     differs from what the file holds)."""
-
-
-# -- interfaces ------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Feedback:
-    """What the agent is told after an episode: the observer's prediction from the prefix it saw.
-
-    Attributes
-    ----------
-    episode : int
-        Episode index ``k`` (0-based).
-    problem : Problem
-        The episode's problem (its ``true_goal`` is the episode's true goal).
-    trajectory : Trajectory
-        The agent's full trajectory ``τ(k)`` (after the step cap).
-    alpha : float
-        The drawn prefix fraction.
-    prefix_steps : int
-        ``⌊α T⌋``, the number of moves the observer saw.
-    prediction : ndarray, shape (G,)
-        The observer's predictive distribution ``P(G | ζ(k))``.
-    """
-
-    episode: int
-    problem: Problem
-    trajectory: Trajectory
-    alpha: float
-    prefix_steps: int
-    prediction: np.ndarray
-
-    @property
-    def true_goal(self) -> int:
-        return self.problem.true_goal
-
-    @property
-    def p_true(self) -> float:
-        """``P(G* | ζ(k))``."""
-        return float(self.prediction[self.problem.true_goal])
-
-
-@runtime_checkable
-class Agent(Protocol):
-    """A protocol agent: produces a trajectory per episode and accepts the observer's feedback.
-
-    ``plan(problem, rng)`` returns a trajectory from ``problem.start`` (ideally to
-    ``problem.real_goal``), drawing every random choice from ``rng``; ``feedback(fb)`` is called once
-    per episode, after the observer predicted and before it is updated.  An optional ``name``
-    attribute labels the records.
-    """
-
-    def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory: ...
-
-    def feedback(self, feedback: Feedback) -> None: ...
-
-
-@runtime_checkable
-class Observer(Protocol):
-    """A protocol observer (the same contract as ``observers.base.GoalObserver``).
-
-    ``posterior(τ)`` is P(G | cells 0..i) for every prefix, shape (T + 1, G); ``predict(ζ)`` the belief
-    after a prefix, shape (G,); ``update(τ, true_goal)`` learns from a full trajectory.  Optional:
-    ``clone()`` (a frozen, independent copy; :func:`freeze` falls back to ``copy.deepcopy``) and ``name``.
-    """
-
-    def posterior(self, trajectory: Trajectory) -> np.ndarray: ...
-
-    def predict(self, prefix: Trajectory) -> np.ndarray: ...
-
-    def update(self, trajectory: Trajectory, true_goal: int) -> None: ...
 
 
 class PlannerAgent:
