@@ -11,7 +11,7 @@ What is measured, side by side in one process on the same maps and goals
   of a 5-candidate ``drl.GR`` problem, and a seeded random map of each size with 5 seeded goals in
   its largest component):
 
-  - ``ours kernel``: ``planners._kernels.dijkstra_to_targets`` on the cached predecessor table;
+  - ``ours kernel``: ``planners.kernels.dijkstra_to_targets`` on the cached predecessor table;
   - ``ours API``: ``planners.cost_to_go`` (input validation and output allocation included);
   - ``scipy``: ``scipy.sparse.csgraph.dijkstra(csr, indices=goals)`` on a prebuilt CSR matrix of the
     reversed move graph (the build is not timed);
@@ -58,7 +58,7 @@ sys.path.insert(0, str(ROOT))
 
 from dpp import GridMap, MapHeaderWarning, read_problems  # noqa: E402
 from dpp.moves import move_costs  # noqa: E402
-from planners import _kernels as K  # noqa: E402
+from planners import kernels as K  # noqa: E402
 from planners import am_path, cost_to_go, problem_fields  # noqa: E402
 from planners import fields as F  # noqa: E402
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from dpp.problem import Problem
-from planners._kernels import SNAP
+from planners.kernels import SNAP
 from planners.fields import CostFields, problem_fields
 
 __all__ = ["n_features", "StateFeatures", "FeatureCache", "feature_names"]

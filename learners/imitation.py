@@ -34,7 +34,7 @@ import torch
 from dpp.metrics import prefix_index
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners import _kernels as K
+from planners import kernels as K
 from planners.fields import problem_fields
 
 from .config import LearnerConfig

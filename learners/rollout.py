@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners import _kernels as K
+from planners import kernels as K
 
 from .features import StateFeatures
 from .networks import NumpyPolicy

@@ -14,7 +14,7 @@ from dpp.trajectory import Trajectory
 __all__ = ["GoalObserver", "TIE_RTOL", "softmax_rows", "entropy_bits", "check_prior", "tied_maxima"]
 
 #: Relative tolerance under which two posterior values count as tied.  The planners snap every
-#: Q-difference to a multiple of 1e-6 (``planners._kernels.SNAP``), so two goals whose divergences
+#: Q-difference to a multiple of 1e-6 (``planners.kernels.SNAP``), so two goals whose divergences
 #: are equal in exact arithmetic (one diagonal detour for one, a straight move plus a 45-degree turn for
 #: the other) can differ by a few 1e-6 after a path's worth of sums: posteriors of 0.333145 and
 #: 0.333145 + 3e-7.  1e-4 covers up to 200 such snaps; a real difference is larger (the smallest

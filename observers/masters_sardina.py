@@ -35,7 +35,7 @@ from dpp.errors import InvalidProblemError, InvalidTrajectoryError
 from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners import _kernels as K
+from planners import kernels as K
 from planners.fields import problem_fields
 from planners.masters_sardina import round_half_away, truthful_mask
 

@@ -19,7 +19,7 @@ from dpp.errors import PlanningError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-from . import _kernels as K
+from . import kernels as K
 from .fields import problem_fields
 
 __all__ = ["am_path", "AMPlanner"]

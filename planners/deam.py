@@ -75,7 +75,7 @@ from dpp.errors import InvalidProblemError, PlanningError, TrainingError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-from . import _kernels as K
+from . import kernels as K
 from .fields import problem_fields
 
 __all__ = ["DEAMPlanner", "deam_path", "deam_entropy", "MODES", "Q_SOURCES"]

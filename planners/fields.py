@@ -1,6 +1,6 @@
 """Exact cost-to-go fields (Dijkstra), Q-values and Q-differences for a set of goals.
 
-The functions here validate their inputs and then call the Numba kernels of ``planners._kernels``,
+The functions here validate their inputs and then call the Numba kernels of ``planners.kernels``,
 which do no bounds checks.
 """
 
@@ -17,7 +17,7 @@ from dpp.moves import SQRT2, move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-from . import _kernels as K
+from . import kernels as K
 
 __all__ = ["cost_to_go", "CostFields", "problem_fields"]
 

@@ -14,7 +14,7 @@ from dpp.errors import InvalidProblemError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-from . import _kernels as K
+from . import kernels as K
 from .fields import problem_fields
 
 __all__ = ["honest_path", "HonestPlanner"]

@@ -142,7 +142,7 @@ def test_cost_to_go_matches_scipy_and_networkx(size, density, connectivity, corn
 )
 def test_kernel_with_per_action_costs(costs):
     """The raw kernel with arbitrary positive per-action costs (the order NW N NE E SE S SW W)."""
-    from planners import _kernels as K
+    from planners import kernels as K
 
     order = [(-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0)]
     cost_of = dict(zip(order, costs))

@@ -62,7 +62,7 @@ from dpp.grid import GridMap
 from dpp.moves import SQRT2, move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners._kernels import SNAP
+from planners.kernels import SNAP
 from planners.fields import problem_fields
 
 from .protocol import _seed_torch, freeze, optimal_cost, run_rdpp

@@ -1,4 +1,7 @@
-"""Numba kernels on the flat move graph.  Internal: validate inputs before calling (no bounds checks).
+"""Numba kernels on the flat move graph, shared by the planners, observers, learners and the game.
+
+The kernels do no bounds checks: validate inputs before calling them (:mod:`planners.fields` does so for
+the cost fields; an out-of-range index reads or writes arbitrary memory).
 
 Graph encoding shared by every kernel
 -------------------------------------
@@ -16,6 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+__all__ = ["EPS", "SNAP", "snap", "predecessor_table", "dijkstra_to_targets", "q_values", "q_differences_along",
+           "greedy_path", "am_walk", "sample_path"]
 
 #: Tolerance for comparing costs-to-go (V_g(s') >= V_g(s)) and entropies.
 EPS = 1e-9
