@@ -62,7 +62,7 @@ from planners import kernels as K  # noqa: E402
 from planners import am_path, cost_to_go, problem_fields  # noqa: E402
 from planners import fields as F  # noqa: E402
 
-from dpp.benchmark import benchmark_dir  # noqa: E402
+from dpp.drl import benchmark_dir  # noqa: E402
 
 DRL = benchmark_dir()
 DIAG = 1.414

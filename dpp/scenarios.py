@@ -17,7 +17,7 @@ and 5 reachable, well-separated candidate goals, and a true goal.
 Problem names
 -------------
 :func:`builtin_problem` also knows the public benchmark: ``drl-N`` is row ``N`` (1-based) of
-``drl.GR`` (:func:`dpp.benchmark.benchmark_problem`, diagonal cost 1.414).  Any name takes a suffix
+``drl.GR`` (:func:`dpp.drl.benchmark_problem`, diagonal cost 1.414).  Any name takes a suffix
 ``/gK`` that makes candidate goal ``K`` (0-based, the order of the goals) the true goal, e.g.
 ``drl-13/g2`` or ``standard-49/g0``.  Named suites of problems are in :mod:`dpp.suites`.
 """
@@ -30,7 +30,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .benchmark import BENCHMARK_DIAGONAL_COST, BENCHMARK_MAPS, benchmark_map, benchmark_problem, benchmark_records
+from .drl import BENCHMARK_DIAGONAL_COST, BENCHMARK_MAPS, benchmark_map, benchmark_problem, benchmark_records
 from .errors import DPPError
 from .grid import BLOCKED, FREE, GridMap
 from .moves import SQRT2

@@ -14,7 +14,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # Pretrained observers are cached on disk; the tests use a cache of their own, never the user's.
 os.environ["DPP_CACHE_DIR"] = tempfile.mkdtemp(prefix="dpp-test-cache-")
 
-from dpp.benchmark import benchmark_dir
+from dpp.drl import benchmark_dir
 
 DRL = benchmark_dir()
 

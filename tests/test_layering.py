@@ -104,7 +104,7 @@ def test_the_checker_catches_an_upward_import(tmp_path):
 
 
 def test_importing_the_core_loads_no_higher_layer():
-    code = ("import sys, dpp, dpp.benchmark, dpp.scenarios; "
+    code = ("import sys, dpp, dpp.drl, dpp.scenarios; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('planners', 'observers', 'learners', 'torch')"
             " or m.startswith(('dpp.game', 'dpp.cli'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)

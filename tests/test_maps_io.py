@@ -31,7 +31,7 @@ from dpp import (
     write_map,
 )
 
-from dpp.benchmark import benchmark_dir
+from dpp.drl import benchmark_dir
 
 DRL = benchmark_dir()
 HEADER = "type octile\nheight {h}\nwidth {w}\nmap\n"

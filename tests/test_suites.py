@@ -7,7 +7,7 @@ import json
 import pytest
 
 from dpp import builtin_problem
-from dpp.benchmark import benchmark_records
+from dpp.drl import benchmark_records
 from dpp.cli import main
 from dpp.errors import DPPError
 from dpp.suites import SUITES, UnknownSuiteError, suite_problems

@@ -54,7 +54,7 @@ def parse_cell(text: str) -> tuple[int, int]:
 def load_map(spec: str) -> GridMap:
     """A ``.map`` path, a benchmark map name (``49_low``, ... shipped with the package) or a built-in map /
     scenario name."""
-    from dpp.benchmark import BENCHMARK_MAPS, benchmark_map
+    from dpp.drl import BENCHMARK_MAPS, benchmark_map
 
     p = Path(spec)
     if p.suffix == ".map" or p.exists():
@@ -66,7 +66,7 @@ def load_map(spec: str) -> GridMap:
 
 def problems_file(spec: str) -> Path:
     """A ``drl.GR``-style problem file: a path, or ``drl`` / ``drl.GR`` for the benchmark shipped with the package."""
-    from dpp.benchmark import benchmark_dir
+    from dpp.drl import benchmark_dir
 
     p = Path(spec)
     if not p.exists() and spec in ("drl", "drl.GR"):

@@ -60,7 +60,7 @@ def register(sub) -> None:
 
 
 def _benchmark_rows() -> list[dict]:
-    from dpp.benchmark import benchmark_records
+    from dpp.drl import benchmark_records
 
     rows = []
     for n, r in enumerate(benchmark_records(), start=1):

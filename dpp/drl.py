@@ -1,4 +1,4 @@
-"""The public deceptive path planning benchmark, shipped with the package.
+"""The public deceptive path planning benchmark ``drl.GR`` (Lewis and Miller), shipped with the package.
 
 The maps ``49_low``, ``49_high``, ``100_island``, ``100_maze``, ``empty`` (MovingAI format) and the
 40 problems of ``drl.GR`` come from the public repository of Lewis and Miller, "Deceptive
