@@ -38,14 +38,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dpp.game.protocol import run_rdpp, summarize  # noqa: E402
-from dpp.scenarios import builtin_problem  # noqa: E402
+from dpp.builtin_problems import builtin_problem  # noqa: E402
 
 TARGET_S = 180.0
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", default="standard-49")
+    parser.add_argument("--problem", "--scenario", dest="problem", default="standard-49")
     parser.add_argument("--episodes", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--horizon", type=int, default=None, help="look-ahead (default: the agent's default)")
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     from dpp.cli.rdpp import make_observer
     from learners.anticipate import AnticipateConfig, AnticipatingAgent
 
-    problem = builtin_problem(args.scenario)
+    problem = builtin_problem(args.problem)
     observer = make_observer("lstm", problem, args.seed)
     config = AnticipateConfig()
     changes = {k: v for k, v in (("horizon", args.horizon), ("dynamics", args.dynamics),
@@ -79,7 +79,7 @@ def main(argv=None) -> int:
     s = summarize(recs)
     med = {k: float(np.median([r.timings[k] for r in recs])) * 1e3 for k in ("agent_s", "feedback_s", "observe_s", "update_s")}
     out = {
-        "scenario": args.scenario, "episodes": args.episodes, "seed": args.seed, "config": config.to_dict(),
+        "problem": args.problem, "episodes": args.episodes, "seed": args.seed, "config": config.to_dict(),
         "library_routes": len(lib), "prepare_s": prepare_s, "wall_s": wall, "cpu_s": cpu,
         "within_target_cpu": cpu < TARGET_S, "within_target_wall": wall < TARGET_S,
         "median_ms": med, "p_true_windows": s["p_true_windows"], "cost_ratio_mean": s["cost_ratio_mean"],
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     }
     c = config
     print(f"python {platform.python_version()}, torch {torch.__version__} (1 thread), {platform.machine()}")
-    print(f"{args.scenario}: anticipate h={c.horizon} ({c.dynamics}, future {c.future}, {c.candidates} candidates), "
+    print(f"{args.problem}: anticipate h={c.horizon} ({c.dynamics}, future {c.future}, {c.candidates} candidates), "
           f"{len(lib)} routes in the library, {args.episodes} episodes, seed {args.seed}")
     print(f"  prepare (surrogate + library): {prepare_s:.1f} s")
     print(f"  run: {wall:.1f} s wall, {cpu:.1f} s CPU (target {TARGET_S:.0f} s: "

@@ -1,14 +1,14 @@
-"""Benchmark of the learned agents: one K-episode RDPP run per scenario and agent, split into parts.
+"""Benchmark of the learned agents: one K-episode RDPP run per problem and agent, split into parts.
 
 Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_learners.py                       # standard-49 and standard-100, naive and demp, 400 episodes
-    python benchmarks/bench_learners.py --scenarios standard-49 --methods demp --episodes 100
+    python benchmarks/bench_learners.py --problems standard-49 --methods demp --episodes 100
     python benchmarks/bench_learners.py --json out.json       # the rows as JSON as well
 
 What is measured
 ----------------
-For each scenario, a learned LSTM observer is pretrained once from ``--seed`` (``dpp.cli.rdpp.pretrained_lstm``;
+For each problem, a learned LSTM observer is pretrained once from ``--seed`` (``dpp.cli.rdpp.pretrained_lstm``;
 not timed; ``--observer lstm-quick`` for a small one) and every agent faces a fresh copy of it, with the
 online-update settings of the experiments (one Adam step, 4 rehearsal paths).  The agent is built and
 pretrained (behaviour cloning of AM and the critic warm start: ``pretrain``), then
@@ -42,7 +42,7 @@ import torch  # noqa: E402
 
 from dpp.cli.rdpp import make_agent, pretrained_lstm, with_update_settings  # noqa: E402
 from dpp.game.protocol import run_rdpp, summarize  # noqa: E402
-from dpp.scenarios import builtin_problem  # noqa: E402
+from dpp.builtin_problems import builtin_problem  # noqa: E402
 
 TARGETS = {("demp", "standard-49"): 60.0, ("demp", "standard-100"): 150.0}
 
@@ -58,7 +58,7 @@ def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
     obs = sum(r.timings["predict_s"] + r.timings["posterior_s"] + r.timings["update_s"] for r in recs)
     s = summarize(recs)
     return {
-        "scenario": problem.name, "method": method, "episodes": episodes, "pretrain_s": pretrain, "run_s": run,
+        "problem": problem.name, "method": method, "episodes": episodes, "pretrain_s": pretrain, "run_s": run,
         "total_s": pretrain + run, "run_cpu_s": cpu, "rollout_s": tm["rollout_s"], "observer_s": obs,
         "episode_s": tm["critic_s"] + tm["episode_update_s"], "critic_s": tm["critic_s"], "actor_s": tm["episode_update_s"],
         "meta_s": tm.get("meta_update_s", 0.0), "p_true_mean": s["p_true_mean"], "cost_ratio_mean": s["cost_ratio_mean"],
@@ -69,7 +69,7 @@ def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenarios", default="standard-49,standard-100")
+    ap.add_argument("--problems", "--scenarios", dest="problems", default="standard-49,standard-100")
     ap.add_argument("--methods", default="naive,demp")
     ap.add_argument("--episodes", type=int, default=400)
     ap.add_argument("--seed", type=int, default=0)
@@ -79,7 +79,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, 1 thread, {args.episodes} episodes")
     rows = []
-    for name in args.scenarios.split(","):
+    for name in args.problems.split(","):
         problem = builtin_problem(name)
         t0 = time.perf_counter()
         observer = with_update_settings(pretrained_lstm(problem, args.seed, quick=args.observer == "lstm-quick"), {})

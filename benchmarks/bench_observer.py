@@ -21,7 +21,7 @@ import time
 import numpy as np
 import torch
 
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from dpp.trajectory import Trajectory
 from observers.lstm import LSTMObserver
 from observers.pretrain import DataConfig, TrainConfig, pretrain

@@ -8,7 +8,7 @@ Run from the repository root (with the project's venv active)::
 
 What is measured
 ----------------
-For each scenario and each agent (honest, AM, DEAM in the loop, ds4), ``dpp.game.protocol.run_rdpp`` runs
+For each problem and each agent (honest, AM, DEAM in the loop, ds4), ``dpp.game.protocol.run_rdpp`` runs
 ``--episodes`` episodes against the learned LSTM observer (default architecture: 2 layers, hidden 64;
 its weights do not change the cost, so it is not pretrained here) and against the static cost-based
 AM observer.  Every episode record carries wall-clock timings (``time.perf_counter``) of its parts:
@@ -17,7 +17,7 @@ AM observer.  Every episode record carries wall-clock timings (``time.perf_count
   separately as ``first``);
 * ``predict``: the observer's prediction from the prefix ζ;
 * ``posterior``: the metrics-only belief after every prefix of the full path (not part of the paper's
-  protocol; the pirate scenario needs the same call);
+  protocol; the pirate setting needs the same call);
 * ``update``: the observer's update U(φ, τ, G*) (one Adam step by default; a no-op for the static observer);
 * ``total``: the whole episode, bookkeeping included.
 
@@ -41,24 +41,24 @@ sys.path.insert(0, str(ROOT))
 
 from dpp.cli.rdpp import make_agent  # noqa: E402
 from dpp.game.protocol import run_rdpp  # noqa: E402
-from dpp.scenarios import builtin_problem  # noqa: E402
+from dpp.builtin_problems import builtin_problem  # noqa: E402
 from observers.cost_based import AMObserver  # noqa: E402
 from observers.lstm import LSTMObserver  # noqa: E402
 
 PARTS = ("agent_s", "predict_s", "posterior_s", "update_s", "total_s")
 
 
-def bench(scenario: str, method: str, observer: str, episodes: int, seed: int = 0) -> dict:
+def bench(problem_name: str, method: str, observer: str, episodes: int, seed: int = 0) -> dict:
     from planners import fields as F
 
-    problem = builtin_problem(scenario)
+    problem = builtin_problem(problem_name)
     F._FIELD_CACHE.clear()  # the first episode pays for the cost fields
     obs = LSTMObserver(problem) if observer == "lstm" else AMObserver(problem)
     t0 = time.perf_counter()
     recs = run_rdpp(problem, make_agent(method), obs, episodes, seed)
     wall = time.perf_counter() - t0
     rest = recs[1:] if len(recs) > 1 else recs
-    row = {"scenario": scenario, "method": method, "observer": observer, "episodes": episodes,
+    row = {"problem": problem_name, "method": method, "observer": observer, "episodes": episodes,
            "steps_median": float(np.median([r.n_steps for r in recs])), "wall_s": wall,
            "first_agent_ms": recs[0].timings["agent_s"] * 1e3}
     for part in PARTS:
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="8 episodes per agent")
     parser.add_argument("--episodes", type=int, default=30)
-    parser.add_argument("--scenarios", default="standard-49,standard-100")
+    parser.add_argument("--problems", "--scenarios", dest="problems", default="standard-49,standard-100")
     parser.add_argument("--methods", default="honest,am,deam,ds4")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", action="store_true")
@@ -84,9 +84,9 @@ def main(argv=None) -> int:
     warm = builtin_problem("standard-49")  # JIT warm-up of the planners' kernels (not timed)
     for m in args.methods.split(","):
         run_rdpp(warm, make_agent(m), AMObserver(warm), 1, 0)
-    print(f"{'scenario':<13}{'agent':<8}{'observer':<9}{'steps':>6}{'agent':>9}{'(first)':>9}{'predict':>9}"
+    print(f"{'problem':<13}{'agent':<8}{'observer':<9}{'steps':>6}{'agent':>9}{'(first)':>9}{'predict':>9}"
           f"{'posterior':>10}{'update':>9}{'total':>9}")
-    for sc in args.scenarios.split(","):
+    for sc in args.problems.split(","):
         for m in args.methods.split(","):
             for ob in ("lstm", "am"):
                 r = bench(sc, m, ob, episodes)

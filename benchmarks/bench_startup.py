@@ -35,7 +35,7 @@ What is measured
   - the same three for ``LSTMObserver.load`` of a saved, once-updated observer (the state loaded into
     the optimiser).
 
-* **A second ``rdpp`` run.**  ``python -m dpp rdpp --scenario standard-49 --method am --episodes 1
+* **A second ``rdpp`` run.**  ``python -m dpp rdpp --problem standard-49 --method am --episodes 1
   --observer lstm --cache-dir D`` in a fresh process, the observer already pretrained and cached in D by a
   first run: wall seconds from starting the process to its end (the end of episode 0, its record
   written), with ``torch.optim.Adam`` in the observer (patched in, the old way) and with
@@ -215,7 +215,7 @@ def _best(script: str, repeat: int, *args: str) -> dict:
 
 def _rdpp_seconds(mode: str, cache: Path, out: Path) -> float:
     """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes 1`` process (``mode``: torch / new)."""
-    argv = ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "1", "--observer", "lstm",
+    argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", "1", "--observer", "lstm",
             "--cache-dir", str(cache), "--quiet", "--fresh", "--out", str(out)]
     t = time.perf_counter()
     cp = subprocess.run([sys.executable, "-c", _RDPP, str(ROOT), mode, *argv], capture_output=True, text=True,
@@ -288,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
             out = Path(tmp) / "run.jsonl"
             t = time.perf_counter()
             _rdpp_seconds("new", cache, out)  # the first run: pretrains the observer unless cached already
-            print(f"\nA second 'python -m dpp rdpp --scenario standard-49 --method am --episodes 1 --observer lstm "
+            print(f"\nA second 'python -m dpp rdpp --problem standard-49 --method am --episodes 1 --observer lstm "
                   f"--cache-dir D' (observer cached by a first run, {time.perf_counter() - t:.1f} s); wall seconds of "
                   f"the fresh process, start to the end of episode 0")
             walls = {"torch": [], "new": []}

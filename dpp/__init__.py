@@ -15,7 +15,7 @@ from .grid import GridMap, MapHeaderWarning, read_map, read_scen, write_map
 from .moves import MOVES, SQRT2, move_costs
 from .problem import Problem, ProblemRecord, read_problems
 from .trajectory import Trajectory
-from .scenarios import builtin_map, builtin_problem, list_builtins
+from .builtin_problems import builtin_map, builtin_problem, list_builtins
 from .suites import list_suites, suite_problems
 
 __version__ = "0.1.0"

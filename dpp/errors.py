@@ -23,7 +23,7 @@ class DPPError(ValueError):
 
 
 class MapFormatError(DPPError):
-    """A map, scenario or problem file is malformed (names the file and the line)."""
+    """A map, MovingAI scenario (``.scen``) or problem file is malformed (names the file and the line)."""
 
 
 class InvalidProblemError(DPPError):

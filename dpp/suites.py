@@ -11,21 +11,21 @@ Suite names
 ``drl-all``
     All 40 benchmark problems.
 any problem name
-    A one-problem suite: a generated scenario (``standard-49``, ``standard-100``, ``pirate-49``),
-    ``drl-N``, or either with a ``/gK`` true-goal suffix (see :func:`dpp.scenarios.builtin_problem`).
+    A one-problem suite: a generated problem (``standard-49``, ``standard-100``, ``pirate-49``),
+    ``drl-N``, or either with a ``/gK`` true-goal suffix (see :func:`dpp.builtin_problems.builtin_problem`).
 ``goals:NAME``
     Every candidate goal as the true goal: each problem of suite ``NAME`` (a named suite or a problem)
     once per candidate goal, named ``PROBLEM/g0`` .. ``PROBLEM/g{G-1}``; e.g. ``goals:drl-13`` is
     ``drl-13/g0`` .. ``drl-13/g4`` and ``goals:drl-49`` has 40 problems.
 
 A suite expands to problem names in a fixed order (:func:`suite_problems`); build each problem with
-:func:`dpp.scenarios.builtin_problem`.
+:func:`dpp.builtin_problems.builtin_problem`.
 """
 
 from __future__ import annotations
 
 from .errors import DPPError
-from .scenarios import SCENARIOS, builtin_problem, parse_problem_name, problem_names
+from .builtin_problems import GENERATED_PROBLEMS, builtin_problem, parse_problem_name, problem_names
 
 __all__ = ["SUITES", "GOALS_PREFIX", "suite_problems", "list_suites", "UnknownSuiteError"]
 
@@ -84,7 +84,7 @@ def suite_problems(name: str) -> tuple[str, ...]:
         builtin_problem(name)  # raises for a /gK that is not a goal
         return (name,)
     raise UnknownSuiteError(
-        f"unknown suite {name!r}; choose one of {', '.join(SUITES)}, a problem name ({', '.join(SCENARIOS)}, "
+        f"unknown suite {name!r}; choose one of {', '.join(SUITES)}, a problem name ({', '.join(GENERATED_PROBLEMS)}, "
         f"drl-1 .. drl-40, optionally NAME/gK), or goals:NAME for every candidate goal as the true goal"
     )
 

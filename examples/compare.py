@@ -1,7 +1,7 @@
 """Compare the deceptive planners on one problem: cost, deceptiveness, steps after LDP, time.
 
-    python examples/compare.py                       # built-in scenario standard-49 (seconds): out/compare.png
-    python examples/compare.py --scenario standard-100 --observer deam
+    python examples/compare.py                       # built-in problem standard-49 (seconds): out/compare.png
+    python examples/compare.py --problem standard-100 --observer deam
     python examples/compare.py --map dpp/data/drl/49_low.map --start 32,38 --goals 23,3 11,9 44,30
     python examples/compare.py --json --out results  # results/compare.png and results/compare.json
     python examples/compare.py --repeated            # + the repeated comparison (RDPP, a few minutes): out/repeated/
@@ -95,8 +95,8 @@ def main(argv=None) -> int:
     repeated = args.repeated or args.paper
     if passthrough and not repeated:
         parser.error(f"unrecognized arguments: {' '.join(passthrough)} (options of the repeated comparison need --repeated)")
-    if not (args.scenario or args.map):
-        args.scenario = "standard-49"
+    if not (args.problem or args.map):
+        args.problem = "standard-49"
     try:
         out_dir, png, table = _output_paths(args)  # checked before the work
         problem = problem_from_args(args)
@@ -145,7 +145,7 @@ def _output_paths(args) -> tuple[Path, Path, Path | None]:
 
 def _problem_argv(args) -> list[str]:
     """The problem options again, for the repeated comparison."""
-    out = ["--scenario", args.scenario] if args.scenario else ["--map", args.map, "--start", args.start, "--goals", *args.goals]
+    out = ["--problem", args.problem] if args.problem else ["--map", args.map, "--start", args.start, "--goals", *args.goals]
     if args.true_goal is not None:
         out += ["--true-goal", str(args.true_goal)]
     if args.diagonal_cost is not None:

@@ -3,7 +3,7 @@
     python examples/rdpp_compare.py                          # quick: standard-49, 100 episodes, 2 seeds
     python examples/rdpp_compare.py --methods naive,demp,demp-fo --paper   # the learned agents only
     python examples/rdpp_compare.py --paper                  # 400 episodes, 5 seeds
-    python examples/rdpp_compare.py --scenario standard-100 --episodes 400 --seeds 0,1,2 --jobs 2
+    python examples/rdpp_compare.py --problem standard-100 --episodes 400 --seeds 0,1,2 --jobs 2
 
 For every seed, one LSTM observer is pretrained on non-deceptive trajectories of the map (seeded by
 the seed, saved in the output folder and reused on a rerun); every agent then faces its own copy of
@@ -211,8 +211,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out-dir", "--out", dest="out_dir", default=DEFAULT_OUT_DIR, metavar="DIR",
                         help=f"records, observers and PNGs; created if missing, its parent must exist (default {DEFAULT_OUT_DIR})")
     args = parser.parse_args(argv)
-    if not (args.scenario or args.map):
-        args.scenario = "standard-49"
+    if not (args.problem or args.map):
+        args.problem = "standard-49"
     if args.paper:
         args.episodes, args.seeds = 400, "0,1,2,3,4"
     try:

@@ -182,7 +182,7 @@ def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_w
     from dpp.game.figures import RunSeries
     from dpp.game.protocol import read_records
     from dpp.metrics import path_spread
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
 
     series: dict[str, dict] = {}
     paths: dict[str, dict] = {}
@@ -446,7 +446,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
     (first, last, distinct share)}}}}``) for the tables."""
     diversity = {} if diversity is None else diversity
     from dpp.game import figures as F
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
 
     captions: list[dict] = []
     obs = _observer_words(profile.observer)

@@ -243,7 +243,7 @@ def checked_observer(
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> obs, key, report = checked_observer(builtin_problem("standard-49"), quick=True)  # doctest: +SKIP
     >>> report["passed"], report["observer_hash"] == key                                # doctest: +SKIP
     (True, True)

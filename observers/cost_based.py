@@ -50,7 +50,7 @@ class AMObserver(StaticObserverMixin):
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> from planners import honest_path
     >>> p = builtin_problem("standard-49")
     >>> post = AMObserver(p).posterior(honest_path(p))

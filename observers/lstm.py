@@ -353,7 +353,7 @@ class LSTMObserver:
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> from planners import honest_path
     >>> p = builtin_problem("standard-49")
     >>> obs = LSTMObserver(p, LSTMObserverConfig(hidden=16))

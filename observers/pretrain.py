@@ -401,7 +401,7 @@ def pretrain(
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> p = builtin_problem("standard-49")
     >>> obs, report = pretrain(p, LSTMObserverConfig(hidden=8), DataConfig(n_honest=2, n_noisy=2, n_varied=2),
     ...                        TrainConfig(epochs=1))

@@ -375,7 +375,7 @@ def rational_check(
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> from observers.cost_based import AMObserver, DEAMObserver
     >>> p = builtin_problem("standard-49")
     >>> report = rational_check(DEAMObserver(p), p, cost_observer=AMObserver(p), seed=1)

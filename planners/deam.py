@@ -500,7 +500,7 @@ class DEAMPlanner:
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> p = builtin_problem("standard-49")
     >>> path = DEAMPlanner(prune=0.0).plan(p)
     >>> path.start == p.start and path.end == p.real_goal and not path.info["truncated"]
@@ -828,7 +828,7 @@ def deam_path(problem: Problem, rng: np.random.Generator | None = None, **kw) ->
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> p = builtin_problem("standard-49")
     >>> deam_path(p).end == p.real_goal
     True

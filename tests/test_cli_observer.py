@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from dpp.cli import main
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 
 TINY = ["--epochs", "3", "--trajectories", "8", "--hidden", "16", "--seed", "2"]
 
@@ -50,7 +50,7 @@ def test_train_on_a_map_with_goals(tmp_path, capsys):
     code, out, _ = _run(capsys, "observer", "train", "--map", "obstacles-49", "--start", "{},{}".format(*p.start),
                         "--goals", *goals, "--out", out_file, "--quiet", *TINY)
     assert code == 0 and out_file.is_file()
-    # checking it against the 5-goal scenario is bad input: wrong goals
+    # checking it against the 5-goal problem is bad input: wrong goals
     code, _, err = _run(capsys, "observer", "check", "--observer", out_file, "--scenario", "standard-49")
     assert code == 2 and "goals" in err and len(err.strip().splitlines()) == 1
 
@@ -76,7 +76,7 @@ def test_check_json_contract(saved, capsys):
         (lambda d, s: ["--observer", d / "missing.pt", "--scenario", "standard-49"], "not found"),
         (lambda d, s: ["--observer", s, "--scenario", "standard-100"], "map"),
         (lambda d, s: ["--observer", d / "corrupt.pt", "--scenario", "standard-49"], "not an observer"),
-        (lambda d, s: ["--observer", s, "--scenario", "nowhere"], "unknown scenario"),
+        (lambda d, s: ["--observer", s, "--scenario", "nowhere"], "unknown problem"),
     ],
 )
 def test_check_bad_input_exits_2_with_one_line(tmp_path, saved, capsys, make, needle):

@@ -15,6 +15,14 @@ def _run(capsys, *argv):
     return code, out, err
 
 
+def test_problem_and_its_older_name_scenario_plan_the_same(capsys):
+    """``--problem`` names a built-in problem; ``--scenario`` (the older form) stays an alias of it."""
+    _, new, _ = _run(capsys, "plan", "--problem", "drl-13/g2", "--method", "am", "--json")
+    _, old, _ = _run(capsys, "plan", "--scenario", "drl-13/g2", "--method", "am", "--json")
+    new, old = json.loads(new), json.loads(old)
+    del new["planning_time_ms"], old["planning_time_ms"]
+    assert new["problem"] == "drl-13/g2" and new == old
+
 def test_plan_json_contract(capsys):
     code, out, _ = _run(capsys, "plan", "--scenario", "standard-49", "--method", "am", "--json")
     assert code == 0
@@ -63,11 +71,11 @@ def test_plan_plot_writes_png(capsys, tmp_path):
     "argv, message",
     [
         (["plan", "--map", "nope.map", "--start", "1,1", "--goals", "2,2", "3,3", "--method", "am"], "not found"),
-        (["plan", "--scenario", "nope", "--method", "am"], "unknown scenario"),
+        (["plan", "--scenario", "nope", "--method", "am"], "unknown problem"),
         (["plan", "--scenario", "standard-49", "--method", "am", "--true-goal", "9"], "true_goal"),
         (["plan", "--map", "obstacles-49", "--start", "0,0", "--goals", "5,5", "6,6", "--method", "am"], "blocked"),
         (["plan", "--map", "obstacles-49", "--start", "x", "--goals", "5,5", "6,6", "--method", "am"], "X,Y"),
-        (["plan", "--method", "am"], "--scenario"),
+        (["plan", "--method", "am"], "--problem"),
         (["plan", "--scenario", "standard-49", "--method", "am", "--diagonal-cost", "-1"], "diagonal-cost"),
     ],
 )
@@ -77,7 +85,7 @@ def test_bad_input_exit_code_2_and_one_line(capsys, argv, message):
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def test_maps_lists_the_scenarios(capsys):
+def test_maps_lists_the_generated_problems(capsys):
     code, out, _ = _run(capsys, "maps", "--json")
     names = {json.loads(l)["name"] for l in out.splitlines()}
     assert code == 0 and {"standard-49", "standard-100", "pirate-49"} <= names

@@ -9,7 +9,7 @@ import pytest
 
 from dpp.cli import main
 from dpp.game.protocol import read_records
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 
 
 def _json(capsys) -> dict:
@@ -51,7 +51,7 @@ def test_rdpp_text_summary_progress_bar_prefix_and_resume(tmp_path, capsys):
 
 def test_rdpp_with_a_saved_learned_observer(tmp_path, capsys):
     from dpp.cli.rdpp import pretrained_lstm
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
 
     p = builtin_problem("standard-49")
     obs_file = tmp_path / "obs.pt"

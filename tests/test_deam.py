@@ -8,7 +8,7 @@ import pytest
 
 from dpp import GridMap, Problem
 from dpp.errors import InvalidProblemError, TrainingError
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from dpp.trajectory import Trajectory
 from observers.base import entropy_bits
 from observers.cost_based import DEAMObserver

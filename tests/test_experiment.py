@@ -334,7 +334,7 @@ def test_every_run_records_its_observers_check(inline, cache):
     import csv
 
     from observers.cache import cached_check, check_summary
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
 
     out, result = inline
     problem = builtin_problem(SUITE)

@@ -1,6 +1,6 @@
 """The layers of the project and the absence of import circles, read from the source (``ast``).
 
-Layers, bottom to top: the ``dpp`` core (maps, problems, trajectories, metrics, errors, scenarios, the
+Layers, bottom to top: the ``dpp`` core (maps, problems, trajectories, metrics, errors, built-in problems, the
 packaged benchmark) < ``planners`` < ``observers`` < ``learners`` < ``dpp.game`` (the repeated game) <
 ``dpp.cli``.  A module may import its own layer and the layers below, never a layer above; and the
 graph of imports between the project's modules (function-level imports included) has no cycle.
@@ -104,7 +104,7 @@ def test_the_checker_catches_an_upward_import(tmp_path):
 
 
 def test_importing_the_core_loads_no_higher_layer():
-    code = ("import sys, dpp, dpp.drl, dpp.scenarios; "
+    code = ("import sys, dpp, dpp.drl, dpp.builtin_problems; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('planners', 'observers', 'learners', 'torch')"
             " or m.startswith(('dpp.game', 'dpp.cli'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)

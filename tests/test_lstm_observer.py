@@ -11,7 +11,7 @@ import torch
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
 from dpp.grid import GridMap
 from dpp.problem import Problem
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from dpp.trajectory import Trajectory
 from observers.base import GoalObserver
 from observers.lstm import FILE_FORMAT, LSTMObserver, LSTMObserverConfig, batch_nll, trajectory_features

@@ -1,4 +1,4 @@
-"""Map, scenario and problem I/O, and the validation of problems and trajectories.
+"""Map, MovingAI scenario and problem I/O, and the validation of problems and trajectories.
 
 Every bad input must raise the matching domain error (a :class:`dpp.DPPError`) whose message names
 the problem; the expected values of the good inputs are parsed here independently (csv, by hand).

@@ -14,7 +14,7 @@ from dpp.game.experiment import ExperimentConfig, ExperimentError, RunSpec, plan
 from dpp.game.protocol import read_records
 from dpp.game.registry import (UnknownMethodError, agent_factory, make_agent, method_file_name, method_settings,
                                parse_method)
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 
 @pytest.fixture(autouse=True)
 def default_learners():

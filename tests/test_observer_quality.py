@@ -12,7 +12,7 @@ import pytest
 from dpp.errors import TrainingError
 from dpp.grid import GridMap
 from dpp.problem import Problem
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from observers.base import TIE_RTOL, tied_maxima
 from observers.cache import CHECK_VERSION, checked_observer, pretrained_observer
 from observers.cost_based import AMObserver, divergence

@@ -1,4 +1,4 @@
-"""The pirate scenario: shortest-path moves, the capture rule on hand-built tiny maps, trials and studies.
+"""The pirate setting: shortest-path moves, the capture rule on hand-built tiny maps, trials and studies.
 
 Oracles: networkx shortest paths on a graph built here from the passable cells, and hand-worked
 pursuits on corridors whose outcome is derived in the comments.
@@ -26,7 +26,7 @@ from dpp.game.pirate import (
 )
 from dpp.game.protocol import PlannerAgent, run_rdpp
 from dpp.moves import MOVES
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from planners.fields import cost_to_go
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

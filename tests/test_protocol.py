@@ -33,7 +33,7 @@ from dpp.game.protocol import (
     run_rdpp,
     summarize,
 )
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 
 TESTS = Path(__file__).resolve().parent
 

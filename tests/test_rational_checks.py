@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from observers.cost_based import AMObserver
 from observers.lstm import LSTMObserverConfig
 from observers.pretrain import DataConfig, TrainConfig, TrajectorySet, generate_pretraining_data, pretrain

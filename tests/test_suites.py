@@ -65,7 +65,7 @@ def test_maps_lists_benchmark_problems_and_suites(capsys):
     kinds = {}
     for r in rows:
         kinds.setdefault(r["kind"], []).append(r["name"])
-    assert {"standard-49", "pirate-49"} <= set(kinds["scenario"])
+    assert {"standard-49", "pirate-49"} <= set(kinds["generated"])
     assert kinds["benchmark"] == [f"drl-{n}" for n in range(1, 41)]
     assert set(kinds["suite"]) == set(SUITES)
     assert main(["maps"]) == 0
@@ -73,7 +73,7 @@ def test_maps_lists_benchmark_problems_and_suites(capsys):
     assert "drl-13..16" in text and "goals:NAME" in text and "drl-49" in text
 
 
-def test_scenario_option_takes_benchmark_names(capsys):
-    assert main(["plan", "--scenario", "drl-13/g2", "--method", "honest", "--json"]) == 0
+def test_problem_option_takes_benchmark_names(capsys):
+    assert main(["plan", "--problem", "drl-13/g2", "--method", "honest", "--json"]) == 0
     rec = json.loads(capsys.readouterr().out)
     assert rec["problem"] == "drl-13/g2" and rec["true_goal"] == 2 and rec["cost_ratio"] == pytest.approx(1.0)

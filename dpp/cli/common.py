@@ -19,7 +19,7 @@ from dpp.game.registry import COST_OBSERVERS, PLANNER_METHODS, make_cost_observe
 from dpp.grid import GridMap, read_map
 from dpp.moves import SQRT2
 from dpp.problem import Problem
-from dpp.scenarios import SCENARIOS, builtin_map, builtin_problem
+from dpp.builtin_problems import GENERATED_PROBLEMS, builtin_map, builtin_problem
 
 __all__ = [
     "CLIError",
@@ -53,7 +53,7 @@ def parse_cell(text: str) -> tuple[int, int]:
 
 def load_map(spec: str) -> GridMap:
     """A ``.map`` path, a benchmark map name (``49_low``, ... shipped with the package) or a built-in map /
-    scenario name."""
+    built-in problem's name."""
     from dpp.drl import BENCHMARK_MAPS, benchmark_map
 
     p = Path(spec)
@@ -75,9 +75,9 @@ def problems_file(spec: str) -> Path:
 
 
 def add_problem_args(parser: argparse.ArgumentParser, required: bool = True) -> None:
-    """``--scenario NAME`` or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
-    g = parser.add_argument_group("problem (a built-in scenario, or a map with start and goals)")
-    g.add_argument("--scenario", help=f"built-in problem: {', '.join(SCENARIOS)}, drl-1 .. drl-40 (the drl.GR "
+    """``--problem NAME`` (alias ``--scenario``) or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
+    g = parser.add_argument_group("problem (a built-in problem, or a map with start and goals)")
+    g.add_argument("--problem", "--scenario", dest="problem", metavar="NAME", help=f"built-in problem: {', '.join(GENERATED_PROBLEMS)}, drl-1 .. drl-40 (the drl.GR "
                    "benchmark), optionally NAME/gK for goal K as the true goal ('python -m dpp maps' lists them)")
     g.add_argument("--map", help="a MovingAI .map file, a benchmark map (49_low, 49_high, 100_island, 100_maze, empty) or a built-in map name")
     g.add_argument("--start", help="start cell X,Y (x = column, y = row, 0-based from the top left)")
@@ -97,15 +97,15 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
     diag = SQRT2 if args.diagonal_cost is None else float(args.diagonal_cost)
     if not (math.isfinite(diag) and diag > 0):
         raise CLIError(f"--diagonal-cost must be a positive number, got {args.diagonal_cost}")
-    if args.scenario:
+    if args.problem:
         if args.map or args.start or args.goals:
-            raise CLIError("give either --scenario or --map/--start/--goals, not both")
-        p = builtin_problem(args.scenario, args.diagonal_cost)  # None: the problem's own default
+            raise CLIError("give either --problem or --map/--start/--goals, not both")
+        p = builtin_problem(args.problem, args.diagonal_cost)  # None: the problem's own default
         if args.true_goal is not None:
             p = p.with_true_goal(args.true_goal)
         return p
     if not (args.map and args.start and args.goals):
-        raise CLIError("a problem needs --scenario NAME, or all of --map MAP --start X,Y --goals X,Y X,Y ...")
+        raise CLIError("a problem needs --problem NAME, or all of --map MAP --start X,Y --goals X,Y X,Y ...")
     grid = load_map(args.map)
     goals = tuple(parse_cell(g) for g in args.goals)
     return Problem(grid, parse_cell(args.start), goals, 0 if args.true_goal is None else args.true_goal, diag,

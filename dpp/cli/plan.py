@@ -10,7 +10,7 @@ import numpy as np
 
 from dpp.metrics import steps_after_ldp
 from dpp.problem import Problem, read_problems
-from dpp.scenarios import list_builtins
+from dpp.builtin_problems import list_builtins
 from dpp.suites import GOALS_PREFIX, list_suites
 
 from .common import (
@@ -30,11 +30,11 @@ __all__ = ["register", "plan_record"]
 
 
 def register(sub) -> None:
-    p = sub.add_parser("maps", help="list the built-in scenarios, benchmark problems and suites",
-                       description="List the built-in scenarios (start, goals, true goal) and their maps, the drl.GR "
+    p = sub.add_parser("maps", help="list the generated problems, benchmark problems and suites",
+                       description="List the generated problems (start, goals, true goal) and their maps, the drl.GR "
                        "benchmark problems drl-1 .. drl-40, and the named suites of 'python -m dpp experiment'.")
     p.add_argument("--json", action="store_true",
-                   help="one JSON object per scenario, benchmark problem and suite (key 'kind')")
+                   help="one JSON object per generated problem, benchmark problem and suite (key 'kind': generated, benchmark, suite)")
     p.set_defaults(func=_cmd_maps)
 
     p = sub.add_parser(
@@ -42,7 +42,7 @@ def register(sub) -> None:
         help="plan one deceptive path and score it with a cost-based observer",
         description="Plan a path with a deceptive (or honest) planner and report its cost and the observer's "
         "P(true goal) after every prefix.",
-        epilog="examples:\n  python -m dpp plan --scenario standard-49 --method am --json\n"
+        epilog="examples:\n  python -m dpp plan --problem standard-49 --method am --json\n"
         "  python -m dpp plan --map my.map --start 3,40 --goals 37,39 23,38 36,9 --method ds4 --plot p.png\n"
         "  python -m dpp plan --problems drl --method am --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -77,13 +77,13 @@ def _cmd_maps(args) -> int:
     suites = list_suites()
     if args.json:
         for r in rows:
-            print_json({"kind": "scenario", **r})
+            print_json({"kind": "generated", **r})
         for r in bench:
             print_json(r)
         for r in suites:
             print_json({"kind": "suite", **r})
         return 0
-    print(f"{'scenario':<14}{'map':<15}{'size':<10}{'blocked':>8}  start     true goal  goals")
+    print(f"{'problem':<14}{'map':<15}{'size':<10}{'blocked':>8}  start     true goal  goals")
     for r in rows:
         goals = " ".join(f"{g[0]},{g[1]}" for g in r["goals"])
         tg = r["goals"][r["true_goal"]]
@@ -153,8 +153,8 @@ def _summary(rec: dict) -> str:
 
 def _cmd_plan(args) -> int:
     if args.problems:
-        if args.scenario or args.map or args.start or args.goals:
-            raise CLIError("--problems runs a whole file; do not combine it with --scenario/--map/--start/--goals")
+        if args.problem or args.map or args.start or args.goals:
+            raise CLIError("--problems runs a whole file; do not combine it with --problem/--map/--start/--goals")
         diag = 1.414 if args.diagonal_cost is None else args.diagonal_cost
         records = read_problems(problems_file(args.problems), diagonal_cost=diag)
         if args.plot:

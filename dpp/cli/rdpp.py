@@ -1,4 +1,4 @@
-"""``python -m dpp rdpp`` (the repeated protocol) and ``python -m dpp pirate`` (the pirate scenario).
+"""``python -m dpp rdpp`` (the repeated protocol) and ``python -m dpp pirate`` (the pirate setting).
 
 Agents are the static baselines as protocol agents (:func:`make_agent`): ``honest``, ``am``, ``deam``
 (softmax selection with the reference schedules, which continue across episodes) and ``ds1``–``ds4``;
@@ -174,8 +174,8 @@ def register(sub) -> None:
         description="Run K episodes of the RDPP protocol: the agent plans, the observer predicts from a prefix "
         "of fraction α ~ U[LO, HI], the agent gets the prediction, the observer learns from the full path. "
         "Records stream to a JSON-lines file (an existing file is resumed by deterministic replay).",
-        epilog="examples:\n  python -m dpp rdpp --scenario standard-49 --method am --episodes 400 --out am.jsonl\n"
-        "  python -m dpp rdpp --scenario standard-49 --method deam --episodes 50 --observer obs.pt --out d.jsonl --json",
+        epilog="examples:\n  python -m dpp rdpp --problem standard-49 --method am --episodes 400 --out am.jsonl\n"
+        "  python -m dpp rdpp --problem standard-49 --method deam --episodes 50 --observer obs.pt --out d.jsonl --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_problem_args(p)
@@ -188,10 +188,10 @@ def register(sub) -> None:
 
     p = sub.add_parser(
         "pirate",
-        help="capture probability in the pirate scenario after 50/200/400 interactions",
+        help="capture probability in the pirate setting after 50/200/400 interactions",
         description="Run the RDPP protocol and, after each listed number of interactions, freeze copies of the "
         "agent and the observer and measure over random trials how often pirates, moving toward the "
-        "observer's most probable goal, capture the agent.  Default problem: the pirate-49 scenario.",
+        "observer's most probable goal, capture the agent.  Default problem: pirate-49.",
         epilog="example:\n  python -m dpp pirate --method am --interactions 50,200,400 --trials 100 --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -272,8 +272,8 @@ def _cmd_rdpp(args) -> int:
 def _cmd_pirate(args) -> int:
     from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, run_pirate_study
 
-    if not (args.scenario or args.map or args.start or args.goals):
-        args.scenario = "pirate-49"
+    if not (args.problem or args.map or args.start or args.goals):
+        args.problem = "pirate-49"
     problem = problem_from_args(args)
     points = parse_interactions(args.interactions)
     if args.trials < 1 or args.pirates < 1:

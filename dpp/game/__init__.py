@@ -1,4 +1,4 @@
-"""The repeated game: the RDPP protocol, the pirate scenario and the experiment runner.
+"""The repeated game: the RDPP protocol, the pirate setting and the experiment runner.
 
 This layer sits above ``planners``, ``observers`` and ``learners`` (it may use their Numba fields and
 agents); the core ``dpp`` modules (maps, problems, trajectories, metrics, errors) never import it.

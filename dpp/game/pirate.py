@@ -1,4 +1,4 @@
-"""The pirate deception scenario (Nichols et al.; paper, "Results of Pirate Deception Experiment").
+"""The pirate deception setting (Nichols et al.; paper, "Results of Pirate Deception Experiment").
 
 Pirates start on random free cells.  The agent walks its trajectory ``c_0 .. c_T``; at each step of
 the agent the observer predicts from the agent's prefix so far, and every pirate moves one step along

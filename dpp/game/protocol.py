@@ -571,7 +571,7 @@ def run_rdpp(
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> class Honest:                      # any planner: here, the recorded optimal walk
     ...     def __init__(self, path): self.path = path
     ...     def plan(self, problem, rng): return self.path

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from dpp.problem import Problem
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 
 from ..protocol import ResumeError
 from ..registry import agent_factory, method_file_name

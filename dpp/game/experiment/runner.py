@@ -13,7 +13,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from dpp.problem import Problem
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from dpp.suites import suite_problems
 
 from ..protocol import read_records

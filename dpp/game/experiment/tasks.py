@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Callable
 
 from dpp.problem import Problem
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 
 from ..protocol import ResumeError, run_rdpp
 from ..registry import make_cost_observer, with_update_settings

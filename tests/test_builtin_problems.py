@@ -1,12 +1,12 @@
 import numpy as np
 
 from dpp import builtin_map, builtin_problem, list_builtins
-from dpp.scenarios import SCENARIOS, large_obstacles_map, random_obstacles_map
+from dpp.builtin_problems import GENERATED_PROBLEMS, large_obstacles_map, random_obstacles_map
 from planners import cost_to_go, problem_fields
 
 
-def _pick_scenario(grid, seed: int, n_goals: int):
-    """The rule the built-in layouts were drawn with (``ScenarioSpec``), on the project's Dijkstra."""
+def _pick_layout(grid, seed: int, n_goals: int):
+    """The rule the built-in layouts were drawn with (``GeneratedProblemSpec``), on the project's Dijkstra."""
     rng = np.random.default_rng(seed)
     free = grid.free_cells()
     size = max(grid.width, grid.height)
@@ -33,11 +33,11 @@ def _pick_scenario(grid, seed: int, n_goals: int):
 
 
 def test_stored_layouts_are_what_the_rule_draws():
-    for name, spec in SCENARIOS.items():
-        assert _pick_scenario(builtin_map(spec.map_name), spec.seed, spec.n_goals) == (spec.start, spec.goals, spec.true_goal)
+    for name, spec in GENERATED_PROBLEMS.items():
+        assert _pick_layout(builtin_map(spec.map_name), spec.seed, spec.n_goals) == (spec.start, spec.goals, spec.true_goal)
 
 
-def test_builtin_scenarios_are_well_posed():
+def test_generated_problems_are_well_posed():
     sizes = {"standard-49": 49, "standard-100": 100, "pirate-49": 49}
     for name, size in sizes.items():
         p = builtin_problem(name)
@@ -47,7 +47,7 @@ def test_builtin_scenarios_are_well_posed():
         goals = np.array(p.goals)
         sep = np.abs(goals[:, None, :] - goals[None, :, :]).max(axis=2)
         assert sep[~np.eye(5, dtype=bool)].min() >= 0.15 * size
-    assert {r["name"] for r in list_builtins()} == set(SCENARIOS)
+    assert {r["name"] for r in list_builtins()} == set(GENERATED_PROBLEMS)
 
 
 def test_generators_are_seeded_and_families_differ():
