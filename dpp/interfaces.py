@@ -63,7 +63,8 @@ class Agent(Protocol):
     ``plan(problem, rng)`` returns a trajectory from ``problem.start`` (ideally to
     ``problem.real_goal``), drawing every random choice from ``rng``; ``feedback(fb)`` is called once
     per episode, after the observer predicted and before it is updated.  An optional ``name``
-    attribute labels the records.
+    attribute labels the records; an optional ``episode_info() -> dict``, called after ``feedback``,
+    adds JSON-friendly entries to the episode's record ``info`` (a learner's update diagnostics).
     """
 
     def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory: ...

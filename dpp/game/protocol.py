@@ -723,6 +723,8 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
     t0 = time.perf_counter()
     agent.feedback(fb)
     t_fb = time.perf_counter() - t0
+    # an agent may report what its update did (a learner's diagnostics); it joins the record's info
+    update_info = agent.episode_info() if callable(getattr(agent, "episode_info", None)) else {}
 
     t0 = time.perf_counter()
     observer.update(traj, goal)
@@ -757,5 +759,5 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
             "update_s": t_update,
             "total_s": time.perf_counter() - t_start,
         },
-        info=_jsonable_info(traj.info),
+        info=_jsonable_info({**traj.info, **update_info}),
     )
