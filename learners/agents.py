@@ -50,10 +50,12 @@ import numpy as np
 import torch
 
 from dpp.errors import DPPError, TrainingError
+from dpp.fileio import plain_rng_state, restore_rng_state
+from dpp.fileio import to_plain as _plain
 from dpp.interfaces import Feedback
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from observers.lstm import plain_rng_state, restore_rng_state, save_atomically
+from observers.lstm import save_atomically
 
 from .buffer import ReplayBuffer
 from .config import LearnerConfig, profile_config
@@ -424,19 +426,3 @@ def _state_to_plain(state: dict | None):
 
 def _state_from_plain(state):
     return None if state is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in state.items()}
-
-
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if obj is None or isinstance(obj, (bool, int, float, str)):
-        return obj
-    return str(obj)

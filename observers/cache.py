@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import time
 from dataclasses import asdict
@@ -34,6 +33,7 @@ from typing import Callable
 import numpy as np
 
 from dpp.errors import ObserverFileError
+from dpp.fileio import to_plain, write_atomic
 from dpp.problem import Problem
 
 from .lstm import FILE_VERSION, LSTMObserver, LSTMObserverConfig, map_fingerprint
@@ -190,19 +190,6 @@ def pretrained_observer(
     return obs, key
 
 
-def _json_safe(obj):
-    """NaN and infinities as None (strict JSON), recursively."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return _json_safe(obj.item())
-    return obj
-
-
 def checked_observer(
     problem: Problem,
     seed: int = 0,
@@ -264,17 +251,15 @@ def checked_observer(
             return obs, key, record
     t0 = time.perf_counter()
     report = rational_check(obs, problem, seed=int(check_seed))
-    record = {**_json_safe(report.to_dict()), **wanted, "check_seconds": time.perf_counter() - t0}
+    record = {**to_plain(report.to_dict(), nan_as_none=True, unknown=None), **wanted, "check_seconds": time.perf_counter() - t0}
     if log is not None:
         log(f"rational-observer check of {key}: {'passed' if report.passed else 'FAILED'} "
             f"(agreement {report.argmax_agreement:.2f}, entropy Spearman {report.entropy_spearman:.2f}, "
             f"TV {report.tv_distance:.2f}) in {record['check_seconds']:.0f} s")
     if path is not None:
-        tmp = path.with_name(path.name + ".tmp")
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
-            os.replace(tmp, path)
+            write_atomic(path, json.dumps(record, indent=1, sort_keys=True))
         except OSError as exc:
             raise ObserverFileError(
                 f"cannot write the check report in {path.parent} ({exc.strerror}); pass another --cache-dir "
@@ -288,7 +273,7 @@ def _wanted(key: str, check_seed: int) -> dict:
     from .rational import RationalThresholds
 
     return {"observer_hash": key, "check_version": CHECK_VERSION, "check_seed": int(check_seed),
-            "thresholds": _json_safe(asdict(RationalThresholds()))}
+            "thresholds": to_plain(asdict(RationalThresholds()), nan_as_none=True, unknown=None)}
 
 
 def _check_path(key: str, cache_dir) -> Path:

@@ -42,6 +42,7 @@ import torch
 from torch import nn
 
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
+from dpp.fileio import atomic_path, plain_rng_state, restore_rng_state, to_plain
 from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -52,9 +53,7 @@ __all__ = [
     "FEATURE_GROUPS",
     "FILE_FORMAT",
     "FILE_VERSION",
-    "plain_rng_state",
     "save_atomically",
-    "restore_rng_state",
     "LSTMObserverConfig",
     "LSTMObserver",
     "GoalScoringLSTM",
@@ -594,7 +593,7 @@ class LSTMObserver:
             "optimizer": self.optimizer.state_dict(),
             "n_updates": int(self.n_updates),
             "rng_state": plain_rng_state(self._rng.bit_generator.state),
-            "info": _plain(self.info),
+            "info": to_plain(self.info),
             "rehearsal": {
                 "cells": torch.from_numpy(np.concatenate(cells).astype(np.int32)) if cells else torch.zeros((0, 2), dtype=torch.int32),
                 "lengths": torch.tensor(lengths, dtype=torch.int64),
@@ -697,40 +696,5 @@ class LSTMObserver:
 
 def save_atomically(obj, path: str | os.PathLike) -> None:
     """``torch.save`` to a temporary file beside ``path``, then rename: a crash never leaves a torn file."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def plain_rng_state(state: dict) -> dict:
-    """A numpy bit-generator state with its (128-bit) integers as strings."""
-    return {k: (plain_rng_state(v) if isinstance(v, dict) else (str(v) if isinstance(v, int) else v)) for k, v in state.items()}
-
-
-def restore_rng_state(state: dict) -> dict:
-    """Inverse of :func:`plain_rng_state`: a state to assign to ``Generator.bit_generator.state``."""
-
-    def conv(v):
-        if isinstance(v, dict):
-            return {k: conv(x) for k, x in v.items()}
-        return int(v) if isinstance(v, str) and v.lstrip("-").isdigit() else v
-
-    return conv(state)
-
-
-def _plain(obj):
-    """Recursively turn an info dict into plain Python containers (safe for ``weights_only`` loading)."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if obj is None or isinstance(obj, (bool, int, float, str)):
-        return obj
-    return str(obj)
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)

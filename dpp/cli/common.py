@@ -12,9 +12,8 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from dpp.errors import DPPError
+from dpp.fileio import to_plain
 from dpp.game.registry import COST_OBSERVERS, PLANNER_METHODS, make_cost_observer, make_planner
 from dpp.grid import GridMap, read_map
 from dpp.moves import SQRT2
@@ -157,17 +156,7 @@ def output_dir(path: str | Path, option: str = "--out") -> Path:
 METHODS = PLANNER_METHODS
 
 
-def _jsonable(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
-
-
 def print_json(obj) -> None:
     """One JSON object on one line of stdout."""
-    sys.stdout.write(json.dumps(obj, default=_jsonable) + "\n")
+    sys.stdout.write(json.dumps(to_plain(obj, unknown=None)) + "\n")
     sys.stdout.flush()

@@ -66,6 +66,7 @@ from typing import Any, Callable
 import numpy as np
 
 from dpp.errors import DPPError, InvalidTrajectoryError
+from dpp.fileio import as_read_back
 from dpp.interfaces import Agent, Feedback, Observer
 from dpp.metrics import prefix_index, steps_after_ldp
 from dpp.problem import Problem
@@ -484,8 +485,7 @@ def header_differences(old: dict | None, new: dict) -> list[str]:
     """The :data:`RUN_KEYS` on which two headers disagree (all of them when ``old`` is None)."""
     if old is None:
         return list(RUN_KEYS)
-    norm = lambda v: json.loads(json.dumps(v))  # noqa: E731 - tuples vs lists, as written to the file
-    return [k for k in RUN_KEYS if norm(old.get(k)) != norm(new.get(k))]
+    return [k for k in RUN_KEYS if as_read_back(old.get(k)) != as_read_back(new.get(k))]
 
 
 def _fsync_line(fh, obj: dict) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import asdict, dataclass
@@ -130,7 +129,3 @@ def _identity(spec: RunSpec, config: ExperimentConfig) -> dict:
     """The ``experiment`` block of a run header: what makes two run files the same run."""
     return {"format": EXPERIMENT_FORMAT, "problem": spec.problem, "method": spec.method, "seed": int(spec.seed),
             "config": config.to_dict()}
-
-
-def _norm(v):
-    return json.loads(json.dumps(v))

@@ -8,15 +8,16 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
-from dpp.problem import Problem
 from dpp.builtin_problems import builtin_problem
+from dpp.fileio import as_read_back, json_text, to_plain, write_atomic
+from dpp.problem import Problem
 
 from ..protocol import ResumeError
 from ..registry import agent_factory, method_file_name
-from .config import ExperimentConfig, ExperimentError, RunSpec, _identity, _norm
+from .config import ExperimentConfig, ExperimentError, RunSpec, _identity
 from .executors import _Dask, _default_workers, _Inline, _LocalPool
 from .runner import plan_runs
-from .store import _clean, _dump, _file_state, _load_json, _RunLock, _write_atomic
+from .store import _file_state, _load_json, _RunLock
 from .summary import observer_checks
 from .tasks import _check_line, _check_ready, _observer_for, _one_thread, _pretrain_task
 
@@ -45,7 +46,7 @@ def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, res
         seed = identity["seed"]
         run_identity = _identity(RunSpec(identity["problem"], identity["method"], seed), config)
         header, _ = _file_state(out)
-        if header is not None and _norm(header.get("experiment")) != _norm(run_identity):
+        if header is not None and as_read_back(header.get("experiment")) != as_read_back(run_identity):
             raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
         observer, extra = _observer_for(problem, seed, config, cache_dir)
         agent = factory(problem, seed)
@@ -58,7 +59,7 @@ def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, res
     result = {"identity": identity, **study.to_dict(), "observer_hash": extra.get("observer_hash"),
               "observer_check": extra.get("observer_check"), "host": socket.gethostname(), "pid": os.getpid(),
               "wall_s": time.perf_counter() - t0, "records": out.name}
-    _write_atomic(Path(result_path), _dump(result))
+    write_atomic(Path(result_path), json_text(result))
     return result
 
 
@@ -149,7 +150,7 @@ def run_pirate_experiment(
         for s in seeds:
             done = _load_json(paths(m, s)[1])
             ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule)
-            if done is not None and _norm(done.get("identity")) == _norm(ident):
+            if done is not None and as_read_back(done.get("identity")) == as_read_back(ident):
                 results[m][str(s)] = done
             else:
                 todo.append((m, s))
@@ -194,5 +195,5 @@ def run_pirate_experiment(
     summary = {"format": PIRATE_FORMAT, "problem": problem, "methods": methods, "seeds": seeds, "interactions": points,
                "trials": int(trials), "pirates": int(pirates), "rule": rule, "config": config.to_dict(),
                "results": results, "failed": failed, "observer_checks": observer_checks(checks, config)}
-    _write_atomic(out / "pirates.json", _dump(summary))
-    return _clean(summary)
+    write_atomic(out / "pirates.json", json_text(summary))
+    return to_plain(summary, nan_as_none=True, unknown=None)

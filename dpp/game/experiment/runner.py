@@ -12,16 +12,17 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from dpp.problem import Problem
 from dpp.builtin_problems import builtin_problem
+from dpp.fileio import as_read_back, json_text, to_plain, write_atomic
+from dpp.problem import Problem
 from dpp.suites import suite_problems
 
 from ..protocol import read_records
 from ..registry import agent_factory, method_file_name
 from ..stats import DEFAULT_RESAMPLES
-from .config import EXPERIMENT_FORMAT, ExperimentConfig, ExperimentError, RunSpec, _identity, _norm, run_file
+from .config import EXPERIMENT_FORMAT, ExperimentConfig, ExperimentError, RunSpec, _identity, run_file
 from .executors import _Dask, _default_workers, _Inline, _LocalPool
-from .store import _clean, _dump, _file_state, _load_json, _write_atomic
+from .store import _file_state, _load_json
 from .summary import _initial_csv, _runs_csv, _summary_csv, observer_checks, run_metrics, summarize_experiment
 from .tasks import _check_line, _check_ready, _observer_key, _pretrain_task, _run_task
 
@@ -186,11 +187,11 @@ def run_experiment(
     # One configuration per folder: a rerun may extend the grid, not change the settings.
     exp_path = out / "experiment.json"
     old = _load_json(exp_path)
-    if old is not None and _norm(old.get("config")) != _norm(config.to_dict()):
-        diff = sorted(k for k in config.to_dict() if _norm(old.get("config", {}).get(k)) != _norm(config.to_dict()[k]))
+    if old is not None and as_read_back(old.get("config")) != as_read_back(config.to_dict()):
+        diff = sorted(k for k in config.to_dict() if as_read_back(old.get("config", {}).get(k)) != as_read_back(config.to_dict()[k]))
         raise ExperimentError(f"{out} holds an experiment with other settings ({', '.join(diff)}); use another --out folder")
     invocation = {"suite": suite, "problems": names, "methods": methods, "seeds": seeds, "episodes": episodes}
-    _write_atomic(exp_path, _dump({"format": EXPERIMENT_FORMAT, "config": config.to_dict(), "invocation": invocation}))
+    write_atomic(exp_path, json_text({"format": EXPERIMENT_FORMAT, "config": config.to_dict(), "invocation": invocation}))
 
     index_path = out / "index.json"
     old_index = _load_json(index_path) or {}
@@ -216,8 +217,8 @@ def run_experiment(
         if header is None:
             todo.append(spec)
             continue
-        ident = _norm(header.get("experiment"))
-        if ident != _norm(_identity(spec, config)):
+        ident = as_read_back(header.get("experiment"))
+        if ident != as_read_back(_identity(spec, config)):
             raise ExperimentError(f"{path} holds another run ({header.get('experiment')!r}); move it away or use another --out")
         if n < episodes:
             todo.append(spec)
@@ -253,7 +254,7 @@ def run_experiment(
     def write_index(force: bool = False) -> None:
         nonlocal last_write
         if force or time.monotonic() - last_write > 2.0:
-            _write_atomic(index_path, _dump({"format": EXPERIMENT_FORMAT, "runs": index, "observers": pretrainings}))
+            write_atomic(index_path, json_text({"format": EXPERIMENT_FORMAT, "runs": index, "observers": pretrainings}))
             last_write = time.monotonic()
 
     try:
@@ -335,9 +336,9 @@ def run_experiment(
     summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
     summary.update({"suite": suite, "problems": names, "seeds": seeds, "episodes": episodes, "config": config.to_dict(),
                     "method_order": methods, "observer_checks": observer_checks(checks, config)})
-    _write_atomic(out / "summary.json", _dump(summary))
-    _write_atomic(out / "summary.csv", _summary_csv(summary))
-    _write_atomic(out / "runs.csv", _runs_csv(results, index, checks))
-    _write_atomic(out / "initial_condition.csv", _initial_csv(summary))
-    return ExperimentResult(done_runs, skipped, failed, executor.description, _clean(summary), out,
+    write_atomic(out / "summary.json", json_text(summary))
+    write_atomic(out / "summary.csv", _summary_csv(summary))
+    write_atomic(out / "runs.csv", _runs_csv(results, index, checks))
+    write_atomic(out / "initial_condition.csv", _initial_csv(summary))
+    return ExperimentResult(done_runs, skipped, failed, executor.description, to_plain(summary, nan_as_none=True, unknown=None), out,
                             time.perf_counter() - t_start, index)

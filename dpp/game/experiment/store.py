@@ -1,55 +1,19 @@
-"""The run store: record files read without parsing every line, a lock per run file, atomic JSON
-writes, and the output folder's ``experiment.json`` / ``index.json`` read back (:func:`read_experiment`)."""
+"""The run store: record files read without parsing every line, a lock per run file, and the output
+folder's ``experiment.json`` / ``index.json`` read back (:func:`read_experiment`); files are written with
+:func:`dpp.fileio.write_atomic`."""
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import socket
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ..protocol import read_records
 from .config import ExperimentError, RunSpec, run_file
 
 __all__ = ["LOCK_WAIT_S", "read_experiment"]
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def _json_default(o):
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
-
-
-def _clean(obj):
-    """NaN and infinities as None (JSON null), recursively."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    return obj
-
-
-def _dump(obj) -> str:
-    return json.dumps(_clean(obj), indent=1, default=_json_default, allow_nan=False) + "\n"
 
 
 def _file_state(path: Path) -> tuple[dict | None, int]:

@@ -10,12 +10,13 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from dpp.problem import Problem
 from dpp.builtin_problems import builtin_problem
+from dpp.fileio import as_read_back
+from dpp.problem import Problem
 
 from ..protocol import ResumeError, run_rdpp
 from ..registry import make_cost_observer, with_update_settings
-from .config import ExperimentConfig, RunSpec, _identity, _norm
+from .config import ExperimentConfig, RunSpec, _identity
 from .store import _file_state, _RunLock
 from .summary import run_metrics
 
@@ -118,7 +119,7 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
     problem = builtin_problem(spec.problem)
     identity = _identity(spec, config)
     header, before = _file_state(out)
-    if header is not None and _norm(header.get("experiment")) != _norm(identity):
+    if header is not None and as_read_back(header.get("experiment")) != as_read_back(identity):
         raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
     extra = {"experiment": identity, "host": socket.gethostname(), "pid": os.getpid()}
     observer, more = _observer_for(problem, spec.seed, config, cache_dir)
