@@ -1,14 +1,16 @@
 """The layers of the project and the absence of import circles, read from the source (``ast``).
 
-Layers, bottom to top: the ``dpp`` core (maps, problems, trajectories, metrics, errors, built-in problems, the
-packaged benchmark) < ``planners`` < ``observers`` < ``learners`` < ``dpp.game`` (the repeated game) <
-``dpp.cli``.  A module may import its own layer and the layers below, never a layer above; and the
-graph of imports between the project's modules (function-level imports included) has no cycle.
+:data:`MODULE_MAP` is the map of the house: every module of the project falls under one of its entries
+(the longest matching prefix), each with its layer.  A module may import its own layer and the layers
+below, never a layer above; and the graph of imports between the project's modules (function-level
+imports included) has no cycle.  A new module outside the map fails :func:`test_every_module_is_on_the_map`:
+place it on purpose.
 """
 
 from __future__ import annotations
 
 import ast
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,20 +20,52 @@ import networkx as nx
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("dpp", "planners", "observers", "learners")
 
+#: Module (or package prefix) -> (layer, what it holds).  Layers, bottom to top: 0 the core, 1 planners,
+#: 2 observers, 3 learners, 4 the repeated game, 5 the interfaces to the outside (CLI, Gymnasium).
+MODULE_MAP: dict[str, tuple[int, str]] = {
+    "dpp": (0, "the core package: re-exports of the core modules"),
+    "dpp.errors": (0, "the domain exceptions"),
+    "dpp.moves": (0, "the 8 moves and their costs"),
+    "dpp.grid": (0, "MovingAI maps and .scen scenario files"),
+    "dpp.problem": (0, "a problem: map, start, candidate goals, true goal"),
+    "dpp.trajectory": (0, "a path of cells"),
+    "dpp.metrics": (0, "path cost, prefixes, last deceptive point, path spread"),
+    "dpp.interfaces": (0, "Agent, Observer, Feedback: the protocol's types, shared by every layer"),
+    "dpp.fileio": (0, "plain values, strict JSON, atomic writes, random states"),
+    "dpp.drl": (0, "the shipped drl.GR benchmark"),
+    "dpp.builtin_problems": (0, "built-in problems by name: generated and drl-N"),
+    "dpp.suites": (0, "named suites of problems"),
+    "dpp.plotting": (0, "matplotlib drawing of maps and paths"),
+    "dpp.data": (0, "the packaged data"),
+    "planners": (1, "the one Dijkstra (Numba kernels, cost fields); honest, AM, DEAM, Masters-Sardina"),
+    "observers": (2, "cost-based and learned observers, the pretrained-observer cache"),
+    "learners": (3, "discrete SAC, the naive adapter, DeMP, the anticipating agent"),
+    "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),
+    "dpp.cli": (5, "python -m dpp"),
+    "dpp.__main__": (5, "python -m dpp"),
+}
+
+
+def _entry(module: str) -> str | None:
+    """The :data:`MODULE_MAP` entry ``module`` falls under (longest prefix; ``dpp`` itself only by its
+    exact name, so that a new core module must be placed), or None."""
+    parts = module.split(".")
+    for k in range(len(parts), 0, -1):
+        prefix = ".".join(parts[:k])
+        if prefix in MODULE_MAP and (prefix != "dpp" or module == "dpp"):
+            return prefix
+    return None
+
 
 def _layer(module: str) -> int:
-    if module.startswith(("dpp.cli", "dpp.__main__")):
-        return 5
-    if module.startswith("dpp.game"):
-        return 4
-    return {"dpp": 0, "planners": 1, "observers": 2, "learners": 3}[module.split(".")[0]]
+    return MODULE_MAP[_entry(module)][0]
 
 
-def _modules() -> dict[str, Path]:
+def _modules(root: Path = ROOT) -> dict[str, Path]:
     out = {}
     for pkg in PACKAGES:
-        for path in (ROOT / pkg).rglob("*.py"):
-            rel = path.relative_to(ROOT).with_suffix("")
+        for path in (root / pkg).rglob("*.py"):
+            rel = path.relative_to(root).with_suffix("")
             parts = list(rel.parts)
             if parts[-1] == "__init__":
                 parts = parts[:-1]
@@ -66,8 +100,8 @@ def _imports(module: str, path: Path, known: set[str]) -> set[str]:
     return found
 
 
-def _graph() -> nx.DiGraph:
-    mods = _modules()
+def _graph(root: Path = ROOT) -> nx.DiGraph:
+    mods = _modules(root)
     g = nx.DiGraph()
     g.add_nodes_from(mods)
     for m, p in mods.items():
@@ -76,13 +110,24 @@ def _graph() -> nx.DiGraph:
     return g
 
 
+def _upward(g: nx.DiGraph) -> list[tuple[str, str]]:
+    """The edges of ``g`` from a lower layer into a higher one."""
+    upward = [(a, b) for a, b in g.edges if _layer(b) > _layer(a) and not (a == "dpp" and b.startswith("dpp."))]
+    # a package's __init__ re-exporting its own submodules is not an upward import
+    return sorted((a, b) for a, b in upward if not b.startswith(a + "."))
+
+
+def test_every_module_is_on_the_map():
+    mods = _modules()
+    assert len(mods) > 30  # the parser sees the project
+    assert [m for m in mods if _entry(m) is None] == [], "place the new module in MODULE_MAP"
+    assert [e for e in MODULE_MAP if not any(m == e or m.startswith(e + ".") for m in mods)] == []
+
+
 def test_no_layer_imports_a_higher_one():
     g = _graph()
     assert g.number_of_nodes() > 30 and g.number_of_edges() > 50  # the parser sees the project
-    upward = [(a, b) for a, b in g.edges if _layer(b) > _layer(a) and not (a == "dpp" and b.startswith("dpp."))]
-    # a package's __init__ re-exporting its own submodules is not an upward import
-    upward = [(a, b) for a, b in upward if not b.startswith(a + ".")]
-    assert upward == [], f"imports from a lower layer into a higher one: {upward}"
+    assert _upward(g) == [], f"imports from a lower layer into a higher one: {_upward(g)}"
 
 
 def test_there_is_no_import_circle():
@@ -94,17 +139,27 @@ def test_there_is_no_import_circle():
 
 
 def test_the_checker_catches_an_upward_import(tmp_path):
-    """The oracle itself: a core module importing dpp.game is reported."""
+    """The oracle itself: a copy of the project with planted upward imports (a module-level one in a new
+    core module, a function-level one in a planner) is reported, edge by edge."""
     fake = tmp_path / "x.py"
     fake.write_text("from dpp.game.protocol import run_rdpp\nimport planners.fields\n")
-    known = set(_modules())
-    deps = _imports("dpp.metrics", fake, known)
+    deps = _imports("dpp.metrics", fake, set(_modules()))
     assert deps == {"dpp.game.protocol", "planners.fields"}
-    assert any(_layer(d) > _layer("dpp.metrics") for d in deps)
+
+    for pkg in PACKAGES:
+        shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__", "data"))
+    MODULE_MAP["dpp.planted"] = (0, "a core module planted by this test")
+    try:
+        (tmp_path / "dpp" / "planted.py").write_text("from .game.protocol import run_rdpp\n")
+        with open(tmp_path / "planners" / "am.py", "a") as fh:
+            fh.write("\n\ndef _planted():\n    from learners.agents import NaiveAgent\n")
+        assert _upward(_graph(tmp_path)) == [("dpp.planted", "dpp.game.protocol"), ("planners.am", "learners.agents")]
+    finally:
+        del MODULE_MAP["dpp.planted"]
 
 
 def test_importing_the_core_loads_no_higher_layer():
-    code = ("import sys, dpp, dpp.drl, dpp.builtin_problems; "
+    code = ("import sys, dpp, dpp.drl, dpp.builtin_problems, dpp.fileio, dpp.interfaces, dpp.suites; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('planners', 'observers', 'learners', 'torch')"
             " or m.startswith(('dpp.game', 'dpp.cli'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
