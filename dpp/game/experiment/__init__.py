@@ -74,11 +74,13 @@ Modules
 :mod:`~dpp.game.experiment.config`
     :class:`ExperimentConfig`, :class:`RunSpec` (run ids and run files), the run header's identity.
 :mod:`~dpp.game.experiment.store`
-    Record files read back, the lock per run file, atomic writes, :func:`read_experiment`.
+    The output folder (:class:`~dpp.game.experiment.store.RunStore`: ``experiment.json``, run files
+    classified by what they hold, ``index.json``), the lock per run file, :func:`read_experiment`.
 :mod:`~dpp.game.experiment.tasks`
     What a worker runs: an observer's pretraining and check, one RDPP run.
 :mod:`~dpp.game.experiment.executors`
-    Inline, a local process pool, a Dask cluster.
+    Inline, a local process pool, a Dask cluster, and the one wait loop
+    (:func:`~dpp.game.experiment.executors.drain`) the runner and the pirate studies share.
 :mod:`~dpp.game.experiment.summary`
     :func:`run_metrics`, :func:`summarize_experiment`, the CSV tables.
 :mod:`~dpp.game.experiment.runner`

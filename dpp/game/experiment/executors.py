@@ -1,5 +1,7 @@
 """Where the tasks run: in this process, a local process pool, or a Dask cluster (one interface:
-``submit``, ``wait_first``, ``close``, ``description`` and ``runner_pid``)."""
+``submit``, ``wait_first``, ``close``, ``description`` and ``runner_pid``; each is a context manager that
+cancels what is left when the block raises), and the one wait loop the runner and the pirate studies
+share (:func:`drain`)."""
 
 from __future__ import annotations
 
@@ -8,11 +10,28 @@ import os
 import socket
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
+from typing import Callable, Hashable
 
 from .config import ExperimentError
 
 
-class _Inline:
+__all__ = ["check_executor_args", "make_executor", "drain"]
+
+
+class _Executor:
+    """What the executors share: ``with executor:`` closes it, cancelling the tasks left on an exception."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *_exc) -> None:
+        self.close(cancel=exc_type is not None)
+
+    def close(self, cancel: bool = False) -> None:
+        pass
+
+
+class _Inline(_Executor):
     """Runs each task at submission, in this process."""
 
     runner_pid = None
@@ -31,11 +50,8 @@ class _Inline:
     def wait_first(self, futures):
         return futures_wait(futures, return_when=FIRST_COMPLETED)
 
-    def close(self, cancel: bool = False) -> None:
-        pass
 
-
-class _LocalPool:
+class _LocalPool(_Executor):
     """A pool of worker processes on this machine (forkserver or spawn, never fork)."""
 
     def __init__(self, workers: int) -> None:
@@ -55,7 +71,7 @@ class _LocalPool:
         self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
-class _Dask:
+class _Dask(_Executor):
     """A Dask distributed cluster (``dask.distributed.Client``)."""
 
     runner_pid = None  # the scheduler cancels the tasks of a client that went away
@@ -97,3 +113,48 @@ def _default_workers() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def check_executor_args(workers: int | None, scheduler) -> None:
+    """Raise :class:`ExperimentError` for both a worker count and a scheduler, or a bad worker count."""
+    if workers is not None and scheduler is not None:
+        raise ExperimentError("give either workers (a local pool) or a Dask scheduler, not both")
+    if workers is not None and (int(workers) != workers or workers < 0):
+        raise ExperimentError(f"workers must be an integer >= 0, got {workers!r}")
+
+
+def make_executor(workers: int | None = None, scheduler=None):
+    """The executor of ``workers`` (None: one per core; 0: inline, in this process) or of a Dask
+    ``scheduler`` (an address or a ``dask.distributed.Client``).
+
+    Raises
+    ------
+    ExperimentError
+        Both given, a bad worker count, or an unreachable scheduler.
+    """
+    check_executor_args(workers, scheduler)
+    if scheduler is not None:
+        return _Dask(scheduler)
+    return _Inline() if workers == 0 else _LocalPool(workers or _default_workers())
+
+
+def drain(executor, pending: dict, on_result: Callable[[Hashable, object], None],
+          on_failure: Callable[[Hashable, Exception], None] | None = None) -> None:
+    """Wait for the tasks of ``pending`` (``future -> label``) and hand each its outcome as it finishes.
+
+    ``on_result(label, result)`` may submit further tasks into ``pending`` (a pretrained observer's
+    runs); they are waited for too.  A task that raised goes to ``on_failure(label, exception)``, so that
+    one failure does not stop the others; without ``on_failure`` the exception propagates.
+    """
+    while pending:
+        done, _ = executor.wait_first(list(pending))
+        for fut in done:
+            label = pending.pop(fut)
+            try:
+                res = fut.result()
+            except Exception as exc:
+                if on_failure is None:
+                    raise
+                on_failure(label, exc)
+                continue
+            on_result(label, res)

@@ -15,7 +15,7 @@ from dpp.problem import Problem
 from ..protocol import ResumeError
 from ..registry import agent_factory, method_file_name
 from .config import ExperimentConfig, ExperimentError, RunSpec, _identity
-from .executors import _Dask, _default_workers, _Inline, _LocalPool
+from .executors import check_executor_args, drain, make_executor
 from .runner import plan_runs
 from .store import _file_state, _load_json, _RunLock
 from .summary import observer_checks
@@ -128,8 +128,7 @@ def run_pirate_experiment(
     for name, v in (("trials", trials), ("pirates", pirates)):
         if int(v) != v or v < 1:
             raise ExperimentError(f"{name} must be a positive integer, got {v!r}")
-    if workers is not None and scheduler is not None:
-        raise ExperimentError("give either workers (a local pool) or a Dask scheduler, not both")
+    check_executor_args(workers, scheduler)
     out = Path(out_dir)
     if not out.exists():
         if not out.parent.is_dir():
@@ -154,43 +153,34 @@ def run_pirate_experiment(
                 results[m][str(s)] = done
             else:
                 todo.append((m, s))
-    executor = (_Dask(scheduler) if scheduler is not None else
-                _Inline() if workers == 0 else _LocalPool(workers or _default_workers()))
+    factories = {m: agent_factory(m, config.deam_warmup) for m in methods}
     failed: list[dict] = []
-    try:
-        factories = {m: agent_factory(m, config.deam_warmup) for m in methods}
-        if config.learned:  # one pretraining (and check) per seed before the studies that share it
-            pre = {executor.submit(_pretrain_task, problem, s, quick, cache): s
-                   for s in sorted({s for _, s in todo}) if not _check_ready(prob, s, quick, cache)}
-            while pre:
-                done, _ = executor.wait_first(list(pre))
-                for fut in done:
-                    s = pre.pop(fut)
-                    res = fut.result()
-                    say(f"{'pretrained' if res['trained'] else 'found'} observer {res['observer_hash']} for {problem} "
-                        f"seed {s}; {_check_line(res['observer_check'])}")
+
+    def pretrained(s: int, res: dict) -> None:
+        say(f"{'pretrained' if res['trained'] else 'found'} observer {res['observer_hash']} for {problem} "
+            f"seed {s}; {_check_line(res['observer_check'])}")
+
+    def studied(label: tuple[str, int], res: dict) -> None:
+        m, s = label
+        results[m][str(s)] = res
+        cp = ", ".join(f"{n}: {p:.2f}" for n, p in res["capture_probability"].items())
+        say(f"pirates {problem} {m} seed {s}: capture probability after {cp} ({res['wall_s']:.1f} s)")
+
+    def study_failed(label: tuple[str, int], exc: Exception) -> None:  # one failed study must not stop the others
+        m, s = label
+        failed.append({"run": f"{problem}|{m}|{s}", "error": f"{type(exc).__name__}: {exc}"})
+        say(f"FAILED pirate study {m} seed {s}: {type(exc).__name__}: {exc}")
+
+    with make_executor(workers, scheduler) as executor:
+        if config.learned:  # one pretraining (and check) per seed before the studies that share it (a failure stops)
+            drain(executor, {executor.submit(_pretrain_task, problem, s, quick, cache): s
+                             for s in sorted({s for _, s in todo}) if not _check_ready(prob, s, quick, cache)}, pretrained)
         pending = {}
         for m, s in todo:
             rec, res = paths(m, s)
             ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule)
             pending[executor.submit(_pirate_task, ident, config, str(rec), str(res), cache, factories[m])] = (m, s)
-        while pending:
-            done, _ = executor.wait_first(list(pending))
-            for fut in done:
-                m, s = pending.pop(fut)
-                try:
-                    res = fut.result()
-                except Exception as exc:  # one failed study must not stop the others
-                    failed.append({"run": f"{problem}|{m}|{s}", "error": f"{type(exc).__name__}: {exc}"})
-                    say(f"FAILED pirate study {m} seed {s}: {type(exc).__name__}: {exc}")
-                    continue
-                results[m][str(s)] = res
-                cp = ", ".join(f"{n}: {p:.2f}" for n, p in res["capture_probability"].items())
-                say(f"pirates {problem} {m} seed {s}: capture probability after {cp} ({res['wall_s']:.1f} s)")
-    except BaseException:
-        executor.close(cancel=True)
-        raise
-    executor.close()
+        drain(executor, pending, studied, study_failed)
     checks = {RunSpec(problem, m, int(s)): r.get("observer_check") for m, by in results.items() for s, r in by.items()}
     summary = {"format": PIRATE_FORMAT, "problem": problem, "methods": methods, "seeds": seeds, "interactions": points,
                "trials": int(trials), "pirates": int(pirates), "rule": rule, "config": config.to_dict(),

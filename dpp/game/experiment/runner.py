@@ -3,6 +3,7 @@ rest on an executor and write the summary (:func:`run_experiment`)."""
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections import defaultdict
@@ -13,17 +14,16 @@ from typing import Callable, Iterable
 import numpy as np
 
 from dpp.builtin_problems import builtin_problem
-from dpp.fileio import as_read_back, json_text, to_plain, write_atomic
+from dpp.fileio import json_text, to_plain, write_atomic
 from dpp.problem import Problem
 from dpp.suites import suite_problems
 
-from ..protocol import read_records
 from ..registry import agent_factory, method_file_name
 from ..stats import DEFAULT_RESAMPLES
-from .config import EXPERIMENT_FORMAT, ExperimentConfig, ExperimentError, RunSpec, _identity, run_file
-from .executors import _Dask, _default_workers, _Inline, _LocalPool
-from .store import _file_state, _load_json
-from .summary import _initial_csv, _runs_csv, _summary_csv, observer_checks, run_metrics, summarize_experiment
+from .config import ExperimentConfig, ExperimentError, RunSpec, run_file
+from .executors import check_executor_args, drain, make_executor
+from .store import RunStore
+from .summary import _initial_csv, _runs_csv, _summary_csv, observer_checks, summarize_experiment
 from .tasks import _check_line, _check_ready, _observer_key, _pretrain_task, _run_task
 
 __all__ = ["ExperimentResult", "plan_runs", "run_experiment"]
@@ -170,175 +170,115 @@ def run_experiment(
         raise ExperimentError(f"episodes must be a positive integer, got {episodes!r}")
     episodes = int(episodes)
     names, methods, seeds, runs = plan_runs(suite, methods, seeds, problems)
-    if workers is not None and scheduler is not None:
-        raise ExperimentError("give either workers (a local pool) or a Dask scheduler, not both")
-    if workers is not None and (int(workers) != workers or workers < 0):
-        raise ExperimentError(f"workers must be an integer >= 0, got {workers!r}")
+    check_executor_args(workers, scheduler)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ExperimentError(f"{out} is a file; give a folder for the experiment's output")
-    if not out.exists():
-        if not out.parent.is_dir():
-            raise ExperimentError(f"cannot create {out}: its folder {out.parent} does not exist; create it first")
-        out.mkdir()
+    _make_folder(out)
     cache = str(Path(cache_dir) if cache_dir is not None else out)
-    say = log or (lambda _msg: None)
+    store = RunStore(out, config, episodes)
+    store.claim({"suite": suite, "problems": names, "methods": methods, "seeds": seeds, "episodes": episodes})
+    problem_of = functools.lru_cache(maxsize=None)(builtin_problem)
+    todo, results, checks = store.classify(runs, problem_of, cache)
+    skipped = len(runs) - len(todo)
 
-    # One configuration per folder: a rerun may extend the grid, not change the settings.
-    exp_path = out / "experiment.json"
-    old = _load_json(exp_path)
-    if old is not None and as_read_back(old.get("config")) != as_read_back(config.to_dict()):
-        diff = sorted(k for k in config.to_dict() if as_read_back(old.get("config", {}).get(k)) != as_read_back(config.to_dict()[k]))
-        raise ExperimentError(f"{out} holds an experiment with other settings ({', '.join(diff)}); use another --out folder")
-    invocation = {"suite": suite, "problems": names, "methods": methods, "seeds": seeds, "episodes": episodes}
-    write_atomic(exp_path, json_text({"format": EXPERIMENT_FORMAT, "config": config.to_dict(), "invocation": invocation}))
-
-    index_path = out / "index.json"
-    old_index = _load_json(index_path) or {}
-    index: dict[str, dict] = old_index.get("runs", {})
-    # observer key -> where and how long its pretraining (and check) ran: the task durations a
-    # wall-time projection for more workers needs (benchmarks/bench_experiment.py)
-    pretrainings: dict[str, dict] = old_index.get("observers", {})
-    results: dict[RunSpec, dict] = {}
-    checks: dict[RunSpec, dict | None] = {}  # the observer check behind each finished run
-    todo: list[RunSpec] = []
-    skipped = 0
-    problem_cache: dict[str, Problem] = {}
-
-    def problem_of(name: str) -> Problem:
-        if name not in problem_cache:
-            problem_cache[name] = builtin_problem(name)
-        return problem_cache[name]
-
-    # Classify every run from its file (never from the index): finished, torn/short, or foreign.
-    for spec in runs:
-        path = run_file(out, spec)
-        header, n = _file_state(path)
-        if header is None:
-            todo.append(spec)
-            continue
-        ident = as_read_back(header.get("experiment"))
-        if ident != as_read_back(_identity(spec, config)):
-            raise ExperimentError(f"{path} holds another run ({header.get('experiment')!r}); move it away or use another --out")
-        if n < episodes:
-            todo.append(spec)
-            continue
-        skipped += 1
-        entry = index.get(spec.run_id, {})
-        checks[spec] = header.get("observer_check") or entry.get("observer_check")
-        if checks[spec] is None and config.learned:  # a run written before runs recorded their check
-            from observers.cache import cached_check, check_summary
-
-            found = cached_check(problem_of(spec.problem), spec.seed, quick=config.observer == "lstm-quick",
-                                 cache_dir=cache)
-            checks[spec] = check_summary(found) if found else None
-        st = path.stat()
-        stamp = [st.st_size, st.st_mtime_ns, episodes]
-        if entry.get("stamp") == stamp and entry.get("metrics"):
-            results[spec] = entry["metrics"]
-        else:
-            _, records = read_records(path)
-            results[spec] = run_metrics(records[:episodes], problem_of(spec.problem), config.prefix_range)
-            index[spec.run_id] = {**entry, "file": spec.relpath(), "status": "finished", "stamp": stamp,
-                                  "metrics": results[spec]}
-        index[spec.run_id]["status"] = "finished"
-        if checks[spec] is not None:
-            index[spec.run_id]["observer_check"] = checks[spec]
-
-    executor = (_Dask(scheduler) if scheduler is not None else
-                _Inline() if workers == 0 else _LocalPool(workers or _default_workers()))
-    failed: list[dict] = []
-    done_runs = 0
-    last_write = 0.0
-
-    def write_index(force: bool = False) -> None:
-        nonlocal last_write
-        if force or time.monotonic() - last_write > 2.0:
-            write_atomic(index_path, json_text({"format": EXPERIMENT_FORMAT, "runs": index, "observers": pretrainings}))
-            last_write = time.monotonic()
-
+    grid = _Grid(store, config, cache, {m: agent_factory(m, config.deam_warmup) for m in methods}, results, checks,
+                 len(todo), log or (lambda _msg: None))
     try:
-        factories = {m: agent_factory(m, config.deam_warmup) for m in methods}
-        pending: dict = {}  # future -> ("pretrain", [specs]) | ("run", spec)
-        groups: dict[str, list[RunSpec]] = defaultdict(list)
-        for spec in todo:
-            run_file(out, spec).parent.mkdir(parents=True, exist_ok=True)
-
-        def submit_run(spec: RunSpec) -> None:
-            fut = executor.submit(_run_task, spec, config, episodes, str(run_file(out, spec)), cache, factories[spec.method],
-                                  executor.runner_pid)
-            pending[fut] = ("run", spec)
-            index.setdefault(spec.run_id, {}).update({"file": spec.relpath(), "status": "submitted"})
-
-        if config.learned:
-            quick = config.observer == "lstm-quick"
-            for spec in todo:  # one pretraining task per observer (cache key), then its runs
-                groups[_observer_key(problem_of(spec.problem), spec.seed, quick)].append(spec)
-            for key, specs in groups.items():
-                if _check_ready(problem_of(specs[0].problem), specs[0].seed, quick, cache):
-                    for spec in specs:
-                        submit_run(spec)
-                else:
-                    fut = executor.submit(_pretrain_task, specs[0].problem, specs[0].seed, quick, cache)
-                    pending[fut] = ("pretrain", specs)
-        else:
-            for spec in todo:
-                submit_run(spec)
-        total = len(todo)
-        while pending:
-            done, _ = executor.wait_first(list(pending))
-            for fut in done:
-                kind, what = pending.pop(fut)
-                try:
-                    res = fut.result()
-                except Exception as exc:  # one failed task must not stop the others
-                    specs = what if kind == "pretrain" else [what]
-                    for spec in specs:
-                        msg = f"{type(exc).__name__}: {exc}"
-                        failed.append({"run": spec.run_id, "error": msg})
-                        index.setdefault(spec.run_id, {}).update({"file": spec.relpath(), "status": "failed", "error": msg})
-                        say(f"FAILED {spec.problem} {spec.method} seed {spec.seed}: {msg}")
-                    continue
-                if kind == "pretrain":
-                    verb = "pretrained" if res["trained"] else "found"
-                    if res["trained"]:
-                        pretrainings[res["observer_hash"]] = {
-                            "problem": what[0].problem, "seed": what[0].seed, "host": res["host"], "pid": res["pid"],
-                            "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s")}
-                    say(f"{verb} observer {res['observer_hash']} for {what[0].problem} seed {what[0].seed} "
-                        f"in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}; {_check_line(res['observer_check'])}")
-                    for spec in what:
-                        submit_run(spec)
-                    continue
-                spec = what
-                path = run_file(out, spec)
-                st = path.stat()
-                results[spec] = res["metrics"]
-                checks[spec] = res.get("observer_check")
-                done_runs += 1
-                index[spec.run_id] = {"file": spec.relpath(), "status": "finished", "host": res["host"], "pid": res["pid"],
-                                      "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s"),
-                                      "episodes_before": res["episodes_before"],
-                                      "observer_hash": res["observer_hash"], "observer_check": checks[spec],
-                                      "stamp": [st.st_size, st.st_mtime_ns, episodes], "metrics": res["metrics"]}
-                resumed = f" (resumed after {res['episodes_before']})" if res["episodes_before"] else ""
-                flag = "" if not checks[spec] or checks[spec].get("passed") else " [observer FAILED its check]"
-                say(f"[{done_runs + len(failed)}/{total}] {spec.problem} {spec.method} seed {spec.seed}: "
-                    f"{episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}{flag}")
-                write_index()
-    except BaseException:
-        executor.close(cancel=True)
-        write_index(force=True)
-        raise
-    executor.close()
-    write_index(force=True)
+        with make_executor(workers, scheduler) as executor:
+            drain(executor, grid.submit_all(executor, todo, problem_of), grid.on_result, grid.on_failure)
+    finally:
+        store.write_index(force=True)
 
     summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
     summary.update({"suite": suite, "problems": names, "seeds": seeds, "episodes": episodes, "config": config.to_dict(),
                     "method_order": methods, "observer_checks": observer_checks(checks, config)})
     write_atomic(out / "summary.json", json_text(summary))
     write_atomic(out / "summary.csv", _summary_csv(summary))
-    write_atomic(out / "runs.csv", _runs_csv(results, index, checks))
+    write_atomic(out / "runs.csv", _runs_csv(results, store.runs, checks))
     write_atomic(out / "initial_condition.csv", _initial_csv(summary))
-    return ExperimentResult(done_runs, skipped, failed, executor.description, to_plain(summary, nan_as_none=True, unknown=None), out,
-                            time.perf_counter() - t_start, index)
+    return ExperimentResult(grid.done, skipped, grid.failed, executor.description,
+                            to_plain(summary, nan_as_none=True, unknown=None), out, time.perf_counter() - t_start,
+                            store.runs)
+
+
+def _make_folder(out: Path) -> None:
+    """Create the output folder ``out`` if missing (its parent must exist)."""
+    if not out.exists():
+        if not out.parent.is_dir():
+            raise ExperimentError(f"cannot create {out}: its folder {out.parent} does not exist; create it first")
+        out.mkdir()
+
+
+class _Grid:
+    """The tasks of one call of :func:`run_experiment`: submits them (one pretraining per observer, then
+    that observer's runs) and books each outcome in the store, the results and the log."""
+
+    def __init__(self, store: RunStore, config: ExperimentConfig, cache: str, factories: dict, results: dict,
+                 checks: dict, total: int, say: Callable[[str], None]) -> None:
+        self.store, self.config, self.cache, self.factories = store, config, cache, factories
+        self.results, self.checks, self.total, self.say = results, checks, total, say
+        self.done = 0
+        self.failed: list[dict] = []
+        self.executor = None
+        self.pending: dict = {}  # future -> ("pretrain", [specs]) | ("run", spec)
+
+    def submit_all(self, executor, todo: list[RunSpec], problem_of: Callable[[str], Problem]) -> dict:
+        """Submit the first tasks; returns the pending map that :func:`drain` waits on (and runs join)."""
+        self.executor = executor
+        for spec in todo:
+            run_file(self.store.out, spec).parent.mkdir(parents=True, exist_ok=True)
+        if not self.config.learned:
+            for spec in todo:
+                self._submit_run(spec)
+            return self.pending
+        quick = self.config.observer == "lstm-quick"
+        groups: dict[str, list[RunSpec]] = defaultdict(list)
+        for spec in todo:  # one pretraining task per observer (cache key), then its runs
+            groups[_observer_key(problem_of(spec.problem), spec.seed, quick)].append(spec)
+        for specs in groups.values():
+            if _check_ready(problem_of(specs[0].problem), specs[0].seed, quick, self.cache):
+                for spec in specs:
+                    self._submit_run(spec)
+            else:
+                fut = executor.submit(_pretrain_task, specs[0].problem, specs[0].seed, quick, self.cache)
+                self.pending[fut] = ("pretrain", specs)
+        return self.pending
+
+    def _submit_run(self, spec: RunSpec) -> None:
+        fut = self.executor.submit(_run_task, spec, self.config, self.store.episodes, str(run_file(self.store.out, spec)),
+                                   self.cache, self.factories[spec.method], self.executor.runner_pid)
+        self.pending[fut] = ("run", spec)
+        self.store.submitted(spec)
+
+    def on_failure(self, label: tuple, exc: Exception) -> None:
+        """One failed task must not stop the others: its runs are booked as failed."""
+        kind, what = label
+        msg = f"{type(exc).__name__}: {exc}"
+        for spec in (what if kind == "pretrain" else [what]):
+            self.failed.append({"run": spec.run_id, "error": msg})
+            self.store.failed(spec, msg)
+            self.say(f"FAILED {spec.problem} {spec.method} seed {spec.seed}: {msg}")
+
+    def on_result(self, label: tuple, res: dict) -> None:
+        kind, what = label
+        if kind == "pretrain":
+            first = what[0]
+            self.store.pretrained(first, res)
+            self.say(f"{'pretrained' if res['trained'] else 'found'} observer {res['observer_hash']} for {first.problem} "
+                     f"seed {first.seed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}; "
+                     f"{_check_line(res['observer_check'])}")
+            for spec in what:
+                self._submit_run(spec)
+            return
+        spec = what
+        self.results[spec] = res["metrics"]
+        self.checks[spec] = res.get("observer_check")
+        self.done += 1
+        self.store.finished(spec, res)
+        resumed = f" (resumed after {res['episodes_before']})" if res["episodes_before"] else ""
+        check = self.checks[spec]
+        flag = "" if not check or check.get("passed") else " [observer FAILED its check]"
+        self.say(f"[{self.done + len(self.failed)}/{self.total}] {spec.problem} {spec.method} seed {spec.seed}: "
+                 f"{self.store.episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}{flag}")
+        self.store.write_index()

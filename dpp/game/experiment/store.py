@@ -1,6 +1,7 @@
-"""The run store: record files read without parsing every line, a lock per run file, and the output
-folder's ``experiment.json`` / ``index.json`` read back (:func:`read_experiment`); files are written with
-:func:`dpp.fileio.write_atomic`."""
+"""The run store: an experiment's output folder (:class:`RunStore`: ``experiment.json``, the run files
+classified by what they hold, ``index.json``), record files read without parsing every line, a lock per
+run file, and the folder read back for figure scripts (:func:`read_experiment`).  Every file is written
+with :func:`dpp.fileio.write_atomic`."""
 
 from __future__ import annotations
 
@@ -9,11 +10,16 @@ import os
 import socket
 import time
 from pathlib import Path
+from typing import Callable
+
+from dpp.fileio import as_read_back, json_text, write_atomic
+from dpp.problem import Problem
 
 from ..protocol import read_records
-from .config import ExperimentError, RunSpec, run_file
+from .config import EXPERIMENT_FORMAT, ExperimentError, RunSpec, _identity, run_file
+from .summary import run_metrics
 
-__all__ = ["LOCK_WAIT_S", "read_experiment"]
+__all__ = ["LOCK_WAIT_S", "RunStore", "read_experiment"]
 
 
 def _file_state(path: Path) -> tuple[dict | None, int]:
@@ -123,3 +129,134 @@ def read_experiment(out_dir: str | os.PathLike) -> dict:
     index = _load_json(d / "index.json") or {}
     return {"experiment": exp, "index": index.get("runs", {}), "pretrainings": index.get("observers", {}),
             "summary": _load_json(d / "summary.json"), "runs": runs}
+
+
+#: Seconds between two writes of ``index.json`` while runs finish (it is always written at the end).
+INDEX_WRITE_INTERVAL_S = 2.0
+
+
+class RunStore:
+    """An experiment's output folder: ``experiment.json`` (one configuration per folder), the run files
+    and ``index.json`` (per run: status, where and how long it ran, metrics; per observer pretrained here:
+    where and how long).
+
+    The index is a cache and a log: whether a run is finished is always decided from its record file
+    (:meth:`classify`).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder (it exists).
+    config : ExperimentConfig
+    episodes : int
+        ``K``: a run is finished with at least this many episodes.
+    """
+
+    def __init__(self, out: Path, config, episodes: int) -> None:
+        self.out, self.config, self.episodes = Path(out), config, int(episodes)
+        old = _load_json(self.out / "index.json") or {}
+        self.runs: dict[str, dict] = old.get("runs", {})
+        # observer key -> where and how long its pretraining (and check) ran: the task durations a
+        # wall-time projection for more workers needs (benchmarks/bench_experiment.py)
+        self.observers: dict[str, dict] = old.get("observers", {})
+        self._last_write = 0.0
+
+    def claim(self, invocation: dict) -> None:
+        """Write ``experiment.json``: this configuration and ``invocation`` (a rerun may extend the grid,
+        not change the settings).
+
+        Raises
+        ------
+        ExperimentError
+            The folder holds an experiment with other settings.
+        """
+        path = self.out / "experiment.json"
+        old = _load_json(path)
+        new = self.config.to_dict()
+        if old is not None and as_read_back(old.get("config")) != as_read_back(new):
+            diff = sorted(k for k in new if as_read_back(old.get("config", {}).get(k)) != as_read_back(new[k]))
+            raise ExperimentError(f"{self.out} holds an experiment with other settings ({', '.join(diff)}); "
+                                  f"use another --out folder")
+        write_atomic(path, json_text({"format": EXPERIMENT_FORMAT, "config": new, "invocation": invocation}))
+
+    def classify(self, runs: list[RunSpec], problem_of: Callable[[str], Problem], cache_dir: str
+                 ) -> tuple[list[RunSpec], dict[RunSpec, dict], dict[RunSpec, dict | None]]:
+        """Sort ``runs`` by their files (never by the index): ``(todo, metrics, checks)``.
+
+        ``todo``: runs without a file or with fewer than ``K`` episodes (torn or short); ``metrics`` and
+        ``checks``: the metrics and the observer check of each finished run (the metrics from the index
+        when the file is unchanged since, else recomputed from the records).
+
+        Raises
+        ------
+        ExperimentError
+            A run file whose header names another run.
+        """
+        todo: list[RunSpec] = []
+        results: dict[RunSpec, dict] = {}
+        checks: dict[RunSpec, dict | None] = {}
+        for spec in runs:
+            path = run_file(self.out, spec)
+            header, n = _file_state(path)
+            if header is None:
+                todo.append(spec)
+                continue
+            if as_read_back(header.get("experiment")) != as_read_back(_identity(spec, self.config)):
+                raise ExperimentError(f"{path} holds another run ({header.get('experiment')!r}); move it away or use "
+                                      f"another --out")
+            if n < self.episodes:
+                todo.append(spec)
+                continue
+            entry = self.runs.get(spec.run_id, {})
+            checks[spec] = header.get("observer_check") or entry.get("observer_check")
+            if checks[spec] is None and self.config.learned:  # a run written before runs recorded their check
+                from observers.cache import cached_check, check_summary
+
+                found = cached_check(problem_of(spec.problem), spec.seed, quick=self.config.observer == "lstm-quick",
+                                     cache_dir=cache_dir)
+                checks[spec] = check_summary(found) if found else None
+            stamp = self._stamp(spec)
+            if entry.get("stamp") == stamp and entry.get("metrics"):
+                results[spec] = entry["metrics"]
+            else:
+                _, records = read_records(path)
+                results[spec] = run_metrics(records[: self.episodes], problem_of(spec.problem), self.config.prefix_range)
+                self.runs[spec.run_id] = {**entry, "file": spec.relpath(), "status": "finished", "stamp": stamp,
+                                          "metrics": results[spec]}
+            self.runs[spec.run_id]["status"] = "finished"
+            if checks[spec] is not None:
+                self.runs[spec.run_id]["observer_check"] = checks[spec]
+        return todo, results, checks
+
+    def _stamp(self, spec: RunSpec) -> list:
+        """What says a run file is unchanged since its metrics were booked: size, mtime, ``K``."""
+        st = run_file(self.out, spec).stat()
+        return [st.st_size, st.st_mtime_ns, self.episodes]
+
+    def submitted(self, spec: RunSpec) -> None:
+        self.runs.setdefault(spec.run_id, {}).update({"file": spec.relpath(), "status": "submitted"})
+
+    def failed(self, spec: RunSpec, error: str) -> None:
+        self.runs.setdefault(spec.run_id, {}).update({"file": spec.relpath(), "status": "failed", "error": error})
+
+    def finished(self, spec: RunSpec, res: dict) -> None:
+        """Book a run task's result (:func:`~dpp.game.experiment.tasks._run_task`)."""
+        self.runs[spec.run_id] = {"file": spec.relpath(), "status": "finished", "host": res["host"], "pid": res["pid"],
+                                  "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s"),
+                                  "episodes_before": res["episodes_before"],
+                                  "observer_hash": res["observer_hash"], "observer_check": res.get("observer_check"),
+                                  "stamp": self._stamp(spec), "metrics": res["metrics"]}
+
+    def pretrained(self, spec: RunSpec, res: dict) -> None:
+        """Book a pretraining task's result (:func:`~dpp.game.experiment.tasks._pretrain_task`) for the
+        observer of ``spec``'s problem and seed, when it trained (not found in the cache)."""
+        if res["trained"]:
+            self.observers[res["observer_hash"]] = {"problem": spec.problem, "seed": spec.seed, "host": res["host"],
+                                                    "pid": res["pid"], "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s")}
+
+    def write_index(self, force: bool = False) -> None:
+        """Write ``index.json`` (at most every :data:`INDEX_WRITE_INTERVAL_S` seconds unless ``force``)."""
+        if force or time.monotonic() - self._last_write > INDEX_WRITE_INTERVAL_S:
+            write_atomic(self.out / "index.json",
+                         json_text({"format": EXPERIMENT_FORMAT, "runs": self.runs, "observers": self.observers}))
+            self._last_write = time.monotonic()
