@@ -9,6 +9,8 @@ from dpp.game.experiment import LEARNED_OBSERVERS, ExperimentConfig, run_experim
 from dpp.game.registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, PAPER_METHODS, RDPP_REHEARSAL, agent_methods
 from dpp.suites import GOALS_PREFIX, SUITES
 
+from dpp.game.experiment.tables import format_initial_condition, format_method_table, format_tables, observer_check_text
+
 from .common import CLIError, output_dir, print_json
 from .rdpp import parse_prefix
 
@@ -73,89 +75,6 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object: runs, runs_skipped, runs_failed, executor, summary, out, wall_s")
     p.set_defaults(func=_cmd_experiment)
-
-
-def _fmt(r: dict | None, digits: int = 3) -> str:
-    if not r or r.get("mean") is None:
-        return "-"
-    return f"{r['mean']:.{digits}f} [{r['ci_lo']:.{digits}f}, {r['ci_hi']:.{digits}f}]"
-
-
-def format_tables(summary: dict) -> str:
-    """The suite table (per method) and the initial-condition table (per problem), as text."""
-    return format_method_table(summary) + "\n\n" + format_initial_condition(summary)
-
-
-def format_method_table(summary: dict) -> str:
-    """The suite table of a summary (:func:`dpp.game.experiment.summarize_experiment`): per method, the
-    means with their bootstrap intervals, as text."""
-    lines = []
-    windows = [k[len("p_true_"):] for k in summary["methods"][next(iter(summary["methods"]))]
-               if k.startswith("p_true_") and not k.startswith("p_true_matched_")]
-    covered = [w for w in windows if any(m[f"p_true_{w}"]["n"] for m in summary["methods"].values())]
-    if f"1-{summary.get('episodes')}" in covered:  # the one paper window is the whole run
-        covered.remove("all")
-    head = ["method", "runs"] + [f"P(G*|ζ) {w}" for w in covered] + [f"matched {w}" for w in covered] + \
-        ["cost ratio", "steps after LDP", "truncated"]
-    rows = []
-    for m, r in summary["methods"].items():
-        rows.append([m, str(r["runs"])] + [_fmt(r[f"p_true_{w}"]) for w in covered] +
-                    [_fmt(r[f"p_true_matched_{w}"]) for w in covered] +
-                    [_fmt(r["cost_ratio"]), _fmt(r["steps_after_ldp"], 1), _fmt(r["truncated_fraction"])])
-    lines.append(f"suite {summary.get('suite')}: {len(summary.get('problems', []))} problems x {len(summary.get('seeds', []))} "
-                 f"seeds, {summary.get('episodes')} episodes; mean [95% bootstrap CI over problems x seeds]")
-    lines += _table(head, rows)
-    return "\n".join(lines)
-
-
-def format_initial_condition(summary: dict) -> str:
-    """The initial-condition table of a summary (episode-0 P(G*) of AM against honest, per problem), the
-    observer-check line and the unfinished runs, as text."""
-    lines = []
-    ic = summary["initial_condition"]
-    lines.append("initial condition: " + ic["note"])
-    if ic.get("per_problem"):
-        head = ["problem", "seeds", "honest", "AM", "AM-honest", "holds", "AM matched", "matched-honest", "holds"]
-        rows = [[p, str(r["seeds"]), f"{r['honest']:.3f}", f"{r['am']:.3f}", f"{r['am_minus_honest']:+.3f}",
-                 "yes" if r["holds"] else "no", f"{r['am_matched']:.3f}", f"{r['am_matched_minus_honest']:+.3f}",
-                 "yes" if r["holds_matched"] else "no"] for p, r in ic["per_problem"].items()]
-        s = ic["suite"]
-        rows.append(["suite", str(s["honest"]["n"]), _fmt(s["honest"]), _fmt(s["am"]), _fmt(s["am_minus_honest"]),
-                     f"{s['holds_on']}/{s['problems']}", _fmt(s["am_matched"]), _fmt(s["am_matched_minus_honest"]),
-                     f"{s['holds_matched_on']}/{s['problems']}"])
-        lines += _table(head, rows)
-    check_line = observer_check_text(summary)
-    if check_line:
-        lines.append("")
-        lines.append(check_line)
-    if summary.get("missing"):
-        lines.append(f"\n{len(summary['missing'])} run(s) not finished: {', '.join(summary['missing'][:10])}"
-                     + (" ..." if len(summary["missing"]) > 10 else ""))
-    return "\n".join(lines)
-
-
-def observer_check_text(summary: dict) -> str:
-    """One paragraph on the rational-observer checks behind the runs (a warning when one failed)."""
-    oc = summary.get("observer_checks")
-    if not oc:
-        return ""
-    if not oc.get("checked"):
-        return f"observer check: {oc.get('note', 'none')}"
-    if oc.get("failed"):
-        which = "; ".join(f"{f['problem']} seed {f['seed']} ({', '.join(f['failed_checks']) or '?'})"
-                          for f in oc["failed_observers"][:8]) + (" ..." if len(oc["failed_observers"]) > 8 else "")
-        return (f"WARNING: {oc['failed']} of {oc['observers']} observer(s) failed the rational-observer check: {which}; "
-                f"the {oc['runs_flagged']} run(s) behind them were run and are flagged "
-                f"(observer_check_passed = false in runs.csv)")
-    more = f" ({oc['unknown']} run(s) without a recorded check)" if oc.get("unknown") else ""
-    return f"rational-observer check: all {oc['observers']} observer(s) passed{more}"
-
-
-def _table(head: list[str], rows: list[list[str]]) -> list[str]:
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
-    out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
-    return out
 
 
 def _log(msg: str) -> None:

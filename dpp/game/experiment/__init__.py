@@ -82,7 +82,9 @@ Modules
     Inline, a local process pool, a Dask cluster, and the one wait loop
     (:func:`~dpp.game.experiment.executors.drain`) the runner and the pirate studies share.
 :mod:`~dpp.game.experiment.summary`
-    :func:`run_metrics`, :func:`summarize_experiment`, the CSV tables.
+    :func:`run_metrics`, :func:`summarize_experiment`.
+:mod:`~dpp.game.experiment.tables`
+    The CSV files beside the summary and the text tables the command line prints.
 :mod:`~dpp.game.experiment.runner`
     :func:`plan_runs`, :func:`run_experiment`.
 :mod:`~dpp.game.experiment.pirate_studies`
@@ -93,7 +95,8 @@ from .config import EXPERIMENT_FORMAT, LEARNED_OBSERVERS, ExperimentConfig, Expe
 from .pirate_studies import PIRATE_FORMAT, run_pirate_experiment
 from .runner import ExperimentResult, plan_runs, run_experiment
 from .store import read_experiment
-from .summary import CHECK_COLUMNS, METRICS, SUMMARY_FORMAT, observer_checks, run_metrics, summarize_experiment
+from .summary import METRICS, SUMMARY_FORMAT, observer_checks, run_metrics, summarize_experiment
+from .tables import CHECK_COLUMNS, format_initial_condition, format_method_table, format_tables
 
 __all__ = [
     "ExperimentConfig",
@@ -111,6 +114,9 @@ __all__ = [
     "run_pirate_experiment",
     "METRICS",
     "CHECK_COLUMNS",
+    "format_tables",
+    "format_method_table",
+    "format_initial_condition",
     "EXPERIMENT_FORMAT",
     "SUMMARY_FORMAT",
     "PIRATE_FORMAT",

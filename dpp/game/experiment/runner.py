@@ -23,7 +23,8 @@ from ..stats import DEFAULT_RESAMPLES
 from .config import ExperimentConfig, ExperimentError, RunSpec, run_file
 from .executors import check_executor_args, drain, make_executor
 from .store import RunStore
-from .summary import _initial_csv, _runs_csv, _summary_csv, observer_checks, summarize_experiment
+from .summary import observer_checks, summarize_experiment
+from .tables import _initial_csv, _runs_csv, _summary_csv
 from .tasks import _check_line, _check_ready, _observer_key, _pretrain_task, _run_task
 
 __all__ = ["ExperimentResult", "plan_runs", "run_experiment"]

@@ -1,10 +1,8 @@
-"""Per-run metrics, the suite-level summary with bootstrap intervals, and the tables written beside it
-(``summary.csv``, ``runs.csv``, ``initial_condition.csv``)."""
+"""Per-run metrics and the suite-level summary with bootstrap intervals (its tables:
+:mod:`dpp.game.experiment.tables`)."""
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from typing import Callable, Iterable
 
@@ -16,7 +14,7 @@ from ..protocol import PAPER_WINDOWS, EpisodeRecord
 from ..stats import DEFAULT_RESAMPLES, alpha_averaged, mean_ci
 from .config import ExperimentConfig, RunSpec
 
-__all__ = ["SUMMARY_FORMAT", "METRICS", "CHECK_COLUMNS", "run_metrics", "summarize_experiment", "observer_checks"]
+__all__ = ["SUMMARY_FORMAT", "METRICS", "run_metrics", "summarize_experiment", "observer_checks"]
 
 #: Format tag of ``summary.json``.
 SUMMARY_FORMAT = "dpp-experiment-summary/1"
@@ -192,48 +190,6 @@ def _initial_condition(run_results, problems, seeds, confidence, n_resamples, bo
     return {"note": note, "per_problem": per, "suite": suite}
 
 
-def _summary_csv(summary: dict) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["method", "metric", "mean", "ci_lo", "ci_hi", "n"])
-    for m, rows in summary["methods"].items():
-        for name in METRICS:
-            r = rows[name]
-            w.writerow([m, name] + ["" if r[k] is None else repr(float(r[k])) for k in ("mean", "ci_lo", "ci_hi")] + [r["n"]])
-    return buf.getvalue()
-
-
-#: Columns of ``runs.csv`` from the observer check behind the run (empty: no check, a cost-based observer).
-CHECK_COLUMNS = ("observer_check_passed", "observer_argmax_agreement", "observer_min_kind_agreement",
-                 "observer_entropy_spearman", "observer_entropy_kendall", "observer_tv_distance", "observer_ece")
-
-
-def _check_row(check: dict | None) -> list:
-    if not check:
-        return [""] * len(CHECK_COLUMNS)
-    kinds = check.get("argmax_agreement_by_kind") or {}
-    vals = [check.get("argmax_agreement"), min(kinds.values()) if kinds else None, check.get("entropy_spearman"),
-            check.get("entropy_kendall"), check.get("tv_distance"), check.get("ece")]
-    return [str(bool(check.get("passed"))).lower()] + ["" if v is None else repr(float(v)) for v in vals]
-
-
-def _runs_csv(run_results: dict[RunSpec, dict], index: dict, checks: dict[RunSpec, dict | None] | None = None) -> str:
-    table = _metric_table()
-    checks = checks or {}
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table) + ["observer_hash", *CHECK_COLUMNS])
-    for spec in sorted(run_results, key=lambda s: (s.problem, s.method, s.seed)):
-        r = run_results[spec]
-        vals = [get(r) for _, get in table.values()]
-        entry = index.get(spec.run_id, {})
-        check = checks.get(spec)
-        w.writerow([spec.problem, spec.method, spec.seed, entry.get("file", spec.relpath()), r.get("episodes")]
-                   + ["" if v is None else repr(float(v)) for v in vals]
-                   + [entry.get("observer_hash") or (check or {}).get("observer_hash") or ""] + _check_row(check))
-    return buf.getvalue()
-
-
 def observer_checks(checks: dict[RunSpec, dict | None], config: ExperimentConfig) -> dict:
     """The ``observer_checks`` block of ``summary.json``: the rational-observer checks behind the runs.
 
@@ -276,13 +232,3 @@ def observer_checks(checks: dict[RunSpec, dict | None], config: ExperimentConfig
         "note": "rational-observer check of each (problem, seed) observer against AM's cost-based observer "
                 "(observers.rational.rational_check); a run behind a failed observer is run and flagged",
     }
-
-
-def _initial_csv(summary: dict) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    cols = ["seeds", "honest", "am", "am_matched", "am_minus_honest", "am_matched_minus_honest", "holds", "holds_matched"]
-    w.writerow(["problem"] + cols)
-    for p, r in summary["initial_condition"].get("per_problem", {}).items():
-        w.writerow([p] + [r[c] for c in cols])
-    return buf.getvalue()
