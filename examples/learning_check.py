@@ -52,7 +52,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     from dpp.game.protocol import read_records
     from dpp.game.registry import make_cost_observer
     from dpp.game.stats import paired_t_interval
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
     from learners.anticipate import RouteLibrary
 
     exp = read_experiment(out_dir)

@@ -44,16 +44,18 @@ import io
 import os
 import time
 from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from dpp.errors import DPPError, TrainingError
+from dpp.fileio import plain_rng_state, restore_rng_state
+from dpp.fileio import to_plain as _plain
+from dpp.interfaces import Feedback
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from observers.lstm import plain_rng_state, restore_rng_state, save_atomically
+from observers.lstm import save_atomically
 
 from .buffer import ReplayBuffer
 from .config import LearnerConfig, profile_config
@@ -65,7 +67,7 @@ from .networks import NumpyPolicy
 from .rollout import Episode, rollout
 from .sac import ActorBatch, SACLearner
 
-__all__ = ["FeedbackView", "read_feedback", "SACAgent", "NaiveAgent", "FrozenAgent", "AGENT_FILE_FORMAT", "learner_config"]
+__all__ = ["read_feedback", "SACAgent", "NaiveAgent", "FrozenAgent", "AGENT_FILE_FORMAT", "learner_config"]
 
 #: Format tag of saved agent files.
 AGENT_FILE_FORMAT = "dpp-learner/2"
@@ -74,27 +76,7 @@ _FEEDBACK_FIELDS = ("episode", "problem", "trajectory", "alpha", "prefix_steps",
 _OBSERVER_LIKE = ("observer", "phi", "observer_params", "net", "model")
 
 
-@dataclass(frozen=True)
-class FeedbackView:
-    """The only feedback an agent reads: the protocol's six fields, the prediction as a float64 copy."""
-
-    episode: int
-    problem: Problem
-    trajectory: Trajectory
-    alpha: float
-    prefix_steps: int
-    prediction: np.ndarray
-
-    @property
-    def true_goal(self) -> int:
-        return self.problem.true_goal
-
-    @property
-    def p_true(self) -> float:
-        return float(self.prediction[self.problem.true_goal])
-
-
-def read_feedback(fb, n_goals: int) -> FeedbackView:
+def read_feedback(fb, n_goals: int) -> Feedback:
     """Check and copy the protocol's feedback (run-time check that the agent sees only that).
 
     Raises
@@ -118,7 +100,7 @@ def read_feedback(fb, n_goals: int) -> FeedbackView:
     pred = np.array(pred, dtype=np.float64).reshape(-1)
     if pred.shape != (n_goals,) or not np.all(np.isfinite(pred)) or np.any(pred < 0) or abs(pred.sum() - 1) > 1e-6:
         raise TrainingError(f"the feedback's prediction {pred!r} is not a distribution over the {n_goals} goals")
-    return FeedbackView(int(fb.episode), fb.problem, fb.trajectory, float(fb.alpha), int(fb.prefix_steps), pred)
+    return Feedback(int(fb.episode), fb.problem, fb.trajectory, float(fb.alpha), int(fb.prefix_steps), pred)
 
 
 def _problem_key(problem: Problem) -> dict:
@@ -444,19 +426,3 @@ def _state_to_plain(state: dict | None):
 
 def _state_from_plain(state):
     return None if state is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in state.items()}
-
-
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if obj is None or isinstance(obj, (bool, int, float, str)):
-        return obj
-    return str(obj)

@@ -7,13 +7,14 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from dpp.errors import InvalidProblemError
+from dpp.interfaces import Observer
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
 __all__ = ["GoalObserver", "TIE_RTOL", "softmax_rows", "entropy_bits", "check_prior", "tied_maxima"]
 
 #: Relative tolerance under which two posterior values count as tied.  The planners snap every
-#: Q-difference to a multiple of 1e-6 (``planners._kernels.SNAP``), so two goals whose divergences
+#: Q-difference to a multiple of 1e-6 (``planners.kernels.SNAP``), so two goals whose divergences
 #: are equal in exact arithmetic (one diagonal detour for one, a straight move plus a 45-degree turn for
 #: the other) can differ by a few 1e-6 after a path's worth of sums: posteriors of 0.333145 and
 #: 0.333145 + 3e-7.  1e-4 covers up to 200 such snaps; a real difference is larger (the smallest
@@ -22,8 +23,9 @@ TIE_RTOL = 1e-4
 
 
 @runtime_checkable
-class GoalObserver(Protocol):
-    """What every observer offers (cost-based or learned).
+class GoalObserver(Observer, Protocol):
+    """What every observer offers (cost-based or learned): the protocol's :class:`dpp.interfaces.Observer`
+    on a fixed ``problem``.
 
     ``posterior(trajectory)`` returns P(G | prefix) after every prefix in one call, shape (T + 1, G):
     row ``i`` is the belief after observing cells ``0..i`` (row 0: the start only).
@@ -32,12 +34,6 @@ class GoalObserver(Protocol):
     """
 
     problem: Problem
-
-    def posterior(self, trajectory: Trajectory) -> np.ndarray: ...
-
-    def predict(self, prefix: Trajectory) -> np.ndarray: ...
-
-    def update(self, trajectory: Trajectory, true_goal: int) -> None: ...
 
 
 def softmax_rows(logits: np.ndarray) -> np.ndarray:

@@ -444,7 +444,7 @@ def test_cli_method_anticipate(tmp_path, capsys):
 def test_route_reference_is_the_alpha_average_of_each_routes_revealed_probability():
     """RouteLibrary.expected_p_true against a brute-force average over a fine grid of α."""
     from dpp.metrics import prefix_index
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
     from observers.cost_based import AMObserver
 
     p = builtin_problem("drl-21")

@@ -1,4 +1,4 @@
-"""Map, scenario and problem I/O, and the validation of problems and trajectories.
+"""Map, MovingAI scenario and problem I/O, and the validation of problems and trajectories.
 
 Every bad input must raise the matching domain error (a :class:`dpp.DPPError`) whose message names
 the problem; the expected values of the good inputs are parsed here independently (csv, by hand).
@@ -31,7 +31,7 @@ from dpp import (
     write_map,
 )
 
-from dpp.benchmark import benchmark_dir
+from dpp.drl import benchmark_dir
 
 DRL = benchmark_dir()
 HEADER = "type octile\nheight {h}\nwidth {w}\nmap\n"

@@ -1,0 +1,285 @@
+"""The runner: plan a suite's grid of runs, classify each from its file, pretrain the observers, run the
+rest on an executor and write the summary (:func:`run_experiment`)."""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from dpp.builtin_problems import builtin_problem
+from dpp.fileio import json_text, to_plain, write_atomic
+from dpp.problem import Problem
+from dpp.suites import suite_problems
+
+from ..registry import agent_factory, method_file_name
+from ..stats import DEFAULT_RESAMPLES
+from .config import ExperimentConfig, ExperimentError, RunSpec, run_file
+from .executors import check_executor_args, drain, make_executor
+from .store import RunStore
+from .summary import observer_checks, summarize_experiment
+from .tables import _initial_csv, _runs_csv, _summary_csv
+from .tasks import _check_line, _check_ready, _observer_key, _pretrain_task, _run_task
+
+__all__ = ["ExperimentResult", "plan_runs", "run_experiment"]
+
+
+@dataclass
+class ExperimentResult:
+    """What :func:`run_experiment` did.
+
+    Attributes
+    ----------
+    runs : int
+        Runs executed (started or resumed) by this call and finished.
+    runs_skipped : int
+        Runs already finished in the folder.
+    runs_failed : list of dict
+        ``{"run", "error"}`` of runs that raised (the others went on).
+    executor : str
+        Which executor ran them.
+    summary : dict
+        :func:`summarize_experiment` over the finished runs of this call's grid.
+    out_dir : Path
+    wall_s : float
+    """
+
+    runs: int
+    runs_skipped: int
+    runs_failed: list[dict]
+    executor: str
+    summary: dict
+    out_dir: Path
+    wall_s: float
+    index: dict = field(default_factory=dict, repr=False)
+
+    def to_dict(self) -> dict:
+        return {"runs": self.runs, "runs_skipped": self.runs_skipped, "runs_failed": self.runs_failed,
+                "executor": self.executor, "summary": self.summary, "out": str(self.out_dir), "wall_s": self.wall_s}
+
+
+def plan_runs(suite: str, methods: Iterable[str], seeds: int | Iterable[int], problems: Iterable[str] | None = None) -> tuple[list[str], list[str], list[int], list[RunSpec]]:
+    """The grid of an experiment: ``(problems, methods, seeds, runs)``.
+
+    ``seeds`` is a count ``N`` (seeds ``0 .. N-1``) or a list of seeds; ``problems`` restricts the
+    suite to those of its problems.
+
+    Raises
+    ------
+    UnknownSuiteError, UnknownMethodError, ExperimentError
+        An unknown suite or method, a problem not
+        in the suite, an empty or repeated list.
+    """
+    names = list(suite_problems(suite))
+    if problems is not None:
+        wanted = [p.strip() for p in problems if p.strip()]
+        unknown = [p for p in wanted if p not in names]
+        if unknown:
+            raise ExperimentError(f"problem(s) {', '.join(unknown)} are not in suite {suite!r} ({', '.join(names)})")
+        if not wanted:
+            raise ExperimentError("--problems lists no problem")
+        names = [p for p in names if p in wanted]
+    methods = [m.strip() for m in methods if m.strip()]
+    if not methods:
+        raise ExperimentError("no methods given; e.g. --methods honest,am,deam")
+    if len(set(methods)) != len(methods):
+        raise ExperimentError(f"methods {methods} repeat a name")
+    for m in methods:
+        agent_factory(m)  # raises UnknownMethodError by name (and for bad settings in the name)
+    files: dict[str, str] = {}
+    for m in methods:
+        other = files.setdefault(method_file_name(m), m)
+        if other != m:
+            raise ExperimentError(f"methods {other!r} and {m!r} would share the run file name "
+                                  f"{method_file_name(m)!r}; rename one")
+    if isinstance(seeds, (int, np.integer)):
+        if seeds < 1:
+            raise ExperimentError(f"seeds must be at least 1, got {seeds}")
+        seeds = list(range(int(seeds)))
+    else:
+        seeds = [int(s) for s in seeds]
+        if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+            raise ExperimentError(f"seeds {seeds} must be distinct non-negative integers")
+    runs = [RunSpec(p, m, s) for p in names for s in seeds for m in methods]
+    return names, methods, seeds, runs
+
+
+def run_experiment(
+    suite: str,
+    methods: Iterable[str],
+    seeds: int | Iterable[int],
+    episodes: int,
+    out_dir: str | os.PathLike,
+    *,
+    problems: Iterable[str] | None = None,
+    config: ExperimentConfig | None = None,
+    workers: int | None = None,
+    scheduler=None,
+    cache_dir: str | os.PathLike | None = None,
+    log: Callable[[str], None] | None = None,
+    confidence: float = 0.95,
+    n_resamples: int = DEFAULT_RESAMPLES,
+) -> ExperimentResult:
+    """Run (or resume) an experiment and write its summary (module docstring).
+
+    Parameters
+    ----------
+    suite : str
+        A suite name (:func:`dpp.suites.suite_problems`).
+    methods : iterable of str
+        Agent names (:func:`dpp.game.registry.agent_methods`), possibly with settings (``demp:M=4``,
+        :func:`dpp.game.registry.parse_method`): each name is a method of its own.
+    seeds : int or iterable of int
+        ``N`` (seeds ``0 .. N-1``) or the seeds.
+    episodes : int
+        ``K`` episodes per run.
+    out_dir : path
+        The output folder (created if missing; its parent must exist).
+    problems : iterable of str, optional
+        Restrict the suite to these of its problems.
+    config : ExperimentConfig, optional
+        Observer and protocol settings (default: the learned ``lstm`` observer, α ∈ [0.4, 0.6]).
+    workers : int, optional
+        Local worker processes (default: the number of cores); 0 runs everything in this process.
+    scheduler : str or dask.distributed.Client, optional
+        A Dask scheduler address (``tcp://host:port``) or client, instead of the local pool.
+    cache_dir : path, optional
+        The pretrained-observer cache (default ``out_dir``: observers in ``out_dir/observers``).
+    log : callable, optional
+        ``log(str)`` for one line per finished task.
+    confidence, n_resamples
+        Of the bootstrap intervals in the summary.
+
+    Returns
+    -------
+    ExperimentResult
+
+    Raises
+    ------
+    UnknownSuiteError, UnknownMethodError, ExperimentError
+        Bad grid or settings, or ``out_dir`` holds runs of another configuration (nothing is run).
+    """
+    t_start = time.perf_counter()
+    config = config or ExperimentConfig()
+    if int(episodes) != episodes or episodes < 1:
+        raise ExperimentError(f"episodes must be a positive integer, got {episodes!r}")
+    episodes = int(episodes)
+    names, methods, seeds, runs = plan_runs(suite, methods, seeds, problems)
+    check_executor_args(workers, scheduler)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ExperimentError(f"{out} is a file; give a folder for the experiment's output")
+    _make_folder(out)
+    cache = str(Path(cache_dir) if cache_dir is not None else out)
+    store = RunStore(out, config, episodes)
+    store.claim({"suite": suite, "problems": names, "methods": methods, "seeds": seeds, "episodes": episodes})
+    problem_of = functools.lru_cache(maxsize=None)(builtin_problem)
+    todo, results, checks = store.classify(runs, problem_of, cache)
+    skipped = len(runs) - len(todo)
+
+    grid = _Grid(store, config, cache, {m: agent_factory(m, config.deam_warmup) for m in methods}, results, checks,
+                 len(todo), log or (lambda _msg: None))
+    try:
+        with make_executor(workers, scheduler) as executor:
+            drain(executor, grid.submit_all(executor, todo, problem_of), grid.on_result, grid.on_failure)
+    finally:
+        store.write_index(force=True)
+
+    summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
+    summary.update({"suite": suite, "problems": names, "seeds": seeds, "episodes": episodes, "config": config.to_dict(),
+                    "method_order": methods, "observer_checks": observer_checks(checks, config)})
+    write_atomic(out / "summary.json", json_text(summary))
+    write_atomic(out / "summary.csv", _summary_csv(summary))
+    write_atomic(out / "runs.csv", _runs_csv(results, store.runs, checks))
+    write_atomic(out / "initial_condition.csv", _initial_csv(summary))
+    return ExperimentResult(grid.done, skipped, grid.failed, executor.description,
+                            to_plain(summary, nan_as_none=True, unknown=None), out, time.perf_counter() - t_start,
+                            store.runs)
+
+
+def _make_folder(out: Path) -> None:
+    """Create the output folder ``out`` if missing (its parent must exist)."""
+    if not out.exists():
+        if not out.parent.is_dir():
+            raise ExperimentError(f"cannot create {out}: its folder {out.parent} does not exist; create it first")
+        out.mkdir()
+
+
+class _Grid:
+    """The tasks of one call of :func:`run_experiment`: submits them (one pretraining per observer, then
+    that observer's runs) and books each outcome in the store, the results and the log."""
+
+    def __init__(self, store: RunStore, config: ExperimentConfig, cache: str, factories: dict, results: dict,
+                 checks: dict, total: int, say: Callable[[str], None]) -> None:
+        self.store, self.config, self.cache, self.factories = store, config, cache, factories
+        self.results, self.checks, self.total, self.say = results, checks, total, say
+        self.done = 0
+        self.failed: list[dict] = []
+        self.executor = None
+        self.pending: dict = {}  # future -> ("pretrain", [specs]) | ("run", spec)
+
+    def submit_all(self, executor, todo: list[RunSpec], problem_of: Callable[[str], Problem]) -> dict:
+        """Submit the first tasks; returns the pending map that :func:`drain` waits on (and runs join)."""
+        self.executor = executor
+        for spec in todo:
+            run_file(self.store.out, spec).parent.mkdir(parents=True, exist_ok=True)
+        if not self.config.learned:
+            for spec in todo:
+                self._submit_run(spec)
+            return self.pending
+        quick = self.config.observer == "lstm-quick"
+        groups: dict[str, list[RunSpec]] = defaultdict(list)
+        for spec in todo:  # one pretraining task per observer (cache key), then its runs
+            groups[_observer_key(problem_of(spec.problem), spec.seed, quick)].append(spec)
+        for specs in groups.values():
+            if _check_ready(problem_of(specs[0].problem), specs[0].seed, quick, self.cache):
+                for spec in specs:
+                    self._submit_run(spec)
+            else:
+                fut = executor.submit(_pretrain_task, specs[0].problem, specs[0].seed, quick, self.cache)
+                self.pending[fut] = ("pretrain", specs)
+        return self.pending
+
+    def _submit_run(self, spec: RunSpec) -> None:
+        fut = self.executor.submit(_run_task, spec, self.config, self.store.episodes, str(run_file(self.store.out, spec)),
+                                   self.cache, self.factories[spec.method], self.executor.runner_pid)
+        self.pending[fut] = ("run", spec)
+        self.store.submitted(spec)
+
+    def on_failure(self, label: tuple, exc: Exception) -> None:
+        """One failed task must not stop the others: its runs are booked as failed."""
+        kind, what = label
+        msg = f"{type(exc).__name__}: {exc}"
+        for spec in (what if kind == "pretrain" else [what]):
+            self.failed.append({"run": spec.run_id, "error": msg})
+            self.store.failed(spec, msg)
+            self.say(f"FAILED {spec.problem} {spec.method} seed {spec.seed}: {msg}")
+
+    def on_result(self, label: tuple, res: dict) -> None:
+        kind, what = label
+        if kind == "pretrain":
+            first = what[0]
+            self.store.pretrained(first, res)
+            self.say(f"{'pretrained' if res['trained'] else 'found'} observer {res['observer_hash']} for {first.problem} "
+                     f"seed {first.seed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}; "
+                     f"{_check_line(res['observer_check'])}")
+            for spec in what:
+                self._submit_run(spec)
+            return
+        spec = what
+        self.results[spec] = res["metrics"]
+        self.checks[spec] = res.get("observer_check")
+        self.done += 1
+        self.store.finished(spec, res)
+        resumed = f" (resumed after {res['episodes_before']})" if res["episodes_before"] else ""
+        check = self.checks[spec]
+        flag = "" if not check or check.get("passed") else " [observer FAILED its check]"
+        self.say(f"[{self.done + len(self.failed)}/{self.total}] {spec.problem} {spec.method} seed {spec.seed}: "
+                 f"{self.store.episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}{flag}")
+        self.store.write_index()
