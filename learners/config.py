@@ -73,6 +73,10 @@ class LearnerConfig:
         DeMP's meta-loss L(M) at θ(M): on the policy states of the block's own M episodes, or on the
         states of one more episode walked with θ(M) after the block (the MAML query-set reading; a
         cycle then has M + 1 episodes).
+    meta_optimizer : {"sgd", "adam"}
+        DeMP's meta-level step on θ(0): ``θ(0) ← θ(0) − β ∇`` (the paper's equation), or Adam at
+        learning rate β over the sequence of meta-gradients (MAML's outer loop, Finn et al. 2017, uses
+        Adam); its moments persist across blocks.
     meta_carry : bool
         DeMP: start the next block from ``θ(M) − β ∇_{θ(0)} L(M)`` (carry the adaptation forward)
         instead of the meta-updated ``θ(0) − β ∇_{θ(0)} L(M)`` (the paper's Algorithm 1).
@@ -122,6 +126,7 @@ class LearnerConfig:
     mc_mix: float = 0.0
     first_order: bool = False
     meta_query: str = "block"
+    meta_optimizer: str = "sgd"
     meta_carry: bool = False
     critic_lr: float = 3e-4
     temperature_lr: float = 3e-4
@@ -183,7 +188,7 @@ class LearnerConfig:
         if self.init not in INITS:
             bad("init", f"must be one of {', '.join(INITS)}")
         for name, choices in (("actor_optimizer", ACTOR_OPTIMIZERS), ("actor_data", ACTOR_DATA),
-                              ("meta_query", META_QUERIES)):
+                              ("meta_query", META_QUERIES), ("meta_optimizer", ACTOR_OPTIMIZERS)):
             if getattr(self, name) not in choices:
                 bad(name, f"must be one of {', '.join(choices)}")
         if not isinstance(self.meta_carry, bool):
@@ -246,7 +251,7 @@ def profile_config(name: str) -> LearnerConfig:
 #: Short names accepted in a method name besides the field names of :class:`LearnerConfig`.
 SETTING_ALIASES = {"M": "meta_episodes"}
 #: Settings of DeMP's meta level (refused for the naive adapter, which has none).
-META_SETTINGS = ("meta_episodes", "beta", "first_order")
+META_SETTINGS = ("meta_episodes", "beta", "first_order", "meta_query", "meta_optimizer", "meta_carry")
 _TRUE, _FALSE = ("true", "1", "yes"), ("false", "0", "no")
 
 
@@ -343,5 +348,5 @@ def frozen_settings(pairs: dict[str, str]) -> dict:
     critic or meta-level settings).  ``profile`` is accepted (it changes nothing the frozen agent uses
     but the cloning settings), so ``frozen`` can stand beside any profile's learners."""
     learning = ("alpha", "beta", "meta_episodes", "first_order", "inner_steps", "actor_optimizer", "actor_data",
-                "mc_mix", "critic_updates", "meta_query", "meta_carry")
+                "mc_mix", "critic_updates", "meta_query", "meta_optimizer", "meta_carry")
     return settings_from_strings(pairs, learning, " (the frozen control never updates its policy)")

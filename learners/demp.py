@@ -20,6 +20,8 @@ Variants (``learners.config.LearnerConfig``):
 * ``meta_query="block"`` (default): L(M) on the policy states of the block's own episodes, with the
   critics after the block.  ``"next"``: one more episode is walked with θ(M) after the block, and L(M)
   is the actor loss on its policy states (the query set of MAML); a cycle then has M + 1 episodes.
+* ``meta_optimizer="sgd"`` (default, the paper's equation): ``θ(0) ← θ(0) − β g``; ``"adam"``: an Adam step
+  at learning rate β on the meta-gradient g (MAML's outer loop), its moments kept across blocks.
 * ``meta_carry=False`` (default, Algorithm 1): the next block starts from the meta-updated θ(0); the
   block's adaptations are used for acting and then discarded.  ``True``: it starts from
   ``θ(M) − β ∇_{θ(0)} L(M)``, carrying the adaptation forward.
@@ -39,7 +41,7 @@ from dpp.problem import Problem
 
 from .agents import SACAgent
 from .config import LearnerConfig
-from .meta import alignment, detach_state, leaf_copy, meta_gradient_report
+from .meta import alignment, detach_state, leaf_copy, make_optimizer, meta_gradient_report
 from .rollout import Episode
 from .sac import ActorBatch
 
@@ -56,6 +58,8 @@ class DeMPAgent(SACAgent):
         super().__init__(problem, config, seed, pretrain)
         if self.config.first_order:
             self.name = "demp-fo"
+        self.meta_optimizer = make_optimizer(self.config.meta_optimizer, self.config.beta)
+        self._meta_state: dict | None = None  # the meta-level optimiser's state (Adam moments), across blocks
         self._reset_block()
 
     def _reset_block(self) -> None:
@@ -104,7 +108,10 @@ class DeMPAgent(SACAgent):
                                        first_order=c.first_order, optimizer=self.optimizer,
                                        with_first_order=bool(self._steps))
             base = rep.theta_m if c.meta_carry else theta0
-            new = {k: (base[k] - c.beta * rep.grad[k]).detach() for k in theta0}
+            if self._meta_state is None:
+                self._meta_state = self.meta_optimizer.init(theta0)
+            new, self._meta_state = self.meta_optimizer.step(base, rep.grad, self._meta_state)
+            new = {k: v.detach() for k, v in new.items()}
             entry["meta_loss"] = rep.loss
             entry["meta_grad_norm"] = rep.norm
             if rep.first_order_grad is not None:
@@ -123,9 +130,11 @@ class DeMPAgent(SACAgent):
 
     # -- persistence (a block in progress: θ(0) and every step's data, no graph) ---------------------
     def _extra_state(self) -> dict:
+        meta = None if self._meta_state is None else {k: (dict(v) if isinstance(v, dict) else int(v))
+                                                       for k, v in self._meta_state.items()}
         if self._theta0 is None:
-            return {"theta0": None}
-        return {"theta0": {k: v.clone() for k, v in self._theta0.items()},
+            return {"theta0": None, "meta_state": meta}
+        return {"meta_state": meta, "theta0": {k: v.clone() for k, v in self._theta0.items()},
                 "steps": [{"states": b.states, "masks": b.masks, "qmin": b.qmin, "alpha": b.alpha} for b in self._steps],
                 "own": [{"states": s, "masks": m} for s, m in self._own],
                 "block_state": None if self._block_state is None else
@@ -134,6 +143,8 @@ class DeMPAgent(SACAgent):
 
     def _load_extra_state(self, d: dict) -> None:
         self._reset_block()
+        ms = d.get("meta_state")
+        self._meta_state = None if ms is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in ms.items()}
         if d.get("theta0") is None:
             return
         if "steps" not in d:

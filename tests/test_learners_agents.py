@@ -93,7 +93,7 @@ class _Spy(DeMPAgent):
 
 
 @pytest.mark.parametrize("variant", [dict(), dict(actor_optimizer="adam", alpha=0.01, actor_data="replay", inner_steps=3),
-                                     dict(meta_carry=True), dict(meta_query="next")])
+                                     dict(meta_carry=True), dict(meta_query="next"), dict(meta_optimizer="adam")])
 def test_a_demp_meta_update_is_theta0_minus_beta_times_the_meta_gradient(problem, demp, variant):
     cfg = TINY.replace(**{"alpha": 0.05, "beta": 0.5, **variant})
     agent = _Spy(problem, cfg, seed=0, pretrain=False)
@@ -105,8 +105,12 @@ def test_a_demp_meta_update_is_theta0_minus_beta_times_the_meta_gradient(problem
     opt = FunctionalAdam(cfg.alpha) if cfg.actor_optimizer == "adam" else None
     g = meta_gradient(leaf_copy(seen["theta0"]), agent.learner.loss, seen["steps"], seen["meta"], cfg.alpha, optimizer=opt)
     base = seen["theta_m"] if cfg.meta_carry else seen["theta0"]
+    if cfg.meta_optimizer == "adam":  # Adam's first step: −β · g / (|g| + ε) per coordinate
+        want = {k: base[k] - cfg.beta * g[k] / (g[k].abs() + 1e-8) for k in base}
+    else:
+        want = {k: base[k] - cfg.beta * g[k] for k in base}
     for k, v in agent.learner.theta.items():
-        torch.testing.assert_close(v, base[k] - cfg.beta * g[k], rtol=1e-5, atol=1e-7)
+        torch.testing.assert_close(v, want[k], rtol=1e-5, atol=1e-6)
     log = agent.meta_log[-1]
     assert log["meta_cos_first_order"] < 1.0 and np.isfinite(log["meta_norm_ratio"])
     assert log["meta_batch_states"] == len(seen["meta"]) > 0

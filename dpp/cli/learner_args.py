@@ -36,6 +36,7 @@ _OPTIONS = {
     "--actor-data": ("actor_data", str, "data of the actor loss: episode (the episode's own states; default) or replay "
                                         "(a replay batch per actor step)"),
     "--mc-mix": ("mc_mix", float, "weight of the Monte-Carlo return in the critic target (default 0: one-step TD)"),
+    "--meta-optimizer": ("meta_optimizer", str, "DeMP's meta-level step: sgd (the paper's; default) or adam (MAML's outer loop)"),
     "--meta-query": ("meta_query", str, "DeMP's meta-loss data: block (the block's own states; default) or next "
                                         "(one more episode walked with θ(M))"),
     "--hidden": ("hidden", int, "width of the two hidden layers of actor and critics (default 128)"),
@@ -60,7 +61,8 @@ def add_learner_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--profile", dest="learner_profile", choices=tuple(PROFILES), default=None,
                    help="named settings the other learner options change: paper (the paper's literal settings; "
                         "default) or adaptive (a learner that learns within 400 episodes); also NAME:profile=P")
-    choices = {"init": INITS, "actor_optimizer": ACTOR_OPTIMIZERS, "actor_data": ACTOR_DATA, "meta_query": META_QUERIES}
+    choices = {"init": INITS, "actor_optimizer": ACTOR_OPTIMIZERS, "actor_data": ACTOR_DATA, "meta_query": META_QUERIES,
+               "meta_optimizer": ACTOR_OPTIMIZERS}
     for opt, (field, typ, help_) in _OPTIONS.items():
         kw = {"choices": choices[field]} if field in choices else {}
         g.add_argument(opt, dest=f"learner_{field}", type=typ, default=None, help=help_,
@@ -118,7 +120,7 @@ def learner_config_from_args(args) -> LearnerConfig:
     if profile and "profile" in typed and typed["profile"] != profile:
         raise CLIError(f"profile is given both in --method {args.method!r} ({typed['profile']}) and as --profile "
                        f"({profile}); give it once")
-    meta_only = {"meta_episodes", "beta", "first_order", "meta_query", "meta_carry"} & set(given)
+    meta_only = {"meta_episodes", "beta", "first_order", "meta_query", "meta_optimizer", "meta_carry"} & set(given)
     if meta_only and method in ("naive", "frozen"):  # (demp-fo takes them: it is DeMP)
         raise CLIError(f"{', '.join(sorted(meta_only))} only apply to --method demp (the {method} agent has no meta level)")
     learning = {"alpha", "inner_steps", "actor_optimizer", "actor_data", "mc_mix", "critic_updates"} & set(given)
