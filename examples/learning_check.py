@@ -100,6 +100,57 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
             "methods": methods, "problems": per, "meets_bar": counts}, records_by_method
 
 
+def objective_table(suite: str, observer: str, budget: float, gamma: float = 0.99, lam: float = 0.1,
+                    arrival: float = 1.0, prefix_range=(0.4, 0.6)) -> list[dict]:
+    """Does the learners' objective prefer deception?  Per problem, the expected discounted return
+    (``learners.imitation.episode_rewards`` with the exact α-average of the terminal reward) of every
+    route of the route library at ``budget`` against a static ``observer``: the honest and AM routes,
+    the route of least P(G*) and the route of highest return."""
+    from dpp.builtin_problems import builtin_problem
+    from dpp.game.registry import make_cost_observer
+    from dpp.suites import suite_problems
+    from learners.anticipate import RouteLibrary
+    from learners.imitation import kl_to_uniform
+    from learners.surrogate import prefix_weights
+
+    rows = []
+    for name in suite_problems(suite):
+        p = builtin_problem(name)
+        obs = make_cost_observer(observer, p)
+        lib = RouteLibrary.build(p, budget=budget)
+        out = []
+        for r, nm, cr in zip(lib.routes, lib.names, lib.cost_ratios):
+            post = np.asarray(obs.posterior(r))
+            w = prefix_weights(len(r), prefix_range)
+            p_true = float(w @ post[:, p.true_goal])
+            kl = float(sum(wk * kl_to_uniform(post[k]) for k, wk in enumerate(w) if wk > 0))
+            steps = np.linalg.norm(np.diff(r.cells, axis=0), axis=1)
+            c = np.where(steps > 1.01, p.diagonal_cost, 1.0) / (r.cost(p.diagonal_cost) / cr)
+            disc = gamma ** np.arange(len(c))
+            ret = float(-(c * disc).sum() + gamma ** (len(c) - 1) * (arrival + (1 - p_true) * arrival - lam * kl))
+            out.append({"route": nm, "cost_ratio": float(cr), "p_true": p_true, "return": ret})
+        by = {o["route"]: o for o in out}
+        rows.append({"problem": name, "honest": by["honest"], "am": by.get("am"), "routes": len(out),
+                     "least_p": min(out, key=lambda o: o["p_true"]), "best_return": max(out, key=lambda o: o["return"])})
+    return rows
+
+
+def format_objective(rows: list[dict], observer: str, budget: float) -> str:
+    lines = [f"### Does the objective prefer deception? Route-library routes at budget {budget:g} against `{observer}`", "",
+             "Expected discounted return (γ = 0.99, r(G*) = 1, λ = 0.1, α-averaged terminal reward) and P(G*|ζ).", "",
+             "| problem | honest: P, return | AM: P, cost, return | least P: route, P, cost, return | highest return: route, P, cost, return |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        h, a, lp, br = r["honest"], r["am"], r["least_p"], r["best_return"]
+        am = "–" if a is None else f"{a['p_true']:.3f}, {a['cost_ratio']:.2f}, {a['return']:+.3f}"
+        lines.append(f"| {r['problem']} | {h['p_true']:.3f}, {h['return']:+.3f} | {am} | `{lp['route']}`, {lp['p_true']:.3f}, "
+                     f"{lp['cost_ratio']:.2f}, {lp['return']:+.3f} | `{br['route']}`, {br['p_true']:.3f}, {br['cost_ratio']:.2f}, "
+                     f"{br['return']:+.3f} |")
+    n_dec = sum(1 for r in rows if r["best_return"]["p_true"] < r["honest"]["p_true"] - 0.05)
+    lines += ["", f"The highest-return route is more deceptive than honest (P(G*) lower by > 0.05) on **{n_dec} of {len(rows)}** problems."]
+    return "\n".join(lines) + "\n"
+
+
 def format_table(t: dict) -> str:
     """A Markdown table of :func:`fixed_observer_table`."""
     ms = t["methods"]
@@ -148,6 +199,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="out/learning_check")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--objective-only", action="store_true",
+                    help="only the objective check (route returns against each observer; seconds), no runs")
     args = ap.parse_args(argv)
 
     from dpp.errors import DPPError
@@ -162,8 +215,14 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tables, md = [], ["# Learned agents against a fixed observer", ""]
+    observers = [o.strip() for o in args.observers.split(",") if o.strip()]
+    if args.objective_only:
+        text = "\n".join(format_objective(objective_table(args.suite, o, args.budget), o, args.budget) for o in observers)
+        (out / "objective.md").write_text(text)
+        print(text)
+        return 0
     try:
-        for obs in [o.strip() for o in args.observers.split(",") if o.strip()]:
+        for obs in observers:
             d = out / obs
             run_experiment(args.suite, methods, seeds, args.episodes, d,
                            problems=args.problems.split(",") if args.problems else None,
