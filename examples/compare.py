@@ -11,7 +11,7 @@ Single shot: runs honest, AM, DEAM and Masters & Sardina ds1-ds4, prints a table
 P(true goal) at 25/50/75 % of the path, steps after the last deceptive point, planning time) and
 writes one PNG with the paths and the P(true goal) curves under the chosen cost-based observer.
 
-Repeated (``--repeated`` / ``--paper``): honest, AM, DEAM, ds4, the naive adapter and DeMP for K episodes of the RDPP protocol
+Repeated (``--repeated`` / ``--paper``): honest, AM, DEAM, ds4, the frozen control, the naive adapter and DeMP for K episodes of the RDPP protocol
 against the learned LSTM observer, which is fine-tuned after every episode; writes the paper's
 Figure 5 panels as PNGs (``--learned-observer`` picks it; see ``examples/rdpp_compare.py``, whose options ``--episodes``, ``--seeds``,
 ``--jobs``, ``--out-dir``, ``--methods``, ``--rehearsal``, ... are passed through).

@@ -57,7 +57,7 @@ DEFAULT_OUT_DIR = "out/rdpp_compare"
 
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
 
-DEFAULT_METHODS = ("honest", "am", "deam", "ds4", "naive", "demp")
+DEFAULT_METHODS = ("honest", "am", "deam", "ds4", "frozen", "naive", "demp")
 
 
 def _observer_file(problem: Problem, seed: int, out_dir: Path, spec: str, log) -> Path:
