@@ -232,6 +232,7 @@ PROFILES: dict[str, dict] = {
     "adaptive": {"actor_optimizer": "adam", "alpha": 3e-4, "actor_data": "replay", "inner_steps": 64,
                  "critic_updates": 32, "batch_size": 128, "mc_mix": 1.0, "gamma": 1.0, "target_entropy": 0.1,
                  "arrival_reward": 3.0},
+}
 
 
 def profile_config(name: str) -> LearnerConfig:
