@@ -282,3 +282,19 @@ def test_diagnostics_figure_and_summary_of_a_learning_run(problem, demp, tmp_pat
     assert summarize(frozen, window=2)["learning"]["tv_init"]["last"] == 0.0
     out = plot_learning_diagnostics({"naive": [recs], "frozen": [frozen]}, tmp_path / "d.png")
     assert out.stat().st_size > 10_000
+
+
+def test_cli_runs_the_frozen_control_and_a_profile(tmp_path, capsys):
+    small = ["--hidden", "16", "--bc-starts", "4", "--bc-steps", "50", "--warm-steps", "10"]
+    base = ["rdpp", "--problem", "standard-49", "--episodes", "2", "--observer", "am", "--json", "--no-progress", *small]
+    assert main(base + ["--method", "frozen", "--out", str(tmp_path / "f.jsonl")]) == 0
+    header, recs = read_records(tmp_path / "f.jsonl")
+    assert header["agent"] == "frozen" and all(r.info["tv_init"] == 0.0 for r in recs)
+    assert main(base + ["--method", "naive:profile=adaptive:inner_steps=2", "--out", str(tmp_path / "n.jsonl")]) == 0
+    st = read_records(tmp_path / "n.jsonl")[0]["agent_settings"]
+    assert st["actor_optimizer"] == "adam" and st["inner_steps"] == 2 and st["mc_mix"] == 1.0 and st["hidden"] == 16
+    capsys.readouterr()
+    assert main(base + ["--method", "frozen", "--alpha", "0.1", "--out", str(tmp_path / "x.jsonl")]) == 2
+    assert "frozen" in capsys.readouterr().err
+    assert main(base + ["--method", "demp:profile=nope", "--out", str(tmp_path / "y.jsonl")]) == 2
+    assert "unknown learner profile" in capsys.readouterr().err
