@@ -83,6 +83,8 @@ class FunctionalAdam:
                 "v": {k: torch.zeros_like(v.detach()) for k, v in params.items()}}
 
     def step(self, params: Params, grads: dict[str, torch.Tensor | None], state: OptState) -> tuple[Params, OptState]:
+        if not any(g is not None and g.requires_grad for g in grads.values()):
+            return self._step_detached(params, grads, state)
         b1, b2 = self.betas
         t = int(state["t"]) + 1
         c1, c2 = 1.0 - b1 ** t, 1.0 - b2 ** t
@@ -97,6 +99,35 @@ class FunctionalAdam:
             v = b2 * v + (1.0 - b2) * g * g
             out[k] = p - self.lr * (m / c1) / (torch.sqrt(v / c2 + self.delta) + self.eps)
             m_new[k], v_new[k] = m, v
+        return out, {"t": t, "m": m_new, "v": v_new}
+
+    def _step_detached(self, params: Params, grads: dict, state: OptState) -> tuple[Params, OptState]:
+        """The same step without a graph (constant gradients: the naive adapter's and the walks' steps),
+        in a few fused ``torch._foreach`` kernels.  The result is ``θ − Δ`` with ``Δ`` constant, so θ' still
+        depends on θ through the identity (a first-order meta-gradient flows through it)."""
+        b1, b2 = self.betas
+        t = int(state["t"]) + 1
+        c1, c2 = 1.0 - b1 ** t, 1.0 - b2 ** t
+        keys = [k for k in params if grads[k] is not None]
+        with torch.no_grad():
+            m = [state["m"][k].clone() for k in keys]
+            v = [state["v"][k].clone() for k in keys]
+            g = [grads[k] for k in keys]
+            torch._foreach_mul_(m, b1)
+            torch._foreach_add_(m, g, alpha=1.0 - b1)
+            torch._foreach_mul_(v, b2)
+            torch._foreach_addcmul_(v, g, g, value=1.0 - b2)
+            denom = torch._foreach_div(v, c2)
+            torch._foreach_add_(denom, self.delta)
+            torch._foreach_sqrt_(denom)
+            torch._foreach_add_(denom, self.eps)
+            delta = torch._foreach_div(m, denom)
+            torch._foreach_mul_(delta, self.lr / c1)
+        out = dict(params)
+        m_new, v_new = dict(state["m"]), dict(state["v"])
+        for i, k in enumerate(keys):
+            out[k] = params[k] - delta[i]
+            m_new[k], v_new[k] = m[i], v[i]
         return out, {"t": t, "m": m_new, "v": v_new}
 
 
