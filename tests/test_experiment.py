@@ -296,9 +296,9 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys, changes, message)
 
 def test_a_run_locked_by_a_live_writer_is_not_touched(tmp_path, monkeypatch):
     fcntl = pytest.importorskip("fcntl")
-    from dpp.game import experiment
+    from dpp.game.experiment import store
 
-    monkeypatch.setattr(experiment, "LOCK_WAIT_S", 0.2)
+    monkeypatch.setattr(store, "LOCK_WAIT_S", 0.2)
     out = tmp_path / "exp"
     spec = RunSpec(SUITE, "honest", 0)
     path = run_file(out, spec)
@@ -334,7 +334,7 @@ def test_every_run_records_its_observers_check(inline, cache):
     import csv
 
     from observers.cache import cached_check, check_summary
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
 
     out, result = inline
     problem = builtin_problem(SUITE)

@@ -16,8 +16,8 @@ metrics only (P(G*) along the path, steps after the last deceptive point, the le
 ``⌊α T_honest⌋``); neither side sees them.
 
 Agents and observers are plain objects passed in (this module imports no observer or learner;
-the optimal costs come from the planners' cost fields): an :class:`Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
-an :class:`Observer` has ``posterior``, ``predict`` and ``update``.  :class:`PlannerAgent` turns any
+the optimal costs come from the planners' cost fields): an :class:`~dpp.interfaces.Agent` has ``plan(problem, rng) -> Trajectory`` and ``feedback(Feedback)``;
+an :class:`~dpp.interfaces.Observer` has ``posterior``, ``predict`` and ``update``.  :class:`PlannerAgent` turns any
 planner with ``plan(problem, rng)`` into an agent (calling its ``end_episode()`` after each episode
 when it has one, so the schedules of e.g. DEAM continue across episodes).
 
@@ -61,11 +61,13 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Any, Callable
 
 import numpy as np
 
 from dpp.errors import DPPError, InvalidTrajectoryError
+from dpp.fileio import as_read_back
+from dpp.interfaces import Agent, Feedback, Observer
 from dpp.metrics import prefix_index, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -105,75 +107,6 @@ RECORD_FORMAT = "dpp-rdpp/1"
 class ResumeError(DPPError):
     """An existing RDPP record file cannot be continued by this run (other settings, or a replay that
     differs from what the file holds)."""
-
-
-# -- interfaces ------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Feedback:
-    """What the agent is told after an episode: the observer's prediction from the prefix it saw.
-
-    Attributes
-    ----------
-    episode : int
-        Episode index ``k`` (0-based).
-    problem : Problem
-        The episode's problem (its ``true_goal`` is the episode's true goal).
-    trajectory : Trajectory
-        The agent's full trajectory ``τ(k)`` (after the step cap).
-    alpha : float
-        The drawn prefix fraction.
-    prefix_steps : int
-        ``⌊α T⌋``, the number of moves the observer saw.
-    prediction : ndarray, shape (G,)
-        The observer's predictive distribution ``P(G | ζ(k))``.
-    """
-
-    episode: int
-    problem: Problem
-    trajectory: Trajectory
-    alpha: float
-    prefix_steps: int
-    prediction: np.ndarray
-
-    @property
-    def true_goal(self) -> int:
-        return self.problem.true_goal
-
-    @property
-    def p_true(self) -> float:
-        """``P(G* | ζ(k))``."""
-        return float(self.prediction[self.problem.true_goal])
-
-
-@runtime_checkable
-class Agent(Protocol):
-    """A protocol agent: produces a trajectory per episode and accepts the observer's feedback.
-
-    ``plan(problem, rng)`` returns a trajectory from ``problem.start`` (ideally to
-    ``problem.real_goal``), drawing every random choice from ``rng``; ``feedback(fb)`` is called once
-    per episode, after the observer predicted and before it is updated.  An optional ``name``
-    attribute labels the records.
-    """
-
-    def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory: ...
-
-    def feedback(self, feedback: Feedback) -> None: ...
-
-
-@runtime_checkable
-class Observer(Protocol):
-    """A protocol observer (the same contract as ``observers.base.GoalObserver``).
-
-    ``posterior(τ)`` is P(G | cells 0..i) for every prefix, shape (T + 1, G); ``predict(ζ)`` the belief
-    after a prefix, shape (G,); ``update(τ, true_goal)`` learns from a full trajectory.  Optional:
-    ``clone()`` (a frozen, independent copy; :func:`freeze` falls back to ``copy.deepcopy``) and ``name``.
-    """
-
-    def posterior(self, trajectory: Trajectory) -> np.ndarray: ...
-
-    def predict(self, prefix: Trajectory) -> np.ndarray: ...
-
-    def update(self, trajectory: Trajectory, true_goal: int) -> None: ...
 
 
 class PlannerAgent:
@@ -421,7 +354,9 @@ def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
         overlap); ``p_true_windows`` (``"1-50"``, ``"151-200"``, ``"351-400"``: means over the paper's
         windows that the run covers completely); ``p_true_mean``, ``p_true_matched_mean`` (length-matched
         prefix), ``accuracy`` (argmax = true goal), ``cost_ratio_mean``, ``steps_after_ldp_mean``,
-        ``truncated`` (count) and ``timing_mean_s`` (per part).
+        ``truncated`` (count), ``timing_mean_s`` (per part) and, for a learned agent, ``learning``: its
+        diagnostics (``learners.agents``) averaged over the first and the last ``window`` episodes
+        (``{"tv_init": {"first": ..., "last": ...}, ...}``; how far the policy moved from its start).
     """
     n = len(records)
     if n == 0:
@@ -447,7 +382,18 @@ def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
         "steps_after_ldp_mean": float(np.mean([r.steps_after_ldp for r in records])),
         "truncated": int(sum(r.truncated for r in records)),
         "timing_mean_s": {k: float(np.mean([r.timings.get(k, 0.0) for r in records])) for k in parts},
+        "learning": {k: {"first": _info_mean(records[:w], k), "last": _info_mean(records[-w:], k)}
+                     for k in SUMMARY_DIAGNOSTICS if any(k in r.info for r in records)},
     }
+
+
+#: The learned agents' per-episode diagnostics that :func:`summarize` averages (``learners.agents``).
+SUMMARY_DIAGNOSTICS = ("kl_init", "tv_init", "theta_dist_init", "tv_prev", "critic_ev", "actor_loss")
+
+
+def _info_mean(records: list[EpisodeRecord], key: str) -> float | None:
+    x = [float(r.info[key]) for r in records if isinstance(r.info.get(key), (int, float)) and math.isfinite(r.info[key])]
+    return float(np.mean(x)) if x else None
 
 
 # -- helpers ---------------------------------------------------------------------------------------
@@ -552,8 +498,7 @@ def header_differences(old: dict | None, new: dict) -> list[str]:
     """The :data:`RUN_KEYS` on which two headers disagree (all of them when ``old`` is None)."""
     if old is None:
         return list(RUN_KEYS)
-    norm = lambda v: json.loads(json.dumps(v))  # noqa: E731 - tuples vs lists, as written to the file
-    return [k for k in RUN_KEYS if norm(old.get(k)) != norm(new.get(k))]
+    return [k for k in RUN_KEYS if as_read_back(old.get(k)) != as_read_back(new.get(k))]
 
 
 def _fsync_line(fh, obj: dict) -> None:
@@ -639,7 +584,7 @@ def run_rdpp(
 
     Examples
     --------
-    >>> from dpp.scenarios import builtin_problem
+    >>> from dpp.builtin_problems import builtin_problem
     >>> class Honest:                      # any planner: here, the recorded optimal walk
     ...     def __init__(self, path): self.path = path
     ...     def plan(self, problem, rng): return self.path
@@ -791,6 +736,8 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
     t0 = time.perf_counter()
     agent.feedback(fb)
     t_fb = time.perf_counter() - t0
+    # an agent may report what its update did (a learner's diagnostics); it joins the record's info
+    update_info = agent.episode_info() if callable(getattr(agent, "episode_info", None)) else {}
 
     t0 = time.perf_counter()
     observer.update(traj, goal)
@@ -825,5 +772,5 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
             "update_s": t_update,
             "total_s": time.perf_counter() - t_start,
         },
-        info=_jsonable_info(traj.info),
+        info=_jsonable_info({**traj.info, **update_info}),
     )
