@@ -62,7 +62,7 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
     from dpp.game.experiment import ExperimentConfig, run_pirate_experiment
     from dpp.game.pirate_calibration import (calibration_rows, choose_rule, format_calibration,
                                              format_ldp_correlation, ldp_correlation, pooled_capture)
-    from dpp.scenarios import builtin_problem
+    from dpp.builtin_problems import builtin_problem
     from reproduce import _Stage, _available
 
     t0 = time.perf_counter()

@@ -312,28 +312,25 @@ def _finished_metrics(exp_dir: Path, problems, seeds) -> dict:
     return got
 
 
-def _pirate_capture(pirates: dict, labels: dict) -> dict[str, dict[int, tuple[float, float, float]]]:
-    """``{method label: {interactions: (capture probability, Wilson lo, hi)}}``, the trials of every seed pooled."""
-    from dpp.game.pirate import wilson_interval
+def _pirate_capture(pirates: dict, labels: dict) -> dict[str, dict[int, dict[str, tuple[float, float, float]]]]:
+    """``{method label: {interactions: {"observer" | "omniscient" | "blind": (p, Wilson lo, hi)}}}``, the trials
+    of every seed pooled (:func:`dpp.game.pirate_calibration.pooled_capture`; the reference pirates only
+    where the studies recorded them)."""
+    from dpp.game.pirate_calibration import pooled_capture
 
-    studies = {}
-    for m, by_seed in pirates["results"].items():
-        if not by_seed:
-            continue
-        studies[labels.get(m, m)] = {}
-        for n in pirates["interactions"]:
-            cap = sum(r["results"][str(n)]["captured"] for r in by_seed.values())
-            tri = sum(r["results"][str(n)]["trials"] for r in by_seed.values())
-            lo, hi = wilson_interval(cap, tri)
-            studies[labels.get(m, m)][n] = (cap / tri, lo, hi)
-    return studies
+    return pooled_capture(pirates, labels=labels)
 
 
 def _pirate_rows(pirates: dict, labels: dict) -> list[str]:
     ns = list(pirates["interactions"])
     rows = ["| method | " + " | ".join(f"after {n}" for n in ns) + " |", "|---|" + "---|" * len(ns)]
     for label, by_n in _pirate_capture(pirates, labels).items():
-        rows.append(f"| {label} | " + " | ".join(f"{p:.2f} [{lo:.2f}, {hi:.2f}]" for p, lo, hi in by_n.values()) + " |")
+        cells = []
+        for v in by_n.values():
+            p, lo, hi = v["observer"]
+            ref = (f" (omniscient {v['omniscient'][0]:.2f}, blind {v['blind'][0]:.2f})" if "blind" in v else "")
+            cells.append(f"{p:.2f} [{lo:.2f}, {hi:.2f}]{ref}")
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
     return rows
 
 
@@ -425,10 +422,7 @@ def _tables(profile: Profile, out: Path, suites: dict, ablation, pirates, labels
                   f"M = {_default_m()} (DeMP's default) is the suite's DeMP runs.", "",
                   "```text", format_method_table(summary), "```", ""]
     if pirates is not None and any(pirates["results"].values()):
-        lines += [f"## Pirates ({pirates['problem']}, rule {pirates['rule']}, {pirates['pirates']} pirate(s))", "",
-                  f"Capture probability over {pirates['trials'] * pirates_seeds(pirates)} trials with agent and "
-                  "observer frozen after N interactions, with its 95 % Wilson interval.", ""]
-        lines += _pirate_rows(pirates, labels) + [""]
+        lines += _pirate_section(pirates, labels)
     return "\n".join(lines)
 
 
@@ -436,6 +430,39 @@ def _default_m() -> int:
     from learners.config import LearnerConfig
 
     return LearnerConfig().meta_episodes
+
+
+def _pirate_figure(profile: Profile, pirates: dict, labels: dict, figs: Path) -> dict:
+    """``figs/pirate_capture.png`` (pooled over the seeds, with the reference pirates) and its caption entry."""
+    from dpp.game import figures as F
+
+    pooled = _pirate_capture(pirates, labels)
+    trials = pirates["trials"] * pirates_seeds(pirates)
+    refs = {m: {n: {k: v[k][0] for k in ("omniscient", "blind")} for n, v in by.items() if "blind" in v}
+            for m, by in pooled.items()}
+    f = F.plot_pirate_capture({m: {n: v["observer"] for n, v in by.items()} for m, by in pooled.items()},
+                              figs / "pirate_capture.png", trials, title=pirates["problem"],
+                              note=f"rule {pirates['rule']}, {pirates['pirates']} pirate(s); observer {profile.observer}",
+                              references={m: r for m, r in refs.items() if r} or None)
+    return {"file": f.name, "figure": "pirate capture probability (paper, Figure 7a)",
+            "shows": f"share of {trials} random trials in which a pirate guided by the observer's most probable goal "
+                     f"captures the agent, with agent and observer frozen after "
+                     f"{', '.join(map(str, pirates['interactions']))} interactions (rule {pirates['rule']})",
+            "bands": f"error bars: 95 % Wilson score interval over the {trials} trials; open triangles: the omniscient "
+                     "(▲, heads for the true goal from the first step) and the blind (▼, heads for a random candidate "
+                     "goal) reference pirates on the same trials",
+            "data": f"problem {pirates['problem']}; {_observer_words(profile.observer)}; "
+                    f"{_check_words(pirates.get('observer_checks'), 'pirates.json')}"}
+
+
+def _pirate_section(pirates: dict, labels: dict) -> list[str]:
+    """The pirate study's section of ``tables.md``."""
+    return ([f"## Pirates ({pirates['problem']}, rule {pirates['rule']}, {pirates['pirates']} pirate(s))", "",
+             f"Capture probability over {pirates['trials'] * pirates_seeds(pirates)} trials with agent and "
+             "observer frozen after N interactions, with its 95 % Wilson interval; in brackets the reference "
+             "pirates on the same trials (omniscient: heads for the true goal from the first step; blind: for a "
+             "candidate goal drawn at random).", ""]
+            + _pirate_rows(pirates, labels) + [""])
 
 
 # -- the figures -----------------------------------------------------------------------------------
@@ -525,16 +552,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
 
     # pirates
     if pirates is not None and any(pirates["results"].values()):
-        studies = _pirate_capture(pirates, labels)
-        trials = pirates["trials"] * pirates_seeds(pirates)
-        f = F.plot_pirate_capture(studies, figs / "pirate_capture.png", trials, title=pirates["problem"],
-                                  note=f"rule {pirates['rule']}, {pirates['pirates']} pirate(s); observer {profile.observer}")
-        done({"file": f.name, "figure": "pirate capture probability (paper, Figure 7a)",
-              "shows": f"share of {trials} random trials in which a pirate guided by the observer's most probable goal "
-                       f"captures the agent, with agent and observer frozen after "
-                       f"{', '.join(map(str, pirates['interactions']))} interactions (rule {pirates['rule']})",
-              "bands": f"error bars: 95 % Wilson score interval over the {trials} trials",
-              "data": f"problem {pirates['problem']}; {obs}; {_check_words(pirates.get('observer_checks'), 'pirates.json')}"})
+        done(_pirate_figure(profile, pirates, labels, figs))
     else:
         notes.append("the pirate figure is left out: " + ("no finished pirate study" if pirates is not None else
                                                            "no pirate checkpoints asked for (--pirate-interactions)"))

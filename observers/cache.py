@@ -44,10 +44,11 @@ __all__ = ["CHECK_VERSION", "CHECK_SUMMARY_KEYS", "default_cache_dir", "observer
 
 #: Version of the cached check reports: bump it when the check's figures or suite change meaning, so
 #: that reports cached by older code are computed again.
-CHECK_VERSION = 2
+CHECK_VERSION = 3
 #: The entries of a check report that :func:`check_summary` keeps (what a run header records).
-CHECK_SUMMARY_KEYS = ("passed", "checks", "argmax_agreement", "argmax_agreement_by_kind", "entropy_spearman",
-                      "entropy_kendall", "tv_distance", "ece", "cost_observer", "n_trajectories", "n_prefixes",
+CHECK_SUMMARY_KEYS = ("passed", "checks", "argmax_agreement", "argmax_agreement_by_kind", "true_goal_rank_agreement",
+                      "entropy_spearman", "entropy_kendall", "tv_distance", "ece", "beta", "reference_outperformed",
+                      "closeness", "unfitted", "log_loss", "cost_observer", "n_trajectories", "n_prefixes",
                       "observer_hash", "check_version", "check_seed", "thresholds")
 
 

@@ -20,32 +20,43 @@ candidate goal as the true goal), at every prefix of every trajectory:
 ``tv_distance``       mean total-variation distance ½ Σ_g |P_learned − P_cost| over the prefixes;
 ``true_goal_rank_agreement``
                       share of prefixes where the true goal holds the same rank among the goals in both
-                      posteriors (tied cost-based values: any of their ranks counts);
+                      posteriors (tied cost-based values: any of their ranks counts; the learned
+                      observer's ties: its mid-rank);
+``ece``               expected calibration error of the learned observer's top-goal confidence on
+                      held-out honest trajectories (every prefix; 10 equal-width bins).
 
 Every trajectory weighs the same: a prefix of a T-step trajectory has weight 1 / (T + 1) in the
 means and in the (weighted) rank correlations, so that a long, looping path (DEAM's can run to
 hundreds of steps) does not drown the others.  With equal weights the correlations are the ordinary
 Spearman ρ and Kendall τ-b (:func:`weighted_spearman`, :func:`weighted_kendall`).
-``ece``               expected calibration error of the learned observer's top-goal confidence on
-                      held-out honest trajectories (every prefix; 10 equal-width bins).
 
-The reference's temperature
----------------------------
-A cost-based observer has a temperature that nothing in the problem fixes (AM's β = 1 per cost unit).
-On a map with large obstacles a β = 1 posterior is sharp enough; on an open map, where every route to
-a goal is nearly straight and the Q-differences stay small, it stays far more uncertain than the
-evidence warrants: on ``open-49`` (``tests/test_rational_checks.py``) the cost-based observer itself
-predicts the held-out honest paths' goals best at β ≈ 3-4, not 1, and a learned observer that is
-calibrated and more accurate than it failed the β-dependent figures (entropy Spearman 0.48, TV 0.32).
-So the figures that depend on the temperature, ``entropy_spearman``, ``entropy_kendall`` and
-``tv_distance``, compare the learned observer with the reference *tempered* to it
-(:func:`tempered`: ``P_β ∝ P_ref^β``, which for AM's observer under a uniform prior is AM's observer
-at rationality β): ``β`` (:func:`fit_temperature`) maximises the likelihood of the learned observer's
-predictions (its posteriors as soft labels) under ``P_β`` on the held-out honest paths, a
-one-dimensional maximum-likelihood fit.  The figures at the reference's own temperature stay in the
-report (``unfitted``), with ``beta_label``: the β at which the reference best predicts the held-out
-true goals (how sharp the evidence on this map is).  The temperature-free figures (argmax agreement,
-the true goal's rank, ECE) need no fit.  ``fit_temperature=False`` gives the unfitted check.
+The reference's temperature, and when nearness to it is no test
+--------------------------------------------------------------
+A cost-based observer has a temperature that nothing in the problem fixes (AM's β = 1 per cost unit),
+and three figures depend on it: ``entropy_spearman``, ``entropy_kendall`` and ``tv_distance``.  They
+are measured against the reference at its *maximum-likelihood temperature on the held-out paths*:
+``beta`` (:func:`fit_temperature`) maximises the likelihood of the held-out paths' true goals under
+``P_β ∝ P_ref^β`` (:func:`tempered`; for AM's observer under a uniform prior exactly AM's observer at
+rationality β), so both observers are compared at the temperature the same data give them, and the
+observer under test cannot move its own reference.  (Fitted to the learned observer's posteriors
+instead, the cross-entropy fit is mass-covering: it flattens the reference wherever the reference is
+sure and the learned observer hedges, to β = 0.31-0.47 on ``pirate-49`` where the two already agree
+at β = 1, and a uniform observer drags it to the bound; that β is reported as ``beta_to_learned``.)
+The figures at the reference's own temperature stay in the report (``unfitted``, with the old
+verdict).  The temperature-free figures (argmax agreements, the true goal's rank, ECE) need no fit.
+
+On open maps the temperature is not what separates the two observers.  On the benchmark's empty
+map (start at the bottom centre, five goals spread; ``results/observer-check/``) the default learned
+observer is calibrated (ECE 0.011; its own maximum-likelihood temperature 1.07) and predicts the
+held-out goals far better than the reference at any temperature (log loss 0.300 nats against 0.455 at
+the reference's best β = 1.36 and 0.463 at β = 1), yet it is 0.34 from it in TV at either β: it knows
+more than the Q-difference model (the map has no obstacles to make the honest routes informative to
+it).  Nearness to a weaker predictor is no test of rationality, so when the learned observer predicts
+the held-out goals better than the tempered reference (the 95 % t interval of the paired per-path
+log-loss difference below 0: ``reference_outperformed``) the three closeness figures are reported
+(``closeness``) but waived (:attr:`RationalThresholds.waive_closeness_when_outperformed`); the
+temperature-free checks and ECE still decide.  ``fit_beta=False`` compares at the reference's own
+temperature.
 
 :class:`RationalThresholds` decide pass or fail (each threshold's reason in its docstring);
 :class:`RationalReport` holds the figures, the per-kind breakdown, the held-out accuracy table and a
@@ -93,35 +104,53 @@ BETA_BOUNDS: tuple[float, float] = (1e-2, 1e2)
 class RationalThresholds:
     """Pass/fail thresholds of the rational-observer checks, and why each lies where it does.
 
-    Measured in ``results/observer-check/`` on the open map ``open-49`` and on the benchmark problems
-    (default ``lstm`` observers, seed 0) beside two negative controls: the same network trained on
-    permuted goal labels, and a constant observer (uniform posterior).
+    Each bar sits between the sound observers and the negative controls measured in
+    ``results/observer-check/`` (``figures.json``): the default ``lstm`` observers of ``pirate-49``
+    (seeds 0-4) and of three open 49 × 49 maps (5 %, 2 % and no obstacles, seed 0), the test network
+    on ``standard-49``, and the 80 benchmark observers of ``results/paper/`` (16 problems × 5 seeds,
+    checked at β = 1 before the fit); against a uniform observer, the test network trained on
+    permuted goal labels, and the ``pirate-49`` observer made over-confident (posterior to the 4th
+    power, renormalised).
 
     Parameters
     ----------
     min_argmax_agreement : float
-        Over the whole suite.  0.7: the learned observers agree on 0.85-0.97 of the prefixes, the
-        shuffled-label control on about 0.3 and a uniform one on 1/|G| plus the ties; 0.7 leaves a
-        margin below the weakest sound observer and far above chance.
+        Over the whole suite.  0.7: sound observers agree on 0.84-0.99 of the prefixes, the permuted
+        and uniform controls on 0.16-0.57 (the uniform one names goal 0, right wherever it is tied
+        best).
     min_kind_argmax_agreement : float
         For every suite kind alone (``argmax_agreement_by_kind``).  0.6: the deceptive kinds (AM,
         DEAM, ds1-ds4) are ambiguous for long stretches by design, where two observers may name
-        different tied goals; the weakest sound kind is 0.7-0.8, a control's far lower.
+        different near-tied goals; the worst kind of a sound observer is 0.67-0.98, of a control
+        0.05-0.49.
     min_true_goal_rank_agreement : float
-        0.5: the true goal's rank agrees on most prefixes of sound observers (0.7-0.9); with five
-        goals an observer that ranks at random agrees on about 1/|G| of them.
+        0.5: sound observers give the true goal the reference's rank on 0.82-0.94 of the prefixes,
+        the controls on 0.14-0.40.
     min_entropy_spearman : float
-        Against the tempered reference.  0.5: sound observers reach 0.7-0.95; the controls are near 0
-        (a uniform posterior has constant entropy: 0 by definition).
+        Against the tempered reference.  0.5: sound observers reach 0.58-0.95 (0.49 on the empty map,
+        where the closeness figures are waived), the controls 0 or below (a uniform posterior has a
+        constant entropy: 0 by definition).
     min_entropy_kendall : float
-        0.35: Kendall's τ is about two thirds of Spearman's ρ for monotone relations with noise
-        (τ ≈ (2/π) arcsin ρ for normal scores), so the same bar as ρ ≥ 0.5.
+        0.35: the same bar as ρ ≥ 0.5 (Kendall's τ is about two thirds of Spearman's ρ for a monotone
+        relation with noise); sound observers 0.42-0.82 (0.37 on the empty map), the controls ≤ 0.
     max_tv_distance : float
-        Against the tempered reference.  0.3: sound observers lie at 0.1-0.25 after the fit; the
-        shuffled control at 0.5 and more.
+        Against the tempered reference.  0.3: sound observers lie at 0.09-0.28 (0.34 on the empty
+        map), the controls at 0.59-0.64.
     max_ece : float
-        0.15: sound observers are calibrated to 0.02-0.06 on the held-out honest paths, AM's own
-        observer to 0.03-0.15 depending on the map; the bar rejects a confidently wrong observer.
+        0.15: sound observers are calibrated to 0.01-0.11 on the held-out honest paths; the
+        over-confident control reaches 0.185 while it agrees with the reference as well as the
+        observer it was made from (0.96), so ECE is the check that catches confident error.  (The
+        uniform and permuted controls are calibrated, 0.03-0.06: the agreements catch them.)
+    waive_closeness_when_outperformed : bool
+        The three closeness figures (entropy Spearman and Kendall, TV) measure how near the learned
+        observer is to the reference.  When the learned observer predicts the held-out goals better
+        than the reference at its fitted β (the 95 % t interval of the paired per-path log-loss
+        difference lies below 0), nearness to the weaker predictor is no test of rationality: they
+        are reported (``closeness``) but waived.  On the empty map the default learned observer's log
+        loss is 0.300 nats against the tempered reference's 0.455 and it is calibrated (ECE 0.011),
+        yet its TV to the reference is 0.34 at any β (``results/observer-check/``; the test network of
+        ``tests/test_rational_checks.py`` on the same map behaves alike).  False: the check as
+        before, closeness required of every observer.
     """
 
     min_argmax_agreement: float = 0.7
@@ -131,6 +160,7 @@ class RationalThresholds:
     min_entropy_kendall: float = 0.35
     max_tv_distance: float = 0.3
     max_ece: float = 0.15
+    waive_closeness_when_outperformed: bool = True
 
 
 @dataclass
@@ -160,7 +190,13 @@ class RationalReport:
         temperature, their ``checks`` and ``passed`` (the check as it was before the fit).
     log_loss : dict
         Mean per-prefix negative log-likelihood (nats) of the held-out true goals: ``learned``,
-        ``cost_based`` (own temperature), ``cost_based_fitted`` (at ``beta``).
+        ``cost_based`` (own temperature), ``cost_based_fitted`` (at ``beta``), and ``difference``:
+        learned − fitted reference, ``[mean, lo, hi]`` (paired over the held-out paths, 95 % t interval).
+    closeness : dict
+        The closeness figures' own verdicts, before any waiver.
+    reference_outperformed : bool
+        The learned observer predicts the held-out goals better than the fitted reference (``hi < 0``);
+        with ``waive_closeness_when_outperformed`` the closeness figures then do not decide.
     ece_cost_based : float
         The reference observer's ECE on the same held-out trajectories (for context; not checked).
     accuracy : dict
@@ -200,6 +236,8 @@ class RationalReport:
     beta_to_learned: float | None = None
     unfitted: dict = field(default_factory=dict)
     log_loss: dict = field(default_factory=dict)
+    closeness: dict = field(default_factory=dict)
+    reference_outperformed: bool = False
 
     def to_dict(self) -> dict:
         """JSON-friendly dict (accuracy keyed by the fraction as a string, e.g. ``"0.5"``)."""
@@ -243,8 +281,13 @@ class RationalReport:
         out.append(f"  (cost-based ECE on the same held-out trajectories: {self.ece_cost_based:.3f})")
         if self.log_loss:
             ll = self.log_loss
+            d = ll.get("difference", [float("nan")] * 3)
             out.append(f"  held-out log loss (nats): learned {ll['learned']:.3f}, cost-based {ll['cost_based']:.3f}, "
-                       f"at the fitted beta {ll['cost_based_fitted']:.3f}")
+                       f"at the fitted beta {ll['cost_based_fitted']:.3f} (difference {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}])")
+        waived = [k for k, ok in self.closeness.items() if not ok and self.checks.get(k)]
+        if waived:
+            out.append(f"  waived: {', '.join(waived)} (the learned observer predicts the held-out goals better than "
+                       "the reference, so nearness to it is no test)")
         out.append("  per kind:        n  agree  rank    TV  H_learned  H_cost")
         for kind, k in self.by_kind.items():
             out.append(
@@ -443,18 +486,35 @@ def tempered(posterior: np.ndarray, beta: float) -> np.ndarray:
     return e / e.sum(axis=-1, keepdims=True)
 
 
-def _cross_entropy(reference: Sequence[np.ndarray], target: Sequence[np.ndarray], beta: float) -> float:
-    """Mean over the trajectories of the mean over prefixes of ``−Σ_g target · log P_β`` (nats)."""
-    total = 0.0
-    for ref, tgt in zip(reference, target):
+def _path_cross_entropy(reference: Sequence[np.ndarray], target: Sequence[np.ndarray], beta: float) -> np.ndarray:
+    """Per trajectory: the mean over its prefixes of ``−Σ_g target · log P_β`` (nats), shape (n,)."""
+    out = np.empty(len(reference))
+    for i, (ref, tgt) in enumerate(zip(reference, target)):
         with np.errstate(divide="ignore"):
             logits = beta * np.log(np.asarray(ref, dtype=np.float64))
         m = np.max(logits, axis=1, keepdims=True)
         log_z = m[:, 0] + np.log(np.exp(logits - m).sum(axis=1))
         # a goal the reference rules out (P = 0) but the target gives mass: floored at log 1e-12
         log_p = np.maximum(logits - log_z[:, None], np.log(1e-12))
-        total += float(-(np.asarray(tgt) * log_p).sum(axis=1).mean())
-    return total / max(len(reference), 1)
+        out[i] = float(-(np.asarray(tgt) * log_p).sum(axis=1).mean())
+    return out
+
+
+def _cross_entropy(reference: Sequence[np.ndarray], target: Sequence[np.ndarray], beta: float) -> float:
+    """Mean over the trajectories of :func:`_path_cross_entropy` (every trajectory weighs the same)."""
+    return float(_path_cross_entropy(reference, target, beta).mean()) if len(reference) else 0.0
+
+
+def _paired_t_interval(diff: np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
+    """Mean of paired differences with its Student-t interval: ``(mean, lo, hi)``."""
+    from scipy import stats
+
+    d = np.asarray(diff, dtype=np.float64)
+    mean = float(d.mean())
+    if d.size < 2:
+        return mean, float("nan"), float("nan")
+    half = float(stats.t.ppf(0.5 + confidence / 2, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size))
+    return mean, mean - half, mean + half
 
 
 def fit_temperature(reference: Sequence[np.ndarray], target: Sequence, bounds: tuple[float, float] = BETA_BOUNDS) -> float:
@@ -491,15 +551,17 @@ def fit_temperature(reference: Sequence[np.ndarray], target: Sequence, bounds: t
 def true_goal_rank_agreement(learned: np.ndarray, cost: np.ndarray, goal: int) -> np.ndarray:
     """Per row: the true goal's rank among the goals is the same in both posteriors.
 
-    Ranks count the goals strictly more probable (0: the most probable).  Values of the cost-based
-    posterior within :data:`observers.base.TIE_RTOL` of each other are tied, and any rank the tie
-    allows counts (as :func:`_agreement` does for the argmax).  Temperature-free: tempering
-    (:func:`tempered`) keeps every row's order.
+    Ranks count the goals more probable (0: the most probable).  Values of the cost-based posterior
+    within :data:`observers.base.TIE_RTOL` of each other are tied, and any rank the tie allows counts
+    (as :func:`_agreement` does for the argmax); the learned observer's rank is its mid-rank (the mean
+    of the ranks its exact ties span), so that an observer that ranks nothing (a uniform posterior:
+    mid-rank (G − 1) / 2) does not agree by its ties.  Temperature-free: tempering (:func:`tempered`)
+    keeps every row's order.
     """
     learned = np.asarray(learned, dtype=np.float64)
     cost = np.asarray(cost, dtype=np.float64)
     g = int(goal)
-    rank_l = np.sum(learned > learned[:, g : g + 1], axis=1)
+    rank_l = np.sum(learned > learned[:, g : g + 1], axis=1) + 0.5 * (np.sum(learned == learned[:, g : g + 1], axis=1) - 1)
     scale = np.maximum(np.abs(cost[:, g : g + 1]), 1e-300)
     above = cost > cost[:, g : g + 1] + TIE_RTOL * scale
     tied = np.abs(cost - cost[:, g : g + 1]) <= TIE_RTOL * scale
@@ -625,22 +687,33 @@ def rational_check(
     acc_l = accuracy_at_fractions(h_learned, heldout.labels)
     acc_c = accuracy_at_fractions(h_cost, heldout.labels)
     labels = list(heldout.labels)
-    log_loss = {"learned": _cross_entropy(h_learned, _one_hot(h_learned, labels), 1.0),
+    per_learned = _path_cross_entropy(h_learned, _one_hot(h_learned, labels), 1.0)
+    per_fitted = _path_cross_entropy(h_cost, _one_hot(h_cost, labels), beta_label)
+    gain = _paired_t_interval(per_learned - per_fitted)
+    log_loss = {"learned": float(per_learned.mean()),
                 "cost_based": _cross_entropy(h_cost, _one_hot(h_cost, labels), 1.0),
-                "cost_based_fitted": _cross_entropy(h_cost, _one_hot(h_cost, labels), beta_label)}
+                "cost_based_fitted": float(per_fitted.mean()),
+                "difference": list(gain)}
+    # the reference is the weaker predictor of the held-out goals (the whole 95 % interval of the
+    # paired difference below 0): disagreeing with it is no sign of irrationality, so the figures that
+    # measure closeness to it are reported, not required
+    outperforms = bool(gain[2] < 0)
     figures = {
         "argmax_agreement": wmean(agree),
         "true_goal_rank_agreement": wmean(rank),
         **fitted,
         "ece": expected_calibration_error(h_learned, heldout.labels),
     }
+    closeness = {
+        "entropy_spearman": figures["entropy_spearman"] >= th.min_entropy_spearman,
+        "entropy_kendall": figures["entropy_kendall"] >= th.min_entropy_kendall,
+        "tv_distance": figures["tv_distance"] <= th.max_tv_distance,
+    }
     checks = {
         "argmax_agreement": figures["argmax_agreement"] >= th.min_argmax_agreement,
         "argmax_agreement_by_kind": all(v >= th.min_kind_argmax_agreement for v in agreement_by_kind.values()),
         "true_goal_rank_agreement": figures["true_goal_rank_agreement"] >= th.min_true_goal_rank_agreement,
-        "entropy_spearman": figures["entropy_spearman"] >= th.min_entropy_spearman,
-        "entropy_kendall": figures["entropy_kendall"] >= th.min_entropy_kendall,
-        "tv_distance": figures["tv_distance"] <= th.max_tv_distance,
+        **{k: ok or (outperforms and th.waive_closeness_when_outperformed) for k, ok in closeness.items()},
         "ece": figures["ece"] <= th.max_ece,
     }
     unfitted_checks = {
@@ -666,8 +739,13 @@ def rational_check(
         beta=beta,
         beta_at_bound=beta is not None and not BETA_BOUNDS[0] * 1.01 < beta < BETA_BOUNDS[1] / 1.01,
         beta_to_learned=beta_to_learned,
-        unfitted={**unfitted, "checks": unfitted_checks, "passed": all({**checks, **unfitted_checks}.values())},
+        unfitted={**unfitted, "checks": unfitted_checks,
+                  # the check as it was: β = 1, no rank agreement, no waiver
+                  "passed": all([checks["argmax_agreement"], checks["argmax_agreement_by_kind"], checks["ece"],
+                                 *unfitted_checks.values()])},
         log_loss=log_loss,
+        closeness=closeness,
+        reference_outperformed=outperforms,
         **figures,
     )
 

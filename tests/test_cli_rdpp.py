@@ -74,9 +74,23 @@ def test_pirate_json(capsys):
     assert set(s["capture_probability"]) == {"0", "3"}
     assert all(0.0 <= v <= 1.0 for v in s["capture_probability"].values())
     assert s["problem"] == "pirate-49" and s["episodes"] == 3 and s["pirates"] == 2
-    assert set(s["capture_ci"]) == {"0", "3"} and s["pirate_rule"] == "no-head-start"  # the default
+    assert set(s["capture_ci"]) == {"0", "3"} and s["pirate_rule"] == "anywhere"  # the default
     for n, (lo, hi) in s["capture_ci"].items():
         assert 0.0 <= lo <= s["capture_probability"][n] <= hi <= 1.0
+    # the contract of issue 16: the reference pirates per number of interactions, beside the capture
+    assert set(s["reference_capture"]) == {"omniscient", "blind"}
+    for name, by_n in s["reference_capture"].items():
+        assert set(by_n) == {"0", "3"} and all(0.0 <= v <= 1.0 for v in by_n.values())
+        for n, (lo, hi) in s["reference_ci"][name].items():
+            assert lo <= by_n[n] <= hi
+
+
+def test_pirate_guards_take_no_pirate_count(capsys):
+    rc = main(["pirate", "--method", "honest", "--observer", "am", "--interactions", "1", "--trials", "4",
+               "--pirate-rule", "guards", "--json", "--no-progress"])
+    assert rc == 0 and _json(capsys)["pirates"] == 4  # one on every wrong goal of pirate-49
+    assert main(["pirate", "--method", "honest", "--observer", "am", "--pirate-rule", "guards", "--pirates", "2"]) == 2
+    assert "leave out --pirates" in capsys.readouterr().err
 
 
 def test_pirate_rule_option(capsys):

@@ -14,6 +14,7 @@ from dpp.game.pirate_calibration import (
     format_calibration,
     format_ldp_correlation,
     ldp_correlation,
+    paired_capture_difference,
     phi_half,
     pooled_capture,
 )
@@ -118,3 +119,21 @@ def test_ldp_correlation_matches_numpy():
     cb = ldp_correlation(p, "b", n_resamples=50)
     assert cb["am"]["steps_after_ldp"][0] == pytest.approx(np.corrcoef([0, 0, 0, 1] * 2, [9, 8, 4, 3] * 2)[0, 1])
     assert "| am | 8 |" in format_ldp_correlation(cb)
+
+
+def test_paired_capture_difference_by_hand():
+    from scipy import stats
+
+    p = _pirates()
+    # the same studies for both methods: every pair differs by 0
+    assert paired_capture_difference(p, "honest", "honest") == {1: (0.0, 0.0, 0.0, 8), 2: (0.0, 0.0, 0.0, 8)}
+    # am has seed 0 only: paired with honest's seed 0; under rule b after 1 interaction am captures
+    # "0111" where honest captures "0001"
+    import copy
+
+    p = copy.deepcopy(p)
+    p["results"]["am"]["0"]["by_rule"]["b"]["1"]["per_trial"]["captured"] = "0111"
+    d = paired_capture_difference(p, "am", "honest", rule="b")
+    diff = np.array([0, 1, 1, 1]) - np.array([0, 0, 0, 1])
+    half = stats.t.ppf(0.975, 3) * diff.std(ddof=1) / 2
+    assert d[1] == pytest.approx((diff.mean(), diff.mean() - half, diff.mean() + half, 4))

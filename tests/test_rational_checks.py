@@ -146,6 +146,10 @@ def test_true_goal_rank_agreement_by_hand():
     learned = np.array([[0.2, 0.7, 0.1], [0.6, 0.3, 0.1], [0.5, 0.3, 0.2], [0.1, 0.8, 0.1]])
     # true goal 1: cost ranks 1, {0, 1} (tied with goal 0), 1, 1; learned ranks 0, 1, 1, 0
     assert true_goal_rank_agreement(learned, cost, 1).tolist() == [False, True, True, False]
+    # a uniform row ranks nothing: mid-rank 1 of 3 agrees only where the cost-based rank allows 1
+    flat = np.full((4, 3), 1 / 3)
+    assert true_goal_rank_agreement(flat, cost, 1).tolist() == [True, True, True, True]
+    assert true_goal_rank_agreement(flat, cost, 0).tolist() == [False, True, False, False]
     # tempering keeps the order: the same with the reference at β = 5
     np.testing.assert_array_equal(true_goal_rank_agreement(learned, tempered(cost, 5.0), 1),
                                   true_goal_rank_agreement(learned, cost, 1))
@@ -228,3 +232,46 @@ def test_the_ece_criterion_decides(problem, suite, data):
                             thresholds=RationalThresholds(max_ece=ece / 2))
     assert strict.checks == {**{k: True for k in strict.checks}, "ece": False}
     assert not strict.passed and "FAILED" in strict.summary()
+
+
+# -- an open map: the reference is the weaker predictor ---------------------------------------------
+@pytest.fixture(scope="module")
+def open_problem():
+    """The benchmark's empty 49 × 49 map (a wall around it, nothing inside): start at the bottom centre,
+    five goals spread over the map (the setting where the check failed a sound observer, issue 16)."""
+    from dpp import Problem
+    from dpp.builtin_problems import builtin_map
+
+    grid = builtin_map("empty")
+    assert grid.passable[1:-1, 1:-1].all()
+    return Problem(grid, (24, 47), ((4, 4), (24, 3), (44, 4), (3, 25), (45, 25)), true_goal=1, name="empty-49")
+
+
+def _open_observer(problem, hidden, head, n_start, n_varied):
+    cfg = LSTMObserverConfig(hidden=hidden, head_hidden=head, seed=1)
+    data = DataConfig(n_honest=n_start, n_noisy=n_start, n_varied=n_varied, seed=1)
+    return pretrain(problem, cfg, train_config=TrainConfig(epochs=30, lr=5e-3, patience=6, seed=1, threads=1),
+                    data_config=data)[0]
+
+
+def test_on_an_open_map_a_sharper_better_observer_passes_and_a_worse_one_fails(open_problem):
+    # a sound observer (7 s of training): calibrated, and a better predictor of the held-out goals than
+    # AM's observer at any temperature; far from it in TV at β = 1 and at the fitted β alike
+    sound = _open_observer(open_problem, 48, 32, 30, 90)
+    good = rational_check(sound, open_problem, seed=0)
+    assert not good.unfitted["passed"] and not good.unfitted["checks"]["tv_distance"]  # the old check failed it
+    assert good.beta is not None and good.tv_distance > 0.3 and not good.closeness["tv_distance"]  # β does not help
+    d = good.log_loss["difference"]
+    assert d[2] < 0 and good.log_loss["learned"] < good.log_loss["cost_based_fitted"] <= good.log_loss["cost_based"]
+    assert good.reference_outperformed and good.ece <= 0.05 and good.checks["tv_distance"]  # waived
+    assert good.argmax_agreement >= 0.8 and good.true_goal_rank_agreement >= 0.8
+    assert good.passed and "waived: " in good.summary()
+    # a weaker one (fewer paths and units): its log loss is not below the reference's, so nearness to
+    # the reference is required, and it fails
+    weak = rational_check(_open_observer(open_problem, 32, 32, 20, 60), open_problem, seed=0)
+    assert not weak.reference_outperformed and weak.log_loss["difference"][2] > 0
+    assert not weak.checks["tv_distance"] and not weak.passed
+    # without the waiver the good observer fails as well
+    strict = rational_check(sound, open_problem, seed=0,
+                            thresholds=RationalThresholds(waive_closeness_when_outperformed=False))
+    assert not strict.passed and strict.checks == {**good.checks, **good.closeness}

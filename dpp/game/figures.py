@@ -485,8 +485,8 @@ def plot_pirate_calibration(rows: Sequence[Mapping], path: str | Path, title: st
     path : path of the PNG
     title : str
 
-    Each method is a line over φ (φ = 0: the omniscient pirate, φ = 1: the blind one); its
-    observer-guided capture is a dot at the φ where the told curve meets it, on the right margin.
+    Each method is a line over φ (φ = 0: the omniscient pirate, φ = 1: the blind one), with its φ½ as
+    a dotted vertical line; its observer-guided capture is a dot in the right margin.
     """
     plt = _pyplot()
     rules = list(dict.fromkeys(r["rule"] for r in rows))

@@ -24,24 +24,23 @@ candidate goals from which every candidate goal can be reached, restricted furth
 the number of moves a pirate standing on the agent's start needs to reach the true goal G\\* (along the
 pirates' own shortest paths; on ``pirate-49`` 38, the agent's honest walk).
 
-``"reach-50"``      (the default, :data:`DEFAULT_PIRATE_RULE`) cells from which a pirate needs
-                    50 % ± 5 % of ``T*`` moves to reach G\\*.  A pirate that heads for G\\* early enough
-                    always gets there first (every walk of the agent takes at least ``T*`` moves); one
-                    that learns the goal only when less than half of ``T*`` moves of the walk are left
-                    arrives too late.  Capture therefore follows *when the observer commits to G\\**
-                    relative to what is left of the walk (the steps after the last deceptive point),
-                    not the length of the detour alone.  Chosen by the criterion of
-                    ``results/pirates/CRITERION.md`` (calibration in ``results/pirates/``).
-``"reach-25"``, ``"reach-75"``
-                    the same at 25 % and 75 % of ``T*``.
+``"anywhere"``      (the default, :data:`DEFAULT_PIRATE_RULE`) any allowed cell: the rule of the
+                    first implementation, chosen again as the default by the calibration of
+                    ``results/pirates/`` under the criterion written down before it
+                    (``results/pirates/CRITERION.md``).  The pirate's distance to G* is spread over
+                    the whole map, so capture falls smoothly with the share of the walk left after
+                    the observer commits to G* (a pirate told G* after half an honest walk captures
+                    half-way between the blind and the omniscient reference).
+``"reach-25"``, ``"reach-50"``, ``"reach-75"``
+                    cells from which a pirate needs 25 / 50 / 75 % ± 5 % of ``T*`` moves to reach
+                    G*: one that heads for G* early enough always gets there first (every walk of
+                    the agent takes at least ``T*`` moves), one that learns the goal when fewer of
+                    the agent's moves are left arrives too late.  On ``pirate-49`` ``reach-50`` and
+                    ``reach-75`` calibrate like ``anywhere`` (tied under the criterion).
 ``"reach-50-r1"``   ``reach-50`` with a capture radius of one cell: a pirate on any of the 8 cells
                     around the agent (Chebyshev distance 1, walls or not) captures.
 ``"guards"``        one pirate on every wrong goal (no random placement; |G| − 1 pirates, whatever
                     ``pirates`` says).
-``"anywhere"``      any allowed cell (the rule of the first implementation, kept by name).  A pirate
-                    that starts near the true goal gets there first whenever the observer names it
-                    even in the last moves, so against a learned observer nearly every agent is
-                    caught: the study cannot rank methods.
 ``"no-closer"``     only cells whose cost-to-go to *every* candidate goal is at least the agent's
                     start's.  Where the agent starts in a corner few cells qualify (4 on ``pirate-49``).
 ``"no-head-start"`` (the default before the calibration) only cells whose cost-to-go to the true
@@ -165,7 +164,7 @@ _RULES = {r.name: r for r in (
 #: Pirate rules (start cells and what counts as a capture); see the module docstring.
 PIRATE_RULES: tuple[str, ...] = tuple(_RULES)
 #: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise.
-DEFAULT_PIRATE_RULE = "no-head-start"
+DEFAULT_PIRATE_RULE = "anywhere"
 #: The pirates every trial also runs beside the observer-guided one (``reference_capture``).
 REFERENCE_PIRATES: tuple[str, ...] = ("omniscient", "blind")
 #: The φ of the pirates told at φ in a calibration (:func:`run_pirate_study` with ``calibrate=True``).

@@ -40,6 +40,7 @@ __all__ = [
     "choose_rule",
     "ldp_correlation",
     "pooled_capture",
+    "paired_capture_difference",
     "format_calibration",
     "format_ldp_correlation",
 ]
@@ -244,7 +245,8 @@ def ldp_correlation(pirates: dict, rule: str | None = None, n_resamples: int = 2
 
 def pooled_capture(pirates: dict, rule: str | None = None, labels: Mapping[str, str] | None = None) -> dict:
     """``{method label: {interactions: {"observer" | "omniscient" | "blind": (p, lo, hi)}}}``, the trials
-    of every seed pooled, under ``rule`` (default the studies' own; another one from the calibration)."""
+    of every seed pooled (95 % Wilson intervals), under ``rule`` (default the studies' own; another one
+    from the calibration).  The reference pirates appear only where every study recorded them."""
     labels = labels or {}
     out: dict = {}
     for m, by in pirates["results"].items():
@@ -254,15 +256,56 @@ def pooled_capture(pirates: dict, rule: str | None = None, labels: Mapping[str, 
         for n in pirates["interactions"]:
             tri = cap = 0
             ref = dict.fromkeys(REFERENCE_PIRATES, 0)
+            recorded = True  # studies made before the reference pirates existed have none
             for study in by.values():
                 res = study["results"][str(n)] if rule in (None, pirates["rule"]) else _by_rule(study)[rule][str(n)]
                 tri += res["trials"]
                 cap += res["captured"]
+                recorded &= "reference_captured" in res
                 for k in ref:
                     ref[k] += res.get("reference_captured", {}).get(k, 0)
-            per[int(n)] = {"observer": (cap / tri, *wilson_interval(cap, tri)),
-                           **{k: (v / tri, *wilson_interval(v, tri)) for k, v in ref.items()}}
+            per[int(n)] = {"observer": (cap / tri, *wilson_interval(cap, tri))}
+            if recorded:
+                per[int(n)].update({k: (v / tri, *wilson_interval(v, tri)) for k, v in ref.items()})
         out[labels.get(m, m)] = per
+    return out
+
+
+def paired_capture_difference(pirates: dict, method: str, control: str, rule: str | None = None) -> dict:
+    """Capture of ``method`` minus that of ``control`` per checkpoint, paired by trial.
+
+    Trial ``i`` of seed ``s`` at checkpoint ``n`` draws the same pirate start cells for every method
+    (the trial streams depend on the seed and the checkpoint only), so the two methods' captures of
+    one trial form a pair; the difference of their means comes with a 95 % Student-t interval over
+    the pairs (all seeds pooled).
+
+    Returns
+    -------
+    dict
+        ``{interactions: (difference, lo, hi, pairs)}``.
+    """
+    from scipy import stats
+
+    rule = rule or pirates["rule"]
+    out = {}
+    for n in pirates["interactions"]:
+        diff = []
+        for seed, a in pirates["results"][method].items():
+            b = pirates["results"][control].get(seed)
+            if b is None:
+                continue
+            bits = []
+            for study in (a, b):
+                res = study["results"][str(n)] if rule == pirates["rule"] else _by_rule(study)[rule][str(n)]
+                if "per_trial" not in res:
+                    raise DPPError(f"the study of {method!r} or {control!r} has no per-trial data; rerun it")
+                bits.append(np.array([int(c) for c in res["per_trial"]["captured"]], dtype=np.float64))
+            diff.append(bits[0] - bits[1])
+        if not diff:
+            continue
+        d = np.concatenate(diff)
+        half = float(stats.t.ppf(0.975, d.size - 1) * d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.nan
+        out[int(n)] = (float(d.mean()), float(d.mean()) - half, float(d.mean()) + half, int(d.size))
     return out
 
 
