@@ -6,6 +6,7 @@ Run from the repository root (with the project's venv active)::
     python benchmarks/bench_anticipate.py --horizon 0           # the greedy ablation
     python benchmarks/bench_anticipate.py --horizon 2 --dynamics exact --episodes 100
     python benchmarks/bench_anticipate.py --json                # one JSON object as well
+    python benchmarks/bench_anticipate.py --smoke               # the smallest run (tests/test_benchmarks.py)
 
 What is measured
 ----------------
@@ -51,8 +52,18 @@ def main(argv=None) -> int:
     parser.add_argument("--horizon", type=int, default=None, help="look-ahead (default: the agent's default)")
     parser.add_argument("--dynamics", choices=("exact", "linear"), default=None)
     parser.add_argument("--candidates", type=int, default=None)
+    parser.add_argument("--observer", choices=("lstm", "lstm-quick"), default="lstm",
+                        help="the real observer (default lstm, the CLI's default)")
+    parser.add_argument("--surrogate", choices=("full", "quick"), default="full",
+                        help="the agent's own observer model: the default recipe (full) or the small one (quick)")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the smallest run (2 episodes, h = 1, observer lstm-quick, quick surrogate): checks the "
+                             "script works; its times are not the benchmark's")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.episodes, args.observer, args.surrogate = 2, "lstm-quick", "quick"
+        args.horizon = 1 if args.horizon is None else args.horizon
     import dataclasses
 
     import torch
@@ -60,10 +71,11 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     from dpp.cli.rdpp import make_observer
     from learners.anticipate import AnticipateConfig, AnticipatingAgent
+    from learners.surrogate import SurrogateConfig
 
     problem = builtin_problem(args.scenario)
-    observer = make_observer("lstm", problem, args.seed)
-    config = AnticipateConfig()
+    observer = make_observer(args.observer, problem, args.seed)
+    config = AnticipateConfig(surrogate=SurrogateConfig(quick=args.surrogate == "quick"))
     changes = {k: v for k, v in (("horizon", args.horizon), ("dynamics", args.dynamics),
                                  ("candidates", args.candidates)) if v is not None}
     config = dataclasses.replace(config, **changes)

@@ -4,6 +4,7 @@ Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_experiment.py                      # measure a small grid, 1 and 2 workers (~3 min)
     python benchmarks/bench_experiment.py --workers 1,2,4      # on a machine with 4 cores
+    python benchmarks/bench_experiment.py --smoke              # the smallest run (tests/test_benchmarks.py)
     python benchmarks/bench_experiment.py --skip-measure --project out/reproduce-paper/experiments/drl-49 \\
         out/reproduce-paper/experiments/drl-100 --seeds 20      # project the paper grid from finished runs
 
@@ -42,6 +43,7 @@ import argparse
 import heapq
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -74,7 +76,8 @@ def _task_seconds(out: Path) -> tuple[float, int]:
 
 
 def measure(suite: str, problems: list[str], methods: list[str], seeds: int, episodes: int, worker_counts: list[int],
-            dask: bool) -> list[dict]:
+            dask: bool, keep: Path | None = None) -> list[dict]:
+    """Run the grid once per executor; ``keep``: write the first executor's folder there (kept)."""
     from dpp.game.experiment import ExperimentConfig, run_experiment
 
     config = ExperimentConfig(observer="lstm-quick")
@@ -85,7 +88,7 @@ def measure(suite: str, problems: list[str], methods: list[str], seeds: int, epi
     rows, reference = [], None
     for name, kw in cases:
         with tempfile.TemporaryDirectory(prefix="bench-exp-") as tmp:
-            out = Path(tmp) / "exp"
+            out = keep if keep is not None and not rows else Path(tmp) / "exp"
             cluster = client = None
             if "dask" in kw:
                 from dask.distributed import Client, LocalCluster
@@ -240,7 +243,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pretrain-s", type=float, metavar="S",
                         help="pretraining seconds for groups whose folder did not record them")
     parser.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the smallest run (drl-13, honest and AM, 1 seed, 2 episodes, in this process and on a "
+                             "one-worker pool, then projected from that folder): checks the script works, times nothing")
     args = parser.parse_args(argv)
+    smoke_dir = None
+    if args.smoke:
+        args.problems, args.methods, args.seeds_measure, args.episodes = "drl-13", "honest,am", 1, 2
+        args.workers, args.no_dask, args.skip_measure = "1", True, False
+        smoke_dir = Path(tempfile.mkdtemp(prefix="bench-exp-smoke-")) / "exp"
+        args.project = [str(smoke_dir)]
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     load0 = os.getloadavg()
@@ -252,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(1)
         problems = [p for p in args.problems.split(",") if p]
         rows = measure(args.suite, problems, args.methods.split(","), args.seeds_measure, args.episodes,
-                       [int(w) for w in args.workers.split(",") if w], not args.no_dask)
+                       [int(w) for w in args.workers.split(",") if w], not args.no_dask, smoke_dir)
         print(f"\n## measured: {args.suite} ({', '.join(problems)}), {args.methods}, {args.seeds_measure} seeds, "
               f"{args.episodes} episodes, observer lstm-quick; identical summaries on every executor\n")
         print("| executor | wall (s) | task CPU (s) | tasks | speed-up vs 1 worker | efficiency |")
@@ -289,6 +301,8 @@ def main(argv: list[str] | None = None) -> int:
     result["load_end"] = list(load1)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
+    if smoke_dir is not None:
+        shutil.rmtree(smoke_dir.parent, ignore_errors=True)
     return 0
 
 

@@ -4,6 +4,7 @@ Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_fields.py            # full run (about a minute)
     python benchmarks/bench_fields.py --quick    # fewer repeats
+    python benchmarks/bench_fields.py --smoke    # the smallest run: 1 repeat, no compile subprocesses (tests)
 
 What is measured, side by side in one process on the same maps and goals
 -------------------------------------------------------------------------
@@ -232,7 +233,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=100, help="timed calls per measurement (networkx: a tenth)")
     ap.add_argument("--quick", action="store_true", help="20 repeats")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile-time subprocesses")
+    ap.add_argument("--smoke", action="store_true",
+                    help="the smallest run (1 repeat, no compile subprocesses): checks the script works, times nothing")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.repeat, args.quick, args.no_compile = 1, False, True
     repeat = 20 if args.quick else args.repeat
 
     with warnings.catch_warnings():

@@ -5,6 +5,7 @@ Run from the repository root (with the project's venv active)::
     python benchmarks/bench_learners.py                       # standard-49 and standard-100, naive and demp, 400 episodes
     python benchmarks/bench_learners.py --scenarios standard-49 --methods demp --episodes 100
     python benchmarks/bench_learners.py --json out.json       # the rows as JSON as well
+    python benchmarks/bench_learners.py --smoke               # the smallest run (tests/test_benchmarks.py)
 
 What is measured
 ----------------
@@ -55,7 +56,7 @@ def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
     recs = run_rdpp(problem, agent, observer.clone(), episodes, seed)
     run, cpu = time.perf_counter() - t0, time.process_time() - c0
     tm = agent.timings
-    obs = sum(r.timings["predict_s"] + r.timings["posterior_s"] + r.timings["update_s"] for r in recs)
+    obs = sum(r.timings["observe_s"] + r.timings["update_s"] for r in recs)
     s = summarize(recs)
     return {
         "scenario": problem.name, "method": method, "episodes": episodes, "pretrain_s": pretrain, "run_s": run,
@@ -75,7 +76,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--observer", default="lstm", choices=("lstm", "lstm-quick"))
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument("--smoke", action="store_true",
+                    help="the smallest run (standard-49, naive and demp, 2 episodes, observer lstm-quick): checks "
+                         "the script works; its times are not the benchmark's")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.scenarios, args.methods, args.episodes, args.observer = "standard-49", "naive,demp", 2, "lstm-quick"
     torch.set_num_threads(1)
     print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, 1 thread, {args.episodes} episodes")
     rows = []

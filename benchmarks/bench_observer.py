@@ -2,6 +2,7 @@
 
     python benchmarks/bench_observer.py            # everything (about a minute or two)
     python benchmarks/bench_observer.py --no-tables
+    python benchmarks/bench_observer.py --smoke    # the smallest run (seconds; tests/test_benchmarks.py)
 
 Prints
 ------
@@ -16,10 +17,15 @@ Prints
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dpp.scenarios import builtin_problem
 from dpp.trajectory import Trajectory
@@ -38,7 +44,17 @@ def _median_ms(fn, repeats: int) -> float:
     return 1e3 * float(np.median(times))
 
 
-def time_to_cost_based_accuracy(name: str = "standard-49", gap: float = 0.02, seed: int = 0) -> dict:
+def _configs(seed: int, smoke: bool):
+    """Data and training settings: the defaults, or the small ones of the quick observer (``--smoke``)."""
+    from observers.cache import observer_configs
+
+    if smoke:
+        oc, dc, tc = observer_configs(seed, quick=True)
+        return oc, dc, dataclasses.replace(tc, threads=1)
+    return None, DataConfig(seed=seed), TrainConfig(seed=seed, threads=1)
+
+
+def time_to_cost_based_accuracy(name: str = "standard-49", gap: float = 0.02, seed: int = 0, smoke: bool = False) -> dict:
     """Seconds of pretraining (data included) until acc@50% >= cost-based acc@50% − gap."""
     problem = builtin_problem(name)
     t0 = time.perf_counter()
@@ -51,8 +67,8 @@ def time_to_cost_based_accuracy(name: str = "standard-49", gap: float = 0.02, se
             return True
         return False
 
-    _, report = pretrain(problem, data_config=DataConfig(seed=seed), train_config=TrainConfig(seed=seed, threads=1),
-                         progress=progress)
+    oc, dc, tc = _configs(seed, smoke)
+    _, report = pretrain(problem, oc, data_config=dc, train_config=tc, progress=progress)
     if not reached:
         reached = {"seconds": float("nan"), "epoch": None, "learned": report.accuracy[0.5]["learned"],
                    "cost_based": report.accuracy[0.5]["cost_based"]}
@@ -70,38 +86,43 @@ def long_trajectory(problem, steps: int = 150, seed: int = 0) -> Trajectory:
     raise RuntimeError("no long enough noisy path")  # pragma: no cover
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-tables", action="store_true", help="skip the full pretraining runs (section 4)")
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true",
+                    help="the smallest run: the quick observer's data and training, few repeats, section 4 on "
+                         "standard-49 only; checks the script works, its numbers are not the benchmark's")
+    args = ap.parse_args(argv)
     torch.set_num_threads(1)
 
-    r = time_to_cost_based_accuracy()
+    r = time_to_cost_based_accuracy(smoke=args.smoke)
     print(f"[1] standard-49: acc@50% {r['learned'] * 100:.1f}% vs cost-based {r['cost_based'] * 100:.1f}% after "
           f"epoch {r['epoch']}: {r['seconds']:.1f} s (data {r['data_seconds']:.1f} s)   target < 120 s")
 
     problem = builtin_problem("standard-100")
     obs = LSTMObserver(problem)  # default architecture: hidden 64, 2 layers (weights do not change timings)
     traj = long_trajectory(problem)
-    post_ms = _median_ms(lambda: obs.posterior(traj), 200)
+    post_ms = _median_ms(lambda: obs.posterior(traj), 200 // (60 if args.smoke else 1))
     print(f"[2] posterior after all prefixes of a {len(traj)}-step trajectory (standard-100, hidden "
           f"{obs.config.hidden}): {post_ms:.2f} ms   target < 2 ms")
-    upd_ms = _median_ms(lambda: obs.update(traj, 0), 50)
+    upd_ms = _median_ms(lambda: obs.update(traj, 0), 50 // (15 if args.smoke else 1))
     print(f"[3] one online update (1 Adam step, no rehearsal): {upd_ms:.2f} ms   target < 20 ms")
     reh = obs.with_config(rehearsal_ratio=4)
     reh.set_rehearsal([long_trajectory(problem, 80, seed=s) for s in range(20)], [0] * 20)
-    reh_ms = _median_ms(lambda: reh.update(traj, 0), 50)
+    reh_ms = _median_ms(lambda: reh.update(traj, 0), 50 // (15 if args.smoke else 1))
     print(f"    with rehearsal ratio 4 (4 extra 80-step trajectories per step): {reh_ms:.2f} ms")
 
     if not args.no_tables:
-        for name in ("standard-49", "standard-100"):
+        for name in ("standard-49",) if args.smoke else ("standard-49", "standard-100"):
             p = builtin_problem(name)
             t = time.perf_counter()
-            _, rep = pretrain(p, train_config=TrainConfig(threads=1))
+            oc, dc, tc = _configs(0, args.smoke)
+            _, rep = pretrain(p, oc, data_config=dc, train_config=tc)
             print(f"\n[4] {name}: {rep.n_train} training / {rep.n_heldout} held-out paths, {rep.epochs_run} epochs "
                   f"(best {rep.best_epoch}, {rep.stopped}), {time.perf_counter() - t:.1f} s")
             print(rep.table())
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,10 +1,11 @@
-"""Benchmark of one episode of the RDPP protocol, split into agent, observer prediction and update.
+"""Benchmark of one episode of the RDPP protocol, split into agent, observer pass, feedback and update.
 
 Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_protocol.py            # standard-49 and standard-100, 30 episodes per agent
     python benchmarks/bench_protocol.py --quick    # 8 episodes per agent
     python benchmarks/bench_protocol.py --json     # one JSON object per line as well
+    python benchmarks/bench_protocol.py --smoke    # the smallest run (seconds; tests/test_benchmarks.py)
 
 What is measured
 ----------------
@@ -13,11 +14,11 @@ For each scenario and each agent (honest, AM, DEAM in the loop, ds4), ``dpp.game
 its weights do not change the cost, so it is not pretrained here) and against the static cost-based
 AM observer.  Every episode record carries wall-clock timings (``time.perf_counter``) of its parts:
 
-* ``agent``: ``agent.plan`` (the first episode also builds the problem's cost fields: reported
-  separately as ``first``);
-* ``predict``: the observer's prediction from the prefix ζ;
-* ``posterior``: the metrics-only belief after every prefix of the full path (not part of the paper's
-  protocol; the pirate scenario needs the same call);
+* ``agent``: ``agent.plan``; the first episode's separately as ``first`` (``run_rdpp`` builds the
+  problem's cost fields before episode 0, so neither includes them);
+* ``observe``: the one observer pass per episode: the belief after every prefix of the full path, whose
+  row ``⌊αT⌋`` is the prediction from the prefix ζ (the rest is the metrics-only belief along the path);
+* ``feedback``: ``agent.feedback`` (the prediction handed to the agent; a no-op for static agents);
 * ``update``: the observer's update U(φ, τ, G*) (one Adam step by default; a no-op for the static observer);
 * ``total``: the whole episode, bookkeeping included.
 
@@ -45,15 +46,15 @@ from dpp.scenarios import builtin_problem  # noqa: E402
 from observers.cost_based import AMObserver  # noqa: E402
 from observers.lstm import LSTMObserver  # noqa: E402
 
-PARTS = ("agent_s", "predict_s", "posterior_s", "update_s", "total_s")
+PARTS = ("agent_s", "observe_s", "feedback_s", "update_s", "total_s")
 
 
 def bench(scenario: str, method: str, observer: str, episodes: int, seed: int = 0) -> dict:
     from planners import fields as F
 
     problem = builtin_problem(scenario)
-    F._FIELD_CACHE.clear()  # the first episode pays for the cost fields
     obs = LSTMObserver(problem) if observer == "lstm" else AMObserver(problem)
+    F._FIELD_CACHE.clear()  # the run pays for the cost fields (in its wall time, not in an episode's)
     t0 = time.perf_counter()
     recs = run_rdpp(problem, make_agent(method), obs, episodes, seed)
     wall = time.perf_counter() - t0
@@ -74,7 +75,11 @@ def main(argv=None) -> int:
     parser.add_argument("--methods", default="honest,am,deam,ds4")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the smallest run (standard-49, AM, 2 episodes): checks the script works, times nothing")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.scenarios, args.methods, args.episodes, args.quick = "standard-49", "am", 2, False
     import torch
 
     torch.set_num_threads(args.threads)
@@ -84,14 +89,14 @@ def main(argv=None) -> int:
     warm = builtin_problem("standard-49")  # JIT warm-up of the planners' kernels (not timed)
     for m in args.methods.split(","):
         run_rdpp(warm, make_agent(m), AMObserver(warm), 1, 0)
-    print(f"{'scenario':<13}{'agent':<8}{'observer':<9}{'steps':>6}{'agent':>9}{'(first)':>9}{'predict':>9}"
-          f"{'posterior':>10}{'update':>9}{'total':>9}")
+    print(f"{'scenario':<13}{'agent':<8}{'observer':<9}{'steps':>6}{'agent':>9}{'(first)':>9}{'observe':>9}"
+          f"{'feedback':>10}{'update':>9}{'total':>9}")
     for sc in args.scenarios.split(","):
         for m in args.methods.split(","):
             for ob in ("lstm", "am"):
                 r = bench(sc, m, ob, episodes)
                 print(f"{sc:<13}{m:<8}{ob:<9}{r['steps_median']:>6.0f}{r['agent_ms']:>9.2f}{r['first_agent_ms']:>9.1f}"
-                      f"{r['predict_ms']:>9.2f}{r['posterior_ms']:>10.2f}{r['update_ms']:>9.2f}{r['total_ms']:>9.2f}",
+                      f"{r['observe_ms']:>9.2f}{r['feedback_ms']:>10.2f}{r['update_ms']:>9.2f}{r['total_ms']:>9.2f}",
                       flush=True)
                 if args.json:
                     print(json.dumps(r))

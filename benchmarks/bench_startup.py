@@ -5,6 +5,7 @@ Run from the repository root (with the project's venv active)::
     python benchmarks/bench_startup.py             # 1-2 minutes (every case starts a fresh interpreter)
     python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best reported
     python benchmarks/bench_startup.py --only observer,rdpp --rdpp-cache ~/.cache/dpp
+    python benchmarks/bench_startup.py --smoke     # the smallest run (tests/test_benchmarks.py)
 
 What is measured
 ----------------
@@ -213,9 +214,9 @@ def _best(script: str, repeat: int, *args: str) -> dict:
     return min(runs, key=lambda r: r[key])
 
 
-def _rdpp_seconds(mode: str, cache: Path, out: Path) -> float:
+def _rdpp_seconds(mode: str, cache: Path, out: Path, observer: str = "lstm") -> float:
     """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes 1`` process (``mode``: torch / new)."""
-    argv = ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "1", "--observer", "lstm",
+    argv = ["rdpp", "--scenario", "standard-49", "--method", "am", "--episodes", "1", "--observer", observer,
             "--cache-dir", str(cache), "--quiet", "--fresh", "--out", str(out)]
     t = time.perf_counter()
     cp = subprocess.run([sys.executable, "-c", _RDPP, str(ROOT), mode, *argv], capture_output=True, text=True,
@@ -235,7 +236,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections to run (default {','.join(SECTIONS)})")
     ap.add_argument("--rdpp-cache", type=Path, default=None, metavar="DIR",
                     help="observer cache of the rdpp case (default: a temporary folder, filled by a first run)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="the smallest run (two validation cases, two observer cases, the rdpp case with the small "
+                         "lstm-quick observer): checks the script works; its numbers are not the benchmark's")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.repeat, args.only = 1, ",".join(SECTIONS)
     only = set(args.only.split(","))
     if not only <= set(SECTIONS):
         ap.error(f"--only takes {', '.join(SECTIONS)}, got {args.only!r}")
@@ -256,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
             rows = {}
             for method, label in (("loop", "Python loop (naive)"), ("old", "old (move graph + BFS)"),
                                   ("new", "new (Problem())"), ("fields", "five cost fields (scale)")):
+                if args.smoke and method in ("loop", "fields"):
+                    continue
                 r = _best(_VALIDATION, args.repeat, method, str(map_file))
                 rows[method] = r
                 agrees = "" if method == "fields" else ("yes" if r["ok"] and not r["walled_ok"] else "NO")
@@ -276,6 +284,8 @@ def main(argv: list[str] | None = None) -> int:
                      ("load-lazy", "load: torch Adam on first update"), ("load-new", "load: observers.optim.Adam"))
             res = {}
             for case, label in cases:
+                if args.smoke and case not in ("build-eager", "load-new"):
+                    continue
                 r = _best(_OPTIMISER, args.repeat, case, obs_file)
                 res[case] = r
                 print(f"{label:<40}{r['ready']:14.3f}{'imported' if r['dynamo'] else 'not imported':>15}"
@@ -286,15 +296,16 @@ def main(argv: list[str] | None = None) -> int:
         if "rdpp" in only:
             cache = args.rdpp_cache or Path(tmp) / "cache"
             out = Path(tmp) / "run.jsonl"
+            observer = "lstm-quick" if args.smoke else "lstm"
             t = time.perf_counter()
-            _rdpp_seconds("new", cache, out)  # the first run: pretrains the observer unless cached already
-            print(f"\nA second 'python -m dpp rdpp --scenario standard-49 --method am --episodes 1 --observer lstm "
+            _rdpp_seconds("new", cache, out, observer)  # the first run: pretrains the observer unless cached already
+            print(f"\nA second 'python -m dpp rdpp --scenario standard-49 --method am --episodes 1 --observer {observer} "
                   f"--cache-dir D' (observer cached by a first run, {time.perf_counter() - t:.1f} s); wall seconds of "
                   f"the fresh process, start to the end of episode 0")
             walls = {"torch": [], "new": []}
             for _ in range(args.repeat):  # interleaved: the machine's load drifts
                 for mode in walls:
-                    walls[mode].append(_rdpp_seconds(mode, cache, out))
+                    walls[mode].append(_rdpp_seconds(mode, cache, out, observer))
             for mode, label in (("torch", "torch.optim.Adam (before)"), ("new", "observers.optim.Adam (now)")):
                 w = walls[mode]
                 print(f"{label:<30} best {min(w):6.2f}   all " + " ".join(f"{x:.2f}" for x in w))
