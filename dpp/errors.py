@@ -15,6 +15,7 @@ __all__ = [
     "PlanningError",
     "ObserverFileError",
     "TrainingError",
+    "Interrupted",
 ]
 
 
@@ -48,3 +49,26 @@ class ObserverFileError(DPPError):
 
 class TrainingError(DPPError):
     """Training diverged (NaN or infinite loss) or was configured inconsistently."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during resumable work, with what was kept (a :class:`KeyboardInterrupt`, not a
+    :class:`DPPError`: the input was fine).
+
+    Attributes
+    ----------
+    done, total : int
+        Units finished and kept, and the units asked for.
+    unit : str
+        What was counted (``"episodes"``, ``"runs"``).
+    where : str or None
+        Where the finished units are (a record file, an experiment folder).
+    """
+
+    def __init__(self, done: int, total: int, unit: str = "episodes", where: str | None = None) -> None:
+        self.done, self.total, self.unit, self.where = int(done), int(total), unit, where
+        kept = f" (kept in {where})" if where else ""
+        super().__init__(f"interrupted after {self.done} of {self.total} {unit}{kept}")
+
+    def __reduce__(self):  # picklable across worker processes
+        return (type(self), (self.done, self.total, self.unit, self.where))

@@ -1,17 +1,22 @@
 """The command-line interface: ``python -m dpp <command> ...``.
 
 Each command lives in its own module with a ``register(subparsers)`` function.  Bad input exits
-with code 2 and a one-line message on stderr (no traceback).
+with code 2 and a one-line message on stderr (no traceback); so does an output or cache folder that
+cannot be written.  Ctrl-C exits with code 130 and one line (a resumable command says how far it
+got and that rerunning it resumes).  ``python -m dpp`` alone prints the help on stderr and exits 2,
+as every command with subcommands does.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 import warnings
 
-from dpp.errors import DPPError
+from dpp import __version__
+from dpp.errors import DPPError, Interrupted
 
 __all__ = ["main", "build_parser"]
 
@@ -24,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m dpp",
         description="Deceptive path planning against learning observers: plan, observe, repeat.",
     )
+    parser.add_argument("--version", action="version", version=f"dpp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
@@ -36,11 +42,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: ``OSError`` numbers that are the user's to fix (a path), reported in one line with exit code 2.
+_USER_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.ENOTDIR, errno.EISDIR}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        parser.print_help()
+        parser.print_help(sys.stderr)
         return 2
     def one_line_warning(message, category, filename, lineno, file=None, line=None):
         print(f"warning: {message}", file=sys.stderr)
@@ -56,5 +66,16 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as exc:
         print(f"error: file not found: {exc.filename}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # e.g. piped into head
-        return 0
+    except OSError as exc:
+        if isinstance(exc, BrokenPipeError):  # e.g. piped into head
+            return 0
+        if exc.errno not in _USER_ERRNOS:
+            raise
+        print(f"error: cannot write or read {exc.filename or 'a file'}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        sys.stderr.write("\n")  # past a progress bar's line
+        what = str(exc) if isinstance(exc, Interrupted) else "interrupted"
+        hint = "; rerun the same command to resume" if getattr(args, "resumable", False) else ""
+        print(f"{what}{hint}", file=sys.stderr)
+        return 130

@@ -19,7 +19,7 @@ from dpp.problem import Problem
 
 from .common import CLIError
 
-__all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "add_args", "agent_from_args"]
+__all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "OPTIONS", "add_args", "agent_from_args"]
 
 #: Method names of the anticipating agent (their settings: ``learners.anticipate.ANTICIPATE_METHODS``;
 #: the registry of the repeated game builds them by reference with the defaults).
@@ -29,10 +29,14 @@ DEFAULT_HORIZON = 10
 #: Defaults of :class:`learners.anticipate.AnticipateConfig` shown in ``--help`` (kept equal by a test;
 #: the help does not import torch to read them).
 HELP_DEFAULTS = {"horizon": DEFAULT_HORIZON, "dynamics": "linear", "candidates": 8, "pool": 16}
+#: The flags of the anticipating agent -> their argparse dest (every one defaults to None, so that one given
+#: to another method is refused: ``dpp.cli.rdpp.check_options``).
+OPTIONS = {"--horizon": "horizon", "--future": "future", "--dynamics": "dynamics", "--candidates": "candidates",
+           "--pool": "pool", "--surrogate": "surrogate"}
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
-    """The flags of ``--method anticipate`` (ignored by the other methods)."""
+    """The flags of ``--method anticipate`` (refused with the other methods)."""
     g = p.add_argument_group("anticipating agent (--method anticipate / anticipate-h0)")
     g.add_argument("--horizon", type=int, metavar="H",
                    help=f"episodes of look-ahead against the agent's model of the observer (default {DEFAULT_HORIZON}; "
@@ -46,8 +50,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help=f"routes looked ahead from (default {HELP_DEFAULTS['candidates']})")
     g.add_argument("--pool", type=int, metavar="N",
                    help=f"routes the simulated greedy future chooses from (default {HELP_DEFAULTS['pool']})")
-    g.add_argument("--surrogate", choices=("full", "quick"), default="full",
-                   help="the agent's own observer model: the default recipe (full) or the small one (quick; tests)")
+    g.add_argument("--surrogate", choices=("full", "quick"), default=None,
+                   help="the agent's own observer model: the default recipe (full; default) or the small one (quick; tests)")
 
 
 def agent_from_args(args: argparse.Namespace, problem: Problem):

@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +37,12 @@ __all__ = [
     "print_json",
     "output_file",
     "output_dir",
+    "writable_folder",
+    "cache_folder",
+    "parse_seeds",
+    "add_quiet_arg",
+    "add_seeds_arg",
+    "refuse_inapplicable",
 ]
 
 
@@ -133,7 +141,32 @@ def output_file(path: str | Path, option: str = "--out") -> Path:
                        f"or choose another path")
     if p.is_dir():
         raise CLIError(f"{option} {str(p)!r} is a folder; give a file name")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise CLIError(f"{option} {str(p)!r} is read-only; choose another path")
+    writable_folder(folder, option, p)
     return p
+
+
+def writable_folder(folder: str | Path, option: str = "--out", named: str | Path | None = None) -> Path:
+    """``folder`` if a file can be created in it, checked by creating (and removing) one.
+
+    ``os.access`` is not enough: it says yes on a read-only file system for root, and some virtual
+    folders (``/proc``) refuse files with "not found".  The check runs before any long work, so an
+    output that cannot be written fails at once, not after an hour of training.
+
+    Raises
+    ------
+    CLIError
+        The folder is not writable (the message names the option, the path and the reason).
+    """
+    folder = Path(folder)
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".dpp-write-check-"):
+            pass
+    except OSError as exc:
+        what = f"{str(named)!r}: folder {str(folder)!r}" if named is not None else f"folder {str(folder)!r}"
+        raise CLIError(f"{option} {what} is not writable ({exc.strerror or exc}); choose another path") from None
+    return folder
 
 
 def output_dir(path: str | Path, option: str = "--out") -> Path:
@@ -148,9 +181,111 @@ def output_dir(path: str | Path, option: str = "--out") -> Path:
     if p.exists() and not p.is_dir():
         raise CLIError(f"{option} {str(p)!r} is a file; give a folder")
     if not p.exists():
-        output_file(p, option)  # the parent must exist
-        p.mkdir()
-    return p
+        output_file(p, option)  # the parent must exist and be writable
+        try:
+            p.mkdir()
+        except OSError as exc:
+            raise CLIError(f"{option} {str(p)!r}: cannot create the folder ({exc.strerror or exc}); choose another path") from None
+    return writable_folder(p, option)
+
+
+def cache_folder(path: str | Path | None, option: str = "--cache-dir") -> Path:
+    """The pretrained-observer cache: ``path`` (created like an output folder, :func:`output_dir`) or,
+    with None, the default (:func:`observers.cache.default_cache_dir`, created with its parents);
+    checked writable before anything is pretrained into it.
+
+    Raises
+    ------
+    CLIError
+        The folder cannot be created or written (the message says how to pick another one).
+    """
+    if path is not None:
+        return output_dir(path, option)
+    from observers.cache import default_cache_dir
+
+    d = default_cache_dir()
+    hint = "give --cache-dir DIR, set DPP_CACHE_DIR, or pass --no-cache"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CLIError(f"the observer cache {str(d)!r} cannot be created ({exc.strerror or exc}); {hint}") from None
+    try:
+        return writable_folder(d, "the observer cache")
+    except CLIError:
+        raise CLIError(f"the observer cache {str(d)!r} is not writable; {hint}") from None
+
+
+# -- shared options --------------------------------------------------------------------------------
+def add_quiet_arg(parser: argparse.ArgumentParser, what: str = "no progress bars or messages on stderr") -> None:
+    """``--quiet`` and its alias ``--no-progress`` (one spelling of one thing in every command)."""
+    parser.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
+                        help=f"{what} (they never go to stdout); --no-progress is the same")
+
+
+def parse_seeds(text: str | int, option: str = "--seeds") -> list[int]:
+    """Seeds as every command writes them: a count ``N`` (seeds ``0 .. N-1``), a list ``0,3,7`` or a range
+    ``2-4`` (both ends included), or lists of ranges (``0-2,5``).  One seed ``s`` alone is ``s-s`` (or
+    ``s,``), since a bare number is a count.
+
+    Raises
+    ------
+    CLIError
+        Not of that form, a negative or repeated seed, or no seed at all.
+    """
+    s = str(text).strip()
+    form = f"{option} {s!r}: give a count N (seeds 0..N-1), a list 0,3,7 or a range 2-4"
+    try:
+        if "," not in s and "-" not in s:
+            n = int(s)
+            if n < 1:
+                raise CLIError(f"{option} must be at least 1 (a count of seeds), got {n}")
+            return list(range(n))
+        seeds: list[int] = []
+        for part in (t.strip() for t in s.split(",")):
+            if not part:
+                continue
+            if "-" in part:
+                a, b = (int(v) for v in part.split("-"))
+                if b < a:
+                    raise CLIError(f"{option} {s!r}: range {part} runs backwards")
+                seeds.extend(range(a, b + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise CLIError(form) from None
+    if not seeds:
+        raise CLIError(form)
+    if len(set(seeds)) != len(seeds):
+        raise CLIError(f"{option} {s!r} repeats a seed")
+    return seeds
+
+
+def add_seeds_arg(parser: argparse.ArgumentParser, default: str | None = None, required: bool = False,
+                  extra: str = "") -> None:
+    """``--seeds``: a count ``N`` or a list / range (:func:`parse_seeds`), the same in every command."""
+    d = f" (default {default})" if default is not None else ""
+    parser.add_argument("--seeds", default=default, required=required, metavar="N|LIST",
+                        help=f"seeds: a count N (0..N-1), a list 0,3,7 or a range 2-4{d}{extra}")
+
+
+def refuse_inapplicable(given: dict[str, bool], applies: dict[str, tuple[bool, str]], context: str) -> None:
+    """Refuse options that do not apply: ``given`` option -> given?; ``applies`` option -> (applies?, to
+    what); ``context`` names the choice they do not apply to (e.g. ``--method am``).
+
+    Raises
+    ------
+    CLIError
+        One line naming every given option that does not apply, and what each applies to.
+    """
+    by_target: dict[str, list[str]] = {}
+    for opt, was in given.items():
+        if was and not applies[opt][0]:
+            by_target.setdefault(applies[opt][1], []).append(opt)
+    if by_target:
+        parts = [f"{', '.join(opts)} {'does' if len(opts) == 1 else 'do'} not apply to {context} "
+                 f"({'an option' if len(opts) == 1 else 'options'} of {to})" for to, opts in by_target.items()]
+        n = sum(len(v) for v in by_target.values())
+        raise CLIError("; ".join(parts) + f"; drop {'it' if n == 1 else 'them'}")
 
 
 # -- planners and cost-based observers: one registry, in dpp.game.registry ----------------------

@@ -9,7 +9,7 @@ from dpp.game.experiment import LEARNED_OBSERVERS, ExperimentConfig, run_experim
 from dpp.game.registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, PAPER_METHODS, RDPP_REHEARSAL, agent_methods
 from dpp.suites import GOALS_PREFIX, SUITES
 
-from .common import CLIError, output_dir, print_json
+from .common import CLIError, add_quiet_arg, add_seeds_arg, cache_folder, output_dir, parse_seeds, print_json, refuse_inapplicable
 from .rdpp import parse_prefix
 
 __all__ = ["register", "format_tables", "format_method_table", "format_initial_condition", "observer_check_text"]
@@ -48,7 +48,7 @@ def register(sub) -> None:
     p.add_argument("--methods", required=True, metavar="M,M,...",
                    help=f"comma-separated agents: {', '.join(agent_methods())} (the paper's: {', '.join(PAPER_METHODS)}); "
                         "the learned ones take settings in the name, e.g. demp:M=1,demp:M=4 (NAME:KEY=VALUE[:KEY=VALUE])")
-    p.add_argument("--seeds", required=True, type=int, metavar="N", help="seeds 0 .. N-1 per problem")
+    add_seeds_arg(p, required=True, extra=" per problem")
     p.add_argument("--episodes", required=True, type=int, metavar="K", help="episodes per run")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; its parent must exist)")
     p.add_argument("--problems", metavar="P,P,...", help="run only these problems of the suite")
@@ -66,13 +66,16 @@ def register(sub) -> None:
     p.add_argument("--update-steps", type=int, help="gradient steps per online update of the learned observer")
     p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
                    help="cut an episode after F x the optimal cost in moves (default 8)")
-    p.add_argument("--deam-warmup", type=int, default=DEAM_RDPP_WARMUP, metavar="N",
-                   help=f"DEAM's schedules start as after N reference training episodes (default {DEAM_RDPP_WARMUP})")
-    p.add_argument("--cache-dir", metavar="DIR", help="pretrained-observer cache (default: OUT itself, OUT/observers/)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--deam-warmup", type=int, default=None, metavar="N",
+                   help=f"method deam: its schedules start as after N reference training episodes (default {DEAM_RDPP_WARMUP})")
+    p.add_argument("--cache-dir", metavar="DIR",
+                   help="pretrained-observer cache of a learned observer (default: OUT itself, i.e. OUT/observers/, so "
+                        "that the folder carries its observers, e.g. to a cluster's shared file system; 'rdpp' uses "
+                        "one cache for all its runs instead, $DPP_CACHE_DIR or ~/.cache/dpp)")
+    add_quiet_arg(p, "no progress bar or progress lines on stderr")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object: runs, runs_skipped, runs_failed, executor, summary, out, wall_s")
-    p.set_defaults(func=_cmd_experiment)
+    p.set_defaults(func=_cmd_experiment, resumable=True)
 
 
 def _fmt(r: dict | None, digits: int = 3) -> str:
@@ -165,21 +168,27 @@ def _log(msg: str) -> None:
 def _cmd_experiment(args) -> int:
     if args.episodes < 1:
         raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
-    if args.seeds < 1:
-        raise CLIError(f"--seeds must be at least 1, got {args.seeds}")
+    seeds = parse_seeds(args.seeds)
     if args.workers is not None and args.workers < 0:
         raise CLIError(f"--workers must be >= 0, got {args.workers}")
     config = ExperimentConfig(observer=args.observer, prefix_range=parse_prefix(args.prefix),
                               step_cap_factor=args.step_cap, rehearsal=args.rehearsal, update_lr=args.update_lr,
-                              update_steps=args.update_steps, deam_warmup=args.deam_warmup)
+                              update_steps=args.update_steps,
+                              deam_warmup=DEAM_RDPP_WARMUP if args.deam_warmup is None else args.deam_warmup)
     methods = [m for m in args.methods.split(",") if m.strip()]
     problems = args.problems.split(",") if args.problems else None
     from dpp.game.experiment import plan_runs
+    from dpp.game.registry import parse_method
 
-    plan_runs(args.suite, methods, args.seeds, problems)  # bad suite/method/problem: exit 2 before any folder is made
+    plan_runs(args.suite, methods, seeds, problems)  # bad suite/method/problem: exit 2 before any folder is made
+    refuse_inapplicable({"--deam-warmup": args.deam_warmup is not None, "--cache-dir": args.cache_dir is not None},
+                        {"--deam-warmup": (any(parse_method(m)[0] == "deam" for m in methods), "method deam"),
+                         "--cache-dir": (config.learned, "a learned observer (--observer lstm, lstm-quick)")},
+                        f"--methods {args.methods}, --observer {args.observer}")
     out = output_dir(args.out, "--out")
-    result = run_experiment(args.suite, methods, args.seeds, args.episodes, out, problems=problems, config=config,
-                            workers=args.workers, scheduler=args.scheduler, cache_dir=args.cache_dir,
+    cache_dir = cache_folder(args.cache_dir) if args.cache_dir is not None else None
+    result = run_experiment(args.suite, methods, seeds, args.episodes, out, problems=problems, config=config,
+                            workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,
                             log=None if args.quiet else _log)
     if args.json:
         print_json(result.to_dict())

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import CLIError, add_problem_args, make_cost_observer, output_file, print_json, problem_from_args
+from .common import CLIError, add_problem_args, add_quiet_arg, make_cost_observer, output_file, print_json, problem_from_args
 
 __all__ = ["register"]
 
@@ -49,7 +49,7 @@ def register(sub) -> None:
                    help="pretraining paths per goal (default 200: 40 honest, 40 noisy, 120 from varied starts)")
     t.add_argument("--cost-observer", default="am", choices=("am", "deam"), help="comparison observer (default am)")
     t.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest for small LSTMs)")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_arg(t, "no progress bar")
     t.add_argument("--json", action="store_true", help="print the training report as one JSON object")
     t.set_defaults(func=_cmd_train)
 

@@ -21,8 +21,9 @@ from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEAR
                                make_agent, register_agent, with_update_settings)
 
 from . import anticipate_args
-from .common import COST_OBSERVERS, CLIError, add_problem_args, make_cost_observer, output_file, print_json, problem_from_args
-from .learner_args import add_learner_args, learner_agent
+from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder, make_cost_observer,
+                     output_file, print_json, problem_from_args, refuse_inapplicable)
+from .learner_args import LEARNER_METHODS, add_learner_args, learner_agent
 
 __all__ = [
     "register",
@@ -152,16 +153,17 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                         "constant answer)")
     p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
                    help="cut an episode of the protocol after F × the optimal cost in moves (default 8)")
-    p.add_argument("--deam-warmup", type=int, default=DEAM_RDPP_WARMUP, metavar="N",
-                   help=f"DEAM's schedules start as after N reference training episodes (default {DEAM_RDPP_WARMUP}; "
-                        "0 = untrained)")
+    p.add_argument("--deam-warmup", type=int, default=None, metavar="N",
+                   help=f"--method deam: its schedules start as after N reference training episodes (default "
+                        f"{DEAM_RDPP_WARMUP}; 0 = untrained)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1: fastest for the small observer network)")
     p.add_argument("--cache-dir", metavar="DIR",
-                   help="folder of the pretrained-observer cache (default $DPP_CACHE_DIR, else ~/.cache/dpp)")
+                   help="folder of the pretrained-observer cache (default $DPP_CACHE_DIR, else $XDG_CACHE_HOME/dpp, "
+                        "else ~/.cache/dpp: one cache for every rdpp and pirate run; 'experiment' keeps its observers "
+                        "in its own folder instead, OUT/observers/, so that a folder carries its observers along)")
     p.add_argument("--no-cache", action="store_true", help="pretrain the observer afresh; do not read or write the cache")
-    p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
-                   help="no progress bars or messages on stderr (they never go to stdout)")
+    add_quiet_arg(p)
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     add_learner_args(p)
     anticipate_args.add_args(p)
@@ -184,7 +186,7 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, metavar="FILE.jsonl", help="JSON-lines record file")
     p.add_argument("--fresh", action="store_true", help="overwrite --out instead of resuming it")
     p.add_argument("--resample-goal", action="store_true", help="draw the true goal anew each episode from the candidates")
-    p.set_defaults(func=_cmd_rdpp)
+    p.set_defaults(func=_cmd_rdpp, resumable=True)
 
     p = sub.add_parser(
         "pirate",
@@ -204,7 +206,7 @@ def register(sub) -> None:
                    help="where pirates may start and what counts as a capture: "
                         "anywhere, no-closer, no-head-start, en-route (default: dpp.game.pirate.DEFAULT_PIRATE_RULE)")
     p.add_argument("--out", metavar="FILE.jsonl", help="also stream the protocol's records here")
-    p.set_defaults(func=_cmd_pirate)
+    p.set_defaults(func=_cmd_pirate, resumable=True)
 
 
 def _log(msg: str) -> None:
@@ -217,22 +219,79 @@ def _header_extra(observer) -> dict:
     return {"observer_hash": key} if key is not None else {}
 
 
-def _setup(args, problem: Problem):
-    import torch
+def check_options(args) -> None:
+    """Refuse, before any work, what cannot run: an unknown method, options that do not apply to the
+    chosen method or observer, and an observer cache that cannot be written.
+
+    Raises
+    ------
+    CLIError, UnknownMethodError
+        One line naming the option and what it applies to.
+    """
+    from dpp.game.registry import parse_method
 
     if args.threads < 1:
         raise CLIError(f"--threads must be at least 1, got {args.threads}")
+    parse_prefix(args.prefix)
+    agent_factory(args.method)  # an unknown method or bad settings in its name: one line, exit 2
+    name = parse_method(args.method)[0]
+    learned, anticipating = name in LEARNER_METHODS, name in anticipate_args.METHODS
+    pretrained = args.observer in ("lstm", "lstm-quick")
+    learner_opts = {opt: vars(args)[dest] is not None for opt, dest in _learner_options(args).items()}
+    given = {"--budget": args.budget is not None, "--deam-warmup": args.deam_warmup is not None,
+             "--cache-dir": args.cache_dir is not None, "--no-cache": bool(args.no_cache),
+             **{opt: vars(args)[dest] is not None for opt, dest in anticipate_args.OPTIONS.items()}, **learner_opts}
+    learners = "the learned agents (--method naive, demp, demp-fo)"
+    anticipate = "the anticipating agent (--method anticipate, anticipate-h0, anticipate-h2)"
+    applies = {"--budget": (learned or anticipating, f"{learners} and {anticipate}"),
+               "--deam-warmup": (name == "deam", "--method deam"),
+               "--cache-dir": (pretrained or anticipating, f"a pretrained observer (--observer lstm, lstm-quick) and {anticipate}"),
+               "--no-cache": (pretrained or anticipating, f"a pretrained observer (--observer lstm, lstm-quick) and {anticipate}"),
+               **{opt: (anticipating, anticipate) for opt in anticipate_args.OPTIONS},
+               **{opt: (learned, learners) for opt in learner_opts}}
+    if name == "naive":
+        for opt in ("--meta-episodes", "--beta", "--first-order"):
+            applies[opt] = (False, "--method demp (the naive agent has no meta level)")
+    refuse_inapplicable(given, applies, f"--method {args.method} with --observer {args.observer}"
+                        if not pretrained and (given["--cache-dir"] or given["--no-cache"]) else f"--method {args.method}")
+    if (pretrained or anticipating) and not args.no_cache:
+        cache_folder(args.cache_dir)  # before any pretraining: a cache that cannot be written fails now
+
+
+def _learner_options(args) -> dict[str, str]:
+    """Option -> argparse dest of the learned agents' options present in this parser."""
+    from .learner_args import _OPTIONS
+
+    out = {opt: f"learner_{field}" for opt, (field, _t, _h) in _OPTIONS.items()}
+    out["--first-order"] = "learner_first_order"
+    return {o: d for o, d in out.items() if d in vars(args)}
+
+
+def agent_label(agent, method: str) -> str:
+    """What the run is called in text output: the agent's own name (the run header's ``agent``), with the
+    settings written in ``--method`` when they are not part of it (``demp --first-order`` runs demp-fo)."""
+    from dpp.game.registry import parse_method
+
+    name = str(getattr(agent, "name", None) or parse_method(method)[0])
+    base, settings = parse_method(method)
+    return method if name == base else (name + method[len(base):] if settings else name)
+
+
+def _setup(args, problem: Problem):
+    import torch
+
+    check_options(args)
     torch.set_num_threads(int(args.threads))
     torch.manual_seed(int(args.seed))
     prefix = parse_prefix(args.prefix)
-    agent_factory(args.method)  # an unknown method or bad settings in its name: one line, exit 2
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
                                 ("rehearsal_ratio", args.rehearsal)) if v is not None}
     agent = anticipate_args.agent_from_args(args, problem)
     if agent is None:
         agent = learner_agent(args, problem, args.seed)
     if agent is None:
-        agent = make_agent(args.method, problem, args.seed, deam_warmup=args.deam_warmup)
+        warmup = DEAM_RDPP_WARMUP if args.deam_warmup is None else args.deam_warmup
+        agent = make_agent(args.method, problem, args.seed, deam_warmup=warmup)
     observer = make_observer(args.observer, problem, args.seed, log=None if args.quiet else _log,
                              cache_dir=args.cache_dir, use_cache=not args.no_cache, progress=not args.quiet, **update)
     return prefix, agent, observer
@@ -249,13 +308,14 @@ def _cmd_rdpp(args) -> int:
                        resample_true_goal=args.resample_goal, step_cap_factor=args.step_cap,
                        progress=not args.quiet, resume=not args.fresh, header_extra=_header_extra(observer))
     s = summarize(records)
-    s.update({"method": args.method, "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
+    s.update({"method": args.method, "agent": agent_label(agent, args.method), "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
               "prefix_range": list(prefix), "out": str(out), "wall_s": time.perf_counter() - t0,
               "observer_hash": getattr(observer, "cache_key", None)})
     if args.json:
         print_json(s)
     else:
-        print(f"{problem.name}: {args.method} for {s['episodes']} episodes against {args.observer} (seed {args.seed})")
+        print(f"{problem.name}: {agent_label(agent, args.method)} for {s['episodes']} episodes against {args.observer} "
+              f"(seed {args.seed})")
         w, n = s["window"], s["episodes"]
         ends = (f"over all {n} episodes {s['p_true_mean']:.3f}" if n <= w else
                 f"episodes 1-{w} {s['p_true_first']:.3f}, {n - w + 1}-{n} {s['p_true_last']:.3f}"
@@ -305,7 +365,7 @@ def _cmd_pirate(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{problem.name}: {args.method} against {args.observer}, {args.pirates} pirate(s), {args.trials} trials "
+        print(f"{problem.name}: {agent_label(agent, args.method)} against {args.observer}, {args.pirates} pirate(s), {args.trials} trials "
               f"(seed {args.seed})")
         for n, p in study.capture_probability.items():
             lo, hi = study.capture_ci[n]

@@ -65,7 +65,7 @@ from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from dpp.errors import DPPError, InvalidTrajectoryError
+from dpp.errors import DPPError, Interrupted, InvalidTrajectoryError
 from dpp.metrics import prefix_index, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -696,15 +696,24 @@ def run_rdpp(
             fh = open(path, "w", encoding="utf-8")
             _fsync_line(fh, header)
 
-    bar = None
-    if progress:
+    recovered = len(done)
+    if progress and recovered:
+        left = max(0, episodes - recovered)
+        print(f"{out_path}: {recovered} of {episodes} episodes recovered"
+              + (f"; replaying them to restore the agent and observer, then {left} more" if left else
+                 "; the run is complete (replayed to return its records)"), file=sys.stderr, flush=True)
+
+    def new_bar(total: int, initial: int, desc: str):
+        if not progress:
+            return None
         try:
             from tqdm import tqdm
-
-            bar = tqdm(total=episodes, file=sys.stderr, desc=f"rdpp {header['agent']}", unit="ep", leave=False)
         except ImportError:  # pragma: no cover - tqdm is a dependency
-            bar = None
+            return None
+        return tqdm(total=total, initial=initial, file=sys.stderr, desc=desc, unit="ep", leave=False)
 
+    # a resumed run: one bar over the replay of the recovered episodes, then the run's bar from there
+    bar = new_bar(recovered, 0, "replaying") if recovered else new_bar(episodes, 0, f"rdpp {header['agent']}")
     records: list[EpisodeRecord] = []
     try:
         for k in range(episodes):
@@ -722,12 +731,28 @@ def run_rdpp(
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(p_true=f"{rec.p_true:.3f}", refresh=False)
+                if k + 1 == recovered and recovered < episodes:
+                    bar.close()
+                    bar = new_bar(episodes, recovered, f"rdpp {header['agent']}")
+    except KeyboardInterrupt:
+        if fh is not None:
+            fh.close()
+            kept = _complete_lines(Path(out_path)) - 1  # what the file keeps (the header is the first line)
+        else:
+            kept = len(records)
+        raise Interrupted(kept, episodes, "episodes", str(out_path) if out_path is not None else None) from None
     finally:
         if bar is not None:
             bar.close()
         if fh is not None:
             fh.close()
     return records
+
+
+def _complete_lines(path: Path) -> int:
+    """The number of newline-terminated lines of ``path`` (a torn last line is not counted)."""
+    with open(path, "rb") as f:
+        return sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
 
 
 def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample, fixed_goal, replay):
