@@ -19,9 +19,11 @@ cloning of AM, a few seconds); ``demp-fo`` is DeMP's first-order variant.  Write
 * ``fig5c_cost_ratio.png``: path cost / optimal cost;
 * ``fig5d_steps_after_ldp.png``: steps after the last deceptive point (LDP);
 
-each showing the mean over seeds with a 95 % confidence interval of that mean (bands in 5a/5b, error
-bars in 5c/5d; Student-t interval ``mean ± t(0.975, N − 1) · sd / √N`` over the N seeds, since N is
-small; none for one seed);
+each showing the mean over seeds: from 5 seeds (``dpp.game.figures.BAND_MIN_RUNS``) with a 95 %
+confidence interval of that mean (bands in 5a/5b, error bars in 5c/5d; Student-t interval
+``mean ± t(0.975, N − 1) · sd / √N`` over the N seeds); with 2–4 seeds every seed is drawn instead (a
+thin line beside the bold mean, a dot on the bar), since their t factor (12.7 at N = 2) makes bands
+that cover the whole axis; the legends say which;
 
 and ``summary.json`` / a printed table: ``p_true_first50``, ``p_true_last50``, cost ratio and steps
 after LDP per method (mean ± standard deviation over seeds; the figures show confidence intervals).

@@ -26,7 +26,8 @@ what is finished and resumes what was interrupted, then draws the figures again.
 
 Figures: Figure 5 (a)-(d) per suite (``<suite>_fig5a_p_true_over_episodes.png`` ...: P(G* | ζ) over the
 episodes, P(G* | ζ) along the last episode's path, cost ratio, steps after the LDP; bands and error bars
-the mean ± 95 % Student-t interval over the N runs = problems × seeds); ``heatmap_visits.png`` (the
+the mean ± 95 % Student-t interval over the N runs = problems × seeds, or every run drawn when N < 5:
+``dpp.game.figures.BAND_MIN_RUNS``); ``heatmap_visits.png`` (the
 cells each method visits in the first and the last window of episodes, on the suite's first problem);
 ``tsne_paths.png`` (t-SNE of the paths of the naive agent beside DeMP's, each path encoded by waypoints
 uniformly along it, coloured by episode); ``pirate_capture.png`` (capture probability after 50 / 200 /
@@ -477,8 +478,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         check = _check_words(summary.get("observer_checks"))
         files = F.plot_figure5(series, figs, title=suite, smooth=profile.smooth, unit="run", prefix=f"{suite}_",
                                labels=labels, note=f"observer: {profile.observer}")
-        band = (f"mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
-                f"({len(problems)} problems × {profile.seeds} seeds)" if n > 1 else "none (one run)")
+        grid = f"{len(problems)} problems × {profile.seeds} seeds"
         what = [
             f"P(G*|ζ) of every episode (moving average over {profile.smooth} episodes, ζ the observed 40-60 % prefix)",
             "P(G*|ζ) along the last episode's path against the fraction of the path observed (the observer before "
@@ -488,7 +488,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         ]
         for f, w, kind in zip(files, what, ("bands", "bands", "error bars", "error bars")):
             done({"file": f.name, "figure": f"Figure 5 ({suite})", "shows": w,
-                  "bands": f"{kind}: {band}", "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; "
+                  "bands": F.spread_words(n, "run", kind, grid), "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; "
                   f"methods {', '.join(labels.get(m, m) for m in series)}; {obs}; {check}"})
 
     # heatmaps: first and last window on the first problem, every seed
@@ -559,10 +559,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         done({"file": f.name, "figure": "ablation of DeMP's meta-episodes M (paper, Figure 7b)",
               "shows": f"P(G*|ζ) over the episodes (moving average over {profile.smooth}) for DeMP with "
                        f"M = {', '.join(map(str, ab_methods))} episodes per meta-update{reused}",
-              "bands": (f"bands: mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
-                        f"({len(problems)} problem(s) × {profile.seeds} seeds"
-                        + ("; with N = 2 the t factor is 12.7, so the band is wide)" if n == 2 else ")")
-                        if n > 1 else "bands: none (one run)"),
+              "bands": F.spread_words(n, "run", "bands", f"{len(problems)} problem(s) × {profile.seeds} seeds"),
               "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; {obs}; "
                       f"{_check_words(summary.get('observer_checks'))}"})
     else:

@@ -56,6 +56,8 @@ __all__ = [
     "accuracy_at_fractions",
     "format_accuracy_table",
     "heldout_from_info",
+    "ends_on_a_route_to_another_goal",
+    "END_ROUTE_TOLERANCE",
 ]
 
 #: Observed fractions of the accuracy table.
@@ -549,3 +551,38 @@ def heldout_from_info(observer: LSTMObserver) -> TrajectorySet | None:
         return None
     trajs = [Trajectory.from_cells(np.asarray(c, dtype=np.int64).reshape(-1, 2)) for c in rec["cells"]]
     return TrajectorySet(trajs, np.asarray(rec["labels"]), list(rec["kinds"]))
+
+
+#: Relative detour within which a goal counts as lying on a route to another goal
+#: (:func:`ends_on_a_route_to_another_goal`).
+END_ROUTE_TOLERANCE = 0.05
+
+
+def ends_on_a_route_to_another_goal(problem: Problem, trajectories: Sequence[Trajectory], labels: Sequence[int],
+                                    tolerance: float = END_ROUTE_TOLERANCE) -> np.ndarray:
+    """Which paths end at a goal that lies on (or within ``tolerance`` of) an optimal route from their
+    start to another candidate goal.
+
+    An observer sees a prefix and is never told that the walk has ended, so after such a whole path
+    (the 100 % row of the accuracy table) the agent standing on its goal ``g`` looks like one passing
+    ``g`` on its way to the other goal ``g'``: ``d_g(s) + d_g'(g) <= (1 + tolerance) · d_g'(s)``, ``s``
+    the path's first cell, ``d`` the cost-to-go.  These paths are ambiguous by construction, and are
+    why the accuracy at 100 % can be below the accuracy at 70 %.
+
+    Returns
+    -------
+    ndarray of bool, shape (n_paths,)
+    """
+    from planners.fields import problem_fields
+
+    f = problem_fields(problem)
+    w = problem.grid.width
+    out = np.zeros(len(trajectories), dtype=bool)
+    for i, (t, lab) in enumerate(zip(trajectories, labels)):
+        s = t.cells[0]
+        g = problem.goals[int(lab)]
+        d_s = f.dist[:, int(s[1]) * w + int(s[0])]
+        d_g = f.dist[:, g[1] * w + g[0]]
+        out[i] = any(d_s[int(lab)] + d_g[k] <= (1.0 + tolerance) * d_s[k] + 1e-9
+                     for k in range(problem.n_goals) if k != int(lab))
+    return out

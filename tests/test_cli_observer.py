@@ -41,6 +41,25 @@ def test_train_prints_the_accuracy_table_and_a_progress_bar(tmp_path, capsys):
     rec = json.loads(out)
     assert code == 0 and set(rec["accuracy"]) == {"0.1", "0.3", "0.5", "0.7", "1.0"}
     assert set(rec["accuracy"]["0.5"]) == {"learned", "cost_based"}
+    end = rec["end_ambiguity"]  # why the 100 % row can be below the 70 % row, in numbers
+    assert 0 <= end["misses_on_route"] <= end["misses_at_100"] <= end["heldout_paths"] == rec["n_heldout"]
+    assert end["ends_on_route"] <= end["heldout_paths"] and "never told that a walk has ended" in end["note"]
+
+
+def test_the_end_of_a_path_is_ambiguous_where_a_goal_lies_on_the_route_to_another():
+    """A corridor: goal A on the way to goal B.  A walk that ends at A looks, to an observer that is not
+    told it ended, like one passing A towards B; a walk to B (or from the far side) does not."""
+    from dpp import GridMap, Problem, Trajectory
+    from observers.pretrain import ends_on_a_route_to_another_goal
+
+    p = Problem(GridMap.from_string("......\n......"), (0, 0), [(2, 0), (5, 0)])
+    to_a = Trajectory.from_cells([(0, 0), (1, 0), (2, 0)])
+    to_b = Trajectory.from_cells([(0, 0), (1, 0), (2, 0), (3, 0), (4, 0), (5, 0)])
+    a_from_b_side = Trajectory.from_cells([(5, 1), (4, 1), (3, 1), (2, 0)])
+    a_detour = Trajectory.from_cells([(1, 1), (2, 0)])  # from (1, 1): A then B costs 1.414 + 3 vs 4.41 straight
+    got = ends_on_a_route_to_another_goal(p, [to_a, to_b, a_from_b_side, a_detour], [0, 1, 0, 0])
+    assert got.tolist() == [True, False, False, True]
+    assert not ends_on_a_route_to_another_goal(p, [to_a], [0], tolerance=-0.5)[0]
 
 
 def test_train_on_a_map_with_goals(tmp_path, capsys):

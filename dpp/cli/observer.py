@@ -120,14 +120,39 @@ def _cmd_train(args) -> int:
         obs.save(out)
     except OSError as exc:
         raise CLIError(f"cannot write {out}: {exc.strerror or exc}") from None
+    end = _end_of_path_note(problem, obs)
     if args.json:
-        print_json({"out": str(out), "problem": problem.name, **report.to_dict()})
+        print_json({"out": str(out), "problem": problem.name, **report.to_dict(), "end_ambiguity": end})
         return 0
     print(report.table(f"held-out accuracy on {problem.name or 'the problem'} "
                        f"({report.n_heldout} held-out paths, {report.n_train} training paths)"))
+    if end:
+        print(end["note"])
     print(f"epochs {report.epochs_run} (best {report.best_epoch}, {report.stopped}); data {report.seconds['data']:.1f} s, "
           f"training {report.seconds['training']:.1f} s; saved {out}")
     return 0
+
+
+def _end_of_path_note(problem, obs) -> dict:
+    """Why the 100 % row can be below the 70 % row: the held-out paths that end on a route to another
+    goal (:func:`observers.pretrain.ends_on_a_route_to_another_goal`) and the learned observer's misses
+    after the whole path among them.  Empty without a recorded held-out split."""
+    import numpy as np
+
+    from observers.pretrain import END_ROUTE_TOLERANCE, ends_on_a_route_to_another_goal, heldout_from_info
+
+    held = heldout_from_info(obs)
+    if held is None or not held.trajectories:
+        return {}
+    on_route = ends_on_a_route_to_another_goal(problem, held.trajectories, held.labels)
+    misses = np.array([int(np.argmax(p[-1])) != int(lab) for p, lab in zip(obs.posteriors(held.trajectories), held.labels)])
+    n, k, m, mk = len(on_route), int(on_route.sum()), int(misses.sum()), int((misses & on_route).sum())
+    note = (f"100 %: the observer is never told that a walk has ended; {k} of the {n} held-out paths end at a goal "
+            f"on (within {END_ROUTE_TOLERANCE:.0%} of) an optimal route to another candidate goal, where arriving "
+            f"looks like passing by; {mk} of the learned observer's {m} misses after the whole path are such paths. "
+            f"The protocol observes 40-60 % prefixes.")
+    return {"tolerance": END_ROUTE_TOLERANCE, "heldout_paths": n, "ends_on_route": k, "misses_at_100": m,
+            "misses_on_route": mk, "note": note}
 
 
 def _cmd_check(args) -> int:

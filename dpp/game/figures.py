@@ -5,8 +5,11 @@ compact :class:`RunSeries` made from them) and writes one PNG; every axis is lab
 error bar says in its legend or title what it is.
 
 * :func:`plot_figure5`: the four panels of Figure 5 (P(G* | ζ) over episodes; P(G* | ζ) along the last
-  episode's path; cost ratio; steps after the LDP), bands and error bars the mean ± 95 % Student-t
-  confidence interval over the N runs (:func:`ci_half_width`);
+  episode's path; cost ratio; steps after the LDP).  With at least :data:`BAND_MIN_RUNS` runs per
+  method, bands and error bars are the mean ± 95 % Student-t confidence interval over the N runs
+  (:func:`ci_half_width`); with fewer, every run is drawn (a thin line beside the bold mean, a dot on
+  the bar), since the t factor of 2–4 runs (12.7 at N = 2, 4.3 at 3, 3.2 at 4) makes bands that cover
+  most of the axis and bury each other (:func:`spread_words` says which, for captions);
 * :func:`plot_p_true_over_episodes`: panel (a) alone, e.g. for the ablation of DeMP's M;
 * :func:`plot_visit_heatmaps`: the cells each method visits in two episode windows, on the map;
 * :func:`plot_tsne`: a t-SNE (scikit-learn) of the paths encoded by waypoints
@@ -28,6 +31,8 @@ from dpp.plotting import P_TRUE_LABEL, draw_map
 
 __all__ = [
     "CI_LABEL",
+    "BAND_MIN_RUNS",
+    "spread_words",
     "RunSeries",
     "ci_half_width",
     "band",
@@ -46,6 +51,9 @@ __all__ = [
 
 #: What the bands and error bars are (the legend titles say it on every figure).
 CI_LABEL = "mean ± 95 % CI over {n} {units} (Student t)"
+#: Runs per method from which a band (error bar) of the 95 % Student-t interval is drawn; below it
+#: every run is drawn instead (thin lines, dots).  At N = 5 the t factor is 2.8; at N = 2 it is 12.7.
+BAND_MIN_RUNS = 5
 #: The file names of :func:`plot_figure5` (after an optional prefix).
 FIGURE5_FILES = ("fig5a_p_true_over_episodes.png", "fig5b_last_episode.png", "fig5c_cost_ratio.png",
                  "fig5d_steps_after_ldp.png")
@@ -106,7 +114,29 @@ def band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def ci_title(n: int, unit: str = "seed") -> str:
     """The legend title that says what the bands are (``unit``: what one of the N curves is)."""
-    return CI_LABEL.format(n=n, units=unit + ("s" if n != 1 else "")) if n > 1 else f"one {unit}: no confidence interval"
+    if n >= BAND_MIN_RUNS:
+        return CI_LABEL.format(n=n, units=unit + "s")
+    if n > 1:
+        return f"bold: mean over {n} {unit}s; thin: each {unit}\n(too few {unit}s for a useful interval)"
+    return f"one {unit}: no confidence interval"
+
+
+def spread_words(n: int, unit: str = "run", kind: str = "bands", detail: str = "") -> str:
+    """A caption's words on the bands (``kind="bands"``) or error bars of a figure of ``n`` runs per method."""
+    detail = f" ({detail})" if detail else ""
+    if n >= BAND_MIN_RUNS:
+        return f"{kind}: mean ± 95 % Student-t confidence interval of the mean over N = {n} {unit}s{detail}"
+    if n > 1:
+        each = "every run a thin line beside the bold mean" if kind == "bands" else "every run a dot on its bar"
+        return (f"{kind}: none; N = {n} {unit}s{detail} are too few for a readable interval (t factor "
+                f"{_t975(n):.1f}), so {each}")
+    return f"{kind}: none (one {unit})"
+
+
+def _t975(n: int) -> float:
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, n - 1))
 
 
 def moving_average(x: np.ndarray, w: int) -> np.ndarray:
@@ -121,14 +151,20 @@ def moving_average(x: np.ndarray, w: int) -> np.ndarray:
 
 
 def plot_band(ax, x: np.ndarray, curves: np.ndarray, label: str, colour) -> None:
-    """The mean of ``curves`` (runs × points) with its 95 % confidence band (edged, so that
-    overlapping bands of several methods stay apart)."""
+    """The mean of ``curves`` (runs × points): with at least :data:`BAND_MIN_RUNS` runs, with its 95 %
+    confidence band (edged, so that overlapping bands of several methods stay apart); with fewer, with
+    every run as a thin line (:func:`ci_title` says which)."""
+    curves = np.asarray(curves, dtype=np.float64)
+    n = curves.shape[0]
     mean, lo, hi = band(curves)
-    ax.plot(x, mean, label=label, color=colour)
-    ax.fill_between(x, lo, hi, color=colour, alpha=0.15, lw=0)
-    if np.asarray(curves).shape[0] > 1:
+    ax.plot(x, mean, label=label, color=colour, lw=1.8 if 1 < n < BAND_MIN_RUNS else 1.5, zorder=3)
+    if n >= BAND_MIN_RUNS:
+        ax.fill_between(x, lo, hi, color=colour, alpha=0.15, lw=0)
         for edge in (lo, hi):
             ax.plot(x, edge, color=colour, lw=0.6, alpha=0.7)
+    elif n > 1:
+        for c in curves:
+            ax.plot(x, c, color=colour, lw=0.7, alpha=0.45, zorder=2)
 
 
 #: A legend right of the axes, off the curves (constrained layout makes room for it).
@@ -269,14 +305,19 @@ def plot_figure5(results: Mapping[str, Mapping], out_dir: str | Path, title: str
         per_run = [np.array([getattr(r, key).mean() for r in series[m].values()]) for m in names]
         means = [v.mean() for v in per_run]
         errs = [float(ci_half_width(v)) for v in per_run]
-        bars = n_runs > 1
-        ax.bar([_label(labels, m) for m in names], means, yerr=errs if bars else None,
-               color=[colours[m] for m in names], capsize=4)
+        bars = n_runs >= BAND_MIN_RUNS
+        ticks = [_label(labels, m) for m in names]
+        ax.bar(ticks, means, yerr=errs if bars else None, color=[colours[m] for m in names], capsize=4)
+        if 1 < n_runs < BAND_MIN_RUNS:  # every run, spread a little across the bar
+            for i, v in enumerate(per_run):
+                ax.scatter(i + np.linspace(-0.18, 0.18, v.size), v, s=14, color="k", zorder=3,
+                           label="one run" if i == 0 else "_nolegend_")
         ax.set_ylabel(label)
         ax.set_xlabel("method")
         if len(names) > 4:
             ax.tick_params(axis="x", labelrotation=30)
-        note_ = f"error bars: {ci_title(n_runs, unit)}" if bars else ci_title(n_runs, unit)
+        note_ = (f"error bars: {ci_title(n_runs, unit)}" if bars else
+                 f"bar: mean over {n_runs} {unit}s; dots: each {unit}" if n_runs > 1 else ci_title(n_runs, unit))
         ax.set_title(f"{title} {short}, mean per episode\n{note_}".strip(), fontsize=10)
         if key == "cost_ratio":
             ax.axhline(1.0, color="k", lw=0.8, ls=":", label="optimal (1)")
