@@ -11,16 +11,19 @@ import numpy as np
 from .grid import GridMap
 from .trajectory import Trajectory
 
-__all__ = ["P_TRUE_LABEL", "draw_map", "draw_path", "group_identical", "paths_figure", "plot_paths"]
+__all__ = ["P_TRUE_LABEL", "MAX_PATH_OFFSET", "draw_map", "draw_path", "path_offsets", "group_identical", "paths_figure",
+           "plot_paths"]
 
 #: Axis label of the observer's probability of the true goal after a prefix ζ.
 P_TRUE_LABEL = "P(G* | ζ)"
 
 
-def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None) -> None:
+def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None, ticks: bool = False) -> None:
     """Draw the map (blocked cells dark), the candidate goals (true goal as a star) and the start.
 
-    The markers carry legend labels (``start``, ``true goal G*``, ``other candidate goals``).
+    The markers carry legend labels (``start``, ``true goal G*``, ``other candidate goals``).  With
+    ``ticks``, the axes carry cell coordinates (x = column, y = row from the top, as in the cells of a
+    problem); without, none (small panels).
     """
     ax.imshow(~grid.passable, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest", origin="upper")
     fake_labelled = False
@@ -38,17 +41,42 @@ def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=No
         ax.scatter([start[0]], [start[1]], marker="s", s=70, c="limegreen", edgecolors="k", zorder=5, label="start")
     ax.set_xlim(-0.5, grid.width - 0.5)
     ax.set_ylim(grid.height - 0.5, -0.5)
-    ax.set_xticks([])
-    ax.set_yticks([])
+    if ticks:
+        from matplotlib.ticker import MaxNLocator
+
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(MaxNLocator(nbins=6, integer=True))
+        ax.tick_params(labelsize=7, length=2)
+        ax.set_xlabel("x (column)", fontsize=8)
+        ax.set_ylabel("y (row)", fontsize=8)
+    else:
+        ax.set_xticks([])
+        ax.set_yticks([])
+
+
+#: Largest sideways shift (in cells) of a path drawn among others (:func:`path_offsets`).
+MAX_PATH_OFFSET = 0.45
+
+
+def path_offsets(n: int, largest: float = MAX_PATH_OFFSET) -> np.ndarray:
+    """Sideways shifts (cells) of ``n`` paths drawn on one map: evenly spread over ``±largest``, so that
+    paths sharing cells (near the start, where most routes agree) run side by side instead of on top
+    of each other; 0 for a single path."""
+    if n <= 1:
+        return np.zeros(max(n, 0))
+    return np.linspace(-largest, largest, n)
 
 
 def draw_path(ax, trajectory: Trajectory, values=None, cmap="viridis", label: str | None = None, color=None, lw=2.5,
-              ls="-"):
-    """Draw a path; with ``values`` (one per cell, e.g. P(true goal)) the segments are coloured by them."""
+              ls="-", offset: float = 0.0):
+    """Draw a path; with ``values`` (one per cell, e.g. P(true goal)) the segments are coloured by them.
+
+    ``offset`` shifts the drawn line by that many cells along the anti-diagonal (up-right for > 0), so
+    that paths on the same cells stay visible side by side (:func:`path_offsets`)."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import Normalize
 
-    pts = trajectory.cells.astype(float)
+    pts = trajectory.cells.astype(float) + np.array([offset, -offset]) / np.sqrt(2.0)
     if values is None:
         (line,) = ax.plot(pts[:, 0], pts[:, 1], lw=lw, label=label, color=color, ls=ls)
         return line
@@ -143,25 +171,27 @@ def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_tru
     ncols = 2 if p_true else 1
     fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 6.6), squeeze=False, layout="constrained")
     ax = axes[0, 0]
-    draw_map(ax, grid, goals, true_goal, start)
+    draw_map(ax, grid, goals, true_goal, start, ticks=True)
     palette = matplotlib.colormaps["tab10"]
     names = list(dict.fromkeys([*paths, *(p_true or {})]))
     colour = {n: palette(i % 10) for i, n in enumerate(names)}
     path_groups = group_identical(paths)
+    # Paths share cells (near the start most routes agree): each is drawn shifted sideways by its own
+    # fraction of a cell, so that every one stays visible beside the others.
+    shifts = path_offsets(len(path_groups))
     for k, group in enumerate(path_groups):
         traj = paths[group[0]]
-        # earlier paths are drawn wider, so that a later one running along the same cells leaves
-        # them visible as a border
-        lw = 1.5 + 0.6 * (len(path_groups) - 1 - k)
         if single:
             lc = draw_path(ax, traj, p_true[group[0]])
             fig.colorbar(lc, ax=ax, location="bottom", fraction=0.05, pad=0.02, aspect=40,
                          label=f"path colour: {P_TRUE_LABEL} on reaching the cell")
         else:
             # identical paths: one line, dashed so that the group reads as several methods
-            draw_path(ax, traj, label=_group_label(group, "paths"), color=colour[group[0]], lw=lw,
-                      ls="-" if len(group) == 1 else "--")
-    ax.set_title(title or grid.name)
+            draw_path(ax, traj, label=_group_label(group, "paths"), color=colour[group[0]], lw=1.6,
+                      ls="-" if len(group) == 1 else "--", offset=float(shifts[k]))
+    ax.set_title((title or grid.name) + ("" if len(path_groups) < 2 else
+                                         f"\n(paths drawn side by side, shifted up to ±{MAX_PATH_OFFSET:g} cell)"),
+                 fontsize=10)
     handles, labels = ax.get_legend_handles_labels()
     if p_true:
         ax2 = axes[0, 1]

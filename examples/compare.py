@@ -5,7 +5,7 @@
     python examples/compare.py --map dpp/data/drl/49_low.map --start 32,38 --goals 23,3 11,9 44,30
     python examples/compare.py --json --out results  # results/compare.png and results/compare.json
     python examples/compare.py --repeated            # + the repeated comparison (RDPP, a few minutes): out/repeated/
-    python examples/compare.py --paper --jobs 2      # + the paper's 400 episodes x 5 seeds
+    python examples/compare.py --paper --workers 2   # + the paper's 400 episodes x 5 seeds
 
 Single shot: runs honest, AM, DEAM and Masters & Sardina ds1-ds4, prints a table (cost ratio,
 P(true goal) at 25/50/75 % of the path, steps after the last deceptive point, planning time) and
@@ -13,14 +13,16 @@ writes one PNG with the paths and the P(true goal) curves under the chosen cost-
 
 Repeated (``--repeated`` / ``--paper``): honest, AM, DEAM, ds4, the naive adapter and DeMP for K episodes of the RDPP protocol
 against the learned LSTM observer, which is fine-tuned after every episode; writes the paper's
-Figure 5 panels as PNGs (``--learned-observer`` picks it; see ``examples/rdpp_compare.py``, whose options ``--episodes``, ``--seeds``,
-``--jobs``, ``--out-dir``, ``--methods``, ``--rehearsal``, ... are passed through).
+Figure 5 panels as PNGs (``--learned-observer`` picks that observer, while ``--observer`` stays the
+single shot's cost-based one; see ``examples/rdpp_compare.py``, whose options ``--episodes``, ``--seeds``,
+``--workers``, ``--methods``, ``--rehearsal``, ``--replace``, ... are passed through).
 
 Everything goes under one folder, ``--out DIR`` (default ``out``; created if missing, its parent must
 exist): ``DIR/compare.png``, ``DIR/compare.json`` (``--json``; ``--json FILE`` writes the table to FILE
 instead) and, with ``--repeated``, ``DIR/repeated/`` (records, observers, figures; a passed-through
 ``--out-dir`` picks another folder).  The older form ``--out FILE.png`` still names the figure itself
-(its folder must exist; the other outputs go next to it).
+(its folder must exist; the other outputs go next to it).  A second ``--repeated`` run with other
+settings into the same folder is refused, naming the difference, unless ``--replace`` is passed.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from dpp.cli.common import COST_OBSERVERS, METHODS, add_problem_args, make_cost_observer, make_planner, problem_from_args  # noqa: E402
-from dpp.cli.common import output_dir, output_file  # noqa: E402
+from dpp.cli.common import output_dir, output_file, text_table  # noqa: E402
 from dpp.errors import DPPError  # noqa: E402
 from dpp.metrics import steps_after_ldp  # noqa: E402
 from dpp.plotting import plot_paths  # noqa: E402
@@ -79,7 +81,9 @@ def compare(problem, observer: str = "am", seed: int = 0, methods=METHODS) -> tu
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_problem_args(parser)
-    parser.add_argument("--observer", default="am", choices=COST_OBSERVERS, help="cost-based observer (default am)")
+    parser.add_argument("--observer", default="am", metavar="NAME",
+                        help=f"the single shot's cost-based observer: {', '.join(COST_OBSERVERS)} (default am; the "
+                             "repeated comparison's learned observer is --learned-observer)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out", metavar="DIR",
                         help="output folder: compare.png, compare.json (--json), repeated/ (--repeated); created if "
@@ -95,6 +99,9 @@ def main(argv=None) -> int:
     repeated = args.repeated or args.paper
     if passthrough and not repeated:
         parser.error(f"unrecognized arguments: {' '.join(passthrough)} (options of the repeated comparison need --repeated)")
+    if args.observer not in COST_OBSERVERS:
+        parser.error(f"--observer {args.observer!r}: the single shot scores paths with a cost-based observer "
+                     f"({', '.join(COST_OBSERVERS)}); the learned observer of --repeated is --learned-observer")
     if not (args.scenario or args.map):
         args.scenario = "standard-49"
     try:
@@ -106,10 +113,11 @@ def main(argv=None) -> int:
         return 2
     print(f"{problem.name or problem.grid.name}: start {problem.start}, true goal G{problem.true_goal} "
           f"{problem.real_goal}, {problem.n_goals} candidates, observer {args.observer}")
-    print(f"{'method':<8}{'steps':>6}{'cost':>9}{'ratio':>7}{'P@25%':>7}{'P@50%':>7}{'P@75%':>7}{'LDP+':>6}{'ms':>9}")
-    for r in rows:
-        print(f"{r['method']:<8}{r['steps']:>6}{r['cost']:>9.2f}{r['cost_ratio']:>7.3f}{r['p_true_25']:>7.2f}"
-              f"{r['p_true_50']:>7.2f}{r['p_true_75']:>7.2f}{r['steps_after_ldp']:>6}{r['planning_ms']:>9.2f}")
+    print("\n".join(text_table(
+        ["method", "steps", "cost", "ratio", "P@25%", "P@50%", "P@75%", "LDP+", "ms"],
+        [[r["method"], str(r["steps"]), f"{r['cost']:.2f}", f"{r['cost_ratio']:.3f}", f"{r['p_true_25']:.2f}",
+          f"{r['p_true_50']:.2f}", f"{r['p_true_75']:.2f}", str(r["steps_after_ldp"]), f"{r['planning_ms']:.2f}"]
+         for r in rows])))
     plot_paths(png, problem.grid, problem.goals, problem.true_goal, problem.start, paths, curves,
                title=f"{problem.name or problem.grid.name}: paths (observer: {args.observer})")
     print(f"wrote {png}")
@@ -122,7 +130,7 @@ def main(argv=None) -> int:
         print()
         extra = ["--observer", args.learned_observer] + (["--paper"] if args.paper else [])
         # DIR/repeated unless the passed-through options name another --out-dir (the last one wins)
-        return rdpp_compare.main(_problem_argv(args) + ["--out-dir", str(out_dir / "repeated")] + passthrough + extra)
+        return rdpp_compare.main(_problem_argv(args) + ["--out", str(out_dir / "repeated")] + passthrough + extra)
     return 0
 
 

@@ -3,7 +3,7 @@
     python examples/rdpp_compare.py                          # quick: standard-49, 100 episodes, 2 seeds
     python examples/rdpp_compare.py --methods naive,demp,demp-fo --paper   # the learned agents only
     python examples/rdpp_compare.py --paper                  # 400 episodes, 5 seeds
-    python examples/rdpp_compare.py --scenario standard-100 --episodes 400 --seeds 0,1,2 --jobs 2
+    python examples/rdpp_compare.py --scenario standard-100 --episodes 400 --seeds 3 --workers 2
 
 For every seed, one LSTM observer is pretrained on non-deceptive trajectories of the map (seeded by
 the seed, saved in the output folder and reused on a rerun); every agent then faces its own copy of
@@ -29,10 +29,15 @@ and ``summary.json`` / a printed table: ``p_true_first50``, ``p_true_last50``, c
 after LDP per method (mean ± standard deviation over seeds; the figures show confidence intervals).
 
 Torch runs single-threaded (much faster for this small network than two contending threads), so the
-numbers do not depend on ``--jobs``.
+numbers do not depend on ``--workers``.
 
-Everything is written under ``OUT`` (``--out-dir OUT``, or ``--out OUT``; default ``out/rdpp_compare``),
-created if missing; its parent must exist (``out/`` is made for the default).
+Everything is written under ``OUT`` (``--out OUT``, or the older ``--out-dir OUT``; default
+``out/rdpp_compare``), created if missing; its parent must exist (``out/`` is made for the default).  A
+folder holds one comparison: a rerun with the same settings reads the finished records back and redraws
+the figures; one with other settings (methods, episodes, seeds, observer, ...) is refused, naming the
+difference, unless ``--replace`` (then the figures and ``summary.json`` are replaced and it says so).
+``--seeds`` is a count (``2``: seeds 0 and 1), a list (``0,3``) or a range (``2-4``), as in every
+command.
 """
 
 from __future__ import annotations
@@ -54,7 +59,7 @@ from dpp.problem import Problem  # noqa: E402
 from dpp.game import figures  # noqa: E402  (the plotting shared with examples/reproduce.py)
 from dpp.game.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
 
-#: Where the records, observers and figures go by default (``--out-dir`` / ``--out``).
+#: Where the records, observers and figures go by default (``--out``, older ``--out-dir``).
 DEFAULT_OUT_DIR = "out/rdpp_compare"
 
 __all__ = ["DEFAULT_METHODS", "repeated_comparison", "plot_figure5", "summary_table", "main"]
@@ -116,9 +121,10 @@ def repeated_comparison(
     observer: str = "lstm",
     update: dict | None = None,
     prefix_range=(0.4, 0.6),
-    jobs: int = 1,
+    workers: int = 1,
     progress: bool = True,
     log=print,
+    jobs: int | None = None,
 ) -> dict[str, dict[int, list[EpisodeRecord]]]:
     """Run every method for ``episodes`` episodes per seed; returns ``{method: {seed: records}}``.
 
@@ -136,20 +142,21 @@ def repeated_comparison(
         ``"lstm"`` (pretrain one per seed), ``"lstm-quick"`` or a saved observer file (all seeds).
     update : dict, optional
         Online-update settings for the observer (``update_lr``, ``update_steps``, ``rehearsal_ratio``).
-    jobs : int
-        Worker processes (each single-threaded).
+    workers : int
+        Worker processes (each single-threaded); ``jobs`` is its older name.
     """
+    workers = int(jobs) if jobs is not None else int(workers)
     import torch
 
     torch.set_num_threads(1)
     from dpp.cli.common import output_dir
 
-    out = output_dir(out_dir, "--out-dir")
+    out = output_dir(out_dir, "--out")
     obs_files = {s: str(_observer_file(problem, s, out, observer, log)) for s in seeds}
     tasks = [
         {"problem": problem, "method": m, "seed": s, "episodes": int(episodes), "observer": obs_files[s],
          "update": dict(update or {}), "prefix": tuple(prefix_range), "out": str(out / f"{m}-seed{s}.jsonl"),
-         "progress": progress and jobs == 1}
+         "progress": progress and workers == 1}
         for s in seeds for m in methods
     ]
     results: dict[str, dict[int, list[EpisodeRecord]]] = {m: {} for m in methods}
@@ -161,11 +168,11 @@ def repeated_comparison(
             f"cost ratio {s['cost_ratio_mean']:.3f}, steps after LDP {s['steps_after_ldp_mean']:.1f}"
             + (f" ({wall:.0f} s)" if wall else " (read back)"))
 
-    if jobs <= 1:
+    if workers <= 1:
         for t in tasks:
             collect(*_run_one(t))
     else:
-        with ProcessPoolExecutor(max_workers=int(jobs), mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             for res in pool.map(_run_one, tasks):
                 collect(*res)
     return results
@@ -193,15 +200,43 @@ def plot_figure5(results: dict[str, dict[int, list[EpisodeRecord]]], out_dir: st
     return figures.plot_figure5(results, out_dir, title, smooth, unit="seed")
 
 
+#: The settings ``summary.json`` records, compared with a rerun's (:func:`_check_folder`).
+SETTINGS = ("problem", "methods", "episodes", "seeds", "observer", "update", "prefix")
+
+
+def _check_folder(out: Path, settings: dict, replace: bool) -> str:
+    """Refuse to draw over a comparison of other settings in ``out`` (unless ``replace``).
+
+    Returns the differences being replaced (``""`` when there is no earlier comparison or it had the
+    same settings: its figures are then redrawn from the same records).
+
+    Raises
+    ------
+    DPPError
+        ``out`` holds a comparison of other settings and ``replace`` is false (the message names them).
+    """
+    try:
+        old = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return ""
+    diff = [f"{k} {old.get(k)!r} -> {settings[k]!r}" for k in SETTINGS if old.get(k) != settings[k]]
+    if not diff:
+        return ""
+    if not replace:
+        raise DPPError(f"{out} holds a comparison of other settings ({'; '.join(diff)}); its figures would be "
+                       f"replaced: use another --out, or --replace to draw over it")
+    return "; ".join(diff)
+
+
 def main(argv=None) -> int:
-    from dpp.cli.common import add_problem_args, output_dir, problem_from_args
+    from dpp.cli.common import add_problem_args, add_quiet_arg, add_seeds_arg, output_dir, parse_seeds, problem_from_args, text_table
     from dpp.cli.rdpp import parse_prefix
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_problem_args(parser)
     parser.add_argument("--methods", default=",".join(DEFAULT_METHODS), help="comma-separated agents")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per run (default 100; paper 400)")
-    parser.add_argument("--seeds", default="0,1", help="comma-separated seeds (default 0,1; paper: 5 seeds)")
+    add_seeds_arg(parser, default="2", extra="; the paper: 5")
     parser.add_argument("--paper", action="store_true", help="the paper's setting: 400 episodes, seeds 0-4")
     parser.add_argument("--observer", default="lstm", help="lstm (pretrained per seed), lstm-quick, or an observer file")
     parser.add_argument("--update-lr", type=float)
@@ -209,42 +244,58 @@ def main(argv=None) -> int:
     parser.add_argument("--rehearsal", type=float, default=None,
                         help="pretraining paths rehearsed per online update (default 4; 0 = the paper's literal protocol)")
     parser.add_argument("--prefix", default="0.4,0.6")
-    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
-    parser.add_argument("--out-dir", "--out", dest="out_dir", default=DEFAULT_OUT_DIR, metavar="DIR",
-                        help=f"records, observers and PNGs; created if missing, its parent must exist (default {DEFAULT_OUT_DIR})")
+    parser.add_argument("--workers", "--jobs", dest="workers", type=int, default=1, metavar="W",
+                        help="worker processes (default 1; --jobs is the older spelling)")
+    parser.add_argument("--out", "--out-dir", dest="out_dir", default=DEFAULT_OUT_DIR, metavar="DIR",
+                        help=f"records, observers, PNGs and summary.json; created if missing, its parent must exist "
+                             f"(default {DEFAULT_OUT_DIR}; --out-dir is the older spelling)")
+    parser.add_argument("--replace", action="store_true",
+                        help="draw over a folder that holds a comparison of other settings (its figures and "
+                             "summary.json are replaced; record files of other settings are kept)")
+    add_quiet_arg(parser, "no progress bars on stderr")
     args = parser.parse_args(argv)
     if not (args.scenario or args.map):
         args.scenario = "standard-49"
     if args.paper:
-        args.episodes, args.seeds = 400, "0,1,2,3,4"
+        args.episodes, args.seeds = 400, "5"
     try:
         problem = problem_from_args(args)
-        if args.out_dir == DEFAULT_OUT_DIR:  # the default's parent is the examples' output root: made too
-            output_dir(Path(DEFAULT_OUT_DIR).parent, "--out-dir")
-        output_dir(args.out_dir, "--out-dir")  # checked before the work
-        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+        if args.workers < 1:
+            raise DPPError(f"--workers must be at least 1, got {args.workers}")
+        seeds = parse_seeds(args.seeds)
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        if args.out_dir == DEFAULT_OUT_DIR:  # the default's parent is the examples' output root: made too
+            output_dir(Path(DEFAULT_OUT_DIR).parent, "--out")
+        output_dir(args.out_dir, "--out")  # checked before the work
         from dpp.cli.rdpp import RDPP_REHEARSAL
 
         update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps)) if v is not None}
         update["rehearsal_ratio"] = RDPP_REHEARSAL if args.rehearsal is None else args.rehearsal
+        settings = {"problem": problem.name, "methods": methods, "episodes": args.episodes, "seeds": seeds,
+                    "observer": args.observer, "update": update, "prefix": list(parse_prefix(args.prefix))}
+        replaced = _check_folder(Path(args.out_dir), settings, args.replace)
         t0 = time.perf_counter()
         print(f"{problem.name}: {', '.join(methods)} for {args.episodes} episodes x {len(seeds)} seeds "
               f"against the learned observer ({args.observer})", flush=True)
+        if replaced:
+            print(f"replacing the figures and summary of the earlier comparison in {args.out_dir} ({replaced})",
+                  file=sys.stderr)
         results = repeated_comparison(problem, methods, args.episodes, seeds, args.out_dir, args.observer, update,
-                                      parse_prefix(args.prefix), args.jobs)
+                                      parse_prefix(args.prefix), args.workers, progress=not args.quiet)
     except (DPPError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted; rerun the same command to resume (finished runs are read back)", file=sys.stderr)
+        return 130
     rows = summary_table(results)
-    print(f"\n{'method':<8}{'P first50':>14}{'P last50':>14}{'cost ratio':>14}{'steps>LDP':>14}{'trunc':>7}")
-    for r in rows:
-        print(f"{r['method']:<8}"
-              + "".join(f"{r[k]:>8.3f}±{r[k + '_sd']:<5.3f}" for k in ("p_true_first50", "p_true_last50", "cost_ratio_mean"))
-              + f"{r['steps_after_ldp_mean']:>8.1f}±{r['steps_after_ldp_mean_sd']:<5.1f}{r['truncated']:>7}")
+    print()
+    print("\n".join(text_table(
+        ["method", "P first50", "P last50", "cost ratio", "steps>LDP", "trunc"],
+        [[r["method"]] + [f"{r[k]:.3f}±{r[k + '_sd']:.3f}" for k in ("p_true_first50", "p_true_last50", "cost_ratio_mean")]
+         + [f"{r['steps_after_ldp_mean']:.1f}±{r['steps_after_ldp_mean_sd']:.1f}", str(r["truncated"])] for r in rows])))
     out = Path(args.out_dir)
-    (out / "summary.json").write_text(json.dumps({"problem": problem.name, "episodes": args.episodes, "seeds": seeds,
-                                                  "observer": args.observer, "update": update, "rows": rows}, indent=1))
+    (out / "summary.json").write_text(json.dumps({**settings, "rows": rows}, indent=1))
     for p in plot_figure5(results, out, problem.name):
         print(f"wrote {p}")
     print(f"({time.perf_counter() - t0:.0f} s)")

@@ -67,7 +67,7 @@ def test_compare_refuses_output_paths_by_the_one_rule(tmp_path, capsys, argv, me
 def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, capsys):
     compare = _load("compare")
     out = tmp_path / "o" / "repeated"  # under --out DIR by default
-    argv = ["--out", str(tmp_path / "o"), "--repeated", "--episodes", "4", "--seeds", "0",
+    argv = ["--out", str(tmp_path / "o"), "--repeated", "--episodes", "4", "--seeds", "1",
             "--methods", "honest,am", "--learned-observer", "lstm-quick"]
     assert compare.main(argv) == 0
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["compare.png", "repeated"]
@@ -80,19 +80,31 @@ def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, 
     capsys.readouterr()
     assert compare.main(argv) == 0  # same settings: the finished runs are read back
     assert "read back" in capsys.readouterr().out
-    # other settings: never mistaken for the old runs (refused, nothing overwritten)
+    # other settings: never mistaken for the old runs, and the first run's figures not replaced in silence
     before = (out / "honest-seed0.jsonl").read_bytes()
+    figure = (out / "fig5a_p_true_over_episodes.png").read_bytes()
     assert compare.main(argv + ["--rehearsal", "0"]) == 2
-    assert "different observer_settings" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "holds a comparison of other settings" in err and "update" in err and "--replace" in err
     assert (out / "honest-seed0.jsonl").read_bytes() == before
+    assert (out / "fig5a_p_true_over_episodes.png").read_bytes() == figure
+    assert compare.main(argv[:-4] + ["--methods", "honest", "--learned-observer", "lstm-quick"]) == 2
+    assert "methods ['honest', 'am'] -> ['honest']" in capsys.readouterr().err
+    # on purpose: a different method set drawn over the folder, said so
+    assert compare.main(argv[:-4] + ["--methods", "honest", "--learned-observer", "lstm-quick", "--replace"]) == 0
+    assert "replacing the figures and summary of the earlier comparison" in capsys.readouterr().err
+    assert [r["method"] for r in json.loads((out / "summary.json").read_text())["rows"]] == ["honest"]
+    # one spelling of one flag: the older ones still work
+    assert compare.main(argv[:-4] + ["--methods", "honest", "--learned-observer", "lstm-quick", "--jobs", "1",
+                                     "--no-progress"]) == 0
 
 
 def test_rdpp_compare_writes_under_out_by_default_and_takes_out_as_an_alias(tmp_path, capsys, monkeypatch):
     rdpp_compare = _load("rdpp_compare")
-    run = ["--episodes", "1", "--seeds", "0", "--methods", "honest", "--observer", "lstm-quick"]
+    run = ["--episodes", "1", "--seeds", "1", "--methods", "honest", "--observer", "lstm-quick"]
     missing = tmp_path / "missing" / "r"
-    assert rdpp_compare.main(["--out", str(missing)] + run) == 2  # refused before any work
-    assert f"--out-dir '{missing}'" in capsys.readouterr().err
+    assert rdpp_compare.main(["--out-dir", str(missing)] + run) == 2  # refused before any work
+    assert f"--out '{missing}'" in capsys.readouterr().err
     assert not missing.parent.exists()
     monkeypatch.chdir(tmp_path)
     assert rdpp_compare.main(run) == 0  # ./out/rdpp_compare, ./out made too

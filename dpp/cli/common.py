@@ -43,6 +43,8 @@ __all__ = [
     "add_quiet_arg",
     "add_seeds_arg",
     "refuse_inapplicable",
+    "text_table",
+    "table_width",
 ]
 
 
@@ -238,7 +240,8 @@ def parse_seeds(text: str | int, option: str = "--seeds") -> list[int]:
         if "," not in s and "-" not in s:
             n = int(s)
             if n < 1:
-                raise CLIError(f"{option} must be at least 1 (a count of seeds), got {n}")
+                raise CLIError(f"{option} {s}: a bare number is a count of seeds (0..N-1), at least 1; for seed "
+                               f"{n} alone write {n}-{n} or {n},")
             return list(range(n))
         seeds: list[int] = []
         for part in (t.strip() for t in s.split(",")):
@@ -286,6 +289,53 @@ def refuse_inapplicable(given: dict[str, bool], applies: dict[str, tuple[bool, s
                  f"({'an option' if len(opts) == 1 else 'options'} of {to})" for to, opts in by_target.items()]
         n = sum(len(v) for v in by_target.values())
         raise CLIError("; ".join(parts) + f"; drop {'it' if n == 1 else 'them'}")
+
+
+# -- text tables -----------------------------------------------------------------------------------
+def table_width() -> int:
+    """The width text tables fit: the terminal's (``$COLUMNS`` first), 100 when there is no terminal."""
+    import shutil
+
+    return max(60, shutil.get_terminal_size((100, 24)).columns)
+
+
+def text_table(head: list[str], rows: list[list[str]], width: int | None = None, keep: int = 1,
+               gap: str = "  ") -> list[str]:
+    """A text table whose columns are padded to their widths, folded to fit ``width`` characters.
+
+    A table wider than ``width`` (default :func:`table_width`) is printed in blocks of columns, one
+    under the other, each block repeating the first ``keep`` (key) columns, instead of letting the
+    terminal wrap every line in the middle of a cell.
+
+    Returns
+    -------
+    list of str
+        The lines (blocks separated by an empty line).
+    """
+    width = table_width() if width is None else int(width)
+    cols = len(head)
+    widths = [max(len(str(head[i])), *(len(str(r[i])) for r in rows)) if rows else len(str(head[i])) for i in range(cols)]
+    keep = min(keep, cols)
+    key_w = sum(widths[:keep]) + len(gap) * keep
+    blocks: list[list[int]] = []
+    cur: list[int] = []
+    used = key_w
+    for i in range(keep, cols):
+        if cur and used + widths[i] > width:
+            blocks.append(cur)
+            cur, used = [], key_w
+        cur.append(i)
+        used += widths[i] + len(gap)
+    if cur or not blocks:
+        blocks.append(cur)
+    out: list[str] = []
+    for b, block in enumerate(blocks):
+        idx = list(range(keep)) + block
+        if b:
+            out.append("")
+        out.append(gap.join(str(head[i]).ljust(widths[i]) for i in idx).rstrip())
+        out += [gap.join(str(r[i]).ljust(widths[i]) for i in idx).rstrip() for r in rows]
+    return out
 
 
 # -- planners and cost-based observers: one registry, in dpp.game.registry ----------------------

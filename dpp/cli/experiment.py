@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 
 from dpp.game.experiment import LEARNED_OBSERVERS, ExperimentConfig, run_experiment
 from dpp.game.registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, PAPER_METHODS, RDPP_REHEARSAL, agent_methods
 from dpp.suites import GOALS_PREFIX, SUITES
 
-from .common import CLIError, add_quiet_arg, add_seeds_arg, cache_folder, output_dir, parse_seeds, print_json, refuse_inapplicable
+from .common import (CLIError, add_quiet_arg, add_seeds_arg, cache_folder, output_dir, parse_seeds, print_json,
+                     refuse_inapplicable, table_width, text_table)
 from .rdpp import parse_prefix
 
 __all__ = ["register", "format_tables", "format_method_table", "format_initial_condition", "observer_check_text"]
@@ -116,7 +118,7 @@ def format_initial_condition(summary: dict) -> str:
     observer-check line and the unfinished runs, as text."""
     lines = []
     ic = summary["initial_condition"]
-    lines.append("initial condition: " + ic["note"])
+    lines.append(textwrap.fill("initial condition: " + ic["note"], table_width()))
     if ic.get("per_problem"):
         head = ["problem", "seeds", "honest", "AM", "AM-honest", "holds", "AM matched", "matched-honest", "holds"]
         rows = [[p, str(r["seeds"]), f"{r['honest']:.3f}", f"{r['am']:.3f}", f"{r['am_minus_honest']:+.3f}",
@@ -130,7 +132,7 @@ def format_initial_condition(summary: dict) -> str:
     check_line = observer_check_text(summary)
     if check_line:
         lines.append("")
-        lines.append(check_line)
+        lines.append(textwrap.fill(check_line, table_width()))
     if summary.get("missing"):
         lines.append(f"\n{len(summary['missing'])} run(s) not finished: {', '.join(summary['missing'][:10])}"
                      + (" ..." if len(summary["missing"]) > 10 else ""))
@@ -155,10 +157,7 @@ def observer_check_text(summary: dict) -> str:
 
 
 def _table(head: list[str], rows: list[list[str]]) -> list[str]:
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
-    out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
-    return out
+    return text_table(head, rows, keep=1)  # folded to the terminal's width, the first column repeated
 
 
 def _log(msg: str) -> None:
