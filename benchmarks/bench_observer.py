@@ -27,7 +27,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from dpp.trajectory import Trajectory
 from observers.lstm import LSTMObserver
 from observers.pretrain import DataConfig, TrainConfig, pretrain

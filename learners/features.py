@@ -10,7 +10,7 @@ cell                 2      ``x / (W - 1)``, ``y / (H - 1)`` (the normalised cel
 cost-to-go           G      ``d_g(s) / d_g(s_0)``: each goal's cost-to-go over its cost from the
                             walk's start ``s_0``
 Q-differences        8 G    ``c(s, a) + d_g(s') - d_g(s)`` of each move ``a`` for each goal ``g``,
-                            snapped to 1e-6 exactly as the AM observer's (``planners._kernels``);
+                            snapped to 1e-6 exactly as the AM observer's (``planners.kernels``);
                             0 for an illegal move
 legal moves          8      1 for a move the agent may take (legal on the map and able to reach
                             the true goal), else 0
@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from dpp.problem import Problem
-from planners._kernels import SNAP
+from planners.kernels import SNAP
 from planners.fields import CostFields, problem_fields
 
 __all__ = ["n_features", "StateFeatures", "FeatureCache", "feature_names"]

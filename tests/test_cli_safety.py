@@ -17,7 +17,7 @@ from dpp.cli import main
 from dpp.cli.common import CLIError, parse_seeds
 from dpp.errors import Interrupted
 from dpp.game.protocol import PlannerAgent, read_records, run_rdpp
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,7 +58,7 @@ def test_no_command_prints_help_on_stderr_and_exits_2_like_a_command_without_sub
 
 
 # -- options that do not apply ----------------------------------------------------------------------
-_RDPP = ["rdpp", "--scenario", "standard-49", "--episodes", "1"]
+_RDPP = ["rdpp", "--problem", "standard-49", "--episodes", "1"]
 
 
 @pytest.mark.parametrize("args, named", [
@@ -142,10 +142,10 @@ def test_experiment_takes_a_seed_list(tmp_path, capsys):
 # -- unwritable outputs: refused before any work ----------------------------------------------------
 @needs_read_only
 @pytest.mark.parametrize("argv", [
-    ["observer", "train", "--scenario", "standard-49", "--out", "{ro}/obs.pt"],
-    ["plan", "--scenario", "standard-49", "--method", "am", "--plot", "{ro}/p.png"],
-    ["rdpp", "--scenario", "standard-49", "--method", "am", "--out", "{ro}/r.jsonl"],
-    ["rdpp", "--scenario", "standard-49", "--method", "am", "--cache-dir", "{ro}/cache", "--out", "{tmp}/r.jsonl"],
+    ["observer", "train", "--problem", "standard-49", "--out", "{ro}/obs.pt"],
+    ["plan", "--problem", "standard-49", "--method", "am", "--plot", "{ro}/p.png"],
+    ["rdpp", "--problem", "standard-49", "--method", "am", "--out", "{ro}/r.jsonl"],
+    ["rdpp", "--problem", "standard-49", "--method", "am", "--cache-dir", "{ro}/cache", "--out", "{tmp}/r.jsonl"],
     ["pirate", "--method", "am", "--out", "{ro}/r.jsonl"],
     ["experiment", "--suite", "drl-13", "--methods", "am", "--seeds", "1", "--episodes", "1", "--out", "{ro}"],
     ["experiment", "--suite", "drl-13", "--methods", "am", "--seeds", "1", "--episodes", "1", "--out", "{ro}/new"],
@@ -231,7 +231,7 @@ def _wait_for_lines(path: Path, n: int, proc: subprocess.Popen, timeout: float =
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT")
 def test_ctrl_c_in_rdpp_stops_cleanly_and_a_rerun_resumes(tmp_path):
     out = tmp_path / "r.jsonl"
-    argv = [sys.executable, "-m", "dpp", "rdpp", "--scenario", "standard-49", "--method", "am", "--observer", "am",
+    argv = [sys.executable, "-m", "dpp", "rdpp", "--problem", "standard-49", "--method", "am", "--observer", "am",
             "--episodes", "100000", "--out", str(out)]
     proc = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))

@@ -14,14 +14,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from dpp.errors import DPPError
+from dpp.text import table_width, text_table
+from dpp.fileio import to_plain
 from dpp.game.registry import COST_OBSERVERS, PLANNER_METHODS, make_cost_observer, make_planner
 from dpp.grid import GridMap, read_map
 from dpp.moves import SQRT2
 from dpp.problem import Problem
-from dpp.scenarios import SCENARIOS, builtin_map, builtin_problem
+from dpp.builtin_problems import GENERATED_PROBLEMS, builtin_map, builtin_problem
 
 __all__ = [
     "CLIError",
@@ -63,8 +63,8 @@ def parse_cell(text: str) -> tuple[int, int]:
 
 def load_map(spec: str) -> GridMap:
     """A ``.map`` path, a benchmark map name (``49_low``, ... shipped with the package) or a built-in map /
-    scenario name."""
-    from dpp.benchmark import BENCHMARK_MAPS, benchmark_map
+    built-in problem's name."""
+    from dpp.drl import BENCHMARK_MAPS, benchmark_map
 
     p = Path(spec)
     if p.suffix == ".map" or p.exists():
@@ -76,7 +76,7 @@ def load_map(spec: str) -> GridMap:
 
 def problems_file(spec: str) -> Path:
     """A ``drl.GR``-style problem file: a path, or ``drl`` / ``drl.GR`` for the benchmark shipped with the package."""
-    from dpp.benchmark import benchmark_dir
+    from dpp.drl import benchmark_dir
 
     p = Path(spec)
     if not p.exists() and spec in ("drl", "drl.GR"):
@@ -85,9 +85,9 @@ def problems_file(spec: str) -> Path:
 
 
 def add_problem_args(parser: argparse.ArgumentParser, required: bool = True) -> None:
-    """``--scenario NAME`` or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
-    g = parser.add_argument_group("problem (a built-in scenario, or a map with start and goals)")
-    g.add_argument("--scenario", help=f"built-in problem: {', '.join(SCENARIOS)}, drl-1 .. drl-40 (the drl.GR "
+    """``--problem NAME`` (alias ``--scenario``) or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
+    g = parser.add_argument_group("problem (a built-in problem, or a map with start and goals)")
+    g.add_argument("--problem", "--scenario", dest="problem", metavar="NAME", help=f"built-in problem: {', '.join(GENERATED_PROBLEMS)}, drl-1 .. drl-40 (the drl.GR "
                    "benchmark), optionally NAME/gK for goal K as the true goal ('python -m dpp maps' lists them)")
     g.add_argument("--map", help="a MovingAI .map file, a benchmark map (49_low, 49_high, 100_island, 100_maze, empty) or a built-in map name")
     g.add_argument("--start", help="start cell X,Y (x = column, y = row, 0-based from the top left)")
@@ -107,15 +107,15 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
     diag = SQRT2 if args.diagonal_cost is None else float(args.diagonal_cost)
     if not (math.isfinite(diag) and diag > 0):
         raise CLIError(f"--diagonal-cost must be a positive number, got {args.diagonal_cost}")
-    if args.scenario:
+    if args.problem:
         if args.map or args.start or args.goals:
-            raise CLIError("give either --scenario or --map/--start/--goals, not both")
-        p = builtin_problem(args.scenario, args.diagonal_cost)  # None: the problem's own default
+            raise CLIError("give either --problem or --map/--start/--goals, not both")
+        p = builtin_problem(args.problem, args.diagonal_cost)  # None: the problem's own default
         if args.true_goal is not None:
             p = p.with_true_goal(args.true_goal)
         return p
     if not (args.map and args.start and args.goals):
-        raise CLIError("a problem needs --scenario NAME, or all of --map MAP --start X,Y --goals X,Y X,Y ...")
+        raise CLIError("a problem needs --problem NAME, or all of --map MAP --start X,Y --goals X,Y X,Y ...")
     grid = load_map(args.map)
     goals = tuple(parse_cell(g) for g in args.goals)
     return Problem(grid, parse_cell(args.start), goals, 0 if args.true_goal is None else args.true_goal, diag,
@@ -291,68 +291,14 @@ def refuse_inapplicable(given: dict[str, bool], applies: dict[str, tuple[bool, s
         raise CLIError("; ".join(parts) + f"; drop {'it' if n == 1 else 'them'}")
 
 
-# -- text tables -----------------------------------------------------------------------------------
-def table_width() -> int:
-    """The width text tables fit: the terminal's (``$COLUMNS`` first), 100 when there is no terminal."""
-    import shutil
-
-    return max(60, shutil.get_terminal_size((100, 24)).columns)
-
-
-def text_table(head: list[str], rows: list[list[str]], width: int | None = None, keep: int = 1,
-               gap: str = "  ") -> list[str]:
-    """A text table whose columns are padded to their widths, folded to fit ``width`` characters.
-
-    A table wider than ``width`` (default :func:`table_width`) is printed in blocks of columns, one
-    under the other, each block repeating the first ``keep`` (key) columns, instead of letting the
-    terminal wrap every line in the middle of a cell.
-
-    Returns
-    -------
-    list of str
-        The lines (blocks separated by an empty line).
-    """
-    width = table_width() if width is None else int(width)
-    cols = len(head)
-    widths = [max(len(str(head[i])), *(len(str(r[i])) for r in rows)) if rows else len(str(head[i])) for i in range(cols)]
-    keep = min(keep, cols)
-    key_w = sum(widths[:keep]) + len(gap) * keep
-    blocks: list[list[int]] = []
-    cur: list[int] = []
-    used = key_w
-    for i in range(keep, cols):
-        if cur and used + widths[i] > width:
-            blocks.append(cur)
-            cur, used = [], key_w
-        cur.append(i)
-        used += widths[i] + len(gap)
-    if cur or not blocks:
-        blocks.append(cur)
-    out: list[str] = []
-    for b, block in enumerate(blocks):
-        idx = list(range(keep)) + block
-        if b:
-            out.append("")
-        out.append(gap.join(str(head[i]).ljust(widths[i]) for i in idx).rstrip())
-        out += [gap.join(str(r[i]).ljust(widths[i]) for i in idx).rstrip() for r in rows]
-    return out
+# -- text tables: dpp.text (the game layer prints them too) -------------------------------------
 
 
 # -- planners and cost-based observers: one registry, in dpp.game.registry ----------------------
 METHODS = PLANNER_METHODS
 
 
-def _jsonable(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
-
-
 def print_json(obj) -> None:
     """One JSON object on one line of stdout."""
-    sys.stdout.write(json.dumps(obj, default=_jsonable) + "\n")
+    sys.stdout.write(json.dumps(to_plain(obj, unknown=None)) + "\n")
     sys.stdout.flush()

@@ -1,0 +1,262 @@
+"""The run store: an experiment's output folder (:class:`RunStore`: ``experiment.json``, the run files
+classified by what they hold, ``index.json``), record files read without parsing every line, a lock per
+run file, and the folder read back for figure scripts (:func:`read_experiment`).  Every file is written
+with :func:`dpp.fileio.write_atomic`."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+from pathlib import Path
+from typing import Callable
+
+from dpp.fileio import as_read_back, json_text, write_atomic
+from dpp.problem import Problem
+
+from ..protocol import read_records
+from .config import EXPERIMENT_FORMAT, ExperimentError, RunSpec, _identity, run_file
+from .summary import run_metrics
+
+__all__ = ["LOCK_WAIT_S", "RunStore", "read_experiment"]
+
+
+def _file_state(path: Path) -> tuple[dict | None, int]:
+    """``(header, complete episode lines in order 0..n-1)`` of a run file; ``(None, 0)`` if absent.
+
+    Reads the header and the last complete line only (a finished run of 400 episodes is not parsed
+    line by line); anything unusual falls back to the protocol's reader.
+    """
+    if not path.is_file() or path.stat().st_size == 0:
+        return None, 0
+    data = path.read_bytes()
+    lines = data.split(b"\n")[:-1]  # the part after the last newline is torn or empty
+    lines = [ln for ln in lines if ln.strip()]
+    try:
+        header = json.loads(lines[0]) if lines else None
+        if not isinstance(header, dict) or header.get("type") != "header":
+            raise ValueError
+        n = len(lines) - 1
+        if n:
+            last = json.loads(lines[-1])
+            if last.get("type") != "episode" or last.get("episode") != n - 1:
+                raise ValueError
+        return header, n
+    except (ValueError, IndexError, AttributeError):
+        header, records = read_records(path)
+        n = 0
+        for r in records:
+            if r.episode != n:
+                break
+            n += 1
+        return header, n
+
+
+#: Seconds a run waits for the lock of its file (a killed writer may take a moment to die).
+LOCK_WAIT_S = 5.0
+
+
+class _RunLock:
+    """An exclusive ``flock`` on ``<run file>.lock`` while a run writes its file.
+
+    Two processes never append to one run file (e.g. a rerun started while an orphaned worker of a
+    killed runner still finishes its run).  The operating system drops the lock when its holder dies, so
+    a crash leaves no stale lock; where ``fcntl`` is missing the lock is a no-op.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path.with_name(path.name + ".lock")
+        self.fh = None
+
+    def __enter__(self) -> "_RunLock":
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        self.fh = open(self.path, "a+")
+        deadline = time.monotonic() + LOCK_WAIT_S
+        while True:
+            try:
+                fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except OSError:
+                if time.monotonic() >= deadline:
+                    self.fh.seek(0)
+                    holder = self.fh.read().strip() or "another process"
+                    self.fh.close()
+                    raise ExperimentError(
+                        f"{self.path.with_suffix('')} is being written by {holder}; wait for it or stop it"
+                    ) from None
+                time.sleep(0.05)
+        self.fh.seek(0)
+        self.fh.truncate()
+        self.fh.write(f"{socket.gethostname()}:{os.getpid()}\n")
+        self.fh.flush()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fh is not None:
+            self.fh.close()  # releases the lock; the file stays (removing it would race a waiting locker)
+
+
+def _load_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def read_experiment(out_dir: str | os.PathLike) -> dict:
+    """The ``experiment.json``, ``index.json`` and ``summary.json`` of an output folder (for figure scripts).
+
+    Returns
+    -------
+    dict
+        ``experiment``, ``index`` (``run id -> entry`` with ``file`` relative to ``out_dir``, ``wall_s`` and
+        ``cpu_s`` of the run's task), ``pretrainings`` (``observer key -> {"problem", "seed", "host", "pid",
+        "wall_s", "cpu_s"}`` of the observers this folder's runs pretrained), ``summary``
+        (None where a file is missing), and ``runs``: ``[{"problem", "method", "seed", "path"}]`` of the
+        last invocation's grid, ``path`` absolute.
+    """
+    d = Path(out_dir)
+    exp = _load_json(d / "experiment.json")
+    if exp is None:
+        raise ExperimentError(f"{d} holds no experiment.json; run 'python -m dpp experiment --out {d}' first")
+    inv = exp.get("invocation", {})
+    runs = [{"problem": p, "method": m, "seed": s, "path": str(run_file(d, RunSpec(p, m, s)))}
+            for p in inv.get("problems", []) for s in inv.get("seeds", []) for m in inv.get("methods", [])]
+    index = _load_json(d / "index.json") or {}
+    return {"experiment": exp, "index": index.get("runs", {}), "pretrainings": index.get("observers", {}),
+            "summary": _load_json(d / "summary.json"), "runs": runs}
+
+
+#: Seconds between two writes of ``index.json`` while runs finish (it is always written at the end).
+INDEX_WRITE_INTERVAL_S = 2.0
+
+
+class RunStore:
+    """An experiment's output folder: ``experiment.json`` (one configuration per folder), the run files
+    and ``index.json`` (per run: status, where and how long it ran, metrics; per observer pretrained here:
+    where and how long).
+
+    The index is a cache and a log: whether a run is finished is always decided from its record file
+    (:meth:`classify`).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder (it exists).
+    config : ExperimentConfig
+    episodes : int
+        ``K``: a run is finished with at least this many episodes.
+    """
+
+    def __init__(self, out: Path, config, episodes: int) -> None:
+        self.out, self.config, self.episodes = Path(out), config, int(episodes)
+        old = _load_json(self.out / "index.json") or {}
+        self.runs: dict[str, dict] = old.get("runs", {})
+        # observer key -> where and how long its pretraining (and check) ran: the task durations a
+        # wall-time projection for more workers needs (benchmarks/bench_experiment.py)
+        self.observers: dict[str, dict] = old.get("observers", {})
+        self._last_write = 0.0
+
+    def claim(self, invocation: dict) -> None:
+        """Write ``experiment.json``: this configuration and ``invocation`` (a rerun may extend the grid,
+        not change the settings).
+
+        Raises
+        ------
+        ExperimentError
+            The folder holds an experiment with other settings.
+        """
+        path = self.out / "experiment.json"
+        old = _load_json(path)
+        new = self.config.to_dict()
+        if old is not None and as_read_back(old.get("config")) != as_read_back(new):
+            diff = sorted(k for k in new if as_read_back(old.get("config", {}).get(k)) != as_read_back(new[k]))
+            raise ExperimentError(f"{self.out} holds an experiment with other settings ({', '.join(diff)}); "
+                                  f"use another --out folder")
+        write_atomic(path, json_text({"format": EXPERIMENT_FORMAT, "config": new, "invocation": invocation}))
+
+    def classify(self, runs: list[RunSpec], problem_of: Callable[[str], Problem], cache_dir: str
+                 ) -> tuple[list[RunSpec], dict[RunSpec, dict], dict[RunSpec, dict | None]]:
+        """Sort ``runs`` by their files (never by the index): ``(todo, metrics, checks)``.
+
+        ``todo``: runs without a file or with fewer than ``K`` episodes (torn or short); ``metrics`` and
+        ``checks``: the metrics and the observer check of each finished run (the metrics from the index
+        when the file is unchanged since, else recomputed from the records).
+
+        Raises
+        ------
+        ExperimentError
+            A run file whose header names another run.
+        """
+        todo: list[RunSpec] = []
+        results: dict[RunSpec, dict] = {}
+        checks: dict[RunSpec, dict | None] = {}
+        for spec in runs:
+            path = run_file(self.out, spec)
+            header, n = _file_state(path)
+            if header is None:
+                todo.append(spec)
+                continue
+            if as_read_back(header.get("experiment")) != as_read_back(_identity(spec, self.config)):
+                raise ExperimentError(f"{path} holds another run ({header.get('experiment')!r}); move it away or use "
+                                      f"another --out")
+            if n < self.episodes:
+                todo.append(spec)
+                continue
+            entry = self.runs.get(spec.run_id, {})
+            checks[spec] = header.get("observer_check") or entry.get("observer_check")
+            if checks[spec] is None and self.config.learned:  # a run written before runs recorded their check
+                from observers.cache import cached_check, check_summary
+
+                found = cached_check(problem_of(spec.problem), spec.seed, quick=self.config.observer == "lstm-quick",
+                                     cache_dir=cache_dir)
+                checks[spec] = check_summary(found) if found else None
+            stamp = self._stamp(spec)
+            if entry.get("stamp") == stamp and entry.get("metrics"):
+                results[spec] = entry["metrics"]
+            else:
+                _, records = read_records(path)
+                results[spec] = run_metrics(records[: self.episodes], problem_of(spec.problem), self.config.prefix_range)
+                self.runs[spec.run_id] = {**entry, "file": spec.relpath(), "status": "finished", "stamp": stamp,
+                                          "metrics": results[spec]}
+            self.runs[spec.run_id]["status"] = "finished"
+            if checks[spec] is not None:
+                self.runs[spec.run_id]["observer_check"] = checks[spec]
+        return todo, results, checks
+
+    def _stamp(self, spec: RunSpec) -> list:
+        """What says a run file is unchanged since its metrics were booked: size, mtime, ``K``."""
+        st = run_file(self.out, spec).stat()
+        return [st.st_size, st.st_mtime_ns, self.episodes]
+
+    def submitted(self, spec: RunSpec) -> None:
+        self.runs.setdefault(spec.run_id, {}).update({"file": spec.relpath(), "status": "submitted"})
+
+    def failed(self, spec: RunSpec, error: str) -> None:
+        self.runs.setdefault(spec.run_id, {}).update({"file": spec.relpath(), "status": "failed", "error": error})
+
+    def finished(self, spec: RunSpec, res: dict) -> None:
+        """Book a run task's result (:func:`~dpp.game.experiment.tasks._run_task`)."""
+        self.runs[spec.run_id] = {"file": spec.relpath(), "status": "finished", "host": res["host"], "pid": res["pid"],
+                                  "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s"),
+                                  "episodes_before": res["episodes_before"],
+                                  "observer_hash": res["observer_hash"], "observer_check": res.get("observer_check"),
+                                  "stamp": self._stamp(spec), "metrics": res["metrics"]}
+
+    def pretrained(self, spec: RunSpec, res: dict) -> None:
+        """Book a pretraining task's result (:func:`~dpp.game.experiment.tasks._pretrain_task`) for the
+        observer of ``spec``'s problem and seed, when it trained (not found in the cache)."""
+        if res["trained"]:
+            self.observers[res["observer_hash"]] = {"problem": spec.problem, "seed": spec.seed, "host": res["host"],
+                                                    "pid": res["pid"], "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s")}
+
+    def write_index(self, force: bool = False) -> None:
+        """Write ``index.json`` (at most every :data:`INDEX_WRITE_INTERVAL_S` seconds unless ``force``)."""
+        if force or time.monotonic() - self._last_write > INDEX_WRITE_INTERVAL_S:
+            write_atomic(self.out / "index.json",
+                         json_text({"format": EXPERIMENT_FORMAT, "runs": self.runs, "observers": self.observers}))
+            self._last_write = time.monotonic()
