@@ -212,7 +212,8 @@ def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_w
     return series, paths
 
 
-def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler=None, quiet: bool = False) -> dict:
+def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler=None, quiet: bool = False,
+              extend: bool = False) -> dict:
     """Run (or resume) the experiments of ``profile`` in ``out`` and draw every figure into ``out/figures``.
 
     Returns
@@ -234,7 +235,7 @@ def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler
     (out / "experiments").mkdir(exist_ok=True)
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    kw = {"workers": workers, "scheduler": scheduler, "cache_dir": out}
+    kw = {"workers": workers, "scheduler": scheduler, "cache_dir": out, "extend": extend}
     suites = {}
     for suite in profile.suites:
         problems = _suite_problems(profile, suite)
@@ -622,7 +623,10 @@ def main(argv=None) -> int:
     o.add_argument("--window", type=int, metavar="W", help="episodes per heatmap window")
     o.add_argument("--learner-settings", metavar="KEY=VALUE:...",
                    help="settings appended to every learned method (smoke runs, e.g. hidden=8:bc_steps=2)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
+    parser.add_argument("--extend", action="store_true",
+                        help="grow the experiment folders of an earlier run of other settings (more seeds, episodes, "
+                             "methods) on purpose; without it such a run is refused, naming the difference")
+    parser.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true", help="no progress bars on stderr")
     args = parser.parse_args(argv)
     profile = PAPER if args.paper else QUICK
     try:
@@ -673,10 +677,13 @@ def main(argv=None) -> int:
         import torch
 
         torch.set_num_threads(1)
-        info = reproduce(profile, out, args.workers, args.scheduler, args.quiet)
+        info = reproduce(profile, out, args.workers, args.scheduler, args.quiet, args.extend)
     except DPPError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        print(f"\n{exc or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
+        return 130
     for c in info["figures"]:
         print(f"{out / 'figures' / c['file']}: {c['figure']}")
     for n in info["notes"]:

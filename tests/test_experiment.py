@@ -146,7 +146,10 @@ def test_rerun_skips_finished_runs_and_more_episodes_extend_them(inline, cache, 
     r = run_experiment(SUITE, METHODS, SEEDS, K, out, config=QUICK, workers=0, cache_dir=cache)
     assert (r.runs, r.runs_skipped) == (0, 4)
     assert {p: p.read_bytes() for p in before} == before
-    r = run_experiment(SUITE, METHODS, SEEDS, K + 2, out, config=QUICK, workers=0, cache_dir=cache)
+    with pytest.raises(ExperimentError, match=f"holds another grid \\({K} episodes per run, not {K + 2}\\).*--extend"):
+        run_experiment(SUITE, METHODS, SEEDS, K + 2, out, config=QUICK, workers=0, cache_dir=cache)
+    assert {p: p.read_bytes() for p in before} == before  # refused: nothing run
+    r = run_experiment(SUITE, METHODS, SEEDS, K + 2, out, config=QUICK, workers=0, cache_dir=cache, extend=True)
     assert (r.runs, r.runs_skipped) == (4, 0)
     assert all(e["episodes_before"] == K for e in r.index.values())
     for p, data in before.items():

@@ -28,7 +28,9 @@ examples:
       --scheduler tcp://10.0.0.1:8786 --json
 
 Each (method, problem, seed) is one run with its own JSON-lines file in OUT/runs/; rerunning the same
-command skips finished runs and resumes torn ones.  OUT/summary.json, summary.csv, runs.csv and
+command skips finished runs and resumes torn ones (Ctrl-C stops cleanly: exit 130).  A folder holds one
+experiment: another observer or settings are refused; another grid (episodes, methods, problems, seeds)
+is refused too, naming the difference, unless --extend grows the folder's grid to the union of both.  OUT/summary.json, summary.csv, runs.csv and
 initial_condition.csv hold the results.  Each (problem, seed) observer is checked against AM's cost-based
 observer (the rational-observer check); a run behind an observer that fails it is run and flagged.
 
@@ -75,6 +77,10 @@ def register(sub) -> None:
                    help="pretrained-observer cache of a learned observer (default: OUT itself, i.e. OUT/observers/, so "
                         "that the folder carries its observers, e.g. to a cluster's shared file system; 'rdpp' uses "
                         "one cache for all its runs instead, $DPP_CACHE_DIR or ~/.cache/dpp)")
+    p.add_argument("--extend", action="store_true",
+                   help="OUT holds an experiment of another grid (episodes, methods, problems, seeds): grow it on "
+                        "purpose to the union of both at the larger episode count, run all of it and summarise all "
+                        "of it (without --extend such a run is refused, naming the difference)")
     add_quiet_arg(p, "no progress bar or progress lines on stderr")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object: runs, runs_skipped, runs_failed, executor, summary, out, wall_s")
@@ -109,7 +115,7 @@ def _cmd_experiment(args) -> int:
     cache_dir = cache_folder(args.cache_dir) if args.cache_dir is not None else None
     result = run_experiment(args.suite, methods, seeds, args.episodes, out, problems=problems, config=config,
                             workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,
-                            log=None if args.quiet else _log)
+                            log=None if args.quiet else _log, extend=args.extend, progress=not args.quiet)
     if args.json:
         print_json(result.to_dict())
         if result.summary.get("observer_checks", {}).get("failed"):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import socket
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
@@ -51,14 +52,25 @@ class _Inline(_Executor):
         return futures_wait(futures, return_when=FIRST_COMPLETED)
 
 
+def _ignore_interrupts() -> None:
+    """A pool worker's initializer: Ctrl-C is the runner's to handle (it stops the workers), so that
+    the workers of a stopped run print no tracebacks of their own."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class _LocalPool(_Executor):
-    """A pool of worker processes on this machine (forkserver or spawn, never fork)."""
+    """A pool of worker processes on this machine (forkserver or spawn, never fork).
+
+    Workers ignore Ctrl-C; when the runner stops (Ctrl-C or an error) it cancels the queued tasks and
+    terminates the workers: their records are fsync-ed line by line, so a run stopped mid-episode resumes
+    from its last complete line.
+    """
 
     def __init__(self, workers: int) -> None:
         self.runner_pid = os.getpid()  # workers stop when this process is gone
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-        self.pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx)
+        self.pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx, initializer=_ignore_interrupts)
         self.description = f"local process pool ({int(workers)} worker{'s' if workers != 1 else ''}, {ctx.get_start_method()})"
 
     def submit(self, fn, *args) -> Future:
@@ -68,7 +80,16 @@ class _LocalPool(_Executor):
         return futures_wait(futures, return_when=FIRST_COMPLETED)
 
     def close(self, cancel: bool = False) -> None:
-        self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        if not cancel:
+            self.pool.shutdown(wait=True)
+            return
+        processes = list(getattr(self.pool, "_processes", {}).values())  # before shutdown forgets them
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+        for p in processes:
+            p.join(timeout=5)
 
 
 class _Dask(_Executor):

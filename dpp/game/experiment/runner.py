@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -14,6 +15,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from dpp.builtin_problems import builtin_problem
+from dpp.errors import Interrupted
 from dpp.fileio import json_text, to_plain, write_atomic
 from dpp.problem import Problem
 from dpp.suites import suite_problems
@@ -125,6 +127,8 @@ def run_experiment(
     log: Callable[[str], None] | None = None,
     confidence: float = 0.95,
     n_resamples: int = DEFAULT_RESAMPLES,
+    extend: bool = False,
+    progress: bool = False,
 ) -> ExperimentResult:
     """Run (or resume) an experiment and write its summary (module docstring).
 
@@ -155,6 +159,13 @@ def run_experiment(
         ``log(str)`` for one line per finished task.
     confidence, n_resamples
         Of the bootstrap intervals in the summary.
+    extend : bool
+        ``out_dir`` holds an experiment of another grid (episodes, methods, problems, seeds): grow it to
+        the union of both (at the larger episode count) and run all of it, instead of refusing
+        (:meth:`RunStore.claim`).  The summary always covers the folder's whole grid.
+    progress : bool
+        A tqdm bar on stderr over the tasks (observer pretrainings and runs), with a first line saying
+        what is about to run; ``log`` lines are written above it.
 
     Returns
     -------
@@ -163,7 +174,8 @@ def run_experiment(
     Raises
     ------
     UnknownSuiteError, UnknownMethodError, ExperimentError
-        Bad grid or settings, or ``out_dir`` holds runs of another configuration (nothing is run).
+        Bad grid or settings, or ``out_dir`` holds runs of another configuration or (without
+        ``extend``) another grid: nothing is run, and the message names the difference.
     """
     t_start = time.perf_counter()
     config = config or ExperimentConfig()
@@ -178,17 +190,26 @@ def run_experiment(
     _make_folder(out)
     cache = str(Path(cache_dir) if cache_dir is not None else out)
     store = RunStore(out, config, episodes)
-    store.claim({"suite": suite, "problems": names, "methods": methods, "seeds": seeds, "episodes": episodes})
+    grid = store.claim({"suite": suite, "problems": names, "methods": methods, "seeds": seeds, "episodes": episodes},
+                       extend=extend)
+    if (grid["problems"], grid["methods"], grid["seeds"], grid["episodes"]) != (names, methods, seeds, episodes):
+        episodes = int(grid["episodes"])  # extended on purpose: the folder's whole grid, one summary
+        names, methods, seeds, runs = plan_runs(suite, grid["methods"], grid["seeds"], grid["problems"])
     problem_of = functools.lru_cache(maxsize=None)(builtin_problem)
     todo, results, checks = store.classify(runs, problem_of, cache)
     skipped = len(runs) - len(todo)
 
     grid = _Grid(store, config, cache, {m: agent_factory(m, config.deam_warmup) for m in methods}, results, checks,
-                 len(todo), log or (lambda _msg: None))
+                 len(todo), log)
     try:
         with make_executor(workers, scheduler) as executor:
-            drain(executor, grid.submit_all(executor, todo, problem_of), grid.on_result, grid.on_failure)
+            pending = grid.submit_all(executor, todo, problem_of)
+            grid.start_progress(progress, len(runs), executor.description)
+            drain(executor, pending, grid.on_result, grid.on_failure)
+    except KeyboardInterrupt:
+        raise Interrupted(skipped + grid.done, len(runs), "runs", str(out)) from None
     finally:
+        grid.close_progress()
         store.write_index(force=True)
 
     summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
@@ -216,13 +237,41 @@ class _Grid:
     that observer's runs) and books each outcome in the store, the results and the log."""
 
     def __init__(self, store: RunStore, config: ExperimentConfig, cache: str, factories: dict, results: dict,
-                 checks: dict, total: int, say: Callable[[str], None]) -> None:
+                 checks: dict, total: int, say: Callable[[str], None] | None) -> None:
         self.store, self.config, self.cache, self.factories = store, config, cache, factories
-        self.results, self.checks, self.total, self.say = results, checks, total, say
+        self.results, self.checks, self.total = results, checks, total
+        self._log = say
+        self.say = say or (lambda _msg: None)
         self.done = 0
         self.failed: list[dict] = []
         self.executor = None
         self.pending: dict = {}  # future -> ("pretrain", [specs]) | ("run", spec)
+        self.bar = None
+
+    def start_progress(self, progress: bool, n_runs: int, where: str) -> None:
+        """Say what is about to run, and open a bar over the tasks (``progress``); from here on the
+        log's lines are written above the bar."""
+        n_pre = sum(1 for kind, _ in self.pending.values() if kind == "pretrain")
+        if progress:
+            first = (f"; {n_pre} observer(s) to pretrain and check first "
+                     f"({'seconds' if self.config.observer == 'lstm-quick' else 'about a minute'} each)" if n_pre else "")
+            print(f"{self.total} of {n_runs} run(s) to do ({n_runs - self.total} finished before){first}; {where}",
+                  file=sys.stderr, flush=True)
+            if n_pre + self.total:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=n_pre + self.total, desc="experiment", unit="task", file=sys.stderr)
+                if self._log is not None:  # the log's lines above the bar, not through it
+                    self.say = lambda msg: self.bar.write(msg, file=sys.stderr)
+
+    def _tick(self) -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def close_progress(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
     def submit_all(self, executor, todo: list[RunSpec], problem_of: Callable[[str], Problem]) -> dict:
         """Submit the first tasks; returns the pending map that :func:`drain` waits on (and runs join)."""
@@ -260,6 +309,9 @@ class _Grid:
             self.failed.append({"run": spec.run_id, "error": msg})
             self.store.failed(spec, msg)
             self.say(f"FAILED {spec.problem} {spec.method} seed {spec.seed}: {msg}")
+            self._tick()
+        if kind == "pretrain":
+            self._tick()
 
     def on_result(self, label: tuple, res: dict) -> None:
         kind, what = label
@@ -271,6 +323,7 @@ class _Grid:
                      f"{_check_line(res['observer_check'])}")
             for spec in what:
                 self._submit_run(spec)
+            self._tick()
             return
         spec = what
         self.results[spec] = res["metrics"]
@@ -282,4 +335,5 @@ class _Grid:
         flag = "" if not check or check.get("passed") else " [observer FAILED its check]"
         self.say(f"[{self.done + len(self.failed)}/{self.total}] {spec.problem} {spec.method} seed {spec.seed}: "
                  f"{self.store.episodes} episodes{resumed} in {res['wall_s']:.1f} s on {res['host']}:{res['pid']}{flag}")
+        self._tick()
         self.store.write_index()

@@ -62,7 +62,12 @@ class _RunLock:
 
     Two processes never append to one run file (e.g. a rerun started while an orphaned worker of a
     killed runner still finishes its run).  The operating system drops the lock when its holder dies, so
-    a crash leaves no stale lock; where ``fcntl`` is missing the lock is a no-op.
+    a crash leaves no stale lock (only, then, the empty-ish file, which the next run of that file takes
+    over and removes); where ``fcntl`` is missing the lock is a no-op.
+
+    The holder removes the lock file before it lets go, so a finished run leaves none behind.  A waiting
+    process may then hold a lock on the removed file: after locking, it checks that the path still names
+    the file it locked, and starts over when it does not.
     """
 
     def __init__(self, path: Path) -> None:
@@ -74,21 +79,30 @@ class _RunLock:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX
             return self
-        self.fh = open(self.path, "a+")
         deadline = time.monotonic() + LOCK_WAIT_S
         while True:
+            fh = open(self.path, "a+")
             try:
-                fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-                break
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 if time.monotonic() >= deadline:
-                    self.fh.seek(0)
-                    holder = self.fh.read().strip() or "another process"
-                    self.fh.close()
+                    fh.seek(0)
+                    holder = fh.read().strip() or "another process"
+                    fh.close()
                     raise ExperimentError(
                         f"{self.path.with_suffix('')} is being written by {holder}; wait for it or stop it"
                     ) from None
+                fh.close()
                 time.sleep(0.05)
+                continue
+            try:
+                same = os.fstat(fh.fileno()).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            fh.close()  # locked a file its holder had just removed: lock the one the path names now
+        self.fh = fh
         self.fh.seek(0)
         self.fh.truncate()
         self.fh.write(f"{socket.gethostname()}:{os.getpid()}\n")
@@ -97,7 +111,11 @@ class _RunLock:
 
     def __exit__(self, *exc) -> None:
         if self.fh is not None:
-            self.fh.close()  # releases the lock; the file stays (removing it would race a waiting locker)
+            try:
+                os.unlink(self.path)  # still locked: a waiter that got the old file sees it is gone
+            except FileNotFoundError:  # pragma: no cover - removed by hand
+                pass
+            self.fh.close()  # releases the lock
 
 
 def _load_json(path: Path) -> dict | None:
@@ -131,6 +149,37 @@ def read_experiment(out_dir: str | os.PathLike) -> dict:
             "summary": _load_json(d / "summary.json"), "runs": runs}
 
 
+def _listing(values: list) -> str:
+    return ", ".join(map(str, values)) or "none"
+
+
+def grid_differences(before: dict, now: dict) -> list[str]:
+    """What differs between two grids (``invocation`` dicts of ``experiment.json``), in words."""
+    out = []
+    if int(before.get("episodes", 0)) != int(now["episodes"]):
+        out.append(f"{before.get('episodes')} episodes per run, not {now['episodes']}")
+    for key in ("methods", "problems", "seeds"):
+        old, new = list(before.get(key, [])), list(now[key])
+        if set(old) != set(new):
+            extra, missing = [v for v in new if v not in old], [v for v in old if v not in new]
+            words = f"{key} {_listing(old)}"
+            if extra:
+                words += f"; this run adds {_listing(extra)}"
+            if missing:
+                words += f"; this run leaves out {_listing(missing)}"
+            out.append(words)
+    return out
+
+
+def union_grid(before: dict, now: dict) -> dict:
+    """The grid that holds both: methods in the folder's order then the new ones, problems in the suite's
+    order (``now``'s, then any others of the folder), seeds sorted, the larger episode count."""
+    problems = list(now["problems"]) + [p for p in before.get("problems", []) if p not in now["problems"]]
+    return {**now, "methods": list(before.get("methods", [])) + [m for m in now["methods"] if m not in before.get("methods", [])],
+            "problems": problems, "seeds": sorted(set(before.get("seeds", [])) | set(now["seeds"])),
+            "episodes": max(int(before.get("episodes", 0)), int(now["episodes"]))}
+
+
 #: Seconds between two writes of ``index.json`` while runs finish (it is always written at the end).
 INDEX_WRITE_INTERVAL_S = 2.0
 
@@ -161,23 +210,48 @@ class RunStore:
         self.observers: dict[str, dict] = old.get("observers", {})
         self._last_write = 0.0
 
-    def claim(self, invocation: dict) -> None:
-        """Write ``experiment.json``: this configuration and ``invocation`` (a rerun may extend the grid,
-        not change the settings).
+    def claim(self, invocation: dict, extend: bool = False) -> dict:
+        """Write ``experiment.json``: this configuration and the grid (``invocation``: suite, problems,
+        methods, seeds, episodes), and return the grid the folder now holds.
+
+        A folder holds one experiment: the same configuration and the same grid.  A rerun of the same
+        grid resumes it.  Another grid (more episodes, other methods, problems or seeds) is refused,
+        naming the difference, unless ``extend``: then the folder's grid grows to the union of methods,
+        problems and seeds at the larger episode count, every run of it is run (or found finished), and
+        the summary covers all of it.  Another configuration (observer, prefix range, ...) or suite is
+        always refused.
 
         Raises
         ------
         ExperimentError
-            The folder holds an experiment with other settings.
+            Another configuration or suite, or another grid without ``extend``.
         """
         path = self.out / "experiment.json"
         old = _load_json(path)
         new = self.config.to_dict()
         if old is not None and as_read_back(old.get("config")) != as_read_back(new):
-            diff = sorted(k for k in new if as_read_back(old.get("config", {}).get(k)) != as_read_back(new[k]))
-            raise ExperimentError(f"{self.out} holds an experiment with other settings ({', '.join(diff)}); "
+            was = old.get("config", {})
+            diff = [f"{k} {as_read_back(was.get(k))!r} -> {as_read_back(new[k])!r}" for k in new
+                    if as_read_back(was.get(k)) != as_read_back(new[k])]
+            raise ExperimentError(f"{self.out} holds an experiment with other settings ({'; '.join(diff)}); "
                                   f"use another --out folder")
-        write_atomic(path, json_text({"format": EXPERIMENT_FORMAT, "config": new, "invocation": invocation}))
+        grid = dict(invocation)
+        before = (old or {}).get("invocation")
+        if before:
+            if before.get("suite") != grid["suite"]:
+                raise ExperimentError(f"{self.out} holds an experiment of suite {before.get('suite')!r}, not "
+                                      f"{grid['suite']!r}; use another --out folder")
+            diff = grid_differences(before, grid)
+            if diff and not extend:
+                raise ExperimentError(
+                    f"{self.out} holds another grid ({'; '.join(diff)}); use another --out folder, or --extend "
+                    f"(extend=True) to grow the folder's grid on purpose: the union of methods, problems and seeds "
+                    f"at the larger episode count, all run, one summary")
+            if diff:
+                grid = union_grid(before, grid)
+        write_atomic(path, json_text({"format": EXPERIMENT_FORMAT, "config": new, "invocation": grid}))
+        self.episodes = int(grid["episodes"])
+        return grid
 
     def classify(self, runs: list[RunSpec], problem_of: Callable[[str], Problem], cache_dir: str
                  ) -> tuple[list[RunSpec], dict[RunSpec, dict], dict[RunSpec, dict | None]]:
