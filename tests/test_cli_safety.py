@@ -246,3 +246,13 @@ def test_ctrl_c_in_rdpp_stops_cleanly_and_a_rerun_resumes(tmp_path):
     cp = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert cp.returncode == 0 and f"{kept} of {kept + 2} episodes recovered" in cp.stderr
     assert len(read_records(out)[1]) == kept + 2
+
+
+def test_the_anticipating_agents_preparation_is_not_silent(tmp_path, capsys):
+    rc = main(_RDPP + ["--method", "anticipate-h0", "--surrogate", "quick", "--observer", "am",
+                       "--out", str(tmp_path / "a.jsonl")])
+    err = capsys.readouterr().err
+    assert rc == 0 and "anticipating agent: its own observer model" in err and "done in" in err
+    assert main(_RDPP + ["--method", "anticipate-h0", "--surrogate", "quick", "--observer", "am", "--quiet",
+                         "--out", str(tmp_path / "b.jsonl")]) == 0
+    assert capsys.readouterr().err == ""

@@ -17,7 +17,7 @@ from typing import Callable
 
 from dpp.problem import Problem
 
-from .common import CLIError
+from .common import CLIError, elapsed_bar
 
 __all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "OPTIONS", "add_args", "agent_from_args"]
 
@@ -62,7 +62,12 @@ def agent_from_args(args: argparse.Namespace, problem: Problem):
 
     horizon = args.horizon if args.horizon is not None else ANTICIPATE_METHODS[args.method][0]
     dynamics = args.dynamics if args.dynamics is not None else ANTICIPATE_METHODS[args.method][1]
-    return make_anticipating_agent(problem, args.seed, horizon, args.budget, args.future, args.candidates, args.pool,
-                                   dynamics, quick=args.surrogate == "quick", cache_dir=args.cache_dir,
-                                   use_cache=not args.no_cache)
+    agent = make_anticipating_agent(problem, args.seed, horizon, args.budget, args.future, args.candidates, args.pool,
+                                    dynamics, quick=args.surrogate == "quick", cache_dir=args.cache_dir,
+                                    use_cache=not args.no_cache, prepare=False)
+    # its own observer model is pretrained here the first time (about 25 s; cached after): not in silence
+    with elapsed_bar("anticipating agent: its own observer model (cached after the first run) and route library",
+                     enabled=not getattr(args, "quiet", False)):
+        agent.prepare(problem)
+    return agent
 

@@ -45,6 +45,7 @@ __all__ = [
     "refuse_inapplicable",
     "text_table",
     "table_width",
+    "elapsed_bar",
 ]
 
 
@@ -289,6 +290,44 @@ def refuse_inapplicable(given: dict[str, bool], applies: dict[str, tuple[bool, s
                  f"({'an option' if len(opts) == 1 else 'options'} of {to})" for to, opts in by_target.items()]
         n = sum(len(v) for v in by_target.values())
         raise CLIError("; ".join(parts) + f"; drop {'it' if n == 1 else 'them'}")
+
+
+class elapsed_bar:
+    """A line on stderr that counts the seconds of work whose length is unknown in advance (``with
+    elapsed_bar("preparing ..."):``), so that it is not silent; it ends with the seconds it took.
+    Nothing is printed when ``enabled`` is false."""
+
+    def __init__(self, desc: str, enabled: bool = True) -> None:
+        self.desc, self.enabled = desc, enabled
+        self.bar = self._thread = None
+
+    def __enter__(self) -> "elapsed_bar":
+        if not self.enabled:
+            return self
+        import threading
+
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=None, desc=self.desc, bar_format="{desc}: {elapsed}", file=sys.stderr, leave=False)
+        self._stop = threading.Event()
+
+        def tick() -> None:
+            while not self._stop.wait(0.5):
+                self.bar.refresh()
+
+        self._thread = threading.Thread(target=tick, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, exc_type, *_exc) -> None:
+        if self.bar is None:
+            return
+        self._stop.set()
+        self._thread.join()
+        seconds = self.bar.format_dict["elapsed"]
+        self.bar.close()
+        if exc_type is None:
+            print(f"{self.desc}: done in {seconds:.1f} s", file=sys.stderr, flush=True)
 
 
 # -- text tables: dpp.text (the game layer prints them too) -------------------------------------
