@@ -173,42 +173,33 @@ def _suite_problems(profile: Profile, suite: str) -> list[str]:
 
 def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_window: int | None = None,
                spreads: dict | None = None):
-    """``({method: {(problem, seed): RunSeries}}, {method: {seed: [trajectories]}} of one problem)``.
+    """``({method: {(problem, seed): RunSeries}}, {method: {seed: [trajectories]}} of one problem)``
+    (:func:`dpp.game.redraw.experiment_runs`, the one reader of a folder's runs for figures).
 
     With ``spread_window`` W and a dict ``spreads``, also fills ``spreads[method][(problem, seed)]`` with
     the run's path spread (:func:`dpp.metrics.path_spread`, normalised map units) over its first and its
     last W episodes and the share of distinct paths among all its episodes.
     """
-    from dpp.game.experiment import read_experiment
-    from dpp.game.figures import RunSeries
-    from dpp.game.protocol import read_records
-    from dpp.metrics import path_spread
     from dpp.builtin_problems import builtin_problem
+    from dpp.game.redraw import experiment_runs
+    from dpp.metrics import path_spread
 
-    series: dict[str, dict] = {}
-    paths: dict[str, dict] = {}
     shapes: dict[str, tuple[int, int]] = {}
-    for run in read_experiment(exp_dir)["runs"]:
-        p = Path(run["path"])
-        if not p.is_file():
-            continue
-        _, recs = read_records(p)
-        recs = recs[:episodes]
-        if len(recs) < episodes:
-            continue  # not finished (a failed run): left out of the figures
-        series.setdefault(run["method"], {})[(run["problem"], run["seed"])] = RunSeries.from_records(recs)
+
+    def spread(run: dict, recs: list) -> None:
         w = min(spread_window or 0, episodes // 2)
-        if spreads is not None and w >= 2:  # a spread needs two paths per window
-            if run["problem"] not in shapes:
-                grid = builtin_problem(run["problem"]).grid
-                shapes[run["problem"]] = (grid.width, grid.height)
-            trajs = [r.trajectory for r in recs]
-            distinct = len({tuple(map(tuple, t.cells.tolist())) for t in trajs}) / len(trajs)
-            spreads.setdefault(run["method"], {})[(run["problem"], run["seed"])] = (
-                path_spread(trajs[:w], shape=shapes[run["problem"]]),
-                path_spread(trajs[-w:], shape=shapes[run["problem"]]), distinct)
-        if run["problem"] == keep_paths_of:
-            paths.setdefault(run["method"], {})[run["seed"]] = [r.trajectory for r in recs]
+        if spreads is None or w < 2:  # a spread needs two paths per window
+            return
+        if run["problem"] not in shapes:
+            grid = builtin_problem(run["problem"]).grid
+            shapes[run["problem"]] = (grid.width, grid.height)
+        trajs = [r.trajectory for r in recs]
+        distinct = len({tuple(map(tuple, t.cells.tolist())) for t in trajs}) / len(trajs)
+        spreads.setdefault(run["method"], {})[(run["problem"], run["seed"])] = (
+            path_spread(trajs[:w], shape=shapes[run["problem"]]), path_spread(trajs[-w:], shape=shapes[run["problem"]]),
+            distinct)
+
+    series, paths, _ = experiment_runs(exp_dir, episodes, keep_paths_of, on_run=spread)
     return series, paths
 
 

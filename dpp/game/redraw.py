@@ -1,0 +1,222 @@
+"""The figures of finished runs, drawn again from their records: an experiment folder, or one or more
+RDPP record files (``python -m dpp figures``).
+
+* :func:`experiment_runs` reads an experiment folder's finished runs (``{method: {(problem, seed):
+  RunSeries}}`` and, for one problem, every path), the one reader of a folder's records for figures
+  (``examples/reproduce.py`` uses it too);
+* :func:`run_file_runs` reads record files, grouped by the agent their header names;
+* :func:`draw_experiment` and :func:`draw_run_files` draw Figure 5 (a)-(d) (:func:`dpp.game.figures.plot_figure5`)
+  and the state-visit heatmaps of one problem's first and last window of episodes (and, for an
+  experiment with both the naive adapter and DeMP, the t-SNE of their paths), and return one caption
+  per figure: what it shows, what its bands are (:func:`dpp.game.figures.spread_words`) and the data.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+from dpp.builtin_problems import builtin_problem
+from dpp.errors import DPPError
+
+from . import figures as F
+from .protocol import EpisodeRecord, read_records
+
+__all__ = ["experiment_runs", "run_file_runs", "draw_experiment", "draw_run_files", "heatmap_window"]
+
+
+def heatmap_window(episodes: int, window: int | None = None) -> int:
+    """Episodes per heatmap window: ``window`` (default 50) but at most half the run (at least 1)."""
+    w = 50 if window is None else int(window)
+    if w < 1:
+        raise DPPError(f"the heatmap window must be at least 1 episode, got {w}")
+    return max(1, min(w, episodes // 2 if episodes > 1 else 1))
+
+
+def experiment_runs(exp_dir: str | os.PathLike, episodes: int | None = None, keep_paths_of: str | None = None,
+                    on_run: Callable[[dict, list[EpisodeRecord]], None] | None = None):
+    """The finished runs of an experiment folder.
+
+    Parameters
+    ----------
+    exp_dir : path
+        A folder written by :func:`dpp.game.experiment.run_experiment`.
+    episodes : int, optional
+        ``K``: a run counts when its file holds at least ``K`` episodes (its first ``K`` are used);
+        default the folder's own (``experiment.json``).
+    keep_paths_of : str, optional
+        A problem whose paths to keep, per method and seed (for heatmaps and the t-SNE).
+    on_run : callable, optional
+        ``on_run(run, records)`` for every finished run (``run``: problem, method, seed, path).
+
+    Returns
+    -------
+    (series, paths, left_out)
+        ``{method: {(problem, seed): RunSeries}}``, ``{method: {seed: [Trajectory]}}`` of
+        ``keep_paths_of``, and the run ids left out as unfinished.
+    """
+    from .experiment import read_experiment
+
+    exp = read_experiment(exp_dir)
+    k = int(episodes if episodes is not None else exp["experiment"].get("invocation", {}).get("episodes", 0))
+    series: dict[str, dict] = {}
+    paths: dict[str, dict] = {}
+    left_out: list[str] = []
+    for run in exp["runs"]:
+        p = Path(run["path"])
+        recs = read_records(p)[1][:k] if p.is_file() else []
+        if not recs or len(recs) < k:
+            left_out.append(f"{run['problem']}|{run['method']}|{run['seed']}")
+            continue  # not finished (a failed or interrupted run): left out of the figures
+        series.setdefault(run["method"], {})[(run["problem"], run["seed"])] = F.RunSeries.from_records(recs)
+        if on_run is not None:
+            on_run(run, recs)
+        if run["problem"] == keep_paths_of:
+            paths.setdefault(run["method"], {})[run["seed"]] = [r.trajectory for r in recs]
+    return series, paths, left_out
+
+
+def run_file_runs(files: Iterable[str | os.PathLike]) -> tuple[dict[str, dict[tuple, list[EpisodeRecord]]], dict]:
+    """Record files grouped by the agent their header names: ``({agent: {(problem, seed, file): records}},
+    {"problems": [...], "observers": [...], "episodes": [...]})``.
+
+    Raises
+    ------
+    DPPError
+        A file that is missing, holds no RDPP header, or no episode.
+    """
+    runs: dict[str, dict] = {}
+    problems, observers, lengths = [], [], []
+    for f in files:
+        p = Path(f)
+        if not p.is_file():
+            raise DPPError(f"{p}: no such record file")
+        header, recs = read_records(p)
+        if not header or header.get("type") != "header":
+            raise DPPError(f"{p} is not an RDPP record file (no header line)")
+        if not recs:
+            raise DPPError(f"{p} holds no finished episode")
+        agent = str(header.get("agent", p.stem))
+        problem = str(header.get("problem", {}).get("name") if isinstance(header.get("problem"), dict)
+                      else header.get("problem", "?"))
+        runs.setdefault(agent, {})[(problem, header.get("seed"), p.name)] = recs
+        problems.append(problem)
+        observers.append(str(header.get("observer", "?")))
+        lengths.append(len(recs))
+    return runs, {"problems": list(dict.fromkeys(problems)), "observers": list(dict.fromkeys(observers)),
+                  "episodes": lengths}
+
+
+_FIG5_WHAT = (
+    "P(G*|ζ) of every episode (moving average over {smooth} episodes; ζ the observed prefix)",
+    "P(G*|ζ) along the last episode's path against the fraction of the path observed (the observer before its "
+    "last update)",
+    "path cost / optimal cost, mean per episode of each run",
+    "steps after the last deceptive point (LDP), mean per episode of each run",
+)
+
+
+def _figure5(series: dict, out: Path, title: str, smooth: int, prefix: str, note: str, data: str, grid_words: str
+             ) -> list[dict]:
+    n = max((len(v) for v in series.values()), default=0)
+    files = F.plot_figure5(series, out, title=title, smooth=smooth, unit="run", prefix=prefix, note=note)
+    return [{"file": f.name, "figure": "Figure 5", "shows": what.format(smooth=smooth),
+             "bands": F.spread_words(n, "run", kind, grid_words), "data": data}
+            for f, what, kind in zip(files, _FIG5_WHAT, ("bands", "bands", "error bars", "error bars"))]
+
+
+def _heatmaps(problem_name: str, paths: dict[str, dict], k: int, window: int, out: Path, note: str) -> dict:
+    problem = builtin_problem(problem_name)
+    a, b = f"episodes 1-{window}", f"episodes {k - window + 1}-{k}"
+    windows = {m: {a: [t for s in sorted(by) for t in by[s][:window]], b: [t for s in sorted(by) for t in by[s][k - window:k]]}
+               for m, by in paths.items()}
+    f = F.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
+                              out / "heatmap_visits.png",
+                              title=f"{problem_name}: cells visited in the first and the last {window} episodes ({note})")
+    return {"file": f.name, "figure": "state-visit heatmaps",
+            "shows": f"per method (columns), the share of the paths of episodes 1-{window} (top) and {k - window + 1}-{k} "
+                     f"(bottom) that visit each cell, over every run on {problem_name}; the window's last path dashed",
+            "bands": "bands: none (a share per cell)", "data": note}
+
+
+def draw_experiment(exp_dir: str | os.PathLike, out_dir: str | os.PathLike, smooth: int = 10,
+                    window: int | None = None) -> tuple[list[dict], list[str]]:
+    """Draw the figures of an experiment folder's finished runs into ``out_dir`` (an existing folder).
+
+    Returns ``(captions, notes)``: one caption per PNG, and notes on what was left out.
+
+    Raises
+    ------
+    DPPError
+        The folder holds no experiment, or no finished run.
+    """
+    from .experiment import read_experiment
+
+    exp = read_experiment(exp_dir)
+    inv = exp["experiment"].get("invocation", {})
+    k, suite = int(inv.get("episodes", 0)), inv.get("suite", "?")
+    problems = list(inv.get("problems", []))
+    observer = exp["experiment"].get("config", {}).get("observer", "?")
+    first = problems[0] if problems else None
+    series, paths, left_out = experiment_runs(exp_dir, k, keep_paths_of=first)
+    if not series:
+        raise DPPError(f"{exp_dir} holds no finished run yet (of {len(exp['runs'])}); rerun its experiment first")
+    series = {m: series[m] for m in inv.get("methods", series) if m in series}
+    out = Path(out_dir)
+    seeds = len(inv.get("seeds", []))
+    data = f"suite {suite}: {', '.join(problems)}; {k} episodes; methods {', '.join(series)}; observer {observer}"
+    captions = _figure5(series, out, suite, smooth, f"{suite}_", f"observer: {observer}", data,
+                        f"{len(problems)} problem(s) × {seeds} seed(s)")
+    notes = [f"{len(left_out)} unfinished run(s) left out: {', '.join(left_out[:5])}" + (" ..." if len(left_out) > 5 else "")
+             ] if left_out else []
+    if paths and k >= 2:
+        w = heatmap_window(k, window)
+        captions.append(_heatmaps(first, paths, k, w, out, f"every seed; observer {observer}"))
+    pair = [m for m in ("naive", "demp") if m in paths and 0 in paths[m]]
+    if len(pair) == 2:
+        grid = builtin_problem(first).grid
+        f = F.plot_tsne({m: paths[m][0] for m in pair}, (grid.width, grid.height), out / "tsne_paths.png", 16, seed=0,
+                        title=f"{first}, seed 0, {k} episodes each")
+        captions.append({"file": f.name, "figure": "t-SNE of path features",
+                         "shows": f"every path of the naive agent and of DeMP on {first}, seed 0, encoded by 16 waypoints "
+                                  f"along its length, one seeded t-SNE; colour = episode",
+                         "bands": "bands: none", "data": f"observer {observer}"})
+    return captions, notes
+
+
+def draw_run_files(files: Sequence[str | os.PathLike], out_dir: str | os.PathLike, smooth: int = 10,
+                   window: int | None = None) -> tuple[list[dict], list[str]]:
+    """Draw the figures of RDPP record files into ``out_dir`` (an existing folder): Figure 5 with one
+    curve per agent (the files of one agent are its runs: seeds, problems), and the heatmaps when every
+    file is on one built-in problem.  Returns ``(captions, notes)``.
+
+    Raises
+    ------
+    DPPError
+        A file that is not a record file or holds no episode.
+    """
+    runs, info = run_file_runs(files)
+    k = min(info["episodes"])
+    notes = []
+    if len(set(info["episodes"])) > 1:
+        notes.append(f"the runs hold {min(info['episodes'])}-{max(info['episodes'])} episodes; panels (c) and (d) "
+                     f"average each run's own, panel (a) runs to the shortest")
+    out = Path(out_dir)
+    title = ", ".join(info["problems"]) if len(info["problems"]) <= 3 else f"{len(info['problems'])} problems"
+    data = (f"{len(files)} record file(s): agents {', '.join(runs)}; problems {', '.join(info['problems'])}; "
+            f"observer {', '.join(info['observers'])}")
+    n = max(len(v) for v in runs.values())
+    captions = _figure5(runs, out, title, smooth, "", f"observer: {', '.join(info['observers'])}", data,
+                        f"{n} record file(s) per agent at most")
+    if len(info["problems"]) == 1 and k >= 2:
+        try:
+            builtin_problem(info["problems"][0])
+        except DPPError:
+            notes.append(f"no heatmaps: {info['problems'][0]!r} is not a built-in problem")
+        else:
+            paths = {m: {i: [r.trajectory for r in recs[:k]] for i, recs in enumerate(by.values())}
+                     for m, by in runs.items()}
+            captions.append(_heatmaps(info["problems"][0], paths, k, heatmap_window(k, window), out,
+                                      f"every file; observer {', '.join(info['observers'])}"))
+    return captions, notes

@@ -1,0 +1,71 @@
+"""``python -m dpp figures``: the figures of an existing experiment folder or of record files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from dpp.cli import main
+from dpp.game import figures as F
+from dpp.game.experiment import ExperimentConfig, RunSpec, run_experiment, run_file
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fig") / "exp"
+    run_experiment("drl-13", ["honest", "am"], 2, 6, out, config=ExperimentConfig(observer="am"), workers=0)
+    return out
+
+
+def test_figures_of_an_experiment_folder(folder, capsys):
+    assert main(["figures", str(folder)]) == 0
+    figs = folder / "figures"
+    names = sorted(p.name for p in figs.glob("*.png"))
+    assert names == sorted([f"drl-13_{n}" for n in F.FIGURE5_FILES] + ["heatmap_visits.png"])
+    assert all((figs / n).read_bytes()[:4] == b"\x89PNG" for n in names)
+    captions = json.loads((figs / "captions.json").read_text())
+    assert [c["file"] for c in captions["figures"]] == [f"drl-13_{n}" for n in F.FIGURE5_FILES] + ["heatmap_visits.png"]
+    assert "every run a thin line" in captions["figures"][0]["bands"]  # 2 runs: each drawn, no t band
+    assert "methods honest, am" in captions["figures"][0]["data"]
+    out = capsys.readouterr().out
+    assert "5 figure(s) in" in out
+
+
+def test_figures_of_record_files_one_curve_per_agent(tmp_path, capsys):
+    files = []
+    for m in ("honest", "am"):
+        files.append(tmp_path / f"{m}.jsonl")
+        assert main(["rdpp", "--problem", "standard-49", "--method", m, "--observer", "am", "--episodes", "4",
+                     "--out", str(files[-1]), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["figures", *map(str, files), "--out", str(tmp_path / "f"), "--json", "--window", "2"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert [c["file"] for c in res["figures"]] == list(F.FIGURE5_FILES) + ["heatmap_visits.png"]
+    assert "agents honest, am" in res["figures"][0]["data"] and "bands: none (one run)" == res["figures"][0]["bands"]
+    assert "episodes 1-2 (top) and 3-4" in res["figures"][-1]["shows"]
+
+
+def test_unfinished_runs_are_left_out_with_a_note(folder, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "exp"
+    shutil.copytree(folder, out)
+    path = run_file(out, RunSpec("drl-13", "am", 1))
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:3]))  # a run cut short
+    assert main(["figures", str(out), "--out", str(tmp_path / "f")]) == 0
+    text = capsys.readouterr().out
+    assert "note: 1 unfinished run(s) left out: drl-13|am|1" in text
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda d: [str(d)], "holds no experiment.json"),
+    (lambda d: [str(d / "nope.jsonl")], "no such folder or record file"),
+    (lambda d: [str((d / "x.jsonl").write_text("{}\n") and d / "x.jsonl")], "not an RDPP record file"),
+    (lambda d: [str(d), str(d)], "not both or several folders"),
+])
+def test_bad_sources_exit_2_with_one_line(tmp_path, capsys, make, message):
+    assert main(["figures", *make(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
