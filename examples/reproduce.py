@@ -275,7 +275,8 @@ def reproduce(profile: Profile, out: Path, workers: int | None = None, scheduler
         try:
             pirates = run_pirate_experiment(profile.pirate_problem, run_methods, profile.pirate_seeds,
                                             profile.pirate_interactions, profile.pirate_trials, out / "pirates",
-                                            config=config, log=stage.log, **kw)
+                                            config=config, log=stage.log,
+                                            **{k: v for k, v in kw.items() if k != "extend"})
         finally:
             stage.close()
         notes += [f"pirates: study {f['run']} failed: {f['error']}" for f in pirates["failed"]]
