@@ -132,13 +132,15 @@ def observer_check(out: Path, observer: str) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    cache = out / "observer-check-cache"
-    t0, c0 = time.perf_counter(), time.process_time()
-    _, key, report = checked_observer(builtin_problem("drl-13"), 0, quick=observer == "lstm-quick", cache_dir=cache)
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="readme-numbers-cache-", dir=out) as cache:  # pretrained here, timed
+        t0, c0 = time.perf_counter(), time.process_time()
+        _, key, report = checked_observer(builtin_problem("drl-13"), 0, quick=observer == "lstm-quick", cache_dir=cache)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"problem": "drl-13", "seed": 0, "observer": observer, "key": key, "passed": bool(report["passed"]),
             "argmax_agreement": float(report["argmax_agreement"]), "checks": report.get("checks", {}),
-            "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
-            "cached": time.perf_counter() - t0 < 1.0}
+            "wall_s": wall, "cpu_s": cpu}
 
 
 def observer_check_md(r: dict) -> str:
@@ -186,10 +188,10 @@ def _table(per: dict, methods: list[str], episodes: int) -> dict:
         seeds = sorted(by_seed)
         row = {"seeds": seeds}
         for w in WINDOWS:
-            vals = [by_seed[s].get(f"p_true_{w}") for s in seeds]
+            vals = [by_seed[s]["p_true"].get(w) for s in seeds]
             if all(v is not None for v in vals) and vals:
                 row[w] = [float(v) for v in vals]
-        row["all"] = [float(by_seed[s]["p_true_all"]) for s in seeds]
+        row["all"] = [float(by_seed[s]["p_true"]["all"]) for s in seeds]
         row["cost_ratio"] = [float(by_seed[s]["cost_ratio"]) for s in seeds]
         row["steps_after_ldp"] = [float(by_seed[s]["steps_after_ldp"]) for s in seeds]
         rows[m] = row
@@ -288,9 +290,9 @@ def rehearsal0(out: Path, episodes: int, observer: str, workers, quiet: bool) ->
     rows = {}
     for m in methods:
         p = np.array([r.p_true for r in _records(exp, m)[0]])
-        above = np.flatnonzero(p < 0.99)
-        rows[m] = {"last50": float(p[-50:].mean()), "stays_above_0.99_from": int(above[-1] + 2) if above.size else 1,
-                   "episodes": int(p.size)}
+        below = np.flatnonzero(p < 0.99)
+        stays = None if p[-1] < 0.99 else (int(below[-1] + 2) if below.size else 1)  # 1-based episode
+        rows[m] = {"last50": float(p[-50:].mean()), "stays_above_0.99_from": stays, "episodes": int(p.size)}
     return {"settings": {"methods": methods, "seeds": 1, "episodes": episodes, "observer": observer}, "rows": rows}
 
 
@@ -298,8 +300,10 @@ def rehearsal0_md(r: dict) -> str:
     rows = r["rows"]
     last = [v["last50"] for v in rows.values()]
     frm = [v["stays_above_0.99_from"] for v in rows.values()]
-    return (f"With the paper's literal update (`--rehearsal 0`) the observer learns the constant answer G\\* within "
-            f"{min(frm)}–{max(frm)}\nepisodes for every static agent ({', '.join(rows)}; seed 0, "
+    when = (f"within {min(frm)}–{max(frm)}\nepisodes" if None not in frm else
+            f"(P(G\\*|ζ) ≥ 0.99 for good from episode {', '.join(str(f) if f else 'never' for f in frm)})")
+    return (f"With the paper's literal update (`--rehearsal 0`) the observer learns the constant answer G\\* {when} "
+            f"for every static agent ({', '.join(rows)}; seed 0, "
             f"{r['settings']['episodes']} episodes; P(G\\*|ζ) = {min(last):.3f}–{max(last):.3f} over the last 50 "
             f"episodes). None of the static\nbaselines keeps deceiving a learning observer.")
 
@@ -336,9 +340,9 @@ def paper_grid_md(r: dict) -> str:
 
 
 # -- the README -------------------------------------------------------------------------------------
-def update_readme(blocks: dict[str, str], stamp: str) -> list[str]:
-    """Replace the README's ``<!-- numbers:NAME -->`` ... ``<!-- /numbers:NAME -->`` blocks; returns the names done."""
-    path = ROOT / "README.md"
+def update_readme(blocks: dict[str, str], stamp: str, path: Path = ROOT / "README.md") -> list[str]:
+    """Replace the ``<!-- numbers:NAME -->`` ... ``<!-- /numbers:NAME -->`` blocks of ``path`` (the README)
+    by ``blocks[NAME]`` and the ``stamp`` line; returns the names done."""
     text = path.read_text(encoding="utf-8")
     done = []
     for name, body in blocks.items():
