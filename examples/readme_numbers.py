@@ -320,12 +320,14 @@ def paper_grid() -> dict:
         out[suite] = {"problems": len(s["problems"]), "seeds": len(s["seeds"]), "rows": rows,
                       "initial_condition": {"holds_on": ic["holds_on"], "problems": ic["problems"],
                                             "am_minus_honest": ic["am_minus_honest"]}}
-    return out
+    made = subprocess.run(["git", "log", "-1", "--format=%h", "--", "results/paper/experiments"], cwd=ROOT,
+                          capture_output=True, text=True).stdout.strip()
+    return {"suites": out, "runs_committed_in": made or None}
 
 
 def paper_grid_md(r: dict) -> str:
     lines = []
-    for suite, g in r.items():
+    for suite, g in r["suites"].items():
         lines += [f"`{suite}` ({g['problems']} problems × {g['seeds']} seeds; mean over the runs):", "",
                   "| agent | P(G\\*\\|ζ) 1–50 | 151–200 | 351–400 | length-matched 1–50 | cost ratio | steps after LDP |",
                   "|---|---|---|---|---|---|---|"]
@@ -336,6 +338,9 @@ def paper_grid_md(r: dict) -> str:
         d = ic["am_minus_honest"]
         lines += ["", f"Initial condition: AM below honest at episode 0 on {ic['holds_on']} of {ic['problems']} problems "
                       f"(AM − honest {d['mean']:.3f} [{d['ci_lo']:.3f}, {d['ci_hi']:.3f}]).", ""]
+    lines.append(f"(Re-derived from the summaries in `results/paper/experiments/`, whose runs were committed in "
+                 f"{r['runs_committed_in'] or '?'}; rerunning them is `python examples/reproduce.py --paper --seeds 5`, "
+                 f"12.8 h of CPU.)")
     return "\n".join(lines).rstrip()
 
 
