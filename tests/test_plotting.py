@@ -85,3 +85,29 @@ def test_repeated_figures_use_a_student_t_interval_of_the_mean():
     ex = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ex)
     assert ex.figures is mod and not hasattr(ex, "_ci_half_width")
+
+
+def test_paths_sharing_cells_are_drawn_side_by_side_on_a_map_with_coordinates(problem):
+    """Routes that agree near the start used to hide each other (honest and DEAM under AM): each path is
+    drawn shifted by its own fraction of a cell, and the map carries cell coordinates."""
+    import matplotlib.pyplot as plt
+
+    from dpp.plotting import MAX_PATH_OFFSET, path_offsets
+
+    shared = _walk((0, 1), (1, 1), (2, 1), (3, 1), (4, 1))
+    other = _walk((0, 1), (1, 1), (2, 1), (3, 0), (4, 1))
+    third = _walk((0, 1), (1, 0), (2, 0), (3, 0), (4, 1))
+    fig = paths_figure(problem.grid, problem.goals, 0, problem.start, {"honest": shared, "deam": other, "am": third},
+                       {"honest": np.ones(5), "deam": np.ones(5), "am": np.ones(5)})
+    try:
+        lines = fig.axes[0].get_lines()
+        starts = {tuple(np.round(np.c_[ln.get_xdata(), ln.get_ydata()][0], 6)) for ln in lines}
+        assert len(lines) == 3 and len(starts) == 3  # the same first cell, three visible lines
+        for ln, walk, shift in zip(lines, (shared, other, third), path_offsets(3)):
+            drawn = np.c_[ln.get_xdata(), ln.get_ydata()]
+            assert np.allclose(drawn - walk.cells, np.array([shift, -shift]) / np.sqrt(2))
+        assert abs(path_offsets(3)).max() == MAX_PATH_OFFSET and path_offsets(1).tolist() == [0.0]
+        ax = fig.axes[0]
+        assert len(ax.get_xticks()) > 1 and ax.get_xlabel() == "x (column)" and ax.get_ylabel() == "y (row)"
+    finally:
+        plt.close(fig)

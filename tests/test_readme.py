@@ -145,3 +145,26 @@ def test_benchmark_commands_of_the_benchmarks_readme_exist():
             words = shlex.split(c.split("#")[0].replace("\\", ""))
             if len(words) >= 2 and words[0] == "python":
                 assert (ROOT / words[1]).is_file(), c
+
+
+def test_the_readme_commands_write_under_out_or_to_a_named_shared_folder():
+    """'Examples write under out/': no command of the README writes into the current folder."""
+    for c in _commands():
+        words = shlex.split(c)
+        for flag in ("--out", "--plot", "--out-dir"):
+            if flag in words:
+                target = words[words.index(flag) + 1]
+                assert target.startswith(("out/", "/")), c
+    for block in _blocks("python"):
+        for target in re.findall(r'out_dir="([^"]+)"', block):
+            assert target.startswith("out/"), block
+
+
+def test_each_cache_default_is_stated_in_the_other_commands_help():
+    from dpp.cli import build_parser
+
+    helps = {}
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    for name in ("rdpp", "experiment"):
+        helps[name] = sub.choices[name].format_help()
+    assert "OUT/observers" in helps["rdpp"] and "~/.cache/dpp" in helps["experiment"]
