@@ -143,5 +143,6 @@ def test_ctrl_c_stops_an_experiment_on_a_pool_cleanly_and_a_rerun_resumes(tmp_pa
     proc = start()
     err = _interrupt_when(proc, lambda: first.read_bytes().count(b"\n") > kept + 4)
     assert proc.returncode == 130 and "Traceback" not in err, err
+    assert "2 of 2 run(s) to do (0 finished before; 1 of those to do resume from their records)" in err
     assert first.read_bytes()[:len(data.rsplit(b"\n", 1)[0])] == data.rsplit(b"\n", 1)[0]
     assert len(read_records(first)[1]) > kept

@@ -255,8 +255,11 @@ class _Grid:
         if progress:
             first = (f"; {n_pre} observer(s) to pretrain and check first "
                      f"({'seconds' if self.config.observer == 'lstm-quick' else 'about a minute'} each)" if n_pre else "")
-            print(f"{self.total} of {n_runs} run(s) to do ({n_runs - self.total} finished before){first}; {where}",
-                  file=sys.stderr, flush=True)
+            torn = sum(1 for kind, what in self.pending.values() for spec in (what if kind == "pretrain" else [what])
+                       if run_file(self.store.out, spec).is_file() and run_file(self.store.out, spec).stat().st_size)
+            resumed = f"; {torn} of those to do resume from their records" if torn else ""
+            print(f"{self.total} of {n_runs} run(s) to do ({n_runs - self.total} finished before{resumed}){first}; "
+                  f"{where}", file=sys.stderr, flush=True)
             if n_pre + self.total:
                 from tqdm import tqdm
 
