@@ -58,8 +58,9 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     exp = read_experiment(out_dir)
     inv = exp["experiment"]["invocation"]
     methods, problems, seeds = inv["methods"], inv["problems"], inv["seeds"]
-    episodes = int(exp["experiment"].get("episodes", inv.get("episodes", 0)) or 0)
+    episodes = int(inv["episodes"])
     per: dict = {}
+    incomplete: list[str] = []
     records_by_method: dict[str, list] = {m: [] for m in methods}
     for prob_name in problems:
         prob = builtin_problem(prob_name)
@@ -71,9 +72,9 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
             if run["problem"] != prob_name or not Path(run["path"]).is_file():
                 continue
             _, recs = read_records(run["path"])
-            if not recs:
+            if len(recs) != episodes:  # a failed or unfinished run: left out, and said so
+                incomplete.append(f"{prob_name} {run['method']} seed {run['seed']} ({len(recs)} of {episodes} episodes)")
                 continue
-            episodes = max(episodes, len(recs))
             p_last = float(np.mean([r.p_true for r in recs[-window:]]))
             cr_last = float(np.mean([r.cost_ratio for r in recs[-window:]]))
             vals[run["method"]][int(run["seed"])] = (p_last, cr_last)
@@ -97,7 +98,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     learners = [m for m in methods if m != "frozen"]
     counts = {m: sum(1 for r in per.values() if r["methods"].get(m, {}).get("meets_bar")) for m in learners}
     return {"observer": observer, "budget": budget, "window": min(window, episodes), "episodes": episodes, "seeds": seeds,
-            "methods": methods, "problems": per, "meets_bar": counts}, records_by_method
+            "methods": methods, "problems": per, "meets_bar": counts, "incomplete_runs": incomplete}, records_by_method
 
 
 def objective_table(suite: str, observer: str, budget: float, gamma: float = 0.99, lam: float = 0.1,
@@ -183,6 +184,8 @@ def format_table(t: dict) -> str:
         lines.append(f"- `{m}`: meets the bar (≥ {MARGIN} below frozen, interval excluding 0, cost within the budget) on "
                      f"**{t['meets_bar'][m]} of {len(t['problems'])}** problems; mean gap to the route reference "
                      f"{np.mean(gaps):+.3f}" if gaps else f"- `{m}`: no runs")
+    if t.get("incomplete_runs"):
+        lines.append(f"- left out (failed or unfinished): {'; '.join(t['incomplete_runs'])}")
     return "\n".join(lines) + "\n"
 
 

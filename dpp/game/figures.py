@@ -500,8 +500,9 @@ def plot_learning_diagnostics(runs: Mapping[str, Sequence[Sequence]], path: str 
                         curves = []
                         break
                 curves.append(moving_average(np.asarray(x, dtype=np.float64), smooth))
-            if curves and len({c.size for c in curves}) == 1:
-                c = np.vstack(curves)
+            if curves:
+                n = min(c.size for c in curves)  # runs of unequal length: their common episodes
+                c = np.vstack([c[:n] for c in curves])
                 x = np.arange(1, c.shape[1] + 1)
                 # every run as a thin line and their mean thick: readable at few seeds, where a t band
                 # (t = 12.7 at two runs) would cover the whole axis
