@@ -62,10 +62,11 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     per: dict = {}
     incomplete: list[str] = []
     records_by_method: dict[str, list] = {m: [] for m in methods}
+    static = observer not in ("lstm", "lstm-quick")
     for prob_name in problems:
         prob = builtin_problem(prob_name)
-        lib = RouteLibrary.build(prob, budget=budget)
-        ref = lib.best_route(make_cost_observer(observer, prob))
+        # the route reference needs an observer that does not learn; none for a learned one
+        ref = RouteLibrary.build(prob, budget=budget).best_route(make_cost_observer(observer, prob)) if static else None
         row = {"reference": ref, "methods": {}}
         vals: dict[str, dict[int, tuple[float, float]]] = {m: {} for m in methods}
         for run in exp["runs"]:
@@ -87,10 +88,15 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
             common = sorted(set(v) & set(frozen))
             entry = {"p_true": float(np.mean([x[0] for x in v.values()])),
                      "cost_ratio": float(np.mean([x[1] for x in v.values()])), "seeds": len(v)}
+            naive = next((vals[n] for n in methods if n.split(":")[0] == "naive"), {})
+            if m.split(":")[0] in ("demp", "demp-fo") and set(v) & set(naive):
+                both = sorted(set(v) & set(naive))
+                entry["vs_naive"] = paired_t_interval([v[s][0] for s in both], [naive[s][0] for s in both])
             if m != "frozen" and common:
                 d = paired_t_interval([v[s][0] for s in common], [frozen[s][0] for s in common])
                 entry["vs_frozen"] = d
-                entry["gap_to_reference"] = entry["p_true"] - ref["p_true"]
+                if ref is not None:
+                    entry["gap_to_reference"] = entry["p_true"] - ref["p_true"]
                 entry["meets_bar"] = bool(d["mean"] is not None and d["mean"] <= -MARGIN and d["excludes_zero"]
                                           and entry["cost_ratio"] <= budget + 1e-9)
             row["methods"][m] = entry
@@ -158,14 +164,15 @@ def format_table(t: dict) -> str:
     learners = [m for m in ms if m != "frozen"]
     w = t["window"]
     n = t["episodes"]
-    lines = [f"### Observer `{t['observer']}` (static), budget {t['budget']:g}, P(G*|ζ) over episodes {n - w + 1}–{n}, "
+    kind = "learned, fine-tuned online" if t["observer"] in ("lstm", "lstm-quick") else "static"
+    lines = [f"### Observer `{t['observer']}` ({kind}), budget {t['budget']:g}, P(G*|ζ) over episodes {n - w + 1}–{n}, "
              f"seeds {', '.join(map(str, t['seeds']))}", ""]
     head = ["problem", "route reference (P, cost)"] + [f"{m} P (cost)" for m in ms] + [f"{m} − frozen [95 % t CI]" for m in learners]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" * len(head))
     for prob, row in t["problems"].items():
         ref = row["reference"]
-        cells = [prob, f"{ref['p_true']:.3f} ({ref['cost_ratio']:.2f}, `{ref['name']}`)"]
+        cells = [prob, "– (the observer learns)" if ref is None else f"{ref['p_true']:.3f} ({ref['cost_ratio']:.2f}, `{ref['name']}`)"]
         for m in ms:
             e = row["methods"].get(m)
             cells.append("–" if e is None else f"{e['p_true']:.3f} ({e['cost_ratio']:.2f})")
@@ -180,10 +187,14 @@ def format_table(t: dict) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     for m in learners:
+        for prob, r in t["problems"].items():
+            d = r["methods"].get(m, {}).get("vs_naive")
+            if d and d["mean"] is not None:
+                lines.append(f"- `{m}` − naive on {prob}: {d['mean']:+.3f} [{d['ci_lo']:+.3f}, {d['ci_hi']:+.3f}] (paired by seed)")
         gaps = [r["methods"][m]["gap_to_reference"] for r in t["problems"].values() if "gap_to_reference" in r["methods"].get(m, {})]
+        gap = f"; mean gap to the route reference {np.mean(gaps):+.3f}" if gaps else ""
         lines.append(f"- `{m}`: meets the bar (≥ {MARGIN} below frozen, interval excluding 0, cost within the budget) on "
-                     f"**{t['meets_bar'][m]} of {len(t['problems'])}** problems; mean gap to the route reference "
-                     f"{np.mean(gaps):+.3f}" if gaps else f"- `{m}`: no runs")
+                     f"**{t['meets_bar'][m]} of {len(t['problems'])}** problems{gap}")
     if t.get("incomplete_runs"):
         lines.append(f"- left out (failed or unfinished): {'; '.join(t['incomplete_runs'])}")
     return "\n".join(lines) + "\n"
@@ -202,6 +213,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="out/learning_check")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--tables-only", action="store_true",
+                    help="only the tables of finished experiment folders OUT/OBSERVER (no runs)")
     ap.add_argument("--objective-only", action="store_true",
                     help="only the objective check (route returns against each observer; seconds), no runs")
     args = ap.parse_args(argv)
@@ -217,7 +230,7 @@ def main(argv=None) -> int:
     seeds = [int(s) for s in args.seeds.split(",")] if "," in args.seeds else int(args.seeds)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    tables, md = [], ["# Learned agents against a fixed observer", ""]
+    tables, md = [], ["# Learned agents against their frozen control", ""]
     observers = [o.strip() for o in args.observers.split(",") if o.strip()]
     if args.objective_only:
         text = "\n".join(format_objective(objective_table(args.suite, o, args.budget), o, args.budget) for o in observers)
@@ -227,10 +240,11 @@ def main(argv=None) -> int:
     try:
         for obs in observers:
             d = out / obs
-            run_experiment(args.suite, methods, seeds, args.episodes, d,
-                           problems=args.problems.split(",") if args.problems else None,
-                           config=ExperimentConfig(observer=obs), workers=args.workers,
-                           log=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
+            if not args.tables_only:
+                run_experiment(args.suite, methods, seeds, args.episodes, d,
+                               problems=args.problems.split(",") if args.problems else None,
+                               config=ExperimentConfig(observer=obs), workers=args.workers,
+                               log=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
             t, recs = fixed_observer_table(d, obs, args.budget)
             tables.append(t)
             md.append(format_table(t))
