@@ -53,12 +53,10 @@ Q sources
   Q-differences converge to the exact ones where the moves have been explored.  The divergence uses
   ``V_g(s) = max_a Q_g(s, a)`` (``goal_reward`` at ``g``'s own goal).
 
-  Measured on ``standard-49`` (3 seeds, ``prune=-20`` start, other defaults): after 1000 episodes
-  (≈ 1–2 s) the learned argmax paths (random ties) have cost ratio 1.15 and AM-observer P(true goal)
-  0.93 at 90 % of the path (exact DEAM, ``prune=0``: 1.13 and 0.82 with random ties, 1.19 and 0.76
-  with deterministic ties).  The real goal's sub-agent learns its field along the
-  path; fake goals far from the routes the walk explores are rarely entered, so their sub-agents
-  stay poor (tabular Q-learning has no generalisation across cells).
+  The real goal's sub-agent learns its field along the path; fake goals far from the routes the walk
+  explores are rarely entered, so their sub-agents stay poor (tabular Q-learning has no generalisation
+  across cells).  How close the learned paths come to exact DEAM's was measured once:
+  ``results/measured/README.md``.
 
 Layering: planners cannot import observers, so the observer's normalised softmax is re-implemented
 here (``_deam_entropy``); the tests check it against :class:`observers.cost_based.DEAMObserver`.

@@ -102,10 +102,10 @@ def dijkstra_to_targets(pred, costs, targets, out):
     later entry would need a smaller key), so a queue holds at most ``N`` entries; an ``inf`` key
     after each tail marks it empty.  An entry whose key is no longer ``d[node]`` is stale and skipped.
     A missing predecessor (-1) indexes ``dist[-1]``, a dummy cell ``N`` whose distance is ``-inf``, so
-    it is never relaxed (branch-free; an explicit ``p < 0`` test makes the loop 1.5x slower).  The
+    it is never relaxed (branch-free, which is faster than an explicit ``p < 0`` test).  The
     result is the same as a heap Dijkstra's, bit for bit: the unique solution of
     ``d[i] = min over moves i -> j of fl(d[j] + c)``.  With more distinct costs a lazy binary heap is
-    used.  About 4x faster than the heap version on the 100 x 100 benchmark maps.
+    used (the two queues against a heap, and this kernel against scipy: ``benchmarks/README.md``).
     """
     n = pred.shape[0]
     g_count = targets.shape[0]

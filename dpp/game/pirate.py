@@ -84,10 +84,9 @@ __all__ = [
 
 #: Pirate rules (start cells and what counts as a capture); see the module docstring.
 PIRATE_RULES: tuple[str, ...] = ("anywhere", "no-closer", "no-head-start", "en-route")
-#: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise.  On
-#: ``pirate-49`` against the learned observer (100 trials after 50/200/400 interactions) it separates the
-#: methods where ``"anywhere"`` does not: honest 0.05-0.08, DEAM 0.62-0.70, ds4 0.88-1.00, AM 1.00
-#: (``"anywhere"``: 0.91-1.00 for all four; ``"en-route"``: 0.00-0.06 for all four).
+#: The rule of :func:`capture_probability` and :func:`run_pirate_study` unless told otherwise: of the
+#: four rules the one that separates the methods on ``pirate-49`` (the capture probabilities per rule
+#: that chose it: ``results/measured/README.md``).
 DEFAULT_PIRATE_RULE = "no-head-start"
 
 
