@@ -20,34 +20,12 @@ from scipy.sparse.csgraph import dijkstra
 from dpp import GridMap, Problem, Trajectory
 from planners import CostFields, cost_to_go, problem_fields
 
-BLOCKED, WATER = 1, 2
-# (dx, dy, is_diagonal): written out independently of dpp.moves.MOVES.
-_STEPS = [(dx, dy, dx != 0 and dy != 0) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)]
+from conftest import _STEPS, BLOCKED, WATER, oracle_edges, random_terrain
 
 
 # ---------------------------------------------------------------------------------------------
-# The independent oracle
+# The independent oracle (the move graph itself: conftest.oracle_edges)
 # ---------------------------------------------------------------------------------------------
-def oracle_edges(terrain: np.ndarray, diagonal_cost: float, connectivity: int, corner_cutting: bool):
-    """Forward edges (src, dst, cost) of the move graph, flat indices ``y * W + x``."""
-    h, w = terrain.shape
-    edges = []
-    for y in range(h):
-        for x in range(w):
-            if terrain[y, x] == BLOCKED:
-                continue
-            for dx, dy, diag in _STEPS:
-                if diag and connectivity == 4:
-                    continue
-                nx_, ny_ = x + dx, y + dy
-                if not (0 <= nx_ < w and 0 <= ny_ < h) or terrain[ny_, nx_] == BLOCKED:
-                    continue
-                if terrain[ny_, nx_] == WATER and terrain[y, x] != WATER:
-                    continue  # water only from water
-                if diag and not corner_cutting and (terrain[y, nx_] == BLOCKED or terrain[ny_, x] == BLOCKED):
-                    continue
-                edges.append((y * w + x, ny_ * w + nx_, diagonal_cost if diag else 1.0))
-    return edges
 
 
 def scipy_cost_to_go(terrain, goals, diagonal_cost, connectivity, corner_cutting) -> np.ndarray:
@@ -70,14 +48,6 @@ def networkx_reversed(terrain, diagonal_cost, connectivity, corner_cutting) -> n
     g.add_nodes_from(range(terrain.size))
     g.add_weighted_edges_from((d, s, c) for s, d, c in oracle_edges(terrain, diagonal_cost, connectivity, corner_cutting))
     return g
-
-
-def random_terrain(rng: np.random.Generator, h: int, w: int, density: float, water: float) -> np.ndarray:
-    u = rng.random((h, w))
-    t = np.zeros((h, w), dtype=np.uint8)
-    t[u < density] = BLOCKED
-    t[(u >= density) & (u < density + water)] = WATER
-    return t
 
 
 def random_goals(rng: np.random.Generator, terrain: np.ndarray, k: int) -> list[tuple[int, int]]:

@@ -345,14 +345,11 @@ def test_problem_unreachable_goal():
 @pytest.mark.parametrize("water", [0.0, 0.15])
 @pytest.mark.parametrize("connectivity, corner_cutting", [(8, False), (8, True), (4, False)])
 def test_reachable_mask_matches_a_networkx_search(water, connectivity, corner_cutting):
-    import sys
-
     import networkx as nx
 
     from dpp.problem import reachable_mask, region_labels
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from test_fields import oracle_edges, random_terrain
+    from conftest import oracle_edges, random_terrain
 
     rng = np.random.default_rng(7)
     for _ in range(6):

@@ -6,9 +6,6 @@ pursuits on corridors whose outcome is derived in the comments.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import networkx as nx
 import numpy as np
 import pytest
@@ -29,8 +26,7 @@ from dpp.moves import MOVES
 from dpp.builtin_problems import builtin_problem
 from planners.fields import cost_to_go
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_protocol import CountObserver, _nx_graph, _without_timings  # noqa: E402
+from conftest import CountObserver, nx_move_graph, without_timings
 
 
 def _random_map(seed: int, size: int = 9) -> GridMap:
@@ -41,7 +37,7 @@ def _random_map(seed: int, size: int = 9) -> GridMap:
 @pytest.mark.parametrize("seed", [0, 3])
 def test_next_steps_follow_shortest_paths(seed):
     grid = _random_map(seed)
-    g = _nx_graph(grid, 1.5)
+    g = nx_move_graph(grid, 1.5)
     free = [tuple(int(v) for v in c) for c in grid.free_cells()]
     target = free[len(free) // 2]
     dist = cost_to_go(grid, [target], 1.5).reshape(1, -1)
@@ -70,7 +66,7 @@ def test_next_steps_break_ties_to_the_lowest_action_index(diagonal_cost):
     # c(a) + d(s') = d(s) (to 1e-9), and the table must take the first in MOVES order (NW N NE E SE S SW W).
     for seed in range(4):
         grid = GridMap.from_passable(np.random.default_rng(seed).random((12, 12)) > 0.25, f"r{seed}")
-        g = _nx_graph(grid, diagonal_cost)
+        g = nx_move_graph(grid, diagonal_cost)
         free = [tuple(int(v) for v in c) for c in grid.free_cells()]
         target = free[len(free) // 3]
         d = nx.single_source_dijkstra_path_length(g.reverse(), target)
@@ -251,7 +247,7 @@ def test_the_study_does_not_perturb_the_protocol_and_reports_checkpoints():
     plain = run_rdpp(p, PlannerAgent(AMPlanner()), CountObserver(p), 12, seed=5)
     study = run_pirate_study(p, PlannerAgent(AMPlanner()), CountObserver(p), (0, 4, 12), trials=60, seed=5,
                              rule="anywhere")
-    assert _without_timings(study.records) == _without_timings(plain)
+    assert without_timings(study.records) == without_timings(plain)
     assert set(study.capture_probability) == {0, 4, 12}
     assert all(0.0 <= v <= 1.0 for v in study.capture_probability.values())
     # the untrained count observer is uniform: argmax ties go to G0, not the true goal; once it has

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from dpp import GridMap, Problem, Trajectory
+from dpp import Problem, Trajectory
 from dpp.errors import DPPError, InvalidTrajectoryError
 from dpp.metrics import steps_after_ldp
 from dpp.game.protocol import (
@@ -35,36 +35,12 @@ from dpp.game.protocol import (
 )
 from dpp.builtin_problems import builtin_problem
 
+from conftest import CountObserver, RandomOptimalPlanner, SlowPlanner, nx_move_graph, without_timings
+
 TESTS = Path(__file__).resolve().parent
 
 
 # -- stand-ins ---------------------------------------------------------------------------------------
-class CountObserver:
-    """A learning stand-in: P(g | cells) ∝ Π_i (n_g(s_i) + a) / (N_g + a·cells), counts from updates."""
-
-    name = "count"
-
-    def __init__(self, problem: Problem, smoothing: float = 1.0) -> None:
-        self.problem = problem
-        self.counts = np.zeros((problem.n_goals, problem.grid.n_cells))
-        self.totals = np.zeros(problem.n_goals)
-        self.a = smoothing
-
-    def posterior(self, trajectory: Trajectory) -> np.ndarray:
-        flat = trajectory.flat(self.problem.grid)
-        lik = np.log((self.counts[:, flat] + self.a) / (self.totals[:, None] + self.a * self.problem.grid.n_cells))
-        logp = np.cumsum(lik.T, axis=0)
-        logp -= logp.max(axis=1, keepdims=True)
-        e = np.exp(logp)
-        return e / e.sum(axis=1, keepdims=True)
-
-    def predict(self, prefix: Trajectory) -> np.ndarray:
-        return self.posterior(prefix)[-1]
-
-    def update(self, trajectory: Trajectory, true_goal: int) -> None:
-        flat = trajectory.flat(self.problem.grid)
-        np.add.at(self.counts[true_goal], flat, 1.0)
-        self.totals[true_goal] += flat.size
 
 
 class FixedPlanner:
@@ -77,25 +53,6 @@ class FixedPlanner:
 
     def plan(self, problem, rng):
         return self.paths[problem.true_goal]
-
-
-class RandomOptimalPlanner:
-    """An optimal path with random tie-breaking (a stochastic agent)."""
-
-    name = "random-optimal"
-
-    def plan(self, problem, rng):
-        from planners.honest import honest_path
-
-        return honest_path(problem, tie_break="random", rng=rng)
-
-
-class SlowPlanner(RandomOptimalPlanner):
-    name = "slow"
-
-    def plan(self, problem, rng):
-        time.sleep(0.05)
-        return super().plan(problem, rng)
 
 
 class Uniform:
@@ -114,63 +71,14 @@ class Uniform:
         pass
 
 
-SMALL = """\
-..............
-..............
-...TTTTTT.....
-........T.....
-........T.....
-..TT....T.....
-..T...........
-..T.....TTTT..
-..............
-..............
-"""
-
-
-@pytest.fixture(scope="module")
-def small() -> Problem:
-    return Problem(GridMap.from_string(SMALL, "small"), (0, 9), ((13, 0), (6, 0), (13, 9)), true_goal=0)
-
-
 @pytest.fixture(scope="module")
 def std49() -> Problem:
     return builtin_problem("standard-49")
 
 
-def _without_timings(records):
-    out = []
-    for r in records:
-        d = r.to_dict()
-        d.pop("timings")
-        out.append(d)
-    return out
-
-
-def _nx_graph(grid: GridMap, diag: float) -> nx.DiGraph:
-    """The move graph built here from the passable cells (8-connected, no corner cutting): an oracle
-    independent of ``GridMap.neighbours`` and of scipy."""
-    pas = grid.passable
-    g = nx.DiGraph()
-    for y in range(grid.height):
-        for x in range(grid.width):
-            if not pas[y, x]:
-                continue
-            g.add_node((x, y))
-            for dx in (-1, 0, 1):
-                for dy in (-1, 0, 1):
-                    u, v = x + dx, y + dy
-                    if (dx, dy) == (0, 0) or not (0 <= u < grid.width and 0 <= v < grid.height) or not pas[v, u]:
-                        continue
-                    if dx and dy and not (pas[y, u] and pas[v, x]):
-                        continue
-                    g.add_edge((x, y), (u, v), weight=diag if dx and dy else 1.0)
-    return g
-
-
 def _nx_cost(problem: Problem, goal: int) -> float:
     """Optimal cost by networkx on the oracle graph."""
-    return nx.dijkstra_path_length(_nx_graph(problem.grid, problem.diagonal_cost), problem.start, problem.goals[goal])
+    return nx.dijkstra_path_length(nx_move_graph(problem.grid, problem.diagonal_cost), problem.start, problem.goals[goal])
 
 
 # -- the protocol's steps ----------------------------------------------------------------------------
@@ -318,7 +226,7 @@ def test_the_same_seed_gives_identical_records(small):
     a = run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), CountObserver(small), 12, seed=7)
     b = run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), CountObserver(small), 12, seed=7)
     c = run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), CountObserver(small), 12, seed=8)
-    assert _without_timings(a) == _without_timings(b)
+    assert without_timings(a) == without_timings(b)
     assert [r.alpha for r in a] != [r.alpha for r in c]
     assert len({r.trajectory.cells.tobytes() for r in a}) > 1  # the agent really is random
 
@@ -327,7 +235,7 @@ def test_the_same_seed_gives_identical_records_with_the_lstm_observer(small):
     from observers.lstm import LSTMObserver, LSTMObserverConfig
 
     cfg = LSTMObserverConfig(hidden=8, head_hidden=8, update_lr=1e-2)
-    runs = [_without_timings(run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), LSTMObserver(small, cfg), 6, seed=2))
+    runs = [without_timings(run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), LSTMObserver(small, cfg), 6, seed=2))
             for _ in range(2)]
     assert runs[0] == runs[1]
     assert len({round(r["p_true"], 6) for r in runs[0]}) > 1
@@ -427,10 +335,10 @@ def test_a_torn_last_line_is_ignored_and_resume_continues(tmp_path, small):
     header, recs = read_records(out)
     assert len(recs) == 4
     resumed = run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), CountObserver(small), 7, seed=2, out_path=out)
-    assert _without_timings(resumed) == _without_timings(ref)
+    assert without_timings(resumed) == without_timings(ref)
     lines = out.read_text().splitlines()
     assert len(lines) == 8 and all(json.loads(line) for line in lines)
-    assert _without_timings(read_records(out)[1]) == _without_timings(ref)
+    assert without_timings(read_records(out)[1]) == without_timings(ref)
 
 
 def test_a_corrupt_middle_line_is_an_error_not_a_tear(tmp_path, small):
@@ -467,10 +375,9 @@ def test_resume_refuses_another_run_or_another_state(tmp_path, small):
 _KILLED_SCRIPT = """
 import sys
 sys.path.insert(0, {tests!r})
-from test_protocol import CountObserver, SlowPlanner, SMALL
-from dpp import GridMap, Problem
+from conftest import CountObserver, SlowPlanner, small_problem
 from dpp.game.protocol import PlannerAgent, run_rdpp
-p = Problem(GridMap.from_string(SMALL, "small"), (0, 9), ((13, 0), (6, 0), (13, 9)), true_goal=0)
+p = small_problem()
 run_rdpp(p, PlannerAgent(SlowPlanner()), CountObserver(p), 1000, seed=11, out_path={out!r})
 """
 
@@ -497,12 +404,12 @@ def test_a_killed_run_leaves_a_readable_file_and_resumes_identically(tmp_path, s
     assert header is not None and n >= 4
     assert [r.episode for r in recs] == list(range(n))
     ref = run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), CountObserver(small), n + 3, seed=11)
-    assert _without_timings(recs) == _without_timings(ref[:n])
+    assert without_timings(recs) == without_timings(ref[:n])
     # resume with a fresh agent and observer: finished episodes are replayed, not rewritten
     slow = PlannerAgent(SlowPlanner())
     resumed = run_rdpp(small, slow, CountObserver(small), n + 3, seed=11, out_path=out)
-    assert _without_timings(resumed) == _without_timings(ref)
-    assert _without_timings(read_records(out)[1]) == _without_timings(ref)
+    assert without_timings(resumed) == without_timings(ref)
+    assert without_timings(read_records(out)[1]) == without_timings(ref)
 
 
 # -- the observer really learns ---------------------------------------------------------------------
