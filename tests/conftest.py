@@ -5,22 +5,17 @@ problems, stand-in agents and observers, and the oracles several test files use 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-import warnings
 import time
+import warnings
 from pathlib import Path
 
 import networkx as nx
 import numpy as np
 import pytest
 
-os.environ.setdefault("MPLBACKEND", "Agg")
-# Pretrained observers are cached on disk; the tests use a cache of their own, never the user's.
-os.environ["DPP_CACHE_DIR"] = tempfile.mkdtemp(prefix="dpp-test-cache-")
-
-from dpp import GridMap, Problem, Trajectory  # noqa: E402
-from dpp.drl import benchmark_dir  # noqa: E402
+# MPLBACKEND and the observer cache of the tests (never the user's): the root conftest.py.
+from dpp import GridMap, Problem, Trajectory
+from dpp.drl import benchmark_dir
 
 DRL = benchmark_dir()
 

@@ -148,6 +148,7 @@ def test_json_stays_alone_on_stdout_while_progress_goes_to_stderr(tmp_path, caps
     assert s["observer_hash"] == read_records(out)[0]["observer_hash"]
 
 
+@pytest.mark.slow
 def test_a_second_run_loads_the_cached_observer_and_gives_identical_records(tmp_path, capsys):
     cache = tmp_path / "cache"
     outs = [tmp_path / f"r{i}.jsonl" for i in range(3)]

@@ -18,6 +18,7 @@ def _load(name):
     return mod
 
 
+@pytest.mark.slow
 def test_compare_runs_every_planner_and_writes_png(tmp_path, capsys):
     compare = _load("compare")
     out = tmp_path / "o"  # created (its parent exists)
@@ -64,6 +65,7 @@ def test_compare_refuses_output_paths_by_the_one_rule(tmp_path, capsys, argv, me
     assert not (tmp_path / "missing").exists()
 
 
+@pytest.mark.slow
 def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, capsys):
     compare = _load("compare")
     out = tmp_path / "o" / "repeated"  # under --out DIR by default
@@ -104,6 +106,7 @@ def test_rdpp_compare_writes_under_out_by_default_and_takes_out_as_an_alias(tmp_
 _CHEAP = "hidden=8:bc_steps=2:bc_starts=0:bc_start_copies=1:warm_episodes=1:warm_steps=1:critic_updates=1"
 
 
+@pytest.mark.slow
 def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_thread):
     """A tiny dry run of the paper grid (both suites, one problem each, one seed, 4 episodes, a cost-based
     observer, tiny learned agents): every figure and its caption; the rerun reuses every run."""

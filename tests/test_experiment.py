@@ -167,6 +167,7 @@ def test_a_torn_run_resumes_with_identical_records(inline, cache, tmp_path):
     assert _records(path) == _records(run_file(src, RunSpec(SUITE, "am", 1)))
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_with_identical_records(cache, tmp_path, one_torch_thread):
     """SIGKILL a command-line run (on a one-worker process pool) mid-way, rerun it in this process, and
     compare with an uninterrupted run."""
@@ -200,6 +201,7 @@ def test_a_killed_run_resumes_with_identical_records(cache, tmp_path, one_torch_
     assert _records(path) == _records(run_file(ref, RunSpec(SUITE, "am", 0)))
 
 
+@pytest.mark.slow
 def test_a_two_worker_dask_cluster_gives_the_same_records(tmp_path):
     """A real two-worker LocalCluster runs the tiny suite (against a cost-based observer, so the workers
     need not load torch; the learned observer's determinism across processes is checked above)."""
@@ -254,6 +256,7 @@ def test_a_failing_run_is_reported_and_the_others_finish(tmp_path):
 
 
 # -- the command line ------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_cli_json_and_problem_filter(tmp_path, capsys):
     out = tmp_path / "exp"
     argv = ["experiment", "--suite", "drl-49", "--problems", "drl-21,drl-13", "--methods", "honest,am", "--seeds", "1",

@@ -74,6 +74,7 @@ class _Rec:
         self.p_true, self.p_true_along, self.cost_ratio, self.steps_after_ldp = p, along, cost, ldp
 
 
+@pytest.mark.slow
 def test_every_figure_labels_its_axes_and_says_what_its_bands_are(tmp_path, monkeypatch):
     saved = []
     real_save = F._save

@@ -225,6 +225,7 @@ def test_bad_hyperparameters_raise_a_clear_error(bad):
         LearnerConfig(**bad)
 
 
+@pytest.mark.slow
 def test_cli_runs_demp_and_records_its_settings(tmp_path, capsys):
     out = tmp_path / "d.jsonl"
     small = ["--hidden", "16", "--bc-starts", "4", "--bc-steps", "50", "--warm-steps", "10", "--critic-updates", "1"]

@@ -382,6 +382,7 @@ run_rdpp(p, PlannerAgent(SlowPlanner()), CountObserver(p), 1000, seed=11, out_pa
 """
 
 
+@pytest.mark.slow
 def test_a_killed_run_leaves_a_readable_file_and_resumes_identically(tmp_path, small):
     out = tmp_path / "killed.jsonl"
     script = _KILLED_SCRIPT.format(tests=str(TESTS), out=str(out))
