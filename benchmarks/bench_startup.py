@@ -3,7 +3,8 @@
 Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_startup.py             # 1-2 minutes (every case starts a fresh interpreter)
-    python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best reported
+    python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best and the median reported
+    python benchmarks/bench_startup.py --only rdpp --repeat 5 --rdpp-episodes 1,400   # observers.optim on a real run
     python benchmarks/bench_startup.py --only observer,rdpp --rdpp-cache ~/.cache/dpp
 
 What is measured
@@ -52,6 +53,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -207,15 +209,16 @@ def _run(script: str, *args: str) -> dict:
 
 
 def _best(script: str, repeat: int, *args: str) -> dict:
-    """The run with the smallest first-call time (or total) of ``repeat`` fresh processes."""
+    """The run with the smallest first-call time (or total) of ``repeat`` fresh processes, with the median
+    of that time over the processes as ``median``."""
     runs = [_run(script, *args) for _ in range(repeat)]
     key = "first" if "first" in runs[0] else "total"
-    return min(runs, key=lambda r: r[key])
+    return {**min(runs, key=lambda r: r[key]), "median": statistics.median(r[key] for r in runs)}
 
 
-def _rdpp_seconds(mode: str, cache: Path, out: Path) -> float:
-    """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes 1`` process (``mode``: torch / new)."""
-    argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", "1", "--observer", "lstm",
+def _rdpp_seconds(mode: str, cache: Path, out: Path, episodes: int = 1) -> float:
+    """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes K`` process (``mode``: torch / new)."""
+    argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", str(episodes), "--observer", "lstm",
             "--cache-dir", str(cache), "--quiet", "--fresh", "--out", str(out)]
     t = time.perf_counter()
     cp = subprocess.run([sys.executable, "-c", _RDPP, str(ROOT), mode, *argv], capture_output=True, text=True,
@@ -235,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections to run (default {','.join(SECTIONS)})")
     ap.add_argument("--rdpp-cache", type=Path, default=None, metavar="DIR",
                     help="observer cache of the rdpp case (default: a temporary folder, filled by a first run)")
+    ap.add_argument("--rdpp-episodes", default="1", metavar="K,K",
+                    help="episodes of the timed rdpp runs, e.g. 1,400 (default 1: the start-up alone; 400: a real run)")
     args = ap.parse_args(argv)
     only = set(args.only.split(","))
     if not only <= set(SECTIONS):
@@ -250,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
             map_file = Path(tmp) / "map.py"
             map_file.write_text(_MAP)
             print("\nProblem validation of a 512 x 512 map (5 goals), ms; fresh process per row")
-            hdr = f"{'check':<28}{'first call':>12}{'best of 5':>11}  {'agrees':>6}"
+            hdr = f"{'check':<28}{'first call':>12}{'best of 5':>11}  {'agrees':>6}{'median first':>14}"
             print(hdr)
             print("-" * len(hdr))
             rows = {}
@@ -259,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
                 r = _best(_VALIDATION, args.repeat, method, str(map_file))
                 rows[method] = r
                 agrees = "" if method == "fields" else ("yes" if r["ok"] and not r["walled_ok"] else "NO")
-                print(f"{label:<28}{r['first'] * 1e3:12.1f}{r['best'] * 1e3:11.1f}  {agrees:>6}")
+                print(f"{label:<28}{r['first'] * 1e3:12.1f}{r['best'] * 1e3:11.1f}  {agrees:>6}{r['median'] * 1e3:14.1f}")
             print(f"new / old: first call {rows['new']['first'] / rows['old']['first']:.2f}x, "
                   f"repeated {rows['new']['best'] / rows['old']['best']:.3f}x "
                   f"(first calls include importing scipy.ndimage / scipy.sparse.csgraph)")
@@ -268,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
             obs_file = str(Path(tmp) / "obs.pt")
             _run(_OPTIMISER, "save", obs_file)
             print("\nLearned observer: build (or load) + one prediction, then the first online update; seconds")
-            hdr = f"{'case':<40}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}{'total':>8}"
+            hdr = f"{'case':<40}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}{'total':>8}{'median':>8}"
             print(hdr)
             print("-" * len(hdr))
             cases = (("build-eager", "build: torch Adam at construction"), ("build-lazy", "build: torch Adam on first update"),
@@ -279,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
                 r = _best(_OPTIMISER, args.repeat, case, obs_file)
                 res[case] = r
                 print(f"{label:<40}{r['ready']:14.3f}{'imported' if r['dynamo'] else 'not imported':>15}"
-                      f"{r['update']:14.3f}{r['total']:8.3f}")
+                      f"{r['update']:14.3f}{r['total']:8.3f}{r['median']:8.3f}")
             print(f"(import torch, not timed above: {min(r['torch'] for r in res.values()):.2f} s; torch._dynamo imported "
                   f"by the end: " + ", ".join(f"{c} {'yes' if r['dynamo_after'] else 'no'}" for c, r in res.items()) + ")")
 
@@ -288,16 +293,22 @@ def main(argv: list[str] | None = None) -> int:
             out = Path(tmp) / "run.jsonl"
             t = time.perf_counter()
             _rdpp_seconds("new", cache, out)  # the first run: pretrains the observer unless cached already
-            print(f"\nA second 'python -m dpp rdpp --problem standard-49 --method am --episodes 1 --observer lstm "
-                  f"--cache-dir D' (observer cached by a first run, {time.perf_counter() - t:.1f} s); wall seconds of "
-                  f"the fresh process, start to the end of episode 0")
-            walls = {"torch": [], "new": []}
-            for _ in range(args.repeat):  # interleaved: the machine's load drifts
-                for mode in walls:
-                    walls[mode].append(_rdpp_seconds(mode, cache, out))
-            for mode, label in (("torch", "torch.optim.Adam (before)"), ("new", "observers.optim.Adam (now)")):
-                w = walls[mode]
-                print(f"{label:<30} best {min(w):6.2f}   all " + " ".join(f"{x:.2f}" for x in w))
+            print(f"\nA 'python -m dpp rdpp --problem standard-49 --method am --episodes K --observer lstm "
+                  f"--cache-dir D' after a first run cached the observer ({time.perf_counter() - t:.1f} s); wall seconds "
+                  f"of the fresh process, start to the last record written; load average {os.getloadavg()[0]:.1f}")
+            for k in (int(v) for v in args.rdpp_episodes.split(",")):
+                walls = {"torch": [], "new": []}
+                for _ in range(args.repeat):  # interleaved: the machine's load drifts
+                    for mode in walls:
+                        walls[mode].append(_rdpp_seconds(mode, cache, out, k))
+                for mode, label in (("torch", "torch.optim.Adam (before)"), ("new", "observers.optim.Adam (now)")):
+                    w = walls[mode]
+                    print(f"K = {k:<4} {label:<27} median {statistics.median(w):6.2f}  best {min(w):6.2f}   all "
+                          + " ".join(f"{x:.2f}" for x in w))
+                saved = [a - b for a, b in zip(walls["torch"], walls["new"])]
+                print(f"K = {k:<4} saved per run (paired by repeat): median {statistics.median(saved):.2f} s, "
+                      f"{statistics.median(saved) / statistics.median(walls['torch']) * 100:.0f} % of the median run; "
+                      f"load average now {os.getloadavg()[0]:.1f}")
     return 0
 
 

@@ -86,6 +86,10 @@ __all__ = [
     "read_records",
     "summarize",
     "episode_streams",
+    "start_episode",
+    "step_cap",
+    "observe_trajectory",
+    "episode_record",
     "problem_fingerprint",
     "optimal_cost",
     "freeze",
@@ -597,7 +601,7 @@ def run_rdpp(
     fields = problem_fields(problem)
     opt = [fields.optimal_cost(problem.start, g) for g in range(problem.n_goals)]
     honest_steps = [len(fields.optimal_path(problem.start, g)) for g in range(problem.n_goals)]
-    caps = [max(1, int(math.ceil(step_cap_factor * c - 1e-9))) for c in opt]
+    caps = [step_cap(c, step_cap_factor) for c in opt]
 
     header = run_header(problem, agent, observer, seed, (lo, hi), resample_true_goal, step_cap_factor, header_extra)
 
@@ -662,13 +666,86 @@ def run_rdpp(
     return records
 
 
+def start_episode(k: int, seed: int, n_goals: int, true_goal: int, prefix_range: tuple[float, float],
+                  resample_true_goal: bool = False) -> tuple[np.random.Generator, int, float]:
+    """What opens episode ``k`` of a run seeded ``seed``: ``(agent_rng, true goal, α)``.
+
+    Seeds torch's global generator for the episode (when torch is loaded) and draws the true goal
+    (in the resampling variant; else ``true_goal``) and ``α ~ U[lo, hi]`` from the protocol's stream
+    (module docstring, "Randomness").  The Gymnasium environments (:mod:`dpp.envs`) open their episodes
+    with it too.
+    """
+    agent_rng, proto_rng, torch_seed = episode_streams(seed, k)
+    _seed_torch(torch_seed)
+    goal = int(proto_rng.integers(n_goals)) if resample_true_goal else int(true_goal)
+    alpha = float(proto_rng.uniform(prefix_range[0], prefix_range[1]))
+    return agent_rng, goal, alpha
+
+
+def step_cap(optimal: float, step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR) -> int:
+    """The most moves of an episode whose optimal cost is ``optimal``: ``ceil(factor × optimal)``, at least 1."""
+    return max(1, int(math.ceil(step_cap_factor * optimal - 1e-9)))
+
+
+def observe_trajectory(observer: Observer, traj: Trajectory, alpha: float, n_goals: int) -> tuple[np.ndarray, int]:
+    """The one observer pass of an episode: ``(posterior, prefix steps)``.
+
+    ``posterior`` (shape (T + 1, G)) is the belief after every prefix of ``traj``; by the observer
+    contract its row ``⌊α T⌋`` (``prefix steps``) is the prediction from ζ = τ[0:⌊αT⌋].  The other
+    rows are the metrics (P(G*) along the path, the length-matched prefix, steps after the LDP).
+
+    Raises
+    ------
+    DPPError
+        The posterior has the wrong shape or non-finite values.
+    """
+    n = len(traj)
+    post = np.asarray(observer.posterior(traj), dtype=np.float64)
+    if post.shape != (n + 1, n_goals) or not np.all(np.isfinite(post)):
+        raise DPPError(
+            f"observer {_name(observer)!r} posterior has shape {post.shape} or non-finite values; expected "
+            f"{(n + 1, n_goals)} finite probabilities"
+        )
+    return post, prefix_index(n, alpha)
+
+
+def episode_record(k: int, goal: int, traj: Trajectory, truncated: bool, alpha: float, post: np.ndarray,
+                   problem: Problem, optimal: float, honest_steps: int, timings: dict | None = None,
+                   info: dict | None = None) -> EpisodeRecord:
+    """The record of an episode from its trajectory and the observer's posterior along it (before its update)."""
+    n = len(traj)
+    steps = prefix_index(n, alpha)
+    matched = min(n, prefix_index(honest_steps, alpha))
+    pred = post[steps]
+    cost = traj.cost(problem.diagonal_cost)
+    predicted = int(np.argmax(pred))
+    return EpisodeRecord(
+        episode=k,
+        true_goal=goal,
+        trajectory=traj,
+        truncated=truncated,
+        alpha=alpha,
+        prefix_steps=steps,
+        prediction=[float(v) for v in pred],
+        p_true=float(pred[goal]),
+        predicted_goal=predicted,
+        correct=predicted == goal,
+        cost=cost,
+        optimal_cost=optimal,
+        cost_ratio=cost / optimal,
+        p_true_along=[float(v) for v in post[:, goal]],
+        steps_after_ldp=steps_after_ldp(post, goal),
+        prefix_steps_matched=int(matched),
+        p_true_matched=float(post[matched, goal]),
+        timings=dict(timings or {}),
+        info=_jsonable_info(info or {}),
+    )
+
+
 def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample, fixed_goal, replay):
     """One episode; with ``replay`` (a stored record) the outcome is checked against it instead of recorded."""
     t_start = time.perf_counter()
-    agent_rng, proto_rng, torch_seed = episode_streams(seed, k)
-    _seed_torch(torch_seed)
-    goal = int(proto_rng.integers(len(goal_problems))) if resample else fixed_goal
-    alpha = float(proto_rng.uniform(lo, hi))
+    agent_rng, goal, alpha = start_episode(k, seed, len(goal_problems), fixed_goal, (lo, hi), resample)
     prob = goal_problems[goal]
 
     t0 = time.perf_counter()
@@ -687,21 +764,10 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
         truncated = True
     if traj.end != prob.real_goal:
         truncated = True
-    n = len(traj)
-    steps = prefix_index(n, alpha)
-    matched = min(n, prefix_index(honest_steps[goal], alpha))
 
-    # One observer pass: the belief after every prefix of τ.  By the observer contract row ``steps``
-    # is the prediction from ζ = τ[0:⌊αT⌋]; the other rows are the metrics (P(G*) along the path, the
-    # length-matched prefix, steps after LDP), which neither side sees.
     t0 = time.perf_counter()
-    post = np.asarray(observer.posterior(traj), dtype=np.float64)
+    post, steps = observe_trajectory(observer, traj, alpha, len(goal_problems))
     t_observe = time.perf_counter() - t0
-    if post.shape != (n + 1, len(goal_problems)) or not np.all(np.isfinite(post)):
-        raise DPPError(
-            f"observer {_name(observer)!r} posterior has shape {post.shape} or non-finite values; expected "
-            f"{(n + 1, len(goal_problems))} finite probabilities"
-        )
     pred = post[steps].copy()
 
     if replay is not None:
@@ -732,32 +798,7 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
 
     if replay is not None:
         return replay
-    cost = traj.cost(prob.diagonal_cost)
-    predicted = int(np.argmax(pred))
-    return EpisodeRecord(
-        episode=k,
-        true_goal=goal,
-        trajectory=traj,
-        truncated=truncated,
-        alpha=alpha,
-        prefix_steps=steps,
-        prediction=[float(v) for v in pred],
-        p_true=float(pred[goal]),
-        predicted_goal=predicted,
-        correct=predicted == goal,
-        cost=cost,
-        optimal_cost=opt[goal],
-        cost_ratio=cost / opt[goal],
-        p_true_along=[float(v) for v in post[:, goal]],
-        steps_after_ldp=steps_after_ldp(post, goal),
-        prefix_steps_matched=int(matched),
-        p_true_matched=float(post[matched, goal]),
-        timings={
-            "agent_s": t_agent,
-            "observe_s": t_observe,
-            "feedback_s": t_fb,
-            "update_s": t_update,
-            "total_s": time.perf_counter() - t_start,
-        },
-        info=_jsonable_info({**traj.info, **update_info}),
-    )
+    timings = {"agent_s": t_agent, "observe_s": t_observe, "feedback_s": t_fb, "update_s": t_update,
+               "total_s": time.perf_counter() - t_start}
+    return episode_record(k, goal, traj, truncated, alpha, post, prob, opt[goal], honest_steps[goal], timings,
+                          {**traj.info, **update_info})
