@@ -41,6 +41,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "observers": (2, "cost-based and learned observers, the pretrained-observer cache"),
     "learners": (3, "discrete SAC, the naive adapter, DeMP, the anticipating agent"),
     "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),
+    "dpp.envs": (5, "the Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 (the optional extra gym)"),
     "dpp.cli": (5, "python -m dpp"),
     "dpp.__main__": (5, "python -m dpp"),
 }

@@ -1,0 +1,27 @@
+"""Gymnasium environments of deceptive path planning (an optional extra: ``pip install 'dpp[gym]'``).
+
+Importing this package registers
+
+* ``dpp/DPP-v0``: one walk per episode against a fixed observer (:class:`~dpp.envs.rdpp.DPPEnv`);
+* ``dpp/RDPP-v0``: the repeated game, the observer fine-tuned after every walk (:class:`~dpp.envs.rdpp.RDPPEnv`);
+
+with the problem and the observer as options, e.g.
+``gymnasium.make("dpp/RDPP-v0", problem="drl-13", observer="lstm-quick")``.  See :mod:`dpp.envs.rdpp`.
+"""
+
+try:
+    import gymnasium
+except ImportError:  # pragma: no cover - the extra is not installed
+    raise ImportError("dpp.envs needs gymnasium, an optional extra: pip install 'dpp[gym]' "
+                      "(or pip install gymnasium)") from None
+
+from .rdpp import DPPEnv, RDPPEnv, make_observer
+
+__all__ = ["DPPEnv", "RDPPEnv", "make_observer", "ENV_IDS"]
+
+#: The registered environment ids.
+ENV_IDS = ("dpp/DPP-v0", "dpp/RDPP-v0")
+
+for _id, _cls in zip(ENV_IDS, ("DPPEnv", "RDPPEnv")):
+    if _id not in gymnasium.registry:
+        gymnasium.register(id=_id, entry_point=f"dpp.envs.rdpp:{_cls}")

@@ -1,0 +1,168 @@
+"""The Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 against Gymnasium's checker and the RDPP protocol.
+
+Oracles: ``gymnasium.utils.env_checker.check_env``; the protocol itself (:func:`dpp.game.protocol.run_rdpp`)
+replaying the environment's walks against a copy of the same initial observer with the same seed; the
+learners' reward function (:func:`learners.imitation.episode_rewards`) on the protocol's episodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+import dpp.envs  # noqa: E402,F401  (registers the ids)
+from dpp.errors import DPPError  # noqa: E402
+from dpp.game.protocol import PlannerAgent, freeze, run_rdpp  # noqa: E402
+
+from conftest import small_problem  # noqa: E402
+
+PROBLEM = "standard-49"
+
+
+@pytest.fixture(scope="module")
+def rdpp_env():
+    env = gym.make("dpp/RDPP-v0", problem=PROBLEM, observer="lstm-quick")
+    yield env
+    env.close()
+
+
+def _random_masked_walk(env, rng: np.random.Generator, seed: int | None = None):
+    """One episode of a random agent that picks uniformly among the moves of ``info["action_mask"]``."""
+    obs, info = env.reset(seed=seed)
+    rewards, moves = [], []
+    while True:
+        a = int(rng.choice(np.flatnonzero(info["action_mask"])))
+        assert env.observation_space.contains(obs)
+        obs, r, terminated, truncated, info = env.step(a)
+        moves.append(a)
+        rewards.append(r)
+        if terminated or truncated:
+            return moves, np.array(rewards), terminated, info
+
+
+def _lstm_parameters(observer) -> np.ndarray:
+    return np.concatenate([p.detach().numpy().ravel() for p in observer.net.parameters()])
+
+
+@pytest.mark.parametrize("env_id, observer", [("dpp/DPP-v0", "am"), ("dpp/RDPP-v0", "am"), ("dpp/RDPP-v0", "lstm-quick")])
+def test_gymnasiums_checker_passes(env_id, observer):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(env_id, problem=PROBLEM, observer=observer)
+    check_env(env.unwrapped)  # raises on any breach of the API (spaces, seeding, determinism, step results)
+    assert env.unwrapped.repeated == (env_id == "dpp/RDPP-v0")
+
+
+def test_a_random_masked_agent_plays_five_episodes_of_the_repeated_game(rdpp_env):
+    env = rdpp_env.unwrapped
+    rng = np.random.default_rng(0)
+    problem = env.problem
+    costs = env._features.get(problem.start, problem.true_goal).fields.costs
+    before = _lstm_parameters(env.observer)
+    first_walk = None
+    beliefs = []
+    for k in range(5):
+        moves, rewards, arrived, info = _random_masked_walk(rdpp_env, rng, seed=7 if k == 0 else None)
+        assert info["episode"] == k and arrived  # the mask keeps every walk within the budget: it arrives
+        record = info["record"]
+        assert record.episode == k and record.trajectory.end == problem.goals[record.true_goal]
+        assert record.cost_ratio <= env.budget + 1e-9 and len(moves) == len(record.trajectory)
+        assert rewards[:-1] == pytest.approx(-costs[moves[:-1]] / record.optimal_cost)  # the arrival adds the rest
+        first_walk = first_walk or record.trajectory
+        beliefs.append(env.observer.posterior(first_walk))  # after this episode's update
+        after = _lstm_parameters(env.observer)
+        assert not np.array_equal(after, before), f"the observer was not updated after episode {k}"
+        before = after
+    # the same path is judged differently as the observer learns between the episodes
+    assert all(not np.allclose(a, b) for a, b in zip(beliefs, beliefs[1:]))
+
+
+def test_the_one_shot_problem_never_updates_its_observer():
+    env = gym.make("dpp/DPP-v0", problem=PROBLEM, observer="lstm-quick").unwrapped
+    rng = np.random.default_rng(1)
+    start = _lstm_parameters(env.observer)
+    for k in range(2):
+        _random_masked_walk(env, rng, seed=3 if k == 0 else None)
+    assert np.array_equal(_lstm_parameters(env.observer), start)
+
+
+def test_an_environment_episode_is_the_protocols_episode_for_the_same_moves(rdpp_env):
+    """Walk three episodes in the environment; the protocol replays those walks with the same seed against
+    a copy of the same initial observer: same paths, α, predictions, records and rewards."""
+    from learners.imitation import episode_rewards
+    from learners.rollout import Episode
+
+    env = rdpp_env.unwrapped
+    rng = np.random.default_rng(11)
+    seed = 5
+    walks = [_random_masked_walk(rdpp_env, rng, seed=seed if k == 0 else None) for k in range(3)]
+
+    class Replay:
+        """Plans the environment's walks, one per episode."""
+
+        def __init__(self):
+            self.k = 0
+
+        def plan(self, problem, _rng):
+            self.k += 1
+            return walks[self.k - 1][3]["trajectory"]
+
+    records = run_rdpp(env.problem, PlannerAgent(Replay()), freeze(env._initial_observer), 3, seed,
+                       env.prefix_range)
+    for (moves, rewards, _, info), rec in zip(walks, records):
+        mine = info["record"]
+        assert np.array_equal(mine.trajectory.cells, rec.trajectory.cells)
+        assert mine.alpha == rec.alpha and mine.prefix_steps == rec.prefix_steps == info["prefix_steps"]
+        np.testing.assert_allclose(info["prediction"], rec.prediction, rtol=0, atol=1e-12)
+        a, b = mine.to_dict(), rec.to_dict()
+        a.pop("timings"), b.pop("timings")
+        assert a == b  # the same computation on the same inputs: equal to the bit
+        table = env._features.get(env.problem.start, rec.true_goal)
+        flat = rec.trajectory.flat(env.problem.grid)
+        acts = np.asarray(moves, dtype=np.int64)
+        states, masks = table.along(flat, acts)
+        expected = episode_rewards(Episode(table, flat, acts, states, masks, len(acts)), np.array(rec.prediction),
+                                   rec.true_goal, env.lam, env.arrival_reward)
+        np.testing.assert_allclose(rewards, expected, rtol=0, atol=1e-12)
+
+
+def test_a_masked_move_leaves_the_agent_in_place_and_the_cap_truncates():
+    env = gym.make("dpp/DPP-v0", problem=small_problem(), observer="am").unwrapped
+    _, info = env.reset(seed=0)
+    blocked = np.flatnonzero(info["action_mask"] == 0)
+    assert blocked.size  # the start (0, 9) is the map's bottom-left corner
+    first = env._observation()
+    for _ in range(env._cap - 1):
+        obs, r, terminated, truncated, info = env.step(int(blocked[0]))
+        assert r == 0.0 and info["masked_move"] and not (terminated or truncated)
+        np.testing.assert_array_equal(obs["cell"], first["cell"])
+    _, r, terminated, truncated, info = env.step(int(blocked[0]))
+    assert truncated and not terminated and info["record"].truncated and r == 0.0
+    with pytest.raises(DPPError, match="reset"):
+        env.step(0)
+
+
+def test_bad_options_are_refused_by_name():
+    with pytest.raises(DPPError, match="unknown observer"):
+        gym.make("dpp/RDPP-v0", problem=PROBLEM, observer="oracle")
+    with pytest.raises(DPPError, match="unknown problem"):
+        gym.make("dpp/RDPP-v0", problem="nowhere-7", observer="am")
+    with pytest.raises(DPPError, match="budget"):
+        gym.make("dpp/DPP-v0", problem=PROBLEM, observer="am", budget=0.5)
+
+
+def test_the_readme_example_runs_and_prints_five_episodes(capsys):
+    """The README's Gymnasium snippet, executed as written, prints what the README shows."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Gymnasium"):]
+    code = section[section.index("```python\n") + len("```python\n"):]
+    code = code[:code.index("```")]
+    expected = section[section.index("```text\n") + len("```text\n"):]
+    expected = expected[:expected.index("```")]
+    exec(compile(code, "README.md (Gymnasium)", "exec"), {"__name__": "readme_example"})
+    printed = capsys.readouterr().out
+    assert printed == expected  # the same seeds, the same walks and the same numbers as the README says
