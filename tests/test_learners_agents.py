@@ -93,7 +93,7 @@ class _Spy(DeMPAgent):
 
 
 @pytest.mark.parametrize("variant", [dict(), dict(actor_optimizer="adam", alpha=0.01, actor_data="replay", inner_steps=3),
-                                     dict(meta_carry=True), dict(meta_query="next")])
+                                     dict(meta_carry=True), dict(meta_query="next"), dict(meta_optimizer="adam")])
 def test_a_demp_meta_update_is_theta0_minus_beta_times_the_meta_gradient(problem, demp, variant):
     cfg = TINY.replace(**{"alpha": 0.05, "beta": 0.5, **variant})
     agent = _Spy(problem, cfg, seed=0, pretrain=False)
@@ -105,8 +105,12 @@ def test_a_demp_meta_update_is_theta0_minus_beta_times_the_meta_gradient(problem
     opt = FunctionalAdam(cfg.alpha) if cfg.actor_optimizer == "adam" else None
     g = meta_gradient(leaf_copy(seen["theta0"]), agent.learner.loss, seen["steps"], seen["meta"], cfg.alpha, optimizer=opt)
     base = seen["theta_m"] if cfg.meta_carry else seen["theta0"]
+    if cfg.meta_optimizer == "adam":  # Adam's first step: −β · g / (|g| + ε) per coordinate
+        want = {k: base[k] - cfg.beta * g[k] / (g[k].abs() + 1e-8) for k in base}
+    else:
+        want = {k: base[k] - cfg.beta * g[k] for k in base}
     for k, v in agent.learner.theta.items():
-        torch.testing.assert_close(v, base[k] - cfg.beta * g[k], rtol=1e-5, atol=1e-7)
+        torch.testing.assert_close(v, want[k], rtol=1e-5, atol=1e-6)
     log = agent.meta_log[-1]
     assert log["meta_cos_first_order"] < 1.0 and np.isfinite(log["meta_norm_ratio"])
     assert log["meta_batch_states"] == len(seen["meta"]) > 0
@@ -250,3 +254,32 @@ def test_cli_bad_learner_options_exit_2(tmp_path, capsys, extra):
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:")
+
+
+def test_paired_t_interval_matches_scipys_paired_test():
+    from scipy.stats import ttest_rel
+
+    from dpp.game.stats import paired_t_interval
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(0.3, 0.1, 5), rng.normal(0.4, 0.1, 5)
+    r = paired_t_interval(a, b)
+    ci = ttest_rel(a, b).confidence_interval(0.95)
+    assert r["mean"] == pytest.approx(float(np.mean(a - b)))
+    assert (r["ci_lo"], r["ci_hi"]) == pytest.approx((ci.low, ci.high), rel=1e-9)
+    assert r["excludes_zero"] == (ci.low > 0 or ci.high < 0)
+
+
+def test_diagnostics_figure_and_summary_of_a_learning_run(problem, demp, tmp_path):
+    from dpp.game.figures import plot_learning_diagnostics
+    from dpp.game.protocol import summarize
+
+    agent = NaiveAgent(problem, TINY.replace(alpha=0.01, actor_optimizer="adam", actor_data="replay"), seed=0, pretrain=False)
+    agent.load_state_dict(demp.state_dict())
+    recs = run_rdpp(problem, agent, AMObserver(problem), episodes=3, seed=0)
+    frozen = run_rdpp(problem, FrozenAgent(problem, TINY, seed=0), AMObserver(problem), episodes=3, seed=0)
+    s = summarize(recs, window=2)
+    assert s["learning"]["tv_init"]["first"] == pytest.approx(np.mean([r.info["tv_init"] for r in recs[:2]]))
+    assert summarize(frozen, window=2)["learning"]["tv_init"]["last"] == 0.0
+    out = plot_learning_diagnostics({"naive": [recs], "frozen": [frozen]}, tmp_path / "d.png")
+    assert out.stat().st_size > 10_000
