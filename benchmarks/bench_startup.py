@@ -4,7 +4,7 @@ Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_startup.py             # 1-2 minutes (every case starts a fresh interpreter)
     python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best and the median reported
-    python benchmarks/bench_startup.py --only rdpp --repeat 5 --rdpp-episodes 1,400   # observers.optim on a real run
+    python benchmarks/bench_startup.py --only rdpp --repeat 5 --rdpp-episodes 1,400   # the dynamo import on a real run
     python benchmarks/bench_startup.py --only observer,rdpp --rdpp-cache ~/.cache/dpp
 
 What is measured
@@ -23,25 +23,21 @@ What is measured
   The three checks are first verified to agree (every goal reachable; a walled-off goal refused).
 * **The learned observer's optimiser.**  Building or stepping any ``torch.optim`` optimiser imports
   ``torch._dynamo`` (torch 2.x decorates ``Optimizer.add_param_group``, ``load_state_dict`` and ``step``
-  with it, whatever ``foreach`` / ``fused`` say); ``observers.optim.Adam`` gives the same numbers without
-  it.  Per case: the seconds to build an ``LSTMObserver`` (or load a saved one) and predict once,
-  whether ``torch._dynamo`` is imported then, the seconds of the first online update, and the total
-  (build or load + predict + first update):
+  with it, whatever ``foreach`` / ``fused`` say).  The observer builds its optimiser on the first update,
+  so one that only predicts never imports it.  Per case: the seconds to build an ``LSTMObserver`` (or
+  load a saved, once-updated one) and predict once, whether ``torch._dynamo`` is imported then, the
+  seconds of the first online update, and the total:
 
-  - ``torch Adam at construction``: ``torch.optim.Adam`` built with the observer (as before the lazy
-    optimiser);
-  - ``torch Adam on first update``: ``torch.optim.Adam`` built at the first update (the previous
-    ``LSTMObserver``, which deferred it);
-  - ``observers.optim.Adam``: ``LSTMObserver`` now;
-  - the same three for ``LSTMObserver.load`` of a saved, once-updated observer (the state loaded into
-    the optimiser).
+  - ``optimiser at construction`` / ``at load``: built with the observer (forced here);
+  - ``optimiser on first update``: ``LSTMObserver`` as it is.
 
-* **A second ``rdpp`` run.**  ``python -m dpp rdpp --problem standard-49 --method am --episodes 1
-  --observer lstm --cache-dir D`` in a fresh process, the observer already pretrained and cached in D by a
-  first run: wall seconds from starting the process to its end (the end of episode 0, its record
-  written), with ``torch.optim.Adam`` in the observer (patched in, the old way) and with
-  ``observers.optim.Adam`` (now).  The first run (pretraining, a minute or more) is made once, unless
-  ``--rdpp-cache D`` names a cache that holds the observer already.
+* **An ``rdpp`` run.**  ``python -m dpp rdpp --problem standard-49 --method am --episodes K --observer
+  lstm --cache-dir D`` in a fresh process, the observer already pretrained and cached in D by a first run:
+  wall seconds from starting the process to its end, as it is and with ``torch._dynamo`` imported first,
+  interleaved, and the ``import torch._dynamo`` alone: what the observer's first update costs a process
+  that builds no other ``torch.optim`` optimiser (the question behind dropping ``observers/optim.py``, a
+  dynamo-free copy of torch's Adam and SGD: README, "Layout").  The first run (pretraining, a minute or
+  more) is made once, unless ``--rdpp-cache D`` names a cache that holds the observer already.
 
 Interpreter start and ``import torch`` are outside the observer cases' timed spans (printed
 separately); the ``rdpp`` case times the whole process.
@@ -162,23 +158,15 @@ if CASE == "save":
     obs.save(FILE)
     print(json.dumps({}))
     raise SystemExit
-KIND = CASE.split("-")[-1]  # eager: torch Adam at construction; lazy: at the first update; new: ours
+KIND = CASE.split("-")[-1]  # eager: the optimiser built with the observer; lazy: on the first update (now)
 t = time.perf_counter()
 obs = LSTMObserver.load(FILE, p) if CASE.startswith("load") else LSTMObserver(p, cfg)
-
-def torch_adam():
-    opt = torch.optim.Adam(obs.net.parameters(), lr=cfg.update_lr)
-    opt.load_state_dict(obs.optimizer.state_dict())  # the loaded state (or a fresh one), into torch's Adam
-    return opt
-
 if KIND == "eager":
-    obs.optimizer = torch_adam()
+    obs.optimizer  # builds it (and loads a loaded state into it)
 obs.posterior(walk)
 ready = time.perf_counter() - t
 dynamo = "torch._dynamo" in sys.modules
 t = time.perf_counter()
-if KIND == "lazy":
-    obs.optimizer = torch_adam()
 obs.update(walk, 0)
 update = time.perf_counter() - t
 print(json.dumps({"torch": t_torch, "ready": ready, "dynamo": dynamo, "update": update,
@@ -186,17 +174,24 @@ print(json.dumps({"torch": t_torch, "ready": ready, "dynamo": dynamo, "update": 
                   "optimizer": type(obs.optimizer).__module__ + "." + type(obs.optimizer).__name__}))
 """
 
-# A second rdpp run in a fresh process; "torch" patches torch.optim's Adam/SGD into the observer (the
-# old way: it is built when the cached observer is loaded), "new" runs the code as it is.
+# An rdpp run in a fresh process; "dynamo" imports torch._dynamo first (as any process that builds a
+# torch.optim optimiser does), "plain" runs the command as it is.
 _RDPP = r"""
 import sys
 sys.path.insert(0, sys.argv[1])
-if sys.argv[2] == "torch":
-    import torch.optim
-    import observers.lstm
-    observers.lstm.Adam, observers.lstm.SGD = torch.optim.Adam, torch.optim.SGD
+if sys.argv[2] == "dynamo":
+    import torch._dynamo
 from dpp.cli import main
 raise SystemExit(main(sys.argv[3:]))
+"""
+
+# The import of torch._dynamo alone, after import torch, in a fresh process.
+_DYNAMO = r"""
+import json, time
+import torch
+t = time.perf_counter()
+import torch._dynamo
+print(json.dumps({"total": time.perf_counter() - t}))
 """
 
 
@@ -217,7 +212,7 @@ def _best(script: str, repeat: int, *args: str) -> dict:
 
 
 def _rdpp_seconds(mode: str, cache: Path, out: Path, episodes: int = 1) -> float:
-    """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes K`` process (``mode``: torch / new)."""
+    """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes K`` process (``mode``: dynamo / plain)."""
     argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", str(episodes), "--observer", "lstm",
             "--cache-dir", str(cache), "--quiet", "--fresh", "--out", str(out)]
     t = time.perf_counter()
@@ -276,9 +271,8 @@ def main(argv: list[str] | None = None) -> int:
             hdr = f"{'case':<40}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}{'total':>8}{'median':>8}"
             print(hdr)
             print("-" * len(hdr))
-            cases = (("build-eager", "build: torch Adam at construction"), ("build-lazy", "build: torch Adam on first update"),
-                     ("build-new", "build: observers.optim.Adam"), ("load-eager", "load: torch Adam at construction"),
-                     ("load-lazy", "load: torch Adam on first update"), ("load-new", "load: observers.optim.Adam"))
+            cases = (("build-eager", "build: optimiser at construction"), ("build-lazy", "build: optimiser on first update (now)"),
+                     ("load-eager", "load: optimiser at load"), ("load-lazy", "load: optimiser on first update (now)"))
             res = {}
             for case, label in cases:
                 r = _best(_OPTIMISER, args.repeat, case, obs_file)
@@ -292,23 +286,26 @@ def main(argv: list[str] | None = None) -> int:
             cache = args.rdpp_cache or Path(tmp) / "cache"
             out = Path(tmp) / "run.jsonl"
             t = time.perf_counter()
-            _rdpp_seconds("new", cache, out)  # the first run: pretrains the observer unless cached already
+            _rdpp_seconds("plain", cache, out)  # the first run: pretrains the observer unless cached already
             print(f"\nA 'python -m dpp rdpp --problem standard-49 --method am --episodes K --observer lstm "
                   f"--cache-dir D' after a first run cached the observer ({time.perf_counter() - t:.1f} s); wall seconds "
                   f"of the fresh process, start to the last record written; load average {os.getloadavg()[0]:.1f}")
             for k in (int(v) for v in args.rdpp_episodes.split(",")):
-                walls = {"torch": [], "new": []}
+                walls = {"dynamo": [], "plain": []}
                 for _ in range(args.repeat):  # interleaved: the machine's load drifts
                     for mode in walls:
                         walls[mode].append(_rdpp_seconds(mode, cache, out, k))
-                for mode, label in (("torch", "torch.optim.Adam (before)"), ("new", "observers.optim.Adam (now)")):
+                for mode, label in (("dynamo", "torch._dynamo imported first"), ("plain", "as it is")):
                     w = walls[mode]
                     print(f"K = {k:<4} {label:<27} median {statistics.median(w):6.2f}  best {min(w):6.2f}   all "
                           + " ".join(f"{x:.2f}" for x in w))
-                saved = [a - b for a, b in zip(walls["torch"], walls["new"])]
-                print(f"K = {k:<4} saved per run (paired by repeat): median {statistics.median(saved):.2f} s, "
-                      f"{statistics.median(saved) / statistics.median(walls['torch']) * 100:.0f} % of the median run; "
+                extra = [a - b for a, b in zip(walls["dynamo"], walls["plain"])]
+                print(f"K = {k:<4} the torch._dynamo import, paired by repeat: median {statistics.median(extra):.2f} s, "
+                      f"{statistics.median(extra) / statistics.median(walls['plain']) * 100:.0f} % of the median run; "
                       f"load average now {os.getloadavg()[0]:.1f}")
+            dyn = [_run(_DYNAMO)["total"] for _ in range(args.repeat)]
+            print(f"'import torch._dynamo' after 'import torch' in a fresh process: median {statistics.median(dyn):.2f} s "
+                  f"(all " + " ".join(f"{x:.2f}" for x in dyn) + ")")
     return 0
 
 

@@ -47,7 +47,6 @@ from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-from .optim import SGD, Adam
 
 __all__ = [
     "FEATURE_GROUPS",
@@ -341,10 +340,11 @@ class LSTMObserver:
     ----------
     net : GoalScoringLSTM
         The torch module (CPU, float32).
-    optimizer : observers.optim.Adam or observers.optim.SGD
-        The online-update optimiser (``config.update_optimizer``).  These give ``torch.optim.Adam`` /
-        ``torch.optim.SGD``'s numbers bit for bit and their state-dict format, without the
-        ``torch._dynamo`` import (seconds) that building or stepping any ``torch.optim`` optimiser costs.
+    optimizer : torch.optim.Adam or torch.optim.SGD
+        The online-update optimiser (``config.update_optimizer``), built on first use: building a
+        ``torch.optim`` optimiser imports ``torch._dynamo`` (seconds: ``benchmarks/README.md``), which
+        an observer that only predicts (``observer check``, a frozen copy) never needs.  A loaded
+        optimiser state waits for it.
     n_updates : int
         Online updates applied so far.
     info : dict
@@ -371,7 +371,8 @@ class LSTMObserver:
             torch.manual_seed(c.seed)
             self.net = GoalScoringLSTM(n_step_features(c.features, problem.n_goals), problem.n_goals, c.hidden, c.layers, c.head_hidden)
         self.net.eval()
-        self.optimizer = self._make_optimizer()
+        self._optimizer: torch.optim.Optimizer | None = None
+        self._optimizer_state: dict | None = None  # a loaded state, for the optimiser when it is built
         self.n_updates = 0
         self.info: dict = {}
         self._rng = np.random.default_rng(c.seed)
@@ -380,10 +381,43 @@ class LSTMObserver:
         self._rehearsal_cells: tuple[np.ndarray, ...] = ()
 
     # -- construction helpers ------------------------------------------------------------------
-    def _make_optimizer(self) -> Adam | SGD:
+    def _make_optimizer(self) -> torch.optim.Optimizer:
         if self.config.update_optimizer == "sgd":
-            return SGD(self.net.parameters(), lr=self.config.update_lr)
-        return Adam(self.net.parameters(), lr=self.config.update_lr)
+            return torch.optim.SGD(self.net.parameters(), lr=self.config.update_lr)
+        return torch.optim.Adam(self.net.parameters(), lr=self.config.update_lr)
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer:
+        """The online-update optimiser, built (with a loaded state, if any) on first use."""
+        if self._optimizer is None:
+            self._optimizer = self._make_optimizer()
+            if self._optimizer_state:
+                self._optimizer.load_state_dict(self._optimizer_state)
+            self._optimizer_state = None
+        return self._optimizer
+
+    @optimizer.setter
+    def optimizer(self, optimizer: torch.optim.Optimizer | None) -> None:
+        self._optimizer, self._optimizer_state = optimizer, None
+
+    def _optimizer_state_dict(self) -> dict:
+        """The optimiser's state dict (torch's format), without building an optimiser that was never used."""
+        if self._optimizer is not None:
+            return self._optimizer.state_dict()
+        return self._optimizer_state or {}
+
+    def _check_optimizer_state(self, state: dict) -> None:
+        """Raise ValueError unless ``state`` is an optimiser state dict of this network (shapes included)."""
+        params = list(self.net.parameters())
+        groups = state["param_groups"]
+        if [i for g in groups for i in g["params"]] != list(range(len(params))):
+            raise ValueError(f"its parameter groups name {sum(len(g['params']) for g in groups)} parameters, "
+                             f"the network has {len(params)}")
+        for i, entry in state["state"].items():
+            for key, value in entry.items():
+                if isinstance(value, torch.Tensor) and value.ndim and value.shape != params[int(i)].shape:
+                    raise ValueError(f"{key} of parameter {i} has shape {tuple(value.shape)}, the parameter "
+                                     f"{tuple(params[int(i)].shape)}")
 
     def with_config(self, **changes) -> "LSTMObserver":
         """A copy with other online-update settings (same weights; architecture fields cannot change).
@@ -398,7 +432,7 @@ class LSTMObserver:
             raise TrainingError(f"cannot change architecture fields {sorted(arch)} of a trained observer")
         new = self.clone()
         new.config = LSTMObserverConfig.from_dict({**self.config.to_dict(), **changes})
-        new.optimizer = new._make_optimizer()  # a fresh optimiser with the new settings
+        new.optimizer = None  # a fresh optimiser with the new settings (built on first use)
         new._rng = np.random.default_rng(new.config.seed)
         return new
 
@@ -590,7 +624,7 @@ class LSTMObserver:
             "config": self.config.to_dict(),
             "problem": self._problem_record(),
             "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": self._optimizer_state_dict(),
             "n_updates": int(self.n_updates),
             "rng_state": plain_rng_state(self._rng.bit_generator.state),
             "info": to_plain(self.info),
@@ -661,12 +695,12 @@ class LSTMObserver:
             obs = cls(problem, config)
             obs.net.load_state_dict(payload["state_dict"])
             opt_state = payload["optimizer"]
-            if opt_state:  # {}: saved (by older versions) before any update, a fresh optimiser
+            if opt_state and opt_state.get("state"):  # no moments yet ({} or never stepped): a fresh optimiser
                 try:
-                    # files saved with torch.optim.Adam / SGD states load too (the same format)
-                    obs.optimizer.load_state_dict(opt_state)
-                except TrainingError as exc:
+                    obs._check_optimizer_state(opt_state)
+                except (KeyError, TypeError, ValueError) as exc:
                     raise ObserverFileError(f"{path}: the optimiser state does not match the network ({exc})"[:300]) from None
+                obs._optimizer_state = opt_state
             obs.n_updates = int(payload["n_updates"])
             if "rng_state" in payload:
                 obs._rng.bit_generator.state = restore_rng_state(payload["rng_state"])

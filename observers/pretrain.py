@@ -43,7 +43,6 @@ from planners.honest import honest_path
 
 from .base import tied_maxima
 from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
-from .optim import Adam
 
 __all__ = [
     "ACCURACY_FRACTIONS",
@@ -452,7 +451,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
 
     t1 = time.perf_counter()
     gen = torch.Generator().manual_seed(int(tc.seed))
-    opt = Adam(obs.net.parameters(), lr=tc.lr)  # torch.optim.Adam's numbers, without its torch._dynamo import
+    opt = torch.optim.Adam(obs.net.parameters(), lr=tc.lr)
     best = (math.inf, 0, {k: v.clone() for k, v in obs.net.state_dict().items()}, None)
     lr_hist: list[float] = []
     train_hist: list[float] = []

@@ -356,10 +356,10 @@ def test_batch_nll_ignores_padding_rows():
     assert float(again) == pytest.approx(float(got), rel=1e-12)
 
 
-def test_the_observer_never_imports_torch_dynamo(tmp_path):
-    # Building or stepping any torch.optim optimiser imports torch._dynamo (seconds); the observer's
-    # optimisers (observers.optim) do not.  Pretraining, predictions, updates, save and load of an
-    # updated observer in a fresh process: nothing may import it.
+def test_an_observer_that_only_predicts_never_imports_torch_dynamo(tmp_path):
+    # Building any torch.optim optimiser imports torch._dynamo (seconds); the observer builds its own on
+    # the first update, so building, loading (an updated observer, its optimiser state included),
+    # predicting and saving in a fresh process import nothing of it; the first update does.
     import subprocess
     import sys
     from pathlib import Path
@@ -368,22 +368,26 @@ def test_the_observer_never_imports_torch_dynamo(tmp_path):
         "import sys\n"
         "from dpp import GridMap, Problem, Trajectory\n"
         "from observers.lstm import LSTMObserver, LSTMObserverConfig\n"
-        "from observers.pretrain import DataConfig, TrainConfig, pretrain\n"
         "p = Problem(GridMap.from_string('.....\\n.....'), (2, 0), [(4, 0), (0, 0)])\n"
         "walk = Trajectory.from_cells([(2, 0), (3, 0), (4, 0)])\n"
-        "cfg = LSTMObserverConfig(hidden=4, head_hidden=4, rehearsal_ratio=1)\n"
-        "obs, _ = pretrain(p, cfg, DataConfig(n_honest=3, n_noisy=3, n_varied=2), TrainConfig(epochs=1))\n"
+        "obs = LSTMObserver(p, LSTMObserverConfig(hidden=4, head_hidden=4, rehearsal_ratio=1))\n"
         "obs.posterior(walk)\n"
-        "obs.update(walk, 0)\n"
-        f"obs.save({str(tmp_path / 'o.pt')!r})\n"
-        f"back = LSTMObserver.load({str(tmp_path / 'o.pt')!r}, p)\n"
-        "back.update(walk, 1)\n"
-        "print('dynamo imported:', 'torch._dynamo' in sys.modules)\n"
+        f"obs.save({str(tmp_path / 'fresh.pt')!r})\n"
+        f"back = LSTMObserver.load({str(tmp_path / 'updated.pt')!r}, p).with_config(update_lr=1e-3)\n"
+        f"again = LSTMObserver.load({str(tmp_path / 'updated.pt')!r}, p)\n"
+        "back.posterior(walk); again.clone().predict(walk)\n"
+        "print('before the update:', 'torch._dynamo' in sys.modules)\n"
+        "again.update(walk, 1)\n"
+        "print('after the update:', 'torch._dynamo' in sys.modules)\n"
     )
+    two = Problem(GridMap.from_string(".....\n....."), (2, 0), [(4, 0), (0, 0)])
+    first = LSTMObserver(two, LSTMObserverConfig(hidden=4, head_hidden=4, rehearsal_ratio=0))
+    first.update(Trajectory.from_cells([(2, 0), (3, 0), (4, 0)]), 0)
+    first.save(tmp_path / "updated.pt")
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True,
                          env={**__import__("os").environ, "PYTHONPATH": str(root)}).stdout
-    assert "dynamo imported: False" in out
+    assert "before the update: False" in out and "after the update: True" in out
 
 
 def test_saved_before_any_update_resumes_like_a_fresh_observer(tmp_path):
@@ -406,8 +410,8 @@ def test_saved_before_any_update_resumes_like_a_fresh_observer(tmp_path):
 
 
 def test_files_with_a_torch_optim_state_load_and_go_on_identically(tmp_path):
-    # Observer files written while the observer used torch.optim.Adam hold torch's state dict; they
-    # load into observers.optim.Adam, and the next update equals torch.optim.Adam's continuation.
+    # An observer file holds torch's optimiser state dict (written by torch.optim.Adam, or by the
+    # dynamo-free copy of it the project had before); it loads, and the next update continues it exactly.
     p = _small_problem()
     old = LSTMObserver(p, LSTMObserverConfig(hidden=4, head_hidden=4))
     old.optimizer = torch.optim.Adam(old.net.parameters(), lr=old.config.update_lr)  # the old observer
@@ -416,7 +420,7 @@ def test_files_with_a_torch_optim_state_load_and_go_on_identically(tmp_path):
     old.update(am_path(p), 1)
     old.save(tmp_path / "old.pt")
     back = LSTMObserver.load(tmp_path / "old.pt", p)
-    assert type(back.optimizer).__module__ == "observers.optim"
+    assert isinstance(back.optimizer, torch.optim.Adam)
     assert back.optimizer.state_dict()["state"][0]["step"].item() == 2.0
     assert old.update(walk, 1) == back.update(walk, 1)
     for (k, v), (_, w) in zip(old.net.state_dict().items(), back.net.state_dict().items()):
