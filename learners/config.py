@@ -348,6 +348,9 @@ def frozen_settings(pairs: dict[str, str]) -> dict:
     """:func:`settings_from_strings` for the frozen control (its policy never moves: no learning-rate,
     critic or meta-level settings).  ``profile`` is accepted (it changes nothing the frozen agent uses
     but the cloning settings), so ``frozen`` can stand beside any profile's learners."""
-    learning = ("alpha", "beta", "meta_episodes", "first_order", "inner_steps", "actor_optimizer", "actor_data",
-                "mc_mix", "critic_updates", "meta_query", "meta_optimizer", "meta_carry")
-    return settings_from_strings(pairs, learning, " (the frozen control never updates its policy)")
+    return settings_from_strings(pairs, FROZEN_REFUSED, " (the frozen control never updates its policy)")
+
+
+#: Settings the frozen control refuses (it never updates its policy).
+FROZEN_REFUSED = ("alpha", "beta", "meta_episodes", "first_order", "inner_steps", "actor_optimizer", "actor_data",
+                  "mc_mix", "critic_updates", "meta_query", "meta_optimizer", "meta_carry")

@@ -38,7 +38,7 @@ class ReproductionProfile:
     seeds: int = 2
     episodes: int = 60
     observer: str = "lstm-quick"
-    methods: tuple[str, ...] = ("honest", "am", "deam", "naive", "demp")
+    methods: tuple[str, ...] = ("honest", "am", "deam", "frozen", "naive", "demp")
     window: int = 15  # episodes of each heatmap window
     smooth: int = 5  # moving average of the P(G*|ζ) curves
     ablation_m: tuple[int, ...] = (1, 2, 4, 8)

@@ -94,6 +94,12 @@ def _learned(m: str) -> bool:
 
 
 def _with_settings(m: str, settings: str) -> str:
+    if m == "frozen" and settings:  # the learners' shared settings without those the control refuses
+        from learners.config import FROZEN_REFUSED, SETTING_ALIASES
+
+        keep = [kv for kv in settings.split(":")
+                if SETTING_ALIASES.get(kv.split("=")[0], kv.split("=")[0]) not in FROZEN_REFUSED]
+        settings = ":".join(keep)
     return f"{m}:{settings}" if settings and _learned(m) else m
 
 
