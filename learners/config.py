@@ -229,8 +229,9 @@ class LearnerConfig:
 #: measurably learns within 400 episodes, chosen on tuning seeds by the rule in ``results/learning/``.
 PROFILES: dict[str, dict] = {
     "paper": {},
-    "adaptive": {"actor_optimizer": "adam", "alpha": 3e-4, "actor_data": "replay", "inner_steps": 32,
-                 "critic_updates": 32, "batch_size": 128, "mc_mix": 0.5},
+    "adaptive": {"actor_optimizer": "adam", "alpha": 3e-4, "actor_data": "replay", "inner_steps": 64,
+                 "critic_updates": 32, "batch_size": 128, "mc_mix": 1.0, "gamma": 1.0, "target_entropy": 0.1,
+                 "arrival_reward": 3.0},
 }
 
 
@@ -347,6 +348,9 @@ def frozen_settings(pairs: dict[str, str]) -> dict:
     """:func:`settings_from_strings` for the frozen control (its policy never moves: no learning-rate,
     critic or meta-level settings).  ``profile`` is accepted (it changes nothing the frozen agent uses
     but the cloning settings), so ``frozen`` can stand beside any profile's learners."""
-    learning = ("alpha", "beta", "meta_episodes", "first_order", "inner_steps", "actor_optimizer", "actor_data",
-                "mc_mix", "critic_updates", "meta_query", "meta_optimizer", "meta_carry")
-    return settings_from_strings(pairs, learning, " (the frozen control never updates its policy)")
+    return settings_from_strings(pairs, FROZEN_REFUSED, " (the frozen control never updates its policy)")
+
+
+#: Settings the frozen control refuses (it never updates its policy).
+FROZEN_REFUSED = ("alpha", "beta", "meta_episodes", "first_order", "inner_steps", "actor_optimizer", "actor_data",
+                  "mc_mix", "critic_updates", "meta_query", "meta_optimizer", "meta_carry")
