@@ -212,7 +212,9 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", type=float, default=2.0, help="the learners' cost budget (their default 2)")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="out/learning_check")
-    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true")
+    ap.add_argument("--extend", action="store_true",
+                    help="grow an OUT/OBSERVER folder of another grid (more seeds, episodes, methods) on purpose")
     ap.add_argument("--tables-only", action="store_true",
                     help="only the tables of finished experiment folders OUT/OBSERVER (no runs)")
     ap.add_argument("--objective-only", action="store_true",
@@ -243,8 +245,9 @@ def main(argv=None) -> int:
             if not args.tables_only:
                 run_experiment(args.suite, methods, seeds, args.episodes, d,
                                problems=args.problems.split(",") if args.problems else None,
-                               config=ExperimentConfig(observer=obs), workers=args.workers,
-                               log=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
+                               config=ExperimentConfig(observer=obs), workers=args.workers, extend=args.extend,
+                               log=None if args.quiet else (lambda s: print(s, file=sys.stderr)),
+                               progress=not args.quiet)
             t, recs = fixed_observer_table(d, obs, args.budget)
             tables.append(t)
             md.append(format_table(t))
