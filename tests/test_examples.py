@@ -160,8 +160,8 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     assert all(f"M = {m} " in ablation_part for m in (1, 2, 4, 8))
     pirate_rows = [line for line in tables.split("## Pirates")[1].splitlines() if line.startswith("| ")]
     assert "over 10 trials" in tables.split("## Pirates")[1]  # 5 trials x 2 seeds, pooled
-    assert pirate_rows[0] == "| method | after 1 | after 4 |" and len(pirate_rows) == 1 + 5
-    assert [r.split(" | ")[0] for r in pirate_rows[1:]] == ["| honest", "| am", "| deam", "| naive", "| demp"]
+    assert pirate_rows[0] == "| method | after 1 | after 4 |" and len(pirate_rows) == 1 + 6  # frozen too
+    assert [r.split(" | ")[0] for r in pirate_rows[1:]] == ["| honest", "| am", "| deam", "| frozen", "| naive", "| demp"]
     runs = {p: p.read_bytes() for p in out.rglob("*.jsonl")}
     capsys.readouterr()
     assert reproduce.main(argv) == 0  # everything finished: read back, figures drawn again
