@@ -27,6 +27,7 @@ def test_every_benchmark_is_found_and_documented():
         assert "--smoke" in script.read_text(), f"{script.name} has no --smoke option"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=[s.stem for s in SCRIPTS])
 def test_benchmark_runs_with_its_smallest_options(script):
     env = {**os.environ, "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}

@@ -174,6 +174,7 @@ def test_the_default_observer_cache_is_checked_before_pretraining(tmp_path, caps
     assert rc == 2 and "observer cache" in err and "--no-cache" in err
 
 
+@pytest.mark.slow
 @needs_read_only
 def test_compare_refuses_an_unwritable_out_in_one_line(tmp_path):
     cp = subprocess.run([sys.executable, "examples/compare.py", "--out", str(READ_ONLY / "cmp")], cwd=ROOT,
@@ -228,6 +229,7 @@ def _wait_for_lines(path: Path, n: int, proc: subprocess.Popen, timeout: float =
     raise AssertionError("no progress")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT")
 def test_ctrl_c_in_rdpp_stops_cleanly_and_a_rerun_resumes(tmp_path):
     out = tmp_path / "r.jsonl"

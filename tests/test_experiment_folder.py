@@ -119,6 +119,7 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout: float = 180.0) -> st
     return err
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT")
 def test_ctrl_c_stops_an_experiment_on_a_pool_cleanly_and_a_rerun_resumes(tmp_path):
     out = tmp_path / "e"

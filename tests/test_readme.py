@@ -54,6 +54,7 @@ def test_the_readme_has_the_snippets_this_test_runs():
     assert len(_blocks("python")) >= 2 and len(_commands()) >= 25
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(_blocks("python"))))
 def test_python_block_runs_as_a_script(index, tmp_path):
     code = _blocks("python")[index]
@@ -119,6 +120,7 @@ def _help(script: str) -> str:
     return cp.stdout
 
 
+@pytest.mark.slow
 def test_every_option_of_an_example_or_benchmark_command_exists():
     helps: dict[str, str] = {}
     checked = 0
