@@ -161,7 +161,12 @@ def _experiment(out: Path, name: str, methods: list[str], seeds: int, episodes: 
                          progress=not quiet)
     if res.runs_failed:
         raise DPPError(f"{name}: runs failed: {res.runs_failed}")
-    return read_experiment(d)
+    made = d / "made_by.json"  # the commit whose code ran the runs (a rerun that only reads them back keeps it)
+    if res.runs or not made.is_file():
+        made.write_text(json.dumps({**commit(), "runs": res.runs}, indent=1) + "\n")
+    exp = read_experiment(d)
+    exp["made_by"] = json.loads(made.read_text())
+    return exp
 
 
 def _per_method(exp: dict) -> dict:
@@ -203,19 +208,27 @@ def repeated(out: Path, seeds: int, episodes: int, observer: str, workers, quiet
     exp = _experiment(out, "standard-49", methods, seeds, episodes, observer, workers, quiet)
     rows = _table(_per_method(exp), methods, episodes)
     res = {"settings": {"problem": REPEATED["problem"], "methods": methods, "seeds": seeds, "episodes": episodes,
-                        "observer": observer}, "rows": rows}
-    # DeMP's meta-gradients (second- vs first-order), and DeMP against DeMP-fo record by record
+                        "observer": observer}, "rows": rows, "runs_made_by": exp["made_by"]}
+    # DeMP's meta-gradients (second- vs first-order), and DeMP against DeMP-fo record by record; a meta-update's
+    # figures may sit in more than one record's info: each update is counted once
     cos, ratio = [], []
     for recs in _records(exp, "demp").values():
+        last = None
         for r in recs:
             if "meta_cos_first_order" in r.info:
-                cos.append(float(r.info["meta_cos_first_order"]))
-                ratio.append(float(r.info["meta_norm_ratio"]))
+                key = (r.info["meta_cos_first_order"], r.info["meta_norm_ratio"], r.info.get("meta_loss"))
+                if key != last:
+                    cos.append(float(r.info["meta_cos_first_order"]))
+                    ratio.append(float(r.info["meta_norm_ratio"]))
+                last = key
     res["meta_gradient"] = ({"updates": len(cos), "median_cos": float(np.median(cos)), "min_cos": float(np.min(cos)),
                              "norm_ratio_min": float(np.min(ratio)), "norm_ratio_max": float(np.max(ratio))}
                             if cos else {"updates": 0})
     demp, fo = _records(exp, "demp"), _records(exp, "demp-fo")
     res["demp_vs_fo_max_abs_p_true"] = float(max(abs(a.p_true - b.p_true) for s in demp for a, b in zip(demp[s], fo.get(s, []))))
+    res["demp_vs_fo_max_abs_window_mean"] = float(max(abs(np.mean(rows["demp"][w]) - np.mean(rows["demp-fo"][w]))
+                                                      for w in WINDOWS if w in rows["demp"]) if "351-400" in rows["demp"] else
+                                                  abs(np.mean(rows["demp"]["all"]) - np.mean(rows["demp-fo"]["all"])))
     fid = {k: [] for k in ("move_agreement_problem", "move_agreement_problem_all_goals", "move_agreement_held_out",
                            "policy_cost_ratio", "teacher_cost_ratio", "policy_p_true_mean", "teacher_p_true_mean")}
     held = set()
@@ -230,11 +243,16 @@ def repeated(out: Path, seeds: int, episodes: int, observer: str, workers, quiet
     return res
 
 
+def _made(r: dict) -> str:
+    m = r.get("runs_made_by") or {}
+    return f" (runs made at commit {m['short']})" if m.get("short") else ""
+
+
 def repeated_md(r: dict) -> str:
     st = r["settings"]
     lines = [f"Repeated game on `{st['problem']}`, {st['episodes']} episodes × seeds 0–{st['seeds'] - 1}, the default "
              f"learned LSTM observer (`{st['observer']}`; one Adam\nstep per episode at η = 1e-3, 4 rehearsal paths), "
-             f"prefixes 40–60 %, mean ± sd over seeds; P(G\\*|ζ) over\nthe paper's episode windows:", ""]
+             f"prefixes 40–60 %, mean ± sd over seeds; P(G\\*|ζ) over\nthe paper's episode windows{_made(r)}:", ""]
     covered = [w for w in WINDOWS if all(w in row for row in r["rows"].values())] or ["all"]
     lines.append("| agent | " + " | ".join(f"P(G\\*\\|ζ) {w.replace('-', '–')}" if i == 0 else w.replace("-", "–")
                                           for i, w in enumerate(covered)) + " | cost ratio | steps after LDP |")
@@ -247,9 +265,9 @@ def repeated_md(r: dict) -> str:
     mg = r["meta_gradient"]
     if mg.get("updates"):
         lines += ["", f"DeMP's second- vs first-order meta-gradients: median cosine {mg['median_cos']:.7f} (norm ratio "
-                      f"{mg['norm_ratio_min']:.3f}–{mg['norm_ratio_max']:.3f} over {mg['updates']} meta-updates); the "
-                      f"largest difference in P(G\\*|ζ) between DeMP's and DeMP-fo's records is "
-                      f"{r['demp_vs_fo_max_abs_p_true']:.4f}."]
+                      f"{mg['norm_ratio_min']:.3f}–{mg['norm_ratio_max']:.3f} over {mg['updates']} meta-updates); DeMP's "
+                      f"and DeMP-fo's window means differ by at most {r['demp_vs_fo_max_abs_window_mean']:.4f}, single "
+                      f"episodes' P(G\\*|ζ) by up to {r['demp_vs_fo_max_abs_p_true']:.3f}."]
     f = r["bc_fidelity"]
     if f:
         lines += ["", f"Behaviour cloning of AM (the learned agents' initialisation), greedy clone, mean ± sd over the "
@@ -275,13 +293,26 @@ def _windows_md(rows: dict, label) -> list[str]:
 def large_rates(out: Path, seeds: int, episodes: int, observer: str, workers, quiet: bool) -> dict:
     exp = _experiment(out, "standard-49-large-rates", LARGE, seeds, episodes, observer, workers, quiet)
     return {"settings": {"methods": LARGE, "seeds": seeds, "episodes": episodes, "observer": observer},
-            "rows": _table(_per_method(exp), LARGE, episodes)}
+            "rows": _table(_per_method(exp), LARGE, episodes), "runs_made_by": exp["made_by"]}
+
+
+def large_rates_md(r: dict) -> str:
+    rows, st = r["rows"], r["settings"]
+    a, b = rows[LARGE[0]], rows[LARGE[1]]
+    ws = [w for w in WINDOWS if w in a] or ["all"]
+
+    def arrow(row):
+        return " → ".join(f"{np.mean(row[w]):.3f}" for w in ws)
+
+    return (f"With larger rates (α = 0.05, β = 0.005, seeds 0–{st['seeds'] - 1}{_made(r)}) P(G\\*|ζ) over episodes "
+            f"{' / '.join(w.replace('-', '–') for w in ws)} goes {arrow(a)} for DeMP and {arrow(b)} for its first-order "
+            f"variant (cost ratio {np.mean(a['cost_ratio']):.3f} and {np.mean(b['cost_ratio']):.3f}).")
 
 
 def anticipate(out: Path, seeds: int, episodes: int, observer: str, workers, quiet: bool) -> dict:
     exp = _experiment(out, "standard-49-anticipate", ANTICIPATE, seeds, episodes, observer, workers, quiet)
     return {"settings": {"methods": ANTICIPATE, "seeds": seeds, "episodes": episodes, "observer": observer},
-            "rows": _table(_per_method(exp), ANTICIPATE, episodes)}
+            "rows": _table(_per_method(exp), ANTICIPATE, episodes), "runs_made_by": exp["made_by"]}
 
 
 def rehearsal0(out: Path, episodes: int, observer: str, workers, quiet: bool) -> dict:
@@ -293,7 +324,8 @@ def rehearsal0(out: Path, episodes: int, observer: str, workers, quiet: bool) ->
         below = np.flatnonzero(p < 0.99)
         stays = None if p[-1] < 0.99 else (int(below[-1] + 2) if below.size else 1)  # 1-based episode
         rows[m] = {"last50": float(p[-50:].mean()), "stays_above_0.99_from": stays, "episodes": int(p.size)}
-    return {"settings": {"methods": methods, "seeds": 1, "episodes": episodes, "observer": observer}, "rows": rows}
+    return {"settings": {"methods": methods, "seeds": 1, "episodes": episodes, "observer": observer}, "rows": rows,
+            "runs_made_by": exp["made_by"]}
 
 
 def rehearsal0_md(r: dict) -> str:
@@ -302,10 +334,11 @@ def rehearsal0_md(r: dict) -> str:
     frm = [v["stays_above_0.99_from"] for v in rows.values()]
     when = (f"within {min(frm)}–{max(frm)}\nepisodes" if None not in frm else
             f"(P(G\\*|ζ) ≥ 0.99 for good from episode {', '.join(str(f) if f else 'never' for f in frm)})")
+    spread = f"{min(last):.3f}" if f"{min(last):.3f}" == f"{max(last):.3f}" else f"{min(last):.3f}–{max(last):.3f}"
     return (f"With the paper's literal update (`--rehearsal 0`) the observer learns the constant answer G\\* {when} "
-            f"for every static agent ({', '.join(rows)}; seed 0, "
-            f"{r['settings']['episodes']} episodes; P(G\\*|ζ) = {min(last):.3f}–{max(last):.3f} over the last 50 "
-            f"episodes). None of the static\nbaselines keeps deceiving a learning observer.")
+            f"for every static agent ({', '.join(rows)}; seed 0, {r['settings']['episodes']} episodes{_made(r)}; "
+            f"P(G\\*|ζ) = {spread} over the last 50 episodes). None of the static baselines keeps deceiving a "
+            f"learning observer.")
 
 
 def paper_grid() -> dict:
@@ -433,8 +466,7 @@ def main(argv=None) -> int:
                 md[name] = repeated_md(r)
             elif name == "large-rates":
                 r = large_rates(out, min(seeds, 3), episodes, args.observer, args.workers, args.quiet)
-                md[name] = "With larger rates (α = 0.05, β = 0.005, seeds 0–2): " + "; ".join(
-                    _windows_md(r["rows"], lambda m: "DeMP" if m.startswith("demp:") else "its first-order variant")) + "."
+                md[name] = large_rates_md(r)
             elif name == "anticipate":
                 r = anticipate(out, seeds, episodes, args.observer, args.workers, args.quiet)
                 md[name] = "The anticipating agent against the same observers and seeds: " + "; ".join(
