@@ -20,10 +20,16 @@ Problem names
 ``drl.GR`` (:func:`dpp.benchmark.benchmark_problem`, diagonal cost 1.414).  Any name takes a suffix
 ``/gK`` that makes candidate goal ``K`` (0-based, the order of the goals) the true goal, e.g.
 ``drl-13/g2`` or ``standard-49/g0``.  Named suites of problems are in :mod:`dpp.suites`.
+
+``drl-N-c`` is the same row in the continuous domain (:func:`dpp.continuous.continuous_benchmark_problem`:
+start and goals at the cells' centres, step length 1, a :class:`~dpp.continuous.ContinuousProblem`);
+``drl-N-cc`` puts them at the cells' top-left corners, as Lewis & Miller's continuous code does
+(six rows have a corner point on an obstacle square and are refused).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass
 from functools import lru_cache
@@ -162,6 +168,7 @@ def builtin_map(name: str) -> GridMap:
 
 
 _DRL_NAME = re.compile(r"drl-[0-9]+")
+_DRL_CONTINUOUS_NAME = re.compile(r"drl-(?P<n>[0-9]+)-(?P<kind>c|cc)")
 _GOAL_SUFFIX = re.compile(r"(?P<base>.+)/g(?P<goal>[0-9]+)")
 
 
@@ -180,12 +187,17 @@ def parse_problem_name(name: str) -> tuple[str, int | None]:
 
 
 def problem_names() -> tuple[str, ...]:
-    """Every base problem name :func:`builtin_problem` knows: the scenarios, then ``drl-1`` .. ``drl-40``."""
-    return tuple(SCENARIOS) + tuple(f"drl-{n}" for n in range(1, len(benchmark_records()) + 1))
+    """Every base problem name :func:`builtin_problem` knows: the scenarios, then ``drl-1`` .. ``drl-40``,
+    then their continuous versions ``drl-1-c`` .. ``drl-40-c`` (``drl-N-cc``, the corner placement, is
+    accepted by :func:`builtin_problem` but not listed)."""
+    n = len(benchmark_records())
+    return tuple(SCENARIOS) + tuple(f"drl-{k}" for k in range(1, n + 1)) + tuple(f"drl-{k}-c" for k in range(1, n + 1))
 
 
 def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
-    """A named problem: a scenario (``standard-49``, ``standard-100``, ``pirate-49``) or ``drl-N``.
+    """A named problem: a scenario (``standard-49``, ``standard-100``, ``pirate-49``), ``drl-N`` or
+    ``drl-N-c`` (continuous: a :class:`~dpp.continuous.ContinuousProblem`; ``diagonal_cost`` does not
+    apply to it).
 
     Parameters
     ----------
@@ -206,6 +218,13 @@ def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
         spec = SCENARIOS[base]
         diag = SQRT2 if diagonal_cost is None else diagonal_cost
         p = Problem(builtin_map(base), spec.start, spec.goals, spec.true_goal, diag, name=name)
+    elif _DRL_CONTINUOUS_NAME.fullmatch(base):
+        from .continuous import continuous_benchmark_problem  # loads the Numba kernels: on first use only
+
+        m = _DRL_CONTINUOUS_NAME.fullmatch(base)
+        p = continuous_benchmark_problem(int(m["n"]), "centre" if m["kind"] == "c" else "corner")
+        if p.name != name:
+            p = dataclasses.replace(p, name=name)
     elif _DRL_NAME.fullmatch(base):
         diag = BENCHMARK_DIAGONAL_COST if diagonal_cost is None else diagonal_cost
         p = benchmark_problem(int(base[4:]), diag)  # raises for N outside 1..40
@@ -213,7 +232,8 @@ def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
     else:
         raise DPPError(
             f"unknown scenario {name!r}; known: {', '.join(sorted(SCENARIOS))}, drl-1 .. drl-{len(benchmark_records())} "
-            f"(the drl.GR benchmark), each optionally with /gK to make goal K the true goal"
+            f"(the drl.GR benchmark), drl-N-c (its continuous version), each optionally with /gK to make goal K the "
+            f"true goal"
         )
     if goal is not None:
         if goal >= p.n_goals:

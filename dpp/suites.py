@@ -10,6 +10,8 @@ Suite names
     ``drl-37`` .. ``drl-40`` (``100_maze``).
 ``drl-all``
     All 40 benchmark problems.
+``drl-49-c``, ``drl-100-c``, ``drl-all-c``
+    The same problems in the continuous domain (``drl-N-c``, :mod:`dpp.continuous`).
 any problem name
     A one-problem suite: a generated scenario (``standard-49``, ``standard-100``, ``pirate-49``),
     ``drl-N``, or either with a ``/gK`` true-goal suffix (see :func:`dpp.scenarios.builtin_problem`).
@@ -40,6 +42,15 @@ SUITES: dict[str, tuple[tuple[str, ...], str]] = {
         "100x100, five candidate goals: drl-29..32 (100_island) and drl-37..40 (100_maze), as in the paper",
     ),
     "drl-all": (tuple(f"drl-{n}" for n in range(1, 41)), "all 40 problems of drl.GR"),
+    "drl-49-c": (
+        tuple(f"drl-{n}-c" for n in (*range(13, 17), *range(21, 25))),
+        "drl-49 in the continuous domain: points at the cells' centres, step length 1",
+    ),
+    "drl-100-c": (
+        tuple(f"drl-{n}-c" for n in (*range(29, 33), *range(37, 41))),
+        "drl-100 in the continuous domain: points at the cells' centres, step length 1",
+    ),
+    "drl-all-c": (tuple(f"drl-{n}-c" for n in range(1, 41)), "all 40 problems of drl.GR in the continuous domain"),
 }
 
 #: Prefix of the "every candidate goal as the true goal" suites: ``goals:NAME``.
@@ -85,7 +96,8 @@ def suite_problems(name: str) -> tuple[str, ...]:
         return (name,)
     raise UnknownSuiteError(
         f"unknown suite {name!r}; choose one of {', '.join(SUITES)}, a problem name ({', '.join(SCENARIOS)}, "
-        f"drl-1 .. drl-40, optionally NAME/gK), or goals:NAME for every candidate goal as the true goal"
+        f"drl-1 .. drl-40, drl-1-c .. drl-40-c, optionally NAME/gK), or goals:NAME for every candidate goal as the "
+        f"true goal"
     )
 
 

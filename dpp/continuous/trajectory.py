@@ -1,0 +1,147 @@
+"""Point trajectories: a walk in the continuous world as a polyline of steps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InvalidTrajectoryError
+from . import _kernels as K
+from .world import OccupancyWorld
+
+__all__ = ["PointTrajectory", "STEP_TOLERANCE"]
+
+#: Slack on the step length (map units): a step may be this much longer than the limit (float noise of
+#: cutting a segment into equal parts).
+STEP_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class PointTrajectory:
+    """A walk ``p_0, p_1, ..., p_T`` of straight steps in the continuous world.
+
+    The continuous counterpart of :class:`dpp.Trajectory`: the metrics, the cost-based observers and
+    the repeated game accept either.  A legal walk (:meth:`validate`) has every point in free space,
+    every step a free segment at most ``max_step`` long; a finished one ends at its goal.  Its cost
+    is its Euclidean length.
+
+    Attributes
+    ----------
+    points : ndarray of float64, shape (T + 1, 2)
+        ``(x, y)`` of every visited point, start included (map units; cell ``(i, j)`` is the square
+        ``[i, i+1] x [j, j+1]``).
+    info : dict
+        Free-form facts from the producer (e.g. ``{"truncated": True}``).
+
+    Examples
+    --------
+    >>> t = PointTrajectory.from_points([(0.5, 0.5), (1.5, 0.5), (1.5, 1.0)])
+    >>> len(t), t.cost(), t.prefix(1).end
+    (2, 1.5, (1.5, 0.5))
+    """
+
+    points: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_points(cls, points, info: dict | None = None) -> "PointTrajectory":
+        """Build from a sequence of ``(x, y)`` points.
+
+        Raises
+        ------
+        InvalidTrajectoryError
+            Empty, not (n, 2), or non-finite coordinates.
+        """
+        p = np.array(points, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 1:
+            raise InvalidTrajectoryError(f"points must be a non-empty (n, 2) array of (x, y), got shape {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise InvalidTrajectoryError("points must be finite (x, y) coordinates")
+        p.setflags(write=False)
+        return cls(p, dict(info or {}))
+
+    def __len__(self) -> int:
+        """Number of steps T."""
+        return int(self.points.shape[0] - 1)
+
+    @property
+    def start(self) -> tuple[float, float]:
+        return (float(self.points[0, 0]), float(self.points[0, 1]))
+
+    @property
+    def end(self) -> tuple[float, float]:
+        return (float(self.points[-1, 0]), float(self.points[-1, 1]))
+
+    @property
+    def steps(self) -> np.ndarray:
+        """Step vectors ``p_{t+1} - p_t``, shape (T, 2)."""
+        return np.diff(self.points, axis=0)
+
+    @property
+    def step_lengths(self) -> np.ndarray:
+        """Length of every step, shape (T,)."""
+        return np.hypot(*self.steps.T) if len(self) else np.zeros(0)
+
+    def arc_length(self) -> np.ndarray:
+        """Length walked after every prefix, shape (T + 1,) (0 at the start)."""
+        out = np.zeros(len(self) + 1)
+        np.cumsum(self.step_lengths, out=out[1:])
+        return out
+
+    def cost(self, diagonal_cost: float | None = None) -> float:
+        """Euclidean length.  ``diagonal_cost`` is accepted for the grid's signature and ignored."""
+        return float(self.step_lengths.sum())
+
+    def prefix(self, steps: int) -> "PointTrajectory":
+        """The first ``steps`` steps (``steps + 1`` points)."""
+        steps = max(0, min(int(steps), len(self)))
+        return PointTrajectory(self.points[: steps + 1], dict(self.info))
+
+    def steps_within_length(self, length: float) -> int:
+        """The number of whole steps walked within arc length ``length`` (the prefix by length)."""
+        s = self.arc_length()
+        return int(np.searchsorted(s, float(length) + 1e-9, side="right") - 1)
+
+    def invalid_reason(self, world: OccupancyWorld, max_step: float | None = None) -> str | None:
+        """Why this walk is illegal in ``world`` (None when it is legal)."""
+        p = self.points
+        free = np.empty(p.shape[0], dtype=np.bool_)
+        K.segments_free(world.blocked, p, p, free)
+        if not free.all():
+            i = int(np.flatnonzero(~free)[0])
+            return f"point {i} {tuple(round(float(v), 6) for v in p[i])} is not in free space"
+        if len(self):
+            if max_step is not None:
+                lengths = self.step_lengths
+                long = lengths > float(max_step) + STEP_TOLERANCE
+                if long.any():
+                    i = int(np.flatnonzero(long)[0])
+                    return f"step {i} is {lengths[i]:.6g} long, more than the step length {max_step:g}"
+            seg = np.empty(len(self), dtype=np.bool_)
+            K.segments_free(world.blocked, np.ascontiguousarray(p[:-1]), np.ascontiguousarray(p[1:]), seg)
+            if not seg.all():
+                i = int(np.flatnonzero(~seg)[0])
+                return (
+                    f"step {i} from {tuple(round(float(v), 6) for v in p[i])} to "
+                    f"{tuple(round(float(v), 6) for v in p[i + 1])} touches an obstacle"
+                )
+        return None
+
+    def is_valid(self, world: OccupancyWorld, max_step: float | None = None) -> bool:
+        return self.invalid_reason(world, max_step) is None
+
+    def validate(self, world: OccupancyWorld, max_step: float | None = None) -> "PointTrajectory":
+        """Return self, or raise :class:`InvalidTrajectoryError` naming the first illegal point or step."""
+        reason = self.invalid_reason(world, max_step)
+        if reason is not None:
+            raise InvalidTrajectoryError(f"invalid point trajectory on map {world.name!r}: {reason}")
+        return self
+
+    def to_list(self) -> list[list[float]]:
+        """Points as a JSON-friendly list of ``[x, y]`` (floats round-trip exactly through JSON)."""
+        return self.points.tolist()
+
+    def __repr__(self) -> str:
+        s, e = self.start, self.end
+        return f"PointTrajectory(steps={len(self)}, start=({s[0]:.3f}, {s[1]:.3f}), end=({e[0]:.3f}, {e[1]:.3f}))"
