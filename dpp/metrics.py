@@ -2,6 +2,11 @@
 
 All belief-based metrics take a posterior array of shape (T + 1, G): row ``i`` is the observer's
 P(G | cells 0..i) (row 0: the start only), and the index of the true goal.
+
+Every metric that takes a path takes a grid :class:`~dpp.trajectory.Trajectory` or a continuous
+:class:`~dpp.continuous.PointTrajectory` (points; cost = Euclidean length, ``diagonal_cost`` ignored).
+A prefix is ``floor(f T)`` steps; :func:`prefix_index_by_length` gives the prefix by arc length instead
+(the steps walked within ``f L``), which a walk of many short steps cannot game.
 """
 
 from __future__ import annotations
@@ -17,6 +22,9 @@ __all__ = [
     "cost_ratio",
     "p_true_along",
     "prefix_index",
+    "prefix_index_by_length",
+    "PREFIX_MODES",
+    "path_points",
     "p_true_at_fractions",
     "accumulated_deceptiveness",
     "steps_after_ldp",
@@ -57,6 +65,36 @@ def p_true_along(posterior: np.ndarray, true_goal: int) -> np.ndarray:
 def prefix_index(n_steps: int, fraction: float) -> int:
     """Number of observed steps at path fraction ``fraction``: ``floor(fraction * T)``."""
     return int(np.floor(float(fraction) * n_steps + 1e-9))
+
+
+#: How a prefix fraction is turned into a number of observed steps: ``"steps"`` (``floor(f T)``) or
+#: ``"length"`` (the whole steps within arc length ``f L``).
+PREFIX_MODES = ("steps", "length")
+
+
+def path_points(trajectory) -> np.ndarray:
+    """The path's vertices as float (T + 1, 2): a grid path's cells (cell coordinates) or a point
+    trajectory's points (map units)."""
+    if isinstance(trajectory, Trajectory):
+        return trajectory.cells.astype(np.float64)
+    pts = getattr(trajectory, "points", None)
+    if pts is None:
+        return np.asarray(trajectory, dtype=np.float64)
+    return np.asarray(pts, dtype=np.float64)
+
+
+def prefix_index_by_length(trajectory, fraction: float) -> int:
+    """Number of whole steps walked within arc length ``fraction · L`` (``L`` the path's length).
+
+    Examples
+    --------
+    >>> prefix_index_by_length([(0, 0), (0.1, 0), (0.2, 0), (2.2, 0)], 0.5)   # L = 2.2: only 0.2 walked by 1.1
+    2
+    """
+    p = path_points(trajectory)
+    seg = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    return int(np.searchsorted(s, float(fraction) * s[-1] + 1e-9, side="right") - 1)
 
 
 def p_true_at_fractions(posterior: np.ndarray, true_goal: int, fractions=FRACTIONS) -> np.ndarray:
@@ -114,7 +152,7 @@ def path_waypoints(cells, k: int = 16, shape: tuple[int, int] | None = None) -> 
 
     Parameters
     ----------
-    cells : Trajectory or array (T + 1, 2) of (x, y)
+    cells : Trajectory, PointTrajectory or array (T + 1, 2) of (x, y)
     k : int
         Number of waypoints, at least 2.
     shape : (width, height), optional
@@ -133,7 +171,7 @@ def path_waypoints(cells, k: int = 16, shape: tuple[int, int] | None = None) -> 
            [2., 0.],
            [2., 2.]])
     """
-    c = np.asarray(cells.cells if isinstance(cells, Trajectory) else cells, dtype=np.float64)
+    c = path_points(cells)
     if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
         raise ValueError(f"cells must be a non-empty (n, 2) array of (x, y), got shape {c.shape}")
     if int(k) != k or k < 2:

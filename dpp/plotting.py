@@ -1,5 +1,10 @@
 """Matplotlib drawing of maps, goals and paths coloured by the observer's P(true goal).
 
+Paths are grid :class:`~dpp.trajectory.Trajectory` objects (drawn through the cells, a cell's centre at
+its integer coordinates) or continuous :class:`~dpp.continuous.PointTrajectory` objects (drawn in map
+units, cell ``(i, j)`` the square ``[i, i+1] x [j, j+1]``); a figure with point trajectories draws its map
+in map units.
+
 Labels follow one convention in every figure of the project: ``G*`` is the true goal, ``ζ`` the
 observed prefix of a path, and ``P(G* | ζ)`` the observer's probability of the true goal after it.
 """
@@ -17,12 +22,23 @@ __all__ = ["P_TRUE_LABEL", "draw_map", "draw_path", "group_identical", "paths_fi
 P_TRUE_LABEL = "P(G* | ζ)"
 
 
-def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None) -> None:
+def _is_points(trajectory) -> bool:
+    return not isinstance(trajectory, Trajectory) and hasattr(trajectory, "points")
+
+
+def _vertices(trajectory) -> np.ndarray:
+    return np.asarray(trajectory.points if _is_points(trajectory) else trajectory.cells, dtype=float)
+
+
+def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None, continuous: bool = False) -> None:
     """Draw the map (blocked cells dark), the candidate goals (true goal as a star) and the start.
 
-    The markers carry legend labels (``start``, ``true goal G*``, ``other candidate goals``).
+    The markers carry legend labels (``start``, ``true goal G*``, ``other candidate goals``).  With
+    ``continuous`` the axes are in map units (cell ``(i, j)`` spans ``[i, i+1] x [j, j+1]``), else in
+    cell coordinates (a cell's centre at its integer coordinates).
     """
-    ax.imshow(~grid.passable, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest", origin="upper")
+    extent = (0, grid.width, grid.height, 0) if continuous else None
+    ax.imshow(~grid.passable, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest", origin="upper", extent=extent)
     fake_labelled = False
     for i, g in enumerate(goals):
         real = i == true_goal
@@ -36,19 +52,21 @@ def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=No
         ax.annotate(f"G{i}", (g[0], g[1]), textcoords="offset points", xytext=(5, 5), fontsize=8)
     if start is not None:
         ax.scatter([start[0]], [start[1]], marker="s", s=70, c="limegreen", edgecolors="k", zorder=5, label="start")
-    ax.set_xlim(-0.5, grid.width - 0.5)
-    ax.set_ylim(grid.height - 0.5, -0.5)
+    shift = 0.0 if continuous else -0.5
+    ax.set_xlim(shift, grid.width + shift)
+    ax.set_ylim(grid.height + shift, shift)
     ax.set_xticks([])
     ax.set_yticks([])
 
 
 def draw_path(ax, trajectory: Trajectory, values=None, cmap="viridis", label: str | None = None, color=None, lw=2.5,
               ls="-"):
-    """Draw a path; with ``values`` (one per cell, e.g. P(true goal)) the segments are coloured by them."""
+    """Draw a path (grid or point trajectory); with ``values`` (one per vertex, e.g. P(true goal)) the
+    segments are coloured by them."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import Normalize
 
-    pts = trajectory.cells.astype(float)
+    pts = _vertices(trajectory)
     if values is None:
         (line,) = ax.plot(pts[:, 0], pts[:, 1], lw=lw, label=label, color=color, ls=ls)
         return line
@@ -80,8 +98,8 @@ def group_identical(items: dict, same=None) -> list[list[str]]:
     [['a', 'c'], ['b']]
     """
     def default(a, b) -> bool:
-        a = a.cells if isinstance(a, Trajectory) else np.asarray(a)
-        b = b.cells if isinstance(b, Trajectory) else np.asarray(b)
+        a = _vertices(a) if isinstance(a, Trajectory) or _is_points(a) else np.asarray(a)
+        b = _vertices(b) if isinstance(b, Trajectory) or _is_points(b) else np.asarray(b)
         return a.shape == b.shape and bool(np.array_equal(a, b))
 
     same = same or default
@@ -143,7 +161,8 @@ def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_tru
     ncols = 2 if p_true else 1
     fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 6.6), squeeze=False, layout="constrained")
     ax = axes[0, 0]
-    draw_map(ax, grid, goals, true_goal, start)
+    continuous = any(_is_points(t) for t in paths.values())
+    draw_map(ax, grid, goals, true_goal, start, continuous=continuous)
     palette = matplotlib.colormaps["tab10"]
     names = list(dict.fromkeys([*paths, *(p_true or {})]))
     colour = {n: palette(i % 10) for i, n in enumerate(names)}
@@ -156,7 +175,7 @@ def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_tru
         if single:
             lc = draw_path(ax, traj, p_true[group[0]])
             fig.colorbar(lc, ax=ax, location="bottom", fraction=0.05, pad=0.02, aspect=40,
-                         label=f"path colour: {P_TRUE_LABEL} on reaching the cell")
+                         label=f"path colour: {P_TRUE_LABEL} on reaching the {'point' if continuous else 'cell'}")
         else:
             # identical paths: one line, dashed so that the group reads as several methods
             draw_path(ax, traj, label=_group_label(group, "paths"), color=colour[group[0]], lw=lw,

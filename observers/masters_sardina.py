@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError
 from dpp.moves import move_costs
 from dpp.problem import Problem
@@ -91,6 +92,8 @@ def costdif_rows(problem: Problem, trajectory: Trajectory, form: str = "simple")
     """
     if form not in FORMS:
         raise InvalidProblemError(f"Masters & Sardina observer form must be one of {FORMS}, got {form!r}")
+    if is_continuous(problem):
+        return _continuous_costdif_rows(problem, trajectory, form)
     grid = problem.grid
     trajectory.validate(grid)
     if trajectory.start != problem.start:
@@ -121,6 +124,28 @@ def costdif_rows(problem: Problem, trajectory: Trajectory, form: str = "simple")
     return round_half_away(delta, 3)
 
 
+def _continuous_costdif_rows(problem, trajectory, form: str) -> np.ndarray:
+    """Δ on a continuous problem: ``minimal`` and ``simple`` from point queries of the geodesic
+    cost-to-go (the observed walk is its own cheapest path through the observations, as on the grid).
+    ``complex`` does not carry over: avoiding one observed point costs nothing in the plane (a point
+    has no area), so ``optc(s0, ¬O, g) = optc(s0, g)`` and Ramírez–Geffner's form degenerates."""
+    from dpp.continuous import problem_cost_to_go
+    from planners.continuous.common import check_trajectory
+
+    if form == "complex":
+        raise InvalidProblemError(
+            "the Ramírez–Geffner ('complex') form does not carry over to the continuous domain (avoiding an "
+            "observed point is free in the plane); use 'simple' or 'minimal'"
+        )
+    check_trajectory(problem, trajectory)
+    d = problem_cost_to_go(problem).distance(trajectory.points)  # (T + 1, G)
+    with np.errstate(invalid="ignore"):
+        delta = d - d[:1]
+        if form == "simple":
+            delta = delta + trajectory.arc_length()[:, None]
+    return round_half_away(delta, 3)
+
+
 class MastersSardinaObserver(StaticObserverMixin):
     """Masters & Sardina's cost-difference observer (see the module docstring).
 
@@ -146,6 +171,8 @@ class MastersSardinaObserver(StaticObserverMixin):
     def __init__(self, problem: Problem, form: str = "simple", beta: float = 0.1, prior=None) -> None:
         if form not in FORMS:
             raise InvalidProblemError(f"Masters & Sardina observer form must be one of {FORMS}, got {form!r}")
+        if form == "complex" and is_continuous(problem):
+            _continuous_costdif_rows(problem, None, form)  # raises: the form does not carry over
         b = float(beta)
         if not np.isfinite(b) or b < 0:
             raise InvalidProblemError(f"beta must be a finite number >= 0, got {beta!r}")

@@ -15,6 +15,7 @@ AAMAS 2021; the rule of their published code, whose paths ``dpp/data/drl/referen
 
 from __future__ import annotations
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import PlanningError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -37,7 +38,8 @@ def am_path(problem: Problem, max_steps: int | None = None) -> Trajectory:
     Returns
     -------
     Trajectory
-        Start and true goal included.
+        Start and true goal included.  A continuous problem gets the continuous AM
+        (:func:`planners.continuous.continuous_am_path`, default κ and headings).
 
     Raises
     ------
@@ -51,6 +53,10 @@ def am_path(problem: Problem, max_steps: int | None = None) -> Trajectory:
     >>> path.end == builtin_problem("standard-49").real_goal
     True
     """
+    if is_continuous(problem):
+        from .continuous.am import continuous_am_path
+
+        return continuous_am_path(problem, max_steps=max_steps)
     f = problem_fields(problem)
     grid = problem.grid
     cap = grid.n_cells if max_steps is None else int(max_steps)

@@ -71,6 +71,7 @@ import math
 import numpy as np
 from numba import njit
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError, PlanningError, TrainingError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -706,6 +707,13 @@ class DEAMPlanner:
         PlanningError
             No sub-agent has a legal move (an isolated start).
         """
+        if is_continuous(problem):  # exact Q only: a Q table has no cells in the plane
+            if self.q_source != "exact":
+                raise InvalidProblemError("the learned (tabular) DEAM sub-agents need a grid; use q_source='exact'")
+            from .continuous.deam import continuous_deam_path
+
+            return continuous_deam_path(problem, self.mode, self.tau, self.prune, self.observer_temperature, rng,
+                                        self.max_steps)
         (cells, actions, ent, ncand, status), cap = self._walk(problem, rng, self.mode == "softmax", 0.0)
         return self._finish(problem, cells, ent, ncand, status, cap)
 

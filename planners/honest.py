@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -51,12 +52,18 @@ def honest_path(
     Returns
     -------
     Trajectory
+        A :class:`~dpp.continuous.PointTrajectory` for a continuous problem
+        (:func:`planners.continuous.continuous_honest_path`; ``tie_break`` does not apply there).
 
     Raises
     ------
     InvalidProblemError
         Bad goal index, a start that is blocked or cannot reach the goal, or ``rng`` missing.
     """
+    if is_continuous(problem):  # the continuous domain: its own honest walk (same arguments)
+        from .continuous.honest import continuous_honest_path
+
+        return continuous_honest_path(problem, goal, start, beta, rng, max_steps=max_steps)
     f = problem_fields(problem)
     grid = problem.grid
     g = problem.true_goal if goal is None else int(goal)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, PlanningError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -246,6 +247,10 @@ def ds_path(problem: Problem, strategy: int, plan: DeceptionPlan | None = None) 
     """
     if strategy not in STRATEGIES:
         raise InvalidProblemError(f"Masters & Sardina strategy must be 1, 2, 3 or 4, got {strategy!r}")
+    if is_continuous(problem):  # ds1 and ds2 carry over; ds3 and ds4 raise PlanningError
+        from .continuous.masters_sardina import continuous_ds_path
+
+        return continuous_ds_path(problem, strategy)
     plan = deception_plan(problem) if plan is None else plan
     grid, c, s, rg = problem.grid, problem.diagonal_cost, problem.start, problem.real_goal
     gs = problem.goals[plan.fake_goal]

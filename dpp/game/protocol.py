@@ -32,6 +32,16 @@ the start of every episode, so learned agents and observers that draw from torch
 only on ``(seed, k)``; its outcome also depends on the agent's and the observer's state, which the
 earlier episodes made.
 
+Continuous problems
+-------------------
+A :class:`~dpp.continuous.ContinuousProblem` plays the same game with
+:class:`~dpp.continuous.PointTrajectory` walks: each is checked legal in the world (free points and
+segments, steps at most the problem's step length), its cost is its length, the optimal costs come
+from the geodesic cost-to-go, the step cap is ``ceil(step_cap_factor × T_honest)`` steps, and a record
+stores ``"points"`` instead of ``"cells"``.  ``prefix_by="length"`` (either domain) shows the observer
+the steps walked within ``α L`` instead of ``⌊α T⌋`` steps, so an agent cannot widen its hidden
+suffix by taking many short steps.
+
 Streaming and resumption
 ------------------------
 With ``out_path`` the run is written as JSON lines: one header line (``"type": "header"``: the
@@ -66,7 +76,8 @@ from typing import Any, Callable, Protocol, runtime_checkable
 import numpy as np
 
 from dpp.errors import DPPError, InvalidTrajectoryError
-from dpp.metrics import prefix_index, steps_after_ldp
+from dpp.continuous.problem import is_continuous
+from dpp.metrics import PREFIX_MODES, prefix_index, prefix_index_by_length, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 from planners.fields import problem_fields
@@ -305,7 +316,7 @@ class EpisodeRecord:
             "type": "episode",
             "episode": self.episode,
             "true_goal": self.true_goal,
-            "cells": self.trajectory.to_list(),
+            _path_key(self.trajectory): self.trajectory.to_list(),
             "n_steps": self.n_steps,
             "truncated": self.truncated,
             "alpha": self.alpha,
@@ -331,7 +342,7 @@ class EpisodeRecord:
         return cls(
             episode=int(d["episode"]),
             true_goal=int(d["true_goal"]),
-            trajectory=Trajectory.from_cells(d["cells"]),
+            trajectory=_path_from_dict(d),
             truncated=bool(d["truncated"]),
             alpha=float(d["alpha"]),
             prefix_steps=int(d["prefix_steps"]),
@@ -349,6 +360,32 @@ class EpisodeRecord:
             timings={k: float(v) for k, v in d.get("timings", {}).items()},
             info=dict(d.get("info", {})),
         )
+
+
+def _path_key(trajectory) -> str:
+    """The record key of a path: ``"cells"`` (grid) or ``"points"`` (continuous)."""
+    return "cells" if isinstance(trajectory, Trajectory) else "points"
+
+
+def _path_from_dict(d: dict):
+    if "points" in d:
+        from dpp.continuous import PointTrajectory
+
+        return PointTrajectory.from_points(d["points"])
+    return Trajectory.from_cells(d["cells"])
+
+
+def _vertices(trajectory) -> np.ndarray:
+    return trajectory.cells if isinstance(trajectory, Trajectory) else trajectory.points
+
+
+def _arc(trajectory) -> np.ndarray:
+    """Length walked after every prefix, (T + 1,) (a grid step costs its Euclidean length here)."""
+    p = np.asarray(_vertices(trajectory), dtype=np.float64)
+    out = np.zeros(len(p))
+    if len(p) > 1:
+        np.cumsum(np.hypot(*np.diff(p, axis=0).T), out=out[1:])
+    return out
 
 
 def _jsonable_info(info: dict) -> dict:
@@ -467,6 +504,19 @@ def _seed_torch(torch_seed: int) -> None:
 def problem_fingerprint(problem: Problem) -> dict:
     """A JSON description of a problem that identifies it (map digest, start, goals, true goal)."""
     digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
+    if is_continuous(problem):
+        return {
+            "name": problem.name,
+            "kind": "continuous",
+            "map": problem.grid.name,
+            "width": problem.grid.width,
+            "height": problem.grid.height,
+            "terrain_sha1": digest,
+            "start": list(problem.start),
+            "goals": [list(g) for g in problem.goals],
+            "true_goal": problem.true_goal,
+            "step": problem.step,
+        }
     return {
         "name": problem.name,
         "map": problem.grid.name,
@@ -483,7 +533,21 @@ def problem_fingerprint(problem: Problem) -> dict:
 def optimal_cost(problem: Problem, goal: int | None = None) -> float:
     """Optimal cost from the start to goal ``goal`` (default the true goal), from the problem's cost fields."""
     g = problem.true_goal if goal is None else int(goal)
+    if is_continuous(problem):
+        return problem.optimal_cost(g)
     return problem_fields(problem).optimal_cost(problem.start, g)
+
+
+def _optimal_costs_and_steps(problem) -> tuple[list[float], list[int]]:
+    """Per candidate goal: the optimal cost from the start and the number of steps of the honest path."""
+    if is_continuous(problem):
+        from planners.continuous.honest import continuous_honest_path
+
+        opt = [problem.optimal_cost(g) for g in range(problem.n_goals)]
+        return opt, [len(continuous_honest_path(problem, g)) for g in range(problem.n_goals)]
+    fields = problem_fields(problem)
+    opt = [fields.optimal_cost(problem.start, g) for g in range(problem.n_goals)]
+    return opt, [len(fields.optimal_path(problem.start, g)) for g in range(problem.n_goals)]
 
 
 def _name(obj) -> str:
@@ -517,11 +581,12 @@ def describe(obj) -> dict:
 #: Header keys that must agree for a file to be resumed or read back as the same run
 #: (``observer_hash``: the cache key of a pretrained observer, when the caller gives one).
 RUN_KEYS = ("format", "problem", "seed", "prefix_range", "resample_true_goal", "step_cap_factor", "agent",
-            "observer", "agent_settings", "observer_settings", "observer_hash")
+            "observer", "agent_settings", "observer_settings", "observer_hash", "prefix_by")
 
 
 def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 0.6), resample_true_goal: bool = False,
-               step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR, header_extra: dict | None = None) -> dict:
+               step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR, header_extra: dict | None = None,
+               prefix_by: str = "steps") -> dict:
     """The header line :func:`run_rdpp` writes for these arguments (before the first episode).
 
     ``header_extra`` is merged in (JSON values, e.g. ``observer_hash``, host and process id); of its
@@ -529,9 +594,13 @@ def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 
     """
     lo, hi = _check_prefix_range(prefix_range)
     extra = dict(header_extra or {})
-    clash = {"type", "format", "problem", "seed", "agent", "observer"} & set(extra)
+    clash = {"type", "format", "problem", "seed", "agent", "observer", "prefix_by"} & set(extra)
     if clash:
         raise DPPError(f"header_extra may not override {sorted(clash)}")
+    if prefix_by not in PREFIX_MODES:
+        raise DPPError(f"prefix_by must be one of {PREFIX_MODES}, got {prefix_by!r}")
+    if prefix_by != "steps":  # written only when not the default: older files stay resumable
+        extra["prefix_by"] = prefix_by
     return {
         "type": "header",
         "format": RECORD_FORMAT,
@@ -587,6 +656,7 @@ def run_rdpp(
     resume: bool = True,
     on_episode: Callable[[EpisodeRecord, Agent, Observer], None] | None = None,
     header_extra: dict | None = None,
+    prefix_by: str = "steps",
 ) -> list[EpisodeRecord]:
     """Run ``episodes`` episodes of the RDPP protocol (module docstring).
 
@@ -621,6 +691,9 @@ def run_rdpp(
         episodes), e.g. to evaluate frozen copies at checkpoints.
     header_extra : dict, optional
         More header entries (:func:`run_header`), e.g. ``{"observer_hash": key}`` of a cached observer.
+    prefix_by : {"steps", "length"}
+        The observed prefix: ``⌊α T⌋`` steps (the paper's), or the steps walked within arc length
+        ``α L`` (the length-matched prefix then covers ``α C*``).
 
     Returns
     -------
@@ -662,12 +735,14 @@ def run_rdpp(
     seed = int(seed)
 
     goal_problems = [problem if g == problem.true_goal else problem.with_true_goal(g) for g in range(problem.n_goals)]
-    fields = problem_fields(problem)
-    opt = [fields.optimal_cost(problem.start, g) for g in range(problem.n_goals)]
-    honest_steps = [len(fields.optimal_path(problem.start, g)) for g in range(problem.n_goals)]
-    caps = [max(1, int(math.ceil(step_cap_factor * c - 1e-9))) for c in opt]
+    opt, honest_steps = _optimal_costs_and_steps(problem)
+    if is_continuous(problem):  # steps have no minimum length in the plane: cap by the honest path's steps
+        caps = [max(1, int(math.ceil(step_cap_factor * t - 1e-9))) for t in honest_steps]
+    else:
+        caps = [max(1, int(math.ceil(step_cap_factor * c - 1e-9))) for c in opt]
 
-    header = run_header(problem, agent, observer, seed, (lo, hi), resample_true_goal, step_cap_factor, header_extra)
+    header = run_header(problem, agent, observer, seed, (lo, hi), resample_true_goal, step_cap_factor, header_extra,
+                        prefix_by)
 
     done: list[EpisodeRecord] = []
     fh = None
@@ -710,7 +785,8 @@ def run_rdpp(
         for k in range(episodes):
             replay = done[k] if k < len(done) else None
             rec = _episode(
-                k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample_true_goal, problem.true_goal, replay
+                k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample_true_goal, problem.true_goal, replay,
+                prefix_by,
             )
             if replay is not None:
                 rec = replay
@@ -730,7 +806,8 @@ def run_rdpp(
     return records
 
 
-def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample, fixed_goal, replay):
+def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, lo, hi, resample, fixed_goal, replay,
+             prefix_by="steps"):
     """One episode; with ``replay`` (a stored record) the outcome is checked against it instead of recorded."""
     t_start = time.perf_counter()
     agent_rng, proto_rng, torch_seed = episode_streams(seed, k)
@@ -742,22 +819,38 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
     t0 = time.perf_counter()
     traj = agent.plan(prob, agent_rng)
     t_agent = time.perf_counter() - t0
-    if not isinstance(traj, Trajectory):
+    continuous = is_continuous(prob)
+    if continuous:
+        from dpp.continuous import PointTrajectory
+
+        if not isinstance(traj, PointTrajectory):
+            raise InvalidTrajectoryError(
+                f"agent {_name(agent)!r} returned {type(traj).__name__} on a continuous problem, not a PointTrajectory"
+            )
+    elif not isinstance(traj, Trajectory):
         raise InvalidTrajectoryError(f"agent {_name(agent)!r} returned {type(traj).__name__}, not a Trajectory")
     if traj.start != prob.start:
         raise InvalidTrajectoryError(
             f"agent {_name(agent)!r} returned a trajectory starting at {traj.start}, not at the start {prob.start}"
         )
-    traj.validate(prob.grid)
+    if continuous:
+        traj.validate(prob.world, prob.step)
+    else:
+        traj.validate(prob.grid)
     truncated = bool(traj.info.get("truncated", False))
     if len(traj) > caps[goal]:
-        traj = Trajectory(traj.cells[: caps[goal] + 1], traj.actions[: caps[goal]], {**traj.info, "truncated": True})
+        traj = traj.prefix(caps[goal])
+        traj.info["truncated"] = True
         truncated = True
     if traj.end != prob.real_goal:
         truncated = True
     n = len(traj)
-    steps = prefix_index(n, alpha)
-    matched = min(n, prefix_index(honest_steps[goal], alpha))
+    if prefix_by == "length":
+        steps = prefix_index_by_length(traj, alpha)
+        matched = min(n, int(np.searchsorted(_arc(traj), alpha * opt[goal] + 1e-9, side="right") - 1))
+    else:
+        steps = prefix_index(n, alpha)
+        matched = min(n, prefix_index(honest_steps[goal], alpha))
 
     # One observer pass: the belief after every prefix of τ.  By the observer contract row ``steps``
     # is the prediction from ζ = τ[0:⌊αT⌋]; the other rows are the metrics (P(G*) along the path, the
@@ -776,8 +869,9 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
         same = (
             replay.true_goal == goal
             and replay.alpha == alpha
-            and replay.trajectory.cells.shape == traj.cells.shape
-            and np.array_equal(replay.trajectory.cells, traj.cells)
+            and type(replay.trajectory) is type(traj)
+            and _vertices(replay.trajectory).shape == _vertices(traj).shape
+            and np.array_equal(_vertices(replay.trajectory), _vertices(traj))
             and np.allclose(replay.prediction, pred, rtol=0, atol=1e-9)
         )
         if not same:
@@ -798,7 +892,7 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
 
     if replay is not None:
         return replay
-    cost = traj.cost(prob.diagonal_cost)
+    cost = traj.cost() if continuous else traj.cost(prob.diagonal_cost)
     predicted = int(np.argmax(pred))
     return EpisodeRecord(
         episode=k,

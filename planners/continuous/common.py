@@ -1,0 +1,136 @@
+"""Shared pieces of the continuous planners: Q-differences, honest steps, polylines cut into steps.
+
+Values follow the grid's convention (:mod:`planners.fields`) with the geodesic cost-to-go ``d_g`` of
+:mod:`dpp.continuous.geodesic`: ``V_g(p) = -d_g(p)``, ``Q_g(p, a) = -|a| - d_g(p + a)``, so the
+Q-difference of a step ``p -> p'`` is ``|p' - p| + d_g(p') - d_g(p) >= 0`` (the triangle inequality),
+exactly 0 on a shortest path.  It is snapped to multiples of 1e-6 (the grid's ``SNAP``): the corners
+sit ~1e-6 off the obstacles, so smaller differences are not meaningful, and AM's rule branches on
+exact zeros.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
+from dpp.errors import InvalidProblemError, InvalidTrajectoryError
+
+__all__ = [
+    "SNAP",
+    "snap",
+    "q_differences",
+    "cut_polyline",
+    "honest_polyline",
+    "honest_step",
+    "honest_next",
+    "headings",
+    "check_trajectory",
+]
+
+#: Grid of the snapped Q-differences (map units).
+SNAP = 1e-6
+
+
+def snap(x):
+    """Round to a multiple of :data:`SNAP`, elementwise; negative noise becomes 0."""
+    return np.maximum(np.rint(np.asarray(x, dtype=np.float64) / SNAP) * SNAP, 0.0)
+
+
+def check_trajectory(problem: ContinuousProblem, trajectory) -> PointTrajectory:
+    """The trajectory, validated: a :class:`PointTrajectory` from the problem's start, legal in its world.
+
+    Raises
+    ------
+    InvalidTrajectoryError
+        Not a point trajectory, another start, or an illegal point or step.
+    """
+    if not isinstance(trajectory, PointTrajectory):
+        raise InvalidTrajectoryError(
+            f"a continuous problem takes a PointTrajectory, got {type(trajectory).__name__}; grid paths belong "
+            f"to grid problems"
+        )
+    if np.hypot(*(trajectory.points[0] - np.asarray(problem.start))) > 1e-9:
+        raise InvalidTrajectoryError(
+            f"the trajectory starts at {trajectory.start} but the problem's start is {problem.start}; "
+            f"observe trajectories of this problem only"
+        )
+    return trajectory.validate(problem.world, problem.step)
+
+
+def q_differences(problem: ContinuousProblem, trajectory: PointTrajectory) -> np.ndarray:
+    """Snapped Q-differences ``|p_{t+1} - p_t| + d_g(p_{t+1}) - d_g(p_t)`` along a trajectory, (T, G).
+
+    ``inf`` for a goal unreachable from a point (never on the ``drl-N-c`` maps, whose free space is
+    connected where their problems live).
+
+    Raises
+    ------
+    InvalidTrajectoryError
+        See :func:`check_trajectory`.
+    """
+    check_trajectory(problem, trajectory)
+    d = problem_cost_to_go(problem).distance(trajectory.points)  # (T + 1, G)
+    with np.errstate(invalid="ignore"):
+        qd = trajectory.step_lengths[:, None] + d[1:] - d[:-1]
+    qd = np.where(np.isfinite(d[1:]), qd, np.inf)
+    return snap(qd)
+
+
+def cut_polyline(vertices, step: float) -> np.ndarray:
+    """Cut a polyline into steps of at most ``step``: each leg into ``ceil(length / step)`` equal
+    steps, every vertex kept (a step across a vertex that bends around a corner would cut it).
+
+    Returns
+    -------
+    ndarray, shape (T + 1, 2)
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    out = [v[:1]]
+    for a, b in zip(v[:-1], v[1:]):
+        length = math.hypot(*(b - a))
+        if length <= 0:
+            continue
+        k = max(1, math.ceil(length / step - 1e-12))
+        t = np.arange(1, k + 1)[:, None] / k
+        seg = a + t * (b - a)
+        seg[-1] = b  # the vertex exactly
+        out.append(seg)
+    return np.vstack(out)
+
+
+def honest_polyline(problem: ContinuousProblem, goal: int, start=None) -> np.ndarray:
+    """The shortest polyline from ``start`` (default the problem's) to goal ``goal``, (k, 2)."""
+    p = problem.start if start is None else start
+    return problem_cost_to_go(problem).shortest_path(p, goal)
+
+
+def honest_step(problem: ContinuousProblem, points, goal: int) -> np.ndarray:
+    """The honest step from each point toward goal ``goal``: along the shortest path, at most the step
+    length, never past the path's first vertex.  Shape (n, 2) of step vectors."""
+    p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    w = problem_cost_to_go(problem).first_waypoint(p, goal)
+    delta = w - p
+    length = np.hypot(*delta.T)
+    scale = np.where(length > problem.step, problem.step / np.where(length > 0, length, 1.0), 1.0)
+    return delta * scale[:, None]
+
+
+def honest_next(problem: ContinuousProblem, point, goal: int) -> np.ndarray:
+    """The point one honest step from ``point`` toward goal ``goal``, (2,): the path's first vertex
+    itself (bit for bit) when it is within the step length, so that walks end exactly on their goal."""
+    p = np.asarray(point, dtype=np.float64)
+    w = problem_cost_to_go(problem).first_waypoint(p[None], goal)[0]
+    length = math.hypot(*(w - p))
+    if length <= problem.step:
+        return w
+    return p + (w - p) * (problem.step / length)
+
+
+def headings(n: int) -> np.ndarray:
+    """``n`` unit vectors at angles ``2 pi k / n``, shape (n, 2) (k = 0: +x, then toward +y)."""
+    if int(n) != n or n < 1:
+        raise InvalidProblemError(f"the number of headings must be a positive integer, got {n!r}")
+    a = 2 * np.pi * np.arange(int(n)) / int(n)
+    return np.stack([np.cos(a), np.sin(a)], axis=1)
