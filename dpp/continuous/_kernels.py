@@ -39,7 +39,11 @@ def segment_free(blocked, px, py, qx, qy):
         i1 = w - 1
     dx = qx - px
     dy = qy - py
-    for i in range(i0, i1 + 1):
+    # walk the columns from p's end: a segment blocked near its start (the usual case for queries
+    # from one point to many nodes) is refused after a few cells
+    backward = px > qx
+    for r in range(i1 - i0 + 1):
+        i = i1 - r if backward else i0 + r
         if dx == 0.0:
             ylo = ymin
             yhi = ymax
@@ -61,7 +65,9 @@ def segment_free(blocked, px, py, qx, qy):
             j0 = 0
         if j1 > h - 1:
             j1 = h - 1
-        for j in range(j0, j1 + 1):
+        up = py > qy
+        for s in range(j1 - j0 + 1):
+            j = j1 - s if up else j0 + s
             if blocked[j, i]:
                 return False
     return True
@@ -139,37 +145,36 @@ def point_node_edges(blocked, nodes, points):
 
 
 @njit(cache=True)
-def _query_one(blocked, nodes, node_dist, g, px, py, gx, gy, vis, tried):
-    """d_g(p) and the first waypoint index (-1: the goal itself, -2: unreachable)."""
+def _query_one(blocked, nodes, lattice, quadrants, node_dist, g, px, py, gx, gy, vis, vals):
+    """d_g(p) and the first waypoint index (-1: the goal itself, -2: unreachable).
+
+    Only nodes the segment from p reaches tangentially are candidates: the first vertex of a shortest
+    path is a bend, and a path that arrives at a corner heading into its obstacle's quadrant (or from
+    it) cannot bend there (the turn could be cut short in free space).  The test uses the exact
+    lattice corner, not the offset node: ``(cx - px)(cy - py) sx sy > 0`` is skipped.
+    """
     if segment_free(blocked, px, py, gx, gy):
         return math.hypot(gx - px, gy - py), -1
     n = nodes.shape[0]
     for v in range(n):
-        tried[v] = False
-    while True:
-        best = np.inf
-        arg = -1
-        for v in range(n):
-            if tried[v]:
-                continue
-            dv = node_dist[g, v]
-            if dv == np.inf:
-                continue
-            val = math.hypot(nodes[v, 0] - px, nodes[v, 1] - py) + dv
-            if val < best:
-                best = val
-                arg = v
-        if arg < 0:
-            return np.inf, -2
-        tried[arg] = True
-        if vis[arg] < 0:
-            vis[arg] = 1 if segment_free(blocked, px, py, nodes[arg, 0], nodes[arg, 1]) else 0
-        if vis[arg] == 1:
-            return best, arg
+        if (lattice[v, 0] - px) * (lattice[v, 1] - py) * quadrants[v, 0] * quadrants[v, 1] > 0.0:
+            vals[v] = np.inf
+        else:
+            vals[v] = math.hypot(nodes[v, 0] - px, nodes[v, 1] - py) + node_dist[g, v]
+    order = np.argsort(vals)
+    for r in range(n):
+        v = order[r]
+        if vals[v] == np.inf:
+            break
+        if vis[v] < 0:
+            vis[v] = 1 if segment_free(blocked, px, py, nodes[v, 0], nodes[v, 1]) else 0
+        if vis[v] == 1:
+            return vals[v], v
+    return np.inf, -2
 
 
 @njit(cache=True)
-def cost_to_go_points(blocked, nodes, node_dist, goals, points, out, first):
+def cost_to_go_points(blocked, nodes, lattice, quadrants, node_dist, goals, points, out, first):
     """``out[k, g] = d_g(points[k])`` and ``first[k, g]`` its first waypoint (see :func:`_query_one`).
 
     ``d_g(p) = |p - g|`` when the goal is visible, else ``min_v |p - v| + D_g(v)`` over the visible
@@ -178,11 +183,12 @@ def cost_to_go_points(blocked, nodes, node_dist, goals, points, out, first):
     """
     n = nodes.shape[0]
     vis = np.empty(n, np.int8)
-    tried = np.empty(n, np.bool_)
+    vals = np.empty(n, np.float64)
     for k in range(points.shape[0]):
         for v in range(n):
             vis[v] = -1
         for g in range(goals.shape[0]):
-            d, f = _query_one(blocked, nodes, node_dist, g, points[k, 0], points[k, 1], goals[g, 0], goals[g, 1], vis, tried)
+            d, f = _query_one(blocked, nodes, lattice, quadrants, node_dist, g, points[k, 0], points[k, 1], goals[g, 0],
+                              goals[g, 1], vis, vals)
             out[k, g] = d
             first[k, g] = f

@@ -156,7 +156,9 @@ class GeodesicCostToGo:
             )
         out = np.empty((p.shape[0], self.n_goals))
         first = np.empty((p.shape[0], self.n_goals), dtype=np.int64)
-        K.cost_to_go_points(self.world.blocked, self.graph.nodes, self.node_dist, self.goals, p, out, first)
+        _, lattice, quadrants = self.world.corners
+        K.cost_to_go_points(self.world.blocked, self.graph.nodes, lattice, quadrants, self.node_dist, self.goals, p, out,
+                            first)
         return out, first
 
     def distance(self, points) -> np.ndarray:
