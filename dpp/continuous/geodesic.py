@@ -145,10 +145,10 @@ class GeodesicCostToGo:
     def n_goals(self) -> int:
         return int(self.goals.shape[0])
 
-    def _query(self, points) -> tuple[np.ndarray, np.ndarray]:
+    def _query(self, points, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
         p = _as_points(points)
-        free = self.world.points_free(p)
-        if not free.all():
+        free = self.world.points_free(p) if check else None
+        if check and not free.all():
             i = int(np.flatnonzero(~free)[0])
             raise InvalidProblemError(
                 f"point {i} {tuple(float(v) for v in p[i])} is not in free space of map {self.world.name!r}; "
@@ -199,6 +199,24 @@ class GeodesicCostToGo:
         keep = np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > 1e-12])
         keep[-1] = True
         return path[keep] if keep.sum() >= 2 else path[[0, -1]]
+
+    def waypoints(self, point) -> np.ndarray:
+        """The first vertex after ``point`` on its shortest path to every goal, (G, 2), one query.
+
+        As :meth:`first_waypoint` for all goals at once (``nan`` rows for unreachable goals).
+        """
+        p = _as_points(point, "point")
+        _, first = self._query(p)
+        out = np.full((self.n_goals, 2), np.nan)
+        for g in range(self.n_goals):
+            v = int(first[0, g])
+            while v >= 0 and np.hypot(*(self.graph.nodes[v] - p[0])) <= 1e-9:
+                v = int(self.next_node[g, v])
+            if v == -1:
+                out[g] = self.goals[g]
+            elif v >= 0:
+                out[g] = self.graph.nodes[v]
+        return out
 
     def first_waypoint(self, points, goal: int) -> np.ndarray:
         """The first vertex after each point on its shortest path to goal ``goal``, (n, 2).

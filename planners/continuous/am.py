@@ -106,6 +106,11 @@ def continuous_am_path(
     k = float(kappa)
     if not 0 < k <= 1:
         raise InvalidProblemError(f"kappa must be in (0, 1] (1 is the honest path), got {kappa!r}")
+    key = (id(problem.world), problem.start, problem.goals, problem.true_goal, problem.step, k, int(n_headings),
+           float(goal_radius), max_steps)
+    hit = _PATHS.get(key)
+    if hit is not None and hit[0] is problem.world and not record:  # the walk is deterministic
+        return PointTrajectory(hit[1].points, dict(hit[1].info))
     if not goal_radius >= 0:
         raise InvalidProblemError(f"goal_radius must be >= 0, got {goal_radius!r}")
     dirs = headings(n_headings) * problem.step
@@ -180,6 +185,15 @@ def continuous_am_path(
     info = {"truncated": truncated, "kappa": k, "n_headings": int(n_headings)}
     if record:
         info["steps"] = log
-    return PointTrajectory.from_points(out, info)
+    path = PointTrajectory.from_points(out, info)
+    if not record:
+        if len(_PATHS) > 256:
+            _PATHS.clear()
+        _PATHS[key] = (problem.world, path)
+    return path
+
+
+#: Memo of finished walks (deterministic in their arguments): the repeated game replans every episode.
+_PATHS: dict = {}
 
 

@@ -25,6 +25,7 @@ __all__ = [
     "honest_polyline",
     "honest_step",
     "honest_next",
+    "honest_targets",
     "headings",
     "check_trajectory",
 ]
@@ -126,6 +127,18 @@ def honest_next(problem: ContinuousProblem, point, goal: int) -> np.ndarray:
     if length <= problem.step:
         return w
     return p + (w - p) * (problem.step / length)
+
+
+def honest_targets(problem: ContinuousProblem, point) -> np.ndarray:
+    """:func:`honest_next` toward every goal at once, (G, 2) (one cost-to-go query)."""
+    p = np.asarray(point, dtype=np.float64)
+    w = problem_cost_to_go(problem).waypoints(p)
+    delta = w - p
+    length = np.hypot(*delta.T)
+    far = length > problem.step
+    out = w.copy()
+    out[far] = p + delta[far] * (problem.step / length[far])[:, None]
+    return out
 
 
 def headings(n: int) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
 from dpp.errors import InvalidProblemError
 
-from .common import cut_polyline, honest_next, honest_polyline, snap
+from .common import cut_polyline, honest_polyline, honest_targets, snap
 
 __all__ = ["continuous_deam_path"]
 
@@ -88,15 +88,9 @@ def continuous_deam_path(
         if len(pts) > cap:
             truncated = True
             break
-        props, owners = [], []
-        for g in range(n_goals):
-            if np.array_equal(p, goals[g]):
-                continue
-            props.append(honest_next(problem, p, g))
-            owners.append(g)
-        props = np.array(props)
-        owners = np.array(owners)
-        dn = ctg.distance(props)
+        owners = np.array([g for g in range(n_goals) if not np.array_equal(p, goals[g])])
+        props = honest_targets(problem, p)[owners]
+        dn, _ = ctg._query(props, check=False)  # honest steps land in free space
         lengths = np.hypot(*(props - p).T)
         q_rg = -lengths - dn[:, rg]
         keep = q_rg - q_ref > prune
