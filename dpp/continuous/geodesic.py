@@ -145,7 +145,8 @@ class GeodesicCostToGo:
     def n_goals(self) -> int:
         return int(self.goals.shape[0])
 
-    def _query(self, points, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def _query(self, points, check: bool = True, goals=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(d, first)`` for ``points`` and the goal indices ``goals`` (default all): (n, G') each."""
         p = _as_points(points)
         free = self.world.points_free(p) if check else None
         if check and not free.all():
@@ -154,22 +155,30 @@ class GeodesicCostToGo:
                 f"point {i} {tuple(float(v) for v in p[i])} is not in free space of map {self.world.name!r}; "
                 f"the cost-to-go is defined on free points only"
             )
-        out = np.empty((p.shape[0], self.n_goals))
-        first = np.empty((p.shape[0], self.n_goals), dtype=np.int64)
+        node_dist, goal_pts = self.node_dist, self.goals
+        if goals is not None:
+            sel = np.asarray(goals, dtype=np.int64).reshape(-1)
+            node_dist, goal_pts = np.ascontiguousarray(node_dist[sel]), np.ascontiguousarray(goal_pts[sel])
+        out = np.empty((p.shape[0], goal_pts.shape[0]))
+        first = np.empty((p.shape[0], goal_pts.shape[0]), dtype=np.int64)
         _, lattice, quadrants = self.world.corners
-        K.cost_to_go_points(self.world.blocked, self.graph.nodes, lattice, quadrants, self.node_dist, self.goals, p, out,
-                            first)
+        K.cost_to_go_points(self.world.blocked, self.graph.nodes, lattice, quadrants, node_dist, goal_pts, p, out, first)
         return out, first
 
-    def distance(self, points) -> np.ndarray:
-        """``d_g(p)`` for every point and goal, shape (n, G), float64 (``inf``: unreachable).
+    def distance(self, points, goals=None) -> np.ndarray:
+        """``d_g(p)`` for every point and goal, shape (n, G), float64 (``inf``: unreachable); with
+        ``goals`` (indices) only those goals' columns, in that order.
 
         Raises
         ------
         InvalidProblemError
             A point that is not free.
         """
-        return self._query(points)[0]
+        if goals is not None:
+            sel = np.asarray(goals).reshape(-1)
+            if sel.size and (sel.min() < 0 or sel.max() >= self.n_goals):
+                raise InvalidProblemError(f"goal indices must be in [0, {self.n_goals - 1}], got {goals!r}")
+        return self._query(points, goals=goals)[0]
 
     def __call__(self, points) -> np.ndarray:
         return self.distance(points)

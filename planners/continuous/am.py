@@ -138,12 +138,15 @@ def continuous_am_path(
         cand = np.vstack([honest_next(problem, p, rg), p + dirs])
         free = problem.world.segments_free(np.repeat(p[None], len(cand), axis=0), cand)
         free[0] = True
-        dn = np.full((len(cand), n_goals), np.inf)
-        dn[free] = ctg.distance(cand[free])
+        # the progress rule needs the real goal's cost-to-go only: the other goals' for the allowed
+        # candidates alone (a cone around the honest direction)
         lengths = np.hypot(*(cand - p).T)
-        progress = d[rg] - dn[:, rg]
-        allowed = free & (progress >= k * lengths - EPS)
+        d_rg = np.full(len(cand), np.inf)
+        d_rg[free] = ctg._query(cand[free], check=False, goals=[rg])[0][:, 0]
+        allowed = free & (d[rg] - d_rg >= k * lengths - EPS)
         allowed[0] = True
+        dn = np.full((len(cand), n_goals), np.inf)
+        dn[allowed] = ctg._query(cand[allowed], check=False)[0]
         idx = np.flatnonzero(allowed)
         qd = snap(lengths[idx, None] + dn[idx] - d[None, :])
         q_rg = -lengths[idx] - dn[idx, rg]
