@@ -19,6 +19,11 @@ The head scores each candidate goal: ``logit_g = w · tanh(A h_i + B e_{i,g}) + 
 the top LSTM state and ``e_{i,g}`` the goal's own features (position, offset and distance from ``s_i``);
 a softmax over the goals gives the posterior.
 
+On a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the observer reads
+:class:`~dpp.continuous.PointTrajectory` walks and the same groups measured in the plane
+(:mod:`observers.continuous_features`: ``move`` is the step vector, distances are Euclidean); its file
+stores the rehearsal walks as points and the step length in place of the diagonal cost.
+
 Online learning (the paper's update operator, ``φ^(k+1) = U(φ^(k), τ^(k), G*)``) is :meth:`LSTMObserver.update`:
 ``update_steps`` gradient steps at learning rate ``update_lr`` on the mean negative log-likelihood of G*
 over the prefixes of the full trajectory, optionally mixed with a rehearsal batch of pretraining
@@ -41,6 +46,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
 from dpp.moves import move_costs
 from dpp.problem import Problem
@@ -226,6 +232,11 @@ def trajectory_features(
     InvalidTrajectoryError
         A cell outside the map or blocked.
     """
+    if is_continuous(problem):
+        from .continuous_features import ContinuousTables, continuous_trajectory_features
+
+        tables = _tables or ContinuousTables(problem, "costs" in features)
+        return continuous_trajectory_features(problem, trajectory, features, tables)
     tables = _tables or _ProblemTables(problem, "costs" in features)
     cells = np.asarray(trajectory.cells, dtype=np.int64)
     _check_cells(tables, cells)
@@ -271,8 +282,12 @@ def trajectory_features(
     return step, goal
 
 
-def n_step_features(features: Sequence[str], n_goals: int) -> int:
-    """Width F of the per-step feature rows."""
+def n_step_features(features: Sequence[str], n_goals: int, continuous: bool = False) -> int:
+    """Width F of the per-step feature rows (``continuous``: of a continuous problem's)."""
+    if continuous:
+        from .continuous_features import continuous_step_width
+
+        return continuous_step_width(features, n_goals)
     per = {"cell": 2, "move": 8, "offsets": 2 * n_goals, "distance": n_goals, "progress": n_goals, "costs": n_goals}
     return sum(per[f] for f in features)
 
@@ -366,11 +381,18 @@ class LSTMObserver:
     def __init__(self, problem: Problem, config: LSTMObserverConfig | None = None) -> None:
         self.problem = problem
         self.config = config or LSTMObserverConfig()
-        self._tables = _ProblemTables(problem, "costs" in self.config.features)
+        self._continuous = is_continuous(problem)
+        if self._continuous:
+            from .continuous_features import ContinuousTables
+
+            self._tables = ContinuousTables(problem, "costs" in self.config.features)
+        else:
+            self._tables = _ProblemTables(problem, "costs" in self.config.features)
         c = self.config
+        width = n_step_features(c.features, problem.n_goals, self._continuous)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(c.seed)
-            self.net = GoalScoringLSTM(n_step_features(c.features, problem.n_goals), problem.n_goals, c.hidden, c.layers, c.head_hidden)
+            self.net = GoalScoringLSTM(width, problem.n_goals, c.hidden, c.layers, c.head_hidden)
         self.net.eval()
         self.optimizer = self._make_optimizer()
         self.n_updates = 0
@@ -463,7 +485,7 @@ class LSTMObserver:
         labels = labels.copy()
         labels.setflags(write=False)
         # immutable: replaced, never mutated, so clones share the store instead of copying it
-        self._rehearsal_cells = tuple(np.asarray(t.cells, dtype=np.int64) for t in trajectories)
+        self._rehearsal_cells = tuple(self._path_array(t) for t in trajectories)
         self._rehearsal = tuple(feats)
         self._rehearsal_labels = labels
 
@@ -474,7 +496,20 @@ class LSTMObserver:
 
     def rehearsal_trajectories(self) -> tuple[list[Trajectory], np.ndarray]:
         """The stored rehearsal trajectories and their labels."""
-        return [Trajectory.from_cells(c) for c in self._rehearsal_cells], self._rehearsal_labels.copy()
+        return [self._path_from_array(c) for c in self._rehearsal_cells], self._rehearsal_labels.copy()
+
+    def _path_array(self, trajectory) -> np.ndarray:
+        """A walk's vertices as stored: int cells (grid) or float points (continuous)."""
+        if self._continuous:
+            return np.asarray(trajectory.points, dtype=np.float64)
+        return np.asarray(trajectory.cells, dtype=np.int64)
+
+    def _path_from_array(self, array: np.ndarray):
+        if self._continuous:
+            from dpp.continuous import PointTrajectory
+
+            return PointTrajectory.from_points(array)
+        return Trajectory.from_cells(array)
 
     def _check_goal_labels(self, labels: np.ndarray) -> None:
         g = self.problem.n_goals
@@ -574,7 +609,7 @@ class LSTMObserver:
             "map_sha256": map_fingerprint(p),
             "goals": [list(g) for g in p.goals],
             "start": list(p.start),
-            "diagonal_cost": float(p.diagonal_cost),
+            **({"kind": "continuous", "step": float(p.step)} if self._continuous else {"diagonal_cost": float(p.diagonal_cost)}),
             "name": p.name,
         }
 
@@ -596,7 +631,9 @@ class LSTMObserver:
             "rng_state": plain_rng_state(self._rng.bit_generator.state),
             "info": _plain(self.info),
             "rehearsal": {
-                "cells": torch.from_numpy(np.concatenate(cells).astype(np.int32)) if cells else torch.zeros((0, 2), dtype=torch.int32),
+                **({"points": torch.from_numpy(np.concatenate(cells)) if cells else torch.zeros((0, 2), dtype=torch.float64)}
+                   if self._continuous else
+                   {"cells": torch.from_numpy(np.concatenate(cells).astype(np.int32)) if cells else torch.zeros((0, 2), dtype=torch.int32)}),
                 "lengths": torch.tensor(lengths, dtype=torch.int64),
                 "labels": torch.from_numpy(self._rehearsal_labels.astype(np.int64)),
             },
@@ -644,6 +681,11 @@ class LSTMObserver:
                 else:
                     which = f"map {rec['map_name']!r} ({rec['width']} x {rec['height']}), not on {g.name!r} ({g.width} x {g.height})"
                 raise ObserverFileError(f"{path}: observer was trained on {which}; train one for this map")
+            if (rec.get("kind") == "continuous") != is_continuous(problem):
+                trained = "a continuous" if rec.get("kind") == "continuous" else "a grid"
+                raise ObserverFileError(
+                    f"{path}: observer was trained on {trained} problem of this map; train one for this problem type"
+                )
             goals = [list(g) for g in problem.goals]
             if [list(g) for g in rec["goals"]] != goals:
                 raise ObserverFileError(
@@ -651,9 +693,15 @@ class LSTMObserver:
                     f"give the same candidate goals in the same order"
                 )
             config = LSTMObserverConfig.from_dict(payload["config"])
+            if is_continuous(problem):
+                if abs(float(rec["step"]) - problem.step) > 1e-12:
+                    raise ObserverFileError(
+                        f"{path}: observer was trained with step length {rec['step']:g} (its move features depend "
+                        f"on it), the problem has {problem.step:g}; train one for this step length"
+                    )
             # the head's per-goal octile distances (and the distance, progress and costs step
             # features) are measured with the diagonal cost, so every observer depends on it
-            if abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
+            elif abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
                 raise ObserverFileError(
                     f"{path}: observer was trained with diagonal cost {rec['diagonal_cost']:g} (its distance "
                     f"features depend on it), the problem has {problem.diagonal_cost:g}; use diagonal cost "
@@ -674,11 +722,11 @@ class LSTMObserver:
             obs.info = dict(payload.get("info", {}))
             reh = payload["rehearsal"]
             lengths = reh["lengths"].tolist()
-            flat = reh["cells"].numpy().astype(np.int64)
+            flat = reh["points"].numpy() if obs._continuous else reh["cells"].numpy().astype(np.int64)
             if sum(lengths) != flat.shape[0]:
                 raise ObserverFileError(f"{path}: rehearsal store is inconsistent (corrupt file)")
             cuts = np.cumsum([0] + lengths)
-            trajs = [Trajectory.from_cells(flat[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+            trajs = [obs._path_from_array(flat[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
             if trajs:
                 obs.set_rehearsal(trajs, reh["labels"].numpy())
         except ObserverFileError:

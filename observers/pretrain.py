@@ -7,6 +7,10 @@ Data (:func:`generate_pretraining_data`), all from the classical core and seeded
 * near-optimal noisy paths (Boltzmann-rational, ``P(a | s) ∝ exp(−β · Q-difference)``) to every goal
   from the start;
 * both kinds again from varied starts (random free cells at least a minimum cost from their goal);
+* on a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the honest path is unique (no
+  ties in the plane), the noisy walks choose among the honest step and 16 headings, the varied starts
+  are random free points, and a third of the varied paths are *detours*: from the start through a
+  random free point to the goal (:func:`planners.continuous.continuous_detour_path`);
 
 split into training and held-out parts by distinct path (a path never appears in both).
 
@@ -34,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError, TrainingError
 from dpp.metrics import prefix_index
 from dpp.problem import Problem
@@ -218,6 +223,9 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
     c = config or DataConfig()
     rng = np.random.default_rng(c.seed)
     min_cost = c.min_start_cost * max(problem.grid.width, problem.grid.height)
+    if is_continuous(problem):
+        trajs, labels, kinds = _continuous_data(problem, c, rng, min_cost)
+        return _split(problem, trajs, labels, kinds, c, rng)
     trajs: list[Trajectory] = []
     labels: list[int] = []
     kinds: list[str] = []
@@ -241,9 +249,74 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
                 trajs.append(honest_path(problem, g, start=s, beta=beta(), rng=rng))
                 kinds.append("varied-noisy")
         labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
-    # split by distinct path, so that held-out paths are unseen
+    return _split(problem, trajs, labels, kinds, c, rng)
+
+
+def _path_bytes(t) -> bytes:
+    return (t.cells if isinstance(t, Trajectory) else t.points).tobytes()
+
+
+def _continuous_data(problem, c: DataConfig, rng: np.random.Generator, min_cost: float):
+    """The continuous problem's pretraining walks (module docstring): (trajectories, labels, kinds)."""
+    from dpp.continuous import problem_cost_to_go
+    from planners.continuous.honest import continuous_detour_path, continuous_honest_path
+
+    ctg = problem_cost_to_go(problem)
+    w, h = problem.world.width, problem.world.height
+    trajs: list = []
+    labels: list[int] = []
+    kinds: list[str] = []
+
+    def beta() -> float:
+        return float(c.betas[int(rng.integers(len(c.betas)))])
+
+    def free_points(n: int, goal: int, min_d: float) -> np.ndarray:
+        out = np.empty((0, 2))
+        for _ in range(200):
+            if len(out) >= n:
+                break
+            pts = rng.uniform([0.0, 0.0], [w, h], size=(4 * n + 8, 2))
+            pts = pts[problem.world.points_free(pts)]
+            if len(pts):
+                d = ctg.distance(pts, goals=[goal])[:, 0]
+                pts = pts[np.isfinite(d) & (d >= min_d)]
+            out = np.vstack([out, pts])
+        if len(out) < n:
+            raise InvalidProblemError(
+                f"no free point lies {min_d:.1f} or more from goal {goal} on {problem.grid.name!r}; lower "
+                f"DataConfig.min_start_cost"
+            )
+        return out[:n]
+
+    for g in range(problem.n_goals):
+        honest = continuous_honest_path(problem, g)
+        for _ in range(c.n_honest):  # unique in the plane: its copies keep the kinds' weights of the grid
+            trajs.append(honest)
+            kinds.append("honest")
+        for _ in range(c.n_noisy):
+            trajs.append(continuous_honest_path(problem, g, beta=beta(), rng=rng, n_headings=16))
+            kinds.append("noisy")
+        starts = free_points(c.n_varied, g, min_cost)
+        vias = free_points(c.n_varied, g, 0.0)
+        for k in range(c.n_varied):
+            s = (float(starts[k, 0]), float(starts[k, 1]))
+            if k % 3 == 0:
+                trajs.append(continuous_honest_path(problem, g, start=s))
+                kinds.append("varied-honest")
+            elif k % 3 == 1:
+                trajs.append(continuous_honest_path(problem, g, start=s, beta=beta(), rng=rng, n_headings=16))
+                kinds.append("varied-noisy")
+            else:
+                trajs.append(continuous_detour_path(problem, vias[k], g))
+                kinds.append("detour")
+        labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
+    return trajs, labels, kinds
+
+
+def _split(problem, trajs, labels, kinds, c: DataConfig, rng: np.random.Generator):
+    """Split by distinct path (cells or points and label), so that held-out paths are unseen."""
     keys: dict[bytes, int] = {}
-    group = np.array([keys.setdefault(t.cells.tobytes() + bytes([lab]), len(keys)) for t, lab in zip(trajs, labels)])
+    group = np.array([keys.setdefault(_path_bytes(t) + bytes([lab]), len(keys)) for t, lab in zip(trajs, labels)])
     n_groups = len(keys)
     if n_groups < 2:
         raise TrainingError(f"only {n_groups} distinct pretraining path(s) on {problem.name!r}; ask for more trajectories")
@@ -535,8 +608,9 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
 
 def _cells_record(ts: TrajectorySet) -> dict:
     """The held-out split as plain lists (kept in the observer's info, so checks can reuse it)."""
+    key = "cells" if all(isinstance(t, Trajectory) for t in ts.trajectories) else "points"
     return {
-        "cells": [t.cells.reshape(-1).tolist() for t in ts.trajectories],
+        key: [(t.cells if key == "cells" else t.points).reshape(-1).tolist() for t in ts.trajectories],
         "labels": ts.labels.tolist(),
         "kinds": list(ts.kinds),
     }
@@ -547,5 +621,10 @@ def heldout_from_info(observer: LSTMObserver) -> TrajectorySet | None:
     rec = observer.info.get("heldout") if isinstance(observer.info, dict) else None
     if not rec:
         return None
-    trajs = [Trajectory.from_cells(np.asarray(c, dtype=np.int64).reshape(-1, 2)) for c in rec["cells"]]
+    if "points" in rec:
+        from dpp.continuous import PointTrajectory
+
+        trajs = [PointTrajectory.from_points(np.asarray(c, dtype=np.float64).reshape(-1, 2)) for c in rec["points"]]
+    else:
+        trajs = [Trajectory.from_cells(np.asarray(c, dtype=np.int64).reshape(-1, 2)) for c in rec["cells"]]
     return TrajectorySet(trajs, np.asarray(rec["labels"]), list(rec["kinds"]))

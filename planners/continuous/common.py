@@ -39,8 +39,9 @@ def snap(x):
     return np.maximum(np.rint(np.asarray(x, dtype=np.float64) / SNAP) * SNAP, 0.0)
 
 
-def check_trajectory(problem: ContinuousProblem, trajectory) -> PointTrajectory:
-    """The trajectory, validated: a :class:`PointTrajectory` from the problem's start, legal in its world.
+def check_trajectory(problem: ContinuousProblem, trajectory, from_start: bool = True) -> PointTrajectory:
+    """The trajectory, validated: a :class:`PointTrajectory` legal in the problem's world, starting at
+    its start (``from_start``; the Q-difference observers also read walks from other starts, as on the grid).
 
     Raises
     ------
@@ -52,7 +53,7 @@ def check_trajectory(problem: ContinuousProblem, trajectory) -> PointTrajectory:
             f"a continuous problem takes a PointTrajectory, got {type(trajectory).__name__}; grid paths belong "
             f"to grid problems"
         )
-    if np.hypot(*(trajectory.points[0] - np.asarray(problem.start))) > 1e-9:
+    if from_start and np.hypot(*(trajectory.points[0] - np.asarray(problem.start))) > 1e-9:
         raise InvalidTrajectoryError(
             f"the trajectory starts at {trajectory.start} but the problem's start is {problem.start}; "
             f"observe trajectories of this problem only"
@@ -69,9 +70,9 @@ def q_differences(problem: ContinuousProblem, trajectory: PointTrajectory) -> np
     Raises
     ------
     InvalidTrajectoryError
-        See :func:`check_trajectory`.
+        Not a point trajectory, or an illegal point or step (any start is accepted).
     """
-    check_trajectory(problem, trajectory)
+    check_trajectory(problem, trajectory, from_start=False)
     d = problem_cost_to_go(problem).distance(trajectory.points)  # (T + 1, G)
     with np.errstate(invalid="ignore"):
         qd = trajectory.step_lengths[:, None] + d[1:] - d[:-1]

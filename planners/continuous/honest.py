@@ -89,7 +89,7 @@ def continuous_honest_path(
         cand = np.vstack([honest_next(problem, p, g), p + dirs])
         free = problem.world.segments_free(np.repeat(p[None], len(cand), axis=0), cand)
         cand = cand[free]
-        d_next = ctg.distance(cand)[:, g]
+        d_next = ctg._query(cand, check=False, goals=[g])[0][:, 0]  # free: the segments are
         qd = snap(np.hypot(*(cand - p).T) + d_next - d_here)
         w = np.exp(-b * (qd - qd.min()))
         k = int(rng.choice(len(cand), p=w / w.sum()))
