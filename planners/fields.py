@@ -182,7 +182,18 @@ _FIELD_CACHE: dict = {}
 
 
 def problem_fields(problem: Problem) -> CostFields:
-    """The cost fields of a problem's candidate goals (memoised per map, goal set and diagonal cost)."""
+    """The cost fields of a problem's candidate goals (memoised per map, goal set and diagonal cost).
+
+    Raises
+    ------
+    InvalidProblemError
+        A continuous problem (its cost-to-go is :func:`dpp.continuous.problem_cost_to_go`).
+    """
+    if getattr(problem, "kind", "grid") == "continuous":
+        raise InvalidProblemError(
+            f"{problem.name or 'this problem'} is continuous: grid cost fields do not apply; use "
+            f"dpp.continuous.problem_cost_to_go (or a planner that accepts continuous problems)"
+        )
     key = (id(problem.grid), problem.goals, problem.diagonal_cost)
     hit = _FIELD_CACHE.get(key)
     if hit is not None and hit[0] is problem.grid:

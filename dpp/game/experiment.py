@@ -487,7 +487,7 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         ``ep0_p_true`` (episode 0's realised ``P(G*|ζ)``), ``ep0_p_true_alpha`` and
         ``ep0_p_true_matched_alpha`` (averaged over α exactly, own-length and length-matched prefix).
     """
-    from planners.fields import problem_fields
+    from .protocol import honest_steps
 
     n = len(records)
     if n == 0:
@@ -506,7 +506,7 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         return out
 
     first = records[0]
-    t_honest = len(problem_fields(problem).optimal_path(problem.start, first.true_goal))
+    t_honest = honest_steps(problem, first.true_goal)
     trunc = int(sum(r.truncated for r in records))
     return {
         "episodes": n,

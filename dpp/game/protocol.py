@@ -97,6 +97,7 @@ __all__ = [
     "episode_streams",
     "problem_fingerprint",
     "optimal_cost",
+    "honest_steps",
     "freeze",
     "describe",
     "run_header",
@@ -536,6 +537,17 @@ def optimal_cost(problem: Problem, goal: int | None = None) -> float:
     if is_continuous(problem):
         return problem.optimal_cost(g)
     return problem_fields(problem).optimal_cost(problem.start, g)
+
+
+def honest_steps(problem, goal: int | None = None) -> int:
+    """Number of steps of the honest (optimal) path from the start to goal ``goal`` (default the true
+    goal): grid moves, or the continuous honest walk's steps."""
+    g = problem.true_goal if goal is None else int(goal)
+    if is_continuous(problem):
+        from planners.continuous.honest import continuous_honest_path
+
+        return len(continuous_honest_path(problem, g))
+    return len(problem_fields(problem).optimal_path(problem.start, g))
 
 
 def _optimal_costs_and_steps(problem) -> tuple[list[float], list[int]]:
