@@ -326,14 +326,16 @@ def with_update_settings(observer, update: dict):
 # re-registers them with the settings given on its command line.
 def register_default_agents() -> None:
     """(Re-)register the learned agents with their default settings, by reference: ``naive``, ``demp``,
-    ``demp-fo`` (:mod:`learners.agents`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
+    ``demp-fo`` (:mod:`learners.agents`; on continuous problems :mod:`learners.continuous_agents`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
     (:mod:`learners.anticipate`).
 
     Done at import; call it again to undo an in-process re-registration.
     """
-    register_agent("naive", "learners.agents:make_naive", settings="learners.config:naive_settings")
-    register_agent("demp", "learners.agents:make_demp", settings="learners.config:demp_settings")
-    register_agent("demp-fo", "learners.agents:make_demp_fo", settings="learners.config:demp_fo_settings")
+    # learners.continuous_agents' factories hand a grid problem to learners.agents' and build the
+    # 16-heading agents on a continuous one
+    register_agent("naive", "learners.continuous_agents:make_naive", settings="learners.config:naive_settings")
+    register_agent("demp", "learners.continuous_agents:make_demp", settings="learners.config:demp_settings")
+    register_agent("demp-fo", "learners.continuous_agents:make_demp_fo", settings="learners.config:demp_fo_settings")
     register_agent("anticipate", "learners.anticipate:make_anticipate")
     register_agent("anticipate-h0", "learners.anticipate:make_anticipate_h0")
     register_agent("anticipate-h2", "learners.anticipate:make_anticipate_h2")
