@@ -46,9 +46,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dpp.benchmark import BENCHMARK_MAPS  # noqa: E402
+from dpp.drl import BENCHMARK_MAPS  # noqa: E402
 from dpp.continuous import OccupancyWorld, VisibilityGraph  # noqa: E402
-from dpp.scenarios import builtin_problem  # noqa: E402
+from dpp.builtin_problems import builtin_problem  # noqa: E402
 
 #: One five-goal problem per map (the graph section): its goals are the Dijkstra sources.
 GRAPH_PROBLEMS = {"empty": 5, "49_low": 13, "49_high": 21, "100_island": 29, "100_maze": 37}
@@ -99,7 +99,7 @@ def _peer_graph(world: OccupancyWorld, goals: np.ndarray) -> np.ndarray:
 
 
 def bench_graph(repeat: int) -> list[dict]:
-    from dpp.benchmark import benchmark_map
+    from dpp.drl import benchmark_map
 
     rows = []
     for name in BENCHMARK_MAPS:

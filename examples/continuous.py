@@ -35,7 +35,7 @@ from dpp.game.protocol import optimal_cost  # noqa: E402
 from dpp.game.registry import make_cost_observer, make_planner  # noqa: E402
 from dpp.metrics import p_true_at_fractions  # noqa: E402
 from dpp.plotting import plot_paths  # noqa: E402
-from dpp.scenarios import builtin_problem  # noqa: E402
+from dpp.builtin_problems import builtin_problem  # noqa: E402
 
 METHODS = ("honest", "am", "deam", "ds1", "ds2")
 FRACTIONS = tuple(round(0.1 * i, 1) for i in range(1, 10))

@@ -1,11 +1,11 @@
 """The learned agents (naive adapter, DeMP) in the continuous domain, with a discretised heading.
 
-The grid agents (:mod:`learners.agents`) act with the 8 moves of the grid; here an action is one of
+The grid agents (:mod:`learners.agents`, :mod:`learners.demp`) act with the 8 moves of the grid; here an action is one of
 :data:`N_HEADINGS` = 16 headings ``θ_k = 2πk / 16``, a full step of the problem's step length ``ℓ``
 along it.  The same discrete SAC (:class:`learners.sac.SACLearner`'s losses and updates, with 16-way
 actor and critics: :class:`HeadingSACLearner`), the same episode-level and meta-level updates
-(:class:`learners.agents.NaiveAgent`, :class:`learners.agents.DeMPAgent`: their ``_actor_update`` and
-``_meta_update`` run unchanged) and the same rewards (``−ℓ / C*`` per step; on arrival
+(:class:`learners.agents.NaiveAgent`, :class:`learners.demp.DeMPAgent`, the frozen control
+:class:`learners.agents.FrozenAgent`: their ``_actor_update`` runs unchanged) and the same rewards (``−ℓ / C*`` per step; on arrival
 ``r(G*) + (1 − P(G*|ζ)) r(G*) − λ KL(O(ζ) ‖ Unif(G))``).
 
 State features (``3 + 2G + 16 (G + 1)`` numbers; goals ordered true goal first)
@@ -51,15 +51,20 @@ import torch
 from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
 from dpp.continuous.problem import is_continuous
 from dpp.errors import DPPError, TrainingError
+from dpp.fileio import plain_rng_state
+from dpp.fileio import to_plain as _plain
 from dpp.metrics import prefix_index
-from observers.lstm import plain_rng_state, restore_rng_state, save_atomically
+from observers.lstm import save_atomically
 from planners.continuous.am import continuous_am_path
 from planners.continuous.common import cut_polyline, honest_polyline, snap
 
-from .agents import AGENT_FILE_FORMAT, DeMPAgent, NaiveAgent, SACAgent, read_feedback
+from .agents import AGENT_FILE_FORMAT, FrozenAgent, NaiveAgent, _state_to_plain, read_feedback
 from .buffer import ReplayBuffer
 from .config import LearnerConfig
-from .imitation import _soft_returns, behaviour_cloning, kl_to_uniform
+from .demp import DeMPAgent
+from .diagnostics import explained_variance, parameter_distance, policy_divergence
+from .imitation import behaviour_cloning, kl_to_uniform, soft_returns
+from .meta import make_optimizer
 from .networks import NumpyPolicy, make_mlp, make_twin
 from .sac import ActorLoss, SACLearner, check_finite, critic_loss
 
@@ -72,6 +77,8 @@ __all__ = [
     "heading_n_features",
     "HeadingNaiveAgent",
     "HeadingDeMPAgent",
+    "HeadingFrozenAgent",
+    "make_frozen",
     "make_naive",
     "make_demp",
     "make_demp_fo",
@@ -92,9 +99,10 @@ class HeadingSACLearner(SACLearner):
 
     def __init__(self, n_features: int, n_actions: int, hidden: int, seed: int, critic_lr: float = 3e-4,
                  temperature_lr: float = 3e-4, init_temperature: float = 0.02, target_entropy: float = 0.3,
-                 gamma: float = 0.99, polyak: float = 0.005, dtype: torch.dtype = torch.float32) -> None:
+                 gamma: float = 0.99, polyak: float = 0.005, dtype: torch.dtype = torch.float32,
+                 mc_mix: float = 0.0) -> None:
         super().__init__(n_features, hidden, seed, critic_lr, temperature_lr, init_temperature, target_entropy, gamma,
-                         polyak, dtype)
+                         polyak, dtype, mc_mix=mc_mix)
         s = np.random.SeedSequence(int(seed)).generate_state(2)
         self.actor = make_mlp(n_features, int(n_actions), hidden, int(s[0]), dtype)
         self.critics = make_twin(n_features, int(n_actions), hidden, int(s[1]), dtype)
@@ -317,20 +325,25 @@ class _HeadingAgent:
         self.n_features = heading_n_features(problem.n_goals, self.n_headings)
         self.learner = HeadingSACLearner(self.n_features, self.n_headings, c.hidden, int(init_s.generate_state(1)[0]),
                                          c.critic_lr, c.temperature_lr, c.init_temperature, c.target_entropy, c.gamma,
-                                         c.polyak)
+                                         c.polyak, mc_mix=c.mc_mix)
         self.buffer = _heading_buffer(c.buffer_size, self.n_features, self.n_headings)
+        self.optimizer = make_optimizer(c.actor_optimizer, c.alpha)
+        self._opt_state: dict | None = None
         self._rng = np.random.default_rng(replay_s)
         self._pending: HeadingEpisode | None = None
         self._last_info: dict = {}
+        self._update_info: dict = {}
         self._tables: dict = {}
         self.episodes = 0
         self.timings: dict[str, float] = defaultdict(float)
         self.meta_log: list[dict] = []
         self.pretrain_report: dict = {}
-        self._after_init()
         if pretrain:
             self._pretrain(np.random.default_rng(data_s), np.random.default_rng(warm_s))
+        self.theta_init = {k: v.detach().clone() for k, v in self.learner.theta.items()}
+        self._theta_prev = self.theta_init
         self._policy = NumpyPolicy(self.learner.theta)
+        self._after_init()
 
     def _after_init(self) -> None:
         pass
@@ -378,7 +391,7 @@ class _HeadingAgent:
                     taken = logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
                     xs.append(ep.states[:k])
                     acts.append(ep.actions)
-                    targets.append(_soft_returns(r, taken, k, c.gamma, temp))
+                    targets.append(soft_returns(r, taken, k, c.gamma, temp))
             if xs:
                 x_all = torch.from_numpy(np.concatenate(xs)).to(self.learner.dtype)
                 a_all = torch.from_numpy(np.concatenate(acts))[:, None]
@@ -419,8 +432,15 @@ class _HeadingAgent:
         ep = heading_rollout(self._table(problem), self._policy, rng)
         self.timings["rollout_s"] += time.perf_counter() - t0
         self._pending = ep
-        info = {"policy_steps": ep.policy_steps, "planner_steps": ep.n_steps - ep.policy_steps,
-                "temperature": self.learner.alpha, **self._last_info}
+        k = ep.policy_steps
+        theta = self.learner.theta
+        kl0, tv0 = policy_divergence(self.learner, theta, self.theta_init, ep.states[:k], ep.masks[:k])
+        kl1, tv1 = policy_divergence(self.learner, theta, self._theta_prev, ep.states[:k], ep.masks[:k])
+        info = {"policy_steps": k, "planner_steps": ep.n_steps - k, "planner_from": k if ep.n_steps > k else -1,
+                "temperature": self.learner.alpha, "kl_init": kl0, "tv_init": tv0, "kl_prev": kl1, "tv_prev": tv1,
+                "theta_dist_init": parameter_distance(theta, self.theta_init),
+                "theta_dist_prev": parameter_distance(theta, self._theta_prev), **self._last_info}
+        self._theta_prev = {key: v.detach().clone() for key, v in theta.items()}
         self._last_info = {}
         if self.episodes == 0 and self.pretrain_report:
             info.update({f"bc_{k}" if not k.startswith("bc_") else k: v for k, v in self.pretrain_report.items()
@@ -438,19 +458,28 @@ class _HeadingAgent:
         self._pending = None
         c = self.config
         k = ep.policy_steps
-        if k:
-            rewards = heading_rewards(ep, view.prediction, view.true_goal, c.lam, c.arrival_reward)
-            dones = np.zeros(k)
-            dones[-1] = 1.0
-            self.buffer.add(ep.states[:k], ep.actions, rewards, ep.states[1 : k + 1], dones, ep.masks[:k],
-                            ep.masks[1 : k + 1])
-        t0 = time.perf_counter()
-        if len(self.buffer):
-            self.learner.update_critics(self.buffer, c.critic_updates, c.batch_size, self._rng)
-        self.timings["critic_s"] += time.perf_counter() - t0
-        batch = self.learner.actor_batch(torch.from_numpy(ep.states[:k]), torch.from_numpy(ep.masks[:k]))
-        self._actor_update(batch)
-        self._policy = NumpyPolicy(self.learner.theta)
+        rewards = heading_rewards(ep, view.prediction, view.true_goal, c.lam, c.arrival_reward)
+        x = torch.from_numpy(ep.states[:k]).to(self.learner.dtype)
+        _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:k]))
+        taken = logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
+        returns = soft_returns(rewards, taken, k, c.gamma, self.learner.alpha)
+        info = {"return": float(returns[0]) if returns.size else 0.0}
+        if self.learns:
+            if k:
+                with torch.no_grad():  # the critics' fit to what this episode earned, before they see it
+                    q = self.learner.critics(x).amin(dim=0).gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0]
+                info["critic_ev"] = explained_variance(q.double().numpy(), returns)
+                dones = np.zeros(k)
+                dones[-1] = 1.0
+                self.buffer.add(ep.states[:k], ep.actions, rewards, ep.states[1 : k + 1], dones, ep.masks[:k],
+                                ep.masks[1 : k + 1], returns)
+            if len(self.buffer):
+                t0 = time.perf_counter()
+                info.update(self.learner.update_critics(self.buffer, c.critic_updates, c.batch_size, self._rng))
+                self.timings["critic_s"] += time.perf_counter() - t0
+            info.update(self._actor_update(ep))
+            self._policy = NumpyPolicy(self.learner.theta)
+        self._update_info = info
         self.episodes += 1
 
     # -- persistence -------------------------------------------------------------------------------
@@ -460,14 +489,17 @@ class _HeadingAgent:
                 "goals": [list(g) for g in p.goals], "start": list(p.start), "step": p.step}
 
     def state_dict(self) -> dict:
+        """As :meth:`learners.agents.SACAgent.state_dict`, with the continuous problem's identity."""
         if self._pending is not None:
             raise TrainingError("cannot save an agent between plan() and feedback(); save it after the feedback")
         return {"format": AGENT_FILE_FORMAT, "class": type(self).__name__, "config": self.config.to_dict(),
                 "seed": self.seed, "problem": self._problem_key(), "learner": self.learner.state_dict(),
                 "buffer": self.buffer.state_dict(), "rng_state": plain_rng_state(self._rng.bit_generator.state),
                 "episodes": self.episodes, "meta_log": [dict(m) for m in self.meta_log],
-                "pretrain_report": {k: v for k, v in self.pretrain_report.items() if isinstance(v, (bool, int, float))},
-                "extra": self._extra_state()}
+                "pretrain_report": _plain(self.pretrain_report),
+                "theta_init": {k: v.clone() for k, v in self.theta_init.items()},
+                "theta_prev": {k: v.clone() for k, v in self._theta_prev.items()},
+                "opt_state": _state_to_plain(self._opt_state), "extra": self._extra_state()}
 
     def save(self, path) -> None:
         save_atomically(self.state_dict(), path)
@@ -506,41 +538,63 @@ class HeadingNaiveAgent(_HeadingAgent, NaiveAgent):
     name = "naive"
 
 
+class HeadingFrozenAgent(_HeadingAgent, FrozenAgent):
+    """The frozen control on 16 headings: the imitation-initialised policy, sampled, never updated."""
+
+    name = "frozen"
+
+
 class HeadingDeMPAgent(_HeadingAgent, DeMPAgent):
-    """DeMP on 16 headings (the grid's :class:`DeMPAgent` meta-updates, continuous rollouts)."""
+    """DeMP on 16 headings (the grid's :class:`learners.demp.DeMPAgent` meta-updates, continuous rollouts)."""
 
     name = "demp"
 
-    def _after_init(self) -> None:
+    def _after_init(self) -> None:  # DeMPAgent.__init__'s own part
         if self.config.first_order:
             self.name = "demp-fo"
-        self._theta0 = None
-        self._block = []
+        self.meta_optimizer = make_optimizer(self.config.meta_optimizer, self.config.beta)
+        self._meta_state = None
+        self._reset_block()
 
 
 # -- factories: one method name on either domain (the registry refers to these) -------------------
-def make_naive(problem, seed: int = 0, **overrides):
+def _config(profile: str, overrides: dict) -> LearnerConfig:
+    from .agents import learner_config
+
+    return learner_config(profile, **overrides)
+
+
+def make_frozen(problem, seed: int = 0, profile: str = "paper", **overrides):
+    """The frozen control: :class:`HeadingFrozenAgent` on a continuous problem, the grid's otherwise."""
+    if is_continuous(problem):
+        return HeadingFrozenAgent(problem, _config(profile, overrides), seed)
+    from .factories import make_frozen as grid
+
+    return grid(problem, seed, profile, **overrides)
+
+
+def make_naive(problem, seed: int = 0, profile: str = "paper", **overrides):
     """The naive adapter: :class:`HeadingNaiveAgent` on a continuous problem, the grid's otherwise."""
     if is_continuous(problem):
-        return HeadingNaiveAgent(problem, LearnerConfig().replace(**overrides), seed)
-    from .agents import make_naive as grid
+        return HeadingNaiveAgent(problem, _config(profile, overrides), seed)
+    from .factories import make_naive as grid
 
-    return grid(problem, seed, **overrides)
+    return grid(problem, seed, profile, **overrides)
 
 
-def make_demp(problem, seed: int = 0, **overrides):
+def make_demp(problem, seed: int = 0, profile: str = "paper", **overrides):
     """DeMP: :class:`HeadingDeMPAgent` on a continuous problem, the grid's otherwise."""
     if is_continuous(problem):
-        return HeadingDeMPAgent(problem, LearnerConfig().replace(**overrides), seed)
-    from .agents import make_demp as grid
+        return HeadingDeMPAgent(problem, _config(profile, overrides), seed)
+    from .factories import make_demp as grid
 
-    return grid(problem, seed, **overrides)
+    return grid(problem, seed, profile, **overrides)
 
 
-def make_demp_fo(problem, seed: int = 0, **overrides):
+def make_demp_fo(problem, seed: int = 0, profile: str = "paper", **overrides):
     """First-order DeMP on either domain."""
     if is_continuous(problem):
-        return HeadingDeMPAgent(problem, LearnerConfig(first_order=True).replace(**overrides), seed)
-    from .agents import make_demp_fo as grid
+        return HeadingDeMPAgent(problem, _config(profile, {"first_order": True, **overrides}), seed)
+    from .factories import make_demp_fo as grid
 
-    return grid(problem, seed, **overrides)
+    return grid(problem, seed, profile, **overrides)

@@ -7,7 +7,7 @@ The policy samples each move from π(·|s) over the legal moves (or takes the mo
 
 (true at the start, since ``budget ≥ 1``).  When the sampled move would break it — the cost walked
 plus the move plus the remaining optimal cost would pass the budget — that move is not taken and the
-honest planner (an optimal path, ties to the lowest action index, ``planners._kernels.greedy_path``)
+honest planner (an optimal path, ties to the lowest action index, ``planners.kernels.greedy_path``)
 finishes the walk from the current cell.  So every walk ends at the true goal with cost at most
 ``budget · C*``, hence at most ``budget · C*`` moves (every move costs at least 1), never more than
 the protocol's step cap of ``8 · C*`` moves for ``budget ≤ 8``.  :class:`Episode` records how many
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners import _kernels as K
+from planners import kernels as K
 
 from .features import StateFeatures
 from .networks import NumpyPolicy

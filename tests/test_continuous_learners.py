@@ -12,7 +12,7 @@ from dpp.continuous import PointTrajectory
 from dpp.errors import DPPError
 from dpp.game.protocol import run_rdpp
 from dpp.game.registry import make_agent, make_cost_observer
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from learners.continuous_agents import (
     N_HEADINGS,
     HeadingDeMPAgent,

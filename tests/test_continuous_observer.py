@@ -12,7 +12,7 @@ import pytest
 
 from dpp.continuous import PointTrajectory
 from dpp.errors import ObserverFileError
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from observers.continuous_features import continuous_trajectory_features, ContinuousTables
 from observers.lstm import LSTMObserver, LSTMObserverConfig
 from observers.pretrain import DataConfig, TrainConfig, TrajectorySet, generate_pretraining_data, pretrain

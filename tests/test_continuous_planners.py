@@ -12,7 +12,7 @@ from dpp.errors import InvalidProblemError, InvalidTrajectoryError, PlanningErro
 from dpp.game.protocol import read_records, run_rdpp
 from dpp.game.registry import make_agent, make_cost_observer
 from dpp.metrics import p_true_at_fractions, path_waypoints, prefix_index_by_length
-from dpp.scenarios import builtin_problem
+from dpp.builtin_problems import builtin_problem
 from dpp.suites import suite_problems
 from observers import AMObserver, DEAMObserver, MastersSardinaObserver
 from planners import DEAMPlanner, am_path, ds_path, honest_path

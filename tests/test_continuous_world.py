@@ -19,7 +19,7 @@ import shapely
 from shapely.geometry import LineString, box
 
 from dpp import GridMap, InvalidProblemError, UnreachableGoalError
-from dpp.benchmark import BENCHMARK_MAPS, benchmark_map, benchmark_records
+from dpp.drl import BENCHMARK_MAPS, benchmark_map, benchmark_records
 from dpp.continuous import (
     ContinuousProblem,
     OccupancyWorld,

@@ -190,7 +190,7 @@ def problem_cost_to_go(problem: ContinuousProblem) -> GeodesicCostToGo:
 
 @lru_cache(maxsize=None)
 def _benchmark_world(map_name: str) -> OccupancyWorld:
-    from ..benchmark import benchmark_map
+    from ..drl import benchmark_map
 
     return OccupancyWorld(benchmark_map(map_name))
 
@@ -208,7 +208,7 @@ def continuous_benchmark_problem(n: int, placement: str = "centre", step: float 
         ``N`` outside 1..40, an unknown placement, or (``"corner"``) a corner point that touches an
         obstacle square (such a point is not free in this world).
     """
-    from ..benchmark import benchmark_records
+    from ..drl import benchmark_records
 
     if placement not in POINT_PLACEMENTS:
         raise InvalidProblemError(f"placement must be one of {POINT_PLACEMENTS}, got {placement!r}")
@@ -235,7 +235,7 @@ def continuous_benchmark_problem(n: int, placement: str = "centre", step: float 
 @lru_cache(maxsize=4)
 def continuous_optimal_costs(placement: str = "centre") -> tuple[float, ...]:
     """C* of ``drl-1-c`` .. ``drl-40-c`` (true goal), recomputed exactly in the plane."""
-    from ..benchmark import benchmark_records
+    from ..drl import benchmark_records
 
     return tuple(
         continuous_benchmark_problem(n, placement).optimal_cost() for n in range(1, len(benchmark_records()) + 1)

@@ -325,14 +325,16 @@ def with_update_settings(observer, update: dict):
 # (torch loads only then), and picklable for the experiment runner's worker processes.  The CLI
 # re-registers them with the settings given on its command line.
 def register_default_agents() -> None:
-    """(Re-)register the learned agents with their default settings, by reference: ``naive``, ``demp``,
-    ``demp-fo`` (:mod:`learners.agents`; on continuous problems :mod:`learners.continuous_agents`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
+    """(Re-)register the learned agents with their default settings, by reference: ``frozen`` (the
+    learners' control), ``naive``, ``demp``, ``demp-fo`` (:mod:`learners.factories`; on continuous problems
+    :mod:`learners.continuous_agents`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
     (:mod:`learners.anticipate`).
 
     Done at import; call it again to undo an in-process re-registration.
     """
-    # learners.continuous_agents' factories hand a grid problem to learners.agents' and build the
+    # learners.continuous_agents' factories hand a grid problem to learners.factories' and build the
     # 16-heading agents on a continuous one
+    register_agent("frozen", "learners.continuous_agents:make_frozen", settings="learners.config:frozen_settings")
     register_agent("naive", "learners.continuous_agents:make_naive", settings="learners.config:naive_settings")
     register_agent("demp", "learners.continuous_agents:make_demp", settings="learners.config:demp_settings")
     register_agent("demp-fo", "learners.continuous_agents:make_demp_fo", settings="learners.config:demp_fo_settings")
