@@ -255,3 +255,46 @@ def test_the_protocol_refuses_grid_paths_on_continuous_problems():
 
     with pytest.raises(InvalidTrajectoryError, match="PointTrajectory"):
         run_rdpp(p, Wrong(), make_cost_observer("am", p), episodes=1, seed=0)
+
+
+def test_the_command_line_plans_and_runs_continuous_problems(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-m", "dpp", "plan", "--problem", "drl-13-c", "--method", "ds2", "--json"],
+                         capture_output=True, text=True, cwd=root)
+    assert out.returncode == 0, out.stderr
+    rec = json.loads(out.stdout)
+    assert rec["domain"] == "continuous" and rec["cost_ratio"] >= 1.0 and isinstance(rec["path"][0][0], float)
+    bad = subprocess.run([sys.executable, "-m", "dpp", "plan", "--problem", "drl-13-c", "--method", "ds4"],
+                         capture_output=True, text=True, cwd=root)
+    assert bad.returncode == 2 and "does not carry over" in bad.stderr
+    runs = subprocess.run([sys.executable, "-m", "dpp", "rdpp", "--problem", "drl-13-c", "--method", "am", "--observer",
+                           "am", "--episodes", "3", "--out", str(tmp_path / "r.jsonl"), "--json", "--quiet"],
+                          capture_output=True, text=True, cwd=root)
+    assert runs.returncode == 0, runs.stderr
+    assert json.loads(runs.stdout)["episodes"] == 3
+
+
+def test_the_continuous_example_writes_its_table(tmp_path):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("continuous_example", Path(__file__).resolve().parents[1] / "examples" / "continuous.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["continuous_example"] = mod
+    spec.loader.exec_module(mod)
+    assert mod.main(["--problems", "13", "--out", str(tmp_path)]) == 0
+    folder = tmp_path / "continuous"
+    assert sorted(p.name for p in folder.iterdir()) == ["paths_drl-13-c.png", "table.csv", "table.json", "table.md"]
+    import json
+
+    rows = json.loads((folder / "table.json").read_text())
+    assert {(r["domain"], r["method"]) for r in rows} == {(d, m) for d in ("grid", "continuous") for m in mod.METHODS}
+    honest = [r for r in rows if r["method"] == "honest"]
+    assert all(abs(r["cost_ratio"] - 1.0) < 1e-9 for r in honest)
+    assert mod.main(["--problems", "41"]) == 2

@@ -107,7 +107,7 @@ def _cmd_maps(args) -> int:
 
 def plan_record(problem: Problem, method: str, observer: str = "am", seed: int = 0) -> tuple[dict, object, np.ndarray]:
     """Plan and score one problem: the JSON record, the trajectory and the posterior (T + 1, G)."""
-    from planners.fields import problem_fields
+    from dpp.game.protocol import optimal_cost
 
     planner = make_planner(method)
     rng = np.random.default_rng(seed)
@@ -115,8 +115,9 @@ def plan_record(problem: Problem, method: str, observer: str = "am", seed: int =
     traj = planner.plan(problem, rng)
     elapsed = time.perf_counter() - t0
     post = make_cost_observer(observer, problem).posterior(traj)
-    optimal = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
-    cost = traj.cost(problem.diagonal_cost)
+    optimal = optimal_cost(problem)
+    continuous = getattr(problem, "kind", "grid") == "continuous"
+    cost = traj.cost() if continuous else traj.cost(problem.diagonal_cost)  # continuous: the Euclidean length
     p_true = post[:, problem.true_goal]
     record = {
         "problem": problem.name,
@@ -134,6 +135,9 @@ def plan_record(problem: Problem, method: str, observer: str = "am", seed: int =
         "steps_after_ldp": steps_after_ldp(post, problem.true_goal),
         "planning_time_ms": elapsed * 1e3,
     }
+    if continuous:  # "path" holds the walk's points (map units), not cells
+        record["domain"] = "continuous"
+        record["step"] = problem.step
     for key in ("truncated", "rmp", "target"):
         if key in traj.info:
             record[key] = traj.info[key]
