@@ -184,6 +184,9 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, metavar="FILE.jsonl", help="JSON-lines record file")
     p.add_argument("--fresh", action="store_true", help="overwrite --out instead of resuming it")
     p.add_argument("--resample-goal", action="store_true", help="draw the true goal anew each episode from the candidates")
+    p.add_argument("--prefix-by", choices=("steps", "length"), default="steps",
+                   help="the observed prefix: floor(α T) steps (default, the paper's) or the steps within arc length "
+                        "α L (a walk of many short steps cannot widen its hidden suffix; for continuous problems)")
     p.set_defaults(func=_cmd_rdpp)
 
     p = sub.add_parser(
@@ -247,7 +250,8 @@ def _cmd_rdpp(args) -> int:
     t0 = time.perf_counter()
     records = run_rdpp(problem, agent, observer, args.episodes, args.seed, prefix, out,
                        resample_true_goal=args.resample_goal, step_cap_factor=args.step_cap,
-                       progress=not args.quiet, resume=not args.fresh, header_extra=_header_extra(observer))
+                       progress=not args.quiet, resume=not args.fresh, header_extra=_header_extra(observer),
+                       prefix_by=getattr(args, "prefix_by", "steps"))
     s = summarize(records)
     s.update({"method": args.method, "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
               "prefix_range": list(prefix), "out": str(out), "wall_s": time.perf_counter() - t0,
