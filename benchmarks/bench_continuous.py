@@ -25,8 +25,8 @@ Sections (targets of issue 15, on the project machine's 2 shared cores)
     Target ≤ 2 s per problem.
 ``rdpp``
     A ``--episodes`` run of the RDPP protocol on ``drl-13-c`` and on ``drl-13`` (honest, AM and DEAM
-    agents against the static AM observer); ratio continuous / grid.  Target ≤ 2× (stated for the
-    paper's runs, where the learned observer's update dominates an episode; see the README).
+    agents against the static AM observer and against the learned LSTM observer, whose update is part of
+    every episode); ratio continuous / grid.  Target ≤ 2×.
 
 Times are wall clock (``time.perf_counter``) after JIT warm-up; the machine is shared, so compare
 within one run.
@@ -170,10 +170,20 @@ def bench_am(repeat: int) -> list[dict]:
     return rows
 
 
-def bench_rdpp(episodes: int) -> list[dict]:
+def bench_rdpp(episodes: int, observer: str = "am") -> list[dict]:
     from dpp.game.protocol import run_rdpp
     from dpp.game.registry import make_agent, make_cost_observer
     from planners.continuous import am as CA
+
+    def make_observer(p):
+        if observer == "lstm":  # untrained weights cost what trained ones do
+            import torch
+
+            from observers.lstm import LSTMObserver
+
+            torch.set_num_threads(1)
+            return LSTMObserver(p)
+        return make_cost_observer(observer, p)
 
     rows = []
     for method in ("honest", "am", "deam"):
@@ -181,11 +191,12 @@ def bench_rdpp(episodes: int) -> list[dict]:
         for name in ("drl-13-c", "drl-13"):
             p = builtin_problem(name)
             CA._PATHS.clear()
+            obs = make_observer(p)
             t0, c0 = time.perf_counter(), time.process_time()
-            recs = run_rdpp(p, make_agent(method, p, 0), make_cost_observer("am", p), episodes, seed=0)
+            recs = run_rdpp(p, make_agent(method, p, 0), obs, episodes, seed=0)
             times[name] = (time.perf_counter() - t0, time.process_time() - c0, float(np.mean([r.p_true for r in recs])))
         (tc, cc, pc), (tg, cg, pg) = times["drl-13-c"], times["drl-13"]
-        rows.append({"section": "rdpp", "agent": method, "episodes": episodes, "ours_s": tc, "grid_s": tg,
+        rows.append({"section": "rdpp", "agent": method, "observer": observer, "episodes": episodes, "ours_s": tc, "grid_s": tg,
                      "ratio_to_grid": tc / tg, "ours_cpu_s": cc, "grid_cpu_s": cg, "cpu_ratio_to_grid": cc / cg,
                      "p_true_cont": pc, "p_true_grid": pg})
     return rows
@@ -197,6 +208,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=20, help="repeats of the fast sections (best of)")
     parser.add_argument("--episodes", type=int, default=400, help="RDPP episodes per run")
     parser.add_argument("--sections", default="graph,posterior,am,rdpp")
+    parser.add_argument("--rdpp-observers", default="am,lstm",
+                        help="observers of the rdpp section: am (static), lstm (learned, untrained weights)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     repeat = 5 if args.quick else args.repeat
@@ -233,11 +246,11 @@ def main(argv=None) -> int:
                   f"{r['grid_s']:>9.4f}{r['grid_cpu_s']:>8.4f}{r['ratio_to_grid']:>7.0f}x")
         print(f"max {max(r['ours_s'] for r in am_rows):.3f} s (cpu {max(r['ours_cpu_s'] for r in am_rows):.3f}), "
               f"median {np.median([r['ours_s'] for r in am_rows]):.3f} s")
-    if "rdpp" in sections:
-        print(f"\n[rdpp] {episodes} episodes, AM observer, drl-13-c vs drl-13 (target <= 2x)")
+    for obs_name in [o for o in args.rdpp_observers.split(",") if "rdpp" in sections]:
+        print(f"\n[rdpp] {episodes} episodes, observer {obs_name}, drl-13-c vs drl-13 (target <= 2x)")
         print(f"{'agent':<8}{'continuous s':>13}{'(cpu)':>8}{'grid s':>9}{'(cpu)':>8}{'ratio':>8}{'cpu ratio':>10}"
               f"{'P(G*) cont':>12}{'P(G*) grid':>12}")
-        for r in bench_rdpp(episodes):
+        for r in bench_rdpp(episodes, obs_name):
             rows.append(r)
             print(f"{r['agent']:<8}{r['ours_s']:>13.2f}{r['ours_cpu_s']:>8.2f}{r['grid_s']:>9.2f}{r['grid_cpu_s']:>8.2f}"
                   f"{r['ratio_to_grid']:>7.1f}x{r['cpu_ratio_to_grid']:>9.1f}x{r['p_true_cont']:>12.3f}{r['p_true_grid']:>12.3f}")

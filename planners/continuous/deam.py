@@ -10,7 +10,8 @@ honest step (along the shortest path to that goal, at most the step length):
    Q-differences; ``d̃ = −(|Δ| − min |Δ|)``, ``P = softmax(d̃ / T_obs)``).
 4. **Selection:** ``"argmax"``: the highest entropy (ties within 1e-9: uniformly at random with a
    generator, else the real goal's proposal when tied, then the lowest goal index); ``"softmax"``:
-   sample ``∝ exp(H / τ)``.
+   sample ``∝ exp(H / τ)``.  One uniform number per step, drawn from the generator up front; the walk
+   runs in Numba (:func:`planners.continuous._kernels.deam_walk`).
 
 The walk is capped at ``4 × (honest steps) + 50`` steps and then finished honestly
 (``info["truncated"]``).  The learned (tabular Q) sub-agents of the grid do not carry over: a table
@@ -24,22 +25,12 @@ import numpy as np
 from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
 from dpp.errors import InvalidProblemError
 
-from .common import cut_polyline, honest_polyline, honest_targets, snap
+from . import _kernels as K
+from .common import cut_polyline, honest_polyline
 
 __all__ = ["continuous_deam_path"]
 
 EPS = 1e-9
-
-
-def _deam_entropy_rows(delta: np.ndarray, temperature: float) -> np.ndarray:
-    """Entropy (nats) of softmax(−(|Δ| − min |Δ|) / T) per row of ``delta`` (K, G)."""
-    mag = np.abs(delta)
-    z = -(mag - mag.min(axis=1, keepdims=True)) / temperature
-    z = z - z.max(axis=1, keepdims=True)
-    e = np.exp(z)
-    pr = e / e.sum(axis=1, keepdims=True)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return -np.where(pr > 0, pr * np.log(np.where(pr > 0, pr, 1.0)), 0.0).sum(axis=1)
 
 
 def continuous_deam_path(
@@ -72,52 +63,19 @@ def continuous_deam_path(
         raise InvalidProblemError(f"tau has decayed to {tau!r}; softmax selection needs tau > 0")
     ctg = problem_cost_to_go(problem)
     rg = problem.true_goal
-    goals = np.asarray(problem.goals)
-    n_goals = problem.n_goals
     honest_steps = len(cut_polyline(honest_polyline(problem, rg), problem.step)) - 1
     cap = 4 * honest_steps + 50 if max_steps is None else int(max_steps)
-    p = np.asarray(problem.start, dtype=np.float64)
-    d = ctg.distance(p[None])[0]
-    sigma = np.zeros(n_goals)  # accumulated divergence, <= 0
-    q_ref = -np.inf
-    pts = [p]
-    entropies: list[float] = []
-    n_cand: list[int] = []
-    truncated = False
-    while not np.array_equal(p, goals[rg]):
-        if len(pts) > cap:
-            truncated = True
-            break
-        owners = np.array([g for g in range(n_goals) if not np.array_equal(p, goals[g])])
-        props = honest_targets(problem, p)[owners]
-        dn, _ = ctg._query(props, check=False)  # honest steps land in free space
-        lengths = np.hypot(*(props - p).T)
-        q_rg = -lengths - dn[:, rg]
-        keep = q_rg - q_ref > prune
-        if not keep.any():
-            keep = owners == rg
-        idx = np.flatnonzero(keep)
-        delta = sigma[None, :] - snap(lengths[idx, None] + dn[idx] - d[None, :])
-        ent = _deam_entropy_rows(delta, observer_temperature)
-        if mode == "softmax":
-            w = np.exp((ent - ent.max()) / tau)
-            j = int(rng.choice(idx.size, p=w / w.sum()))
-        else:
-            tied = np.flatnonzero(ent >= ent.max() - EPS)
-            if rng is not None:
-                j = int(tied[int(rng.integers(tied.size))])
-            else:
-                own = owners[idx[tied]]
-                j = int(tied[np.flatnonzero(own == rg)[0]]) if (own == rg).any() else int(tied[0])
-        k = int(idx[j])
-        entropies.append(float(ent[j]))
-        n_cand.append(int(idx.size))
-        sigma = delta[j]
-        q_ref = float(q_rg[k])
-        p = props[k]
-        d = dn[k]
-        pts.append(p)
-    out = np.array(pts)
+    if cap < 1:
+        raise InvalidProblemError(f"max_steps must be >= 1, got {max_steps!r}")
+    uniforms = np.zeros(cap) if rng is None else rng.random(cap)
+    _, lattice, quadrants = problem.world.corners
+    pts, entropies, n_cand, status = K.deam_walk(
+        problem.world.blocked, ctg.graph.nodes, lattice, quadrants, ctg.node_dist, ctg.next_node, ctg.goals, rg,
+        float(problem.start[0]), float(problem.start[1]), float(problem.step), cap, mode == "softmax", float(tau),
+        float(prune), float(observer_temperature), rng is not None, uniforms,
+    )
+    truncated = bool(status == 1)
+    out = pts
     deam_steps = len(out) - 1
     if truncated:
         rest = cut_polyline(honest_polyline(problem, rg, out[-1]), problem.step)
@@ -125,5 +83,5 @@ def continuous_deam_path(
     return PointTrajectory.from_points(
         out,
         {"truncated": truncated, "deam_steps": deam_steps, "steps_capped": cap, "tau": float(tau),
-         "prune": float(prune), "mode": mode, "entropies": entropies, "n_candidates": n_cand},
+         "prune": float(prune), "mode": mode, "entropies": entropies.tolist(), "n_candidates": n_cand.tolist()},
     )
