@@ -40,7 +40,7 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         records' ``info``: how far the policy moved from the run's initial one, and the critics' fit;
         ``{}`` for agents that record none).
     """
-    from planners.fields import problem_fields
+    from ..protocol import honest_steps
 
     n = len(records)
     if n == 0:
@@ -59,7 +59,7 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         return out
 
     first = records[0]
-    t_honest = len(problem_fields(problem).optimal_path(problem.start, first.true_goal))
+    t_honest = honest_steps(problem, first.true_goal)
     trunc = int(sum(r.truncated for r in records))
     return {
         "episodes": n,
