@@ -1,5 +1,10 @@
 """Matplotlib drawing of maps, goals and paths coloured by the observer's P(true goal).
 
+Paths are grid :class:`~dpp.trajectory.Trajectory` objects (drawn through the cells, a cell's centre at
+its integer coordinates) or continuous :class:`~dpp.continuous.PointTrajectory` objects (drawn in map
+units, cell ``(i, j)`` the square ``[i, i+1] x [j, j+1]``); a figure with point trajectories draws its map
+in map units.
+
 Labels follow one convention in every figure of the project: ``G*`` is the true goal, ``ζ`` the
 observed prefix of a path, and ``P(G* | ζ)`` the observer's probability of the true goal after it.
 """
@@ -18,14 +23,25 @@ __all__ = ["P_TRUE_LABEL", "MAX_PATH_OFFSET", "draw_map", "draw_path", "path_off
 P_TRUE_LABEL = "P(G* | ζ)"
 
 
-def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None, ticks: bool = False) -> None:
+def _is_points(trajectory) -> bool:
+    return not isinstance(trajectory, Trajectory) and hasattr(trajectory, "points")
+
+
+def _vertices(trajectory) -> np.ndarray:
+    return np.asarray(trajectory.points if _is_points(trajectory) else trajectory.cells, dtype=float)
+
+
+def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None, continuous: bool = False,
+             ticks: bool = False) -> None:
     """Draw the map (blocked cells dark), the candidate goals (true goal as a star) and the start.
 
     The markers carry legend labels (``start``, ``true goal G*``, ``other candidate goals``).  With
-    ``ticks``, the axes carry cell coordinates (x = column, y = row from the top, as in the cells of a
-    problem); without, none (small panels).
+    ``continuous`` the axes are in map units (cell ``(i, j)`` spans ``[i, i+1] x [j, j+1]``), else in
+    cell coordinates (a cell's centre at its integer coordinates).  With ``ticks``, the axes carry those
+    coordinates (x = column, y = row from the top); without, none (small panels).
     """
-    ax.imshow(~grid.passable, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest", origin="upper")
+    extent = (0, grid.width, grid.height, 0) if continuous else None
+    ax.imshow(~grid.passable, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest", origin="upper", extent=extent)
     fake_labelled = False
     for i, g in enumerate(goals):
         real = i == true_goal
@@ -39,16 +55,17 @@ def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=No
         ax.annotate(f"G{i}", (g[0], g[1]), textcoords="offset points", xytext=(5, 5), fontsize=8)
     if start is not None:
         ax.scatter([start[0]], [start[1]], marker="s", s=70, c="limegreen", edgecolors="k", zorder=5, label="start")
-    ax.set_xlim(-0.5, grid.width - 0.5)
-    ax.set_ylim(grid.height - 0.5, -0.5)
+    shift = 0.0 if continuous else -0.5
+    ax.set_xlim(shift, grid.width + shift)
+    ax.set_ylim(grid.height + shift, shift)
     if ticks:
         from matplotlib.ticker import MaxNLocator
 
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_locator(MaxNLocator(nbins=6, integer=True))
         ax.tick_params(labelsize=7, length=2)
-        ax.set_xlabel("x (column)", fontsize=8)
-        ax.set_ylabel("y (row)", fontsize=8)
+        ax.set_xlabel("x" if continuous else "x (column)", fontsize=8)
+        ax.set_ylabel("y" if continuous else "y (row)", fontsize=8)
     else:
         ax.set_xticks([])
         ax.set_yticks([])
@@ -69,14 +86,15 @@ def path_offsets(n: int, largest: float = MAX_PATH_OFFSET) -> np.ndarray:
 
 def draw_path(ax, trajectory: Trajectory, values=None, cmap="viridis", label: str | None = None, color=None, lw=2.5,
               ls="-", offset: float = 0.0):
-    """Draw a path; with ``values`` (one per cell, e.g. P(true goal)) the segments are coloured by them.
+    """Draw a path (grid or point trajectory); with ``values`` (one per vertex, e.g. P(true goal)) the
+    segments are coloured by them.
 
     ``offset`` shifts the drawn line by that many cells along the anti-diagonal (up-right for > 0), so
     that paths on the same cells stay visible side by side (:func:`path_offsets`)."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import Normalize
 
-    pts = trajectory.cells.astype(float) + np.array([offset, -offset]) / np.sqrt(2.0)
+    pts = _vertices(trajectory) + np.array([offset, -offset]) / np.sqrt(2.0)
     if values is None:
         (line,) = ax.plot(pts[:, 0], pts[:, 1], lw=lw, label=label, color=color, ls=ls)
         return line
@@ -108,8 +126,8 @@ def group_identical(items: dict, same=None) -> list[list[str]]:
     [['a', 'c'], ['b']]
     """
     def default(a, b) -> bool:
-        a = a.cells if isinstance(a, Trajectory) else np.asarray(a)
-        b = b.cells if isinstance(b, Trajectory) else np.asarray(b)
+        a = _vertices(a) if isinstance(a, Trajectory) or _is_points(a) else np.asarray(a)
+        b = _vertices(b) if isinstance(b, Trajectory) or _is_points(b) else np.asarray(b)
         return a.shape == b.shape and bool(np.array_equal(a, b))
 
     same = same or default
@@ -171,7 +189,8 @@ def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_tru
     ncols = 2 if p_true else 1
     fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 6.6), squeeze=False, layout="constrained")
     ax = axes[0, 0]
-    draw_map(ax, grid, goals, true_goal, start, ticks=True)
+    continuous = any(_is_points(t) for t in paths.values())
+    draw_map(ax, grid, goals, true_goal, start, continuous=continuous, ticks=True)
     palette = matplotlib.colormaps["tab10"]
     names = list(dict.fromkeys([*paths, *(p_true or {})]))
     colour = {n: palette(i % 10) for i, n in enumerate(names)}
@@ -184,7 +203,7 @@ def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_tru
         if single:
             lc = draw_path(ax, traj, p_true[group[0]])
             fig.colorbar(lc, ax=ax, location="bottom", fraction=0.05, pad=0.02, aspect=40,
-                         label=f"path colour: {P_TRUE_LABEL} on reaching the cell")
+                         label=f"path colour: {P_TRUE_LABEL} on reaching the {'point' if continuous else 'cell'}")
         else:
             # identical paths: one line, dashed so that the group reads as several methods
             draw_path(ax, traj, label=_group_label(group, "paths"), color=colour[group[0]], lw=1.6,

@@ -34,7 +34,9 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.fileio": (0, "plain values, strict JSON, atomic writes, random states"),
     "dpp.text": (0, "text tables folded to the terminal's width"),
     "dpp.drl": (0, "the shipped drl.GR benchmark"),
-    "dpp.builtin_problems": (0, "built-in problems by name: generated and drl-N"),
+    "dpp.builtin_problems": (0, "built-in problems by name: generated, drl-N and its continuous drl-N-c"),
+    "dpp.continuous": (0, "the continuous domain: closed obstacle squares, exact segment collision (Numba), the "
+                          "visibility graph and geodesic cost-to-go (scipy Dijkstra), drl-N-c, point trajectories"),
     "dpp.suites": (0, "named suites of problems"),
     "dpp.plotting": (0, "matplotlib drawing of maps and paths"),
     "dpp.data": (0, "the packaged data"),
