@@ -5,6 +5,7 @@ Run from the repository root (with the project's venv active)::
     python benchmarks/bench_continuous.py            # every section, 400 RDPP episodes
     python benchmarks/bench_continuous.py --quick    # fewer repeats, 60 RDPP episodes
     python benchmarks/bench_continuous.py --json     # one JSON object per row as well
+    python benchmarks/bench_continuous.py --smoke    # the smallest run (tests/test_benchmarks.py)
 
 Sections (targets of issue 15, on the project machine's 2 shared cores)
 -----------------------------------------------------------------------
@@ -211,7 +212,12 @@ def main(argv=None) -> int:
     parser.add_argument("--rdpp-observers", default="am,lstm",
                         help="observers of the rdpp section: am (static), lstm (learned, untrained weights)")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the smallest run (1 repeat, 2 RDPP episodes against the AM observer): checks the script "
+                             "works; its times are not the benchmark's")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.quick, args.repeat, args.episodes, args.rdpp_observers = False, 1, 2, "am"
     repeat = 5 if args.quick else args.repeat
     episodes = 60 if args.quick else args.episodes
     sections = args.sections.split(",")
