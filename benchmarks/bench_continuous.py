@@ -4,6 +4,7 @@ Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_continuous.py            # every section, 400 RDPP episodes
     python benchmarks/bench_continuous.py --quick    # fewer repeats, 60 RDPP episodes
+    python benchmarks/bench_continuous.py --smoke    # the smallest run (tests/test_benchmarks.py)
     python benchmarks/bench_continuous.py --json     # one JSON object per row as well
 
 Sections (targets of issue 15, on the project machine's 2 shared cores)
@@ -205,6 +206,8 @@ def bench_rdpp(episodes: int, observer: str = "am") -> list[dict]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer repeats, 60 RDPP episodes")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the smallest run: one repeat, 3 RDPP episodes against the static AM observer")
     parser.add_argument("--repeat", type=int, default=20, help="repeats of the fast sections (best of)")
     parser.add_argument("--episodes", type=int, default=400, help="RDPP episodes per run")
     parser.add_argument("--sections", default="graph,posterior,am,rdpp")
@@ -212,8 +215,10 @@ def main(argv=None) -> int:
                         help="observers of the rdpp section: am (static), lstm (learned, untrained weights)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    repeat = 5 if args.quick else args.repeat
-    episodes = 60 if args.quick else args.episodes
+    if args.smoke:
+        args.rdpp_observers = "am"
+    repeat = 1 if args.smoke else 5 if args.quick else args.repeat
+    episodes = 3 if args.smoke else 60 if args.quick else args.episodes
     sections = args.sections.split(",")
     load = ", load average %.1f" % __import__("os").getloadavg()[0] if hasattr(__import__("os"), "getloadavg") else ""
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}; best of {repeat}{load}")

@@ -6,6 +6,7 @@ Run from the repository root (with the project's venv active)::
     python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best and the median reported
     python benchmarks/bench_startup.py --only rdpp --repeat 5 --rdpp-episodes 1,400   # the dynamo import on a real run
     python benchmarks/bench_startup.py --only observer,rdpp --rdpp-cache ~/.cache/dpp
+    python benchmarks/bench_startup.py --smoke     # the smallest run (tests/test_benchmarks.py)
 
 What is measured
 ----------------
@@ -211,9 +212,9 @@ def _best(script: str, repeat: int, *args: str) -> dict:
     return {**min(runs, key=lambda r: r[key]), "median": statistics.median(r[key] for r in runs)}
 
 
-def _rdpp_seconds(mode: str, cache: Path, out: Path, episodes: int = 1) -> float:
+def _rdpp_seconds(mode: str, cache: Path, out: Path, episodes: int = 1, observer: str = "lstm") -> float:
     """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes K`` process (``mode``: dynamo / plain)."""
-    argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", str(episodes), "--observer", "lstm",
+    argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", str(episodes), "--observer", observer,
             "--cache-dir", str(cache), "--quiet", "--fresh", "--out", str(out)]
     t = time.perf_counter()
     cp = subprocess.run([sys.executable, "-c", _RDPP, str(ROOT), mode, *argv], capture_output=True, text=True,
@@ -233,9 +234,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections to run (default {','.join(SECTIONS)})")
     ap.add_argument("--rdpp-cache", type=Path, default=None, metavar="DIR",
                     help="observer cache of the rdpp case (default: a temporary folder, filled by a first run)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="the smallest run (two validation cases, two observer cases, the rdpp case with the small "
+                         "lstm-quick observer): checks the script works; its numbers are not the benchmark's")
     ap.add_argument("--rdpp-episodes", default="1", metavar="K,K",
                     help="episodes of the timed rdpp runs, e.g. 1,400 (default 1: the start-up alone; 400: a real run)")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.repeat, args.only, args.rdpp_episodes = 1, ",".join(SECTIONS), "1"
     only = set(args.only.split(","))
     if not only <= set(SECTIONS):
         ap.error(f"--only takes {', '.join(SECTIONS)}, got {args.only!r}")
@@ -256,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
             rows = {}
             for method, label in (("loop", "Python loop (naive)"), ("old", "old (move graph + BFS)"),
                                   ("new", "new (Problem())"), ("fields", "five cost fields (scale)")):
+                if args.smoke and method in ("loop", "fields"):
+                    continue
                 r = _best(_VALIDATION, args.repeat, method, str(map_file))
                 rows[method] = r
                 agrees = "" if method == "fields" else ("yes" if r["ok"] and not r["walled_ok"] else "NO")
@@ -275,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
                      ("load-eager", "load: optimiser at load"), ("load-lazy", "load: optimiser on first update (now)"))
             res = {}
             for case, label in cases:
+                if args.smoke and case not in ("build-eager", "load-lazy"):
+                    continue
                 r = _best(_OPTIMISER, args.repeat, case, obs_file)
                 res[case] = r
                 print(f"{label:<40}{r['ready']:14.3f}{'imported' if r['dynamo'] else 'not imported':>15}"
@@ -285,16 +295,17 @@ def main(argv: list[str] | None = None) -> int:
         if "rdpp" in only:
             cache = args.rdpp_cache or Path(tmp) / "cache"
             out = Path(tmp) / "run.jsonl"
+            observer = "lstm-quick" if args.smoke else "lstm"
             t = time.perf_counter()
-            _rdpp_seconds("plain", cache, out)  # the first run: pretrains the observer unless cached already
-            print(f"\nA 'python -m dpp rdpp --problem standard-49 --method am --episodes K --observer lstm "
+            _rdpp_seconds("plain", cache, out, 1, observer)  # the first run: pretrains the observer unless cached already
+            print(f"\nA 'python -m dpp rdpp --problem standard-49 --method am --episodes K --observer {observer} "
                   f"--cache-dir D' after a first run cached the observer ({time.perf_counter() - t:.1f} s); wall seconds "
                   f"of the fresh process, start to the last record written; load average {os.getloadavg()[0]:.1f}")
             for k in (int(v) for v in args.rdpp_episodes.split(",")):
                 walls = {"dynamo": [], "plain": []}
                 for _ in range(args.repeat):  # interleaved: the machine's load drifts
                     for mode in walls:
-                        walls[mode].append(_rdpp_seconds(mode, cache, out, k))
+                        walls[mode].append(_rdpp_seconds(mode, cache, out, k, observer))
                 for mode, label in (("dynamo", "torch._dynamo imported first"), ("plain", "as it is")):
                     w = walls[mode]
                     print(f"K = {k:<4} {label:<27} median {statistics.median(w):6.2f}  best {min(w):6.2f}   all "

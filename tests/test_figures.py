@@ -113,7 +113,9 @@ def test_every_figure_labels_its_axes_and_says_what_its_bands_are(tmp_path, monk
         (xl, yl, title, legend), *_ = by[f"x_{n}"][1]
         assert xl and yl
         said = (legend.get_title().get_text() if legend else "") + title
-        assert "95 % CI over 3 runs (Student t)" in said, n
+        # 3 runs are too few for a readable Student-t band (t = 4.3): every run is drawn, and it says so
+        assert ("thin: each run" if "fig5a" in n or "fig5b" in n else "dots: each run") in said, n
+        assert "Student" not in said
     # heatmaps: the colour bar and the legend say what the colours and the dashed line are
     heat_axes = by["h.png"][1]
     assert any("share of the window's paths" in a[0] for a in heat_axes)
@@ -127,3 +129,25 @@ def test_every_figure_labels_its_axes_and_says_what_its_bands_are(tmp_path, monk
     (xl, yl, _, legend), = by["p.png"][1]
     assert "interactions" in xl and yl == "capture probability"
     assert " ".join(legend.get_title().get_text().split()) == "error bars: 95 % Wilson interval over 40 trials"
+
+
+def test_bands_from_five_runs_every_run_drawn_below(tmp_path):
+    """Few runs: the t factor (12.7 at N = 2) makes a band that covers most of the axis, so each run is
+    drawn as a thin line; from :data:`BAND_MIN_RUNS` runs on, the mean with its 95 % t band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
+    x = np.arange(10)
+    rng = np.random.default_rng(0)
+    for n, bands, lines in ((1, 0, 1), (2, 0, 3), (F.BAND_MIN_RUNS - 1, 0, F.BAND_MIN_RUNS), (F.BAND_MIN_RUNS, 1, 3)):
+        fig, ax = plt.subplots()
+        F.plot_band(ax, x, rng.random((n, 10)), "m", "C0")
+        assert sum(isinstance(c, PolyCollection) for c in ax.collections) == bands, n
+        assert len(ax.lines) == lines, n  # the mean, plus each run or the band's two edges
+        plt.close(fig)
+    assert "Student-t" in F.spread_words(5) and "t factor 12.7" in F.spread_words(2)
+    assert F.spread_words(1) == "bands: none (one run)" and "dot on its bar" in F.spread_words(3, kind="error bars")
+    assert F.ci_title(5, "seed") == "mean ± 95 % CI over 5 seeds (Student t)"

@@ -22,7 +22,8 @@ what is finished and resumes what was interrupted, then draws the figures again
 
 Figures: Figure 5 (a)-(d) per suite (``<suite>_fig5a_p_true_over_episodes.png`` ...: P(G* | ζ) over the
 episodes, P(G* | ζ) along the last episode's path, cost ratio, steps after the LDP; bands and error bars
-the mean ± 95 % Student-t interval over the N runs = problems × seeds); ``heatmap_visits.png`` (the
+the mean ± 95 % Student-t interval over the N runs = problems × seeds, or every run drawn when N < 5:
+``dpp.game.figures.BAND_MIN_RUNS``); ``heatmap_visits.png`` (the
 cells each method visits in the first and the last window of episodes, on the suite's first problem);
 ``tsne_paths.png`` (t-SNE of the paths of the naive agent beside DeMP's, each path encoded by waypoints
 uniformly along it, coloured by episode); ``pirate_capture.png`` (capture probability after 50 / 200 /
@@ -121,47 +122,40 @@ def _available(methods, notes: list[str]) -> list[str]:
 
 def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_window: int | None = None,
                spreads: dict | None = None):
-    """``({method: {(problem, seed): RunSeries}}, {method: {seed: [trajectories]}} of one problem)``.
+    """``({method: {(problem, seed): RunSeries}}, {method: {seed: [trajectories]}} of one problem)``
+    (:func:`dpp.game.redraw.experiment_runs`, the one reader of a folder's runs for figures).
 
     With ``spread_window`` W and a dict ``spreads``, also fills ``spreads[method][(problem, seed)]`` with
     the run's path spread (:func:`dpp.metrics.path_spread`, normalised map units) over its first and its
     last W episodes and the share of distinct paths among all its episodes.
     """
-    from .experiment import read_experiment
-    from .figures import RunSeries
-    from .protocol import read_records
-    from dpp.metrics import path_spread
     from dpp.builtin_problems import builtin_problem
+    from dpp.metrics import path_spread
 
-    series: dict[str, dict] = {}
-    paths: dict[str, dict] = {}
+    from .redraw import experiment_runs
+
     shapes: dict[str, tuple[int, int]] = {}
-    for run in read_experiment(exp_dir)["runs"]:
-        p = Path(run["path"])
-        if not p.is_file():
-            continue
-        _, recs = read_records(p)
-        recs = recs[:episodes]
-        if len(recs) < episodes:
-            continue  # not finished (a failed run): left out of the figures
-        series.setdefault(run["method"], {})[(run["problem"], run["seed"])] = RunSeries.from_records(recs)
+
+    def spread(run: dict, recs: list) -> None:
         w = min(spread_window or 0, episodes // 2)
-        if spreads is not None and w >= 2:  # a spread needs two paths per window
-            if run["problem"] not in shapes:
-                grid = builtin_problem(run["problem"]).grid
-                shapes[run["problem"]] = (grid.width, grid.height)
-            trajs = [r.trajectory for r in recs]
-            distinct = len({tuple(map(tuple, (t.points if hasattr(t, "points") else t.cells).tolist()))
-                            for t in trajs}) / len(trajs)
-            spreads.setdefault(run["method"], {})[(run["problem"], run["seed"])] = (
-                path_spread(trajs[:w], shape=shapes[run["problem"]]),
-                path_spread(trajs[-w:], shape=shapes[run["problem"]]), distinct)
-        if run["problem"] == keep_paths_of:
-            paths.setdefault(run["method"], {})[run["seed"]] = [r.trajectory for r in recs]
+        if spreads is None or w < 2:  # a spread needs two paths per window
+            return
+        if run["problem"] not in shapes:
+            grid = builtin_problem(run["problem"]).grid
+            shapes[run["problem"]] = (grid.width, grid.height)
+        trajs = [r.trajectory for r in recs]
+        distinct = len({tuple(map(tuple, (t.points if hasattr(t, "points") else t.cells).tolist()))
+                        for t in trajs}) / len(trajs)
+        spreads.setdefault(run["method"], {})[(run["problem"], run["seed"])] = (
+            path_spread(trajs[:w], shape=shapes[run["problem"]]), path_spread(trajs[-w:], shape=shapes[run["problem"]]),
+            distinct)
+
+    series, paths, _ = experiment_runs(exp_dir, episodes, keep_paths_of, on_run=spread)
     return series, paths
 
 
-def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = None, scheduler=None, quiet: bool = False) -> dict:
+def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = None, scheduler=None, quiet: bool = False,
+              extend: bool = False) -> dict:
     """Run (or resume) the experiments of ``profile`` in ``out`` and draw every figure into ``out/figures``.
 
     Returns
@@ -183,14 +177,15 @@ def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = Non
     (out / "experiments").mkdir(exist_ok=True)
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    kw = {"workers": workers, "scheduler": scheduler, "cache_dir": out}
+    kw = {"workers": workers, "scheduler": scheduler, "cache_dir": out}  # the pirate studies' too
+    grow = {"extend": extend}  # experiment folders: grow an earlier grid only on purpose
     suites = {}
     for suite in profile.suites:
         problems = profile.suite_problems(suite)
         stage = _Stage(f"{suite}: {len(methods)} methods", len(problems) * profile.seeds * len(run_methods), quiet)
         try:
             res = run_experiment(suite, run_methods, profile.seeds, profile.episodes, out / "experiments" / suite,
-                                 problems=problems, config=config, log=stage.log, **kw)
+                                 problems=problems, config=config, log=stage.log, **kw, **grow)
         finally:
             stage.close()
         notes += [f"{suite}: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
@@ -218,7 +213,7 @@ def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = Non
             stage = _Stage(f"ablation of M on {suite}", len(problems) * profile.seeds * len(to_run), quiet)
             try:
                 res = run_experiment(suite, to_run, profile.seeds, profile.episodes, out / "experiments" / "ablation-M",
-                                     problems=problems, config=config, log=stage.log, **kw)
+                                     problems=problems, config=config, log=stage.log, **kw, **grow)
             finally:
                 stage.close()
             notes += [f"ablation: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
@@ -287,8 +282,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         check = _check_words(summary.get("observer_checks"))
         files = F.plot_figure5(series, figs, title=suite, smooth=profile.smooth, unit="run", prefix=f"{suite}_",
                                labels=labels, note=f"observer: {profile.observer}")
-        band = (f"mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
-                f"({len(problems)} problems × {profile.seeds} seeds)" if n > 1 else "none (one run)")
+        grid = f"{len(problems)} problems × {profile.seeds} seeds"
         what = [
             f"P(G*|ζ) of every episode (moving average over {profile.smooth} episodes, ζ the observed 40-60 % prefix)",
             "P(G*|ζ) along the last episode's path against the fraction of the path observed (the observer before "
@@ -298,7 +292,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         ]
         for f, w, kind in zip(files, what, ("bands", "bands", "error bars", "error bars")):
             done({"file": f.name, "figure": f"Figure 5 ({suite})", "shows": w,
-                  "bands": f"{kind}: {band}", "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; "
+                  "bands": F.spread_words(n, "run", kind, grid), "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; "
                   f"methods {', '.join(labels.get(m, m) for m in series)}; {obs}; {check}"})
 
     # heatmaps: first and last window on the first problem, every seed
@@ -369,10 +363,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         done({"file": f.name, "figure": "ablation of DeMP's meta-episodes M (paper, Figure 7b)",
               "shows": f"P(G*|ζ) over the episodes (moving average over {profile.smooth}) for DeMP with "
                        f"M = {', '.join(map(str, ab_methods))} episodes per meta-update{reused}",
-              "bands": (f"bands: mean ± 95 % Student-t confidence interval of the mean over N = {n} runs "
-                        f"({len(problems)} problem(s) × {profile.seeds} seeds"
-                        + ("; with N = 2 the t factor is 12.7, so the band is wide)" if n == 2 else ")")
-                        if n > 1 else "bands: none (one run)"),
+              "bands": F.spread_words(n, "run", "bands", f"{len(problems)} problem(s) × {profile.seeds} seeds"),
               "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; {obs}; "
                       f"{_check_words(summary.get('observer_checks'))}"})
     else:
