@@ -4,8 +4,8 @@ Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_continuous.py            # every section, 400 RDPP episodes
     python benchmarks/bench_continuous.py --quick    # fewer repeats, 60 RDPP episodes
-    python benchmarks/bench_continuous.py --json     # one JSON object per row as well
     python benchmarks/bench_continuous.py --smoke    # the smallest run (tests/test_benchmarks.py)
+    python benchmarks/bench_continuous.py --json     # one JSON object per row as well
 
 Sections (targets of issue 15, on the project machine's 2 shared cores)
 -----------------------------------------------------------------------
@@ -206,20 +206,19 @@ def bench_rdpp(episodes: int, observer: str = "am") -> list[dict]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer repeats, 60 RDPP episodes")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the smallest run: one repeat, 3 RDPP episodes against the static AM observer")
     parser.add_argument("--repeat", type=int, default=20, help="repeats of the fast sections (best of)")
     parser.add_argument("--episodes", type=int, default=400, help="RDPP episodes per run")
     parser.add_argument("--sections", default="graph,posterior,am,rdpp")
     parser.add_argument("--rdpp-observers", default="am,lstm",
                         help="observers of the rdpp section: am (static), lstm (learned, untrained weights)")
     parser.add_argument("--json", action="store_true")
-    parser.add_argument("--smoke", action="store_true",
-                        help="the smallest run (1 repeat, 2 RDPP episodes against the AM observer): checks the script "
-                             "works; its times are not the benchmark's")
     args = parser.parse_args(argv)
     if args.smoke:
-        args.quick, args.repeat, args.episodes, args.rdpp_observers = False, 1, 2, "am"
-    repeat = 5 if args.quick else args.repeat
-    episodes = 60 if args.quick else args.episodes
+        args.rdpp_observers = "am"
+    repeat = 1 if args.smoke else 5 if args.quick else args.repeat
+    episodes = 3 if args.smoke else 60 if args.quick else args.episodes
     sections = args.sections.split(",")
     load = ", load average %.1f" % __import__("os").getloadavg()[0] if hasattr(__import__("os"), "getloadavg") else ""
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}; best of {repeat}{load}")

@@ -31,14 +31,15 @@ def _vertices(trajectory) -> np.ndarray:
     return np.asarray(trajectory.points if _is_points(trajectory) else trajectory.cells, dtype=float)
 
 
-def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None, continuous: bool = False,
-             ticks: bool = False) -> None:
+def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None, ticks: bool = False,
+             continuous: bool = False) -> None:
     """Draw the map (blocked cells dark), the candidate goals (true goal as a star) and the start.
 
     The markers carry legend labels (``start``, ``true goal G*``, ``other candidate goals``).  With
-    ``continuous`` the axes are in map units (cell ``(i, j)`` spans ``[i, i+1] x [j, j+1]``), else in
-    cell coordinates (a cell's centre at its integer coordinates).  With ``ticks``, the axes carry those
-    coordinates (x = column, y = row from the top); without, none (small panels).
+    ``ticks``, the axes carry cell coordinates (x = column, y = row from the top, as in the cells of a
+    problem); without, none (small panels).  With ``continuous`` the axes are in map units (cell
+    ``(i, j)`` spans ``[i, i+1] x [j, j+1]``), else in cell coordinates (a cell's centre at its integer
+    coordinates).
     """
     extent = (0, grid.width, grid.height, 0) if continuous else None
     ax.imshow(~grid.passable, cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest", origin="upper", extent=extent)
@@ -64,8 +65,8 @@ def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=No
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_locator(MaxNLocator(nbins=6, integer=True))
         ax.tick_params(labelsize=7, length=2)
-        ax.set_xlabel("x" if continuous else "x (column)", fontsize=8)
-        ax.set_ylabel("y" if continuous else "y (row)", fontsize=8)
+        ax.set_xlabel("x (column)", fontsize=8)
+        ax.set_ylabel("y (row)", fontsize=8)
     else:
         ax.set_xticks([])
         ax.set_yticks([])
@@ -86,8 +87,7 @@ def path_offsets(n: int, largest: float = MAX_PATH_OFFSET) -> np.ndarray:
 
 def draw_path(ax, trajectory: Trajectory, values=None, cmap="viridis", label: str | None = None, color=None, lw=2.5,
               ls="-", offset: float = 0.0):
-    """Draw a path (grid or point trajectory); with ``values`` (one per vertex, e.g. P(true goal)) the
-    segments are coloured by them.
+    """Draw a path; with ``values`` (one per cell, e.g. P(true goal)) the segments are coloured by them.
 
     ``offset`` shifts the drawn line by that many cells along the anti-diagonal (up-right for > 0), so
     that paths on the same cells stay visible side by side (:func:`path_offsets`)."""
@@ -190,7 +190,7 @@ def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_tru
     fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 6.6), squeeze=False, layout="constrained")
     ax = axes[0, 0]
     continuous = any(_is_points(t) for t in paths.values())
-    draw_map(ax, grid, goals, true_goal, start, continuous=continuous, ticks=True)
+    draw_map(ax, grid, goals, true_goal, start, ticks=True, continuous=continuous)
     palette = matplotlib.colormaps["tab10"]
     names = list(dict.fromkeys([*paths, *(p_true or {})]))
     colour = {n: palette(i % 10) for i, n in enumerate(names)}
