@@ -3,8 +3,10 @@
 Run from the repository root (with the project's venv active)::
 
     python benchmarks/bench_startup.py             # 1-2 minutes (every case starts a fresh interpreter)
-    python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best reported
+    python benchmarks/bench_startup.py --repeat 3  # 3 fresh processes per case, the best and the median reported
+    python benchmarks/bench_startup.py --only rdpp --repeat 5 --rdpp-episodes 1,400   # the dynamo import on a real run
     python benchmarks/bench_startup.py --only observer,rdpp --rdpp-cache ~/.cache/dpp
+    python benchmarks/bench_startup.py --smoke     # the smallest run (tests/test_benchmarks.py)
 
 What is measured
 ----------------
@@ -22,25 +24,21 @@ What is measured
   The three checks are first verified to agree (every goal reachable; a walled-off goal refused).
 * **The learned observer's optimiser.**  Building or stepping any ``torch.optim`` optimiser imports
   ``torch._dynamo`` (torch 2.x decorates ``Optimizer.add_param_group``, ``load_state_dict`` and ``step``
-  with it, whatever ``foreach`` / ``fused`` say); ``observers.optim.Adam`` gives the same numbers without
-  it.  Per case: the seconds to build an ``LSTMObserver`` (or load a saved one) and predict once,
-  whether ``torch._dynamo`` is imported then, the seconds of the first online update, and the total
-  (build or load + predict + first update):
+  with it, whatever ``foreach`` / ``fused`` say).  The observer builds its optimiser on the first update,
+  so one that only predicts never imports it.  Per case: the seconds to build an ``LSTMObserver`` (or
+  load a saved, once-updated one) and predict once, whether ``torch._dynamo`` is imported then, the
+  seconds of the first online update, and the total:
 
-  - ``torch Adam at construction``: ``torch.optim.Adam`` built with the observer (as before the lazy
-    optimiser);
-  - ``torch Adam on first update``: ``torch.optim.Adam`` built at the first update (the previous
-    ``LSTMObserver``, which deferred it);
-  - ``observers.optim.Adam``: ``LSTMObserver`` now;
-  - the same three for ``LSTMObserver.load`` of a saved, once-updated observer (the state loaded into
-    the optimiser).
+  - ``optimiser at construction`` / ``at load``: built with the observer (forced here);
+  - ``optimiser on first update``: ``LSTMObserver`` as it is.
 
-* **A second ``rdpp`` run.**  ``python -m dpp rdpp --problem standard-49 --method am --episodes 1
-  --observer lstm --cache-dir D`` in a fresh process, the observer already pretrained and cached in D by a
-  first run: wall seconds from starting the process to its end (the end of episode 0, its record
-  written), with ``torch.optim.Adam`` in the observer (patched in, the old way) and with
-  ``observers.optim.Adam`` (now).  The first run (pretraining, a minute or more) is made once, unless
-  ``--rdpp-cache D`` names a cache that holds the observer already.
+* **An ``rdpp`` run.**  ``python -m dpp rdpp --problem standard-49 --method am --episodes K --observer
+  lstm --cache-dir D`` in a fresh process, the observer already pretrained and cached in D by a first run:
+  wall seconds from starting the process to its end, as it is and with ``torch._dynamo`` imported first,
+  interleaved, and the ``import torch._dynamo`` alone: what the observer's first update costs a process
+  that builds no other ``torch.optim`` optimiser (the question behind dropping ``observers/optim.py``, a
+  dynamo-free copy of torch's Adam and SGD: README, "Layout").  The first run (pretraining, a minute or
+  more) is made once, unless ``--rdpp-cache D`` names a cache that holds the observer already.
 
 Interpreter start and ``import torch`` are outside the observer cases' timed spans (printed
 separately); the ``rdpp`` case times the whole process.
@@ -52,6 +50,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -160,23 +159,15 @@ if CASE == "save":
     obs.save(FILE)
     print(json.dumps({}))
     raise SystemExit
-KIND = CASE.split("-")[-1]  # eager: torch Adam at construction; lazy: at the first update; new: ours
+KIND = CASE.split("-")[-1]  # eager: the optimiser built with the observer; lazy: on the first update (now)
 t = time.perf_counter()
 obs = LSTMObserver.load(FILE, p) if CASE.startswith("load") else LSTMObserver(p, cfg)
-
-def torch_adam():
-    opt = torch.optim.Adam(obs.net.parameters(), lr=cfg.update_lr)
-    opt.load_state_dict(obs.optimizer.state_dict())  # the loaded state (or a fresh one), into torch's Adam
-    return opt
-
 if KIND == "eager":
-    obs.optimizer = torch_adam()
+    obs.optimizer  # builds it (and loads a loaded state into it)
 obs.posterior(walk)
 ready = time.perf_counter() - t
 dynamo = "torch._dynamo" in sys.modules
 t = time.perf_counter()
-if KIND == "lazy":
-    obs.optimizer = torch_adam()
 obs.update(walk, 0)
 update = time.perf_counter() - t
 print(json.dumps({"torch": t_torch, "ready": ready, "dynamo": dynamo, "update": update,
@@ -184,17 +175,24 @@ print(json.dumps({"torch": t_torch, "ready": ready, "dynamo": dynamo, "update": 
                   "optimizer": type(obs.optimizer).__module__ + "." + type(obs.optimizer).__name__}))
 """
 
-# A second rdpp run in a fresh process; "torch" patches torch.optim's Adam/SGD into the observer (the
-# old way: it is built when the cached observer is loaded), "new" runs the code as it is.
+# An rdpp run in a fresh process; "dynamo" imports torch._dynamo first (as any process that builds a
+# torch.optim optimiser does), "plain" runs the command as it is.
 _RDPP = r"""
 import sys
 sys.path.insert(0, sys.argv[1])
-if sys.argv[2] == "torch":
-    import torch.optim
-    import observers.lstm
-    observers.lstm.Adam, observers.lstm.SGD = torch.optim.Adam, torch.optim.SGD
+if sys.argv[2] == "dynamo":
+    import torch._dynamo
 from dpp.cli import main
 raise SystemExit(main(sys.argv[3:]))
+"""
+
+# The import of torch._dynamo alone, after import torch, in a fresh process.
+_DYNAMO = r"""
+import json, time
+import torch
+t = time.perf_counter()
+import torch._dynamo
+print(json.dumps({"total": time.perf_counter() - t}))
 """
 
 
@@ -207,15 +205,16 @@ def _run(script: str, *args: str) -> dict:
 
 
 def _best(script: str, repeat: int, *args: str) -> dict:
-    """The run with the smallest first-call time (or total) of ``repeat`` fresh processes."""
+    """The run with the smallest first-call time (or total) of ``repeat`` fresh processes, with the median
+    of that time over the processes as ``median``."""
     runs = [_run(script, *args) for _ in range(repeat)]
     key = "first" if "first" in runs[0] else "total"
-    return min(runs, key=lambda r: r[key])
+    return {**min(runs, key=lambda r: r[key]), "median": statistics.median(r[key] for r in runs)}
 
 
-def _rdpp_seconds(mode: str, cache: Path, out: Path) -> float:
-    """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes 1`` process (``mode``: torch / new)."""
-    argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", "1", "--observer", "lstm",
+def _rdpp_seconds(mode: str, cache: Path, out: Path, episodes: int = 1, observer: str = "lstm") -> float:
+    """Wall seconds of one fresh ``python -m dpp rdpp ... --episodes K`` process (``mode``: dynamo / plain)."""
+    argv = ["rdpp", "--problem", "standard-49", "--method", "am", "--episodes", str(episodes), "--observer", observer,
             "--cache-dir", str(cache), "--quiet", "--fresh", "--out", str(out)]
     t = time.perf_counter()
     cp = subprocess.run([sys.executable, "-c", _RDPP, str(ROOT), mode, *argv], capture_output=True, text=True,
@@ -235,7 +234,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections to run (default {','.join(SECTIONS)})")
     ap.add_argument("--rdpp-cache", type=Path, default=None, metavar="DIR",
                     help="observer cache of the rdpp case (default: a temporary folder, filled by a first run)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="the smallest run (two validation cases, two observer cases, the rdpp case with the small "
+                         "lstm-quick observer): checks the script works; its numbers are not the benchmark's")
+    ap.add_argument("--rdpp-episodes", default="1", metavar="K,K",
+                    help="episodes of the timed rdpp runs, e.g. 1,400 (default 1: the start-up alone; 400: a real run)")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.repeat, args.only, args.rdpp_episodes = 1, ",".join(SECTIONS), "1"
     only = set(args.only.split(","))
     if not only <= set(SECTIONS):
         ap.error(f"--only takes {', '.join(SECTIONS)}, got {args.only!r}")
@@ -250,16 +256,18 @@ def main(argv: list[str] | None = None) -> int:
             map_file = Path(tmp) / "map.py"
             map_file.write_text(_MAP)
             print("\nProblem validation of a 512 x 512 map (5 goals), ms; fresh process per row")
-            hdr = f"{'check':<28}{'first call':>12}{'best of 5':>11}  {'agrees':>6}"
+            hdr = f"{'check':<28}{'first call':>12}{'best of 5':>11}  {'agrees':>6}{'median first':>14}"
             print(hdr)
             print("-" * len(hdr))
             rows = {}
             for method, label in (("loop", "Python loop (naive)"), ("old", "old (move graph + BFS)"),
                                   ("new", "new (Problem())"), ("fields", "five cost fields (scale)")):
+                if args.smoke and method in ("loop", "fields"):
+                    continue
                 r = _best(_VALIDATION, args.repeat, method, str(map_file))
                 rows[method] = r
                 agrees = "" if method == "fields" else ("yes" if r["ok"] and not r["walled_ok"] else "NO")
-                print(f"{label:<28}{r['first'] * 1e3:12.1f}{r['best'] * 1e3:11.1f}  {agrees:>6}")
+                print(f"{label:<28}{r['first'] * 1e3:12.1f}{r['best'] * 1e3:11.1f}  {agrees:>6}{r['median'] * 1e3:14.1f}")
             print(f"new / old: first call {rows['new']['first'] / rows['old']['first']:.2f}x, "
                   f"repeated {rows['new']['best'] / rows['old']['best']:.3f}x "
                   f"(first calls include importing scipy.ndimage / scipy.sparse.csgraph)")
@@ -268,36 +276,47 @@ def main(argv: list[str] | None = None) -> int:
             obs_file = str(Path(tmp) / "obs.pt")
             _run(_OPTIMISER, "save", obs_file)
             print("\nLearned observer: build (or load) + one prediction, then the first online update; seconds")
-            hdr = f"{'case':<40}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}{'total':>8}"
+            hdr = f"{'case':<40}{'build+predict':>14}{'torch._dynamo':>15}{'first update':>14}{'total':>8}{'median':>8}"
             print(hdr)
             print("-" * len(hdr))
-            cases = (("build-eager", "build: torch Adam at construction"), ("build-lazy", "build: torch Adam on first update"),
-                     ("build-new", "build: observers.optim.Adam"), ("load-eager", "load: torch Adam at construction"),
-                     ("load-lazy", "load: torch Adam on first update"), ("load-new", "load: observers.optim.Adam"))
+            cases = (("build-eager", "build: optimiser at construction"), ("build-lazy", "build: optimiser on first update (now)"),
+                     ("load-eager", "load: optimiser at load"), ("load-lazy", "load: optimiser on first update (now)"))
             res = {}
             for case, label in cases:
+                if args.smoke and case not in ("build-eager", "load-lazy"):
+                    continue
                 r = _best(_OPTIMISER, args.repeat, case, obs_file)
                 res[case] = r
                 print(f"{label:<40}{r['ready']:14.3f}{'imported' if r['dynamo'] else 'not imported':>15}"
-                      f"{r['update']:14.3f}{r['total']:8.3f}")
+                      f"{r['update']:14.3f}{r['total']:8.3f}{r['median']:8.3f}")
             print(f"(import torch, not timed above: {min(r['torch'] for r in res.values()):.2f} s; torch._dynamo imported "
                   f"by the end: " + ", ".join(f"{c} {'yes' if r['dynamo_after'] else 'no'}" for c, r in res.items()) + ")")
 
         if "rdpp" in only:
             cache = args.rdpp_cache or Path(tmp) / "cache"
             out = Path(tmp) / "run.jsonl"
+            observer = "lstm-quick" if args.smoke else "lstm"
             t = time.perf_counter()
-            _rdpp_seconds("new", cache, out)  # the first run: pretrains the observer unless cached already
-            print(f"\nA second 'python -m dpp rdpp --problem standard-49 --method am --episodes 1 --observer lstm "
-                  f"--cache-dir D' (observer cached by a first run, {time.perf_counter() - t:.1f} s); wall seconds of "
-                  f"the fresh process, start to the end of episode 0")
-            walls = {"torch": [], "new": []}
-            for _ in range(args.repeat):  # interleaved: the machine's load drifts
-                for mode in walls:
-                    walls[mode].append(_rdpp_seconds(mode, cache, out))
-            for mode, label in (("torch", "torch.optim.Adam (before)"), ("new", "observers.optim.Adam (now)")):
-                w = walls[mode]
-                print(f"{label:<30} best {min(w):6.2f}   all " + " ".join(f"{x:.2f}" for x in w))
+            _rdpp_seconds("plain", cache, out, 1, observer)  # the first run: pretrains the observer unless cached already
+            print(f"\nA 'python -m dpp rdpp --problem standard-49 --method am --episodes K --observer {observer} "
+                  f"--cache-dir D' after a first run cached the observer ({time.perf_counter() - t:.1f} s); wall seconds "
+                  f"of the fresh process, start to the last record written; load average {os.getloadavg()[0]:.1f}")
+            for k in (int(v) for v in args.rdpp_episodes.split(",")):
+                walls = {"dynamo": [], "plain": []}
+                for _ in range(args.repeat):  # interleaved: the machine's load drifts
+                    for mode in walls:
+                        walls[mode].append(_rdpp_seconds(mode, cache, out, k, observer))
+                for mode, label in (("dynamo", "torch._dynamo imported first"), ("plain", "as it is")):
+                    w = walls[mode]
+                    print(f"K = {k:<4} {label:<27} median {statistics.median(w):6.2f}  best {min(w):6.2f}   all "
+                          + " ".join(f"{x:.2f}" for x in w))
+                extra = [a - b for a, b in zip(walls["dynamo"], walls["plain"])]
+                print(f"K = {k:<4} the torch._dynamo import, paired by repeat: median {statistics.median(extra):.2f} s, "
+                      f"{statistics.median(extra) / statistics.median(walls['plain']) * 100:.0f} % of the median run; "
+                      f"load average now {os.getloadavg()[0]:.1f}")
+            dyn = [_run(_DYNAMO)["total"] for _ in range(args.repeat)]
+            print(f"'import torch._dynamo' after 'import torch' in a fresh process: median {statistics.median(dyn):.2f} s "
+                  f"(all " + " ".join(f"{x:.2f}" for x in dyn) + ")")
     return 0
 
 

@@ -63,7 +63,7 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
     from dpp.game.pirate_calibration import (calibration_rows, choose_rule, format_calibration,
                                              format_ldp_correlation, ldp_correlation, pooled_capture)
     from dpp.builtin_problems import builtin_problem
-    from reproduce import _Stage, _available
+    from dpp.game.reproduce import _Stage, _available
 
     t0 = time.perf_counter()
     notes: list[str] = []
@@ -128,7 +128,7 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
 
 def main(argv=None) -> int:
     from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES
-    from reproduce import PAPER, QUICK
+    from dpp.game.profiles import PAPER, QUICK
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     mode = parser.add_mutually_exclusive_group()
@@ -159,7 +159,7 @@ def main(argv=None) -> int:
                 raise DPPError(f"--seeds must be at least 1, got {args.seeds}")
             profile = replace(profile, pirate_seeds=args.seeds)
         if args.interactions is not None:
-            from reproduce import _ints
+            from reproduce import _ints  # examples/reproduce.py, beside this script
 
             points = _ints(args.interactions, "--interactions")
             if not points:

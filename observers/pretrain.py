@@ -7,6 +7,10 @@ Data (:func:`generate_pretraining_data`), all from the classical core and seeded
 * near-optimal noisy paths (Boltzmann-rational, ``P(a | s) ∝ exp(−β · Q-difference)``) to every goal
   from the start;
 * both kinds again from varied starts (random free cells at least a minimum cost from their goal);
+* on a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the honest path is unique (no
+  ties in the plane), the noisy walks choose among the honest step and 16 headings, the varied starts
+  are random free points, and a third of the varied paths are *detours*: from the start through a
+  random free point to the goal (:func:`planners.continuous.continuous_detour_path`);
 
 split into training and held-out parts by distinct path (a path never appears in both).
 
@@ -34,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError, TrainingError
 from dpp.metrics import prefix_index
 from dpp.problem import Problem
@@ -43,7 +48,6 @@ from planners.honest import honest_path
 
 from .base import tied_maxima
 from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
-from .optim import Adam
 
 __all__ = [
     "ACCURACY_FRACTIONS",
@@ -56,6 +60,8 @@ __all__ = [
     "accuracy_at_fractions",
     "format_accuracy_table",
     "heldout_from_info",
+    "ends_on_a_route_to_another_goal",
+    "END_ROUTE_TOLERANCE",
 ]
 
 #: Observed fractions of the accuracy table.
@@ -218,6 +224,9 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
     c = config or DataConfig()
     rng = np.random.default_rng(c.seed)
     min_cost = c.min_start_cost * max(problem.grid.width, problem.grid.height)
+    if is_continuous(problem):
+        trajs, labels, kinds = _continuous_data(problem, c, rng, min_cost)
+        return _split(problem, trajs, labels, kinds, c, rng)
     trajs: list[Trajectory] = []
     labels: list[int] = []
     kinds: list[str] = []
@@ -241,9 +250,74 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
                 trajs.append(honest_path(problem, g, start=s, beta=beta(), rng=rng))
                 kinds.append("varied-noisy")
         labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
-    # split by distinct path, so that held-out paths are unseen
+    return _split(problem, trajs, labels, kinds, c, rng)
+
+
+def _path_bytes(t) -> bytes:
+    return (t.cells if isinstance(t, Trajectory) else t.points).tobytes()
+
+
+def _continuous_data(problem, c: DataConfig, rng: np.random.Generator, min_cost: float):
+    """The continuous problem's pretraining walks (module docstring): (trajectories, labels, kinds)."""
+    from dpp.continuous import problem_cost_to_go
+    from planners.continuous.honest import continuous_detour_path, continuous_honest_path
+
+    ctg = problem_cost_to_go(problem)
+    w, h = problem.world.width, problem.world.height
+    trajs: list = []
+    labels: list[int] = []
+    kinds: list[str] = []
+
+    def beta() -> float:
+        return float(c.betas[int(rng.integers(len(c.betas)))])
+
+    def free_points(n: int, goal: int, min_d: float) -> np.ndarray:
+        out = np.empty((0, 2))
+        for _ in range(200):
+            if len(out) >= n:
+                break
+            pts = rng.uniform([0.0, 0.0], [w, h], size=(4 * n + 8, 2))
+            pts = pts[problem.world.points_free(pts)]
+            if len(pts):
+                d = ctg.distance(pts, goals=[goal])[:, 0]
+                pts = pts[np.isfinite(d) & (d >= min_d)]
+            out = np.vstack([out, pts])
+        if len(out) < n:
+            raise InvalidProblemError(
+                f"no free point lies {min_d:.1f} or more from goal {goal} on {problem.grid.name!r}; lower "
+                f"DataConfig.min_start_cost"
+            )
+        return out[:n]
+
+    for g in range(problem.n_goals):
+        honest = continuous_honest_path(problem, g)
+        for _ in range(c.n_honest):  # unique in the plane: its copies keep the kinds' weights of the grid
+            trajs.append(honest)
+            kinds.append("honest")
+        for _ in range(c.n_noisy):
+            trajs.append(continuous_honest_path(problem, g, beta=beta(), rng=rng, n_headings=16))
+            kinds.append("noisy")
+        starts = free_points(c.n_varied, g, min_cost)
+        vias = free_points(c.n_varied, g, 0.0)
+        for k in range(c.n_varied):
+            s = (float(starts[k, 0]), float(starts[k, 1]))
+            if k % 3 == 0:
+                trajs.append(continuous_honest_path(problem, g, start=s))
+                kinds.append("varied-honest")
+            elif k % 3 == 1:
+                trajs.append(continuous_honest_path(problem, g, start=s, beta=beta(), rng=rng, n_headings=16))
+                kinds.append("varied-noisy")
+            else:
+                trajs.append(continuous_detour_path(problem, vias[k], g))
+                kinds.append("detour")
+        labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
+    return trajs, labels, kinds
+
+
+def _split(problem, trajs, labels, kinds, c: DataConfig, rng: np.random.Generator):
+    """Split by distinct path (cells or points and label), so that held-out paths are unseen."""
     keys: dict[bytes, int] = {}
-    group = np.array([keys.setdefault(t.cells.tobytes() + bytes([lab]), len(keys)) for t, lab in zip(trajs, labels)])
+    group = np.array([keys.setdefault(_path_bytes(t) + bytes([lab]), len(keys)) for t, lab in zip(trajs, labels)])
     n_groups = len(keys)
     if n_groups < 2:
         raise TrainingError(f"only {n_groups} distinct pretraining path(s) on {problem.name!r}; ask for more trajectories")
@@ -452,7 +526,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
 
     t1 = time.perf_counter()
     gen = torch.Generator().manual_seed(int(tc.seed))
-    opt = Adam(obs.net.parameters(), lr=tc.lr)  # torch.optim.Adam's numbers, without its torch._dynamo import
+    opt = torch.optim.Adam(obs.net.parameters(), lr=tc.lr)
     best = (math.inf, 0, {k: v.clone() for k, v in obs.net.state_dict().items()}, None)
     lr_hist: list[float] = []
     train_hist: list[float] = []
@@ -535,8 +609,9 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
 
 def _cells_record(ts: TrajectorySet) -> dict:
     """The held-out split as plain lists (kept in the observer's info, so checks can reuse it)."""
+    key = "cells" if all(isinstance(t, Trajectory) for t in ts.trajectories) else "points"
     return {
-        "cells": [t.cells.reshape(-1).tolist() for t in ts.trajectories],
+        key: [(t.cells if key == "cells" else t.points).reshape(-1).tolist() for t in ts.trajectories],
         "labels": ts.labels.tolist(),
         "kinds": list(ts.kinds),
     }
@@ -547,5 +622,45 @@ def heldout_from_info(observer: LSTMObserver) -> TrajectorySet | None:
     rec = observer.info.get("heldout") if isinstance(observer.info, dict) else None
     if not rec:
         return None
-    trajs = [Trajectory.from_cells(np.asarray(c, dtype=np.int64).reshape(-1, 2)) for c in rec["cells"]]
+    if "points" in rec:
+        from dpp.continuous import PointTrajectory
+
+        trajs = [PointTrajectory.from_points(np.asarray(c, dtype=np.float64).reshape(-1, 2)) for c in rec["points"]]
+    else:
+        trajs = [Trajectory.from_cells(np.asarray(c, dtype=np.int64).reshape(-1, 2)) for c in rec["cells"]]
     return TrajectorySet(trajs, np.asarray(rec["labels"]), list(rec["kinds"]))
+
+
+#: Relative detour within which a goal counts as lying on a route to another goal
+#: (:func:`ends_on_a_route_to_another_goal`).
+END_ROUTE_TOLERANCE = 0.05
+
+
+def ends_on_a_route_to_another_goal(problem: Problem, trajectories: Sequence[Trajectory], labels: Sequence[int],
+                                    tolerance: float = END_ROUTE_TOLERANCE) -> np.ndarray:
+    """Which paths end at a goal that lies on (or within ``tolerance`` of) an optimal route from their
+    start to another candidate goal.
+
+    An observer sees a prefix and is never told that the walk has ended, so after such a whole path
+    (the 100 % row of the accuracy table) the agent standing on its goal ``g`` looks like one passing
+    ``g`` on its way to the other goal ``g'``: ``d_g(s) + d_g'(g) <= (1 + tolerance) · d_g'(s)``, ``s``
+    the path's first cell, ``d`` the cost-to-go.  These paths are ambiguous by construction, and are
+    why the accuracy at 100 % can be below the accuracy at 70 %.
+
+    Returns
+    -------
+    ndarray of bool, shape (n_paths,)
+    """
+    from planners.fields import problem_fields
+
+    f = problem_fields(problem)
+    w = problem.grid.width
+    out = np.zeros(len(trajectories), dtype=bool)
+    for i, (t, lab) in enumerate(zip(trajectories, labels)):
+        s = t.cells[0]
+        g = problem.goals[int(lab)]
+        d_s = f.dist[:, int(s[1]) * w + int(s[0])]
+        d_g = f.dist[:, g[1] * w + g[0]]
+        out[i] = any(d_s[int(lab)] + d_g[k] <= (1.0 + tolerance) * d_s[k] + 1e-9
+                     for k in range(problem.n_goals) if k != int(lab))
+    return out

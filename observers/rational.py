@@ -40,23 +40,20 @@ are measured against the reference at its *maximum-likelihood temperature on the
 rationality β), so both observers are compared at the temperature the same data give them, and the
 observer under test cannot move its own reference.  (Fitted to the learned observer's posteriors
 instead, the cross-entropy fit is mass-covering: it flattens the reference wherever the reference is
-sure and the learned observer hedges, to β = 0.31-0.47 on ``pirate-49`` where the two already agree
-at β = 1, and a uniform observer drags it to the bound; that β is reported as ``beta_to_learned``.)
-The figures at the reference's own temperature stay in the report (``unfitted``, with the old
-verdict).  The temperature-free figures (argmax agreements, the true goal's rank, ECE) need no fit.
+sure and the learned observer hedges, even where the two agree at β = 1, and a uniform observer drags
+it to the bound; that β is reported as ``beta_to_learned``.)  The figures at the reference's own
+temperature stay in the report (``unfitted``, with the old verdict).  The temperature-free figures
+(argmax agreements, the true goal's rank, ECE) need no fit.
 
-On open maps the temperature is not what separates the two observers.  On the benchmark's empty
-map (start at the bottom centre, five goals spread; ``results/observer-check/``) the default learned
-observer is calibrated (ECE 0.011; its own maximum-likelihood temperature 1.07) and predicts the
-held-out goals far better than the reference at any temperature (log loss 0.300 nats against 0.455 at
-the reference's best β = 1.36 and 0.463 at β = 1), yet it is 0.34 from it in TV at either β: it knows
-more than the Q-difference model (the map has no obstacles to make the honest routes informative to
-it).  Nearness to a weaker predictor is no test of rationality, so when the learned observer predicts
-the held-out goals better than the tempered reference (the 95 % t interval of the paired per-path
-log-loss difference below 0: ``reference_outperformed``) the three closeness figures are reported
-(``closeness``) but waived (:attr:`RationalThresholds.waive_closeness_when_outperformed`); the
-temperature-free checks and ECE still decide.  ``fit_beta=False`` compares at the reference's own
-temperature.
+On open maps the temperature is not what separates the two observers: on a map without obstacles a
+calibrated learned observer can predict the held-out goals far better than the reference at any
+temperature, and then it must differ from it — it knows more than the Q-difference model — so its
+distance to the reference is no test of rationality (the measurements: ``results/observer-check/``).
+When the learned observer predicts the held-out goals better than the tempered reference (the 95 % t
+interval of the paired per-path log-loss difference below 0: ``reference_outperformed``) the three
+closeness figures are reported (``closeness``) but waived
+(:attr:`RationalThresholds.waive_closeness_when_outperformed`); the temperature-free checks and ECE
+still decide.  ``fit_beta=False`` compares at the reference's own temperature.
 
 :class:`RationalThresholds` decide pass or fail (each threshold's reason in its docstring);
 :class:`RationalReport` holds the figures, the per-kind breakdown, the held-out accuracy table and a
@@ -104,53 +101,41 @@ BETA_BOUNDS: tuple[float, float] = (1e-2, 1e2)
 class RationalThresholds:
     """Pass/fail thresholds of the rational-observer checks, and why each lies where it does.
 
-    Each bar sits between the sound observers and the negative controls measured in
-    ``results/observer-check/`` (``figures.json``): the default ``lstm`` observers of ``pirate-49``
-    (seeds 0-4) and of three open 49 × 49 maps (5 %, 2 % and no obstacles, seed 0), the test network
-    on ``standard-49``, and the 80 benchmark observers of ``results/paper/`` (16 problems × 5 seeds,
-    checked at β = 1 before the fit); against a uniform observer, the test network trained on
-    permuted goal labels, and the ``pirate-49`` observer made over-confident (posterior to the 4th
-    power, renormalised).
+    Each bar sits between sound observers (the default learned observers of several maps, open ones
+    among them) and negative controls (a uniform observer, a network trained on permuted goal labels,
+    a sound observer made over-confident); the figures of both, and the margins, are in
+    ``results/observer-check/README.md``.
 
     Parameters
     ----------
     min_argmax_agreement : float
-        Over the whole suite.  0.7: sound observers agree on 0.84-0.99 of the prefixes, the permuted
-        and uniform controls on 0.16-0.57 (the uniform one names goal 0, right wherever it is tied
-        best).
+        Over the whole suite, 0.7: well below every sound observer, well above the controls, which
+        agree only where their fixed answer happens to be among the reference's best goals.
     min_kind_argmax_agreement : float
-        For every suite kind alone (``argmax_agreement_by_kind``).  0.6: the deceptive kinds (AM,
-        DEAM, ds1-ds4) are ambiguous for long stretches by design, where two observers may name
-        different near-tied goals; the worst kind of a sound observer is 0.67-0.98, of a control
-        0.05-0.49.
+        For every suite kind alone (``argmax_agreement_by_kind``), 0.6, lower than the overall bar: the
+        deceptive kinds (AM, DEAM, ds1-ds4) are ambiguous for long stretches by design, where two
+        sound observers may name different near-tied goals.
     min_true_goal_rank_agreement : float
-        0.5: sound observers give the true goal the reference's rank on 0.82-0.94 of the prefixes,
-        the controls on 0.14-0.40.
+        0.5: a sound observer gives the true goal the reference's rank on most prefixes; one that ranks
+        the goals at random does so on about 1/|G| of them.
     min_entropy_spearman : float
-        Against the tempered reference.  0.5: sound observers reach 0.58-0.95 (0.49 on the empty map,
-        where the closeness figures are waived), the controls 0 or below (a uniform posterior has a
-        constant entropy: 0 by definition).
+        Against the tempered reference, 0.5: the uncertainty ordering must be clearly shared; a
+        uniform posterior has a constant entropy (0 by definition), a permuted one a negative ρ.
     min_entropy_kendall : float
         0.35: the same bar as ρ ≥ 0.5 (Kendall's τ is about two thirds of Spearman's ρ for a monotone
-        relation with noise); sound observers 0.42-0.82 (0.37 on the empty map), the controls ≤ 0.
+        relation with noise).
     max_tv_distance : float
-        Against the tempered reference.  0.3: sound observers lie at 0.09-0.28 (0.34 on the empty
-        map), the controls at 0.59-0.64.
+        Against the tempered reference, 0.3: between the sound observers' distances and the controls'.
     max_ece : float
-        0.15: sound observers are calibrated to 0.01-0.11 on the held-out honest paths; the
-        over-confident control reaches 0.185 while it agrees with the reference as well as the
-        observer it was made from (0.96), so ECE is the check that catches confident error.  (The
-        uniform and permuted controls are calibrated, 0.03-0.06: the agreements catch them.)
+        0.15: the check that catches confident error — a sound observer made over-confident agrees
+        with the reference as well as before and only its calibration gives it away.
     waive_closeness_when_outperformed : bool
         The three closeness figures (entropy Spearman and Kendall, TV) measure how near the learned
         observer is to the reference.  When the learned observer predicts the held-out goals better
         than the reference at its fitted β (the 95 % t interval of the paired per-path log-loss
         difference lies below 0), nearness to the weaker predictor is no test of rationality: they
-        are reported (``closeness``) but waived.  On the empty map the default learned observer's log
-        loss is 0.300 nats against the tempered reference's 0.455 and it is calibrated (ECE 0.011),
-        yet its TV to the reference is 0.34 at any β (``results/observer-check/``; the test network of
-        ``tests/test_rational_checks.py`` on the same map behaves alike).  False: the check as
-        before, closeness required of every observer.
+        are reported (``closeness``) but waived.  False: the check as before, closeness required of
+        every observer.
     """
 
     min_argmax_agreement: float = 0.7

@@ -18,6 +18,7 @@ def _load(name):
     return mod
 
 
+@pytest.mark.slow
 def test_compare_runs_every_planner_and_writes_png(tmp_path, capsys):
     compare = _load("compare")
     out = tmp_path / "o"  # created (its parent exists)
@@ -64,10 +65,11 @@ def test_compare_refuses_output_paths_by_the_one_rule(tmp_path, capsys, argv, me
     assert not (tmp_path / "missing").exists()
 
 
+@pytest.mark.slow
 def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, capsys):
     compare = _load("compare")
     out = tmp_path / "o" / "repeated"  # under --out DIR by default
-    argv = ["--out", str(tmp_path / "o"), "--repeated", "--episodes", "4", "--seeds", "0",
+    argv = ["--out", str(tmp_path / "o"), "--repeated", "--episodes", "4", "--seeds", "1",
             "--methods", "honest,am", "--learned-observer", "lstm-quick"]
     assert compare.main(argv) == 0
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["compare.png", "repeated"]
@@ -80,19 +82,31 @@ def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, 
     capsys.readouterr()
     assert compare.main(argv) == 0  # same settings: the finished runs are read back
     assert "read back" in capsys.readouterr().out
-    # other settings: never mistaken for the old runs (refused, nothing overwritten)
+    # other settings: never mistaken for the old runs, and the first run's figures not replaced in silence
     before = (out / "honest-seed0.jsonl").read_bytes()
+    figure = (out / "fig5a_p_true_over_episodes.png").read_bytes()
     assert compare.main(argv + ["--rehearsal", "0"]) == 2
-    assert "different observer_settings" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "holds a comparison of other settings" in err and "update" in err and "--replace" in err
     assert (out / "honest-seed0.jsonl").read_bytes() == before
+    assert (out / "fig5a_p_true_over_episodes.png").read_bytes() == figure
+    assert compare.main(argv[:-4] + ["--methods", "honest", "--learned-observer", "lstm-quick"]) == 2
+    assert "methods ['honest', 'am'] -> ['honest']" in capsys.readouterr().err
+    # on purpose: a different method set drawn over the folder, said so
+    assert compare.main(argv[:-4] + ["--methods", "honest", "--learned-observer", "lstm-quick", "--replace"]) == 0
+    assert "replacing the figures and summary of the earlier comparison" in capsys.readouterr().err
+    assert [r["method"] for r in json.loads((out / "summary.json").read_text())["rows"]] == ["honest"]
+    # one spelling of one flag: the older ones still work
+    assert compare.main(argv[:-4] + ["--methods", "honest", "--learned-observer", "lstm-quick", "--jobs", "1",
+                                     "--no-progress"]) == 0
 
 
 def test_rdpp_compare_writes_under_out_by_default_and_takes_out_as_an_alias(tmp_path, capsys, monkeypatch):
     rdpp_compare = _load("rdpp_compare")
-    run = ["--episodes", "1", "--seeds", "0", "--methods", "honest", "--observer", "lstm-quick"]
+    run = ["--episodes", "1", "--seeds", "1", "--methods", "honest", "--observer", "lstm-quick"]
     missing = tmp_path / "missing" / "r"
-    assert rdpp_compare.main(["--out", str(missing)] + run) == 2  # refused before any work
-    assert f"--out-dir '{missing}'" in capsys.readouterr().err
+    assert rdpp_compare.main(["--out-dir", str(missing)] + run) == 2  # refused before any work
+    assert f"--out '{missing}'" in capsys.readouterr().err
     assert not missing.parent.exists()
     monkeypatch.chdir(tmp_path)
     assert rdpp_compare.main(run) == 0  # ./out/rdpp_compare, ./out made too
@@ -104,6 +118,7 @@ def test_rdpp_compare_writes_under_out_by_default_and_takes_out_as_an_alias(tmp_
 _CHEAP = "hidden=8:bc_steps=2:bc_starts=0:bc_start_copies=1:warm_episodes=1:warm_steps=1:critic_updates=1"
 
 
+@pytest.mark.slow
 def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_thread):
     """A tiny dry run of the paper grid (both suites, one problem each, one seed, 4 episodes, a cost-based
     observer, tiny learned agents): every figure and its caption; the rerun reuses every run."""
@@ -157,8 +172,8 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     assert all(f"M = {m} " in ablation_part for m in (1, 2, 4, 8))
     pirate_rows = [line for line in tables.split("## Pirates")[1].splitlines() if line.startswith("| ")]
     assert "over 10 trials" in tables.split("## Pirates")[1]  # 5 trials x 2 seeds, pooled
-    assert pirate_rows[0] == "| method | after 1 | after 4 |" and len(pirate_rows) == 1 + 5
-    assert [r.split(" | ")[0] for r in pirate_rows[1:]] == ["| honest", "| am", "| deam", "| naive", "| demp"]
+    assert pirate_rows[0] == "| method | after 1 | after 4 |" and len(pirate_rows) == 1 + 6  # frozen too
+    assert [r.split(" | ")[0] for r in pirate_rows[1:]] == ["| honest", "| am", "| deam", "| frozen", "| naive", "| demp"]
     assert all("(omniscient " in r and ", blind " in r for r in pirate_rows[1:])  # the reference pirates beside
     runs = {p: p.read_bytes() for p in out.rglob("*.jsonl")}
     capsys.readouterr()

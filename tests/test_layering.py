@@ -32,8 +32,11 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.metrics": (0, "path cost, prefixes, last deceptive point, path spread"),
     "dpp.interfaces": (0, "Agent, Observer, Feedback: the protocol's types, shared by every layer"),
     "dpp.fileio": (0, "plain values, strict JSON, atomic writes, random states"),
+    "dpp.text": (0, "text tables folded to the terminal's width"),
     "dpp.drl": (0, "the shipped drl.GR benchmark"),
-    "dpp.builtin_problems": (0, "built-in problems by name: generated and drl-N"),
+    "dpp.builtin_problems": (0, "built-in problems by name: generated, drl-N and its continuous drl-N-c"),
+    "dpp.continuous": (0, "the continuous domain: closed obstacle squares, exact segment collision (Numba), the "
+                          "visibility graph and geodesic cost-to-go (scipy Dijkstra), drl-N-c, point trajectories"),
     "dpp.suites": (0, "named suites of problems"),
     "dpp.plotting": (0, "matplotlib drawing of maps and paths"),
     "dpp.data": (0, "the packaged data"),
@@ -41,6 +44,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "observers": (2, "cost-based and learned observers, the pretrained-observer cache"),
     "learners": (3, "discrete SAC, the naive adapter, DeMP, the anticipating agent"),
     "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),
+    "dpp.envs": (5, "the Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 (the optional extra gym)"),
     "dpp.cli": (5, "python -m dpp"),
     "dpp.__main__": (5, "python -m dpp"),
 }

@@ -22,27 +22,25 @@ Start cells are drawn uniformly, without replacement, from the free cells other 
 candidate goals from which every candidate goal can be reached, restricted further by the rule
 (:data:`PIRATE_RULES`, parameter ``rule``; :func:`pirate_rule` gives a rule's parts).  ``T*`` below is
 the number of moves a pirate standing on the agent's start needs to reach the true goal G\\* (along the
-pirates' own shortest paths; on ``pirate-49`` 38, the agent's honest walk).
+pirates' own shortest paths: the length of an honest walk).
 
 ``"anywhere"``      (the default, :data:`DEFAULT_PIRATE_RULE`) any allowed cell: the rule of the
                     first implementation, chosen again as the default by the calibration of
                     ``results/pirates/`` under the criterion written down before it
                     (``results/pirates/CRITERION.md``).  The pirate's distance to G* is spread over
                     the whole map, so capture falls smoothly with the share of the walk left after
-                    the observer commits to G* (a pirate told G* after half an honest walk captures
-                    half-way between the blind and the omniscient reference).
+                    the observer commits to G*.
 ``"reach-25"``, ``"reach-50"``, ``"reach-75"``
                     cells from which a pirate needs 25 / 50 / 75 % ± 5 % of ``T*`` moves to reach
                     G*: one that heads for G* early enough always gets there first (every walk of
                     the agent takes at least ``T*`` moves), one that learns the goal when fewer of
-                    the agent's moves are left arrives too late.  On ``pirate-49`` ``reach-50`` and
-                    ``reach-75`` calibrate like ``anywhere`` (tied under the criterion).
+                    the agent's moves are left arrives too late.
 ``"reach-50-r1"``   ``reach-50`` with a capture radius of one cell: a pirate on any of the 8 cells
                     around the agent (Chebyshev distance 1, walls or not) captures.
 ``"guards"``        one pirate on every wrong goal (no random placement; |G| − 1 pirates, whatever
                     ``pirates`` says).
 ``"no-closer"``     only cells whose cost-to-go to *every* candidate goal is at least the agent's
-                    start's.  Where the agent starts in a corner few cells qualify (4 on ``pirate-49``).
+                    start's.  Where the agent starts in a corner few cells qualify.
 ``"no-head-start"`` (the default before the calibration) only cells whose cost-to-go to the true
                     goal is at least the agent's start's.  Not even an omniscient pirate catches an
                     honest walk (except for ties of step counts), so honest is least captured by
@@ -145,8 +143,7 @@ class PirateRule:
         return self.placement == "guards"
 
 
-#: Half-width of the ``reach`` rules' band, as a fraction of ``T*`` (50 % ± 5 %: 17-21 moves of 38
-#: on ``pirate-49``, 144 cells).
+#: Half-width of the ``reach`` rules' band, as a fraction of ``T*`` (``reach-50``: 45-55 % of ``T*``).
 REACH_BAND = 0.05
 
 _RULES = {r.name: r for r in (
