@@ -378,6 +378,7 @@ def _loose_or_impossible(monkeypatch, impossible: bool):
     class Thresholds(rational.RationalThresholds):
         min_argmax_agreement: float = value
         min_kind_argmax_agreement: float = value if impossible else -1.0
+        min_true_goal_rank_agreement: float = -1.0
         min_entropy_spearman: float = -2.0
         min_entropy_kendall: float = -2.0
         max_tv_distance: float = 2.0
