@@ -514,11 +514,15 @@ class AnticipatingAgent:
         self._libraries: dict[tuple, tuple[RouteLibrary, RouteBatch]] = {}
 
     # -- set-up ------------------------------------------------------------------------------------
-    def prepare(self, problem: Problem) -> "AnticipatingAgent":
-        """Pretrain (or load) the surrogate and build the route library of ``problem``; idempotent."""
+    def prepare(self, problem: Problem, progress: bool = False) -> "AnticipatingAgent":
+        """Pretrain (or load) the surrogate and build the route library of ``problem``; idempotent.
+
+        ``progress``: a tqdm bar on stderr over the surrogate's pretraining epochs (the long part, about
+        25 s the first time; cached after).
+        """
         if self.surrogate is None:
             self.surrogate = Surrogate.pretrain(problem, surrogate_seed(self.seed), self.config.surrogate,
-                                                cache_dir=self.cache_dir, use_cache=self.use_cache)
+                                                cache_dir=self.cache_dir, use_cache=self.use_cache, progress=progress)
         self.library(problem)
         return self
 

@@ -453,18 +453,20 @@ class Surrogate:
     @classmethod
     def pretrain(cls, problem: Problem, seed: int, config: SurrogateConfig | None = None,
                  hypotheses: list[dict] | None = None, cache_dir: str | os.PathLike | None = None,
-                 use_cache: bool = True) -> "Surrogate":
+                 use_cache: bool = True, progress: bool = False) -> "Surrogate":
         """Pretrain (or load from the observer cache) an observer of ``problem``'s map from ``seed``.
 
         Uses the public recipe of :func:`observers.cache.pretrained_observer` (default architecture,
         non-deceptive data of the map); the agent passes its own seed (:func:`surrogate_seed`).
+        ``progress``: a tqdm bar on stderr over the pretraining epochs (nothing when it is cached).
         """
         from observers.cache import pretrained_observer
 
         config = config or SurrogateConfig()
         with torch.random.fork_rng(devices=[]):  # leave the caller's torch stream alone
             obs, _ = pretrained_observer(problem, int(seed), quick=config.quick, cache_dir=cache_dir,
-                                         use_cache=use_cache)
+                                         use_cache=use_cache, progress=progress,
+                                         progress_desc="anticipating agent: pretraining its observer model")
         return cls(obs, config, hypotheses)
 
     # -- the planning hypothesis -----------------------------------------------------------------

@@ -112,6 +112,7 @@ def pretrained_observer(
     use_cache: bool = True,
     log: Callable[[str], None] | None = None,
     progress: bool = False,
+    progress_desc: str = "pretraining observer",
 ) -> tuple[LSTMObserver, str]:
     """A learned observer pretrained on non-deceptive paths of ``problem``'s map, from the cache if there.
 
@@ -130,6 +131,8 @@ def pretrained_observer(
         ``log(str)``: one line saying whether the observer was loaded or trained (and its accuracy).
     progress : bool
         A tqdm bar on stderr over the pretraining epochs.
+    progress_desc : str
+        The bar's label.
 
     Returns
     -------
@@ -165,7 +168,7 @@ def pretrained_observer(
 
         from tqdm import tqdm
 
-        bar = tqdm(total=tc.epochs, file=sys.stderr, desc="pretraining observer", unit="epoch", leave=False)
+        bar = tqdm(total=tc.epochs, file=sys.stderr, desc=progress_desc, unit="epoch", leave=False)
 
         def callback(info: dict) -> None:
             bar.update(1)

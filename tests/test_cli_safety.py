@@ -251,10 +251,13 @@ def test_ctrl_c_in_rdpp_stops_cleanly_and_a_rerun_resumes(tmp_path):
 
 
 def test_the_anticipating_agents_preparation_is_not_silent(tmp_path, capsys):
+    # a cold cache: its observer model is pretrained with an epoch bar, then the preparation's seconds
     rc = main(_RDPP + ["--method", "anticipate-h0", "--surrogate", "quick", "--observer", "am",
-                       "--out", str(tmp_path / "a.jsonl")])
+                       "--cache-dir", str(tmp_path / "cache"), "--out", str(tmp_path / "a.jsonl")])
     err = capsys.readouterr().err
     assert rc == 0 and "anticipating agent: its own observer model" in err and "done in" in err
+    bar = [line for line in err.replace("\r", "\n").splitlines() if "pretraining its observer model" in line]
+    assert bar and any("epoch" in line and "%" in line for line in bar), err
     assert main(_RDPP + ["--method", "anticipate-h0", "--surrogate", "quick", "--observer", "am", "--quiet",
                          "--out", str(tmp_path / "b.jsonl")]) == 0
     assert capsys.readouterr().err == ""

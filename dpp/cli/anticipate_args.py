@@ -65,9 +65,11 @@ def agent_from_args(args: argparse.Namespace, problem: Problem):
     agent = make_anticipating_agent(problem, args.seed, horizon, args.budget, args.future, args.candidates, args.pool,
                                     dynamics, quick=args.surrogate == "quick", cache_dir=args.cache_dir,
                                     use_cache=not args.no_cache, prepare=False)
-    # its own observer model is pretrained here the first time (about 25 s; cached after): not in silence
+    # its own observer model is pretrained here the first time (about 25 s; cached after): an epoch bar,
+    # then a line with the seconds the whole preparation (with the route library) took
+    quiet = getattr(args, "quiet", False)
     with elapsed_bar("anticipating agent: its own observer model (cached after the first run) and route library",
-                     enabled=not getattr(args, "quiet", False)):
-        agent.prepare(problem)
+                     enabled=not quiet, ticking=False):
+        agent.prepare(problem, progress=not quiet)
     return agent
 

@@ -295,16 +295,23 @@ def refuse_inapplicable(given: dict[str, bool], applies: dict[str, tuple[bool, s
 class elapsed_bar:
     """A line on stderr that counts the seconds of work whose length is unknown in advance (``with
     elapsed_bar("preparing ..."):``), so that it is not silent; it ends with the seconds it took.
-    Nothing is printed when ``enabled`` is false."""
+    Nothing is printed when ``enabled`` is false.  With ``ticking=False`` no counting line is drawn
+    (the work draws its own bar) and only the closing line with the seconds is printed."""
 
-    def __init__(self, desc: str, enabled: bool = True) -> None:
-        self.desc, self.enabled = desc, enabled
+    def __init__(self, desc: str, enabled: bool = True, ticking: bool = True) -> None:
+        self.desc, self.enabled, self.ticking = desc, enabled, ticking
+        self._t0 = 0.0
         self.bar = self._thread = None
 
     def __enter__(self) -> "elapsed_bar":
         if not self.enabled:
             return self
         import threading
+        import time
+
+        self._t0 = time.perf_counter()
+        if not self.ticking:
+            return self
 
         from tqdm import tqdm
 
@@ -320,6 +327,12 @@ class elapsed_bar:
         return self
 
     def __exit__(self, exc_type, *_exc) -> None:
+        if self.enabled and not self.ticking:
+            import time
+
+            if exc_type is None:
+                print(f"{self.desc}: done in {time.perf_counter() - self._t0:.1f} s", file=sys.stderr, flush=True)
+            return
         if self.bar is None:
             return
         self._stop.set()
