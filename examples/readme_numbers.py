@@ -209,8 +209,8 @@ def repeated(out: Path, seeds: int, episodes: int, observer: str, workers, quiet
     rows = _table(_per_method(exp), methods, episodes)
     res = {"settings": {"problem": REPEATED["problem"], "methods": methods, "seeds": seeds, "episodes": episodes,
                         "observer": observer}, "rows": rows, "runs_made_by": exp["made_by"]}
-    # DeMP's meta-gradients (second- vs first-order), and DeMP against DeMP-fo record by record; a meta-update's
-    # figures may sit in more than one record's info: each update is counted once
+    # DeMP's meta-gradients (second- vs first-order), and DeMP against DeMP-fo record by record; each meta-update is
+    # counted once (records made before 2026-12-18 carried its figures in two consecutive records)
     cos, ratio = [], []
     for recs in _records(exp, "demp").values():
         last = None

@@ -176,7 +176,6 @@ class SACAgent:
         self._opt_state: dict | None = None  # the actor optimiser's state (Adam moments), kept across episodes
         self._rng = np.random.default_rng(replay_s)
         self._pending: Episode | None = None
-        self._last_info: dict = {}
         self._update_info: dict = {}
         self.episodes = 0
         self.timings: dict[str, float] = defaultdict(float)
@@ -229,9 +228,8 @@ class SACAgent:
                 "planner_from": ep.policy_steps if ep.planner_steps else -1,
                 "temperature": self.learner.alpha, "kl_init": kl0, "tv_init": tv0, "kl_prev": kl1, "tv_prev": tv1,
                 "theta_dist_init": parameter_distance(theta, self.theta_init),
-                "theta_dist_prev": parameter_distance(theta, self._theta_prev), **self._last_info}
+                "theta_dist_prev": parameter_distance(theta, self._theta_prev)}
         self._theta_prev = {k: v.detach().clone() for k, v in theta.items()}
-        self._last_info = {}
         if self.episodes == 0 and self.pretrain_report:  # the imitation figures, once, in the first record
             fid = self.pretrain_report["fidelity"]
             info.update({f"bc_{k}": v for k, v in fid.items() if isinstance(v, (bool, int, float))})

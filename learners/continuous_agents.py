@@ -331,7 +331,6 @@ class _HeadingAgent:
         self._opt_state: dict | None = None
         self._rng = np.random.default_rng(replay_s)
         self._pending: HeadingEpisode | None = None
-        self._last_info: dict = {}
         self._update_info: dict = {}
         self._tables: dict = {}
         self.episodes = 0
@@ -439,9 +438,8 @@ class _HeadingAgent:
         info = {"policy_steps": k, "planner_steps": ep.n_steps - k, "planner_from": k if ep.n_steps > k else -1,
                 "temperature": self.learner.alpha, "kl_init": kl0, "tv_init": tv0, "kl_prev": kl1, "tv_prev": tv1,
                 "theta_dist_init": parameter_distance(theta, self.theta_init),
-                "theta_dist_prev": parameter_distance(theta, self._theta_prev), **self._last_info}
+                "theta_dist_prev": parameter_distance(theta, self._theta_prev)}
         self._theta_prev = {key: v.detach().clone() for key, v in theta.items()}
-        self._last_info = {}
         if self.episodes == 0 and self.pretrain_report:
             info.update({f"bc_{k}" if not k.startswith("bc_") else k: v for k, v in self.pretrain_report.items()
                          if isinstance(v, (bool, int, float))})

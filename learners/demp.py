@@ -124,9 +124,8 @@ class DeMPAgent(SACAgent):
         self._reset_block()
         self.timings["meta_update_s"] += time.perf_counter() - t0
         self.meta_log.append(entry)
-        out = {k: v for k, v in entry.items() if k != "episode"}
-        self._last_info = dict(out)
-        return out
+        # the figures join the record of the episode whose feedback made the update (episode_info), once
+        return {k: v for k, v in entry.items() if k != "episode"}
 
     # -- persistence (a block in progress: θ(0) and every step's data, no graph) ---------------------
     def _extra_state(self) -> dict:

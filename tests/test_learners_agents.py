@@ -241,7 +241,8 @@ def test_cli_runs_demp_and_records_its_settings(tmp_path, capsys):
     assert s["episodes"] == 3 == len(recs)
     st = header["agent_settings"]
     assert header["agent"] == "demp-fo" and st["meta_episodes"] == 2 and st["first_order"] and st["hidden"] == 16
-    assert "meta_grad_norm" in recs[2].info  # the first meta-update happened after episode 2
+    # the first meta-update came with the feedback of the 2nd episode: in its record, and in no other
+    assert "meta_grad_norm" in recs[1].info and "meta_grad_norm" not in recs[0].info | recs[2].info
     assert main(args[:-len(small) - 1] + ["--hidden", "17"]) == 2  # resume with other settings: refused
     assert "another run" in capsys.readouterr().err
 
