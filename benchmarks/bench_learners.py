@@ -2,7 +2,7 @@
 
 Run from the repository root (with the project's venv active)::
 
-    python benchmarks/bench_learners.py                       # standard-49 and standard-100, naive and demp, 400 episodes
+    python benchmarks/bench_learners.py                       # drl-13, standard-49, standard-100; both profiles, 400 episodes
     python benchmarks/bench_learners.py --problems standard-49 --methods demp --episodes 100
     python benchmarks/bench_learners.py --json out.json       # the rows as JSON as well
     python benchmarks/bench_learners.py --smoke               # the smallest run (tests/test_benchmarks.py)
@@ -22,8 +22,13 @@ pretrained (behaviour cloning of AM and the critic warm start: ``pretrain``), th
 * ``meta``: DeMP's meta-level updates;
 
 all in seconds over the whole run.  ``total`` = ``pretrain + run`` is the figure the targets refer to
-(one core: DeMP under 60 s on standard-49 and 150 s on standard-100, the observer's pretraining
-excluded).  ``run_cpu_s`` is the run's CPU time (``time.process_time``): on a shared machine the
+(one core, the observer's pretraining excluded: the paper profile's DeMP under 60 s on standard-49 and
+150 s on standard-100; the ``adaptive`` profile's DeMP, which learns 64 actor steps and 32 critic steps
+per episode, under 180 s on a ``drl-49`` problem).  The methods are the two learner profiles side by
+side (``learners.config.PROFILES``): ``naive`` / ``demp`` (``paper``) and ``naive:profile=adaptive`` /
+``demp:profile=adaptive:meta_query=next`` (``adaptive``, DeMP's evaluated variant), with ``frozen``
+(the control: rollouts and the observer only) as the floor; each adaptive row prints its ratio to the
+paper row of the same method and problem.  ``run_cpu_s`` is the run's CPU time (``time.process_time``): on a shared machine the
 wall-clock parts include waiting for the core.  Torch runs on one thread.
 """
 
@@ -46,6 +51,17 @@ from dpp.game.protocol import run_rdpp, summarize  # noqa: E402
 from dpp.builtin_problems import builtin_problem  # noqa: E402
 
 TARGETS = {("demp", "standard-49"): 60.0, ("demp", "standard-100"): 150.0}
+ADAPTIVE_DEMP = "demp:profile=adaptive:meta_query=next"
+DRL49 = ("drl-13", "drl-14", "drl-15", "drl-16", "drl-21", "drl-22", "drl-23", "drl-24")
+TARGETS.update({(ADAPTIVE_DEMP, name): 180.0 for name in DRL49})
+METHODS = f"frozen,naive,demp,naive:profile=adaptive,{ADAPTIVE_DEMP}"
+
+
+def paper_peer(method: str) -> str | None:
+    """The paper-profile method an adaptive one is compared with (``naive:profile=adaptive`` -> ``naive``)."""
+    if ":" not in method or "profile=adaptive" not in method:
+        return None
+    return method.split(":")[0]
 
 
 def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
@@ -70,18 +86,19 @@ def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--problems", "--scenarios", dest="problems", default="standard-49,standard-100")
-    ap.add_argument("--methods", default="naive,demp")
+    ap.add_argument("--problems", "--scenarios", dest="problems", default="drl-13,standard-49,standard-100")
+    ap.add_argument("--methods", default=METHODS,
+                    help=f"comma-separated learned agents, settings in the name (default {METHODS})")
     ap.add_argument("--episodes", type=int, default=400)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--observer", default="lstm", choices=("lstm", "lstm-quick"))
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     ap.add_argument("--smoke", action="store_true",
-                    help="the smallest run (standard-49, naive and demp, 2 episodes, observer lstm-quick): checks "
+                    help="the smallest run (standard-49, every method, 2 episodes, observer lstm-quick): checks "
                          "the script works; its times are not the benchmark's")
     args = ap.parse_args(argv)
     if args.smoke:
-        args.problems, args.methods, args.episodes, args.observer = "standard-49", "naive,demp", 2, "lstm-quick"
+        args.problems, args.episodes, args.observer = "standard-49", 2, "lstm-quick"
     torch.set_num_threads(1)
     print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, 1 thread, {args.episodes} episodes")
     rows = []
@@ -90,11 +107,18 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         observer = with_update_settings(pretrained_lstm(problem, args.seed, quick=args.observer == "lstm-quick"), {})
         print(f"# {name}: observer pretrained in {time.perf_counter() - t0:.0f} s (not counted)", flush=True)
+        by_method: dict[str, dict] = {}
         for method in args.methods.split(","):
             row = bench(problem, method, observer, args.episodes, args.seed)
+            peer = by_method.get(paper_peer(method) or "")
+            row["paper_peer"] = peer["method"] if peer else None
+            row["total_vs_paper"] = row["total_s"] / peer["total_s"] if peer else None
+            by_method[method] = row
             rows.append(row)
             tgt = f" (target {row['target_s']:.0f} s)" if row["target_s"] else ""
-            print(f"{name:<13}{method:<8} total {row['total_s']:6.1f} s{tgt} = pretrain {row['pretrain_s']:5.1f} + run "
+            if peer:
+                tgt += f" = {row['total_vs_paper']:.1f}x {peer['method']}"
+            print(f"{name:<13}{method:<38} total {row['total_s']:6.1f} s{tgt} = pretrain {row['pretrain_s']:5.1f} + run "
                   f"{row['run_s']:6.1f} (cpu {row['run_cpu_s']:6.1f}) | rollout {row['rollout_s']:5.1f}  observer {row['observer_s']:5.1f}  episode-level "
                   f"{row['episode_s']:5.1f} (critic {row['critic_s']:5.1f}, actor {row['actor_s']:4.1f})  meta {row['meta_s']:4.1f}",
                   flush=True)
