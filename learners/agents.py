@@ -164,6 +164,9 @@ class SACAgent:
         self.problem = problem
         self.config = config or LearnerConfig()
         self.config.validate()
+        if self.config.policy != "headings":
+            raise DPPError(f"learner setting policy={self.config.policy!r} is for continuous problems; {problem!r} is a "
+                           f"grid problem, whose policy is over its 8 moves: leave policy out, or use a drl-N-c problem")
         self.seed = int(seed)
         init_s, data_s, warm_s, replay_s, held_s = np.random.SeedSequence(self.seed, spawn_key=(7,)).spawn(5)
         self.features = FeatureCache(problem)

@@ -26,22 +26,31 @@ class ReplayBuffer:
         Transitions kept; the oldest are overwritten first.
     n_features : int
     dtype : torch.dtype
-        Of the sampled state and reward tensors.
+        Of the sampled state, reward (and continuous action) tensors.
+    n_actions : int
+        Width of the legal-move masks (8 grid moves; 16 headings in the continuous domain).
+    action_dim : int, optional
+        None: an action is an index (int64, shape (capacity,)); an int: a continuous action vector
+        (float64, shape (capacity, action_dim); the Gaussian policy of ``learners.gaussian``).
     """
 
-    def __init__(self, capacity: int, n_features: int, dtype: torch.dtype = torch.float32) -> None:
+    def __init__(self, capacity: int, n_features: int, dtype: torch.dtype = torch.float32, n_actions: int = N_ACTIONS,
+                 action_dim: int | None = None) -> None:
         self.capacity = int(capacity)
         self.n_features = int(n_features)
         self.dtype = dtype
+        self.n_actions = int(n_actions)
+        self.action_dim = None if action_dim is None else int(action_dim)
         c, f = self.capacity, self.n_features
         self.states = np.zeros((c, f), dtype=np.float32)
         self.next_states = np.zeros((c, f), dtype=np.float32)
-        self.actions = np.zeros(c, dtype=np.int64)
+        self.actions = (np.zeros(c, dtype=np.int64) if self.action_dim is None
+                        else np.zeros((c, self.action_dim), dtype=np.float64))
         self.rewards = np.zeros(c, dtype=np.float64)
         self.returns = np.zeros(c, dtype=np.float64)
         self.dones = np.zeros(c, dtype=np.float64)
-        self.masks = np.zeros((c, N_ACTIONS), dtype=bool)
-        self.next_masks = np.zeros((c, N_ACTIONS), dtype=bool)
+        self.masks = np.zeros((c, self.n_actions), dtype=bool)
+        self.next_masks = np.zeros((c, self.n_actions), dtype=bool)
         self.size = 0
         self.pos = 0
 
@@ -75,9 +84,10 @@ class ReplayBuffer:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = rng.integers(0, self.size, size=int(batch_size))
+        actions = torch.from_numpy(self.actions[idx])
         return {
             "states": torch.from_numpy(self.states[idx]).to(self.dtype),
-            "actions": torch.from_numpy(self.actions[idx]),
+            "actions": actions if self.action_dim is None else actions.to(self.dtype),
             "rewards": torch.from_numpy(self.rewards[idx]).to(self.dtype),
             "returns": torch.from_numpy(self.returns[idx]).to(self.dtype),
             "next_states": torch.from_numpy(self.next_states[idx]).to(self.dtype),

@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, fields
 
 from dpp.errors import TrainingError
 
-__all__ = ["LearnerConfig", "INITS", "ACTOR_OPTIMIZERS", "ACTOR_DATA", "META_QUERIES", "PROFILES", "profile_config",
+__all__ = ["LearnerConfig", "INITS", "POLICIES", "ACTOR_OPTIMIZERS", "ACTOR_DATA", "META_QUERIES", "PROFILES", "profile_config",
            "SETTING_ALIASES", "META_SETTINGS", "settings_from_strings", "naive_settings", "demp_settings",
            "demp_fo_settings", "frozen_settings"]
 
@@ -23,6 +23,12 @@ ACTOR_OPTIMIZERS = ("sgd", "adam")
 ACTOR_DATA = ("episode", "replay")
 #: Data of DeMP's meta-loss L(M)(θ(M)): the block's own policy states, or the next episode's (query set).
 META_QUERIES = ("block", "next")
+#: Policies of the continuous-domain agents: 16 discrete headings, or a tanh-squashed Gaussian over the
+#: step vector (``learners.gaussian``).  Grid problems have the 8-move policy only ("headings").
+POLICIES = ("headings", "gaussian")
+#: Settings added after run headers and agent files were first written: :meth:`LearnerConfig.to_dict`
+#: leaves them out at their defaults, so those files' headers still match (resume) and still load.
+_LATER_FIELDS = ("policy", "gaussian_entropy")
 
 
 @dataclass(frozen=True)
@@ -110,6 +116,14 @@ class LearnerConfig:
         Regression steps of the critics' warm start.
     warm_prefix : (float, float)
         Prefix range of the cost-based AM observer's prediction in the warm start's terminal reward.
+    policy : {"headings", "gaussian"}
+        The continuous-domain agents' policy: a categorical one over 16 headings
+        (``learners.continuous_agents``), or a tanh-squashed Gaussian over the step vector with SAC for
+        continuous actions (``learners.gaussian``).  Grid problems take "headings" only (their 8 moves).
+    gaussian_entropy : float
+        Target entropy H̄ of the Gaussian policy's automatic temperature, in nats of the squashed
+        2-D action (Haarnoja et al. 2018's heuristic ``−dim(A) = −2``); ``target_entropy`` is the
+        categorical policies' one.
     """
 
     hidden: int = 128
@@ -145,6 +159,8 @@ class LearnerConfig:
     warm_episodes: int = 24
     warm_steps: int = 400
     warm_prefix: tuple = (0.4, 0.6)
+    policy: str = "headings"
+    gaussian_entropy: float = -2.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "warm_prefix", tuple(float(v) for v in self.warm_prefix))
@@ -167,7 +183,7 @@ class LearnerConfig:
             if getattr(self, name) < 0:
                 bad(name, "must be >= 0")
         floats = ("gamma", "budget", "lam", "arrival_reward", "alpha", "beta", "critic_lr", "temperature_lr",
-                  "init_temperature", "target_entropy", "polyak", "bc_lr")
+                  "init_temperature", "target_entropy", "polyak", "bc_lr", "gaussian_entropy")
         for name in floats:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -187,7 +203,7 @@ class LearnerConfig:
             bad("target_entropy", "is a fraction of log(number of legal moves): must be in [0, 1]")
         if self.init not in INITS:
             bad("init", f"must be one of {', '.join(INITS)}")
-        for name, choices in (("actor_optimizer", ACTOR_OPTIMIZERS), ("actor_data", ACTOR_DATA),
+        for name, choices in (("actor_optimizer", ACTOR_OPTIMIZERS), ("actor_data", ACTOR_DATA), ("policy", POLICIES),
                               ("meta_query", META_QUERIES), ("meta_optimizer", ACTOR_OPTIMIZERS)):
             if getattr(self, name) not in choices:
                 bad(name, f"must be one of {', '.join(choices)}")
@@ -202,6 +218,10 @@ class LearnerConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["warm_prefix"] = list(self.warm_prefix)
+        default = LearnerConfig.__dataclass_fields__
+        for name in _LATER_FIELDS:  # at their defaults, as in the files written before they existed
+            if d[name] == default[name].default:
+                del d[name]
         return d
 
     @classmethod

@@ -38,7 +38,6 @@ reported instead), and a continuous (tanh-Gaussian) policy over the step vector 
 
 from __future__ import annotations
 
-import copy
 import io
 import math
 import time
@@ -65,8 +64,8 @@ from .demp import DeMPAgent
 from .diagnostics import explained_variance, parameter_distance, policy_divergence
 from .imitation import behaviour_cloning, kl_to_uniform, soft_returns
 from .meta import make_optimizer
-from .networks import NumpyPolicy, make_mlp, make_twin
-from .sac import ActorLoss, SACLearner, check_finite, critic_loss
+from .networks import NumpyPolicy
+from .sac import SACLearner, check_finite, critic_loss
 
 __all__ = [
     "N_HEADINGS",
@@ -102,22 +101,7 @@ class HeadingSACLearner(SACLearner):
                  gamma: float = 0.99, polyak: float = 0.005, dtype: torch.dtype = torch.float32,
                  mc_mix: float = 0.0) -> None:
         super().__init__(n_features, hidden, seed, critic_lr, temperature_lr, init_temperature, target_entropy, gamma,
-                         polyak, dtype, mc_mix=mc_mix)
-        s = np.random.SeedSequence(int(seed)).generate_state(2)
-        self.actor = make_mlp(n_features, int(n_actions), hidden, int(s[0]), dtype)
-        self.critics = make_twin(n_features, int(n_actions), hidden, int(s[1]), dtype)
-        self.critics_target = copy.deepcopy(self.critics).requires_grad_(False)
-        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=critic_lr, fused=True)
-        self.theta = {k: v.detach().clone() for k, v in self.actor.named_parameters()}
-        self.loss = ActorLoss(self.actor)
-        self.n_actions = int(n_actions)
-
-
-def _heading_buffer(capacity: int, n_features: int, n_actions: int) -> ReplayBuffer:
-    buf = ReplayBuffer(capacity, n_features)
-    buf.masks = np.zeros((buf.states.shape[0], n_actions), dtype=bool)
-    buf.next_masks = np.zeros((buf.states.shape[0], n_actions), dtype=bool)
-    return buf
+                         polyak, dtype, mc_mix=mc_mix, n_actions=n_actions)
 
 
 class HeadingFeatures:
@@ -264,13 +248,15 @@ class _Imitation:
     masks: np.ndarray
     actions: np.ndarray
     n_walks: int
+    steps: np.ndarray | None = None  # the teacher's step vectors (n, 2), map units
 
 
 def heading_imitation_data(problem: ContinuousProblem, starts, budget: float, copies: dict | None = None,
-                           n_headings: int = N_HEADINGS) -> _Imitation:
-    """Continuous AM on the same headings from every start to every goal, each step labelled with the
-    nearest legal heading (module docstring)."""
-    xs, ms, acts = [], [], []
+                           n_headings: int = N_HEADINGS, teacher_headings: int | None = None) -> _Imitation:
+    """Continuous AM on the same headings (or on ``teacher_headings`` of its own) from every start to
+    every goal, each step labelled with the nearest legal heading (module docstring) and kept as the
+    teacher's step vector (``steps``, the Gaussian policy's labels)."""
+    xs, ms, acts, vs = [], [], [], []
     n = 0
     for start in starts:
         reps = int((copies or {}).get(tuple(start), 1))
@@ -279,10 +265,10 @@ def heading_imitation_data(problem: ContinuousProblem, starts, budget: float, co
                 p = ContinuousProblem(problem.world, start, problem.goals, g, problem.step)
             except DPPError:
                 continue  # a start on a goal, or unreachable
-            walk = continuous_am_path(p, n_headings=n_headings).points
+            walk = continuous_am_path(p, n_headings=teacher_headings or n_headings).points
             table = HeadingFeatures(problem, start, g, max(budget, 8.0), n_headings)
             walked, div = 0.0, np.zeros(problem.n_goals)
-            s_list, m_list, a_list = [], [], []
+            s_list, m_list, a_list, v_list = [], [], [], []
             for t in range(len(walk) - 1):
                 pt = walk[t]
                 loc = table.local(pt, walked)
@@ -292,6 +278,7 @@ def heading_imitation_data(problem: ContinuousProblem, starts, budget: float, co
                 m_list.append(loc["legal"])
                 a_list.append(_nearest_heading(walk[t + 1] - pt, loc["legal"], n_headings))
                 step = walk[t + 1] - pt
+                v_list.append(step)
                 walked += float(np.hypot(*step))
                 d_next = problem_cost_to_go(problem).distance(walk[t + 1][None])[0]
                 div = div + snap(float(np.hypot(*step)) + d_next - loc["d"])
@@ -301,15 +288,25 @@ def heading_imitation_data(problem: ContinuousProblem, starts, budget: float, co
                 xs.append(np.array(s_list))
                 ms.append(np.array(m_list))
                 acts.append(np.array(a_list, dtype=np.int64))
+                vs.append(np.array(v_list))
                 n += 1
     if not xs:
         raise TrainingError(f"no imitation walks on {problem!r}")
-    return _Imitation(np.concatenate(xs), np.concatenate(ms), np.concatenate(acts), n)
+    return _Imitation(np.concatenate(xs), np.concatenate(ms), np.concatenate(acts), n, np.concatenate(vs))
 
 
 class _HeadingAgent:
     """The continuous version of :class:`learners.agents.SACAgent`'s machinery (mixed in before the
-    grid agent class, whose actor updates it reuses)."""
+    grid agent class, whose actor updates it reuses).
+
+    What depends on the policy's kind is in a few hooks (``_make_learner``, ``_make_buffer``,
+    ``_rollout``, ``_imitate``, ``_logp_taken``, ``_q_pair``, ``_divergence``), which the Gaussian agents
+    of :mod:`learners.gaussian` override; the protocol, rewards, replay, warm start and persistence are
+    shared.
+    """
+
+    #: The ``LearnerConfig.policy`` this class implements.
+    policy = "headings"
 
     def __init__(self, problem: ContinuousProblem, config: LearnerConfig | None = None, seed: int = 0,
                  pretrain: bool = True) -> None:
@@ -318,15 +315,16 @@ class _HeadingAgent:
         self.problem = problem
         self.config = config or LearnerConfig()
         self.config.validate()
+        if self.config.policy != self.policy:
+            raise DPPError(f"{type(self).__name__} has the {self.policy!r} policy, not policy={self.config.policy!r}; "
+                           f"build agents with learners.continuous_agents.make_naive/make_demp/make_frozen")
         self.seed = int(seed)
         init_s, data_s, warm_s, replay_s, held_s = np.random.SeedSequence(self.seed, spawn_key=(7,)).spawn(5)
         c = self.config
         self.n_headings = N_HEADINGS
         self.n_features = heading_n_features(problem.n_goals, self.n_headings)
-        self.learner = HeadingSACLearner(self.n_features, self.n_headings, c.hidden, int(init_s.generate_state(1)[0]),
-                                         c.critic_lr, c.temperature_lr, c.init_temperature, c.target_entropy, c.gamma,
-                                         c.polyak, mc_mix=c.mc_mix)
-        self.buffer = _heading_buffer(c.buffer_size, self.n_features, self.n_headings)
+        self.learner = self._make_learner(int(init_s.generate_state(1)[0]))
+        self.buffer = self._make_buffer()
         self.optimizer = make_optimizer(c.actor_optimizer, c.alpha)
         self._opt_state: dict | None = None
         self._rng = np.random.default_rng(replay_s)
@@ -347,6 +345,52 @@ class _HeadingAgent:
     def _after_init(self) -> None:
         pass
 
+    # -- what depends on the policy's kind (16 headings here; learners.gaussian overrides) ----------
+    def _make_learner(self, seed: int) -> HeadingSACLearner:
+        c = self.config
+        return HeadingSACLearner(self.n_features, self.n_headings, c.hidden, seed, c.critic_lr, c.temperature_lr,
+                                 c.init_temperature, c.target_entropy, c.gamma, c.polyak, mc_mix=c.mc_mix)
+
+    def _make_buffer(self) -> ReplayBuffer:
+        return ReplayBuffer(self.config.buffer_size, self.n_features, n_actions=self.n_headings)
+
+    def _rollout(self, table: HeadingFeatures, rng: np.random.Generator):
+        return heading_rollout(table, self._policy, rng)
+
+    def _rewards(self, ep, prediction: np.ndarray, true_goal: int) -> np.ndarray:
+        c = self.config
+        return heading_rewards(ep, prediction, true_goal, c.lam, c.arrival_reward)
+
+    def _logp_taken(self, ep) -> np.ndarray:
+        """``log π(a_t | s_t)`` of the policy's steps of ``ep`` under the current θ, float64 (k,)."""
+        k = ep.policy_steps
+        x = torch.from_numpy(ep.states[:k]).to(self.learner.dtype)
+        _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:k]))
+        return logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
+
+    def _q_pair(self, states: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(Q₁(s, a), Q₂(s, a))`` of the online critics at the actions taken, each (B,), with gradients."""
+        q1, q2 = self.learner.q_values(states)
+        return q1.gather(1, actions[:, None])[:, 0], q2.gather(1, actions[:, None])[:, 0]
+
+    def _divergence(self, params: dict, reference: dict, ep) -> tuple[float, float]:
+        """(KL, TV) of π_params from π_reference over the policy's states of ``ep``."""
+        k = ep.policy_steps
+        return policy_divergence(self.learner, params, reference, ep.states[:k], ep.masks[:k])
+
+    def _imitate(self, data_rng: np.random.Generator) -> dict:
+        """Behaviour cloning of continuous AM on the same headings; the report's ``bc_*`` figures."""
+        c, p = self.config, self.problem
+        starts = _random_free_points(p, c.bc_starts, data_rng)
+        data = heading_imitation_data(p, [p.start] + starts, c.budget, {tuple(p.start): c.bc_start_copies},
+                                      self.n_headings)
+        bc_loss = behaviour_cloning(self.learner, data, c.bc_steps, c.bc_batch, c.bc_lr, data_rng)
+        policy = NumpyPolicy(self.learner.theta)
+        agree = float(np.mean(np.argmax(np.where(data.masks, policy.logits(data.states.astype(np.float64)), -np.inf),
+                                        axis=1) == data.actions))
+        return {"bc_loss": bc_loss, "bc_samples": int(data.actions.size), "bc_walks": data.n_walks,
+                "bc_agreement": agree}
+
     def _table(self, problem: ContinuousProblem) -> HeadingFeatures:
         key = (problem.start, problem.true_goal)
         if key not in self._tables:
@@ -360,13 +404,8 @@ class _HeadingAgent:
 
         c, p = self.config, self.problem
         t0 = time.perf_counter()
-        starts = _random_free_points(p, c.bc_starts, data_rng)
-        data = heading_imitation_data(p, [p.start] + starts, c.budget, {tuple(p.start): c.bc_start_copies},
-                                      self.n_headings)
-        bc_loss = behaviour_cloning(self.learner, data, c.bc_steps, c.bc_batch, c.bc_lr, data_rng)
-        policy = NumpyPolicy(self.learner.theta)
-        agree = float(np.mean(np.argmax(np.where(data.masks, policy.logits(data.states.astype(np.float64)), -np.inf),
-                                        axis=1) == data.actions))
+        bc = self._imitate(data_rng)
+        self._policy = NumpyPolicy(self.learner.theta)
         t1 = time.perf_counter()
         warm = float("nan")
         if c.warm_steps > 0 and c.warm_episodes > 0:
@@ -377,30 +416,29 @@ class _HeadingAgent:
             for g in range(p.n_goals):
                 table = self._table(p.with_true_goal(g))
                 for _ in range(c.warm_episodes):
-                    ep = heading_rollout(table, policy, warm_rng)
+                    ep = self._rollout(table, warm_rng)
                     if ep.policy_steps == 0:
                         continue
                     traj = PointTrajectory.from_points(ep.points)
                     post = observer.posterior(traj)
                     pred = post[prefix_index(len(traj), float(warm_rng.uniform(lo, hi)))]
-                    r = heading_rewards(ep, pred, g, c.lam, c.arrival_reward)
+                    r = self._rewards(ep, pred, g)
                     k = ep.policy_steps
-                    x = torch.from_numpy(ep.states[:k]).to(self.learner.dtype)
-                    _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:k]))
-                    taken = logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
+                    taken = self._logp_taken(ep)
                     xs.append(ep.states[:k])
                     acts.append(ep.actions)
                     targets.append(soft_returns(r, taken, k, c.gamma, temp))
             if xs:
                 x_all = torch.from_numpy(np.concatenate(xs)).to(self.learner.dtype)
-                a_all = torch.from_numpy(np.concatenate(acts))[:, None]
+                a_all = torch.from_numpy(np.concatenate(acts))
+                if a_all.is_floating_point():
+                    a_all = a_all.to(self.learner.dtype)
                 y_all = torch.from_numpy(np.concatenate(targets)).to(self.learner.dtype)
                 tail = []
                 for i in range(c.warm_steps):
                     idx = torch.from_numpy(warm_rng.integers(0, len(y_all), size=min(4 * c.batch_size, len(y_all))))
-                    q1, q2 = self.learner.q_values(x_all[idx])
-                    loss = check_finite(critic_loss(q1.gather(1, a_all[idx])[:, 0], q2.gather(1, a_all[idx])[:, 0],
-                                                    y_all[idx]), "critic warm-start loss")
+                    q1, q2 = self._q_pair(x_all[idx], a_all[idx])
+                    loss = check_finite(critic_loss(q1, q2, y_all[idx]), "critic warm-start loss")
                     self.learner.critic_opt.zero_grad(set_to_none=True)
                     loss.backward()
                     self.learner.critic_opt.step()
@@ -408,9 +446,7 @@ class _HeadingAgent:
                         tail.append(float(loss.detach()))
                 warm = float(np.mean(tail)) if tail else float("nan")
         self.learner.update_targets(1.0)
-        self.pretrain_report = {"bc_loss": bc_loss, "bc_samples": int(data.actions.size), "bc_walks": data.n_walks,
-                                "bc_s": t1 - t0, "bc_agreement": agree, "warm_loss": warm,
-                                "warm_s": time.perf_counter() - t1}
+        self.pretrain_report = {**bc, "bc_s": t1 - t0, "warm_loss": warm, "warm_s": time.perf_counter() - t1}
 
     # -- the protocol ------------------------------------------------------------------------------
     def describe(self) -> dict:
@@ -428,13 +464,13 @@ class _HeadingAgent:
         """Sample a walk with the current policy, finished along the shortest path (module docstring)."""
         self._check_problem(problem)
         t0 = time.perf_counter()
-        ep = heading_rollout(self._table(problem), self._policy, rng)
+        ep = self._rollout(self._table(problem), rng)
         self.timings["rollout_s"] += time.perf_counter() - t0
         self._pending = ep
         k = ep.policy_steps
         theta = self.learner.theta
-        kl0, tv0 = policy_divergence(self.learner, theta, self.theta_init, ep.states[:k], ep.masks[:k])
-        kl1, tv1 = policy_divergence(self.learner, theta, self._theta_prev, ep.states[:k], ep.masks[:k])
+        kl0, tv0 = self._divergence(theta, self.theta_init, ep)
+        kl1, tv1 = self._divergence(theta, self._theta_prev, ep)
         info = {"policy_steps": k, "planner_steps": ep.n_steps - k, "planner_from": k if ep.n_steps > k else -1,
                 "temperature": self.learner.alpha, "kl_init": kl0, "tv_init": tv0, "kl_prev": kl1, "tv_prev": tv1,
                 "theta_dist_init": parameter_distance(theta, self.theta_init),
@@ -456,16 +492,16 @@ class _HeadingAgent:
         self._pending = None
         c = self.config
         k = ep.policy_steps
-        rewards = heading_rewards(ep, view.prediction, view.true_goal, c.lam, c.arrival_reward)
+        rewards = self._rewards(ep, view.prediction, view.true_goal)
         x = torch.from_numpy(ep.states[:k]).to(self.learner.dtype)
-        _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:k]))
-        taken = logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
+        taken = self._logp_taken(ep)
         returns = soft_returns(rewards, taken, k, c.gamma, self.learner.alpha)
         info = {"return": float(returns[0]) if returns.size else 0.0}
         if self.learns:
             if k:
                 with torch.no_grad():  # the critics' fit to what this episode earned, before they see it
-                    q = self.learner.critics(x).amin(dim=0).gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0]
+                    a = torch.from_numpy(ep.actions)
+                    q = torch.minimum(*self._q_pair(x, a.to(self.learner.dtype) if a.is_floating_point() else a))
                 info["critic_ev"] = explained_variance(q.double().numpy(), returns)
                 dones = np.zeros(k)
                 dones[-1] = 1.0

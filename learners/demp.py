@@ -134,7 +134,7 @@ class DeMPAgent(SACAgent):
         if self._theta0 is None:
             return {"theta0": None, "meta_state": meta}
         return {"meta_state": meta, "theta0": {k: v.clone() for k, v in self._theta0.items()},
-                "steps": [{"states": b.states, "masks": b.masks, "qmin": b.qmin, "alpha": b.alpha} for b in self._steps],
+                "steps": [b.to_state() for b in self._steps],
                 "own": [{"states": s, "masks": m} for s, m in self._own],
                 "block_state": None if self._block_state is None else
                 {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in self._block_state.items()},
@@ -150,7 +150,7 @@ class DeMPAgent(SACAgent):
             raise TrainingError("this DeMP agent file was saved mid-block by an older version; finish the block "
                                 "with that version or start the run afresh")
         self._theta0 = {k: v.clone() for k, v in d["theta0"].items()}
-        self._steps = [ActorBatch(b["states"], b["masks"], b["qmin"], float(b["alpha"])) for b in d["steps"]]
+        self._steps = [self.learner.batch_type.from_state(b) for b in d["steps"]]
         self._own = [(o["states"], o["masks"]) for o in d["own"]]
         bs = d["block_state"]
         self._block_state = None if bs is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in bs.items()}

@@ -139,6 +139,15 @@ class ActorBatch:
     def __len__(self) -> int:
         return int(self.states.shape[0])
 
+    def to_state(self) -> dict:
+        """The batch as tensors and numbers, for ``torch.save(weights_only=True)`` (DeMP's mid-block files)."""
+        return {"states": self.states, "masks": self.masks, "qmin": self.qmin, "alpha": self.alpha}
+
+    @classmethod
+    def from_state(cls, d: dict) -> "ActorBatch":
+        """The batch :meth:`to_state` wrote."""
+        return cls(d["states"], d["masks"], d["qmin"], float(d["alpha"]))
+
     @staticmethod
     def cat(batches: list["ActorBatch"], qmin: torch.Tensor, alpha: float) -> "ActorBatch":
         return ActorBatch(torch.cat([b.states for b in batches]), torch.cat([b.masks for b in batches]), qmin, alpha)
@@ -178,14 +187,20 @@ class SACLearner:
     critic_lr, temperature_lr, init_temperature, target_entropy, gamma, polyak, mc_mix : float
         See :class:`learners.config.LearnerConfig`.
     dtype : torch.dtype
+    n_actions : int
+        Moves of the categorical policy (8 on the grid; 16 headings in the continuous domain).
     """
+
+    #: The type of :meth:`actor_batch`'s batches (``from_state`` reads a saved one back).
+    batch_type = ActorBatch
 
     def __init__(self, n_features: int, hidden: int, seed: int, critic_lr: float = 3e-4, temperature_lr: float = 3e-4,
                  init_temperature: float = 0.02, target_entropy: float = 0.3, gamma: float = 0.99, polyak: float = 0.005,
-                 dtype: torch.dtype = torch.float32, mc_mix: float = 0.0) -> None:
+                 dtype: torch.dtype = torch.float32, mc_mix: float = 0.0, n_actions: int = N_ACTIONS) -> None:
         s = np.random.SeedSequence(int(seed)).generate_state(2)
-        self.actor = make_mlp(n_features, N_ACTIONS, hidden, int(s[0]), dtype)
-        self.critics = make_twin(n_features, N_ACTIONS, hidden, int(s[1]), dtype)  # Q₁, Q₂
+        self.n_actions = int(n_actions)
+        self.actor = make_mlp(n_features, self.n_actions, hidden, int(s[0]), dtype)
+        self.critics = make_twin(n_features, self.n_actions, hidden, int(s[1]), dtype)  # Q₁, Q₂
         self.critics_target = copy.deepcopy(self.critics).requires_grad_(False)  # Q̄₁, Q̄₂
         self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=critic_lr, fused=True)
         self.log_alpha = torch.tensor(math.log(init_temperature), dtype=dtype, requires_grad=True)
