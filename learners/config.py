@@ -333,7 +333,7 @@ def settings_from_strings(pairs: dict[str, str], refused: tuple[str, ...] = (), 
         base = profile_config(name).replace(**{k: v for k, v in (base or LearnerConfig()).changed_fields().items()})
         out["profile"] = name
     base = base or LearnerConfig()
-    defaults = base.to_dict()
+    defaults = {f.name: getattr(base, f.name) for f in fields(base)}
     for key, text in pairs.items():
         name = SETTING_ALIASES.get(key, key)
         if name not in defaults:

@@ -598,28 +598,43 @@ def _config(profile: str, overrides: dict) -> LearnerConfig:
     return learner_config(profile, **overrides)
 
 
+def _continuous(kind: str, problem, config: LearnerConfig, seed: int):
+    """The continuous agent of ``kind`` ("naive", "demp", "frozen") with ``config.policy``'s policy."""
+    if config.policy == "gaussian":
+        from . import gaussian
+
+        klass = {"naive": gaussian.GaussianNaiveAgent, "demp": gaussian.GaussianDeMPAgent,
+                 "frozen": gaussian.GaussianFrozenAgent}[kind]
+    else:
+        klass = {"naive": HeadingNaiveAgent, "demp": HeadingDeMPAgent, "frozen": HeadingFrozenAgent}[kind]
+    return klass(problem, config, seed)
+
+
 def make_frozen(problem, seed: int = 0, profile: str = "paper", **overrides):
-    """The frozen control: :class:`HeadingFrozenAgent` on a continuous problem, the grid's otherwise."""
+    """The frozen control: :class:`HeadingFrozenAgent` (``policy="gaussian"``:
+    :class:`learners.gaussian.GaussianFrozenAgent`) on a continuous problem, the grid's otherwise."""
     if is_continuous(problem):
-        return HeadingFrozenAgent(problem, _config(profile, overrides), seed)
+        return _continuous("frozen", problem, _config(profile, overrides), seed)
     from .factories import make_frozen as grid
 
     return grid(problem, seed, profile, **overrides)
 
 
 def make_naive(problem, seed: int = 0, profile: str = "paper", **overrides):
-    """The naive adapter: :class:`HeadingNaiveAgent` on a continuous problem, the grid's otherwise."""
+    """The naive adapter: :class:`HeadingNaiveAgent` (``policy="gaussian"``:
+    :class:`learners.gaussian.GaussianNaiveAgent`) on a continuous problem, the grid's otherwise."""
     if is_continuous(problem):
-        return HeadingNaiveAgent(problem, _config(profile, overrides), seed)
+        return _continuous("naive", problem, _config(profile, overrides), seed)
     from .factories import make_naive as grid
 
     return grid(problem, seed, profile, **overrides)
 
 
 def make_demp(problem, seed: int = 0, profile: str = "paper", **overrides):
-    """DeMP: :class:`HeadingDeMPAgent` on a continuous problem, the grid's otherwise."""
+    """DeMP: :class:`HeadingDeMPAgent` (``policy="gaussian"``: :class:`learners.gaussian.GaussianDeMPAgent`)
+    on a continuous problem, the grid's otherwise."""
     if is_continuous(problem):
-        return HeadingDeMPAgent(problem, _config(profile, overrides), seed)
+        return _continuous("demp", problem, _config(profile, overrides), seed)
     from .factories import make_demp as grid
 
     return grid(problem, seed, profile, **overrides)
@@ -628,7 +643,7 @@ def make_demp(problem, seed: int = 0, profile: str = "paper", **overrides):
 def make_demp_fo(problem, seed: int = 0, profile: str = "paper", **overrides):
     """First-order DeMP on either domain."""
     if is_continuous(problem):
-        return HeadingDeMPAgent(problem, _config(profile, {"first_order": True, **overrides}), seed)
+        return _continuous("demp", problem, _config(profile, {"first_order": True, **overrides}), seed)
     from .factories import make_demp_fo as grid
 
     return grid(problem, seed, profile, **overrides)

@@ -199,8 +199,7 @@ class SACLearner:
                  dtype: torch.dtype = torch.float32, mc_mix: float = 0.0, n_actions: int = N_ACTIONS) -> None:
         s = np.random.SeedSequence(int(seed)).generate_state(2)
         self.n_actions = int(n_actions)
-        self.actor = make_mlp(n_features, self.n_actions, hidden, int(s[0]), dtype)
-        self.critics = make_twin(n_features, self.n_actions, hidden, int(s[1]), dtype)  # Q₁, Q₂
+        self.actor, self.critics = self._networks(int(n_features), int(hidden), int(s[0]), int(s[1]), dtype)  # π, (Q₁, Q₂)
         self.critics_target = copy.deepcopy(self.critics).requires_grad_(False)  # Q̄₁, Q̄₂
         self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=critic_lr, fused=True)
         self.log_alpha = torch.tensor(math.log(init_temperature), dtype=dtype, requires_grad=True)
@@ -213,6 +212,12 @@ class SACLearner:
         self.theta: dict[str, torch.Tensor] = {k: v.detach().clone() for k, v in self.actor.named_parameters()}
         self.loss = ActorLoss(self.actor)
         self.n_critic_steps = 0
+
+    def _networks(self, n_features: int, hidden: int, actor_seed: int, critic_seed: int, dtype: torch.dtype):
+        """The actor (``n_actions`` logits) and the twin critics (one value per move); ``learners.gaussian``
+        builds its own (a Gaussian head, critics of (s, a))."""
+        return (make_mlp(n_features, self.n_actions, hidden, actor_seed, dtype),
+                make_twin(n_features, self.n_actions, hidden, critic_seed, dtype))
 
     @property
     def alpha(self) -> float:
