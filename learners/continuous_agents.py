@@ -33,7 +33,11 @@ heading by angle.  Critic warm start as on the grid: Monte-Carlo soft returns of
 rollouts, the terminal reward from AM's cost-based observer on a 40–60 % prefix.
 
 What does not carry over: the grid agents' exact ``fidelity`` figures (teacher-forced agreement is
-reported instead), and a continuous (tanh-Gaussian) policy over the step vector is not built here.
+reported instead).
+
+The second policy, a tanh-squashed Gaussian over the step vector with SAC for continuous actions, is
+:mod:`learners.gaussian` (``LearnerConfig.policy = "gaussian"``; the factories below choose it): its agents
+are these, with the policy-specific parts in the hooks of ``_HeadingAgent``.
 """
 
 from __future__ import annotations

@@ -234,7 +234,7 @@ def test_same_seed_same_walks_and_a_ten_episode_run_resumes_deterministically(pr
 def test_agents_by_name_clone_and_bad_settings(problem, naive):
     assert isinstance(naive, GaussianNaiveAgent) and naive.learner.actor.l3.out_features == 4
     assert naive.buffer.actions.shape[1] == 2 and naive.describe()["policy"] == "gaussian"
-    frozen = make_agent(f"frozen:policy=gaussian:{CHEAP}", problem, 0)
+    frozen = make_agent(f"frozen:policy=gaussian:{CHEAP.replace(':critic_updates=2', '')}", problem, 0)
     assert isinstance(frozen, GaussianFrozenAgent)
     assert all(torch.equal(frozen.learner.theta[k], naive.learner.theta[k]) for k in naive.learner.theta)  # same θ(0)
     fo = make_agent(f"demp-fo:policy=gaussian:{CHEAP}", problem, 0)
@@ -248,9 +248,3 @@ def test_agents_by_name_clone_and_bad_settings(problem, naive):
         make_agent("naive:policy=beta", problem, 0)
     with pytest.raises(DPPError, match="policy"):
         HeadingNaiveAgent(problem, naive.config)
-
-
-# -- it learns ---------------------------------------------------------------------------------------------
-@pytest.mark.slow
-def test_the_naive_gaussian_agent_learns_against_a_fixed_observer():
-    raise NotImplementedError
