@@ -1,0 +1,288 @@
+"""The paper's claims about DeMP, tested with agents that learn: paired by run against frozen and naive.
+
+Reads the runs of one or more experiment folders (or their ``runs.csv``) of the same suite, observer and
+episode count, pairs them by run (same problem, seed and pretrained observer: the observer hash must
+agree, or the pair is refused), and writes per claim of the paper's experiments the paired differences
+with 95 % Student-t intervals (:func:`dpp.game.stats.paired_t_interval`) over the runs that every method
+of the comparison finished::
+
+    python examples/learning_claims.py \\
+        --runs results/paper/experiments/drl-49/runs.csv \\
+        --experiment out/eval400/lstm \\
+        --out results/learning/claims
+
+``--runs`` takes ``runs.csv`` files (the committed summaries of earlier grids: their run records may be
+gone); ``--experiment`` takes experiment folders (finished runs from ``index.json``, and the path
+diversity from their run records when they are there).  Writes ``OUT/claims.md`` and ``OUT/claims.json``.
+
+The claims (the paper's Section "Experiments"; :data:`CLAIMS`):
+
+* **lowest**: DeMP has the lowest P(G*|ζ) throughout (episodes 1-50, 151-200, 351-400 and all);
+* **degrade**: the static baselines' P(G*|ζ) rises over the episodes (351-400 minus 1-50, within a run);
+* **costlier**: DeMP is slightly costlier than the other methods (cost ratio);
+* **ldp**: DeMP takes the fewest steps after its last deceptive point;
+* **disperse**: naive's paths cluster while DeMP's disperse (path spread over the last 50 episodes,
+  :func:`dpp.metrics.path_spread`), only where run records are there;
+* **meta**: what DeMP's meta-gradient adds over the same agent with β = 0 (not a claim of the paper: the
+  control that separates the meta-gradient from re-adapting every M episodes from a fixed θ(0)).
+
+A claim is called **held** when every one of its paired intervals excludes 0 in the claimed direction,
+**contradicted** when one excludes 0 in the other direction, **not shown** otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dpp.game.stats import paired_t_interval  # noqa: E402
+
+WINDOWS = ("1-50", "151-200", "351-400", "all")
+#: Display names of the methods as the runner spells them.
+LABELS = {
+    "honest": "honest", "am": "AM", "deam": "DEAM",
+    "naive": "naive (paper)", "demp": "DeMP (paper)", "frozen": "frozen",
+    "naive:profile=adaptive": "naive (adaptive)",
+    "demp:profile=adaptive:meta_query=next": "DeMP (adaptive)",
+    "demp:profile=adaptive:meta_query=next:beta=0": "DeMP β=0 (adaptive)",
+    "demp:profile=adaptive": "DeMP (adaptive, query = block)",
+}
+CLAIMS = ("lowest", "degrade", "costlier", "ldp", "disperse", "meta")
+
+
+def label(method: str) -> str:
+    return LABELS.get(method, method)
+
+
+def _float(x) -> float | None:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if v == v else None
+
+
+def runs_from_csv(path: Path) -> dict:
+    """``{(method, problem, seed): run}`` from an experiment's ``runs.csv``."""
+    out = {}
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            out[(row["method"], row["problem"], int(row["seed"]))] = {
+                "p_true": {w: _float(row.get(f"p_true_{w}")) for w in WINDOWS},
+                "cost_ratio": _float(row.get("cost_ratio")), "steps_after_ldp": _float(row.get("steps_after_ldp")),
+                "episodes": int(float(row["episodes"])), "observer_hash": row.get("observer_hash") or None,
+                "source": str(path), "cpu_s": None, "file": None}
+    return out
+
+
+def runs_from_experiment(folder: Path) -> dict:
+    """``{(method, problem, seed): run}`` of the finished runs of an experiment folder (its ``index.json``)."""
+    index = json.loads((folder / "index.json").read_text())["runs"]
+    out = {}
+    for run_id, e in index.items():
+        if e.get("status") != "finished" or not e.get("metrics"):
+            continue
+        problem, method, seed = run_id.split("|")
+        m = e["metrics"]
+        out[(method, problem, int(seed))] = {
+            "p_true": {w: m["p_true"].get(w) for w in WINDOWS}, "cost_ratio": m.get("cost_ratio"),
+            "steps_after_ldp": m.get("steps_after_ldp"), "episodes": m.get("episodes"),
+            "observer_hash": e.get("observer_hash"), "source": str(folder), "cpu_s": e.get("cpu_s"),
+            "file": str(folder / e["file"]) if e.get("file") else None}
+    return out
+
+
+def add_spread(runs: dict, window: int = 50) -> None:
+    """Fill ``spread_first`` / ``spread_last`` (path spread over the first / last ``window`` episodes) of
+    the runs whose record file is there."""
+    from dpp.builtin_problems import builtin_problem
+    from dpp.game.protocol import read_records
+    from dpp.metrics import path_spread
+
+    shapes: dict[str, tuple[int, int]] = {}
+    for (_, problem, _), r in runs.items():
+        if not r.get("file") or not Path(r["file"]).is_file():
+            continue
+        if problem not in shapes:
+            g = builtin_problem(problem).grid
+            shapes[problem] = (g.width, g.height)
+        _, recs = read_records(r["file"])
+        trajs = [rec.trajectory for rec in recs]
+        if len(trajs) >= 2 * window:
+            r["spread_first"] = path_spread(trajs[:window], shape=shapes[problem])
+            r["spread_last"] = path_spread(trajs[-window:], shape=shapes[problem])
+
+
+def paired(runs: dict, a: str, b: str, value) -> dict:
+    """``value(run_a) − value(run_b)`` paired over the (problem, seed) both finished, with its t interval."""
+    keys = sorted({(p, s) for (m, p, s) in runs if m == a} & {(p, s) for (m, p, s) in runs if m == b})
+    xs, ys, used = [], [], []
+    for p, s in keys:
+        ra, rb = runs[(a, p, s)], runs[(b, p, s)]
+        if ra["observer_hash"] and rb["observer_hash"] and ra["observer_hash"] != rb["observer_hash"]:
+            raise SystemExit(f"{a} and {b} on {p} seed {s} faced different pretrained observers "
+                             f"({ra['observer_hash']} vs {rb['observer_hash']}): not a paired comparison")
+        va, vb = value(ra), value(rb)
+        if va is None or vb is None:
+            continue
+        xs.append(va)
+        ys.append(vb)
+        used.append((p, s))
+    res = paired_t_interval(xs, ys) if xs else {"mean": None, "ci_lo": None, "ci_hi": None, "n": 0, "excludes_zero": False}
+    return {**res, "a": a, "b": b, "runs": len(used), "problems": sorted({p for p, _ in used})}
+
+
+def verdict(results: list[dict], sign: int) -> str:
+    """``held`` if every interval excludes 0 on the ``sign`` side, ``contradicted`` if one excludes it on
+    the other, else ``not shown``."""
+    if not results or any(r["mean"] is None for r in results):
+        return "no data"
+    if all(r["excludes_zero"] and r["mean"] * sign > 0 for r in results):
+        return "held"
+    if any(r["excludes_zero"] and r["mean"] * sign < 0 for r in results):
+        return "contradicted"
+    return "not shown"
+
+
+def claims(runs: dict, demp_methods: list[str], window: int = 50) -> dict:
+    methods = sorted({m for m, _, _ in runs}, key=lambda m: list(LABELS).index(m) if m in LABELS else 99)
+    static = [m for m in ("honest", "am", "deam", "frozen") if m in methods]
+    out: dict = {"methods": methods, "means": {}, "claims": {}}
+    for m in methods:
+        rs = [r for (mm, _, _), r in runs.items() if mm == m]
+        out["means"][m] = {"runs": len(rs), **{f"p_true_{w}": _mean([r["p_true"][w] for r in rs]) for w in WINDOWS},
+                           "cost_ratio": _mean([r["cost_ratio"] for r in rs]),
+                           "steps_after_ldp": _mean([r["steps_after_ldp"] for r in rs]),
+                           "spread_last": _mean([r.get("spread_last") for r in rs]),
+                           "cpu_s": _mean([r.get("cpu_s") for r in rs])}
+    for d in demp_methods:
+        others = [m for m in methods if m != d and not m.startswith("demp")]
+        lowest = [dict(paired(runs, d, o, lambda r, w=w: r["p_true"][w]), window=w) for o in others for w in WINDOWS]
+        cost = [paired(runs, d, o, lambda r: r["cost_ratio"]) for o in others]
+        ldp = [paired(runs, d, o, lambda r: r["steps_after_ldp"]) for o in others]
+        out["claims"][d] = {
+            "lowest": {"results": lowest, "verdict": verdict(lowest, -1)},
+            "costlier": {"results": cost, "verdict": verdict(cost, +1)},
+            "ldp": {"results": ldp, "verdict": verdict(ldp, -1)},
+        }
+        naive = [m for m in others if m.startswith("naive")]
+        spread = [paired(runs, d, n, lambda r: r.get("spread_last")) for n in naive]
+        spread = [s for s in spread if s["runs"]]
+        out["claims"][d]["disperse"] = {"results": spread, "verdict": verdict(spread, +1) if spread else "no data"}
+        beta0 = f"{d}:beta=0"
+        if beta0 in methods:
+            meta = [dict(paired(runs, d, beta0, lambda r, w=w: r["p_true"][w]), window=w) for w in WINDOWS]
+            out["claims"][d]["meta"] = {"results": meta, "verdict": verdict(meta, -1)}
+    degrade = []
+    for m in static:
+        rs = [(k, r) for k, r in runs.items() if k[0] == m]
+        last = [r["p_true"]["351-400"] for _, r in rs]
+        first = [r["p_true"]["1-50"] for _, r in rs]
+        pairs = [(a, b) for a, b in zip(last, first) if a is not None and b is not None]
+        res = paired_t_interval([a for a, _ in pairs], [b for _, b in pairs]) if pairs else {"mean": None}
+        degrade.append({**res, "a": m, "b": m, "runs": len(pairs), "window": "351-400 minus 1-50"})
+    out["claims"]["static"] = {"degrade": {"results": degrade, "verdict": verdict(degrade, +1)}}
+    return out
+
+
+def _mean(xs):
+    xs = [x for x in xs if x is not None]
+    return sum(xs) / len(xs) if xs else None
+
+
+def _cell(r: dict) -> str:
+    if r.get("mean") is None:
+        return "–"
+    return f"{r['mean']:+.3f} [{r['ci_lo']:+.3f}, {r['ci_hi']:+.3f}]"
+
+
+def markdown(res: dict, sources: list[str]) -> str:
+    lines = ["# The paper's claims with learning agents: paired by run", "",
+             "Made by `python examples/learning_claims.py` from " + ", ".join(f"`{s}`" for s in sources) + ". "
+             "Differences are paired by run (same problem, seed and pretrained observer), mean with its 95 % "
+             "Student-t interval over the runs both methods finished. Verdict: **held** when every interval "
+             "of the claim excludes 0 in the claimed direction, **contradicted** when one excludes 0 the other "
+             "way, **not shown** otherwise.", "", "## Means over the runs", "",
+             "| method | runs | P(G*) 1-50 | 151-200 | 351-400 | all | cost ratio | steps after LDP | spread, last 50 | CPU s / run |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    f = lambda x, d=3: "–" if x is None else f"{x:.{d}f}"  # noqa: E731
+    for m, s in res["means"].items():
+        lines.append(f"| {label(m)} | {s['runs']} | " + " | ".join(f(s[f'p_true_{w}']) for w in WINDOWS)
+                     + f" | {f(s['cost_ratio'])} | {f(s['steps_after_ldp'], 1)} | {f(s['spread_last'])} | {f(s['cpu_s'], 0)} |")
+    for d, cl in res["claims"].items():
+        if d == "static":
+            continue
+        lines += ["", f"## {label(d)} against every other method", "",
+                  "| other method | runs | P(G*) 1-50 | 151-200 | 351-400 | all | cost ratio | steps after LDP |",
+                  "|---|---|---|---|---|---|---|---|"]
+        by_other: dict[str, dict] = {}
+        for r in cl["lowest"]["results"]:
+            by_other.setdefault(r["b"], {})[r["window"]] = r
+        cost = {r["b"]: r for r in cl["costlier"]["results"]}
+        ldp = {r["b"]: r for r in cl["ldp"]["results"]}
+        for o, ws in by_other.items():
+            n = max(r["runs"] for r in ws.values())
+            lines.append(f"| {label(o)} | {n} | " + " | ".join(_cell(ws[w]) for w in WINDOWS)
+                         + f" | {_cell(cost[o])} | {_cell(ldp[o])} |")
+        lines += ["", f"Verdicts: lowest P(G*) throughout **{cl['lowest']['verdict']}**; costlier "
+                      f"**{cl['costlier']['verdict']}**; fewest steps after LDP **{cl['ldp']['verdict']}**; "
+                      f"disperses more than naive **{cl['disperse']['verdict']}**"
+                  + "".join(f" ({label(r['b'])}: spread {_cell(r)}, {r['runs']} runs)" for r in cl["disperse"]["results"])
+                  + (f"; beyond its β = 0 control **{cl['meta']['verdict']}** ("
+                     + ", ".join(f"{r['window']}: {_cell(r)}" for r in cl["meta"]["results"]) + f", {cl['meta']['results'][0]['runs']} runs)"
+                     if "meta" in cl else "") + "."]
+    deg = res["claims"]["static"]["degrade"]
+    lines += ["", "## The static agents degrade (P(G*) over episodes 351-400 minus 1-50, within a run)", "",
+              "| method | runs | difference |", "|---|---|---|"]
+    lines += [f"| {label(r['a'])} | {r['runs']} | {_cell(r)} |" for r in deg["results"]]
+    lines += ["", f"Verdict: **{deg['verdict']}**.", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--runs", action="append", default=[], metavar="CSV", help="a runs.csv (repeatable)")
+    ap.add_argument("--experiment", action="append", default=[], metavar="DIR", help="an experiment folder (repeatable)")
+    ap.add_argument("--demp", default="demp:profile=adaptive:meta_query=next,demp",
+                    help="the DeMP methods whose claims are tested (comma-separated, as the runner spells them)")
+    ap.add_argument("--complete-only", action="store_true",
+                    help="keep only the (problem, seed) that every method finished (a grid cut short)")
+    ap.add_argument("--out", required=True, metavar="DIR")
+    args = ap.parse_args(argv)
+    runs: dict = {}
+    for p in args.runs:
+        runs.update(runs_from_csv(Path(p)))
+    for p in args.experiment:
+        runs.update(runs_from_experiment(Path(p)))
+    if not runs:
+        ap.error("no runs: give --runs CSV or --experiment DIR")
+    episodes = {r["episodes"] for r in runs.values()}
+    if len(episodes) > 1:
+        ap.error(f"the runs have different episode counts {sorted(episodes)}: the windows would not match")
+    if args.complete_only:
+        methods = {m for m, _, _ in runs}
+        done = [{(p, s) for (mm, p, s) in runs if mm == m} for m in methods]
+        keep = set.intersection(*done)
+        runs = {k: v for k, v in runs.items() if (k[1], k[2]) in keep}
+    add_spread(runs)
+    demp = [d for d in args.demp.split(",") if any(m == d for m, _, _ in runs)]
+    res = claims(runs, demp)
+    res["sources"] = args.runs + args.experiment
+    res["pairs"] = sorted({(p, s) for _, p, s in runs})
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "claims.json").write_text(json.dumps(res, indent=1, default=str))
+    (out / "claims.md").write_text(markdown(res, res["sources"]))
+    print(markdown(res, res["sources"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

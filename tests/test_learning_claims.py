@@ -1,0 +1,69 @@
+"""examples/learning_claims.py: pairing by run, the verdict rule, refused pairs."""
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("learning_claims", ROOT / "examples" / "learning_claims.py")
+lc = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(lc)
+
+FIELDS = ["problem", "method", "seed", "episodes", *[f"p_true_{w}" for w in lc.WINDOWS], "cost_ratio",
+          "steps_after_ldp", "observer_hash"]
+
+
+def _write(path: Path, rows: list[dict]) -> Path:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def _row(method, seed, p, cost=1.0, ldp=10.0, h=None, problem="drl-13"):
+    return {"problem": problem, "method": method, "seed": seed, "episodes": 400,
+            **{f"p_true_{w}": p + (0.1 if w == "351-400" else 0.0) for w in lc.WINDOWS},
+            "cost_ratio": cost, "steps_after_ldp": ldp, "observer_hash": h or f"h{seed}"}
+
+
+def test_a_difference_in_the_claimed_direction_is_held_and_the_other_way_contradicted(tmp_path):
+    rows = []
+    for s in range(5):
+        noise = 0.01 * (s - 2)
+        rows += [_row("demp", s, 0.3 + noise, cost=1.5, ldp=5.0 + s), _row("honest", s, 0.6 + noise / 2, cost=1.0, ldp=8.0 + s)]
+    f = _write(tmp_path / "runs.csv", rows)
+    assert lc.main(["--runs", str(f), "--demp", "demp", "--out", str(tmp_path / "o")]) == 0
+    res = json.loads((tmp_path / "o" / "claims.json").read_text())
+    demp = res["claims"]["demp"]
+    assert demp["lowest"]["verdict"] == "held"  # 0.3 below honest in every window, every seed
+    assert demp["costlier"]["verdict"] == "held" and demp["ldp"]["verdict"] == "held"
+    low = demp["lowest"]["results"][0]
+    assert low["runs"] == 5 and low["mean"] == pytest.approx(-0.3, abs=1e-9) and low["ci_hi"] < 0
+    # honest's 351-400 window is 0.1 above its 1-50 in every run: it degrades
+    assert res["claims"]["static"]["degrade"]["verdict"] == "held"
+    rows = [dict(r, cost_ratio=0.5) if r["method"] == "demp" else r for r in rows]
+    f = _write(tmp_path / "runs2.csv", rows)
+    lc.main(["--runs", str(f), "--demp", "demp", "--out", str(tmp_path / "o2")])
+    res = json.loads((tmp_path / "o2" / "claims.json").read_text())
+    assert res["claims"]["demp"]["costlier"]["verdict"] == "contradicted"
+
+
+def test_noise_alone_is_not_shown_and_unpaired_runs_are_left_out(tmp_path):
+    rows = [_row("demp", s, 0.5 + (0.05 if s % 2 else -0.05)) for s in range(4)]
+    rows += [_row("honest", s, 0.5) for s in range(4)] + [_row("honest", 9, 0.1)]  # seed 9: honest only
+    f = _write(tmp_path / "runs.csv", rows)
+    lc.main(["--runs", str(f), "--demp", "demp", "--out", str(tmp_path / "o")])
+    res = json.loads((tmp_path / "o" / "claims.json").read_text())
+    low = res["claims"]["demp"]["lowest"]
+    assert low["verdict"] == "not shown" and low["results"][0]["runs"] == 4
+
+
+def test_runs_behind_different_observers_are_refused(tmp_path):
+    rows = [_row("demp", 0, 0.3, h="aaa"), _row("honest", 0, 0.6, h="bbb")]
+    f = _write(tmp_path / "runs.csv", rows)
+    with pytest.raises(SystemExit, match="different pretrained observers"):
+        lc.main(["--runs", str(f), "--demp", "demp", "--out", str(tmp_path / "o")])
