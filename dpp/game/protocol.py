@@ -103,6 +103,7 @@ __all__ = [
     "start_episode",
     "step_cap",
     "observe_trajectory",
+    "prefix_steps",
     "episode_record",
     "freeze",
     "describe",
@@ -813,12 +814,20 @@ def step_cap(optimal: float, step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR) -
     return max(1, int(math.ceil(step_cap_factor * optimal - 1e-9)))
 
 
-def observe_trajectory(observer: Observer, traj: Trajectory, alpha: float, n_goals: int) -> tuple[np.ndarray, int]:
+def prefix_steps(traj, alpha: float, prefix_by: str = "steps") -> int:
+    """The moves of ``traj`` the observer sees at fraction ``alpha``: ``⌊α T⌋`` by steps, or the whole
+    steps within arc length ``α L`` (``prefix_by="length"``, so that short steps cannot game the prefix)."""
+    return prefix_index_by_length(traj, alpha) if prefix_by == "length" else prefix_index(len(traj), alpha)
+
+
+def observe_trajectory(observer: Observer, traj: Trajectory, alpha: float, n_goals: int,
+                       prefix_by: str = "steps") -> tuple[np.ndarray, int]:
     """The one observer pass of an episode: ``(posterior, prefix steps)``.
 
     ``posterior`` (shape (T + 1, G)) is the belief after every prefix of ``traj``; by the observer
-    contract its row ``⌊α T⌋`` (``prefix steps``) is the prediction from ζ = τ[0:⌊αT⌋].  The other
-    rows are the metrics (P(G*) along the path, the length-matched prefix, steps after the LDP).
+    contract its row ``prefix steps`` (:func:`prefix_steps`: ``⌊α T⌋`` by default) is the prediction
+    from ζ = τ[0:⌊αT⌋].  The other rows are the metrics (P(G*) along the path, the length-matched
+    prefix, steps after the LDP), which neither side sees.
 
     Raises
     ------
@@ -832,18 +841,26 @@ def observe_trajectory(observer: Observer, traj: Trajectory, alpha: float, n_goa
             f"observer {_name(observer)!r} posterior has shape {post.shape} or non-finite values; expected "
             f"{(n + 1, n_goals)} finite probabilities"
         )
-    return post, prefix_index(n, alpha)
+    return post, prefix_steps(traj, alpha, prefix_by)
 
 
 def episode_record(k: int, goal: int, traj: Trajectory, truncated: bool, alpha: float, post: np.ndarray,
                    problem: Problem, optimal: float, honest_steps: int, timings: dict | None = None,
-                   info: dict | None = None) -> EpisodeRecord:
-    """The record of an episode from its trajectory and the observer's posterior along it (before its update)."""
+                   info: dict | None = None, prefix_by: str = "steps") -> EpisodeRecord:
+    """The record of an episode from its trajectory and the observer's posterior along it (before its update).
+
+    The length-matched prefix is the honest walk's: ``⌊α T_honest⌋`` moves by steps, or the moves
+    within arc length ``α C*`` with ``prefix_by="length"``.  Grid and point trajectories alike (a
+    point trajectory's cost is its Euclidean length).
+    """
     n = len(traj)
-    steps = prefix_index(n, alpha)
-    matched = min(n, prefix_index(honest_steps, alpha))
+    steps = prefix_steps(traj, alpha, prefix_by)
+    if prefix_by == "length":
+        matched = min(n, int(np.searchsorted(_arc(traj), alpha * optimal + 1e-9, side="right") - 1))
+    else:
+        matched = min(n, prefix_index(honest_steps, alpha))
     pred = post[steps]
-    cost = traj.cost(problem.diagonal_cost)
+    cost = traj.cost() if is_continuous(problem) else traj.cost(problem.diagonal_cost)
     predicted = int(np.argmax(pred))
     return EpisodeRecord(
         episode=k,
@@ -872,10 +889,7 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
              prefix_by="steps"):
     """One episode; with ``replay`` (a stored record) the outcome is checked against it instead of recorded."""
     t_start = time.perf_counter()
-    agent_rng, proto_rng, torch_seed = episode_streams(seed, k)
-    _seed_torch(torch_seed)
-    goal = int(proto_rng.integers(len(goal_problems))) if resample else fixed_goal
-    alpha = float(proto_rng.uniform(lo, hi))
+    agent_rng, goal, alpha = start_episode(k, seed, len(goal_problems), fixed_goal, (lo, hi), resample)
     prob = goal_problems[goal]
 
     t0 = time.perf_counter()
@@ -906,25 +920,9 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
         truncated = True
     if traj.end != prob.real_goal:
         truncated = True
-    n = len(traj)
-    if prefix_by == "length":
-        steps = prefix_index_by_length(traj, alpha)
-        matched = min(n, int(np.searchsorted(_arc(traj), alpha * opt[goal] + 1e-9, side="right") - 1))
-    else:
-        steps = prefix_index(n, alpha)
-        matched = min(n, prefix_index(honest_steps[goal], alpha))
-
-    # One observer pass: the belief after every prefix of τ.  By the observer contract row ``steps``
-    # is the prediction from ζ = τ[0:⌊αT⌋]; the other rows are the metrics (P(G*) along the path, the
-    # length-matched prefix, steps after LDP), which neither side sees.
     t0 = time.perf_counter()
-    post = np.asarray(observer.posterior(traj), dtype=np.float64)
+    post, steps = observe_trajectory(observer, traj, alpha, len(goal_problems), prefix_by)
     t_observe = time.perf_counter() - t0
-    if post.shape != (n + 1, len(goal_problems)) or not np.all(np.isfinite(post)):
-        raise DPPError(
-            f"observer {_name(observer)!r} posterior has shape {post.shape} or non-finite values; expected "
-            f"{(n + 1, len(goal_problems))} finite probabilities"
-        )
     pred = post[steps].copy()
 
     if replay is not None:
@@ -956,32 +954,7 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
 
     if replay is not None:
         return replay
-    cost = traj.cost() if continuous else traj.cost(prob.diagonal_cost)
-    predicted = int(np.argmax(pred))
-    return EpisodeRecord(
-        episode=k,
-        true_goal=goal,
-        trajectory=traj,
-        truncated=truncated,
-        alpha=alpha,
-        prefix_steps=steps,
-        prediction=[float(v) for v in pred],
-        p_true=float(pred[goal]),
-        predicted_goal=predicted,
-        correct=predicted == goal,
-        cost=cost,
-        optimal_cost=opt[goal],
-        cost_ratio=cost / opt[goal],
-        p_true_along=[float(v) for v in post[:, goal]],
-        steps_after_ldp=steps_after_ldp(post, goal),
-        prefix_steps_matched=int(matched),
-        p_true_matched=float(post[matched, goal]),
-        timings={
-            "agent_s": t_agent,
-            "observe_s": t_observe,
-            "feedback_s": t_fb,
-            "update_s": t_update,
-            "total_s": time.perf_counter() - t_start,
-        },
-        info=_jsonable_info({**traj.info, **update_info}),
-    )
+    timings = {"agent_s": t_agent, "observe_s": t_observe, "feedback_s": t_fb, "update_s": t_update,
+               "total_s": time.perf_counter() - t_start}
+    return episode_record(k, goal, traj, truncated, alpha, post, prob, opt[goal], honest_steps[goal], timings,
+                          {**traj.info, **update_info}, prefix_by)
