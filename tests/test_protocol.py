@@ -149,6 +149,30 @@ def test_length_matched_prefix_counts_honest_moves(small):
         assert r.prefix_steps_matched == math.floor(r.alpha * len(honest)) < r.prefix_steps or len(detour) < 3
 
 
+def test_prefixes_by_arc_length_count_the_moves_within_alpha_times_the_length(small):
+    """``prefix_by="length"``: ζ holds the whole moves within arc length α·L (diagonals count √2), the
+    matched prefix those within α·C*; computed by hand from the path's own step lengths."""
+    from planners.am import am_path
+
+    detour = am_path(small)
+    lengths = np.hypot(*np.diff(detour.cells.astype(float), axis=0).T)
+    lengths[lengths > 1.0] = small.diagonal_cost
+    assert len(set(np.round(lengths, 6))) == 2  # straight and diagonal moves: steps and length differ
+    arc = np.concatenate([[0.0], np.cumsum(lengths)])
+    opt = optimal_cost(small)
+    recs = run_rdpp(small, PlannerAgent(FixedPlanner({0: detour})), Uniform(3), 30, seed=4, prefix_by="length")
+    differ = 0
+    for r in recs:
+        want = int(np.searchsorted(arc, r.alpha * arc[-1] + 1e-9, side="right") - 1)
+        assert r.prefix_steps == want
+        assert r.prefix_steps_matched == int(np.searchsorted(arc, r.alpha * opt + 1e-9, side="right") - 1)
+        differ += want != math.floor(r.alpha * len(detour))
+    assert differ > 0  # the option changes some prefixes on this path
+    steps = run_rdpp(small, PlannerAgent(FixedPlanner({0: detour})), Uniform(3), 30, seed=4)
+    assert [r.alpha for r in steps] == [r.alpha for r in recs]  # the same draws, only the prefix differs
+    assert all(r.prefix_steps == math.floor(r.alpha * len(detour)) for r in steps)
+
+
 def test_prefix_fractions_are_uniform_on_the_range(small):
     from planners.honest import honest_path
 
