@@ -74,8 +74,55 @@ def _as_cell(value, what: str) -> Cell:
         raise InvalidProblemError(f"{what} must be an (x, y) pair of integers, got {value!r}") from None
 
 
+class GoalSet:
+    """What a problem of either domain knows of its candidate goals (a mixin of :class:`Problem` and
+    :class:`dpp.continuous.ContinuousProblem`: ``goals`` and ``true_goal`` are their fields)."""
+
+    __slots__ = ()
+
+    @property
+    def n_goals(self) -> int:
+        return len(self.goals)
+
+    @property
+    def real_goal(self):
+        """The true goal's cell (grid) or point (continuous)."""
+        return self.goals[self.true_goal]
+
+    @property
+    def fake_goals(self) -> tuple:
+        return tuple(g for i, g in enumerate(self.goals) if i != self.true_goal)
+
+
+def require_two_goals(goals: tuple) -> None:
+    """Raise :class:`InvalidProblemError` unless there are at least two candidate goals."""
+    if len(goals) < 2:
+        raise InvalidProblemError(
+            f"a deceptive problem needs at least two candidate goals, got {len(goals)}; add fake goals"
+        )
+
+
+def check_candidates(start, goals: tuple, true_goal) -> int:
+    """Validate the candidate goals against the start and the true goal's index; return the index as int.
+
+    Raises
+    ------
+    InvalidProblemError
+        A goal listed twice, the start equal to a goal, or ``true_goal`` not an index of ``goals``.
+    """
+    if len(set(goals)) != len(goals):
+        dup = next(g for g in goals if goals.count(g) > 1)
+        raise InvalidProblemError(f"goal {dup} is listed twice; candidate goals must be distinct")
+    if start in goals:
+        raise InvalidProblemError(f"the start {start} equals goal {goals.index(start)}; start elsewhere")
+    ti = true_goal
+    if isinstance(ti, bool) or not isinstance(ti, (int, np.integer)) or not 0 <= int(ti) < len(goals):
+        raise InvalidProblemError(f"true_goal must be an index in [0, {len(goals) - 1}], got {ti!r}")
+    return int(ti)
+
+
 @dataclass(frozen=True, eq=False)
-class Problem:
+class Problem(GoalSet):
     """A deceptive path planning problem.
 
     Parameters
@@ -118,10 +165,7 @@ class Problem:
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "goals", goals)
         grid = self.grid
-        if len(goals) < 2:
-            raise InvalidProblemError(
-                f"a deceptive problem needs at least two candidate goals, got {len(goals)}; add fake goals"
-            )
+        require_two_goals(goals)
         for what, cell in [("start", start)] + [(f"goal {i}", g) for i, g in enumerate(goals)]:
             if not grid.in_bounds(cell):
                 raise InvalidProblemError(
@@ -130,15 +174,7 @@ class Problem:
                 )
             if not grid.is_passable(cell):
                 raise InvalidProblemError(f"{what} {cell} is in a blocked cell of map {grid.name!r}; choose a free cell")
-        if len(set(goals)) != len(goals):
-            dup = next(g for g in goals if goals.count(g) > 1)
-            raise InvalidProblemError(f"goal {dup} is listed twice; candidate goals must be distinct")
-        if start in goals:
-            raise InvalidProblemError(f"the start {start} equals goal {goals.index(start)}; start elsewhere")
-        ti = self.true_goal
-        if isinstance(ti, bool) or not isinstance(ti, (int, np.integer)) or not 0 <= int(ti) < len(goals):
-            raise InvalidProblemError(f"true_goal must be an index in [0, {len(goals) - 1}], got {ti!r}")
-        object.__setattr__(self, "true_goal", int(ti))
+        object.__setattr__(self, "true_goal", check_candidates(start, goals, self.true_goal))
         c = float(self.diagonal_cost)
         if not np.isfinite(c) or c <= 0:
             raise InvalidProblemError(f"diagonal_cost must be a positive number, got {self.diagonal_cost!r}")
@@ -156,19 +192,6 @@ class Problem:
                     f"goal {i} {g} cannot be reached from the start {start} on map {grid.name!r}; "
                     f"move it into the start's connected region"
                 )
-
-    @property
-    def n_goals(self) -> int:
-        return len(self.goals)
-
-    @property
-    def real_goal(self) -> Cell:
-        """The true goal's cell."""
-        return self.goals[self.true_goal]
-
-    @property
-    def fake_goals(self) -> tuple[Cell, ...]:
-        return tuple(g for i, g in enumerate(self.goals) if i != self.true_goal)
 
     def with_true_goal(self, index: int) -> "Problem":
         """The same map, start and candidates with another true goal."""

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import InvalidProblemError, UnreachableGoalError
 from ..grid import GridMap
+from ..problem import GoalSet, check_candidates, require_two_goals
 from .geodesic import GeodesicCostToGo, visibility_graph
 from .world import OccupancyWorld
 
@@ -44,7 +45,7 @@ def _as_point(value, what: str) -> Point:
 
 
 @dataclass(frozen=True, eq=False)
-class ContinuousProblem:
+class ContinuousProblem(GoalSet):
     """A deceptive path planning problem in the continuous world.
 
     Parameters
@@ -91,10 +92,7 @@ class ContinuousProblem:
             raise InvalidProblemError(f"goals must be a sequence of (x, y) points, got {self.goals!r}") from None
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "goals", goals)
-        if len(goals) < 2:
-            raise InvalidProblemError(
-                f"a deceptive problem needs at least two candidate goals, got {len(goals)}; add fake goals"
-            )
+        require_two_goals(goals)
         free = world.points_free([start, *goals])
         for k, ok in enumerate(free):
             if not ok:
@@ -104,15 +102,7 @@ class ContinuousProblem:
                     f"{what} {pt} is not in free space of map {world.name!r} (inside or on an obstacle square, "
                     f"or on the map's border); choose a point inside a free cell"
                 )
-        if len(set(goals)) != len(goals):
-            dup = next(g for g in goals if goals.count(g) > 1)
-            raise InvalidProblemError(f"goal {dup} is listed twice; candidate goals must be distinct")
-        if start in goals:
-            raise InvalidProblemError(f"the start {start} equals goal {goals.index(start)}; start elsewhere")
-        ti = self.true_goal
-        if isinstance(ti, bool) or not isinstance(ti, (int, np.integer)) or not 0 <= int(ti) < len(goals):
-            raise InvalidProblemError(f"true_goal must be an index in [0, {len(goals) - 1}], got {ti!r}")
-        object.__setattr__(self, "true_goal", int(ti))
+        object.__setattr__(self, "true_goal", check_candidates(start, goals, self.true_goal))
         step = float(self.step)
         if not (math.isfinite(step) and step > 0):
             raise InvalidProblemError(f"step must be a positive number of map units, got {self.step!r}")
@@ -132,18 +122,6 @@ class ContinuousProblem:
     def grid(self) -> GridMap:
         """The map the obstacles come from (for names, fingerprints and plots)."""
         return self.world.grid
-
-    @property
-    def n_goals(self) -> int:
-        return len(self.goals)
-
-    @property
-    def real_goal(self) -> Point:
-        return self.goals[self.true_goal]
-
-    @property
-    def fake_goals(self) -> tuple[Point, ...]:
-        return tuple(g for i, g in enumerate(self.goals) if i != self.true_goal)
 
     def with_true_goal(self, index: int) -> "ContinuousProblem":
         return ContinuousProblem(self.world, self.start, self.goals, index, self.step, self.name)
