@@ -22,7 +22,8 @@ pretrained (behaviour cloning of AM and the critic warm start: ``pretrain``), th
 * ``meta``: DeMP's meta-level updates;
 
 all in seconds over the whole run.  ``total`` = ``pretrain + run`` is the figure the targets refer to
-(one core, the observer's pretraining excluded: the paper profile's DeMP under 60 s on standard-49 and
+(one core, the observer's pretraining excluded; on a shared machine read ``total_cpu_s``, the CPU
+time of the agent's pretraining and the run: the paper profile's DeMP under 60 s on standard-49 and
 150 s on standard-100; the ``adaptive`` profile's DeMP, which learns 64 actor steps and 32 critic steps
 per episode, under 180 s on a ``drl-49`` problem).  The methods are the two learner profiles side by
 side (``learners.config.PROFILES``): ``naive`` / ``demp`` (``paper``) and ``naive:profile=adaptive`` /
@@ -65,9 +66,9 @@ def paper_peer(method: str) -> str | None:
 
 
 def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     agent = make_agent(method, problem, seed)
-    pretrain = time.perf_counter() - t0
+    pretrain, pretrain_cpu = time.perf_counter() - t0, time.process_time() - c0
     t0, c0 = time.perf_counter(), time.process_time()
     recs = run_rdpp(problem, agent, observer.clone(), episodes, seed)
     run, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -76,7 +77,8 @@ def bench(problem, method: str, observer, episodes: int, seed: int) -> dict:
     s = summarize(recs)
     return {
         "problem": problem.name, "method": method, "episodes": episodes, "pretrain_s": pretrain, "run_s": run,
-        "total_s": pretrain + run, "run_cpu_s": cpu, "rollout_s": tm["rollout_s"], "observer_s": obs,
+        "total_s": pretrain + run, "run_cpu_s": cpu,
+        "pretrain_cpu_s": pretrain_cpu, "total_cpu_s": pretrain_cpu + cpu, "rollout_s": tm["rollout_s"], "observer_s": obs,
         "episode_s": tm["critic_s"] + tm["episode_update_s"], "critic_s": tm["critic_s"], "actor_s": tm["episode_update_s"],
         "meta_s": tm.get("meta_update_s", 0.0), "p_true_mean": s["p_true_mean"], "cost_ratio_mean": s["cost_ratio_mean"],
         "bc_fidelity_problem": agent.pretrain_report["fidelity"]["move_agreement_problem"],
@@ -113,13 +115,14 @@ def main(argv=None) -> int:
             peer = by_method.get(paper_peer(method) or "")
             row["paper_peer"] = peer["method"] if peer else None
             row["total_vs_paper"] = row["total_s"] / peer["total_s"] if peer else None
+            row["total_cpu_vs_paper"] = row["total_cpu_s"] / peer["total_cpu_s"] if peer else None
             by_method[method] = row
             rows.append(row)
             tgt = f" (target {row['target_s']:.0f} s)" if row["target_s"] else ""
             if peer:
-                tgt += f" = {row['total_vs_paper']:.1f}x {peer['method']}"
+                tgt += f" = {row['total_cpu_vs_paper']:.1f}x {peer['method']} in CPU time"
             print(f"{name:<13}{method:<38} total {row['total_s']:6.1f} s{tgt} = pretrain {row['pretrain_s']:5.1f} + run "
-                  f"{row['run_s']:6.1f} (cpu {row['run_cpu_s']:6.1f}) | rollout {row['rollout_s']:5.1f}  observer {row['observer_s']:5.1f}  episode-level "
+                  f"{row['run_s']:6.1f} (cpu: total {row['total_cpu_s']:6.1f}, run {row['run_cpu_s']:6.1f}) | rollout {row['rollout_s']:5.1f}  observer {row['observer_s']:5.1f}  episode-level "
                   f"{row['episode_s']:5.1f} (critic {row['critic_s']:5.1f}, actor {row['actor_s']:4.1f})  meta {row['meta_s']:4.1f}",
                   flush=True)
     if args.json:
