@@ -13,7 +13,7 @@ of the comparison finished::
 
 ``--runs`` takes ``runs.csv`` files (the committed summaries of earlier grids: their run records may be
 gone); ``--experiment`` takes experiment folders (finished runs from ``index.json``, and the path
-diversity from their run records when they are there).  Writes ``OUT/claims.md`` and ``OUT/claims.json``.
+diversity from their run records when they are there).  Writes ``OUT/claims.md``, ``OUT/claims.json`` and ``OUT/runs.csv`` (every run used).
 
 The claims (the paper's Section "Experiments"; :data:`CLAIMS`):
 
@@ -191,6 +191,32 @@ def claims(runs: dict, demp_methods: list[str], window: int = 50) -> dict:
     return out
 
 
+def per_problem(runs: dict, demp_methods: list[str], window: str = "351-400") -> dict:
+    """``{demp: {problem: {other: paired difference}}}`` of P(G*) over ``window``, per problem (over its seeds),
+    against the frozen control, the naive adapters and the β = 0 control."""
+    methods = sorted({m for m, _, _ in runs})
+    out: dict = {}
+    for d in demp_methods:
+        others = [m for m in ("frozen", "naive:profile=adaptive", "naive", f"{d}:beta=0") if m in methods and m != d]
+        problems = sorted({p for m, p, _ in runs if m == d})
+        out[d] = {p: {o: paired({k: v for k, v in runs.items() if k[1] == p}, d, o, lambda r: r["p_true"][window])
+                      for o in others} for p in problems}
+    return out
+
+
+def write_runs_csv(runs: dict, path: Path) -> None:
+    """Every run used, one line each (method, problem, seed, its metrics, observer hash, CPU seconds)."""
+    cols = ["method", "problem", "seed", "episodes", *[f"p_true_{w}" for w in WINDOWS], "cost_ratio",
+            "steps_after_ldp", "spread_first", "spread_last", "observer_hash", "cpu_s", "source"]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for (m, p, s), r in sorted(runs.items()):
+            w.writerow([m, p, s, r["episodes"], *[r["p_true"][x] for x in WINDOWS], r["cost_ratio"],
+                        r["steps_after_ldp"], r.get("spread_first"), r.get("spread_last"), r["observer_hash"],
+                        r.get("cpu_s"), r["source"]])
+
+
 def _mean(xs):
     xs = [x for x in xs if x is not None]
     return sum(xs) / len(xs) if xs else None
@@ -237,6 +263,13 @@ def markdown(res: dict, sources: list[str]) -> str:
                   + (f"; beyond its β = 0 control **{cl['meta']['verdict']}** ("
                      + ", ".join(f"{r['window']}: {_cell(r)}" for r in cl["meta"]["results"]) + f", {cl['meta']['results'][0]['runs']} runs)"
                      if "meta" in cl else "") + "."]
+    for d, rows in res.get("per_problem", {}).items():
+        others = list(rows[next(iter(rows))]) if rows else []
+        lines += ["", f"## {label(d)} per problem: P(G*) over episodes 351-400, paired by seed", "",
+                  "| problem | " + " | ".join(f"minus {label(o)}" for o in others) + " |",
+                  "|---|" + "---|" * len(others)]
+        for prob, by in rows.items():
+            lines.append(f"| {prob} | " + " | ".join(f"{_cell(by[o])} ({by[o]['runs']})" for o in others) + " |")
     deg = res["claims"]["static"]["degrade"]
     lines += ["", "## The static agents degrade (P(G*) over episodes 351-400 minus 1-50, within a run)", "",
               "| method | runs | difference |", "|---|---|---|"]
@@ -274,10 +307,12 @@ def main(argv=None) -> int:
     add_spread(runs)
     demp = [d for d in args.demp.split(",") if any(m == d for m, _, _ in runs)]
     res = claims(runs, demp)
+    res["per_problem"] = per_problem(runs, demp)
     res["sources"] = args.runs + args.experiment
     res["pairs"] = sorted({(p, s) for _, p, s in runs})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    write_runs_csv(runs, out / "runs.csv")
     (out / "claims.json").write_text(json.dumps(res, indent=1, default=str))
     (out / "claims.md").write_text(markdown(res, res["sources"]))
     print(markdown(res, res["sources"]))
