@@ -57,7 +57,13 @@ def main(argv=None) -> int:
     o.add_argument("--seeds", type=int, metavar="N")
     o.add_argument("--max-problems", type=int, metavar="P", help="keep the first P problems of each suite")
     o.add_argument("--suites", metavar="S,S", help="suites (default drl-49 for --quick, drl-49,drl-100 for --paper)")
-    o.add_argument("--methods", metavar="M,M", help="methods (default honest,am,deam,naive,demp)")
+    o.add_argument("--methods", metavar="M,M", help="methods (default honest,am,deam,frozen,naive,demp; "
+                                                    "the learned ones with settings in the name, e.g. naive:profile=adaptive)")
+    o.add_argument("--learners", choices=("paper", "adaptive"),
+                   help="the learned agents: 'paper' (the paper's literal rates: frozen, naive, demp; the default) or "
+                        "'adaptive' (the learners that learn: frozen, naive:profile=adaptive, "
+                        "demp:profile=adaptive:meta_query=next and its beta=0 control); with the baselines "
+                        "honest, am, deam; not with --methods")
     o.add_argument("--observer", help="lstm, lstm-quick or a cost-based observer (am, deam, ms-...)")
     o.add_argument("--ablation-m", metavar="M,M", help="values of DeMP's M (default 1,2,4,8; empty: no ablation)")
     o.add_argument("--pirate-interactions", metavar="N,N", help="pirate checkpoints (empty: no pirate study)")
@@ -87,8 +93,14 @@ def main(argv=None) -> int:
         if args.suites:
             changes["suites"] = tuple(s.strip() for s in args.suites.split(",") if s.strip())
             changes["problems"] = {s: v for s, v in profile.problems.items() if s in changes["suites"]}
+        if args.methods and args.learners:
+            raise DPPError("--learners names a set of methods; give either it or --methods, not both")
         if args.methods:
             changes["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+        if args.learners:
+            from dpp.game.profiles import methods_with_learners
+
+            changes["methods"] = methods_with_learners(args.learners)
         if args.observer:
             changes["observer"] = args.observer
         if args.ablation_m is not None:

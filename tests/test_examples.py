@@ -182,6 +182,24 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     assert "12 figures" in capsys.readouterr().out
 
 
+def test_reproduce_with_the_adaptive_learners_ablates_their_demp(tmp_path, capsys, one_torch_thread):
+    """``--learners adaptive``: the baselines, frozen, the adaptive naive adapter, DeMP as tuned and its
+    beta = 0 control; the M ablation varies that DeMP (its own settings kept), not the paper's."""
+    reproduce = _load("reproduce")
+    out = tmp_path / "r"
+    argv = ["--out", str(out), "--workers", "0", "--observer", "am", "--max-problems", "1", "--seeds", "1",
+            "--episodes", "2", "--learners", "adaptive", "--ablation-m", "1,2", "--pirate-interactions", "",
+            "--learner-settings", _CHEAP, "--quiet"]
+    assert reproduce.main(argv + ["--methods", "honest"]) == 2
+    assert "either it or --methods" in capsys.readouterr().err
+    assert reproduce.main(argv) == 0
+    runs = sorted(p.name.split("_hidden")[0].split("-seed")[0] for p in (out / "experiments" / "drl-49" / "runs" / "drl-13").glob("*.jsonl"))
+    assert runs == ["am", "deam", "demp_profile=adaptive_meta_query=next", "demp_profile=adaptive_meta_query=next_beta=0",
+                    "frozen", "honest", "naive_profile=adaptive"]
+    ablation = [p.name for p in (out / "experiments" / "ablation-M" / "runs" / "drl-13").glob("*.jsonl")]
+    assert len(ablation) == 1 and ablation[0].startswith("demp_profile=adaptive_meta_query=next_M=1")  # M = 2: the suite's
+
+
 def test_reproduce_leaves_out_what_does_not_exist_with_a_note(tmp_path, capsys):
     reproduce = _load("reproduce")
     out = tmp_path / "r"

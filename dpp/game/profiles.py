@@ -20,7 +20,29 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["ReproductionProfile", "QUICK", "PAPER", "PROFILES"]
+__all__ = ["ReproductionProfile", "QUICK", "PAPER", "PROFILES", "BASELINES", "LEARNER_SETS", "methods_with_learners"]
+
+#: The static baselines of every reproduction.
+BASELINES: tuple[str, ...] = ("honest", "am", "deam")
+#: The learned agents of a reproduction by the name of their settings (``examples/reproduce.py
+#: --learners``): ``paper``, the paper's literal rates (which hardly move the policy:
+#: ``results/learning/``); ``adaptive``, the learners that learn (``learners.config.PROFILES``) with
+#: DeMP's meta level as tuned (the meta-loss on the next episode) and its β = 0 control (the same agent
+#: without the meta-update), the frozen control beside both.
+LEARNER_SETS: dict[str, tuple[str, ...]] = {
+    "paper": ("frozen", "naive", "demp"),
+    "adaptive": ("frozen", "naive:profile=adaptive", "demp:profile=adaptive:meta_query=next",
+                 "demp:profile=adaptive:meta_query=next:beta=0"),
+}
+
+
+def methods_with_learners(learners: str) -> tuple[str, ...]:
+    """The baselines and the learned agents of :data:`LEARNER_SETS` ``[learners]``."""
+    from dpp.errors import DPPError
+
+    if learners not in LEARNER_SETS:
+        raise DPPError(f"unknown learner set {learners!r}; choose one of {', '.join(LEARNER_SETS)}")
+    return BASELINES + LEARNER_SETS[learners]
 
 
 @dataclass(frozen=True)
@@ -38,7 +60,7 @@ class ReproductionProfile:
     seeds: int = 2
     episodes: int = 60
     observer: str = "lstm-quick"
-    methods: tuple[str, ...] = ("honest", "am", "deam", "frozen", "naive", "demp")
+    methods: tuple[str, ...] = ("honest", "am", "deam", "frozen", "naive", "demp")  # = methods_with_learners("paper")
     window: int = 15  # episodes of each heatmap window
     smooth: int = 5  # moving average of the P(G*|ζ) curves
     ablation_m: tuple[int, ...] = (1, 2, 4, 8)

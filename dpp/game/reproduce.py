@@ -104,6 +104,19 @@ def _with_settings(m: str, settings: str) -> str:
     return f"{m}:{settings}" if settings and _learned(m) else m
 
 
+def _meta_episodes(method: str) -> int:
+    """M of a DeMP method name: its ``M=`` / ``meta_episodes=`` setting, else its profile's, else the default."""
+    from learners.config import demp_settings, profile_config
+
+    from .registry import parse_method
+
+    pairs = parse_method(method)[1]
+    given = demp_settings(pairs)
+    if "meta_episodes" in given:
+        return int(given["meta_episodes"])
+    return int(profile_config(pairs.get("profile", "paper")).meta_episodes)
+
+
 def _available(methods, notes: list[str]) -> list[str]:
     """The methods the registry knows; the others are left out with a note."""
     from .registry import UnknownMethodError, agent_factory, parse_method
@@ -192,18 +205,18 @@ def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = Non
         suites[suite] = (problems, res.summary)
 
     ablation = None
-    if "demp" in methods and profile.ablation_m:
+    # the ablation varies M of the first DeMP method of the grid (with its own settings, e.g. the adaptive
+    # profile's); its own M is that method's runs of the suite: the same agent, not run twice
+    demp_method = next((m for m in methods if m.split(":")[0] == "demp" and "beta=0" not in m.split(":")), None)
+    if demp_method is not None and profile.ablation_m:
         suite = profile.suites[0]
         in_suite = suites[suite][0]
         # the profile's ablation problems that the (possibly restricted) suite holds, else its first
         problems = ([p for p in profile.ablation_problems if p in in_suite] or in_suite[:1]
                     if profile.ablation_problems else list(in_suite))
-        # DeMP's own M (the default) is the suite's 'demp' runs: the same agent, not run twice
-        from learners.config import LearnerConfig
-
-        own_m = LearnerConfig().meta_episodes
-        demp = _with_settings("demp", profile.learner_settings)
-        ab_methods = {m: (demp if m == own_m else _with_settings(f"demp:M={m}", profile.learner_settings))
+        own_m = _meta_episodes(demp_method)
+        demp = _with_settings(demp_method, profile.learner_settings)
+        ab_methods = {m: (demp if m == own_m else _with_settings(f"{demp_method}:M={m}", profile.learner_settings))
                       for m in profile.ablation_m}
         ab_labels = {a: f"DeMP, M = {m}" + (" (the default: the suite's DeMP runs)" if a == demp else "")
                      for m, a in ab_methods.items()}
