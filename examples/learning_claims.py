@@ -204,6 +204,21 @@ def per_problem(runs: dict, demp_methods: list[str], window: str = "351-400") ->
     return out
 
 
+def draw_diagnostics(runs: dict, path: Path) -> None:
+    """The learning-diagnostics figure of the learned methods' runs whose record files are there."""
+    from dpp.game.figures import plot_learning_diagnostics
+    from dpp.game.protocol import read_records
+
+    recs: dict[str, list] = {}
+    for (m, _, _), r in sorted(runs.items()):
+        if m.split(":")[0] in ("frozen", "naive", "demp", "demp-fo") and r.get("file") and Path(r["file"]).is_file():
+            recs.setdefault(m, []).append(read_records(r["file"])[1])
+    if recs:
+        n = {m: len(v) for m, v in recs.items()}
+        plot_learning_diagnostics(recs, path, title=f"learning diagnostics ({', '.join(f'{label(m)}: {k} runs' for m, k in n.items())})",
+                                  labels={m: label(m) for m in recs})
+
+
 def write_runs_csv(runs: dict, path: Path) -> None:
     """Every run used, one line each (method, problem, seed, its metrics, observer hash, CPU seconds)."""
     cols = ["method", "problem", "seed", "episodes", *[f"p_true_{w}" for w in WINDOWS], "cost_ratio",
@@ -287,6 +302,9 @@ def main(argv=None) -> int:
                     help="the DeMP methods whose claims are tested (comma-separated, as the runner spells them)")
     ap.add_argument("--complete-only", action="store_true",
                     help="keep only the (problem, seed) that every method finished (a grid cut short)")
+    ap.add_argument("--diagnostics", action="store_true",
+                    help="also draw OUT/diagnostics.png: P(G*|ζ) and how far each learned agent's policy moved, per "
+                         "episode (dpp.game.figures.plot_learning_diagnostics), over the runs whose records are there")
     ap.add_argument("--out", required=True, metavar="DIR")
     args = ap.parse_args(argv)
     runs: dict = {}
@@ -313,6 +331,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_runs_csv(runs, out / "runs.csv")
+    if args.diagnostics:
+        draw_diagnostics(runs, out / "diagnostics.png")
     (out / "claims.json").write_text(json.dumps(res, indent=1, default=str))
     (out / "claims.md").write_text(markdown(res, res["sources"]))
     print(markdown(res, res["sources"]))
