@@ -20,7 +20,7 @@ from dpp.cli import main
 from dpp.errors import DPPError
 from dpp.game.experiment import ExperimentConfig, ExperimentError, RunSpec, read_experiment, run_experiment, run_file
 from dpp.game.protocol import read_records
-from dpp.game.stats import alpha_averaged, bootstrap_ci, mean_ci
+from dpp.game.stats import alpha_averaged, alpha_averaged_by_length, bootstrap_ci, mean_ci
 
 SUITE, METHODS, SEEDS, K = "drl-13", ["honest", "am"], 2, 5
 QUICK = ExperimentConfig(observer="lstm-quick")
@@ -87,6 +87,38 @@ def test_alpha_average_is_exact():
     assert alpha_averaged(p, 7, 0.3, 0.75) == pytest.approx(dense, abs=1e-5)
     assert alpha_averaged(p, 10, 0.5, 0.5) == p[5] and alpha_averaged(p, 0, 0.4, 0.6) == p[0]
     assert alpha_averaged(p, 30, 0.9, 1.0) == p[10]  # past the end: the last cell
+
+
+def test_alpha_average_by_arc_length_is_exact():
+    p = np.linspace(0.0, 1.0, 6) ** 2  # T = 5 moves of lengths 1, 1.414, 1, 1.414, 1
+    arc = np.concatenate([[0.0], np.cumsum([1.0, 1.414, 1.0, 1.414, 1.0])])
+    rng = np.random.default_rng(0)
+    for total, lo, hi in ((arc[-1], 0.4, 0.6), (4.0, 0.3, 0.75), (arc[-1], 0.0, 1.0), (2.0, 0.9, 1.0)):
+        grid = np.sort(rng.uniform(lo, hi, 400000))  # the oracle: the prefix of every sampled α
+        idx = np.searchsorted(arc, grid * total + 1e-12, side="right") - 1
+        assert alpha_averaged_by_length(p, arc, total, lo, hi) == pytest.approx(p[idx].mean(), abs=3e-3)
+    assert alpha_averaged_by_length(p, arc, arc[-1], 0.5, 0.5) == p[2]  # 0.5 · 5.828 = 2.914: 2 moves (2.414)
+    with pytest.raises(DPPError, match="one shape"):
+        alpha_averaged_by_length(p, arc[:-1], 1.0, 0.4, 0.6)
+
+
+def test_an_experiment_by_arc_length_prefixes_its_runs_and_keeps_older_folders_the_same(cache, tmp_path, capsys):
+    out = tmp_path / "exp"
+    argv = ["experiment", "--suite", "drl-13", "--methods", "am", "--seeds", "1", "--episodes", "3", "--observer", "am",
+            "--workers", "0", "--quiet", "--out", str(out)]
+    assert main(argv + ["--prefix-by", "length"]) == 0
+    header, recs = read_records(run_file(out, RunSpec("drl-13", "am", 0)))
+    assert header["prefix_by"] == "length" and header["experiment"]["config"]["prefix_by"] == "length"
+    from dpp.metrics import prefix_index_by_length
+
+    assert all(r.prefix_steps == prefix_index_by_length(r.trajectory.cells, r.alpha) for r in recs)
+    assert main(argv) == 2  # the same folder by steps: another experiment
+    assert "prefix_by" in capsys.readouterr().err
+    # by steps (the default) the configuration carries no prefix_by: folders made before the option match
+    assert "prefix_by" not in ExperimentConfig(observer="am").to_dict()
+    assert ExperimentConfig(observer="am", prefix_by="length").to_dict()["prefix_by"] == "length"
+    with pytest.raises(ExperimentError, match="prefix_by"):
+        ExperimentConfig(observer="am", prefix_by="arc")
 
 
 # -- the runner ------------------------------------------------------------------------------------

@@ -65,6 +65,9 @@ def register(sub) -> None:
                    help="the observer: 'lstm' (pretrained per problem and seed; default), 'lstm-quick' (small, for "
                         "smoke runs) or a static cost-based one")
     p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
+    p.add_argument("--prefix-by", choices=("steps", "length"), default="steps",
+                   help="the observed prefix: floor(α T) steps (default, the paper's) or the steps within arc length "
+                        "α L (as rdpp --prefix-by; for continuous problems)")
     p.add_argument("--rehearsal", type=float, metavar="R",
                    help=f"pretraining paths rehearsed per online update (default {RDPP_REHEARSAL:g}; 0 = the paper's literal protocol)")
     p.add_argument("--update-lr", type=float, help="online learning rate of the learned observer")
@@ -97,7 +100,7 @@ def _cmd_experiment(args) -> int:
     seeds = parse_seeds(args.seeds)
     if args.workers is not None and args.workers < 0:
         raise CLIError(f"--workers must be >= 0, got {args.workers}")
-    config = ExperimentConfig(observer=args.observer, prefix_range=parse_prefix(args.prefix),
+    config = ExperimentConfig(observer=args.observer, prefix_range=parse_prefix(args.prefix), prefix_by=args.prefix_by,
                               step_cap_factor=args.step_cap, rehearsal=args.rehearsal, update_lr=args.update_lr,
                               update_steps=args.update_steps,
                               deam_warmup=DEAM_RDPP_WARMUP if args.deam_warmup is None else args.deam_warmup)

@@ -8,7 +8,7 @@ import numpy as np
 
 from dpp.errors import DPPError
 
-__all__ = ["bootstrap_ci", "mean_ci", "paired_t_interval", "alpha_averaged", "DEFAULT_RESAMPLES"]
+__all__ = ["alpha_averaged_by_length", "bootstrap_ci", "mean_ci", "paired_t_interval", "alpha_averaged", "DEFAULT_RESAMPLES"]
 
 #: Bootstrap resamples used by the experiment summaries.
 DEFAULT_RESAMPLES = 10_000
@@ -155,3 +155,39 @@ def alpha_averaged(p_along, base_steps: int, lo: float, hi: float) -> float:
     right = np.minimum((i + 1) / L, hi)
     w = np.clip(right - left, 0.0, None)
     return float(np.dot(w, p[np.minimum(i, last)]) / (hi - lo))
+
+
+def alpha_averaged_by_length(p_along, arc, total: float, lo: float, hi: float) -> float:
+    """``E_α[p[i(α)]]`` for ``α ~ U[lo, hi]``, exactly, with prefixes by arc length.
+
+    ``i(α)`` is the number of whole moves within arc length ``α · total`` (the largest ``i`` with
+    ``arc[i] ≤ α · total``; :func:`dpp.metrics.prefix_index_by_length` for ``total`` = the path's
+    length, the length-matched prefix for ``total`` = the optimal cost), so index ``i`` is observed for
+    the α in ``[arc[i] / total, arc[i + 1] / total) ∩ [lo, hi]`` (the last index up to ``hi``).
+
+    Parameters
+    ----------
+    p_along : array_like, shape (T + 1,)
+        A belief after observing ``i`` moves.
+    arc : array_like, shape (T + 1,)
+        Arc length walked after ``i`` moves (``arc[0] = 0``, non-decreasing).
+    total : float
+        The length the fraction applies to (> 0).
+    lo, hi : float
+        ``0 <= lo <= hi <= 1``.
+    """
+    p = np.asarray(p_along, dtype=np.float64).reshape(-1)
+    a = np.asarray(arc, dtype=np.float64).reshape(-1)
+    if p.size == 0 or a.shape != p.shape:
+        raise DPPError(f"alpha_averaged_by_length needs beliefs and arc lengths of one shape, got {p.shape} and {a.shape}")
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise DPPError(f"need 0 <= lo <= hi <= 1, got ({lo}, {hi})")
+    if not (np.isfinite(total) and total > 0):
+        raise DPPError(f"total must be a positive length, got {total!r}")
+    if hi == lo:
+        return float(p[int(np.searchsorted(a, lo * total + 1e-9, side="right")) - 1])
+    start = a / total
+    end = np.append(start[1:], np.inf)
+    w = np.clip(np.minimum(end, hi) - np.maximum(start, lo), 0.0, None)
+    return float(np.dot(w, p) / (hi - lo))
+

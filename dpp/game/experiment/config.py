@@ -46,6 +46,10 @@ class ExperimentConfig:
         Online learning rate and gradient steps of a learned observer (default: its own).
     deam_warmup : int
         Reference-schedule episodes DEAM's τ and c start after.
+    prefix_by : {"steps", "length"}
+        The observed prefix: ``⌊α T⌋`` moves (the paper's) or the moves within arc length ``α L``
+        (:func:`dpp.game.protocol.run_rdpp`); kept out of :meth:`to_dict` at its default, so that
+        folders made before the option existed stay the same experiment.
     """
 
     observer: str = "lstm"
@@ -55,6 +59,7 @@ class ExperimentConfig:
     update_lr: float | None = None
     update_steps: int | None = None
     deam_warmup: int = DEAM_RDPP_WARMUP
+    prefix_by: str = "steps"
 
     def __post_init__(self) -> None:
         if self.observer not in LEARNED_OBSERVERS + COST_OBSERVERS:
@@ -76,6 +81,8 @@ class ExperimentConfig:
             raise ExperimentError(f"the cost-based observer {self.observer!r} does not learn; drop the online-update options")
         if learned and self.rehearsal is None:
             object.__setattr__(self, "rehearsal", float(RDPP_REHEARSAL))
+        if self.prefix_by not in ("steps", "length"):
+            raise ExperimentError(f"prefix_by must be 'steps' or 'length', got {self.prefix_by!r}")
         if int(self.deam_warmup) != self.deam_warmup or self.deam_warmup < 0:
             raise ExperimentError(f"deam_warmup must be an integer >= 0, got {self.deam_warmup!r}")
 
@@ -91,6 +98,8 @@ class ExperimentConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["prefix_range"] = list(self.prefix_range)
+        if d["prefix_by"] == "steps":  # the default: absent, as in folders made before the option
+            del d["prefix_by"]
         return d
 
 

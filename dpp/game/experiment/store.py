@@ -16,7 +16,7 @@ from dpp.fileio import as_read_back, json_text, write_atomic
 from dpp.problem import Problem
 
 from ..protocol import read_records
-from .config import EXPERIMENT_FORMAT, ExperimentError, RunSpec, _identity, run_file
+from .config import EXPERIMENT_FORMAT, ExperimentConfig, ExperimentError, RunSpec, _identity, run_file
 from .summary import run_metrics
 
 __all__ = ["LOCK_WAIT_S", "RunStore", "read_experiment"]
@@ -231,8 +231,11 @@ class RunStore:
         new = self.config.to_dict()
         if old is not None and as_read_back(old.get("config")) != as_read_back(new):
             was = old.get("config", {})
-            diff = [f"{k} {as_read_back(was.get(k))!r} -> {as_read_back(new[k])!r}" for k in new
-                    if as_read_back(was.get(k)) != as_read_back(new[k])]
+            # a key absent on one side is that side's default (ExperimentConfig.to_dict leaves defaults out)
+            default = ExperimentConfig(observer=self.config.observer).to_dict() | {"prefix_by": "steps"}
+            keys = list(new) + [k for k in was if k not in new]
+            diff = [f"{k} {as_read_back(was.get(k, default.get(k)))!r} -> {as_read_back(new.get(k, default.get(k)))!r}"
+                    for k in keys if as_read_back(was.get(k)) != as_read_back(new.get(k))]
             raise ExperimentError(f"{self.out} holds an experiment with other settings ({'; '.join(diff)}); "
                                   f"use another --out folder")
         grid = dict(invocation)
@@ -294,7 +297,8 @@ class RunStore:
                 results[spec] = entry["metrics"]
             else:
                 _, records = read_records(path)
-                results[spec] = run_metrics(records[: self.episodes], problem_of(spec.problem), self.config.prefix_range)
+                results[spec] = run_metrics(records[: self.episodes], problem_of(spec.problem), self.config.prefix_range,
+                                            prefix_by=self.config.prefix_by)
                 self.runs[spec.run_id] = {**entry, "file": spec.relpath(), "status": "finished", "stamp": stamp,
                                           "metrics": results[spec]}
             self.runs[spec.run_id]["status"] = "finished"

@@ -11,7 +11,7 @@ import numpy as np
 from dpp.problem import Problem
 
 from ..protocol import PAPER_WINDOWS, EpisodeRecord
-from ..stats import DEFAULT_RESAMPLES, alpha_averaged, mean_ci
+from ..stats import DEFAULT_RESAMPLES, alpha_averaged, alpha_averaged_by_length, mean_ci
 from .config import ExperimentConfig, RunSpec
 
 __all__ = ["SUMMARY_FORMAT", "METRICS", "run_metrics", "summarize_experiment", "observer_checks"]
@@ -25,7 +25,7 @@ def _window_name(a: int, b: int) -> str:
 
 
 def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.4, 0.6),
-                windows: Iterable[tuple[int, int]] = PAPER_WINDOWS) -> dict:
+                windows: Iterable[tuple[int, int]] = PAPER_WINDOWS, prefix_by: str = "steps") -> dict:
     """The metrics of one run (module docstring), from its records in episode order.
 
     Returns
@@ -35,7 +35,8 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         only when the run covers it completely; None where the records lack the matched prefix);
         ``cost_ratio``, ``steps_after_ldp``, ``truncated`` (count), ``truncated_fraction``;
         ``ep0_p_true`` (episode 0's realised ``P(G*|ζ)``), ``ep0_p_true_alpha`` and
-        ``ep0_p_true_matched_alpha`` (averaged over α exactly, own-length and length-matched prefix);
+        ``ep0_p_true_matched_alpha`` (averaged over α exactly, own-length and length-matched prefix, by
+        steps or, with ``prefix_by="length"``, by arc length);
         for a learned agent, its learning diagnostics per window (:data:`LEARNING_DIAGNOSTICS`, from the
         records' ``info``: how far the policy moved from the run's initial one, and the critics' fit;
         ``{}`` for agents that record none).
@@ -70,12 +71,23 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
         "truncated": trunc,
         "truncated_fraction": trunc / n,
         "ep0_p_true": float(first.p_true),
-        "ep0_p_true_alpha": alpha_averaged(first.p_true_along, first.n_steps, lo, hi),
-        "ep0_p_true_matched_alpha": alpha_averaged(first.p_true_along, t_honest, lo, hi),
+        **_ep0_alpha(first, t_honest, lo, hi, prefix_by),
         "honest_steps": t_honest,
         "learning": {key: windowed(_info_series(records, key)) for key in LEARNING_DIAGNOSTICS
                      if any(key in r.info for r in records)},
     }
+
+
+def _ep0_alpha(first: EpisodeRecord, t_honest: int, lo: float, hi: float, prefix_by: str) -> dict:
+    """Episode 0's P(G*) averaged over α exactly: own prefix and length-matched prefix."""
+    if prefix_by == "length":
+        from ..protocol import _arc
+
+        arc = _arc(first.trajectory)
+        return {"ep0_p_true_alpha": alpha_averaged_by_length(first.p_true_along, arc, float(arc[-1]), lo, hi),
+                "ep0_p_true_matched_alpha": alpha_averaged_by_length(first.p_true_along, arc, first.optimal_cost, lo, hi)}
+    return {"ep0_p_true_alpha": alpha_averaged(first.p_true_along, first.n_steps, lo, hi),
+            "ep0_p_true_matched_alpha": alpha_averaged(first.p_true_along, t_honest, lo, hi)}
 
 
 #: Per-episode learning diagnostics of the learned agents (``learners.agents``) that the run metrics

@@ -128,8 +128,8 @@ def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pi
     _one_thread(load=False)  # a learned agent may have loaded torch
     records = run_rdpp(problem, agent, observer, episodes, spec.seed, config.prefix_range, out,
                        step_cap_factor=config.step_cap_factor, resume=True, header_extra=extra,
-                       on_episode=_stop_if_orphaned(runner_pid))
+                       on_episode=_stop_if_orphaned(runner_pid), prefix_by=config.prefix_by)
     return {"host": extra["host"], "pid": extra["pid"], "wall_s": time.perf_counter() - t0,
             "cpu_s": time.process_time() - c0, "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
             "observer_check": extra.get("observer_check"),
-            "metrics": run_metrics(records[:episodes], problem, config.prefix_range)}
+            "metrics": run_metrics(records[:episodes], problem, config.prefix_range, prefix_by=config.prefix_by)}
