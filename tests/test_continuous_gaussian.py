@@ -137,7 +137,7 @@ def test_reparameterised_actor_loss_gradient_equals_finite_differences():
     mean, log_std = gaussian_head(functional_call(learner.actor, theta, (b.states,)))
     a, logp = squashed_sample(mean, log_std, b.noise)
     q = learner.critics(torch.cat([b.states, a], -1))[..., 0].amin(dim=0)
-    assert float(loss.detach()) == pytest.approx(float((b.alpha * logp - q).mean()), rel=1e-12)
+    assert float(loss.detach()) == pytest.approx(float((b.alpha * logp - q).mean().detach()), rel=1e-12)
     grad = flatten(dict(zip(theta, torch.autograd.grad(loss, list(theta.values())))))
     fd = _fd(lambda p: learner.loss(p, b).detach(), theta)
     assert float((grad - fd).norm() / fd.norm()) < 1e-6
