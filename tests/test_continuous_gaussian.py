@@ -142,11 +142,11 @@ def test_reparameterised_actor_loss_gradient_equals_finite_differences():
     fd = _fd(lambda p: learner.loss(p, b).detach(), theta)
     assert float((grad - fd).norm() / fd.norm()) < 1e-6
     # the critic snapshot is data: a later critic step does not change the batch's loss
-    before = float(learner.loss(theta, b))
+    before = float(learner.loss(theta, b).detach())
     with torch.no_grad():
         for p in learner.critics.parameters():
             p.add_(1.0)
-    assert float(learner.loss(theta, b)) == before
+    assert float(learner.loss(theta, b).detach()) == before
 
 
 def test_demp_meta_gradient_through_two_inner_steps_equals_finite_differences():
