@@ -321,7 +321,7 @@ class _HeadingAgent:
         self.config.validate()
         if self.config.policy != self.policy:
             raise DPPError(f"{type(self).__name__} has the {self.policy!r} policy, not policy={self.config.policy!r}; "
-                           f"build agents with learners.continuous_agents.make_naive/make_demp/make_frozen")
+                           f"build agents with learners.dispatch.make_naive/make_demp/make_frozen")
         self.seed = int(seed)
         init_s, data_s, warm_s, replay_s, held_s = np.random.SeedSequence(self.seed, spawn_key=(7,)).spawn(5)
         c = self.config
@@ -593,61 +593,3 @@ class HeadingDeMPAgent(_HeadingAgent, DeMPAgent):
         self.meta_optimizer = make_optimizer(self.config.meta_optimizer, self.config.beta)
         self._meta_state = None
         self._reset_block()
-
-
-# -- factories: one method name on either domain (the registry refers to these) -------------------
-def _config(profile: str, overrides: dict) -> LearnerConfig:
-    from .agents import learner_config
-
-    return learner_config(profile, **overrides)
-
-
-def _continuous(kind: str, problem, config: LearnerConfig, seed: int):
-    """The continuous agent of ``kind`` ("naive", "demp", "frozen") with ``config.policy``'s policy."""
-    if config.policy == "gaussian":
-        from . import gaussian
-
-        klass = {"naive": gaussian.GaussianNaiveAgent, "demp": gaussian.GaussianDeMPAgent,
-                 "frozen": gaussian.GaussianFrozenAgent}[kind]
-    else:
-        klass = {"naive": HeadingNaiveAgent, "demp": HeadingDeMPAgent, "frozen": HeadingFrozenAgent}[kind]
-    return klass(problem, config, seed)
-
-
-def make_frozen(problem, seed: int = 0, profile: str = "paper", **overrides):
-    """The frozen control: :class:`HeadingFrozenAgent` (``policy="gaussian"``:
-    :class:`learners.gaussian.GaussianFrozenAgent`) on a continuous problem, the grid's otherwise."""
-    if is_continuous(problem):
-        return _continuous("frozen", problem, _config(profile, overrides), seed)
-    from .factories import make_frozen as grid
-
-    return grid(problem, seed, profile, **overrides)
-
-
-def make_naive(problem, seed: int = 0, profile: str = "paper", **overrides):
-    """The naive adapter: :class:`HeadingNaiveAgent` (``policy="gaussian"``:
-    :class:`learners.gaussian.GaussianNaiveAgent`) on a continuous problem, the grid's otherwise."""
-    if is_continuous(problem):
-        return _continuous("naive", problem, _config(profile, overrides), seed)
-    from .factories import make_naive as grid
-
-    return grid(problem, seed, profile, **overrides)
-
-
-def make_demp(problem, seed: int = 0, profile: str = "paper", **overrides):
-    """DeMP: :class:`HeadingDeMPAgent` (``policy="gaussian"``: :class:`learners.gaussian.GaussianDeMPAgent`)
-    on a continuous problem, the grid's otherwise."""
-    if is_continuous(problem):
-        return _continuous("demp", problem, _config(profile, overrides), seed)
-    from .factories import make_demp as grid
-
-    return grid(problem, seed, profile, **overrides)
-
-
-def make_demp_fo(problem, seed: int = 0, profile: str = "paper", **overrides):
-    """First-order DeMP on either domain."""
-    if is_continuous(problem):
-        return _continuous("demp", problem, _config(profile, {"first_order": True, **overrides}), seed)
-    from .factories import make_demp_fo as grid
-
-    return grid(problem, seed, profile, **overrides)

@@ -69,7 +69,7 @@ def test_settings_are_typed_validated_and_named_in_errors():
 def test_a_parametrised_factory_is_picklable_and_builds_the_configured_agent():
     factory = agent_factory(f"demp:M=4:{CHEAP}")
     assert isinstance(factory, functools.partial)
-    assert factory.func.__module__ == "dpp.game.registry" and factory.args == ("learners.continuous_agents:make_demp",)
+    assert factory.func.__module__ == "dpp.game.registry" and factory.args == ("learners.dispatch:make_demp",)
     assert factory.keywords["meta_episodes"] == 4 and factory.keywords["hidden"] == 8
     copy = pickle.loads(pickle.dumps(factory))
     agent = copy(builtin_problem("drl-13"), 0)

@@ -327,17 +327,17 @@ def with_update_settings(observer, update: dict):
 def register_default_agents() -> None:
     """(Re-)register the learned agents with their default settings, by reference: ``frozen`` (the
     learners' control), ``naive``, ``demp``, ``demp-fo`` (:mod:`learners.factories`; on continuous problems
-    :mod:`learners.continuous_agents`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
+    :mod:`learners.continuous_agents` / :mod:`learners.gaussian`, through :mod:`learners.dispatch`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
     (:mod:`learners.anticipate`).
 
     Done at import; call it again to undo an in-process re-registration.
     """
-    # learners.continuous_agents' factories hand a grid problem to learners.factories' and build the
-    # 16-heading agents on a continuous one
-    register_agent("frozen", "learners.continuous_agents:make_frozen", settings="learners.config:frozen_settings")
-    register_agent("naive", "learners.continuous_agents:make_naive", settings="learners.config:naive_settings")
-    register_agent("demp", "learners.continuous_agents:make_demp", settings="learners.config:demp_settings")
-    register_agent("demp-fo", "learners.continuous_agents:make_demp_fo", settings="learners.config:demp_fo_settings")
+    # learners.dispatch's factories hand a grid problem to learners.factories' and build the
+    # 16-heading (or Gaussian) agents on a continuous one
+    register_agent("frozen", "learners.dispatch:make_frozen", settings="learners.config:frozen_settings")
+    register_agent("naive", "learners.dispatch:make_naive", settings="learners.config:naive_settings")
+    register_agent("demp", "learners.dispatch:make_demp", settings="learners.config:demp_settings")
+    register_agent("demp-fo", "learners.dispatch:make_demp_fo", settings="learners.config:demp_fo_settings")
     register_agent("anticipate", "learners.anticipate:make_anticipate")
     register_agent("anticipate-h0", "learners.anticipate:make_anticipate_h0")
     register_agent("anticipate-h2", "learners.anticipate:make_anticipate_h2")
