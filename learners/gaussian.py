@@ -116,6 +116,7 @@ from .continuous_agents import (
     heading_rewards,
 )
 from .demp import DeMPAgent
+from .imitation import fit_actor
 from .networks import MLP, NumpyPolicy, TwinMLP, make_mlp, make_twin
 from .sac import SACLearner, actor_objective, check_finite, critic_loss, critic_target, mixed_target, soft_state_value, temperature_loss
 
@@ -574,22 +575,14 @@ def gaussian_behaviour_cloning(learner: GaussianSACLearner, states: np.ndarray, 
     """Maximum likelihood ``min −E log π(a_teacher|s)`` of the squashed Gaussian (Adam); sets
     ``learner.theta``.  ``states`` (n, F), ``actions`` (n, 2) in (−1, 1)².  Returns the mean loss of the
     last 10 % of the steps (nats)."""
-    actor = learner.actor
-    opt = torch.optim.Adam(actor.parameters(), lr=lr, fused=True)
     x_all = torch.from_numpy(np.ascontiguousarray(states)).to(learner.dtype)
     u_all = _atanh(torch.from_numpy(np.ascontiguousarray(actions)).to(torch.float64)).to(learner.dtype)
-    tail = []
-    for i in range(int(steps)):
-        idx = torch.from_numpy(rng.integers(0, len(x_all), size=int(batch)))
-        mean, log_std = gaussian_head(actor(x_all[idx]))
-        loss = check_finite(-squashed_log_prob(mean, log_std, u_all[idx]).mean(), "behaviour-cloning loss")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        if i >= 0.9 * steps:
-            tail.append(float(loss.detach()))
-    learner.theta = {k: v.detach().clone() for k, v in actor.named_parameters()}
-    return float(np.mean(tail)) if tail else float("nan")
+
+    def loss_of(idx: torch.Tensor) -> torch.Tensor:
+        mean, log_std = gaussian_head(learner.actor(x_all[idx]))
+        return -squashed_log_prob(mean, log_std, u_all[idx]).mean()
+
+    return fit_actor(learner, len(x_all), loss_of, steps, batch, lr, rng)
 
 
 # -- the agents ------------------------------------------------------------------------------------------

@@ -27,6 +27,7 @@ cloned policy.  The target critics are then set equal to the critics.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import torch
@@ -120,20 +121,17 @@ def imitation_data(problem: Problem, cache: FeatureCache, starts, teacher: str =
     return ImitationData(np.concatenate(xs), np.concatenate(ms), np.concatenate(acts), n)
 
 
-def behaviour_cloning(learner: SACLearner, data: ImitationData, steps: int, batch: int, lr: float,
-                      rng: np.random.Generator) -> float:
-    """Fit the actor to the teacher's moves (cross-entropy, Adam); sets ``learner.theta``.  Returns
-    the mean loss of the last 10 % of the steps."""
+def fit_actor(learner: SACLearner, n: int, loss_of: Callable[[torch.Tensor], torch.Tensor], steps: int, batch: int,
+              lr: float, rng: np.random.Generator) -> float:
+    """Minibatch Adam on ``learner.actor``: each of ``steps`` steps draws ``batch`` of the ``n`` samples'
+    indices from ``rng`` and descends ``loss_of(indices)``; sets ``learner.theta``.  Returns the mean loss
+    of the last 10 % of the steps.  (The one imitation loop of the grid and the continuous agents.)"""
     actor = learner.actor
     opt = torch.optim.Adam(actor.parameters(), lr=lr, fused=True)
-    x_all = torch.from_numpy(data.states).to(learner.dtype)
-    m_all = torch.from_numpy(data.masks)
-    a_all = torch.from_numpy(data.actions)
     tail = []
     for i in range(int(steps)):
-        idx = torch.from_numpy(rng.integers(0, len(a_all), size=int(batch)))
-        _, logp = masked_log_probs(actor(x_all[idx]), m_all[idx])
-        loss = check_finite(-logp.gather(1, a_all[idx][:, None]).mean(), "behaviour-cloning loss")
+        idx = torch.from_numpy(rng.integers(0, n, size=int(batch)))
+        loss = check_finite(loss_of(idx), "behaviour-cloning loss")
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -141,6 +139,21 @@ def behaviour_cloning(learner: SACLearner, data: ImitationData, steps: int, batc
             tail.append(float(loss.detach()))
     learner.theta = {k: v.detach().clone() for k, v in actor.named_parameters()}
     return float(np.mean(tail)) if tail else float("nan")
+
+
+def behaviour_cloning(learner: SACLearner, data: ImitationData, steps: int, batch: int, lr: float,
+                      rng: np.random.Generator) -> float:
+    """Fit the actor to the teacher's moves (cross-entropy, Adam); sets ``learner.theta``.  Returns
+    the mean loss of the last 10 % of the steps."""
+    x_all = torch.from_numpy(data.states).to(learner.dtype)
+    m_all = torch.from_numpy(data.masks)
+    a_all = torch.from_numpy(data.actions)
+
+    def loss_of(idx: torch.Tensor) -> torch.Tensor:
+        _, logp = masked_log_probs(learner.actor(x_all[idx]), m_all[idx])
+        return -logp.gather(1, a_all[idx][:, None]).mean()
+
+    return fit_actor(learner, len(a_all), loss_of, steps, batch, lr, rng)
 
 
 def kl_to_uniform(prediction: np.ndarray) -> float:
