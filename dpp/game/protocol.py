@@ -456,30 +456,19 @@ def _seed_torch(torch_seed: int) -> None:
 def problem_fingerprint(problem: Problem) -> dict:
     """A JSON description of a problem that identifies it (map digest, start, goals, true goal)."""
     digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
-    if is_continuous(problem):
-        return {
-            "name": problem.name,
-            "kind": "continuous",
-            "map": problem.grid.name,
-            "width": problem.grid.width,
-            "height": problem.grid.height,
-            "terrain_sha1": digest,
-            "start": list(problem.start),
-            "goals": [list(g) for g in problem.goals],
-            "true_goal": problem.true_goal,
-            "step": problem.step,
-        }
-    return {
-        "name": problem.name,
-        "map": problem.grid.name,
-        "width": problem.grid.width,
-        "height": problem.grid.height,
-        "terrain_sha1": digest,
-        "start": list(problem.start),
-        "goals": [list(g) for g in problem.goals],
-        "true_goal": problem.true_goal,
-        "diagonal_cost": problem.diagonal_cost,
-    }
+    continuous = is_continuous(problem)
+    fp: dict = {"name": problem.name}
+    if continuous:
+        fp["kind"] = "continuous"
+    fp.update({"map": problem.grid.name, "width": problem.grid.width, "height": problem.grid.height,
+               "terrain_sha1": digest, "start": list(problem.start), "goals": [list(g) for g in problem.goals],
+               "true_goal": problem.true_goal})
+    # the one domain-specific entry (same keys, in the same order, as before: old run files still match)
+    if continuous:
+        fp["step"] = problem.step
+    else:
+        fp["diagonal_cost"] = problem.diagonal_cost
+    return fp
 
 
 def optimal_cost(problem: Problem, goal: int | None = None) -> float:
