@@ -290,3 +290,51 @@ def test_point_trajectory_validation():
         PointTrajectory.from_points([(1.5, 1.5)]).validate(world)
     with pytest.raises(InvalidTrajectoryError, match="non-empty"):
         PointTrajectory.from_points(np.zeros((0, 2)))
+
+
+def test_point_queries_whose_first_visible_candidate_ranks_deep():
+    """The query kernel tries candidates by repeated linear minimum search and, past
+    ``_LINEAR_TRIES`` hidden ones, sorts the rest: points of ``49_high`` exercise both branches
+    (checked here, so the test cannot pass on the linear branch alone) and both agree with the oracle."""
+    from dpp.continuous._kernels import _LINEAR_TRIES
+
+    problem = continuous_benchmark_problem(21)  # 49_high: many corners hide behind others
+    world = problem.world
+    goals = np.array(problem.goals)
+    ctg = problem.cost_to_go()
+    oracle, geom = _graph_oracle(world, goals, prune=False)
+    nodes = ctg.graph.nodes
+    _, lattice, quad = world.corners
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0.01, [world.width - 0.01, world.height - 0.01], size=(1500, 2))
+    pts = pts[world.points_free(pts)][:500]
+    ranks = []  # rank (in bound order) of goal 0's first visible candidate: the kernel's tries - 1
+    for p in pts:
+        if _shapely_free(geom, np.array([p]), goals[:1])[0]:
+            continue
+        vis = _shapely_free(geom, np.repeat([p], len(nodes), axis=0), nodes)
+        cand = (lattice[:, 0] - p[0]) * (lattice[:, 1] - p[1]) * quad[:, 0] * quad[:, 1] <= 0
+        bound = np.where(cand, np.hypot(*(nodes - p).T) + oracle[0], np.inf)
+        order = np.argsort(bound, kind="stable")
+        ranks.append(next(r for r, v in enumerate(order) if vis[v]))
+    ranks = np.array(ranks)
+    assert (ranks >= _LINEAR_TRIES).any() and (ranks < _LINEAR_TRIES).any()
+    ours = ctg.distance(pts)
+    ref = _oracle_query(geom, nodes, oracle, goals, pts)
+    assert np.array_equal(np.isfinite(ours), np.isfinite(ref))
+    f = np.isfinite(ref)
+    assert np.abs(ours[f] - ref[f]).max() < 1e-9
+
+
+def test_a_remembered_validation_is_not_reused_in_another_world_or_step():
+    line = [(0.5, 0.5), (1.5, 0.5), (2.5, 0.5)]
+    open_world = OccupancyWorld(GridMap.from_string("....\n...."))
+    walled = OccupancyWorld(GridMap.from_string("..T.\n..T."))  # the last point lies in the column-2 wall
+    t = PointTrajectory.from_points(line)
+    assert t.validate(open_world, 1.0) is t
+    with pytest.raises(InvalidTrajectoryError, match="not in free space|touches an obstacle"):
+        t.validate(walled, 1.0)
+    with pytest.raises(InvalidTrajectoryError, match="more than the step length"):
+        t.validate(open_world, 0.5)
+    assert t.validate(open_world, 1.0) is t
+    assert np.array_equal(t.step_lengths, [1.0, 1.0]) and not t.step_lengths.flags.writeable

@@ -144,24 +144,59 @@ def point_node_edges(blocked, nodes, points):
     return out
 
 
+#: Candidates tried by linear minimum search before :func:`_query_one` sorts the rest.
+_LINEAR_TRIES = 32
+
+
 @njit(cache=True)
-def _query_one(blocked, nodes, lattice, quadrants, node_dist, g, px, py, gx, gy, vis, vals):
+def _prepare_point(nodes, lattice, quadrants, px, py, vis, dpv):
+    """The goal-independent part of the queries from ``p``: ``dpv[v] = |p - v|`` for the candidate nodes
+    (``inf`` for the excluded ones, see :func:`_query_one`), and the visibility cache ``vis`` reset."""
+    for v in range(nodes.shape[0]):
+        vis[v] = -1
+        if (lattice[v, 0] - px) * (lattice[v, 1] - py) * quadrants[v, 0] * quadrants[v, 1] > 0.0:
+            dpv[v] = np.inf
+        else:
+            dpv[v] = math.hypot(nodes[v, 0] - px, nodes[v, 1] - py)
+
+
+@njit(cache=True)
+def _query_one(blocked, nodes, node_dist, g, px, py, gx, gy, vis, dpv, vals):
     """d_g(p) and the first waypoint index (-1: the goal itself, -2: unreachable).
 
     Only nodes the segment from p reaches tangentially are candidates: the first vertex of a shortest
     path is a bend, and a path that arrives at a corner heading into its obstacle's quadrant (or from
     it) cannot bend there (the turn could be cut short in free space).  The test uses the exact
-    lattice corner, not the offset node: ``(cx - px)(cy - py) sx sy > 0`` is skipped.
+    lattice corner, not the offset node: ``(cx - px)(cy - py) sx sy > 0`` is skipped
+    (:func:`_prepare_point` sets ``dpv`` to ``inf`` there).
+
+    Candidates are tried in increasing order of the bound ``|p - v| + D_g(v)``; the first visible one
+    is the minimum.  ``vis`` caches visibility across the goals of one point (a node found hidden is
+    skipped for every later goal).  The first few candidates come from a linear minimum search (the
+    first or second is usually visible), the rest from one stable sort; ties go to the lowest node
+    index in both, so the first waypoint does not depend on which branch finds it.
     """
     if segment_free(blocked, px, py, gx, gy):
         return math.hypot(gx - px, gy - py), -1
     n = nodes.shape[0]
-    for v in range(n):
-        if (lattice[v, 0] - px) * (lattice[v, 1] - py) * quadrants[v, 0] * quadrants[v, 1] > 0.0:
-            vals[v] = np.inf
-        else:
-            vals[v] = math.hypot(nodes[v, 0] - px, nodes[v, 1] - py) + node_dist[g, v]
-    order = np.argsort(vals)
+    for _ in range(_LINEAR_TRIES):
+        v = -1
+        best = np.inf
+        for u in range(n):
+            if vis[u] != 0:
+                x = dpv[u] + node_dist[g, u]
+                if x < best:
+                    best = x
+                    v = u
+        if v < 0:
+            return np.inf, -2
+        if vis[v] < 0:
+            vis[v] = 1 if segment_free(blocked, px, py, nodes[v, 0], nodes[v, 1]) else 0
+        if vis[v] == 1:
+            return best, v
+    for u in range(n):
+        vals[u] = np.inf if vis[u] == 0 else dpv[u] + node_dist[g, u]
+    order = np.argsort(vals, kind="mergesort")
     for r in range(n):
         v = order[r]
         if vals[v] == np.inf:
@@ -184,11 +219,11 @@ def cost_to_go_points(blocked, nodes, lattice, quadrants, node_dist, goals, poin
     n = nodes.shape[0]
     vis = np.empty(n, np.int8)
     vals = np.empty(n, np.float64)
+    dpv = np.empty(n, np.float64)
     for k in range(points.shape[0]):
-        for v in range(n):
-            vis[v] = -1
+        _prepare_point(nodes, lattice, quadrants, points[k, 0], points[k, 1], vis, dpv)
         for g in range(goals.shape[0]):
-            d, f = _query_one(blocked, nodes, lattice, quadrants, node_dist, g, points[k, 0], points[k, 1], goals[g, 0],
-                              goals[g, 1], vis, vals)
+            d, f = _query_one(blocked, nodes, node_dist, g, points[k, 0], points[k, 1], goals[g, 0], goals[g, 1], vis,
+                              dpv, vals)
             out[k, g] = d
             first[k, g] = f

@@ -80,8 +80,16 @@ class PointTrajectory:
 
     @property
     def step_lengths(self) -> np.ndarray:
-        """Length of every step, shape (T,)."""
-        return np.hypot(*self.steps.T) if len(self) else np.zeros(0)
+        """Length of every step, shape (T,) (computed once when the points are read-only, as
+        :meth:`from_points` makes them; the repeated game asks for it several times an episode)."""
+        cached = self.__dict__.get("_step_lengths")
+        if cached is not None:
+            return cached
+        out = np.hypot(*self.steps.T) if len(self) else np.zeros(0)
+        if not self.points.flags.writeable:
+            out.setflags(write=False)
+            self.__dict__["_step_lengths"] = out  # frozen dataclass: a cache beside the fields
+        return out
 
     def arc_length(self) -> np.ndarray:
         """Length walked after every prefix, shape (T + 1,) (0 at the start)."""
@@ -132,10 +140,19 @@ class PointTrajectory:
         return self.invalid_reason(world, max_step) is None
 
     def validate(self, world: OccupancyWorld, max_step: float | None = None) -> "PointTrajectory":
-        """Return self, or raise :class:`InvalidTrajectoryError` naming the first illegal point or step."""
+        """Return self, or raise :class:`InvalidTrajectoryError` naming the first illegal point or step.
+
+        A pass is remembered for read-only points (the world and step length it held for), so the
+        planner's, the protocol's and the observer's checks of one walk test its segments once."""
+        key = (world, None if max_step is None else float(max_step))
+        passed = self.__dict__.get("_valid_in")
+        if passed is not None and passed[0] is key[0] and passed[1] == key[1]:
+            return self
         reason = self.invalid_reason(world, max_step)
         if reason is not None:
             raise InvalidTrajectoryError(f"invalid point trajectory on map {world.name!r}: {reason}")
+        if not self.points.flags.writeable:
+            self.__dict__["_valid_in"] = key
         return self
 
     def to_list(self) -> list[list[float]]:

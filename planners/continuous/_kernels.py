@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from dpp.continuous._kernels import _query_one
+from dpp.continuous._kernels import _prepare_point, _query_one
 
 #: Grid of the snapped Q-differences (as :data:`planners.continuous.common.SNAP`).
 SNAP = 1e-6
@@ -27,12 +27,16 @@ def _snap(x):
 
 
 @njit(cache=True)
-def _distances(blocked, nodes, lattice, quadrants, node_dist, goals, px, py, vis, vals, out, first):
-    """Cost-to-go of one point to every goal (``out``) and each first waypoint (``first``)."""
-    for v in range(nodes.shape[0]):
-        vis[v] = -1
+def _distances(blocked, nodes, lattice, quadrants, node_dist, goals, px, py, vis, dpv, vals, out, first, skip):
+    """Cost-to-go of one point to every goal but ``skip`` (``out``) and each first waypoint (``first``).
+
+    ``skip = -1`` computes every goal; the values do not depend on the order of the queries
+    (see :func:`dpp.continuous._kernels._query_one`)."""
+    _prepare_point(nodes, lattice, quadrants, px, py, vis, dpv)
     for g in range(goals.shape[0]):
-        d, f = _query_one(blocked, nodes, lattice, quadrants, node_dist, g, px, py, goals[g, 0], goals[g, 1], vis, vals)
+        if g == skip:
+            continue
+        d, f = _query_one(blocked, nodes, node_dist, g, px, py, goals[g, 0], goals[g, 1], vis, dpv, vals)
         out[g] = d
         first[g] = f
 
@@ -48,6 +52,7 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
     n = nodes.shape[0]
     vis = np.empty(n, np.int8)
     vals = np.empty(n, np.float64)
+    dpv = np.empty(n, np.float64)
     first = np.empty(n_goals, np.int64)
     d = np.empty(n_goals)
     pts = np.empty((cap + 1, 2))
@@ -56,7 +61,7 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
     props = np.empty((n_goals, 2))
     owner = np.empty(n_goals, np.int64)
     dn = np.empty((n_goals, n_goals))
-    first_k = np.empty(n_goals, np.int64)
+    first_k = np.empty((n_goals, n_goals), np.int64)
     delta = np.empty((n_goals, n_goals))
     ent = np.empty(n_goals)
     wv = np.empty(n_goals)
@@ -64,7 +69,7 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
     sigma = np.zeros(n_goals)
     px, py = sx, sy
     pts[0, 0], pts[0, 1] = px, py
-    _distances(blocked, nodes, lattice, quadrants, node_dist, goals, px, py, vis, vals, d, first)
+    _distances(blocked, nodes, lattice, quadrants, node_dist, goals, px, py, vis, dpv, vals, d, first, -1)
     q_ref = -np.inf
     t = 0
     status = _REACHED
@@ -92,17 +97,38 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
                 props[m, 1] = py + (wy - py) * (step / length)
             owner[m] = g
             m += 1
-        # 2. pruning on the real goal's Q
+        # 2. pruning on the real goal's Q (only the real goal's distance first: a pruned proposal needs
+        # no other; a kept one gets the rest, and its first waypoints serve the next step if chosen)
         any_kept = False
         for k in range(m):
-            _distances(blocked, nodes, lattice, quadrants, node_dist, goals, props[k, 0], props[k, 1], vis, vals, dn[k],
-                       first_k)
+            dup = -1  # goals whose shortest paths leave p together propose the same point
+            for j in range(k):
+                if props[j, 0] == props[k, 0] and props[j, 1] == props[k, 1]:
+                    dup = j
+                    break
+            if dup >= 0:  # same q, same verdict: the row (full when kept) is the same too
+                for g in range(n_goals):
+                    dn[k, g] = dn[dup, g]
+                    first_k[k, g] = first_k[dup, g]
+                keep[k] = keep[dup]
+                continue
+            _prepare_point(nodes, lattice, quadrants, props[k, 0], props[k, 1], vis, dpv)
+            dn[k, rg], first_k[k, rg] = _query_one(blocked, nodes, node_dist, rg, props[k, 0], props[k, 1], goals[rg, 0],
+                                                   goals[rg, 1], vis, dpv, vals)
             q = -math.hypot(props[k, 0] - px, props[k, 1] - py) - dn[k, rg]
             keep[k] = q - q_ref > prune
             any_kept = any_kept or keep[k]
+            if keep[k]:
+                for g in range(n_goals):
+                    if g != rg:
+                        dn[k, g], first_k[k, g] = _query_one(blocked, nodes, node_dist, g, props[k, 0], props[k, 1],
+                                                             goals[g, 0], goals[g, 1], vis, dpv, vals)
         if not any_kept:
             for k in range(m):
                 keep[k] = owner[k] == rg
+                if keep[k]:
+                    _distances(blocked, nodes, lattice, quadrants, node_dist, goals, props[k, 0], props[k, 1], vis, dpv,
+                               vals, dn[k], first_k[k], rg)
         # 3. the DEAM observer's entropy after each kept proposal
         best = -np.inf
         n_kept = 0
@@ -175,5 +201,7 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
         px, py = props[chosen, 0], props[chosen, 1]
         t += 1
         pts[t, 0], pts[t, 1] = px, py
-        _distances(blocked, nodes, lattice, quadrants, node_dist, goals, px, py, vis, vals, d, first)
+        for g in range(n_goals):
+            d[g] = dn[chosen, g]
+            first[g] = first_k[chosen, g]
     return pts[: t + 1], ents[:t], ncand[:t], status

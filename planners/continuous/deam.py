@@ -26,7 +26,7 @@ from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_g
 from dpp.errors import InvalidProblemError
 
 from . import _kernels as K
-from .common import cut_polyline, honest_polyline
+from .common import cut_polyline, honest_polyline, honest_step_count
 
 __all__ = ["continuous_deam_path"]
 
@@ -63,7 +63,7 @@ def continuous_deam_path(
         raise InvalidProblemError(f"tau has decayed to {tau!r}; softmax selection needs tau > 0")
     ctg = problem_cost_to_go(problem)
     rg = problem.true_goal
-    honest_steps = len(cut_polyline(honest_polyline(problem, rg), problem.step)) - 1
+    honest_steps = honest_step_count(problem, rg)
     cap = 4 * honest_steps + 50 if max_steps is None else int(max_steps)
     if cap < 1:
         raise InvalidProblemError(f"max_steps must be >= 1, got {max_steps!r}")

@@ -64,7 +64,7 @@ def continuous_honest_path(
     g = _goal_index(problem, goal)
     p0 = problem.start if start is None else (float(start[0]), float(start[1]))
     if beta is None:
-        pts = cut_polyline(honest_polyline(problem, g, p0), problem.step)
+        pts = cut_polyline(honest_polyline(problem, g, None if start is None else p0), problem.step)
         return PointTrajectory.from_points(pts, {"truncated": False})
     if rng is None:
         raise InvalidProblemError("noisy paths need rng=np.random.default_rng(seed)")
