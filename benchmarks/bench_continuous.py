@@ -187,15 +187,22 @@ def bench_rdpp(episodes: int, observer: str = "am") -> list[dict]:
         return make_cost_observer(observer, p)
 
     rows = []
+    # A static observer's episode costs about a millisecond: best of 3 runs.  A learned one's run is
+    # long enough for one.  Each (agent, domain) first runs 2 untimed episodes (JIT, torch's first calls).
+    reps = 1 if observer == "lstm" else 3
     for method in ("honest", "am", "deam"):
         times = {}
         for name in ("drl-13-c", "drl-13"):
             p = builtin_problem(name)
-            CA._PATHS.clear()
-            obs = make_observer(p)
-            t0, c0 = time.perf_counter(), time.process_time()
-            recs = run_rdpp(p, make_agent(method, p, 0), obs, episodes, seed=0)
-            times[name] = (time.perf_counter() - t0, time.process_time() - c0, float(np.mean([r.p_true for r in recs])))
+            run_rdpp(p, make_agent(method, p, 0), make_observer(p), 2, seed=0)
+            best = (np.inf, np.inf)
+            for _ in range(reps):
+                CA._PATHS.clear()
+                obs = make_observer(p)
+                t0, c0 = time.perf_counter(), time.process_time()
+                recs = run_rdpp(p, make_agent(method, p, 0), obs, episodes, seed=0)
+                best = (min(best[0], time.perf_counter() - t0), min(best[1], time.process_time() - c0))
+            times[name] = (best[0], best[1], float(np.mean([r.p_true for r in recs])))
         (tc, cc, pc), (tg, cg, pg) = times["drl-13-c"], times["drl-13"]
         rows.append({"section": "rdpp", "agent": method, "observer": observer, "episodes": episodes, "ours_s": tc, "grid_s": tg,
                      "ratio_to_grid": tc / tg, "ours_cpu_s": cc, "grid_cpu_s": cg, "cpu_ratio_to_grid": cc / cg,
