@@ -257,19 +257,40 @@ class SACAgent:
         returns = soft_returns(rewards, taken, ep.policy_steps, c.gamma, self.learner.alpha)
         info = {"return": float(returns[0]) if returns.size else 0.0}
         if self.learns:
+            self._learn_from_episode(ep, info, ep.states[:-1], ep.actions, rewards, returns, ep.states[1:],
+                                     ep.masks[:-1], ep.masks[1:])
+        self._update_info = info
+        self.episodes += 1
+
+    def _learn_from_episode(self, ep, info: dict, states: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                            returns: np.ndarray, next_states: np.ndarray, masks: np.ndarray,
+                            next_masks: np.ndarray) -> None:
+        """What :meth:`feedback` does with an episode when the agent learns, in both domains: the
+        critics' fit to the realised returns (``info["critic_ev"]``, before they see the episode), the
+        transitions into the replay buffer, the critic steps, the actor's update, the sampling policy
+        refreshed.  ``states`` (n, F) … ``next_masks`` are the episode's n learning transitions (n may be 0)."""
+        c = self.config
+        n = rewards.shape[0]
+        if n:
+            x = torch.from_numpy(states).to(self.learner.dtype)
+            a = torch.from_numpy(actions)
             with torch.no_grad():  # the critics' fit to what this episode earned, before they see it
-                q = self.learner.critics(x).amin(dim=0).gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0]
+                q = torch.minimum(*self._q_pair(x, a.to(self.learner.dtype) if a.is_floating_point() else a))
             info["critic_ev"] = explained_variance(q.double().numpy(), returns)
-            dones = np.zeros(ep.n_steps)
+            dones = np.zeros(n)
             dones[-1] = 1.0
-            self.buffer.add(ep.states[:-1], ep.actions, rewards, ep.states[1:], dones, ep.masks[:-1], ep.masks[1:], returns)
+            self.buffer.add(states, actions, rewards, next_states, dones, masks, next_masks, returns)
+        if len(self.buffer):
             t0 = time.perf_counter()
             info.update(self.learner.update_critics(self.buffer, c.critic_updates, c.batch_size, self._rng))
             self.timings["critic_s"] += time.perf_counter() - t0
-            info.update(self._actor_update(ep))
-            self._policy = NumpyPolicy(self.learner.theta)
-        self._update_info = info
-        self.episodes += 1
+        info.update(self._actor_update(ep))
+        self._policy = NumpyPolicy(self.learner.theta)
+
+    def _q_pair(self, states: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(Q₁(s, a), Q₂(s, a))`` of the online critics at the actions taken, each (B,), with gradients."""
+        q1, q2 = self.learner.q_values(states)
+        return q1.gather(1, actions[:, None])[:, 0], q2.gather(1, actions[:, None])[:, 0]
 
     def episode_info(self) -> dict:
         """Diagnostics of the update after the episode just given feedback (module docstring); the

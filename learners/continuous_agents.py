@@ -65,7 +65,7 @@ from .agents import AGENT_FILE_FORMAT, FrozenAgent, NaiveAgent, _state_to_plain,
 from .buffer import ReplayBuffer
 from .config import LearnerConfig
 from .demp import DeMPAgent
-from .diagnostics import explained_variance, parameter_distance, policy_divergence
+from .diagnostics import parameter_distance, policy_divergence
 from .imitation import behaviour_cloning, kl_to_uniform, soft_returns
 from .meta import make_optimizer
 from .networks import NumpyPolicy
@@ -372,11 +372,6 @@ class _HeadingAgent:
         _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:k]))
         return logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
 
-    def _q_pair(self, states: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(Q₁(s, a), Q₂(s, a))`` of the online critics at the actions taken, each (B,), with gradients."""
-        q1, q2 = self.learner.q_values(states)
-        return q1.gather(1, actions[:, None])[:, 0], q2.gather(1, actions[:, None])[:, 0]
-
     def _divergence(self, params: dict, reference: dict, ep) -> tuple[float, float]:
         """(KL, TV) of π_params from π_reference over the policy's states of ``ep``."""
         k = ep.policy_steps
@@ -497,26 +492,12 @@ class _HeadingAgent:
         c = self.config
         k = ep.policy_steps
         rewards = self._rewards(ep, view.prediction, view.true_goal)
-        x = torch.from_numpy(ep.states[:k]).to(self.learner.dtype)
         taken = self._logp_taken(ep)
         returns = soft_returns(rewards, taken, k, c.gamma, self.learner.alpha)
         info = {"return": float(returns[0]) if returns.size else 0.0}
         if self.learns:
-            if k:
-                with torch.no_grad():  # the critics' fit to what this episode earned, before they see it
-                    a = torch.from_numpy(ep.actions)
-                    q = torch.minimum(*self._q_pair(x, a.to(self.learner.dtype) if a.is_floating_point() else a))
-                info["critic_ev"] = explained_variance(q.double().numpy(), returns)
-                dones = np.zeros(k)
-                dones[-1] = 1.0
-                self.buffer.add(ep.states[:k], ep.actions, rewards, ep.states[1 : k + 1], dones, ep.masks[:k],
-                                ep.masks[1 : k + 1], returns)
-            if len(self.buffer):
-                t0 = time.perf_counter()
-                info.update(self.learner.update_critics(self.buffer, c.critic_updates, c.batch_size, self._rng))
-                self.timings["critic_s"] += time.perf_counter() - t0
-            info.update(self._actor_update(ep))
-            self._policy = NumpyPolicy(self.learner.theta)
+            self._learn_from_episode(ep, info, ep.states[:k], ep.actions, rewards, returns, ep.states[1 : k + 1],
+                                     ep.masks[:k], ep.masks[1 : k + 1])
         self._update_info = info
         self.episodes += 1
 
