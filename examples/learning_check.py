@@ -40,6 +40,22 @@ DEFAULT_METHODS = ("frozen", "naive:profile=adaptive", "demp:profile=adaptive")
 MARGIN = 0.05
 
 
+def control_method(methods) -> str:
+    """The one ``frozen`` method (with or without settings, e.g. ``frozen:bc_starts=20``) of ``methods``:
+    every learner is measured against it.
+
+    Raises
+    ------
+    ValueError
+        None or more than one.
+    """
+    ctl = [m for m in methods if m.split(":")[0] == "frozen"]
+    if len(ctl) != 1:
+        raise ValueError(f"--methods must include exactly one frozen control (with or without settings), got "
+                         f"{ctl or 'none'}: every learner is measured against it")
+    return ctl[0]
+
+
 def _last_window(metrics: dict, episodes: int, window: int = 50) -> float | None:
     key = f"{episodes - window + 1}-{episodes}"
     return (metrics.get("p_true") or {}).get(key)
@@ -53,6 +69,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     from dpp.game.registry import make_cost_observer
     from dpp.game.stats import paired_t_interval
     from dpp.builtin_problems import builtin_problem
+    from dpp.continuous.problem import is_continuous
     from learners.anticipate import RouteLibrary
 
     exp = read_experiment(out_dir)
@@ -63,10 +80,13 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     incomplete: list[str] = []
     records_by_method: dict[str, list] = {m: [] for m in methods}
     static = observer not in ("lstm", "lstm-quick")
+    control = control_method(methods)
     for prob_name in problems:
         prob = builtin_problem(prob_name)
-        # the route reference needs an observer that does not learn; none for a learned one
-        ref = RouteLibrary.build(prob, budget=budget).best_route(make_cost_observer(observer, prob)) if static else None
+        # the route reference needs an observer that does not learn (none for a learned one) and the
+        # grid's route library (none on a continuous problem: its routes are cell paths)
+        ref = (RouteLibrary.build(prob, budget=budget).best_route(make_cost_observer(observer, prob))
+               if static and not is_continuous(prob) else None)
         row = {"reference": ref, "methods": {}}
         vals: dict[str, dict[int, tuple[float, float]]] = {m: {} for m in methods}
         for run in exp["runs"]:
@@ -80,7 +100,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
             cr_last = float(np.mean([r.cost_ratio for r in recs[-window:]]))
             vals[run["method"]][int(run["seed"])] = (p_last, cr_last)
             records_by_method[run["method"]].append(recs)
-        frozen = vals.get("frozen", {})
+        frozen = vals.get(control, {})
         for m in methods:
             v = vals[m]
             if not v:
@@ -92,7 +112,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
             if m.split(":")[0] in ("demp", "demp-fo") and set(v) & set(naive):
                 both = sorted(set(v) & set(naive))
                 entry["vs_naive"] = paired_t_interval([v[s][0] for s in both], [naive[s][0] for s in both])
-            if m != "frozen" and common:
+            if m != control and common:
                 d = paired_t_interval([v[s][0] for s in common], [frozen[s][0] for s in common])
                 entry["vs_frozen"] = d
                 if ref is not None:
@@ -101,9 +121,9 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
                                           and entry["cost_ratio"] <= budget + 1e-9)
             row["methods"][m] = entry
         per[prob_name] = row
-    learners = [m for m in methods if m != "frozen"]
+    learners = [m for m in methods if m != control]
     counts = {m: sum(1 for r in per.values() if r["methods"].get(m, {}).get("meets_bar")) for m in learners}
-    return {"observer": observer, "budget": budget, "window": min(window, episodes), "episodes": episodes, "seeds": seeds,
+    return {"observer": observer, "control": control, "budget": budget, "window": min(window, episodes), "episodes": episodes, "seeds": seeds,
             "methods": methods, "problems": per, "meets_bar": counts, "incomplete_runs": incomplete}, records_by_method
 
 
@@ -161,18 +181,19 @@ def format_objective(rows: list[dict], observer: str, budget: float) -> str:
 def format_table(t: dict) -> str:
     """A Markdown table of :func:`fixed_observer_table`."""
     ms = t["methods"]
-    learners = [m for m in ms if m != "frozen"]
+    control = t.get("control", "frozen")
+    learners = [m for m in ms if m != control]
     w = t["window"]
     n = t["episodes"]
     kind = "learned, fine-tuned online" if t["observer"] in ("lstm", "lstm-quick") else "static"
     lines = [f"### Observer `{t['observer']}` ({kind}), budget {t['budget']:g}, P(G*|ζ) over episodes {n - w + 1}–{n}, "
              f"seeds {', '.join(map(str, t['seeds']))}", ""]
-    head = ["problem", "route reference (P, cost)"] + [f"{m} P (cost)" for m in ms] + [f"{m} − frozen [95 % t CI]" for m in learners]
+    head = ["problem", "route reference (P, cost)"] + [f"{m} P (cost)" for m in ms] + [f"{m} − {control} [95 % t CI]" for m in learners]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" * len(head))
     for prob, row in t["problems"].items():
         ref = row["reference"]
-        cells = [prob, "– (the observer learns)" if ref is None else f"{ref['p_true']:.3f} ({ref['cost_ratio']:.2f}, `{ref['name']}`)"]
+        cells = [prob, ("– (grid routes only)" if kind == "static" else "– (the observer learns)") if ref is None else f"{ref['p_true']:.3f} ({ref['cost_ratio']:.2f}, `{ref['name']}`)"]
         for m in ms:
             e = row["methods"].get(m)
             cells.append("–" if e is None else f"{e['p_true']:.3f} ({e['cost_ratio']:.2f})")
@@ -226,8 +247,10 @@ def main(argv=None) -> int:
     from dpp.game.figures import plot_learning_diagnostics
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    if "frozen" not in methods:
-        print("error: --methods must include frozen (every learner is measured against it)", file=sys.stderr)
+    try:
+        control_method(methods)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
     seeds = [int(s) for s in args.seeds.split(",")] if "," in args.seeds else int(args.seeds)
     out = Path(args.out)

@@ -1,0 +1,39 @@
+"""examples/learning_check.py: the frozen control (with settings), the fixed-observer table end to end."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("learning_check", ROOT / "examples" / "learning_check.py")
+lcheck = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(lcheck)
+
+
+def test_the_control_is_the_one_frozen_method_with_or_without_settings(capsys):
+    assert lcheck.control_method(["frozen", "naive"]) == "frozen"
+    assert lcheck.control_method(["naive:bc_starts=20", "frozen:bc_starts=20"]) == "frozen:bc_starts=20"
+    for bad in (["naive", "demp"], ["frozen", "frozen:bc_starts=20", "naive"]):
+        with pytest.raises(ValueError, match="exactly one frozen control"):
+            lcheck.control_method(bad)
+    assert lcheck.main(["--methods", "naive,demp", "--out", "unused"]) == 2
+    assert "exactly one frozen control" in capsys.readouterr().err
+
+
+def test_the_fixed_observer_table_pairs_each_learner_with_the_control_by_seed(tmp_path):
+    out = tmp_path / "check"
+    rc = lcheck.main(["--suite", "drl-49", "--problems", "drl-13", "--observers", "am", "--methods",
+                      "frozen:bc_starts=4,naive:bc_starts=4", "--seeds", "2", "--episodes", "2", "--workers", "1",
+                      "--out", str(out), "--quiet"])
+    assert rc == 0
+    t = json.loads((out / "fixed_observer.json").read_text())
+    t = t[0]  # one table per observer
+    assert t["control"] == "frozen:bc_starts=4"
+    row = t["problems"]["drl-13"]
+    learner = row["methods"]["naive:bc_starts=4"]
+    assert learner["seeds"] == 2 and learner["vs_frozen"]["n"] == 2
+    assert row["reference"] is not None and 0.0 <= row["reference"]["p_true"] <= 1.0
+    md = (out / "fixed_observer.md").read_text()
+    assert "naive:bc_starts=4 − frozen:bc_starts=4" in md
