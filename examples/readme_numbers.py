@@ -315,6 +315,20 @@ def anticipate(out: Path, seeds: int, episodes: int, observer: str, workers, qui
             "rows": _table(_per_method(exp), ANTICIPATE, episodes), "runs_made_by": exp["made_by"]}
 
 
+def anticipate_md(r: dict) -> str:
+    """The README's sentence on the anticipating agent, from :func:`anticipate`'s result."""
+    st, rows = r["settings"], r["rows"]
+    labels = {"anticipate-h0": "h = 0", "anticipate-h2": "h = 2 (exact)", "anticipate": "h = 10 (linear)"}
+    ws = [w for w in WINDOWS if all(w in rows[m] for m in rows)]
+    per = [" / ".join(f"{np.mean(rows[m][w]):.3f}" for w in ws) + f" at {labels[m]}" for m in rows]
+    costs = [np.mean(rows[m]["cost_ratio"]) for m in rows]
+    ldp = [np.mean(rows[m]["steps_after_ldp"]) for m in rows]
+    return (f"The anticipating agent against the same observers and seeds (standard-49, {st['episodes']} episodes × "
+            f"seeds 0–{st['seeds'] - 1}{_made(r)}): P(G\\*|ζ) over {' / '.join(w.replace('-', '–') for w in ws)} is "
+            f"{', '.join(per[:-1])} and {per[-1]}; cost ratio {min(costs):.3f}–{max(costs):.3f}, "
+            f"{min(ldp):.1f}–{max(ldp):.1f} steps after LDP.")
+
+
 def rehearsal0(out: Path, episodes: int, observer: str, workers, quiet: bool) -> dict:
     methods = ["honest", "am", "deam", "ds4"]
     exp = _experiment(out, "standard-49-rehearsal-0", methods, 1, episodes, observer, workers, quiet, rehearsal=0.0)
@@ -469,9 +483,7 @@ def main(argv=None) -> int:
                 md[name] = large_rates_md(r)
             elif name == "anticipate":
                 r = anticipate(out, seeds, episodes, args.observer, args.workers, args.quiet)
-                md[name] = "The anticipating agent against the same observers and seeds: " + "; ".join(
-                    _windows_md(r["rows"], lambda m: {"anticipate-h0": "h = 0", "anticipate-h2": "h = 2 (exact)",
-                                                      "anticipate": "h = 10 (linear)"}[m])) + "."
+                md[name] = anticipate_md(r)
             elif name == "rehearsal-0":
                 r = rehearsal0(out, min(episodes, 100), args.observer, args.workers, args.quiet)
                 md[name] = rehearsal0_md(r)
