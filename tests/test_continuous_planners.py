@@ -298,3 +298,20 @@ def test_the_continuous_example_writes_its_table(tmp_path):
     honest = [r for r in rows if r["method"] == "honest"]
     assert all(abs(r["cost_ratio"] - 1.0) < 1e-9 for r in honest)
     assert mod.main(["--problems", "41"]) == 2
+
+
+def test_the_memoised_honest_polyline_is_read_only_and_keyed_by_start_and_goal():
+    from planners.continuous.common import cut_polyline, honest_polyline, honest_step_count
+
+    p = builtin_problem("drl-13-c")
+    a = honest_polyline(p, p.true_goal)
+    assert honest_polyline(p, p.true_goal) is a and not a.flags.writeable
+    with pytest.raises(ValueError):
+        a[0, 0] = 0.0
+    fresh = problem_cost_to_go(p).shortest_path(p.start, p.true_goal)
+    assert np.array_equal(a, fresh)
+    other = (p.true_goal + 1) % p.n_goals
+    assert not np.array_equal(honest_polyline(p, other), a)
+    mid = tuple(float(v) for v in cut_polyline(a, p.step)[3])  # another start: not the memo's entry
+    assert np.array_equal(honest_polyline(p, p.true_goal, mid), problem_cost_to_go(p).shortest_path(mid, p.true_goal))
+    assert honest_step_count(p, p.true_goal) == len(cut_polyline(fresh, p.step)) - 1
