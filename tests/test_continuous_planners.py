@@ -315,3 +315,28 @@ def test_the_memoised_honest_polyline_is_read_only_and_keyed_by_start_and_goal()
     mid = tuple(float(v) for v in cut_polyline(a, p.step)[3])  # another start: not the memo's entry
     assert np.array_equal(honest_polyline(p, p.true_goal, mid), problem_cost_to_go(p).shortest_path(mid, p.true_goal))
     assert honest_step_count(p, p.true_goal) == len(cut_polyline(fresh, p.step)) - 1
+
+
+def test_a_deam_walk_hands_its_distances_on_bit_for_bit():
+    from planners.continuous.common import q_differences
+    from planners.continuous.deam import continuous_deam_path
+
+    for name in ("drl-13-c", "drl-21-c", "drl-37-c"):
+        p = builtin_problem(name)
+        ctg = problem_cost_to_go(p)
+        for k in range(3):
+            walk = continuous_deam_path(p, mode="softmax", rng=np.random.default_rng(k)) if k else continuous_deam_path(p)
+            assert not walk.info["truncated"]
+            kept = walk.distances(ctg)
+            assert kept is walk.__dict__["_distances"][1] and not kept.flags.writeable
+            assert np.array_equal(kept, ctg.distance(walk.points))  # the same queries, bit for bit
+            bare = PointTrajectory.from_points(walk.points)
+            assert np.array_equal(q_differences(p, walk), q_differences(p, bare))
+    with pytest.raises(InvalidTrajectoryError, match="read-only"):
+        PointTrajectory(np.array([[0.5, 0.5], [1.5, 0.5]])).remember_distances(ctg, np.zeros((2, p.n_goals)))
+    with pytest.raises(InvalidTrajectoryError, match=r"\(T \+ 1, G\)"):
+        bare.remember_distances(ctg, np.zeros((3, p.n_goals)))
+    bare.remember_distances(ctg, np.zeros((bare.points.shape[0], p.n_goals)))  # rows of drl-37-c's goals
+    other = problem_cost_to_go(builtin_problem("drl-38-c"))  # the same map, other goals: not used for it
+    assert np.array_equal(bare.distances(other), other.distance(bare.points))
+    assert not np.array_equal(bare.distances(other), bare.distances(ctg))

@@ -91,6 +91,32 @@ class PointTrajectory:
             self.__dict__["_step_lengths"] = out  # frozen dataclass: a cache beside the fields
         return out
 
+    def remember_distances(self, cost_to_go, distances) -> None:
+        """Keep ``d_g`` of every point (shape (T + 1, G), as ``cost_to_go.distance(self.points)`` gives
+        it) beside this read-only trajectory, for :meth:`distances`.  A planner that queried them while
+        walking hands them on so that an observer of the walk does not query them again.
+
+        Raises
+        ------
+        InvalidTrajectoryError
+            Writable points (they could change under the cache) or a wrong shape.
+        """
+        d = np.array(distances, dtype=np.float64)
+        if self.points.flags.writeable:
+            raise InvalidTrajectoryError("only a read-only trajectory (from_points) can remember its distances")
+        if d.ndim != 2 or d.shape[0] != self.points.shape[0]:
+            raise InvalidTrajectoryError(f"distances must be (T + 1, G) = ({self.points.shape[0]}, G), got {d.shape}")
+        d.setflags(write=False)
+        self.__dict__["_distances"] = (cost_to_go, d)
+
+    def distances(self, cost_to_go) -> np.ndarray:
+        """``cost_to_go.distance(self.points)``, (T + 1, G): the remembered rows when they were computed
+        for this very ``cost_to_go`` (:meth:`remember_distances`), else a fresh query."""
+        kept = self.__dict__.get("_distances")
+        if kept is not None and kept[0] is cost_to_go:
+            return kept[1]
+        return cost_to_go.distance(self.points)
+
     def arc_length(self) -> np.ndarray:
         """Length walked after every prefix, shape (T + 1,) (0 at the start)."""
         out = np.zeros(len(self) + 1)

@@ -44,7 +44,9 @@ def _distances(blocked, nodes, lattice, quadrants, node_dist, goals, px, py, vis
 @njit(cache=True)
 def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, rg, sx, sy, step, cap, softmax, tau,
               prune, temperature, random_ties, uniforms):
-    """DEAM's walk (:mod:`planners.continuous.deam`): points (T + 1, 2), entropies, candidates, status.
+    """DEAM's walk (:mod:`planners.continuous.deam`): points (T + 1, 2), entropies, candidates, status, and
+    the cost-to-go of every visited point to every goal (T + 1, G), as :func:`~dpp.continuous._kernels.cost_to_go_points`
+    gives it (the same queries, bit for bit).
 
     ``uniforms[t]`` is the uniform number of step ``t`` (softmax sampling or a random tie-break).
     """
@@ -56,6 +58,7 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
     first = np.empty(n_goals, np.int64)
     d = np.empty(n_goals)
     pts = np.empty((cap + 1, 2))
+    dists = np.empty((cap + 1, n_goals))  # d_g at every visited point (the observer's queries, already made)
     ents = np.empty(cap)
     ncand = np.empty(cap, np.int64)
     props = np.empty((n_goals, 2))
@@ -70,6 +73,8 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
     px, py = sx, sy
     pts[0, 0], pts[0, 1] = px, py
     _distances(blocked, nodes, lattice, quadrants, node_dist, goals, px, py, vis, dpv, vals, d, first, -1)
+    for g in range(n_goals):
+        dists[0, g] = d[g]
     q_ref = -np.inf
     t = 0
     status = _REACHED
@@ -204,4 +209,5 @@ def deam_walk(blocked, nodes, lattice, quadrants, node_dist, next_node, goals, r
         for g in range(n_goals):
             d[g] = dn[chosen, g]
             first[g] = first_k[chosen, g]
-    return pts[: t + 1], ents[:t], ncand[:t], status
+            dists[t, g] = d[g]
+    return pts[: t + 1], ents[:t], ncand[:t], status, dists[: t + 1]

@@ -74,7 +74,7 @@ def q_differences(problem: ContinuousProblem, trajectory: PointTrajectory) -> np
         Not a point trajectory, or an illegal point or step (any start is accepted).
     """
     check_trajectory(problem, trajectory, from_start=False)
-    d = problem_cost_to_go(problem).distance(trajectory.points)  # (T + 1, G)
+    d = trajectory.distances(problem_cost_to_go(problem))  # (T + 1, G); remembered by the planner that walked it
     with np.errstate(invalid="ignore"):
         qd = trajectory.step_lengths[:, None] + d[1:] - d[:-1]
     qd = np.where(np.isfinite(d[1:]), qd, np.inf)

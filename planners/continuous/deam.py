@@ -69,7 +69,7 @@ def continuous_deam_path(
         raise InvalidProblemError(f"max_steps must be >= 1, got {max_steps!r}")
     uniforms = np.zeros(cap) if rng is None else rng.random(cap)
     _, lattice, quadrants = problem.world.corners
-    pts, entropies, n_cand, status = K.deam_walk(
+    pts, entropies, n_cand, status, dists = K.deam_walk(
         problem.world.blocked, ctg.graph.nodes, lattice, quadrants, ctg.node_dist, ctg.next_node, ctg.goals, rg,
         float(problem.start[0]), float(problem.start[1]), float(problem.step), cap, mode == "softmax", float(tau),
         float(prune), float(observer_temperature), rng is not None, uniforms,
@@ -80,8 +80,11 @@ def continuous_deam_path(
     if truncated:
         rest = cut_polyline(honest_polyline(problem, rg, out[-1]), problem.step)
         out = np.vstack([out, rest[1:]])
-    return PointTrajectory.from_points(
+    traj = PointTrajectory.from_points(
         out,
         {"truncated": truncated, "deam_steps": deam_steps, "steps_capped": cap, "tau": float(tau),
          "prune": float(prune), "mode": mode, "entropies": entropies.tolist(), "n_candidates": n_cand.tolist()},
     )
+    if not truncated:  # the walk queried d_g at every point it visited: the observer need not again
+        traj.remember_distances(ctg, dists)
+    return traj
