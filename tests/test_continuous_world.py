@@ -338,3 +338,18 @@ def test_a_remembered_validation_is_not_reused_in_another_world_or_step():
         t.validate(open_world, 0.5)
     assert t.validate(open_world, 1.0) is t
     assert np.array_equal(t.step_lengths, [1.0, 1.0]) and not t.step_lengths.flags.writeable
+
+
+def test_a_pickled_point_trajectory_leaves_its_caches_behind():
+    import pickle
+
+    world = OccupancyWorld(GridMap.from_string("....\n...."))
+    t = PointTrajectory.from_points([(0.5, 0.5), (1.5, 0.5)], {"k": 1})
+    t.validate(world, 1.0)
+    t.step_lengths
+    t.remember_distances(object(), np.zeros((2, 3)))
+    assert {"_valid_in", "_step_lengths", "_distances"} <= set(t.__dict__)
+    u = pickle.loads(pickle.dumps(t))
+    assert set(u.__dict__) == {"points", "info"}
+    assert np.array_equal(u.points, t.points) and u.info == {"k": 1} and not u.points.flags.writeable
+    assert u.validate(world, 1.0) is u and np.array_equal(u.step_lengths, [1.0])

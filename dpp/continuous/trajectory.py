@@ -91,6 +91,16 @@ class PointTrajectory:
             self.__dict__["_step_lengths"] = out  # frozen dataclass: a cache beside the fields
         return out
 
+    def __getstate__(self) -> dict:
+        """Pickle the fields only: the caches beside them (step lengths, a validation, remembered
+        distances) hold the world or a cost-to-go, which a worker process need not receive."""
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if isinstance(self.points, np.ndarray) and self.points.flags.owndata:
+            self.points.setflags(write=False)  # read-only again, as from_points made it
+
     def remember_distances(self, cost_to_go, distances) -> None:
         """Keep ``d_g`` of every point (shape (T + 1, G), as ``cost_to_go.distance(self.points)`` gives
         it) beside this read-only trajectory, for :meth:`distances`.  A planner that queried them while
