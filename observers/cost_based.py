@@ -87,7 +87,13 @@ class AMObserver(StaticObserverMixin):
 
 
 class DEAMObserver(StaticObserverMixin):
-    """DEAM's normalised divergence observer (temperature ``temperature``, uniform prior)."""
+    """DEAM's normalised divergence observer (temperature ``temperature``, uniform prior).
+
+    Because every divergence is ≤ 0, ``−(|Δ_g| − min_h |Δ_h|) = Δ_g − max_h Δ_h``, and the softmax of
+    that over ``T`` is the softmax of ``Δ / T``: this observer is :class:`AMObserver` with ``β = 1 / T``
+    and a uniform prior (equal to rounding, ~1e-16).  At the defaults (T = 1, β = 1) the two are one
+    observer, so a "second fixed observer" must be another one.
+    """
 
     name = "deam"
 

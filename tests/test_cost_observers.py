@@ -54,3 +54,16 @@ def test_honest_paths_are_recognised_at_the_end():
             np.testing.assert_allclose(post.sum(axis=1), 1.0)
             assert int(post[-1].argmax()) == g
             assert obs.predict(path) == pytest.approx(post[-1])
+
+
+@pytest.mark.parametrize("name", ["drl-13", "drl-21", "drl-13-c"])
+def test_deams_observer_is_ams_at_beta_one_over_t(name):
+    # Δ ≤ 0 makes −(|Δ| − min|Δ|) = Δ − max Δ: the same softmax as AM's βΔ with β = 1/T, uniform prior
+    from planners import am_path
+
+    p = builtin_problem(name)
+    for t in (am_path(p), honest_path(p)):
+        for temp in (1.0, 0.5, 3.0):
+            np.testing.assert_allclose(DEAMObserver(p, temperature=temp).posterior(t),
+                                       AMObserver(p, beta=1.0 / temp).posterior(t), atol=1e-12)
+        assert np.abs(DEAMObserver(p).posterior(t) - AMObserver(p, beta=2.0).posterior(t)).max() > 1e-3
