@@ -103,42 +103,46 @@ def cut_polyline(vertices, step: float) -> np.ndarray:
     return np.vstack(out)
 
 
+def _memoised(store: dict, problem: ContinuousProblem, key: tuple, make):
+    """``make()`` memoised in ``store`` under ``key`` for ``problem``'s world (the world object is kept
+    beside the value and compared, so a new world with a recycled ``id`` misses)."""
+    hit = store.get(key)
+    if hit is not None and hit[0] is problem.world:
+        return hit[1]
+    value = make()
+    if len(store) > 1024:
+        store.clear()
+    store[key] = (problem.world, value)
+    return value
+
+
 def honest_polyline(problem: ContinuousProblem, goal: int, start=None) -> np.ndarray:
     """The shortest polyline from ``start`` (default the problem's) to goal ``goal``, (k, 2), read-only.
 
     From the problem's own start it is memoised (the repeated game asks for it every episode)."""
     if start is not None:
         return problem_cost_to_go(problem).shortest_path(start, goal)
-    key = (id(problem.world), problem.start, problem.goals, int(goal))
-    hit = _POLYLINES.get(key)
-    if hit is not None and hit[0] is problem.world:
-        return hit[1]
-    line = problem_cost_to_go(problem).shortest_path(problem.start, goal)
-    line.flags.writeable = False
-    if len(_POLYLINES) > 1024:
-        _POLYLINES.clear()
-    _POLYLINES[key] = (problem.world, line)
-    return line
+
+    def make():
+        line = problem_cost_to_go(problem).shortest_path(problem.start, goal)
+        line.flags.writeable = False
+        return line
+
+    return _memoised(_POLYLINES, problem, (id(problem.world), problem.start, problem.goals, int(goal)), make)
 
 
 def honest_step_count(problem: ContinuousProblem, goal: int) -> int:
     """The number of steps of the honest walk from the problem's start to goal ``goal``
     (``len(cut_polyline(honest_polyline(problem, goal), problem.step)) - 1``, memoised)."""
     key = (id(problem.world), problem.start, problem.goals, int(goal), float(problem.step))
-    hit = _STEP_COUNTS.get(key)
-    if hit is not None and hit[0] is problem.world:
-        return hit[1]
-    n = len(cut_polyline(honest_polyline(problem, goal), problem.step)) - 1
-    if len(_STEP_COUNTS) > 1024:
-        _STEP_COUNTS.clear()
-    _STEP_COUNTS[key] = (problem.world, n)
-    return n
+    return _memoised(_STEP_COUNTS, problem, key,
+                     lambda: len(cut_polyline(honest_polyline(problem, goal), problem.step)) - 1)
 
 
-_STEP_COUNTS: dict = {}
-
-#: Memo of the shortest polylines from a problem's start, keyed like :data:`planners.continuous.am._PATHS`.
+#: Memos of the honest polylines and step counts from a problem's start (keyed like
+#: :data:`planners.continuous.am._PATHS`).
 _POLYLINES: dict = {}
+_STEP_COUNTS: dict = {}
 
 
 def honest_step(problem: ContinuousProblem, points, goal: int) -> np.ndarray:
