@@ -82,6 +82,13 @@ def _config_dict(cfg) -> dict:
     return json.loads(json.dumps(d, default=list))
 
 
+def _data_config_dict(problem: Problem, dc: DataConfig) -> dict:
+    d = _config_dict(dc)
+    if getattr(problem, "kind", "grid") != "continuous":
+        d.pop("honest_spread", None)  # no effect on a grid: its observers keep their keys
+    return d
+
+
 def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig, tc: TrainConfig, seed: int) -> str:
     """SHA-256 (hex, 24 characters) of everything a pretrained observer's weights depend on."""
     from dpp import __version__
@@ -97,7 +104,7 @@ def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig,
            else {"diagonal_cost": float(problem.diagonal_cost)}),
         "seed": int(seed),
         "observer": _config_dict(oc),
-        "data": _config_dict(dc),
+        "data": _data_config_dict(problem, dc),
         "train": _config_dict(tc),
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:24]

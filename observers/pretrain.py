@@ -60,6 +60,7 @@ __all__ = [
     "accuracy_at_fractions",
     "format_accuracy_table",
     "heldout_from_info",
+    "near_optimal_walk",
     "ends_on_a_route_to_another_goal",
     "END_ROUTE_TOLERANCE",
 ]
@@ -86,6 +87,13 @@ class DataConfig:
         Varied starts lie at least ``min_start_cost × max(width, height)`` (cost units) from their goal.
     heldout_fraction : float
         Share of the distinct paths kept for the held-out split.
+    honest_spread : float
+        Continuous problems only (map units): the plane has one shortest walk where a grid has many
+        equal-cost routes, so the ``n_honest`` honest walks from the start are the shortest walk once and
+        ``n_honest - 1`` near-optimal walks through a point displaced up to ``honest_spread`` to either
+        side of it (:func:`near_optimal_walk`); ``0``: ``n_honest`` copies of the shortest walk (which
+        then form one group of the split, so that one goal in five on average had no honest walk from
+        the start in its training part).  Not part of a grid observer's cache key.
     seed : int
     """
 
@@ -95,6 +103,7 @@ class DataConfig:
     betas: tuple[float, ...] = (1.0, 2.0, 4.0)
     min_start_cost: float = 0.25
     heldout_fraction: float = 0.2
+    honest_spread: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -106,6 +115,8 @@ class DataConfig:
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
         if not self.betas or any(not (math.isfinite(b) and b > 0) for b in self.betas):
             raise TrainingError(f"DataConfig.betas must be positive numbers, got {self.betas}")
+        if not (math.isfinite(self.honest_spread) and self.honest_spread >= 0.0):
+            raise TrainingError(f"DataConfig.honest_spread must be a number >= 0, got {self.honest_spread}")
         if not 0.0 < self.heldout_fraction < 1.0:
             raise TrainingError(f"DataConfig.heldout_fraction must be in (0, 1), got {self.heldout_fraction}")
 
@@ -291,8 +302,9 @@ def _continuous_data(problem, c: DataConfig, rng: np.random.Generator, min_cost:
 
     for g in range(problem.n_goals):
         honest = continuous_honest_path(problem, g)
-        for _ in range(c.n_honest):  # unique in the plane: its copies keep the kinds' weights of the grid
-            trajs.append(honest)
+        for k in range(c.n_honest):  # the copies (honest_spread = 0) keep the kinds' weights of the grid
+            trajs.append(honest if k == 0 or c.honest_spread == 0 else
+                         near_optimal_walk(problem, g, honest, c.honest_spread, rng))
             kinds.append("honest")
         for _ in range(c.n_noisy):
             trajs.append(continuous_honest_path(problem, g, beta=beta(), rng=rng, n_headings=16))
@@ -312,6 +324,40 @@ def _continuous_data(problem, c: DataConfig, rng: np.random.Generator, min_cost:
                 kinds.append("detour")
         labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
     return trajs, labels, kinds
+
+
+def near_optimal_walk(problem, goal: int, honest, spread: float, rng: np.random.Generator, tries: int = 20):
+    """A walk from the start to ``goal`` through a point beside the shortest walk ``honest``.
+
+    The point lies at a uniformly random step of the middle 70 % of ``honest`` (a
+    :class:`~dpp.continuous.PointTrajectory`), displaced perpendicular to the walk there by a uniform
+    amount in ``[-spread, spread]`` map units; the walk is the two shortest legs through it
+    (:func:`planners.continuous.continuous_detour_path`).  A displaced point that is not free (or
+    cannot reach the goal) is drawn again, up to ``tries`` times; then the shortest walk itself is
+    returned.  Its cost exceeds the optimum by about ``2 δ² / C*`` for a displacement ``δ`` on an
+    open stretch (1 % for δ = 2 on a 40-unit route).
+    """
+    from dpp.continuous import problem_cost_to_go
+    from planners.continuous.honest import continuous_detour_path
+
+    pts = honest.points
+    n = pts.shape[0]
+    if n < 4:
+        return honest
+    ctg = problem_cost_to_go(problem)
+    lo, hi = max(1, int(0.15 * (n - 1))), max(2, int(np.ceil(0.85 * (n - 1))))
+    for _ in range(tries):
+        i = int(rng.integers(lo, hi))
+        d = pts[min(i + 1, n - 1)] - pts[i - 1]
+        norm = float(np.hypot(*d))
+        delta = float(rng.uniform(-spread, spread))
+        if norm == 0.0:
+            continue
+        via = pts[i] + delta * np.array([-d[1], d[0]]) / norm
+        if not problem.world.points_free(via[None])[0] or not np.isfinite(ctg.distance([via])[0, goal]):
+            continue
+        return continuous_detour_path(problem, via, goal)
+    return honest
 
 
 def _split(problem, trajs, labels, kinds, c: DataConfig, rng: np.random.Generator):
