@@ -123,3 +123,45 @@ def test_observer_check_on_the_command_line(problem, learned, tmp_path):
         capture_output=True, text=True, cwd=ROOT,
     )
     assert wrong.returncode == 2 and "continuous" in wrong.stderr
+
+
+def test_near_optimal_honest_walks_are_distinct_free_and_nearly_optimal(problem):
+    from observers.pretrain import near_optimal_walk
+    from planners.continuous.honest import continuous_honest_path
+
+    rng = np.random.default_rng(5)
+    for g in range(problem.n_goals):
+        honest = continuous_honest_path(problem, g)
+        walks = [near_optimal_walk(problem, g, honest, 2.0, rng) for _ in range(8)]
+        for w in walks:
+            w.validate(problem.world, problem.step)
+            assert w.start == problem.start and w.end == problem.goals[g]
+            # never shorter than the shortest walk; through a point at most 2 off it, at most 2 x 2
+            # longer (triangle inequality: out to the point and back to the walk)
+            assert honest.cost() - 1e-9 <= w.cost() <= honest.cost() + 4.0 + 1e-9
+        assert len({w.points.tobytes() for w in walks}) >= 6
+    h0 = continuous_honest_path(problem, 0)
+    one, two = (near_optimal_walk(problem, 0, h0, 2.0, np.random.default_rng(9)).points for _ in range(2))
+    assert np.array_equal(one, two)  # the same seed, the same walk
+
+
+def test_honest_spread_gives_distinct_honest_walks_and_only_keys_continuous_observers(problem):
+    from dataclasses import replace
+
+    from observers.cache import observer_cache_key, observer_configs
+
+    cfg = DataConfig(n_honest=6, n_noisy=1, n_varied=3, seed=2)
+    for spread, at_least in ((0.0, 1), (2.0, 4)):
+        train, held = generate_pretraining_data(problem, replace(cfg, honest_spread=spread))
+        for g in range(problem.n_goals):
+            honest = {t.points.tobytes() for s in (train, held) for t, lab, k in zip(s.trajectories, s.labels, s.kinds)
+                      if k == "honest" and int(lab) == g}
+            assert (len(honest) == 1) if spread == 0 else (len(honest) >= at_least)
+    oc, dc, tc = observer_configs(0)
+    grid = builtin_problem("drl-13")
+    assert observer_cache_key(grid, oc, replace(dc, honest_spread=3.0), tc, 0) == observer_cache_key(grid, oc, dc, tc, 0)
+    assert observer_cache_key(problem, oc, replace(dc, honest_spread=3.0), tc, 0) != observer_cache_key(problem, oc, dc, tc, 0)
+    from dpp.errors import TrainingError
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(TrainingError, match="honest_spread"):
+            DataConfig(honest_spread=bad)
