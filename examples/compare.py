@@ -38,7 +38,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from dpp.cli.common import COST_OBSERVERS, METHODS, add_problem_args, make_cost_observer, make_planner, problem_from_args  # noqa: E402
+from dpp.cli.common import COST_OBSERVERS, METHODS, add_problem_args, is_cost_observer, make_cost_observer, make_planner, problem_from_args  # noqa: E402
 from dpp.cli.common import output_dir, output_file, text_table  # noqa: E402
 from dpp.errors import DPPError  # noqa: E402
 from dpp.metrics import steps_after_ldp  # noqa: E402
@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     repeated = args.repeated or args.paper
     if passthrough and not repeated:
         parser.error(f"unrecognized arguments: {' '.join(passthrough)} (options of the repeated comparison need --repeated)")
-    if args.observer not in COST_OBSERVERS:
+    if not is_cost_observer(args.observer):
         parser.error(f"--observer {args.observer!r}: the single shot scores paths with a cost-based observer "
                      f"({', '.join(COST_OBSERVERS)}); the learned observer of --repeated is --learned-observer")
     if not (args.problem or args.map):

@@ -244,6 +244,7 @@ def main(argv=None) -> int:
 
     from dpp.errors import DPPError
     from dpp.game.experiment import ExperimentConfig, run_experiment
+    from dpp.game.registry import method_file_name
     from dpp.game.figures import plot_learning_diagnostics
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -264,7 +265,7 @@ def main(argv=None) -> int:
         return 0
     try:
         for obs in observers:
-            d = out / obs
+            d = out / method_file_name(obs)  # ms-minimal:beta=1 -> ms-minimal_beta=1
             if not args.tables_only:
                 run_experiment(args.suite, methods, seeds, args.episodes, d,
                                problems=args.problems.split(",") if args.problems else None,

@@ -7,7 +7,7 @@ import pytest
 
 from dpp import GridMap, Problem, Trajectory, builtin_problem
 from observers import AMObserver, DEAMObserver
-from planners import honest_path
+from planners import am_path, honest_path
 
 
 def _corridor_problem():
@@ -67,3 +67,29 @@ def test_deams_observer_is_ams_at_beta_one_over_t(name):
             np.testing.assert_allclose(DEAMObserver(p, temperature=temp).posterior(t),
                                        AMObserver(p, beta=1.0 / temp).posterior(t), atol=1e-12)
         assert np.abs(DEAMObserver(p).posterior(t) - AMObserver(p, beta=2.0).posterior(t)).max() > 1e-3
+
+
+def test_cost_observers_take_their_rationality_in_the_name():
+    from dpp.game.experiment import ExperimentConfig
+    from dpp.game.registry import UnknownMethodError, cost_observer_settings, is_cost_observer, make_cost_observer
+    from observers.masters_sardina import MastersSardinaObserver
+
+    p = builtin_problem("drl-13")
+    t = am_path(p)
+    sharp = make_cost_observer("ms-minimal:beta=1", p)
+    assert sharp.name == "ms-minimal:beta=1" and sharp.beta == 1.0
+    assert np.allclose(sharp.posterior(t), MastersSardinaObserver(p, form="minimal", beta=1.0).posterior(t))
+    assert not np.allclose(sharp.posterior(t), make_cost_observer("ms-minimal", p).posterior(t))
+    assert np.allclose(make_cost_observer("am:beta=2", p).posterior(t), AMObserver(p, beta=2.0).posterior(t))
+    assert np.allclose(make_cost_observer("deam:T=0.5", p).posterior(t), DEAMObserver(p, temperature=0.5).posterior(t))
+    assert make_cost_observer("am", p).name == "am"
+    assert cost_observer_settings("am") == ("am", {}) and is_cost_observer("ms-simple:beta=0.5")
+    for bad, why in (("am:T=1", "takes beta"), ("deam:beta=1", "takes T"), ("am:beta=0", "positive"),
+                     ("am:beta=nan", "positive"), ("ms-foo", "unknown observer"), ("am:beta", "KEY=VALUE")):
+        with pytest.raises(UnknownMethodError, match=why):
+            cost_observer_settings(bad)
+        assert not is_cost_observer(bad)
+    assert ExperimentConfig(observer="ms-minimal:beta=1").observer == "ms-minimal:beta=1"
+    from dpp.errors import DPPError
+    with pytest.raises(DPPError, match="unknown observer"):
+        ExperimentConfig(observer="am:T=1")

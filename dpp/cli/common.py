@@ -17,7 +17,7 @@ from pathlib import Path
 from dpp.errors import DPPError
 from dpp.text import table_width, text_table
 from dpp.fileio import to_plain
-from dpp.game.registry import COST_OBSERVERS, PLANNER_METHODS, make_cost_observer, make_planner
+from dpp.game.registry import COST_OBSERVERS, PLANNER_METHODS, is_cost_observer, make_cost_observer, make_planner
 from dpp.grid import GridMap, read_map
 from dpp.moves import SQRT2
 from dpp.problem import Problem
@@ -34,6 +34,7 @@ __all__ = [
     "METHODS",
     "make_cost_observer",
     "COST_OBSERVERS",
+    "is_cost_observer",
     "print_json",
     "output_file",
     "output_dir",

@@ -6,7 +6,8 @@ import argparse
 import sys
 
 from dpp.game.experiment import LEARNED_OBSERVERS, ExperimentConfig, run_experiment
-from dpp.game.registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, PAPER_METHODS, RDPP_REHEARSAL, agent_methods
+from dpp.game.registry import (COST_OBSERVERS, DEAM_RDPP_WARMUP, PAPER_METHODS, RDPP_REHEARSAL, agent_methods,
+                               is_cost_observer)
 from dpp.suites import GOALS_PREFIX, SUITES
 
 from dpp.game.experiment.tables import format_initial_condition, format_method_table, format_tables, observer_check_text
@@ -39,6 +40,20 @@ demp_M=4-seedS.jsonl); keys are the fields of learners.LearnerConfig, M short fo
 """
 
 
+
+def _observer_name(text: str) -> str:
+    if text in LEARNED_OBSERVERS or is_cost_observer(text):
+        return text
+    if text.split(":")[0] in COST_OBSERVERS:
+        from dpp.game.registry import UnknownMethodError, cost_observer_settings
+
+        try:
+            cost_observer_settings(text)
+        except UnknownMethodError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(LEARNED_OBSERVERS + COST_OBSERVERS)}; "
+                                     "a cost-based one may carry its rationality, e.g. ms-minimal:beta=1)")
+
 def register(sub) -> None:
     p = sub.add_parser(
         "experiment",
@@ -61,9 +76,10 @@ def register(sub) -> None:
     ex.add_argument("--workers", type=int, metavar="W",
                     help="local worker processes (default: the number of cores; 0 = in this process)")
     ex.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786, instead of local workers")
-    p.add_argument("--observer", default="lstm", choices=LEARNED_OBSERVERS + COST_OBSERVERS,
+    p.add_argument("--observer", default="lstm", type=_observer_name, metavar="NAME",
                    help="the observer: 'lstm' (pretrained per problem and seed; default), 'lstm-quick' (small, for "
-                        "smoke runs) or a static cost-based one")
+                        f"smoke runs) or a static cost-based one: {', '.join(COST_OBSERVERS)}, optionally with its "
+                        "rationality, e.g. ms-minimal:beta=1 (deam takes T)")
     p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
     p.add_argument("--prefix-by", choices=("steps", "length"), default="steps",
                    help="the observed prefix: floor(α T) steps (default, the paper's) or the steps within arc length "

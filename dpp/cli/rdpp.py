@@ -22,8 +22,8 @@ from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEAR
                                make_agent, register_agent, with_update_settings)
 
 from . import anticipate_args
-from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder, make_cost_observer,
-                     output_file, print_json, problem_from_args, refuse_inapplicable)
+from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder, is_cost_observer,
+                     make_cost_observer, output_file, print_json, problem_from_args, refuse_inapplicable)
 from .learner_args import LEARNER_METHODS, add_learner_args, learner_agent
 
 __all__ = [
@@ -82,7 +82,14 @@ def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, cache_di
     settings of a learned observer; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`.  A
     pretrained observer keeps its cache key as ``observer.cache_key``.
     """
-    if spec in COST_OBSERVERS:
+    if spec.split(":")[0] in COST_OBSERVERS and not Path(spec).exists() and not is_cost_observer(spec):
+        from dpp.game.registry import UnknownMethodError, cost_observer_settings
+
+        try:
+            cost_observer_settings(spec)
+        except UnknownMethodError as exc:
+            raise CLIError(str(exc)) from None
+    if spec not in ("lstm", "lstm-quick") and is_cost_observer(spec):
         if update.get("rehearsal_ratio") is None:
             update.pop("rehearsal_ratio", None)
         if update:
@@ -144,7 +151,8 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="the one seed of every random choice (default 0)")
     p.add_argument("--observer", default="lstm", metavar="FILE|NAME",
                    help="a saved observer file, 'lstm' (pretrain one here; default), 'lstm-quick', or a static "
-                        f"cost-based observer: {', '.join(COST_OBSERVERS)}")
+                        f"cost-based observer: {', '.join(COST_OBSERVERS)}, optionally with its rationality, e.g. "
+                        "ms-minimal:beta=1 (deam takes T)")
     p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
     p.add_argument("--update-lr", type=float, help="online learning rate of a learned observer")
     p.add_argument("--update-steps", type=int, help="gradient steps per online update of a learned observer")

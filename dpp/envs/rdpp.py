@@ -51,7 +51,7 @@ from dpp.builtin_problems import builtin_problem
 from dpp.errors import DPPError
 from dpp.game.protocol import (DEFAULT_STEP_CAP_FACTOR, episode_record, freeze, observe_trajectory, start_episode,
                                step_cap)
-from dpp.game.registry import COST_OBSERVERS, make_cost_observer, with_update_settings
+from dpp.game.registry import COST_OBSERVERS, is_cost_observer, make_cost_observer, with_update_settings
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
@@ -72,7 +72,7 @@ def make_observer(name: str, problem: Problem, seed: int = 0, cache_dir=None):
     DPPError
         An unknown name.
     """
-    if name in COST_OBSERVERS:
+    if is_cost_observer(name):
         return make_cost_observer(name, problem)
     if name in LEARNED_OBSERVERS:
         from observers.cache import pretrained_observer

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import math
 from typing import Callable
 
 from dpp.errors import DPPError
@@ -58,6 +59,9 @@ __all__ = [
     "agent_factory",
     "make_agent",
     "with_update_settings",
+    "COST_OBSERVER_SETTINGS",
+    "cost_observer_settings",
+    "is_cost_observer",
 ]
 
 
@@ -123,27 +127,81 @@ def make_planner(method: str):
     raise UnknownMethodError(f"unknown method {method!r}; choose one of {', '.join(PLANNER_METHODS)}")
 
 
-def make_cost_observer(name: str, problem: Problem):
-    """A cost-based observer by name (:data:`COST_OBSERVERS`).
+#: The settings each cost-based observer takes in its name (``ms-minimal:beta=1``): its rationality β
+#: (AM's and Masters & Sardina's), DEAM's temperature T.
+COST_OBSERVER_SETTINGS = {"am": ("beta",), "deam": ("T",), "ms-simple": ("beta",), "ms-minimal": ("beta",),
+                          "ms-complex": ("beta",)}
+
+
+def cost_observer_settings(name: str) -> tuple[str, dict[str, float]]:
+    """``(base name, keyword arguments)`` of a cost-based observer's name, e.g. ``("ms-minimal",
+    {"beta": 1.0})`` for ``ms-minimal:beta=1`` (:data:`COST_OBSERVER_SETTINGS`).
 
     Raises
     ------
     UnknownMethodError
-        Unknown observer name.
+        An unknown observer, an unknown setting, or a value that is not a positive finite number.
+
+    Examples
+    --------
+    >>> cost_observer_settings("ms-minimal:beta=1")
+    ('ms-minimal', {'beta': 1.0})
+    >>> cost_observer_settings("am")
+    ('am', {})
     """
-    if name == "am":
+    base, pairs = parse_method(name)
+    if base not in COST_OBSERVERS:
+        raise UnknownMethodError(f"unknown observer {name!r}; choose one of {', '.join(COST_OBSERVERS)} "
+                                 f"(with settings, e.g. ms-minimal:beta=1)")
+    out: dict[str, float] = {}
+    for key, text in pairs.items():
+        if key not in COST_OBSERVER_SETTINGS[base]:
+            raise UnknownMethodError(f"observer {name!r}: {base} takes {', '.join(COST_OBSERVER_SETTINGS[base])}, "
+                                     f"not {key!r}")
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (math.isfinite(value) and value > 0):
+            raise UnknownMethodError(f"observer {name!r}: {key} must be a positive number, got {text!r}")
+        out[key] = value
+    return base, out
+
+
+def is_cost_observer(name: str) -> bool:
+    """Whether ``name`` is a cost-based observer, with or without valid settings."""
+    try:
+        cost_observer_settings(name)
+    except UnknownMethodError:
+        return False
+    return True
+
+
+def make_cost_observer(name: str, problem: Problem):
+    """A cost-based observer by name (:data:`COST_OBSERVERS`, optionally with settings:
+    :func:`cost_observer_settings`).  Its ``name`` attribute is the full name given.
+
+    Raises
+    ------
+    UnknownMethodError
+        Unknown observer name or setting.
+    """
+    base, kw = cost_observer_settings(name)
+    if base == "am":
         from observers.cost_based import AMObserver
 
-        return AMObserver(problem)
-    if name == "deam":
+        obs = AMObserver(problem, **kw)
+    elif base == "deam":
         from observers.cost_based import DEAMObserver
 
-        return DEAMObserver(problem)
-    if name in ("ms-simple", "ms-minimal", "ms-complex"):
+        obs = DEAMObserver(problem, **({"temperature": kw["T"]} if kw else {}))
+    else:
         from observers.masters_sardina import MastersSardinaObserver
 
-        return MastersSardinaObserver(problem, form=name[3:])
-    raise UnknownMethodError(f"unknown observer {name!r}; choose one of {', '.join(COST_OBSERVERS)}")
+        obs = MastersSardinaObserver(problem, form=base[3:], **kw)
+    if kw:
+        obs.name = str(name).strip()
+    return obs
 
 
 def register_agent(name: str, factory: Callable[[Problem, int], object] | str,

@@ -10,7 +10,7 @@ from pathlib import Path
 from dpp.errors import DPPError
 
 from ..protocol import DEFAULT_STEP_CAP_FACTOR
-from ..registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, method_file_name
+from ..registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, is_cost_observer, method_file_name
 
 __all__ = ["EXPERIMENT_FORMAT", "LEARNED_OBSERVERS", "ExperimentError", "ExperimentConfig", "RunSpec", "run_file"]
 
@@ -34,7 +34,8 @@ class ExperimentConfig:
     ----------
     observer : str
         ``lstm`` (the paper's learned observer, pretrained per (problem, seed)), ``lstm-quick`` (a small
-        one for tests), or a static cost-based observer (:data:`~dpp.game.registry.COST_OBSERVERS`).
+        one for tests), or a static cost-based observer (:data:`~dpp.game.registry.COST_OBSERVERS`, with settings such as
+        ``ms-minimal:beta=1``: :func:`~dpp.game.registry.cost_observer_settings`).
     prefix_range : (lo, hi)
         ``α ~ U[lo, hi]``.
     step_cap_factor : float
@@ -62,10 +63,10 @@ class ExperimentConfig:
     prefix_by: str = "steps"
 
     def __post_init__(self) -> None:
-        if self.observer not in LEARNED_OBSERVERS + COST_OBSERVERS:
+        if self.observer not in LEARNED_OBSERVERS and not is_cost_observer(self.observer):
             raise ExperimentError(
                 f"unknown observer {self.observer!r} for an experiment; choose one of "
-                f"{', '.join(LEARNED_OBSERVERS + COST_OBSERVERS)}"
+                f"{', '.join(LEARNED_OBSERVERS + COST_OBSERVERS)} (a cost-based one with settings, e.g. ms-minimal:beta=1)"
             )
         try:
             lo, hi = (float(v) for v in self.prefix_range)
