@@ -7,8 +7,9 @@ Data (:func:`generate_pretraining_data`), all from the classical core and seeded
 * near-optimal noisy paths (Boltzmann-rational, ``P(a | s) ∝ exp(−β · Q-difference)``) to every goal
   from the start;
 * both kinds again from varied starts (random free cells at least a minimum cost from their goal);
-* on a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the honest path is unique (no
-  ties in the plane), the noisy walks choose among the honest step and 16 headings, the varied starts
+* on a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the shortest walk is unique (no
+  ties in the plane): the honest walks from the start are it and near-optimal walks beside it
+  (``DataConfig.honest_spread``, the plane's stand-in for the grid's equal-cost routes), the noisy walks choose among the honest step and 16 headings, the varied starts
   are random free points, and a third of the varied paths are *detours*: from the start through a
   random free point to the goal (:func:`planners.continuous.continuous_detour_path`);
 
@@ -91,9 +92,10 @@ class DataConfig:
         Continuous problems only (map units): the plane has one shortest walk where a grid has many
         equal-cost routes, so the ``n_honest`` honest walks from the start are the shortest walk once and
         ``n_honest - 1`` near-optimal walks through a point displaced up to ``honest_spread`` to either
-        side of it (:func:`near_optimal_walk`); ``0``: ``n_honest`` copies of the shortest walk (which
-        then form one group of the split, so that one goal in five on average had no honest walk from
-        the start in its training part).  Not part of a grid observer's cache key.
+        side of it (:func:`near_optimal_walk`); ``0``: ``n_honest`` copies of the shortest walk (the data
+        before; the copies form one group of the split, so that one goal in five on average had no
+        honest walk from the start in its training part).  The default 2 was chosen on tuning seeds
+        (``results/continuous/OBSERVER-DATA.md``).  Not part of a grid observer's cache key.
     seed : int
     """
 
@@ -103,7 +105,7 @@ class DataConfig:
     betas: tuple[float, ...] = (1.0, 2.0, 4.0)
     min_start_cost: float = 0.25
     heldout_fraction: float = 0.2
-    honest_spread: float = 0.0
+    honest_spread: float = 2.0
     seed: int = 0
 
     def __post_init__(self) -> None:
