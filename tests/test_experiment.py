@@ -214,7 +214,7 @@ def test_a_killed_run_resumes_with_identical_records(cache, tmp_path, one_torch_
     proc = subprocess.Popen([sys.executable, "-m", "dpp", "experiment", *args, "--out", str(killed), "--workers", "1"],
                             env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     path = run_file(killed, RunSpec(SUITE, "am", 0))
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 240  # generous for a loaded machine; the loop stops at 5 episodes
     n = 0
     try:
         while time.monotonic() < deadline and proc.poll() is None:
