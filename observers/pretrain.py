@@ -10,8 +10,9 @@ Data (:func:`generate_pretraining_data`), all from the classical core and seeded
 * on a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the shortest walk is unique (no
   ties in the plane): the honest walks from the start are it and near-optimal walks beside it
   (``DataConfig.honest_spread``, the plane's stand-in for the grid's equal-cost routes), the noisy
-  walks choose among the honest step and 16 headings, the varied starts are random free points, and a third of the varied paths are *detours*: from the start through a
-  random free point to the goal (:func:`planners.continuous.continuous_detour_path`);
+  walks choose among the honest step and 16 headings, the varied starts are random free points, and
+  a third of the varied paths are *detours*: from the start through a random free point to the goal
+  (:func:`planners.continuous.continuous_detour_path`);
 
 split into training and held-out parts by distinct path (a path never appears in both).
 
