@@ -22,7 +22,7 @@ from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEAR
                                make_agent, register_agent, with_update_settings)
 
 from . import anticipate_args
-from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder, is_cost_observer,
+from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder,
                      make_cost_observer, output_file, print_json, problem_from_args, refuse_inapplicable)
 from .learner_args import LEARNER_METHODS, add_learner_args, learner_agent
 
@@ -82,14 +82,13 @@ def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, cache_di
     settings of a learned observer; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`.  A
     pretrained observer keeps its cache key as ``observer.cache_key``.
     """
-    if spec.split(":")[0] in COST_OBSERVERS and not Path(spec).exists() and not is_cost_observer(spec):
+    if spec.split(":")[0] in COST_OBSERVERS and not Path(spec).exists():
         from dpp.game.registry import UnknownMethodError, cost_observer_settings
 
-        try:
+        try:  # one parse: a bad setting is named here, before any work
             cost_observer_settings(spec)
         except UnknownMethodError as exc:
             raise CLIError(str(exc)) from None
-    if spec not in ("lstm", "lstm-quick") and is_cost_observer(spec):
         if update.get("rehearsal_ratio") is None:
             update.pop("rehearsal_ratio", None)
         if update:
