@@ -2,7 +2,9 @@
 
 Against a static cost-based observer (AM's, which never learns) the RDPP episode is ordinary RL, so a
 learner must end clearly below its frozen control there before any claim about a learning observer
-means something.  For every problem of a suite and every (problem, seed) this script runs the
+means something.  The fixed observer can also be a learned one held fixed (``--observers lstm-fixed``:
+pretrained per (problem, seed) and checked as in every experiment, never fine-tuned), a fixed observer
+that is not cost-based.  For every problem of a suite and every (problem, seed) this script runs the
 ``frozen`` control and the learners (default: ``naive`` and ``demp`` with the ``adaptive`` profile)
 with the experiment runner (resumable), and reports per problem
 
@@ -56,6 +58,30 @@ def control_method(methods) -> str:
     return ctl[0]
 
 
+#: The learned observers; ``NAME-fixed`` (``lstm-fixed``) holds one fixed: pretrained per (problem, seed)
+#: and checked as usual, never fine-tuned (``python -m dpp experiment --fixed-observer``).
+LEARNED = ("lstm", "lstm-quick")
+FIXED_SUFFIX = "-fixed"
+
+
+def split_observer(name: str) -> tuple[str, bool]:
+    """``(observer, fixed)`` of an ``--observers`` entry: ``lstm-fixed`` -> ``("lstm", True)``, ``am`` ->
+    ``("am", False)``.  Only a learned observer can be held fixed (a cost-based one is static already).
+
+    Raises
+    ------
+    ValueError
+        ``NAME-fixed`` of a name that is not a learned observer.
+    """
+    if name.endswith(FIXED_SUFFIX):
+        base = name[: -len(FIXED_SUFFIX)]
+        if base not in LEARNED:
+            raise ValueError(f"observer {name!r}: only a learned observer ({', '.join(LEARNED)}) can be held fixed "
+                             f"with '{FIXED_SUFFIX}'; a cost-based one never learns")
+        return base, True
+    return name, False
+
+
 def _last_window(metrics: dict, episodes: int, window: int = 50) -> float | None:
     key = f"{episodes - window + 1}-{episodes}"
     return (metrics.get("p_true") or {}).get(key)
@@ -79,14 +105,25 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     per: dict = {}
     incomplete: list[str] = []
     records_by_method: dict[str, list] = {m: [] for m in methods}
-    static = observer not in ("lstm", "lstm-quick")
+    base, fixed = split_observer(observer)
+    static = base not in LEARNED or fixed
     control = control_method(methods)
     for prob_name in problems:
         prob = builtin_problem(prob_name)
-        # the route reference needs an observer that does not learn (none for a learned one) and the
+        # the route reference needs an observer that does not learn (none for a learning one) and the
         # grid's route library (none on a continuous problem: its routes are cell paths)
-        ref = (RouteLibrary.build(prob, budget=budget).best_route(make_cost_observer(observer, prob))
-               if static and not is_continuous(prob) else None)
+        ref = None
+        if static and not is_continuous(prob):
+            library = RouteLibrary.build(prob, budget=budget)
+            if fixed:  # one pretrained observer per seed (the folder's cache): the best route against each
+                from observers.cache import checked_observer
+
+                refs = [library.best_route(checked_observer(prob, int(s), quick=base == "lstm-quick",
+                                                            cache_dir=str(out_dir))[0]) for s in seeds]
+                ref = {"name": "per seed", "p_true": float(np.mean([r["p_true"] for r in refs])),
+                       "cost_ratio": float(np.mean([r["cost_ratio"] for r in refs])), "per_seed": refs}
+            else:
+                ref = library.best_route(make_cost_observer(observer, prob))
         row = {"reference": ref, "methods": {}}
         vals: dict[str, dict[int, tuple[float, float]]] = {m: {} for m in methods}
         for run in exp["runs"]:
@@ -185,7 +222,8 @@ def format_table(t: dict) -> str:
     learners = [m for m in ms if m != control]
     w = t["window"]
     n = t["episodes"]
-    kind = "learned, fine-tuned online" if t["observer"] in ("lstm", "lstm-quick") else "static"
+    base, fixed = split_observer(t["observer"])
+    kind = "learned, held fixed" if fixed else "learned, fine-tuned online" if base in LEARNED else "static"
     lines = [f"### Observer `{t['observer']}` ({kind}), budget {t['budget']:g}, P(G*|ζ) over episodes {n - w + 1}–{n}, "
              f"seeds {', '.join(map(str, t['seeds']))}", ""]
     head = ["problem", "route reference (P, cost)"] + [f"{m} P (cost)" for m in ms] + [f"{m} − {control} [95 % t CI]" for m in learners]
@@ -193,7 +231,7 @@ def format_table(t: dict) -> str:
     lines.append("|" + "---|" * len(head))
     for prob, row in t["problems"].items():
         ref = row["reference"]
-        cells = [prob, ("– (grid routes only)" if kind == "static" else "– (the observer learns)") if ref is None else f"{ref['p_true']:.3f} ({ref['cost_ratio']:.2f}, `{ref['name']}`)"]
+        cells = [prob, ("– (the observer learns)" if kind.endswith("online") else "– (grid routes only)") if ref is None else f"{ref['p_true']:.3f} ({ref['cost_ratio']:.2f}, `{ref['name']}`)"]
         for m in ms:
             e = row["methods"].get(m)
             cells.append("–" if e is None else f"{e['p_true']:.3f} ({e['cost_ratio']:.2f})")
@@ -226,7 +264,9 @@ def main(argv=None) -> int:
                                  epilog="Writes OUT/OBSERVER/ (runs), OUT/fixed_observer.md and .json, OUT/OBSERVER/diagnostics.png.")
     ap.add_argument("--suite", default="drl-49")
     ap.add_argument("--problems", default=None, help="comma-separated problems of the suite (default: all)")
-    ap.add_argument("--observers", default="am", help="comma-separated static observers (default am)")
+    ap.add_argument("--observers", default="am",
+                    help="comma-separated fixed observers: cost-based (am, ms-complex:beta=1, ...) or a learned one "
+                         "held fixed (lstm-fixed: pretrained per problem and seed, never fine-tuned); default am")
     ap.add_argument("--methods", default=",".join(DEFAULT_METHODS), help="comma-separated methods; must include frozen")
     ap.add_argument("--seeds", default="5", help="N (seeds 0..N-1) or a comma-separated list")
     ap.add_argument("--episodes", type=int, default=400)
@@ -264,12 +304,18 @@ def main(argv=None) -> int:
         print(text)
         return 0
     try:
-        for obs in observers:
+        split = [split_observer(o) for o in observers]
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        for obs, (base, fixed) in zip(observers, split):
             d = out / method_file_name(obs)  # ms-minimal:beta=1 -> ms-minimal_beta=1
             if not args.tables_only:
                 run_experiment(args.suite, methods, seeds, args.episodes, d,
                                problems=args.problems.split(",") if args.problems else None,
-                               config=ExperimentConfig(observer=obs), workers=args.workers, extend=args.extend,
+                               config=ExperimentConfig(observer=base, fixed_observer=fixed), workers=args.workers,
+                               extend=args.extend,
                                log=None if args.quiet else (lambda s: print(s, file=sys.stderr)),
                                progress=not args.quiet)
             t, recs = fixed_observer_table(d, obs, args.budget)

@@ -8,7 +8,7 @@ Cost-based (imported eagerly, no torch): :class:`AMObserver`, :class:`DEAMObserv
 
 from importlib import import_module
 
-from .base import GoalObserver, entropy_bits, softmax_rows
+from .base import FixedObserver, GoalObserver, entropy_bits, softmax_rows
 from .cost_based import AMObserver, DEAMObserver, divergence
 from .masters_sardina import MastersSardinaObserver
 
@@ -27,6 +27,7 @@ _LAZY = {
 
 __all__ = [
     "GoalObserver",
+    "FixedObserver",
     "entropy_bits",
     "softmax_rows",
     "AMObserver",

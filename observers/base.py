@@ -11,7 +11,7 @@ from dpp.interfaces import Observer
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-__all__ = ["GoalObserver", "TIE_RTOL", "softmax_rows", "entropy_bits", "check_prior", "tied_maxima"]
+__all__ = ["GoalObserver", "FixedObserver", "TIE_RTOL", "softmax_rows", "entropy_bits", "check_prior", "tied_maxima"]
 
 #: Relative tolerance under which two posterior values count as tied.  The planners snap every
 #: Q-difference to a multiple of 1e-6 (``planners.kernels.SNAP``), so two goals whose divergences
@@ -93,3 +93,73 @@ class StaticObserverMixin:
     def update(self, trajectory: Trajectory, true_goal: int) -> None:
         """Cost-based observers do not learn."""
         return None
+
+
+class FixedObserver:
+    """A learned observer held fixed: it predicts as the wrapped observer does and never learns.
+
+    The repeated game fine-tunes a learned observer after every episode (``update``); wrapped, the
+    observer keeps its pretrained weights for the whole run.  Against a fixed observer the agent's task is
+    ordinary reinforcement learning, so this is where a learner is tested against a fixed observer that
+    is not cost-based (issue 14's learning test; the cost-based observers are static already).
+
+    Parameters
+    ----------
+    observer : observer
+        Any observer with ``posterior`` and ``predict`` (typically a pretrained
+        :class:`observers.lstm.LSTMObserver`); it is not copied, and nothing calls its ``update``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> class Counting:                      # an observer that counts its updates
+    ...     updates = 0
+    ...     def posterior(self, t): return np.full((len(t) + 1, 2), 0.5)
+    ...     def predict(self, t): return np.full(2, 0.5)
+    ...     def update(self, t, g): self.updates += 1
+    >>> inner = Counting(); fixed = FixedObserver(inner)
+    >>> fixed.update(None, 0); inner.updates
+    0
+    >>> fixed.predict([]).tolist()
+    [0.5, 0.5]
+    """
+
+    def __init__(self, observer) -> None:
+        if isinstance(observer, FixedObserver):
+            observer = observer.observer
+        self.observer = observer
+
+    def posterior(self, trajectory) -> np.ndarray:
+        return self.observer.posterior(trajectory)
+
+    def predict(self, prefix) -> np.ndarray:
+        return self.observer.predict(prefix)
+
+    def posteriors(self, trajectories, **kwargs) -> list[np.ndarray]:
+        inner = getattr(self.observer, "posteriors", None)
+        if callable(inner):
+            return inner(trajectories, **kwargs)
+        return [self.observer.posterior(t) for t in trajectories]
+
+    def update(self, trajectory, true_goal: int) -> None:
+        """Held fixed: nothing is learned."""
+        return None
+
+    @property
+    def name(self) -> str:
+        return f"{getattr(self.observer, 'name', None) or type(self.observer).__name__} (fixed)"
+
+    def describe(self) -> dict:
+        """The run header's record: the wrapped observer's class and settings, and that it is fixed (so a
+        run against the fixed observer never resumes as one against the learning one)."""
+        out: dict = {"class": "FixedObserver", "observer.class": type(self.observer).__name__}
+        config = getattr(self.observer, "config", None)
+        if callable(getattr(config, "to_dict", None)):
+            out["observer.config"] = config.to_dict()
+        return out
+
+    def __getattr__(self, name: str):
+        # everything else (problem, n_goals, config, info, ...) is the wrapped observer's
+        if name == "observer":  # not yet set (e.g. during unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.observer, name)

@@ -107,6 +107,11 @@ def test_experiment_refuses_deam_warmup_without_deam_and_a_cache_for_a_cost_base
                         "--out", str(tmp_path / "e")]) == 2
     assert "--cache-dir does not apply" in capsys.readouterr().err
     assert not (tmp_path / "e").exists() and not (tmp_path / "c").exists()
+    assert main(base + ["--methods", "am", "--observer", "am", "--fixed-observer", "--out", str(tmp_path / "e")]) == 2
+    assert "never learns" in capsys.readouterr().err
+    assert main(base + ["--methods", "am", "--fixed-observer", "--update-lr", "0.01", "--out", str(tmp_path / "e")]) == 2
+    assert "no online updates" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
 
 
 def test_the_run_is_named_as_its_header_names_it(tmp_path, capsys):

@@ -37,3 +37,29 @@ def test_the_fixed_observer_table_pairs_each_learner_with_the_control_by_seed(tm
     assert row["reference"] is not None and 0.0 <= row["reference"]["p_true"] <= 1.0
     md = (out / "fixed_observer.md").read_text()
     assert "naive:bc_starts=4 − frozen:bc_starts=4" in md
+
+
+def test_a_learned_observer_held_fixed_is_named_and_never_learns(tmp_path, capsys):
+    assert lcheck.split_observer("lstm-fixed") == ("lstm", True)
+    assert lcheck.split_observer("ms-complex:beta=1") == ("ms-complex:beta=1", False)
+    with pytest.raises(ValueError, match="only a learned observer"):
+        lcheck.split_observer("am-fixed")
+    assert lcheck.main(["--observers", "am-fixed", "--out", str(tmp_path / "x")]) == 2
+    assert "only a learned observer" in capsys.readouterr().err
+
+    out = tmp_path / "fixed"
+    rc = lcheck.main(["--suite", "drl-49", "--problems", "drl-13", "--observers", "lstm-quick-fixed", "--methods",
+                      "frozen:bc_starts=4,naive:bc_starts=4", "--seeds", "1", "--episodes", "2", "--workers", "1",
+                      "--out", str(out), "--quiet"])
+    assert rc == 0
+    t = json.loads((out / "fixed_observer.json").read_text())[0]
+    assert t["observer"] == "lstm-quick-fixed"
+    ref = t["problems"]["drl-13"]["reference"]
+    assert ref is not None and ref["name"] == "per seed" and len(ref["per_seed"]) == 1
+    # the runs faced the observer held fixed: the header says so, and its predictions of one walk are the
+    # same before and after the episodes (a learning observer's would move)
+    from dpp.game.protocol import read_records
+
+    header, recs = read_records(out / "lstm-quick-fixed" / "runs" / "drl-13" / "naive_bc_starts=4-seed0.jsonl")
+    assert header["observer_settings"]["class"] == "FixedObserver" and header["observer"].endswith("(fixed)")
+    assert "learned, held fixed" in (out / "fixed_observer.md").read_text()

@@ -88,6 +88,9 @@ def register(sub) -> None:
                    help=f"pretraining paths rehearsed per online update (default {RDPP_REHEARSAL:g}; 0 = the paper's literal protocol)")
     p.add_argument("--update-lr", type=float, help="online learning rate of the learned observer")
     p.add_argument("--update-steps", type=int, help="gradient steps per online update of the learned observer")
+    p.add_argument("--fixed-observer", action="store_true",
+                   help="hold the learned observer fixed: pretrained and checked as usual, never fine-tuned online "
+                        "(a fixed observer that is not cost-based, for testing whether a learner learns)")
     p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
                    help="cut an episode after F x the optimal cost in moves (default 8)")
     p.add_argument("--deam-warmup", type=int, default=None, metavar="N",
@@ -118,7 +121,7 @@ def _cmd_experiment(args) -> int:
         raise CLIError(f"--workers must be >= 0, got {args.workers}")
     config = ExperimentConfig(observer=args.observer, prefix_range=parse_prefix(args.prefix), prefix_by=args.prefix_by,
                               step_cap_factor=args.step_cap, rehearsal=args.rehearsal, update_lr=args.update_lr,
-                              update_steps=args.update_steps,
+                              update_steps=args.update_steps, fixed_observer=args.fixed_observer,
                               deam_warmup=DEAM_RDPP_WARMUP if args.deam_warmup is None else args.deam_warmup)
     methods = [m for m in args.methods.split(",") if m.strip()]
     problems = args.problems.split(",") if args.problems else None

@@ -51,6 +51,10 @@ class ExperimentConfig:
         The observed prefix: ``⌊α T⌋`` moves (the paper's) or the moves within arc length ``α L``
         (:func:`dpp.game.protocol.run_rdpp`); kept out of :meth:`to_dict` at its default, so that
         folders made before the option existed stay the same experiment.
+    fixed_observer : bool
+        A learned observer held fixed: pretrained (and checked) as usual, then never fine-tuned
+        (:class:`observers.base.FixedObserver`), so the runs test the agents against a fixed observer
+        that is not cost-based. Learned observers only; kept out of :meth:`to_dict` when False.
     """
 
     observer: str = "lstm"
@@ -61,6 +65,7 @@ class ExperimentConfig:
     update_steps: int | None = None
     deam_warmup: int = DEAM_RDPP_WARMUP
     prefix_by: str = "steps"
+    fixed_observer: bool = False
 
     def __post_init__(self) -> None:
         if self.observer not in LEARNED_OBSERVERS and not is_cost_observer(self.observer):
@@ -80,6 +85,13 @@ class ExperimentConfig:
         learned = self.observer in LEARNED_OBSERVERS
         if not learned and any(v is not None for v in (self.rehearsal, self.update_lr, self.update_steps)):
             raise ExperimentError(f"the cost-based observer {self.observer!r} does not learn; drop the online-update options")
+        if not isinstance(self.fixed_observer, bool):
+            raise ExperimentError(f"fixed_observer must be true or false, got {self.fixed_observer!r}")
+        if self.fixed_observer and not learned:
+            raise ExperimentError(f"the cost-based observer {self.observer!r} never learns: fixed_observer (--fixed-observer) "
+                                  f"holds a learned one (lstm, lstm-quick) fixed")
+        if self.fixed_observer and (self.update_lr is not None or self.update_steps is not None):
+            raise ExperimentError("a fixed observer takes no online updates; drop --update-lr / --update-steps")
         if learned and self.rehearsal is None:
             object.__setattr__(self, "rehearsal", float(RDPP_REHEARSAL))
         if self.prefix_by not in ("steps", "length"):
@@ -101,6 +113,8 @@ class ExperimentConfig:
         d["prefix_range"] = list(self.prefix_range)
         if d["prefix_by"] == "steps":  # the default: absent, as in folders made before the option
             del d["prefix_by"]
+        if not d["fixed_observer"]:  # the default: absent, as in folders made before the option
+            del d["fixed_observer"]
         return d
 
 

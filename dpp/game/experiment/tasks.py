@@ -100,8 +100,12 @@ def _observer_for(problem: Problem, seed: int, config: ExperimentConfig, cache_d
     from observers.cache import check_summary, checked_observer
 
     observer, key, report = checked_observer(problem, seed, quick=config.observer == "lstm-quick", cache_dir=cache_dir)
-    return with_update_settings(observer, config.update_settings()), {"observer_hash": key,
-                                                                      "observer_check": check_summary(report)}
+    observer = with_update_settings(observer, config.update_settings())
+    if config.fixed_observer:
+        from observers.base import FixedObserver
+
+        observer = FixedObserver(observer)
+    return observer, {"observer_hash": key, "observer_check": check_summary(report)}
 
 
 def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str, cache_dir: str,
