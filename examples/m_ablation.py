@@ -1,0 +1,260 @@
+"""DeMP's meta-episodes M, judged by the rule of ``results/learning/M-ABLATION.md``.
+
+The paper (section "Analysis of Meta Episode Parameter M", Figure 7b) makes four claims about M; this
+script tests each on experiment folders that hold DeMP at several M beside ``naive`` and ``frozen``
+(paired by (problem, seed) run: the same pretrained observer and θ(0)), with 95 % Student-t intervals:
+
+1. *M = 1 approximates naive*: M1 − naive over episodes 351–400, **held** when the interval lies within
+   ±``--margin`` (0.05), **contradicted** when it lies wholly outside on one side; and *with M = 1
+   deception decreases over the interactions*: M1's 351–400 minus 1–50 within a run, held when above 0;
+2. *larger M maintains or improves deception*: M − M1 for every larger M, held when every interval
+   excludes 0 below, contradicted when one excludes 0 above;
+3. *an intermediate M is best, an excessive one deteriorates slightly*: M_max − M_best, M_best the
+   intermediate M (strictly between the smallest and the largest) of lowest pooled mean, held when the
+   interval excludes 0 above (its paired difference to the other intermediate M beside it);
+4. *larger M costs more computation*: CPU seconds per run, M_max − M of the profile's default, held when
+   above 0.
+
+Every M is also reported against ``frozen`` and ``naive``, and the default M against its β = 0 control
+when the folders hold it.  Only the (problem, seed) pairs whose every method finished are used (a grid
+cut short), and the count is said.
+
+Example::
+
+    python examples/m_ablation.py --experiment out/eval400/lstm --experiment out/eval400b/lstm \\
+        --out results/learning/ablation-M
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dpp.game.stats import paired_t_interval  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location("learning_claims", ROOT / "examples" / "learning_claims.py")
+_claims = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_claims)
+paired, verdict, runs_from_experiment = _claims.paired, _claims.verdict, _claims.runs_from_experiment
+
+__all__ = ["ablation", "main"]
+
+#: DeMP as evaluated (``EVAL.md``): its profile's M is 2.
+BASE = "demp:profile=adaptive:meta_query=next"
+DEFAULT_M = 2
+LATE, EARLY = "351-400", "1-50"
+
+
+def m_method(base: str, m: int, default_m: int = DEFAULT_M) -> str:
+    """The runner's name of DeMP ``base`` at M = ``m`` (the base itself at its default M)."""
+    return base if m == default_m else f"{base}:M={m}"
+
+
+def _fmt(r: dict) -> str:
+    if r.get("mean") is None:
+        return "–"
+    return f"{r['mean']:+.3f} [{r['ci_lo']:+.3f}, {r['ci_hi']:+.3f}]"
+
+
+def equivalence_verdict(r: dict, margin: float) -> str:
+    """``held`` when the interval lies within ±margin, ``contradicted`` when wholly outside on one side."""
+    if r.get("mean") is None:
+        return "no data"
+    if -margin <= r["ci_lo"] and r["ci_hi"] <= margin:
+        return "held"
+    if r["ci_lo"] > margin or r["ci_hi"] < -margin:
+        return "contradicted"
+    return "not shown"
+
+
+def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, margin: float = 0.05,
+             default_m: int = DEFAULT_M) -> dict:
+    """The four claims of the module docstring on ``runs`` (``{(method, problem, seed): run}`` as
+    :func:`learning_claims.runs_from_experiment` reads them), over the pairs every method finished."""
+    ms = sorted(ms)
+    if len(ms) < 3 or ms[0] != min(ms):
+        raise SystemExit("the ablation needs at least three values of M (smallest, intermediate, largest)")
+    names = {m: m_method(base, m, default_m) for m in ms}
+    beta0 = f"{base}:beta=0"
+    need = list(names.values()) + [naive, frozen]
+    done = [{(p, s) for (mm, p, s) in runs if mm == m} for m in need]
+    keep = set.intersection(*done) if done else set()
+    extra = [beta0] if all((beta0, p, s) in runs for p, s in keep) and keep else []
+    runs = {k: v for k, v in runs.items() if (k[1], k[2]) in keep and k[0] in need + extra}
+    late = lambda r: r["p_true"].get(LATE)  # noqa: E731
+    out: dict = {"pairs": sorted(keep), "n_pairs": len(keep), "problems": sorted({p for p, _ in keep}),
+                 "methods": names, "margin": margin}
+    # means per method and window
+    out["means"] = {}
+    for label, meth in [(f"M={m}", names[m]) for m in ms] + [("naive", naive), ("frozen", frozen)] + (
+            [("M=%d β=0" % default_m, beta0)] if extra else []):
+        rs = [v for (mm, _, _), v in runs.items() if mm == meth]
+        out["means"][label] = {w: (float(np.mean([r["p_true"][w] for r in rs])) if rs else None)
+                               for w in _claims.WINDOWS}
+        out["means"][label]["cost_ratio"] = float(np.mean([r["cost_ratio"] for r in rs])) if rs else None
+        cpu = [r["cpu_s"] for r in rs if r.get("cpu_s") is not None]
+        out["means"][label]["cpu_s"] = float(np.mean(cpu)) if cpu else None
+    out["vs"] = {f"M={m}": {"frozen": paired(runs, names[m], frozen, late), "naive": paired(runs, names[m], naive, late),
+                            "frozen_all": paired(runs, names[m], frozen, lambda r: r["p_true"].get("all"))}
+                 for m in ms}
+    if extra:
+        out["vs"][f"M={default_m}"]["beta0"] = paired(runs, names[default_m], beta0, late)
+    # 1. M1 approximates naive; deception decreases with M1
+    m1 = ms[0]
+    r1 = paired(runs, names[m1], naive, late)
+    rs1 = [v for (mm, _, _), v in runs.items() if mm == names[m1]]
+    within = paired_t_interval([r["p_true"][LATE] for r in rs1], [r["p_true"][EARLY] for r in rs1]) if rs1 else {"mean": None}
+    out["claims"] = {"m1_naive": {"result": r1, "verdict": equivalence_verdict(r1, margin)},
+                     "m1_degrades": {"result": within, "verdict": verdict([within], +1) if rs1 else "no data"}}
+    # 2. larger M maintains or improves
+    r2 = [paired(runs, names[m], names[m1], late) for m in ms[1:]]
+    out["claims"]["larger_m_better"] = {"results": {f"M={m}": r for m, r in zip(ms[1:], r2)}, "verdict": verdict(r2, -1)}
+    # 3. intermediate best, the largest deteriorates
+    inter = ms[1:-1]
+    best = min(inter, key=lambda m: out["means"][f"M={m}"][LATE])
+    r3 = paired(runs, names[ms[-1]], names[best], late)
+    others = {f"M={m}": paired(runs, names[ms[-1]], names[m], late) for m in inter if m != best}
+    out["claims"]["largest_deteriorates"] = {"best_intermediate": best, "result": r3, "others": others,
+                                             "verdict": verdict([r3], +1)}
+    # 4. larger M costs more
+    r4 = paired(runs, names[ms[-1]], names[default_m], lambda r: r.get("cpu_s"))
+    out["claims"]["costlier"] = {"result": r4, "verdict": verdict([r4], +1)}
+    # per problem, each M minus naive (late)
+    out["per_problem"] = {}
+    for p in out["problems"]:
+        sub = {k: v for k, v in runs.items() if k[1] == p}
+        out["per_problem"][p] = {f"M={m}": {"naive": paired(sub, names[m], naive, late),
+                                            "M1": paired(sub, names[m], names[m1], late) if m != m1 else None}
+                                 for m in ms}
+    out["_runs"] = runs
+    return out
+
+
+def markdown(res: dict, sources: list[str]) -> str:
+    c = res["claims"]
+    lines = ["# DeMP's meta-episodes M with learners that learn", "",
+             f"Made by `python examples/m_ablation.py` from {', '.join(f'`{s}`' for s in sources)}: "
+             f"{res['n_pairs']} (problem, seed) pairs whose every method finished ({', '.join(res['problems'])}). "
+             "Paired by run, 95 % Student-t intervals; the claims and verdicts as `results/learning/M-ABLATION.md` "
+             "wrote them before the runs.", "",
+             "## Means over the runs", "",
+             "| method | P(G*) 1-50 | 151-200 | 351-400 | all | cost ratio | CPU s / run |", "|---|---|---|---|---|---|---|"]
+    for label, d in res["means"].items():
+        f = lambda v, p=3: "–" if v is None else f"{v:.{p}f}"  # noqa: E731
+        lines.append(f"| {label} | {f(d['1-50'])} | {f(d['151-200'])} | {f(d['351-400'])} | {f(d['all'])} | "
+                     f"{f(d['cost_ratio'])} | {f(d['cpu_s'], 0)} |")
+    lines += ["", "## Each M against frozen and naive (P(G*) over episodes 351-400)", "",
+              "| M | − frozen | − naive | − frozen (all 400) |", "|---|---|---|---|"]
+    for label, d in res["vs"].items():
+        lines.append(f"| {label} | {_fmt(d['frozen'])} | {_fmt(d['naive'])} | {_fmt(d['frozen_all'])} |")
+        if "beta0" in d:
+            lines.append(f"| {label} − its β = 0 control | {_fmt(d['beta0'])} | | |")
+    lines += ["", "## The paper's claims", "",
+              f"1. *M = 1 approximates naive* (M1 − naive within ±{res['margin']}): {_fmt(c['m1_naive']['result'])} — "
+              f"**{c['m1_naive']['verdict']}**; *with M = 1 deception decreases* (351-400 minus 1-50 within a run): "
+              f"{_fmt(c['m1_degrades']['result'])} — **{c['m1_degrades']['verdict']}**.",
+              "2. *Larger M maintains or improves deception* (M − M1): "
+              + "; ".join(f"{k} {_fmt(v)}" for k, v in c["larger_m_better"]["results"].items())
+              + f" — **{c['larger_m_better']['verdict']}**.",
+              f"3. *An intermediate M is best; an excessive M deteriorates* (largest − M={c['largest_deteriorates']['best_intermediate']}, "
+              f"the intermediate of lowest mean): {_fmt(c['largest_deteriorates']['result'])} — "
+              f"**{c['largest_deteriorates']['verdict']}**"
+              + "".join(f" (against {k}: {_fmt(v)})" for k, v in c["largest_deteriorates"]["others"].items()) + ".",
+              f"4. *Larger M costs more computation* (CPU s per run, largest − default): {_fmt(c['costlier']['result'])} — "
+              f"**{c['costlier']['verdict']}**.", "",
+              "## Per problem: each M minus naive (351-400)", ""]
+    ms = list(next(iter(res["per_problem"].values())).keys()) if res["per_problem"] else []
+    lines += ["| problem | " + " | ".join(ms) + " |", "|---|" + "---|" * len(ms)]
+    for p, d in res["per_problem"].items():
+        lines.append(f"| {p} | " + " | ".join(f"{_fmt(d[m]['naive'])} ({d[m]['naive']['runs']})" for m in ms) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def draw(res: dict, path: Path, window: int = 25) -> None:
+    """P(G*|ζ) per episode (mean over the pairs, running mean over ``window`` episodes) for every M,
+    naive and frozen: the paper's Figure 7b with its controls."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dpp.game.protocol import read_records
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    series = [(f"M={m}", meth) for m, meth in res["methods"].items()] + [("naive", None), ("frozen", None)]
+    method_of = {**{f"M={m}": meth for m, meth in res["methods"].items()}}
+    runs = res["_runs"]
+    naive_name = next((k[0] for k in runs if k[0].startswith("naive")), None)
+    frozen_name = next((k[0] for k in runs if k[0].startswith("frozen")), None)
+    method_of["naive"], method_of["frozen"] = naive_name, frozen_name
+    for label, _ in series:
+        meth = method_of[label]
+        curves = []
+        for (mm, _, _), r in runs.items():
+            if mm == meth and r.get("file") and Path(r["file"]).is_file():
+                curves.append([rec.p_true for rec in read_records(r["file"])[1]])
+        if not curves:
+            continue
+        n = min(len(c) for c in curves)
+        y = np.mean([c[:n] for c in curves], axis=0)
+        k = min(window, n)
+        y = np.convolve(y, np.ones(k) / k, mode="valid")
+        style = {"naive": dict(color="tab:orange", lw=2), "frozen": dict(color="tab:blue", lw=2, ls="--")}.get(label, {})
+        ax.plot(np.arange(k, n + 1), y, label=f"{label} ({len(curves)} runs)", **style)
+    ax.set_xlabel("episode")
+    ax.set_ylabel(f"P(G*|ζ), running mean of {window}")
+    ax.set_title("DeMP's meta-episodes M (adaptive profile) beside naive and frozen")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--experiment", action="append", default=[], metavar="DIR", required=True,
+                    help="an experiment folder (repeatable; a (problem, seed) is taken from the last folder holding it)")
+    ap.add_argument("--demp", default=BASE, help=f"DeMP at its default M (default {BASE})")
+    ap.add_argument("--m", default="1,2,4,8", help="the values of M (default 1,2,4,8)")
+    ap.add_argument("--default-m", type=int, default=DEFAULT_M, help="the M of --demp itself (default 2)")
+    ap.add_argument("--naive", default="naive:profile=adaptive")
+    ap.add_argument("--frozen", default="frozen")
+    ap.add_argument("--margin", type=float, default=0.05, help="claim 1's equivalence margin (default 0.05)")
+    ap.add_argument("--out", required=True, metavar="DIR")
+    args = ap.parse_args(argv)
+    try:
+        ms = sorted({int(v) for v in args.m.split(",") if v.strip()})
+    except ValueError:
+        ap.error(f"--m {args.m!r} must be integers separated by commas")
+    if args.default_m not in ms or any(m < 1 for m in ms):
+        ap.error(f"--m must hold positive values including the default M {args.default_m}")
+    runs: dict = {}
+    for p in args.experiment:
+        runs.update(runs_from_experiment(Path(p)))
+    res = ablation(runs, args.demp, ms, args.naive, args.frozen, args.margin, args.default_m)
+    if not res["n_pairs"]:
+        print("error: no (problem, seed) pair has every method finished", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    draw(res, out / "ablation_M.png")
+    res.pop("_runs")
+    (out / "ablation.json").write_text(json.dumps(res, indent=1, default=str))
+    md = markdown(res, args.experiment)
+    (out / "ablation.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""examples/m_ablation.py: the verdicts of the M ablation's rule on hand-made runs."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("m_ablation", ROOT / "examples" / "m_ablation.py")
+mab = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(mab)
+
+BASE = mab.BASE
+
+
+def _run(late, early=0.5, cpu=100.0):
+    return {"p_true": {"1-50": early, "151-200": late, "351-400": late, "all": (late + early) / 2},
+            "cost_ratio": 1.5, "steps_after_ldp": 30.0, "episodes": 400, "observer_hash": "h", "cpu_s": cpu,
+            "file": None}
+
+
+def _grid(late_by_method, cpu_by_method=None, seeds=5, early=0.5):
+    runs = {}
+    for s in range(seeds):
+        jitter = 0.01 * ((s % 3) - 1)  # paired differences that vary a little between seeds
+        for m, late in late_by_method.items():
+            cpu = (cpu_by_method or {}).get(m, 100.0) + s
+            runs[(m, "drl-13", s)] = _run(late + (jitter if m != "frozen" else 0.0) * (1 + len(m) % 3), early, cpu)
+    return runs
+
+
+def test_the_papers_claims_are_held_when_the_runs_say_so():
+    late = {"frozen": 0.9, "naive:profile=adaptive": 0.8, BASE + ":M=1": 0.8, BASE: 0.6, BASE + ":M=4": 0.5,
+            BASE + ":M=8": 0.7}
+    cpu = {BASE + ":M=8": 300.0, BASE: 150.0}
+    res = mab.ablation(_grid(late, cpu), BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")
+    c = res["claims"]
+    assert res["n_pairs"] == 5
+    assert c["m1_naive"]["verdict"] == "held"                 # M1 - naive ~ 0, within +-0.05
+    assert c["m1_degrades"]["verdict"] == "held"              # 0.8 late against 0.5 early
+    assert c["larger_m_better"]["verdict"] == "held"          # 0.6, 0.5, 0.7 all below 0.8
+    assert c["largest_deteriorates"]["best_intermediate"] == 4
+    assert c["largest_deteriorates"]["verdict"] == "held"     # 0.7 above 0.5
+    assert c["costlier"]["verdict"] == "held"
+    assert res["means"]["M=4"]["351-400"] == pytest.approx(0.5, abs=0.02)
+    md = mab.markdown(res, ["folder"])
+    assert "*M = 1 approximates naive*" in md and md.count("**held**") == 5 and "| drl-13 |" in md
+
+
+def test_the_claims_are_contradicted_when_the_runs_say_the_opposite():
+    late = {"frozen": 0.9, "naive:profile=adaptive": 0.5, BASE + ":M=1": 0.8, BASE: 0.85, BASE + ":M=4": 0.9,
+            BASE + ":M=8": 0.82}
+    res = mab.ablation(_grid(late, {BASE + ":M=8": 50.0, BASE: 150.0}, early=0.9), BASE, [1, 2, 4, 8],
+                       "naive:profile=adaptive", "frozen")
+    c = res["claims"]
+    assert c["m1_naive"]["verdict"] == "contradicted"         # 0.3 above naive, wholly outside the margin
+    assert c["m1_degrades"]["verdict"] == "contradicted"      # 0.8 late below 0.9 early
+    assert c["larger_m_better"]["verdict"] == "contradicted"  # M4 above M1
+    assert c["largest_deteriorates"]["verdict"] == "contradicted"  # M8 below the best intermediate (M2)
+    assert c["costlier"]["verdict"] == "contradicted"
+
+
+def test_only_complete_pairs_count_and_the_equivalence_rule():
+    late = {"frozen": 0.9, "naive:profile=adaptive": 0.8, BASE + ":M=1": 0.8, BASE: 0.6, BASE + ":M=4": 0.5,
+            BASE + ":M=8": 0.7}
+    runs = _grid(late)
+    del runs[(BASE + ":M=8", "drl-13", 4)]                   # one run unfinished: its pair is dropped
+    assert mab.ablation(runs, BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")["n_pairs"] == 4
+    assert mab.equivalence_verdict({"mean": 0.0, "ci_lo": -0.04, "ci_hi": 0.04}, 0.05) == "held"
+    assert mab.equivalence_verdict({"mean": 0.03, "ci_lo": -0.01, "ci_hi": 0.07}, 0.05) == "not shown"
+    assert mab.equivalence_verdict({"mean": -0.1, "ci_lo": -0.12, "ci_hi": -0.06}, 0.05) == "contradicted"
+    assert mab.m_method(BASE, 2) == BASE and mab.m_method(BASE, 8) == BASE + ":M=8"
