@@ -91,7 +91,7 @@ def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, marg
     runs = {k: v for k, v in runs.items() if (k[1], k[2]) in keep and k[0] in need + extra}
     late = lambda r: r["p_true"].get(LATE)  # noqa: E731
     out: dict = {"pairs": sorted(keep), "n_pairs": len(keep), "problems": sorted({p for p, _ in keep}),
-                 "methods": names, "margin": margin}
+                 "methods": names, "naive": naive, "frozen": frozen, "margin": margin}
     # means per method and window
     out["means"] = {}
     for label, meth in [(f"M={m}", names[m]) for m in ms] + [("naive", naive), ("frozen", frozen)] + (
@@ -189,14 +189,9 @@ def draw(res: dict, path: Path, window: int = 25) -> None:
     from dpp.game.protocol import read_records
 
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    series = [(f"M={m}", meth) for m, meth in res["methods"].items()] + [("naive", None), ("frozen", None)]
-    method_of = {**{f"M={m}": meth for m, meth in res["methods"].items()}}
+    series = [(f"M={m}", meth) for m, meth in res["methods"].items()] + [("naive", res["naive"]), ("frozen", res["frozen"])]
     runs = res["_runs"]
-    naive_name = next((k[0] for k in runs if k[0].startswith("naive")), None)
-    frozen_name = next((k[0] for k in runs if k[0].startswith("frozen")), None)
-    method_of["naive"], method_of["frozen"] = naive_name, frozen_name
-    for label, _ in series:
-        meth = method_of[label]
+    for label, meth in series:
         curves = []
         for (mm, _, _), r in runs.items():
             if mm == meth and r.get("file") and Path(r["file"]).is_file():
