@@ -80,7 +80,7 @@ def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, marg
     """The four claims of the module docstring on ``runs`` (``{(method, problem, seed): run}`` as
     :func:`learning_claims.runs_from_experiment` reads them), over the pairs every method finished."""
     ms = sorted(ms)
-    if len(ms) < 3 or ms[0] != min(ms):
+    if len(ms) < 3:
         raise SystemExit("the ablation needs at least three values of M (smallest, intermediate, largest)")
     names = {m: m_method(base, m, default_m) for m in ms}
     beta0 = f"{base}:beta=0"

@@ -27,8 +27,7 @@ def test_the_protocol_fine_tunes_a_learned_observer_unless_it_is_held_fixed():
     recs = run_rdpp(p, make_agent("am", p), fixed, 3, seed=0)
     assert np.array_equal(_walk_predictions(held, p), before)           # held fixed: not one weight moved
     assert not np.allclose(_walk_predictions(learning, p), before)      # the control: the same run learns
-    # the wrapper predicts what the wrapped observer predicts, and names itself in the run header
-    assert np.array_equal(fixed.posterior(honest_path(p)), held.posterior(honest_path(p)))
+    # the wrapper names itself in the run header
     for r in recs:  # every episode was judged by the pretrained weights
         assert r.p_true == pytest.approx(float(held.posterior(r.trajectory)[r.prefix_steps, p.true_goal]), abs=1e-12)
     assert fixed.describe()["class"] == "FixedObserver" and fixed.describe()["observer.class"] == "LSTMObserver"

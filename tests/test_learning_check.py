@@ -56,8 +56,8 @@ def test_a_learned_observer_held_fixed_is_named_and_never_learns(tmp_path, capsy
     assert t["observer"] == "lstm-quick-fixed"
     ref = t["problems"]["drl-13"]["reference"]
     assert ref is not None and ref["name"] == "per seed" and len(ref["per_seed"]) == 1
-    # the runs faced the observer held fixed: the header says so, and its predictions of one walk are the
-    # same before and after the episodes (a learning observer's would move)
+    # the runs faced the observer held fixed, as their header says (that a held observer's weights do not
+    # move is tests/test_fixed_observer.py's)
     from dpp.game.protocol import read_records
 
     header, recs = read_records(out / "lstm-quick-fixed" / "runs" / "drl-13" / "naive_bc_starts=4-seed0.jsonl")
