@@ -63,9 +63,63 @@ def test_unfinished_runs_are_left_out_with_a_note(folder, tmp_path, capsys):
     (lambda d: [str(d)], "holds no experiment.json"),
     (lambda d: [str(d / "nope.jsonl")], "no such folder or record file"),
     (lambda d: [str((d / "x.jsonl").write_text("{}\n") and d / "x.jsonl")], "not an RDPP record file"),
-    (lambda d: [str(d), str(d)], "not both or several folders"),
+    (lambda d: [str(d), str(d)], "given twice"),
+    (lambda d: [str(d), str((d / "x.jsonl").write_text("{}\n") and d / "x.jsonl")], "not both"),
 ])
 def test_bad_sources_exit_2_with_one_line(tmp_path, capsys, make, message):
     assert main(["figures", *make(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_two_folders_of_one_grid_are_pooled_run_by_run(folder, tmp_path, capsys):
+    """A grid split over two runners: the second folder's seeds join the first's; the pooled figures hold
+    every run once, and a run finished in both folders is counted once (from the first) with a note."""
+    second = tmp_path / "second"
+    run_experiment("drl-13", ["honest", "am"], 3, 6, second, config=ExperimentConfig(observer="am"), workers=0)
+    out = tmp_path / "f"
+    assert main(["figures", str(folder), str(second), "--out", str(out), "--json",
+                 "--methods", "am,honest", "--label", "am=AM (Masters & Sardina)"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert "methods am, honest" in res["figures"][0]["data"] and "pooled from" in res["figures"][0]["data"]
+    # seeds 0-1 of the first folder, 0-2 of the second: 3 runs per method, 2 of them in both folders
+    assert "1 problem(s) × 3 seed(s)" in res["figures"][0]["bands"]
+    assert res["notes"] == ["4 run(s) finished in more than one folder: each taken from the first folder given"]
+
+
+def test_pooled_folders_must_be_of_one_grid(folder, tmp_path, capsys):
+    other = tmp_path / "other"
+    run_experiment("drl-13", ["honest"], 1, 4, other, config=ExperimentConfig(observer="am"), workers=0)
+    assert main(["figures", str(folder), str(other), "--out", str(tmp_path / "f")]) == 2
+    assert "differ in their episodes (6, 4)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--methods", "deam"], "no finished run of deam; the folder(s) hold honest, am"),
+    (["--label", "demp=DeMP"], "a label for demp, which is not drawn"),
+    (["--label", "am="], "write METHOD=TEXT"),
+    (["--methods", ","], "--methods is empty"),
+])
+def test_bad_methods_or_labels_exit_2(folder, tmp_path, capsys, extra, message):
+    assert main(["figures", str(folder), "--out", str(tmp_path / "f"), *extra]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_labels_reach_the_legends(folder, tmp_path, monkeypatch):
+    seen = {}
+    real = F.plot_figure5
+
+    def spy(series, out_dir, **kw):
+        seen.update(kw["labels"])
+        return real(series, out_dir, **kw)
+
+    monkeypatch.setattr(F, "plot_figure5", spy)
+    assert main(["figures", str(folder), "--out", str(tmp_path / "f"), "--label", "am=the AM agent: a = b"]) == 0
+    assert seen == {"honest": "honest", "am": "the AM agent: a = b"}
+
+
+def test_a_label_follows_the_method_and_its_settings(folder, tmp_path, capsys):
+    """Methods hold '=' in their settings: the method of 'demp:M=4:beta=0=DeMP, β = 0' is 'demp:M=4:beta=0'
+    (not drawn here, so refused by that name)."""
+    assert main(["figures", str(folder), "--out", str(tmp_path / "f"), "--label", "demp:M=4:beta=0=DeMP, β = 0"]) == 2
+    assert "a label for demp:M=4:beta=0, which is not drawn" in capsys.readouterr().err

@@ -320,8 +320,9 @@ def plot_figure5(results: Mapping[str, Mapping], out_dir: str | Path, title: str
                            label="one run" if i == 0 else "_nolegend_")
         ax.set_ylabel(label)
         ax.set_xlabel("method")
-        if len(names) > 4:
+        if len(names) > 4 or sum(len(t) for t in ticks) > 40:  # long labels would overlap side by side
             ax.tick_params(axis="x", labelrotation=30)
+            plt.setp(ax.get_xticklabels(), ha="right", rotation_mode="anchor")
         note_ = (f"error bars: {ci_title(n_runs, unit)}" if bars else
                  f"bar: mean over {n_runs} {unit}s; dots: each {unit}" if n_runs > 1 else ci_title(n_runs, unit))
         ax.set_title(f"{title} {short}, mean per episode\n{note_}".strip(), fontsize=10)

@@ -117,70 +117,148 @@ _FIG5_WHAT = (
 )
 
 
-def _figure5(series: dict, out: Path, title: str, smooth: int, prefix: str, note: str, data: str, grid_words: str
-             ) -> list[dict]:
+def _figure5(series: dict, out: Path, title: str, smooth: int, prefix: str, note: str, data: str, grid_words: str,
+             labels: dict | None = None) -> list[dict]:
     n = max((len(v) for v in series.values()), default=0)
-    files = F.plot_figure5(series, out, title=title, smooth=smooth, unit="run", prefix=prefix, note=note)
+    files = F.plot_figure5(series, out, title=title, smooth=smooth, unit="run", prefix=prefix, note=note,
+                           labels=labels)
     return [{"file": f.name, "figure": "Figure 5", "shows": what.format(smooth=smooth),
              "bands": F.spread_words(n, "run", kind, grid_words), "data": data}
             for f, what, kind in zip(files, _FIG5_WHAT, ("bands", "bands", "error bars", "error bars"))]
 
 
-def _heatmaps(problem_name: str, paths: dict[str, dict], k: int, window: int, out: Path, note: str) -> dict:
+def _heatmaps(problem_name: str, paths: dict[str, dict], k: int, window: int, out: Path, note: str,
+              labels: dict | None = None) -> dict:
     problem = builtin_problem(problem_name)
     a, b = f"episodes 1-{window}", f"episodes {k - window + 1}-{k}"
     windows = {m: {a: [t for s in sorted(by) for t in by[s][:window]], b: [t for s in sorted(by) for t in by[s][k - window:k]]}
                for m, by in paths.items()}
     f = F.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
                               out / "heatmap_visits.png",
-                              title=f"{problem_name}: cells visited in the first and the last {window} episodes ({note})")
+                              title=f"{problem_name}: cells visited in the first and the last {window} episodes ({note})",
+                              labels=labels)
     return {"file": f.name, "figure": "state-visit heatmaps",
             "shows": f"per method (columns), the share of the paths of episodes 1-{window} (top) and {k - window + 1}-{k} "
                      f"(bottom) that visit each cell, over every run on {problem_name}; the window's last path dashed",
             "bands": "bands: none (a share per cell)", "data": note}
 
 
-def draw_experiment(exp_dir: str | os.PathLike, out_dir: str | os.PathLike, smooth: int = 10,
-                    window: int | None = None) -> tuple[list[dict], list[str]]:
-    """Draw the figures of an experiment folder's finished runs into ``out_dir`` (an existing folder).
+def _base_and_settings(method: str) -> tuple[str, list[str]]:
+    parts = method.split(":")
+    return parts[0], parts[1:]
 
-    Returns ``(captions, notes)``: one caption per PNG, and notes on what was left out.
+
+def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], out_dir: str | os.PathLike,
+                    smooth: int = 10, window: int | None = None, methods: Sequence[str] | None = None,
+                    labels: dict[str, str] | None = None) -> tuple[list[dict], list[str]]:
+    """Draw the figures of the finished runs of one experiment folder, or of several folders of one suite
+    pooled, into ``out_dir`` (an existing folder).
+
+    Parameters
+    ----------
+    exp_dir : path or sequence of paths
+        Folders written by :func:`dpp.game.experiment.run_experiment`. Several folders are pooled run by
+        run (a grid split over two runners, say): they must share the suite, the episodes and the
+        observer; a (method, problem, seed) run finished in two folders is taken from the first (noted).
+    out_dir : path
+        An existing folder.
+    smooth : int
+        Moving average of Figure 5 (a), in episodes.
+    window : int, optional
+        Episodes of the heatmaps' first and last window (default 50, at most half a run).
+    methods : sequence of str, optional
+        The methods to draw, in this order (default: every method of the folders' invocations).
+    labels : dict, optional
+        Legend label per method (default the method's name).
+
+    Returns
+    -------
+    (captions, notes)
+        One caption per PNG, and notes on what was left out.
 
     Raises
     ------
     DPPError
-        The folder holds no experiment, or no finished run.
+        A folder holds no experiment, the folders differ in suite, episodes or observer, a method asked
+        for has no finished run, a label names a method not drawn, or no run is finished.
     """
     from .experiment import read_experiment
 
-    exp = read_experiment(exp_dir)
-    inv = exp["experiment"].get("invocation", {})
-    k, suite = int(inv.get("episodes", 0)), inv.get("suite", "?")
-    problems = list(inv.get("problems", []))
-    observer = exp["experiment"].get("config", {}).get("observer", "?")
+    dirs = [exp_dir] if isinstance(exp_dir, (str, os.PathLike)) else list(exp_dir)
+    if not dirs:
+        raise DPPError("no experiment folder given")
+    exps = [read_experiment(d) for d in dirs]
+    invs = [e["experiment"].get("invocation", {}) for e in exps]
+    observers = [e["experiment"].get("config", {}).get("observer", "?") for e in exps]
+    for what, values in (("suite", [i.get("suite", "?") for i in invs]),
+                         ("episodes", [int(i.get("episodes", 0)) for i in invs]), ("observer", observers)):
+        if len(set(values)) > 1:
+            raise DPPError(f"the experiment folders differ in their {what} ({', '.join(map(str, values))}); "
+                           f"pool only folders of one grid, draw the others separately")
+    k, suite, observer = int(invs[0].get("episodes", 0)), invs[0].get("suite", "?"), observers[0]
+    problems = list(dict.fromkeys(p for i in invs for p in i.get("problems", [])))
+    seeds = sorted({s for i in invs for s in i.get("seeds", [])})
     first = problems[0] if problems else None
-    series, paths, left_out = experiment_runs(exp_dir, k, keep_paths_of=first)
+    series: dict[str, dict] = {}
+    paths: dict[str, dict] = {}
+    left_out: list[str] = []
+    twice = 0
+    for d in dirs:
+        ser, pth, lo = experiment_runs(d, k, keep_paths_of=first)
+        for m, runs in ser.items():
+            for key, run in runs.items():
+                if key in series.get(m, {}):
+                    twice += 1
+                    continue
+                series.setdefault(m, {})[key] = run
+                if key[0] == first and key[1] in pth.get(m, {}):
+                    paths.setdefault(m, {})[key[1]] = pth[m][key[1]]
+        left_out += lo
+    done = {f"{p}|{m}|{s}" for m, runs in series.items() for (p, s) in runs}
+    left_out = list(dict.fromkeys(r for r in left_out if r not in done))  # finished in another folder
     if not series:
-        raise DPPError(f"{exp_dir} holds no finished run yet (of {len(exp['runs'])}); rerun its experiment first")
-    series = {m: series[m] for m in inv.get("methods", series) if m in series}
+        n = sum(len(e["runs"]) for e in exps)
+        raise DPPError(f"{', '.join(map(str, dirs))} hold(s) no finished run yet (of {n}); rerun the experiment first")
+    if methods is not None:
+        missing = [m for m in methods if m not in series]
+        if missing:
+            raise DPPError(f"no finished run of {', '.join(missing)}; the folder(s) hold {', '.join(series)}")
+        order = list(methods)
+    else:
+        order = [m for m in dict.fromkeys(m for i in invs for m in i.get("methods", [])) if m in series]
+        order += [m for m in series if m not in order]
+    unknown = [m for m in (labels or {}) if m not in order]
+    if unknown:
+        raise DPPError(f"a label for {', '.join(unknown)}, which is not drawn; the drawn methods: {', '.join(order)}")
+    series = {m: series[m] for m in order}
+    paths = {m: paths[m] for m in order if m in paths}
+    left_out = [r for r in left_out if r.split("|")[1] in series]  # of the methods drawn only
+    labels = {m: (labels or {}).get(m, m) for m in order}
     out = Path(out_dir)
-    seeds = len(inv.get("seeds", []))
-    data = f"suite {suite}: {', '.join(problems)}; {k} episodes; methods {', '.join(series)}; observer {observer}"
+    where = ", ".join(map(str, dirs)) if len(dirs) > 1 else None
+    data = (f"suite {suite}: {', '.join(problems)}; {k} episodes; methods {', '.join(series)}; observer {observer}"
+            + (f"; pooled from {where}" if where else ""))
     captions = _figure5(series, out, suite, smooth, f"{suite}_", f"observer: {observer}", data,
-                        f"{len(problems)} problem(s) × {seeds} seed(s)")
+                        f"{len(problems)} problem(s) × {len(seeds)} seed(s)", labels)
     notes = [f"{len(left_out)} unfinished run(s) left out: {', '.join(left_out[:5])}" + (" ..." if len(left_out) > 5 else "")
              ] if left_out else []
+    if twice:
+        notes.append(f"{twice} run(s) finished in more than one folder: each taken from the first folder given")
     if paths and k >= 2:
         w = heatmap_window(k, window)
-        captions.append(_heatmaps(first, paths, k, w, out, f"every seed; observer {observer}"))
-    pair = [m for m in ("naive", "demp") if m in paths and 0 in paths[m]]
-    if len(pair) == 2:
+        captions.append(_heatmaps(first, paths, k, w, out, f"every seed; observer {observer}", labels))
+    # the t-SNE contrasts the naive adapter's paths with DeMP's (the paper's clustering claim): the first
+    # drawn method of each family (DeMP's beta = 0 control is not DeMP)
+    naive = next((m for m in paths if _base_and_settings(m)[0] == "naive" and 0 in paths[m]), None)
+    demp = next((m for m in paths if _base_and_settings(m)[0] == "demp" and "beta=0" not in _base_and_settings(m)[1]
+                 and 0 in paths[m]), None)
+    if naive and demp:
         grid = builtin_problem(first).grid
-        f = F.plot_tsne({m: paths[m][0] for m in pair}, (grid.width, grid.height), out / "tsne_paths.png", 16, seed=0,
-                        title=f"{first}, seed 0, {k} episodes each")
+        f = F.plot_tsne({m: paths[m][0] for m in (naive, demp)}, (grid.width, grid.height), out / "tsne_paths.png", 16,
+                        seed=0, title=f"{first}, seed 0, {k} episodes each", labels=labels)
         captions.append({"file": f.name, "figure": "t-SNE of path features",
-                         "shows": f"every path of the naive agent and of DeMP on {first}, seed 0, encoded by 16 waypoints "
-                                  f"along its length, one seeded t-SNE; colour = episode",
+                         "shows": f"every path of the naive agent ({naive}) and of DeMP ({demp}) on {first}, seed 0, "
+                                  f"encoded by 16 waypoints along its length, one seeded t-SNE; colour = episode",
                          "bands": "bands: none", "data": f"observer {observer}"})
     return captions, notes
 
