@@ -239,3 +239,20 @@ def test_pirate_study_calibrates_every_rule(tmp_path, one_torch_thread):
     assert len(studies) == 2 and study.main(argv) == 0
     assert {p: p.read_bytes() for p in studies} == studies  # finished studies are read back, not rerun
     assert study.main(argv[:-1] + ["--rule", "nowhere"]) == 2
+
+
+def test_reproduce_runs_the_continuous_suites(tmp_path, capsys):
+    """``--suites drl-49-c,drl-100-c``: the same figures for the continuous suites, point paths in the heatmaps."""
+    reproduce = _load("reproduce")
+    out = tmp_path / "rc"
+    argv = ["--out", str(out), "--workers", "0", "--observer", "am", "--max-problems", "1", "--seeds", "1",
+            "--episodes", "2", "--suites", "drl-49-c,drl-100-c", "--methods", "honest,am", "--ablation-m", "",
+            "--pirate-interactions", "", "--quiet"]
+    assert reproduce.main(argv) == 0
+    pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert pngs == sorted([f"{s}_{n}" for s in ("drl-49-c", "drl-100-c") for n in (
+        "fig5a_p_true_over_episodes.png", "fig5b_last_episode.png", "fig5c_cost_ratio.png",
+        "fig5d_steps_after_ldp.png")] + ["heatmap_visits.png"])
+    summary = json.loads((out / "experiments" / "drl-100-c" / "summary.json").read_text())
+    assert summary["methods"]["honest"]["cost_ratio"]["mean"] == pytest.approx(1.0, abs=1e-6)
+    assert summary["methods"]["am"]["cost_ratio"]["mean"] > 1.0
