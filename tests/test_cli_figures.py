@@ -85,6 +85,10 @@ def test_two_folders_of_one_grid_are_pooled_run_by_run(folder, tmp_path, capsys)
     # seeds 0-1 of the first folder, 0-2 of the second: 3 runs per method, 2 of them in both folders
     assert "1 problem(s) × 3 seed(s)" in res["figures"][0]["bands"]
     assert res["notes"] == ["4 run(s) finished in more than one folder: each taken from the first folder given"]
+    # only the drawn methods' runs are counted
+    assert main(["figures", str(folder), str(second), "--out", str(out), "--json", "--methods", "am"]) == 0
+    assert json.loads(capsys.readouterr().out)["notes"] == [
+        "2 run(s) finished in more than one folder: each taken from the first folder given"]
 
 
 def test_pooled_folders_must_be_of_one_grid(folder, tmp_path, capsys):

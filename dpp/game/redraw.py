@@ -202,13 +202,13 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
     series: dict[str, dict] = {}
     paths: dict[str, dict] = {}
     left_out: list[str] = []
-    twice = 0
+    twice: list[str] = []
     for d in dirs:
         ser, pth, lo = experiment_runs(d, k, keep_paths_of=first)
         for m, runs in ser.items():
             for key, run in runs.items():
                 if key in series.get(m, {}):
-                    twice += 1
+                    twice.append(m)
                     continue
                 series.setdefault(m, {})[key] = run
                 if key[0] == first and key[1] in pth.get(m, {}):
@@ -233,6 +233,7 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
     series = {m: series[m] for m in order}
     paths = {m: paths[m] for m in order if m in paths}
     left_out = [r for r in left_out if r.split("|")[1] in series]  # of the methods drawn only
+    twice = [m for m in twice if m in series]
     labels = {m: (labels or {}).get(m, m) for m in order}
     out = Path(out_dir)
     where = ", ".join(map(str, dirs)) if len(dirs) > 1 else None
@@ -243,7 +244,7 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
     notes = [f"{len(left_out)} unfinished run(s) left out: {', '.join(left_out[:5])}" + (" ..." if len(left_out) > 5 else "")
              ] if left_out else []
     if twice:
-        notes.append(f"{twice} run(s) finished in more than one folder: each taken from the first folder given")
+        notes.append(f"{len(twice)} run(s) finished in more than one folder: each taken from the first folder given")
     if paths and k >= 2:
         w = heatmap_window(k, window)
         captions.append(_heatmaps(first, paths, k, w, out, f"every seed; observer {observer}", labels))
