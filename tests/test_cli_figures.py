@@ -127,3 +127,16 @@ def test_a_label_follows_the_method_and_its_settings(folder, tmp_path, capsys):
     (not drawn here, so refused by that name)."""
     assert main(["figures", str(folder), "--out", str(tmp_path / "f"), "--label", "demp:M=4:beta=0=DeMP, β = 0"]) == 2
     assert "a label for demp:M=4:beta=0, which is not drawn" in capsys.readouterr().err
+
+
+def test_the_tsne_pairs_the_first_naive_and_demp_not_the_beta0_control(tmp_path, capsys):
+    """Methods carry settings in their names; the t-SNE takes the first naive adapter and the first DeMP
+    drawn, skipping DeMP's beta = 0 control."""
+    cheap = "hidden=8:bc_steps=2:bc_starts=0:bc_start_copies=1:warm_episodes=1:warm_steps=1:critic_updates=1"
+    methods = [f"demp:beta=0:{cheap}", f"naive:{cheap}", f"demp:{cheap}"]
+    out = tmp_path / "exp"
+    run_experiment("drl-13", methods, 1, 3, out, config=ExperimentConfig(observer="am"), workers=0)
+    assert main(["figures", str(out), "--out", str(tmp_path / "f"), "--json", "--window", "1"]) == 0
+    tsne = json.loads(capsys.readouterr().out)["figures"][-1]
+    assert tsne["file"] == "tsne_paths.png"
+    assert f"naive agent (naive:{cheap}) and of DeMP (demp:{cheap})" in tsne["shows"]

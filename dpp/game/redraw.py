@@ -22,6 +22,7 @@ from dpp.errors import DPPError
 
 from . import figures as F
 from .protocol import EpisodeRecord, read_records
+from .registry import parse_method
 
 __all__ = ["experiment_runs", "run_file_runs", "draw_experiment", "draw_run_files", "heatmap_window"]
 
@@ -143,11 +144,6 @@ def _heatmaps(problem_name: str, paths: dict[str, dict], k: int, window: int, ou
             "bands": "bands: none (a share per cell)", "data": note}
 
 
-def _base_and_settings(method: str) -> tuple[str, list[str]]:
-    parts = method.split(":")
-    return parts[0], parts[1:]
-
-
 def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], out_dir: str | os.PathLike,
                     smooth: int = 10, window: int | None = None, methods: Sequence[str] | None = None,
                     labels: dict[str, str] | None = None) -> tuple[list[dict], list[str]]:
@@ -250,8 +246,9 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
         captions.append(_heatmaps(first, paths, k, w, out, f"every seed; observer {observer}", labels))
     # the t-SNE contrasts the naive adapter's paths with DeMP's (the paper's clustering claim): the first
     # drawn method of each family (DeMP's beta = 0 control is not DeMP)
-    naive = next((m for m in paths if _base_and_settings(m)[0] == "naive" and 0 in paths[m]), None)
-    demp = next((m for m in paths if _base_and_settings(m)[0] == "demp" and "beta=0" not in _base_and_settings(m)[1]
+    parsed = {m: parse_method(m) for m in paths}
+    naive = next((m for m in paths if parsed[m][0] == "naive" and 0 in paths[m]), None)
+    demp = next((m for m in paths if parsed[m][0] == "demp" and float(parsed[m][1].get("beta", 1.0)) != 0.0
                  and 0 in paths[m]), None)
     if naive and demp:
         grid = builtin_problem(first).grid
