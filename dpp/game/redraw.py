@@ -210,8 +210,6 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
                 if key[0] == first and key[1] in pth.get(m, {}):
                     paths.setdefault(m, {})[key[1]] = pth[m][key[1]]
         left_out += lo
-    done = {f"{p}|{m}|{s}" for m, runs in series.items() for (p, s) in runs}
-    left_out = list(dict.fromkeys(r for r in left_out if r not in done))  # finished in another folder
     if not series:
         n = sum(len(e["runs"]) for e in exps)
         raise DPPError(f"{', '.join(map(str, dirs))} hold(s) no finished run yet (of {n}); rerun the experiment first")
@@ -228,7 +226,9 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
         raise DPPError(f"a label for {', '.join(unknown)}, which is not drawn; the drawn methods: {', '.join(order)}")
     series = {m: series[m] for m in order}
     paths = {m: paths[m] for m in order if m in paths}
-    left_out = [r for r in left_out if r.split("|")[1] in series]  # of the methods drawn only
+    done = {f"{p}|{m}|{s}" for m, runs in series.items() for (p, s) in runs}
+    # unfinished runs of the drawn methods, unless another folder finished them
+    left_out = list(dict.fromkeys(r for r in left_out if r.split("|")[1] in series and r not in done))
     twice = [m for m in twice if m in series]
     labels = {m: (labels or {}).get(m, m) for m in order}
     out = Path(out_dir)
