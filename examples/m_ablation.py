@@ -89,6 +89,13 @@ def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, marg
     keep = set.intersection(*done) if done else set()
     extra = [beta0] if all((beta0, p, s) in runs for p, s in keep) and keep else []
     runs = {k: v for k, v in runs.items() if (k[1], k[2]) in keep and k[0] in need + extra}
+    # a pair's runs may come from several folders: a pair is only a pair when every method of it faced
+    # the same pretrained observer (and so the same θ(0) seed stream); refuse rather than mix observers
+    for p, s in sorted(keep):
+        hashes = {runs[(m, p, s)].get("observer_hash") for m in need + extra}
+        if len(hashes) > 1:
+            raise SystemExit(f"{p} seed {s}: its runs faced different observers ({', '.join(sorted(map(str, hashes)))}); "
+                             "pair runs of one pretrained observer only (take them from folders of the same grid)")
     late = lambda r: r["p_true"].get(LATE)  # noqa: E731
     out: dict = {"pairs": sorted(keep), "n_pairs": len(keep), "problems": sorted({p for p, _ in keep}),
                  "methods": names, "naive": naive, "frozen": frozen, "margin": margin}
@@ -218,7 +225,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--experiment", action="append", default=[], metavar="DIR", required=True,
-                    help="an experiment folder (repeatable; a (problem, seed) is taken from the last folder holding it)")
+                    help="an experiment folder (repeatable; a run (method, problem, seed) is taken from the last folder holding it; the runs of one (problem, seed) must share one observer)")
     ap.add_argument("--demp", default=BASE, help=f"DeMP at its default M (default {BASE})")
     ap.add_argument("--m", default="1,2,4,8", help="the values of M (default 1,2,4,8)")
     ap.add_argument("--default-m", type=int, default=DEFAULT_M, help="the M of --demp itself (default 2)")

@@ -70,3 +70,14 @@ def test_only_complete_pairs_count_and_the_equivalence_rule():
     assert mab.equivalence_verdict({"mean": 0.03, "ci_lo": -0.01, "ci_hi": 0.07}, 0.05) == "not shown"
     assert mab.equivalence_verdict({"mean": -0.1, "ci_lo": -0.12, "ci_hi": -0.06}, 0.05) == "contradicted"
     assert mab.m_method(BASE, 2) == BASE and mab.m_method(BASE, 8) == BASE + ":M=8"
+
+
+def test_a_pair_whose_runs_faced_different_observers_is_refused():
+    # runs of one (problem, seed) merged from two folders must share the pretrained observer
+    late = {"frozen": 0.9, "naive:profile=adaptive": 0.8, BASE + ":M=1": 0.8, BASE: 0.6, BASE + ":M=4": 0.5,
+            BASE + ":M=8": 0.7}
+    runs = _grid(late)
+    assert mab.ablation(runs, BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")["n_pairs"] == 5
+    runs[(BASE + ":M=4", "drl-13", 2)]["observer_hash"] = "other"
+    with pytest.raises(SystemExit, match="drl-13 seed 2: its runs faced different observers"):
+        mab.ablation(runs, BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")
