@@ -17,7 +17,9 @@ script tests each on experiment folders that hold DeMP at several M beside ``nai
 
 Every M is also reported against ``frozen`` and ``naive``, and the default M against its β = 0 control
 when the folders hold it.  Only the (problem, seed) pairs whose every method finished are used (a grid
-cut short), and the count is said.
+cut short), and the count is said; a pair whose runs faced different observers is refused.  Writes
+``OUT/ablation.md``, ``OUT/ablation.json``, ``OUT/ablation_M.png`` (the paper's Figure 7b with its
+controls) and ``OUT/runs.csv`` (every run used, with its observer hash and folder).
 
 Example::
 
@@ -44,6 +46,7 @@ _spec = importlib.util.spec_from_file_location("learning_claims", ROOT / "exampl
 _claims = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_claims)
 paired, verdict, runs_from_experiment = _claims.paired, _claims.verdict, _claims.runs_from_experiment
+write_runs_csv = _claims.write_runs_csv
 
 __all__ = ["ablation", "main"]
 
@@ -215,7 +218,11 @@ def draw(res: dict, path: Path, window: int = 25) -> None:
     ax.set_ylabel(f"P(G*|ζ), running mean of {window}")
     ax.set_title("DeMP's meta-episodes M (adaptive profile) beside naive and frozen")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.lines:
+        ax.legend(fontsize=8)
+    else:  # the folders' index without their run records (e.g. a copied index.json): say so on the figure
+        ax.text(0.5, 0.5, "no run records found beside the folders' index.json", ha="center", va="center",
+                transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -250,7 +257,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     draw(res, out / "ablation_M.png")
-    res.pop("_runs")
+    write_runs_csv(res.pop("_runs"), out / "runs.csv")  # every run used, with its observer hash and folder
     (out / "ablation.json").write_text(json.dumps(res, indent=1, default=str))
     md = markdown(res, args.experiment)
     (out / "ablation.md").write_text(md)

@@ -81,3 +81,27 @@ def test_a_pair_whose_runs_faced_different_observers_is_refused():
     runs[(BASE + ":M=4", "drl-13", 2)]["observer_hash"] = "other"
     with pytest.raises(SystemExit, match="drl-13 seed 2: its runs faced different observers"):
         mab.ablation(runs, BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")
+
+
+def test_main_writes_the_tables_the_figure_and_every_run_used(tmp_path):
+    import csv
+    import json
+
+    late = {"frozen": 0.9, "naive:profile=adaptive": 0.8, BASE + ":M=1": 0.8, BASE: 0.6, BASE + ":M=4": 0.5,
+            BASE + ":M=8": 0.7}
+    index = {}
+    for (m, p, s), r in _grid(late).items():
+        index[f"{p}|{m}|{s}"] = {"status": "finished", "observer_hash": r["observer_hash"], "cpu_s": r["cpu_s"],
+                                 "metrics": {"p_true": r["p_true"], "cost_ratio": r["cost_ratio"],
+                                             "steps_after_ldp": r["steps_after_ldp"], "episodes": 400}}
+    index["drl-13|" + BASE + ":M=8|9"] = {"status": "running"}  # an unfinished run is not read
+    folder = tmp_path / "exp"
+    folder.mkdir()
+    (folder / "index.json").write_text(json.dumps({"runs": index}))
+    out = tmp_path / "out"
+    assert mab.main(["--experiment", str(folder), "--out", str(out)]) == 0
+    for name in ("ablation.md", "ablation.json", "ablation_M.png", "runs.csv"):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert len(rows) == 6 * 5 and {r["observer_hash"] for r in rows} == {"h"}
+    assert json.loads((out / "ablation.json").read_text())["n_pairs"] == 5
