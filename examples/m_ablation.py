@@ -78,6 +78,60 @@ def equivalence_verdict(r: dict, margin: float) -> str:
     return "not shown"
 
 
+def cycle_length(method: str) -> int:
+    """Episodes per DeMP cycle of ``method``: its M, plus the query episode walked with θ(M) when
+    ``meta_query=next`` (``learners.demp``).  Episode ``e`` (0-based) of a run is walked with the block's
+    initial parameters θ(0) when ``e % cycle_length == 0`` and with an adapted θ(k) otherwise."""
+    from dpp.game.registry import parse_method
+    from learners.config import LearnerConfig, profile_config, settings_from_strings
+
+    _, pairs = parse_method(method)
+    settings = settings_from_strings(pairs)
+    profile = settings.pop("profile", None)
+    config = (profile_config(profile) if profile else LearnerConfig()).replace(**settings)
+    return config.meta_episodes + (1 if config.meta_query == "next" else 0)
+
+
+def split_by_cycle(p_true: list[float], cycle: int, first: int = 350, last: int = 400) -> dict:
+    """Mean P(G*|ζ) over episodes ``first``..``last - 1`` (0-based; the default is the window 351–400)
+    of the episodes walked with θ(0) (cycle position 0) and of the adapted ones (positions 1 … cycle−1),
+    and the share of the former."""
+    window = range(first, min(last, len(p_true)))
+    at0 = [p_true[e] for e in window if e % cycle == 0]
+    adapted = [p_true[e] for e in window if e % cycle != 0]
+    return {"theta0": float(np.mean(at0)) if at0 else None, "adapted": float(np.mean(adapted)) if adapted else None,
+            "share_theta0": len(at0) / max(1, len(window))}
+
+
+def cycle_diagnostic(runs: dict, series: list[tuple[str, str]]) -> dict:
+    """Post hoc (not one of the plan's claims): for every ``(label, method)`` of ``series`` (the first the
+    reference), P(G*) over episodes 351–400 of the episodes walked with the block's initial parameters and
+    of the adapted ones, from the run records; and the adapted episodes' P(G*) paired against the
+    reference's.  Empty when no record file is there."""
+    from dpp.game.protocol import read_records
+
+    split: dict = {}
+    for _, meth in series:
+        cycle = cycle_length(meth)
+        for (mm, p, s), r in runs.items():
+            if mm == meth and r.get("file") and Path(r["file"]).is_file():
+                split[(meth, p, s)] = split_by_cycle([rec.p_true for rec in read_records(r["file"])[1]], cycle)
+    if not split:
+        return {}
+    out: dict = {"reference": series[0][0], "means": {}, "adapted_vs_reference": {}}
+    ref = series[0][1]
+    for label, meth in series:
+        rs = [v for (mm, _, _), v in split.items() if mm == meth]
+        mean = lambda key: float(np.mean([v[key] for v in rs if v[key] is not None])) if rs else None  # noqa: E731
+        out["means"][label] = {"cycle": cycle_length(meth), "theta0": mean("theta0"), "adapted": mean("adapted"),
+                               "share_theta0": mean("share_theta0"), "runs": len(rs)}
+        if meth != ref:
+            keys = sorted((p, s) for (mm, p, s) in split if mm == meth and (ref, p, s) in split)
+            out["adapted_vs_reference"][label] = paired_t_interval(
+                [split[(meth, p, s)]["adapted"] for p, s in keys], [split[(ref, p, s)]["adapted"] for p, s in keys])
+    return out
+
+
 def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, margin: float = 0.05,
              default_m: int = DEFAULT_M) -> dict:
     """The four claims of the module docstring on ``runs`` (``{(method, problem, seed): run}`` as
@@ -144,6 +198,8 @@ def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, marg
         out["per_problem"][p] = {f"M={m}": {"naive": paired(sub, names[m], naive, late),
                                             "M1": paired(sub, names[m], names[m1], late) if m != m1 else None}
                                  for m in ms}
+    out["cycle"] = cycle_diagnostic(runs, [(f"M={m}", names[m]) for m in ms]
+                                    + ([(f"M={default_m} β=0", beta0)] if extra else []))
     out["_runs"] = runs
     return out
 
@@ -181,10 +237,23 @@ def markdown(res: dict, sources: list[str]) -> str:
               f"4. *Larger M costs more computation* (CPU s per run, largest − default): {_fmt(c['costlier']['result'])} — "
               f"**{c['costlier']['verdict']}**.", "",
               "## Per problem: each M minus naive (351-400)", ""]
+    cyc = res.get("cycle") or {}
     ms = list(next(iter(res["per_problem"].values())).keys()) if res["per_problem"] else []
     lines += ["| problem | " + " | ".join(ms) + " |", "|---|" + "---|" * len(ms)]
     for p, d in res["per_problem"].items():
         lines.append(f"| {p} | " + " | ".join(f"{_fmt(d[m]['naive'])} ({d[m]['naive']['runs']})" for m in ms) + " |")
+    if cyc:
+        lines += ["", "## Where in DeMP's cycle (post hoc, not one of the plan's claims)", "",
+                  "A cycle is M episodes (M + 1 with `meta_query=next`, the query episode walked with θ(M)); its "
+                  "first episode is walked with the block's initial parameters θ(0), the others with adapted "
+                  "ones. P(G*) over episodes 351-400, mean over the runs:", "",
+                  f"| M | cycle | share of θ(0) episodes | P(G*) θ(0) episodes | P(G*) adapted episodes | adapted − {cyc['reference']}'s adapted |",
+                  "|---|---|---|---|---|---|"]
+        for label, d in cyc["means"].items():
+            f = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+            vs = cyc["adapted_vs_reference"].get(label)
+            lines.append(f"| {label} | {d['cycle']} | {f(d['share_theta0'])} | {f(d['theta0'])} | {f(d['adapted'])} | "
+                         f"{_fmt(vs) if vs else '–'} |")
     return "\n".join(lines) + "\n"
 
 
@@ -212,7 +281,11 @@ def draw(res: dict, path: Path, window: int = 25) -> None:
         y = np.mean([c[:n] for c in curves], axis=0)
         k = min(window, n)
         y = np.convolve(y, np.ones(k) / k, mode="valid")
-        style = {"naive": dict(color="tab:orange", lw=2), "frozen": dict(color="tab:blue", lw=2, ls="--")}.get(label, {})
+        # M on one sequential scale (dark: small M), the controls in colours of their own
+        ms_drawn = [lab for lab, _ in series if lab.startswith("M=")]
+        style = {"naive": dict(color="tab:orange", lw=2), "frozen": dict(color="0.4", lw=2, ls="--")}.get(
+            label, dict(color=plt.cm.viridis(0.85 * ms_drawn.index(label) / max(1, len(ms_drawn) - 1)))
+            if label in ms_drawn else {})
         ax.plot(np.arange(k, n + 1), y, label=f"{label} ({len(curves)} runs)", **style)
     ax.set_xlabel("episode")
     ax.set_ylabel(f"P(G*|ζ), running mean of {window}")

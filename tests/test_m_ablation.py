@@ -105,3 +105,18 @@ def test_main_writes_the_tables_the_figure_and_every_run_used(tmp_path):
     rows = list(csv.DictReader((out / "runs.csv").open()))
     assert len(rows) == 6 * 5 and {r["observer_hash"] for r in rows} == {"h"}
     assert json.loads((out / "ablation.json").read_text())["n_pairs"] == 5
+
+
+def test_the_cycle_length_follows_m_and_the_query_episode():
+    assert mab.cycle_length(BASE) == 3                    # the adaptive profile's M = 2, plus the query episode
+    assert mab.cycle_length(BASE + ":M=8") == 9
+    assert mab.cycle_length("demp:M=4") == 4              # meta_query=block: no query episode
+    assert mab.cycle_length("demp:profile=paper") == 2
+
+
+def test_split_by_cycle_separates_the_theta0_episodes_by_hand():
+    # cycle 3: episodes 0, 3, 6, ... walked with θ(0) (P = 0.9 here), the others adapted (P = 0.6)
+    p = [0.9 if e % 3 == 0 else 0.6 for e in range(12)]
+    d = mab.split_by_cycle(p, 3, first=3, last=12)      # episodes 3..11: θ(0) at 3, 6, 9
+    assert d == {"theta0": pytest.approx(0.9), "adapted": pytest.approx(0.6), "share_theta0": pytest.approx(3 / 9)}
+    assert mab.split_by_cycle(p, 3, first=4, last=6)["theta0"] is None
