@@ -79,9 +79,8 @@ def equivalence_verdict(r: dict, margin: float) -> str:
 
 
 def cycle_length(method: str) -> int:
-    """Episodes per DeMP cycle of ``method``: its M, plus the query episode walked with θ(M) when
-    ``meta_query=next`` (``learners.demp``).  Episode ``e`` (0-based) of a run is walked with the block's
-    initial parameters θ(0) when ``e % cycle_length == 0`` and with an adapted θ(k) otherwise."""
+    """Episodes per DeMP cycle of the method name ``method``
+    (:attr:`learners.config.LearnerConfig.cycle_episodes` of its settings)."""
     from dpp.game.registry import parse_method
     from learners.config import LearnerConfig, profile_config, settings_from_strings
 
@@ -89,7 +88,7 @@ def cycle_length(method: str) -> int:
     settings = settings_from_strings(pairs)
     profile = settings.pop("profile", None)
     config = (profile_config(profile) if profile else LearnerConfig()).replace(**settings)
-    return config.meta_episodes + (1 if config.meta_query == "next" else 0)
+    return config.cycle_episodes
 
 
 def split_by_cycle(p_true: list[float], cycle: int, first: int = 350, last: int = 400) -> dict:

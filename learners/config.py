@@ -237,6 +237,14 @@ class LearnerConfig:
         d.update(changes)
         return LearnerConfig.from_dict(d)
 
+    @property
+    def cycle_episodes(self) -> int:
+        """Episodes per DeMP cycle: the block's M episodes, plus the query episode walked with θ(M) when
+        ``meta_query="next"`` (:mod:`learners.demp`).  Episode ``e`` (0-based) of a run starts a block —
+        it is walked with the block's initial parameters, θ(0) (the carried parameters with
+        ``meta_carry``) — when ``e % cycle_episodes == 0``; the others with adapted parameters."""
+        return self.meta_episodes + (1 if self.meta_query == "next" else 0)
+
     def changed_fields(self) -> dict:
         """The fields whose values differ from the defaults, as a dict (JSON-friendly values)."""
         default = asdict(LearnerConfig())

@@ -300,3 +300,17 @@ def test_cli_runs_the_frozen_control_and_a_profile(tmp_path, capsys):
     assert "frozen" in capsys.readouterr().err
     assert main(base + ["--method", "demp:profile=nope", "--out", str(tmp_path / "y.jsonl")]) == 2
     assert "unknown learner profile" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("meta_query, m", [("next", 2), ("block", 2), ("next", 1)])
+def test_a_cycle_starts_from_theta0_every_cycle_episodes(problem, demp, meta_query, m):
+    """With β = 0 θ(0) never moves, so the episodes walked with it are those whose policy is at TV 0 from
+    the run's start; they are exactly the episodes e with e % cycle_episodes == 0."""
+    cfg = TINY.replace(alpha=0.02, actor_optimizer="adam", actor_data="replay", beta=0.0, meta_episodes=m,
+                       meta_query=meta_query)
+    agent = DeMPAgent(problem, cfg, seed=0, pretrain=False)
+    agent.load_state_dict(demp.state_dict())
+    recs = run_rdpp(problem, agent, AMObserver(problem), episodes=7, seed=3)
+    at_theta0 = [r.episode for r in recs if r.info["tv_init"] == 0.0]
+    assert at_theta0 == [e for e in range(7) if e % cfg.cycle_episodes == 0]
+    assert cfg.cycle_episodes == m + (meta_query == "next")
