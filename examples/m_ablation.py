@@ -17,7 +17,8 @@ script tests each on experiment folders that hold DeMP at several M beside ``nai
 
 Every M is also reported against ``frozen`` and ``naive``, and the default M against its β = 0 control
 when the folders hold it.  Only the (problem, seed) pairs whose every method finished are used (a grid
-cut short), and the count is said; a pair whose runs faced different observers is refused.  Writes
+cut short), and the count is said; runs of one (problem, seed) that faced different observers are
+refused (``learning_claims.paired`` checks the observer hashes of every paired comparison).  Writes
 ``OUT/ablation.md``, ``OUT/ablation.json``, ``OUT/ablation_M.png`` (the paper's Figure 7b with its
 controls) and ``OUT/runs.csv`` (every run used, with its observer hash and folder).
 
@@ -145,13 +146,6 @@ def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, marg
     keep = set.intersection(*done) if done else set()
     extra = [beta0] if all((beta0, p, s) in runs for p, s in keep) and keep else []
     runs = {k: v for k, v in runs.items() if (k[1], k[2]) in keep and k[0] in need + extra}
-    # a pair's runs may come from several folders: a pair is only a pair when every method of it faced
-    # the same pretrained observer (and so the same θ(0) seed stream); refuse rather than mix observers
-    for p, s in sorted(keep):
-        hashes = {runs[(m, p, s)].get("observer_hash") for m in need + extra}
-        if len(hashes) > 1:
-            raise SystemExit(f"{p} seed {s}: its runs faced different observers ({', '.join(sorted(map(str, hashes)))}); "
-                             "pair runs of one pretrained observer only (take them from folders of the same grid)")
     late = lambda r: r["p_true"].get(LATE)  # noqa: E731
     out: dict = {"pairs": sorted(keep), "n_pairs": len(keep), "problems": sorted({p for p, _ in keep}),
                  "methods": names, "naive": naive, "frozen": frozen, "margin": margin}

@@ -79,7 +79,7 @@ def test_a_pair_whose_runs_faced_different_observers_is_refused():
     runs = _grid(late)
     assert mab.ablation(runs, BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")["n_pairs"] == 5
     runs[(BASE + ":M=4", "drl-13", 2)]["observer_hash"] = "other"
-    with pytest.raises(SystemExit, match="drl-13 seed 2: its runs faced different observers"):
+    with pytest.raises(SystemExit, match="on drl-13 seed 2 faced different pretrained observers"):
         mab.ablation(runs, BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")
 
 
