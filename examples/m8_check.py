@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import sys
 from pathlib import Path
 
@@ -119,11 +118,7 @@ def main(argv=None) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    _mab.write_runs_csv(res.pop("_runs"), out / "runs.csv")
-    (out / "m8.json").write_text(json.dumps(res, indent=1, default=str))
-    md = markdown(res, args.experiment)
-    (out / "m8.md").write_text(md)
-    print(md)
+    _mab.write_outputs(out, "m8", res, lambda r: markdown(r, args.experiment))
     return 0
 
 

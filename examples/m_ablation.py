@@ -323,12 +323,18 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     draw(res, out / "ablation_M.png")
-    write_runs_csv(res.pop("_runs"), out / "runs.csv")  # every run used, with its observer hash and folder
-    (out / "ablation.json").write_text(json.dumps(res, indent=1, default=str))
-    md = markdown(res, args.experiment)
-    (out / "ablation.md").write_text(md)
-    print(md)
+    write_outputs(out, "ablation", res, lambda r: markdown(r, args.experiment))
     return 0
+
+
+def write_outputs(out: Path, stem: str, res: dict, to_markdown) -> None:
+    """``OUT/runs.csv`` (every run used: ``res["_runs"]``, removed), ``OUT/<stem>.json`` and
+    ``OUT/<stem>.md`` (``to_markdown(res)``, also printed)."""
+    write_runs_csv(res.pop("_runs"), out / "runs.csv")  # every run used, with its observer hash and folder
+    (out / f"{stem}.json").write_text(json.dumps(res, indent=1, default=str))
+    md = to_markdown(res)
+    (out / f"{stem}.md").write_text(md)
+    print(md)
 
 
 if __name__ == "__main__":
