@@ -16,7 +16,7 @@ LARGE = BASE + ":M=8"
 
 
 def _records(path: Path, cycle: int, p_theta0: float, p_adapted: float, jitter: float) -> None:
-    # the protocol's JSON-lines records are not needed for the split: a stand-in read_records is patched in
+    # a stand-in record file: the tests patch m8.read_records with _fake_read, which expands it per episode
     path.write_text(json.dumps({"cycle": cycle, "p0": p_theta0, "pa": p_adapted, "j": jitter}))
 
 
