@@ -4,9 +4,9 @@
   (optionally NaN and infinities into ``None``, for strict JSON); :func:`json_text` is the strict
   JSON text the experiment runner and the caches write; :func:`as_read_back` is a value as it comes back
   from a JSON file (tuples become lists), for comparing a setting with the one written down.
-* :func:`write_atomic` writes text or bytes, and :func:`atomic_path` hands a writer (e.g. ``torch.save``)
-  a temporary path: the file is flushed to disk and renamed over ``path``, so a crash leaves the old file
-  or the new one, never a torn one.
+* :func:`write_atomic` writes text or bytes, :func:`torch_save_atomic` a ``torch.save`` payload (agents,
+  observers), and :func:`atomic_path` hands any other writer a temporary path: the file is flushed to disk
+  and renamed over ``path``, so a crash leaves the old file or the new one, never a torn one.
 * :func:`plain_rng_state` / :func:`restore_rng_state`: a NumPy bit generator's state with its 128-bit
   integers as strings (loadable with ``torch.load(weights_only=True)`` and JSON), and back.
 
@@ -38,8 +38,8 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-__all__ = ["to_plain", "json_text", "as_read_back", "write_atomic", "atomic_path", "plain_rng_state",
-           "restore_rng_state"]
+__all__ = ["to_plain", "json_text", "as_read_back", "write_atomic", "torch_save_atomic", "atomic_path",
+           "plain_rng_state", "restore_rng_state"]
 
 
 def to_plain(obj, *, nan_as_none: bool = False, unknown: Callable[[object], object] | None = str):
@@ -130,6 +130,22 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
             tmp.write_text(data, encoding="utf-8")
         else:
             tmp.write_bytes(data)
+
+
+def torch_save_atomic(obj, path: str | os.PathLike) -> None:
+    """``torch.save(obj)`` to ``path`` through :func:`atomic_path` (a crash never leaves a torn file).
+
+    Parameters
+    ----------
+    obj : object
+        What ``torch.save`` accepts (a state dict of tensors and plain containers).
+    path : str or os.PathLike
+        The file to (over)write.
+    """
+    import torch  # here, not at the top: importing the core must not load torch
+
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
 
 
 def plain_rng_state(state: dict) -> dict:

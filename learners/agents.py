@@ -50,12 +50,11 @@ import numpy as np
 import torch
 
 from dpp.errors import DPPError, TrainingError
-from dpp.fileio import plain_rng_state, restore_rng_state
+from dpp.fileio import plain_rng_state, restore_rng_state, torch_save_atomic
 from dpp.fileio import to_plain as _plain
 from dpp.interfaces import Feedback
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from observers.lstm import save_atomically
 
 from .buffer import ReplayBuffer
 from .config import LearnerConfig, profile_config
@@ -367,7 +366,7 @@ class SACAgent:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the agent to one file, loadable with ``torch.load(path, weights_only=True)``."""
-        save_atomically(self.state_dict(), path)
+        torch_save_atomic(self.state_dict(), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, problem: Problem) -> "SACAgent":

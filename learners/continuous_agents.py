@@ -54,10 +54,9 @@ import torch
 from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
 from dpp.continuous.problem import is_continuous
 from dpp.errors import DPPError, TrainingError
-from dpp.fileio import plain_rng_state
+from dpp.fileio import plain_rng_state, torch_save_atomic
 from dpp.fileio import to_plain as _plain
 from dpp.metrics import prefix_index
-from observers.lstm import save_atomically
 from planners.continuous.am import continuous_am_path
 from planners.continuous.common import cut_polyline, honest_polyline, snap
 
@@ -521,7 +520,7 @@ class _HeadingAgent:
                 "opt_state": _state_to_plain(self._opt_state), "extra": self._extra_state()}
 
     def save(self, path) -> None:
-        save_atomically(self.state_dict(), path)
+        torch_save_atomic(self.state_dict(), path)
 
     @classmethod
     def _from_state(cls, d: dict, problem: ContinuousProblem, where: str = "state"):

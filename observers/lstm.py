@@ -48,7 +48,7 @@ from torch import nn
 
 from dpp.continuous.problem import is_continuous
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
-from dpp.fileio import atomic_path, plain_rng_state, restore_rng_state, to_plain
+from dpp.fileio import plain_rng_state, restore_rng_state, to_plain, torch_save_atomic
 from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -58,7 +58,6 @@ __all__ = [
     "FEATURE_GROUPS",
     "FILE_FORMAT",
     "FILE_VERSION",
-    "save_atomically",
     "LSTMObserverConfig",
     "LSTMObserver",
     "GoalScoringLSTM",
@@ -671,7 +670,7 @@ class LSTMObserver:
                 "labels": torch.from_numpy(self._rehearsal_labels.astype(np.int64)),
             },
         }
-        save_atomically(payload, path)
+        torch_save_atomic(payload, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, problem: Problem) -> "LSTMObserver":
@@ -774,9 +773,3 @@ class LSTMObserver:
             f"LSTMObserver(problem={self.problem.name!r}, hidden={c.hidden}, layers={c.layers}, "
             f"features={list(c.features)}, updates={self.n_updates})"
         )
-
-
-def save_atomically(obj, path: str | os.PathLike) -> None:
-    """``torch.save`` to a temporary file beside ``path``, then rename: a crash never leaves a torn file."""
-    with atomic_path(path) as tmp:
-        torch.save(obj, tmp)

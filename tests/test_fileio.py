@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from dpp.fileio import as_read_back, atomic_path, json_text, plain_rng_state, restore_rng_state, to_plain, write_atomic
+from dpp.fileio import (as_read_back, atomic_path, json_text, plain_rng_state, restore_rng_state, to_plain,
+                        torch_save_atomic, write_atomic)
 
 
 def test_to_plain_turns_numpy_and_tuples_into_python_and_keeps_what_is_plain():
@@ -47,6 +48,15 @@ def test_a_failed_writer_leaves_the_old_file_and_no_temporary(tmp_path):
     assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["index.json"]
     write_atomic(target, b"new")
     assert target.read_bytes() == b"new" and sorted(p.name for p in tmp_path.iterdir()) == ["index.json"]
+
+
+def test_a_torch_payload_is_written_whole_and_reads_back(tmp_path):
+    torch = pytest.importorskip("torch")
+    target = tmp_path / "agent.pt"
+    torch_save_atomic({"w": torch.arange(3.0), "n": 2}, target)
+    back = torch.load(target, weights_only=True)
+    assert back["n"] == 2 and torch.equal(back["w"], torch.arange(3.0))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["agent.pt"]
 
 
 @pytest.mark.parametrize("bit_generator", [np.random.PCG64, np.random.Philox, np.random.MT19937])
