@@ -10,7 +10,7 @@ with the experiment runner (resumable), and reports per problem
 
 * P(G*|ζ) over the last 50 episodes of each method (mean over seeds) and its cost ratio;
 * each learner's difference from ``frozen`` paired by seed (same problem, seed, θ(0) and observer)
-  with a 95 % Student-t interval (:func:`dpp.game.stats.paired_t_interval`);
+  with a 95 % Student-t interval (:func:`dpp.stats.paired_t_interval`);
 * a reference for how low one fixed route could go: the best route of the anticipating agent's route
   library at the learners' budget against the same observer (``RouteLibrary.best_route``), and each
   learner's gap to it;
@@ -93,7 +93,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     from dpp.game.experiment import read_experiment
     from dpp.game.protocol import read_records
     from dpp.game.registry import make_cost_observer
-    from dpp.game.stats import paired_t_interval
+    from dpp.stats import paired_t_interval
     from dpp.builtin_problems import builtin_problem
     from dpp.continuous.problem import is_continuous
     from learners.anticipate import RouteLibrary

@@ -3,7 +3,7 @@
 Reads the runs of one or more experiment folders (or their ``runs.csv``) of the same suite, observer and
 episode count, pairs them by run (same problem, seed and pretrained observer: the observer hash must
 agree, or the pair is refused), and writes per claim of the paper's experiments the paired differences
-with 95 % Student-t intervals (:func:`dpp.game.stats.paired_t_interval`) over the runs that every method
+with 95 % Student-t intervals (:func:`dpp.stats.paired_t_interval`) over the runs that every method
 of the comparison finished::
 
     python examples/learning_claims.py \\
@@ -41,7 +41,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dpp.game.stats import paired_t_interval  # noqa: E402
+from dpp.stats import paired_t_interval  # noqa: E402
 
 WINDOWS = ("1-50", "151-200", "351-400", "all")
 #: Display names of the methods as the runner spells them.

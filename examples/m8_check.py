@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dpp.game.protocol import read_records  # noqa: E402
-from dpp.game.stats import paired_t_interval  # noqa: E402
+from dpp.stats import paired_t_interval  # noqa: E402
 
 _spec = importlib.util.spec_from_file_location("m_ablation", ROOT / "examples" / "m_ablation.py")
 _mab = importlib.util.module_from_spec(_spec)

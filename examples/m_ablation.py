@@ -41,7 +41,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dpp.game.stats import paired_t_interval  # noqa: E402
+from dpp.stats import paired_t_interval  # noqa: E402
 
 _spec = importlib.util.spec_from_file_location("learning_claims", ROOT / "examples" / "learning_claims.py")
 _claims = importlib.util.module_from_spec(_spec)

@@ -70,6 +70,7 @@ import numpy as np
 
 from dpp.errors import DPPError, TrainingError
 from dpp.problem import Problem
+from dpp.stats import paired_t_interval
 from dpp.trajectory import Trajectory
 from planners.am import am_path
 from planners.honest import honest_path
@@ -495,18 +496,6 @@ def _cross_entropy(reference: Sequence[np.ndarray], target: Sequence[np.ndarray]
     return float(_path_cross_entropy(reference, target, beta).mean()) if len(reference) else 0.0
 
 
-def _paired_t_interval(diff: np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
-    """Mean of paired differences with its Student-t interval: ``(mean, lo, hi)``."""
-    from scipy import stats
-
-    d = np.asarray(diff, dtype=np.float64)
-    mean = float(d.mean())
-    if d.size < 2:
-        return mean, float("nan"), float("nan")
-    half = float(stats.t.ppf(0.5 + confidence / 2, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size))
-    return mean, mean - half, mean + half
-
-
 def fit_temperature(reference: Sequence[np.ndarray], target: Sequence, bounds: tuple[float, float] = BETA_BOUNDS) -> float:
     """One-dimensional maximum-likelihood temperature of a reference observer.
 
@@ -679,7 +668,11 @@ def rational_check(
     labels = list(heldout.labels)
     per_learned = _path_cross_entropy(h_learned, _one_hot(h_learned, labels), 1.0)
     per_fitted = _path_cross_entropy(h_cost, _one_hot(h_cost, labels), beta_label)
-    gain = _paired_t_interval(per_learned - per_fitted)
+    paired = paired_t_interval(per_learned, per_fitted)
+    # one held-out path has no interval: NaN bounds (not the degenerate (mean, mean)), so that the
+    # reference is never called the weaker predictor on a single path
+    gain = ((paired["mean"], paired["ci_lo"], paired["ci_hi"]) if paired["n"] >= 2
+            else (float(np.mean(per_learned - per_fitted)), np.nan, np.nan))
     log_loss = {"learned": float(per_learned.mean()),
                 "cost_based": _cross_entropy(h_cost, _one_hot(h_cost, labels), 1.0),
                 "cost_based_fitted": float(per_fitted.mean()),

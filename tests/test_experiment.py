@@ -20,7 +20,7 @@ from dpp.cli import main
 from dpp.errors import DPPError
 from dpp.game.experiment import ExperimentConfig, ExperimentError, RunSpec, read_experiment, run_experiment, run_file
 from dpp.game.protocol import read_records
-from dpp.game.stats import alpha_averaged, alpha_averaged_by_length, bootstrap_ci, mean_ci
+from dpp.stats import alpha_averaged, alpha_averaged_by_length, bootstrap_ci, mean_ci
 
 SUITE, METHODS, SEEDS, K = "drl-13", ["honest", "am"], 2, 5
 QUICK = ExperimentConfig(observer="lstm-quick")

@@ -32,6 +32,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.metrics": (0, "path cost, prefixes, last deceptive point, path spread"),
     "dpp.interfaces": (0, "Agent, Observer, Feedback: the protocol's types, shared by every layer"),
     "dpp.fileio": (0, "plain values, strict JSON, atomic writes, random states"),
+    "dpp.stats": (0, "confidence intervals (bootstrap, paired t, Wilson) and α-averaged beliefs"),
     "dpp.text": (0, "text tables folded to the terminal's width"),
     "dpp.drl": (0, "the shipped drl.GR benchmark"),
     "dpp.builtin_problems": (0, "built-in problems by name: generated, drl-N and its continuous drl-N-c"),

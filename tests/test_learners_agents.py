@@ -260,7 +260,7 @@ def test_cli_bad_learner_options_exit_2(tmp_path, capsys, extra):
 def test_paired_t_interval_matches_scipys_paired_test():
     from scipy.stats import ttest_rel
 
-    from dpp.game.stats import paired_t_interval
+    from dpp.stats import paired_t_interval
 
     rng = np.random.default_rng(0)
     a, b = rng.normal(0.3, 0.1, 5), rng.normal(0.4, 0.1, 5)

@@ -15,7 +15,6 @@ from dpp.errors import DPPError
 from dpp.game.pirate import (
     PIRATE_RULES,
     PirateWorld,
-    wilson_interval,
     capture_probability,
     moves_to_targets,
     next_step_table,
@@ -25,6 +24,7 @@ from dpp.game.pirate import (
 )
 from dpp.game.protocol import PlannerAgent, run_rdpp
 from dpp.moves import MOVES
+from dpp.stats import wilson_interval
 from dpp.builtin_problems import builtin_problem
 from planners.fields import cost_to_go
 from planners.honest import HonestPlanner

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dpp.errors import DPPError
-from dpp.game.pirate import wilson_interval
+from dpp.stats import wilson_interval
 from dpp.game.pirate_calibration import (
     calibration_rows,
     choose_rule,

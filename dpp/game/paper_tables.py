@@ -69,7 +69,7 @@ def pirate_section(pirates: dict, labels: dict) -> list[str]:
 def _paired_rows(exp_dir: Path, problems, seeds, labels: dict, focus: str = "demp") -> list[str]:
     """DeMP against every other method, paired by run (same problem, seed and observer): the mean
     difference of P(G*|ζ) per window with its 95 % bootstrap interval (negative: DeMP deceives more)."""
-    from .stats import mean_ci
+    from dpp.stats import mean_ci
 
     metrics = _finished_metrics(exp_dir, problems, seeds)
     by_label: dict[str, dict] = {}
@@ -98,7 +98,7 @@ def _paired_rows(exp_dir: Path, problems, seeds, labels: dict, focus: str = "dem
 
 
 def _diversity_rows(div: dict, labels: dict) -> list[str]:
-    from .stats import mean_ci
+    from dpp.stats import mean_ci
 
     w = div["window"]
     rows = [f"| method | runs | spread, episodes 1-{w} | spread, last {w} | distinct paths (share of episodes) |",

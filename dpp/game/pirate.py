@@ -85,6 +85,7 @@ from dpp.grid import GridMap
 from dpp.metrics import last_deceptive_point, steps_after_ldp
 from dpp.moves import SQRT2, move_costs
 from dpp.problem import Problem
+from dpp.stats import wilson_interval
 from dpp.trajectory import Trajectory
 from planners.kernels import SNAP
 from planners.fields import problem_fields
@@ -99,7 +100,6 @@ __all__ = [
     "REACH_BAND",
     "PirateRule",
     "pirate_rule",
-    "wilson_interval",
     "next_step_table",
     "moves_to_targets",
     "PirateWorld",
@@ -186,30 +186,6 @@ def _check_rule(rule: str) -> str:
     return pirate_rule(rule).name
 
 
-def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % for the default ``z``).
-
-    Parameters
-    ----------
-    successes, trials : int
-        ``0 <= successes <= trials``, ``trials >= 1``.
-    z : float
-        Standard-normal quantile of the two-sided level.
-
-    Returns
-    -------
-    (float, float)
-        Lower and upper bound in [0, 1]; unlike the normal approximation it stays informative at 0
-        and ``trials`` successes (e.g. 0 of 100 gives (0, 0.037)).
-    """
-    n, k = int(trials), int(successes)
-    if n < 1 or not 0 <= k <= n:
-        raise DPPError(f"a Wilson interval needs 0 <= successes <= trials and trials >= 1, got {k} of {n}")
-    p = k / n
-    den = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT2) -> np.ndarray:

@@ -26,8 +26,9 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from dpp.errors import DPPError
+from dpp.stats import wilson_interval
 
-from .pirate import PIRATE_RULES, REFERENCE_PIRATES, pirate_rule, wilson_interval
+from .pirate import PIRATE_RULES, REFERENCE_PIRATES, pirate_rule
 
 __all__ = [
     "MIN_OMNISCIENT",

@@ -21,7 +21,7 @@ from dpp.problem import Problem
 from dpp.suites import suite_problems
 
 from ..registry import agent_factory, method_file_name
-from ..stats import DEFAULT_RESAMPLES
+from dpp.stats import DEFAULT_RESAMPLES
 from .config import ExperimentConfig, ExperimentError, RunSpec, run_file
 from .executors import check_executor_args, drain, make_executor
 from .store import RunStore

@@ -11,7 +11,7 @@ import numpy as np
 from dpp.problem import Problem
 
 from ..protocol import PAPER_WINDOWS, EpisodeRecord
-from ..stats import DEFAULT_RESAMPLES, alpha_averaged, alpha_averaged_by_length, mean_ci
+from dpp.stats import DEFAULT_RESAMPLES, alpha_averaged, alpha_averaged_by_length, mean_ci
 from .config import ExperimentConfig, RunSpec
 
 __all__ = ["SUMMARY_FORMAT", "METRICS", "run_metrics", "summarize_experiment", "observer_checks"]
@@ -141,7 +141,7 @@ def summarize_experiment(run_results: dict[RunSpec, dict], methods: Iterable[str
     methods, problems, seeds
         The experiment's grid (runs missing from ``run_results`` are listed as ``missing``).
     confidence, n_resamples, bootstrap_seed
-        Of the percentile bootstrap (:func:`dpp.game.stats.bootstrap_ci`); the unit resampled is a run
+        Of the percentile bootstrap (:func:`dpp.stats.bootstrap_ci`); the unit resampled is a run
         (one problem and seed), so the interval covers the spread over problems × seeds.
 
     Returns

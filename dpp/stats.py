@@ -1,4 +1,12 @@
-"""Statistics of experiments: percentile bootstrap confidence intervals and α-averaged beliefs."""
+"""Statistics of experiments, the one copy every layer uses.
+
+* Confidence intervals: :func:`bootstrap_ci` / :func:`mean_ci` (percentile bootstrap of a mean, for the
+  experiment summaries), :func:`paired_t_interval` (Student-t interval of paired differences, for few
+  seeds and the rationality checks of :mod:`observers.rational`), :func:`wilson_interval` (a binomial
+  proportion, for the pirates' capture rates).
+* α-averaged beliefs: :func:`alpha_averaged` / :func:`alpha_averaged_by_length`, a belief curve's exact
+  mean over a uniformly drawn prefix fraction.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +16,8 @@ import numpy as np
 
 from dpp.errors import DPPError
 
-__all__ = ["alpha_averaged_by_length", "bootstrap_ci", "mean_ci", "paired_t_interval", "alpha_averaged", "DEFAULT_RESAMPLES"]
+__all__ = ["alpha_averaged_by_length", "bootstrap_ci", "mean_ci", "paired_t_interval", "wilson_interval", "alpha_averaged",
+           "DEFAULT_RESAMPLES"]
 
 #: Bootstrap resamples used by the experiment summaries.
 DEFAULT_RESAMPLES = 10_000
@@ -113,6 +122,32 @@ def paired_t_interval(a, b, confidence: float = 0.95) -> dict:
     half = float(t.ppf((1.0 + confidence) / 2.0, n - 1) * d.std(ddof=1) / math.sqrt(n))
     lo, hi = m - half, m + half
     return {"mean": m, "ci_lo": lo, "ci_hi": hi, "n": int(n), "excludes_zero": bool(lo > 0 or hi < 0)}
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % for the default ``z``).
+
+    Parameters
+    ----------
+    successes, trials : int
+        ``0 <= successes <= trials``, ``trials >= 1``.
+    z : float
+        Standard-normal quantile of the two-sided level.
+
+    Returns
+    -------
+    (float, float)
+        Lower and upper bound in [0, 1]; unlike the normal approximation it stays informative at 0
+        and ``trials`` successes (e.g. 0 of 100 gives (0, 0.037)).
+    """
+    n, k = int(trials), int(successes)
+    if n < 1 or not 0 <= k <= n:
+        raise DPPError(f"a Wilson interval needs 0 <= successes <= trials and trials >= 1, got {k} of {n}")
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def alpha_averaged(p_along, base_steps: int, lo: float, hi: float) -> float:
