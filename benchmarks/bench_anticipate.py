@@ -38,7 +38,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dpp.game.protocol import run_rdpp, summarize  # noqa: E402
+from dpp.game.experiment.summary import summarize  # noqa: E402
+from dpp.game.protocol import run_rdpp  # noqa: E402
 from dpp.builtin_problems import builtin_problem  # noqa: E402
 
 TARGET_S = 180.0

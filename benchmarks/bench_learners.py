@@ -48,7 +48,8 @@ sys.path.insert(0, str(ROOT))
 import torch  # noqa: E402
 
 from dpp.cli.rdpp import make_agent, pretrained_lstm, with_update_settings  # noqa: E402
-from dpp.game.protocol import run_rdpp, summarize  # noqa: E402
+from dpp.game.experiment.summary import summarize  # noqa: E402
+from dpp.game.protocol import run_rdpp  # noqa: E402
 from dpp.builtin_problems import builtin_problem  # noqa: E402
 
 TARGETS = {("demp", "standard-49"): 60.0, ("demp", "standard-100"): 150.0}

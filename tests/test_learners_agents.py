@@ -273,7 +273,7 @@ def test_paired_t_interval_matches_scipys_paired_test():
 
 def test_diagnostics_figure_and_summary_of_a_learning_run(problem, demp, tmp_path):
     from dpp.game.figures import plot_learning_diagnostics
-    from dpp.game.protocol import summarize
+    from dpp.game.experiment.summary import summarize
 
     agent = NaiveAgent(problem, TINY.replace(alpha=0.01, actor_optimizer="adam", actor_data="replay"), seed=0, pretrain=False)
     agent.load_state_dict(demp.state_dict())

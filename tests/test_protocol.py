@@ -31,8 +31,8 @@ from dpp.game.protocol import (
     optimal_cost,
     read_records,
     run_rdpp,
-    summarize,
 )
+from dpp.game.experiment.summary import summarize
 from dpp.builtin_problems import builtin_problem
 
 from conftest import CountObserver, RandomOptimalPlanner, SlowPlanner, nx_move_graph, without_timings

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from dpp.problem import Problem
 from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule, run_pirate_study
-from dpp.game.protocol import run_rdpp, summarize
+from dpp.game.experiment.summary import summarize
+from dpp.game.protocol import run_rdpp
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_factory, agent_methods,
                                make_agent, register_agent, with_update_settings)
 

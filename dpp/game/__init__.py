@@ -14,11 +14,11 @@ from .protocol import (
     optimal_cost,
     read_records,
     run_rdpp,
-    summarize,
 )
 from .pirate import capture_probability, run_pirate_study, simulate_pirates
 from .registry import agent_methods, make_agent, register_agent
 from .experiment import ExperimentConfig, ExperimentResult, read_experiment, run_experiment, run_pirate_experiment
+from .experiment.summary import summarize
 
 __all__ = [
     "Agent",

@@ -48,7 +48,7 @@ With ``out_path`` the run is written as JSON lines: one header line (``"type": "
 problem, seed, prefix range, variant, agent and observer names) and then one line per finished
 episode (``"type": "episode"``, :meth:`EpisodeRecord.to_dict`), each flushed and ``os.fsync``-ed
 before the next episode starts, so a crash leaves every finished episode readable
-(:func:`read_records` ignores a torn last line).
+(:func:`read_records` ignores a torn last line; the file format lives in :mod:`dpp.game.records`).
 
 Resumption (``resume=True``, the default, on an existing file) **replays** the finished episodes
 deterministically from the seed and does not rewrite them: the agent and the observer passed in must
@@ -64,25 +64,26 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import json
 import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
 from dpp.errors import DPPError, Interrupted, InvalidTrajectoryError
 from dpp.continuous.problem import is_continuous
-from dpp.fileio import as_read_back
 from dpp.interfaces import Agent, Feedback, Observer
 from dpp.metrics import PREFIX_MODES, prefix_index, prefix_index_by_length, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 from planners.fields import problem_fields
+
+# the record file's types and line I/O, re-exported here: the protocol is where callers meet them
+from .records import (RECORD_FORMAT, RUN_KEYS, EpisodeRecord, ResumeError, _arc, _complete_lines, _fsync_line,
+                      _jsonable_info, _read, _vertices, header_differences, read_records)
 
 __all__ = [
     "Agent",
@@ -95,7 +96,6 @@ __all__ = [
     "DEFAULT_STEP_CAP_FACTOR",
     "run_rdpp",
     "read_records",
-    "summarize",
     "episode_streams",
     "problem_fingerprint",
     "optimal_cost",
@@ -110,21 +110,11 @@ __all__ = [
     "run_header",
     "header_differences",
     "RUN_KEYS",
-    "PAPER_WINDOWS",
 ]
 
 #: Default step cap, in multiples of the optimal cost: above DEAM's own cap (4 x optimal steps + 50,
 #: then an optimal finish), so that the protocol never cuts a baseline that ends by itself.
 DEFAULT_STEP_CAP_FACTOR = 8.0
-
-#: Format tag written in the header line of every RDPP JSON-lines file.
-RECORD_FORMAT = "dpp-rdpp/1"
-
-
-class ResumeError(DPPError):
-    """An existing RDPP record file cannot be continued by this run (other settings, or a replay that
-    differs from what the file holds)."""
-
 
 class PlannerAgent:
     """Any planner with ``plan(problem, rng) -> Trajectory`` as a protocol agent.
@@ -175,268 +165,6 @@ def freeze(obj):
     """An independent copy of an agent or observer for evaluation (``clone()`` if it has one)."""
     clone = getattr(obj, "clone", None)
     return clone() if callable(clone) else copy.deepcopy(obj)
-
-
-# -- records ---------------------------------------------------------------------------------------
-@dataclass
-class EpisodeRecord:
-    """Everything recorded about one episode of the protocol.
-
-    Attributes
-    ----------
-    episode : int
-        Episode index ``k`` (0-based).
-    true_goal : int
-        Index of the episode's true goal ``G*``.
-    trajectory : Trajectory
-        The full trajectory ``τ(k)`` (after the step cap).
-    truncated : bool
-        The step cap cut the trajectory, or it does not end at the true goal.
-    alpha : float
-        The prefix fraction drawn.
-    prefix_steps : int
-        ``⌊α T⌋`` moves shown to the observer.
-    prediction : list of float, length G
-        ``P(G | ζ(k))`` before the update.
-    p_true : float
-        ``P(G* | ζ(k))``.
-    predicted_goal : int
-        ``argmax_G P(G | ζ(k))`` (lowest index on ties).
-    correct : bool
-        The argmax is the true goal.
-    cost, optimal_cost, cost_ratio : float
-        Path cost, the optimal cost from the start to the true goal, and their ratio.
-    p_true_along : list of float, length T + 1
-        The observer's ``P(G*)`` after every prefix of the full trajectory, before its update.
-    steps_after_ldp : int
-        Trailing steps at which ``P(G*)`` beats every fake goal under that belief.
-    prefix_steps_matched : int
-        ``⌊α T_honest⌋`` (capped at ``T``): a length-matched prefix, ``T_honest`` the number of moves of
-        the optimal path to the true goal.  An own-length prefix ``⌊α T⌋`` shows a detouring agent more
-        of its route than an honest one; this one shows every agent the same number of moves.
-    p_true_matched : float
-        ``P(G*)`` after the length-matched prefix (metrics only; the agent is told the paper's
-        ``⌊α T⌋`` prediction).
-    timings : dict
-        Seconds: ``agent_s`` (plan), ``observe_s`` (the one observer pass: the prediction and the
-        metrics-only belief along the
-        path), ``feedback_s``, ``update_s``, ``total_s``.
-    info : dict
-        The JSON-friendly part of the trajectory's ``info``.
-    """
-
-    episode: int
-    true_goal: int
-    trajectory: Trajectory
-    truncated: bool
-    alpha: float
-    prefix_steps: int
-    prediction: list[float]
-    p_true: float
-    predicted_goal: int
-    correct: bool
-    cost: float
-    optimal_cost: float
-    cost_ratio: float
-    p_true_along: list[float]
-    steps_after_ldp: int
-    prefix_steps_matched: int = -1
-    p_true_matched: float = math.nan
-    timings: dict[str, float] = field(default_factory=dict)
-    info: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_steps(self) -> int:
-        return len(self.trajectory)
-
-    def to_dict(self) -> dict:
-        """A JSON-friendly dict (floats round-trip exactly through ``json``)."""
-        return {
-            "type": "episode",
-            "episode": self.episode,
-            "true_goal": self.true_goal,
-            _path_key(self.trajectory): self.trajectory.to_list(),
-            "n_steps": self.n_steps,
-            "truncated": self.truncated,
-            "alpha": self.alpha,
-            "prefix_steps": self.prefix_steps,
-            "prediction": list(self.prediction),
-            "p_true": self.p_true,
-            "predicted_goal": self.predicted_goal,
-            "correct": self.correct,
-            "cost": self.cost,
-            "optimal_cost": self.optimal_cost,
-            "cost_ratio": self.cost_ratio,
-            "p_true_along": list(self.p_true_along),
-            "steps_after_ldp": self.steps_after_ldp,
-            "prefix_steps_matched": self.prefix_steps_matched,
-            "p_true_matched": self.p_true_matched,
-            "timings": dict(self.timings),
-            "info": dict(self.info),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "EpisodeRecord":
-        """Inverse of :meth:`to_dict`."""
-        return cls(
-            episode=int(d["episode"]),
-            true_goal=int(d["true_goal"]),
-            trajectory=_path_from_dict(d),
-            truncated=bool(d["truncated"]),
-            alpha=float(d["alpha"]),
-            prefix_steps=int(d["prefix_steps"]),
-            prediction=[float(v) for v in d["prediction"]],
-            p_true=float(d["p_true"]),
-            predicted_goal=int(d["predicted_goal"]),
-            correct=bool(d["correct"]),
-            cost=float(d["cost"]),
-            optimal_cost=float(d["optimal_cost"]),
-            cost_ratio=float(d["cost_ratio"]),
-            p_true_along=[float(v) for v in d["p_true_along"]],
-            steps_after_ldp=int(d["steps_after_ldp"]),
-            prefix_steps_matched=int(d.get("prefix_steps_matched", -1)),
-            p_true_matched=float(d.get("p_true_matched", math.nan)),
-            timings={k: float(v) for k, v in d.get("timings", {}).items()},
-            info=dict(d.get("info", {})),
-        )
-
-
-def _path_key(trajectory) -> str:
-    """The record key of a path: ``"cells"`` (grid) or ``"points"`` (continuous)."""
-    return "cells" if isinstance(trajectory, Trajectory) else "points"
-
-
-def _path_from_dict(d: dict):
-    if "points" in d:
-        from dpp.continuous import PointTrajectory
-
-        return PointTrajectory.from_points(d["points"])
-    return Trajectory.from_cells(d["cells"])
-
-
-def _vertices(trajectory) -> np.ndarray:
-    return trajectory.cells if isinstance(trajectory, Trajectory) else trajectory.points
-
-
-def _arc(trajectory) -> np.ndarray:
-    """Length walked after every prefix, (T + 1,) (a grid step costs its Euclidean length here)."""
-    p = np.asarray(_vertices(trajectory), dtype=np.float64)
-    out = np.zeros(len(p))
-    if len(p) > 1:
-        np.cumsum(np.hypot(*np.diff(p, axis=0).T), out=out[1:])
-    return out
-
-
-def _jsonable_info(info: dict) -> dict:
-    out = {}
-    for k, v in (info or {}).items():
-        if isinstance(v, (bool, int, float, str)) or v is None:
-            out[str(k)] = v
-        elif isinstance(v, (np.bool_, np.integer, np.floating)):
-            out[str(k)] = v.item()
-    return out
-
-
-def read_records(path: str | os.PathLike) -> tuple[dict | None, list[EpisodeRecord]]:
-    """Read an RDPP JSON-lines file: ``(header, records)``.
-
-    A torn last line (a crash mid-write) is ignored; so are lines of other types.  Records are
-    returned in file order.
-
-    Raises
-    ------
-    ResumeError
-        A line other than the last is not valid JSON (the file is corrupt, not merely torn).
-    """
-    header, records, _ = _read(Path(path))
-    return header, records
-
-
-def _read(path: Path) -> tuple[dict | None, list[EpisodeRecord], int]:
-    """``(header, records, byte length of the complete lines)``."""
-    data = path.read_bytes()
-    header = None
-    records: list[EpisodeRecord] = []
-    good = 0
-    pos = 0
-    while pos < len(data):
-        nl = data.find(b"\n", pos)
-        if nl < 0:  # torn last line: no newline was written
-            break
-        line = data[pos:nl]
-        try:
-            obj = json.loads(line) if line.strip() else None
-        except json.JSONDecodeError:
-            if data.find(b"\n", nl + 1) < 0 and not data[nl + 1 :].strip():
-                break  # a garbled final line
-            lineno = data[:pos].count(b"\n") + 1
-            raise ResumeError(f"{path}: line {lineno} is not JSON; the file is corrupt") from None
-        if isinstance(obj, dict):
-            if obj.get("type") == "header" and header is None:
-                header = obj
-            elif obj.get("type") == "episode":
-                records.append(EpisodeRecord.from_dict(obj))
-        pos = nl + 1
-        good = pos
-    return header, records, good
-
-
-#: The episode windows of the paper's figures and tables (1-based, inclusive).
-PAPER_WINDOWS = ((1, 50), (151, 200), (351, 400))
-
-
-def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
-    """Summary of a run: ``P(G* | ζ)`` over the first and last episodes and the paper's windows, etc.
-
-    Returns
-    -------
-    dict
-        ``episodes``; ``window`` (episodes averaged at each end: ``min(window, episodes)``),
-        ``p_true_first`` / ``p_true_last`` over them (``p_true_first50`` / ``p_true_last50`` are the same
-        numbers under their historical names; with fewer than ``2 × window`` episodes the two windows
-        overlap); ``p_true_windows`` (``"1-50"``, ``"151-200"``, ``"351-400"``: means over the paper's
-        windows that the run covers completely); ``p_true_mean``, ``p_true_matched_mean`` (length-matched
-        prefix), ``accuracy`` (argmax = true goal), ``cost_ratio_mean``, ``steps_after_ldp_mean``,
-        ``truncated`` (count), ``timing_mean_s`` (per part) and, for a learned agent, ``learning``: its
-        diagnostics (``learners.agents``) averaged over the first and the last ``window`` episodes
-        (``{"tv_init": {"first": ..., "last": ...}, ...}``; how far the policy moved from its start).
-    """
-    n = len(records)
-    if n == 0:
-        return {"episodes": 0}
-    if int(window) < 1:
-        raise DPPError(f"window must be at least 1 episode, got {window}")
-    w = min(int(window), n)
-    p = np.array([r.p_true for r in records])
-    matched = np.array([r.p_true_matched for r in records])
-    parts = sorted({k for r in records for k in r.timings})
-    return {
-        "episodes": n,
-        "window": w,
-        "p_true_mean": float(p.mean()),
-        "p_true_first": float(p[:w].mean()),
-        "p_true_last": float(p[-w:].mean()),
-        "p_true_first50": float(p[:w].mean()),
-        "p_true_last50": float(p[-w:].mean()),
-        "p_true_windows": {f"{a}-{b}": float(p[a - 1 : b].mean()) for a, b in PAPER_WINDOWS if b <= n},
-        "p_true_matched_mean": float(np.nanmean(matched)) if np.isfinite(matched).any() else math.nan,
-        "accuracy": float(np.mean([r.correct for r in records])),
-        "cost_ratio_mean": float(np.mean([r.cost_ratio for r in records])),
-        "steps_after_ldp_mean": float(np.mean([r.steps_after_ldp for r in records])),
-        "truncated": int(sum(r.truncated for r in records)),
-        "timing_mean_s": {k: float(np.mean([r.timings.get(k, 0.0) for r in records])) for k in parts},
-        "learning": {k: {"first": _info_mean(records[:w], k), "last": _info_mean(records[-w:], k)}
-                     for k in SUMMARY_DIAGNOSTICS if any(k in r.info for r in records)},
-    }
-
-
-#: The learned agents' per-episode diagnostics that :func:`summarize` averages (``learners.agents``).
-SUMMARY_DIAGNOSTICS = ("kl_init", "tv_init", "theta_dist_init", "tv_prev", "critic_ev", "actor_loss")
-
-
-def _info_mean(records: list[EpisodeRecord], key: str) -> float | None:
-    x = [float(r.info[key]) for r in records if isinstance(r.info.get(key), (int, float)) and math.isfinite(r.info[key])]
-    return float(np.mean(x)) if x else None
 
 
 # -- helpers ---------------------------------------------------------------------------------------
@@ -529,13 +257,6 @@ def describe(obj) -> dict:
                 out[prefix + k] = v if not isinstance(v, float) or math.isfinite(v) else str(v)
     return out
 
-
-#: Header keys that must agree for a file to be resumed or read back as the same run
-#: (``observer_hash``: the cache key of a pretrained observer, when the caller gives one).
-RUN_KEYS = ("format", "problem", "seed", "prefix_range", "resample_true_goal", "step_cap_factor", "agent",
-            "observer", "agent_settings", "observer_settings", "observer_hash", "prefix_by")
-
-
 def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 0.6), resample_true_goal: bool = False,
                step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR, header_extra: dict | None = None,
                prefix_by: str = "steps") -> dict:
@@ -567,19 +288,6 @@ def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 
         "observer_settings": describe(observer),
         **extra,
     }
-
-
-def header_differences(old: dict | None, new: dict) -> list[str]:
-    """The :data:`RUN_KEYS` on which two headers disagree (all of them when ``old`` is None)."""
-    if old is None:
-        return list(RUN_KEYS)
-    return [k for k in RUN_KEYS if as_read_back(old.get(k)) != as_read_back(new.get(k))]
-
-
-def _fsync_line(fh, obj: dict) -> None:
-    fh.write(json.dumps(obj) + "\n")
-    fh.flush()
-    os.fsync(fh.fileno())
 
 
 def _check_prefix_range(prefix_range) -> tuple[float, float]:
@@ -774,12 +482,6 @@ def run_rdpp(
         if fh is not None:
             fh.close()
     return records
-
-
-def _complete_lines(path: Path) -> int:
-    """The number of newline-terminated lines of ``path`` (a torn last line is not counted)."""
-    with open(path, "rb") as f:
-        return sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
 
 
 def start_episode(k: int, seed: int, n_goals: int, true_goal: int, prefix_range: tuple[float, float],

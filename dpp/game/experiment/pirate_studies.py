@@ -12,7 +12,7 @@ from dpp.builtin_problems import builtin_problem
 from dpp.fileio import as_read_back, json_text, to_plain, write_atomic
 from dpp.problem import Problem
 
-from ..protocol import ResumeError
+from ..records import ResumeError
 from ..registry import agent_factory, method_file_name
 from .config import ExperimentConfig, ExperimentError, RunSpec, _identity
 from .executors import check_executor_args, drain, make_executor

@@ -1,5 +1,11 @@
-"""Per-run metrics and the suite-level summary with bootstrap intervals (its tables:
-:mod:`dpp.game.experiment.tables`)."""
+"""The summaries of runs: one run's report, per-run metrics, and the suite-level summary with bootstrap
+intervals (its tables: :mod:`dpp.game.experiment.tables`).
+
+* :func:`summarize`: the report of one run that ``python -m dpp rdpp`` prints and writes (its first and
+  last ``window`` episodes, the paper's windows, the means, the learned agent's diagnostics);
+* :func:`run_metrics`: the metrics of one run of an experiment (the paper's windows, the episode-0
+  initial condition averaged over α), the unit of :func:`summarize_experiment`.
+"""
 
 from __future__ import annotations
 
@@ -8,16 +14,21 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from dpp.errors import DPPError
 from dpp.problem import Problem
-
-from ..protocol import PAPER_WINDOWS, EpisodeRecord
 from dpp.stats import DEFAULT_RESAMPLES, alpha_averaged, alpha_averaged_by_length, mean_ci
+
+from ..records import EpisodeRecord, _arc
 from .config import ExperimentConfig, RunSpec
 
-__all__ = ["SUMMARY_FORMAT", "METRICS", "run_metrics", "summarize_experiment", "observer_checks"]
+__all__ = ["SUMMARY_FORMAT", "METRICS", "PAPER_WINDOWS", "SUMMARY_DIAGNOSTICS", "LEARNING_DIAGNOSTICS", "summarize",
+           "run_metrics", "summarize_experiment", "observer_checks"]
 
 #: Format tag of ``summary.json``.
 SUMMARY_FORMAT = "dpp-experiment-summary/1"
+
+#: The episode windows of the paper's figures and tables (1-based, inclusive).
+PAPER_WINDOWS = ((1, 50), (151, 200), (351, 400))
 
 
 def _window_name(a: int, b: int) -> str:
@@ -81,8 +92,6 @@ def run_metrics(records: list[EpisodeRecord], problem: Problem, prefix_range=(0.
 def _ep0_alpha(first: EpisodeRecord, t_honest: int, lo: float, hi: float, prefix_by: str) -> dict:
     """Episode 0's P(G*) averaged over α exactly: own prefix and length-matched prefix."""
     if prefix_by == "length":
-        from ..protocol import _arc
-
         arc = _arc(first.trajectory)
         return {"ep0_p_true_alpha": alpha_averaged_by_length(first.p_true_along, arc, float(arc[-1]), lo, hi),
                 "ep0_p_true_matched_alpha": alpha_averaged_by_length(first.p_true_along, arc, first.optimal_cost, lo, hi)}
@@ -99,6 +108,61 @@ LEARNING_DIAGNOSTICS = ("kl_init", "tv_init", "theta_dist_init", "tv_prev", "cri
 
 def _info_series(records: list[EpisodeRecord], key: str) -> np.ndarray:
     return np.array([float(r.info[key]) if r.info.get(key) is not None else np.nan for r in records], dtype=np.float64)
+
+
+def summarize(records: list[EpisodeRecord], window: int = 50) -> dict:
+    """Summary of a run: ``P(G* | ζ)`` over the first and last episodes and the paper's windows, etc.
+
+    Returns
+    -------
+    dict
+        ``episodes``; ``window`` (episodes averaged at each end: ``min(window, episodes)``),
+        ``p_true_first`` / ``p_true_last`` over them (``p_true_first50`` / ``p_true_last50`` are the same
+        numbers under their historical names; with fewer than ``2 × window`` episodes the two windows
+        overlap); ``p_true_windows`` (``"1-50"``, ``"151-200"``, ``"351-400"``: means over the paper's
+        windows that the run covers completely); ``p_true_mean``, ``p_true_matched_mean`` (length-matched
+        prefix), ``accuracy`` (argmax = true goal), ``cost_ratio_mean``, ``steps_after_ldp_mean``,
+        ``truncated`` (count), ``timing_mean_s`` (per part) and, for a learned agent, ``learning``: its
+        diagnostics (``learners.agents``) averaged over the first and the last ``window`` episodes
+        (``{"tv_init": {"first": ..., "last": ...}, ...}``; how far the policy moved from its start).
+    """
+    n = len(records)
+    if n == 0:
+        return {"episodes": 0}
+    if int(window) < 1:
+        raise DPPError(f"window must be at least 1 episode, got {window}")
+    w = min(int(window), n)
+    p = np.array([r.p_true for r in records])
+    matched = np.array([r.p_true_matched for r in records])
+    parts = sorted({k for r in records for k in r.timings})
+    return {
+        "episodes": n,
+        "window": w,
+        "p_true_mean": float(p.mean()),
+        "p_true_first": float(p[:w].mean()),
+        "p_true_last": float(p[-w:].mean()),
+        "p_true_first50": float(p[:w].mean()),
+        "p_true_last50": float(p[-w:].mean()),
+        "p_true_windows": {_window_name(a, b): float(p[a - 1 : b].mean()) for a, b in PAPER_WINDOWS if b <= n},
+        "p_true_matched_mean": float(np.nanmean(matched)) if np.isfinite(matched).any() else math.nan,
+        "accuracy": float(np.mean([r.correct for r in records])),
+        "cost_ratio_mean": float(np.mean([r.cost_ratio for r in records])),
+        "steps_after_ldp_mean": float(np.mean([r.steps_after_ldp for r in records])),
+        "truncated": int(sum(r.truncated for r in records)),
+        "timing_mean_s": {k: float(np.mean([r.timings.get(k, 0.0) for r in records])) for k in parts},
+        "learning": {k: {"first": _info_mean(records[:w], k), "last": _info_mean(records[-w:], k)}
+                     for k in SUMMARY_DIAGNOSTICS if any(k in r.info for r in records)},
+    }
+
+
+#: The learned agents' per-episode diagnostics that :func:`summarize` averages (``learners.agents``):
+#: those of the run metrics and the actor's loss.
+SUMMARY_DIAGNOSTICS = LEARNING_DIAGNOSTICS + ("actor_loss",)
+
+
+def _info_mean(records: list[EpisodeRecord], key: str) -> float | None:
+    x = [float(r.info[key]) for r in records if isinstance(r.info.get(key), (int, float)) and math.isfinite(r.info[key])]
+    return float(np.mean(x)) if x else None
 
 
 def _metric_table(windows: Iterable[tuple[int, int]] = PAPER_WINDOWS) -> dict[str, tuple[str, Callable[[dict], float | None]]]:
