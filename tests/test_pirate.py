@@ -15,13 +15,12 @@ from dpp.errors import DPPError
 from dpp.game.pirate import (
     PIRATE_RULES,
     PirateWorld,
-    capture_probability,
     moves_to_targets,
     next_step_table,
     pirate_rule,
-    run_pirate_study,
     simulate_pirates,
 )
+from dpp.game.pirate_capture import capture_probability, run_pirate_study
 from dpp.game.protocol import PlannerAgent, run_rdpp
 from dpp.moves import MOVES
 from dpp.stats import wilson_interval
@@ -437,7 +436,7 @@ def test_the_omniscient_pirate_always_catches_under_the_reach_rules(rule):
 
 def test_capture_by_rule_runs_every_rule_on_the_same_walks():
     p = builtin_problem("pirate-49")
-    from dpp.game.pirate import capture_by_rule
+    from dpp.game.pirate_capture import capture_by_rule
 
     by = capture_by_rule(p, PlannerAgent(HonestPlanner()), CountObserver(p), PIRATE_RULES, trials=15, seed=2)
     assert set(by) == set(PIRATE_RULES)

@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 from dpp.problem import Problem
-from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule, run_pirate_study
+from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule
+from dpp.game.pirate_capture import run_pirate_study
 from dpp.game.experiment.summary import summarize
 from dpp.game.protocol import run_rdpp
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_factory, agent_methods,

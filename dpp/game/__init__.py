@@ -15,7 +15,8 @@ from .protocol import (
     read_records,
     run_rdpp,
 )
-from .pirate import capture_probability, run_pirate_study, simulate_pirates
+from .pirate import simulate_pirates
+from .pirate_capture import capture_probability, run_pirate_study
 from .registry import agent_methods, make_agent, register_agent
 from .experiment import ExperimentConfig, ExperimentResult, read_experiment, run_experiment, run_pirate_experiment
 from .experiment.summary import summarize

@@ -36,8 +36,8 @@ def _pirate_identity(problem: str, method: str, seed: int, config: ExperimentCon
 
 def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, result_path: str, cache_dir: str,
                  factory: Callable[[Problem, int], object]) -> dict:
-    """One pirate study (:func:`dpp.game.pirate.run_pirate_study`): the protocol's records resume by replay."""
-    from ..pirate import run_pirate_study
+    """One pirate study (:func:`dpp.game.pirate_capture.run_pirate_study`): the protocol's records resume by replay."""
+    from ..pirate_capture import run_pirate_study
 
     out = Path(record_path)
     with _RunLock(out):
@@ -86,7 +86,7 @@ def run_pirate_experiment(
 
     Each (method, seed) runs the RDPP protocol against the (problem, seed) observer of ``config``
     (pretrained and checked once, cached) and measures the capture probability of frozen copies after
-    each number of ``interactions`` over ``trials`` trials (:func:`dpp.game.pirate.run_pirate_study`).
+    each number of ``interactions`` over ``trials`` trials (:func:`dpp.game.pirate_capture.run_pirate_study`).
 
     Output folder ``OUT``: ``<method>-seed<S>.jsonl`` (the protocol's records; a torn file resumes by
     replay), ``<method>-seed<S>.json`` (the study: ``capture_probability``, ``capture_ci`` (95 % Wilson
