@@ -35,15 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from dpp.cli.common import COST_OBSERVERS, METHODS, add_problem_args, is_cost_observer, make_cost_observer, make_planner, problem_from_args  # noqa: E402
-from dpp.cli.common import output_dir, output_file, text_table  # noqa: E402
-from dpp.errors import DPPError  # noqa: E402
-from dpp.metrics import steps_after_ldp  # noqa: E402
-from dpp.plotting import plot_paths  # noqa: E402
-from planners import fields as fields_module  # noqa: E402
+from dpp.cli.common import COST_OBSERVERS, METHODS, add_problem_args, is_cost_observer, make_cost_observer, make_planner, problem_from_args
+from dpp.cli.common import output_dir, output_file, text_table
+from dpp.errors import DPPError
+from dpp.metrics import steps_after_ldp
+from dpp.plotting import plot_paths
+from planners import fields as fields_module
 
 
 def compare(problem, observer: str = "am", seed: int = 0, methods=METHODS) -> tuple[list[dict], dict, dict]:
@@ -125,7 +122,7 @@ def main(argv=None) -> int:
         table.write_text(json.dumps(rows, indent=1))
         print(f"wrote {table}")
     if repeated:
-        import rdpp_compare
+        import rdpp_compare  # beside this script: Python puts the folder of the script it runs on sys.path
 
         print()
         extra = ["--observer", args.learned_observer] + (["--paper"] if args.paper else [])

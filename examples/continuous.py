@@ -27,15 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dpp.cli.common import output_dir  # noqa: E402
-from dpp.errors import DPPError  # noqa: E402
-from dpp.game.protocol import optimal_cost  # noqa: E402
-from dpp.game.registry import make_cost_observer, make_planner  # noqa: E402
-from dpp.metrics import p_true_at_fractions  # noqa: E402
-from dpp.plotting import plot_paths  # noqa: E402
-from dpp.builtin_problems import builtin_problem  # noqa: E402
+from dpp.cli.common import output_dir
+from dpp.errors import DPPError
+from dpp.game.protocol import optimal_cost
+from dpp.game.registry import make_cost_observer, make_planner
+from dpp.metrics import p_true_at_fractions
+from dpp.plotting import plot_paths
+from dpp.builtin_problems import builtin_problem
 
 METHODS = ("honest", "am", "deam", "ds1", "ds2")
 FRACTIONS = tuple(round(0.1 * i, 1) for i in range(1, 10))

@@ -52,12 +52,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dpp.errors import DPPError  # noqa: E402
-from dpp.problem import Problem  # noqa: E402
-from dpp.game import figures  # noqa: E402  (the plotting shared with examples/reproduce.py)
-from dpp.game.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize  # noqa: E402
+from dpp.errors import DPPError
+from dpp.problem import Problem
+from dpp.game import figures  # the plotting shared with examples/reproduce.py
+from dpp.game.protocol import EpisodeRecord, header_differences, read_records, run_header, run_rdpp, summarize
 
 #: Where the records, observers and figures go by default (``--out``, older ``--out-dir``).
 DEFAULT_OUT_DIR = "out/rdpp_compare"

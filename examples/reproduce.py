@@ -20,11 +20,9 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from dpp.errors import DPPError  # noqa: E402
-from dpp.game.profiles import PAPER, QUICK, ReproductionProfile  # noqa: E402
-from dpp.game.reproduce import reproduce  # noqa: E402
+from dpp.errors import DPPError
+from dpp.game.profiles import PAPER, QUICK, ReproductionProfile
+from dpp.game.reproduce import reproduce
 
 __all__ = ["Profile", "QUICK", "PAPER", "reproduce", "main"]
 

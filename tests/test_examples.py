@@ -66,7 +66,8 @@ def test_compare_refuses_output_paths_by_the_one_rule(tmp_path, capsys, argv, me
 
 
 @pytest.mark.slow
-def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, capsys):
+def test_compare_repeated_writes_figure5_and_reads_finished_runs_back(tmp_path, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))  # as when Python runs the script: its folder first
     compare = _load("compare")
     out = tmp_path / "o" / "repeated"  # under --out DIR by default
     argv = ["--out", str(tmp_path / "o"), "--repeated", "--episodes", "4", "--seeds", "1",
@@ -217,28 +218,6 @@ def test_reproduce_leaves_out_what_does_not_exist_with_a_note(tmp_path, capsys):
     assert any("future-agent" in n for n in notes)
     assert reproduce.main(["--out", str(tmp_path / "missing" / "r"), "--quiet"]) == 2  # the output-path rule
     assert "does not exist" in capsys.readouterr().err
-
-
-def test_pirate_study_calibrates_every_rule(tmp_path, one_torch_thread):
-    """The pirate study alone with the calibration: every rule in the table, the criterion's verdict,
-    both figures, and a rerun that reads the studies back."""
-    from dpp.game.pirate import PIRATE_RULES
-
-    study = _load("pirate_study")
-    out = tmp_path / "ps"
-    argv = ["--quick", "--methods", "honest,am", "--seeds", "1", "--interactions", "0,2", "--trials", "4",
-            "--workers", "0", "--out", str(out), "--quiet"]
-    assert study.main(argv) == 0
-    text = (out / "calibration.md").read_text()
-    assert all(f"| {rule} | honest |" in text and f"| {rule} | am |" in text for rule in PIRATE_RULES)
-    assert "Chosen: " in text and "r(capture, LDP step)" in text
-    info = json.loads((out / "calibration.json").read_text())
-    assert set(info["choice"]["rules"]) == set(PIRATE_RULES) and info["rule"] == "anywhere"
-    assert all((out / "figures" / f).read_bytes()[:4] == b"\x89PNG" for f in ("pirate_capture.png", "pirate_calibration.png"))
-    studies = {p: p.read_bytes() for p in (out / "pirates").glob("*-seed0.json")}
-    assert len(studies) == 2 and study.main(argv) == 0
-    assert {p: p.read_bytes() for p in studies} == studies  # finished studies are read back, not rerun
-    assert study.main(argv[:-1] + ["--rule", "nowhere"]) == 2
 
 
 def test_reproduce_runs_the_continuous_suites(tmp_path, capsys):

@@ -21,7 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("dpp", "planners", "observers", "learners")
 
 #: Module (or package prefix) -> (layer, what it holds).  Layers, bottom to top: 0 the core, 1 planners,
-#: 2 observers, 3 learners, 4 the repeated game, 5 the interfaces to the outside (CLI, Gymnasium).
+#: 2 observers, 3 learners, 4 the repeated game, 5 the interfaces to the outside (CLI, Gymnasium) and the
+#: research studies run through the CLI.
 MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp": (0, "the core package: re-exports of the core modules"),
     "dpp.errors": (0, "the domain exceptions"),
@@ -46,6 +47,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),
     "dpp.envs": (5, "the Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 (the optional extra gym)"),
     "dpp.cli": (5, "python -m dpp"),
+    "dpp.studies": (5, "the research studies behind results/: python -m dpp study NAME"),
     "dpp.__main__": (5, "python -m dpp"),
 }
 

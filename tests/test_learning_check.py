@@ -1,15 +1,10 @@
-"""examples/learning_check.py: the frozen control (with settings), the fixed-observer table end to end."""
+"""dpp/studies/learning_check.py: the frozen control (with settings), the fixed-observer table end to end."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("learning_check", ROOT / "examples" / "learning_check.py")
-lcheck = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(lcheck)
+from dpp.studies import learning_check as lcheck
 
 
 def test_the_control_is_the_one_frozen_method_with_or_without_settings(capsys):

@@ -1,16 +1,12 @@
-"""examples/learning_claims.py: pairing by run, the verdict rule, refused pairs."""
+"""dpp/studies/learning_claims.py: pairing by run, the verdict rule, refused pairs."""
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("learning_claims", ROOT / "examples" / "learning_claims.py")
-lc = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(lc)
+from dpp.studies import learning_claims as lc
 
 FIELDS = ["problem", "method", "seed", "episodes", *[f"p_true_{w}" for w in lc.WINDOWS], "cost_ratio",
           "steps_after_ldp", "observer_hash"]

@@ -1,15 +1,11 @@
-"""examples/m8_check.py: the verdicts of the M = 8 hypotheses on hand-made runs and records."""
+"""dpp/studies/m8_check.py: the verdicts of the M = 8 hypotheses on hand-made runs and records."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("m8_check", ROOT / "examples" / "m8_check.py")
-m8 = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(m8)
+from dpp.studies import m8_check as m8
 
 BASE = "demp:profile=adaptive:meta_query=next"
 LARGE = BASE + ":M=8"

@@ -1,14 +1,8 @@
-"""examples/m_ablation.py: the verdicts of the M ablation's rule on hand-made runs."""
-
-import importlib.util
-from pathlib import Path
+"""dpp/studies/m_ablation.py: the verdicts of the M ablation's rule on hand-made runs."""
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("m_ablation", ROOT / "examples" / "m_ablation.py")
-mab = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(mab)
+from dpp.studies import m_ablation as mab
 
 BASE = mab.BASE
 

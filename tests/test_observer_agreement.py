@@ -1,14 +1,8 @@
-"""examples/observer_agreement.py: two static observers replayed on an experiment's walks."""
-
-import importlib.util
-from pathlib import Path
+"""dpp/studies/observer_agreement.py: two static observers replayed on an experiment's walks."""
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("observer_agreement", ROOT / "examples" / "observer_agreement.py")
-agree = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(agree)
+from dpp.studies import observer_agreement as agree
 
 
 @pytest.fixture(scope="module")

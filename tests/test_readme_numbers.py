@@ -1,4 +1,4 @@
-"""``examples/readme_numbers.py``: the README's reference numbers from one script, with their commit.
+"""``dpp/studies/readme_numbers.py``: the README's reference numbers from one script, with their commit.
 
 The expensive sections run for hours at the README's settings; here a smoke run checks that a section
 runs, records its commit and settings and refuses to write smoke numbers into the README, and the cheap
@@ -7,24 +7,17 @@ runs, records its commit and settings and refuses to write smoke numbers into th
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 from pathlib import Path
 
 import pytest
 
+from dpp.studies import readme_numbers as RN
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("readme_numbers", ROOT / "examples" / "readme_numbers.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-RN = _load()
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 
 

@@ -21,7 +21,8 @@ from dpp.errors import DPPError, Interrupted
 __all__ = ["main", "build_parser"]
 
 #: Modules that register subcommands, in help order.  A module that is absent is skipped.
-COMMAND_MODULES = ("dpp.cli.plan", "dpp.cli.observer", "dpp.cli.rdpp", "dpp.cli.experiment", "dpp.cli.figures")
+COMMAND_MODULES = ("dpp.cli.plan", "dpp.cli.observer", "dpp.cli.rdpp", "dpp.cli.experiment", "dpp.cli.figures",
+                   "dpp.cli.study")
 
 
 def build_parser() -> argparse.ArgumentParser:

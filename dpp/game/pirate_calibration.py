@@ -98,7 +98,7 @@ def phi_half(told: Mapping[float, float], omniscient: float, blind: float) -> fl
 def _by_rule(study: dict) -> dict:
     if "by_rule" not in study:
         raise DPPError(f"the study of {study.get('identity', {}).get('method')!r} was not calibrated; "
-                       "run it with calibrate=True (examples/pirate_study.py)")
+                       "run it with calibrate=True (python -m dpp study pirate_study)")
     return study["by_rule"]
 
 

@@ -18,8 +18,8 @@ Stages (``results/learning/TUNING.md``):
 
 Example::
 
-    python examples/tune_learners.py stage1 --problems drl-13,drl-15,drl-21,drl-23 --seeds 100 --out s1.jsonl
-    python examples/tune_learners.py report s1.jsonl
+    python -m dpp study tune_learners stage1 --problems drl-13,drl-15,drl-21,drl-23 --seeds 100 --out s1.jsonl
+    python -m dpp study tune_learners report s1.jsonl
 """
 
 from __future__ import annotations
@@ -158,7 +158,7 @@ def format_scores(sc: dict, reference: str) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="python -m dpp study tune_learners", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("stage", choices=("stage1", "stage2", "stage3", "report"))
     ap.add_argument("files", nargs="*", help="report: result files")
     ap.add_argument("--problems", default="drl-13,drl-15,drl-21,drl-23")

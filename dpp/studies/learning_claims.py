@@ -6,7 +6,7 @@ agree, or the pair is refused), and writes per claim of the paper's experiments 
 with 95 % Student-t intervals (:func:`dpp.game.stats.paired_t_interval`) over the runs that every method
 of the comparison finished::
 
-    python examples/learning_claims.py \\
+    python -m dpp study learning_claims \\
         --runs results/paper/experiments/drl-49/runs.csv \\
         --experiment out/eval400/lstm \\
         --out results/learning/claims
@@ -35,13 +35,9 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from dpp.game.stats import paired_t_interval  # noqa: E402
+from dpp.game.stats import paired_t_interval
 
 WINDOWS = ("1-50", "151-200", "351-400", "all")
 #: Display names of the methods as the runner spells them.
@@ -245,7 +241,7 @@ def _cell(r: dict) -> str:
 
 def markdown(res: dict, sources: list[str]) -> str:
     lines = ["# The paper's claims with learning agents: paired by run", "",
-             "Made by `python examples/learning_claims.py` from " + ", ".join(f"`{s}`" for s in sources) + ". "
+             "Made by `python -m dpp study learning_claims` from " + ", ".join(f"`{s}`" for s in sources) + ". "
              "Differences are paired by run (same problem, seed and pretrained observer), mean with its 95 % "
              "Student-t interval over the runs both methods finished. Verdict: **held** when every interval "
              "of the claim excludes 0 in the claimed direction, **contradicted** when one excludes 0 the other "
@@ -294,7 +290,7 @@ def markdown(res: dict, sources: list[str]) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+    ap = argparse.ArgumentParser(prog="python -m dpp study learning_claims", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--runs", action="append", default=[], metavar="CSV", help="a runs.csv (repeatable)")
     ap.add_argument("--experiment", action="append", default=[], metavar="DIR", help="an experiment folder (repeatable)")

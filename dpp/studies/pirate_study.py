@@ -1,7 +1,7 @@
 """The pirate study of ``examples/reproduce.py`` alone, with the calibration of every pirate rule.
 
-    python examples/pirate_study.py --quick                    # minutes: 1 seed, lstm-quick, 10/30/60
-    python examples/pirate_study.py --paper --workers 2        # reproduce.py --paper's study: 5 seeds, lstm
+    python -m dpp study pirate_study --quick                    # minutes: 1 seed, lstm-quick, 10/30/60
+    python -m dpp study pirate_study --paper --workers 2        # reproduce.py --paper's study: 5 seeds, lstm
 
 Runs the profile's pirate study (:func:`dpp.game.experiment.run_pirate_experiment`, resumable: a
 finished study is read back, a torn one resumes) with ``calibrate=True``: every rule of
@@ -28,10 +28,8 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from dpp.errors import DPPError  # noqa: E402
+from dpp.errors import DPPError
 
 __all__ = ["run", "main"]
 
@@ -99,7 +97,7 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
                                     f"checkpoints per method)")
     check = pirates.get("observer_checks") or {}
     text = [f"# Pirate rules on {profile.pirate_problem}: calibration ({profile.name} profile)", "",
-            f"Made by `python examples/pirate_study.py --{profile.name}`: methods {', '.join(methods)}; observer "
+            f"Made by `python -m dpp study pirate_study --{profile.name}`: methods {', '.join(methods)}; observer "
             f"{profile.observer} ({seeds}; rational-observer check: "
             f"{check.get('failed', '?')} of {check.get('observers', '?')} failed); "
             f"{profile.pirate_trials} trials per seed after {', '.join(map(str, profile.pirate_interactions))} "
@@ -130,7 +128,7 @@ def main(argv=None) -> int:
     from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES
     from dpp.game.profiles import PAPER, QUICK
 
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m dpp study pirate_study", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="1 seed, lstm-quick, 10/30/60 interactions (the default)")
     mode.add_argument("--paper", action="store_true", help="reproduce.py --paper's study: 5 seeds, lstm, 50/200/400")
@@ -159,12 +157,9 @@ def main(argv=None) -> int:
                 raise DPPError(f"--seeds must be at least 1, got {args.seeds}")
             profile = replace(profile, pirate_seeds=args.seeds)
         if args.interactions is not None:
-            from reproduce import _ints  # examples/reproduce.py, beside this script
+            from dpp.cli.rdpp import parse_interactions  # the rule of `python -m dpp rdpp --interactions`
 
-            points = _ints(args.interactions, "--interactions")
-            if not points:
-                raise DPPError("--interactions lists no checkpoint")
-            profile = replace(profile, pirate_interactions=points)
+            profile = replace(profile, pirate_interactions=tuple(parse_interactions(args.interactions)))
         if args.trials is not None:
             if args.trials < 1:
                 raise DPPError(f"--trials must be at least 1, got {args.trials}")

@@ -23,7 +23,7 @@ critics' explained variance, per episode).
 
 Example::
 
-    python examples/learning_check.py --suite drl-49 --observers am,ms-simple --seeds 5 --episodes 400 \\
+    python -m dpp study learning_check --suite drl-49 --observers am,ms-simple --seeds 5 --episodes 400 \\
         --out results/learning/fixed
 """
 
@@ -260,7 +260,7 @@ def format_table(t: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+    ap = argparse.ArgumentParser(prog="python -m dpp study learning_check", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="Writes OUT/OBSERVER/ (runs), OUT/fixed_observer.md and .json, OUT/OBSERVER/diagnostics.png.")
     ap.add_argument("--suite", default="drl-49")
     ap.add_argument("--problems", default=None, help="comma-separated problems of the suite (default: all)")

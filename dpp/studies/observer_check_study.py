@@ -1,7 +1,7 @@
 """The rational-observer check on open maps beside negative controls (``results/observer-check/``).
 
-    python examples/observer_check_study.py --out out/observer-check            # pretrains what it lacks
-    python examples/observer_check_study.py --out out/oc --cache-dir out/cache --pirate-seeds 5
+    python -m dpp study observer_check_study --out out/observer-check            # pretrains what it lacks
+    python -m dpp study observer_check_study --out out/oc --cache-dir out/cache --pirate-seeds 5
 
 Checks (:func:`observers.rational.rational_check`) the default learned observer (``lstm``, seed 0) of
 three open 49 × 49 maps — ``open-49`` (5 % obstacles), ``sparse-49`` (2 %) and ``empty-49`` (the
@@ -23,9 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dpp.errors import DPPError  # noqa: E402
+from dpp.errors import DPPError
 
 __all__ = ["open_problems", "run", "main"]
 
@@ -139,7 +138,7 @@ def run(out: Path, cache_dir: Path, pirate_seeds: int = 5, log=print) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m dpp study observer_check_study", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (created; its parent must exist)")
     parser.add_argument("--cache-dir", metavar="DIR", help="pretrained-observer cache (default OUT/cache)")
     parser.add_argument("--pirate-seeds", type=int, default=5, metavar="N", help="pirate-49 observers 0 .. N-1 (default 5)")

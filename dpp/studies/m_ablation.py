@@ -24,28 +24,22 @@ controls) and ``OUT/runs.csv`` (every run used, with its observer hash and folde
 
 Example::
 
-    python examples/m_ablation.py --experiment out/eval400/lstm --experiment out/eval400b/lstm \\
+    python -m dpp study m_ablation --experiment out/eval400/lstm --experiment out/eval400b/lstm \\
         --out results/learning/ablation-M
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from dpp.game.stats import paired_t_interval
+from dpp.studies import learning_claims as _claims
 
-from dpp.game.stats import paired_t_interval  # noqa: E402
-
-_spec = importlib.util.spec_from_file_location("learning_claims", ROOT / "examples" / "learning_claims.py")
-_claims = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_claims)
 paired, verdict, runs_from_experiment = _claims.paired, _claims.verdict, _claims.runs_from_experiment
 write_runs_csv = _claims.write_runs_csv
 
@@ -200,7 +194,7 @@ def ablation(runs: dict, base: str, ms: list[int], naive: str, frozen: str, marg
 def markdown(res: dict, sources: list[str]) -> str:
     c = res["claims"]
     lines = ["# DeMP's meta-episodes M with learners that learn", "",
-             f"Made by `python examples/m_ablation.py` from {', '.join(f'`{s}`' for s in sources)}: "
+             f"Made by `python -m dpp study m_ablation` from {', '.join(f'`{s}`' for s in sources)}: "
              f"{res['n_pairs']} (problem, seed) pairs whose every method finished ({', '.join(res['problems'])}). "
              "Paired by run, 95 % Student-t intervals; the claims and verdicts as `results/learning/M-ABLATION.md` "
              "wrote them before the runs.", "",
@@ -295,7 +289,7 @@ def draw(res: dict, path: Path, window: int = 25) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+    ap = argparse.ArgumentParser(prog="python -m dpp study m_ablation", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--experiment", action="append", default=[], metavar="DIR", required=True,
                     help="an experiment folder (repeatable; a run (method, problem, seed) is taken from the last folder holding it; the runs of one (problem, seed) must share one observer)")

@@ -1,6 +1,6 @@
 """DeMP at a larger M on fresh data: the hypotheses of ``results/learning/M8-DRL100.md``.
 
-The M ablation on ``drl-49`` (``examples/m_ablation.py``) found, post hoc, DeMP at M = 8 below the naive
+The M ablation on ``drl-49`` (``dpp/studies/m_ablation.py``) found, post hoc, DeMP at M = 8 below the naive
 adapter in every window and explained the effect of M by the share of episodes walked with θ(0).  This
 script judges those hypotheses on experiment folders of *another* grid that hold DeMP at the larger M
 beside the evaluated DeMP (M = 2), naive and frozen, paired by (problem, seed) run (the observer hashes of
@@ -15,26 +15,19 @@ Writes ``OUT/m8.md``, ``OUT/m8.json`` and ``OUT/runs.csv`` (every run used).
 
 Example::
 
-    python examples/m8_check.py --experiment out/eval-drl-100/lstm --experiment out/m8-a/lstm \\
+    python -m dpp study m8_check --experiment out/eval-drl-100/lstm --experiment out/m8-a/lstm \\
         --experiment out/m8-b/lstm --out results/learning/m8-drl100
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from dpp.game.protocol import read_records  # noqa: E402
-from dpp.game.stats import paired_t_interval  # noqa: E402
-
-_spec = importlib.util.spec_from_file_location("m_ablation", ROOT / "examples" / "m_ablation.py")
-_mab = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_mab)
+from dpp.game.protocol import read_records
+from dpp.game.stats import paired_t_interval
+from dpp.studies import m_ablation as _mab
 
 __all__ = ["check", "main"]
 
@@ -79,7 +72,7 @@ def markdown(res: dict, sources: list[str]) -> str:
     f = _mab._fmt
     m = res["methods"]
     lines = [f"# {m['large']} against {m['base']}, naive and frozen", "",
-             f"Made by `python examples/m8_check.py` from {', '.join(f'`{s}`' for s in sources)}: {res['n_pairs']} "
+             f"Made by `python -m dpp study m8_check` from {', '.join(f'`{s}`' for s in sources)}: {res['n_pairs']} "
              "(problem, seed) pairs with all four methods; paired by run, 95 % Student-t intervals; hypotheses and "
              "rule as `results/learning/M8-DRL100.md` wrote them before the runs.", "",
              f"- H1 (larger M − M2, 351-400, below 0): {f(res['H1']['result'])} — **{res['H1']['verdict']}**",
@@ -98,7 +91,7 @@ def markdown(res: dict, sources: list[str]) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+    ap = argparse.ArgumentParser(prog="python -m dpp study m8_check", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--experiment", action="append", required=True, metavar="DIR",
                     help="an experiment folder (repeatable; a run is taken from the last folder holding it)")

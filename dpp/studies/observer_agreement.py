@@ -5,7 +5,7 @@ walks differently from the first.  Two observers can differ in their formulas an
 walks that matter (issue 14: Ramírez & Geffner's ``ms-complex`` compares a walk with the cheapest route
 that avoids it, which on a walk that leaves every optimal route early is the optimal route itself, so its
 cost difference is AM's).  This script replays the walks of an experiment folder (the runner's
-``OUT/OBSERVER/`` of ``examples/learning_check.py`` or any ``python -m dpp experiment --out`` folder) under
+``OUT/OBSERVER/`` of ``dpp/studies/learning_check.py`` or any ``python -m dpp experiment --out`` folder) under
 two cost-based observers and reports, per method and problem, over an episode window:
 
 * the mean absolute difference of P(G*|ζ) at each episode's observed prefix (the metric of every table),
@@ -15,7 +15,7 @@ two cost-based observers and reports, per method and problem, over an episode wi
 
 Example::
 
-    python examples/observer_agreement.py --experiment out/second/ms-complex_beta=1 \\
+    python -m dpp study observer_agreement --experiment out/second/ms-complex_beta=1 \\
         --observers am,ms-complex:beta=1 --window 351-400 --out results/learning/fixed/ms-complex-vs-am.json
 """
 
@@ -28,7 +28,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 __all__ = ["observer_agreement", "main"]
 
@@ -126,7 +125,7 @@ def format_markdown(res: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="python -m dpp study observer_agreement", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--experiment", required=True, help="an experiment folder (experiment.json, runs/)")
     ap.add_argument("--observers", required=True, help="two cost-based observers, e.g. am,ms-complex:beta=1")
     ap.add_argument("--window", default="351-400", help="episodes FIRST-LAST, 1-based (default 351-400)")
