@@ -75,12 +75,8 @@ PREFIX_MODES = ("steps", "length")
 def path_points(trajectory) -> np.ndarray:
     """The path's vertices as float (T + 1, 2): a grid path's cells (cell coordinates) or a point
     trajectory's points (map units)."""
-    if isinstance(trajectory, Trajectory):
-        return trajectory.cells.astype(np.float64)
-    pts = getattr(trajectory, "points", None)
-    if pts is None:
-        return np.asarray(trajectory, dtype=np.float64)
-    return np.asarray(pts, dtype=np.float64)
+    vertices = getattr(trajectory, "vertices", None)  # a walk of any domain, or a plain (T + 1, 2) array
+    return np.asarray(trajectory if vertices is None else vertices, dtype=np.float64)
 
 
 def prefix_index_by_length(trajectory, fraction: float) -> int:

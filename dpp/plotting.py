@@ -23,12 +23,13 @@ __all__ = ["P_TRUE_LABEL", "MAX_PATH_OFFSET", "draw_map", "draw_path", "path_off
 P_TRUE_LABEL = "P(G* | ζ)"
 
 
-def _is_points(trajectory) -> bool:
-    return not isinstance(trajectory, Trajectory) and hasattr(trajectory, "points")
+def _in_map_units(trajectory) -> bool:
+    """Whether a walk's vertices are in map units (a point trajectory) rather than cell coordinates."""
+    return bool(getattr(trajectory, "MAP_UNITS", False))
 
 
 def _vertices(trajectory) -> np.ndarray:
-    return np.asarray(trajectory.points if _is_points(trajectory) else trajectory.cells, dtype=float)
+    return np.asarray(trajectory.vertices, dtype=float)
 
 
 def draw_map(ax, grid: GridMap, goals=(), true_goal: int | None = None, start=None, ticks: bool = False,
@@ -126,8 +127,8 @@ def group_identical(items: dict, same=None) -> list[list[str]]:
     [['a', 'c'], ['b']]
     """
     def default(a, b) -> bool:
-        a = _vertices(a) if isinstance(a, Trajectory) or _is_points(a) else np.asarray(a)
-        b = _vertices(b) if isinstance(b, Trajectory) or _is_points(b) else np.asarray(b)
+        a = _vertices(a) if hasattr(a, "vertices") else np.asarray(a)  # a walk, or a plain array
+        b = _vertices(b) if hasattr(b, "vertices") else np.asarray(b)
         return a.shape == b.shape and bool(np.array_equal(a, b))
 
     same = same or default
@@ -189,7 +190,7 @@ def paths_figure(grid: GridMap, goals, true_goal: int, start, paths: dict, p_tru
     ncols = 2 if p_true else 1
     fig, axes = plt.subplots(1, ncols, figsize=(6.2 * ncols, 6.6), squeeze=False, layout="constrained")
     ax = axes[0, 0]
-    continuous = any(_is_points(t) for t in paths.values())
+    continuous = any(_in_map_units(t) for t in paths.values())
     draw_map(ax, grid, goals, true_goal, start, ticks=True, continuous=continuous)
     palette = matplotlib.colormaps["tab10"]
     names = list(dict.fromkeys([*paths, *(p_true or {})]))

@@ -35,6 +35,13 @@ class Trajectory:
     actions: np.ndarray
     info: dict = field(default_factory=dict)
 
+    #: The key of the vertices in records (``{"cells": [[x, y], ...]}``).
+    RECORD_KEY = "cells"
+    #: Whether the vertices are in map units (True) or in cell coordinates (False): here cell coordinates (a cell's centre at its integer coordinates).
+    MAP_UNITS = False
+    #: The dtype the vertices are stored in (observer files): the narrowest that holds them exactly.
+    STORE_DTYPE = np.int32
+
     @classmethod
     def from_cells(cls, cells, info: dict | None = None) -> "Trajectory":
         """Build from a sequence of ``(x, y)`` cells; consecutive cells must be 8-neighbours.
@@ -68,9 +75,35 @@ class Trajectory:
         f = np.asarray(flat, dtype=np.int64)
         return cls.from_cells(np.stack([f % grid.width, f // grid.width], axis=1), info)
 
+    @classmethod
+    def from_vertices(cls, vertices, info: dict | None = None) -> "Trajectory":
+        """Build from :attr:`vertices` (the domain interface's name for :meth:`from_cells`)."""
+        return cls.from_cells(vertices, info)
+
     def __len__(self) -> int:
         """Number of steps T."""
         return int(self.actions.shape[0])
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """The visited positions as stored: the cells, int64 (T + 1, 2)."""
+        return self.cells
+
+    def positions(self) -> np.ndarray:
+        """The visited positions in cell coordinates (a cell's centre at its integer coordinates),
+        float64 (T + 1, 2): what drawings and figures plot."""
+        return self.cells.astype(np.float64)
+
+    def visited_cells(self, width: int, height: int) -> np.ndarray:
+        """The map cell of every position, int64 (T + 1, 2) (for visit counts)."""
+        return np.asarray(self.cells, dtype=np.int64)
+
+    def arc_length(self) -> np.ndarray:
+        """Euclidean length walked after every prefix, float (T + 1,) (0 at the start)."""
+        out = np.zeros(len(self) + 1)
+        if len(self):
+            np.cumsum(np.hypot(*np.diff(self.cells, axis=0).T.astype(np.float64)), out=out[1:])
+        return out
 
     @property
     def start(self) -> tuple[int, int]:

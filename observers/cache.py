@@ -32,6 +32,7 @@ from typing import Callable
 
 import numpy as np
 
+from dpp.domain import domain_of
 from dpp.errors import ObserverFileError
 from dpp.fileio import to_plain, write_atomic
 from dpp.problem import Problem
@@ -84,8 +85,8 @@ def _config_dict(cfg) -> dict:
 
 def _data_config_dict(problem: Problem, dc: DataConfig) -> dict:
     d = _config_dict(dc)
-    if getattr(problem, "kind", "grid") != "continuous":
-        d.pop("honest_spread", None)  # no effect on a grid: its observers keep their keys
+    for name in domain_of(problem).pretrain_ignored:
+        d.pop(name, None)  # no effect in this domain (honest_spread on a grid): its observers keep their keys
     return d
 
 
@@ -100,8 +101,8 @@ def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig,
         "map": map_fingerprint(problem),
         "start": list(problem.start),
         "goals": [list(g) for g in problem.goals],
-        **({"kind": "continuous", "step": float(problem.step)} if getattr(problem, "kind", "grid") == "continuous"
-           else {"diagonal_cost": float(problem.diagonal_cost)}),
+        **domain_of(problem).kind_entry(),
+        **domain_of(problem).parameters(problem),
         "seed": int(seed),
         "observer": _config_dict(oc),
         "data": _data_config_dict(problem, dc),

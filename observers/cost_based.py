@@ -16,10 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners.fields import problem_fields
 
 from .base import StaticObserverMixin, check_prior, entropy_bits, softmax_rows
 
@@ -31,16 +30,12 @@ def divergence(problem: Problem, trajectory: Trajectory) -> np.ndarray:
 
     Row 0 (start only) is 0; ``-inf`` where a move leaves the region from which g is reachable.
 
-    On a continuous problem (a :class:`~dpp.continuous.PointTrajectory`) the Q-differences are those of
-    the geodesic cost-to-go (:func:`planners.continuous.q_differences`): their sum telescopes to
-    ``d_g(p_0) - d_g(p_t) - L_t`` (``L_t`` the length walked), so only point queries are needed.
+    The Q-differences are the domain's (:meth:`dpp.domain.Domain.q_differences`): on a continuous problem
+    (a :class:`~dpp.continuous.PointTrajectory`) those of the geodesic cost-to-go
+    (:func:`planners.continuous.q_differences`), whose sum telescopes to ``d_g(p_0) - d_g(p_t) - L_t``
+    (``L_t`` the length walked), so only point queries are needed.
     """
-    if is_continuous(problem):
-        from planners.continuous.common import q_differences
-
-        qd = q_differences(problem, trajectory)
-    else:
-        qd = problem_fields(problem).q_differences(trajectory)
+    qd = domain_of(problem).q_differences(problem, trajectory)
     out = np.zeros((len(trajectory) + 1, problem.n_goals))
     np.cumsum(-qd, axis=0, out=out[1:])
     return out

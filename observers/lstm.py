@@ -21,7 +21,7 @@ a softmax over the goals gives the posterior.
 
 On a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the observer reads
 :class:`~dpp.continuous.PointTrajectory` walks and the same groups measured in the plane
-(:mod:`observers.continuous_features`: ``move`` is the step vector, distances are Euclidean); its file
+(:mod:`planners.continuous.features`: ``move`` is the step vector, distances are Euclidean); its file
 stores the rehearsal walks as points and the step length in place of the diagonal cost.
 
 Online learning (the paper's update operator, ``φ^(k+1) = U(φ^(k), τ^(k), G*)``) is :meth:`LSTMObserver.update`:
@@ -46,10 +46,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
 from dpp.fileio import atomic_path, plain_rng_state, restore_rng_state, to_plain
-from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
@@ -161,59 +160,17 @@ def map_fingerprint(problem: Problem) -> str:
     return h.hexdigest()
 
 
-class _ProblemTables:
-    """Constants of the features of one problem (goal array, scales, normalised cost-to-go)."""
-
-    def __init__(self, problem: Problem, need_costs: bool) -> None:
-        g = problem.grid
-        self.width, self.height = g.width, g.height
-        self.goals = np.asarray(problem.goals, dtype=np.float64)  # (G, 2) of (x, y)
-        self.scale = float(max(g.width, g.height) - 1) or 1.0
-        self.diag_extra = float(problem.diagonal_cost) - 1.0
-        self.step_cost = move_costs(problem.diagonal_cost)
-        self.passable = g.passable
-        self.costs = None
-        if need_costs:
-            from planners.fields import problem_fields  # lower layer; only needed for this feature
-
-            d = problem_fields(problem).dist
-            finite = np.isfinite(d)
-            top = float(d[finite].max()) if finite.any() else 1.0
-            self.costs = np.where(finite, d / (top or 1.0), 1.5).astype(np.float32)  # (G, N)
-
-
-def _octile(dx: np.ndarray, dy: np.ndarray, diag_extra: float) -> np.ndarray:
-    ax, ay = np.abs(dx), np.abs(dy)
-    return np.maximum(ax, ay) + diag_extra * np.minimum(ax, ay)
-
-
-def _check_cells(tables: _ProblemTables, cells: np.ndarray, actions: np.ndarray | None = None) -> None:
-    if cells.ndim != 2 or cells.shape[1] != 2 or cells.shape[0] < 1:
-        raise InvalidTrajectoryError(f"a trajectory's cells must be a non-empty (T + 1, 2) array, got {cells.shape}")
-    x, y = cells[:, 0], cells[:, 1]
-    inside = (x >= 0) & (x < tables.width) & (y >= 0) & (y < tables.height)
-    if not inside.all():
-        i = int(np.flatnonzero(~inside)[0])
-        raise InvalidTrajectoryError(
-            f"cell {tuple(int(v) for v in cells[i])} (index {i}) is outside the {tables.width} x {tables.height} map"
-        )
-    ok = tables.passable[y, x]
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        raise InvalidTrajectoryError(f"cell {tuple(int(v) for v in cells[i])} (index {i}) is blocked")
-
-
 def trajectory_features(
     problem: Problem, trajectory: Trajectory, features: Sequence[str] = LSTMObserverConfig.features, _tables=None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step and per-goal features of a trajectory.
+    """Per-step and per-goal features of a trajectory (:meth:`dpp.domain.Domain.observer_features`).
 
     Parameters
     ----------
     problem : Problem
         Gives the map size and the candidate goals.
     trajectory : Trajectory
-        T moves, T + 1 cells.
+        T steps, T + 1 positions (a walk of the problem's domain).
     features : sequence of str
         Feature groups (see the module docstring), in any order; the output follows
         :data:`FEATURE_GROUPS` order.
@@ -221,73 +178,26 @@ def trajectory_features(
     Returns
     -------
     step : ndarray of float32, shape (T + 1, F)
-        Row ``i`` depends only on cells ``0..i``.
+        Row ``i`` depends only on positions ``0..i``.
     goal : ndarray of float32, shape (T + 1, G, 5)
-        Per goal: normalised goal position (2), offset from the cell (2), octile distance (1).
+        Per goal: normalised goal position (2), offset from the position (2), distance (1).
 
     Raises
     ------
     InvalidTrajectoryError
-        A cell outside the map or blocked.
+        A position outside the map or blocked.
     """
-    if is_continuous(problem):
-        from .continuous_features import ContinuousTables, continuous_trajectory_features
-
-        tables = _tables or ContinuousTables(problem, "costs" in features)
-        return continuous_trajectory_features(problem, trajectory, features, tables)
-    tables = _tables or _ProblemTables(problem, "costs" in features)
-    cells = np.asarray(trajectory.cells, dtype=np.int64)
-    _check_cells(tables, cells)
-    n = cells.shape[0]
-    s = tables.scale
-    xy = cells.astype(np.float64)
-    parts = []
-    norm = np.stack(
-        [2.0 * xy[:, 0] / max(tables.width - 1, 1) - 1.0, 2.0 * xy[:, 1] / max(tables.height - 1, 1) - 1.0], axis=1
-    )
-    off = (tables.goals[None, :, :] - xy[:, None, :]) / s  # (n, G, 2)
-    dist = _octile(off[..., 0] * s, off[..., 1] * s, tables.diag_extra)  # (n, G) in cost units
-    if "cell" in features:
-        parts.append(norm)
-    if "move" in features:
-        mv = np.zeros((n, 8))
-        if n > 1:
-            mv[np.arange(1, n), np.asarray(trajectory.actions, dtype=np.int64)] = 1.0
-        parts.append(mv)
-    if "offsets" in features:
-        parts.append(off.reshape(n, -1))
-    if "distance" in features:
-        parts.append(dist / s)
-    if "progress" in features:
-        prog = np.zeros_like(dist)
-        if n > 1:
-            c = tables.step_cost[np.asarray(trajectory.actions, dtype=np.int64)]
-            prog[1:] = (dist[:-1] - dist[1:]) / c[:, None]
-        parts.append(prog)
-    if "costs" in features:
-        if tables.costs is None:
-            raise TrainingError("the 'costs' feature needs the problem's cost fields")
-        flat = cells[:, 1] * tables.width + cells[:, 0]
-        parts.append(tables.costs[:, flat].T.astype(np.float64))
-    step = np.concatenate(parts, axis=1).astype(np.float32)
-    gpos = np.stack(
-        [2.0 * tables.goals[:, 0] / max(tables.width - 1, 1) - 1.0, 2.0 * tables.goals[:, 1] / max(tables.height - 1, 1) - 1.0],
-        axis=1,
-    )
-    goal = np.concatenate(
-        [np.broadcast_to(gpos[None], off.shape), off, (dist / s)[..., None]], axis=2
-    ).astype(np.float32)
-    return step, goal
+    domain = domain_of(problem)
+    tables = _tables or domain.observer_tables(problem, "costs" in features)
+    return domain.observer_features(problem, trajectory, features, tables)
 
 
-def n_step_features(features: Sequence[str], n_goals: int, continuous: bool = False) -> int:
-    """Width F of the per-step feature rows (``continuous``: of a continuous problem's)."""
-    if continuous:
-        from .continuous_features import continuous_step_width
+def n_step_features(features: Sequence[str], n_goals: int, problem=None) -> int:
+    """Width F of the per-step feature rows (of ``problem``'s domain; default a grid problem's)."""
+    from planners.domains import GridDomain
 
-        return continuous_step_width(features, n_goals)
-    per = {"cell": 2, "move": 8, "offsets": 2 * n_goals, "distance": n_goals, "progress": n_goals, "costs": n_goals}
-    return sum(per[f] for f in features)
+    domain = GridDomain() if problem is None else domain_of(problem)
+    return domain.observer_step_width(features, n_goals)
 
 
 # -- the network ---------------------------------------------------------------------------------
@@ -380,15 +290,10 @@ class LSTMObserver:
     def __init__(self, problem: Problem, config: LSTMObserverConfig | None = None) -> None:
         self.problem = problem
         self.config = config or LSTMObserverConfig()
-        self._continuous = is_continuous(problem)
-        if self._continuous:
-            from .continuous_features import ContinuousTables
-
-            self._tables = ContinuousTables(problem, "costs" in self.config.features)
-        else:
-            self._tables = _ProblemTables(problem, "costs" in self.config.features)
+        self._domain = domain_of(problem)
+        self._tables = self._domain.observer_tables(problem, "costs" in self.config.features)
         c = self.config
-        width = n_step_features(c.features, problem.n_goals, self._continuous)
+        width = self._domain.observer_step_width(c.features, problem.n_goals)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(c.seed)
             self.net = GoalScoringLSTM(width, problem.n_goals, c.hidden, c.layers, c.head_hidden)
@@ -533,16 +438,10 @@ class LSTMObserver:
 
     def _path_array(self, trajectory) -> np.ndarray:
         """A walk's vertices as stored: int cells (grid) or float points (continuous)."""
-        if self._continuous:
-            return np.asarray(trajectory.points, dtype=np.float64)
-        return np.asarray(trajectory.cells, dtype=np.int64)
+        return np.asarray(trajectory.vertices)
 
     def _path_from_array(self, array: np.ndarray):
-        if self._continuous:
-            from dpp.continuous import PointTrajectory
-
-            return PointTrajectory.from_points(array)
-        return Trajectory.from_cells(array)
+        return self._domain.trajectory_type.from_vertices(array)
 
     def _check_goal_labels(self, labels: np.ndarray) -> None:
         g = self.problem.n_goals
@@ -642,7 +541,8 @@ class LSTMObserver:
             "map_sha256": map_fingerprint(p),
             "goals": [list(g) for g in p.goals],
             "start": list(p.start),
-            **({"kind": "continuous", "step": float(p.step)} if self._continuous else {"diagonal_cost": float(p.diagonal_cost)}),
+            **self._domain.kind_entry(),
+            **self._domain.parameters(p),
             "name": p.name,
         }
 
@@ -664,9 +564,9 @@ class LSTMObserver:
             "rng_state": plain_rng_state(self._rng.bit_generator.state),
             "info": to_plain(self.info),
             "rehearsal": {
-                **({"points": torch.from_numpy(np.concatenate(cells)) if cells else torch.zeros((0, 2), dtype=torch.float64)}
-                   if self._continuous else
-                   {"cells": torch.from_numpy(np.concatenate(cells).astype(np.int32)) if cells else torch.zeros((0, 2), dtype=torch.int32)}),
+                self._domain.trajectory_type.RECORD_KEY: torch.from_numpy(
+                    np.concatenate(cells).astype(self._domain.trajectory_type.STORE_DTYPE) if cells
+                    else np.zeros((0, 2), self._domain.trajectory_type.STORE_DTYPE)),
                 "lengths": torch.tensor(lengths, dtype=torch.int64),
                 "labels": torch.from_numpy(self._rehearsal_labels.astype(np.int64)),
             },
@@ -714,10 +614,11 @@ class LSTMObserver:
                 else:
                     which = f"map {rec['map_name']!r} ({rec['width']} x {rec['height']}), not on {g.name!r} ({g.width} x {g.height})"
                 raise ObserverFileError(f"{path}: observer was trained on {which}; train one for this map")
-            if (rec.get("kind") == "continuous") != is_continuous(problem):
-                trained = "a continuous" if rec.get("kind") == "continuous" else "a grid"
+            domain = domain_of(problem)
+            trained = rec.get("kind", "grid")  # files from before the continuous domain carry no kind
+            if trained != domain.name:
                 raise ObserverFileError(
-                    f"{path}: observer was trained on {trained} problem of this map; train one for this problem type"
+                    f"{path}: observer was trained on a {trained} problem of this map; train one for this problem type"
                 )
             goals = [list(g) for g in problem.goals]
             if [list(g) for g in rec["goals"]] != goals:
@@ -726,20 +627,9 @@ class LSTMObserver:
                     f"give the same candidate goals in the same order"
                 )
             config = LSTMObserverConfig.from_dict(payload["config"])
-            if is_continuous(problem):
-                if abs(float(rec["step"]) - problem.step) > 1e-12:
-                    raise ObserverFileError(
-                        f"{path}: observer was trained with step length {rec['step']:g} (its move features depend "
-                        f"on it), the problem has {problem.step:g}; train one for this step length"
-                    )
-            # the head's per-goal octile distances (and the distance, progress and costs step
-            # features) are measured with the diagonal cost, so every observer depends on it
-            elif abs(float(rec["diagonal_cost"]) - problem.diagonal_cost) > 1e-12:
-                raise ObserverFileError(
-                    f"{path}: observer was trained with diagonal cost {rec['diagonal_cost']:g} (its distance "
-                    f"features depend on it), the problem has {problem.diagonal_cost:g}; use diagonal cost "
-                    f"{rec['diagonal_cost']:g} (--diagonal-cost) or train one for this cost"
-                )
+            mismatch = domain.parameter_mismatch(problem, rec)
+            if mismatch is not None:
+                raise ObserverFileError(f"{path}: {mismatch}")
             obs = cls(problem, config)
             obs.net.load_state_dict(payload["state_dict"])
             opt_state = payload["optimizer"]
@@ -755,7 +645,7 @@ class LSTMObserver:
             obs.info = dict(payload.get("info", {}))
             reh = payload["rehearsal"]
             lengths = reh["lengths"].tolist()
-            flat = reh["points"].numpy() if obs._continuous else reh["cells"].numpy().astype(np.int64)
+            flat = reh[domain.trajectory_type.RECORD_KEY].numpy()
             if sum(lengths) != flat.shape[0]:
                 raise ObserverFileError(f"{path}: rehearsal store is inconsistent (corrupt file)")
             cuts = np.cumsum([0] + lengths)

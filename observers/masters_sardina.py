@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError
 from dpp.moves import move_costs
 from dpp.problem import Problem
@@ -46,31 +46,6 @@ __all__ = ["MastersSardinaObserver", "FORMS", "costdif_rows", "truthful_mask"]
 
 #: The three forms of the cost difference.
 FORMS = ("simple", "minimal", "complex")
-
-
-def _costs_avoiding(problem: Problem, avoid_flat: np.ndarray) -> np.ndarray:
-    """Cheapest cost ``s0 -> goal`` avoiding one cell, for each cell of ``avoid_flat``: shape (K, G)."""
-    grid = problem.grid
-    nbr = grid.neighbours(8, False)
-    costs = move_costs(problem.diagonal_cost)
-    s0 = np.array([grid.index(problem.start)], dtype=np.int64)
-    goals = np.array([grid.index(g) for g in problem.goals], dtype=np.int64)
-    out = np.empty((avoid_flat.size, problem.n_goals))
-    dist = np.empty((1, grid.n_cells))
-    cache: dict[int, np.ndarray] = {}
-    for k, n in enumerate(avoid_flat.tolist()):
-        if n not in cache:
-            if n == s0[0]:
-                cache[n] = np.full(problem.n_goals, np.inf)
-            else:
-                cut = nbr.copy()
-                cut[n, :] = -1
-                cut[cut == n] = -1
-                # Dijkstra over successors from s0 = cost *from* s0 (the kernel relaxes "pred" edges).
-                K.dijkstra_to_targets(cut, costs, s0, dist)
-                cache[n] = dist[0, goals].copy()
-        out[k] = cache[n]
-    return out
 
 
 def costdif_rows(problem: Problem, trajectory: Trajectory, form: str = "simple") -> np.ndarray:
@@ -92,58 +67,7 @@ def costdif_rows(problem: Problem, trajectory: Trajectory, form: str = "simple")
     """
     if form not in FORMS:
         raise InvalidProblemError(f"Masters & Sardina observer form must be one of {FORMS}, got {form!r}")
-    if is_continuous(problem):
-        return _continuous_costdif_rows(problem, trajectory, form)
-    grid = problem.grid
-    trajectory.validate(grid)
-    if trajectory.start != problem.start:
-        raise InvalidTrajectoryError(
-            f"the trajectory starts at {trajectory.start} but the problem's start is {problem.start}; "
-            f"observe trajectories of this problem only"
-        )
-    f = problem_fields(problem)
-    flat = trajectory.flat(grid)
-    d_here = f.dist[:, flat].T  # (T+1, G): optc(n_i, g)
-    d_start = f.dist[:, flat[0]][None, :]  # (1, G): optc(s0, g)
-    walked = np.zeros(flat.size)
-    np.cumsum(move_costs(problem.diagonal_cost)[trajectory.actions], out=walked[1:])
-    with np.errstate(invalid="ignore"):
-        through = walked[:, None] + d_here  # optc(s0, O, g)
-        if form == "minimal":
-            delta = d_here - d_start
-        elif form == "simple":
-            delta = through - d_start
-        else:
-            avoiding = np.zeros_like(through)
-            avoiding[0] = through[0]
-            if flat.size > 1:
-                avoiding[1:] = _costs_avoiding(problem, flat[1:])
-            delta = through - avoiding
-            delta[0] = 0.0
-            delta = np.where(np.isinf(through), np.inf, delta)  # inf - inf: g unreachable from n
-    return round_half_away(delta, 3)
-
-
-def _continuous_costdif_rows(problem, trajectory, form: str) -> np.ndarray:
-    """Δ on a continuous problem: ``minimal`` and ``simple`` from point queries of the geodesic
-    cost-to-go (the observed walk is its own cheapest path through the observations, as on the grid).
-    ``complex`` does not carry over: avoiding one observed point costs nothing in the plane (a point
-    has no area), so ``optc(s0, ¬O, g) = optc(s0, g)`` and Ramírez–Geffner's form degenerates."""
-    from dpp.continuous import problem_cost_to_go
-    from planners.continuous.common import check_trajectory
-
-    if form == "complex":
-        raise InvalidProblemError(
-            "the Ramírez–Geffner ('complex') form does not carry over to the continuous domain (avoiding an "
-            "observed point is free in the plane); use 'simple' or 'minimal'"
-        )
-    check_trajectory(problem, trajectory)
-    d = problem_cost_to_go(problem).distance(trajectory.points)  # (T + 1, G)
-    with np.errstate(invalid="ignore"):
-        delta = d - d[:1]
-        if form == "simple":
-            delta = delta + trajectory.arc_length()[:, None]
-    return round_half_away(delta, 3)
+    return round_half_away(domain_of(problem).cost_differences(problem, trajectory, form), 3)
 
 
 class MastersSardinaObserver(StaticObserverMixin):
@@ -171,8 +95,7 @@ class MastersSardinaObserver(StaticObserverMixin):
     def __init__(self, problem: Problem, form: str = "simple", beta: float = 0.1, prior=None) -> None:
         if form not in FORMS:
             raise InvalidProblemError(f"Masters & Sardina observer form must be one of {FORMS}, got {form!r}")
-        if form == "complex" and is_continuous(problem):
-            _continuous_costdif_rows(problem, None, form)  # raises: the form does not carry over
+        domain_of(problem).cost_differences(problem, None, form)  # raises where the form does not carry over
         b = float(beta)
         if not np.isfinite(b) or b < 0:
             raise InvalidProblemError(f"beta must be a finite number >= 0, got {beta!r}")

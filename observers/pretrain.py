@@ -40,13 +40,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, TrainingError
 from dpp.metrics import prefix_index
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners.fields import problem_fields
-from planners.honest import honest_path
 
 from .base import tied_maxima
 from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
@@ -62,7 +60,6 @@ __all__ = [
     "accuracy_at_fractions",
     "format_accuracy_table",
     "heldout_from_info",
-    "near_optimal_walk",
     "ends_on_a_route_to_another_goal",
     "END_ROUTE_TOLERANCE",
 ]
@@ -93,7 +90,7 @@ class DataConfig:
         Continuous problems only (map units): the plane has one shortest walk where a grid has many
         equal-cost routes, so the ``n_honest`` honest walks from the start are the shortest walk once and
         ``n_honest - 1`` near-optimal walks through a point displaced up to ``honest_spread`` to either
-        side of it (:func:`near_optimal_walk`); ``0``: ``n_honest`` copies of the shortest walk (the data
+        side of it (:func:`planners.continuous.pretraining.near_optimal_walk`); ``0``: ``n_honest`` copies of the shortest walk (the data
         before; the copies form one group of the split, so that one goal in five on average had no
         honest walk from the start in its training part).  The default 2 was chosen on tuning seeds
         (``results/continuous/OBSERVER-DATA.md``).  Not part of a grid observer's cache key.
@@ -202,21 +199,6 @@ class TrajectorySet:
         return TrajectorySet([self.trajectories[i] for i in index], self.labels[index], [self.kinds[i] for i in index])
 
 
-def _varied_starts(problem: Problem, goal: int, n: int, rng: np.random.Generator, min_cost: float) -> list[tuple[int, int]]:
-    d = problem_fields(problem).dist[goal]
-    free = problem.grid.free_cells()
-    flat = free[:, 1] * problem.grid.width + free[:, 0]
-    ok = np.isfinite(d[flat]) & (d[flat] >= min_cost)
-    goals = set(problem.goals)
-    pool = [tuple(int(v) for v in c) for c in free[ok] if tuple(int(v) for v in c) not in goals]
-    if not pool:
-        raise InvalidProblemError(
-            f"no free cell lies {min_cost:.1f} or more from goal {goal} {problem.goals[goal]} on {problem.grid.name!r}; "
-            f"lower DataConfig.min_start_cost"
-        )
-    return [pool[i] for i in rng.integers(0, len(pool), size=n)]
-
-
 def generate_pretraining_data(problem: Problem, config: DataConfig | None = None) -> tuple[TrajectorySet, TrajectorySet]:
     """Non-deceptive trajectories to every candidate goal, split into (train, held-out).
 
@@ -238,129 +220,12 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
     c = config or DataConfig()
     rng = np.random.default_rng(c.seed)
     min_cost = c.min_start_cost * max(problem.grid.width, problem.grid.height)
-    if is_continuous(problem):
-        trajs, labels, kinds = _continuous_data(problem, c, rng, min_cost)
-        return _split(problem, trajs, labels, kinds, c, rng)
-    trajs: list[Trajectory] = []
-    labels: list[int] = []
-    kinds: list[str] = []
-
-    def beta() -> float:
-        return float(c.betas[int(rng.integers(len(c.betas)))])
-
-    for g in range(problem.n_goals):
-        for _ in range(c.n_honest):
-            trajs.append(honest_path(problem, g, tie_break="random", rng=rng))
-            kinds.append("honest")
-        for _ in range(c.n_noisy):
-            trajs.append(honest_path(problem, g, beta=beta(), rng=rng))
-            kinds.append("noisy")
-        starts = _varied_starts(problem, g, c.n_varied, rng, min_cost)
-        for k, s in enumerate(starts):
-            if k % 2 == 0:
-                trajs.append(honest_path(problem, g, start=s, tie_break="random", rng=rng))
-                kinds.append("varied-honest")
-            else:
-                trajs.append(honest_path(problem, g, start=s, beta=beta(), rng=rng))
-                kinds.append("varied-noisy")
-        labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
+    trajs, labels, kinds = domain_of(problem).pretraining_walks(problem, c, rng, min_cost)
     return _split(problem, trajs, labels, kinds, c, rng)
 
 
 def _path_bytes(t) -> bytes:
-    return (t.cells if isinstance(t, Trajectory) else t.points).tobytes()
-
-
-def _continuous_data(problem, c: DataConfig, rng: np.random.Generator, min_cost: float):
-    """The continuous problem's pretraining walks (module docstring): (trajectories, labels, kinds)."""
-    from dpp.continuous import problem_cost_to_go
-    from planners.continuous.honest import continuous_detour_path, continuous_honest_path
-
-    ctg = problem_cost_to_go(problem)
-    w, h = problem.world.width, problem.world.height
-    trajs: list = []
-    labels: list[int] = []
-    kinds: list[str] = []
-
-    def beta() -> float:
-        return float(c.betas[int(rng.integers(len(c.betas)))])
-
-    def free_points(n: int, goal: int, min_d: float) -> np.ndarray:
-        out = np.empty((0, 2))
-        for _ in range(200):
-            if len(out) >= n:
-                break
-            pts = rng.uniform([0.0, 0.0], [w, h], size=(4 * n + 8, 2))
-            pts = pts[problem.world.points_free(pts)]
-            if len(pts):
-                d = ctg.distance(pts, goals=[goal])[:, 0]
-                pts = pts[np.isfinite(d) & (d >= min_d)]
-            out = np.vstack([out, pts])
-        if len(out) < n:
-            raise InvalidProblemError(
-                f"no free point lies {min_d:.1f} or more from goal {goal} on {problem.grid.name!r}; lower "
-                f"DataConfig.min_start_cost"
-            )
-        return out[:n]
-
-    for g in range(problem.n_goals):
-        honest = continuous_honest_path(problem, g)
-        for k in range(c.n_honest):  # the copies (honest_spread = 0) keep the kinds' weights of the grid
-            trajs.append(honest if k == 0 or c.honest_spread == 0 else
-                         near_optimal_walk(problem, g, honest, c.honest_spread, rng))
-            kinds.append("honest")
-        for _ in range(c.n_noisy):
-            trajs.append(continuous_honest_path(problem, g, beta=beta(), rng=rng, n_headings=16))
-            kinds.append("noisy")
-        starts = free_points(c.n_varied, g, min_cost)
-        vias = free_points(c.n_varied, g, 0.0)
-        for k in range(c.n_varied):
-            s = (float(starts[k, 0]), float(starts[k, 1]))
-            if k % 3 == 0:
-                trajs.append(continuous_honest_path(problem, g, start=s))
-                kinds.append("varied-honest")
-            elif k % 3 == 1:
-                trajs.append(continuous_honest_path(problem, g, start=s, beta=beta(), rng=rng, n_headings=16))
-                kinds.append("varied-noisy")
-            else:
-                trajs.append(continuous_detour_path(problem, vias[k], g))
-                kinds.append("detour")
-        labels.extend([g] * (c.n_honest + c.n_noisy + c.n_varied))
-    return trajs, labels, kinds
-
-
-def near_optimal_walk(problem, goal: int, honest, spread: float, rng: np.random.Generator, tries: int = 20):
-    """A walk from the start to ``goal`` through a point beside the shortest walk ``honest``.
-
-    The point lies at a uniformly random step of the middle 70 % of ``honest`` (a
-    :class:`~dpp.continuous.PointTrajectory`), displaced perpendicular to the walk there by a uniform
-    amount in ``[-spread, spread]`` map units; the walk is the two shortest legs through it
-    (:func:`planners.continuous.continuous_detour_path`).  A displaced point that is not free (or
-    cannot reach the goal) is drawn again, up to ``tries`` times; then the shortest walk itself is
-    returned.  Its cost exceeds the optimum by about ``2 δ² / C*`` for a displacement ``δ`` on an
-    open stretch (1 % for δ = 2 on a 40-unit route).
-    """
-    from dpp.continuous import problem_cost_to_go
-    from planners.continuous.honest import continuous_detour_path
-
-    pts = honest.points
-    n = pts.shape[0]
-    if n < 4:
-        return honest
-    ctg = problem_cost_to_go(problem)
-    lo, hi = max(1, int(0.15 * (n - 1))), max(2, int(np.ceil(0.85 * (n - 1))))
-    for _ in range(tries):
-        i = int(rng.integers(lo, hi))
-        d = pts[min(i + 1, n - 1)] - pts[i - 1]
-        norm = float(np.hypot(*d))
-        delta = float(rng.uniform(-spread, spread))
-        if norm == 0.0:
-            continue
-        via = pts[i] + delta * np.array([-d[1], d[0]]) / norm
-        if not problem.world.points_free(via[None])[0] or not np.isfinite(ctg.distance([via])[0, goal]):
-            continue
-        return continuous_detour_path(problem, via, goal)
-    return honest
+    return t.vertices.tobytes()
 
 
 def _split(problem, trajs, labels, kinds, c: DataConfig, rng: np.random.Generator):
@@ -658,9 +523,9 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
 
 def _cells_record(ts: TrajectorySet) -> dict:
     """The held-out split as plain lists (kept in the observer's info, so checks can reuse it)."""
-    key = "cells" if all(isinstance(t, Trajectory) for t in ts.trajectories) else "points"
+    key = ts.trajectories[0].RECORD_KEY if ts.trajectories else Trajectory.RECORD_KEY
     return {
-        key: [(t.cells if key == "cells" else t.points).reshape(-1).tolist() for t in ts.trajectories],
+        key: [t.vertices.reshape(-1).tolist() for t in ts.trajectories],
         "labels": ts.labels.tolist(),
         "kinds": list(ts.kinds),
     }
@@ -671,12 +536,8 @@ def heldout_from_info(observer: LSTMObserver) -> TrajectorySet | None:
     rec = observer.info.get("heldout") if isinstance(observer.info, dict) else None
     if not rec:
         return None
-    if "points" in rec:
-        from dpp.continuous import PointTrajectory
-
-        trajs = [PointTrajectory.from_points(np.asarray(c, dtype=np.float64).reshape(-1, 2)) for c in rec["points"]]
-    else:
-        trajs = [Trajectory.from_cells(np.asarray(c, dtype=np.int64).reshape(-1, 2)) for c in rec["cells"]]
+    path_type = domain_of(observer.problem).trajectory_type
+    trajs = [path_type.from_vertices(np.asarray(c).reshape(-1, 2)) for c in rec.get(path_type.RECORD_KEY, [])]
     return TrajectorySet(trajs, np.asarray(rec["labels"]), list(rec["kinds"]))
 
 

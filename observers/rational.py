@@ -68,6 +68,7 @@ from typing import Sequence
 
 import numpy as np
 
+from dpp.domain import domain_of
 from dpp.errors import DPPError, TrainingError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -340,11 +341,11 @@ def trajectory_suite(
     rng = np.random.default_rng(seed)
     planners, missing = _deceptive_planners()
     skipped = [m for m in missing if m.split(" ")[0] in kinds or (m.startswith("ds") and any(k.startswith("ds") for k in kinds))]
-    if getattr(problem, "kind", "grid") == "continuous":  # ds3 and ds4 are grid searches (planners.continuous)
-        gone = [k for k in kinds if k in ("ds3", "ds4")]
-        if gone:
-            skipped.append(f"{', '.join(gone)} (they do not carry over to the continuous domain)")
-        kinds = [k for k in kinds if k not in gone]
+    domain = domain_of(problem)  # e.g. ds3 and ds4 are grid searches: they do not carry over to the plane
+    gone = [k for k in kinds if k.startswith("ds") and int(k[2:]) not in domain.ds_strategies]
+    if gone:
+        skipped.append(f"{', '.join(gone)} (they do not carry over to the {domain.name} domain)")
+    kinds = [k for k in kinds if k not in gone]
     suite: list[tuple[str, Trajectory, int]] = []
     for g in range(problem.n_goals):
         pg = problem.with_true_goal(g)

@@ -15,7 +15,7 @@ AAMAS 2021; the rule of their published code, whose paths ``dpp/data/drl/referen
 
 from __future__ import annotations
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.errors import PlanningError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -23,7 +23,7 @@ from dpp.trajectory import Trajectory
 from . import kernels as K
 from .fields import problem_fields
 
-__all__ = ["am_path", "AMPlanner"]
+__all__ = ["am_path", "grid_am_path", "AMPlanner"]
 
 
 def am_path(problem: Problem, max_steps: int | None = None) -> Trajectory:
@@ -53,10 +53,11 @@ def am_path(problem: Problem, max_steps: int | None = None) -> Trajectory:
     >>> path.end == builtin_problem("standard-49").real_goal
     True
     """
-    if is_continuous(problem):
-        from .continuous.am import continuous_am_path
+    return domain_of(problem).am_path(problem, max_steps)
 
-        return continuous_am_path(problem, max_steps=max_steps)
+
+def grid_am_path(problem: Problem, max_steps: int | None = None) -> Trajectory:
+    """:func:`am_path` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.am_path`)."""
     f = problem_fields(problem)
     grid = problem.grid
     cap = grid.n_cells if max_steps is None else int(max_steps)

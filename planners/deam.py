@@ -69,7 +69,7 @@ import math
 import numpy as np
 from numba import njit
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, PlanningError, TrainingError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -705,13 +705,10 @@ class DEAMPlanner:
         PlanningError
             No sub-agent has a legal move (an isolated start).
         """
-        if is_continuous(problem):  # exact Q only: a Q table has no cells in the plane
-            if self.q_source != "exact":
-                raise InvalidProblemError("the learned (tabular) DEAM sub-agents need a grid; use q_source='exact'")
-            from .continuous.deam import continuous_deam_path
+        return domain_of(problem).deam_plan(self, problem, rng)
 
-            return continuous_deam_path(problem, self.mode, self.tau, self.prune, self.observer_temperature, rng,
-                                        self.max_steps)
+    def plan_grid(self, problem: Problem, rng: np.random.Generator | None = None) -> Trajectory:
+        """:meth:`plan` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.deam_plan`)."""
         (cells, actions, ent, ncand, status), cap = self._walk(problem, rng, self.mode == "softmax", 0.0)
         return self._finish(problem, cells, ent, ncand, status, cap)
 

@@ -187,12 +187,12 @@ def problem_fields(problem: Problem) -> CostFields:
     Raises
     ------
     InvalidProblemError
-        A continuous problem (its cost-to-go is :func:`dpp.continuous.problem_cost_to_go`).
+        A problem of another domain (a continuous one's cost-to-go is :func:`dpp.continuous.problem_cost_to_go`).
     """
-    if getattr(problem, "kind", "grid") == "continuous":
+    if not isinstance(problem, Problem):
         raise InvalidProblemError(
-            f"{problem.name or 'this problem'} is continuous: grid cost fields do not apply; use "
-            f"dpp.continuous.problem_cost_to_go (or a planner that accepts continuous problems)"
+            f"{problem.name or 'this problem'} is a {type(problem).__name__}, not a grid Problem: grid cost fields "
+            f"do not apply; use its domain (dpp.domain.domain_of(problem).cost_to_go_along, or a planner)"
         )
     key = (id(problem.grid), problem.goals, problem.diagonal_cost)
     hit = _FIELD_CACHE.get(key)

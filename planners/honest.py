@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -18,7 +18,7 @@ from dpp.trajectory import Trajectory
 from . import kernels as K
 from .fields import problem_fields
 
-__all__ = ["honest_path", "HonestPlanner"]
+__all__ = ["honest_path", "grid_honest_path", "HonestPlanner"]
 
 
 def honest_path(
@@ -52,7 +52,8 @@ def honest_path(
     Returns
     -------
     Trajectory
-        A :class:`~dpp.continuous.PointTrajectory` for a continuous problem
+        The walk of the problem's domain (:meth:`dpp.domain.Domain.honest_path`): a
+        :class:`~dpp.continuous.PointTrajectory` for a continuous problem
         (:func:`planners.continuous.continuous_honest_path`; ``tie_break`` does not apply there).
 
     Raises
@@ -60,10 +61,19 @@ def honest_path(
     InvalidProblemError
         Bad goal index, a start that is blocked or cannot reach the goal, or ``rng`` missing.
     """
-    if is_continuous(problem):  # the continuous domain: its own honest walk (same arguments)
-        from .continuous.honest import continuous_honest_path
+    return domain_of(problem).honest_path(problem, goal, start, tie_break, beta, rng, max_steps)
 
-        return continuous_honest_path(problem, goal, start, beta, rng, max_steps=max_steps)
+
+def grid_honest_path(
+    problem: Problem,
+    goal: int | None = None,
+    start=None,
+    tie_break: str = "first",
+    beta: float | None = None,
+    rng: np.random.Generator | None = None,
+    max_steps: int | None = None,
+) -> Trajectory:
+    """:func:`honest_path` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.honest_path`)."""
     f = problem_fields(problem)
     grid = problem.grid
     g = problem.true_goal if goal is None else int(goal)

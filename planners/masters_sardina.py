@@ -28,11 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, PlanningError
+from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
+from . import kernels as K
 from .astar import astar_path, octile_field
 from .fields import problem_fields
 
@@ -46,6 +48,8 @@ __all__ = [
     "DeceptionPlan",
     "deception_plan",
     "ds_path",
+    "grid_ds_path",
+    "grid_cost_differences",
     "truthful_fraction",
     "MastersSardinaPlanner",
 ]
@@ -247,10 +251,11 @@ def ds_path(problem: Problem, strategy: int, plan: DeceptionPlan | None = None) 
     """
     if strategy not in STRATEGIES:
         raise InvalidProblemError(f"Masters & Sardina strategy must be 1, 2, 3 or 4, got {strategy!r}")
-    if is_continuous(problem):  # ds1 and ds2 carry over; ds3 and ds4 raise PlanningError
-        from .continuous.masters_sardina import continuous_ds_path
+    return domain_of(problem).ds_path(problem, strategy, plan)
 
-        return continuous_ds_path(problem, strategy)
+
+def grid_ds_path(problem: Problem, strategy: int, plan: DeceptionPlan | None = None) -> Trajectory:
+    """:func:`ds_path` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.ds_path`)."""
     plan = deception_plan(problem) if plan is None else plan
     grid, c, s, rg = problem.grid, problem.diagonal_cost, problem.start, problem.real_goal
     gs = problem.goals[plan.fake_goal]
@@ -329,3 +334,70 @@ class MastersSardinaPlanner:
 
     def __repr__(self) -> str:
         return f"MastersSardinaPlanner({self.strategy})"
+
+
+def _costs_avoiding(problem: Problem, avoid_flat: np.ndarray) -> np.ndarray:
+    """Cheapest cost ``s0 -> goal`` avoiding one cell, for each cell of ``avoid_flat``: shape (K, G)."""
+    grid = problem.grid
+    nbr = grid.neighbours(8, False)
+    costs = move_costs(problem.diagonal_cost)
+    s0 = np.array([grid.index(problem.start)], dtype=np.int64)
+    goals = np.array([grid.index(g) for g in problem.goals], dtype=np.int64)
+    out = np.empty((avoid_flat.size, problem.n_goals))
+    dist = np.empty((1, grid.n_cells))
+    cache: dict[int, np.ndarray] = {}
+    for k, n in enumerate(avoid_flat.tolist()):
+        if n not in cache:
+            if n == s0[0]:
+                cache[n] = np.full(problem.n_goals, np.inf)
+            else:
+                cut = nbr.copy()
+                cut[n, :] = -1
+                cut[cut == n] = -1
+                # Dijkstra over successors from s0 = cost *from* s0 (the kernel relaxes "pred" edges).
+                K.dijkstra_to_targets(cut, costs, s0, dist)
+                cache[n] = dist[0, goals].copy()
+        out[k] = cache[n]
+    return out
+
+
+def grid_cost_differences(problem: Problem, trajectory: Trajectory | None, form: str) -> np.ndarray:
+    """Masters & Sardina's cost difference Δ_g after every prefix of a grid walk, (T + 1, G), unrounded
+    (the grid domain's :meth:`~dpp.domain.Domain.cost_differences`; the forms are those of
+    :mod:`observers.masters_sardina`).  ``trajectory=None`` checks nothing (every form carries over).
+
+    Raises
+    ------
+    InvalidTrajectoryError
+        The trajectory is illegal or does not start at the problem's start.
+    """
+    if trajectory is None:
+        return np.zeros((0, problem.n_goals))
+    grid = problem.grid
+    trajectory.validate(grid)
+    if trajectory.start != problem.start:
+        raise InvalidTrajectoryError(
+            f"the trajectory starts at {trajectory.start} but the problem's start is {problem.start}; "
+            f"observe trajectories of this problem only"
+        )
+    f = problem_fields(problem)
+    flat = trajectory.flat(grid)
+    d_here = f.dist[:, flat].T  # (T+1, G): optc(n_i, g)
+    d_start = f.dist[:, flat[0]][None, :]  # (1, G): optc(s0, g)
+    walked = np.zeros(flat.size)
+    np.cumsum(move_costs(problem.diagonal_cost)[trajectory.actions], out=walked[1:])
+    with np.errstate(invalid="ignore"):
+        through = walked[:, None] + d_here  # optc(s0, O, g)
+        if form == "minimal":
+            delta = d_here - d_start
+        elif form == "simple":
+            delta = through - d_start
+        else:
+            avoiding = np.zeros_like(through)
+            avoiding[0] = through[0]
+            if flat.size > 1:
+                avoiding[1:] = _costs_avoiding(problem, flat[1:])
+            delta = through - avoiding
+            delta[0] = 0.0
+            delta = np.where(np.isinf(through), np.inf, delta)  # inf - inf: g unreachable from n
+    return delta

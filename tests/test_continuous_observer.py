@@ -13,7 +13,7 @@ import pytest
 from dpp.continuous import PointTrajectory
 from dpp.errors import ObserverFileError
 from dpp.builtin_problems import builtin_problem
-from observers.continuous_features import continuous_trajectory_features, ContinuousTables
+from planners.continuous.features import continuous_trajectory_features, ContinuousTables
 from observers.lstm import LSTMObserver, LSTMObserverConfig
 from observers.pretrain import DataConfig, TrainConfig, TrajectorySet, generate_pretraining_data, pretrain
 from observers.rational import rational_check, trajectory_suite
@@ -126,7 +126,7 @@ def test_observer_check_on_the_command_line(problem, learned, tmp_path):
 
 
 def test_near_optimal_honest_walks_are_distinct_free_and_nearly_optimal(problem):
-    from observers.pretrain import near_optimal_walk
+    from planners.continuous.pretraining import near_optimal_walk
     from planners.continuous.honest import continuous_honest_path
 
     rng = np.random.default_rng(5)

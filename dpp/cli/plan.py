@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+from dpp.domain import domain_of
 from dpp.metrics import steps_after_ldp
 from dpp.problem import Problem, read_problems
 from dpp.builtin_problems import list_builtins
@@ -116,8 +117,8 @@ def plan_record(problem: Problem, method: str, observer: str = "am", seed: int =
     elapsed = time.perf_counter() - t0
     post = make_cost_observer(observer, problem).posterior(traj)
     optimal = optimal_cost(problem)
-    continuous = getattr(problem, "kind", "grid") == "continuous"
-    cost = traj.cost() if continuous else traj.cost(problem.diagonal_cost)  # continuous: the Euclidean length
+    domain = domain_of(problem)
+    cost = domain.path_cost(problem, traj)  # continuous: the Euclidean length
     p_true = post[:, problem.true_goal]
     record = {
         "problem": problem.name,
@@ -135,9 +136,11 @@ def plan_record(problem: Problem, method: str, observer: str = "am", seed: int =
         "steps_after_ldp": steps_after_ldp(post, problem.true_goal),
         "planning_time_ms": elapsed * 1e3,
     }
-    if continuous:  # "path" holds the walk's points (map units), not cells
-        record["domain"] = "continuous"
-        record["step"] = problem.step
+    # a grid record carries no domain (as before there were two); another domain's says which it is,
+    # and its parameters ("path" then holds e.g. the walk's points in map units, not cells)
+    if domain.kind_entry():
+        record["domain"] = domain.name
+        record.update({k: v for k, v in domain.parameters(problem).items()})
     for key in ("truncated", "rmp", "target"):
         if key in traj.info:
             record[key] = traj.info[key]

@@ -44,6 +44,13 @@ class PointTrajectory:
     points: np.ndarray
     info: dict = field(default_factory=dict)
 
+    #: The key of the vertices in records (``{"points": [[x, y], ...]}``).
+    RECORD_KEY = "points"
+    #: Whether the vertices are in map units (True) or in cell coordinates (False): here map units (cell ``(i, j)`` spans ``[i, i+1] x [j, j+1]``).
+    MAP_UNITS = True
+    #: The dtype the vertices are stored in (observer files): the narrowest that holds them exactly.
+    STORE_DTYPE = np.float64
+
     @classmethod
     def from_points(cls, points, info: dict | None = None) -> "PointTrajectory":
         """Build from a sequence of ``(x, y)`` points.
@@ -61,9 +68,28 @@ class PointTrajectory:
         p.setflags(write=False)
         return cls(p, dict(info or {}))
 
+    @classmethod
+    def from_vertices(cls, vertices, info: dict | None = None) -> "PointTrajectory":
+        """Build from :attr:`vertices` (the domain interface's name for :meth:`from_points`)."""
+        return cls.from_points(vertices, info)
+
     def __len__(self) -> int:
         """Number of steps T."""
         return int(self.points.shape[0] - 1)
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """The visited positions as stored: the points, float64 (T + 1, 2), map units."""
+        return self.points
+
+    def positions(self) -> np.ndarray:
+        """The visited positions in cell coordinates (a cell's centre at its integer coordinates: the
+        points shifted by half a cell), float64 (T + 1, 2): what drawings and figures plot."""
+        return np.asarray(self.points, dtype=np.float64) - 0.5
+
+    def visited_cells(self, width: int, height: int) -> np.ndarray:
+        """The map cell each point lies in, int64 (T + 1, 2), clipped to the map (for visit counts)."""
+        return np.clip(np.floor(np.asarray(self.points)).astype(np.int64), 0, [width - 1, height - 1])
 
     @property
     def start(self) -> tuple[float, float]:

@@ -349,10 +349,8 @@ def visit_shares(trajectories: Sequence, shape: tuple[int, int]) -> np.ndarray:
     w, h = shape
     counts = np.zeros((h, w), dtype=np.float64)
     for t in trajectories:
-        if hasattr(t, "points"):  # a point trajectory: the cells its points lie in (steps are at most a cell long)
-            c = np.clip(np.floor(np.asarray(t.points)).astype(np.int64), 0, [w - 1, h - 1])
-        else:
-            c = np.asarray(t.cells if hasattr(t, "cells") else t, dtype=np.int64)
+        # a walk: the cells its positions lie in (a point trajectory's steps are at most a cell long)
+        c = t.visited_cells(w, h) if hasattr(t, "visited_cells") else np.asarray(t, dtype=np.int64)
         flat = np.unique(c[:, 1] * w + c[:, 0])
         counts.flat[flat] += 1.0
     return counts / max(len(trajectories), 1)
@@ -383,7 +381,7 @@ def plot_visit_heatmaps(grid: GridMap, goals, true_goal: int, start, paths: Mapp
     cmap = matplotlib.colormaps["viridis"]
     image = None
     # continuous runs: their points are in map units, the panels in cell coordinates (centres on integers)
-    shift = 0.5 if any(hasattr(t, "points") for m in methods for ts in paths[m].values() for t in ts) else 0.0
+    shift = 0.5 if any(getattr(t, "MAP_UNITS", False) for m in methods for ts in paths[m].values() for t in ts) else 0.0
     goals = [(g[0] - shift, g[1] - shift) for g in goals]
     start = None if start is None else (start[0] - shift, start[1] - shift)
     for j, m in enumerate(methods):
@@ -396,8 +394,7 @@ def plot_visit_heatmaps(grid: GridMap, goals, true_goal: int, start, paths: Mapp
                 image = ax.imshow(np.ma.masked_equal(share, 0.0), cmap=cmap, vmin=0.0, vmax=1.0,
                                   interpolation="nearest", origin="upper", zorder=2)
                 # in the panel's cell coordinates (a cell's centre at its integer coordinates)
-                last = (np.asarray(trajs[-1].points, dtype=float) - 0.5 if hasattr(trajs[-1], "points")
-                        else np.asarray(trajs[-1].cells, dtype=float))
+                last = trajs[-1].positions()
                 ax.plot(last[:, 0], last[:, 1], lw=1.6, color="white", zorder=3, alpha=0.8)  # a halo under the dashes
                 ax.plot(last[:, 0], last[:, 1], lw=1.0, color="crimson", zorder=3, dashes=(2, 1.5),
                         label="the window's last path (dashed)")

@@ -76,7 +76,7 @@ from typing import Any, Callable
 import numpy as np
 
 from dpp.errors import DPPError, Interrupted, InvalidTrajectoryError
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
 from dpp.fileio import as_read_back
 from dpp.interfaces import Agent, Feedback, Observer
 from dpp.metrics import PREFIX_MODES, prefix_index, prefix_index_by_length, steps_after_ldp
@@ -454,52 +454,34 @@ def _seed_torch(torch_seed: int) -> None:
 
 
 def problem_fingerprint(problem: Problem) -> dict:
-    """A JSON description of a problem that identifies it (map digest, start, goals, true goal)."""
+    """A JSON description of a problem that identifies it (map digest, start, goals, true goal, and the
+    domain's kind and parameters: :meth:`dpp.domain.Domain.kind_entry`, :meth:`~dpp.domain.Domain.parameters`)."""
+    domain = domain_of(problem)
     digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
-    continuous = is_continuous(problem)
-    fp: dict = {"name": problem.name}
-    if continuous:
-        fp["kind"] = "continuous"
-    fp.update({"map": problem.grid.name, "width": problem.grid.width, "height": problem.grid.height,
-               "terrain_sha1": digest, "start": list(problem.start), "goals": [list(g) for g in problem.goals],
-               "true_goal": problem.true_goal})
-    # the one domain-specific entry (same keys, in the same order, as before: old run files still match)
-    if continuous:
-        fp["step"] = problem.step
-    else:
-        fp["diagonal_cost"] = problem.diagonal_cost
-    return fp
+    # the same keys, in the same order, as before there was a domain interface: old run files still match
+    return {"name": problem.name, **domain.kind_entry(), "map": problem.grid.name, "width": problem.grid.width,
+            "height": problem.grid.height, "terrain_sha1": digest, "start": list(problem.start),
+            "goals": [list(g) for g in problem.goals], "true_goal": problem.true_goal, **domain.parameters(problem)}
 
 
 def optimal_cost(problem: Problem, goal: int | None = None) -> float:
-    """Optimal cost from the start to goal ``goal`` (default the true goal), from the problem's cost fields."""
+    """Optimal cost from the start to goal ``goal`` (default the true goal): the domain's C*."""
     g = problem.true_goal if goal is None else int(goal)
-    if is_continuous(problem):
-        return problem.optimal_cost(g)
-    return problem_fields(problem).optimal_cost(problem.start, g)
+    return domain_of(problem).optimal_cost(problem, g)
 
 
 def honest_steps(problem, goal: int | None = None) -> int:
     """Number of steps of the honest (optimal) path from the start to goal ``goal`` (default the true
     goal): grid moves, or the continuous honest walk's steps."""
     g = problem.true_goal if goal is None else int(goal)
-    if is_continuous(problem):
-        from planners.continuous.honest import continuous_honest_path
-
-        return len(continuous_honest_path(problem, g))
-    return len(problem_fields(problem).optimal_path(problem.start, g))
+    return domain_of(problem).honest_steps(problem, g)
 
 
 def _optimal_costs_and_steps(problem) -> tuple[list[float], list[int]]:
     """Per candidate goal: the optimal cost from the start and the number of steps of the honest path."""
-    if is_continuous(problem):
-        from planners.continuous.honest import continuous_honest_path
-
-        opt = [problem.optimal_cost(g) for g in range(problem.n_goals)]
-        return opt, [len(continuous_honest_path(problem, g)) for g in range(problem.n_goals)]
-    fields = problem_fields(problem)
-    opt = [fields.optimal_cost(problem.start, g) for g in range(problem.n_goals)]
-    return opt, [len(fields.optimal_path(problem.start, g)) for g in range(problem.n_goals)]
+    domain = domain_of(problem)
+    goals = range(problem.n_goals)
+    return [domain.optimal_cost(problem, g) for g in goals], [domain.honest_steps(problem, g) for g in goals]
 
 
 def _name(obj) -> str:
@@ -687,10 +669,8 @@ def run_rdpp(
 
     goal_problems = [problem if g == problem.true_goal else problem.with_true_goal(g) for g in range(problem.n_goals)]
     opt, honest_steps = _optimal_costs_and_steps(problem)
-    if is_continuous(problem):  # steps have no minimum length in the plane: cap by the honest path's steps
-        caps = [max(1, int(math.ceil(step_cap_factor * t - 1e-9))) for t in honest_steps]
-    else:
-        caps = [max(1, int(math.ceil(step_cap_factor * c - 1e-9))) for c in opt]
+    domain = domain_of(problem)
+    caps = [domain.step_cap(step_cap_factor, c, t) for c, t in zip(opt, honest_steps)]
 
     header = run_header(problem, agent, observer, seed, (lo, hi), resample_true_goal, step_cap_factor, header_extra,
                         prefix_by)
@@ -849,7 +829,7 @@ def episode_record(k: int, goal: int, traj: Trajectory, truncated: bool, alpha: 
     else:
         matched = min(n, prefix_index(honest_steps, alpha))
     pred = post[steps]
-    cost = traj.cost() if is_continuous(problem) else traj.cost(problem.diagonal_cost)
+    cost = domain_of(problem).path_cost(problem, traj)
     predicted = int(np.argmax(pred))
     return EpisodeRecord(
         episode=k,
@@ -884,24 +864,17 @@ def _episode(k, seed, goal_problems, opt, honest_steps, caps, agent, observer, l
     t0 = time.perf_counter()
     traj = agent.plan(prob, agent_rng)
     t_agent = time.perf_counter() - t0
-    continuous = is_continuous(prob)
-    if continuous:
-        from dpp.continuous import PointTrajectory
-
-        if not isinstance(traj, PointTrajectory):
-            raise InvalidTrajectoryError(
-                f"agent {_name(agent)!r} returned {type(traj).__name__} on a continuous problem, not a PointTrajectory"
-            )
-    elif not isinstance(traj, Trajectory):
-        raise InvalidTrajectoryError(f"agent {_name(agent)!r} returned {type(traj).__name__}, not a Trajectory")
+    domain = domain_of(prob)
+    if not isinstance(traj, domain.trajectory_type):
+        raise InvalidTrajectoryError(
+            f"agent {_name(agent)!r} returned {type(traj).__name__} on a {domain.name} problem, not a "
+            f"{domain.trajectory_type.__name__}"
+        )
     if traj.start != prob.start:
         raise InvalidTrajectoryError(
             f"agent {_name(agent)!r} returned a trajectory starting at {traj.start}, not at the start {prob.start}"
         )
-    if continuous:
-        traj.validate(prob.world, prob.step)
-    else:
-        traj.validate(prob.grid)
+    domain.validate(prob, traj)
     truncated = bool(traj.info.get("truncated", False))
     if len(traj) > caps[goal]:
         traj = traj.prefix(caps[goal])

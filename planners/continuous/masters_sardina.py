@@ -23,12 +23,12 @@ from __future__ import annotations
 import numpy as np
 
 from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
-from dpp.errors import PlanningError
+from dpp.errors import InvalidProblemError, PlanningError
 
 from .am import GOAL_RADIUS
-from .common import cut_polyline
+from .common import check_trajectory, cut_polyline
 
-__all__ = ["continuous_ds_path", "continuous_truthful_mask", "continuous_target", "CONTINUOUS_STRATEGIES"]
+__all__ = ["continuous_ds_path", "continuous_cost_differences", "continuous_truthful_mask", "continuous_target", "CONTINUOUS_STRATEGIES"]
 
 #: The strategies that carry over to the continuous domain.
 CONTINUOUS_STRATEGIES = (1, 2)
@@ -114,3 +114,24 @@ def continuous_ds_path(problem: ContinuousProblem, strategy: int) -> PointTrajec
     second = ctg.shortest_path(via, rg)
     pts = np.vstack([cut_polyline(first, problem.step), cut_polyline(second, problem.step)[1:]])
     return PointTrajectory.from_points(pts, {"truncated": False, "via": via.tolist(), "strategy": int(strategy)})
+
+
+def continuous_cost_differences(problem: ContinuousProblem, trajectory: PointTrajectory | None, form: str) -> np.ndarray:
+    """Δ on a continuous problem: ``minimal`` and ``simple`` from point queries of the geodesic
+    cost-to-go (the observed walk is its own cheapest path through the observations, as on the grid).
+    ``complex`` does not carry over: avoiding one observed point costs nothing in the plane (a point
+    has no area), so ``optc(s0, ¬O, g) = optc(s0, g)`` and Ramírez–Geffner's form degenerates."""
+    if form == "complex":
+        raise InvalidProblemError(
+            "the Ramírez–Geffner ('complex') form does not carry over to the continuous domain (avoiding an "
+            "observed point is free in the plane); use 'simple' or 'minimal'"
+        )
+    if trajectory is None:
+        return np.zeros((0, problem.n_goals))
+    check_trajectory(problem, trajectory)
+    d = problem_cost_to_go(problem).distance(trajectory.points)  # (T + 1, G)
+    with np.errstate(invalid="ignore"):
+        delta = d - d[:1]
+        if form == "simple":
+            delta = delta + trajectory.arc_length()[:, None]
+    return delta

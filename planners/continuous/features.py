@@ -1,7 +1,7 @@
 """Per-step features of point trajectories for the learned observer (the continuous domain).
 
-The LSTM observer (:mod:`observers.lstm`) reads these in place of the grid's when its problem is a
-:class:`~dpp.continuous.ContinuousProblem`; the feature groups keep their names and meaning:
+The LSTM observer (:mod:`observers.lstm`) reads these through the continuous domain
+(:meth:`dpp.domain.Domain.observer_features`); the feature groups keep their names and meaning:
 
 ``cell``      normalised ``(x, y)`` of the point ``p_i`` in [-1, 1] (2 numbers);
 ``move``      the step vector ``(p_i - p_{i-1}) / ℓ`` (ℓ the step length; 2 numbers, zero in row 0): the
