@@ -16,8 +16,9 @@ Terms every method uses, whatever the domain:
 * *cost* is in the domain's cost unit (grid: 1 per straight move, ``diagonal_cost`` per diagonal one;
   plane: map units of length; graph: the sum of the edge weights); ``G`` is the number of candidate goals;
 * the *cost-to-go* ``d_g(s)`` is the optimal cost from ``s`` to goal ``g`` (``inf`` when unreachable),
-  ``V_g(s) = -d_g(s)``, and the Q-difference of a step ``s -> s'`` of cost ``c`` is
-  ``Q_g(s, a) - V_g(s) = d_g(s) - c - d_g(s')`` (``<= 0``; 0 on an optimal step towards ``g``).
+  ``V_g(s) = -d_g(s)``, ``Q_g(s, a) = -c - d_g(s')`` for a step ``s -> s'`` of cost ``c``, and the
+  Q-difference of the step is ``V_g(s) - Q_g(s, a) = c + d_g(s') - d_g(s)`` (``>= 0``; 0 on an optimal
+  step towards ``g``).
 
 How to add a domain
 -------------------
@@ -137,9 +138,9 @@ class Domain(ABC):
 
     @abstractmethod
     def q_differences(self, problem, trajectory) -> np.ndarray:
-        """``Q_g(s_t, a_t) - V_g(s_t)`` of every step: float (T, G), ``<= 0`` (``-inf`` where a step
-        leaves the region from which ``g`` is reachable).  Summed over a walk it telescopes to
-        ``d_g(s_0) - d_g(s_T) - cost walked``."""
+        """The Q-difference ``V_g(s_t) - Q_g(s_t, a_t)`` of every step: float (T, G), ``>= 0`` (``inf``
+        where a step leaves the region from which ``g`` is reachable; snapped to 0 within float noise).
+        Summed over a walk it telescopes to ``cost walked + d_g(s_T) - d_g(s_0)``."""
 
     @abstractmethod
     def cost_differences(self, problem, trajectory, form: str) -> np.ndarray:

@@ -47,7 +47,7 @@ import torch
 from torch import nn
 
 from dpp.domain import domain_of
-from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
+from dpp.errors import InvalidProblemError, ObserverFileError, TrainingError
 from dpp.fileio import atomic_path, plain_rng_state, restore_rng_state, to_plain
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory

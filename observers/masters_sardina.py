@@ -32,12 +32,9 @@ from __future__ import annotations
 import numpy as np
 
 from dpp.domain import domain_of
-from dpp.errors import InvalidProblemError, InvalidTrajectoryError
-from dpp.moves import move_costs
+from dpp.errors import InvalidProblemError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners import kernels as K
-from planners.fields import problem_fields
 from planners.masters_sardina import round_half_away, truthful_mask
 
 from .base import StaticObserverMixin, check_prior, entropy_bits

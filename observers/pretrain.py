@@ -41,7 +41,7 @@ import torch
 from torch import nn
 
 from dpp.domain import domain_of
-from dpp.errors import InvalidProblemError, TrainingError
+from dpp.errors import TrainingError
 from dpp.metrics import prefix_index
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory

@@ -115,7 +115,8 @@ class ContinuousProblem(GoalSet):
                     f"move it into the start's free region"
                 )
 
-    #: The problem type: the game and the plots branch on it.
+    #: The domain's name, as :func:`dpp.domain.domain_of` gives it (code above the domains asks the domain;
+    #: this stays for outside code that read it).
     kind = "continuous"
 
     @property
@@ -146,7 +147,9 @@ class ContinuousProblem(GoalSet):
 
 
 def is_continuous(problem) -> bool:
-    """Whether ``problem`` is a :class:`ContinuousProblem` (the grid's :class:`dpp.Problem` is not)."""
+    """Whether ``problem`` is a :class:`ContinuousProblem` (the grid's :class:`dpp.Problem` is not).
+
+    Library code asks the problem's domain instead (:func:`dpp.domain.domain_of`); this stays for outside code."""
     return getattr(problem, "kind", "grid") == "continuous"
 
 

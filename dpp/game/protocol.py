@@ -82,7 +82,6 @@ from dpp.interfaces import Agent, Feedback, Observer
 from dpp.metrics import PREFIX_MODES, prefix_index, prefix_index_by_length, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners.fields import problem_fields
 
 __all__ = [
     "Agent",
