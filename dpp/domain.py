@@ -22,18 +22,33 @@ Terms every method uses, whatever the domain:
 
 How to add a domain
 -------------------
-1. Write its problem type (frozen dataclass with ``grid`` or another map, ``start``, ``goals``,
-   ``true_goal``, ``name``, ``with_true_goal`` and ``with_start``; :class:`dpp.problem.GoalSet` gives
-   ``n_goals``, ``real_goal`` and ``fake_goals``) and its trajectory type (``vertices``, ``start``, ``end``,
-   ``__len__``, ``prefix(steps)``, ``cost()``, ``to_list()``, ``info``, ``arc_length()``, ``positions()``,
-   ``visited_cells(width, height)``, the class attribute ``RECORD_KEY`` naming its vertices in records, and
-   ``from_vertices(array)``).
-2. Subclass :class:`Domain` and implement every abstract method (the abstract class lists them; a
-   missing one makes the subclass impossible to instantiate).
-3. Register it beside the two shipped ones, with ``register_domain(MyProblem, MyDomain())``; the shipped
-   ones are registered in :mod:`planners.domains` when :mod:`planners` is imported (every layer above the
-   core imports it).  Nothing else changes: the planners, observers, protocol, CLI and figures work on
-   the new domain through this interface.
+1. Write its problem type: a frozen dataclass with ``grid`` (the map drawn under it and named in
+   fingerprints; a road graph: the raster its nodes are drawn on), ``start``, ``goals``, ``true_goal``,
+   ``name``, ``with_true_goal(i)`` and ``with_start(s)``; :class:`dpp.problem.GoalSet` gives ``n_goals``,
+   ``real_goal`` and ``fake_goals``, and :func:`dpp.problem.check_candidates` validates the goals.
+2. Write its trajectory type, with what :class:`dpp.Trajectory` and
+   :class:`dpp.continuous.PointTrajectory` both have: ``vertices``, ``start``, ``end``, ``info``,
+   ``__len__`` (steps), ``prefix(steps)``, ``cost()``, ``to_list()``, ``arc_length()`` (T + 1,),
+   ``positions()`` (float (T + 1, 2) in cell coordinates, for drawing: a graph's node coordinates),
+   ``visited_cells(width, height)`` (int (T + 1, 2), for visit heatmaps), and the class attributes
+   ``RECORD_KEY`` (the key of the vertices in records, e.g. ``"nodes"``), ``STORE_DTYPE`` (the dtype of
+   the vertices in observer files), ``MAP_UNITS`` (whether ``vertices`` are in map units) and the
+   class method ``from_vertices(array, info=None)``.
+3. Subclass :class:`Domain` and implement every abstract method (a missing one makes the subclass
+   impossible to instantiate; ``tests/test_domain.py`` checks the shipped ones against oracles: run it on
+   the new one too).  Its numpy code (features, pretraining walks) lives beside its planners, at the
+   planners' layer, as the grid's does (:mod:`planners.features`, :mod:`planners.pretraining`).
+4. Register it beside the two shipped ones, ``register_domain(MyProblem, MyDomain())``, in
+   :mod:`planners.domains` (imported with :mod:`planners`, which every layer above the core imports).
+   Nothing else changes: the planners, observers, protocol, CLI and figures reach the new domain through
+   this interface, and records written for the grid and the plane stay as they were.
+
+For a road graph, for instance: positions are node ids; ``validate`` checks that each step follows an
+out-edge; costs are the sums of edge weights; ``cost_to_go_along`` reads one Dijkstra field per goal
+(``scipy.sparse.csgraph`` on the CSR matrix of reversed edges) at the walk's nodes; ``honest_path``
+follows the field's argmin out-edge (or samples out-edges by ``exp(-beta · Q-difference)``);
+``observer_features`` measures the groups with the nodes' coordinates; ``ds_strategies`` lists the
+Masters & Sardina strategies its planner supports.
 
 A method a domain cannot honour (e.g. a Masters & Sardina strategy that needs cells) raises
 :class:`~dpp.errors.PlanningError` or :class:`~dpp.errors.InvalidProblemError` with a message naming
@@ -56,9 +71,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import InvalidProblemError
+from .errors import InvalidProblemError, InvalidTrajectoryError
 
-__all__ = ["Domain", "register_domain", "domain_of", "registered_domains"]
+__all__ = ["Domain", "register_domain", "domain_of", "registered_domains", "trajectory_from_record"]
 
 
 class Domain(ABC):
@@ -243,3 +258,20 @@ def domain_of(problem) -> Domain:
         f"import planners (it registers the shipped domains) or register_domain({type(problem).__name__}, "
         f"YourDomain()) for a new one"
     )
+
+
+def trajectory_from_record(record: dict, info: dict | None = None):
+    """The walk a record holds under its trajectory type's ``RECORD_KEY`` (``"cells"``, ``"points"``), for
+    readers that have the record but not the problem (each record holds one walk, under one key).
+
+    Raises
+    ------
+    InvalidTrajectoryError
+        No registered domain's key is in the record.
+    """
+    for domain in _REGISTRY.values():
+        path_type = domain.trajectory_type
+        if path_type.RECORD_KEY in record:
+            return path_type.from_vertices(record[path_type.RECORD_KEY], info)
+    keys = ", ".join(repr(d.trajectory_type.RECORD_KEY) for d in _REGISTRY.values()) or "none registered"
+    raise InvalidTrajectoryError(f"the record holds no walk (none of the keys {keys}); it is not a record of a path")

@@ -90,7 +90,8 @@ class DataConfig:
         Continuous problems only (map units): the plane has one shortest walk where a grid has many
         equal-cost routes, so the ``n_honest`` honest walks from the start are the shortest walk once and
         ``n_honest - 1`` near-optimal walks through a point displaced up to ``honest_spread`` to either
-        side of it (:func:`planners.continuous.pretraining.near_optimal_walk`); ``0``: ``n_honest`` copies of the shortest walk (the data
+        side of it (:func:`planners.continuous.pretraining.near_optimal_walk`); ``0``: ``n_honest`` copies
+        of the shortest walk (the data
         before; the copies form one group of the split, so that one goal in five on average had no
         honest walk from the start in its training part).  The default 2 was chosen on tuning seeds
         (``results/continuous/OBSERVER-DATA.md``).  Not part of a grid observer's cache key.

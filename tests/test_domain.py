@@ -12,7 +12,7 @@ import pytest
 import planners  # noqa: F401  (registers the shipped domains)
 from dpp import GridMap, Problem, Trajectory
 from dpp.continuous import ContinuousProblem, PointTrajectory
-from dpp.domain import Domain, domain_of, register_domain, registered_domains
+from dpp.domain import Domain, domain_of, register_domain, registered_domains, trajectory_from_record
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, PlanningError
 from planners import DEAMPlanner
 from planners.domains import ContinuousDomain, GridDomain
@@ -232,3 +232,12 @@ def test_trajectory_types_share_the_record_and_drawing_interface(walk):
     assert walk.positions().shape == (3, 2) and walk.positions().dtype == np.float64
     assert walk.visited_cells(8, 5).tolist() == [[0, 0], [1, 1], [2, 1]]
     np.testing.assert_allclose(walk.arc_length(), [0.0, math.sqrt(2.0), math.sqrt(2.0) + (1.0 if walk.MAP_UNITS is False else 0.75)])
+
+
+def test_trajectory_from_record():
+    grid = trajectory_from_record({"cells": [[0, 0], [1, 0]]})
+    plane = trajectory_from_record({"points": [[0.5, 0.5], [1.0, 0.5]]})
+    assert isinstance(grid, Trajectory) and grid.to_list() == [[0, 0], [1, 0]]
+    assert isinstance(plane, PointTrajectory) and plane.to_list() == [[0.5, 0.5], [1.0, 0.5]]
+    with pytest.raises(InvalidTrajectoryError, match="holds no walk"):
+        trajectory_from_record({"nodes": [1, 2]})
