@@ -47,7 +47,7 @@ def tiny() -> Problem:
 @pytest.fixture(scope="module")
 def real_observer(tiny):
     """The protocol's observer as the CLI builds it (quick recipe, seed 11, default online update)."""
-    from dpp.cli.rdpp import make_observer
+    from dpp.game.observers import make_observer
 
     return make_observer("lstm-quick", tiny, 11)
 
@@ -135,10 +135,10 @@ def test_simulated_observer_updates_exactly_like_a_copy(tiny, real_observer):
 
 
 def test_surrogate_with_the_real_settings_reproduces_the_real_observer(tiny):
-    from dpp.cli.rdpp import make_observer
+    from dpp.game.observers import make_observer
 
     fast = {"update_lr": 0.03, "rehearsal_ratio": 4.0}  # a fast learner, so that the agent changes routes
-    real = make_observer("lstm-quick", tiny, 11, update_lr=0.03)
+    real = make_observer("lstm-quick", tiny, 11, update={"update_lr": 0.03})
     sur = _surrogate(tiny, 11, [fast], calibrate="none")
     agent = AnticipatingAgent(AnticipateConfig(horizon=1, candidates=2, pool=3, dynamics="exact"), seed=5, surrogate=sur)
     recs = run_rdpp(tiny, agent, real, 15, seed=2)
@@ -148,7 +148,7 @@ def test_surrogate_with_the_real_settings_reproduces_the_real_observer(tiny):
 
     # an observer model of its own (another seed) does not: the check above can fail
     own = AnticipatingAgent(AnticipateConfig(horizon=0), seed=5, surrogate=_surrogate(tiny, surrogate_seed(5), [REAL]))
-    recs = run_rdpp(tiny, own, make_observer("lstm-quick", tiny, 11, update_lr=0.03), 4, seed=2)
+    recs = run_rdpp(tiny, own, make_observer("lstm-quick", tiny, 11, update={"update_lr": 0.03}), 4, seed=2)
     assert max(abs(r.info["surrogate_p_true"] - r.p_true) for r in recs) > 1e-3
 
 

@@ -44,6 +44,8 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "observers": (2, "cost-based and learned observers, the pretrained-observer cache"),
     "learners": (3, "discrete SAC, the naive adapter, DeMP, the anticipating agent"),
     "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),
+    "dpp.game.names": (4, "the syntax of a name with settings, NAME:KEY=VALUE (methods and observers)"),
+    "dpp.game.observers": (4, "the observers by name and the one function that builds an observer"),
     "dpp.envs": (5, "the Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 (the optional extra gym)"),
     "dpp.cli": (5, "python -m dpp"),
     "dpp.__main__": (5, "python -m dpp"),

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 from typing import Callable
 
+from dpp.game.registry import MethodSpec
 from dpp.problem import Problem
 
 from .common import CLIError, elapsed_bar
@@ -54,14 +55,15 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="the agent's own observer model: the default recipe (full; default) or the small one (quick; tests)")
 
 
-def agent_from_args(args: argparse.Namespace, problem: Problem):
-    """The anticipating agent the flags describe, or None when ``args.method`` is another method."""
-    if args.method not in METHODS:
+def agent_from_args(args: argparse.Namespace, spec: MethodSpec, problem: Problem):
+    """The anticipating agent the flags describe, or None when ``spec`` (``--method``, parsed once) is
+    another method."""
+    if spec.name not in METHODS:
         return None
     from learners.anticipate import ANTICIPATE_METHODS, make_anticipating_agent
 
-    horizon = args.horizon if args.horizon is not None else ANTICIPATE_METHODS[args.method][0]
-    dynamics = args.dynamics if args.dynamics is not None else ANTICIPATE_METHODS[args.method][1]
+    horizon = args.horizon if args.horizon is not None else ANTICIPATE_METHODS[spec.name][0]
+    dynamics = args.dynamics if args.dynamics is not None else ANTICIPATE_METHODS[spec.name][1]
     agent = make_anticipating_agent(problem, args.seed, horizon, args.budget, args.future, args.candidates, args.pool,
                                     dynamics, quick=args.surrogate == "quick", cache_dir=args.cache_dir,
                                     use_cache=not args.no_cache, prepare=False)

@@ -17,7 +17,8 @@ from pathlib import Path
 from dpp.errors import DPPError
 from dpp.text import table_width, text_table
 from dpp.fileio import to_plain
-from dpp.game.registry import COST_OBSERVERS, PLANNER_METHODS, is_cost_observer, make_cost_observer, make_planner
+from dpp.game.observers import COST_OBSERVERS, is_cost_observer, make_cost_observer
+from dpp.game.registry import PLANNER_METHODS, make_planner
 from dpp.grid import GridMap, read_map
 from dpp.moves import SQRT2
 from dpp.problem import Problem

@@ -3,9 +3,9 @@
 The method name may carry settings too (``--method demp:M=4``; :mod:`dpp.game.registry`); they apply on
 top of the options, and a setting given both ways must agree.
 
-:func:`add_learner_args` adds the options to the ``rdpp`` / ``pirate`` parsers; :func:`learner_agent`
-builds the agent with the settings given on the command line (the registry of :mod:`dpp.game.registry`
-builds it when none differs from the defaults of :class:`learners.LearnerConfig`).  Every setting is recorded in the
+:func:`add_learner_args` adds the options to the ``rdpp`` / ``pirate`` parsers; :func:`learner_overrides`
+turns the settings given on the command line into the overrides with which the registry
+(:func:`dpp.game.registry.make_agent`, the one route to an agent) builds it.  Every setting is recorded in the
 run header through the agent's ``describe()``.
 """
 
@@ -15,11 +15,11 @@ import argparse
 
 from learners.config import ACTOR_DATA, ACTOR_OPTIMIZERS, INITS, META_QUERIES, PROFILES, LearnerConfig, profile_config
 
-from dpp.errors import DPPError
+from dpp.game.registry import MethodSpec
 
 from .common import CLIError
 
-__all__ = ["LEARNER_METHODS", "add_learner_args", "learner_config_from_args", "learner_agent"]
+__all__ = ["LEARNER_METHODS", "add_learner_args", "learner_config_from_args", "learner_overrides"]
 
 #: ``demp-fo`` is DeMP with ``--first-order`` preset (a method name for comparisons).
 LEARNER_METHODS = ("frozen", "naive", "demp", "demp-fo")
@@ -77,38 +77,19 @@ def add_learner_args(parser: argparse.ArgumentParser) -> None:
                    help="DeMP: start each block from θ(M) − β∇ (carry the adaptation) instead of the meta-updated θ(0)")
 
 
-def _method_name(method: str | None) -> tuple[str | None, dict]:
-    """The agent name of ``--method`` and the settings written in it (``demp:M=4``), unvalidated."""
-    if method is None:
-        return None, {}
-    from dpp.game.registry import parse_method
-
-    return parse_method(method)
-
-
-def parse_method_name(method: str | None) -> str | None:
-    """The agent name of ``--method`` without the settings written in it."""
-    return _method_name(method)[0]
-
-
-def learner_config_from_args(args) -> LearnerConfig:
-    """The :class:`LearnerConfig` of the options given (CLIError on a bad value or a misplaced option).
+def learner_config_from_args(args, spec: MethodSpec) -> LearnerConfig:
+    """The :class:`LearnerConfig` of the options given for the method ``spec`` (``--method`` parsed once:
+    :func:`dpp.cli.rdpp.check_options`); CLIError on a bad value or a misplaced option.
 
     Settings written in the method name (``--method demp:M=4``) are applied later, by the registry; a
     setting given both ways must agree.
     """
-    from learners.config import settings_from_strings
-
     given = {k[len("learner_"):]: v for k, v in vars(args).items() if k.startswith("learner_") and v is not None}
     profile = given.pop("profile", None)
-    method_name = parse_method_name(getattr(args, "method", None))
-    if getattr(args, "budget", None) is not None and method_name in LEARNER_METHODS:
+    method = spec.name
+    if getattr(args, "budget", None) is not None and method in LEARNER_METHODS:
         given["budget"] = args.budget  # --budget is shared with the anticipating agent
-    method, in_name = _method_name(getattr(args, "method", None))
-    try:
-        typed = settings_from_strings(in_name) if in_name else {}
-    except DPPError:
-        typed = {}  # the registry reports a bad setting in the name, with the method's name
+    typed = dict(spec.settings)
     for name, value in typed.items():
         if name in given and given[name] != value:
             raise CLIError(f"{name} is given both in --method {args.method!r} ({value}) and as an option "
@@ -132,25 +113,11 @@ def learner_config_from_args(args) -> LearnerConfig:
         raise CLIError(str(exc)) from None
 
 
-def _make_configured(function: str, fields: dict, problem, seed: int = 0, **overrides):
-    """Build a learned agent with the command line's settings (``fields``) and a method name's (``overrides``)."""
-    from learners import factories as agents  # torch is imported only when a learned agent is made
-
-    return getattr(agents, function)(problem, seed, **{**fields, **overrides})
-
-
-def learner_agent(args, problem, seed: int):
-    """The learned agent of ``--method`` built with the command line's learner options, or None.
-
-    None when ``--method`` is not a learned agent or no learner option differs from the defaults: the
-    registry (:mod:`dpp.game.registry`) then builds the agent, settings in the method name included.
-    The registry itself is never changed, so one command's options cannot leak into the next.
+def learner_overrides(args, spec: MethodSpec) -> dict:
+    """The learned agent's settings the command line's options change (``{}`` when none does, or when
+    ``spec`` is not a learned agent): the ``overrides`` of :func:`dpp.game.registry.make_agent`, which
+    builds the agent through the registry's one route (settings in the method name included).  The
+    registry itself is never changed, so one command's options cannot leak into the next.
     """
-    from dpp.game.registry import method_settings
-
-    given = learner_config_from_args(args).changed_fields()
-    name, in_name = method_settings(args.method)
-    if name not in LEARNER_METHODS or not given:
-        return None
-    function = {"frozen": "make_frozen", "naive": "make_naive", "demp": "make_demp", "demp-fo": "make_demp_fo"}[name]
-    return _make_configured(function, given, problem, seed, **in_name)
+    changed = learner_config_from_args(args, spec).changed_fields()  # refuses options another method does not take
+    return changed if spec.name in LEARNER_METHODS else {}

@@ -3,7 +3,7 @@
 Agents are the static baselines as protocol agents (:func:`make_agent`): ``honest``, ``am``, ``deam``
 (softmax selection with the reference schedules, which continue across episodes) and ``ds1``–``ds4``;
 more can be registered with :func:`register_agent` (the learned policies of ``learners`` do so).
-Observers (:func:`make_observer`): ``lstm`` (the default: a learned observer pretrained here on
+Observers (:func:`dpp.game.observers.make_observer`): ``lstm`` (the default: a learned observer pretrained here on
 non-deceptive trajectories of the problem's map, seeded from ``--seed``), a saved observer file, or a
 static cost-based observer (``am``, ``deam``, ``ms-*``).
 """
@@ -18,13 +18,14 @@ from pathlib import Path
 from dpp.problem import Problem
 from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule, run_pirate_study
 from dpp.game.protocol import run_rdpp, summarize
-from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_factory, agent_methods,
-                               make_agent, register_agent, with_update_settings)
+from dpp.game.observers import RDPP_REHEARSAL, build_observer, make_observer, with_update_settings
+from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, MethodSpec, agent_methods, make_agent,
+                               register_agent)
 
 from . import anticipate_args
-from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder,
-                     make_cost_observer, output_file, print_json, problem_from_args, refuse_inapplicable)
-from .learner_args import LEARNER_METHODS, add_learner_args, learner_agent
+from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder, output_file, print_json,
+                     problem_from_args, refuse_inapplicable)
+from .learner_args import LEARNER_METHODS, add_learner_args, learner_overrides
 
 __all__ = [
     "register",
@@ -71,54 +72,6 @@ def pretrained_lstm(problem: Problem, seed: int = 0, quick: bool = False, log=No
                                    progress=progress)
     obs.cache_key = key
     return obs
-
-
-def make_observer(spec: str, problem: Problem, seed: int = 0, log=None, cache_dir=None, use_cache: bool = True,
-                  progress: bool = False, **update):
-    """An observer: ``lstm`` (pretrained here, or loaded from the observer cache), ``lstm-quick``, a saved
-    observer file, or a cost-based name.
-
-    ``update`` (``update_lr``, ``update_steps``, ``rehearsal_ratio``, ...) overrides the online-update
-    settings of a learned observer; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`.  A
-    pretrained observer keeps its cache key as ``observer.cache_key``.
-    """
-    if spec.split(":")[0] in COST_OBSERVERS and not Path(spec).exists():
-        from dpp.game.registry import UnknownMethodError, cost_observer_settings
-
-        try:  # one parse: a bad setting is named here, before any work
-            cost_observer_settings(spec)
-        except UnknownMethodError as exc:
-            raise CLIError(str(exc)) from None
-        if update.get("rehearsal_ratio") is None:
-            update.pop("rehearsal_ratio", None)
-        if update:
-            raise CLIError(f"the cost-based observer {spec!r} does not learn; drop the online-update options")
-        return make_cost_observer(spec, problem)
-    if spec in ("lstm", "lstm-quick"):
-        obs = pretrained_lstm(problem, seed, quick=spec == "lstm-quick", log=log, cache_dir=cache_dir,
-                              use_cache=use_cache, progress=progress)
-    else:
-        path = Path(spec)
-        if not path.exists():
-            raise CLIError(
-                f"--observer {spec!r} is neither an observer file nor one of lstm, lstm-quick, {', '.join(COST_OBSERVERS)}"
-            )
-        from observers.lstm import LSTMObserver
-
-        obs = LSTMObserver.load(path, problem)
-    key = getattr(obs, "cache_key", None)
-    obs = with_update_settings(obs, update)
-    if key is not None:
-        obs.cache_key = key
-    return obs
-
-
-def with_update_settings(observer, update: dict):
-    """A learned observer with its online-update settings overridden (rehearsal default :data:`RDPP_REHEARSAL`)."""
-    update = dict(update)
-    if update.get("rehearsal_ratio") is None:
-        update["rehearsal_ratio"] = RDPP_REHEARSAL
-    return observer.with_config(**update)
 
 
 def parse_prefix(text: str) -> tuple[float, float]:
@@ -231,22 +184,25 @@ def _header_extra(observer) -> dict:
     return {"observer_hash": key} if key is not None else {}
 
 
-def check_options(args) -> None:
+def check_options(args) -> MethodSpec:
     """Refuse, before any work, what cannot run: an unknown method, options that do not apply to the
     chosen method or observer, and an observer cache that cannot be written.
+
+    Returns
+    -------
+    MethodSpec
+        ``--method`` parsed and validated (the one parse of it; passed on from here).
 
     Raises
     ------
     CLIError, UnknownMethodError
         One line naming the option and what it applies to.
     """
-    from dpp.game.registry import parse_method
-
     if args.threads < 1:
         raise CLIError(f"--threads must be at least 1, got {args.threads}")
     parse_prefix(args.prefix)
-    agent_factory(args.method)  # an unknown method or bad settings in its name: one line, exit 2
-    name = parse_method(args.method)[0]
+    spec = MethodSpec.parse(args.method)  # an unknown method or bad settings in its name: one line, exit 2
+    name = spec.name
     learned, anticipating = name in LEARNER_METHODS, name in anticipate_args.METHODS
     pretrained = args.observer in ("lstm", "lstm-quick")
     learner_opts = {opt: vars(args)[dest] is not None for opt, dest in _learner_options(args).items()}
@@ -268,6 +224,7 @@ def check_options(args) -> None:
                         if not pretrained and (given["--cache-dir"] or given["--no-cache"]) else f"--method {args.method}")
     if (pretrained or anticipating) and not args.no_cache:
         cache_folder(args.cache_dir)  # before any pretraining: a cache that cannot be written fails now
+    return spec
 
 
 def _learner_options(args) -> dict[str, str]:
@@ -279,34 +236,36 @@ def _learner_options(args) -> dict[str, str]:
     return {o: d for o, d in out.items() if d in vars(args)}
 
 
-def agent_label(agent, method: str) -> str:
+def agent_label(agent, spec: MethodSpec) -> str:
     """What the run is called in text output: the agent's own name (the run header's ``agent``), with the
     settings written in ``--method`` when they are not part of it (``demp --first-order`` runs demp-fo)."""
-    from dpp.game.registry import parse_method
-
-    name = str(getattr(agent, "name", None) or parse_method(method)[0])
-    base, settings = parse_method(method)
-    return method if name == base else (name + method[len(base):] if settings else name)
+    name = str(getattr(agent, "name", None) or spec.name)
+    if name == spec.name:
+        return spec.text
+    return name + spec.text[len(spec.name):] if spec.options else name
 
 
 def _setup(args, problem: Problem):
     import torch
 
-    check_options(args)
+    spec = check_options(args)
     torch.set_num_threads(int(args.threads))
     torch.manual_seed(int(args.seed))
     prefix = parse_prefix(args.prefix)
     update = {k: v for k, v in (("update_lr", args.update_lr), ("update_steps", args.update_steps),
                                 ("rehearsal_ratio", args.rehearsal)) if v is not None}
-    agent = anticipate_args.agent_from_args(args, problem)
-    if agent is None:
-        agent = learner_agent(args, problem, args.seed)
-    if agent is None:
+    agent = anticipate_args.agent_from_args(args, spec, problem)
+    if agent is None:  # the registry's one route, with the command line's learner options as overrides
         warmup = DEAM_RDPP_WARMUP if args.deam_warmup is None else args.deam_warmup
-        agent = make_agent(args.method, problem, args.seed, deam_warmup=warmup)
-    observer = make_observer(args.observer, problem, args.seed, log=None if args.quiet else _log,
-                             cache_dir=args.cache_dir, use_cache=not args.no_cache, progress=not args.quiet, **update)
-    return prefix, agent, observer
+        agent = make_agent(spec, problem, args.seed, deam_warmup=warmup, overrides=learner_overrides(args, spec))
+    built = build_observer(args.observer, problem, args.seed, update=update, log=None if args.quiet else _log,
+                           cache_dir=args.cache_dir, use_cache=not args.no_cache, progress=not args.quiet)
+    observer = built.observer
+    if built.cache_key is not None:
+        # the command line's runs record the key among the observer's settings as well (their headers
+        # always have; the experiment runner's record it as observer_hash only)
+        observer.cache_key = built.cache_key
+    return spec, prefix, agent, observer
 
 
 def _cmd_rdpp(args) -> int:
@@ -314,20 +273,20 @@ def _cmd_rdpp(args) -> int:
         raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
     out = output_file(args.out, "--out")
     problem = problem_from_args(args)
-    prefix, agent, observer = _setup(args, problem)
+    spec, prefix, agent, observer = _setup(args, problem)
     t0 = time.perf_counter()
     records = run_rdpp(problem, agent, observer, args.episodes, args.seed, prefix, out,
                        resample_true_goal=args.resample_goal, step_cap_factor=args.step_cap,
                        progress=not args.quiet, resume=not args.fresh, header_extra=_header_extra(observer),
                        prefix_by=getattr(args, "prefix_by", "steps"))
     s = summarize(records)
-    s.update({"method": args.method, "agent": agent_label(agent, args.method), "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
+    s.update({"method": args.method, "agent": agent_label(agent, spec), "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
               "prefix_range": list(prefix), "out": str(out), "wall_s": time.perf_counter() - t0,
               "observer_hash": getattr(observer, "cache_key", None)})
     if args.json:
         print_json(s)
     else:
-        print(f"{problem.name}: {agent_label(agent, args.method)} for {s['episodes']} episodes against {args.observer} "
+        print(f"{problem.name}: {agent_label(agent, spec)} for {s['episodes']} episodes against {args.observer} "
               f"(seed {args.seed})")
         w, n = s["window"], s["episodes"]
         ends = (f"over all {n} episodes {s['p_true_mean']:.3f}" if n <= w else
@@ -356,7 +315,7 @@ def _cmd_pirate(args) -> int:
         raise CLIError(f"--pirate-rule {rule} places one pirate on every wrong goal; leave out --pirates")
     pirates = 1 if args.pirates is None else args.pirates
     out = output_file(args.out, "--out") if args.out else None
-    prefix, agent, observer = _setup(args, problem)
+    spec, prefix, agent, observer = _setup(args, problem)
     t0 = time.perf_counter()
     study = run_pirate_study(problem, agent, observer, points, args.trials, pirates, args.seed, prefix,
                              out, progress=not args.quiet, step_cap_factor=args.step_cap,
@@ -383,7 +342,7 @@ def _cmd_pirate(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{problem.name}: {agent_label(agent, args.method)} against {args.observer}, {out['pirates']} pirate(s), "
+        print(f"{problem.name}: {agent_label(agent, spec)} against {args.observer}, {out['pirates']} pirate(s), "
               f"{args.trials} trials (seed {args.seed}, rule {rule})")
         for n, p in study.capture_probability.items():
             lo, hi = study.capture_ci[n]

@@ -51,37 +51,12 @@ from dpp.builtin_problems import builtin_problem
 from dpp.errors import DPPError
 from dpp.game.protocol import (DEFAULT_STEP_CAP_FACTOR, episode_record, freeze, observe_trajectory, start_episode,
                                step_cap)
-from dpp.game.registry import COST_OBSERVERS, is_cost_observer, make_cost_observer, with_update_settings
+# the one builder of an observer by name (re-exported: dpp.envs.make_observer)
+from dpp.game.observers import LEARNED_OBSERVERS, make_observer
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
 __all__ = ["RDPPEnv", "DPPEnv", "LEARNED_OBSERVERS", "make_observer"]
-
-#: Learned observers by name: pretrained on the problem's map once per seed (cached, as the experiment
-#: runner's), then fine-tuned online in the repeated game.
-LEARNED_OBSERVERS = ("lstm", "lstm-quick")
-
-
-def make_observer(name: str, problem: Problem, seed: int = 0, cache_dir=None):
-    """An observer by name: a cost-based one (:data:`dpp.game.registry.COST_OBSERVERS`) or a learned one
-    (:data:`LEARNED_OBSERVERS`, pretrained on ``problem``'s map from ``seed`` or loaded from the observer
-    cache, with the repeated game's online-update settings).
-
-    Raises
-    ------
-    DPPError
-        An unknown name.
-    """
-    if is_cost_observer(name):
-        return make_cost_observer(name, problem)
-    if name in LEARNED_OBSERVERS:
-        from observers.cache import pretrained_observer
-
-        observer, _ = pretrained_observer(problem, seed, quick=name == "lstm-quick", cache_dir=cache_dir)
-        return with_update_settings(observer, {})
-    raise DPPError(f"unknown observer {name!r}; choose one of {', '.join(LEARNED_OBSERVERS + COST_OBSERVERS)}, "
-                   f"or pass an observer object")
-
 
 class RDPPEnv(gym.Env):
     """The repeated deceptive path planning game, one walk per episode (module docstring).
@@ -143,7 +118,7 @@ class RDPPEnv(gym.Env):
         self.step_cap_factor = float(step_cap_factor)
         self.repeated = bool(repeated)
         self.resample_true_goal = bool(resample_true_goal)
-        initial = make_observer(observer, self.problem, observer_seed, cache_dir) if isinstance(observer, str) else observer
+        initial = make_observer(observer, self.problem, observer_seed, cache_dir=cache_dir) if isinstance(observer, str) else observer
         for method in ("posterior", "predict", "update"):
             if not callable(getattr(initial, method, None)):
                 raise DPPError(f"observer {initial!r} has no {method}(); pass a name or an observer object")

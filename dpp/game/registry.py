@@ -9,8 +9,10 @@ build their players here, so that one name means one configuration everywhere.
   :class:`~dpp.game.protocol.PlannerAgent`; ``deam`` is the softmax form with the reference
   schedules (:data:`DEAM_RDPP_SETTINGS`), which continue across episodes.  More agents (the learned
   policies) are added with :func:`register_agent`.
-* :func:`make_cost_observer`: the static cost-based observers; :func:`with_update_settings` sets the
-  online-update options of a learned one.
+* :class:`MethodSpec`: a method name parsed and validated once; every function here takes one or a name.
+* The observers by name (:func:`make_cost_observer`, :func:`with_update_settings`, ...) live in
+  :mod:`dpp.game.observers` (:func:`dpp.game.observers.make_observer` builds every kind) and are
+  re-exported here.
 
 Settings in a method name
 -------------------------
@@ -19,9 +21,10 @@ A registered agent that declares settings (``register_agent(..., settings=...)``
 (DeMP with M = 4 episodes per meta-update; ``M`` is short for ``meta_episodes``) or
 ``demp:meta_episodes=8:beta=1e-3``.  The keys are the fields of :class:`learners.LearnerConfig`.  Such a
 name is a method of its own everywhere a method name goes (``python -m dpp experiment --methods
-demp:M=1,demp:M=2,demp:M=4,demp:M=8``, ``python -m dpp rdpp --method demp:M=4``); :func:`parse_method`
-splits it, :func:`agent_factory` validates it and resolves it to a picklable factory (a
-``functools.partial`` of the registered module-level factory with the settings as keyword arguments).
+demp:M=1,demp:M=2,demp:M=4,demp:M=8``, ``python -m dpp rdpp --method demp:M=4``);
+:meth:`MethodSpec.parse` splits and validates it once, :func:`agent_factory` resolves a spec to a
+picklable factory (a ``functools.partial`` of the registered module-level factory with the settings as
+keyword arguments).
 Unknown keys, keys an agent does not take and bad values raise :class:`UnknownMethodError` naming them.
 The name contains no shell metacharacters (no quoting needed); the experiment runner names its files by
 :func:`method_file_name`.
@@ -31,16 +34,22 @@ from __future__ import annotations
 
 import functools
 import importlib
-import math
-from typing import Callable
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Callable, Mapping
 
 from dpp.errors import DPPError
 from dpp.problem import Problem
 
+# the observers by name live in .observers; re-exported here, where callers have always found them
+from .names import SETTINGS_SEPARATOR, UnknownMethodError, split_settings
+from .observers import (COST_OBSERVER_SETTINGS, COST_OBSERVERS, RDPP_REHEARSAL, cost_observer_settings,
+                        is_cost_observer, make_cost_observer, with_update_settings)
 from .protocol import PlannerAgent
 
 __all__ = [
     "UnknownMethodError",
+    "MethodSpec",
     "PLANNER_METHODS",
     "PAPER_METHODS",
     "COST_OBSERVERS",
@@ -65,16 +74,10 @@ __all__ = [
 ]
 
 
-class UnknownMethodError(DPPError):
-    """A planner, agent or observer name that is not known."""
-
-
 #: The static planners by name.
 PLANNER_METHODS = ("honest", "am", "deam", "ds1", "ds2", "ds3", "ds4")
 #: The agents compared in the paper's experiments, in its order.
 PAPER_METHODS = ("honest", "am", "deam", "naive", "demp")
-#: The cost-based observers by name.
-COST_OBSERVERS = ("am", "deam", "ms-simple", "ms-minimal", "ms-complex")
 
 #: DEAM in the repeated setting: stochastic (softmax) selection, the reference schedules per episode.
 DEAM_RDPP_SETTINGS = {"mode": "softmax", "tau": 1.0, "tau_decay": 0.99, "prune": -20.0, "prune_decay": 0.975}
@@ -84,17 +87,9 @@ DEAM_RDPP_SETTINGS = {"mode": "softmax", "tau": 1.0, "tau_decay": 0.99, "prune":
 #: this equals a DEAM agent trained for 200 episodes.  From the untrained start (0) most of the first
 #: hundred walks wander to the step cap (cost ratio ≈ 5).
 DEAM_RDPP_WARMUP = 200
-#: Rehearsal pretraining paths mixed into each online update of a learned observer in the experiments.
-#: With 0 (the paper's literal protocol) the true goal never changes, so the observer's best answer is
-#: a constant: on standard-49 it says G* from the start cell on within ~20 episodes for every agent
-#: (P(G*|ζ) = 1.000 over the last 50 of 400 episodes, P(G*) = 0.99 before the first move).  With 4 it
-#: keeps recognising the other goals and learns gradually, as in the paper's Figure 5.
-RDPP_REHEARSAL = 4.0
 
 _AGENT_FACTORIES: dict[str, Callable[[Problem, int], object]] = {}
 _AGENT_SETTINGS: dict[str, Callable[[dict], dict] | str] = {}
-#: Separates a method's name from its settings, and the settings from each other.
-SETTINGS_SEPARATOR = ":"
 
 
 def make_planner(method: str):
@@ -125,83 +120,6 @@ def make_planner(method: str):
 
         return MastersSardinaPlanner(int(method[2]))
     raise UnknownMethodError(f"unknown method {method!r}; choose one of {', '.join(PLANNER_METHODS)}")
-
-
-#: The settings each cost-based observer takes in its name (``ms-minimal:beta=1``): its rationality β
-#: (AM's and Masters & Sardina's), DEAM's temperature T.
-COST_OBSERVER_SETTINGS = {"am": ("beta",), "deam": ("T",), "ms-simple": ("beta",), "ms-minimal": ("beta",),
-                          "ms-complex": ("beta",)}
-
-
-def cost_observer_settings(name: str) -> tuple[str, dict[str, float]]:
-    """``(base name, keyword arguments)`` of a cost-based observer's name, e.g. ``("ms-minimal",
-    {"beta": 1.0})`` for ``ms-minimal:beta=1`` (:data:`COST_OBSERVER_SETTINGS`).
-
-    Raises
-    ------
-    UnknownMethodError
-        An unknown observer, an unknown setting, or a value that is not a positive finite number.
-
-    Examples
-    --------
-    >>> cost_observer_settings("ms-minimal:beta=1")
-    ('ms-minimal', {'beta': 1.0})
-    >>> cost_observer_settings("am")
-    ('am', {})
-    """
-    base, pairs = parse_method(name)
-    if base not in COST_OBSERVERS:
-        raise UnknownMethodError(f"unknown observer {name!r}; choose one of {', '.join(COST_OBSERVERS)} "
-                                 f"(with settings, e.g. ms-minimal:beta=1)")
-    out: dict[str, float] = {}
-    for key, text in pairs.items():
-        if key not in COST_OBSERVER_SETTINGS[base]:
-            raise UnknownMethodError(f"observer {name!r}: {base} takes {', '.join(COST_OBSERVER_SETTINGS[base])}, "
-                                     f"not {key!r}")
-        try:
-            value = float(text)
-        except ValueError:
-            value = float("nan")
-        if not (math.isfinite(value) and value > 0):
-            raise UnknownMethodError(f"observer {name!r}: {key} must be a positive number, got {text!r}")
-        out[key] = value
-    return base, out
-
-
-def is_cost_observer(name: str) -> bool:
-    """Whether ``name`` is a cost-based observer, with or without valid settings."""
-    try:
-        cost_observer_settings(name)
-    except UnknownMethodError:
-        return False
-    return True
-
-
-def make_cost_observer(name: str, problem: Problem):
-    """A cost-based observer by name (:data:`COST_OBSERVERS`, optionally with settings:
-    :func:`cost_observer_settings`).  Its ``name`` attribute is the full name given.
-
-    Raises
-    ------
-    UnknownMethodError
-        Unknown observer name or setting.
-    """
-    base, kw = cost_observer_settings(name)
-    if base == "am":
-        from observers.cost_based import AMObserver
-
-        obs = AMObserver(problem, **kw)
-    elif base == "deam":
-        from observers.cost_based import DEAMObserver
-
-        obs = DEAMObserver(problem, **({"temperature": kw["T"]} if kw else {}))
-    else:
-        from observers.masters_sardina import MastersSardinaObserver
-
-        obs = MastersSardinaObserver(problem, form=base[3:], **kw)
-    if kw:
-        obs.name = str(name).strip()
-    return obs
 
 
 def register_agent(name: str, factory: Callable[[Problem, int], object] | str,
@@ -251,10 +169,135 @@ def _call_with_settings(factory: Callable, settings: dict, problem: Problem | No
     return factory(problem, seed, **settings)
 
 
+@dataclass(frozen=True, eq=False)
+class MethodSpec:
+    """A method name parsed and validated once: ``demp:M=4`` is ``MethodSpec("demp", {"M": "4"})``.
+
+    Every place that takes a method name (the command line, the experiment runner and its tasks, the
+    reproduction plans, the figures) parses it here once (:meth:`parse`) and passes the spec on; the one
+    route from a spec to an agent is :func:`make_agent` (:func:`agent_factory` for worker processes).
+
+    Parameters
+    ----------
+    name : str
+        The base name: a static planner (:data:`PLANNER_METHODS`) or a registered agent
+        (:func:`register_agent`).
+    options : mapping of str to str
+        The settings as written in the name (``{"M": "4"}``), in their order.
+
+    Attributes
+    ----------
+    settings : mapping
+        The options typed and validated by the agent's settings function (``{"meta_episodes": 4}``):
+        the keyword arguments its factory takes.
+    text : str
+        The canonical name, ``NAME:KEY=VALUE:...`` (what records, run ids and summaries call the method).
+
+    Raises
+    ------
+    UnknownMethodError
+        An unknown name (the message lists the known ones), options for a method that takes none (the
+        message lists those that take some), or an unknown option or bad value (the message names it
+        and the accepted ones).
+
+    Examples
+    --------
+    >>> spec = MethodSpec.parse("demp:M=4")
+    >>> spec.name, dict(spec.options), spec.text
+    ('demp', {'M': '4'}, 'demp:M=4')
+    >>> MethodSpec.parse("am") == MethodSpec("am")
+    True
+    """
+
+    name: str
+    options: Mapping[str, str] = field(default_factory=dict)
+    settings: Mapping[str, object] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        name, options = str(self.name), {str(k): str(v) for k, v in dict(self.options).items()}
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "options", MappingProxyType(options))
+        object.__setattr__(self, "settings", MappingProxyType(_typed_settings(name, options, self.text)))
+
+    @classmethod
+    def parse(cls, method: "str | MethodSpec") -> "MethodSpec":
+        """The spec of a method name (a spec is returned as it is).
+
+        Raises
+        ------
+        UnknownMethodError
+            Bad syntax (:func:`dpp.game.names.split_settings`), or as the class.
+        """
+        if isinstance(method, MethodSpec):
+            return method
+        return cls(*split_settings(method))
+
+    @property
+    def text(self) -> str:
+        return SETTINGS_SEPARATOR.join([self.name] + [f"{k}={v}" for k, v in self.options.items()])
+
+    @property
+    def file_name(self) -> str:
+        """The file-name-safe form of :attr:`text` (:func:`method_file_name`)."""
+        return method_file_name(self.text)
+
+    @property
+    def takes_settings(self) -> bool:
+        """Whether the base method takes settings in its name (``demp`` does, ``am`` does not)."""
+        return takes_settings(self.name)
+
+    def with_options(self, options: Mapping[str, str]) -> "MethodSpec":
+        """This method with ``options`` written after its own (validated anew)."""
+        return MethodSpec(self.name, {**self.options, **options})
+
+    def __str__(self) -> str:
+        return self.text
+
+    def __repr__(self) -> str:
+        return f"MethodSpec({self.text!r})"
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, MethodSpec) and other.text == self.text
+
+    def __hash__(self) -> int:
+        return hash(self.text)
+
+    def __reduce__(self):  # sent to worker processes without validating again (MappingProxyType cannot pickle)
+        return _restore_spec, (self.name, tuple(self.options.items()), tuple(self.settings.items()))
+
+
+def _restore_spec(name: str, options: tuple, settings: tuple) -> MethodSpec:
+    spec = object.__new__(MethodSpec)
+    object.__setattr__(spec, "name", name)
+    object.__setattr__(spec, "options", MappingProxyType(dict(options)))
+    object.__setattr__(spec, "settings", MappingProxyType(dict(settings)))
+    return spec
+
+
+def _typed_settings(name: str, options: dict[str, str], text: str) -> dict:
+    """The typed settings of ``name``'s ``options`` (its registered settings function), validated."""
+    if name not in _AGENT_FACTORIES and name not in PLANNER_METHODS:
+        raise _unknown(name if options else text)
+    if not options:
+        return {}
+    if name not in _AGENT_SETTINGS:
+        takes = [n for n in agent_methods() if n in _AGENT_SETTINGS]
+        raise UnknownMethodError(
+            f"method {text!r}: {name!r} takes no settings (those that do: {', '.join(takes) or 'none'})"
+        )
+    try:
+        return dict(_resolve(_AGENT_SETTINGS[name])(dict(options)))
+    except UnknownMethodError:
+        raise
+    except DPPError as exc:
+        raise UnknownMethodError(f"method {text!r}: {exc}") from None
+
+
 def parse_method(method: str) -> tuple[str, dict[str, str]]:
     """Split ``NAME:KEY=VALUE:...`` into ``(NAME, {KEY: VALUE})`` (the values as written).
 
-    Only the syntax is checked here; :func:`method_settings` checks the keys and values.
+    Only the syntax is checked here (:func:`dpp.game.names.split_settings`); :meth:`MethodSpec.parse`
+    checks the name, keys and values too.
 
     Raises
     ------
@@ -268,49 +311,20 @@ def parse_method(method: str) -> tuple[str, dict[str, str]]:
     >>> parse_method("am")
     ('am', {})
     """
-    text = str(method).strip()
-    name, *parts = text.split(SETTINGS_SEPARATOR)
-    if not name:
-        raise UnknownMethodError(f"method {text!r} has no name before {SETTINGS_SEPARATOR!r}; e.g. demp:M=4")
-    pairs: dict[str, str] = {}
-    for part in parts:
-        key, eq, value = part.partition("=")
-        if not eq or not key.strip() or not value.strip():
-            raise UnknownMethodError(
-                f"method {text!r}: setting {part!r} must be KEY=VALUE, e.g. {name}:M=4 (settings are separated "
-                f"by {SETTINGS_SEPARATOR!r})"
-            )
-        if key.strip() in pairs:
-            raise UnknownMethodError(f"method {text!r} gives {key.strip()!r} twice")
-        pairs[key.strip()] = value.strip()
-    return name, pairs
+    return split_settings(method)
 
 
-def method_settings(method: str) -> tuple[str, dict]:
+def method_settings(method: "str | MethodSpec") -> tuple[str, dict]:
     """``(NAME, typed settings)`` of a method name, validated (``("demp", {"meta_episodes": 4})`` for
-    ``demp:M=4``).
+    ``demp:M=4``; :attr:`MethodSpec.settings`).
 
     Raises
     ------
     UnknownMethodError
         An unknown name, settings for an agent that takes none, an unknown key or a bad value.
     """
-    name, pairs = parse_method(method)
-    if name not in _AGENT_FACTORIES and name not in PLANNER_METHODS:
-        raise _unknown(name if pairs else method)
-    if not pairs:
-        return name, {}
-    if name not in _AGENT_SETTINGS:
-        takes = [n for n in agent_methods() if n in _AGENT_SETTINGS]
-        raise UnknownMethodError(
-            f"method {method!r}: {name!r} takes no settings (those that do: {', '.join(takes) or 'none'})"
-        )
-    try:
-        return name, dict(_resolve(_AGENT_SETTINGS[name])(pairs))
-    except UnknownMethodError:
-        raise
-    except DPPError as exc:
-        raise UnknownMethodError(f"method {method!r}: {exc}") from None
+    spec = MethodSpec.parse(method)
+    return spec.name, dict(spec.settings)
 
 
 def takes_settings(name: str) -> bool:
@@ -337,51 +351,60 @@ def _baseline_agent(method: str, problem: Problem | None = None, seed: int = 0, 
     return PlannerAgent(make_planner(method), name=method)
 
 
-def agent_factory(method: str, deam_warmup: int = DEAM_RDPP_WARMUP) -> Callable[[Problem, int], object]:
+def agent_factory(method: str | MethodSpec, deam_warmup: int = DEAM_RDPP_WARMUP,
+                  overrides: Mapping | None = None) -> Callable[[Problem, int], object]:
     """A picklable ``factory(problem, seed) -> agent`` for ``method`` (for worker processes).
 
     ``method`` may carry settings (``demp:M=4``, module docstring): the factory is then a
     ``functools.partial`` of the registered factory with the settings as keyword arguments.
+
+    Parameters
+    ----------
+    method : str or MethodSpec
+    deam_warmup : int
+        ``deam``: reference-schedule episodes its τ and c are advanced by (:data:`DEAM_RDPP_WARMUP`).
+    overrides : mapping, optional
+        More keyword arguments of a registered factory, under the settings of the name (the command
+        line's learner options; a setting given both ways is the name's).
+
+    Raises
+    ------
+    UnknownMethodError
+        Unknown method (the message lists the known ones), bad settings, or ``overrides`` for a method
+        that takes no settings.
+    """
+    spec = MethodSpec.parse(method)
+    settings = {**dict(overrides or {}), **spec.settings}
+    if overrides and not spec.takes_settings:
+        raise UnknownMethodError(f"method {spec.text!r} takes no settings, got {', '.join(sorted(overrides))}")
+    if spec.name in _AGENT_FACTORIES:
+        factory = _AGENT_FACTORIES[spec.name]
+        if isinstance(factory, str):
+            return functools.partial(_call_by_path, factory, **settings)
+        return functools.partial(_call_with_settings, factory, settings) if settings else factory
+    return functools.partial(_baseline_agent, spec.name, deam_warmup=deam_warmup)
+
+
+def make_agent(method: str | MethodSpec, problem: Problem | None = None, seed: int = 0,
+               deam_warmup: int = DEAM_RDPP_WARMUP, overrides: Mapping | None = None):
+    """A protocol agent by name or spec (see the module docstring): the one route from a method to an
+    agent (:func:`agent_factory`, called).
+
+    ``deam_warmup`` is the number of reference-schedule episodes DEAM's τ and c are advanced by before
+    the first RDPP episode (see :data:`DEAM_RDPP_WARMUP`); ``overrides`` are more settings of a learned
+    agent (:func:`agent_factory`).
 
     Raises
     ------
     UnknownMethodError
         Unknown method (the message lists the known ones), or bad settings.
     """
-    name, settings = method_settings(method)
-    if name in _AGENT_FACTORIES:
-        factory = _AGENT_FACTORIES[name]
-        if isinstance(factory, str):
-            return functools.partial(_call_by_path, factory, **settings)
-        return functools.partial(_call_with_settings, factory, settings) if settings else factory
-    return functools.partial(_baseline_agent, name, deam_warmup=deam_warmup)
-
-
-def make_agent(method: str, problem: Problem | None = None, seed: int = 0, deam_warmup: int = DEAM_RDPP_WARMUP):
-    """A protocol agent by name (see the module docstring).
-
-    ``deam_warmup`` is the number of reference-schedule episodes DEAM's τ and c are advanced by before
-    the first RDPP episode (see :data:`DEAM_RDPP_WARMUP`).
-
-    Raises
-    ------
-    UnknownMethodError
-        Unknown method (the message lists the known ones).
-    """
-    return agent_factory(method, deam_warmup)(problem, seed)
-
-
-def with_update_settings(observer, update: dict):
-    """A learned observer with its online-update settings overridden (rehearsal default :data:`RDPP_REHEARSAL`)."""
-    update = dict(update)
-    if update.get("rehearsal_ratio") is None:
-        update["rehearsal_ratio"] = RDPP_REHEARSAL
-    return observer.with_config(**update)
+    return agent_factory(method, deam_warmup, overrides)(problem, seed)
 
 
 # The learned agents (``learners``) with their default settings, by reference: imported on first use
-# (torch loads only then), and picklable for the experiment runner's worker processes.  The CLI
-# re-registers them with the settings given on its command line.
+# (torch loads only then), and picklable for the experiment runner's worker processes.  The command
+# line's learner options reach them as overrides (make_agent), never by re-registering.
 def register_default_agents() -> None:
     """(Re-)register the learned agents with their default settings, by reference: ``frozen`` (the
     learners' control), ``naive``, ``demp``, ``demp-fo`` (:mod:`learners.factories`; on continuous problems

@@ -10,15 +10,13 @@ from pathlib import Path
 from dpp.errors import DPPError
 
 from ..protocol import DEFAULT_STEP_CAP_FACTOR
-from ..registry import COST_OBSERVERS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, is_cost_observer, method_file_name
+from ..observers import COST_OBSERVERS, LEARNED_OBSERVERS, RDPP_REHEARSAL, is_cost_observer
+from ..registry import DEAM_RDPP_WARMUP, method_file_name
 
 __all__ = ["EXPERIMENT_FORMAT", "LEARNED_OBSERVERS", "ExperimentError", "ExperimentConfig", "RunSpec", "run_file"]
 
 #: Format tag of ``experiment.json`` and of the ``experiment`` block in run headers.
 EXPERIMENT_FORMAT = "dpp-experiment/1"
-#: The learned observers a run can face (pretrained per (problem, seed); ``lstm-quick`` is the small
-#: configuration for tests and smoke runs).
-LEARNED_OBSERVERS = ("lstm", "lstm-quick")
 
 
 class ExperimentError(DPPError):
@@ -34,15 +32,15 @@ class ExperimentConfig:
     ----------
     observer : str
         ``lstm`` (the paper's learned observer, pretrained per (problem, seed)), ``lstm-quick`` (a small
-        one for tests), or a static cost-based observer (:data:`~dpp.game.registry.COST_OBSERVERS`, with settings such as
-        ``ms-minimal:beta=1``: :func:`~dpp.game.registry.cost_observer_settings`).
+        one for tests), or a static cost-based observer (:data:`~dpp.game.observers.COST_OBSERVERS`, with settings such as
+        ``ms-minimal:beta=1``: :func:`~dpp.game.observers.cost_observer_settings`).
     prefix_range : (lo, hi)
         ``α ~ U[lo, hi]``.
     step_cap_factor : float
         An episode is cut after this many times the optimal cost in moves.
     rehearsal : float, optional
         Pretraining paths rehearsed per online update (default
-        :data:`~dpp.game.registry.RDPP_REHEARSAL`; learned observers only).
+        :data:`~dpp.game.observers.RDPP_REHEARSAL`; learned observers only).
     update_lr, update_steps : optional
         Online learning rate and gradient steps of a learned observer (default: its own).
     deam_warmup : int

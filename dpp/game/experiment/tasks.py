@@ -15,7 +15,7 @@ from dpp.fileio import as_read_back
 from dpp.problem import Problem
 
 from ..protocol import ResumeError, run_rdpp
-from ..registry import make_cost_observer, with_update_settings
+from ..observers import build_observer
 from .config import ExperimentConfig, RunSpec, _identity
 from .store import _file_state, _RunLock
 from .summary import run_metrics
@@ -93,19 +93,15 @@ def _stop_if_orphaned(runner_pid: int | None) -> Callable | None:
 
 
 def _observer_for(problem: Problem, seed: int, config: ExperimentConfig, cache_dir: str) -> tuple[object, dict]:
-    """The observer a run of ``(problem, seed)`` faces, and its header entries (``observer_hash`` and
-    ``observer_check`` for a learned one, from the cache when there)."""
+    """The observer a run of ``(problem, seed)`` faces (:func:`dpp.game.observers.build_observer`), and its
+    header entries (``observer_hash`` and ``observer_check`` for a learned one, from the cache when there)."""
     if not config.learned:
-        return make_cost_observer(config.observer, problem), {}
-    from observers.cache import check_summary, checked_observer
+        return build_observer(config.observer, problem, seed).observer, {}
+    from observers.cache import check_summary
 
-    observer, key, report = checked_observer(problem, seed, quick=config.observer == "lstm-quick", cache_dir=cache_dir)
-    observer = with_update_settings(observer, config.update_settings())
-    if config.fixed_observer:
-        from observers.base import FixedObserver
-
-        observer = FixedObserver(observer)
-    return observer, {"observer_hash": key, "observer_check": check_summary(report)}
+    built = build_observer(config.observer, problem, seed, update=config.update_settings(),
+                           fixed=config.fixed_observer, checked=True, cache_dir=cache_dir)
+    return built.observer, {"observer_hash": built.cache_key, "observer_check": check_summary(built.check_report)}
 
 
 def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str, cache_dir: str,
