@@ -46,6 +46,8 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),
     "dpp.game.names": (4, "the syntax of a name with settings, NAME:KEY=VALUE (methods and observers)"),
     "dpp.game.observers": (4, "the observers by name and the one function that builds an observer"),
+    "dpp.game.experiment.spec": (4, "ExperimentSpec: what an experiment is, saved as its folder's experiment.json"),
+    "dpp.game.plans": (4, "the reproduction plans (quick, paper): the experiments behind the paper's figures"),
     "dpp.envs": (5, "the Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 (the optional extra gym)"),
     "dpp.cli": (5, "python -m dpp"),
     "dpp.__main__": (5, "python -m dpp"),

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-from dpp.game.experiment import LEARNED_OBSERVERS, ExperimentConfig, run_experiment
-from dpp.game.registry import (COST_OBSERVERS, DEAM_RDPP_WARMUP, PAPER_METHODS, RDPP_REHEARSAL, agent_methods,
-                               is_cost_observer)
+from dpp.game.experiment import ExperimentConfig, ExperimentSpec, run_experiment
+from dpp.game.observers import COST_OBSERVERS, LEARNED_OBSERVERS, RDPP_REHEARSAL, cost_observer_settings, is_cost_observer
+from dpp.game.registry import DEAM_RDPP_WARMUP, PAPER_METHODS, UnknownMethodError, agent_methods
 from dpp.suites import GOALS_PREFIX, SUITES
 
 from dpp.game.experiment.tables import format_initial_condition, format_method_table, format_tables, observer_check_text
@@ -37,16 +38,25 @@ observer (the rational-observer check); a run behind an observer that fails it i
 
 Methods may carry settings: demp:M=4 is DeMP with M = 4 episodes per meta-update (run files
 demp_M=4-seedS.jsonl); keys are the fields of learners.LearnerConfig, M short for meta_episodes.
+
+OUT/experiment.json is the experiment's spec (format dpp-experiment/1: 'config' the observer and protocol
+settings, 'invocation' the grid); '--spec OUT/experiment.json' reruns or resumes it (OUT by default),
+'--spec FILE.json --out DIR' runs a spec file written elsewhere (dpp.game.experiment.ExperimentSpec.save).
 """
+
+#: The options that say what the experiment is (a --spec file says all of it) -> their argparse dest.
+_SPEC_OPTIONS = {"--suite": "suite", "--methods": "methods", "--seeds": "seeds", "--episodes": "episodes",
+                 "--problems": "problems", "--observer": "observer", "--prefix": "prefix", "--prefix-by": "prefix_by",
+                 "--rehearsal": "rehearsal", "--update-lr": "update_lr", "--update-steps": "update_steps",
+                 "--fixed-observer": "fixed_observer", "--step-cap": "step_cap", "--deam-warmup": "deam_warmup"}
+
 
 
 
 def _observer_name(text: str) -> str:
     if text in LEARNED_OBSERVERS or is_cost_observer(text):
         return text
-    if text.split(":")[0] in COST_OBSERVERS:
-        from dpp.game.registry import UnknownMethodError, cost_observer_settings
-
+    if text.split(":")[0] in COST_OBSERVERS:  # a cost-based name with a bad setting: say which
         try:
             cost_observer_settings(text)
         except UnknownMethodError as exc:
@@ -64,24 +74,29 @@ def register(sub) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--suite", required=True, help="suite name (see below)")
-    p.add_argument("--methods", required=True, metavar="M,M,...",
+    p.add_argument("--spec", metavar="FILE.json",
+                   help="the whole experiment from a spec file, e.g. an experiment folder's OUT/experiment.json "
+                        "(rerun or resume it; --out defaults to that folder); then leave out the options above "
+                        "--out that say what the experiment is")
+    p.add_argument("--suite", help="suite name (see below); required without --spec")
+    p.add_argument("--methods", metavar="M,M,...",
                    help=f"comma-separated agents: {', '.join(agent_methods())} (the paper's: {', '.join(PAPER_METHODS)}); "
                         "the learned ones take settings in the name, e.g. demp:M=1,demp:M=4 (NAME:KEY=VALUE[:KEY=VALUE])")
-    add_seeds_arg(p, required=True, extra=" per problem")
-    p.add_argument("--episodes", required=True, type=int, metavar="K", help="episodes per run")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; its parent must exist)")
+    add_seeds_arg(p, extra=" per problem")
+    p.add_argument("--episodes", type=int, metavar="K", help="episodes per run")
+    p.add_argument("--out", metavar="DIR", help="output folder (created; its parent must exist); required "
+                                                "without --spec")
     p.add_argument("--problems", metavar="P,P,...", help="run only these problems of the suite")
     ex = p.add_mutually_exclusive_group()
     ex.add_argument("--workers", type=int, metavar="W",
                     help="local worker processes (default: the number of cores; 0 = in this process)")
     ex.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786, instead of local workers")
-    p.add_argument("--observer", default="lstm", type=_observer_name, metavar="NAME",
+    p.add_argument("--observer", default=None, type=_observer_name, metavar="NAME",
                    help="the observer: 'lstm' (pretrained per problem and seed; default), 'lstm-quick' (small, for "
                         f"smoke runs) or a static cost-based one: {', '.join(COST_OBSERVERS)}, optionally with its "
                         "rationality, e.g. ms-minimal:beta=1 (deam takes T)")
-    p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
-    p.add_argument("--prefix-by", choices=("steps", "length"), default="steps",
+    p.add_argument("--prefix", default=None, metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
+    p.add_argument("--prefix-by", choices=("steps", "length"), default=None,
                    help="the observed prefix: floor(α T) steps (default, the paper's) or the steps within arc length "
                         "α L (as rdpp --prefix-by; for continuous problems)")
     p.add_argument("--rehearsal", type=float, metavar="R",
@@ -91,7 +106,7 @@ def register(sub) -> None:
     p.add_argument("--fixed-observer", action="store_true",
                    help="hold the learned observer fixed: pretrained and checked as usual, never fine-tuned online "
                         "(a fixed observer that is not cost-based, for testing whether a learner learns)")
-    p.add_argument("--step-cap", type=float, default=8.0, metavar="F",
+    p.add_argument("--step-cap", type=float, default=None, metavar="F",
                    help="cut an episode after F x the optimal cost in moves (default 8)")
     p.add_argument("--deam-warmup", type=int, default=None, metavar="N",
                    help=f"method deam: its schedules start as after N reference training episodes (default {DEAM_RDPP_WARMUP})")
@@ -113,30 +128,54 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _cmd_experiment(args) -> int:
+def _spec_from_args(args) -> ExperimentSpec:
+    """The experiment the options (or ``--spec``) describe, parsed and validated once."""
+    if args.workers is not None and args.workers < 0:
+        raise CLIError(f"--workers must be >= 0, got {args.workers}")
+    if args.spec is not None:
+        given = [opt for opt, dest in _SPEC_OPTIONS.items() if getattr(args, dest) not in (None, False)]
+        if given:
+            raise CLIError(f"--spec {args.spec} says the whole experiment; drop {', '.join(given)} (or --spec)")
+        return ExperimentSpec.load(args.spec)
+    missing = [opt for opt in ("--suite", "--methods", "--seeds", "--episodes") if getattr(args, opt[2:]) is None]
+    if missing:
+        raise CLIError(f"{', '.join(missing)} {'is' if len(missing) == 1 else 'are'} required (or --spec FILE.json, "
+                       f"e.g. an experiment folder's experiment.json)")
     if args.episodes < 1:
         raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
     seeds = parse_seeds(args.seeds)
-    if args.workers is not None and args.workers < 0:
-        raise CLIError(f"--workers must be >= 0, got {args.workers}")
-    config = ExperimentConfig(observer=args.observer, prefix_range=parse_prefix(args.prefix), prefix_by=args.prefix_by,
-                              step_cap_factor=args.step_cap, rehearsal=args.rehearsal, update_lr=args.update_lr,
-                              update_steps=args.update_steps, fixed_observer=args.fixed_observer,
+    config = ExperimentConfig(observer=args.observer or "lstm", prefix_range=parse_prefix(args.prefix or "0.4,0.6"),
+                              prefix_by=args.prefix_by or "steps", step_cap_factor=8.0 if args.step_cap is None else args.step_cap,
+                              rehearsal=args.rehearsal, update_lr=args.update_lr, update_steps=args.update_steps,
+                              fixed_observer=args.fixed_observer,
                               deam_warmup=DEAM_RDPP_WARMUP if args.deam_warmup is None else args.deam_warmup)
-    methods = [m for m in args.methods.split(",") if m.strip()]
     problems = args.problems.split(",") if args.problems else None
-    from dpp.game.experiment import plan_runs
-    from dpp.game.registry import parse_method
+    # bad suite/method/problem: exit 2 before any folder is made
+    return ExperimentSpec(args.suite, args.methods.split(","), seeds, args.episodes, problems, config)
 
-    plan_runs(args.suite, methods, seeds, problems)  # bad suite/method/problem: exit 2 before any folder is made
+
+def _out_of(args) -> str:
+    """``--out``, or with ``--spec DIR/experiment.json`` (or ``--spec DIR``) that folder."""
+    if args.out is not None:
+        return args.out
+    if args.spec is not None:
+        spec = Path(args.spec)
+        if spec.is_dir() or spec.name == "experiment.json":
+            return str(spec if spec.is_dir() else spec.parent)
+        raise CLIError(f"--spec {args.spec} is not an experiment folder's experiment.json; give --out DIR")
+    raise CLIError("--out is required")
+
+
+def _cmd_experiment(args) -> int:
+    spec = _spec_from_args(args)
+    config = spec.config
     refuse_inapplicable({"--deam-warmup": args.deam_warmup is not None, "--cache-dir": args.cache_dir is not None},
-                        {"--deam-warmup": (any(parse_method(m)[0] == "deam" for m in methods), "method deam"),
+                        {"--deam-warmup": (any(m.name == "deam" for m in spec.methods), "method deam"),
                          "--cache-dir": (config.learned, "a learned observer (--observer lstm, lstm-quick)")},
-                        f"--methods {args.methods}, --observer {args.observer}")
-    out = output_dir(args.out, "--out")
+                        f"--methods {','.join(spec.method_names)}, --observer {config.observer}")
+    out = output_dir(_out_of(args), "--out")
     cache_dir = cache_folder(args.cache_dir) if args.cache_dir is not None else None
-    result = run_experiment(args.suite, methods, seeds, args.episodes, out, problems=problems, config=config,
-                            workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,
+    result = run_experiment(spec, out, workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,
                             log=None if args.quiet else _log, extend=args.extend, progress=not args.quiet)
     if args.json:
         print_json(result.to_dict())

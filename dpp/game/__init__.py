@@ -17,8 +17,10 @@ from .protocol import (
     summarize,
 )
 from .pirate import capture_probability, run_pirate_study, simulate_pirates
-from .registry import agent_methods, make_agent, register_agent
-from .experiment import ExperimentConfig, ExperimentResult, read_experiment, run_experiment, run_pirate_experiment
+from .registry import MethodSpec, agent_methods, make_agent, register_agent
+from .observers import make_observer
+from .experiment import (ExperimentConfig, ExperimentResult, ExperimentSpec, read_experiment, run_experiment,
+                         run_pirate_experiment)
 
 __all__ = [
     "Agent",
@@ -34,9 +36,12 @@ __all__ = [
     "capture_probability",
     "run_pirate_study",
     "simulate_pirates",
+    "MethodSpec",
     "agent_methods",
     "make_agent",
     "register_agent",
+    "make_observer",
+    "ExperimentSpec",
     "ExperimentConfig",
     "ExperimentResult",
     "read_experiment",

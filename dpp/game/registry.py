@@ -246,10 +246,6 @@ class MethodSpec:
         """Whether the base method takes settings in its name (``demp`` does, ``am`` does not)."""
         return takes_settings(self.name)
 
-    def with_options(self, options: Mapping[str, str]) -> "MethodSpec":
-        """This method with ``options`` written after its own (validated anew)."""
-        return MethodSpec(self.name, {**self.options, **options})
-
     def __str__(self) -> str:
         return self.text
 

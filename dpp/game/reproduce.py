@@ -1,4 +1,4 @@
-"""Every figure and table of the paper's experiments from one profile (:mod:`dpp.game.profiles`), in one call.
+"""Every figure and table of the paper's experiments from one reproduction plan (:mod:`dpp.game.plans`), in one call.
 
 The experiments run through the experiment runner (:mod:`dpp.game.experiment`): every (method,
 problem, seed) is one resumable RDPP run, every (problem, seed) observer is pretrained once, checked
@@ -41,7 +41,9 @@ import time
 from pathlib import Path
 
 from .paper_tables import pirate_capture, pirate_references, pirates_seeds, tables_markdown
-from .profiles import ReproductionProfile
+from .names import split_settings
+from .plans import ReproductionPlan
+from .registry import MethodSpec, UnknownMethodError
 
 __all__ = ["reproduce", "pirate_figure"]
 
@@ -88,49 +90,42 @@ def _check_words(oc: dict | None, where: str = "runs.csv") -> str:
     return f"rational-observer check against AM's observer: all {oc['observers']} observers passed"
 
 
-def _learned(m: str) -> bool:
-    from .registry import parse_method, takes_settings
-
-    return takes_settings(parse_method(m)[0])
-
-
-def _with_settings(m: str, settings: str) -> str:
-    if m == "frozen" and settings:  # the learners' shared settings without those the control refuses
+def _with_settings(m: MethodSpec, settings: str) -> MethodSpec:
+    """``m`` with the plan's shared learner settings (``KEY=VALUE:...``) written after its own, when it
+    is a learned agent (the frozen control without those it refuses)."""
+    if not settings or not m.takes_settings:
+        return m
+    if m.name == "frozen":  # the learners' shared settings without those the control refuses
         from learners.config import FROZEN_REFUSED, SETTING_ALIASES
 
-        keep = [kv for kv in settings.split(":")
-                if SETTING_ALIASES.get(kv.split("=")[0], kv.split("=")[0]) not in FROZEN_REFUSED]
-        settings = ":".join(keep)
-    return f"{m}:{settings}" if settings and _learned(m) else m
+        pairs = split_settings(f"{m.name}:{settings}")[1]
+        settings = ":".join(f"{k}={v}" for k, v in pairs.items() if SETTING_ALIASES.get(k, k) not in FROZEN_REFUSED)
+    return MethodSpec.parse(f"{m.text}:{settings}") if settings else m
 
 
-def _meta_episodes(method: str) -> int:
-    """M of a DeMP method name: its ``M=`` / ``meta_episodes=`` setting, else its profile's, else the default."""
-    from learners.config import demp_settings, profile_config
+def _meta_episodes(method: MethodSpec) -> int:
+    """M of a DeMP method: its ``M=`` / ``meta_episodes=`` setting, else its learner profile's, else the default."""
+    from learners.config import profile_config
 
-    from .registry import parse_method
-
-    pairs = parse_method(method)[1]
-    given = demp_settings(pairs)
-    if "meta_episodes" in given:
-        return int(given["meta_episodes"])
-    return int(profile_config(pairs.get("profile", "paper")).meta_episodes)
+    if "meta_episodes" in method.settings:
+        return int(method.settings["meta_episodes"])
+    return int(profile_config(method.settings.get("profile", "paper")).meta_episodes)
 
 
-def _available(methods, notes: list[str]) -> list[str]:
-    """The methods the registry knows; the others are left out with a note."""
-    from .registry import UnknownMethodError, agent_factory, parse_method
-
+def _known_methods(methods, notes: list[str]) -> list[MethodSpec]:
+    """The methods the registry knows, parsed; the others are left out with a note."""
     out = []
     for m in methods:
         try:
-            parse_method(m)
-            agent_factory(m)
+            out.append(MethodSpec.parse(m))
         except UnknownMethodError as exc:
             notes.append(f"method {m!r} is left out: {exc}")
-            continue
-        out.append(m)
     return out
+
+
+def _available(methods, notes: list[str]) -> list[str]:
+    """The names of :func:`_known_methods` (``examples/pirate_study.py`` takes them)."""
+    return [m.text for m in _known_methods(methods, notes)]
 
 
 def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_window: int | None = None,
@@ -167,9 +162,9 @@ def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_w
     return series, paths
 
 
-def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = None, scheduler=None, quiet: bool = False,
+def reproduce(plan: ReproductionPlan, out: Path, workers: int | None = None, scheduler=None, quiet: bool = False,
               extend: bool = False) -> dict:
-    """Run (or resume) the experiments of ``profile`` in ``out`` and draw every figure into ``out/figures``.
+    """Run (or resume) the experiments of the reproduction plan ``plan`` in ``out`` and draw every figure into ``out/figures``.
 
     Returns
     -------
@@ -181,24 +176,25 @@ def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = Non
     t0 = time.perf_counter()
     load0 = os.getloadavg()
     notes: list[str] = []
-    config = ExperimentConfig(observer=profile.observer)
-    methods = _available(profile.methods, notes)
-    run_methods = [_with_settings(m, profile.learner_settings) for m in methods]
-    labels = {_with_settings(m, profile.learner_settings): m for m in methods}
-    if profile.learner_settings:
-        notes.append(f"the learned agents ran with the settings {profile.learner_settings} (a smoke run)")
+    config = ExperimentConfig(observer=plan.observer)
+    methods = _known_methods(plan.methods, notes)
+    run_specs = [_with_settings(m, plan.learner_settings) for m in methods]
+    run_methods = [m.text for m in run_specs]
+    labels = {r.text: m.text for r, m in zip(run_specs, methods)}
+    if plan.learner_settings:
+        notes.append(f"the learned agents ran with the settings {plan.learner_settings} (a smoke run)")
     (out / "experiments").mkdir(exist_ok=True)
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
     kw = {"workers": workers, "scheduler": scheduler, "cache_dir": out}  # the pirate studies' too
     grow = {"extend": extend}  # experiment folders: grow an earlier grid only on purpose
     suites = {}
-    for suite in profile.suites:
-        problems = profile.suite_problems(suite)
-        stage = _Stage(f"{suite}: {len(methods)} methods", len(problems) * profile.seeds * len(run_methods), quiet)
+    for suite in plan.suites:
+        problems = plan.suite_problems(suite)
+        stage = _Stage(f"{suite}: {len(methods)} methods", len(problems) * plan.seeds * len(run_methods), quiet)
         try:
-            res = run_experiment(suite, run_methods, profile.seeds, profile.episodes, out / "experiments" / suite,
-                                 problems=problems, config=config, log=stage.log, **kw, **grow)
+            res = run_experiment(plan.experiment(suite, run_specs, problems), out / "experiments" / suite,
+                                 log=stage.log, **kw, **grow)
         finally:
             stage.close()
         notes += [f"{suite}: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
@@ -206,58 +202,59 @@ def reproduce(profile: ReproductionProfile, out: Path, workers: int | None = Non
 
     ablation = None
     # the ablation varies M of the first DeMP method of the grid (with its own settings, e.g. the adaptive
-    # profile's); its own M is that method's runs of the suite: the same agent, not run twice
-    demp_method = next((m for m in methods if m.split(":")[0] == "demp" and "beta=0" not in m.split(":")), None)
-    if demp_method is not None and profile.ablation_m:
-        suite = profile.suites[0]
+    # learner profile's); its own M is that method's runs of the suite: the same agent, not run twice
+    demp_method = next((m for m in methods if m.name == "demp" and m.options.get("beta") != "0"), None)
+    if demp_method is not None and plan.ablation_m:
+        suite = plan.suites[0]
         in_suite = suites[suite][0]
-        # the profile's ablation problems that the (possibly restricted) suite holds, else its first
-        problems = ([p for p in profile.ablation_problems if p in in_suite] or in_suite[:1]
-                    if profile.ablation_problems else list(in_suite))
+        # the plan's ablation problems that the (possibly restricted) suite holds, else its first
+        problems = ([p for p in plan.ablation_problems if p in in_suite] or in_suite[:1]
+                    if plan.ablation_problems else list(in_suite))
         own_m = _meta_episodes(demp_method)
-        demp = _with_settings(demp_method, profile.learner_settings)
-        ab_methods = {m: (demp if m == own_m else _with_settings(f"{demp_method}:M={m}", profile.learner_settings))
-                      for m in profile.ablation_m}
+        demp = _with_settings(demp_method, plan.learner_settings).text
+        ab_methods = {m: (demp if m == own_m else
+                          _with_settings(MethodSpec.parse(f"{demp_method.text}:M={m}"), plan.learner_settings).text)
+                      for m in plan.ablation_m}
         ab_labels = {a: f"DeMP, M = {m}" + (" (the default: the suite's DeMP runs)" if a == demp else "")
                      for m, a in ab_methods.items()}
         to_run = [a for a in ab_methods.values() if a != demp]
         res = None
         if to_run:
-            stage = _Stage(f"ablation of M on {suite}", len(problems) * profile.seeds * len(to_run), quiet)
+            stage = _Stage(f"ablation of M on {suite}", len(problems) * plan.seeds * len(to_run), quiet)
             try:
-                res = run_experiment(suite, to_run, profile.seeds, profile.episodes, out / "experiments" / "ablation-M",
-                                     problems=problems, config=config, log=stage.log, **kw, **grow)
+                res = run_experiment(plan.experiment(suite, to_run, problems), out / "experiments" / "ablation-M",
+                                     log=stage.log, **kw, **grow)
             finally:
                 stage.close()
             notes += [f"ablation: run {f['run']} failed: {f['error']}" for f in res.runs_failed]
         ablation = (suite, problems, ab_methods, ab_labels, demp, res.summary if res else suites[suite][1])
-    elif profile.ablation_m:
+    elif plan.ablation_m:
         notes.append("the M ablation is left out: it needs the method 'demp'")
 
     pirates = None
-    if profile.pirate_interactions:
-        stage = _Stage(f"pirates on {profile.pirate_problem}", len(run_methods) * profile.pirate_seeds, quiet)
+    if plan.pirate_interactions:
+        stage = _Stage(f"pirates on {plan.pirate_problem}", len(run_methods) * plan.pirate_seeds, quiet)
         try:
-            pirates = run_pirate_experiment(profile.pirate_problem, run_methods, profile.pirate_seeds,
-                                            profile.pirate_interactions, profile.pirate_trials, out / "pirates",
+            pirates = run_pirate_experiment(plan.pirate_problem, run_methods, plan.pirate_seeds,
+                                            plan.pirate_interactions, plan.pirate_trials, out / "pirates",
                                             config=config, log=stage.log, **kw)
         finally:
             stage.close()
         notes += [f"pirates: study {f['run']} failed: {f['error']}" for f in pirates["failed"]]
 
     diversity: dict = {}
-    captions = _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet, diversity)
-    (out / "tables.md").write_text(tables_markdown(profile, out, suites, ablation, pirates, labels, diversity))
+    captions = _draw(plan, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet, diversity)
+    (out / "tables.md").write_text(tables_markdown(plan, out, suites, ablation, pirates, labels, diversity))
     wall = time.perf_counter() - t0
-    info = {"profile": profile.name, "wall_s": wall, "load_average_start": list(load0),
+    info = {"profile": plan.name, "wall_s": wall, "load_average_start": list(load0),
             "load_average_end": list(os.getloadavg()), "cpus": len(os.sched_getaffinity(0)),
             "notes": notes, "figures": captions}
     (figs / "captions.json").write_text(json.dumps(info, indent=1) + "\n")
-    (figs / "README.md").write_text(_readme(profile, info))
+    (figs / "README.md").write_text(_readme(plan, info))
     return info
 
 
-def pirate_figure(profile: ReproductionProfile, pirates: dict, labels: dict, figs: Path) -> dict:
+def pirate_figure(plan: ReproductionPlan, pirates: dict, labels: dict, figs: Path) -> dict:
     """``figs/pirate_capture.png`` (the study pooled over its seeds, beside the reference pirates) and its
     caption entry."""
     from . import figures as F
@@ -265,7 +262,7 @@ def pirate_figure(profile: ReproductionProfile, pirates: dict, labels: dict, fig
     trials = pirates["trials"] * pirates_seeds(pirates)
     f = F.plot_pirate_capture(pirate_capture(pirates, labels), figs / "pirate_capture.png", trials,
                               title=pirates["problem"],
-                              note=f"rule {pirates['rule']}, {pirates['pirates']} pirate(s); observer {profile.observer}",
+                              note=f"rule {pirates['rule']}, {pirates['pirates']} pirate(s); observer {plan.observer}",
                               references=pirate_references(pirates, labels) or None)
     return {"file": f.name, "figure": "pirate capture probability (paper, Figure 7a)",
             "shows": f"share of {trials} random trials in which a pirate guided by the observer's most probable goal "
@@ -274,11 +271,11 @@ def pirate_figure(profile: ReproductionProfile, pirates: dict, labels: dict, fig
             "bands": f"error bars: 95 % Wilson score interval over the {trials} trials; open triangles: the omniscient "
                      "(▲, heads for the true goal from the first step) and the blind (▼, heads for a random candidate "
                      "goal) reference pirates on the same trials",
-            "data": f"problem {pirates['problem']}; {_observer_words(profile.observer)}; "
+            "data": f"problem {pirates['problem']}; {_observer_words(plan.observer)}; "
                     f"{_check_words(pirates.get('observer_checks'), 'pirates.json')}"}
 
 
-def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet,
+def _draw(plan, out, figs, suites, ablation, pirates, run_methods, labels, notes, quiet,
           diversity: dict | None = None) -> list[dict]:
     """Every figure into ``figs``; returns their caption entries.  ``diversity`` (a dict) receives the
     path spreads of every suite's runs (``{suite: {"window": W, "methods": {method: {(problem, seed):
@@ -288,9 +285,9 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
     from dpp.builtin_problems import builtin_problem
 
     captions: list[dict] = []
-    obs = _observer_words(profile.observer)
-    k = profile.episodes
-    window = max(1, min(profile.window, k // 2 if k > 1 else 1))
+    obs = _observer_words(plan.observer)
+    k = plan.episodes
+    window = max(1, min(plan.window, k // 2 if k > 1 else 1))
     bar = None
     if not quiet:
         from tqdm import tqdm
@@ -302,7 +299,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         if bar is not None:
             bar.update(1)
 
-    first_suite = profile.suites[0]
+    first_suite = plan.suites[0]
     heat_problem = suites[first_suite][0][0]
     heat_paths = {}
     for suite, (problems, summary) in suites.items():
@@ -314,11 +311,11 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         series = {m: series[m] for m in run_methods if m in series}
         n = max((len(v) for v in series.values()), default=0)
         check = _check_words(summary.get("observer_checks"))
-        files = F.plot_figure5(series, figs, title=suite, smooth=profile.smooth, unit="run", prefix=f"{suite}_",
-                               labels=labels, note=f"observer: {profile.observer}")
-        grid = f"{len(problems)} problems × {profile.seeds} seeds"
+        files = F.plot_figure5(series, figs, title=suite, smooth=plan.smooth, unit="run", prefix=f"{suite}_",
+                               labels=labels, note=f"observer: {plan.observer}")
+        grid = f"{len(problems)} problems × {plan.seeds} seeds"
         what = [
-            f"P(G*|ζ) of every episode (moving average over {profile.smooth} episodes, ζ the observed 40-60 % prefix)",
+            f"P(G*|ζ) of every episode (moving average over {plan.smooth} episodes, ζ the observed 40-60 % prefix)",
             "P(G*|ζ) along the last episode's path against the fraction of the path observed (the observer before "
             "its last update)",
             "path cost / optimal cost, mean per episode of each run",
@@ -338,10 +335,10 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
     f = F.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
                               figs / "heatmap_visits.png",
                               title=f"{heat_problem}: cells visited in the first and the last {window} episodes "
-                                    f"(all seeds; observer {profile.observer})")
+                                    f"(all seeds; observer {plan.observer})")
     done({"file": f.name, "figure": "state-visit heatmaps (paper, Figure 2)",
           "shows": f"per method (columns), the share of the paths of episodes 1-{window} (top) and "
-                   f"{k - window + 1}-{k} (bottom) that visit each cell, over all {profile.seeds} seeds; the "
+                   f"{k - window + 1}-{k} (bottom) that visit each cell, over all {plan.seeds} seeds; the "
                    f"window's last path dashed; obstacles dark", "bands": "bands: none (a share per cell)",
           "data": f"problem {heat_problem}; {obs}"})
 
@@ -349,11 +346,11 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
     pair = [m for m in run_methods if labels.get(m, m) in ("naive", "demp")]
     if len(pair) == 2 and all(m in heat_paths and 0 in heat_paths[m] for m in pair):
         f = F.plot_tsne({labels[m]: heat_paths[m][0] for m in pair}, (problem.grid.width, problem.grid.height),
-                        figs / "tsne_paths.png", profile.waypoints, seed=0,
+                        figs / "tsne_paths.png", plan.waypoints, seed=0,
                         title=f"{heat_problem}, seed 0, {k} episodes each", labels=None)
         done({"file": f.name, "figure": "t-SNE of path features (paper, Figure 6)",
               "shows": f"every path of the naive agent (left) and of DeMP (right) on {heat_problem}, seed 0, encoded "
-                       f"by {profile.waypoints} waypoints spaced uniformly along its length (normalised map "
+                       f"by {plan.waypoints} waypoints spaced uniformly along its length (normalised map "
                        f"coordinates), embedded by one seeded scikit-learn t-SNE; colour = episode",
               "bands": "bands: none", "data": obs})
     else:
@@ -363,7 +360,7 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
 
     # pirates
     if pirates is not None and any(pirates["results"].values()):
-        done(pirate_figure(profile, pirates, labels, figs))
+        done(pirate_figure(plan, pirates, labels, figs))
     else:
         notes.append("the pirate figure is left out: " + ("no finished pirate study" if pirates is not None else
                                                            "no pirate checkpoints asked for (--pirate-interactions)"))
@@ -382,13 +379,13 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
         n = max((len(v) for v in series.values()), default=0)
         where = ", ".join(problems) if len(problems) <= 3 else f"{suite} ({len(problems)} problems)"  # a title that fits
         f = F.plot_p_true_over_episodes(series, figs / "ablation_M.png", f"DeMP's M on {where}:",
-                                        profile.smooth, "run", ab_labels, note=f"observer: {profile.observer}")
+                                        plan.smooth, "run", ab_labels, note=f"observer: {plan.observer}")
         reused = (f"; M = {[m for m, a in ab_methods.items() if a == demp][0]} is DeMP's default, its curve the "
                   f"suite's DeMP runs" if demp in ab_methods.values() else "")
         done({"file": f.name, "figure": "ablation of DeMP's meta-episodes M (paper, Figure 7b)",
-              "shows": f"P(G*|ζ) over the episodes (moving average over {profile.smooth}) for DeMP with "
+              "shows": f"P(G*|ζ) over the episodes (moving average over {plan.smooth}) for DeMP with "
                        f"M = {', '.join(map(str, ab_methods))} episodes per meta-update{reused}",
-              "bands": F.spread_words(n, "run", "bands", f"{len(problems)} problem(s) × {profile.seeds} seeds"),
+              "bands": F.spread_words(n, "run", "bands", f"{len(problems)} problem(s) × {plan.seeds} seeds"),
               "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; {obs}; "
                       f"{_check_words(summary.get('observer_checks'))}"})
     else:
@@ -399,9 +396,9 @@ def _draw(profile, out, figs, suites, ablation, pirates, run_methods, labels, no
     return captions
 
 
-def _readme(profile: ReproductionProfile, info: dict) -> str:
-    lines = [f"# Figures ({profile.name})", "",
-             f"Made by `python examples/reproduce.py --{profile.name}` in {info['wall_s']:.0f} s on {info['cpus']} "
+def _readme(plan: ReproductionPlan, info: dict) -> str:
+    lines = [f"# Figures ({plan.name})", "",
+             f"Made by `python examples/reproduce.py --{plan.name}` in {info['wall_s']:.0f} s on {info['cpus']} "
              f"CPU(s) (load average {info['load_average_start'][0]:.1f} at the start, "
              f"{info['load_average_end'][0]:.1f} at the end).", ""]
     for c in info["figures"]:

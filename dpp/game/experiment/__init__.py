@@ -1,7 +1,8 @@
 """The experiment runner: every (method, problem, seed) of a suite as one RDPP run, then a summary.
 
-An experiment is a suite of problems (:mod:`dpp.suites`), a list of agents (:mod:`dpp.game.registry`),
-seeds ``0 .. N-1`` and ``K`` episodes.  Each (method, problem, seed) is one run of the RDPP protocol
+An experiment (:class:`ExperimentSpec`) is a suite of problems (:mod:`dpp.suites`), a list of agents
+(:class:`~dpp.game.registry.MethodSpec`), seeds ``0 .. N-1`` and ``K`` episodes, an observer and the
+protocol's settings (:class:`ExperimentConfig`).  Each (method, problem, seed) is one run of the RDPP protocol
 (:func:`dpp.game.protocol.run_rdpp`) with its own JSON-lines file.  Within one (problem, seed) every
 method faces the same freshly pretrained observer: it is pretrained once (one task per observer), kept
 in the observer cache under its content hash (:mod:`observers.cache`) and loaded afresh by each run.
@@ -9,9 +10,10 @@ in the observer cache under its content hash (:mod:`observers.cache`) and loaded
 Output folder ``DIR``
 ---------------------
 ``experiment.json``
-    The configuration (observer, prefix range, step cap, online-update settings, DEAM warm-up) and the
-    last invocation (suite, problems, methods, seeds, episodes).  A folder holds one configuration;
-    reruns may add problems, methods, seeds or episodes.
+    The experiment's spec (:class:`ExperimentSpec`): the configuration (observer, prefix range, step
+    cap, online-update settings, DEAM warm-up) and the grid (``invocation``: suite, problems, methods,
+    seeds, episodes).  A folder holds one configuration; ``--extend`` may add problems, methods, seeds
+    or episodes.  ``python -m dpp experiment --spec DIR/experiment.json`` reruns (resumes) it.
 ``runs/<problem>/<method>-seed<S>.jsonl``
     One RDPP record file per run (``/`` in a problem name becomes ``_``; a method name's settings
     ``demp:M=4`` are written ``demp_M=4``, :func:`~dpp.game.registry.method_file_name`).  Its header
@@ -73,6 +75,8 @@ Modules
 -------
 :mod:`~dpp.game.experiment.config`
     :class:`ExperimentConfig`, :class:`RunSpec` (run ids and run files), the run header's identity.
+:mod:`~dpp.game.experiment.spec`
+    :class:`ExperimentSpec` (its JSON form is ``experiment.json``), :func:`plan_runs`.
 :mod:`~dpp.game.experiment.store`
     The output folder (:class:`~dpp.game.experiment.store.RunStore`: ``experiment.json``, run files
     classified by what they hold, ``index.json``), the lock per run file, :func:`read_experiment`.
@@ -86,19 +90,22 @@ Modules
 :mod:`~dpp.game.experiment.tables`
     The CSV files beside the summary and the text tables the command line prints.
 :mod:`~dpp.game.experiment.runner`
-    :func:`plan_runs`, :func:`run_experiment`.
+    :func:`run_experiment`.
 :mod:`~dpp.game.experiment.pirate_studies`
     :func:`run_pirate_experiment`.
 """
 
-from .config import EXPERIMENT_FORMAT, LEARNED_OBSERVERS, ExperimentConfig, ExperimentError, RunSpec, run_file
+from ..observers import LEARNED_OBSERVERS
+from .config import EXPERIMENT_FORMAT, ExperimentConfig, ExperimentError, RunSpec, run_file
 from .pirate_studies import PIRATE_FORMAT, run_pirate_experiment
-from .runner import ExperimentResult, plan_runs, run_experiment
+from .runner import ExperimentResult, run_experiment
+from .spec import ExperimentSpec, plan_runs
 from .store import read_experiment
 from .summary import METRICS, SUMMARY_FORMAT, observer_checks, run_metrics, summarize_experiment
 from .tables import CHECK_COLUMNS, format_initial_condition, format_method_table, format_tables
 
 __all__ = [
+    "ExperimentSpec",
     "ExperimentConfig",
     "ExperimentError",
     "ExperimentResult",

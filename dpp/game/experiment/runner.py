@@ -1,5 +1,6 @@
-"""The runner: plan a suite's grid of runs, classify each from its file, pretrain the observers, run the
-rest on an executor and write the summary (:func:`run_experiment`)."""
+"""The runner: take an experiment's spec (:class:`~dpp.game.experiment.spec.ExperimentSpec`), classify each
+of its runs from its file, pretrain the observers, run the rest on an executor and write the summary
+(:func:`run_experiment`)."""
 
 from __future__ import annotations
 
@@ -12,17 +13,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable
 
-import numpy as np
-
 from dpp.builtin_problems import builtin_problem
 from dpp.errors import Interrupted
 from dpp.fileio import json_text, to_plain, write_atomic
 from dpp.problem import Problem
-from dpp.suites import suite_problems
 
-from ..registry import agent_factory, method_file_name
+from ..registry import agent_factory
 from ..stats import DEFAULT_RESAMPLES
 from .config import ExperimentConfig, ExperimentError, RunSpec, run_file
+from .spec import ExperimentSpec, plan_runs
 from .executors import check_executor_args, drain, make_executor
 from .store import RunStore
 from .summary import observer_checks, summarize_experiment
@@ -66,59 +65,10 @@ class ExperimentResult:
                 "executor": self.executor, "summary": self.summary, "out": str(self.out_dir), "wall_s": self.wall_s}
 
 
-def plan_runs(suite: str, methods: Iterable[str], seeds: int | Iterable[int], problems: Iterable[str] | None = None) -> tuple[list[str], list[str], list[int], list[RunSpec]]:
-    """The grid of an experiment: ``(problems, methods, seeds, runs)``.
-
-    ``seeds`` is a count ``N`` (seeds ``0 .. N-1``) or a list of seeds; ``problems`` restricts the
-    suite to those of its problems.
-
-    Raises
-    ------
-    UnknownSuiteError, UnknownMethodError, ExperimentError
-        An unknown suite or method, a problem not
-        in the suite, an empty or repeated list.
-    """
-    names = list(suite_problems(suite))
-    if problems is not None:
-        wanted = [p.strip() for p in problems if p.strip()]
-        unknown = [p for p in wanted if p not in names]
-        if unknown:
-            raise ExperimentError(f"problem(s) {', '.join(unknown)} are not in suite {suite!r} ({', '.join(names)})")
-        if not wanted:
-            raise ExperimentError("--problems lists no problem")
-        names = [p for p in names if p in wanted]
-    methods = [m.strip() for m in methods if m.strip()]
-    if not methods:
-        raise ExperimentError("no methods given; e.g. --methods honest,am,deam")
-    if len(set(methods)) != len(methods):
-        raise ExperimentError(f"methods {methods} repeat a name")
-    for m in methods:
-        agent_factory(m)  # raises UnknownMethodError by name (and for bad settings in the name)
-    files: dict[str, str] = {}
-    for m in methods:
-        other = files.setdefault(method_file_name(m), m)
-        if other != m:
-            raise ExperimentError(f"methods {other!r} and {m!r} would share the run file name "
-                                  f"{method_file_name(m)!r}; rename one")
-    if isinstance(seeds, (int, np.integer)):
-        if seeds < 1:
-            raise ExperimentError(f"seeds must be at least 1, got {seeds}")
-        seeds = list(range(int(seeds)))
-    else:
-        seeds = [int(s) for s in seeds]
-        if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-            raise ExperimentError(f"seeds {seeds} must be distinct non-negative integers")
-    runs = [RunSpec(p, m, s) for p in names for s in seeds for m in methods]
-    return names, methods, seeds, runs
-
-
 def run_experiment(
-    suite: str,
-    methods: Iterable[str],
-    seeds: int | Iterable[int],
-    episodes: int,
-    out_dir: str | os.PathLike,
-    *,
+    spec: ExperimentSpec | str,
+    *grid,
+    out_dir: str | os.PathLike | None = None,
     problems: Iterable[str] | None = None,
     config: ExperimentConfig | None = None,
     workers: int | None = None,
@@ -130,25 +80,20 @@ def run_experiment(
     extend: bool = False,
     progress: bool = False,
 ) -> ExperimentResult:
-    """Run (or resume) an experiment and write its summary (module docstring).
+    """Run (or resume) an experiment and write its summary (module docstring of :mod:`dpp.game.experiment`).
+
+    Called ``run_experiment(spec, out_dir, ...)`` with an :class:`ExperimentSpec`, or with the grid
+    spelled out, ``run_experiment(suite, methods, seeds, episodes, out_dir, problems=..., config=...,
+    ...)``, which builds that spec (:class:`ExperimentSpec` says what each part is).
 
     Parameters
     ----------
-    suite : str
-        A suite name (:func:`dpp.suites.suite_problems`).
-    methods : iterable of str
-        Agent names (:func:`dpp.game.registry.agent_methods`), possibly with settings (``demp:M=4``,
-        :func:`dpp.game.registry.parse_method`): each name is a method of its own.
-    seeds : int or iterable of int
-        ``N`` (seeds ``0 .. N-1``) or the seeds.
-    episodes : int
-        ``K`` episodes per run.
+    spec : ExperimentSpec or str
+        The experiment, or its suite name (then ``grid`` holds methods, seeds, episodes and out_dir).
     out_dir : path
         The output folder (created if missing; its parent must exist).
-    problems : iterable of str, optional
-        Restrict the suite to these of its problems.
-    config : ExperimentConfig, optional
-        Observer and protocol settings (default: the learned ``lstm`` observer, α ∈ [0.4, 0.6]).
+    problems, config
+        Of the spelled-out form only: the spec's problems and configuration.
     workers : int, optional
         Local worker processes (default: the number of cores); 0 runs everything in this process.
     scheduler : str or dask.distributed.Client, optional
@@ -178,29 +123,23 @@ def run_experiment(
         ``extend``) another grid: nothing is run, and the message names the difference.
     """
     t_start = time.perf_counter()
-    config = config or ExperimentConfig()
-    if int(episodes) != episodes or episodes < 1:
-        raise ExperimentError(f"episodes must be a positive integer, got {episodes!r}")
-    episodes = int(episodes)
-    names, methods, seeds, runs = plan_runs(suite, methods, seeds, problems)
+    spec, out_dir = _spec_of(spec, grid, out_dir, problems, config)
+    config = spec.config
     check_executor_args(workers, scheduler)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ExperimentError(f"{out} is a file; give a folder for the experiment's output")
     _make_folder(out)
     cache = str(Path(cache_dir) if cache_dir is not None else out)
-    store = RunStore(out, config, episodes)
-    grid = store.claim({"suite": suite, "problems": names, "methods": methods, "seeds": seeds, "episodes": episodes},
-                       extend=extend)
-    if (grid["problems"], grid["methods"], grid["seeds"], grid["episodes"]) != (names, methods, seeds, episodes):
-        episodes = int(grid["episodes"])  # extended on purpose: the folder's whole grid, one summary
-        names, methods, seeds, runs = plan_runs(suite, grid["methods"], grid["seeds"], grid["problems"])
+    store = RunStore(out, config, spec.episodes)
+    spec = spec.with_grid(store.claim(spec.grid(), extend=extend))  # extended on purpose: the folder's whole grid
+    names, methods, seeds, runs = list(spec.problems), spec.method_names, list(spec.seeds), spec.runs
     problem_of = functools.lru_cache(maxsize=None)(builtin_problem)
     todo, results, checks = store.classify(runs, problem_of, cache)
     skipped = len(runs) - len(todo)
 
-    grid = _Grid(store, config, cache, {m: agent_factory(m, config.deam_warmup) for m in methods}, results, checks,
-                 len(todo), log)
+    grid = _Grid(store, spec, cache, {m.text: agent_factory(m, config.deam_warmup) for m in spec.methods}, results,
+                 checks, len(todo), log)
     try:
         with make_executor(workers, scheduler) as executor:
             pending = grid.submit_all(executor, todo, problem_of)
@@ -213,8 +152,8 @@ def run_experiment(
         store.write_index(force=True)
 
     summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
-    summary.update({"suite": suite, "problems": names, "seeds": seeds, "episodes": episodes, "config": config.to_dict(),
-                    "method_order": methods, "observer_checks": observer_checks(checks, config)})
+    summary.update({"suite": spec.suite, "problems": names, "seeds": seeds, "episodes": spec.episodes,
+                    "config": config.to_dict(), "method_order": methods, "observer_checks": observer_checks(checks, config)})
     write_atomic(out / "summary.json", json_text(summary))
     write_atomic(out / "summary.csv", _summary_csv(summary))
     write_atomic(out / "runs.csv", _runs_csv(results, store.runs, checks))
@@ -222,6 +161,26 @@ def run_experiment(
     return ExperimentResult(grid.done, skipped, grid.failed, executor.description,
                             to_plain(summary, nan_as_none=True, unknown=None), out, time.perf_counter() - t_start,
                             store.runs)
+
+
+def _spec_of(spec, grid: tuple, out_dir, problems, config) -> tuple[ExperimentSpec, str | os.PathLike]:
+    """The spec and output folder of :func:`run_experiment`'s two forms."""
+    if isinstance(spec, ExperimentSpec):
+        if problems is not None or config is not None:
+            raise ExperimentError("problems and config are part of the ExperimentSpec; give them there")
+        if len(grid) > 1 or (grid and out_dir is not None):
+            raise TypeError("run_experiment(spec, out_dir, ...) takes the spec and the output folder only")
+        out_dir = grid[0] if grid else out_dir
+    else:
+        if len(grid) == 4 and out_dir is None:
+            *grid, out_dir = grid
+        if len(grid) != 3:
+            raise TypeError("run_experiment(suite, methods, seeds, episodes, out_dir, ...): give all five")
+        methods, seeds, episodes = grid
+        spec = ExperimentSpec(spec, methods, seeds, episodes, problems, config or ExperimentConfig())
+    if out_dir is None:
+        raise TypeError("run_experiment needs the output folder (out_dir)")
+    return spec, out_dir
 
 
 def _make_folder(out: Path) -> None:
@@ -236,9 +195,9 @@ class _Grid:
     """The tasks of one call of :func:`run_experiment`: submits them (one pretraining per observer, then
     that observer's runs) and books each outcome in the store, the results and the log."""
 
-    def __init__(self, store: RunStore, config: ExperimentConfig, cache: str, factories: dict, results: dict,
+    def __init__(self, store: RunStore, spec: ExperimentSpec, cache: str, factories: dict, results: dict,
                  checks: dict, total: int, say: Callable[[str], None] | None) -> None:
-        self.store, self.config, self.cache, self.factories = store, config, cache, factories
+        self.store, self.spec, self.config, self.cache, self.factories = store, spec, spec.config, cache, factories
         self.results, self.checks, self.total = results, checks, total
         self._log = say
         self.say = say or (lambda _msg: None)
@@ -299,8 +258,8 @@ class _Grid:
         return self.pending
 
     def _submit_run(self, spec: RunSpec) -> None:
-        fut = self.executor.submit(_run_task, spec, self.config, self.store.episodes, str(run_file(self.store.out, spec)),
-                                   self.cache, self.factories[spec.method], self.executor.runner_pid)
+        fut = self.executor.submit(_run_task, spec, self.spec, str(run_file(self.store.out, spec)), self.cache,
+                                   self.factories[spec.method], self.executor.runner_pid)
         self.pending[fut] = ("run", spec)
         self.store.submitted(spec)
 

@@ -17,6 +17,7 @@ from dpp.problem import Problem
 
 from ..protocol import read_records
 from .config import EXPERIMENT_FORMAT, ExperimentConfig, ExperimentError, RunSpec, _identity, run_file
+from .spec import experiment_document
 from .summary import run_metrics
 
 __all__ = ["LOCK_WAIT_S", "RunStore", "read_experiment"]
@@ -252,7 +253,7 @@ class RunStore:
                     f"at the larger episode count, all run, one summary")
             if diff:
                 grid = union_grid(before, grid)
-        write_atomic(path, json_text({"format": EXPERIMENT_FORMAT, "config": new, "invocation": grid}))
+        write_atomic(path, json_text(experiment_document(new, grid)))
         self.episodes = int(grid["episodes"])
         return grid
 

@@ -17,6 +17,7 @@ from dpp.problem import Problem
 from ..protocol import ResumeError, run_rdpp
 from ..observers import build_observer
 from .config import ExperimentConfig, RunSpec, _identity
+from .spec import ExperimentSpec
 from .store import _file_state, _RunLock
 from .summary import run_metrics
 
@@ -104,16 +105,18 @@ def _observer_for(problem: Problem, seed: int, config: ExperimentConfig, cache_d
     return built.observer, {"observer_hash": built.cache_key, "observer_check": check_summary(built.check_report)}
 
 
-def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str, cache_dir: str,
+def _run_task(spec: RunSpec, experiment: ExperimentSpec, path: str, cache_dir: str,
               factory: Callable[[Problem, int], object], runner_pid: int | None = None) -> dict:
-    """One run: build the agent and observer, run (or resume) the protocol, return its metrics."""
+    """One run of ``experiment`` (its configuration and episode count): build the agent and observer,
+    run (or resume) the protocol, return its metrics."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     with _RunLock(out):
-        return _run_locked(spec, config, episodes, out, cache_dir, factory, runner_pid)
+        return _run_locked(spec, experiment.config, experiment.episodes, out, cache_dir, factory, runner_pid)
 
 
-def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pid) -> dict:
+def _run_locked(spec: RunSpec, config: ExperimentConfig, episodes: int, out: Path, cache_dir: str, factory,
+                runner_pid: int | None) -> dict:
     _one_thread(load=config.learned)
     t0, c0 = time.perf_counter(), time.process_time()
     problem = builtin_problem(spec.problem)
