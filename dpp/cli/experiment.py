@@ -51,8 +51,6 @@ _SPEC_OPTIONS = {"--suite": "suite", "--methods": "methods", "--seeds": "seeds",
                  "--fixed-observer": "fixed_observer", "--step-cap": "step_cap", "--deam-warmup": "deam_warmup"}
 
 
-
-
 def _observer_name(text: str) -> str:
     if text in LEARNED_OBSERVERS or is_cost_observer(text):
         return text
@@ -76,8 +74,8 @@ def register(sub) -> None:
     )
     p.add_argument("--spec", metavar="FILE.json",
                    help="the whole experiment from a spec file, e.g. an experiment folder's OUT/experiment.json "
-                        "(rerun or resume it; --out defaults to that folder); then leave out the options above "
-                        "--out that say what the experiment is")
+                        "(rerun or resume it; --out defaults to that folder); it says what the experiment is, so "
+                        "leave out the grid (--suite ... --problems), the observer and the protocol options")
     p.add_argument("--suite", help="suite name (see below); required without --spec")
     p.add_argument("--methods", metavar="M,M,...",
                    help=f"comma-separated agents: {', '.join(agent_methods())} (the paper's: {', '.join(PAPER_METHODS)}); "
