@@ -17,8 +17,10 @@ from .protocol import (
 )
 from .pirate import simulate_pirates
 from .pirate_capture import capture_probability, run_pirate_study
-from .registry import agent_methods, make_agent, register_agent
-from .experiment import ExperimentConfig, ExperimentResult, read_experiment, run_experiment, run_pirate_experiment
+from .registry import MethodSpec, agent_methods, make_agent, register_agent
+from .observers import make_observer
+from .experiment import (ExperimentConfig, ExperimentResult, ExperimentSpec, read_experiment, run_experiment,
+                         run_pirate_experiment)
 from .experiment.summary import summarize
 
 __all__ = [
@@ -35,9 +37,12 @@ __all__ = [
     "capture_probability",
     "run_pirate_study",
     "simulate_pirates",
+    "MethodSpec",
     "agent_methods",
     "make_agent",
     "register_agent",
+    "make_observer",
+    "ExperimentSpec",
     "ExperimentConfig",
     "ExperimentResult",
     "read_experiment",

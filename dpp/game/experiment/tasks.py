@@ -15,8 +15,9 @@ from dpp.fileio import as_read_back
 from dpp.problem import Problem
 
 from ..protocol import ResumeError, run_rdpp
-from ..registry import make_cost_observer, with_update_settings
+from ..observers import build_observer
 from .config import ExperimentConfig, RunSpec, _identity
+from .spec import ExperimentSpec
 from .store import _file_state, _RunLock
 from .summary import run_metrics
 
@@ -93,31 +94,29 @@ def _stop_if_orphaned(runner_pid: int | None) -> Callable | None:
 
 
 def _observer_for(problem: Problem, seed: int, config: ExperimentConfig, cache_dir: str) -> tuple[object, dict]:
-    """The observer a run of ``(problem, seed)`` faces, and its header entries (``observer_hash`` and
-    ``observer_check`` for a learned one, from the cache when there)."""
+    """The observer a run of ``(problem, seed)`` faces (:func:`dpp.game.observers.build_observer`), and its
+    header entries (``observer_hash`` and ``observer_check`` for a learned one, from the cache when there)."""
     if not config.learned:
-        return make_cost_observer(config.observer, problem), {}
-    from observers.cache import check_summary, checked_observer
+        return build_observer(config.observer, problem, seed).observer, {}
+    from observers.cache import check_summary
 
-    observer, key, report = checked_observer(problem, seed, quick=config.observer == "lstm-quick", cache_dir=cache_dir)
-    observer = with_update_settings(observer, config.update_settings())
-    if config.fixed_observer:
-        from observers.base import FixedObserver
-
-        observer = FixedObserver(observer)
-    return observer, {"observer_hash": key, "observer_check": check_summary(report)}
+    built = build_observer(config.observer, problem, seed, update=config.update_settings(),
+                           fixed=config.fixed_observer, checked=True, cache_dir=cache_dir)
+    return built.observer, {"observer_hash": built.cache_key, "observer_check": check_summary(built.check_report)}
 
 
-def _run_task(spec: RunSpec, config: ExperimentConfig, episodes: int, path: str, cache_dir: str,
+def _run_task(spec: RunSpec, experiment: ExperimentSpec, path: str, cache_dir: str,
               factory: Callable[[Problem, int], object], runner_pid: int | None = None) -> dict:
-    """One run: build the agent and observer, run (or resume) the protocol, return its metrics."""
+    """One run of ``experiment`` (its configuration and episode count): build the agent and observer,
+    run (or resume) the protocol, return its metrics."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     with _RunLock(out):
-        return _run_locked(spec, config, episodes, out, cache_dir, factory, runner_pid)
+        return _run_locked(spec, experiment.config, experiment.episodes, out, cache_dir, factory, runner_pid)
 
 
-def _run_locked(spec, config, episodes, out: Path, cache_dir, factory, runner_pid) -> dict:
+def _run_locked(spec: RunSpec, config: ExperimentConfig, episodes: int, out: Path, cache_dir: str, factory,
+                runner_pid: int | None) -> dict:
     _one_thread(load=config.learned)
     t0, c0 = time.perf_counter(), time.process_time()
     problem = builtin_problem(spec.problem)
