@@ -7,9 +7,11 @@ This module sits on top of every layer (it may import planners, observers, learn
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -41,6 +43,10 @@ __all__ = [
     "writable_folder",
     "cache_folder",
     "parse_seeds",
+    "MAX_EPISODES",
+    "MAX_SEEDS",
+    "check_episodes",
+    "check_free_space",
     "add_quiet_arg",
     "add_seeds_arg",
     "refuse_inapplicable",
@@ -169,8 +175,55 @@ def writable_folder(folder: str | Path, option: str = "--out", named: str | Path
             pass
     except OSError as exc:
         what = f"{str(named)!r}: folder {str(folder)!r}" if named is not None else f"folder {str(folder)!r}"
-        raise CLIError(f"{option} {what} is not writable ({exc.strerror or exc}); choose another path") from None
+        if exc.errno == errno.ENOENT and folder.is_dir():  # /proc, /sys: the folder is there, files are not allowed
+            reason = "it does not allow creating files, e.g. a virtual folder of the system"
+        else:
+            reason = exc.strerror or str(exc)
+        raise CLIError(f"{option} {what} is not writable ({reason}); choose another path") from None
     return folder
+
+
+#: The most episodes one run takes: 250 times the paper's 400, below what fills a disk before it says so.
+MAX_EPISODES = 100_000
+#: The most seeds one command takes (the paper's grids have 5 to 10): a larger count is a typo.
+MAX_SEEDS = 10_000
+#: Record bytes one episode needs at most on the built-in maps (about 2 KB on drl-N), for the disk check.
+RECORD_BYTES_PER_EPISODE = 4096
+
+
+def check_episodes(episodes: int, option: str = "--episodes") -> int:
+    """``episodes``, checked to lie in ``1 .. MAX_EPISODES``.
+
+    Raises
+    ------
+    CLIError
+        Fewer than one episode, or more than :data:`MAX_EPISODES` (the message names the bound).
+    """
+    if episodes < 1:
+        raise CLIError(f"{option} must be at least 1, got {episodes}")
+    if episodes > MAX_EPISODES:
+        raise CLIError(f"{option} {episodes} is more than {MAX_EPISODES:,}, the most one run takes (the paper's runs "
+                       f"have 400); give at most {MAX_EPISODES}")
+    return episodes
+
+
+def check_free_space(folder: str | Path, episodes: int, option: str = "--out") -> None:
+    """Refuse a run whose records would not fit on the disk of ``folder`` (:data:`RECORD_BYTES_PER_EPISODE`
+    per episode), before any work.
+
+    Raises
+    ------
+    CLIError
+        The folder's file system has less room than the run needs (the message gives both sizes).
+    """
+    need = int(episodes) * RECORD_BYTES_PER_EPISODE
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:  # no answer (a special file system): the write itself reports a full disk
+        return
+    if free < need:
+        raise CLIError(f"{option}: {episodes} episodes need about {need / 1e6:.1f} MB of records, but {str(folder)!r} "
+                       f"has {free / 1e6:.1f} MB free; free some space or run fewer episodes")
 
 
 def output_dir(path: str | Path, option: str = "--out") -> Path:
@@ -244,6 +297,8 @@ def parse_seeds(text: str | int, option: str = "--seeds") -> list[int]:
             if n < 1:
                 raise CLIError(f"{option} {s}: a bare number is a count of seeds (0..N-1), at least 1; for seed "
                                f"{n} alone write {n}-{n} or {n},")
+            if n > MAX_SEEDS:
+                raise CLIError(f"{option} {s}: more than {MAX_SEEDS:,} seeds, the most one command takes; give fewer")
             return list(range(n))
         seeds: list[int] = []
         for part in (t.strip() for t in s.split(",")):
@@ -253,9 +308,13 @@ def parse_seeds(text: str | int, option: str = "--seeds") -> list[int]:
                 a, b = (int(v) for v in part.split("-"))
                 if b < a:
                     raise CLIError(f"{option} {s!r}: range {part} runs backwards")
+                if len(seeds) + b - a + 1 > MAX_SEEDS:
+                    raise CLIError(f"{option} {s!r}: more than {MAX_SEEDS:,} seeds, the most one command takes; give fewer")
                 seeds.extend(range(a, b + 1))
             else:
                 seeds.append(int(part))
+    except CLIError:  # a CLIError is a ValueError too: keep its own message
+        raise
     except ValueError:
         raise CLIError(form) from None
     if not seeds:

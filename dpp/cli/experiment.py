@@ -12,8 +12,8 @@ from dpp.suites import GOALS_PREFIX, SUITES
 
 from dpp.game.experiment.tables import format_initial_condition, format_method_table, format_tables, observer_check_text
 
-from .common import (CLIError, add_quiet_arg, add_seeds_arg, cache_folder, output_dir, parse_seeds, print_json,
-                     refuse_inapplicable)
+from .common import (CLIError, add_quiet_arg, add_seeds_arg, cache_folder, check_episodes, check_free_space, output_dir,
+                     parse_seeds, print_json, refuse_inapplicable)
 from .rdpp import parse_prefix
 
 __all__ = ["register", "format_tables", "format_method_table", "format_initial_condition", "observer_check_text"]
@@ -23,9 +23,9 @@ suites: {', '.join(SUITES)}, any problem name (standard-49, drl-13, drl-13/g2, .
 (every candidate goal of suite or problem NAME as the true goal); 'python -m dpp maps' lists them.
 
 examples:
-  python -m dpp experiment --suite drl-49 --methods honest,am,deam --seeds 2 --episodes 50 --out exp49
-  python -m dpp experiment --suite goals:drl-13 --methods honest,am --seeds 3 --episodes 400 --out g13 --workers 2
-  python -m dpp experiment --suite drl-100 --methods honest,am --seeds 10 --episodes 400 --out exp100 \\
+  python -m dpp experiment --suite drl-49 --methods honest,am,deam --seeds 2 --episodes 50 --out out/exp49
+  python -m dpp experiment --suite goals:drl-13 --methods honest,am --seeds 3 --episodes 400 --out out/g13 --workers 2
+  python -m dpp experiment --suite drl-100 --methods honest,am --seeds 10 --episodes 400 --out out/exp100 \\
       --scheduler tcp://10.0.0.1:8786 --json
 
 Each (method, problem, seed) is one run with its own JSON-lines file in OUT/runs/; rerunning the same
@@ -114,8 +114,7 @@ def _log(msg: str) -> None:
 
 
 def _cmd_experiment(args) -> int:
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
+    check_episodes(args.episodes)
     seeds = parse_seeds(args.seeds)
     if args.workers is not None and args.workers < 0:
         raise CLIError(f"--workers must be >= 0, got {args.workers}")
@@ -128,12 +127,13 @@ def _cmd_experiment(args) -> int:
     from dpp.game.experiment import plan_runs
     from dpp.game.registry import parse_method
 
-    plan_runs(args.suite, methods, seeds, problems)  # bad suite/method/problem: exit 2 before any folder is made
+    grid = plan_runs(args.suite, methods, seeds, problems)  # bad suite/method/problem: exit 2 before any folder is made
     refuse_inapplicable({"--deam-warmup": args.deam_warmup is not None, "--cache-dir": args.cache_dir is not None},
                         {"--deam-warmup": (any(parse_method(m)[0] == "deam" for m in methods), "method deam"),
                          "--cache-dir": (config.learned, "a learned observer (--observer lstm, lstm-quick)")},
                         f"--methods {args.methods}, --observer {args.observer}")
     out = output_dir(args.out, "--out")
+    check_free_space(out, args.episodes * len(grid[-1]))
     cache_dir = cache_folder(args.cache_dir) if args.cache_dir is not None else None
     result = run_experiment(args.suite, methods, seeds, args.episodes, out, problems=problems, config=config,
                             workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,

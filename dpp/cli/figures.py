@@ -57,6 +57,9 @@ def _cmd_figures(args) -> int:
     if args.window is not None and args.window < 1:
         raise CLIError(f"--window must be at least 1, got {args.window}")
     sources = [Path(s) for s in args.sources]
+    missing = [str(s) for s in sources if not s.exists()]
+    if missing:  # before any other check, which would otherwise blame an option for a typo in a path
+        raise CLIError(f"no such folder or record file: {', '.join(missing)}")
     folders = [s for s in sources if s.is_dir()]
     if folders:
         if len(folders) < len(sources):
@@ -86,7 +89,7 @@ def _cmd_figures(args) -> int:
             raise CLIError("--methods and --label apply to experiment folders; record files are drawn per agent")
         missing = [str(s) for s in sources if not s.is_file()]
         if missing:
-            raise CLIError(f"no such folder or record file: {', '.join(missing)}")
+            raise CLIError(f"not a record file: {', '.join(missing)}")
         out = output_dir(args.out or sources[0].parent / "figures", "--out")
         captions, notes = draw_run_files(sources, out, args.smooth, args.window)
     (out / "captions.json").write_text(json.dumps({"sources": [str(s) for s in sources], "figures": captions,

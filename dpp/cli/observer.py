@@ -36,8 +36,9 @@ def register(sub) -> None:
         description="Pretrain an LSTM observer on honest and noisy-honest trajectories of the problem's map "
         "(from its start and from varied starts), save it, and print the held-out accuracy at "
         "10/30/50/70/100 % of the observed path beside the cost-based observer's.",
-        epilog="examples:\n  python -m dpp observer train --problem standard-49 --out s49.pt\n"
-        "  python -m dpp observer train --map my.map --start 3,40 --goals 37,39 23,38 --out my.pt --epochs 20",
+        epilog="examples (outputs under out/, as everywhere in the README; mkdir -p out first):\n"
+        "  python -m dpp observer train --problem standard-49 --out out/s49.pt\n"
+        "  python -m dpp observer train --map my.map --start 3,40 --goals 37,39 23,38 --out out/my.pt --epochs 20",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_problem_args(t)
@@ -60,7 +61,7 @@ def register(sub) -> None:
         "noisy-honest, AM, DEAM, ds1-ds4, to every goal): argmax agreement, entropy rank correlation "
         "(Spearman, Kendall), mean total-variation distance, and calibration (ECE) on held-out honest "
         "trajectories. Exit code 0 when every check passes, 1 otherwise.",
-        epilog="example:\n  python -m dpp observer check --observer s49.pt --problem standard-49 --json",
+        epilog="example:\n  python -m dpp observer check --observer out/s49.pt --problem standard-49 --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     c.add_argument("--observer", required=True, metavar="FILE", help="an observer saved by 'observer train'")

@@ -43,7 +43,7 @@ def register(sub) -> None:
         description="Plan a path with a deceptive (or honest) planner and report its cost and the observer's "
         "P(true goal) after every prefix.",
         epilog="examples:\n  python -m dpp plan --problem standard-49 --method am --json\n"
-        "  python -m dpp plan --map my.map --start 3,40 --goals 37,39 23,38 36,9 --method ds4 --plot p.png\n"
+        "  python -m dpp plan --map my.map --start 3,40 --goals 37,39 23,38 36,9 --method ds4 --plot out/p.png\n"
         "  python -m dpp plan --problems drl --method am --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

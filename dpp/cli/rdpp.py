@@ -19,13 +19,15 @@ from dpp.problem import Problem
 from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule
 from dpp.game.pirate_capture import run_pirate_study
 from dpp.game.experiment.summary import summarize
-from dpp.game.protocol import run_rdpp
+from dpp.game.protocol import run_header, run_rdpp
+from dpp.game.records import finished_records
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, RDPP_REHEARSAL, agent_factory, agent_methods,
                                make_agent, register_agent, with_update_settings)
 
 from . import anticipate_args
-from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder,
-                     make_cost_observer, output_file, print_json, problem_from_args, refuse_inapplicable)
+from .common import (COST_OBSERVERS, CLIError, add_problem_args, add_quiet_arg, cache_folder, check_episodes,
+                     check_free_space, make_cost_observer, output_file, print_json, problem_from_args,
+                     refuse_inapplicable)
 from .learner_args import LEARNER_METHODS, add_learner_args, learner_agent
 
 __all__ = [
@@ -142,6 +144,8 @@ def parse_interactions(text: str) -> list[int]:
         raise CLIError(f"--interactions {text!r} must be integers separated by commas, e.g. 50,200,400") from None
     if not points or points[0] < 0:
         raise CLIError(f"--interactions {text!r} must list non-negative integers")
+    if points[-1] > 0:
+        check_episodes(points[-1], "--interactions")
     return points
 
 
@@ -186,8 +190,9 @@ def register(sub) -> None:
         description="Run K episodes of the RDPP protocol: the agent plans, the observer predicts from a prefix "
         "of fraction α ~ U[LO, HI], the agent gets the prediction, the observer learns from the full path. "
         "Records stream to a JSON-lines file (an existing file is resumed by deterministic replay).",
-        epilog="examples:\n  python -m dpp rdpp --problem standard-49 --method am --episodes 400 --out am.jsonl\n"
-        "  python -m dpp rdpp --problem standard-49 --method deam --episodes 50 --observer obs.pt --out d.jsonl --json",
+        epilog="examples (outputs under out/; mkdir -p out first):\n"
+        "  python -m dpp rdpp --problem standard-49 --method am --episodes 400 --out out/am.jsonl\n"
+        "  python -m dpp rdpp --problem standard-49 --method deam --episodes 50 --observer out/s49.pt --out out/d.jsonl --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_problem_args(p)
@@ -312,16 +317,25 @@ def _setup(args, problem: Problem):
 
 
 def _cmd_rdpp(args) -> int:
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
+    check_episodes(args.episodes)
     out = output_file(args.out, "--out")
+    check_free_space(out.parent, args.episodes)
     problem = problem_from_args(args)
     prefix, agent, observer = _setup(args, problem)
     t0 = time.perf_counter()
-    records = run_rdpp(problem, agent, observer, args.episodes, args.seed, prefix, out,
-                       resample_true_goal=args.resample_goal, step_cap_factor=args.step_cap,
-                       progress=not args.quiet, resume=not args.fresh, header_extra=_header_extra(observer),
-                       prefix_by=getattr(args, "prefix_by", "steps"))
+    prefix_by = getattr(args, "prefix_by", "steps")
+    header = run_header(problem, agent, observer, args.seed, prefix, args.resample_goal, args.step_cap,
+                        _header_extra(observer), prefix_by)
+    records = None if args.fresh else finished_records(out, header, args.episodes)
+    if records is not None:  # a finished run: summarised from its file at once, not replayed
+        if not args.quiet:
+            _log(f"{out}: the run is complete ({args.episodes} episodes); summarised from the file without "
+                 f"replaying it (--fresh runs it again)")
+    else:
+        records = run_rdpp(problem, agent, observer, args.episodes, args.seed, prefix, out,
+                           resample_true_goal=args.resample_goal, step_cap_factor=args.step_cap,
+                           progress=not args.quiet, resume=not args.fresh, header_extra=_header_extra(observer),
+                           prefix_by=prefix_by)
     s = summarize(records)
     s.update({"method": args.method, "agent": agent_label(agent, args.method), "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
               "prefix_range": list(prefix), "out": str(out), "wall_s": time.perf_counter() - t0,

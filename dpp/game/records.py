@@ -28,7 +28,8 @@ from dpp.errors import DPPError
 from dpp.fileio import as_read_back
 from dpp.trajectory import Trajectory
 
-__all__ = ["RECORD_FORMAT", "ResumeError", "EpisodeRecord", "read_records", "RUN_KEYS", "header_differences"]
+__all__ = ["RECORD_FORMAT", "ResumeError", "EpisodeRecord", "read_records", "finished_records", "RUN_KEYS",
+           "header_differences"]
 
 #: Format tag written in the header line of every RDPP JSON-lines file.
 RECORD_FORMAT = "dpp-rdpp/1"
@@ -227,9 +228,12 @@ def _read(path: Path) -> tuple[dict | None, list[EpisodeRecord], int]:
         line = data[pos:nl]
         try:
             obj = json.loads(line) if line.strip() else None
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, UnicodeDecodeError):  # not UTF-8 text at all: e.g. an image
             if data.find(b"\n", nl + 1) < 0 and not data[nl + 1 :].strip():
                 break  # a garbled final line
+            if header is None and not records:
+                raise ResumeError(f"{path} is not an RDPP record file (its first line is not JSON text); give a "
+                                  f"record file (.jsonl) of python -m dpp rdpp, or another file name") from None
             lineno = data[:pos].count(b"\n") + 1
             raise ResumeError(f"{path}: line {lineno} is not JSON; the file is corrupt") from None
         if isinstance(obj, dict):
@@ -240,6 +244,26 @@ def _read(path: Path) -> tuple[dict | None, list[EpisodeRecord], int]:
         pos = nl + 1
         good = pos
     return header, records, good
+
+
+def finished_records(path: str | os.PathLike, header: dict, episodes: int) -> list[EpisodeRecord] | None:
+    """The first ``episodes`` records of ``path`` when it holds the run that ``header`` describes to at
+    least that many episodes, else None (no file, another run, fewer episodes, or a corrupt file: the
+    protocol then resumes the file, or refuses it and says why).
+
+    A finished run needs no replay to be summarised: its records are on disk.
+    """
+    p = Path(path)
+    if not p.is_file() or p.stat().st_size == 0:
+        return None
+    try:
+        old, records, _ = _read(p)
+    except ResumeError:
+        return None
+    if old is None or header_differences(old, header) or len(records) < episodes:
+        return None
+    records = records[:episodes]
+    return records if [r.episode for r in records] == list(range(episodes)) else None
 
 
 #: Header keys that must agree for a file to be resumed or read back as the same run
