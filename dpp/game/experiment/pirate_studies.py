@@ -153,7 +153,7 @@ def run_pirate_experiment(
     todo: list[tuple[str, int]] = []
     for m in methods:
         for s in seeds:
-            done = _load_json(paths(m, s)[1])
+            done = _load_json(paths(m, s)[1], "running the study again")
             ident = _pirate_identity(problem, m, s, config, points, trials, pirates, rule, calibrate)
             if done is not None and as_read_back(done.get("identity")) == as_read_back(ident):
                 results[m][str(s)] = done

@@ -9,6 +9,7 @@ import json
 import os
 import socket
 import time
+import warnings
 from pathlib import Path
 from typing import Callable
 
@@ -118,11 +119,26 @@ class _RunLock:
             self.fh.close()  # releases the lock
 
 
-def _load_json(path: Path) -> dict | None:
+def _load_json(path: Path, corrupt: str | None = None) -> dict | None:
+    """The JSON object in ``path``; None when it is missing, or unreadable or not a JSON object.
+
+    ``corrupt`` says what happens instead of reading a file that is there but unreadable (e.g. ``"rebuilt
+    from the run files"``): given, that is said in a warning (the command line prints it as one line), so
+    that a file is never replaced without a word.
+    """
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
         return None
+    except (OSError, ValueError) as exc:  # ValueError: not JSON, or not UTF-8 text
+        obj, reason = None, f"{type(exc).__name__}: {exc}"[:120]
+    else:
+        reason = f"a JSON {type(obj).__name__}, not an object"
+    if isinstance(obj, dict):
+        return obj
+    if corrupt is not None:
+        warnings.warn(f"{path} is corrupt ({reason}); {corrupt}", stacklevel=2)
+    return None
 
 
 def read_experiment(out_dir: str | os.PathLike) -> dict:
@@ -140,13 +156,15 @@ def read_experiment(out_dir: str | os.PathLike) -> dict:
     d = Path(out_dir)
     exp = _load_json(d / "experiment.json")
     if exp is None:
-        raise ExperimentError(f"{d} holds no experiment.json; run 'python -m dpp experiment --out {d}' first")
+        what = "a corrupt experiment.json" if (d / "experiment.json").exists() else "no experiment.json"
+        raise ExperimentError(f"{d} holds {what}; run 'python -m dpp experiment --out {d}' with its grid (again) first")
     inv = exp.get("invocation", {})
     runs = [{"problem": p, "method": m, "seed": s, "path": str(run_file(d, RunSpec(p, m, s)))}
             for p in inv.get("problems", []) for s in inv.get("seeds", []) for m in inv.get("methods", [])]
-    index = _load_json(d / "index.json") or {}
+    index = _load_json(d / "index.json", "read without it (rerun the experiment to rebuild it)") or {}
     return {"experiment": exp, "index": index.get("runs", {}), "pretrainings": index.get("observers", {}),
-            "summary": _load_json(d / "summary.json"), "runs": runs}
+            "summary": _load_json(d / "summary.json", "read without it (rerun the experiment to rebuild it)"),
+            "runs": runs}
 
 
 def _listing(values: list) -> str:
@@ -203,7 +221,7 @@ class RunStore:
 
     def __init__(self, out: Path, config, episodes: int) -> None:
         self.out, self.config, self.episodes = Path(out), config, int(episodes)
-        old = _load_json(self.out / "index.json") or {}
+        old = _load_json(self.out / "index.json", "rebuilding it from the run files") or {}
         self.runs: dict[str, dict] = old.get("runs", {})
         # observer key -> where and how long its pretraining (and check) ran: the task durations a
         # wall-time projection for more workers needs (benchmarks/bench_experiment.py)
@@ -227,7 +245,8 @@ class RunStore:
             Another configuration or suite, or another grid without ``extend``.
         """
         path = self.out / "experiment.json"
-        old = _load_json(path)
+        old = _load_json(path, "writing it anew from this command's settings (each run file's header is still "
+                               "checked against them)")
         new = self.config.to_dict()
         if old is not None and as_read_back(old.get("config")) != as_read_back(new):
             was = old.get("config", {})
