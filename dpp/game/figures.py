@@ -40,6 +40,9 @@ __all__ = [
     "ci_half_width",
     "band",
     "ci_title",
+    "COINCIDE_ATOL",
+    "coincident_curves",
+    "coincidence_note",
     "moving_average",
     "plot_band",
     "plot_figure5",
@@ -125,6 +128,46 @@ def ci_title(n: int, unit: str = "seed") -> str:
     if n > 1:
         return f"bold: mean over {n} {unit}s; thin: each {unit}\n(too few {unit}s for a useful interval)"
     return f"one {unit}: no confidence interval"
+
+
+#: Curves closer than this everywhere (on the 0-1 axis of P(G*), a tenth of a pixel) are drawn on top of
+#: each other: the figure says so, or one of them would look missing.
+COINCIDE_ATOL = 1e-3
+
+
+def coincident_curves(curves: Mapping[str, np.ndarray], atol: float = COINCIDE_ATOL) -> list[list[str]]:
+    """The groups (two or more, in the order given) of the labels whose curves agree within ``atol`` at
+    every point (curves of different lengths never coincide).
+
+    Examples
+    --------
+    >>> coincident_curves({"frozen": np.array([0.5, 0.4]), "naive": np.array([0.5, 0.4]), "am": np.array([0.9, 0.8])})
+    [['frozen', 'naive']]
+    """
+    groups: list[list[str]] = []
+    for name, y in curves.items():
+        y = np.asarray(y, dtype=np.float64)
+        for g in groups:
+            ref = np.asarray(curves[g[0]], dtype=np.float64)
+            if ref.shape == y.shape and np.allclose(ref, y, rtol=0.0, atol=atol, equal_nan=True):
+                g.append(name)
+                break
+        else:
+            groups.append([name])
+    return [g for g in groups if len(g) > 1]
+
+
+def coincidence_note(curves: Mapping[str, np.ndarray], atol: float = COINCIDE_ATOL) -> str:
+    """A line for a legend that names the coinciding curves of :func:`coincident_curves` ('' if none)."""
+    groups = coincident_curves(curves, atol)
+    if not groups:
+        return ""
+    return f"coincide (within {atol:g}), drawn on top of each other:\n" + "\n".join(" = ".join(g) for g in groups)
+
+
+def _legend_title(title: str, curves: Mapping[str, np.ndarray]) -> str:
+    note = coincidence_note(curves)
+    return f"{title}\n{note}" if note else title
 
 
 def spread_words(n: int, unit: str = "run", kind: str = "bands", detail: str = "") -> str:
@@ -233,20 +276,22 @@ def plot_p_true_over_episodes(results: Mapping[str, Mapping], path: str | Path, 
     colours = _colours(results, colours)
     fig, ax = plt.subplots(figsize=(8.2, 4.6), layout="constrained")
     shortest = None
+    drawn: dict[str, np.ndarray] = {}
     for m, by_run in results.items():
         runs = [_series(r) for r in by_run.values()]
         if not runs:
             continue
         k = min(r.p_true.size for r in runs)
         shortest = k if shortest is None else min(shortest, k)
-        p = np.array([r.p_true[:k] for r in runs])
-        plot_band(ax, np.arange(1, k + 1), moving_average(p, smooth), _label(labels, m), colours[m])
+        p = moving_average(np.array([r.p_true[:k] for r in runs]), smooth)
+        plot_band(ax, np.arange(1, k + 1), p, _label(labels, m), colours[m])
+        drawn[_label(labels, m)] = p.mean(axis=0)  # the bold line of the method
     smoothed = smooth > 1 and shortest is not None and shortest >= smooth  # moving_average leaves shorter runs as they are
     how = f"moving average over {smooth} episodes" if smoothed else "per episode"
     lines = [f"{title} deceptiveness across episodes".strip(), f"({how}; lower deceives more)"] + ([note] if note else [])
     ax.set(xlabel="episode", ylabel=f"{P_TRUE_LABEL}  (ζ: the observed prefix)", ylim=(0, 1.02))
     ax.set_title("\n".join(lines), fontsize=10)
-    ax.legend(title=ci_title(_n_runs(results), unit), **_OUTSIDE)
+    ax.legend(title=_legend_title(ci_title(_n_runs(results), unit), drawn), **_OUTSIDE)
     return _save(fig, Path(path))
 
 
@@ -293,12 +338,14 @@ def plot_figure5(results: Mapping[str, Mapping], out_dir: str | Path, title: str
 
     fig, ax = plt.subplots(figsize=(8.2, 4.6), layout="constrained")
     grid = np.linspace(0, 1, 101)
+    drawn = {}
     for m, by_run in series.items():
-        curves = [np.interp(grid, np.linspace(0, 1, r.last_along.size), r.last_along) for r in by_run.values()]
-        plot_band(ax, grid, np.array(curves), _label(labels, m), colours[m])
+        curves = np.array([np.interp(grid, np.linspace(0, 1, r.last_along.size), r.last_along) for r in by_run.values()])
+        plot_band(ax, grid, curves, _label(labels, m), colours[m])
+        drawn[_label(labels, m)] = curves.mean(axis=0)
     ax.set(xlabel="fraction of the last episode's path observed by ζ", ylabel=P_TRUE_LABEL, ylim=(0, 1.02))
     ax.set_title(f"{title} deceptiveness along the last episode's path".strip(), fontsize=10)
-    ax.legend(title=ci_title(n_runs, unit), **_OUTSIDE)
+    ax.legend(title=_legend_title(ci_title(n_runs, unit), drawn), **_OUTSIDE)
     paths.append(_save(fig, out / f"{prefix}{FIGURE5_FILES[1]}"))
 
     for key, label, short, name in (
