@@ -77,7 +77,8 @@ def test_figures_name_the_folders_that_do_not_exist(tmp_path, capsys):
 def test_a_folder_that_allows_no_files_is_said_so(capsys):
     assert main(RDPP + ["--episodes", "2", "--out", "/proc/x.jsonl"]) == 2
     line = _one_error_line(capsys)
-    assert "does not allow creating files" in line and "No such file" not in line
+    # the folder exists: "No such file or directory" (what the system answers) would be untrue
+    assert "not writable" in line and "No such file" not in line
 
 
 def test_the_help_examples_write_under_out(capsys):
