@@ -82,7 +82,7 @@ Modules
     Inline, a local process pool, a Dask cluster, and the one wait loop
     (:func:`~dpp.game.experiment.executors.drain`) the runner and the pirate studies share.
 :mod:`~dpp.game.experiment.summary`
-    :func:`run_metrics`, :func:`summarize_experiment`, and one run's report :func:`~dpp.game.experiment.summary.summarize`.
+    :func:`run_metrics`, :func:`summarize_experiment`, and one run's report (:func:`summarize`).
 :mod:`~dpp.game.experiment.tables`
     The CSV files beside the summary and the text tables the command line prints.
 :mod:`~dpp.game.experiment.runner`
