@@ -13,8 +13,8 @@ from dpp.suites import GOALS_PREFIX, SUITES
 
 from dpp.game.experiment.tables import format_initial_condition, format_method_table, format_tables, observer_check_text
 
-from .common import (CLIError, add_quiet_arg, add_seeds_arg, cache_folder, output_dir, parse_seeds, print_json,
-                     refuse_inapplicable)
+from .common import (CLIError, add_quiet_arg, add_seeds_arg, cache_folder, check_episodes, check_free_space, output_dir,
+                     parse_seeds, print_json, refuse_inapplicable)
 from .rdpp import parse_prefix
 
 __all__ = ["register", "format_tables", "format_method_table", "format_initial_condition", "observer_check_text"]
@@ -24,9 +24,9 @@ suites: {', '.join(SUITES)}, any problem name (standard-49, drl-13, drl-13/g2, .
 (every candidate goal of suite or problem NAME as the true goal); 'python -m dpp maps' lists them.
 
 examples:
-  python -m dpp experiment --suite drl-49 --methods honest,am,deam --seeds 2 --episodes 50 --out exp49
-  python -m dpp experiment --suite goals:drl-13 --methods honest,am --seeds 3 --episodes 400 --out g13 --workers 2
-  python -m dpp experiment --suite drl-100 --methods honest,am --seeds 10 --episodes 400 --out exp100 \\
+  python -m dpp experiment --suite drl-49 --methods honest,am,deam --seeds 2 --episodes 50 --out out/exp49
+  python -m dpp experiment --suite goals:drl-13 --methods honest,am --seeds 3 --episodes 400 --out out/g13 --workers 2
+  python -m dpp experiment --suite drl-100 --methods honest,am --seeds 10 --episodes 400 --out out/exp100 \\
       --scheduler tcp://10.0.0.1:8786 --json
 
 Each (method, problem, seed) is one run with its own JSON-lines file in OUT/runs/; rerunning the same
@@ -139,8 +139,7 @@ def _spec_from_args(args) -> ExperimentSpec:
     if missing:
         raise CLIError(f"{', '.join(missing)} {'is' if len(missing) == 1 else 'are'} required (or --spec FILE.json, "
                        f"e.g. an experiment folder's experiment.json)")
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be at least 1, got {args.episodes}")
+    check_episodes(args.episodes)
     seeds = parse_seeds(args.seeds)
     config = ExperimentConfig(observer=args.observer or "lstm", prefix_range=parse_prefix(args.prefix or "0.4,0.6"),
                               prefix_by=args.prefix_by or "steps", step_cap_factor=8.0 if args.step_cap is None else args.step_cap,
@@ -172,6 +171,7 @@ def _cmd_experiment(args) -> int:
                          "--cache-dir": (config.learned, "a learned observer (--observer lstm, lstm-quick)")},
                         f"--methods {','.join(spec.method_names)}, --observer {config.observer}")
     out = output_dir(_out_of(args), "--out")
+    check_free_space(out, spec.episodes * len(spec.runs()))
     cache_dir = cache_folder(args.cache_dir) if args.cache_dir is not None else None
     result = run_experiment(spec, out, workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,
                             log=None if args.quiet else _log, extend=args.extend, progress=not args.quiet)
