@@ -171,7 +171,7 @@ def _cmd_experiment(args) -> int:
                          "--cache-dir": (config.learned, "a learned observer (--observer lstm, lstm-quick)")},
                         f"--methods {','.join(spec.method_names)}, --observer {config.observer}")
     out = output_dir(_out_of(args), "--out")
-    check_free_space(out, spec.episodes * len(spec.runs()))
+    check_free_space(out, spec.episodes * len(spec.runs))
     cache_dir = cache_folder(args.cache_dir) if args.cache_dir is not None else None
     result = run_experiment(spec, out, workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,
                             log=None if args.quiet else _log, extend=args.extend, progress=not args.quiet)
