@@ -37,7 +37,7 @@ What is measured
   wall seconds from starting the process to its end, as it is and with ``torch._dynamo`` imported first,
   interleaved, and the ``import torch._dynamo`` alone: what the observer's first update costs a process
   that builds no other ``torch.optim`` optimiser (the question behind dropping ``observers/optim.py``, a
-  dynamo-free copy of torch's Adam and SGD: README, "Layout").  The first run (pretraining, a minute or
+  dynamo-free copy of torch's Adam and SGD: docs/design.md).  The first run (pretraining, a minute or
   more) is made once, unless ``--rdpp-cache D`` names a cache that holds the observer already.
 
 Interpreter start and ``import torch`` are outside the observer cases' timed spans (printed

@@ -153,16 +153,19 @@ def test_bad_options_are_refused_by_name():
         gym.make("dpp/DPP-v0", problem=PROBLEM, observer="am", budget=0.5)
 
 
-def test_the_readme_example_runs_and_prints_five_episodes(capsys):
-    """The README's Gymnasium snippet, executed as written, prints what the README shows."""
+def test_the_gymnasium_example_runs_and_prints_what_its_page_shows(capsys):
+    """``docs/gymnasium.md`` shows the whole of ``examples/gym_env.py`` and what it prints: the page's code
+    is the script's, and the script, executed, prints the page's output."""
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    section = readme[readme.index("## Gymnasium"):]
-    code = section[section.index("```python\n") + len("```python\n"):]
+    root = Path(__file__).resolve().parents[1]
+    page = (root / "docs" / "gymnasium.md").read_text(encoding="utf-8")
+    code = page[page.index("```python\n") + len("```python\n"):]
     code = code[:code.index("```")]
-    expected = section[section.index("```text\n") + len("```text\n"):]
+    expected = page[page.index("```text\n") + len("```text\n"):]
     expected = expected[:expected.index("```")]
-    exec(compile(code, "README.md (Gymnasium)", "exec"), {"__name__": "readme_example"})
+    script = (root / "examples" / "gym_env.py").read_text(encoding="utf-8")
+    assert script.endswith(code) and script[:-len(code)].rstrip().endswith('"""')  # the docstring, then the page's code
+    exec(compile(script, "examples/gym_env.py", "exec"), {"__name__": "__main__"})
     printed = capsys.readouterr().out
-    assert printed == expected  # the same seeds, the same walks and the same numbers as the README says
+    assert printed == expected  # the same seeds, the same walks and the same numbers as the page says

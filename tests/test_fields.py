@@ -2,7 +2,7 @@
 
 The oracle graph is built here directly from the terrain array (own move list, own legality rules),
 never from ``GridMap.neighbours()``; distances come from ``scipy.sparse.csgraph.dijkstra`` and
-networkx.  Conventions (README, "Conventions"): straight moves cost 1, diagonals
+networkx.  Conventions (docs/domains.md, "Conventions"): straight moves cost 1, diagonals
 ``diagonal_cost``; without corner cutting a diagonal needs both orthogonal neighbours not blocked
 (water is not blocked); water is entered only from water.
 """
@@ -305,7 +305,7 @@ def test_q_differences_are_exactly_zero_on_every_optimal_move(diagonal_cost):
     assert nonzero_unsnapped > 0  # the walks do meet float rounding that only the snap removes
 
 
-# NW N NE E SE S SW W: the action order of the original AM code (README, "Conventions")
+# NW N NE E SE S SW W: the action order of the original AM code (docs/domains.md, "Conventions")
 _REFERENCE_ORDER = [(-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0)]
 
 

@@ -1,6 +1,9 @@
-"""The README's snippets, executed: every Python block run as a script (saved to a file, as a user
-would), every ``python -m dpp`` command parsed by the real parser (the cheap ones run), and every
-option of an example or benchmark command found in that script's ``--help``.
+"""The snippets of the README and of ``docs/*.md``, executed: every Python block run as a script (saved to
+a file, as a user would), every ``python -m dpp`` command parsed by the real parser (the cheap ones run),
+every option of an example or benchmark command found in that script's ``--help`` and every option of a
+``python -m dpp study NAME`` command in that study's; and every relative link and anchor of the pages
+resolved.  A block is run by its language: ``python`` blocks run, ``bash`` blocks are checked command by
+command, a ``text`` block (output, a file tree) is not run.
 
 The expensive Python block (a Dask experiment of 400 episodes × 4 seeds against the full observer)
 runs with documented substitutions that shrink its work and nothing else (:data:`CHEAP`: 50 episodes,
@@ -20,11 +23,20 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / "README.md").read_text(encoding="utf-8")
+#: The pages whose blocks run: the README and the docs.
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+TEXTS = {p.relative_to(ROOT).as_posix(): p.read_text(encoding="utf-8") for p in PAGES}
+README = TEXTS["README.md"]
 
 
 def _blocks(lang: str) -> list[str]:
-    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
+    """The ``lang`` blocks of every page, in page order."""
+    return [b for text in TEXTS.values() for b in re.findall(rf"```{lang}\n(.*?)```", text, flags=re.S)]
+
+
+def _block_ids(lang: str) -> list[str]:
+    return [f"{page}:{i}" for page, text in TEXTS.items()
+            for i, _ in enumerate(re.findall(rf"```{lang}\n(.*?)```", text, flags=re.S))]
 
 
 def _commands() -> list[str]:
@@ -50,12 +62,13 @@ def _grid_runs(code: str) -> int:
     return len(problems) * int(re.search(r"seeds=(\d+)", code).group(1))
 
 
-def test_the_readme_has_the_snippets_this_test_runs():
-    assert len(_blocks("python")) >= 2 and len(_commands()) >= 25
+def test_the_pages_have_the_snippets_this_test_runs():
+    assert len(_blocks("python")) >= 3 and len(_commands()) >= 25
+    assert re.findall(r"```python\n", README) and len(README.splitlines()) <= 200  # a README a newcomer reads
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("index", range(len(_blocks("python"))))
+@pytest.mark.parametrize("index", range(len(_blocks("python"))), ids=_block_ids("python"))
 def test_python_block_runs_as_a_script(index, tmp_path):
     code = _blocks("python")[index]
     expected_n = None
@@ -68,7 +81,7 @@ def test_python_block_runs_as_a_script(index, tmp_path):
     script = tmp_path / f"readme_block_{index}.py"
     script.write_text(code)
     cp = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
-    assert cp.returncode == 0, f"README Python block {index} failed:\n{code}\n{cp.stdout[-2000:]}\n{cp.stderr[-4000:]}"
+    assert cp.returncode == 0, f"Python block {_block_ids('python')[index]} failed:\n{code}\n{cp.stdout[-2000:]}\n{cp.stderr[-4000:]}"
     if expected_n is not None:
         printed = ast.literal_eval(cp.stdout.strip().splitlines()[-1])
         assert printed["n"] == expected_n and 0.0 <= printed["ci_lo"] <= printed["mean"] <= printed["ci_hi"] <= 1.0
@@ -86,7 +99,7 @@ def test_every_dpp_command_of_the_readme_parses():
     assert len(cmds) >= 15
     parser = build_parser()
     for argv in cmds:
-        if argv == ["--help"]:
+        if argv[-1:] == ["--help"]:  # a help command prints and exits
             continue
         try:
             args = parser.parse_args(argv)
@@ -103,11 +116,11 @@ def test_the_cheap_dpp_commands_of_the_readme_run(tmp_path, monkeypatch, capsys)
     from dpp.cli import main
 
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "out").mkdir()  # the README's 'mkdir -p out'
+    (tmp_path / "out").mkdir()  # docs/cli.md's 'mkdir -p out'
     ran = 0
-    for argv in _dpp_commands():
+    for argv in dict.fromkeys(tuple(a) for a in _dpp_commands()):  # a command on two pages runs once
         if argv and argv[0] in _CHEAP_COMMANDS:
-            assert main(argv) == 0, argv
+            assert main(list(argv)) == 0, argv
             ran += 1
     assert ran >= 5
     assert (tmp_path / "out" / "ds4.png").is_file()
@@ -129,15 +142,87 @@ def test_every_option_of_an_example_or_benchmark_command_exists():
         if len(words) < 2 or words[0] != "python" or not words[1].endswith(".py"):
             continue
         script = words[1]
-        assert (ROOT / script).is_file(), f"README names {script}, which does not exist"
+        assert (ROOT / script).is_file(), f"the docs name {script}, which does not exist"
         if script not in helps:
             helps[script] = _help(script)
             if script.endswith("compare.py") and "rdpp_compare" not in script:  # passes its other options on
                 helps[script] += _help("examples/rdpp_compare.py")
         for opt in (w.split("=")[0] for w in words[2:] if w.startswith("--")):
-            assert re.search(rf"{re.escape(opt)}\b", helps[script]), f"{script} has no option {opt} (README: {c})"
+            assert re.search(rf"{re.escape(opt)}\b", helps[script]), f"{script} has no option {opt} (docs: {c})"
             checked += 1
     assert checked >= 10
+
+
+def test_every_option_of_a_study_command_exists(capsys):
+    """``python -m dpp study NAME --opt ...``: the parser takes any options after NAME, so each is looked up
+    in the study's own ``--help``."""
+    from dpp.cli import main
+
+    helps: dict[str, str] = {}
+    checked = 0
+    for argv in _dpp_commands():
+        if len(argv) < 2 or argv[0] != "study" or argv[1].startswith("-"):
+            continue
+        name = argv[1]
+        if name not in helps:
+            with pytest.raises(SystemExit):
+                main(["study", name, "--help"])
+            helps[name] = capsys.readouterr().out
+        for opt in (w.split("=")[0] for w in argv[2:] if w.startswith("--")):
+            assert re.search(rf"{re.escape(opt)}\b", helps[name]), f"study {name} has no option {opt}"
+            checked += 1
+    assert checked >= 8
+
+
+#: A Markdown link ``[text](target)`` (images too), the target up to a space or ``)``.
+_LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+
+
+def _anchors(text: str) -> set[str]:
+    """GitHub's anchors of a page's headings: lower case, punctuation dropped, spaces as hyphens."""
+    text = re.sub(r"```.*?```", "", text, flags=re.S)
+    out = set()
+    for h in re.findall(r"^#{1,6} +(.+?) *$", text, flags=re.M):
+        slug = re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-")
+        out.add(slug)
+    return out
+
+
+def _link_pages() -> list[Path]:
+    """The pages whose links are checked: the README, the docs and every Markdown file under results/."""
+    return [*PAGES, *sorted((ROOT / "results").rglob("*.md"))]
+
+
+def test_the_anchor_rule_is_githubs():
+    assert _anchors("# Reference results (this version, CPU)\n## `experiment`: every run of a suite\n") == {
+        "reference-results-this-version-cpu", "experiment-every-run-of-a-suite"}
+
+
+@pytest.mark.parametrize("page", _link_pages(), ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_relative_link_and_anchor_resolves(page):
+    text = page.read_text(encoding="utf-8")
+    bad = []
+    for target in _LINK.findall(re.sub(r"```.*?```", "", text, flags=re.S)):
+        if re.match(r"[a-z]+:", target):  # http:, https:, mailto:
+            continue
+        path, _, anchor = target.partition("#")
+        dest = (page.parent / path).resolve() if path else page
+        if not dest.exists():
+            bad.append(f"{target} (no such file)")
+        elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest.read_text(encoding="utf-8")):
+            bad.append(f"{target} (no heading #{anchor})")
+        elif not dest.is_relative_to(ROOT):
+            bad.append(f"{target} (outside the repository)")
+    assert bad == [], f"{page.relative_to(ROOT)}: broken links {bad}"
+
+
+def test_the_architecture_page_holds_the_layer_map():
+    """``docs/architecture.md`` lists every entry of tests/test_layering.py's MODULE_MAP with its layer."""
+    from test_layering import MODULE_MAP
+
+    text = TEXTS["docs/architecture.md"]
+    rows = {m: int(layer) for layer, m in re.findall(r"^\| (\d) \| `([\w.]+)` \|", text, flags=re.M)}
+    assert rows == {m: layer for m, (layer, _) in MODULE_MAP.items()}
 
 
 def test_benchmark_commands_of_the_benchmarks_readme_exist():

@@ -1,29 +1,25 @@
-"""``dpp/studies/readme_numbers.py``: the README's reference numbers from one script, with their commit.
+"""``dpp/studies/readme_numbers.py``: the reference numbers of ``docs/results.md`` from one study, with their commit.
 
-The expensive sections run for hours at the README's settings; here a smoke run checks that a section
-runs, records its commit and settings and refuses to write smoke numbers into the README, and the cheap
-``paper-grid`` section is checked against the README block it wrote.
+The expensive sections run for hours at the page's settings; here a smoke run checks that a section
+runs, records its commit and settings and refuses to write smoke numbers into the page, and the cheap
+``paper-grid`` section is checked against the page's block it wrote.
 """
 
 from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import pytest
 
 from dpp.studies import readme_numbers as RN
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-README = (ROOT / "README.md").read_text(encoding="utf-8")
+README = RN.RESULTS_PAGE.read_text(encoding="utf-8")  # the page of the numbers (docs/results.md)
 
 
 def _block(name: str) -> str:
     m = re.search(rf"<!-- numbers:{re.escape(name)} -->\n(.*?)\n<!-- /numbers:{re.escape(name)} -->", README, re.S)
-    assert m, f"the README has no block {name!r}"
+    assert m, f"docs/results.md has no block {name!r}"
     return m.group(1)
 
 
@@ -60,10 +56,10 @@ def test_a_smoke_run_records_its_commit_and_is_never_written_into_the_readme(tmp
     assert "literal update" in (out / "numbers.md").read_text()
     capsys.readouterr()
     assert RN.main(argv + ["--update-readme"]) == 2
-    assert "--update-readme takes the README's own settings" in capsys.readouterr().err
+    assert "--update-readme takes the page's own settings" in capsys.readouterr().err
     assert RN.main(["--readme-from", str(out / "numbers.json")]) == 2
     assert "holds smoke runs" in capsys.readouterr().err
-    assert (ROOT / "README.md").read_text(encoding="utf-8") == README  # untouched
+    assert RN.RESULTS_PAGE.read_text(encoding="utf-8") == README  # untouched
 
 
 @pytest.mark.parametrize("argv, message", [(["--sections", "nope"], "unknown section")])
