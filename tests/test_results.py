@@ -1,0 +1,36 @@
+"""``results/``: an index (``results/README.md``) that names every result folder and every archive, and
+archives that unpack to what the index says they hold."""
+
+import re
+import tarfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results"
+INDEX = (RESULTS / "README.md").read_text(encoding="utf-8")
+ARCHIVES = sorted(RESULTS.rglob("*.tar.xz"))
+
+
+def test_the_index_names_every_result_folder():
+    folders = sorted(p.name for p in RESULTS.iterdir() if p.is_dir())
+    assert folders and all(f"]({f}/README.md)" in INDEX for f in folders), folders
+
+
+def test_every_archive_is_in_the_index():
+    assert ARCHIVES
+    table = INDEX.split("## The archives", 1)[1].split("\n## ", 1)[0]
+    for archive in ARCHIVES:
+        rel = archive.relative_to(RESULTS).as_posix()
+        assert f"`{rel}`" in table and f"tar -xJf results/{rel}" in table, rel
+
+
+@pytest.mark.parametrize("archive", ARCHIVES, ids=lambda p: p.relative_to(RESULTS).as_posix())
+def test_an_archive_unpacks_to_plain_files_inside_its_folder(archive):
+    with tarfile.open(archive, "r:xz") as tar:
+        members = tar.getmembers()
+    files = [m for m in members if m.isfile()]
+    assert files and all(m.isfile() or m.isdir() for m in members)
+    assert all(not m.name.startswith(("/", "..")) and ".." not in Path(m.name).parts for m in members)
+    assert all(re.search(r"-seed\d+\.json$|pirates\.json$", m.name) for m in files)  # the per-run studies
