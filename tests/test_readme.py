@@ -222,7 +222,10 @@ def test_the_architecture_page_holds_the_layer_map():
 
     text = TEXTS["docs/architecture.md"]
     rows = {m: int(layer) for layer, m in re.findall(r"^\| (\d) \| `([\w.]+)` \|", text, flags=re.M)}
-    assert rows == {m: layer for m, (layer, _) in MODULE_MAP.items()}
+    want = {m: layer for m, (layer, _) in MODULE_MAP.items()}
+    add = [f"| {want[m]} | `{m}` | {MODULE_MAP[m][1]} |" for m in sorted(want) if rows.get(m) != want[m]]
+    drop = sorted(m for m in rows if rows[m] != want.get(m))
+    assert not add and not drop, f"docs/architecture.md: add (or correct) the rows {add}; drop the rows of {drop}"
 
 
 def test_benchmark_commands_of_the_benchmarks_readme_exist():
