@@ -68,6 +68,9 @@ class ExperimentResult:
 def run_experiment(
     spec: ExperimentSpec | str,
     *grid,
+    methods: Iterable[str] | None = None,
+    seeds: int | Iterable[int] | None = None,
+    episodes: int | None = None,
     out_dir: str | os.PathLike | None = None,
     problems: Iterable[str] | None = None,
     config: ExperimentConfig | None = None,
@@ -123,7 +126,7 @@ def run_experiment(
         ``extend``) another grid: nothing is run, and the message names the difference.
     """
     t_start = time.perf_counter()
-    spec, out_dir = _spec_of(spec, grid, out_dir, problems, config)
+    spec, out_dir = _spec_of(spec, grid, (methods, seeds, episodes, out_dir), problems, config)
     config = spec.config
     check_executor_args(workers, scheduler)
     out = Path(out_dir)
@@ -163,20 +166,30 @@ def run_experiment(
                             store.runs)
 
 
-def _spec_of(spec, grid: tuple, out_dir, problems, config) -> tuple[ExperimentSpec, str | os.PathLike]:
-    """The spec and output folder of :func:`run_experiment`'s two forms."""
+def _spec_of(spec, grid: tuple, named: tuple, problems, config) -> tuple[ExperimentSpec, str | os.PathLike]:
+    """The spec and output folder of :func:`run_experiment`'s two forms (``named``: the keyword values of
+    methods, seeds, episodes and out_dir, each filling its positional place)."""
     if isinstance(spec, ExperimentSpec):
-        if problems is not None or config is not None:
-            raise ExperimentError("problems and config are part of the ExperimentSpec; give them there")
+        if problems is not None or config is not None or any(v is not None for v in named[:3]):
+            raise ExperimentError("methods, seeds, episodes, problems and config are part of the ExperimentSpec; "
+                                  "give them there")
+        out_dir = named[3]
         if len(grid) > 1 or (grid and out_dir is not None):
             raise TypeError("run_experiment(spec, out_dir, ...) takes the spec and the output folder only")
         out_dir = grid[0] if grid else out_dir
     else:
-        if len(grid) == 4 and out_dir is None:
-            *grid, out_dir = grid
-        if len(grid) != 3:
-            raise TypeError("run_experiment(suite, methods, seeds, episodes, out_dir, ...): give all five")
-        methods, seeds, episodes = grid
+        if len(grid) > 4:
+            raise TypeError("run_experiment(suite, methods, seeds, episodes, out_dir, ...) takes five parts")
+        values = list(grid) + [None] * (4 - len(grid))
+        for i, (key, value) in enumerate(zip(("methods", "seeds", "episodes", "out_dir"), named)):
+            if value is not None:
+                if values[i] is not None:
+                    raise TypeError(f"run_experiment got {key} both by position and by keyword")
+                values[i] = value
+        methods, seeds, episodes, out_dir = values
+        missing = [k for k, v in zip(("methods", "seeds", "episodes"), values) if v is None]
+        if missing:
+            raise TypeError(f"run_experiment(suite, methods, seeds, episodes, out_dir, ...): {', '.join(missing)} missing")
         spec = ExperimentSpec(spec, methods, seeds, episodes, problems, config or ExperimentConfig())
     if out_dir is None:
         raise TypeError("run_experiment needs the output folder (out_dir)")
