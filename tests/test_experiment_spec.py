@@ -90,3 +90,21 @@ def test_spec_and_grid_options_do_not_mix_and_the_grid_is_required_without_it(tm
         assert main(["experiment", *argv]) == 2
         err = capsys.readouterr().err
         assert msg in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_command_lines_learner_options_reach_the_agent_through_the_registrys_one_route():
+    """``--hidden 8`` with ``--method demp:M=3``: the registered factory (learners.dispatch, which builds the
+    continuous agents on a continuous problem) gets both, not a second route to the grid's factories."""
+    from dpp.cli import build_parser
+    from dpp.cli.learner_args import learner_overrides
+    from dpp.cli.rdpp import check_options
+    from dpp.game.registry import agent_factory
+
+    args = build_parser().parse_args(["rdpp", "--scenario", "drl-13", "--method", "demp:M=3", "--hidden", "8",
+                                      "--observer", "am", "--out", "unused.jsonl"])
+    spec = check_options(args)
+    assert spec == MethodSpec.parse("demp:M=3")
+    factory = agent_factory(spec, overrides=learner_overrides(args, spec))
+    assert factory.args == ("learners.dispatch:make_demp",) and factory.keywords == {"hidden": 8, "meta_episodes": 3}
+    with pytest.raises(UnknownMethodError, match="takes no settings"):
+        agent_factory("am", overrides={"hidden": 8})

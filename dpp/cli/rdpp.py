@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 from dpp.problem import Problem
 from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule, run_pirate_study
