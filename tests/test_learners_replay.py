@@ -1,0 +1,81 @@
+"""Record files of the learned agents replay bit for bit: every agent kind (frozen, naive, DeMP, first-order
+DeMP, DeMP of the ``adaptive`` profile) on every action space (grid moves, 16 headings, Gaussian steps).
+
+The small files under ``tests/data/agent_records/`` were written by the code of the time before the agents
+were rebuilt around one SAC agent with strategies (issue 27), with tiny settings (the method strings below),
+4 episodes of seed 0 on ``drl-13`` / ``drl-13-c`` against AM.  The committed fixed-observer records of
+``results/continuous/gaussian-drl-13-c/`` (paper-sized pretraining, about a minute each) are replayed in
+the slow test.  A replay is the protocol's resume: every episode's path and prediction must equal the file's
+(:func:`dpp.game.protocol.run_rdpp` raises ``ResumeError`` otherwise), and the run header (the agent's
+class and every setting) must be the same.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+from dpp.builtin_problems import builtin_problem
+from dpp.game.protocol import read_records, run_rdpp
+from dpp.game.registry import make_cost_observer
+from learners import dispatch as factories
+from learners.config import LearnerConfig
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data" / "agent_records"
+COMMITTED = ROOT / "results" / "continuous" / "gaussian-drl-13-c"
+
+_MAKE = {"frozen": factories.make_frozen, "naive": factories.make_naive, "demp": factories.make_demp,
+         "demp-fo": factories.make_demp_fo}
+_FIELDS = {f.name for f in fields(LearnerConfig)}
+
+
+def _agent_of_header(header: dict, problem):
+    """The fresh agent a record's header describes: its method's factory with every setting it records."""
+    settings = {k: v for k, v in header["agent_settings"].items() if k in _FIELDS}
+    settings = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+    return _MAKE[header["agent"]](problem, header["seed"], **settings)
+
+
+def _replay(path: Path, tmp_path: Path, episodes: int) -> None:
+    """Replay the first ``episodes`` episodes of the record ``path`` (a copy cut there) with a fresh agent."""
+    header = json.loads(path.read_text().splitlines()[0])
+    copy = tmp_path / path.name
+    with path.open() as src, copy.open("w") as dst:
+        for _ in range(episodes + 1):
+            dst.write(src.readline())
+    problem = builtin_problem(header["problem"]["name"])
+    agent = _agent_of_header(header, problem)
+    assert agent.describe()["class"] == header["agent_settings"]["class"]
+    observer = make_cost_observer(header["observer"], problem)
+    run_rdpp(problem, agent, observer, episodes, seed=header["seed"], out_path=copy, resume=True,
+             prefix_range=tuple(header["prefix_range"]), step_cap_factor=header["step_cap_factor"])
+    assert copy.read_bytes() == b"".join(path.open("rb").readlines()[: episodes + 1])  # nothing rewritten
+
+
+_SMALL = sorted(p.name for p in DATA.glob("*.jsonl"))
+
+
+def test_every_agent_kind_and_action_space_has_a_golden_record():
+    want = {f"{a}-{k}.jsonl" for a in ("grid", "headings", "gaussian")
+            for k in ("frozen", "naive", "demp", "demp-fo", "demp-adaptive")}
+    assert set(_SMALL) == want
+
+
+@pytest.mark.parametrize("name", _SMALL)
+def test_a_golden_record_replays_bit_for_bit(name, tmp_path):
+    header, records = read_records(DATA / name)
+    assert len(records) == 4
+    _replay(DATA / name, tmp_path, 4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(p.name for p in COMMITTED.glob("*.jsonl")))
+def test_a_committed_fixed_observer_record_replays_bit_for_bit(name, tmp_path):
+    _replay(COMMITTED / name, tmp_path, 3)
