@@ -39,7 +39,6 @@ observer object, or a prediction attached to an autograd graph).
 
 from __future__ import annotations
 
-import hashlib
 import io
 import os
 import time
@@ -54,18 +53,16 @@ from dpp.fileio import plain_rng_state, restore_rng_state
 from dpp.fileio import to_plain as _plain
 from dpp.interfaces import Feedback
 from dpp.problem import Problem
-from dpp.trajectory import Trajectory
 from observers.lstm import save_atomically
 
-from .buffer import ReplayBuffer
+from .action_space import ActionSpace
+from .actions import action_strategy
 from .config import LearnerConfig, profile_config
-from .diagnostics import explained_variance, parameter_distance, policy_divergence
-from .features import FeatureCache, n_features
-from .imitation import behaviour_cloning, episode_rewards, fidelity, imitation_data, random_starts, soft_returns, warm_start_critics
+from .diagnostics import explained_variance, parameter_distance
+from .imitation import soft_returns
 from .meta import adapt_sequence, detach_state, leaf_copy, make_optimizer
 from .networks import NumpyPolicy
-from .rollout import Episode, rollout
-from .sac import ActorBatch, SACLearner
+from .sac import ActorBatch
 
 __all__ = ["read_feedback", "SACAgent", "NaiveAgent", "FrozenAgent", "AGENT_FILE_FORMAT", "learner_config"]
 
@@ -103,31 +100,22 @@ def read_feedback(fb, n_goals: int) -> Feedback:
     return Feedback(int(fb.episode), fb.problem, fb.trajectory, float(fb.alpha), int(fb.prefix_steps), pred)
 
 
-def _problem_key(problem: Problem) -> dict:
-    return {
-        "terrain_sha1": hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16],
-        "width": problem.grid.width, "height": problem.grid.height,
-        "goals": [list(g) for g in problem.goals], "start": list(problem.start),
-        "true_goal": problem.true_goal, "diagonal_cost": problem.diagonal_cost,
-    }
-
-
 def learner_config(profile: str = "paper", **overrides) -> LearnerConfig:
     """The :class:`LearnerConfig` of a named profile (``learners.config.PROFILES``) changed by ``overrides``."""
     return profile_config(profile).replace(**overrides)
 
 
-#: Every agent class by name (filled by subclassing), for loading a file of any of them.
+#: The agent classes by name (filled by subclassing), for loading a file of any of them.
 _AGENT_CLASSES: dict[str, type] = {}
 
 
 class SACAgent:
-    """The shared machinery of the learned agents (module docstring); subclasses define
-    :meth:`_actor_update`.
+    """The learned agent (module docstring): one discrete or continuous SAC, acting through an action
+    space; subclasses define the actor's update (:meth:`_actor_update`).
 
     Parameters
     ----------
-    problem : Problem
+    problem : Problem or ContinuousProblem
         The map, the candidate goals and the start of the protocol (episodes may change the true goal).
     config : LearnerConfig, optional
     seed : int
@@ -135,21 +123,32 @@ class SACAgent:
         class built with the same seed and the same cloning settings start from the same θ(0).
     pretrain : bool
         Run the behaviour cloning and the critic warm start now (False: untrained, e.g. before :meth:`load`).
+    action : ActionSpace, optional
+        The action space and policy head (:mod:`learners.action_space`); default
+        :func:`learners.actions.action_strategy` of the problem and ``config``.
 
     Attributes
     ----------
+    action : ActionSpace
+    head : CategoricalHead or GaussianHead
+        ``action.head``.
     learner : SACLearner
     buffer : ReplayBuffer
     theta_init : dict of Tensor
         The actor's parameters at the start of the run (after the imitation), the reference of ``kl_init``.
     pretrain_report : dict
-        Behaviour-cloning loss, fidelity figures (``imitation.fidelity``), warm-start loss, seconds.
-        The fidelity figures also go into the first episode's trajectory ``info`` (``bc_*`` keys), so
-        they are in the first record of a protocol run.
+        Behaviour-cloning loss, fidelity or agreement figures, warm-start loss, seconds.  The imitation
+        figures also go into the first episode's trajectory ``info`` (``bc_*`` keys), so they are in the
+        first record of a protocol run.
     timings : dict
         Accumulated seconds: ``rollout_s``, ``critic_s``, ``episode_update_s``, ``meta_update_s``.
     meta_log : list of dict
         One entry per meta-update (DeMP).
+
+    Raises
+    ------
+    DPPError
+        ``action`` or the settings' ``policy`` does not fit the problem's domain.
     """
 
     def __init_subclass__(cls, **kwargs) -> None:
@@ -160,84 +159,71 @@ class SACAgent:
     #: Whether the agent trains (the frozen control does not: no critic or actor updates at all).
     learns = True
 
-    def __init__(self, problem: Problem, config: LearnerConfig | None = None, seed: int = 0, pretrain: bool = True) -> None:
+    def __init__(self, problem: Problem, config: LearnerConfig | None = None, seed: int = 0, pretrain: bool = True,
+                 action: ActionSpace | None = None) -> None:
         self.problem = problem
         self.config = config or LearnerConfig()
         self.config.validate()
-        if self.config.policy != "headings":
-            raise DPPError(f"learner setting policy={self.config.policy!r} is for continuous problems; {problem!r} is a "
-                           f"grid problem, whose policy is over its 8 moves: leave policy out, or use a drl-N-c problem")
+        if action is not None and action.policy != self.config.policy:
+            raise DPPError(f"the {type(action).__name__} action space has the {action.policy!r} policy, not "
+                           f"policy={self.config.policy!r}; build agents with learners.factories.make_naive/make_demp/make_frozen")
+        self.action = action if action is not None else action_strategy(problem, self.config)
+        self.head = self.action.head
         self.seed = int(seed)
         init_s, data_s, warm_s, replay_s, held_s = np.random.SeedSequence(self.seed, spawn_key=(7,)).spawn(5)
-        self.features = FeatureCache(problem)
         c = self.config
-        self.n_features = n_features(problem.n_goals)
-        self.learner = SACLearner(self.n_features, c.hidden, int(init_s.generate_state(1)[0]), c.critic_lr, c.temperature_lr,
-                                  c.init_temperature, c.target_entropy, c.gamma, c.polyak, mc_mix=c.mc_mix)
-        self.buffer = ReplayBuffer(c.buffer_size, self.n_features)
+        self.n_features = self.action.n_features
+        self.learner = self.head.make_learner(self.n_features, int(init_s.generate_state(1)[0]), c)
+        self.buffer = self.action.make_buffer(c)
         self.optimizer = make_optimizer(c.actor_optimizer, c.alpha)
         self._opt_state: dict | None = None  # the actor optimiser's state (Adam moments), kept across episodes
         self._rng = np.random.default_rng(replay_s)
-        self._pending: Episode | None = None
+        self._pending = None
         self._update_info: dict = {}
         self.episodes = 0
         self.timings: dict[str, float] = defaultdict(float)
         self.meta_log: list[dict] = []
         self.pretrain_report: dict = {}
         if pretrain:
-            self._pretrain(np.random.default_rng(data_s), np.random.default_rng(warm_s), np.random.default_rng(held_s))
+            self.pretrain_report = self.action.pretrain(self.learner, c, np.random.default_rng(data_s),
+                                                        np.random.default_rng(warm_s), np.random.default_rng(held_s))
         self.theta_init = {k: v.detach().clone() for k, v in self.learner.theta.items()}
         self._theta_prev = self.theta_init  # the parameters that walked the previous episode
         self._policy = NumpyPolicy(self.learner.theta)
 
-    # -- pretraining -------------------------------------------------------------------------------
-    def _pretrain(self, data_rng, warm_rng, held_rng) -> None:
-        c, p = self.config, self.problem
-        t0 = time.perf_counter()
-        starts = random_starts(p, c.bc_starts, data_rng, exclude=[p.start])
-        data = imitation_data(p, self.features, [p.start] + starts, c.init, {tuple(p.start): c.bc_start_copies})
-        bc_loss = behaviour_cloning(self.learner, data, c.bc_steps, c.bc_batch, c.bc_lr, data_rng)
-        t1 = time.perf_counter()
-        held = random_starts(p, 20, held_rng, exclude=[p.start] + starts)
-        fid = fidelity(p, self.features, self.learner.theta, c.init, held, c.budget)
-        t2 = time.perf_counter()
-        warm = warm_start_critics(self.learner, p, self.features, c, warm_rng)
-        self.pretrain_report = {"bc_loss": bc_loss, "bc_samples": int(data.actions.size), "bc_walks": data.n_walks,
-                                "bc_s": t1 - t0, "warm_loss": warm, "warm_s": time.perf_counter() - t2, "fidelity": fid}
+    @property
+    def record_class(self) -> str:
+        """The agent's class name in run headers and agent files: the action space's prefix and the
+        class (``NaiveAgent``, ``HeadingNaiveAgent``, ``GaussianNaiveAgent``), as every record has it."""
+        return self.action.class_prefix + type(self).__name__
 
     # -- the protocol ------------------------------------------------------------------------------
     def describe(self) -> dict:
         """Every setting, for the run header (resume refuses a run with other settings)."""
-        return {"class": type(self).__name__, "method": self.name, "format": AGENT_FILE_FORMAT, "seed": self.seed,
-                "features": self.n_features, **self.config.to_dict()}
+        return {"class": self.record_class, "method": self.name, "format": AGENT_FILE_FORMAT, "seed": self.seed,
+                "features": self.n_features, **self.action.describe(), **self.config.to_dict()}
 
-    def _check_problem(self, problem: Problem) -> None:
-        same = (problem.grid is self.problem.grid or np.array_equal(problem.grid.terrain, self.problem.grid.terrain)) \
-            and problem.goals == self.problem.goals and problem.diagonal_cost == self.problem.diagonal_cost
-        if not same:
-            raise DPPError(f"this agent was built for {self.problem!r}; it cannot plan on {problem!r} (other map or goals)")
-
-    def plan(self, problem: Problem, rng: np.random.Generator) -> Trajectory:
+    def plan(self, problem: Problem, rng: np.random.Generator):
         """Sample a walk with the current policy, finished by the honest planner within the budget."""
-        self._check_problem(problem)
+        self.action.check_problem(problem)
         t0 = time.perf_counter()
-        ep = rollout(self.features.for_problem(problem), self._policy, rng, self.config.budget)
+        ep = self.action.rollout(problem, self._policy, rng, self.config.budget)
         self.timings["rollout_s"] += time.perf_counter() - t0
         self._pending = ep
+        n = ep.actions.shape[0]
+        k = ep.policy_steps
         theta = self.learner.theta
-        kl0, tv0 = policy_divergence(self.learner, theta, self.theta_init, ep.states[:-1], ep.masks[:-1])
-        kl1, tv1 = policy_divergence(self.learner, theta, self._theta_prev, ep.states[:-1], ep.masks[:-1])
-        info = {"policy_steps": ep.policy_steps, "planner_steps": ep.planner_steps,
-                "planner_from": ep.policy_steps if ep.planner_steps else -1,
+        kl0, tv0 = self.head.divergence(self.learner, theta, self.theta_init, ep.states[:n], ep.masks[:n])
+        kl1, tv1 = self.head.divergence(self.learner, theta, self._theta_prev, ep.states[:n], ep.masks[:n])
+        info = {"policy_steps": k, "planner_steps": ep.n_steps - k, "planner_from": k if ep.n_steps > k else -1,
                 "temperature": self.learner.alpha, "kl_init": kl0, "tv_init": tv0, "kl_prev": kl1, "tv_prev": tv1,
                 "theta_dist_init": parameter_distance(theta, self.theta_init),
                 "theta_dist_prev": parameter_distance(theta, self._theta_prev)}
-        self._theta_prev = {k: v.detach().clone() for k, v in theta.items()}
+        self._theta_prev = {key: v.detach().clone() for key, v in theta.items()}
         if self.episodes == 0 and self.pretrain_report:  # the imitation figures, once, in the first record
-            fid = self.pretrain_report["fidelity"]
-            info.update({f"bc_{k}": v for k, v in fid.items() if isinstance(v, (bool, int, float))})
-            info["bc_loss"] = self.pretrain_report["bc_loss"]
-        return Trajectory.from_flat(problem.grid, ep.flat, info)
+            info.update(self.action.first_record_info(self.pretrain_report))
+        info.update(self.action.walk_info(ep))
+        return self.action.trajectory(problem, ep, info)
 
     def feedback(self, fb) -> None:
         """Learn from the episode just planned and the observer's prediction (module docstring)."""
@@ -245,37 +231,36 @@ class SACAgent:
         ep = self._pending
         if ep is None:
             raise TrainingError("feedback() without a preceding plan(); the protocol calls plan, then feedback")
-        if view.trajectory.cells.shape[0] != ep.flat.size or not np.array_equal(view.trajectory.flat(self.problem.grid), ep.flat):
+        if not self.action.same_walk(view.trajectory, ep):
             raise TrainingError("the feedback is about another trajectory than the one this agent planned "
                                 "(the protocol cut it?); the budget must not exceed the protocol's step cap")
         self._pending = None
         c = self.config
-        rewards = episode_rewards(ep, view.prediction, view.true_goal, c.lam, c.arrival_reward)
-        x = torch.from_numpy(ep.states[:-1]).to(self.learner.dtype)
-        _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:-1]))
-        taken = logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
+        n = ep.actions.shape[0]
+        rewards = self.action.rewards(ep, view.prediction, view.true_goal, c)
+        taken = self.head.log_prob_taken(self.learner, ep)
         returns = soft_returns(rewards, taken, ep.policy_steps, c.gamma, self.learner.alpha)
         info = {"return": float(returns[0]) if returns.size else 0.0}
         if self.learns:
-            self._learn_from_episode(ep, info, ep.states[:-1], ep.actions, rewards, returns, ep.states[1:],
-                                     ep.masks[:-1], ep.masks[1:])
+            self._learn_from_episode(ep, info, ep.states[:n], ep.actions, rewards, returns, ep.states[1 : n + 1],
+                                     ep.masks[:n], ep.masks[1 : n + 1])
         self._update_info = info
         self.episodes += 1
 
     def _learn_from_episode(self, ep, info: dict, states: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
                             returns: np.ndarray, next_states: np.ndarray, masks: np.ndarray,
                             next_masks: np.ndarray) -> None:
-        """What :meth:`feedback` does with an episode when the agent learns, in both domains: the
-        critics' fit to the realised returns (``info["critic_ev"]``, before they see the episode), the
-        transitions into the replay buffer, the critic steps, the actor's update, the sampling policy
-        refreshed.  ``states`` (n, F) … ``next_masks`` are the episode's n learning transitions (n may be 0)."""
+        """What :meth:`feedback` does with an episode when the agent learns: the critics' fit to the
+        realised returns (``info["critic_ev"]``, before they see the episode), the transitions into the
+        replay buffer, the critic steps, the actor's update, the sampling policy refreshed.  ``states``
+        (n, F) … ``next_masks`` are the episode's n learning transitions (n may be 0)."""
         c = self.config
         n = rewards.shape[0]
         if n:
             x = torch.from_numpy(states).to(self.learner.dtype)
             a = torch.from_numpy(actions)
             with torch.no_grad():  # the critics' fit to what this episode earned, before they see it
-                q = torch.minimum(*self._q_pair(x, a.to(self.learner.dtype) if a.is_floating_point() else a))
+                q = torch.minimum(*self.head.q_pair(self.learner, x, a))
             info["critic_ev"] = explained_variance(q.double().numpy(), returns)
             dones = np.zeros(n)
             dones[-1] = 1.0
@@ -287,23 +272,18 @@ class SACAgent:
         info.update(self._actor_update(ep))
         self._policy = NumpyPolicy(self.learner.theta)
 
-    def _q_pair(self, states: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(Q₁(s, a), Q₂(s, a))`` of the online critics at the actions taken, each (B,), with gradients."""
-        q1, q2 = self.learner.q_values(states)
-        return q1.gather(1, actions[:, None])[:, 0], q2.gather(1, actions[:, None])[:, 0]
-
     def episode_info(self) -> dict:
         """Diagnostics of the update after the episode just given feedback (module docstring); the
         protocol adds them to the episode's record."""
         return dict(self._update_info)
 
     # -- the actor's episode-level step ------------------------------------------------------------
-    def _episode_batch(self, ep: Episode) -> ActorBatch:
+    def _episode_batch(self, ep) -> ActorBatch:
         """The actor loss's data on the episode's own policy states, with the critics of this moment."""
         k = ep.policy_steps
         return self.learner.actor_batch(torch.from_numpy(ep.states[:k]).to(self.learner.dtype), torch.from_numpy(ep.masks[:k]))
 
-    def _actor_batches(self, ep: Episode) -> list[ActorBatch]:
+    def _actor_batches(self, ep) -> list[ActorBatch]:
         """The data of each of the ``inner_steps`` actor steps after episode ``ep`` (``actor_data``)."""
         c = self.config
         if c.actor_data == "episode":
@@ -328,7 +308,7 @@ class SACAgent:
         self.timings["episode_update_s"] += time.perf_counter() - t0
         return new, state, {"actor_loss": losses[0], "actor_loss_after": after, "actor_steps": len(batches)}
 
-    def _actor_update(self, ep: Episode) -> dict:
+    def _actor_update(self, ep) -> dict:
         raise NotImplementedError
 
     # -- persistence -------------------------------------------------------------------------------
@@ -343,10 +323,11 @@ class SACAgent:
         if self._pending is not None:
             raise TrainingError("cannot save an agent between plan() and feedback(); save it after the feedback")
         return {
-            "format": AGENT_FILE_FORMAT, "class": type(self).__name__, "config": self.config.to_dict(), "seed": self.seed,
-            "problem": _problem_key(self.problem), "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
-            "rng_state": plain_rng_state(self._rng.bit_generator.state), "episodes": self.episodes,
-            "meta_log": [dict(m) for m in self.meta_log], "pretrain_report": _plain(self.pretrain_report),
+            "format": AGENT_FILE_FORMAT, "class": self.record_class, "config": self.config.to_dict(), "seed": self.seed,
+            "problem": self.action.problem_key(self.problem), "learner": self.learner.state_dict(),
+            "buffer": self.buffer.state_dict(), "rng_state": plain_rng_state(self._rng.bit_generator.state),
+            "episodes": self.episodes, "meta_log": [dict(m) for m in self.meta_log],
+            "pretrain_report": _plain(self.pretrain_report),
             "theta_init": {k: v.clone() for k, v in self.theta_init.items()},
             "theta_prev": {k: v.clone() for k, v in self._theta_prev.items()},
             "opt_state": _state_to_plain(self._opt_state), "extra": self._extra_state(),
@@ -391,15 +372,22 @@ class SACAgent:
     def _from_state(cls, d: dict, problem: Problem, where: str = "state") -> "SACAgent":
         if not isinstance(d, dict) or d.get("format") != AGENT_FILE_FORMAT:
             raise TrainingError(f"{where}: not a {AGENT_FILE_FORMAT} agent file")
-        if d["class"] != cls.__name__ and cls is not SACAgent:
-            raise TrainingError(f"{where} holds a {d['class']}, not a {cls.__name__}")
-        if d["problem"] != _problem_key(problem):
+        config = LearnerConfig.from_dict(d["config"])
+        try:
+            action = action_strategy(problem, config)
+        except DPPError:
+            raise TrainingError(f"{where}: the agent was built for another problem ({d['problem']}); pass that problem") from None
+        name = str(d["class"])
+        kind = name[len(action.class_prefix):] if name.startswith(action.class_prefix) else name
+        if cls is not SACAgent and kind != cls.__name__:
+            raise TrainingError(f"{where} holds a {name}, not a {action.class_prefix}{cls.__name__}")
+        if d["problem"] != action.problem_key(problem):
             raise TrainingError(f"{where}: the agent was built for another problem ({d['problem']}); pass that problem")
-        if cls is SACAgent and d["class"] not in _AGENT_CLASSES:
-            raise TrainingError(f"{where} holds a {d['class']}, whose module is not imported; load it with "
+        if cls is SACAgent and kind not in _AGENT_CLASSES:
+            raise TrainingError(f"{where} holds a {name}, whose module is not imported; load it with "
                                 f"learners.factories.load_agent")
-        klass = _AGENT_CLASSES[d["class"]] if cls is SACAgent else cls
-        agent = klass(problem, LearnerConfig.from_dict(d["config"]), int(d["seed"]), pretrain=False)
+        klass = _AGENT_CLASSES[kind] if cls is SACAgent else cls
+        agent = klass(problem, config, int(d["seed"]), pretrain=False, action=action)
         agent.load_state_dict(d)
         return agent
 
@@ -411,7 +399,8 @@ class SACAgent:
         return type(self)._from_state(torch.load(buf, weights_only=True), self.problem)
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}(problem={self.problem.name!r}, episodes={self.episodes}, seed={self.seed})"
+        return (f"{type(self).__name__}(problem={self.problem.name!r}, action={self.action!r}, "
+                f"episodes={self.episodes}, seed={self.seed})")
 
 
 class NaiveAgent(SACAgent):
@@ -421,7 +410,7 @@ class NaiveAgent(SACAgent):
 
     name = "naive"
 
-    def _actor_update(self, ep: Episode) -> dict:
+    def _actor_update(self, ep) -> dict:
         theta, self._opt_state, info = self._adapt(self.learner.theta, self._actor_batches(ep), self._opt_state)
         self.learner.theta = {k: v.detach() for k, v in theta.items()}
         if self._opt_state is not None:
@@ -437,7 +426,7 @@ class FrozenAgent(SACAgent):
     name = "frozen"
     learns = False
 
-    def _actor_update(self, ep: Episode) -> dict:
+    def _actor_update(self, ep) -> dict:
         return {}
 
 

@@ -1,11 +1,13 @@
-"""The learned agents (naive adapter, DeMP) in the continuous domain, with a discretised heading.
+"""The action spaces of the learned agents in the continuous plane: :class:`PlaneActions` (what they
+share) and :class:`Headings`, a discretised heading.
 
-The grid agents (:mod:`learners.agents`, :mod:`learners.demp`) act with the 8 moves of the grid; here an action is one of
-:data:`N_HEADINGS` = 16 headings ``θ_k = 2πk / 16``, a full step of the problem's step length ``ℓ``
-along it.  The same discrete SAC (:class:`learners.sac.SACLearner`'s losses and updates, with 16-way
-actor and critics: :class:`HeadingSACLearner`), the same episode-level and meta-level updates
-(:class:`learners.agents.NaiveAgent`, :class:`learners.demp.DeMPAgent`, the frozen control
-:class:`learners.agents.FrozenAgent`: their ``_actor_update`` runs unchanged) and the same rewards (``−ℓ / C*`` per step; on arrival
+The one SAC agent (:class:`learners.agents.SACAgent`, with its update rules: the naive adapter, DeMP,
+the frozen control) acts through an action space (:mod:`learners.action_space`).  On the grid an action
+is one of the 8 moves; here, with :class:`Headings`, one of :data:`N_HEADINGS` = 16 headings
+``θ_k = 2πk / 16``, a full step of the problem's step length ``ℓ`` along it: the same discrete SAC
+(:class:`learners.sac.SACLearner`'s losses and updates with 16-way actor and critics, a
+:class:`~learners.action_space.CategoricalHead` of 16), the same episode-level and meta-level updates
+and the same rewards (``−ℓ / C*`` per step; on arrival
 ``r(G*) + (1 − P(G*|ζ)) r(G*) − λ KL(O(ζ) ‖ Unif(G))``).
 
 State features (``3 + 2G + 16 (G + 1)`` numbers; goals ordered true goal first)
@@ -35,17 +37,16 @@ rollouts, the terminal reward from AM's cost-based observer on a 40–60 % prefi
 What does not carry over: the grid agents' exact ``fidelity`` figures (teacher-forced agreement is
 reported instead).
 
-The second policy, a tanh-squashed Gaussian over the step vector with SAC for continuous actions, is
-:mod:`learners.gaussian` (``LearnerConfig.policy = "gaussian"``; the factories below choose it): its agents
-are these, with the policy-specific parts in the hooks of ``_HeadingAgent``.
+The second action space, a tanh-squashed Gaussian over the step vector with SAC for continuous actions,
+is :class:`learners.gaussian.GaussianSteps` (``LearnerConfig.policy = "gaussian"``;
+:func:`learners.actions.action_strategy` chooses it): a :class:`PlaneActions` with its own head, rollout
+and imitation.
 """
 
 from __future__ import annotations
 
-import io
 import math
 import time
-from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,20 +55,13 @@ import torch
 from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
 from dpp.continuous.problem import is_continuous
 from dpp.errors import DPPError, TrainingError
-from dpp.fileio import plain_rng_state
-from dpp.fileio import to_plain as _plain
 from dpp.metrics import prefix_index
-from observers.lstm import save_atomically
 from planners.continuous.am import continuous_am_path
 from planners.continuous.common import cut_polyline, honest_polyline, snap
 
-from .agents import AGENT_FILE_FORMAT, FrozenAgent, NaiveAgent, _state_to_plain, read_feedback
-from .buffer import ReplayBuffer
+from .action_space import ActionSpace, CategoricalHead
 from .config import LearnerConfig
-from .demp import DeMPAgent
-from .diagnostics import parameter_distance, policy_divergence
 from .imitation import behaviour_cloning, kl_to_uniform, soft_returns
-from .meta import make_optimizer
 from .networks import NumpyPolicy
 from .sac import SACLearner, check_finite, critic_loss
 
@@ -78,13 +72,10 @@ __all__ = [
     "HeadingEpisode",
     "heading_rollout",
     "heading_n_features",
-    "HeadingNaiveAgent",
-    "HeadingDeMPAgent",
-    "HeadingFrozenAgent",
-    "make_frozen",
-    "make_naive",
-    "make_demp",
-    "make_demp_fo",
+    "heading_rewards",
+    "heading_imitation_data",
+    "PlaneActions",
+    "Headings",
 ]
 
 #: Number of discretised headings of the continuous agents.
@@ -299,278 +290,165 @@ def heading_imitation_data(problem: ContinuousProblem, starts, budget: float, co
     return _Imitation(np.concatenate(xs), np.concatenate(ms), np.concatenate(acts), n, np.concatenate(vs))
 
 
-class _HeadingAgent:
-    """The continuous version of :class:`learners.agents.SACAgent`'s machinery (mixed in before the
-    grid agent class, whose actor updates it reuses).
+class PlaneActions(ActionSpace):
+    """What the action spaces of the continuous plane share: the features of a (start, true goal)
+    (:class:`HeadingFeatures`, built on first use), the honest finish along the shortest path, the
+    rewards' step costs, the critics' warm start on rollouts of the cloned policy judged by AM's
+    cost-based observer, and the continuous problem's identity.  :class:`Headings` and
+    :class:`learners.gaussian.GaussianSteps` add the policy head, the rollout and the imitation.
 
-    What depends on the policy's kind is in a few hooks (``_make_learner``, ``_make_buffer``,
-    ``_rollout``, ``_imitate``, ``_logp_taken``, ``_q_pair``, ``_divergence``), which the Gaussian agents
-    of :mod:`learners.gaussian` override; the protocol, rewards, replay, warm start and persistence are
-    shared.
+    Parameters
+    ----------
+    problem : ContinuousProblem
+    config : LearnerConfig
+
+    Raises
+    ------
+    DPPError
+        ``problem`` is a grid problem, or ``config.policy`` is another action space's.
     """
 
-    #: The ``LearnerConfig.policy`` this class implements.
-    policy = "headings"
+    names_demp_variant = False
 
-    def __init__(self, problem: ContinuousProblem, config: LearnerConfig | None = None, seed: int = 0,
-                 pretrain: bool = True) -> None:
+    def __init__(self, problem: ContinuousProblem, config: LearnerConfig) -> None:
+        name = type(self).__name__
         if not is_continuous(problem):
-            raise DPPError(f"{type(self).__name__} plans on continuous problems; {problem!r} is a grid problem")
+            raise DPPError(f"the {name} action space plans on continuous problems; {problem!r} is a grid problem")
+        if config.policy != self.policy:
+            raise DPPError(f"the {name} action space has the {self.policy!r} policy, not policy={config.policy!r}; "
+                           f"build agents with learners.factories.make_naive/make_demp/make_frozen")
         self.problem = problem
-        self.config = config or LearnerConfig()
-        self.config.validate()
-        if self.config.policy != self.policy:
-            raise DPPError(f"{type(self).__name__} has the {self.policy!r} policy, not policy={self.config.policy!r}; "
-                           f"build agents with learners.dispatch.make_naive/make_demp/make_frozen")
-        self.seed = int(seed)
-        init_s, data_s, warm_s, replay_s, held_s = np.random.SeedSequence(self.seed, spawn_key=(7,)).spawn(5)
-        c = self.config
+        self.budget = float(config.budget)
         self.n_headings = N_HEADINGS
         self.n_features = heading_n_features(problem.n_goals, self.n_headings)
-        self.learner = self._make_learner(int(init_s.generate_state(1)[0]))
-        self.buffer = self._make_buffer()
-        self.optimizer = make_optimizer(c.actor_optimizer, c.alpha)
-        self._opt_state: dict | None = None
-        self._rng = np.random.default_rng(replay_s)
-        self._pending: HeadingEpisode | None = None
-        self._update_info: dict = {}
+        self.mask_width = self.n_headings
         self._tables: dict = {}
-        self.episodes = 0
-        self.timings: dict[str, float] = defaultdict(float)
-        self.meta_log: list[dict] = []
-        self.pretrain_report: dict = {}
-        if pretrain:
-            self._pretrain(np.random.default_rng(data_s), np.random.default_rng(warm_s))
-        self.theta_init = {k: v.detach().clone() for k, v in self.learner.theta.items()}
-        self._theta_prev = self.theta_init
-        self._policy = NumpyPolicy(self.learner.theta)
-        self._after_init()
 
-    def _after_init(self) -> None:
-        pass
-
-    # -- what depends on the policy's kind (16 headings here; learners.gaussian overrides) ----------
-    def _make_learner(self, seed: int) -> HeadingSACLearner:
-        c = self.config
-        return HeadingSACLearner(self.n_features, self.n_headings, c.hidden, seed, c.critic_lr, c.temperature_lr,
-                                 c.init_temperature, c.target_entropy, c.gamma, c.polyak, mc_mix=c.mc_mix)
-
-    def _make_buffer(self) -> ReplayBuffer:
-        return ReplayBuffer(self.config.buffer_size, self.n_features, n_actions=self.n_headings)
-
-    def _rollout(self, table: HeadingFeatures, rng: np.random.Generator):
-        return heading_rollout(table, self._policy, rng)
-
-    def _rewards(self, ep, prediction: np.ndarray, true_goal: int) -> np.ndarray:
-        c = self.config
-        return heading_rewards(ep, prediction, true_goal, c.lam, c.arrival_reward)
-
-    def _logp_taken(self, ep) -> np.ndarray:
-        """``log π(a_t | s_t)`` of the policy's steps of ``ep`` under the current θ, float64 (k,)."""
-        k = ep.policy_steps
-        x = torch.from_numpy(ep.states[:k]).to(self.learner.dtype)
-        _, logp = self.learner.policy(x, torch.from_numpy(ep.masks[:k]))
-        return logp.gather(1, torch.from_numpy(ep.actions)[:, None])[:, 0].double().numpy()
-
-    def _divergence(self, params: dict, reference: dict, ep) -> tuple[float, float]:
-        """(KL, TV) of π_params from π_reference over the policy's states of ``ep``."""
-        k = ep.policy_steps
-        return policy_divergence(self.learner, params, reference, ep.states[:k], ep.masks[:k])
-
-    def _imitate(self, data_rng: np.random.Generator) -> dict:
-        """Behaviour cloning of continuous AM on the same headings; the report's ``bc_*`` figures."""
-        c, p = self.config, self.problem
-        starts = _random_free_points(p, c.bc_starts, data_rng)
-        data = heading_imitation_data(p, [p.start] + starts, c.budget, {tuple(p.start): c.bc_start_copies},
-                                      self.n_headings)
-        bc_loss = behaviour_cloning(self.learner, data, c.bc_steps, c.bc_batch, c.bc_lr, data_rng)
-        policy = NumpyPolicy(self.learner.theta)
-        agree = float(np.mean(np.argmax(np.where(data.masks, policy.logits(data.states.astype(np.float64)), -np.inf),
-                                        axis=1) == data.actions))
-        return {"bc_loss": bc_loss, "bc_samples": int(data.actions.size), "bc_walks": data.n_walks,
-                "bc_agreement": agree}
-
-    def _table(self, problem: ContinuousProblem) -> HeadingFeatures:
+    def table(self, problem: ContinuousProblem) -> HeadingFeatures:
+        """The features of ``problem``'s (start, true goal) on this agent's map."""
         key = (problem.start, problem.true_goal)
         if key not in self._tables:
-            self._tables[key] = HeadingFeatures(self.problem, problem.start, problem.true_goal, self.config.budget,
+            self._tables[key] = HeadingFeatures(self.problem, problem.start, problem.true_goal, self.budget,
                                                 self.n_headings)
         return self._tables[key]
 
-    # -- pretraining -------------------------------------------------------------------------------
-    def _pretrain(self, data_rng, warm_rng) -> None:
+    def walk(self, table: HeadingFeatures, policy: NumpyPolicy, rng: np.random.Generator):  # pragma: no cover
+        """The rollout of this action space from ``table``'s start."""
+        raise NotImplementedError
+
+    def imitate(self, learner, config: LearnerConfig, data_rng: np.random.Generator) -> dict:  # pragma: no cover
+        """Behaviour cloning of continuous AM; the report's ``bc_*`` figures."""
+        raise NotImplementedError
+
+    def rollout(self, problem, policy: NumpyPolicy, rng: np.random.Generator, budget: float):
+        return self.walk(self.table(problem), policy, rng)
+
+    def rewards(self, ep, prediction: np.ndarray, true_goal: int, config: LearnerConfig) -> np.ndarray:
+        return heading_rewards(ep, prediction, true_goal, config.lam, config.arrival_reward)
+
+    def pretrain(self, learner, config: LearnerConfig, data_rng, warm_rng, held_rng) -> dict:
+        """Behaviour cloning (:meth:`imitate`), then the critics regressed on the soft Monte-Carlo returns
+        of the cloned policy's rollouts (module docstring); ``held_rng`` is the grid's and unused here."""
         from observers.cost_based import AMObserver
 
-        c, p = self.config, self.problem
+        c, p = config, self.problem
         t0 = time.perf_counter()
-        bc = self._imitate(data_rng)
-        self._policy = NumpyPolicy(self.learner.theta)
+        bc = self.imitate(learner, c, data_rng)
+        policy = NumpyPolicy(learner.theta)
         t1 = time.perf_counter()
         warm = float("nan")
         if c.warm_steps > 0 and c.warm_episodes > 0:
             observer = AMObserver(p)
-            temp = self.learner.alpha
+            temp = learner.alpha
             xs, acts, targets = [], [], []
             lo, hi = c.warm_prefix
             for g in range(p.n_goals):
-                table = self._table(p.with_true_goal(g))
+                table = self.table(p.with_true_goal(g))
                 for _ in range(c.warm_episodes):
-                    ep = self._rollout(table, warm_rng)
+                    ep = self.walk(table, policy, warm_rng)
                     if ep.policy_steps == 0:
                         continue
                     traj = PointTrajectory.from_points(ep.points)
                     post = observer.posterior(traj)
                     pred = post[prefix_index(len(traj), float(warm_rng.uniform(lo, hi)))]
-                    r = self._rewards(ep, pred, g)
+                    r = self.rewards(ep, pred, g, c)
                     k = ep.policy_steps
-                    taken = self._logp_taken(ep)
+                    taken = self.head.log_prob_taken(learner, ep)
                     xs.append(ep.states[:k])
                     acts.append(ep.actions)
                     targets.append(soft_returns(r, taken, k, c.gamma, temp))
             if xs:
-                x_all = torch.from_numpy(np.concatenate(xs)).to(self.learner.dtype)
+                x_all = torch.from_numpy(np.concatenate(xs)).to(learner.dtype)
                 a_all = torch.from_numpy(np.concatenate(acts))
                 if a_all.is_floating_point():
-                    a_all = a_all.to(self.learner.dtype)
-                y_all = torch.from_numpy(np.concatenate(targets)).to(self.learner.dtype)
+                    a_all = a_all.to(learner.dtype)
+                y_all = torch.from_numpy(np.concatenate(targets)).to(learner.dtype)
                 tail = []
                 for i in range(c.warm_steps):
                     idx = torch.from_numpy(warm_rng.integers(0, len(y_all), size=min(4 * c.batch_size, len(y_all))))
-                    q1, q2 = self._q_pair(x_all[idx], a_all[idx])
+                    q1, q2 = self.head.q_pair(learner, x_all[idx], a_all[idx])
                     loss = check_finite(critic_loss(q1, q2, y_all[idx]), "critic warm-start loss")
-                    self.learner.critic_opt.zero_grad(set_to_none=True)
+                    learner.critic_opt.zero_grad(set_to_none=True)
                     loss.backward()
-                    self.learner.critic_opt.step()
+                    learner.critic_opt.step()
                     if i >= 0.9 * c.warm_steps:
                         tail.append(float(loss.detach()))
                 warm = float(np.mean(tail)) if tail else float("nan")
-        self.learner.update_targets(1.0)
-        self.pretrain_report = {**bc, "bc_s": t1 - t0, "warm_loss": warm, "warm_s": time.perf_counter() - t1}
+        learner.update_targets(1.0)
+        return {**bc, "bc_s": t1 - t0, "warm_loss": warm, "warm_s": time.perf_counter() - t1}
 
-    # -- the protocol ------------------------------------------------------------------------------
+    def first_record_info(self, report: dict) -> dict:
+        return {f"bc_{k}" if not k.startswith("bc_") else k: v for k, v in report.items()
+                if isinstance(v, (bool, int, float))}
+
     def describe(self) -> dict:
-        return {"class": type(self).__name__, "method": self.name, "format": AGENT_FILE_FORMAT, "seed": self.seed,
-                "features": self.n_features, "headings": self.n_headings, **self.config.to_dict()}
+        return {"headings": self.n_headings}
 
-    def _check_problem(self, problem) -> None:
-        same = (is_continuous(problem) and problem.world.grid.name == self.problem.world.grid.name
-                and np.array_equal(problem.world.blocked, self.problem.world.blocked)
-                and problem.goals == self.problem.goals and problem.step == self.problem.step)
+    def check_problem(self, problem) -> None:
+        own = self.problem
+        same = (is_continuous(problem) and problem.world.grid.name == own.world.grid.name
+                and np.array_equal(problem.world.blocked, own.world.blocked)
+                and problem.goals == own.goals and problem.step == own.step)
         if not same:
-            raise DPPError(f"this agent was built for {self.problem!r}; it cannot plan on {problem!r}")
+            raise DPPError(f"this agent was built for {own!r}; it cannot plan on {problem!r}")
 
-    def plan(self, problem: ContinuousProblem, rng: np.random.Generator) -> PointTrajectory:
-        """Sample a walk with the current policy, finished along the shortest path (module docstring)."""
-        self._check_problem(problem)
-        t0 = time.perf_counter()
-        ep = self._rollout(self._table(problem), rng)
-        self.timings["rollout_s"] += time.perf_counter() - t0
-        self._pending = ep
-        k = ep.policy_steps
-        theta = self.learner.theta
-        kl0, tv0 = self._divergence(theta, self.theta_init, ep)
-        kl1, tv1 = self._divergence(theta, self._theta_prev, ep)
-        info = {"policy_steps": k, "planner_steps": ep.n_steps - k, "planner_from": k if ep.n_steps > k else -1,
-                "temperature": self.learner.alpha, "kl_init": kl0, "tv_init": tv0, "kl_prev": kl1, "tv_prev": tv1,
-                "theta_dist_init": parameter_distance(theta, self.theta_init),
-                "theta_dist_prev": parameter_distance(theta, self._theta_prev)}
-        self._theta_prev = {key: v.detach().clone() for key, v in theta.items()}
-        if self.episodes == 0 and self.pretrain_report:
-            info.update({f"bc_{k}" if not k.startswith("bc_") else k: v for k, v in self.pretrain_report.items()
-                         if isinstance(v, (bool, int, float))})
+    def problem_key(self, problem) -> dict:
+        return {"kind": "continuous", "map": problem.world.grid.name, "blocked": int(problem.world.blocked.sum()),
+                "goals": [list(g) for g in problem.goals], "start": list(problem.start), "step": problem.step}
+
+    def trajectory(self, problem, ep, info: dict) -> PointTrajectory:
         return PointTrajectory.from_points(ep.points, info)
 
-    def feedback(self, fb) -> None:
-        view = read_feedback(fb, self.problem.n_goals)
-        ep = self._pending
-        if ep is None:
-            raise TrainingError("feedback() without a preceding plan(); the protocol calls plan, then feedback")
-        if not np.array_equal(view.trajectory.points, ep.points):
-            raise TrainingError("the feedback is about another trajectory than the one this agent planned "
-                                "(the protocol cut it?); the budget must not exceed the protocol's step cap")
-        self._pending = None
-        c = self.config
-        k = ep.policy_steps
-        rewards = self._rewards(ep, view.prediction, view.true_goal)
-        taken = self._logp_taken(ep)
-        returns = soft_returns(rewards, taken, k, c.gamma, self.learner.alpha)
-        info = {"return": float(returns[0]) if returns.size else 0.0}
-        if self.learns:
-            self._learn_from_episode(ep, info, ep.states[:k], ep.actions, rewards, returns, ep.states[1 : k + 1],
-                                     ep.masks[:k], ep.masks[1 : k + 1])
-        self._update_info = info
-        self.episodes += 1
-
-    # -- persistence -------------------------------------------------------------------------------
-    def _problem_key(self) -> dict:
-        p = self.problem
-        return {"kind": "continuous", "map": p.world.grid.name, "blocked": int(p.world.blocked.sum()),
-                "goals": [list(g) for g in p.goals], "start": list(p.start), "step": p.step}
-
-    def state_dict(self) -> dict:
-        """As :meth:`learners.agents.SACAgent.state_dict`, with the continuous problem's identity."""
-        if self._pending is not None:
-            raise TrainingError("cannot save an agent between plan() and feedback(); save it after the feedback")
-        return {"format": AGENT_FILE_FORMAT, "class": type(self).__name__, "config": self.config.to_dict(),
-                "seed": self.seed, "problem": self._problem_key(), "learner": self.learner.state_dict(),
-                "buffer": self.buffer.state_dict(), "rng_state": plain_rng_state(self._rng.bit_generator.state),
-                "episodes": self.episodes, "meta_log": [dict(m) for m in self.meta_log],
-                "pretrain_report": _plain(self.pretrain_report),
-                "theta_init": {k: v.clone() for k, v in self.theta_init.items()},
-                "theta_prev": {k: v.clone() for k, v in self._theta_prev.items()},
-                "opt_state": _state_to_plain(self._opt_state), "extra": self._extra_state()}
-
-    def save(self, path) -> None:
-        save_atomically(self.state_dict(), path)
-
-    @classmethod
-    def _from_state(cls, d: dict, problem: ContinuousProblem, where: str = "state"):
-        if not isinstance(d, dict) or d.get("format") != AGENT_FILE_FORMAT or d.get("class") != cls.__name__:
-            raise TrainingError(f"{where}: not a {cls.__name__} agent file")
-        agent = cls(problem, LearnerConfig.from_dict(d["config"]), int(d["seed"]), pretrain=False)
-        if d["problem"] != agent._problem_key():
-            raise TrainingError(f"{where}: the agent was built for another problem ({d['problem']}); pass that problem")
-        agent.load_state_dict(d)
-        return agent
-
-    @classmethod
-    def load(cls, path, problem: ContinuousProblem):
-        try:
-            d = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:
-            raise TrainingError(f"{path}: not a loadable agent file ({type(exc).__name__})") from None
-        return cls._from_state(d, problem, str(path))
-
-    def clone(self):
-        buf = io.BytesIO()
-        torch.save(self.state_dict(), buf)
-        buf.seek(0)
-        return type(self)._from_state(torch.load(buf, weights_only=True), self.problem)
+    def same_walk(self, trajectory, ep) -> bool:
+        return np.array_equal(trajectory.points, ep.points)
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}(problem={self.problem.name!r}, headings={self.n_headings}, episodes={self.episodes})"
+        return f"{type(self).__name__}(headings={self.n_headings})"
 
 
-class HeadingNaiveAgent(_HeadingAgent, NaiveAgent):
-    """The naive adapter on 16 headings (the grid's :class:`NaiveAgent` update, continuous rollouts)."""
+class Headings(PlaneActions):
+    """The 16 headings ``θ_k = 2πk / 16`` of a full step, a masked categorical policy over them
+    (discrete SAC with 16-way actor and critics) and behaviour cloning of continuous AM on the same
+    headings (module docstring)."""
 
-    name = "naive"
+    policy = "headings"
+    class_prefix = "Heading"
 
+    def __init__(self, problem: ContinuousProblem, config: LearnerConfig) -> None:
+        super().__init__(problem, config)
+        self.head = CategoricalHead(self.n_headings)
 
-class HeadingFrozenAgent(_HeadingAgent, FrozenAgent):
-    """The frozen control on 16 headings: the imitation-initialised policy, sampled, never updated."""
+    def walk(self, table: HeadingFeatures, policy: NumpyPolicy, rng: np.random.Generator) -> HeadingEpisode:
+        return heading_rollout(table, policy, rng)
 
-    name = "frozen"
-
-
-class HeadingDeMPAgent(_HeadingAgent, DeMPAgent):
-    """DeMP on 16 headings (the grid's :class:`learners.demp.DeMPAgent` meta-updates, continuous rollouts)."""
-
-    name = "demp"
-
-    def _after_init(self) -> None:  # DeMPAgent.__init__'s own part
-        if self.config.first_order:
-            self.name = "demp-fo"
-        self.meta_optimizer = make_optimizer(self.config.meta_optimizer, self.config.beta)
-        self._meta_state = None
-        self._reset_block()
+    def imitate(self, learner, config: LearnerConfig, data_rng: np.random.Generator) -> dict:
+        c, p = config, self.problem
+        starts = _random_free_points(p, c.bc_starts, data_rng)
+        data = heading_imitation_data(p, [p.start] + starts, c.budget, {tuple(p.start): c.bc_start_copies},
+                                      self.n_headings)
+        bc_loss = behaviour_cloning(learner, data, c.bc_steps, c.bc_batch, c.bc_lr, data_rng)
+        policy = NumpyPolicy(learner.theta)
+        agree = float(np.mean(np.argmax(np.where(data.masks, policy.logits(data.states.astype(np.float64)), -np.inf),
+                                        axis=1) == data.actions))
+        return {"bc_loss": bc_loss, "bc_samples": int(data.actions.size), "bc_walks": data.n_walks,
+                "bc_agreement": agree}

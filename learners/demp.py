@@ -39,10 +39,10 @@ import torch
 from dpp.errors import TrainingError
 from dpp.problem import Problem
 
+from .action_space import ActionSpace
 from .agents import SACAgent
 from .config import LearnerConfig
 from .meta import alignment, detach_state, leaf_copy, make_optimizer, meta_gradient_report
-from .rollout import Episode
 from .sac import ActorBatch
 
 __all__ = ["DeMPAgent"]
@@ -54,8 +54,9 @@ class DeMPAgent(SACAgent):
 
     name = "demp"
 
-    def __init__(self, problem: Problem, config: LearnerConfig | None = None, seed: int = 0, pretrain: bool = True) -> None:
-        super().__init__(problem, config, seed, pretrain)
+    def __init__(self, problem: Problem, config: LearnerConfig | None = None, seed: int = 0, pretrain: bool = True,
+                 action: ActionSpace | None = None) -> None:
+        super().__init__(problem, config, seed, pretrain, action)
         if self.config.first_order:
             self.name = "demp-fo"
         self.meta_optimizer = make_optimizer(self.config.meta_optimizer, self.config.beta)
@@ -71,9 +72,11 @@ class DeMPAgent(SACAgent):
         self._awaiting_query = False
 
     def describe(self) -> dict:
+        if not self.action.names_demp_variant:
+            return super().describe()
         return {**super().describe(), "variant": "first-order" if self.config.first_order else "second-order"}
 
-    def _actor_update(self, ep: Episode) -> dict:
+    def _actor_update(self, ep) -> dict:
         c = self.config
         if self._theta0 is None:  # a block starts from the parameters that walked its first episode
             self._theta0 = {k: v.detach().clone() for k, v in self.learner.theta.items()}

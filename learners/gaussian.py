@@ -1,15 +1,16 @@
-"""The learned agents of the continuous domain with a tanh-squashed Gaussian policy over the step vector.
+"""The step-vector action space of the continuous plane: a tanh-squashed Gaussian policy over the step.
 
 Soft actor-critic for continuous actions (Haarnoja et al. 2018, "Soft Actor-Critic Algorithms and
 Applications", arXiv:1812.05905): twin critics Q₁, Q₂ of (s, a) with Polyak target critics Q̄ᵢ, a
 reparameterised actor, the change-of-variables correction of the tanh squashing, and the automatic
-temperature α_H toward a target entropy H̄ (default −dim(A) = −2).  The agents — the naive adapter
-:class:`GaussianNaiveAgent`, DeMP :class:`GaussianDeMPAgent` and the frozen control
-:class:`GaussianFrozenAgent` — are the 16-heading agents of :mod:`learners.continuous_agents` with
-this policy in their hooks: the same features (:class:`~learners.continuous_agents.HeadingFeatures`),
-rewards, replay, critic warm start, protocol and persistence, and the grid's episode-level and
-meta-level updates (:class:`learners.agents.NaiveAgent`, :class:`learners.demp.DeMPAgent`) unchanged,
-since the actor loss is a pure function ``loss(params, batch)`` through ``torch.func.functional_call``.
+temperature α_H toward a target entropy H̄ (default −dim(A) = −2).  :class:`GaussianSteps` is the
+action space (a :class:`~learners.continuous_agents.PlaneActions`) and :class:`GaussianHead` its
+policy head, held by the one SAC agent (:class:`learners.agents.SACAgent`) with any of its update
+rules — the naive adapter, DeMP, the frozen control (``make_naive(problem, policy="gaussian")`` …):
+the same features (:class:`~learners.continuous_agents.HeadingFeatures`), rewards, replay, critic warm
+start, protocol and persistence as the 16 headings, and the grid's episode-level and meta-level updates
+unchanged, since the actor loss is a pure function ``loss(params, batch)`` through
+``torch.func.functional_call``.
 
 The action and the step
 -----------------------
@@ -105,17 +106,8 @@ from dpp.errors import TrainingError
 from planners.continuous.am import DEFAULT_HEADINGS
 from planners.continuous.common import cut_polyline, honest_polyline, snap
 
-from .agents import FrozenAgent, NaiveAgent
-from .buffer import ReplayBuffer
-from .continuous_agents import (
-    HeadingDeMPAgent,
-    HeadingFeatures,
-    _HeadingAgent,
-    _random_free_points,
-    heading_imitation_data,
-    heading_rewards,
-)
-from .demp import DeMPAgent
+from .config import LearnerConfig
+from .continuous_agents import HeadingFeatures, PlaneActions, _random_free_points, heading_imitation_data, heading_rewards
 from .imitation import fit_actor
 from .networks import MLP, NumpyPolicy, TwinMLP, make_mlp, make_twin
 from .sac import SACLearner, actor_objective, check_finite, critic_loss, critic_target, mixed_target, soft_state_value, temperature_loss
@@ -139,9 +131,8 @@ __all__ = [
     "GaussianEpisode",
     "gaussian_rollout",
     "gaussian_rewards",
-    "GaussianNaiveAgent",
-    "GaussianDeMPAgent",
-    "GaussianFrozenAgent",
+    "GaussianHead",
+    "GaussianSteps",
 ]
 
 #: Dimension of the action (a step vector in the plane).
@@ -585,77 +576,69 @@ def gaussian_behaviour_cloning(learner: GaussianSACLearner, states: np.ndarray, 
     return fit_actor(learner, len(x_all), loss_of, steps, batch, lr, rng)
 
 
-# -- the agents ------------------------------------------------------------------------------------------
-class _GaussianAgent(_HeadingAgent):
-    """The heading agents' machinery with the squashed Gaussian policy in its hooks (module docstring)."""
+# -- the policy head and the action space -----------------------------------------------------------------
+class GaussianHead:
+    """The policy head of a step vector: the tanh-squashed Gaussian π(a|s) on (−1, 1)², twin critics of
+    (s, a) (:class:`GaussianSACLearner`); a continuous action has no mask (module docstring)."""
 
-    policy = "gaussian"
+    #: The dimension of an action.
+    action_dim = ACTION_DIM
 
-    def _make_learner(self, seed: int) -> GaussianSACLearner:
-        c = self.config
-        return GaussianSACLearner(self.n_features, c.hidden, seed, c.critic_lr, c.temperature_lr, c.init_temperature,
+    def make_learner(self, n_features: int, seed: int, c: LearnerConfig) -> GaussianSACLearner:
+        """The SAC learner of the squashed Gaussian, its target entropy ``gaussian_entropy``."""
+        return GaussianSACLearner(n_features, c.hidden, seed, c.critic_lr, c.temperature_lr, c.init_temperature,
                                   c.gaussian_entropy, c.gamma, c.polyak, mc_mix=c.mc_mix)
 
-    def _make_buffer(self) -> ReplayBuffer:
-        return ReplayBuffer(self.config.buffer_size, self.n_features, n_actions=self.n_headings, action_dim=ACTION_DIM)
-
-    def _rollout(self, table: HeadingFeatures, rng: np.random.Generator) -> GaussianEpisode:
-        return gaussian_rollout(table, self._policy, rng)
-
-    def _rewards(self, ep, prediction: np.ndarray, true_goal: int) -> np.ndarray:
-        c = self.config
-        return gaussian_rewards(ep, prediction, true_goal, c.lam, c.arrival_reward)
-
-    def _logp_taken(self, ep) -> np.ndarray:
+    def log_prob_taken(self, learner: GaussianSACLearner, ep: GaussianEpisode) -> np.ndarray:
+        """``log π(a_t | s_t)`` of the episode's policy steps, exact from their pre-squash values, float64 (k,)."""
         k = ep.policy_steps
-        x = torch.from_numpy(ep.states[:k]).to(self.learner.dtype)
-        return self.learner.log_prob(x, torch.from_numpy(ep.pre_squash).to(self.learner.dtype)).double().numpy()
+        x = torch.from_numpy(ep.states[:k]).to(learner.dtype)
+        return learner.log_prob(x, torch.from_numpy(ep.pre_squash).to(learner.dtype)).double().numpy()
 
-    def _q_pair(self, states: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.learner.q_values(states, actions.to(self.learner.dtype))
+    def q_pair(self, learner: GaussianSACLearner, states: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(Q₁(s, a), Q₂(s, a))`` of the online critics at the actions taken (B, 2), each (B,), with gradients."""
+        return learner.q_values(states, actions.to(learner.dtype))
 
-    def _divergence(self, params: dict, reference: dict, ep) -> tuple[float, float]:
-        return gaussian_divergence(self.learner, params, reference, ep.states[: ep.policy_steps])
+    def divergence(self, learner: GaussianSACLearner, params: dict, reference: dict, states: np.ndarray,
+                   masks: np.ndarray) -> tuple[float, float]:
+        """(KL, TV) of π_params from π_reference over ``states`` (:func:`gaussian_divergence`; no masks)."""
+        return gaussian_divergence(learner, params, reference, states)
 
-    def _imitate(self, data_rng: np.random.Generator) -> dict:
+
+class GaussianSteps(PlaneActions):
+    """The step vector of the plane, a tanh-squashed Gaussian policy over it, steps shortened at obstacles,
+    and maximum likelihood of continuous AM's steps (module docstring)."""
+
+    policy = "gaussian"
+    class_prefix = "Gaussian"
+
+    def __init__(self, problem, config: LearnerConfig) -> None:
+        super().__init__(problem, config)
+        self.head = GaussianHead()
+
+    def walk(self, table: HeadingFeatures, policy: NumpyPolicy, rng: np.random.Generator) -> GaussianEpisode:
+        return gaussian_rollout(table, policy, rng)
+
+    def rewards(self, ep, prediction: np.ndarray, true_goal: int, config: LearnerConfig) -> np.ndarray:
+        return gaussian_rewards(ep, prediction, true_goal, config.lam, config.arrival_reward)
+
+    def walk_info(self, ep: GaussianEpisode) -> dict:
+        return {"shortened_steps": int(ep.shortened)}
+
+    def imitate(self, learner: GaussianSACLearner, config: LearnerConfig, data_rng: np.random.Generator) -> dict:
         """Maximum likelihood of continuous AM's step vectors (module docstring); the ``bc_*`` figures."""
-        c, p = self.config, self.problem
+        c, p = config, self.problem
         starts = _random_free_points(p, c.bc_starts, data_rng)
         data = heading_imitation_data(p, [p.start] + starts, c.budget, {tuple(p.start): c.bc_start_copies},
                                       self.n_headings, teacher_headings=DEFAULT_HEADINGS)
         labels = action_of_step(data.steps, p.step)
-        bc_loss = gaussian_behaviour_cloning(self.learner, data.states, labels, c.bc_steps, c.bc_batch, c.bc_lr, data_rng)
-        mean, _ = self.learner.policy(torch.from_numpy(data.states).to(self.learner.dtype))
+        bc_loss = gaussian_behaviour_cloning(learner, data.states, labels, c.bc_steps, c.bc_batch, c.bc_lr, data_rng)
+        mean, _ = learner.policy(torch.from_numpy(data.states).to(learner.dtype))
         v = step_vector(np.tanh(mean.double().numpy()), p.step)
         diff = np.arctan2(v[:, 1], v[:, 0]) - np.arctan2(data.steps[:, 1], data.steps[:, 0])
         err = np.abs((diff + np.pi) % (2 * np.pi) - np.pi)
         return {"bc_loss": bc_loss, "bc_samples": int(len(labels)), "bc_walks": data.n_walks,
                 "bc_agreement": float(np.mean(err <= np.pi / 16)), "bc_angle_error_deg": float(np.degrees(err.mean()))}
 
-    def plan(self, problem, rng):
-        traj = super().plan(problem, rng)
-        traj.info["shortened_steps"] = int(self._pending.shortened)
-        return traj
-
     def __repr__(self) -> str:
-        return f"{type(self).__name__}(problem={self.problem.name!r}, policy='gaussian', episodes={self.episodes})"
-
-
-class GaussianNaiveAgent(_GaussianAgent, NaiveAgent):
-    """The naive adapter with the squashed Gaussian policy (the grid's :class:`NaiveAgent` update)."""
-
-    name = "naive"
-
-
-class GaussianFrozenAgent(_GaussianAgent, FrozenAgent):
-    """The frozen control with the squashed Gaussian policy: the imitation-initialised policy, sampled,
-    never updated."""
-
-    name = "frozen"
-
-
-class GaussianDeMPAgent(_GaussianAgent, DeMPAgent):
-    """DeMP with the squashed Gaussian policy (the grid's :class:`learners.demp.DeMPAgent` meta-updates)."""
-
-    name = "demp"
-    _after_init = HeadingDeMPAgent._after_init
+        return "GaussianSteps()"

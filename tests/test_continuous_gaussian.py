@@ -16,13 +16,14 @@ from dpp.continuous import PointTrajectory
 from dpp.errors import DPPError
 from dpp.game.protocol import run_rdpp
 from dpp.game.registry import UnknownMethodError, make_agent, make_cost_observer
-from learners.continuous_agents import HeadingFeatures, HeadingNaiveAgent
+from learners.agents import FrozenAgent, NaiveAgent
+from learners.continuous_agents import HeadingFeatures, Headings
+from learners.demp import DeMPAgent
+from learners.factories import HeadingNaiveAgent
 from learners.gaussian import (
     FULL_STEP_RADIUS,
     MIN_STEP_FRACTION,
-    GaussianDeMPAgent,
-    GaussianFrozenAgent,
-    GaussianNaiveAgent,
+    GaussianSteps,
     GaussianSACLearner,
     action_of_step,
     gaussian_divergence,
@@ -232,16 +233,16 @@ def test_same_seed_same_walks_and_a_ten_episode_run_resumes_deterministically(pr
 
 
 def test_agents_by_name_clone_and_bad_settings(problem, naive):
-    assert isinstance(naive, GaussianNaiveAgent) and naive.learner.actor.l3.out_features == 4
+    assert isinstance(naive, NaiveAgent) and isinstance(naive.action, GaussianSteps) and naive.learner.actor.l3.out_features == 4
     assert naive.buffer.actions.shape[1] == 2 and naive.describe()["policy"] == "gaussian"
     frozen = make_agent(f"frozen:policy=gaussian:{CHEAP.replace(':critic_updates=2', '')}", problem, 0)
-    assert isinstance(frozen, GaussianFrozenAgent)
+    assert isinstance(frozen, FrozenAgent) and frozen.record_class == "GaussianFrozenAgent"
     assert all(torch.equal(frozen.learner.theta[k], naive.learner.theta[k]) for k in naive.learner.theta)  # same θ(0)
     fo = make_agent(f"demp-fo:policy=gaussian:{CHEAP}", problem, 0)
-    assert isinstance(fo, GaussianDeMPAgent) and fo.name == "demp-fo"
-    assert isinstance(make_agent(f"naive:{CHEAP}", problem, 0), HeadingNaiveAgent)  # headings by default
+    assert isinstance(fo, DeMPAgent) and isinstance(fo.action, GaussianSteps) and fo.name == "demp-fo"
+    assert isinstance(make_agent(f"naive:{CHEAP}", problem, 0).action, Headings)  # headings by default
     copy = naive.clone()
-    assert type(copy) is GaussianNaiveAgent and copy.learner.n_actor_batches == naive.learner.n_actor_batches
+    assert type(copy) is NaiveAgent and copy.record_class == "GaussianNaiveAgent" and copy.learner.n_actor_batches == naive.learner.n_actor_batches
     with pytest.raises(DPPError, match="grid problem"):
         make_agent(f"naive:policy=gaussian:{CHEAP}", builtin_problem("drl-13"), 0)
     with pytest.raises(UnknownMethodError, match="policy"):

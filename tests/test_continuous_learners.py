@@ -13,15 +13,17 @@ from dpp.errors import DPPError
 from dpp.game.protocol import run_rdpp
 from dpp.game.registry import make_agent, make_cost_observer
 from dpp.builtin_problems import builtin_problem
+from learners.agents import NaiveAgent
 from learners.continuous_agents import (
     N_HEADINGS,
-    HeadingDeMPAgent,
     HeadingFeatures,
-    HeadingNaiveAgent,
+    Headings,
     heading_imitation_data,
     heading_n_features,
     heading_rollout,
 )
+from learners.demp import DeMPAgent
+from learners.factories import HeadingNaiveAgent
 from learners.networks import NumpyPolicy
 
 CHEAP = "hidden=16:bc_steps=40:bc_starts=1:bc_start_copies=1:warm_episodes=1:warm_steps=4:critic_updates=2"
@@ -38,11 +40,13 @@ def test_the_registry_builds_heading_agents_on_continuous_problems(problem):
     naive = make_agent(f"naive:{CHEAP}", problem, 0)
     demp = make_agent(f"demp:M=2:{CHEAP}", problem, 0)
     fo = make_agent(f"demp-fo:{CHEAP}", problem, 0)
-    assert isinstance(naive, HeadingNaiveAgent) and isinstance(demp, HeadingDeMPAgent) and fo.name == "demp-fo"
+    assert isinstance(naive, NaiveAgent) and isinstance(demp, DeMPAgent) and fo.name == "demp-fo"
+    assert all(isinstance(a.action, Headings) for a in (naive, demp, fo))
+    assert (naive.record_class, demp.record_class) == ("HeadingNaiveAgent", "HeadingDeMPAgent")  # as in the records
     assert naive.learner.actor.l3.out_features == N_HEADINGS and naive.buffer.masks.shape[1] == N_HEADINGS
     assert naive.n_features == heading_n_features(problem.n_goals) == 3 + 2 * 5 + 16 * 6
     grid = make_agent(f"naive:{CHEAP}", builtin_problem("drl-13"), 0)
-    assert type(grid).__name__ == "NaiveAgent"  # the grid's own agent
+    assert grid.record_class == "NaiveAgent" and type(grid.action).__name__ == "GridMoves"  # the grid's own moves
     with pytest.raises(DPPError, match="continuous problems"):
         HeadingNaiveAgent(builtin_problem("drl-13"))
 
@@ -93,7 +97,7 @@ def test_the_agents_learn_and_clone(problem):
     assert agent.episodes == 2 and len(agent.meta_log) == 1  # M = 2: one meta-update
     assert any(not torch.equal(before[k], agent.learner.theta[k]) for k in before)
     copy = agent.clone()
-    assert type(copy) is HeadingDeMPAgent and copy.episodes == 2
+    assert type(copy) is DeMPAgent and isinstance(copy.action, Headings) and copy.episodes == 2
     x = np.zeros(agent.n_features)
     m = np.ones(N_HEADINGS, dtype=bool)
     assert np.allclose(NumpyPolicy(copy.learner.theta).probs(x, m), NumpyPolicy(agent.learner.theta).probs(x, m))

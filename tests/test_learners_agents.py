@@ -155,7 +155,7 @@ def test_learning_diagnostics_measure_how_far_the_policy_moved(problem, demp):
     assert all({"actor_loss", "actor_loss_after", "critic_ev", "return", "critic_loss"} <= set(r.info) for r in recs)
     # an independent recomputation of the last episode's TV from the initial policy
     last = recs[-1]
-    table = agent.features.for_problem(problem)
+    table = agent.action.features.for_problem(problem)
     states, masks = table.along(last.trajectory.flat(problem.grid), last.trajectory.actions)
     p_now = agent.learner.policy(torch.from_numpy(states[:-1]), torch.from_numpy(masks[:-1]), agent._theta_prev)[0]
     p_0 = agent.learner.policy(torch.from_numpy(states[:-1]), torch.from_numpy(masks[:-1]), agent.theta_init)[0]

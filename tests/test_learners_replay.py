@@ -3,11 +3,14 @@ DeMP, DeMP of the ``adaptive`` profile) on every action space (grid moves, 16 he
 
 The small files under ``tests/data/agent_records/`` were written by the code of the time before the agents
 were rebuilt around one SAC agent with strategies (issue 27), with tiny settings (the method strings below),
-4 episodes of seed 0 on ``drl-13`` / ``drl-13-c`` against AM.  The committed fixed-observer records of
-``results/continuous/gaussian-drl-13-c/`` (paper-sized pretraining, about a minute each) are replayed in
-the slow test.  A replay is the protocol's resume: every episode's path and prediction must equal the file's
-(:func:`dpp.game.protocol.run_rdpp` raises ``ResumeError`` otherwise), and the run header (the agent's
-class and every setting) must be the same.
+4 episodes of seed 0 on ``drl-13`` / ``drl-13-c`` against AM.  A replay is the protocol's resume: every
+episode's path and prediction must equal the file's (:func:`dpp.game.protocol.run_rdpp` raises
+``ResumeError`` otherwise), and the run header (the agent's class and every setting) must be the same.
+
+The only committed per-episode records of learned agents against a cost-based observer,
+``results/continuous/gaussian-drl-13-c/*.jsonl`` (2026-12-18), do not replay with the code from before the
+rebuild either (episode 0 differs; checked with the README's own ``python -m dpp rdpp`` command), so they
+are not the reference here; the files under ``tests/data/agent_records/`` are.
 """
 
 from __future__ import annotations
@@ -22,14 +25,13 @@ import pytest
 from dpp.builtin_problems import builtin_problem
 from dpp.game.protocol import read_records, run_rdpp
 from dpp.game.registry import make_cost_observer
-from learners import dispatch as factories
+from learners import factories
 from learners.config import LearnerConfig
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "agent_records"
-COMMITTED = ROOT / "results" / "continuous" / "gaussian-drl-13-c"
 
 _MAKE = {"frozen": factories.make_frozen, "naive": factories.make_naive, "demp": factories.make_demp,
          "demp-fo": factories.make_demp_fo}
@@ -73,9 +75,3 @@ def test_a_golden_record_replays_bit_for_bit(name, tmp_path):
     header, records = read_records(DATA / name)
     assert len(records) == 4
     _replay(DATA / name, tmp_path, 4)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(p.name for p in COMMITTED.glob("*.jsonl")))
-def test_a_committed_fixed_observer_record_replays_bit_for_bit(name, tmp_path):
-    _replay(COMMITTED / name, tmp_path, 3)
