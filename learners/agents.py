@@ -1,9 +1,17 @@
-"""The learned RDPP agents: the naive adapter (baseline 4 of the paper) and the frozen control; the
-shared SAC machinery of them and of DeMP (``learners.demp``).
+"""The learned RDPP agent: one SAC agent, acting through an action-space strategy, with three update
+rules — the naive adapter (baseline 4 of the paper), the frozen control and DeMP (``learners.demp``).
 
-All are agents of the RDPP protocol (``plan(problem, rng) -> Trajectory`` and ``feedback(fb)``), on
-one discrete SAC (``learners.sac``) initialised as a pretrained DPP agent (``learners.imitation``:
-behaviour cloning of AM, critic warm start).  They differ only in how the actor's parameters move.
+:class:`SACAgent` is the agent, written once: the protocol (``plan(problem, rng) -> trajectory`` and
+``feedback(fb)``), the rewards' soft returns, the replay, the critic steps, the episode-level actor step,
+the learning diagnostics, persistence and cloning.  What depends on the domain and the kind of action is
+in the :class:`~learners.action_space.ActionSpace` it holds (``agent.action``; chosen by
+:func:`learners.actions.action_strategy`): the grid's 8 moves (``GridMoves``), 16 headings in the plane
+(``Headings``) or a step vector (``GaussianSteps``), each with its policy head (``agent.head``: a masked
+categorical or a tanh-squashed Gaussian), features, rollout, rewards and imitation.  The subclasses
+differ only in how the actor's parameters move (:meth:`SACAgent._actor_update`): :class:`NaiveAgent`,
+:class:`FrozenAgent`, :class:`learners.demp.DeMPAgent`.  Every agent starts as a pretrained DPP agent
+(behaviour cloning of AM, critic warm start: ``learners.imitation``, ``Headings.imitate``,
+``GaussianSteps.imitate``).
 
 After every episode, a learning agent
 1. fills in the episode's rewards (``imitation.episode_rewards``: ``−c/C*`` per move; on arrival
