@@ -61,9 +61,9 @@ from planners.continuous.common import cut_polyline, honest_polyline, snap
 
 from .action_space import ActionSpace, CategoricalHead
 from .config import LearnerConfig
-from .imitation import behaviour_cloning, kl_to_uniform, soft_returns
+from .imitation import behaviour_cloning, kl_to_uniform, regress_critics, soft_returns
 from .networks import NumpyPolicy
-from .sac import SACLearner, check_finite, critic_loss
+from .sac import SACLearner
 
 __all__ = [
     "N_HEADINGS",
@@ -378,22 +378,9 @@ class PlaneActions(ActionSpace):
                     acts.append(ep.actions)
                     targets.append(soft_returns(r, taken, k, c.gamma, temp))
             if xs:
-                x_all = torch.from_numpy(np.concatenate(xs)).to(learner.dtype)
-                a_all = torch.from_numpy(np.concatenate(acts))
-                if a_all.is_floating_point():
-                    a_all = a_all.to(learner.dtype)
-                y_all = torch.from_numpy(np.concatenate(targets)).to(learner.dtype)
-                tail = []
-                for i in range(c.warm_steps):
-                    idx = torch.from_numpy(warm_rng.integers(0, len(y_all), size=min(4 * c.batch_size, len(y_all))))
-                    q1, q2 = self.head.q_pair(learner, x_all[idx], a_all[idx])
-                    loss = check_finite(critic_loss(q1, q2, y_all[idx]), "critic warm-start loss")
-                    learner.critic_opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    learner.critic_opt.step()
-                    if i >= 0.9 * c.warm_steps:
-                        tail.append(float(loss.detach()))
-                warm = float(np.mean(tail)) if tail else float("nan")
+                warm = regress_critics(learner, lambda x, a: self.head.q_pair(learner, x, a), np.concatenate(xs),
+                                       np.concatenate(acts), np.concatenate(targets), c.warm_steps, c.batch_size,
+                                       warm_rng)
         learner.update_targets(1.0)
         return {**bc, "bc_s": t1 - t0, "warm_loss": warm, "warm_s": time.perf_counter() - t1}
 

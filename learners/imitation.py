@@ -54,6 +54,7 @@ __all__ = [
     "kl_to_uniform",
     "soft_returns",
     "warm_start_critics",
+    "regress_critics",
     "fidelity",
 ]
 
@@ -228,21 +229,55 @@ def warm_start_critics(learner: SACLearner, problem: Problem, cache: FeatureCach
             xs.append(ep.states[:-1])
             acts.append(ep.actions)
             targets.append(soft_returns(r, taken, ep.policy_steps, config.gamma, temp))
-    x_all = torch.from_numpy(np.concatenate(xs)).to(learner.dtype)
-    a_all = torch.from_numpy(np.concatenate(acts))[:, None]
-    y_all = torch.from_numpy(np.concatenate(targets)).to(learner.dtype)
-    tail = []
-    for i in range(config.warm_steps):
-        idx = torch.from_numpy(rng.integers(0, len(y_all), size=min(4 * config.batch_size, len(y_all))))
-        x, a, y = x_all[idx], a_all[idx], y_all[idx]
+    def q_pair(x: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         q1, q2 = learner.q_values(x)
-        loss = check_finite(critic_loss(q1.gather(1, a)[:, 0], q2.gather(1, a)[:, 0], y), "critic warm-start loss")
+        return q1.gather(1, a[:, None])[:, 0], q2.gather(1, a[:, None])[:, 0]
+
+    warm = regress_critics(learner, q_pair, np.concatenate(xs), np.concatenate(acts), np.concatenate(targets),
+                           config.warm_steps, config.batch_size, rng)
+    learner.update_targets(1.0)
+    return warm
+
+
+def regress_critics(learner: SACLearner, q_pair: Callable, states: np.ndarray, actions: np.ndarray,
+                    targets: np.ndarray, steps: int, batch_size: int, rng: np.random.Generator) -> float:
+    """The critics' warm start proper: ``steps`` Adam steps of the twin-critic regression
+    ``½ Σᵢ E (Qᵢ(s, a) − y)²`` on random batches of ``min(4 · batch_size, n)`` of the ``n`` samples.
+
+    Parameters
+    ----------
+    learner : SACLearner
+        Its online critics and their optimiser.
+    q_pair : callable
+        ``q_pair(states, actions) -> (Q₁(s, a), Q₂(s, a))`` with gradients (the policy head's).
+    states : ndarray, shape (n, F)
+    actions : ndarray, shape (n,) of indices or (n, d) of continuous actions
+    targets : ndarray, shape (n,)
+        The soft Monte-Carlo returns.
+    steps, batch_size : int
+    rng : numpy.random.Generator
+        Draws the batches.
+
+    Returns
+    -------
+    float
+        The mean loss of the last 10 % of the steps (nan for none).
+    """
+    x_all = torch.from_numpy(states).to(learner.dtype)
+    a_all = torch.from_numpy(actions)
+    if a_all.is_floating_point():
+        a_all = a_all.to(learner.dtype)
+    y_all = torch.from_numpy(targets).to(learner.dtype)
+    tail = []
+    for i in range(steps):
+        idx = torch.from_numpy(rng.integers(0, len(y_all), size=min(4 * batch_size, len(y_all))))
+        q1, q2 = q_pair(x_all[idx], a_all[idx])
+        loss = check_finite(critic_loss(q1, q2, y_all[idx]), "critic warm-start loss")
         learner.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         learner.critic_opt.step()
-        if i >= 0.9 * config.warm_steps:
+        if i >= 0.9 * steps:
             tail.append(float(loss.detach()))
-    learner.update_targets(1.0)
     return float(np.mean(tail)) if tail else float("nan")
 
 

@@ -16,7 +16,6 @@ are not the reference here; the files under ``tests/data/agent_records/`` are.
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import fields
 from pathlib import Path
 
