@@ -25,6 +25,7 @@ the plane they are not) and ``n_steps`` (every step of the walk).
 from __future__ import annotations
 
 import hashlib
+import time
 
 import numpy as np
 import torch
@@ -194,8 +195,8 @@ class GridMoves(ActionSpace):
         self.mask_width = 8
 
     def pretrain(self, learner, config: LearnerConfig, data_rng, warm_rng, held_rng) -> dict:
-        import time
-
+        """Behaviour cloning of ``config.init`` (AM by default), the fidelity figures on 20 held-out
+        starts (``held_rng``), the critics' warm start (``learners.imitation``)."""
         c, p = config, self.problem
         t0 = time.perf_counter()
         starts = random_starts(p, c.bc_starts, data_rng, exclude=[p.start])

@@ -50,7 +50,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_go
 from dpp.continuous.problem import is_continuous
@@ -63,11 +62,9 @@ from .action_space import ActionSpace, CategoricalHead
 from .config import LearnerConfig
 from .imitation import behaviour_cloning, kl_to_uniform, regress_critics, soft_returns
 from .networks import NumpyPolicy
-from .sac import SACLearner
 
 __all__ = [
     "N_HEADINGS",
-    "HeadingSACLearner",
     "HeadingFeatures",
     "HeadingEpisode",
     "heading_rollout",
@@ -86,17 +83,6 @@ _EPS = 1e-9
 def heading_n_features(n_goals: int, n_headings: int = N_HEADINGS) -> int:
     """Length of a continuous state's feature vector: ``3 + 2G + K (G + 1)``."""
     return 3 + 2 * int(n_goals) + int(n_headings) * (int(n_goals) + 1)
-
-
-class HeadingSACLearner(SACLearner):
-    """:class:`SACLearner` with ``n_actions``-way actor and critics (the losses are those of the grid)."""
-
-    def __init__(self, n_features: int, n_actions: int, hidden: int, seed: int, critic_lr: float = 3e-4,
-                 temperature_lr: float = 3e-4, init_temperature: float = 0.02, target_entropy: float = 0.3,
-                 gamma: float = 0.99, polyak: float = 0.005, dtype: torch.dtype = torch.float32,
-                 mc_mix: float = 0.0) -> None:
-        super().__init__(n_features, hidden, seed, critic_lr, temperature_lr, init_temperature, target_entropy, gamma,
-                         polyak, dtype, mc_mix=mc_mix, n_actions=n_actions)
 
 
 class HeadingFeatures:
