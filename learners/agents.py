@@ -338,7 +338,7 @@ class SACAgent:
             "pretrain_report": _plain(self.pretrain_report),
             "theta_init": {k: v.clone() for k, v in self.theta_init.items()},
             "theta_prev": {k: v.clone() for k, v in self._theta_prev.items()},
-            "opt_state": _state_to_plain(self._opt_state), "extra": self._extra_state(),
+            "opt_state": _plain_opt_state(self._opt_state), "extra": self._extra_state(),
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -350,7 +350,7 @@ class SACAgent:
         self.pretrain_report = dict(d["pretrain_report"])
         self.theta_init = {k: v.clone() for k, v in d["theta_init"].items()}
         self._theta_prev = {k: v.clone() for k, v in d["theta_prev"].items()}
-        self._opt_state = _state_from_plain(d["opt_state"])
+        self._opt_state = _plain_opt_state(d["opt_state"])
         self._load_extra_state(d["extra"])
         self._policy = NumpyPolicy(self.learner.theta)
 
@@ -438,10 +438,6 @@ class FrozenAgent(SACAgent):
         return {}
 
 
-def _state_to_plain(state: dict | None):
-    """An optimiser state for ``torch.save(weights_only=True)`` (tensors and plain containers)."""
-    return None if state is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in state.items()}
-
-
-def _state_from_plain(state):
+def _plain_opt_state(state: dict | None):
+    """A copy of an optimiser state of plain containers (``torch.save(weights_only=True)`` writes and reads it)."""
     return None if state is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in state.items()}

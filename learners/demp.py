@@ -40,7 +40,7 @@ from dpp.errors import TrainingError
 from dpp.problem import Problem
 
 from .action_space import ActionSpace
-from .agents import SACAgent
+from .agents import SACAgent, _plain_opt_state
 from .config import LearnerConfig
 from .meta import alignment, detach_state, leaf_copy, make_optimizer, meta_gradient_report
 from .sac import ActorBatch
@@ -132,21 +132,18 @@ class DeMPAgent(SACAgent):
 
     # -- persistence (a block in progress: θ(0) and every step's data, no graph) ---------------------
     def _extra_state(self) -> dict:
-        meta = None if self._meta_state is None else {k: (dict(v) if isinstance(v, dict) else int(v))
-                                                       for k, v in self._meta_state.items()}
+        meta = _plain_opt_state(self._meta_state)
         if self._theta0 is None:
             return {"theta0": None, "meta_state": meta}
         return {"meta_state": meta, "theta0": {k: v.clone() for k, v in self._theta0.items()},
                 "steps": [b.to_state() for b in self._steps],
                 "own": [{"states": s, "masks": m} for s, m in self._own],
-                "block_state": None if self._block_state is None else
-                {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in self._block_state.items()},
+                "block_state": _plain_opt_state(self._block_state),
                 "block_episodes": self._block_episodes, "awaiting_query": self._awaiting_query}
 
     def _load_extra_state(self, d: dict) -> None:
         self._reset_block()
-        ms = d.get("meta_state")
-        self._meta_state = None if ms is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in ms.items()}
+        self._meta_state = _plain_opt_state(d.get("meta_state"))
         if d.get("theta0") is None:
             return
         if "steps" not in d:
@@ -155,7 +152,6 @@ class DeMPAgent(SACAgent):
         self._theta0 = {k: v.clone() for k, v in d["theta0"].items()}
         self._steps = [self.learner.batch_type.from_state(b) for b in d["steps"]]
         self._own = [(o["states"], o["masks"]) for o in d["own"]]
-        bs = d["block_state"]
-        self._block_state = None if bs is None else {k: (dict(v) if isinstance(v, dict) else int(v)) for k, v in bs.items()}
+        self._block_state = _plain_opt_state(d["block_state"])
         self._block_episodes = int(d["block_episodes"])
         self._awaiting_query = bool(d["awaiting_query"])
