@@ -8,9 +8,10 @@ episode's path and prediction must equal the file's (:func:`dpp.game.protocol.ru
 ``ResumeError`` otherwise), and the run header (the agent's class and every setting) must be the same.
 
 The only committed per-episode records of learned agents against a cost-based observer,
-``results/continuous/gaussian-drl-13-c/*.jsonl`` (2026-12-18), do not replay with the code from before the
-rebuild either (episode 0 differs; checked with the README's own ``python -m dpp rdpp`` command), so they
-are not the reference here; the files under ``tests/data/agent_records/`` are.
+``results/continuous/gaussian-drl-13-c/*.jsonl`` (commit 8365a34), do not replay here with the code from
+before the rebuild, nor with that commit's own code (episode 0 differs already in the behaviour-cloning
+loss: another machine's floating point; checked with the README's ``python -m dpp rdpp`` command), so they
+are not the reference; the files under ``tests/data/agent_records/`` are.
 """
 
 from __future__ import annotations
