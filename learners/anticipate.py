@@ -72,6 +72,8 @@ __all__ = [
     "ANTICIPATE_METHODS",
     "agent_name",
     "make_anticipating_agent",
+    "ANTICIPATE_SETTINGS",
+    "anticipate_settings",
     "make_anticipate",
     "make_anticipate_h0",
     "make_anticipate_h2",
@@ -665,16 +667,49 @@ def make_anticipating_agent(problem: Problem | None, seed: int, horizon: int | N
     return agent
 
 
-def make_anticipate(problem: Problem | None, seed: int = 0) -> "AnticipatingAgent":
-    """``anticipate``: look-ahead of :data:`DEFAULT_HORIZON` episodes with the default (linear) dynamics."""
-    return make_anticipating_agent(problem, seed)
+#: The settings an anticipating agent's method name may carry (``anticipate:horizon=4:budget=1.5``), with
+#: their types; ``surrogate`` is ``full`` (the default) or ``quick`` (:class:`SurrogateConfig`).
+ANTICIPATE_SETTINGS: dict[str, type] = {"horizon": int, "budget": float, "future": str, "candidates": int,
+                                        "pool": int, "dynamics": str, "surrogate": str}
 
 
-def make_anticipate_h0(problem: Problem | None, seed: int = 0) -> "AnticipatingAgent":
+def anticipate_settings(pairs: dict[str, str]) -> dict:
+    """The keyword settings of :func:`make_anticipating_agent` from a method name's ``KEY=VALUE`` pairs
+    (the registry's settings function of ``anticipate``, ``anticipate-h0`` and ``anticipate-h2``).
+
+    Raises
+    ------
+    DPPError
+        An unknown key (the message lists :data:`ANTICIPATE_SETTINGS`) or a value of the wrong type.
+    """
+    out: dict = {}
+    for key, text in pairs.items():
+        kind = ANTICIPATE_SETTINGS.get(key)
+        if kind is None:
+            raise DPPError(f"unknown setting {key!r}; the anticipating agent takes {', '.join(ANTICIPATE_SETTINGS)}")
+        try:
+            out[key] = kind(text)
+        except ValueError:
+            raise DPPError(f"{key}={text!r} is not {'an integer' if kind is int else 'a number'}") from None
+    if "surrogate" in out:
+        surrogate = out.pop("surrogate")
+        if surrogate not in ("full", "quick"):
+            raise DPPError(f"surrogate={surrogate!r}: give full or quick")
+        out["quick"] = surrogate == "quick"
+    return out
+
+
+def make_anticipate(problem: Problem | None, seed: int = 0, **settings) -> "AnticipatingAgent":
+    """``anticipate``: look-ahead of :data:`DEFAULT_HORIZON` episodes with the default (linear) dynamics;
+    ``settings`` are :func:`make_anticipating_agent`'s keywords."""
+    return make_anticipating_agent(problem, seed, **settings)
+
+
+def make_anticipate_h0(problem: Problem | None, seed: int = 0, **settings) -> "AnticipatingAgent":
     """``anticipate-h0``: the greedy ablation, against the current surrogate only."""
-    return make_anticipating_agent(problem, seed, 0)
+    return make_anticipating_agent(problem, seed, **{"horizon": 0, **settings})
 
 
-def make_anticipate_h2(problem: Problem | None, seed: int = 0) -> "AnticipatingAgent":
+def make_anticipate_h2(problem: Problem | None, seed: int = 0, **settings) -> "AnticipatingAgent":
     """``anticipate-h2``: two episodes of look-ahead, every future update simulated exactly."""
-    return make_anticipating_agent(problem, seed, 2, dynamics="exact")
+    return make_anticipating_agent(problem, seed, **{"horizon": 2, "dynamics": "exact", **settings})

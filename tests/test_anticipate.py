@@ -460,3 +460,20 @@ def test_route_reference_is_the_alpha_average_of_each_routes_revealed_probabilit
     best = lib.best_route(obs)
     assert best["p_true"] == pytest.approx(d.min()) and best["cost_ratio"] <= 1.5 + 1e-9
     assert best["p_true"] < best["am_p_true"] and best["p_true"] < best["honest_p_true"]
+
+
+def test_an_anticipating_method_name_carries_its_settings_through_the_registry():
+    """``anticipate-h0:budget=1.5:surrogate=quick`` reaches the agent through the one route (make_agent):
+    the name's horizon stays, the settings apply; an unknown key or a bad value is refused by name."""
+    from dpp.game.registry import MethodSpec, UnknownMethodError, make_agent
+
+    agent = make_agent("anticipate-h0:budget=1.5:surrogate=quick")
+    assert agent.config.horizon == 0 and agent.config.budget == 1.5 and agent.config.surrogate.quick
+    assert make_agent("anticipate", overrides={"horizon": 3, "dynamics": "exact"}).config.horizon == 3
+    assert make_agent("anticipate-h2").config.dynamics == "exact"
+    with pytest.raises(UnknownMethodError, match="takes horizon, budget"):
+        MethodSpec.parse("anticipate:depth=3")
+    with pytest.raises(UnknownMethodError, match="not an integer"):
+        MethodSpec.parse("anticipate:horizon=two")
+    with pytest.raises(UnknownMethodError, match="full or quick"):
+        MethodSpec.parse("anticipate:surrogate=huge")

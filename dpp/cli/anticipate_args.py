@@ -13,12 +13,11 @@ every future update simulated), so that a comparison can list them without flags
 from __future__ import annotations
 
 import argparse
-from typing import Callable
 
-from dpp.game.registry import MethodSpec
+from dpp.game.registry import MethodSpec, make_agent
 from dpp.problem import Problem
 
-from .common import CLIError, elapsed_bar
+from .common import elapsed_bar
 
 __all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "OPTIONS", "add_args", "agent_from_args"]
 
@@ -60,13 +59,13 @@ def agent_from_args(args: argparse.Namespace, spec: MethodSpec, problem: Problem
     another method."""
     if spec.name not in METHODS:
         return None
-    from learners.anticipate import ANTICIPATE_METHODS, make_anticipating_agent
-
-    horizon = args.horizon if args.horizon is not None else ANTICIPATE_METHODS[spec.name][0]
-    dynamics = args.dynamics if args.dynamics is not None else ANTICIPATE_METHODS[spec.name][1]
-    agent = make_anticipating_agent(problem, args.seed, horizon, args.budget, args.future, args.candidates, args.pool,
-                                    dynamics, quick=args.surrogate == "quick", cache_dir=args.cache_dir,
-                                    use_cache=not args.no_cache, prepare=False)
+    # the one route from a method to an agent (the registry), the flags as overrides of the name's defaults
+    flags = {"horizon": args.horizon, "budget": args.budget, "future": args.future, "candidates": args.candidates,
+             "pool": args.pool, "dynamics": args.dynamics}
+    overrides = {k: v for k, v in flags.items() if v is not None}
+    overrides.update(quick=args.surrogate == "quick", cache_dir=args.cache_dir, use_cache=not args.no_cache,
+                     prepare=False)
+    agent = make_agent(spec, problem, args.seed, overrides=overrides)  # a bad value: DPPError naming the flag
     # its own observer model is pretrained here the first time (about 25 s; cached after): an epoch bar,
     # then a line with the seconds the whole preparation (with the route library) took
     quiet = getattr(args, "quiet", False)

@@ -403,21 +403,19 @@ def make_agent(method: str | MethodSpec, problem: Problem | None = None, seed: i
 # line's learner options reach them as overrides (make_agent), never by re-registering.
 def register_default_agents() -> None:
     """(Re-)register the learned agents with their default settings, by reference: ``frozen`` (the
-    learners' control), ``naive``, ``demp``, ``demp-fo`` (:mod:`learners.factories`; on continuous problems
-    :mod:`learners.continuous_agents` / :mod:`learners.gaussian`, through :mod:`learners.dispatch`) and ``anticipate``, ``anticipate-h0``, ``anticipate-h2``
-    (:mod:`learners.anticipate`).
+    learners' control), ``naive``, ``demp``, ``demp-fo`` (:mod:`learners.factories`, one factory per
+    update rule for every domain: the action space comes from :func:`learners.actions.action_strategy`)
+    and ``anticipate``, ``anticipate-h0``, ``anticipate-h2`` (:mod:`learners.anticipate`).
 
     Done at import; call it again to undo an in-process re-registration.
     """
-    # learners.dispatch's factories hand a grid problem to learners.factories' and build the
-    # 16-heading (or Gaussian) agents on a continuous one
-    register_agent("frozen", "learners.dispatch:make_frozen", settings="learners.config:frozen_settings")
-    register_agent("naive", "learners.dispatch:make_naive", settings="learners.config:naive_settings")
-    register_agent("demp", "learners.dispatch:make_demp", settings="learners.config:demp_settings")
-    register_agent("demp-fo", "learners.dispatch:make_demp_fo", settings="learners.config:demp_fo_settings")
-    register_agent("anticipate", "learners.anticipate:make_anticipate")
-    register_agent("anticipate-h0", "learners.anticipate:make_anticipate_h0")
-    register_agent("anticipate-h2", "learners.anticipate:make_anticipate_h2")
+    register_agent("frozen", "learners.factories:make_frozen", settings="learners.config:frozen_settings")
+    register_agent("naive", "learners.factories:make_naive", settings="learners.config:naive_settings")
+    register_agent("demp", "learners.factories:make_demp", settings="learners.config:demp_settings")
+    register_agent("demp-fo", "learners.factories:make_demp_fo", settings="learners.config:demp_fo_settings")
+    for name in ("anticipate", "anticipate-h0", "anticipate-h2"):
+        register_agent(name, f"learners.anticipate:make_{name.replace('-', '_')}",
+                       settings="learners.anticipate:anticipate_settings")
 
 
 register_default_agents()
