@@ -130,6 +130,15 @@ class Domain(ABC):
     def path_cost(self, problem, trajectory) -> float:
         """The cost of the whole walk, in the domain's cost unit."""
 
+    @abstractmethod
+    def moves(self, problem, position, n_actions: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The discrete actions at ``position``, for agents that choose among them: ``(next, legal, cost)``
+        with ``next`` the position each action reaches (A, 2) (the position itself where illegal),
+        ``legal`` bool (A,) and ``cost`` float (A,) in cost units.  Grid: the 8 moves of
+        :data:`dpp.moves.MOVES` in that order (``n_actions`` must be None or 8); plane: ``n_actions``
+        headings ``2πk / n`` of the step length, legal where the segment is free; graph: the out-edges
+        (padded to the largest out-degree)."""
+
     # -- costs per goal --------------------------------------------------------------------------
     @abstractmethod
     def optimal_cost(self, problem, goal: int) -> float:

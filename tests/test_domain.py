@@ -106,6 +106,19 @@ def test_identity_entries(grid_problem, plane_problem):
     assert "step length 0.5" in c.parameter_mismatch(plane_problem, {"step": 0.5})
 
 
+def test_moves_are_the_legal_actions(grid_problem, plane_problem):
+    nxt, legal, cost = domain_of(grid_problem).moves(grid_problem, (1, 0))
+    graph = _move_graph(MAP, C)
+    assert sorted(map(tuple, nxt[legal].tolist())) == sorted(graph.successors((1, 0)))
+    assert all(cost[a] == graph.edges[(1, 0), tuple(nxt[a])]["weight"] for a in np.flatnonzero(legal))
+    with pytest.raises(InvalidProblemError, match="8 moves"):
+        domain_of(grid_problem).moves(grid_problem, (1, 0), 4)
+    nxt, legal, cost = domain_of(plane_problem).moves(plane_problem, (2.5, 0.5), 4)  # east, south, west, north
+    np.testing.assert_allclose(nxt[0], [3.5, 0.5], atol=1e-12)
+    assert legal.tolist() == [True, False, True, False]  # (2.5, 1.5) is in the wall; y = -0.5 off the map
+    assert cost.tolist() == [1.0] * 4
+
+
 # -- costs -----------------------------------------------------------------------------------------
 def test_grid_optimal_cost_is_networkx_dijkstra(grid_problem):
     d = domain_of(grid_problem)

@@ -16,7 +16,7 @@ from dpp.continuous import ContinuousProblem, PointTrajectory, problem_cost_to_g
 from dpp.domain import Domain
 from dpp.errors import InvalidProblemError
 
-from ..continuous.am import continuous_am_path
+from ..continuous.am import DEFAULT_HEADINGS, continuous_am_path
 from ..continuous.common import q_differences
 from ..continuous.deam import continuous_deam_path
 from ..continuous.features import ContinuousTables, continuous_step_width, continuous_trajectory_features
@@ -51,6 +51,16 @@ class ContinuousDomain(Domain):
 
     def path_cost(self, problem: ContinuousProblem, trajectory: PointTrajectory) -> float:
         return trajectory.cost()  # the Euclidean length
+
+    def moves(self, problem: ContinuousProblem, position, n_actions: int | None = None):
+        n = DEFAULT_HEADINGS if n_actions is None else int(n_actions)
+        if n < 1:
+            raise InvalidProblemError(f"n_actions must be a positive number of headings, got {n_actions!r}")
+        p = np.asarray(position, dtype=np.float64)
+        a = 2 * np.pi * np.arange(n) / n
+        nxt = p + np.stack([np.cos(a), np.sin(a)], axis=1) * problem.step
+        legal = problem.world.segments_free(np.repeat(p[None], n, axis=0), nxt)
+        return np.where(legal[:, None], nxt, p[None, :]), legal, np.full(n, float(problem.step))
 
     def optimal_cost(self, problem: ContinuousProblem, goal: int) -> float:
         return problem.optimal_cost(int(goal))

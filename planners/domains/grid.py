@@ -11,6 +11,8 @@ from typing import Sequence
 import numpy as np
 
 from dpp.domain import Domain
+from dpp.errors import InvalidProblemError
+from dpp.moves import MOVES, move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
@@ -52,6 +54,16 @@ class GridDomain(Domain):
 
     def path_cost(self, problem: Problem, trajectory: Trajectory) -> float:
         return trajectory.cost(problem.diagonal_cost)
+
+    def moves(self, problem: Problem, position, n_actions: int | None = None):
+        if n_actions not in (None, len(MOVES)):
+            raise InvalidProblemError(f"a grid cell has {len(MOVES)} moves, not {n_actions}; leave n_actions out")
+        grid = problem.grid
+        reached = grid.neighbours(8, False)[grid.index((int(position[0]), int(position[1])))]
+        legal = reached >= 0
+        here = np.array(position, dtype=np.int64)
+        nxt = np.where(legal[:, None], np.stack([reached % grid.width, reached // grid.width], axis=1), here[None, :])
+        return nxt, legal, move_costs(problem.diagonal_cost).astype(np.float64)
 
     def optimal_cost(self, problem: Problem, goal: int) -> float:
         return problem_fields(problem).optimal_cost(problem.start, int(goal))
