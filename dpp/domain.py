@@ -73,7 +73,7 @@ import numpy as np
 
 from .errors import InvalidProblemError, InvalidTrajectoryError
 
-__all__ = ["Domain", "register_domain", "domain_of", "registered_domains", "trajectory_from_record"]
+__all__ = ["Domain", "register_domain", "unregister_domain", "domain_of", "registered_domains", "trajectory_from_record"]
 
 
 class Domain(ABC):
@@ -106,6 +106,11 @@ class Domain(ABC):
         its fingerprints, cache keys and observer files stay as they were.
         """
         return {"kind": self.name}
+
+    def plain_position(self, position) -> Any:
+        """A position as a JSON value, for fingerprints, cache keys and files: ``[x, y]`` (grid, plane);
+        a graph overrides it (a node id)."""
+        return list(position)
 
     @abstractmethod
     def parameters(self, problem) -> dict:
@@ -242,6 +247,11 @@ def register_domain(problem_type: type, domain: Domain) -> None:
     if not isinstance(domain, Domain):
         raise InvalidProblemError(f"register_domain needs a Domain instance, got {type(domain).__name__}")
     _REGISTRY[problem_type] = domain
+
+
+def unregister_domain(problem_type: type) -> None:
+    """Forget the domain of ``problem_type`` (registered by :func:`register_domain`; a test's own domain)."""
+    _REGISTRY.pop(problem_type, None)
 
 
 def registered_domains() -> dict[type, Domain]:

@@ -539,8 +539,8 @@ class LSTMObserver:
             "width": p.grid.width,
             "height": p.grid.height,
             "map_sha256": map_fingerprint(p),
-            "goals": [list(g) for g in p.goals],
-            "start": list(p.start),
+            "goals": [self._domain.plain_position(g) for g in p.goals],
+            "start": self._domain.plain_position(p.start),
             **self._domain.kind_entry(),
             **self._domain.parameters(p),
             "name": p.name,
@@ -620,8 +620,8 @@ class LSTMObserver:
                 raise ObserverFileError(
                     f"{path}: observer was trained on a {trained} problem of this map; train one for this problem type"
                 )
-            goals = [list(g) for g in problem.goals]
-            if [list(g) for g in rec["goals"]] != goals:
+            goals = [domain.plain_position(g) for g in problem.goals]
+            if [domain.plain_position(g) for g in rec["goals"]] != goals:
                 raise ObserverFileError(
                     f"{path}: observer was trained for goals {rec['goals']}, the problem has goals {goals}; "
                     f"give the same candidate goals in the same order"

@@ -253,4 +253,4 @@ def test_trajectory_from_record():
     assert isinstance(grid, Trajectory) and grid.to_list() == [[0, 0], [1, 0]]
     assert isinstance(plane, PointTrajectory) and plane.to_list() == [[0.5, 0.5], [1.0, 0.5]]
     with pytest.raises(InvalidTrajectoryError, match="holds no walk"):
-        trajectory_from_record({"nodes": [1, 2]})
+        trajectory_from_record({"edges": [1, 2]})

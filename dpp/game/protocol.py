@@ -459,8 +459,9 @@ def problem_fingerprint(problem: Problem) -> dict:
     digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
     # the same keys, in the same order, as before there was a domain interface: old run files still match
     return {"name": problem.name, **domain.kind_entry(), "map": problem.grid.name, "width": problem.grid.width,
-            "height": problem.grid.height, "terrain_sha1": digest, "start": list(problem.start),
-            "goals": [list(g) for g in problem.goals], "true_goal": problem.true_goal, **domain.parameters(problem)}
+            "height": problem.grid.height, "terrain_sha1": digest,
+            "start": domain.plain_position(problem.start), "goals": [domain.plain_position(g) for g in problem.goals],
+            "true_goal": problem.true_goal, **domain.parameters(problem)}
 
 
 def optimal_cost(problem: Problem, goal: int | None = None) -> float:
