@@ -214,3 +214,11 @@ def test_the_learned_observer_runs_on_a_new_domain():
     train, held = generate_pretraining_data(PROBLEM, DataConfig(n_honest=1, n_noisy=0, n_varied=0,
                                                                 heldout_fraction=0.3))
     assert len(train) + len(held) == 15
+
+
+def test_dpp_plan_records_a_new_domain():
+    from dpp.cli.plan import plan_record
+
+    record, walk, post = plan_record(PROBLEM, "honest")
+    assert record["domain"] == "road" and record["path"] == walk.to_list() == [0, 1, 2, 4]
+    assert record["start"] == 0 and record["goals"] == [4, 5, 2] and record["cost_ratio"] == 1.0

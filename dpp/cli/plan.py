@@ -124,8 +124,8 @@ def plan_record(problem: Problem, method: str, observer: str = "am", seed: int =
         "problem": problem.name,
         "method": method,
         "observer": observer,
-        "start": list(problem.start),
-        "goals": [list(g) for g in problem.goals],
+        "start": domain.plain_position(problem.start),
+        "goals": [domain.plain_position(g) for g in problem.goals],
         "true_goal": problem.true_goal,
         "path": traj.to_list(),
         "steps": len(traj),
@@ -140,7 +140,7 @@ def plan_record(problem: Problem, method: str, observer: str = "am", seed: int =
     # and its parameters ("path" then holds e.g. the walk's points in map units, not cells)
     if domain.kind_entry():
         record["domain"] = domain.name
-        record.update({k: v for k, v in domain.parameters(problem).items()})
+        record.update(domain.parameters(problem))
     for key in ("truncated", "rmp", "target"):
         if key in traj.info:
             record[key] = traj.info[key]
