@@ -73,7 +73,7 @@ import numpy as np
 
 from .errors import InvalidProblemError, InvalidTrajectoryError
 
-__all__ = ["Domain", "register_domain", "domain_of", "registered_domains", "trajectory_from_record"]
+__all__ = ["Domain", "register_domain", "unregister_domain", "domain_of", "registered_domains", "trajectory_from_record"]
 
 
 class Domain(ABC):
@@ -107,6 +107,11 @@ class Domain(ABC):
         """
         return {"kind": self.name}
 
+    def plain_position(self, position) -> Any:
+        """A position as a JSON value, for fingerprints, cache keys and files: ``[x, y]`` (grid, plane);
+        a graph overrides it (a node id)."""
+        return list(position)
+
     @abstractmethod
     def parameters(self, problem) -> dict:
         """The domain's own numbers that identify a problem beside its map, start and goals, as plain
@@ -129,6 +134,15 @@ class Domain(ABC):
     @abstractmethod
     def path_cost(self, problem, trajectory) -> float:
         """The cost of the whole walk, in the domain's cost unit."""
+
+    @abstractmethod
+    def moves(self, problem, position, n_actions: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The discrete actions at ``position``, for agents that choose among them: ``(next, legal, cost)``
+        with ``next`` the position each action reaches (A, 2) (the position itself where illegal),
+        ``legal`` bool (A,) and ``cost`` float (A,) in cost units.  Grid: the 8 moves of
+        :data:`dpp.moves.MOVES` in that order (``n_actions`` must be None or 8); plane: ``n_actions``
+        headings ``2πk / n`` of the step length, legal where the segment is free; graph: the out-edges
+        (padded to the largest out-degree)."""
 
     # -- costs per goal --------------------------------------------------------------------------
     @abstractmethod
@@ -233,6 +247,11 @@ def register_domain(problem_type: type, domain: Domain) -> None:
     if not isinstance(domain, Domain):
         raise InvalidProblemError(f"register_domain needs a Domain instance, got {type(domain).__name__}")
     _REGISTRY[problem_type] = domain
+
+
+def unregister_domain(problem_type: type) -> None:
+    """Forget the domain of ``problem_type`` (registered by :func:`register_domain`; a test's own domain)."""
+    _REGISTRY.pop(problem_type, None)
 
 
 def registered_domains() -> dict[type, Domain]:
