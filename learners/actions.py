@@ -8,21 +8,35 @@ agent file loaded, gets its action space here.
 
 from __future__ import annotations
 
-from dpp.continuous.problem import is_continuous
+from dpp.domain import domain_of
+from dpp.errors import DPPError
 
 from .action_space import ActionSpace, GridMoves
 from .config import LearnerConfig
 from .continuous_agents import Headings
 from .gaussian import GaussianSteps
 
-__all__ = ["action_strategy", "PLANE_ACTIONS"]
+__all__ = ["action_strategy", "register_action_space", "ACTION_SPACES", "PLANE_ACTIONS"]
 
+#: The action spaces of the learned agents by domain name (:attr:`dpp.domain.Domain.name`), then by
+#: ``LearnerConfig.policy``; a domain's first entry is its default (it refuses a policy it has not).
+ACTION_SPACES: dict[str, dict[str, type[ActionSpace]]] = {
+    "grid": {"headings": GridMoves},
+    "continuous": {"headings": Headings, "gaussian": GaussianSteps},
+}
 #: The action spaces of the continuous plane by ``LearnerConfig.policy``.
-PLANE_ACTIONS = {"headings": Headings, "gaussian": GaussianSteps}
+PLANE_ACTIONS = ACTION_SPACES["continuous"]
+
+
+def register_action_space(domain: str, policy: str, space: type[ActionSpace]) -> None:
+    """Make ``space`` the action space of the learned agents on problems of ``domain`` with ``policy`` (a
+    new domain's learner side: e.g. a road graph's masked choice among out-edges)."""
+    ACTION_SPACES.setdefault(str(domain), {})[str(policy)] = space
 
 
 def action_strategy(problem, config: LearnerConfig) -> ActionSpace:
-    """The action space of a learned agent on ``problem`` with ``config`` (module docstring).
+    """The action space of a learned agent on ``problem`` with ``config`` (module docstring): the one
+    asked of the problem's domain (:func:`dpp.domain.domain_of`) in :data:`ACTION_SPACES`.
 
     Parameters
     ----------
@@ -38,8 +52,11 @@ def action_strategy(problem, config: LearnerConfig) -> ActionSpace:
     Raises
     ------
     DPPError
-        ``policy="gaussian"`` on a grid problem.
+        ``policy="gaussian"`` on a grid problem; a domain without a learned-agent action space.
     """
-    if is_continuous(problem):
-        return PLANE_ACTIONS[config.policy](problem, config)
-    return GridMoves(problem, config)
+    name = domain_of(problem).name
+    spaces = ACTION_SPACES.get(name)
+    if not spaces:
+        raise DPPError(f"the learned agents have no action space for the {name} domain; register one with "
+                       f"learners.actions.register_action_space")
+    return spaces.get(config.policy, next(iter(spaces.values())))(problem, config)

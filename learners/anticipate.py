@@ -199,6 +199,12 @@ class RouteLibrary:
     def __len__(self) -> int:
         return len(self.routes)
 
+    @staticmethod
+    def supports(problem) -> bool:
+        """Whether a library can be built on ``problem``: its routes (:meth:`build`) are cell paths of a
+        grid problem (:class:`dpp.Problem`), which the other domains do not have."""
+        return isinstance(problem, Problem)
+
     def expected_p_true(self, observer, prefix_range: tuple[float, float] = (0.4, 0.6)) -> np.ndarray:
         """``D(r) = E_α[P(G* | r[0:⌊α T⌋])]`` of every route under a static ``observer``, exactly over
         ``α ~ U[prefix_range]`` (:func:`learners.surrogate.prefix_weights`); shape (N,).

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from dpp.domain import trajectory_from_record
 from dpp.errors import DPPError
 from dpp.fileio import as_read_back
 from dpp.trajectory import Trajectory
@@ -164,29 +165,22 @@ class EpisodeRecord:
 
 
 def _path_key(trajectory) -> str:
-    """The record key of a path: ``"cells"`` (grid) or ``"points"`` (continuous)."""
-    return "cells" if isinstance(trajectory, Trajectory) else "points"
+    """The record key of a path: its type's ``RECORD_KEY`` (``"cells"`` on the grid, ``"points"`` in the
+    plane; :mod:`dpp.domain`)."""
+    return type(trajectory).RECORD_KEY
 
 
 def _path_from_dict(d: dict):
-    if "points" in d:
-        from dpp.continuous import PointTrajectory
-
-        return PointTrajectory.from_points(d["points"])
-    return Trajectory.from_cells(d["cells"])
+    return trajectory_from_record(d)
 
 
 def _vertices(trajectory) -> np.ndarray:
-    return trajectory.cells if isinstance(trajectory, Trajectory) else trajectory.points
+    return trajectory.vertices
 
 
 def _arc(trajectory) -> np.ndarray:
     """Length walked after every prefix, (T + 1,) (a grid step costs its Euclidean length here)."""
-    p = np.asarray(_vertices(trajectory), dtype=np.float64)
-    out = np.zeros(len(p))
-    if len(p) > 1:
-        np.cumsum(np.hypot(*np.diff(p, axis=0).T), out=out[1:])
-    return out
+    return trajectory.arc_length()
 
 
 def _jsonable_info(info: dict) -> dict:

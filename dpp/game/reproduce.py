@@ -152,7 +152,7 @@ def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_w
             grid = builtin_problem(run["problem"]).grid
             shapes[run["problem"]] = (grid.width, grid.height)
         trajs = [r.trajectory for r in recs]
-        distinct = len({tuple(map(tuple, (t.points if hasattr(t, "points") else t.cells).tolist()))
+        distinct = len({tuple(map(tuple, t.vertices.tolist()))
                         for t in trajs}) / len(trajs)
         spreads.setdefault(run["method"], {})[(run["problem"], run["seed"])] = (
             path_spread(trajs[:w], shape=shapes[run["problem"]]), path_spread(trajs[-w:], shape=shapes[run["problem"]]),

@@ -95,7 +95,6 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     from dpp.game.registry import make_cost_observer
     from dpp.stats import paired_t_interval
     from dpp.builtin_problems import builtin_problem
-    from dpp.continuous.problem import is_continuous
     from learners.anticipate import RouteLibrary
 
     exp = read_experiment(out_dir)
@@ -111,9 +110,9 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     for prob_name in problems:
         prob = builtin_problem(prob_name)
         # the route reference needs an observer that does not learn (none for a learning one) and the
-        # grid's route library (none on a continuous problem: its routes are cell paths)
+        # grid's route library (none where its cell paths do not exist: RouteLibrary.supports)
         ref = None
-        if static and not is_continuous(prob):
+        if static and RouteLibrary.supports(prob):
             library = RouteLibrary.build(prob, budget=budget)
             if fixed:  # one pretrained observer per seed (the folder's cache): the best route against each
                 from observers.cache import checked_observer
