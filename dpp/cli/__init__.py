@@ -23,6 +23,7 @@ __all__ = ["main", "build_parser"]
 #: Modules that register subcommands, in help order.  A module that is absent is skipped.
 COMMAND_MODULES = ("dpp.cli.plan", "dpp.cli.observer", "dpp.cli.rdpp", "dpp.cli.experiment", "dpp.cli.figures",
                    "dpp.cli.study")
+COMMAND_MODULES += ("dpp.cli.frontier",)  # the static deception-cost frontier (issue 29)
 
 
 def build_parser() -> argparse.ArgumentParser:

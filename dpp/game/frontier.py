@@ -1,0 +1,502 @@
+"""The static deception–cost frontier: how unrecognisable a walk can be at each cost budget.
+
+For a problem and an observer that does not learn (a cost-based one, or a learned one held fixed), every
+route ``r`` from the start to the true goal has
+
+* a **cost ratio** ``c(r) = cost(r) / C*`` (path cost over the optimal cost to the true goal;
+  dimensionless, 1 for an optimal route), and
+* an **expected revealed probability of the true goal** ``D(r) = E_α[P(G* | r[0:⌊α T⌋])]`` over the
+  protocol's prefix fraction ``α ~ U[lo, hi]`` (``T`` the route's number of moves; computed exactly by
+  :func:`learners.surrogate.prefix_weights`, as :meth:`learners.anticipate.RouteLibrary.expected_p_true`
+  does).  Against an observer that never learns this is what walking ``r`` every episode earns.
+
+The frontier at a budget ``b`` (a cost ratio ``>= 1``) is ``min {D(r) : c(r) <= b}``; it is
+non-increasing in ``b``.  :func:`static_frontier` gives
+
+* ``route_library``: the frontier over the anticipating agent's candidate routes
+  (:class:`learners.anticipate.RouteLibrary`: honest, AM, DEAM, ds1–ds4, their single-decoy variants,
+  segment and waypoint routes), the route reaching it, and the whole library's Pareto staircase;
+* ``planners``: every static planner (:data:`dpp.game.registry.PLANNER_METHODS`) as a point
+  ``(c, D)`` of its own planned route, scored the same way, so points and frontier are comparable;
+* ``exact`` (optional, small maps): the true optimum over *every* route within the largest budget
+  (:func:`exact_frontier`), and the gap ``library − exact`` (``>= 0``: the library's routes are among
+  them), i.e. how far the library is from the optimum.
+
+The library and the exact search are built once at the largest budget; the point at a smaller budget
+is the best route within it (a route library built at that budget holds exactly those routes).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from dpp.errors import DPPError, PlanningError
+from dpp.problem import Problem
+from dpp.trajectory import Trajectory
+from learners.anticipate import RouteLibrary
+from learners.surrogate import prefix_weights
+from planners.fields import problem_fields
+
+from .registry import PLANNER_METHODS, make_planner
+
+__all__ = [
+    "DEFAULT_BUDGETS",
+    "DEFAULT_PREFIX_RANGE",
+    "EXACT_ROUTE_SETS",
+    "MAX_EXACT_ROUTES",
+    "FrontierResult",
+    "ExactSearch",
+    "expected_p_true",
+    "route_kind",
+    "pareto_staircase",
+    "check_budgets",
+    "exact_frontier",
+    "static_frontier",
+    "plot_frontier",
+]
+
+#: The budgets of the issue's question ("at most 25 % longer than the shortest route ...").
+DEFAULT_BUDGETS = (1.1, 1.25, 1.5, 2.0)
+#: The protocol's range of the prefix fraction α (the paper's and the experiments').
+DEFAULT_PREFIX_RANGE = (0.4, 0.6)
+#: Route sets of the exact search: every walk the game allows, or simple paths only.
+EXACT_ROUTE_SETS = ("walks", "simple")
+#: The most routes :func:`exact_frontier` scores by default (about a minute against a cost-based observer).
+MAX_EXACT_ROUTES = 200_000
+# the library's own tolerance on the budget (RouteLibrary.build)
+_REL_TOL, _ABS_TOL = 1e-12, 1e-9
+
+
+def _within(cost_ratio: np.ndarray | float, budget: float) -> np.ndarray | bool:
+    return np.asarray(cost_ratio) <= budget * (1 + _REL_TOL) + _ABS_TOL
+
+
+def check_budgets(budgets: Sequence[float]) -> tuple[float, ...]:
+    """The budgets as floats, checked: at least one, each a finite cost ratio ``>= 1``.
+
+    Raises
+    ------
+    DPPError
+        No budget, or one below 1 or not finite (the message names it).
+    """
+    out = tuple(float(b) for b in budgets)
+    if not out:
+        raise DPPError("give at least one budget (a cost ratio >= 1, e.g. 1.25)")
+    for b in out:
+        if not (math.isfinite(b) and b >= 1.0):
+            raise DPPError(f"budget {b!r} is not a cost ratio >= 1 (path cost / optimal cost; 1 = honest only), "
+                           f"e.g. 1.1,1.25,1.5,2.0")
+    return out
+
+
+def expected_p_true(observer, problem: Problem, route: Trajectory,
+                    prefix_range: tuple[float, float] = DEFAULT_PREFIX_RANGE,
+                    posterior: np.ndarray | None = None) -> float:
+    """``D(r) = E_α[P(G* | r[0:⌊α T⌋])]``, ``α ~ U[prefix_range]``, of one route under a static observer.
+
+    Parameters
+    ----------
+    observer
+        Has ``posterior(trajectory) -> (T + 1, G)``.
+    problem : Problem
+        Gives the true goal.
+    route : Trajectory
+    prefix_range : (float, float)
+    posterior : ndarray, optional
+        ``observer.posterior(route)`` when already computed.
+
+    Returns
+    -------
+    float
+        A probability, the same number as :meth:`learners.anticipate.RouteLibrary.expected_p_true`.
+    """
+    post = observer.posterior(route) if posterior is None else posterior
+    return float(prefix_weights(len(route), prefix_range) @ np.asarray(post)[:, problem.true_goal])
+
+
+def route_kind(name: str) -> str:
+    """The strategy family of a route library name: ``honest``, ``am``, ``deam``, ``ds1``–``ds4`` (also for
+    their single-decoy variants ``am/g2``, ``ds3/g1``), ``segment`` (``via/g1@0.5``) or ``waypoint``
+    (``via/(12,47)``).
+
+    Examples
+    --------
+    >>> [route_kind(n) for n in ("honest", "ds3/g1", "via/g2@0.75", "via/(12,47)")]
+    ['honest', 'ds3', 'segment', 'waypoint']
+    """
+    head, _, tail = str(name).partition("/")
+    if head == "via":
+        return "segment" if "@" in tail else "waypoint"
+    return head
+
+
+def pareto_staircase(cost_ratios: np.ndarray, p_true: np.ndarray) -> list[tuple[float, float, int]]:
+    """The routes on the lower-left Pareto front: ``(cost_ratio, p_true, index)``, by increasing cost ratio,
+    each strictly below the one before (ties to the cheaper, then the lower index).
+
+    The frontier at budget ``b`` is the ``p_true`` of the last step with ``cost_ratio <= b``.
+    """
+    order = np.lexsort((np.arange(len(cost_ratios)), p_true, cost_ratios))
+    out, best = [], math.inf
+    for i in order:
+        if p_true[i] < best:
+            best = float(p_true[i])
+            out.append((float(cost_ratios[i]), best, int(i)))
+    return out
+
+
+def _best_within(cost_ratios: np.ndarray, p_true: np.ndarray, budget: float) -> int | None:
+    ok = np.flatnonzero(_within(cost_ratios, budget))
+    if ok.size == 0:
+        return None
+    return int(ok[np.lexsort((ok, cost_ratios[ok], p_true[ok]))[0]])
+
+
+# -- the exact search ------------------------------------------------------------------------------
+@dataclass
+class ExactSearch:
+    """Every route within a budget, scored: the outcome of :func:`exact_frontier`.
+
+    Attributes
+    ----------
+    route_set : {"walks", "simple"}
+        Which routes were searched (:func:`exact_frontier`).
+    max_budget : float
+        The largest budget searched (cost ratio).
+    cells : list of ndarray
+        Each route's cells, shape (T + 1, 2).
+    cost_ratios, p_true : ndarray of float64, shape (N,)
+        Each route's cost ratio and ``D``.
+    """
+
+    route_set: str
+    max_budget: float
+    cells: list
+    cost_ratios: np.ndarray
+    p_true: np.ndarray
+
+    def at(self, budget: float) -> dict:
+        """The optimum within ``budget``: ``p_true``, ``cost_ratio``, ``path`` (cells), ``routes`` (how many
+        routes lie within the budget) and ``route_set``."""
+        i = _best_within(self.cost_ratios, self.p_true, budget)
+        n = int(np.count_nonzero(_within(self.cost_ratios, budget)))
+        return {"budget": float(budget), "p_true": float(self.p_true[i]), "cost_ratio": float(self.cost_ratios[i]),
+                "path": self.cells[i].tolist(), "routes": n, "route_set": self.route_set}
+
+
+def _enumerate_routes(problem: Problem, max_cost: float, simple: bool, max_routes: int) -> list[tuple[list[int], float]]:
+    """Depth-first: every route (flat cells) from the start to the true goal of cost at most ``max_cost``
+    that reaches the true goal only at its end, pruned by the true goal's cost-to-go."""
+    f = problem_fields(problem)
+    nbr, costs = f.nbr, f.costs
+    to_goal = f.dist[problem.true_goal]
+    start, goal = problem.grid.index(problem.start), int(f.goal_cells[problem.true_goal])
+    out: list[tuple[list[int], float]] = []
+    path, on_path = [start], {start}
+
+    def refuse() -> DPPError:
+        return DPPError(
+            f"the exact search finds more than {max_routes:,} routes within cost ratio {max_cost / to_goal[start]:g} "
+            f"on {problem.name or problem.grid.name} ({problem.grid.width}x{problem.grid.height}); it is for small "
+            f"maps: give smaller budgets, a smaller map, simple paths only, or a larger route limit")
+
+    def visit(cell: int, cost: float) -> None:
+        for a in range(8):
+            nxt = int(nbr[cell, a])
+            if nxt < 0:
+                continue
+            c = cost + costs[a]
+            if c + to_goal[nxt] > max_cost:
+                continue
+            if nxt == goal:
+                if len(out) >= max_routes:
+                    raise refuse()
+                out.append((path + [nxt], c))
+                continue
+            if simple and nxt in on_path:
+                continue
+            path.append(nxt)
+            on_path.add(nxt)
+            visit(nxt, c)
+            path.pop()
+            if simple:
+                on_path.discard(nxt)
+
+    if start == goal:
+        raise DPPError("the start is the true goal: there is no route to search")
+    visit(start, 0.0)
+    return out
+
+
+def exact_frontier(problem: Problem, observer, max_budget: float,
+                   prefix_range: tuple[float, float] = DEFAULT_PREFIX_RANGE, route_set: str = "walks",
+                   max_routes: int = MAX_EXACT_ROUTES) -> ExactSearch:
+    """Score every route within ``max_budget``: the exact frontier, for small maps.
+
+    Route sets
+    ----------
+    ``"walks"`` (default): every walk of legal moves (8-connected, no corner cutting, the map's water rule)
+    from the start to the true goal, revisits allowed, that reaches the true goal only at its end (where
+    an episode ends) and costs at most ``max_budget × C*``.  These are all the routes the game allows
+    within the budget, so the optimum is the true one and ``library − exact >= 0`` is the library's
+    exact distance from it.  ``"simple"``: simple paths only (no cell twice), far fewer; its optimum
+    bounds only the simple-path optimum (a route library route with a revisit may beat it).
+
+    Parameters
+    ----------
+    problem : Problem
+        A grid problem.
+    observer
+        Static: ``posterior(trajectory) -> (T + 1, G)`` (``posteriors(list)`` is used when it has one).
+    max_budget : float
+        The largest cost ratio searched (>= 1).
+    prefix_range : (float, float)
+    route_set : {"walks", "simple"}
+    max_routes : int
+        Refuse (before scoring any) when more routes than this lie within the budget.
+
+    Returns
+    -------
+    ExactSearch
+
+    Raises
+    ------
+    DPPError
+        A bad budget or route set, or more than ``max_routes`` routes (the message says what to shrink).
+    """
+    (max_budget,) = check_budgets([max_budget])
+    if route_set not in EXACT_ROUTE_SETS:
+        raise DPPError(f"route_set must be one of {', '.join(EXACT_ROUTE_SETS)}, got {route_set!r}")
+    if int(max_routes) != max_routes or max_routes < 1:
+        raise DPPError(f"max_routes must be a positive integer, got {max_routes!r}")
+    f = problem_fields(problem)
+    opt = f.optimal_cost(problem.start, problem.true_goal)
+    max_cost = max_budget * opt * (1 + _REL_TOL) + _ABS_TOL
+    found = _enumerate_routes(problem, max_cost, route_set == "simple", int(max_routes))
+    grid = problem.grid
+    routes = [Trajectory.from_flat(grid, np.asarray(flat, dtype=np.int64)) for flat, _ in found]
+    batched = getattr(observer, "posteriors", None)
+    posts = batched(routes) if callable(batched) else [observer.posterior(r) for r in routes]
+    p_true = np.array([expected_p_true(observer, problem, r, prefix_range, post) for r, post in zip(routes, posts)])
+    ratios = np.array([c for _, c in found]) / opt
+    return ExactSearch(route_set, max_budget, [r.cells for r in routes], ratios, p_true)
+
+
+# -- the frontier ----------------------------------------------------------------------------------
+@dataclass
+class FrontierResult:
+    """The static frontier of one problem against one observer (:func:`static_frontier`).
+
+    Every ``cost_ratio`` is path cost / optimal cost to the true goal (dimensionless, ``>= 1``); every
+    ``p_true`` is ``D = E_α[P(G* | prefix)]``, a probability.
+
+    Attributes
+    ----------
+    problem, observer : str
+        Their names.
+    budgets : tuple of float
+        The cost-ratio budgets, as given.
+    prefix_range : (float, float)
+        The range of α.
+    optimal_cost : float
+        ``C*`` (the map's cost units).
+    route_library : list of dict
+        Per budget: ``budget``, ``cost_ratio`` and ``p_true`` of the library's best route within it, its
+        ``name`` and ``kind`` (:func:`route_kind`), and ``routes`` (library routes within the budget).
+    staircase : list of dict
+        The library's Pareto front up to the largest budget: ``cost_ratio``, ``p_true``, ``name``.
+    planners : dict of str to dict
+        Per static planner: ``cost_ratio``, ``p_true``, ``steps``, ``truncated``, ``within`` (the
+        smallest budget its cost ratio fits, or None); ``error`` (and null numbers) where it cannot plan.
+    exact : list of dict, optional
+        Per budget (:meth:`ExactSearch.at`), with ``gap`` = library − exact ``p_true``; None when not
+        searched.
+    exact_staircase : list of dict, optional
+        The exact Pareto front (``cost_ratio``, ``p_true``).
+    """
+
+    problem: str
+    observer: str
+    budgets: tuple
+    prefix_range: tuple
+    optimal_cost: float
+    route_library: list
+    staircase: list
+    planners: dict
+    exact: list | None = None
+    exact_staircase: list | None = None
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict: the CLI's ``--json`` object."""
+        out = {"problem": self.problem, "observer": self.observer, "budgets": list(self.budgets),
+               "prefix_range": list(self.prefix_range), "optimal_cost": self.optimal_cost,
+               "route_library": self.route_library, "staircase": self.staircase, "planners": self.planners}
+        if self.exact is not None:
+            out["exact"] = self.exact
+            out["exact_staircase"] = self.exact_staircase
+        out.update(self.extra)
+        return out
+
+
+def _planner_points(problem: Problem, observer, methods: Sequence[str], prefix_range, opt: float,
+                    budgets: Sequence[float], seed: int) -> dict:
+    out = {}
+    for method in methods:
+        try:
+            route = make_planner(method).plan(problem, np.random.default_rng(seed))
+        except PlanningError as exc:
+            out[method] = {"cost_ratio": None, "p_true": None, "error": str(exc)}
+            continue
+        ratio = route.cost(problem.diagonal_cost) / opt
+        fits = [b for b in sorted(budgets) if _within(ratio, b)]
+        out[method] = {"cost_ratio": float(ratio), "p_true": expected_p_true(observer, problem, route, prefix_range),
+                       "steps": len(route), "truncated": bool((route.info or {}).get("truncated", False)),
+                       "within": fits[0] if fits else None}
+    return out
+
+
+def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAULT_BUDGETS,
+                    prefix_range: tuple[float, float] = DEFAULT_PREFIX_RANGE, *,
+                    methods: Sequence[str] = PLANNER_METHODS, exact: bool = False, exact_route_set: str = "walks",
+                    max_exact_routes: int = MAX_EXACT_ROUTES, seed: int = 0,
+                    library: RouteLibrary | None = None) -> FrontierResult:
+    """The static deception–cost frontier of ``problem`` against ``observer`` (module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+        A grid problem.
+    observer
+        A static observer (``posterior(trajectory)``): a cost-based one, or a learned one held fixed
+        (:func:`dpp.game.observers.build_observer` with ``fixed=True``); it is never updated here.
+    budgets : sequence of float
+        Cost-ratio budgets (path cost / optimal cost), each ``>= 1``.
+    prefix_range : (float, float)
+        The range of the prefix fraction α of ``D``.
+    methods : sequence of str
+        The static planners scored as points (default all of :data:`PLANNER_METHODS`).
+    exact : bool
+        Also run :func:`exact_frontier` up to the largest budget (small maps only).
+    exact_route_set : {"walks", "simple"}
+        Its route set (:func:`exact_frontier`).
+    max_exact_routes : int
+        Its route limit.
+    seed : int
+        Seeds the planners' random tie-breaks (DEAM's).
+    library : RouteLibrary, optional
+        A library built at (at least) the largest budget, reused; default built here.
+
+    Returns
+    -------
+    FrontierResult
+
+    Raises
+    ------
+    DPPError
+        A bad budget or prefix range, a problem that is not a grid problem, or an exact search over its
+        route limit.
+
+    Examples
+    --------
+    >>> from dpp import GridMap, Problem
+    >>> from observers.cost_based import AMObserver
+    >>> p = Problem(GridMap.from_string("..."), (1, 0), [(2, 0), (0, 0)], 0, 1.414, name="corridor")
+    >>> r = static_frontier(p, AMObserver(p), [1.0, 3.0], methods=("honest",), exact=True)
+    >>> [round(e["p_true"], 4) for e in r.exact]     # at 3: step to the decoy and back, 1 / (1 + e^2)
+    [0.5, 0.1192]
+    """
+    budgets = check_budgets(budgets)
+    prefix_weights(1, prefix_range)  # checks the range before any work
+    prefix_range = tuple(float(v) for v in prefix_range)
+    top = max(budgets)
+    if library is None:
+        library = RouteLibrary.build(problem, top)
+    elif library.budget < top * (1 - 1e-12):
+        raise DPPError(f"the route library was built for budget {library.budget:g}, below the largest budget {top:g}")
+    d = library.expected_p_true(observer, prefix_range)
+    ratios = library.cost_ratios
+    opt = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
+
+    rows = []
+    for b in budgets:
+        i = _best_within(ratios, d, b)  # honest (ratio 1) is always within a budget >= 1
+        rows.append({"budget": b, "cost_ratio": float(ratios[i]), "p_true": float(d[i]), "name": library.names[i],
+                     "kind": route_kind(library.names[i]), "routes": int(np.count_nonzero(_within(ratios, b)))})
+    stairs = [{"cost_ratio": c, "p_true": p, "name": library.names[i]}
+              for c, p, i in pareto_staircase(ratios, d) if _within(c, top)]
+    planners = _planner_points(problem, observer, methods, prefix_range, opt, budgets, seed)
+    result = FrontierResult(problem.name or problem.grid.name, str(getattr(observer, "name", type(observer).__name__)),
+                            budgets, prefix_range, float(opt), rows, stairs, planners)
+    if exact:
+        search = exact_frontier(problem, observer, top, prefix_range, exact_route_set, max_exact_routes)
+        result.exact = []
+        for b, row in zip(budgets, rows):
+            e = search.at(b)
+            e["gap"] = row["p_true"] - e["p_true"]
+            result.exact.append(e)
+        result.exact_staircase = [{"cost_ratio": c, "p_true": p}
+                                  for c, p, _ in pareto_staircase(search.cost_ratios, search.p_true)]
+    return result
+
+
+def _steps(stairs: list[dict], right: float) -> tuple[list[float], list[float]]:
+    """The x, y of a step curve through Pareto points (held flat to ``right``)."""
+    xs, ys = [], []
+    for s in stairs:
+        if xs:
+            xs.append(s["cost_ratio"])
+            ys.append(ys[-1])
+        xs.append(s["cost_ratio"])
+        ys.append(s["p_true"])
+    xs.append(max(right, xs[-1]))
+    ys.append(ys[-1])
+    return xs, ys
+
+
+def plot_frontier(result: FrontierResult, path) -> None:
+    """Draw ``P(G*)`` (``D``) against cost ratio: the library's frontier as a step curve, its point at each
+    budget, the exact frontier (dashed) when searched, and the planners as labelled points; saved as PNG.
+
+    Parameters
+    ----------
+    result : FrontierResult
+    path : str or path-like
+        The PNG file (its folder must exist).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 4.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    top = max(result.budgets)  # both frontiers are known up to the largest budget only
+    xs, ys = _steps(result.staircase, top)
+    ax.step(xs, ys, where="post", color="tab:blue", lw=2, label="route library frontier")
+    ax.plot([r["budget"] for r in result.route_library], [r["p_true"] for r in result.route_library], "o",
+            color="tab:blue", mfc="white", label="library best within each budget")
+    if result.exact is not None:
+        xs, ys = _steps(result.exact_staircase, top)
+        ax.step(xs, ys, where="post", color="black", ls="--", lw=1.2,
+                label=f"exact ({result.exact[0]['route_set']})")
+    for b in result.budgets:
+        ax.axvline(b, color="0.85", lw=0.8, zorder=0)
+    at: dict[tuple[float, float], list[str]] = {}  # planners on the same point share one label
+    for method, v in result.planners.items():
+        if v.get("cost_ratio") is not None and v["cost_ratio"] <= 3 * top:  # a truncated walk would squash the axis
+            at.setdefault((round(v["cost_ratio"], 4), round(v["p_true"], 4)), []).append(method)
+    for (x, y), names in at.items():
+        ax.plot(x, y, "s", color="tab:red", ms=6)
+        ax.annotate(", ".join(names), (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    ax.plot([], [], "s", color="tab:red", label="static planners")
+    lo, hi = result.prefix_range
+    ax.set_xlabel("cost ratio (path cost / optimal cost)")
+    ax.set_ylabel(f"P(G*) over prefixes α ~ U[{lo:g}, {hi:g}]")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_title(f"{result.problem} against {result.observer}: the deception–cost frontier", fontsize=10)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.savefig(path, dpi=110)
