@@ -16,10 +16,11 @@ import pytest
 
 from dpp import GridMap, Problem, Trajectory
 from dpp.errors import DPPError
-from dpp.game.frontier import (exact_frontier, expected_p_true, pareto_staircase, plot_frontier, route_kind,
-                               static_frontier)
+from dpp.game.frontier import (depends_on_last_cell, exact_frontier, expected_p_true, pareto_staircase,
+                               plot_frontier, route_kind, static_frontier)
 from dpp.game.registry import PLANNER_METHODS
-from observers.cost_based import AMObserver
+from observers.cost_based import AMObserver, DEAMObserver
+from observers.masters_sardina import MastersSardinaObserver
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_MAP = """\
@@ -86,17 +87,43 @@ def _brute_force_walks(problem: Problem, max_cost: float) -> list[Trajectory]:
     return out
 
 
-def test_exact_equals_brute_force_on_a_tiny_map():
+@pytest.mark.parametrize("make", [AMObserver, lambda p: MastersSardinaObserver(p, "simple", beta=1.0)],
+                         ids=["am", "ms-simple"])
+def test_exact_equals_brute_force_on_a_tiny_map(make):
     # 3 x 2 open map: start bottom left, true goal bottom right, a decoy top left
     p = Problem(GridMap.from_string("...\n..."), (0, 1), [(2, 1), (0, 0)], 0, 1.414)
-    obs = AMObserver(p)
+    obs = make(p)
     for budget in (1.0, 1.5, 2.5):
         walks = _brute_force_walks(p, budget * 2.0)
         brute = min(expected_p_true(obs, p, t) for t in walks)
-        search = exact_frontier(p, obs, budget)
-        assert len(search.p_true) == len(walks)
-        assert search.at(budget)["p_true"] == pytest.approx(brute, abs=1e-12)
-        assert search.at(budget)["routes"] == len(walks)
+        methods = ("enumeration", "programme") if depends_on_last_cell(obs) else ("enumeration",)
+        for method in methods:
+            search = exact_frontier(p, obs, budget, method=method)
+            assert search.at(budget)["p_true"] == pytest.approx(brute, abs=1e-12)
+            assert search.at(budget)["routes"] == len(walks)
+        assert exact_frontier(p, obs, budget).method == ("dynamic programme" if len(methods) == 2 else "enumeration")
+
+
+@pytest.mark.parametrize("make", [AMObserver, DEAMObserver, lambda p: MastersSardinaObserver(p, "minimal")],
+                         ids=["am", "deam", "ms-minimal"])
+def test_programme_equals_enumeration(tiny, make):
+    obs = make(tiny)
+    enum = exact_frontier(tiny, obs, 1.4, method="enumeration")
+    prog = exact_frontier(tiny, obs, 1.4, method="programme")
+    for b in (1.0, 1.1, 1.25, 1.4):
+        e, d = enum.at(b), prog.at(b)
+        assert d["p_true"] == pytest.approx(e["p_true"], abs=1e-9)
+        assert d["routes"] == e["routes"]
+        assert d["cost_ratio"] <= b + 1e-9
+        # the programme's route is scored by the observer itself
+        assert d["p_true"] == pytest.approx(expected_p_true(obs, tiny, Trajectory.from_cells(d["path"])))
+
+
+def test_programme_refused_where_it_does_not_hold(tiny):
+    with pytest.raises(DPPError, match="last cell only"):
+        exact_frontier(tiny, MastersSardinaObserver(tiny, "simple"), 1.2, method="programme")
+    with pytest.raises(DPPError, match="last cell only"):
+        exact_frontier(tiny, AMObserver(tiny), 1.2, route_set="simple", method="programme")
 
 
 def test_exact_hand_computed_corridor():
@@ -134,9 +161,14 @@ def test_simple_paths_match_networkx(tiny):
     assert s.at(budget)["p_true"] == pytest.approx(best)
 
 
-def test_exact_refuses_a_large_search(tiny):
+def test_exact_refuses_a_large_search(tiny, monkeypatch):
     with pytest.raises(DPPError, match="more than 10 routes"):
-        exact_frontier(tiny, AMObserver(tiny), 1.5, max_routes=10)
+        exact_frontier(tiny, AMObserver(tiny), 1.5, max_routes=10, method="enumeration")
+    import dpp.game.frontier as frontier
+
+    monkeypatch.setattr(frontier, "MAX_PROGRAMME_WORK", 10.0)
+    with pytest.raises(DPPError, match="times the work allowed"):
+        exact_frontier(tiny, AMObserver(tiny), 1.5)
 
 
 def test_planners_are_points_scored_like_the_library(tiny, result):
@@ -234,8 +266,8 @@ def test_cli_bad_input_exits_2_with_one_line(argv, message, capsys):
 
 
 def test_cli_exact_refused_when_too_large(tiny_map):
-    r = _run("--map", str(tiny_map), "--start", "0,4", "--goals", "5,0", "0,0", "--budgets", "2.0", "--exact",
-             "--max-routes", "100")
+    r = _run("--map", str(tiny_map), "--start", "0,4", "--goals", "5,0", "0,0", "--observer", "ms-simple",
+             "--budgets", "2.0", "--exact", "--max-routes", "100")
     assert r.returncode == 2
     assert "more than 100 routes" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 

@@ -43,12 +43,13 @@ def register(sub) -> None:
     p.add_argument("--prefix-range", default=",".join(f"{v:g}" for v in DEFAULT_PREFIX_RANGE), metavar="LO,HI",
                    help="range of the prefix fraction alpha the observer sees (default %(default)s)")
     p.add_argument("--exact", action="store_true",
-                   help="also search every route within the largest budget (small maps; refused past --max-routes)")
+                   help="also search every route within the largest budget: a dynamic programme against am, deam and "
+                        "ms-minimal (the 49x49 maps), else an enumeration (small maps; refused past --max-routes)")
     p.add_argument("--routes", default="walks", choices=EXACT_ROUTE_SETS,
                    help="routes of --exact: every walk the game allows (the true optimum) or simple paths only "
                         "(default walks)")
     p.add_argument("--max-routes", type=int, default=MAX_EXACT_ROUTES, metavar="N",
-                   help=f"refuse --exact when more routes than this lie within the budget (default {MAX_EXACT_ROUTES})")
+                   help=f"refuse an enumeration when more routes than this lie within the budget (default {MAX_EXACT_ROUTES})")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the planners' random tie-breaks and of a learned observer's pretraining (default 0)")
     p.add_argument("--cache-dir", default=None, help="the pretrained-observer cache (a learned observer)")
@@ -111,10 +112,10 @@ def _print_text(d: dict) -> None:
         row = [f"{r['budget']:g}", f"{r['p_true']:.4f}", f"{r['cost_ratio']:.3f}", r["name"], str(r["routes"])]
         if "exact" in d:
             e = d["exact"][i]
-            row += [f"{e['p_true']:.4f}", f"{e['cost_ratio']:.3f}", f"{e['gap']:+.4f}", str(e["routes"])]
+            row += [f"{e['p_true']:.4f}", f"{e['cost_ratio']:.3f}", f"{e['gap']:+.4f}", f"{e['routes']:.3g}"]
         rows.append(row)
     if "exact" in d:
-        head += [f"exact P(G*) ({d['exact'][0]['route_set']})", "cost ratio", "gap", "routes"]
+        head += [f"exact P(G*) ({d['exact'][0]['route_set']})", "cost ratio", "gap", "walks"]
     print("\n".join(text_table(head, rows)))
     print("\nstatic planners (their own route):")
     rows = [[m, "-" if v["cost_ratio"] is None else f"{v['cost_ratio']:.3f}",
