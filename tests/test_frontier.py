@@ -164,9 +164,9 @@ def test_simple_paths_match_networkx(tiny):
 def test_exact_refuses_a_large_search(tiny, monkeypatch):
     with pytest.raises(DPPError, match="more than 10 routes"):
         exact_frontier(tiny, AMObserver(tiny), 1.5, max_routes=10, method="enumeration")
-    import dpp.game.frontier as frontier
+    import dpp.game.route_search as route_search
 
-    monkeypatch.setattr(frontier, "MAX_PROGRAMME_WORK", 10.0)
+    monkeypatch.setattr(route_search, "MAX_PROGRAMME_WORK", 10.0)
     with pytest.raises(DPPError, match="times the work allowed"):
         exact_frontier(tiny, AMObserver(tiny), 1.5)
 

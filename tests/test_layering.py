@@ -52,6 +52,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.game.observers": (4, "the observers by name and the one function that builds an observer"),
     "dpp.game.experiment.spec": (4, "ExperimentSpec: what an experiment is, saved as its folder's experiment.json"),
     "dpp.game.frontier": (4, "the static deception-cost frontier: route library, planners' points, exact search"),
+    "dpp.game.route_search": (4, "the exact search over every route within a budget (enumeration, dynamic programme)"),
     "dpp.game.plans": (4, "the reproduction plans (quick, paper): the experiments behind the paper's figures"),
     "dpp.envs": (5, "the Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 (the optional extra gym)"),
     "dpp.cli": (5, "python -m dpp"),
