@@ -193,6 +193,13 @@ def test_pareto_staircase():
     assert stairs == [(1.0, 0.8, 0), (1.2, 0.5, 1)]
 
 
+def test_observer_by_name(tiny, result):
+    by_name = static_frontier(tiny, "am", BUDGETS, methods=("honest",))
+    assert by_name.route_library == result.route_library
+    with pytest.raises(DPPError, match="held fixed"):
+        static_frontier(tiny, "lstm-quick", BUDGETS)
+
+
 def test_bad_budgets(tiny):
     for bad in ([0.9], [], [math.nan]):
         with pytest.raises(DPPError):
@@ -254,6 +261,7 @@ def test_cli_json_contract_and_plot(small_map, tmp_path):
     (["--problem", "drl-13", "--observer", "am", "--fixed"], "drop --fixed"),
     (["--problem", "drl-13", "--prefix-range", "0.6,0.4"], "--prefix-range"),
     (["--problem", "drl-13", "--exact", "--max-routes", "0"], "--max-routes"),
+    (["--problem", "drl-1-c"], "for grid problems"),
 ])
 def test_cli_bad_input_exits_2_with_one_line(argv, message, capsys):
     from dpp.cli import main

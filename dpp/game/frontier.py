@@ -140,6 +140,18 @@ class FrontierResult:
         return out
 
 
+def _cost_observer(name: str, problem: Problem):
+    """A cost-based observer by name; a learned one must be built and held fixed by the caller."""
+    from .observers import COST_OBSERVERS, build_observer
+    from .names import SETTINGS_SEPARATOR
+
+    if name.strip().split(SETTINGS_SEPARATOR)[0] not in COST_OBSERVERS:
+        raise DPPError(f"observer {name!r}: a static frontier takes a cost-based observer by name "
+                       f"({', '.join(COST_OBSERVERS)}); build a learned one held fixed and pass it "
+                       f"(dpp.game.observers.build_observer(name, problem, seed, fixed=True).observer)")
+    return build_observer(name, problem).observer
+
+
 def _planner_points(problem: Problem, observer, methods: Sequence[str], prefix_range, opt: float,
                     budgets: Sequence[float], seed: int) -> dict:
     out = {}
@@ -168,9 +180,10 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
     ----------
     problem : Problem
         A grid problem.
-    observer
+    observer : object or str
         A static observer (``posterior(trajectory)``): a cost-based one, or a learned one held fixed
-        (:func:`dpp.game.observers.build_observer` with ``fixed=True``); it is never updated here.
+        (:func:`dpp.game.observers.build_observer` with ``fixed=True``); it is never updated here.  A
+        cost-based observer's name (``"am"``, ``"ms-minimal:beta=1"``) is built for ``problem``.
     budgets : sequence of float
         Cost-ratio budgets (path cost / optimal cost), each ``>= 1``.
     prefix_range : (float, float)
@@ -196,8 +209,8 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
     Raises
     ------
     DPPError
-        A bad budget or prefix range, a problem that is not a grid problem, or an exact search over its
-        route limit.
+        A bad budget or prefix range, an observer name that is not a cost-based observer's, a problem
+        that is not a grid problem, or an exact search over its limits.
 
     Examples
     --------
@@ -210,6 +223,11 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
     """
     budgets = check_budgets(budgets)
     prefix_weights(1, prefix_range)  # checks the range before any work
+    if not isinstance(problem, Problem):
+        raise DPPError(f"{problem.name or 'this problem'} is a {type(problem).__name__}: the static frontier's route "
+                       f"library and exact search are for grid problems (e.g. drl-N, not drl-N-c)")
+    if isinstance(observer, str):
+        observer = _cost_observer(observer, problem)
     prefix_range = tuple(float(v) for v in prefix_range)
     top = max(budgets)
     if library is None:
