@@ -136,6 +136,8 @@ def test_exact_hand_computed_corridor():
     assert s.at(2.9)["p_true"] == pytest.approx(0.5)
     assert s.at(3.0)["p_true"] == pytest.approx(1 / (1 + math.e ** 2))
     assert s.at(3.0)["path"] == [[1, 0], [0, 0], [1, 0], [2, 0]]
+    with pytest.raises(DPPError, match="above the largest budget"):
+        s.at(3.5)
 
 
 def test_simple_paths_match_networkx(tiny):

@@ -157,7 +157,16 @@ class ExactSearch:
 
     def at(self, budget: float) -> dict:
         """The optimum within ``budget``: ``p_true``, ``cost_ratio``, ``path`` (cells), ``routes`` (how many
-        routes lie within the budget, all scored), ``route_set`` and ``method``."""
+        routes lie within the budget, all scored; a float past 2**53), ``route_set`` and ``method``.
+
+        Raises
+        ------
+        DPPError
+            ``budget`` above the largest budget searched.
+        """
+        if not within_budget(budget, self.max_budget):
+            raise DPPError(f"budget {budget:g} is above the largest budget searched, {self.max_budget:g}; search "
+                           f"again with the larger one")
         i = best_within(self.cost_ratios, self.p_true, budget)
         n = float(self.counts[within_budget(self.cost_ratios, budget)].sum())
         return {"budget": float(budget), "p_true": float(self.p_true[i]), "cost_ratio": float(self.cost_ratios[i]),
