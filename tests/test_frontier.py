@@ -264,6 +264,8 @@ def test_cli_json_contract_and_plot(small_map, tmp_path):
     (["--problem", "drl-13", "--prefix-range", "0.6,0.4"], "--prefix-range"),
     (["--problem", "drl-13", "--exact", "--max-routes", "0"], "--max-routes"),
     (["--problem", "drl-1-c"], "for grid problems"),
+    (["--problem", "drl-13", "--routes", "simple"], "--exact"),
+    (["--problem", "drl-13", "--cache-dir", "/tmp"], "a learned observer"),
 ])
 def test_cli_bad_input_exits_2_with_one_line(argv, message, capsys):
     from dpp.cli import main

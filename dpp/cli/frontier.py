@@ -12,7 +12,8 @@ from dpp.game.frontier import (DEFAULT_BUDGETS, DEFAULT_PREFIX_RANGE, EXACT_ROUT
 from dpp.game.names import SETTINGS_SEPARATOR
 from dpp.game.observers import COST_OBSERVERS, LEARNED_OBSERVERS, OBSERVER_NAMES, build_observer
 
-from .common import CLIError, add_problem_args, cache_folder, output_file, print_json, problem_from_args, text_table
+from .common import (CLIError, add_problem_args, cache_folder, output_file, print_json, problem_from_args,
+                     refuse_inapplicable, text_table)
 
 __all__ = ["register", "parse_budgets"]
 
@@ -45,10 +46,10 @@ def register(sub) -> None:
     p.add_argument("--exact", action="store_true",
                    help="also search every route within the largest budget: a dynamic programme against am, deam and "
                         "ms-minimal (the 49x49 maps), else an enumeration (small maps; refused past --max-routes)")
-    p.add_argument("--routes", default="walks", choices=EXACT_ROUTE_SETS,
+    p.add_argument("--routes", default=None, choices=EXACT_ROUTE_SETS,
                    help="routes of --exact: every walk the game allows (the true optimum) or simple paths only "
                         "(default walks)")
-    p.add_argument("--max-routes", type=int, default=MAX_EXACT_ROUTES, metavar="N",
+    p.add_argument("--max-routes", type=int, default=None, metavar="N",
                    help=f"refuse an enumeration when more routes than this lie within the budget (default {MAX_EXACT_ROUTES})")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the planners' random tie-breaks and of a learned observer's pretraining (default 0)")
@@ -127,14 +128,21 @@ def _print_text(d: dict) -> None:
 def _cmd_frontier(args) -> int:
     budgets = parse_budgets(args.budgets)
     prefix_range = _prefix_range(args.prefix_range)
-    if args.max_routes < 1:
-        raise CLIError(f"--max-routes must be at least 1, got {args.max_routes}")
+    cost_based = str(args.observer).strip().split(SETTINGS_SEPARATOR)[0] in COST_OBSERVERS
+    refuse_inapplicable({"--routes": args.routes is not None, "--max-routes": args.max_routes is not None},
+                        {"--routes": (args.exact, "--exact"), "--max-routes": (args.exact, "--exact")},
+                        "a frontier without --exact")
+    refuse_inapplicable({"--cache-dir": args.cache_dir is not None},
+                        {"--cache-dir": (not cost_based, "a learned observer")}, f"--observer {args.observer}")
+    max_routes = MAX_EXACT_ROUTES if args.max_routes is None else args.max_routes
+    if max_routes < 1:
+        raise CLIError(f"--max-routes must be at least 1, got {max_routes}")
     if args.plot:
         output_file(args.plot, "--plot")
     problem = problem_from_args(args)
     observer = _observer(args, problem)
-    result = static_frontier(problem, observer, budgets, prefix_range, exact=args.exact, exact_route_set=args.routes,
-                             max_exact_routes=args.max_routes, seed=args.seed)
+    result = static_frontier(problem, observer, budgets, prefix_range, exact=args.exact,
+                             exact_route_set=args.routes or "walks", max_exact_routes=max_routes, seed=args.seed)
     if args.plot:
         plot_frontier(result, args.plot)
     d = result.to_dict()
