@@ -7,6 +7,10 @@
 * :func:`write_atomic` writes text or bytes, :func:`torch_save_atomic` a ``torch.save`` payload (agents,
   observers), and :func:`atomic_path` hands any other writer a temporary path: the file is flushed to disk
   and renamed over ``path``, so a crash leaves the old file or the new one, never a torn one.
+* :func:`arrays_sha256`: a SHA-256 of named arrays by their content (name, dtype, shape and little-endian
+  bytes, in sorted name order), the same on every machine and for every way of saving them; the identity
+  of a learned observer's weights and data (``torch.save`` bytes are not: they hold file names and
+  storage layout).
 * :func:`plain_rng_state` / :func:`restore_rng_state`: a NumPy bit generator's state with its 128-bit
   integers as strings (loadable with ``torch.load(weights_only=True)`` and JSON), and back.
 
@@ -17,6 +21,10 @@ Examples
 {'a': 0.5, '1': [2, True], 'x': [0, 1]}
 >>> json_text({"p": float("nan"), "q": [1.0, float("inf")]})
 '{\\n "p": null,\\n "q": [\\n  1.0,\\n  null\\n ]\\n}\\n'
+>>> arrays_sha256({"w": np.zeros((2, 3), np.float32)}) == arrays_sha256({"w": np.zeros((2, 3), ">f4")})
+True
+>>> arrays_sha256({"w": np.zeros((2, 3), np.float32)}) == arrays_sha256({"w": np.zeros((3, 2), np.float32)})
+False
 >>> rng = np.random.default_rng(7)
 >>> state = plain_rng_state(rng.bit_generator.state)
 >>> isinstance(state["state"]["state"], str)
@@ -30,15 +38,16 @@ True
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Mapping
 
 import numpy as np
 
-__all__ = ["to_plain", "json_text", "as_read_back", "write_atomic", "torch_save_atomic", "atomic_path",
+__all__ = ["arrays_sha256", "to_plain", "json_text", "as_read_back", "write_atomic", "torch_save_atomic", "atomic_path",
            "plain_rng_state", "restore_rng_state"]
 
 
@@ -146,6 +155,35 @@ def torch_save_atomic(obj, path: str | os.PathLike) -> None:
 
     with atomic_path(path) as tmp:
         torch.save(obj, tmp)
+
+
+def arrays_sha256(arrays: Mapping[str, object]) -> str:
+    """SHA-256 (64 hex digits) of named arrays by content: for each name in sorted order, the name, the
+    dtype (kind and size, byte order normalised to little-endian), the shape and the C-contiguous
+    little-endian bytes.
+
+    Parameters
+    ----------
+    arrays : mapping of str to array-like
+        E.g. a network's ``state_dict`` as NumPy arrays (a torch tensor converts with ``.numpy()``).
+
+    Returns
+    -------
+    str
+        Equal for equal contents whatever their memory layout, byte order or file format.
+    """
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.asarray(arrays[name])
+        if a.dtype.byteorder not in ("<", "|", "="):
+            a = a.astype(a.dtype.newbyteorder("<"))
+        elif a.dtype.byteorder == "=" and np.little_endian is False:  # pragma: no cover - big-endian hosts
+            a = a.astype(a.dtype.newbyteorder("<"))
+        a = np.ascontiguousarray(a)
+        head = json.dumps([str(name), a.dtype.kind + str(a.dtype.itemsize), list(a.shape)])
+        h.update(len(head).to_bytes(8, "little") + head.encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def plain_rng_state(state: dict) -> dict:

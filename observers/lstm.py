@@ -48,7 +48,7 @@ from torch import nn
 
 from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, ObserverFileError, TrainingError
-from dpp.fileio import plain_rng_state, restore_rng_state, to_plain, torch_save_atomic
+from dpp.fileio import arrays_sha256, plain_rng_state, restore_rng_state, to_plain, torch_save_atomic
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
@@ -531,6 +531,40 @@ class LSTMObserver:
         return copy.deepcopy(self, {id(o): o for o in shared})
 
     # -- persistence -------------------------------------------------------------------------
+    # -- identity by content ---------------------------------------------------------------------
+    def weights_sha256(self) -> str:
+        """SHA-256 (64 hex digits) of the network's weights now: every ``state_dict`` tensor in sorted key
+        order, by dtype, shape and little-endian bytes (:func:`dpp.fileio.arrays_sha256`; not the bytes
+        of ``torch.save``, which vary with the file).
+
+        Two observers with equal hashes compute the same posteriors (on the same torch kernels); the
+        cache key (:func:`observers.cache.observer_cache_key`) only says they were pretrained from one
+        configuration, and the same configuration gives other weights on another CPU or torch
+        (docs/reproducibility.md).  Run headers record the hash of the pretrained weights before the
+        first episode as ``observer_weights_sha256`` (the observer is fine-tuned during a run).
+        """
+        return arrays_sha256({k: v.detach().cpu().numpy() for k, v in self.net.state_dict().items()})
+
+    def pretraining_data_sha256(self) -> str | None:
+        """SHA-256 of the observer's pretraining data: the rehearsal store (the training split, its walks
+        and goal labels) and the held-out split recorded in :attr:`info` by
+        :func:`observers.pretrain.pretrain`; None when it holds neither (an untrained observer).
+        Recorded as ``observer_data_sha256`` beside :meth:`weights_sha256`."""
+        arrays: dict[str, np.ndarray] = {}
+        cells = self._rehearsal_cells
+        if cells:
+            arrays["train.points"] = np.concatenate(cells)
+            arrays["train.lengths"] = np.asarray([c.shape[0] for c in cells], np.int64)
+            arrays["train.labels"] = np.asarray(self._rehearsal_labels, np.int64)
+        held = self.info.get("heldout") if isinstance(self.info, dict) else None
+        if held:
+            walks = next((v for k, v in held.items() if k not in ("labels", "kinds")), [])
+            arrays["heldout.points"] = np.concatenate([np.asarray(w).reshape(-1) for w in walks]) if walks else np.zeros(0)
+            arrays["heldout.lengths"] = np.asarray([len(w) for w in walks], np.int64)
+            arrays["heldout.labels"] = np.asarray(held.get("labels", []), np.int64)
+            arrays["heldout.kinds"] = np.asarray([str(k) for k in held.get("kinds", [])], dtype="U")
+        return arrays_sha256(arrays) if arrays else None
+
     def _problem_record(self) -> dict:
         p = self.problem
         return {

@@ -4,7 +4,9 @@ Each command lives in its own module with a ``register(subparsers)`` function.  
 with code 2 and a one-line message on stderr (no traceback); so does an output or cache folder that
 cannot be written.  Ctrl-C exits with code 130 and one line (a resumable command says how far it
 got and that rerunning it resumes).  ``python -m dpp`` alone prints the help on stderr and exits 2,
-as every command with subcommands does.
+as every command with subcommands does.  ``python -m dpp --version`` prints the version; with
+``--verbose`` also the software and machine (:func:`dpp.environment.environment`, what run headers
+record as ``environment``).
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m dpp",
         description="Deceptive path planning against learning observers: plan, observe, repeat.",
     )
-    parser.add_argument("--version", action="version", version=f"dpp {__version__}")
+    parser.add_argument("--version", action="store_true",
+                        help="print the version and exit (with --verbose: also the software and machine)")
+    parser.add_argument("--verbose", action="store_true", help="with --version: the environment block of run headers")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
@@ -50,6 +54,14 @@ _USER_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQU
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.version:
+        text = f"dpp {__version__}"
+        if args.verbose:
+            from dpp.environment import format_environment
+
+            text += "\n" + format_environment()
+        print(text)
+        parser.exit(0)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2

@@ -11,7 +11,8 @@ environments all build their observer here, so that one name means one observer 
 * a saved observer file (:meth:`observers.lstm.LSTMObserver.load`).
 
 A learned observer is fine-tuned online in the repeated game; :func:`with_update_settings` sets its
-online-update options (the rehearsal default :data:`RDPP_REHEARSAL`).
+online-update options (the rehearsal default :data:`RDPP_REHEARSAL`).  :func:`observer_identity` is what
+a run header records of which observer it faced by content (its weights' and pretraining data's hashes).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ __all__ = [
     "with_update_settings",
     "build_observer",
     "make_observer",
+    "IDENTITY_KEYS",
+    "observer_identity",
 ]
 
 #: The cost-based observers by name.
@@ -222,3 +225,33 @@ def build_observer(name: str | os.PathLike, problem: Problem, seed: int = 0, *, 
 def make_observer(name: str | os.PathLike, problem: Problem, seed: int = 0, **options):
     """The observer of :func:`build_observer` (same parameters), without its cache key and check."""
     return build_observer(name, problem, seed, **options).observer
+
+
+#: The header entries of :func:`observer_identity` (``observer_weights_sha256`` is the contract name).
+IDENTITY_KEYS = ("observer_weights_sha256", "observer_data_sha256")
+
+
+def observer_identity(observer) -> dict:
+    """Which observer this is by content, as run headers record it (before the first episode).
+
+    Returns
+    -------
+    dict
+        For a learned observer (one with ``weights_sha256()``, e.g. :class:`observers.lstm.LSTMObserver`,
+        also wrapped in :class:`observers.base.FixedObserver`): ``observer_weights_sha256``, the SHA-256 of
+        its weights now (:meth:`observers.lstm.LSTMObserver.weights_sha256`), and
+        ``observer_data_sha256``, that of its pretraining data (None when it has none).  For a
+        cost-based observer (no weights) the dict is empty: the keys are absent from its headers,
+        ``runs.csv`` leaves them empty.
+
+    Examples
+    --------
+    >>> from dpp.builtin_problems import builtin_problem
+    >>> observer_identity(make_cost_observer("am", builtin_problem("standard-49")))
+    {}
+    """
+    weights = getattr(observer, "weights_sha256", None)
+    if not callable(weights):
+        return {}
+    data = getattr(observer, "pretraining_data_sha256", None)
+    return {"observer_weights_sha256": weights(), "observer_data_sha256": data() if callable(data) else None}

@@ -75,11 +75,13 @@ import numpy as np
 
 from dpp.errors import DPPError, Interrupted, InvalidTrajectoryError
 from dpp.domain import domain_of
+from dpp.environment import environment
 from dpp.interfaces import Agent, Feedback, Observer
 from dpp.metrics import PREFIX_MODES, prefix_index, prefix_index_by_length, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
+from .observers import observer_identity
 # the record file's types and line I/O, re-exported here: the protocol is where callers meet them
 from .records import (RECORD_FORMAT, RUN_KEYS, EpisodeRecord, ResumeError, _arc, _complete_lines, _fsync_line,
                       _jsonable_info, _read, _vertices, header_differences, read_records)
@@ -244,7 +246,12 @@ def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 
     """The header line :func:`run_rdpp` writes for these arguments (before the first episode).
 
     ``header_extra`` is merged in (JSON values, e.g. ``observer_hash``, host and process id); of its
-    keys only those in :data:`RUN_KEYS` are compared on resume.
+    keys only those in :data:`RUN_KEYS` are compared on resume (:func:`header_differences`).  Every
+    header also records the observer's identity by content (:func:`dpp.game.observers.observer_identity`:
+    ``observer_weights_sha256`` of a learned observer's weights as given, i.e. before the first episode;
+    absent for a cost-based one) and the software and machine (``environment``:
+    :func:`dpp.environment.environment`); both are informational on resume, except that two weight
+    hashes that are both present must agree.
     """
     lo, hi = _check_prefix_range(prefix_range)
     extra = dict(header_extra or {})
@@ -267,6 +274,8 @@ def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 
         "observer": _name(observer),
         "agent_settings": describe(agent),
         "observer_settings": describe(observer),
+        **observer_identity(observer),
+        "environment": environment(),
         **extra,
     }
 

@@ -28,7 +28,7 @@ from dpp.errors import DPPError
 from dpp.fileio import as_read_back
 from dpp.trajectory import Trajectory
 
-__all__ = ["RECORD_FORMAT", "ResumeError", "EpisodeRecord", "read_records", "finished_records", "RUN_KEYS",
+__all__ = ["RECORD_FORMAT", "ResumeError", "EpisodeRecord", "read_records", "finished_records", "RUN_KEYS", "RUN_KEYS_IF_BOTH",
            "header_differences"]
 
 #: Format tag written in the header line of every RDPP JSON-lines file.
@@ -272,11 +272,20 @@ RUN_KEYS = ("format", "problem", "seed", "prefix_range", "resample_true_goal", "
             "observer", "agent_settings", "observer_settings", "observer_hash", "prefix_by")
 
 
+#: Header keys compared only when both headers have them (not None): a file written before they were
+#: recorded resumes, one written against other starting weights of the observer does not
+#: (``observer_weights_sha256``: :func:`dpp.game.observers.observer_identity`).  The other keys a header
+#: may hold (``environment``, ``observer_data_sha256``, host, ...) are informational.
+RUN_KEYS_IF_BOTH = ("observer_weights_sha256",)
+
+
 def header_differences(old: dict | None, new: dict) -> list[str]:
-    """The :data:`RUN_KEYS` on which two headers disagree (all of them when ``old`` is None)."""
+    """The :data:`RUN_KEYS` on which two headers disagree (all of them when ``old`` is None), and the
+    :data:`RUN_KEYS_IF_BOTH` that both have and disagree on."""
     if old is None:
         return list(RUN_KEYS)
-    return [k for k in RUN_KEYS if as_read_back(old.get(k)) != as_read_back(new.get(k))]
+    return [k for k in RUN_KEYS if as_read_back(old.get(k)) != as_read_back(new.get(k))] + [
+        k for k in RUN_KEYS_IF_BOTH if old.get(k) is not None and new.get(k) is not None and old[k] != new[k]]
 
 
 def _fsync_line(fh, obj: dict) -> None:
