@@ -7,10 +7,14 @@ trains once, saves the observer under ``cache_dir/observers/<hash>.pt`` (written
 and renamed, so a crash never leaves a half-written entry), and loads it afterwards.  The loaded
 observer is the trained one bit for bit: weights, optimiser state, rehearsal store and generator state.
 
-The key (:func:`observer_cache_key`) hashes everything the trained weights depend on: the map's
-terrain, the start, the candidate goals (not which one is true: pretraining uses every goal alike),
-the diagonal cost, the seed, the three configurations (architecture, data, optimisation), the
-observer file version and the package version.  Runs record it in their header (``observer_hash``).
+The key (:func:`observer_cache_key`) is a key of the *configuration*: it hashes what the pretraining is
+given (the map's terrain, the start, the candidate goals (not which one is true: pretraining uses every
+goal alike), the diagonal cost, the seed, the three configurations (architecture, data, optimisation),
+the observer file version and the package version), not the weights that come out.  The same key gives
+the same weights on one machine with one set of versions, and other weights on another CPU or torch
+(torch picks its kernels by the CPU: docs/reproducibility.md).  Runs record it in their header
+(``observer_hash``) beside the hash of the weights themselves (``observer_weights_sha256``:
+:meth:`observers.lstm.LSTMObserver.weights_sha256`), and a paired comparison pairs by the latter.
 
 :func:`checked_observer` adds the rational-observer check (:func:`observers.rational.rational_check`
 against AM's observer): its report is cached beside the observer as ``<hash>.check.json`` (same key),
@@ -50,7 +54,7 @@ CHECK_VERSION = 3
 CHECK_SUMMARY_KEYS = ("passed", "checks", "argmax_agreement", "argmax_agreement_by_kind", "true_goal_rank_agreement",
                       "entropy_spearman", "entropy_kendall", "tv_distance", "ece", "beta", "reference_outperformed",
                       "closeness", "unfitted", "log_loss", "cost_observer", "n_trajectories", "n_prefixes",
-                      "observer_hash", "check_version", "check_seed", "thresholds")
+                      "observer_hash", "observer_weights_sha256", "check_version", "check_seed", "thresholds")
 
 
 def default_cache_dir() -> Path:
@@ -91,7 +95,20 @@ def _data_config_dict(problem: Problem, dc: DataConfig) -> dict:
 
 
 def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig, tc: TrainConfig, seed: int) -> str:
-    """SHA-256 (hex, 24 characters) of everything a pretrained observer's weights depend on."""
+    """The cache key of a pretrained observer: a SHA-256 (hex, 24 characters) of its *configuration*.
+
+    It hashes what pretraining is given (map, start, goals, domain parameters, seed, the three
+    configurations, the file and package versions), not the weights: equal keys mean "pretrained from
+    the same inputs", which gives equal weights only on one machine with one set of versions.  Which
+    weights a run faced is :meth:`observers.lstm.LSTMObserver.weights_sha256` (run headers:
+    ``observer_weights_sha256``).  The thread count is left out (it does not change the result on one
+    machine).
+
+    Returns
+    -------
+    str
+        The key, also the file name of the cached observer (``<key>.pt``) and its check (``<key>.check.json``).
+    """
     from dpp import __version__
 
     record = {
@@ -219,8 +236,9 @@ def checked_observer(
     The check is :func:`observers.rational.rational_check` against AM's observer with the default
     thresholds and suite seed ``check_seed``.  Its report is saved as ``<key>.check.json`` beside the
     observer and reused while the key, :data:`CHECK_VERSION`, the thresholds and ``check_seed`` match;
-    otherwise (or when the file is missing or unreadable) the check runs again and the file is
-    rewritten.  The observer is not changed by the check.
+    otherwise (or when the file is missing or unreadable, or was made of other weights than the
+    observer's: ``observer_weights_sha256``) the check runs again and the file is rewritten.  The
+    observer is not changed by the check.
 
     Parameters
     ----------
@@ -234,7 +252,8 @@ def checked_observer(
     (LSTMObserver, str, dict)
         The observer, its cache key, and the check report
         (:meth:`observers.rational.RationalReport.to_dict`, strict JSON) with ``observer_hash``,
-        ``check_version``, ``check_seed`` and ``check_seconds`` added.
+        ``observer_weights_sha256`` (the weights checked), ``check_version``, ``check_seed`` and
+        ``check_seconds`` added.
 
     Raises
     ------
@@ -252,7 +271,7 @@ def checked_observer(
 
     obs, key = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir, use_cache=use_cache, log=log,
                                    progress=progress)
-    wanted = _wanted(key, check_seed)
+    wanted = {**_wanted(key, check_seed), "observer_weights_sha256": obs.weights_sha256()}
     path = None
     if use_cache:
         path = _check_path(key, cache_dir)
@@ -310,11 +329,13 @@ def cached_check(problem: Problem, seed: int = 0, *, quick: bool = False, cache_
                  check_seed: int = 0) -> dict | None:
     """The cached check report that :func:`checked_observer` would reuse for these arguments, else None.
 
-    Neither trains nor checks: it tells whether :func:`checked_observer` will be quick (the observer
-    file must exist as well; see :func:`observer_cache_key`).
+    Neither trains nor checks nor loads the observer: it tells whether :func:`checked_observer` will be
+    quick (the observer file must exist as well; see :func:`observer_cache_key`).  A report written
+    before reports named their weights (no ``observer_weights_sha256``) is not reused.
     """
     key = observer_cache_key(problem, *observer_configs(seed, quick), seed)
-    return _read_check(_check_path(key, cache_dir), _wanted(key, check_seed))
+    record = _read_check(_check_path(key, cache_dir), _wanted(key, check_seed))
+    return record if record is not None and record.get("observer_weights_sha256") else None
 
 
 def check_summary(report: dict) -> dict:

@@ -20,7 +20,7 @@ from dpp.game.pirate_capture import run_pirate_study
 from dpp.game.experiment.summary import summarize
 from dpp.game.protocol import run_header, run_rdpp
 from dpp.game.records import finished_records
-from dpp.game.observers import RDPP_REHEARSAL, build_observer, make_observer, with_update_settings
+from dpp.game.observers import RDPP_REHEARSAL, build_observer, make_observer, observer_identity, with_update_settings
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, MethodSpec, agent_methods, make_agent,
                                register_agent)
 
@@ -279,6 +279,7 @@ def _cmd_rdpp(args) -> int:
     check_free_space(out.parent, args.episodes)
     problem = problem_from_args(args)
     spec, prefix, agent, observer = _setup(args, problem)
+    start = observer_identity(observer)  # before the run fine-tunes it, as the header records it
     t0 = time.perf_counter()
     prefix_by = getattr(args, "prefix_by", "steps")
     header = run_header(problem, agent, observer, args.seed, prefix, args.resample_goal, args.step_cap,
@@ -296,7 +297,8 @@ def _cmd_rdpp(args) -> int:
     s = summarize(records)
     s.update({"method": args.method, "agent": agent_label(agent, spec), "observer": str(args.observer), "seed": args.seed, "problem": problem.name,
               "prefix_range": list(prefix), "out": str(out), "wall_s": time.perf_counter() - t0,
-              "observer_hash": getattr(observer, "cache_key", None)})
+              "observer_hash": getattr(observer, "cache_key", None),
+              "observer_weights_sha256": start.get("observer_weights_sha256")})
     if args.json:
         print_json(s)
     else:

@@ -19,7 +19,7 @@ from .executors import check_executor_args, drain, make_executor
 from .runner import plan_runs
 from .store import _file_state, _load_json, _RunLock
 from .summary import observer_checks
-from .tasks import _check_line, _check_ready, _observer_for, _one_thread, _pretrain_task
+from .tasks import _check_line, _check_ready, _observer_for, _one_thread, _pretrain_task, _weights_of_file
 
 __all__ = ["PIRATE_FORMAT", "run_pirate_experiment"]
 
@@ -50,6 +50,7 @@ def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, res
         if header is not None and as_read_back(header.get("experiment")) != as_read_back(run_identity):
             raise ResumeError(f"{out} holds another run ({header.get('experiment')!r}); it is left as it is")
         observer, extra = _observer_for(problem, seed, config, cache_dir)
+        weights = _weights_of_file(header, observer)
         agent = factory(problem, seed)
         _one_thread(load=False)
         study = run_pirate_study(problem, agent, observer, identity["interactions"], identity["trials"],
@@ -59,6 +60,7 @@ def _pirate_task(identity: dict, config: ExperimentConfig, record_path: str, res
                                                "pid": os.getpid(), **extra}, rule=identity["rule"],
                                  calibrate=bool(identity.get("calibrate")))
     result = {"identity": identity, **study.to_dict(), "observer_hash": extra.get("observer_hash"),
+              "observer_weights_sha256": weights,
               "observer_check": extra.get("observer_check"), "host": socket.gethostname(), "pid": os.getpid(),
               "wall_s": time.perf_counter() - t0, "records": out.name}
     write_atomic(Path(result_path), json_text(result))

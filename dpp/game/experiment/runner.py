@@ -24,7 +24,7 @@ from .config import ExperimentConfig, ExperimentError, RunSpec, run_file
 from .spec import ExperimentSpec, plan_runs
 from .executors import check_executor_args, drain, make_executor
 from .store import RunStore
-from .summary import observer_checks, summarize_experiment
+from .summary import observer_checks, observer_weights, summarize_experiment
 from .tables import _initial_csv, _runs_csv, _summary_csv
 from .tasks import _check_line, _check_ready, _observer_key, _pretrain_task, _run_task
 
@@ -156,7 +156,8 @@ def run_experiment(
 
     summary = summarize_experiment(results, methods, names, seeds, confidence, n_resamples)
     summary.update({"suite": spec.suite, "problems": names, "seeds": seeds, "episodes": spec.episodes,
-                    "config": config.to_dict(), "method_order": methods, "observer_checks": observer_checks(checks, config)})
+                    "config": config.to_dict(), "method_order": methods, "observer_checks": observer_checks(checks, config),
+                    "observer_weights": observer_weights(results, store.runs, config)})
     write_atomic(out / "summary.json", json_text(summary))
     write_atomic(out / "summary.csv", _summary_csv(summary))
     write_atomic(out / "runs.csv", _runs_csv(results, store.runs, checks))

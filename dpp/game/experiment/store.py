@@ -322,6 +322,8 @@ class RunStore:
                 self.runs[spec.run_id] = {**entry, "file": spec.relpath(), "status": "finished", "stamp": stamp,
                                           "metrics": results[spec]}
             self.runs[spec.run_id]["status"] = "finished"
+            if header.get("observer_weights_sha256"):  # the file says which weights its episodes faced
+                self.runs[spec.run_id]["observer_weights_sha256"] = header["observer_weights_sha256"]
             if checks[spec] is not None:
                 self.runs[spec.run_id]["observer_check"] = checks[spec]
         return todo, results, checks
@@ -342,14 +344,18 @@ class RunStore:
         self.runs[spec.run_id] = {"file": spec.relpath(), "status": "finished", "host": res["host"], "pid": res["pid"],
                                   "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s"),
                                   "episodes_before": res["episodes_before"],
-                                  "observer_hash": res["observer_hash"], "observer_check": res.get("observer_check"),
+                                  "observer_hash": res["observer_hash"],
+                                  "observer_weights_sha256": res.get("observer_weights_sha256"),
+                                  "observer_check": res.get("observer_check"),
                                   "stamp": self._stamp(spec), "metrics": res["metrics"]}
 
     def pretrained(self, spec: RunSpec, res: dict) -> None:
         """Book a pretraining task's result (:func:`~dpp.game.experiment.tasks._pretrain_task`) for the
         observer of ``spec``'s problem and seed, when it trained (not found in the cache)."""
         if res["trained"]:
-            self.observers[res["observer_hash"]] = {"problem": spec.problem, "seed": spec.seed, "host": res["host"],
+            self.observers[res["observer_hash"]] = {"problem": spec.problem, "seed": spec.seed,
+                                                    "observer_weights_sha256": res.get("observer_weights_sha256"),
+                                                    "host": res["host"],
                                                     "pid": res["pid"], "wall_s": res["wall_s"], "cpu_s": res.get("cpu_s")}
 
     def write_index(self, force: bool = False) -> None:

@@ -22,7 +22,7 @@ from ..records import EpisodeRecord, _arc
 from .config import ExperimentConfig, RunSpec
 
 __all__ = ["SUMMARY_FORMAT", "METRICS", "PAPER_WINDOWS", "SUMMARY_DIAGNOSTICS", "LEARNING_DIAGNOSTICS", "summarize",
-           "run_metrics", "summarize_experiment", "observer_checks"]
+           "run_metrics", "summarize_experiment", "observer_checks", "observer_weights"]
 
 #: Format tag of ``summary.json``.
 SUMMARY_FORMAT = "dpp-experiment-summary/1"
@@ -318,6 +318,7 @@ def observer_checks(checks: dict[RunSpec, dict | None], config: ExperimentConfig
         "runs_flagged": sum(len(e["runs"]) for e in failed),
         "failed_observers": [
             {"problem": e["problem"], "seed": e["seed"], "observer_hash": e["check"].get("observer_hash"),
+             "observer_weights_sha256": e["check"].get("observer_weights_sha256"),
              "failed_checks": [k for k, ok in e["check"].get("checks", {}).items() if not ok],
              **{k: e["check"].get(k) for k in ("argmax_agreement", "entropy_spearman", "entropy_kendall",
                                                "tv_distance", "ece")},
@@ -326,4 +327,48 @@ def observer_checks(checks: dict[RunSpec, dict | None], config: ExperimentConfig
         ],
         "note": "rational-observer check of each (problem, seed) observer against AM's cost-based observer "
                 "(observers.rational.rational_check); a run behind a failed observer is run and flagged",
+    }
+
+
+def observer_weights(run_results: dict[RunSpec, dict], index: dict, config: ExperimentConfig) -> dict:
+    """The ``observer_weights`` block of ``summary.json``: which observer weights the runs faced, by content.
+
+    Parameters
+    ----------
+    run_results : dict
+        ``RunSpec -> run metrics`` of the finished runs.
+    index : dict
+        The runs of ``index.json`` by run id, with their ``observer_weights_sha256`` (from the run file's
+        header: the weights before its first episode).
+    config : ExperimentConfig
+
+    Returns
+    -------
+    dict
+        ``by_run`` (run id -> ``observer_weights_sha256``, None when unknown: a run file written before
+        headers recorded it), ``distinct`` (distinct weight hashes), ``unknown`` (runs without one),
+        ``mixed_cells`` (the (problem, seed) cells whose methods faced different weights, e.g. a folder
+        continued on another machine: ``[{"problem", "seed", "weights": {method: hash}}]``; their methods
+        are not paired by observer) and a ``note``.  For a cost-based observer ``by_run`` is empty.
+    """
+    if not config.learned:
+        return {"by_run": {}, "distinct": 0, "unknown": 0, "mixed_cells": [],
+                "note": f"the cost-based observer {config.observer!r} has no weights"}
+    by_run = {spec.run_id: (index.get(spec.run_id) or {}).get("observer_weights_sha256")
+              for spec in sorted(run_results, key=lambda s: (s.problem, s.seed, s.method))}
+    cells: dict[tuple[str, int], dict[str, str]] = {}
+    for spec in run_results:
+        if by_run[spec.run_id]:
+            cells.setdefault((spec.problem, spec.seed), {})[spec.method] = by_run[spec.run_id]
+    mixed = [{"problem": p, "seed": s, "weights": dict(sorted(w.items()))}
+             for (p, s), w in sorted(cells.items()) if len(set(w.values())) > 1]
+    return {
+        "by_run": by_run,
+        "distinct": len({h for h in by_run.values() if h}),
+        "unknown": sum(h is None for h in by_run.values()),
+        "mixed_cells": mixed,
+        "note": "observer_weights_sha256: SHA-256 of the pretrained observer's weights before each run "
+                "(observers.lstm.LSTMObserver.weights_sha256); the runs of one (problem, seed) share their "
+                "observer when their hashes agree (mixed_cells lists those that do not); unknown: run files "
+                "written before headers recorded it (paired by the configuration key observer_hash only)",
     }

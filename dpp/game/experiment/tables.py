@@ -46,7 +46,8 @@ def _runs_csv(run_results: dict[RunSpec, dict], index: dict, checks: dict[RunSpe
     checks = checks or {}
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table) + ["observer_hash", *CHECK_COLUMNS])
+    w.writerow(["problem", "method", "seed", "file", "episodes"] + list(table)
+               + ["observer_hash", "observer_weights_sha256", *CHECK_COLUMNS])
     for spec in sorted(run_results, key=lambda s: (s.problem, s.method, s.seed)):
         r = run_results[spec]
         vals = [get(r) for _, get in table.values()]
@@ -54,7 +55,8 @@ def _runs_csv(run_results: dict[RunSpec, dict], index: dict, checks: dict[RunSpe
         check = checks.get(spec)
         w.writerow([spec.problem, spec.method, spec.seed, entry.get("file", spec.relpath()), r.get("episodes")]
                    + ["" if v is None else repr(float(v)) for v in vals]
-                   + [entry.get("observer_hash") or (check or {}).get("observer_hash") or ""] + _check_row(check))
+                   + [entry.get("observer_hash") or (check or {}).get("observer_hash") or "",
+                      entry.get("observer_weights_sha256") or ""] + _check_row(check))
     return buf.getvalue()
 
 

@@ -15,7 +15,7 @@ from dpp.fileio import as_read_back
 from dpp.problem import Problem
 
 from ..protocol import ResumeError, run_rdpp
-from ..observers import build_observer
+from ..observers import build_observer, observer_identity
 from .config import ExperimentConfig, RunSpec, _identity
 from .spec import ExperimentSpec
 from .store import _file_state, _RunLock
@@ -51,7 +51,7 @@ def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) ->
     key = _observer_key(problem, seed, quick)
     cached = (Path(cache_dir) / "observers" / f"{key}.pt").is_file()
     _, got, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir)
-    return {"observer_hash": got, "trained": not cached, "host": socket.gethostname(), "pid": os.getpid(),
+    return {"observer_hash": got, "observer_weights_sha256": report.get("observer_weights_sha256"), "trained": not cached, "host": socket.gethostname(), "pid": os.getpid(),
             "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
             "observer_check": check_summary(report)}
 
@@ -105,6 +105,14 @@ def _observer_for(problem: Problem, seed: int, config: ExperimentConfig, cache_d
     return built.observer, {"observer_hash": built.cache_key, "observer_check": check_summary(built.check_report)}
 
 
+def _weights_of_file(header: dict | None, observer) -> str | None:
+    """The ``observer_weights_sha256`` of the episodes of a run file about to be run or resumed against
+    ``observer`` (before it is fine-tuned): the observer's own for a new file (``header`` None), the
+    file's record for a resumed one (the protocol refuses one with other weights), None (unknown) for a
+    file written before headers named the weights."""
+    return (observer_identity(observer) if header is None else header).get("observer_weights_sha256")
+
+
 def _run_task(spec: RunSpec, experiment: ExperimentSpec, path: str, cache_dir: str,
               factory: Callable[[Problem, int], object], runner_pid: int | None = None) -> dict:
     """One run of ``experiment`` (its configuration and episode count): build the agent and observer,
@@ -127,6 +135,7 @@ def _run_locked(spec: RunSpec, config: ExperimentConfig, episodes: int, out: Pat
     extra = {"experiment": identity, "host": socket.gethostname(), "pid": os.getpid()}
     observer, more = _observer_for(problem, spec.seed, config, cache_dir)
     extra.update(more)
+    weights = _weights_of_file(header, observer)
     agent = factory(problem, spec.seed)
     _one_thread(load=False)  # a learned agent may have loaded torch
     records = run_rdpp(problem, agent, observer, episodes, spec.seed, config.prefix_range, out,
@@ -134,5 +143,5 @@ def _run_locked(spec: RunSpec, config: ExperimentConfig, episodes: int, out: Pat
                        on_episode=_stop_if_orphaned(runner_pid), prefix_by=config.prefix_by)
     return {"host": extra["host"], "pid": extra["pid"], "wall_s": time.perf_counter() - t0,
             "cpu_s": time.process_time() - c0, "episodes_before": int(before), "observer_hash": extra.get("observer_hash"),
-            "observer_check": extra.get("observer_check"),
+            "observer_weights_sha256": weights, "observer_check": extra.get("observer_check"),
             "metrics": run_metrics(records[:episodes], problem, config.prefix_range, prefix_by=config.prefix_by)}
