@@ -63,3 +63,55 @@ def test_runs_behind_different_observers_are_refused(tmp_path):
     f = _write(tmp_path / "runs.csv", rows)
     with pytest.raises(SystemExit, match="different pretrained observers"):
         lc.main(["--runs", str(f), "--demp", "demp", "--out", str(tmp_path / "o")])
+
+
+# -- pairing by the observer's weights (issue 31) ------------------------------------------------------
+def _rows_with_weights(weights):
+    """demp and honest on seeds 0..4; ``weights[(method, seed)]`` their observer_weights_sha256 (absent: unknown)."""
+    rows = []
+    for s in range(5):
+        for m, p in (("demp", 0.3), ("honest", 0.6)):
+            rows.append({**_row(m, s, p + 0.01 * s), "observer_weights_sha256": weights.get((m, s), "")})
+    return rows
+
+
+def _write_w(path: Path, rows: list[dict]) -> Path:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, FIELDS + ["observer_weights_sha256"])
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def test_pairs_by_equal_weights_and_says_which_are_paired_by_configuration_only(tmp_path):
+    weights = {(m, s): f"w{s}" for m in ("demp", "honest") for s in range(3)}  # seeds 3, 4: recorded before
+    f = _write_w(tmp_path / "runs.csv", _rows_with_weights(weights))
+    assert lc.main(["--runs", str(f), "--demp", "demp", "--out", str(tmp_path / "o")]) == 0
+    res = json.loads((tmp_path / "o" / "claims.json").read_text())
+    assert res["pairing"]["n_by_weights"] == 3 and res["pairing"]["n_by_configuration_only"] == 2
+    assert res["pairing"]["n_mixed"] == 0
+    low = res["claims"]["demp"]["lowest"]["results"][0]
+    assert low["runs"] == 5 and low["paired_by_configuration_only"] == 2
+    md = (tmp_path / "o" / "claims.md").read_text()
+    assert "2 are paired by configuration only" in md
+    rows = list(csv.DictReader((tmp_path / "o" / "runs.csv").open()))
+    assert {r["observer_weights_sha256"] for r in rows} == {"w0", "w1", "w2", ""}
+
+
+def test_a_pair_whose_observers_have_other_weights_is_refused_or_listed_apart(tmp_path):
+    weights = {(m, s): f"w{s}" for m in ("demp", "honest") for s in range(5)}
+    weights[("honest", 3)] = "elsewhere"  # same configuration key, other weights (another machine)
+    f = _write_w(tmp_path / "runs.csv", _rows_with_weights(weights))
+    with pytest.raises(SystemExit) as e:
+        lc.main(["--runs", str(f), "--demp", "demp", "--out", str(tmp_path / "o")])
+    msg = str(e.value)
+    assert "drl-13 seed 3" in msg and "w3" in msg and "elsewhere" in msg and "demp (" in msg and "honest (" in msg
+    assert "--allow-mixed-observers" in msg
+    assert lc.main(["--runs", str(f), "--demp", "demp", "--allow-mixed-observers", "--out", str(tmp_path / "o")]) == 0
+    res = json.loads((tmp_path / "o" / "claims.json").read_text())
+    assert res["pairing"]["n_mixed"] == 1 and res["pairing"]["mixed"][0]["weights"] == {"demp": "w3", "honest": "elsewhere"}
+    assert res["claims"]["demp"]["lowest"]["results"][0]["runs"] == 4  # left out of every interval
+    assert "1 faced different weights and are left out" in (tmp_path / "o" / "claims.md").read_text()
+    runs = lc.runs_from_csv(f)
+    with pytest.raises(SystemExit, match="observer_weights_sha256 w3 vs elsewhere"):  # paired alone refuses too
+        lc.paired(runs, "demp", "honest", lambda r: r["p_true"]["all"])

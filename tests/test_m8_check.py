@@ -67,3 +67,22 @@ def test_a_pair_without_every_method_is_left_out(tmp_path, monkeypatch):
     runs = _runs(tmp_path, late, {BASE: 0.9, LARGE: 0.85}, {BASE: 0.75, LARGE: 0.75})
     del runs[(LARGE, "drl-29", 0)]
     assert m8.check(runs, LARGE, BASE, "naive:profile=adaptive", "frozen")["n_pairs"] == 4
+
+
+def test_pairs_of_other_weights_are_refused_by_the_hypotheses_and_left_out_by_pair_by_observer(tmp_path, monkeypatch):
+    from dpp.studies.learning_claims import pair_by_observer
+
+    monkeypatch.setattr(m8, "read_records", _fake_read)
+    late = {"frozen": 0.94, "naive:profile=adaptive": 0.85, BASE: 0.80, LARGE: 0.76}
+    runs = _runs(tmp_path, late, {BASE: 0.9, LARGE: 0.85}, {BASE: 0.75, LARGE: 0.75})
+    for (m, p, s), r in runs.items():
+        r["observer_weights_sha256"] = "elsewhere" if (m, s) == (LARGE, 1) else f"w{s}"
+        r["source"] = "folder-b" if (m, s) == (LARGE, 1) else "folder-a"
+    with pytest.raises(SystemExit, match="different weights"):
+        m8.check(runs, LARGE, BASE, "naive:profile=adaptive", "frozen")
+    with pytest.raises(SystemExit, match=r"drl-29 seed 1 .*elsewhere in .*folder-b"):
+        pair_by_observer(runs)
+    kept, pairing = pair_by_observer(runs, allow_mixed=True)
+    assert pairing["n_mixed"] == 1 and pairing["mixed"][0]["seed"] == 1
+    res = m8.check(kept, LARGE, BASE, "naive:profile=adaptive", "frozen")
+    assert res["n_pairs"] == 4 and res["H3"]["pairs"] == 4

@@ -114,3 +114,26 @@ def test_split_by_cycle_separates_the_theta0_episodes_by_hand():
     d = mab.split_by_cycle(p, 3, first=3, last=12)      # episodes 3..11: θ(0) at 3, 6, 9
     assert d == {"theta0": pytest.approx(0.9), "adapted": pytest.approx(0.6), "share_theta0": pytest.approx(3 / 9)}
     assert mab.split_by_cycle(p, 3, first=4, last=6)["theta0"] is None
+
+
+def test_main_refuses_a_pair_of_other_weights_or_lists_it_apart_when_asked(tmp_path):
+    import json
+
+    late = {"frozen": 0.9, "naive:profile=adaptive": 0.8, BASE + ":M=1": 0.8, BASE: 0.6, BASE + ":M=4": 0.5,
+            BASE + ":M=8": 0.7}
+    index = {}
+    for (m, p, s), r in _grid(late).items():
+        w = "other" if (m, s) == (BASE + ":M=4", 2) else f"w{s}"  # one folder pretrained elsewhere
+        index[f"{p}|{m}|{s}"] = {"status": "finished", "observer_hash": r["observer_hash"], "cpu_s": r["cpu_s"],
+                                 "observer_weights_sha256": w,
+                                 "metrics": {"p_true": r["p_true"], "cost_ratio": r["cost_ratio"],
+                                             "steps_after_ldp": r["steps_after_ldp"], "episodes": 400}}
+    folder = tmp_path / "exp"
+    folder.mkdir()
+    (folder / "index.json").write_text(json.dumps({"runs": index}))
+    with pytest.raises(SystemExit, match="drl-13 seed 2 faced observers with different weights"):
+        mab.main(["--experiment", str(folder), "--out", str(tmp_path / "out")])
+    assert mab.main(["--experiment", str(folder), "--allow-mixed-observers", "--out", str(tmp_path / "out")]) == 0
+    res = json.loads((tmp_path / "out" / "ablation.json").read_text())
+    assert res["n_pairs"] == 4 and res["pairing"]["n_mixed"] == 1 and res["pairing"]["n_by_weights"] == 4
+    assert "left out of every interval" in (tmp_path / "out" / "ablation.md").read_text()

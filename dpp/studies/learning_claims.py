@@ -1,8 +1,8 @@
 """The paper's claims about DeMP, tested with agents that learn: paired by run against frozen and naive.
 
 Reads the runs of one or more experiment folders (or their ``runs.csv``) of the same suite, observer and
-episode count, pairs them by run (same problem, seed and pretrained observer: the observer hash must
-agree, or the pair is refused), and writes per claim of the paper's experiments the paired differences
+episode count, pairs them by run (same problem, seed and pretrained observer: :func:`pair_by_observer`),
+and writes per claim of the paper's experiments the paired differences
 with 95 % Student-t intervals (:func:`dpp.stats.paired_t_interval`) over the runs that every method
 of the comparison finished::
 
@@ -25,6 +25,14 @@ The claims (the paper's Section "Experiments"; :data:`CLAIMS`):
   :func:`dpp.metrics.path_spread`), only where run records are there;
 * **meta**: what DeMP's meta-gradient adds over the same agent with β = 0 (not a claim of the paper: the
   control that separates the meta-gradient from re-adapting every M episodes from a fixed θ(0)).
+
+Pairing by observer (:func:`pair_by_observer`, shared by ``m_ablation`` and ``m8_check``): the runs of one
+(problem, seed) pair when their observers have equal weights (``observer_weights_sha256``, recorded by
+runs since issue 31); a (problem, seed) whose runs faced different weights (folders pretrained on
+different machines) is refused with the hashes and runs named, or with ``--allow-mixed-observers`` left
+out of every interval and listed apart.  Runs recorded before headers named the weights pair by the
+configuration key ``observer_hash`` as before (refused when it differs), and the output says how many
+pairs are paired by configuration only.
 
 A claim is called **held** when every one of its paired intervals excludes 0 in the claimed direction,
 **contradicted** when one excludes 0 in the other direction, **not shown** otherwise.
@@ -73,7 +81,7 @@ def runs_from_csv(path: Path) -> dict:
                 "p_true": {w: _float(row.get(f"p_true_{w}")) for w in WINDOWS},
                 "cost_ratio": _float(row.get("cost_ratio")), "steps_after_ldp": _float(row.get("steps_after_ldp")),
                 "episodes": int(float(row["episodes"])), "observer_hash": row.get("observer_hash") or None,
-                "source": str(path), "cpu_s": None, "file": None}
+                "observer_weights_sha256": row.get("observer_weights_sha256") or None, "source": str(path), "cpu_s": None, "file": None}
     return out
 
 
@@ -89,7 +97,8 @@ def runs_from_experiment(folder: Path) -> dict:
         out[(method, problem, int(seed))] = {
             "p_true": {w: m["p_true"].get(w) for w in WINDOWS}, "cost_ratio": m.get("cost_ratio"),
             "steps_after_ldp": m.get("steps_after_ldp"), "episodes": m.get("episodes"),
-            "observer_hash": e.get("observer_hash"), "source": str(folder), "cpu_s": e.get("cpu_s"),
+            "observer_hash": e.get("observer_hash"), "observer_weights_sha256": e.get("observer_weights_sha256"),
+            "source": str(folder), "cpu_s": e.get("cpu_s"),
             "file": str(folder / e["file"]) if e.get("file") else None}
     return out
 
@@ -115,13 +124,101 @@ def add_spread(runs: dict, window: int = 50) -> None:
             r["spread_last"] = path_spread(trajs[-window:], shape=shapes[problem])
 
 
+MIXED_HINT = ("rerun them in one folder (one machine), or pass --allow-mixed-observers to leave such pairs out "
+              "of the intervals and list them apart")
+
+
+def _weights(run: dict) -> str | None:
+    return run.get("observer_weights_sha256") or None
+
+
+def pair_by_observer(runs: dict, allow_mixed: bool = False) -> tuple[dict, dict]:
+    """The runs whose (problem, seed) faced one observer, and how each (problem, seed) is paired.
+
+    Parameters
+    ----------
+    runs : dict
+        ``{(method, problem, seed): run}`` with each run's ``observer_weights_sha256`` (None: unknown, a run
+        recorded before run headers named the weights) and ``source``.
+    allow_mixed : bool
+        Leave out a (problem, seed) whose runs faced different weights, and list it, instead of refusing.
+
+    Returns
+    -------
+    (dict, dict)
+        The runs kept, and the pairing: ``by_weights`` (the (problem, seed) whose runs all have one weight
+        hash), ``by_configuration_only`` (those with a run of unknown weights: paired by ``observer_hash``
+        as before), ``mixed`` (``[{"problem", "seed", "weights": {method: hash}, "sources": {method: source}}]``,
+        left out) and their counts ``n_by_weights``, ``n_by_configuration_only``, ``n_mixed``.
+
+    Raises
+    ------
+    SystemExit
+        A (problem, seed) whose runs faced different weights, without ``allow_mixed``: the message names
+        the hashes and the runs (method and source) behind each.
+    """
+    cells: dict[tuple[str, int], dict[str, dict]] = {}
+    for (m, p, s), r in runs.items():
+        cells.setdefault((p, s), {})[m] = r
+    by_weights, by_config, mixed = [], [], []
+    for (p, s), by_method in sorted(cells.items()):
+        hashes = {_weights(r) for r in by_method.values()} - {None}
+        if len(hashes) > 1:
+            groups = {h: sorted(f"{m} ({r.get('source')})" for m, r in by_method.items() if _weights(r) == h) for h in sorted(hashes)}
+            if not allow_mixed:
+                raise SystemExit(f"the runs of {p} seed {s} faced observers with different weights: "
+                                 + "; ".join(f"observer_weights_sha256 {h} in {', '.join(g)}" for h, g in groups.items())
+                                 + f"; not a paired comparison: {MIXED_HINT}")
+            mixed.append({"problem": p, "seed": s, "weights": {m: _weights(r) for m, r in sorted(by_method.items())},
+                          "sources": {m: r.get("source") for m, r in sorted(by_method.items())}})
+        elif all(_weights(r) for r in by_method.values()):
+            by_weights.append([p, s])
+        else:
+            by_config.append([p, s])
+    left_out = {(c["problem"], c["seed"]) for c in mixed}
+    kept = {k: v for k, v in runs.items() if (k[1], k[2]) not in left_out}
+    return kept, {"n_by_weights": len(by_weights), "n_by_configuration_only": len(by_config), "n_mixed": len(mixed),
+                  "by_weights": by_weights, "by_configuration_only": by_config, "mixed": mixed}
+
+
+def pairing_text(pairing: dict) -> list[str]:
+    """Markdown lines saying how the (problem, seed) pairs share their observer (:func:`pair_by_observer`)."""
+    lines = ["", "## Pairing by observer", "",
+             f"{pairing['n_by_weights']} (problem, seed) pairs faced one observer by its weights "
+             f"(equal `observer_weights_sha256`); {pairing['n_by_configuration_only']} are paired by configuration "
+             "only (a run recorded before run headers named the weights: equal `observer_hash`, which on another "
+             "machine or torch gives other weights); "
+             f"{pairing['n_mixed']} faced different weights and are left out of every interval above."]
+    for c in pairing["mixed"]:
+        lines.append(f"- {c['problem']} seed {c['seed']}: "
+                     + ", ".join(f"{m} {(h or 'unknown')[:16]} ({c['sources'][m]})" for m, h in c["weights"].items()))
+    return lines
+
+
 def paired(runs: dict, a: str, b: str, value) -> dict:
-    """``value(run_a) − value(run_b)`` paired over the (problem, seed) both finished, with its t interval."""
+    """``value(run_a) − value(run_b)`` paired over the (problem, seed) both finished, with its t interval.
+
+    Two runs pair when their observers' weight hashes agree (both known), else when their configuration
+    keys agree (``observer_hash``: runs recorded before the weights were); ``paired_by_configuration_only``
+    counts the latter.
+
+    Raises
+    ------
+    SystemExit
+        A pair whose observers differ (by weights, or by configuration when a weight hash is unknown): the
+        message names both hashes and both runs (:func:`pair_by_observer` leaves such pairs out first).
+    """
     keys = sorted({(p, s) for (m, p, s) in runs if m == a} & {(p, s) for (m, p, s) in runs if m == b})
     xs, ys, used = [], [], []
+    by_config = 0
     for p, s in keys:
         ra, rb = runs[(a, p, s)], runs[(b, p, s)]
-        if ra["observer_hash"] and rb["observer_hash"] and ra["observer_hash"] != rb["observer_hash"]:
+        wa, wb = _weights(ra), _weights(rb)
+        if wa and wb and wa != wb:
+            raise SystemExit(f"{a} ({ra.get('source')}) and {b} ({rb.get('source')}) on {p} seed {s} faced observers "
+                             f"with different weights (observer_weights_sha256 {wa} vs {wb}): not a paired comparison; "
+                             f"{MIXED_HINT}")
+        if not (wa and wb) and ra["observer_hash"] and rb["observer_hash"] and ra["observer_hash"] != rb["observer_hash"]:
             raise SystemExit(f"{a} and {b} on {p} seed {s} faced different pretrained observers "
                              f"({ra['observer_hash']} vs {rb['observer_hash']}): not a paired comparison")
         va, vb = value(ra), value(rb)
@@ -130,8 +227,10 @@ def paired(runs: dict, a: str, b: str, value) -> dict:
         xs.append(va)
         ys.append(vb)
         used.append((p, s))
+        by_config += not (wa and wb)
     res = paired_t_interval(xs, ys) if xs else {"mean": None, "ci_lo": None, "ci_hi": None, "n": 0, "excludes_zero": False}
-    return {**res, "a": a, "b": b, "runs": len(used), "problems": sorted({p for p, _ in used})}
+    return {**res, "a": a, "b": b, "runs": len(used), "problems": sorted({p for p, _ in used}),
+            "paired_by_configuration_only": by_config}
 
 
 def verdict(results: list[dict], sign: int) -> str:
@@ -218,14 +317,15 @@ def draw_diagnostics(runs: dict, path: Path) -> None:
 def write_runs_csv(runs: dict, path: Path) -> None:
     """Every run used, one line each (method, problem, seed, its metrics, observer hash, CPU seconds)."""
     cols = ["method", "problem", "seed", "episodes", *[f"p_true_{w}" for w in WINDOWS], "cost_ratio",
-            "steps_after_ldp", "spread_first", "spread_last", "observer_hash", "cpu_s", "source"]
+            "steps_after_ldp", "spread_first", "spread_last", "observer_hash", "observer_weights_sha256", "cpu_s",
+            "source"]
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for (m, p, s), r in sorted(runs.items()):
             w.writerow([m, p, s, r["episodes"], *[r["p_true"][x] for x in WINDOWS], r["cost_ratio"],
                         r["steps_after_ldp"], r.get("spread_first"), r.get("spread_last"), r["observer_hash"],
-                        r.get("cpu_s"), r["source"]])
+                        _weights(r), r.get("cpu_s"), r["source"]])
 
 
 def _mean(xs):
@@ -285,8 +385,10 @@ def markdown(res: dict, sources: list[str]) -> str:
     lines += ["", "## The static agents degrade (P(G*) over episodes 351-400 minus 1-50, within a run)", "",
               "| method | runs | difference |", "|---|---|---|"]
     lines += [f"| {label(r['a'])} | {r['runs']} | {_cell(r)} |" for r in deg["results"]]
-    lines += ["", f"Verdict: **{deg['verdict']}**.", ""]
-    return "\n".join(lines)
+    lines += ["", f"Verdict: **{deg['verdict']}**."]
+    if "pairing" in res:
+        lines += pairing_text(res["pairing"])
+    return "\n".join(lines + [""])
 
 
 def main(argv=None) -> int:
@@ -301,6 +403,9 @@ def main(argv=None) -> int:
     ap.add_argument("--diagnostics", action="store_true",
                     help="also draw OUT/diagnostics.png: P(G*|ζ) and how far each learned agent's policy moved, per "
                          "episode (dpp.game.figures.plot_learning_diagnostics), over the runs whose records are there")
+    ap.add_argument("--allow-mixed-observers", action="store_true",
+                    help="leave a (problem, seed) whose runs faced observers with different weights out of the "
+                         "intervals and list it apart (default: refuse it)")
     ap.add_argument("--out", required=True, metavar="DIR")
     args = ap.parse_args(argv)
     runs: dict = {}
@@ -318,9 +423,11 @@ def main(argv=None) -> int:
         done = [{(p, s) for (mm, p, s) in runs if mm == m} for m in methods]
         keep = set.intersection(*done)
         runs = {k: v for k, v in runs.items() if (k[1], k[2]) in keep}
+    runs, pairing = pair_by_observer(runs, args.allow_mixed_observers)
     add_spread(runs)
     demp = [d for d in args.demp.split(",") if any(m == d for m, _, _ in runs)]
     res = claims(runs, demp)
+    res["pairing"] = pairing
     res["per_problem"] = per_problem(runs, demp)
     res["sources"] = args.runs + args.experiment
     res["pairs"] = sorted({(p, s) for _, p, s in runs})

@@ -3,8 +3,10 @@
 The M ablation on ``drl-49`` (``dpp/studies/m_ablation.py``) found, post hoc, DeMP at M = 8 below the naive
 adapter in every window and explained the effect of M by the share of episodes walked with θ(0).  This
 script judges those hypotheses on experiment folders of *another* grid that hold DeMP at the larger M
-beside the evaluated DeMP (M = 2), naive and frozen, paired by (problem, seed) run (the observer hashes of
-every pair are checked), 95 % Student-t intervals:
+beside the evaluated DeMP (M = 2), naive and frozen, paired by (problem, seed) run (the observers of every
+pair are checked by weights, else by configuration: ``learning_claims.pair_by_observer``; a pair of
+different weights is refused, or left out and listed with ``--allow-mixed-observers``), 95 % Student-t
+intervals:
 
 - H1: larger M − M2 over episodes 351–400 below 0 (held / contradicted / not shown);
 - H2: larger M − naive below 0 in every window (1–50, 151–200, 351–400);
@@ -87,6 +89,8 @@ def markdown(res: dict, sources: list[str]) -> str:
     a = res["also"]
     lines += [f"- larger M − frozen (351-400): {f(a['large_minus_frozen'])}; cost ratio − M2 {f(a['cost_large_minus_base'])}, "
               f"− naive {f(a['cost_large_minus_naive'])}"]
+    if "pairing" in res:
+        lines += _mab._claims.pairing_text(res["pairing"])
     return "\n".join(lines) + "\n"
 
 
@@ -100,12 +104,17 @@ def main(argv=None) -> int:
     ap.add_argument("--naive", default="naive:profile=adaptive")
     ap.add_argument("--frozen", default="frozen")
     ap.add_argument("--margin", type=float, default=0.05, help="H3's equivalence margin (default 0.05)")
+    ap.add_argument("--allow-mixed-observers", action="store_true",
+                    help="leave a (problem, seed) whose runs faced observers with different weights out and list it "
+                         "apart (default: refuse it; learning_claims.pair_by_observer)")
     ap.add_argument("--out", required=True, metavar="DIR")
     args = ap.parse_args(argv)
     runs: dict = {}
     for p in args.experiment:
         runs.update(_mab.runs_from_experiment(Path(p)))
+    runs, pairing = _mab._claims.pair_by_observer(runs, args.allow_mixed_observers)
     res = check(runs, args.large, args.base, args.naive, args.frozen, args.margin)
+    res["pairing"] = pairing
     if not res["n_pairs"]:
         print("error: no (problem, seed) pair has all four methods finished", file=sys.stderr)
         return 2

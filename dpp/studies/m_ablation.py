@@ -18,7 +18,8 @@ script tests each on experiment folders that hold DeMP at several M beside ``nai
 Every M is also reported against ``frozen`` and ``naive``, and the default M against its β = 0 control
 when the folders hold it.  Only the (problem, seed) pairs whose every method finished are used (a grid
 cut short), and the count is said; runs of one (problem, seed) that faced different observers are
-refused (``learning_claims.paired`` checks the observer hashes of every paired comparison).  Writes
+refused, or left out and listed with ``--allow-mixed-observers`` (``learning_claims.pair_by_observer``:
+by weights where the runs recorded them, else by configuration, and the output says how many).  Writes
 ``OUT/ablation.md``, ``OUT/ablation.json``, ``OUT/ablation_M.png`` (the paper's Figure 7b with its
 controls) and ``OUT/runs.csv`` (every run used, with its observer hash and folder).
 
@@ -241,6 +242,8 @@ def markdown(res: dict, sources: list[str]) -> str:
             vs = cyc["adapted_vs_reference"].get(label)
             lines.append(f"| {label} | {d['cycle']} | {f(d['share_theta0'])} | {f(d['theta0'])} | {f(d['adapted'])} | "
                          f"{_fmt(vs) if vs else '–'} |")
+    if "pairing" in res:
+        lines += _claims.pairing_text(res["pairing"])
     return "\n".join(lines) + "\n"
 
 
@@ -299,6 +302,9 @@ def main(argv=None) -> int:
     ap.add_argument("--naive", default="naive:profile=adaptive")
     ap.add_argument("--frozen", default="frozen")
     ap.add_argument("--margin", type=float, default=0.05, help="claim 1's equivalence margin (default 0.05)")
+    ap.add_argument("--allow-mixed-observers", action="store_true",
+                    help="leave a (problem, seed) whose runs faced observers with different weights out and list it "
+                         "apart (default: refuse it; learning_claims.pair_by_observer)")
     ap.add_argument("--out", required=True, metavar="DIR")
     args = ap.parse_args(argv)
     try:
@@ -310,7 +316,9 @@ def main(argv=None) -> int:
     runs: dict = {}
     for p in args.experiment:
         runs.update(runs_from_experiment(Path(p)))
+    runs, pairing = _claims.pair_by_observer(runs, args.allow_mixed_observers)
     res = ablation(runs, args.demp, ms, args.naive, args.frozen, args.margin, args.default_m)
+    res["pairing"] = pairing
     if not res["n_pairs"]:
         print("error: no (problem, seed) pair has every method finished", file=sys.stderr)
         return 2
