@@ -446,6 +446,36 @@ def test_a_run_behind_a_failed_check_is_run_flagged_and_warned_about(inline, cac
         assert "all 1 observer(s) passed" in text
 
 
+def test_every_run_names_its_observers_weights_in_header_index_runs_csv_summary_and_check(inline, cache):
+    """observer_weights_sha256 (issue 31): the weights of the cached observer before the run, the same in
+    the header, the index, runs.csv, summary.json and the check report; one hash per seed."""
+    import csv
+
+    from observers.cache import cached_check, pretrained_observer
+    from dpp.builtin_problems import builtin_problem
+
+    out, result = inline
+    problem = builtin_problem(SUITE)
+    rows = {(r["method"], int(r["seed"])): r for r in csv.DictReader((out / "runs.csv").open())}
+    by_seed = {}
+    for s in range(SEEDS):
+        weights = pretrained_observer(problem, s, quick=True, cache_dir=cache)[0].weights_sha256()
+        by_seed[s] = weights
+        assert cached_check(problem, s, quick=True, cache_dir=cache)["observer_weights_sha256"] == weights
+        for m in METHODS:
+            header = read_records(run_file(out, RunSpec(SUITE, m, s)))[0]
+            assert header["observer_weights_sha256"] == weights and header["observer_data_sha256"]
+            assert header["observer_check"]["observer_weights_sha256"] == weights
+            assert header["environment"]["torch"] and header["environment"]["machine"]
+            assert result.index[RunSpec(SUITE, m, s).run_id]["observer_weights_sha256"] == weights
+            assert rows[m, s]["observer_weights_sha256"] == weights
+    assert len(set(by_seed.values())) == SEEDS
+    ow = result.summary["observer_weights"]
+    assert ow["distinct"] == SEEDS and ow["unknown"] == 0 and ow["mixed_cells"] == []
+    assert ow["by_run"][RunSpec(SUITE, "am", 0).run_id] == by_seed[0]
+    assert {v["observer_weights_sha256"] for v in read_experiment(out)["pretrainings"].values()} == set(by_seed.values())
+
+
 def test_cost_based_observers_are_not_checked(tmp_path):
     r = run_experiment(SUITE, ["honest"], 1, 2, tmp_path / "exp", config=ExperimentConfig(observer="am"), workers=0)
     oc = r.summary["observer_checks"]
@@ -453,4 +483,5 @@ def test_cost_based_observers_are_not_checked(tmp_path):
     header = read_records(run_file(tmp_path / "exp", RunSpec(SUITE, "honest", 0)))[0]
     assert "observer_check" not in header
     row = dict(zip(*[ln.split(",") for ln in (tmp_path / "exp" / "runs.csv").read_text().splitlines()]))
-    assert row["observer_check_passed"] == "" and row["observer_hash"] == ""
+    assert row["observer_check_passed"] == "" and row["observer_hash"] == "" and row["observer_weights_sha256"] == ""
+    assert "observer_weights_sha256" not in header and r.summary["observer_weights"]["by_run"] == {}
