@@ -99,7 +99,7 @@ def test_every_dpp_command_of_the_readme_parses():
     assert len(cmds) >= 15
     parser = build_parser()
     for argv in cmds:
-        if argv[-1:] == ["--help"]:  # a help command prints and exits
+        if argv[-1:] == ["--help"] or argv[:1] == ["--version"]:  # help and version print and exit
             continue
         try:
             args = parser.parse_args(argv)
