@@ -58,3 +58,11 @@ def test_a_learned_observer_held_fixed_is_named_and_never_learns(tmp_path, capsy
     header, recs = read_records(out / "lstm-quick-fixed" / "runs" / "drl-13" / "naive_bc_starts=4-seed0.jsonl")
     assert header["observer_settings"]["class"] == "FixedObserver" and header["observer"].endswith("(fixed)")
     assert "learned, held fixed" in (out / "fixed_observer.md").read_text()
+
+
+def test_seeds_pair_by_equal_observer_weights_and_other_weights_are_refused_or_left_out():
+    weights = {("naive", 0): "w0", ("frozen", 0): "w0", ("naive", 1): "w1", ("frozen", 1): "elsewhere",
+               ("naive", 2): None, ("frozen", 2): "w2"}  # seed 2: a run recorded before headers named the weights
+    with pytest.raises(SystemExit, match="drl-13 seed 1 .*w1 vs elsewhere"):
+        lcheck._seeds_sharing_weights("drl-13", "naive", "frozen", {0, 1, 2}, weights, False)
+    assert lcheck._seeds_sharing_weights("drl-13", "naive", "frozen", {0, 1, 2}, weights, True) == ([0, 2], [1])

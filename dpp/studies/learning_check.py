@@ -87,9 +87,32 @@ def _last_window(metrics: dict, episodes: int, window: int = 50) -> float | None
     return (metrics.get("p_true") or {}).get(key)
 
 
-def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: int = 50) -> dict:
+def _seeds_sharing_weights(problem: str, a: str, b: str, seeds, weights: dict, allow_mixed: bool) -> tuple[list, list]:
+    """``(paired seeds, left-out seeds)`` of methods ``a`` and ``b`` on ``problem``: a seed pairs when the
+    two runs' observers have equal ``observer_weights_sha256`` or one is unknown (a run recorded before
+    headers named the weights); one of other weights is refused, or left out with ``allow_mixed``."""
+    paired, mixed = [], []
+    for s in sorted(seeds):
+        wa, wb = weights.get((a, s)), weights.get((b, s))
+        if wa and wb and wa != wb:
+            if not allow_mixed:
+                raise SystemExit(f"{a} and {b} on {problem} seed {s} faced observers with different weights "
+                                 f"(observer_weights_sha256 {wa} vs {wb}): not a paired comparison; rerun them in one "
+                                 f"folder, or pass --allow-mixed-observers to leave such seeds out")
+            mixed.append(s)
+        else:
+            paired.append(s)
+    return paired, mixed
+
+
+def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: int = 50,
+                         allow_mixed: bool = False) -> dict:
     """Per problem and method: the last-window P(G*), cost ratio, the paired difference from frozen and
-    the route-library reference (module docstring), from a finished experiment folder."""
+    the route-library reference (module docstring), from a finished experiment folder.
+
+    The paired differences pair seeds whose runs faced equal observer weights (``observer_weights_sha256``
+    of the run headers; unknown in runs recorded before it); a seed of other weights is refused
+    (SystemExit), or with ``allow_mixed`` left out and listed in the entry's ``mixed_seeds``."""
     from dpp.game.experiment import read_experiment
     from dpp.game.protocol import read_records
     from dpp.game.registry import make_cost_observer
@@ -126,10 +149,12 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
                 ref = library.best_route(make_cost_observer(observer, prob))
         row = {"reference": ref, "methods": {}}
         vals: dict[str, dict[int, tuple[float, float]]] = {m: {} for m in methods}
+        weights: dict[tuple[str, int], str | None] = {}
         for run in exp["runs"]:
             if run["problem"] != prob_name or not Path(run["path"]).is_file():
                 continue
-            _, recs = read_records(run["path"])
+            header, recs = read_records(run["path"])
+            weights[(run["method"], int(run["seed"]))] = (header or {}).get("observer_weights_sha256")
             if len(recs) != episodes:  # a failed or unfinished run: left out, and said so
                 incomplete.append(f"{prob_name} {run['method']} seed {run['seed']} ({len(recs)} of {episodes} episodes)")
                 continue
@@ -142,12 +167,15 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
             v = vals[m]
             if not v:
                 continue
-            common = sorted(set(v) & set(frozen))
+            common, mixed = _seeds_sharing_weights(prob_name, m, control, set(v) & set(frozen), weights, allow_mixed)
             entry = {"p_true": float(np.mean([x[0] for x in v.values()])),
                      "cost_ratio": float(np.mean([x[1] for x in v.values()])), "seeds": len(v)}
-            naive = next((vals[n] for n in methods if n.split(":")[0] == "naive"), {})
+            naive_name = next((n for n in methods if n.split(":")[0] == "naive"), None)
+            naive = vals[naive_name] if naive_name else {}
             if m.split(":")[0] in ("demp", "demp-fo") and set(v) & set(naive):
-                both = sorted(set(v) & set(naive))
+                both, mixed_naive = _seeds_sharing_weights(prob_name, m, naive_name, set(v) & set(naive), weights,
+                                                           allow_mixed)
+                mixed = sorted(set(mixed) | set(mixed_naive))
                 entry["vs_naive"] = paired_t_interval([v[s][0] for s in both], [naive[s][0] for s in both])
             if m != control and common:
                 d = paired_t_interval([v[s][0] for s in common], [frozen[s][0] for s in common])
@@ -156,6 +184,8 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
                     entry["gap_to_reference"] = entry["p_true"] - ref["p_true"]
                 entry["meets_bar"] = bool(d["mean"] is not None and d["mean"] <= -MARGIN and d["excludes_zero"]
                                           and entry["cost_ratio"] <= budget + 1e-9)
+            if mixed:
+                entry["mixed_seeds"] = mixed  # left out of the paired differences: other observer weights
             row["methods"][m] = entry
         per[prob_name] = row
     learners = [m for m in methods if m != control]
@@ -274,6 +304,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="out/learning_check")
     ap.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true")
+    ap.add_argument("--allow-mixed-observers", action="store_true",
+                    help="leave a seed whose runs faced observers with different weights out of the paired "
+                         "differences (listed as mixed_seeds) instead of refusing it")
     ap.add_argument("--extend", action="store_true",
                     help="grow an OUT/OBSERVER folder of another grid (more seeds, episodes, methods) on purpose")
     ap.add_argument("--tables-only", action="store_true",
@@ -318,7 +351,7 @@ def main(argv=None) -> int:
                                extend=args.extend,
                                log=None if args.quiet else (lambda s: print(s, file=sys.stderr)),
                                progress=not args.quiet)
-            t, recs = fixed_observer_table(d, obs, args.budget)
+            t, recs = fixed_observer_table(d, obs, args.budget, allow_mixed=args.allow_mixed_observers)
             tables.append(t)
             md.append(format_table(t))
             plot_learning_diagnostics({m: r for m, r in recs.items() if r}, d / "diagnostics.png",
