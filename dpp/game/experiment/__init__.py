@@ -18,20 +18,26 @@ Output folder ``DIR``
     One RDPP record file per run (``/`` in a problem name becomes ``_``; a method name's settings
     ``demp:M=4`` are written ``demp_M=4``, :func:`~dpp.game.registry.method_file_name`).  Its header
     holds, besides the protocol's fields, ``experiment`` (the run's identity: problem, method, seed,
-    configuration), ``observer_hash`` (the pretrained observer's cache key), ``observer_check`` (the
-    summary of its rational-observer check, below), and the ``host`` and ``pid`` of the process that
+    configuration), ``observer_hash`` (the pretrained observer's cache key: a key of its configuration),
+    ``observer_weights_sha256`` (of its weights before the first episode: which observer, by content;
+    docs/reproducibility.md), ``observer_check`` (the summary of its rational-observer check, below),
+    ``environment`` (versions, CPU capability, threads) and the ``host`` and ``pid`` of the process that
     started it.
 ``observers/<hash>.pt``, ``observers/<hash>.check.json``
     The pretrained observers and their full check reports (the default cache folder is ``DIR`` itself;
     see ``cache_dir``).
 ``index.json``
     Per run (``runs``): file, status, the host and process id that last ran it, wall and CPU time of its
-    task (seconds), the episodes found before it started (a resumed run), and its metrics; per observer
-    pretrained here (``observers``): problem, seed, host, process id, wall and CPU time.  A cache and a
+    task (seconds), the episodes found before it started (a resumed run), its ``observer_weights_sha256``
+    and its metrics; per observer pretrained here (``observers``): problem, seed, weights hash, host,
+    process id, wall and CPU time.  A cache and a
     log: whether a run is finished is always decided from its record file.
 ``summary.json``, ``summary.csv``, ``runs.csv``, ``initial_condition.csv``
     The summary (:func:`summarize_experiment`): per method, suite-level means with 95 % percentile
-    bootstrap intervals over runs (problems × seeds); per-run metrics; the initial condition.
+    bootstrap intervals over runs (problems × seeds); per-run metrics (``runs.csv`` with each run's
+    ``observer_hash`` and ``observer_weights_sha256``); the initial condition; ``observer_weights``
+    (:func:`observer_weights`: the weights behind every run, and the (problem, seed) whose methods
+    faced different ones).
 
 The observer behind each run is checked
 ---------------------------------------
@@ -101,7 +107,7 @@ from .pirate_studies import PIRATE_FORMAT, run_pirate_experiment
 from .runner import ExperimentResult, run_experiment
 from .spec import ExperimentSpec, plan_runs
 from .store import read_experiment
-from .summary import METRICS, SUMMARY_FORMAT, observer_checks, run_metrics, summarize_experiment
+from .summary import METRICS, SUMMARY_FORMAT, observer_checks, observer_weights, run_metrics, summarize_experiment
 from .tables import CHECK_COLUMNS, format_initial_condition, format_method_table, format_tables
 
 __all__ = [
@@ -118,6 +124,7 @@ __all__ = [
     "run_file",
     "read_experiment",
     "observer_checks",
+    "observer_weights",
     "run_pirate_experiment",
     "METRICS",
     "CHECK_COLUMNS",

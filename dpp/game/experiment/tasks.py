@@ -51,7 +51,8 @@ def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) ->
     key = _observer_key(problem, seed, quick)
     cached = (Path(cache_dir) / "observers" / f"{key}.pt").is_file()
     _, got, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir)
-    return {"observer_hash": got, "observer_weights_sha256": report.get("observer_weights_sha256"), "trained": not cached, "host": socket.gethostname(), "pid": os.getpid(),
+    return {"observer_hash": got, "observer_weights_sha256": report.get("observer_weights_sha256"), "trained": not cached,
+            "host": socket.gethostname(), "pid": os.getpid(),
             "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
             "observer_check": check_summary(report)}
 
