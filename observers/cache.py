@@ -20,6 +20,10 @@ the same weights on one machine with one set of versions, and other weights on a
 against AM's observer): its report is cached beside the observer as ``<hash>.check.json`` (same key),
 so a run can record it in its header without checking again.
 
+:func:`import_observers` copies given observer files (another folder's cache, an archive unpacked) into
+a cache, so that runs face those very weights instead of pretraining (``python -m dpp experiment
+--observers-from DIR``).
+
 Cache folder: ``cache_dir`` if given, else ``$DPP_CACHE_DIR``, else ``$XDG_CACHE_HOME/dpp``, else
 ``~/.cache/dpp``.
 """
@@ -45,7 +49,7 @@ from .lstm import FILE_VERSION, LSTMObserver, LSTMObserverConfig, map_fingerprin
 from .pretrain import DataConfig, TrainConfig, pretrain
 
 __all__ = ["CHECK_VERSION", "CHECK_SUMMARY_KEYS", "default_cache_dir", "observer_configs", "observer_cache_key",
-           "pretrained_observer", "checked_observer", "cached_check", "check_summary"]
+           "pretrained_observer", "checked_observer", "cached_check", "check_summary", "import_observers"]
 
 #: Version of the cached check reports: bump it when the check's figures or suite change meaning, so
 #: that reports cached by older code are computed again.
@@ -343,3 +347,75 @@ def check_summary(report: dict) -> dict:
     figures and their per-figure verdicts (``checks``), the thresholds and the report's identity;
     without timings, so that it is the same every time the cached report is read."""
     return {k: report[k] for k in CHECK_SUMMARY_KEYS if k in report}
+
+
+def import_observers(source: str | os.PathLike, wanted: list[tuple[Problem, int]], *, quick: bool = False,
+                     cache_dir: str | os.PathLike | None = None) -> dict[str, str]:
+    """Copy the pretrained observers of ``wanted`` from ``source`` into the cache, so that
+    :func:`pretrained_observer` loads them instead of pretraining.
+
+    Parameters
+    ----------
+    source : path
+        A folder holding observer files by cache key: ``source/observers/<key>.pt`` (an experiment folder or
+        an observer cache) or ``source/<key>.pt``; a ``<key>.check.json`` beside one is copied too (and
+        reused only if it checked these weights).
+    wanted : list of (Problem, int)
+        The (problem, seed) whose observer is needed.
+    quick : bool
+        The small configuration (``lstm-quick``).
+    cache_dir : path, optional
+        The cache to copy into (default :func:`default_cache_dir`).  An entry already there with other
+        weights is replaced (and its check, of the other weights, is then made again).
+
+    Returns
+    -------
+    dict
+        ``key -> observer_weights_sha256`` of every observer imported.
+
+    Raises
+    ------
+    ObserverFileError
+        ``source`` is not a folder, lacks the observer of a (problem, seed) (the message names them and
+        their keys), or holds a file that is not an observer of that problem.
+    """
+    import shutil
+
+    src = Path(source)
+    if not src.is_dir():
+        raise ObserverFileError(f"--observers-from {src}: not a folder (give a folder holding <key>.pt files or "
+                                f"observers/<key>.pt)")
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    found: dict[str, tuple[Path, Problem]] = {}
+    missing = []
+    for problem, seed in wanted:
+        key = observer_cache_key(problem, *observer_configs(seed, quick), seed)
+        path = next((c for c in (src / "observers" / f"{key}.pt", src / f"{key}.pt") if c.is_file()), None)
+        if path is None:
+            missing.append(f"{problem.name} seed {seed} ({key}.pt)")
+        else:
+            found[key] = (path, problem)
+    if missing:
+        raise ObserverFileError(f"{src} has no pretrained observer for {', '.join(missing)}; pretrain them (drop "
+                                f"--observers-from) or give the folder that holds them")
+    out: dict[str, str] = {}
+    for key, (path, problem) in found.items():
+        weights = LSTMObserver.load(path, problem).weights_sha256()  # refuses a file of another map or goals
+        dst = folder / "observers" / f"{key}.pt"
+        if dst.is_file() and dst.resolve() == path.resolve():
+            out[key] = weights
+            continue
+        if not (dst.is_file() and dst.read_bytes() == path.read_bytes()):
+            try:
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                tmp = dst.with_name(dst.name + ".importing")
+                shutil.copyfile(path, tmp)
+                os.replace(tmp, dst)
+            except OSError as exc:
+                raise ObserverFileError(f"cannot write the observer cache in {dst.parent} ({exc.strerror})") from None
+        check = path.with_name(f"{key}.check.json")
+        dst_check = dst.with_name(check.name)
+        if check.is_file() and not dst_check.is_file():  # its check, reused only if of these weights (_wanted)
+            write_atomic(dst_check, check.read_text())
+        out[key] = weights
+    return out

@@ -151,3 +151,25 @@ def test_a_file_whose_observer_had_other_weights_is_refused_and_another_environm
     _edit_header(out, lambda h: h.update(observer_weights_sha256="0" * 64))
     with pytest.raises(ResumeError, match="observer_weights_sha256"):
         run_rdpp(small, PlannerAgent(RandomOptimalPlanner()), _lstm(small), 5, seed=2, out_path=out)
+
+
+# -- rerunning against the exact observers -----------------------------------------------------------
+def test_an_experiment_reruns_against_the_observers_of_another_folder(tmp_path, capsys):
+    from dpp.cli import main
+    from dpp.errors import ObserverFileError
+    from dpp.game.experiment import ExperimentConfig, RunSpec, read_experiment, run_experiment, run_file
+
+    quick = ExperimentConfig(observer="lstm-quick")
+    first = run_experiment("drl-13", ["honest"], [0], 2, tmp_path / "a", config=quick, workers=0)
+    weights = first.index[RunSpec("drl-13", "honest", 0).run_id]["observer_weights_sha256"]
+    assert weights and read_experiment(tmp_path / "a")["pretrainings"]  # pretrained there
+    again = run_experiment("drl-13", ["am"], [0], 2, tmp_path / "b", config=quick, workers=0,
+                           observers_from=tmp_path / "a")
+    assert read_experiment(tmp_path / "b")["pretrainings"] == {}  # none pretrained here
+    header, _ = read_records(run_file(tmp_path / "b", RunSpec("drl-13", "am", 0)))
+    assert header["observer_weights_sha256"] == weights == again.summary["observer_weights"]["by_run"]["drl-13|am|0"]
+    with pytest.raises(ObserverFileError, match="seed 1"):  # seed 1 was never pretrained in a
+        run_experiment("drl-13", ["am"], [1], 2, tmp_path / "c", config=quick, workers=0, observers_from=tmp_path / "a")
+    assert main(["experiment", "--suite", "drl-13", "--methods", "honest", "--seeds", "1", "--episodes", "2",
+                 "--observer", "am", "--observers-from", str(tmp_path / "a"), "--out", str(tmp_path / "d")]) == 2
+    assert "--observers-from" in capsys.readouterr().err and not (tmp_path / "d").exists()

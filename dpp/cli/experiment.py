@@ -112,6 +112,10 @@ def register(sub) -> None:
                    help="pretrained-observer cache of a learned observer (default: OUT itself, i.e. OUT/observers/, so "
                         "that the folder carries its observers, e.g. to a cluster's shared file system; 'rdpp' uses "
                         "one cache for all its runs instead, $DPP_CACHE_DIR or ~/.cache/dpp)")
+    p.add_argument("--observers-from", metavar="DIR",
+                   help="use the pretrained observers in DIR (DIR/observers/<key>.pt or DIR/<key>.pt, e.g. another "
+                        "experiment folder) instead of pretraining: the runs face those very weights (their headers' "
+                        "observer_weights_sha256); a missing one is refused before any run")
     p.add_argument("--extend", action="store_true",
                    help="OUT holds an experiment of another grid (episodes, methods, problems, seeds): grow it on "
                         "purpose to the union of both at the larger episode count, run all of it and summarise all "
@@ -166,15 +170,18 @@ def _out_of(args) -> str:
 def _cmd_experiment(args) -> int:
     spec = _spec_from_args(args)
     config = spec.config
-    refuse_inapplicable({"--deam-warmup": args.deam_warmup is not None, "--cache-dir": args.cache_dir is not None},
+    refuse_inapplicable({"--deam-warmup": args.deam_warmup is not None, "--cache-dir": args.cache_dir is not None,
+                         "--observers-from": args.observers_from is not None},
                         {"--deam-warmup": (any(m.name == "deam" for m in spec.methods), "method deam"),
-                         "--cache-dir": (config.learned, "a learned observer (--observer lstm, lstm-quick)")},
+                         "--cache-dir": (config.learned, "a learned observer (--observer lstm, lstm-quick)"),
+                         "--observers-from": (config.learned, "a learned observer (--observer lstm, lstm-quick)")},
                         f"--methods {','.join(spec.method_names)}, --observer {config.observer}")
     out = output_dir(_out_of(args), "--out")
     check_free_space(out, spec.episodes * len(spec.runs))
     cache_dir = cache_folder(args.cache_dir) if args.cache_dir is not None else None
     result = run_experiment(spec, out, workers=args.workers, scheduler=args.scheduler, cache_dir=cache_dir,
-                            log=None if args.quiet else _log, extend=args.extend, progress=not args.quiet)
+                            log=None if args.quiet else _log, extend=args.extend, progress=not args.quiet,
+                            observers_from=args.observers_from)
     if args.json:
         print_json(result.to_dict())
         if result.summary.get("observer_checks", {}).get("failed"):

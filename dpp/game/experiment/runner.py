@@ -82,6 +82,7 @@ def run_experiment(
     n_resamples: int = DEFAULT_RESAMPLES,
     extend: bool = False,
     progress: bool = False,
+    observers_from: str | os.PathLike | None = None,
 ) -> ExperimentResult:
     """Run (or resume) an experiment and write its summary (module docstring of :mod:`dpp.game.experiment`).
 
@@ -114,6 +115,11 @@ def run_experiment(
     progress : bool
         A tqdm bar on stderr over the tasks (observer pretrainings and runs), with a first line saying
         what is about to run; ``log`` lines are written above it.
+    observers_from : path, optional
+        A folder holding the pretrained observers to use (``<key>.pt`` or ``observers/<key>.pt``, e.g.
+        another experiment folder): copied into the cache before the runs
+        (:func:`observers.cache.import_observers`), so that every run faces those very weights and none
+        is pretrained here; a missing one is refused before anything runs.
 
     Returns
     -------
@@ -138,6 +144,15 @@ def run_experiment(
     spec = spec.with_grid(store.claim(spec.grid(), extend=extend))  # extended on purpose: the folder's whole grid
     names, methods, seeds, runs = list(spec.problems), spec.method_names, list(spec.seeds), spec.runs
     problem_of = functools.lru_cache(maxsize=None)(builtin_problem)
+    if observers_from is not None:
+        if not config.learned:
+            raise ExperimentError(f"observers_from applies to a learned observer, not {config.observer!r}")
+        from observers.cache import import_observers
+
+        imported = import_observers(observers_from, [(problem_of(p), s) for p in names for s in seeds],
+                                    quick=config.observer == "lstm-quick", cache_dir=cache)
+        if log is not None:
+            log(f"using {len(imported)} pretrained observer(s) from {observers_from}")
     todo, results, checks = store.classify(runs, problem_of, cache)
     skipped = len(runs) - len(todo)
 
