@@ -5,8 +5,9 @@ the :data:`RECORD_FORMAT` tag, the problem, seed, prefix range, variant, agent a
 settings) and then one line per finished episode (``"type": "episode"``, :meth:`EpisodeRecord.to_dict`),
 each flushed and ``os.fsync``-ed (:func:`_fsync_line`) before the next episode starts, so that a crash
 leaves every finished episode readable: :func:`read_records` ignores a torn last line.  Two headers name
-the same run when they agree on the :data:`RUN_KEYS` (:func:`header_differences`); a file that names
-another run raises :class:`ResumeError` where it would be continued.
+the same run when they agree on the :data:`RUN_KEYS`, and on the :data:`RUN_KEYS_IF_BOTH` that both
+hold (:func:`header_differences`: the observer's weight hash, absent from files written before it was
+recorded); a file that names another run raises :class:`ResumeError` where it would be continued.
 
 The underscore helpers (a path's record key and vertices, its arc length, the JSON-friendly part of an
 ``info``, the reading and the synced writing of lines) are shared with :mod:`dpp.game.protocol`, the one
