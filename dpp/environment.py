@@ -40,6 +40,7 @@ ENVIRONMENT_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THR
 _PACKAGES = ("numpy", "scipy", "numba", "torch")
 
 
+@lru_cache(maxsize=None)
 def _version(distribution: str) -> str | None:
     try:
         return metadata.version(distribution)
