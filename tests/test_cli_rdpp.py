@@ -160,6 +160,7 @@ def test_json_stays_alone_on_stdout_while_progress_goes_to_stderr(tmp_path, caps
     cap = capsys.readouterr()
     assert cap.err == "" and json.loads(cap.out)["episodes"] == 3
     assert s["observer_hash"] == read_records(out)[0]["observer_hash"]
+    assert s["observer_weights_sha256"] == read_records(out)[0]["observer_weights_sha256"]  # the starting weights
 
 
 @pytest.mark.slow
@@ -179,6 +180,7 @@ def test_a_second_run_loads_the_cached_observer_and_gives_identical_records(tmp_
     capsys.readouterr()
     (h0, r0), (h1, r1), (h2, r2) = (read_records(o) for o in outs)
     assert h0["observer_hash"] == h1["observer_hash"] == entries[0].stem
+    assert h0["observer_weights_sha256"] == h1["observer_weights_sha256"] == h2["observer_weights_sha256"]
     strip = lambda recs: [{k: v for k, v in r.to_dict().items() if k != "timings"} for r in recs]  # noqa: E731
     assert strip(r0) == strip(r1) == strip(r2)
     # another seed is another observer, another cache entry
