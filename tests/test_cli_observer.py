@@ -44,6 +44,7 @@ def test_train_prints_the_accuracy_table_and_a_progress_bar(tmp_path, capsys):
     end = rec["end_ambiguity"]  # why the 100 % row can be below the 70 % row, in numbers
     assert 0 <= end["misses_on_route"] <= end["misses_at_100"] <= end["heldout_paths"] == rec["n_heldout"]
     assert end["ends_on_route"] <= end["heldout_paths"] and "never told that a walk has ended" in end["note"]
+    assert len(rec["observer_weights_sha256"]) == 64 and len(rec["observer_data_sha256"]) == 64
 
 
 def test_the_end_of_a_path_is_ambiguous_where_a_goal_lies_on_the_route_to_another():
@@ -85,6 +86,9 @@ def test_check_json_contract(saved, capsys):
         assert 0.0 <= rec["accuracy"][f]["learned"] <= 1.0
     assert code == (0 if rec["passed"] else 1)
     assert isinstance(rec["passed"], bool)
+    from observers.lstm import LSTMObserver
+
+    assert rec["observer_weights_sha256"] == LSTMObserver.load(saved, builtin_problem("standard-49")).weights_sha256()
     code2, text, _ = _run(capsys, "observer", "check", "--observer", saved, "--scenario", "standard-49")
     assert code2 == code and "rational-observer check" in text
 

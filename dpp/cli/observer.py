@@ -123,14 +123,15 @@ def _cmd_train(args) -> int:
         raise CLIError(f"cannot write {out}: {exc.strerror or exc}") from None
     end = _end_of_path_note(problem, obs)
     if args.json:
-        print_json({"out": str(out), "problem": problem.name, **report.to_dict(), "end_ambiguity": end})
+        print_json({"out": str(out), "problem": problem.name, **report.to_dict(), "end_ambiguity": end,
+                    "observer_weights_sha256": obs.weights_sha256(), "observer_data_sha256": obs.pretraining_data_sha256()})
         return 0
     print(report.table(f"held-out accuracy on {problem.name or 'the problem'} "
                        f"({report.n_heldout} held-out paths, {report.n_train} training paths)"))
     if end:
         print(end["note"])
     print(f"epochs {report.epochs_run} (best {report.best_epoch}, {report.stopped}); data {report.seconds['data']:.1f} s, "
-          f"training {report.seconds['training']:.1f} s; saved {out}")
+          f"training {report.seconds['training']:.1f} s; saved {out} (observer_weights_sha256 {obs.weights_sha256()})")
     return 0
 
 
@@ -171,8 +172,10 @@ def _cmd_check(args) -> int:
                                 seed=int(args.seed))
     finally:
         torch.set_num_threads(before)
+    weights = obs.weights_sha256()  # which weights were checked (docs/reproducibility.md)
     if args.json:
-        print_json(report.to_dict())
+        print_json({**report.to_dict(), "observer_weights_sha256": weights})
     else:
         print(report.summary())
+        print(f"observer_weights_sha256 {weights}")
     return 0 if report.passed else 1
