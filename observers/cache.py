@@ -7,14 +7,22 @@ trains once, saves the observer under ``cache_dir/observers/<hash>.pt`` (written
 and renamed, so a crash never leaves a half-written entry), and loads it afterwards.  The loaded
 observer is the trained one bit for bit: weights, optimiser state, rehearsal store and generator state.
 
-The key (:func:`observer_cache_key`) hashes everything the trained weights depend on: the map's
-terrain, the start, the candidate goals (not which one is true: pretraining uses every goal alike),
-the diagonal cost, the seed, the three configurations (architecture, data, optimisation), the
-observer file version and the package version.  Runs record it in their header (``observer_hash``).
+The key (:func:`observer_cache_key`) is a key of the *configuration*: it hashes what the pretraining is
+given (the map's terrain, the start, the candidate goals (not which one is true: pretraining uses every
+goal alike), the diagonal cost, the seed, the three configurations (architecture, data, optimisation),
+the observer file version and the package version), not the weights that come out.  The same key gives
+the same weights on one machine with one set of versions, and other weights on another CPU or torch
+(torch picks its kernels by the CPU: docs/reproducibility.md).  Runs record it in their header
+(``observer_hash``) beside the hash of the weights themselves (``observer_weights_sha256``:
+:meth:`observers.lstm.LSTMObserver.weights_sha256`), and a paired comparison pairs by the latter.
 
 :func:`checked_observer` adds the rational-observer check (:func:`observers.rational.rational_check`
 against AM's observer): its report is cached beside the observer as ``<hash>.check.json`` (same key),
 so a run can record it in its header without checking again.
+
+:func:`import_observers` copies given observer files (another folder's cache, an archive unpacked) into
+a cache, so that runs face those very weights instead of pretraining (``python -m dpp experiment
+--observers-from DIR``).
 
 Cache folder: ``cache_dir`` if given, else ``$DPP_CACHE_DIR``, else ``$XDG_CACHE_HOME/dpp``, else
 ``~/.cache/dpp``.
@@ -41,7 +49,7 @@ from .lstm import FILE_VERSION, LSTMObserver, LSTMObserverConfig, map_fingerprin
 from .pretrain import DataConfig, TrainConfig, pretrain
 
 __all__ = ["CHECK_VERSION", "CHECK_SUMMARY_KEYS", "default_cache_dir", "observer_configs", "observer_cache_key",
-           "pretrained_observer", "checked_observer", "cached_check", "check_summary"]
+           "pretrained_observer", "checked_observer", "cached_check", "check_summary", "import_observers"]
 
 #: Version of the cached check reports: bump it when the check's figures or suite change meaning, so
 #: that reports cached by older code are computed again.
@@ -50,7 +58,7 @@ CHECK_VERSION = 3
 CHECK_SUMMARY_KEYS = ("passed", "checks", "argmax_agreement", "argmax_agreement_by_kind", "true_goal_rank_agreement",
                       "entropy_spearman", "entropy_kendall", "tv_distance", "ece", "beta", "reference_outperformed",
                       "closeness", "unfitted", "log_loss", "cost_observer", "n_trajectories", "n_prefixes",
-                      "observer_hash", "check_version", "check_seed", "thresholds")
+                      "observer_hash", "observer_weights_sha256", "check_version", "check_seed", "thresholds")
 
 
 def default_cache_dir() -> Path:
@@ -91,7 +99,20 @@ def _data_config_dict(problem: Problem, dc: DataConfig) -> dict:
 
 
 def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig, tc: TrainConfig, seed: int) -> str:
-    """SHA-256 (hex, 24 characters) of everything a pretrained observer's weights depend on."""
+    """The cache key of a pretrained observer: a SHA-256 (hex, 24 characters) of its *configuration*.
+
+    It hashes what pretraining is given (map, start, goals, domain parameters, seed, the three
+    configurations, the file and package versions), not the weights: equal keys mean "pretrained from
+    the same inputs", which gives equal weights only on one machine with one set of versions.  Which
+    weights a run faced is :meth:`observers.lstm.LSTMObserver.weights_sha256` (run headers:
+    ``observer_weights_sha256``).  The thread count is left out (it does not change the result on one
+    machine).
+
+    Returns
+    -------
+    str
+        The key, also the file name of the cached observer (``<key>.pt``) and its check (``<key>.check.json``).
+    """
     from dpp import __version__
 
     record = {
@@ -219,8 +240,9 @@ def checked_observer(
     The check is :func:`observers.rational.rational_check` against AM's observer with the default
     thresholds and suite seed ``check_seed``.  Its report is saved as ``<key>.check.json`` beside the
     observer and reused while the key, :data:`CHECK_VERSION`, the thresholds and ``check_seed`` match;
-    otherwise (or when the file is missing or unreadable) the check runs again and the file is
-    rewritten.  The observer is not changed by the check.
+    otherwise (or when the file is missing or unreadable, or was made of other weights than the
+    observer's: ``observer_weights_sha256``) the check runs again and the file is rewritten.  The
+    observer is not changed by the check.
 
     Parameters
     ----------
@@ -234,7 +256,8 @@ def checked_observer(
     (LSTMObserver, str, dict)
         The observer, its cache key, and the check report
         (:meth:`observers.rational.RationalReport.to_dict`, strict JSON) with ``observer_hash``,
-        ``check_version``, ``check_seed`` and ``check_seconds`` added.
+        ``observer_weights_sha256`` (the weights checked), ``check_version``, ``check_seed`` and
+        ``check_seconds`` added.
 
     Raises
     ------
@@ -252,7 +275,7 @@ def checked_observer(
 
     obs, key = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir, use_cache=use_cache, log=log,
                                    progress=progress)
-    wanted = _wanted(key, check_seed)
+    wanted = {**_wanted(key, check_seed), "observer_weights_sha256": obs.weights_sha256()}
     path = None
     if use_cache:
         path = _check_path(key, cache_dir)
@@ -310,11 +333,13 @@ def cached_check(problem: Problem, seed: int = 0, *, quick: bool = False, cache_
                  check_seed: int = 0) -> dict | None:
     """The cached check report that :func:`checked_observer` would reuse for these arguments, else None.
 
-    Neither trains nor checks: it tells whether :func:`checked_observer` will be quick (the observer
-    file must exist as well; see :func:`observer_cache_key`).
+    Neither trains nor checks nor loads the observer: it tells whether :func:`checked_observer` will be
+    quick (the observer file must exist as well; see :func:`observer_cache_key`).  A report written
+    before reports named their weights (no ``observer_weights_sha256``) is not reused.
     """
     key = observer_cache_key(problem, *observer_configs(seed, quick), seed)
-    return _read_check(_check_path(key, cache_dir), _wanted(key, check_seed))
+    record = _read_check(_check_path(key, cache_dir), _wanted(key, check_seed))
+    return record if record is not None and record.get("observer_weights_sha256") else None
 
 
 def check_summary(report: dict) -> dict:
@@ -322,3 +347,75 @@ def check_summary(report: dict) -> dict:
     figures and their per-figure verdicts (``checks``), the thresholds and the report's identity;
     without timings, so that it is the same every time the cached report is read."""
     return {k: report[k] for k in CHECK_SUMMARY_KEYS if k in report}
+
+
+def import_observers(source: str | os.PathLike, wanted: list[tuple[Problem, int]], *, quick: bool = False,
+                     cache_dir: str | os.PathLike | None = None) -> dict[str, str]:
+    """Copy the pretrained observers of ``wanted`` from ``source`` into the cache, so that
+    :func:`pretrained_observer` loads them instead of pretraining.
+
+    Parameters
+    ----------
+    source : path
+        A folder holding observer files by cache key: ``source/observers/<key>.pt`` (an experiment folder or
+        an observer cache) or ``source/<key>.pt``; a ``<key>.check.json`` beside one is copied too (and
+        reused only if it checked these weights).
+    wanted : list of (Problem, int)
+        The (problem, seed) whose observer is needed.
+    quick : bool
+        The small configuration (``lstm-quick``).
+    cache_dir : path, optional
+        The cache to copy into (default :func:`default_cache_dir`).  An entry already there with other
+        weights is replaced (and its check, of the other weights, is then made again).
+
+    Returns
+    -------
+    dict
+        ``key -> observer_weights_sha256`` of every observer imported.
+
+    Raises
+    ------
+    ObserverFileError
+        ``source`` is not a folder, lacks the observer of a (problem, seed) (the message names them and
+        their keys), or holds a file that is not an observer of that problem.
+    """
+    import shutil
+
+    src = Path(source)
+    if not src.is_dir():
+        raise ObserverFileError(f"--observers-from {src}: not a folder (give a folder holding <key>.pt files or "
+                                f"observers/<key>.pt)")
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    found: dict[str, tuple[Path, Problem]] = {}
+    missing = []
+    for problem, seed in wanted:
+        key = observer_cache_key(problem, *observer_configs(seed, quick), seed)
+        path = next((c for c in (src / "observers" / f"{key}.pt", src / f"{key}.pt") if c.is_file()), None)
+        if path is None:
+            missing.append(f"{problem.name} seed {seed} ({key}.pt)")
+        else:
+            found[key] = (path, problem)
+    if missing:
+        raise ObserverFileError(f"{src} has no pretrained observer for {', '.join(missing)}; pretrain them (drop "
+                                f"--observers-from) or give the folder that holds them")
+    out: dict[str, str] = {}
+    for key, (path, problem) in found.items():
+        weights = LSTMObserver.load(path, problem).weights_sha256()  # refuses a file of another map or goals
+        dst = folder / "observers" / f"{key}.pt"
+        if dst.is_file() and dst.resolve() == path.resolve():
+            out[key] = weights
+            continue
+        if not (dst.is_file() and dst.read_bytes() == path.read_bytes()):
+            try:
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                tmp = dst.with_name(dst.name + ".importing")
+                shutil.copyfile(path, tmp)
+                os.replace(tmp, dst)
+            except OSError as exc:
+                raise ObserverFileError(f"cannot write the observer cache in {dst.parent} ({exc.strerror})") from None
+        check = path.with_name(f"{key}.check.json")
+        dst_check = dst.with_name(check.name)
+        if check.is_file() and not dst_check.is_file():  # its check, reused only if of these weights (_wanted)
+            write_atomic(dst_check, check.read_text())
+        out[key] = weights
+    return out
