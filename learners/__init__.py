@@ -10,7 +10,8 @@ inner steps with SGD or Adam, second- and first-order meta-gradients), ``agents`
 policy heads), ``continuous_agents`` (:class:`Headings`), ``gaussian`` (:class:`GaussianSteps`),
 ``actions`` (:func:`action_strategy`, the domain's choice), ``diagnostics`` (how far a policy moved),
 ``factories`` (the agents by name on either domain, :func:`load_agent`), ``surrogate`` (the
-anticipating agent's own model of the observer) and
+anticipating agent's own model of the observer), ``routes`` (:class:`RouteLibrary`, the candidate
+routes it chooses among) and
 ``anticipate`` (:class:`AnticipatingAgent`: receding-horizon look-ahead over routes against the
 surrogate's future).  This layer sits above ``planners`` and ``observers`` and below ``dpp.game``,
 which it never imports.  The torch-based modules are imported on first use.
@@ -25,7 +26,7 @@ _LAZY = {
     "make_frozen": "factories", "make_naive": "factories", "make_demp": "factories", "make_demp_fo": "factories",
     "action_strategy": "actions", "GridMoves": "action_space", "Headings": "continuous_agents",
     "GaussianSteps": "gaussian",
-    "AnticipateConfig": "anticipate", "AnticipatingAgent": "anticipate", "RouteLibrary": "anticipate",
+    "AnticipateConfig": "anticipate", "AnticipatingAgent": "anticipate", "RouteLibrary": "routes",
     "lookahead": "anticipate", "make_anticipating_agent": "anticipate",
     "RouteBatch": "surrogate", "SimulatedObserver": "surrogate", "Surrogate": "surrogate",
     "SurrogateConfig": "surrogate", "prefix_weights": "surrogate", "surrogate_seed": "surrogate",

@@ -35,13 +35,10 @@ How the future observer is simulated (``dynamics``):
   ``h``, so long horizons (tens of episodes, the time scale on which the observer learns a route) cost
   no more than ``h = 1``.
 
-Candidate routes (:class:`RouteLibrary`, built once per problem and true goal): honest; AM; AM with
-each fake goal alone as the decoy (AM on the problem restricted to the true goal and that fake goal);
-DEAM (test-time); Masters & Sardina ds1–ds4, also per decoy; segments (an optimal walk a fraction of
-the way to a fake goal, then optimally to the true goal); and waypoint routes (optimal legs
-start → w → true goal through the cells w of a coarse lattice).  Only routes whose cost ratio is at
-most the budget (default: AM's cost ratio on the problem) are kept.  ``route_sources`` is the hook for
-samples of a learned policy: each is called every episode for fresh candidates.
+Candidate routes (:class:`learners.routes.RouteLibrary`, built once per problem and true goal): honest,
+AM, DEAM, Masters & Sardina, each also per decoy, segments and waypoint routes, within the cost budget
+(default: AM's cost ratio on the problem).  ``route_sources`` is the hook for samples of a learned
+policy: each is called every episode for fresh candidates.
 
 What the agent knows is only what a real adversary could (the map, the start, the candidates, its
 true goal, the public recipe of the observer, and the feedback): it never sees the observer object,
@@ -57,14 +54,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from dpp.errors import DPPError, PlanningError
+from dpp.errors import DPPError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners.am import am_path
-from planners.deam import DEAMPlanner
-from planners.fields import CostFields, problem_fields
-from planners.masters_sardina import ds_path
+from planners.fields import problem_fields
 
+from .routes import RouteLibrary
 from .surrogate import RouteBatch, Surrogate, SurrogateConfig, surrogate_seed
 
 __all__ = [
@@ -89,8 +84,6 @@ __all__ = [
 FUTURES = ("greedy", "repeat")
 #: How the look-ahead simulates the observer: every future update (exact) or one-step sensitivities (linear).
 DYNAMICS = ("exact", "linear")
-#: Fractions of the way to a fake goal at which segment routes turn to the true goal.
-SEGMENT_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 
 
 @dataclass(frozen=True)
@@ -161,194 +154,6 @@ class AnticipateConfig:
                 "discount": float(self.discount), "waypoint_spacing": int(self.waypoint_spacing),
                 "prefix_range": list(self.prefix_range), "surrogate": self.surrogate.to_dict(),
                 "dynamics": self.dynamics}
-
-
-# -- candidate routes ------------------------------------------------------------------------------
-class RouteLibrary:
-    """The candidate routes of one problem (and true goal), within a cost budget.
-
-    Parameters
-    ----------
-    problem : Problem
-    routes : sequence of Trajectory
-        From the start to the true goal, legal on the map.
-    names : sequence of str
-        One label per route.
-    budget : float
-        The cost-ratio budget the routes were filtered with.
-
-    Attributes
-    ----------
-    cost_ratios : ndarray of float64, shape (N,)
-    am_cost_ratio : float
-        AM's cost ratio on the problem (the default budget), or NaN when not computed.
-    """
-
-    def __init__(self, problem: Problem, routes: Sequence[Trajectory], names: Sequence[str], budget: float,
-                 am_cost_ratio: float = math.nan) -> None:
-        if len(routes) != len(names) or not routes:
-            raise DPPError("a RouteLibrary needs one name per route and at least one route")
-        self.problem = problem
-        self.routes = list(routes)
-        self.names = list(names)
-        self.budget = float(budget)
-        self.am_cost_ratio = float(am_cost_ratio)
-        opt = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
-        self.cost_ratios = np.array([r.cost(problem.diagonal_cost) / opt for r in self.routes])
-
-    def __len__(self) -> int:
-        return len(self.routes)
-
-    @staticmethod
-    def supports(problem) -> bool:
-        """Whether a library can be built on ``problem``: its routes (:meth:`build`) are cell paths of a
-        grid problem (:class:`dpp.Problem`), which the other domains do not have."""
-        return isinstance(problem, Problem)
-
-    def expected_p_true(self, observer, prefix_range: tuple[float, float] = (0.4, 0.6)) -> np.ndarray:
-        """``D(r) = E_α[P(G* | r[0:⌊α T⌋])]`` of every route under a static ``observer``, exactly over
-        ``α ~ U[prefix_range]`` (:func:`learners.surrogate.prefix_weights`); shape (N,).
-
-        Against an observer that never learns this is what walking the route every episode earns.
-        """
-        from .surrogate import prefix_weights
-
-        tg = self.problem.true_goal
-        return np.array([float(prefix_weights(len(r), prefix_range) @ np.asarray(observer.posterior(r))[:, tg])
-                         for r in self.routes])
-
-    def best_route(self, observer, prefix_range: tuple[float, float] = (0.4, 0.6)) -> dict:
-        """The route of least :meth:`expected_p_true` under a static ``observer`` (a reference for how low
-        a learner walking one route could go at this budget).
-
-        Returns
-        -------
-        dict
-            ``name``, ``index``, ``p_true`` (its D), ``cost_ratio``, and ``honest_p_true`` /
-            ``am_p_true`` (D of the library's honest and AM routes; NaN where AM is over the budget).
-        """
-        d = self.expected_p_true(observer, prefix_range)
-        i = int(np.argmin(d))
-        am = self.names.index("am") if "am" in self.names else None
-        return {"name": self.names[i], "index": i, "p_true": float(d[i]), "cost_ratio": float(self.cost_ratios[i]),
-                "honest_p_true": float(d[self.names.index("honest")]),
-                "am_p_true": float(d[am]) if am is not None else math.nan, "routes": len(self)}
-
-    @classmethod
-    def build(cls, problem: Problem, budget: float | None = None, waypoint_spacing: int = 0) -> "RouteLibrary":
-        """Every candidate route of the module docstring whose cost ratio is at most ``budget``.
-
-        Parameters
-        ----------
-        problem : Problem
-        budget : float, optional
-            Cost-ratio budget (default: AM's cost ratio on ``problem``).
-        waypoint_spacing : int
-            See :class:`AnticipateConfig`.
-
-        Returns
-        -------
-        RouteLibrary
-            Distinct routes (by cells), in a fixed order: honest first.
-
-        Raises
-        ------
-        DPPError
-            ``budget`` below 1.
-        """
-        f = problem_fields(problem)
-        grid, tg = problem.grid, problem.true_goal
-        opt = f.optimal_cost(problem.start, tg)
-        am = am_path(problem)
-        am_ratio = am.cost(problem.diagonal_cost) / opt
-        budget = am_ratio if budget is None else float(budget)
-        if not budget >= 1.0:
-            raise DPPError(f"budget is a cost ratio and must be >= 1, got {budget}")
-        out: list[tuple[str, Trajectory]] = [("honest", f.optimal_path(problem.start, tg)), ("am", am)]
-
-        def attempt(name: str, make: Callable[[], Trajectory]) -> None:
-            try:
-                out.append((name, make()))
-            except PlanningError:  # a strategy that cannot be built on this problem is simply absent
-                pass
-
-        # test-time DEAM (argmax, pruning 0); its random tie-breaks are fixed so the library is too
-        attempt("deam", lambda: DEAMPlanner(mode="argmax", prune=0.0).plan(problem, np.random.default_rng(0)))
-        for s in (1, 2, 3, 4):
-            attempt(f"ds{s}", lambda s=s: ds_path(problem, s))
-        for g in range(problem.n_goals):
-            if g == tg:
-                continue
-            pair = Problem(grid, problem.start, (problem.real_goal, problem.goals[g]), 0, problem.diagonal_cost)
-            attempt(f"am/g{g}", lambda pair=pair: am_path(pair))
-            for s in (1, 2, 3, 4):
-                attempt(f"ds{s}/g{g}", lambda pair=pair, s=s: ds_path(pair, s))
-            to_decoy = f.optimal_path(problem.start, g)
-            for frac in SEGMENT_FRACTIONS:
-                k = max(1, int(round(frac * len(to_decoy))))
-                turn = tuple(int(v) for v in to_decoy.cells[k])
-                out.append((f"via/g{g}@{frac:g}", _join(to_decoy.cells[: k + 1], f.optimal_path(turn, tg).cells)))
-        spacing = int(waypoint_spacing) if waypoint_spacing else max(2, int(round(max(grid.width, grid.height) / 10)))
-        if spacing > 0:
-            out.extend(_waypoint_routes(problem, f, spacing, budget * opt))
-
-        routes, names, seen = [], [], set()
-        for name, r in out:
-            info = getattr(r, "info", {}) or {}
-            if info.get("truncated") or r.end != problem.real_goal or r.start != problem.start:
-                continue
-            if r.cost(problem.diagonal_cost) > budget * opt * (1 + 1e-12) + 1e-9:
-                continue
-            if _visits_goal_early(r, problem.real_goal):
-                continue
-            key = r.cells.tobytes()
-            if key in seen:
-                continue
-            if r.invalid_reason(grid) is not None:  # e.g. a water rule broken by a joined leg
-                continue
-            seen.add(key)
-            routes.append(Trajectory(r.cells, r.actions, {}))
-            names.append(name)
-        return cls(problem, routes, names, budget, am_ratio)
-
-
-def _join(first: np.ndarray, second: np.ndarray) -> Trajectory:
-    """Cells of two legs, the second starting where the first ends."""
-    return Trajectory.from_cells(np.concatenate([np.asarray(first), np.asarray(second)[1:]]))
-
-
-def _visits_goal_early(route: Trajectory, goal) -> bool:
-    hits = np.flatnonzero((route.cells[:, 0] == goal[0]) & (route.cells[:, 1] == goal[1]))
-    return hits.size > 0 and hits[0] != len(route)
-
-
-def _waypoint_routes(problem: Problem, f: CostFields, spacing: int, max_cost: float) -> list[tuple[str, Trajectory]]:
-    """Optimal legs start → w → true goal through lattice cells ``w`` (cost at most ``max_cost``)."""
-    grid, tg = problem.grid, problem.true_goal
-    xs = np.arange(spacing // 2, grid.width, spacing)
-    ys = np.arange(spacing // 2, grid.height, spacing)
-    start_field = CostFields.compute(grid, [problem.start], problem.diagonal_cost)
-    d_start = start_field.dist[0]
-    d_goal = f.dist[tg]
-    goals = set(problem.goals)
-    pts = []
-    for y in ys:
-        for x in xs:
-            c = (int(x), int(y))
-            if not grid.is_passable(c) or c in goals or c == problem.start:
-                continue
-            i = grid.index(c)
-            if np.isfinite(d_start[i]) and d_start[i] + d_goal[i] <= max_cost + 1e-9:
-                pts.append(c)
-    if not pts:
-        return []
-    # one multi-target Dijkstra gives the start → w legs (a field per waypoint, followed from the start)
-    legs = CostFields.compute(grid, pts, problem.diagonal_cost)
-    out = []
-    for j, c in enumerate(pts):
-        first = legs.optimal_path(problem.start, j)
-        out.append((f"via/({c[0]},{c[1]})", _join(first.cells, f.optimal_path(c, tg).cells)))
-    return out
 
 
 # -- look-ahead ------------------------------------------------------------------------------------

@@ -22,7 +22,8 @@ from dpp.errors import DPPError
 from dpp.game.protocol import run_rdpp
 from dpp.metrics import prefix_index
 from dpp.trajectory import Trajectory
-from learners.anticipate import AnticipateConfig, AnticipatingAgent, RouteLibrary, lookahead
+from learners.anticipate import AnticipateConfig, AnticipatingAgent, lookahead
+from learners.routes import RouteLibrary
 from learners.surrogate import (RouteBatch, SimulatedObserver, Surrogate, SurrogateConfig, prefix_weights,
                                 surrogate_seed)
 
@@ -107,6 +108,13 @@ def test_route_library_is_legal_distinct_and_within_budget(tiny):
     assert set(np.round(tight.cost_ratios, 9)) == {1.0}
     with pytest.raises(DPPError, match="budget"):
         RouteLibrary.build(tiny, budget=0.9)
+
+
+def test_route_library_is_still_importable_from_anticipate():
+    import learners
+    import learners.anticipate
+
+    assert learners.anticipate.RouteLibrary is RouteLibrary is learners.RouteLibrary
 
 
 # -- the surrogate ---------------------------------------------------------------------------------

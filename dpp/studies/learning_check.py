@@ -95,7 +95,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     from dpp.game.registry import make_cost_observer
     from dpp.stats import paired_t_interval
     from dpp.builtin_problems import builtin_problem
-    from learners.anticipate import RouteLibrary
+    from learners.routes import RouteLibrary
 
     exp = read_experiment(out_dir)
     inv = exp["experiment"]["invocation"]
@@ -172,7 +172,7 @@ def objective_table(suite: str, observer: str, budget: float, gamma: float = 0.9
     from dpp.builtin_problems import builtin_problem
     from dpp.game.registry import make_cost_observer
     from dpp.suites import suite_problems
-    from learners.anticipate import RouteLibrary
+    from learners.routes import RouteLibrary
     from learners.imitation import kl_to_uniform
     from learners.surrogate import prefix_weights
 
