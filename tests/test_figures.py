@@ -8,6 +8,7 @@ import pytest
 
 from dpp import GridMap, Problem, Trajectory
 from dpp.game import figures as F
+from dpp.game import path_figures as PF
 from dpp.metrics import path_spread, path_waypoints
 
 
@@ -54,17 +55,17 @@ def test_path_spread_against_hand_cases_and_scipy():
 def test_visit_shares_count_a_cell_once_per_path():
     a = _walk((0, 0), (1, 0), (0, 0))  # revisits (0, 0)
     b = _walk((0, 0), (0, 1))
-    share = F.visit_shares([a, b], (3, 2))
+    share = PF.visit_shares([a, b], (3, 2))
     assert share.shape == (2, 3)
     assert share.tolist() == [[1.0, 0.5, 0.0], [0.5, 0.0, 0.0]]
-    assert F.visit_shares([], (2, 2)).sum() == 0
+    assert PF.visit_shares([], (2, 2)).sum() == 0
 
 
 def test_tsne_is_seeded():
     x = np.random.default_rng(0).normal(size=(12, 6))
-    a, b = F.tsne_embedding(x, seed=3), F.tsne_embedding(x, seed=3)
+    a, b = PF.tsne_embedding(x, seed=3), PF.tsne_embedding(x, seed=3)
     assert a.shape == (12, 2) and np.array_equal(a, b)
-    assert F.tsne_embedding(x[:1]).shape == (1, 2)
+    assert PF.tsne_embedding(x[:1]).shape == (1, 2)
 
 
 class _Rec:
@@ -86,6 +87,7 @@ def test_every_figure_labels_its_axes_and_says_what_its_bands_are(tmp_path, monk
         return real_save(fig, path)
 
     monkeypatch.setattr(F, "_save", keep)
+    monkeypatch.setattr(PF, "_save", keep)  # the path figures save through the same helper
     rng = np.random.default_rng(1)
     results = {m: {s: [_Rec(rng.random(), rng.random(6), 1 + rng.random(), rng.integers(5)) for _ in range(8)]
                    for s in range(3)} for m in ("honest", "demp")}
@@ -94,10 +96,10 @@ def test_every_figure_labels_its_axes_and_says_what_its_bands_are(tmp_path, monk
     grid = GridMap.from_string(".....\n.@@..\n.....")
     problem = Problem(grid, (0, 0), [(4, 2), (4, 0)], true_goal=0)
     walks = [_walk((0, 0), (1, 0), (2, 0), (3, 0), (4, 1), (4, 2)), _walk((0, 0), (0, 1), (1, 2), (2, 2), (3, 2), (4, 2))]
-    F.plot_visit_heatmaps(grid, problem.goals, 0, problem.start, {"am": {"first": walks, "last": walks[:1]},
+    PF.plot_visit_heatmaps(grid, problem.goals, 0, problem.start, {"am": {"first": walks, "last": walks[:1]},
                                                                   "demp": {"first": walks[1:], "last": walks}},
                           tmp_path / "h.png", title="heat")
-    F.plot_tsne({"naive": walks * 3, "demp": walks[::-1] * 3}, (5, 3), tmp_path / "t.png", waypoints=4)
+    PF.plot_tsne({"naive": walks * 3, "demp": walks[::-1] * 3}, (5, 3), tmp_path / "t.png", waypoints=4)
     # Wilson bounds a rounding error past p (p = 0 and p = 1) are drawn, not refused
     F.plot_pirate_capture({"am": {50: (0.5, 0.3, 0.7), 200: (1.0, 0.9, 1.0 - 1e-17)}, "demp": {50: (0.0, 3e-17, 0.3)}},
                           tmp_path / "p.png", trials=40)

@@ -21,6 +21,7 @@ from dpp.builtin_problems import builtin_problem
 from dpp.errors import DPPError
 
 from . import figures as F
+from . import path_figures as PF
 from .protocol import EpisodeRecord, read_records
 from .registry import parse_method
 
@@ -134,7 +135,7 @@ def _heatmaps(problem_name: str, paths: dict[str, dict], k: int, window: int, ou
     a, b = f"episodes 1-{window}", f"episodes {k - window + 1}-{k}"
     windows = {m: {a: [t for s in sorted(by) for t in by[s][:window]], b: [t for s in sorted(by) for t in by[s][k - window:k]]}
                for m, by in paths.items()}
-    f = F.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
+    f = PF.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
                               out / "heatmap_visits.png",
                               title=f"{problem_name}: cells visited in the first and the last {window} episodes ({note})",
                               labels=labels)
@@ -252,7 +253,7 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
                  and 0 in paths[m]), None)
     if naive and demp:
         grid = builtin_problem(first).grid
-        f = F.plot_tsne({m: paths[m][0] for m in (naive, demp)}, (grid.width, grid.height), out / "tsne_paths.png", 16,
+        f = PF.plot_tsne({m: paths[m][0] for m in (naive, demp)}, (grid.width, grid.height), out / "tsne_paths.png", 16,
                         seed=0, title=f"{first}, seed 0, {k} episodes each", labels=labels)
         captions.append({"file": f.name, "figure": "t-SNE of path features",
                          "shows": f"every path of the naive agent ({naive}) and of DeMP ({demp}) on {first}, seed 0, "

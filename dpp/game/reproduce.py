@@ -282,6 +282,7 @@ def _draw(plan, out, figs, suites, ablation, pirates, run_methods, labels, notes
     (first, last, distinct share)}}}}``) for the tables."""
     diversity = {} if diversity is None else diversity
     from . import figures as F
+    from . import path_figures as PF
     from dpp.builtin_problems import builtin_problem
 
     captions: list[dict] = []
@@ -332,7 +333,7 @@ def _draw(plan, out, figs, suites, ablation, pirates, run_methods, labels, notes
     windows = {labels.get(m, m): {a: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][:window]],
                                   b: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][k - window:]]}
                for m in run_methods if m in heat_paths}
-    f = F.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
+    f = PF.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
                               figs / "heatmap_visits.png",
                               title=f"{heat_problem}: cells visited in the first and the last {window} episodes "
                                     f"(all seeds; observer {plan.observer})")
@@ -345,7 +346,7 @@ def _draw(plan, out, figs, suites, ablation, pirates, run_methods, labels, notes
     # t-SNE: naive beside DeMP, seed 0 of the first problem
     pair = [m for m in run_methods if labels.get(m, m) in ("naive", "demp")]
     if len(pair) == 2 and all(m in heat_paths and 0 in heat_paths[m] for m in pair):
-        f = F.plot_tsne({labels[m]: heat_paths[m][0] for m in pair}, (problem.grid.width, problem.grid.height),
+        f = PF.plot_tsne({labels[m]: heat_paths[m][0] for m in pair}, (problem.grid.width, problem.grid.height),
                         figs / "tsne_paths.png", plan.waypoints, seed=0,
                         title=f"{heat_problem}, seed 0, {k} episodes each", labels=None)
         done({"file": f.name, "figure": "t-SNE of path features (paper, Figure 6)",
