@@ -15,9 +15,8 @@ Per-step features (row ``i``, cell ``s_i``), chosen by :attr:`LSTMObserverConfig
 ``costs``     true cost-to-go to every goal / the largest finite cost-to-go (G).  Off by default: it hands
               the network the cost-based observers' own inputs.
 
-The head scores each candidate goal: ``logit_g = w · tanh(A h_i + B e_{i,g}) + (C h_i)_g`` where ``h_i`` is
-the top LSTM state and ``e_{i,g}`` the goal's own features (position, offset and distance from ``s_i``);
-a softmax over the goals gives the posterior.
+The network (:class:`observers.lstm_net.GoalScoringLSTM`) scores each candidate goal from the top LSTM
+state and the goal's own features; a softmax over the goals gives the posterior.
 
 On a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the observer reads
 :class:`~dpp.continuous.PointTrajectory` walks and the same groups measured in the plane
@@ -52,6 +51,7 @@ from dpp.fileio import plain_rng_state, restore_rng_state, to_plain, torch_save_
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
+from .lstm_net import GoalScoringLSTM, batch_nll, pad_sequences
 
 __all__ = [
     "FEATURE_GROUPS",
@@ -71,8 +71,6 @@ FEATURE_GROUPS: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progr
 #: ``format`` tag and version of saved observer files.
 FILE_FORMAT = "dpp.lstm-observer"
 FILE_VERSION = 1
-#: Number of per-goal features of the head: goal position (2), offset (2) and distance (1).
-N_GOAL_FEATURES = 5
 
 
 @dataclass(frozen=True)
@@ -199,54 +197,6 @@ def n_step_features(features: Sequence[str], n_goals: int, problem=None) -> int:
     return domain.observer_step_width(features, n_goals)
 
 
-# -- the network ---------------------------------------------------------------------------------
-class GoalScoringLSTM(nn.Module):
-    """Causal LSTM over per-step features and a head that scores each candidate goal.
-
-    ``forward(step (B, L, F), goal (B, L, G, 5)) -> logits (B, L, G)``.
-    """
-
-    def __init__(self, n_features: int, n_goals: int, hidden: int = 64, layers: int = 2, head_hidden: int = 32) -> None:
-        super().__init__()
-        self.lstm = nn.LSTM(n_features, hidden, num_layers=layers, batch_first=True)
-        self.head_state = nn.Linear(hidden, head_hidden)
-        self.head_goal = nn.Linear(N_GOAL_FEATURES, head_hidden, bias=False)
-        self.head_out = nn.Linear(head_hidden, 1)
-        self.goal_logit = nn.Linear(hidden, n_goals)
-
-    def forward(self, step: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        h, _ = self.lstm(step)
-        z = torch.tanh(self.head_state(h).unsqueeze(2) + self.head_goal(goal))
-        return self.head_out(z).squeeze(-1) + self.goal_logit(h)
-
-
-def _pad(arrays: Sequence[np.ndarray]) -> torch.Tensor:
-    """Stack arrays of shape (L_i, ...) into a zero-padded tensor (B, max L, ...)."""
-    n = max(a.shape[0] for a in arrays)
-    out = np.zeros((len(arrays), n) + arrays[0].shape[1:], dtype=np.float32)
-    for i, a in enumerate(arrays):
-        out[i, : a.shape[0]] = a
-    return torch.from_numpy(out)
-
-
-def batch_nll(logits: torch.Tensor, lengths: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-    """Mean over trajectories of the mean per-prefix NLL of the label (padding ignored).
-
-    Parameters
-    ----------
-    logits : (B, L, G) tensor
-    lengths : (B,) int tensor
-        Valid rows of each trajectory (T_i + 1).
-    labels : (B,) int tensor
-        Goal index of each trajectory.
-    """
-    logp = torch.log_softmax(logits, dim=-1)
-    b, l, _ = logits.shape
-    picked = logp.gather(2, labels.view(b, 1, 1).expand(b, l, 1)).squeeze(2)
-    mask = (torch.arange(l).view(1, l) < lengths.view(b, 1)).to(picked.dtype)
-    return (-(picked * mask).sum(1) / lengths.to(picked.dtype)).mean()
-
-
 # -- the observer --------------------------------------------------------------------------------
 class LSTMObserver:
     """The learned observer: P(G | prefix; φ) from a two-layer LSTM, updated online by gradient steps.
@@ -369,7 +319,7 @@ class LSTMObserver:
 
     def logits_batch(self, feats: Sequence[tuple[np.ndarray, np.ndarray]]) -> torch.Tensor:
         """Goal logits of a batch of featurised trajectories, padded: (B, max T + 1, G) (with grad)."""
-        return self.net(_pad([f[0] for f in feats]), _pad([f[1] for f in feats]))
+        return self.net(pad_sequences([f[0] for f in feats]), pad_sequences([f[1] for f in feats]))
 
     def posterior(self, trajectory: Trajectory) -> np.ndarray:
         """P(g | cells 0..i) after every prefix ``i``, shape (T + 1, G), float64 (one forward pass).

@@ -47,7 +47,8 @@ from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
 from .base import tied_maxima
-from .lstm import LSTMObserver, LSTMObserverConfig, batch_nll
+from .lstm import LSTMObserver, LSTMObserverConfig
+from .lstm_net import batch_nll
 
 __all__ = [
     "ACCURACY_FRACTIONS",

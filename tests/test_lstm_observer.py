@@ -14,7 +14,8 @@ from dpp.problem import Problem
 from dpp.builtin_problems import builtin_problem
 from dpp.trajectory import Trajectory
 from observers.base import GoalObserver
-from observers.lstm import FILE_FORMAT, LSTMObserver, LSTMObserverConfig, batch_nll, trajectory_features
+from observers.lstm import FILE_FORMAT, LSTMObserver, LSTMObserverConfig, trajectory_features
+from observers.lstm_net import batch_nll
 from observers.pretrain import (
     DataConfig,
     TrainConfig,
