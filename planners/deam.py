@@ -75,6 +75,7 @@ from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
 from . import kernels as K
+from .deam_learned import q_learning_replay, remember, replay_buffer
 from .fields import problem_fields
 
 __all__ = ["DEAMPlanner", "deam_path", "deam_entropy", "MODES", "Q_SOURCES"]
@@ -350,67 +351,6 @@ def _deam_walk(
         cells[t] = sp
         s = sp
     return cells[: t + 1], actions[:t], entropies[:t], n_cand[:t], _REACHED
-
-
-@njit(cache=True, inline="always")
-def _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma, alpha):
-    """One off-policy Q-learning update of every sub-agent g on the transition (s, a, s'):
-    Q_g(s, a) += α (r_g + γ max_b Q_g(s', b) − Q_g(s, a)), r_g = −c(a) (+ goal_reward, and no
-    bootstrap, when s' is g's goal: its episode ends there)."""
-    for g in range(goal_cells.shape[0]):
-        r = -costs[a]
-        if sp == goal_cells[g]:
-            target = r + goal_reward
-        else:
-            v = -np.inf
-            for b in range(8):
-                if nbr[sp, b] >= 0 and qtab[g, sp, b] > v:
-                    v = qtab[g, sp, b]
-            target = r + gamma * v
-        qtab[g, s, a] += alpha * (target - qtab[g, s, a])
-
-
-@njit(cache=True)
-def _q_learning_replay(qtab, cells, actions, nbr, costs, goal_cells, goal_reward, gamma, alpha, sweeps):
-    """Off-policy Q-learning of every goal's table from one trajectory, replayed backwards.
-
-    For goal g, the transition ``(s, a, s')`` has reward ``−c(a)`` plus ``goal_reward`` when ``s'`` is
-    g's goal, where g's episode ends (no bootstrap); otherwise the target bootstraps with
-    ``γ · max_b Q_g(s', b)``.
-    """
-    t_count = actions.shape[0]
-    for _ in range(sweeps):
-        for t in range(t_count - 1, -1, -1):
-            s = cells[t]
-            a = actions[t]
-            sp = cells[t + 1]
-            _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma, alpha)
-
-
-@njit(cache=True)
-def _remember(seen, buf_s, buf_a, n_buf, cells, actions):
-    """Append the trajectory's new distinct (s, a) pairs to the replay buffer; returns its new size."""
-    for t in range(actions.shape[0]):
-        s = cells[t]
-        a = actions[t]
-        if not seen[s, a]:
-            seen[s, a] = True
-            buf_s[n_buf] = s
-            buf_a[n_buf] = a
-            n_buf += 1
-    return n_buf
-
-
-@njit(cache=True)
-def _replay_buffer(qtab, buf_s, buf_a, n_buf, nbr, costs, goal_cells, goal_reward, gamma, alpha, sweeps):
-    """Q-learning sweeps over every remembered transition, newest first (the moves are deterministic,
-    so a transition is its ``(s, a)`` pair and ``s' = nbr[s, a]``)."""
-    for _ in range(sweeps):
-        for i in range(n_buf - 1, -1, -1):
-            s = buf_s[i]
-            a = buf_a[i]
-            sp = nbr[s, a]
-            _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma, alpha)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -794,13 +734,13 @@ class DEAMPlanner:
             (cells, actions, _ent, _nc, status), _cap = self._walk(problem, rng, True, self.epsilon)
             if status == _STUCK:
                 raise PlanningError(f"DEAM has no legal move at {problem.grid.cell(int(cells[-1]))} on {problem!r}")
-            _q_learning_replay(
+            q_learning_replay(
                 self.q_tables, cells, actions, f.nbr, f.costs, f.goal_cells,
                 self.goal_reward, self.gamma, self.alpha, self.sweeps,
             )
-            self._n_buf = _remember(self._seen, self._buf_s, self._buf_a, self._n_buf, cells, actions)
+            self._n_buf = remember(self._seen, self._buf_s, self._buf_a, self._n_buf, cells, actions)
             if self.replay_sweeps:
-                _replay_buffer(
+                replay_buffer(
                     self.q_tables, self._buf_s, self._buf_a, self._n_buf, f.nbr, f.costs, f.goal_cells,
                     self.goal_reward, self.gamma, self.alpha, self.replay_sweeps,
                 )
