@@ -63,7 +63,6 @@ compute as the finished episodes did; it never trusts state that was not written
 from __future__ import annotations
 
 import copy
-import hashlib
 import math
 import os
 import sys
@@ -76,13 +75,14 @@ import numpy as np
 from dpp.errors import DPPError, Interrupted, InvalidTrajectoryError
 from dpp.domain import domain_of
 from dpp.interfaces import Agent, Feedback, Observer
-from dpp.metrics import PREFIX_MODES, prefix_index, prefix_index_by_length, steps_after_ldp
+from dpp.metrics import prefix_index, prefix_index_by_length, steps_after_ldp
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-# the record file's types and line I/O, re-exported here: the protocol is where callers meet them
-from .records import (RECORD_FORMAT, RUN_KEYS, EpisodeRecord, ResumeError, _arc, _complete_lines, _fsync_line,
-                      _jsonable_info, _read, _vertices, header_differences, read_records)
+# the record file's types, header and line I/O, re-exported here: the protocol is where callers meet them
+from .records import (DEFAULT_STEP_CAP_FACTOR, RECORD_FORMAT, RUN_KEYS, EpisodeRecord, ResumeError, _arc,
+                      _check_prefix_range, _complete_lines, _fsync_line, _jsonable_info, _name, _read, _vertices,
+                      describe, header_differences, problem_fingerprint, read_records, run_header)
 
 __all__ = [
     "Agent",
@@ -110,10 +110,6 @@ __all__ = [
     "header_differences",
     "RUN_KEYS",
 ]
-
-#: Default step cap, in multiples of the optimal cost: above DEAM's own cap (4 x optimal steps + 50,
-#: then an optimal finish), so that the protocol never cuts a baseline that ends by itself.
-DEFAULT_STEP_CAP_FACTOR = 8.0
 
 class PlannerAgent:
     """Any planner with ``plan(problem, rng) -> Trajectory`` as a protocol agent.
@@ -180,18 +176,6 @@ def _seed_torch(torch_seed: int) -> None:
         torch.manual_seed(torch_seed)
 
 
-def problem_fingerprint(problem: Problem) -> dict:
-    """A JSON description of a problem that identifies it (map digest, start, goals, true goal, and the
-    domain's kind and parameters: :meth:`dpp.domain.Domain.kind_entry`, :meth:`~dpp.domain.Domain.parameters`)."""
-    domain = domain_of(problem)
-    digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
-    # the same keys, in the same order, as before there was a domain interface: old run files still match
-    return {"name": problem.name, **domain.kind_entry(), "map": problem.grid.name, "width": problem.grid.width,
-            "height": problem.grid.height, "terrain_sha1": digest,
-            "start": domain.plain_position(problem.start), "goals": [domain.plain_position(g) for g in problem.goals],
-            "true_goal": problem.true_goal, **domain.parameters(problem)}
-
-
 def optimal_cost(problem: Problem, goal: int | None = None) -> float:
     """Optimal cost from the start to goal ``goal`` (default the true goal): the domain's C*."""
     g = problem.true_goal if goal is None else int(goal)
@@ -210,76 +194,6 @@ def _optimal_costs_and_steps(problem) -> tuple[list[float], list[int]]:
     domain = domain_of(problem)
     goals = range(problem.n_goals)
     return [domain.optimal_cost(problem, g) for g in goals], [domain.honest_steps(problem, g) for g in goals]
-
-
-def _name(obj) -> str:
-    return str(getattr(obj, "name", None) or type(obj).__name__)
-
-
-def describe(obj) -> dict:
-    """The settings of an agent or observer, as recorded in the header of a run.
-
-    Uses ``obj.describe()`` when it exists; otherwise ``obj.config.to_dict()`` (learned observers) and
-    the public scalar attributes of ``obj`` and of a wrapped ``obj.planner`` (e.g. DEAM's starting
-    τ and c).  Two runs with different settings thus never pass for one another on resume.
-    """
-    if callable(getattr(obj, "describe", None)):
-        return dict(obj.describe())
-    out: dict = {"class": type(obj).__name__}
-    config = getattr(obj, "config", None)
-    if callable(getattr(config, "to_dict", None)):
-        out["config"] = config.to_dict()
-    for owner, prefix in ((obj, ""), (getattr(obj, "planner", None), "planner.")):
-        if owner is None:
-            continue
-        if prefix:
-            out["planner.class"] = type(owner).__name__
-        for k, v in sorted(vars(owner).items()):
-            if not k.startswith("_") and isinstance(v, (bool, int, float, str)) and k != "name":
-                out[prefix + k] = v if not isinstance(v, float) or math.isfinite(v) else str(v)
-    return out
-
-def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 0.6), resample_true_goal: bool = False,
-               step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR, header_extra: dict | None = None,
-               prefix_by: str = "steps") -> dict:
-    """The header line :func:`run_rdpp` writes for these arguments (before the first episode).
-
-    ``header_extra`` is merged in (JSON values, e.g. ``observer_hash``, host and process id); of its
-    keys only those in :data:`RUN_KEYS` are compared on resume.
-    """
-    lo, hi = _check_prefix_range(prefix_range)
-    extra = dict(header_extra or {})
-    clash = {"type", "format", "problem", "seed", "agent", "observer", "prefix_by"} & set(extra)
-    if clash:
-        raise DPPError(f"header_extra may not override {sorted(clash)}")
-    if prefix_by not in PREFIX_MODES:
-        raise DPPError(f"prefix_by must be one of {PREFIX_MODES}, got {prefix_by!r}")
-    if prefix_by != "steps":  # written only when not the default: older files stay resumable
-        extra["prefix_by"] = prefix_by
-    return {
-        "type": "header",
-        "format": RECORD_FORMAT,
-        "problem": problem_fingerprint(problem),
-        "seed": int(seed),
-        "prefix_range": [lo, hi],
-        "resample_true_goal": bool(resample_true_goal),
-        "step_cap_factor": float(step_cap_factor),
-        "agent": _name(agent),
-        "observer": _name(observer),
-        "agent_settings": describe(agent),
-        "observer_settings": describe(observer),
-        **extra,
-    }
-
-
-def _check_prefix_range(prefix_range) -> tuple[float, float]:
-    try:
-        lo, hi = (float(v) for v in prefix_range)
-    except (TypeError, ValueError):
-        raise DPPError(f"prefix_range must be two numbers (lo, hi), got {prefix_range!r}") from None
-    if not (0.0 <= lo <= hi <= 1.0):
-        raise DPPError(f"prefix_range must satisfy 0 <= lo <= hi <= 1, got ({lo}, {hi}); e.g. (0.4, 0.6)")
-    return lo, hi
 
 
 # -- the protocol ----------------------------------------------------------------------------------

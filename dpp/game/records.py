@@ -6,7 +6,8 @@ settings) and then one line per finished episode (``"type": "episode"``, :meth:`
 each flushed and ``os.fsync``-ed (:func:`_fsync_line`) before the next episode starts, so that a crash
 leaves every finished episode readable: :func:`read_records` ignores a torn last line.  Two headers name
 the same run when they agree on the :data:`RUN_KEYS` (:func:`header_differences`); a file that names
-another run raises :class:`ResumeError` where it would be continued.
+another run raises :class:`ResumeError` where it would be continued.  :func:`run_header` builds the
+header line (:func:`problem_fingerprint` of the problem, :func:`describe` of the agent and the observer).
 
 The underscore helpers (a path's record key and vertices, its arc length, the JSON-friendly part of an
 ``info``, the reading and the synced writing of lines) are shared with :mod:`dpp.game.protocol`, the one
@@ -15,6 +16,7 @@ writer of these files.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -24,16 +26,21 @@ from typing import Any
 
 import numpy as np
 
-from dpp.domain import trajectory_from_record
+from dpp.domain import domain_of, trajectory_from_record
 from dpp.errors import DPPError
 from dpp.fileio import as_read_back
+from dpp.metrics import PREFIX_MODES
+from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
 __all__ = ["RECORD_FORMAT", "ResumeError", "EpisodeRecord", "read_records", "finished_records", "RUN_KEYS",
-           "header_differences"]
+           "header_differences", "DEFAULT_STEP_CAP_FACTOR", "problem_fingerprint", "describe", "run_header"]
 
 #: Format tag written in the header line of every RDPP JSON-lines file.
 RECORD_FORMAT = "dpp-rdpp/1"
+#: Default step cap, in multiples of the optimal cost: above DEAM's own cap (4 x optimal steps + 50,
+#: then an optimal finish), so that the protocol never cuts a baseline that ends by itself.
+DEFAULT_STEP_CAP_FACTOR = 8.0
 
 
 class ResumeError(DPPError):
@@ -271,6 +278,90 @@ def header_differences(old: dict | None, new: dict) -> list[str]:
     if old is None:
         return list(RUN_KEYS)
     return [k for k in RUN_KEYS if as_read_back(old.get(k)) != as_read_back(new.get(k))]
+
+
+# -- the header line ---------------------------------------------------------------------------------
+def problem_fingerprint(problem: Problem) -> dict:
+    """A JSON description of a problem that identifies it (map digest, start, goals, true goal, and the
+    domain's kind and parameters: :meth:`dpp.domain.Domain.kind_entry`, :meth:`~dpp.domain.Domain.parameters`)."""
+    domain = domain_of(problem)
+    digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
+    # the same keys, in the same order, as before there was a domain interface: old run files still match
+    return {"name": problem.name, **domain.kind_entry(), "map": problem.grid.name, "width": problem.grid.width,
+            "height": problem.grid.height, "terrain_sha1": digest,
+            "start": domain.plain_position(problem.start), "goals": [domain.plain_position(g) for g in problem.goals],
+            "true_goal": problem.true_goal, **domain.parameters(problem)}
+
+
+def _name(obj) -> str:
+    return str(getattr(obj, "name", None) or type(obj).__name__)
+
+
+def describe(obj) -> dict:
+    """The settings of an agent or observer, as recorded in the header of a run.
+
+    Uses ``obj.describe()`` when it exists; otherwise ``obj.config.to_dict()`` (learned observers) and
+    the public scalar attributes of ``obj`` and of a wrapped ``obj.planner`` (e.g. DEAM's starting
+    τ and c).  Two runs with different settings thus never pass for one another on resume.
+    """
+    if callable(getattr(obj, "describe", None)):
+        return dict(obj.describe())
+    out: dict = {"class": type(obj).__name__}
+    config = getattr(obj, "config", None)
+    if callable(getattr(config, "to_dict", None)):
+        out["config"] = config.to_dict()
+    for owner, prefix in ((obj, ""), (getattr(obj, "planner", None), "planner.")):
+        if owner is None:
+            continue
+        if prefix:
+            out["planner.class"] = type(owner).__name__
+        for k, v in sorted(vars(owner).items()):
+            if not k.startswith("_") and isinstance(v, (bool, int, float, str)) and k != "name":
+                out[prefix + k] = v if not isinstance(v, float) or math.isfinite(v) else str(v)
+    return out
+
+
+def run_header(problem: Problem, agent, observer, seed: int, prefix_range=(0.4, 0.6), resample_true_goal: bool = False,
+               step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR, header_extra: dict | None = None,
+               prefix_by: str = "steps") -> dict:
+    """The header line :func:`dpp.game.protocol.run_rdpp` writes for these arguments (before the first episode).
+
+    ``header_extra`` is merged in (JSON values, e.g. ``observer_hash``, host and process id); of its
+    keys only those in :data:`RUN_KEYS` are compared on resume.
+    """
+    lo, hi = _check_prefix_range(prefix_range)
+    extra = dict(header_extra or {})
+    clash = {"type", "format", "problem", "seed", "agent", "observer", "prefix_by"} & set(extra)
+    if clash:
+        raise DPPError(f"header_extra may not override {sorted(clash)}")
+    if prefix_by not in PREFIX_MODES:
+        raise DPPError(f"prefix_by must be one of {PREFIX_MODES}, got {prefix_by!r}")
+    if prefix_by != "steps":  # written only when not the default: older files stay resumable
+        extra["prefix_by"] = prefix_by
+    return {
+        "type": "header",
+        "format": RECORD_FORMAT,
+        "problem": problem_fingerprint(problem),
+        "seed": int(seed),
+        "prefix_range": [lo, hi],
+        "resample_true_goal": bool(resample_true_goal),
+        "step_cap_factor": float(step_cap_factor),
+        "agent": _name(agent),
+        "observer": _name(observer),
+        "agent_settings": describe(agent),
+        "observer_settings": describe(observer),
+        **extra,
+    }
+
+
+def _check_prefix_range(prefix_range) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in prefix_range)
+    except (TypeError, ValueError):
+        raise DPPError(f"prefix_range must be two numbers (lo, hi), got {prefix_range!r}") from None
+    if not (0.0 <= lo <= hi <= 1.0):
+        raise DPPError(f"prefix_range must satisfy 0 <= lo <= hi <= 1, got ({lo}, {hi}); e.g. (0.4, 0.6)")
+    return lo, hi
 
 
 def _fsync_line(fh, obj: dict) -> None:
