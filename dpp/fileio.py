@@ -175,9 +175,7 @@ def arrays_sha256(arrays: Mapping[str, object]) -> str:
     h = hashlib.sha256()
     for name in sorted(arrays):
         a = np.asarray(arrays[name])
-        if a.dtype.byteorder not in ("<", "|", "="):
-            a = a.astype(a.dtype.newbyteorder("<"))
-        elif a.dtype.byteorder == "=" and np.little_endian is False:  # pragma: no cover - big-endian hosts
+        if a.dtype.byteorder == ">" or (a.dtype.byteorder == "=" and not np.little_endian):
             a = a.astype(a.dtype.newbyteorder("<"))
         a = np.ascontiguousarray(a)
         head = json.dumps([str(name), a.dtype.kind + str(a.dtype.itemsize), list(a.shape)])

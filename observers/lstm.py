@@ -558,7 +558,7 @@ class LSTMObserver:
             arrays["train.labels"] = np.asarray(self._rehearsal_labels, np.int64)
         held = self.info.get("heldout") if isinstance(self.info, dict) else None
         if held:
-            walks = next((v for k, v in held.items() if k not in ("labels", "kinds")), [])
+            walks = held.get(self._domain.trajectory_type.RECORD_KEY, [])  # as observers.pretrain recorded it
             arrays["heldout.points"] = np.concatenate([np.asarray(w).reshape(-1) for w in walks]) if walks else np.zeros(0)
             arrays["heldout.lengths"] = np.asarray([len(w) for w in walks], np.int64)
             arrays["heldout.labels"] = np.asarray(held.get("labels", []), np.int64)
