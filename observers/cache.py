@@ -37,7 +37,8 @@ from dpp.errors import ObserverFileError
 from dpp.fileio import to_plain, write_atomic
 from dpp.problem import Problem
 
-from .lstm import FILE_VERSION, LSTMObserver, LSTMObserverConfig, map_fingerprint
+from .lstm import LSTMObserver, LSTMObserverConfig
+from .lstm_files import FILE_VERSION, map_fingerprint
 from .pretrain import DataConfig, TrainConfig, pretrain
 
 __all__ = ["CHECK_VERSION", "CHECK_SUMMARY_KEYS", "default_cache_dir", "observer_configs", "observer_cache_key",

@@ -32,11 +32,8 @@ trajectories (see :meth:`LSTMObserver.update` for why rehearsal matters).
 from __future__ import annotations
 
 import copy
-import hashlib
 import math
 import os
-import pickle
-import zipfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Sequence
@@ -51,6 +48,7 @@ from dpp.fileio import plain_rng_state, restore_rng_state, to_plain, torch_save_
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
+from .lstm_files import FILE_FORMAT, FILE_VERSION, check_trained_for, map_fingerprint, read_observer_file
 from .lstm_net import GoalScoringLSTM, batch_nll, pad_sequences
 
 __all__ = [
@@ -68,9 +66,6 @@ __all__ = [
 
 #: The per-step feature groups the observer understands (see the module docstring).
 FEATURE_GROUPS: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progress", "costs")
-#: ``format`` tag and version of saved observer files.
-FILE_FORMAT = "dpp.lstm-observer"
-FILE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -149,14 +144,6 @@ class LSTMObserverConfig:
 
 
 # -- features ------------------------------------------------------------------------------------
-def map_fingerprint(problem: Problem) -> str:
-    """SHA-256 of the map's terrain and shape: identifies the map an observer was trained on."""
-    t = problem.grid.terrain
-    h = hashlib.sha256(f"{t.shape[0]}x{t.shape[1]}:".encode())
-    h.update(np.ascontiguousarray(t).tobytes())
-    return h.hexdigest()
-
-
 def trajectory_features(
     problem: Problem, trajectory: Trajectory, features: Sequence[str] = LSTMObserverConfig.features, _tables=None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -532,49 +519,15 @@ class LSTMObserver:
             Missing or unreadable file, not an observer file, another format version, or an observer
             trained on another map (its terrain is fingerprinted, so a map of the same size with other
             obstacles is refused), another goal set, or another diagonal cost (its octile-distance
-            features depend on it); the message says which.
+            features depend on it); the message says which (the file checks:
+            :mod:`observers.lstm_files`).
         """
         path = Path(path)
-        if not path.is_file():
-            raise ObserverFileError(f"observer file {str(path)!r} not found; train one with 'python -m dpp observer train'")
-        if not zipfile.is_zipfile(path):
-            raise ObserverFileError(f"{path}: not an observer file (not a torch archive; corrupt or another kind of file)")
-        try:
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-        except pickle.UnpicklingError:
-            raise ObserverFileError(
-                f"{path}: not an observer file (it holds objects other than weights and plain containers)"
-            ) from None
-        except Exception as exc:  # torch raises many types for truncated or damaged archives
-            raise ObserverFileError(f"{path}: corrupt observer file ({type(exc).__name__}); retrain or re-copy it") from None
-        if not isinstance(payload, dict) or payload.get("format") != FILE_FORMAT:
-            raise ObserverFileError(f"{path}: not a {FILE_FORMAT} file (saved by something else)")
-        if payload.get("version") != FILE_VERSION:
-            raise ObserverFileError(
-                f"{path}: observer file version {payload.get('version')!r}, this code reads version {FILE_VERSION}; retrain it"
-            )
+        payload = read_observer_file(path)
         try:
             rec = payload["problem"]
-            if rec["map_sha256"] != map_fingerprint(problem):
-                g = problem.grid
-                if (rec["width"], rec["height"]) == (g.width, g.height):
-                    which = (f"another {g.width} x {g.height} map ({rec['map_name']!r}; the terrain differs from "
-                             f"{g.name!r})")
-                else:
-                    which = f"map {rec['map_name']!r} ({rec['width']} x {rec['height']}), not on {g.name!r} ({g.width} x {g.height})"
-                raise ObserverFileError(f"{path}: observer was trained on {which}; train one for this map")
+            check_trained_for(path, rec, problem)
             domain = domain_of(problem)
-            trained = rec.get("kind", "grid")  # files from before the continuous domain carry no kind
-            if trained != domain.name:
-                raise ObserverFileError(
-                    f"{path}: observer was trained on a {trained} problem of this map; train one for this problem type"
-                )
-            goals = [domain.plain_position(g) for g in problem.goals]
-            if [domain.plain_position(g) for g in rec["goals"]] != goals:
-                raise ObserverFileError(
-                    f"{path}: observer was trained for goals {rec['goals']}, the problem has goals {goals}; "
-                    f"give the same candidate goals in the same order"
-                )
             config = LSTMObserverConfig.from_dict(payload["config"])
             mismatch = domain.parameter_mismatch(problem, rec)
             if mismatch is not None:

@@ -1,0 +1,96 @@
+"""The files of saved learned observers (:meth:`observers.lstm.LSTMObserver.save` / ``load``): their
+format tag and version, the fingerprint of the map an observer was trained on, and the checks a file
+passes before it is loaded (a torch archive of weights and plain containers only, this format and
+version, trained on this map, domain and goal set).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pickle
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dpp.domain import domain_of
+from dpp.errors import ObserverFileError
+from dpp.problem import Problem
+
+__all__ = ["FILE_FORMAT", "FILE_VERSION", "map_fingerprint", "read_observer_file", "check_trained_for"]
+
+#: ``format`` tag and version of saved observer files.
+FILE_FORMAT = "dpp.lstm-observer"
+FILE_VERSION = 1
+
+
+def map_fingerprint(problem: Problem) -> str:
+    """SHA-256 of the map's terrain and shape: identifies the map an observer was trained on."""
+    t = problem.grid.terrain
+    h = hashlib.sha256(f"{t.shape[0]}x{t.shape[1]}:".encode())
+    h.update(np.ascontiguousarray(t).tobytes())
+    return h.hexdigest()
+
+
+def read_observer_file(path: Path) -> dict:
+    """The payload of the observer file ``path``, checked to be this format and version.
+
+    Raises
+    ------
+    ObserverFileError
+        Missing or unreadable file, not a torch archive, objects other than weights and plain
+        containers, or another format or version; the message says which.
+    """
+    if not path.is_file():
+        raise ObserverFileError(f"observer file {str(path)!r} not found; train one with 'python -m dpp observer train'")
+    if not zipfile.is_zipfile(path):
+        raise ObserverFileError(f"{path}: not an observer file (not a torch archive; corrupt or another kind of file)")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        raise ObserverFileError(
+            f"{path}: not an observer file (it holds objects other than weights and plain containers)"
+        ) from None
+    except Exception as exc:  # torch raises many types for truncated or damaged archives
+        raise ObserverFileError(f"{path}: corrupt observer file ({type(exc).__name__}); retrain or re-copy it") from None
+    if not isinstance(payload, dict) or payload.get("format") != FILE_FORMAT:
+        raise ObserverFileError(f"{path}: not a {FILE_FORMAT} file (saved by something else)")
+    if payload.get("version") != FILE_VERSION:
+        raise ObserverFileError(
+            f"{path}: observer file version {payload.get('version')!r}, this code reads version {FILE_VERSION}; retrain it"
+        )
+    return payload
+
+
+def check_trained_for(path: Path, rec: dict, problem: Problem) -> None:
+    """Refuse an observer file whose problem record ``rec`` is not ``problem``'s map, domain and goals.
+
+    Raises
+    ------
+    ObserverFileError
+        Another map (its terrain is fingerprinted, so a map of the same size with other obstacles is
+        refused), another domain, or another goal set; the message says which.
+    KeyError
+        ``rec`` lacks an entry (the caller reports the file as incomplete).
+    """
+    if rec["map_sha256"] != map_fingerprint(problem):
+        g = problem.grid
+        if (rec["width"], rec["height"]) == (g.width, g.height):
+            which = (f"another {g.width} x {g.height} map ({rec['map_name']!r}; the terrain differs from "
+                     f"{g.name!r})")
+        else:
+            which = f"map {rec['map_name']!r} ({rec['width']} x {rec['height']}), not on {g.name!r} ({g.width} x {g.height})"
+        raise ObserverFileError(f"{path}: observer was trained on {which}; train one for this map")
+    domain = domain_of(problem)
+    trained = rec.get("kind", "grid")  # files from before the continuous domain carry no kind
+    if trained != domain.name:
+        raise ObserverFileError(
+            f"{path}: observer was trained on a {trained} problem of this map; train one for this problem type"
+        )
+    goals = [domain.plain_position(g) for g in problem.goals]
+    if [domain.plain_position(g) for g in rec["goals"]] != goals:
+        raise ObserverFileError(
+            f"{path}: observer was trained for goals {rec['goals']}, the problem has goals {goals}; "
+            f"give the same candidate goals in the same order"
+        )
