@@ -128,6 +128,13 @@ MIXED_HINT = ("rerun them in one folder (one machine), or pass --allow-mixed-obs
               "of the intervals and list them apart")
 
 
+def add_pairing_arg(ap) -> None:
+    """``--allow-mixed-observers``, the option of every study that pairs runs (:func:`pair_by_observer`)."""
+    ap.add_argument("--allow-mixed-observers", action="store_true",
+                    help="leave a (problem, seed) whose runs faced observers with different weights out of the "
+                         "intervals and list it apart (default: refuse it; learning_claims.pair_by_observer)")
+
+
 def _weights(run: dict) -> str | None:
     return run.get("observer_weights_sha256") or None
 
@@ -403,9 +410,7 @@ def main(argv=None) -> int:
     ap.add_argument("--diagnostics", action="store_true",
                     help="also draw OUT/diagnostics.png: P(G*|ζ) and how far each learned agent's policy moved, per "
                          "episode (dpp.game.figures.plot_learning_diagnostics), over the runs whose records are there")
-    ap.add_argument("--allow-mixed-observers", action="store_true",
-                    help="leave a (problem, seed) whose runs faced observers with different weights out of the "
-                         "intervals and list it apart (default: refuse it)")
+    add_pairing_arg(ap)
     ap.add_argument("--out", required=True, metavar="DIR")
     args = ap.parse_args(argv)
     runs: dict = {}

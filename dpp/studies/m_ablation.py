@@ -302,9 +302,7 @@ def main(argv=None) -> int:
     ap.add_argument("--naive", default="naive:profile=adaptive")
     ap.add_argument("--frozen", default="frozen")
     ap.add_argument("--margin", type=float, default=0.05, help="claim 1's equivalence margin (default 0.05)")
-    ap.add_argument("--allow-mixed-observers", action="store_true",
-                    help="leave a (problem, seed) whose runs faced observers with different weights out and list it "
-                         "apart (default: refuse it; learning_claims.pair_by_observer)")
+    _claims.add_pairing_arg(ap)
     ap.add_argument("--out", required=True, metavar="DIR")
     args = ap.parse_args(argv)
     try:
