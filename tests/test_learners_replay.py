@@ -23,7 +23,8 @@ from pathlib import Path
 import pytest
 
 from dpp.builtin_problems import builtin_problem
-from dpp.game.protocol import read_records, run_rdpp
+from dpp.environment import environment
+from dpp.game.protocol import ResumeError, read_records, run_rdpp
 from dpp.game.registry import make_cost_observer
 from learners import factories
 from learners.config import LearnerConfig
@@ -70,8 +71,23 @@ def test_every_agent_kind_and_action_space_has_a_golden_record():
     assert set(_SMALL) == want
 
 
+def _machine_differs() -> list[str]:
+    """The software and machine facts on which this process differs from the one that wrote the goldens
+    (``ENVIRONMENT.json``): torch's CPU kernels give other floats on other CPUs (issue 31)."""
+    recorded = json.loads((DATA / "ENVIRONMENT.json").read_text())
+    here = environment(load_torch=True)
+    return [f"{k} {recorded[k]!r} there, {here.get(k)!r} here" for k in recorded
+            if k != "note" and here.get(k) != recorded[k]]
+
+
 @pytest.mark.parametrize("name", _SMALL)
 def test_a_golden_record_replays_bit_for_bit(name, tmp_path):
     header, records = read_records(DATA / name)
     assert len(records) == 4
-    _replay(DATA / name, tmp_path, 4)
+    try:
+        _replay(DATA / name, tmp_path, 4)
+    except ResumeError:
+        differs = _machine_differs()
+        if differs:  # bit for bit holds on the recording machine only; elsewhere a mismatch is expected
+            pytest.xfail(f"another machine than the goldens' ({'; '.join(differs)}): not bit for bit here")
+        raise
