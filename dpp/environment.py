@@ -62,6 +62,27 @@ def _cpu_model() -> str | None:
     return platform.processor() or None
 
 
+def _cpu_generation() -> str | None:
+    """The processor's family and model numbers (``/proc/cpuinfo``: ``"family 26 model 2"``), which tell
+    apart generations that share a model name (two "AMD EPYC" of different generations round torch's
+    float32 kernels differently); None where the system does not say."""
+    facts: dict[str, str] = {}
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key in ("cpu family", "model") and key not in facts:
+                    facts[key] = value.strip()
+                if not line.strip() and facts:
+                    break
+    except OSError:
+        return None
+    if "cpu family" not in facts:
+        return None
+    return f"family {facts['cpu family']} model {facts.get('model', '?')}"
+
+
 def environment(load_torch: bool = False) -> dict:
     """The software and machine of this process (module docstring).
 
@@ -79,7 +100,8 @@ def environment(load_torch: bool = False) -> dict:
         process), ``torch_cpu_capability`` (``torch.backends.cpu.get_cpu_capability()``),
         ``torch_threads`` and ``torch_interop_threads`` (None unless torch is loaded), ``env`` (the
         :data:`ENVIRONMENT_VARIABLES` that are set, by name), ``machine`` and ``system``
-        (``platform.machine()``, ``platform.system()``), ``cpu_model`` and ``cpu_count``.
+        (``platform.machine()``, ``platform.system()``), ``cpu_model``, ``cpu_generation`` (family and
+        model numbers, where the system says) and ``cpu_count``.
     """
     out: dict = {"python": platform.python_version(), "implementation": platform.python_implementation()}
     for name in _PACKAGES:
@@ -103,6 +125,7 @@ def environment(load_torch: bool = False) -> dict:
     out["machine"] = platform.machine()
     out["system"] = platform.system()
     out["cpu_model"] = _cpu_model()
+    out["cpu_generation"] = _cpu_generation()
     out["cpu_count"] = os.cpu_count()
     return out
 

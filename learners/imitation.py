@@ -63,10 +63,10 @@ def teacher_walk(problem: Problem, start_flat: int, goal: int, teacher: str = "a
     """Flat cells of the teacher's walk from ``start_flat`` to goal ``goal`` (None if AM dead-ends)."""
     f = problem_fields(problem)
     if teacher == "am":
-        flat, status = K.am_walk(f.dist, f.goal_cells, int(goal), f.nbr, f.costs, int(start_flat), problem.grid.n_cells)
+        flat, status = K.am_walk(f.dist, f.goal_cells, int(goal), f.nbr, f.edge_costs, int(start_flat), problem.grid.n_cells)
         return None if status != 0 else flat
     if teacher == "honest":
-        flat = K.greedy_path(f.dist[goal], f.nbr, f.costs, int(start_flat), int(f.goal_cells[goal]), problem.grid.n_cells)
+        flat = K.greedy_path(f.dist[goal], f.nbr, f.edge_costs, int(start_flat), int(f.goal_cells[goal]), problem.grid.n_cells)
         return flat if flat.size else None
     raise ValueError(f"unknown teacher {teacher!r}; use 'am' or 'honest'")
 

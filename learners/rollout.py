@@ -110,7 +110,7 @@ def rollout(table: StateFeatures, policy: NumpyPolicy, rng: np.random.Generator 
         sp = int(nbr[s, a])
         if walked + costs[a] + d_true[sp] > limit:
             policy_steps = len(acts)
-            rest = K.greedy_path(d_true, nbr, costs, s, goal, f.grid.n_cells)
+            rest = K.greedy_path(d_true, nbr, f.edge_costs, s, goal, f.grid.n_cells)
             for nxt in rest[1:]:
                 acts.append(int(np.flatnonzero(nbr[cells[-1]] == nxt)[0]))
                 cells.append(int(nxt))

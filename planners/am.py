@@ -61,7 +61,7 @@ def grid_am_path(problem: Problem, max_steps: int | None = None) -> Trajectory:
     f = problem_fields(problem)
     grid = problem.grid
     cap = grid.n_cells if max_steps is None else int(max_steps)
-    flat, status = K.am_walk(f.dist, f.goal_cells, problem.true_goal, f.nbr, f.costs, grid.index(problem.start), cap)
+    flat, status = K.am_walk(f.dist, f.goal_cells, problem.true_goal, f.nbr, f.edge_costs, grid.index(problem.start), cap)
     if status == 2:
         raise PlanningError(f"AM dead-ended at {grid.cell(int(flat[-1]))} on {problem!r}")
     return Trajectory.from_flat(grid, flat, {"truncated": bool(status == 1)})

@@ -666,7 +666,7 @@ class DEAMPlanner:
                     f"DEAM stopped at {grid.cell(last)}, from which the true goal of {problem!r} cannot be reached"
                 )
             rest = K.greedy_path(
-                f.dist[problem.true_goal], f.nbr, f.costs, last, int(f.goal_cells[problem.true_goal]), grid.n_cells
+                f.dist[problem.true_goal], f.nbr, f.edge_costs, last, int(f.goal_cells[problem.true_goal]), grid.n_cells
             )
             flat = np.concatenate([cells, rest[1:]])
         info = {

@@ -130,6 +130,12 @@ class CostFields:
         return move_costs(self.diagonal_cost)
 
     @cached_property
+    def edge_costs(self) -> np.ndarray:
+        """The cost of every move at every cell, float64 (N, 8) (a read-only broadcast of :attr:`costs`): the
+        per-node costs the walk kernels of :mod:`planners.kernels` take, as a road graph's edges give them."""
+        return np.broadcast_to(self.costs, self.nbr.shape)
+
+    @cached_property
     def goal_cells(self) -> np.ndarray:
         """Flat indices of the goals, shape (G,)."""
         return np.array([self.grid.index(g) for g in self.goals], dtype=np.int64)
@@ -148,7 +154,7 @@ class CostFields:
 
     def q_values(self, goal: int) -> np.ndarray:
         """Q_g(s, a) = -c(a) - d_g(s'), shape (N, 8); -inf for illegal moves."""
-        return K.q_values(self.dist[goal], self.nbr, self.costs)
+        return K.q_values(self.dist[goal], self.nbr, self.edge_costs)
 
     def q_differences(self, trajectory: Trajectory) -> np.ndarray:
         """Snapped Q-differences ``V_g(s_t) - Q_g(s_t, a_t)`` along a trajectory, shape (T, G).
@@ -174,7 +180,7 @@ class CostFields:
         s = self.grid.index(start)
         if not np.isfinite(self.dist[goal, s]):
             raise InvalidProblemError(f"goal {goal} {self.goals[goal]} is unreachable from {tuple(start)}")
-        flat = K.greedy_path(self.dist[goal], self.nbr, self.costs, s, int(self.goal_cells[goal]), self.grid.n_cells)
+        flat = K.greedy_path(self.dist[goal], self.nbr, self.edge_costs, s, int(self.goal_cells[goal]), self.grid.n_cells)
         return Trajectory.from_flat(self.grid, flat)
 
 

@@ -95,10 +95,10 @@ def grid_honest_path(
     if not b > 0:
         raise InvalidProblemError(f"beta must be positive, got {beta!r}")
     cap = 4 * grid.n_cells if max_steps is None else int(max_steps)
-    flat = K.sample_path(f.dist[g], f.nbr, f.costs, s, int(f.goal_cells[g]), b, rng.random(cap), cap)
+    flat = K.sample_path(f.dist[g], f.nbr, f.edge_costs, s, int(f.goal_cells[g]), b, rng.random(cap), cap)
     truncated = flat[-1] != f.goal_cells[g]
     if truncated:  # finish optimally so the walk still ends at its goal
-        rest = K.greedy_path(f.dist[g], f.nbr, f.costs, int(flat[-1]), int(f.goal_cells[g]), grid.n_cells)
+        rest = K.greedy_path(f.dist[g], f.nbr, f.edge_costs, int(flat[-1]), int(f.goal_cells[g]), grid.n_cells)
         flat = np.concatenate([flat, rest[1:]])
     return Trajectory.from_flat(grid, flat, {"truncated": bool(truncated)})
 

@@ -7,7 +7,12 @@ Graph encoding shared by every kernel
 -------------------------------------
 * ``nbr[i, a]``: flat index reached from cell ``i`` by action ``a``, -1 if illegal (int64, (N, 8)).
 * ``pred[j, a]``: the cell ``i`` with ``nbr[i, a] == j``, -1 if none (int64, (N, 8)).
-* ``costs[a]``: cost of action ``a`` (float64, (8,)).
+* ``costs[a]``: cost of action ``a`` (float64, (8,)) in the grid's Dijkstra and Q-difference kernels;
+  the walk kernels (``q_values``, ``greedy_path``, ``am_walk``, ``sample_path``) take ``costs[i, a]``,
+  the cost of action ``a`` at node ``i`` (float64, (N, D)), so that one implementation serves the grid
+  (``D = 8``, every row the same: :attr:`planners.fields.CostFields.edge_costs`) and a road graph
+  (``D`` its largest out-degree, ``nbr`` padded with -1: :attr:`dpp.graphs.RoadGraph.padded`).
+* ``indptr, heads, weights``: a graph in CSR form for :func:`csr_dijkstra` (any out-degree).
 * ``dist[g, i]``: cost-to-go from cell ``i`` to goal ``g`` (float64, (G, N)); ``inf`` if unreachable.
 
 Q-differences ``c(s, a) + d_g(s') - d_g(s)`` are snapped to multiples of 1e-6 (``snap``) so that
@@ -21,7 +26,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["EPS", "SNAP", "snap", "predecessor_table", "dijkstra_to_targets", "q_values", "q_differences_along",
-           "greedy_path", "am_walk", "sample_path"]
+           "greedy_path", "am_walk", "sample_path", "csr_dijkstra"]
 
 #: Tolerance for comparing costs-to-go (V_g(s') >= V_g(s)) and entropies.
 EPS = 1e-9
@@ -200,10 +205,10 @@ def q_values(dist_g, nbr, costs):
     n = nbr.shape[0]
     q = np.full((n, 8), -np.inf)
     for i in range(n):
-        for a in range(8):
+        for a in range(nbr.shape[1]):
             j = nbr[i, a]
             if j >= 0:
-                q[i, a] = -(costs[a] + dist_g[j])
+                q[i, a] = -(costs[i, a] + dist_g[j])
     return q
 
 
@@ -246,10 +251,10 @@ def greedy_path(dist_g, nbr, costs, start, target, max_len):
     while s != target and n <= max_len:
         best = -1
         best_q = np.inf
-        for a in range(8):
+        for a in range(nbr.shape[1]):
             j = nbr[s, a]
             if j >= 0:
-                q = snap(costs[a] + dist_g[j] - dist_g[s])
+                q = snap(costs[s, a] + dist_g[j] - dist_g[s])
                 if q < best_q:
                     best_q = q
                     best = a
@@ -315,13 +320,13 @@ def am_walk(dist, goal_cells, real, nbr, costs, start, max_len):
         best_a = -1
         best_h = -np.inf
         best_q = np.inf  # smallest snapped Q-difference of the real goal = highest Q_rg
-        for a in range(8):
+        for a in range(nbr.shape[1]):
             sp = nbr[s, a]
             if sp < 0 or visited[sp]:
                 continue
             if d_real[sp] > d_real[s] + EPS:  # the move would increase the real goal's cost-to-go
                 continue
-            q_real = snap(costs[a] + d_real[sp] - d_real[s])
+            q_real = snap(costs[s, a] + d_real[sp] - d_real[s])
             if not any_active:
                 if best_a < 0 or q_real <= best_q:  # ties: the later (higher) action index wins
                     best_a = a
@@ -333,7 +338,7 @@ def am_walk(dist, goal_cells, real, nbr, costs, start, max_len):
                     continue
                 if dist[g, sp] > dist[g, s] + EPS:  # diverging from g: left out of the scores
                     continue
-                scores[k] = sigma[g] + snap(costs[a] + dist[g, sp] - dist[g, s])
+                scores[k] = sigma[g] + snap(costs[s, a] + dist[g, sp] - dist[g, s])
                 k += 1
             scores[k] = sigma[real] + q_real
             k += 1
@@ -358,7 +363,7 @@ def am_walk(dist, goal_cells, real, nbr, costs, start, max_len):
                 if dist[g, s] <= closest[g] + EPS and dist[g, sp] <= dist[g, s] + EPS:
                     active[g] = True
         for g in range(g_count):
-            sigma[g] += snap(costs[best_a] + dist[g, sp] - dist[g, s])
+            sigma[g] += snap(costs[s, best_a] + dist[g, sp] - dist[g, s])
         s = sp
         for g in range(g_count):
             if g != real and dist[g, s] < closest[g]:
@@ -382,14 +387,14 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
     path[0] = start
     n = 1
     s = start
-    w = np.empty(8)
+    w = np.empty(nbr.shape[1])
     while s != target and n <= max_len:
         total = 0.0
-        for a in range(8):
+        for a in range(nbr.shape[1]):
             j = nbr[s, a]
             w[a] = 0.0
             if j >= 0 and not np.isinf(dist_g[j]):
-                q = snap(costs[a] + dist_g[j] - dist_g[s])
+                q = snap(costs[s, a] + dist_g[j] - dist_g[s])
                 if np.isinf(beta):
                     w[a] = 1.0 if q == 0.0 else 0.0
                 else:
@@ -398,7 +403,7 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
         u = uniforms[n - 1] * total
         acc = 0.0
         choice = -1
-        for a in range(8):
+        for a in range(nbr.shape[1]):
             if w[a] > 0.0:
                 choice = a
                 acc += w[a]
@@ -408,3 +413,39 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
         path[n] = s
         n += 1
     return path[:n]
+
+
+@njit(cache=True)
+def csr_dijkstra(indptr, heads, weights, sources, out):
+    """Shortest-path costs from each source over a CSR graph: ``out[k, i]`` = cheapest cost of a walk from
+    ``sources[k]`` to ``i`` along the edges ``u -> heads[e]`` (``e`` in ``indptr[u]:indptr[u + 1]``) of
+    cost ``weights[e]`` (> 0), ``inf`` where unreachable.  Float64 (S, N).
+
+    Lazy binary-heap Dijkstra (a node is pushed whenever its cost drops; a popped entry whose key is no
+    longer the node's cost is stale and skipped), so the heap holds at most ``E + 1`` entries.  Run it
+    on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`) from the goals to get every node's
+    cost-to-go to each goal.  Exact in float64: each ``out[k, i]`` is the minimum over the walk's edges
+    of ``fl(d[u] + w)``, as scipy's and networkx's Dijkstra compute it.
+    """
+    n = indptr.shape[0] - 1
+    cap = heads.shape[0] + 1
+    hkeys = np.empty(cap, dtype=np.float64)
+    hnodes = np.empty(cap, dtype=np.int64)
+    for k in range(sources.shape[0]):
+        d = out[k]
+        for i in range(n):
+            d[i] = np.inf
+        t = sources[k]
+        d[t] = 0.0
+        size = _heap_push(hkeys, hnodes, 0, 0.0, t)
+        while size > 0:
+            du, u, size = _heap_pop(hkeys, hnodes, size)
+            if du != d[u]:
+                continue
+            for e in range(indptr[u], indptr[u + 1]):
+                v = heads[e]
+                nd = du + weights[e]
+                if nd < d[v]:
+                    d[v] = nd
+                    size = _heap_push(hkeys, hnodes, size, nd, v)
+    return out

@@ -76,8 +76,11 @@ def _machine_differs() -> list[str]:
     (``ENVIRONMENT.json``): torch's CPU kernels give other floats on other CPUs (issue 31)."""
     recorded = json.loads((DATA / "ENVIRONMENT.json").read_text())
     here = environment(load_torch=True)
-    return [f"{k} {recorded[k]!r} there, {here.get(k)!r} here" for k in recorded
-            if k != "note" and here.get(k) != recorded[k]]
+    differs = [f"{k} {recorded[k]!r} there, {here.get(k)!r} here" for k in recorded
+               if k != "note" and here.get(k) != recorded[k]]
+    # a fact the goldens did not record (the CPU generation, recorded since) cannot vouch for the same machine
+    return differs + [f"{k} unrecorded there, {here[k]!r} here" for k in ("cpu_generation",)
+                      if k not in recorded and here.get(k) is not None]
 
 
 @pytest.mark.parametrize("name", _SMALL)
