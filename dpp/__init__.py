@@ -17,6 +17,7 @@ from .problem import Problem, ProblemRecord, read_problems
 from .trajectory import Trajectory
 from .builtin_problems import builtin_map, builtin_problem, list_builtins
 from .suites import list_suites, suite_problems
+from .graphs import GraphProblem, GraphTrajectory, RoadGraph, graph_problem
 
 __version__ = "0.1.0"
 
@@ -49,4 +50,8 @@ __all__ = [
     "list_builtins",
     "list_suites",
     "suite_problems",
+    "GraphProblem",
+    "GraphTrajectory",
+    "RoadGraph",
+    "graph_problem",
 ]

@@ -112,6 +112,16 @@ class Domain(ABC):
         a graph overrides it (a node id)."""
         return list(position)
 
+    def map_entry(self, problem) -> dict:
+        """The entries of a problem's fingerprint that identify its map: the grid's (and the plane's raster's)
+        ``map``, ``width``, ``height`` and ``terrain_sha1``; a graph overrides it (``map``, ``nodes``,
+        ``edges``, ``graph_sha1``)."""
+        import hashlib
+
+        grid = problem.grid
+        digest = hashlib.sha1(np.ascontiguousarray(grid.terrain).tobytes()).hexdigest()[:16]
+        return {"map": grid.name, "width": grid.width, "height": grid.height, "terrain_sha1": digest}
+
     @abstractmethod
     def parameters(self, problem) -> dict:
         """The domain's own numbers that identify a problem beside its map, start and goals, as plain

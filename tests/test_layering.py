@@ -41,11 +41,12 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.builtin_problems": (0, "built-in problems by name: generated, drl-N and its continuous drl-N-c"),
     "dpp.continuous": (0, "the continuous domain: closed obstacle squares, exact segment collision (Numba), the "
                           "visibility graph and geodesic cost-to-go (scipy Dijkstra), drl-N-c, point trajectories"),
+    "dpp.graphs": (0, "the graph domain's core: weighted directed graphs (CSR), problems on them (graph_problem), node walks"),
     "dpp.suites": (0, "named suites of problems"),
     "dpp.plotting": (0, "matplotlib drawing of maps and paths"),
     "dpp.data": (0, "the packaged data"),
     "planners": (1, "the one Dijkstra (Numba kernels, cost fields); honest, AM, DEAM, Masters-Sardina"),
-    "planners.domains": (1, "the grid and continuous implementations of dpp.domain.Domain, registered on import"),
+    "planners.domains": (1, "the grid, continuous and graph implementations of dpp.domain.Domain, registered on import"),
     "observers": (2, "cost-based and learned observers, the pretrained-observer cache"),
     "learners": (3, "discrete SAC, the naive adapter, DeMP, the anticipating agent"),
     "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),

@@ -17,7 +17,6 @@ writer of these files.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -299,10 +298,8 @@ def problem_fingerprint(problem: Problem) -> dict:
     """A JSON description of a problem that identifies it (map digest, start, goals, true goal, and the
     domain's kind and parameters: :meth:`dpp.domain.Domain.kind_entry`, :meth:`~dpp.domain.Domain.parameters`)."""
     domain = domain_of(problem)
-    digest = hashlib.sha1(np.ascontiguousarray(problem.grid.terrain).tobytes()).hexdigest()[:16]
     # the same keys, in the same order, as before there was a domain interface: old run files still match
-    return {"name": problem.name, **domain.kind_entry(), "map": problem.grid.name, "width": problem.grid.width,
-            "height": problem.grid.height, "terrain_sha1": digest,
+    return {"name": problem.name, **domain.kind_entry(), **domain.map_entry(problem),
             "start": domain.plain_position(problem.start), "goals": [domain.plain_position(g) for g in problem.goals],
             "true_goal": problem.true_goal, **domain.parameters(problem)}
 
