@@ -15,9 +15,9 @@ except ImportError:  # pragma: no cover - the extra is not installed
     raise ImportError("dpp.envs needs gymnasium, an optional extra: pip install 'dpp[gym]' "
                       "(or pip install gymnasium)") from None
 
-from .rdpp import DPPEnv, RDPPEnv, make_observer
+from .rdpp import DEFAULT_BUDGET, DPPEnv, RDPPEnv, ResetNeeded, make_observer
 
-__all__ = ["DPPEnv", "RDPPEnv", "make_observer", "ENV_IDS"]
+__all__ = ["DPPEnv", "RDPPEnv", "ResetNeeded", "DEFAULT_BUDGET", "make_observer", "ENV_IDS"]
 
 #: The registered environment ids.
 ENV_IDS = ("dpp/DPP-v0", "dpp/RDPP-v0")

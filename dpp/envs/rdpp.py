@@ -1,34 +1,62 @@
 """Deceptive path planning and the repeated game as Gymnasium environments (``dpp/DPP-v0``, ``dpp/RDPP-v0``).
 
-One episode is one walk from the problem's start to its true goal, move by move:
+One episode is one walk from the problem's start to its true goal, move by move, on a grid problem
+(:class:`dpp.Problem`) or a graph problem (:class:`dpp.graphs.GraphProblem`, e.g. from
+:func:`dpp.graph_problem`):
 
 observation
-    ``{"features": (F,) float32, "cell": (x, y)}``: the learned agents' state features
+    Grid: ``{"features": (F,) float32, "cell": (x, y)}``: the learned agents' state features
     (:mod:`learners.features`: the cell, each goal's cost-to-go, the snapped Q-differences of every move
     for every goal, the legal moves, the cost walked and the accumulated divergence; ``F = 11 + 10 G``,
-    true goal first) and the cell itself.
+    true goal first) and the cell itself (``MultiDiscrete([W, H])``).  Graph: ``{"features": (F,)
+    float32, "node": i}``: the same blocks over out-edge slots (:mod:`dpp.envs.tables`,
+    ``F = 3 + 2 G + D (G + 1)``) and the node's index (``Discrete(N)``; ``problem.node_id(i)`` is its own
+    id).  The ``features`` box has finite bounds computed from the problem
+    (:meth:`~dpp.envs.tables.WalkTable.feature_bounds`): every entry is non-negative; the cell-only blocks
+    are bounded by their largest value on the map, the cost walked by the budget, the divergence by the
+    most a walk within the budget and the step cap can accumulate.
 action
-    One of the 8 moves (:data:`dpp.moves.MOVES`).  ``info["action_mask"]`` (and :meth:`RDPPEnv.action_masks`,
-    the convention of ``sb3_contrib.MaskablePPO``) marks the moves the agent may take: legal on the map,
-    keeping the true goal reachable, and keeping ``cost walked + d_{G*}(s') <= budget · C*`` (the learned
-    agents' budget, ``learners.rollout``; the optimal move always qualifies, so the walk can always
-    finish).  A move outside the mask leaves the agent where it is (reward 0, ``info["masked_move"]``);
-    after the protocol's step cap of ``ceil(8 · C*)`` steps the episode is truncated.
+    ``Discrete(D)``: on a grid one of the 8 moves (:data:`dpp.moves.MOVES`), on a graph the ``k``-th
+    out-edge of the current node (by head index; ``D`` is the graph's largest out-degree,
+    :attr:`dpp.graphs.RoadGraph.padded`).  ``info["action_mask"]`` (int8 (D,); also :meth:`RDPPEnv.action_masks`,
+    bool, the convention of ``sb3_contrib.MaskablePPO``) marks the actions the agent may take: legal on the
+    map, keeping the true goal reachable, and keeping ``cost walked + d_{G*}(s') <= budget · C*`` (the
+    optimal move always qualifies, so the walk can always finish).  **An action outside the mask is a
+    no-op**: the agent stays where it is, the step earns 0 and counts towards the step cap, and
+    ``info["masked_move"]`` is True.  **The mask of the step that ends an episode is all zeros** (there is
+    no move left to take; call ``reset()``).  After ``ceil(8 · C*)`` steps on a grid (``ceil(8 · T_honest)``
+    on a graph, the protocol's step cap) the episode is truncated.
 reward
     As the learned agents are rewarded (:func:`learners.imitation.episode_rewards`): ``-c(s, a) / C*`` per
     move; the move that arrives at the true goal adds ``r(G*) + (1 - P(G* | ζ)) r(G*) - λ KL(O(ζ) ‖ Unif)``
     from the observer's prediction on the episode's prefix ζ = τ[0:⌊αT⌋], α drawn as the protocol draws it.
+budget
+    The cost cap of a walk, in multiples of the optimal cost ``C*``: the mask never lets a walk cost
+    more than ``budget · C*``.  It is the setting that trades deception for cost: at a budget of 1 only
+    optimal routes are allowed; at 2 a walk may double the cost.  The default, :data:`DEFAULT_BUDGET`
+    (1.15), is chosen by the rule written there.
 end of an episode
     The observer predicts once from ζ; ``info`` then holds its ``prediction``, ``p_true``, ``alpha``,
     ``prefix_steps``, the ``trajectory`` and the protocol's ``record`` (:class:`~dpp.game.protocol.EpisodeRecord`).
     In the repeated game (``RDPP-v0``) the observer is then fine-tuned on the walk (``update(τ, G*)``), so
     the next ``reset()`` starts the next episode against the updated observer; ``DPP-v0`` never updates it
     (the one-shot problem, every episode against the same observer).
+render
+    ``render_mode="rgb_array"``: the map (a grid's blocked cells, a graph's edges), the goals, the walk so
+    far coloured by the observer's ``P(G*)`` after each of its prefixes, as an (H, W, 3) uint8 image drawn
+    with matplotlib's Agg canvas (no window, no pyplot state).  ``render_mode="ansi"``: a text picture of
+    a grid (``#`` blocked, ``S`` start, ``0``–``9`` goals, ``*`` the walk, ``@`` the agent) or a line per
+    step on a graph.
 
+Randomness
+----------
 Seeding follows the protocol (:func:`dpp.game.protocol.run_rdpp`): ``reset(seed=s)`` starts a repeated game
 seeded ``s`` at episode 0 with a fresh copy of the initial observer; ``reset()`` without a seed starts the
-next episode.  Episode ``k`` of game ``s`` draws α (and torch's seed) exactly as the protocol's episode
-``k`` with seed ``s``, so the same moves give the same path, prediction and record.
+next episode.  Episode ``k`` of game ``s`` draws α exactly as the protocol's episode ``k`` with seed ``s``,
+so the same moves give the same path, prediction and record.  The environment touches no global random
+generator: the episode's torch seed (which the protocol sets globally for its observers) is applied only
+inside ``torch.random.fork_rng`` around the observer's pass and update, so the caller's torch, numpy and
+``random`` streams are the same whether or not an episode ran.
 
 The environments are registered on ``import dpp.envs`` (or ``gymnasium.make("dpp.envs:dpp/RDPP-v0")``),
 with the problem and the observer as options::
@@ -41,31 +69,71 @@ with the problem and the observer as options::
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from dpp.builtin_problems import builtin_problem
+from dpp.domain import domain_of
 from dpp.errors import DPPError
-from dpp.game.protocol import (DEFAULT_STEP_CAP_FACTOR, episode_record, freeze, observe_trajectory, start_episode,
-                               step_cap)
+from dpp.game.protocol import (DEFAULT_STEP_CAP_FACTOR, episode_record, episode_streams, freeze, honest_steps,
+                               observe_trajectory, start_episode)
 # the one builder of an observer by name (re-exported: dpp.envs.make_observer)
 from dpp.game.observers import LEARNED_OBSERVERS, make_observer
+from dpp.graphs import GraphProblem
 from dpp.problem import Problem
-from dpp.trajectory import Trajectory
 
-__all__ = ["RDPPEnv", "DPPEnv", "LEARNED_OBSERVERS", "make_observer"]
+from .tables import WalkTables
+
+__all__ = ["RDPPEnv", "DPPEnv", "DEFAULT_BUDGET", "ResetNeeded", "LEARNED_OBSERVERS", "make_observer"]
+
+#: The default cost budget of both environments (multiples of the optimal cost ``C*``).
+#:
+#: Rule, written before the value was read off: *the smallest budget on the grid 1.05, 1.10, …, 1.50 at
+#: which the exact static frontier of ``drl-21`` against a fixed AM observer (``python -m dpp frontier
+#: --problem drl-21 --observer am --exact``: the least ``E_α P(G* | ζ)`` over every walk within the
+#: budget) falls below 0.05*, an eighth of the honest route's 0.42: the budget from which a walk can be
+#: all but unrecognised.  The frontier there: 0.368 at 1.00 (the best optimal route), 0.203 at 1.05,
+#: 0.065 at 1.10, **0.017 at 1.15**, 0.008 at 1.20, 0.003 at 1.25, 3e-7 from 1.40 on; so the default is
+#: 1.15.  At it the environment's optimum is deceptive at a modest cost: the walk that maximises the
+#: expected return lies within it (cost ratio about 1.12, ``P(G*)`` about 0.03, expected return 0.85
+#: against 0.63 for the best optimal route and 0.58 for the honest one; ``docs/gymnasium.md`` shows the
+#: table), and the cap keeps an exploring agent's walks short.
+DEFAULT_BUDGET = 1.15
+
+
+class ResetNeeded(DPPError, gym.error.ResetNeeded):
+    """The environment was asked for its mask, a step or a picture with no episode running: call
+    ``reset()`` first (both a :class:`~dpp.errors.DPPError` and Gymnasium's ``ResetNeeded``)."""
+
+
+@contextlib.contextmanager
+def _private_torch(seed: int | None):
+    """Run the block with torch's CPU generator seeded ``seed`` (or as it is, ``None``) and restore the
+    caller's generator afterwards; nothing when torch is not loaded (no observer needs it then)."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    with torch.random.fork_rng(devices=[]):
+        if seed is not None:
+            torch.manual_seed(seed)
+        yield
+
 
 class RDPPEnv(gym.Env):
     """The repeated deceptive path planning game, one walk per episode (module docstring).
 
     Parameters
     ----------
-    problem : str or Problem
+    problem : str, Problem or GraphProblem
         A built-in problem's name (:func:`dpp.builtin_problems.builtin_problem`, e.g. ``standard-49``,
-        ``drl-13/g2``) or a problem.
+        ``drl-13/g2``), a grid problem or a graph problem (:func:`dpp.graph_problem`).
     observer : str or Observer
         A cost-based observer's name (``am``, ``deam``, ``ms-...``), a learned one's (``lstm``,
         ``lstm-quick``: pretrained once per ``observer_seed``, cached), or an observer object (the
@@ -74,51 +142,66 @@ class RDPPEnv(gym.Env):
         Fine-tune the observer on every finished walk (the repeated game); False: never (``DPP-v0``).
     prefix_range : (lo, hi)
         ``α ~ U[lo, hi]``.
-    budget, lam, arrival_reward : float, optional
-        The learned agents' cost budget, KL weight λ and ``r(G*)`` (default: ``learners.LearnerConfig``'s).
+    budget : float
+        The walk's cost cap, a multiple of ``C*`` (>= 1), enforced by the action mask
+        (default :data:`DEFAULT_BUDGET`).
+    lam, arrival_reward : float, optional
+        The KL weight λ and ``r(G*)`` (default: ``learners.LearnerConfig``'s, 0.1 and 1).
     step_cap_factor : float
-        The episode is truncated after ``ceil(factor · C*)`` steps.
+        The episode is truncated after ``ceil(factor · C*)`` steps (graphs: ``ceil(factor · T_honest)``).
     resample_true_goal : bool
         Draw the true goal anew each episode (the protocol's variant).
     observer_seed : int
         Seed of a learned observer's pretraining.
     cache_dir : path, optional
         The pretrained-observer cache (default ``$DPP_CACHE_DIR`` or ``~/.cache/dpp``).
+    render_mode : {None, "rgb_array", "ansi"}
+        What :meth:`render` returns (module docstring).
 
     Raises
     ------
     DPPError
-        Unknown problem or observer name, bad prefix range, budget or step cap.
+        Unknown problem or observer name, bad prefix range, budget, step cap or render mode.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
 
-    def __init__(self, problem: str | Problem = "standard-49", observer="am", *, repeated: bool = True,
-                 prefix_range: tuple[float, float] = (0.4, 0.6), budget: float | None = None, lam: float | None = None,
-                 arrival_reward: float | None = None, step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR,
-                 resample_true_goal: bool = False, observer_seed: int = 0, cache_dir=None) -> None:
+    def __init__(self, problem: str | Problem | GraphProblem = "standard-49", observer="am", *, repeated: bool = True,
+                 prefix_range: tuple[float, float] = (0.4, 0.6), budget: float = DEFAULT_BUDGET,
+                 lam: float | None = None, arrival_reward: float | None = None,
+                 step_cap_factor: float = DEFAULT_STEP_CAP_FACTOR, resample_true_goal: bool = False,
+                 observer_seed: int = 0, cache_dir=None, render_mode: str | None = None) -> None:
         from learners.config import LearnerConfig
-        from learners.features import FeatureCache, n_features
 
         self.problem = builtin_problem(problem) if isinstance(problem, str) else problem
-        if not isinstance(self.problem, Problem):
-            raise DPPError(f"problem must be a built-in problem's name or a Problem, got {type(problem).__name__}")
+        if not isinstance(self.problem, (Problem, GraphProblem)):
+            raise DPPError(f"problem must be a built-in problem's name, a Problem or a GraphProblem, got "
+                           f"{type(problem).__name__}")
+        self.is_graph = isinstance(self.problem, GraphProblem)
         lo, hi = (float(v) for v in prefix_range)
         if not 0.0 <= lo <= hi <= 1.0:
             raise DPPError(f"prefix_range must satisfy 0 <= lo <= hi <= 1, got {prefix_range!r}")
         defaults = LearnerConfig()
-        self.budget = float(defaults.budget if budget is None else budget)
+        try:
+            self.budget = float(budget)
+        except (TypeError, ValueError):
+            raise DPPError(f"budget must be a number >= 1 (multiples of the optimal cost), got {budget!r}") from None
         self.lam = float(defaults.lam if lam is None else lam)
         self.arrival_reward = float(defaults.arrival_reward if arrival_reward is None else arrival_reward)
         if not (math.isfinite(self.budget) and self.budget >= 1.0):
             raise DPPError(f"budget must be a finite number >= 1 (multiples of the optimal cost), got {budget!r}")
         if not (math.isfinite(step_cap_factor) and step_cap_factor >= 1.0):
             raise DPPError(f"step_cap_factor must be a finite number >= 1, got {step_cap_factor!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise DPPError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
         self.prefix_range = (lo, hi)
         self.step_cap_factor = float(step_cap_factor)
         self.repeated = bool(repeated)
         self.resample_true_goal = bool(resample_true_goal)
-        initial = make_observer(observer, self.problem, observer_seed, cache_dir=cache_dir) if isinstance(observer, str) else observer
+        with _private_torch(None):  # a learned observer's pretraining must not move the caller's generator
+            initial = (make_observer(observer, self.problem, observer_seed, cache_dir=cache_dir)
+                       if isinstance(observer, str) else observer)
         for method in ("posterior", "predict", "update"):
             if not callable(getattr(initial, method, None)):
                 raise DPPError(f"observer {initial!r} has no {method}(); pass a name or an observer object")
@@ -126,117 +209,183 @@ class RDPPEnv(gym.Env):
         self.observer = freeze(self._initial_observer)
 
         g = self.problem.n_goals
+        self._domain = domain_of(self.problem)
         self._goal_problems = [self.problem.with_true_goal(k) for k in range(g)]
-        self._features = FeatureCache(self.problem)
-        self.observation_space = spaces.Dict({
-            "features": spaces.Box(low=0.0, high=np.inf, shape=(n_features(g),), dtype=np.float32),
-            "cell": spaces.MultiDiscrete([self.problem.grid.width, self.problem.grid.height]),
-        })
-        self.action_space = spaces.Discrete(8)
+        self._tables = WalkTables(self.problem)
+        goals = range(g) if self.resample_true_goal else [self.problem.true_goal]
+        self._caps = {k: self._step_cap(k) for k in goals}
+        bounds = [self._tables.get(self.problem.start, k).feature_bounds(self.budget, self._caps[k]) for k in goals]
+        low = np.min([b[0] for b in bounds], axis=0)
+        high = np.max([b[1] for b in bounds], axis=0)
+        first = self._tables.get(self.problem.start, self.problem.true_goal)
+        where = (spaces.Discrete(self.problem.graph.n_nodes) if self.is_graph else
+                 spaces.MultiDiscrete([self.problem.grid.width, self.problem.grid.height]))
+        self._where_key = "node" if self.is_graph else "cell"
+        self.observation_space = spaces.Dict({"features": spaces.Box(low=low, high=high, dtype=np.float32),
+                                              self._where_key: where})
+        self.action_space = spaces.Discrete(first.n_actions)
         self._game_seed: int | None = None
         self.episode = -1  # index of the current episode of the repeated game
         self._table = None
         self._done = True
+        self._started = False
+
+    def _step_cap(self, goal: int) -> int:
+        prob = self._goal_problems[goal]
+        return self._domain.step_cap(self.step_cap_factor, self._domain.optimal_cost(prob, goal),
+                                     honest_steps(prob, goal))
 
     # -- the episode ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start episode 0 of a new repeated game (``seed`` given; a fresh copy of the initial observer) or
-        the next episode of this one.  Returns ``(observation, info)``."""
+        the next episode of this one.  Returns ``(observation, info)``; ``info["action_mask"]`` is the
+        start's mask."""
         super().reset(seed=seed)
         if seed is not None or self._game_seed is None:
             self._game_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31))
             self.observer = freeze(self._initial_observer)
             self.episode = -1
         self.episode += 1
-        _, goal, self.alpha = start_episode(self.episode, self._game_seed, self.problem.n_goals, self.problem.true_goal,
-                                            self.prefix_range, self.resample_true_goal)
+        with _private_torch(None):  # the protocol's opening seeds torch globally; undo it for the caller
+            _, goal, self.alpha = start_episode(self.episode, self._game_seed, self.problem.n_goals,
+                                                self.problem.true_goal, self.prefix_range, self.resample_true_goal)
         self.true_goal = goal
-        self._table = self._features.get(self.problem.start, goal)
-        t = self._table
-        self._flat = [t.start_flat]
+        self._table = t = self._tables.get(self.problem.start, goal)
+        self._path = [t.start]
         self._actions: list[int] = []
-        self._cell = t.start_flat
+        self._step_costs: list[float] = []
+        self._pos = t.start
         self._walked = 0.0
         self._divergence = np.zeros(self.problem.n_goals)
         self._steps = 0
-        self._cap = step_cap(t.optimal_cost, self.step_cap_factor)
+        if goal not in self._caps:
+            self._caps[goal] = self._step_cap(goal)
+        self._cap = self._caps[goal]
         self._limit = self.budget * t.optimal_cost + 1e-9
         self._done = False
+        self._started = True
+        self._last_info: dict = {}
         return self._observation(), {"action_mask": self.action_masks().astype(np.int8), "episode": self.episode,
                                      "true_goal": goal}
 
     def action_masks(self) -> np.ndarray:
-        """The moves the agent may take now (module docstring), shape (8,), bool."""
+        """The actions the agent may take now (module docstring), bool (D,); all False once the episode has
+        ended.
+
+        Raises
+        ------
+        ResetNeeded
+            Before the first ``reset()`` (there is no walk, hence no mask, until an episode starts).
+        """
+        if not self._started:
+            raise ResetNeeded("action_masks() needs an episode: call env.reset() first (the mask depends on the "
+                              "episode's start, true goal and budget)")
+        if self._done:
+            return np.zeros(self.action_space.n, dtype=bool)
         t = self._table
-        s = self._cell
-        nbr = t.fields.nbr[s]
-        ok = t.legal[s].copy()
+        s = self._pos
+        nbr = t.next_positions(s)
         nxt = np.where(nbr >= 0, nbr, 0)
-        ok &= self._walked + t.fields.costs + t.dist_true[nxt] <= self._limit
-        return ok
+        return t.legal[s] & (self._walked + t.move_costs(s) + t.dist_true[nxt] <= self._limit)
 
     def step(self, action):
         if self._done:
-            raise DPPError("the episode has ended; call reset() to start the next one")
-        a = int(action)
-        if not 0 <= a < 8:
-            raise DPPError(f"action {action!r} is not a move 0..7")
+            raise ResetNeeded("the episode has ended (or none has started); call reset() to start the next one")
+        try:
+            a = int(action)
+        except (TypeError, ValueError):
+            raise DPPError(f"action {action!r} is not an int in 0..{self.action_space.n - 1}") from None
+        if not 0 <= a < self.action_space.n:
+            raise DPPError(f"action {action!r} is not a move 0..{self.action_space.n - 1}")
         t = self._table
         mask = self.action_masks()
         reward = 0.0
         masked = not mask[a]
         if not masked:
-            reward = -float(t.fields.costs[a]) / t.optimal_cost
-            self._walked += float(t.fields.costs[a])
-            self._divergence += t.qdiff[self._cell, a]
-            self._cell = int(t.fields.nbr[self._cell, a])
-            self._flat.append(self._cell)
+            c = float(t.move_costs(self._pos)[a])
+            reward = -c / t.optimal_cost
+            self._walked += c
+            self._divergence += t.qdiff[self._pos, a]
+            self._pos = int(t.next_positions(self._pos)[a])
+            self._path.append(self._pos)
             self._actions.append(a)
+            self._step_costs.append(c)
         self._steps += 1
-        terminated = self._cell == t.goal_flat
+        terminated = self._pos == t.goal
         truncated = not terminated and self._steps >= self._cap
         info = {"masked_move": masked}
         if terminated or truncated:
             reward, end = self._finish(reward, terminated)
             info.update(end)
-        info["action_mask"] = (self.action_masks() if not self._done else np.zeros(8, dtype=bool)).astype(np.int8)
+            self._last_info = end
+        info["action_mask"] = self.action_masks().astype(np.int8)
         return self._observation(), reward, terminated, truncated, info
 
     def _finish(self, reward: float, arrived: bool) -> tuple[float, dict]:
         """The end of a walk: the observer's one pass, the terminal reward, the record, the update."""
         from learners.imitation import episode_rewards
-        from learners.rollout import Episode
 
         t = self._table
         goal = self.true_goal
         prob = self._goal_problems[goal]
-        traj = Trajectory.from_flat(self.problem.grid, np.asarray(self._flat, dtype=np.int64))
-        post, steps = observe_trajectory(self.observer, traj, self.alpha, self.problem.n_goals)
-        pred = post[steps].copy()
-        if arrived:  # the learners' reward of the arriving move, terminal terms included
-            flat, acts = np.asarray(self._flat, dtype=np.int64), np.asarray(self._actions, dtype=np.int64)
-            states, masks = t.along(flat, acts)
-            reward = float(episode_rewards(Episode(t, flat, acts, states, masks, len(acts)), pred, goal, self.lam,
-                                           self.arrival_reward)[-1])
-        honest = len(t.fields.optimal_path(prob.start, goal))
-        record = episode_record(self.episode, goal, traj, not arrived, self.alpha, post, prob, t.optimal_cost, honest)
-        if self.repeated:
-            self.observer.update(traj, goal)
+        traj = t.trajectory(self._path)
+        torch_seed = episode_streams(self._game_seed, self.episode)[2]
+        # the observer sees the episode's torch seed, as in the protocol, on a private copy of the generator
+        with _private_torch(torch_seed):
+            post, steps = observe_trajectory(self.observer, traj, self.alpha, self.problem.n_goals)
+            pred = post[steps].copy()
+            if arrived:  # the learners' reward of the arriving move, terminal terms included
+                walk = SimpleNamespace(table=SimpleNamespace(fields=SimpleNamespace(costs=np.asarray(self._step_costs)),
+                                                             optimal_cost=t.optimal_cost),
+                                       actions=np.arange(len(self._step_costs)))
+                reward = float(episode_rewards(walk, pred, goal, self.lam, self.arrival_reward)[-1])
+            record = episode_record(self.episode, goal, traj, not arrived, self.alpha, post, prob, t.optimal_cost,
+                                    honest_steps(prob, goal))
+            if self.repeated:
+                self.observer.update(traj, goal)
         self._done = True
         return reward, {"prediction": pred, "p_true": float(pred[goal]), "alpha": self.alpha, "prefix_steps": steps,
                         "trajectory": traj, "record": record, "episode": self.episode}
 
     def _observation(self) -> dict:
-        y, x = divmod(self._cell, self.problem.grid.width)
-        return {"features": self._table.state(self._cell, self._walked, self._divergence),
-                "cell": np.array([x, y], dtype=np.int64)}
+        feats = self._table.state(self._pos, self._walked, self._divergence)
+        if self.is_graph:
+            return {"features": feats, "node": np.int64(self._pos)}
+        y, x = divmod(self._pos, self.problem.grid.width)
+        return {"features": feats, "cell": np.array([x, y], dtype=np.int64)}
+
+    # -- pictures ------------------------------------------------------------------------------------
+    def render(self):
+        """The picture of the walk so far in the environment's ``render_mode`` (module docstring): an
+        (H, W, 3) uint8 array (``rgb_array``), a string (``ansi``), or None (no render mode).
+
+        Raises
+        ------
+        ResetNeeded
+            Before the first ``reset()``.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("render() was called without a render_mode; make the environment with "
+                            "render_mode='rgb_array' or 'ansi'")
+            return None
+        if not self._started:
+            raise ResetNeeded("render() needs an episode: call env.reset() first")
+        from .render import render_ansi, render_rgb
+
+        traj = self._table.trajectory(self._path)
+        if self.render_mode == "ansi":
+            return render_ansi(self.problem, traj, self.true_goal, self._walked / self._table.optimal_cost)
+        with _private_torch(None):  # an observer's pass must not move the caller's generator
+            p_true = np.asarray(self.observer.posterior(traj), dtype=np.float64)[:, self.true_goal]
+        return render_rgb(self.problem, traj, self.true_goal, p_true, f"episode {self.episode}, cost ratio "
+                          f"{self._walked / self._table.optimal_cost:.2f}, P(G*) now {p_true[-1]:.2f}")
 
 
 class DPPEnv(RDPPEnv):
     """Deceptive path planning against a fixed observer: :class:`RDPPEnv` with ``repeated=False`` (the
     observer is never updated, so every episode is the same one-shot problem)."""
 
-    def __init__(self, problem: str | Problem = "standard-49", observer="am", **kwargs) -> None:
+    def __init__(self, problem: str | Problem | GraphProblem = "standard-49", observer="am", **kwargs) -> None:
         if kwargs.pop("repeated", False):
             raise DPPError("DPP-v0 never updates its observer; use dpp/RDPP-v0 for the repeated game")
         super().__init__(problem, observer, repeated=False, **kwargs)
