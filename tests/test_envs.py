@@ -59,7 +59,7 @@ def test_a_random_masked_agent_plays_five_episodes_of_the_repeated_game(rdpp_env
     env = rdpp_env.unwrapped
     rng = np.random.default_rng(0)
     problem = env.problem
-    costs = env._features.get(problem.start, problem.true_goal).fields.costs
+    costs = env._tables.get(problem.start, problem.true_goal).features.fields.costs
     before = _lstm_parameters(env.observer)
     first_walk = None
     beliefs = []
@@ -119,7 +119,7 @@ def test_an_environment_episode_is_the_protocols_episode_for_the_same_moves(rdpp
         a, b = mine.to_dict(), rec.to_dict()
         a.pop("timings"), b.pop("timings")
         assert a == b  # the same computation on the same inputs: equal to the bit
-        table = env._features.get(env.problem.start, rec.true_goal)
+        table = env._tables.get(env.problem.start, rec.true_goal).features
         flat = rec.trajectory.flat(env.problem.grid)
         acts = np.asarray(moves, dtype=np.int64)
         states, masks = table.along(flat, acts)

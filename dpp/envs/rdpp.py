@@ -94,16 +94,17 @@ __all__ = ["RDPPEnv", "DPPEnv", "DEFAULT_BUDGET", "ResetNeeded", "LEARNED_OBSERV
 
 #: The default cost budget of both environments (multiples of the optimal cost ``C*``).
 #:
-#: Rule, written before the value was read off: *the smallest budget on the grid 1.05, 1.10, …, 1.50 at
+#: The rule: *the smallest budget on the grid 1.05, 1.10, …, 1.50 at
 #: which the exact static frontier of ``drl-21`` against a fixed AM observer (``python -m dpp frontier
 #: --problem drl-21 --observer am --exact``: the least ``E_α P(G* | ζ)`` over every walk within the
 #: budget) falls below 0.05*, an eighth of the honest route's 0.42: the budget from which a walk can be
 #: all but unrecognised.  The frontier there: 0.368 at 1.00 (the best optimal route), 0.203 at 1.05,
 #: 0.065 at 1.10, **0.017 at 1.15**, 0.008 at 1.20, 0.003 at 1.25, 3e-7 from 1.40 on; so the default is
-#: 1.15.  At it the environment's optimum is deceptive at a modest cost: the walk that maximises the
-#: expected return lies within it (cost ratio about 1.12, ``P(G*)`` about 0.03, expected return 0.85
-#: against 0.63 for the best optimal route and 0.58 for the honest one; ``docs/gymnasium.md`` shows the
-#: table), and the cap keeps an exploring agent's walks short.
+#: 1.15.  At it the environment's optimum is deceptive at a modest cost: of the frontier's walks, the one
+#: with the highest expected return (:meth:`RDPPEnv.route_value`, the KL term included) lies within it
+#: (cost ratio 1.094, ``P(G*)`` 0.065, expected return 0.722, against 0.579 for the best optimal route,
+#: 0.518 for the honest route and 0.453 for AM's; ``docs/gymnasium.md`` shows the table), and the cap
+#: keeps an exploring agent's walks short.
 DEFAULT_BUDGET = 1.15
 
 
@@ -346,6 +347,45 @@ class RDPPEnv(gym.Env):
         self._done = True
         return reward, {"prediction": pred, "p_true": float(pred[goal]), "alpha": self.alpha, "prefix_steps": steps,
                         "trajectory": traj, "record": record, "episode": self.episode}
+
+    def route_value(self, trajectory) -> dict:
+        """What walking ``trajectory`` (a whole route from the start to the true goal, within the budget)
+        earns against the current observer, exactly over ``α ~ U[lo, hi]``.
+
+        Returns
+        -------
+        dict
+            ``cost_ratio`` (cost / C*), ``p_true`` (``E_α P(G* | ζ)``, the frontier's ``D``, as
+            :func:`dpp.game.frontier.expected_p_true`) and ``expected_return`` (``E_α`` of the episode's
+            return: ``-cost ratio + r(G*) (2 - P(G* | ζ)) - λ KL(O(ζ) ‖ Unif)``).  The observer is not updated.
+
+        Raises
+        ------
+        DPPError
+            The route does not start at the start, does not end at the true goal, or costs more than the
+            budget allows.
+        """
+        from learners.imitation import kl_to_uniform
+        from learners.surrogate import prefix_weights
+
+        goal = self.problem.true_goal if not self._started else self.true_goal
+        prob = self._goal_problems[goal]
+        traj = trajectory
+        self._domain.validate(prob, traj)
+        if traj.start != prob.start or traj.end != prob.real_goal:
+            raise DPPError(f"route_value needs a route from the start {prob.start} to the true goal {prob.real_goal}, "
+                           f"got one from {traj.start} to {traj.end}")
+        optimal = self._domain.optimal_cost(prob, goal)
+        ratio = self._domain.path_cost(prob, traj) / optimal
+        if ratio > self.budget + 1e-9:
+            raise DPPError(f"the route costs {ratio:.4f} C*, over the budget {self.budget}; the environment's mask "
+                           f"never allows it")
+        with _private_torch(None):
+            post = np.asarray(self.observer.posterior(traj), dtype=np.float64)
+        w = prefix_weights(len(traj), self.prefix_range)
+        r = self.arrival_reward
+        per_prefix = np.array([-ratio + r * (2.0 - p[goal]) - self.lam * kl_to_uniform(p) for p in post])
+        return {"cost_ratio": float(ratio), "p_true": float(w @ post[:, goal]), "expected_return": float(w @ per_prefix)}
 
     def _observation(self) -> dict:
         feats = self._table.state(self._pos, self._walked, self._divergence)
