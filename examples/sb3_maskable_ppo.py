@@ -32,6 +32,8 @@ def _args(argv):
     ap.add_argument("--steps", type=int, default=100_000, help="environment steps of training (default 100000)")
     ap.add_argument("--envs", type=int, default=4, help="parallel environments, one process (default 4)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the environments and the policy (default 0)")
+    ap.add_argument("--eval-every", type=int, default=None, metavar="N",
+                    help="evaluate the greedy walk every N steps (default a quarter of --steps)")
     ap.add_argument("--no-frontier", dest="frontier", action="store_false",
                     help="skip the exact frontier at the budget")
     ap.add_argument("--json", metavar="FILE", help="also write the table as JSON")
@@ -49,6 +51,26 @@ def greedy_route(model, env):
         obs, _, terminated, truncated, info = env.step(int(action))
         if terminated or truncated:
             return info["trajectory"], bool(terminated)
+
+
+def _curve_callback(env, every: int, curve: list):
+    """An SB3 callback that appends ``(steps, route_value of the greedy walk)`` to ``curve`` every ``every`` steps."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Curve(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.next = every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                self.next += every
+                route, arrived = greedy_route(self.model, env)
+                if arrived:
+                    curve.append({"steps": int(self.num_timesteps), **env.route_value(route)})
+            return True
+
+    return Curve()
 
 
 def main(argv=None) -> int:
@@ -75,11 +97,13 @@ def main(argv=None) -> int:
     n_steps = 64 if a.smoke else 512
     model = MaskablePPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=64 if a.smoke else 256,
                         ent_coef=0.01, seed=a.seed, device="cpu", verbose=0)
+    env = gym.make("dpp/DPP-v0", **kwargs).unwrapped  # the evaluation's copy: the same fixed observer
+    curve: list[dict] = []
+    every = a.eval_every or max(1, a.steps // 4)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=a.steps)
+    model.learn(total_timesteps=a.steps, callback=_curve_callback(env, every, curve))
     train_s = time.perf_counter() - t0
 
-    env = gym.make("dpp/DPP-v0", **kwargs).unwrapped
     problem = env.problem
     route, arrived = greedy_route(model, env)
     rows = {"maskable_ppo": env.route_value(route) if arrived else
@@ -93,19 +117,24 @@ def main(argv=None) -> int:
     if a.frontier:
         from dpp.game.frontier import exact_frontier
 
-        best = exact_frontier(problem, env.observer, env.budget, env.prefix_range).at(env.budget)
         from dpp.trajectory import Trajectory
 
-        rows["exact_frontier"] = env.route_value(Trajectory.from_cells([tuple(c) for c in best["path"]]))
+        search = exact_frontier(problem, env.observer, env.budget, env.prefix_range)
+        rows["exact_frontier"] = env.route_value(Trajectory.from_cells([tuple(c) for c in search.at(env.budget)["path"]]))
+        if arrived:  # the least P(G*) of any walk that costs no more than the trained one
+            own = search.at(min(env.budget, rows["maskable_ppo"]["cost_ratio"] + 1e-12))
+            rows["frontier_at_ppo_cost"] = env.route_value(Trajectory.from_cells([tuple(c) for c in own["path"]]))
     print(f"{a.problem} against a fixed {a.observer} observer, budget {env.budget:g} C*; MaskablePPO: {a.steps} "
           f"steps on {a.envs} environment(s), {train_s:.0f} s{'' if arrived else ' (its greedy walk did not arrive)'}")
-    print(f"{'method':<16}{'cost ratio':>11}{'P(G*|prefix)':>14}{'return':>9}")
+    print("the greedy walk during training:", ", ".join(f"{c['steps']}: P(G*) {c['p_true']:.3f} at {c['cost_ratio']:.3f}"
+                                                      for c in curve) or "-")
+    print(f"{'method':<22}{'cost ratio':>11}{'P(G*|prefix)':>14}{'return':>9}")
     for name, r in rows.items():
-        print(f"{name:<16}{r['cost_ratio']:>11.3f}{r['p_true']:>14.3f}{r['expected_return']:>9.3f}")
+        print(f"{name:<22}{r['cost_ratio']:>11.3f}{r['p_true']:>14.3f}{r['expected_return']:>9.3f}")
     if a.json:
         with open(a.json, "w", encoding="utf-8") as fh:
             json.dump({"problem": a.problem, "observer": a.observer, "budget": env.budget, "steps": a.steps,
-                       "envs": a.envs, "seed": a.seed, "train_s": train_s, "arrived": arrived, "rows": rows}, fh,
+                       "envs": a.envs, "seed": a.seed, "train_s": train_s, "arrived": arrived, "rows": rows, "curve": curve}, fh,
                       indent=1)
     return 0
 

@@ -169,3 +169,145 @@ def test_the_gymnasium_example_runs_and_prints_what_its_page_shows(capsys):
     exec(compile(script, "examples/gym_env.py", "exec"), {"__name__": "__main__"})
     printed = capsys.readouterr().out
     assert printed == expected  # the same seeds, the same walks and the same numbers as the page says
+
+
+# -- the practitioner's defects (issue 29, item 4) ----------------------------------------------------------
+def test_the_environment_touches_no_global_generator(rdpp_env):
+    """After seeding torch, numpy and random, a construction, a seeded reset, a whole episode and a picture
+    leave each global generator where it was: the next draws are those of the seeds alone."""
+    import random
+
+    import torch
+
+    def draws():
+        return torch.rand(3).tolist(), np.random.random(3).tolist(), [random.random() for _ in range(3)]
+
+    def seed_all():
+        torch.manual_seed(123)
+        np.random.seed(123)
+        random.seed(123)
+
+    seed_all()
+    expected = draws()
+    seed_all()
+    env = gym.make("dpp/RDPP-v0", problem=PROBLEM, observer="lstm-quick", render_mode="rgb_array")
+    _random_masked_walk(env, np.random.default_rng(0), seed=0)
+    env.render()
+    _random_masked_walk(env, np.random.default_rng(1))  # the next episode: the observer was fine-tuned
+    assert draws() == expected
+
+
+def test_the_observation_bounds_are_finite_and_hold_along_walks():
+    env = gym.make("dpp/DPP-v0", problem=PROBLEM, observer="am", budget=2.0).unwrapped
+    box = env.observation_space["features"]
+    assert np.all(np.isfinite(box.low)) and np.all(np.isfinite(box.high)) and np.all(box.low == 0.0)
+    k = box.shape[0] - 1 - env.problem.n_goals
+    assert box.high[k] == pytest.approx(2.0)  # the cost walked is capped by the budget
+    assert box.high[:2].max() <= 1.0  # the normalised cell
+    rng = np.random.default_rng(2)
+    for seed in range(3):  # budget-2 random walks wander the most: every observation inside the box
+        obs, info = env.reset(seed=seed)
+        while True:
+            assert env.observation_space.contains(obs)
+            obs, _, terminated, truncated, info = env.step(int(rng.choice(np.flatnonzero(info["action_mask"]))))
+            if terminated or truncated:
+                assert env.observation_space.contains(obs)
+                break
+
+
+def test_mask_step_and_picture_before_reset_raise_a_clear_error():
+    from dpp.envs import ResetNeeded
+
+    env = gym.make("dpp/DPP-v0", problem=small_problem(), observer="am", render_mode="ansi").unwrapped
+    for call in (env.action_masks, lambda: env.step(0), env.render):
+        with pytest.raises(ResetNeeded, match="reset"):
+            call()
+    with pytest.raises(gym.error.ResetNeeded):  # also Gymnasium's own exception
+        env.action_masks()
+    _, info = env.reset(seed=0)
+    np.testing.assert_array_equal(env.action_masks().astype(np.int8), info["action_mask"])
+
+
+def test_the_pictures_show_the_walk():
+    problem = small_problem()
+    env = gym.make("dpp/DPP-v0", problem=problem, observer="am", render_mode="rgb_array").unwrapped
+    assert set(env.metadata["render_modes"]) == {"rgb_array", "ansi"}
+    env.reset(seed=0)
+    first = env.render()
+    env.step(int(np.flatnonzero(env.action_masks())[0]))
+    second = env.render()
+    assert first.shape == (480, 480, 3) and first.dtype == np.uint8 and (first != second).any()
+    text = gym.make("dpp/DPP-v0", problem=problem, observer="am", render_mode="ansi").unwrapped
+    _, info = text.reset(seed=0)
+    lines = text.render().splitlines()
+    assert len(lines) == problem.grid.height + 1
+    x, y = problem.start
+    assert lines[y][x] == "@"  # the agent stands on the start
+    text.step(int(np.flatnonzero(info["action_mask"])[0]))
+    lines = text.render().splitlines()
+    assert lines[y][x] == "S" and sum(row.count("@") for row in lines[:-1]) == 1
+    gx, gy = problem.goals[0]
+    assert lines[gy][gx] == "0"
+    with pytest.raises(DPPError, match="render_mode"):  # (gym.make would wrap "human" around rgb_array)
+        dpp.envs.DPPEnv(problem, "am", render_mode="human")
+
+
+def test_the_budget_caps_every_walk_and_budget_one_allows_only_optimal_moves():
+    from dpp.envs import DEFAULT_BUDGET
+
+    env = gym.make("dpp/DPP-v0", problem=PROBLEM, observer="am").unwrapped
+    assert env.budget == DEFAULT_BUDGET == 1.15
+    rng = np.random.default_rng(5)
+    for seed in range(3):
+        *_, arrived, info = _random_masked_walk(env, rng, seed=seed)
+        assert arrived and info["record"].cost_ratio <= DEFAULT_BUDGET + 1e-9
+    tight = gym.make("dpp/DPP-v0", problem=PROBLEM, observer="am", budget=1.0).unwrapped
+    for seed in range(3):
+        *_, arrived, info = _random_masked_walk(tight, rng, seed=seed)
+        assert arrived and info["record"].cost_ratio == pytest.approx(1.0, abs=1e-9)
+
+
+def test_route_value_is_the_frontiers_score_and_the_mean_return():
+    """``route_value``'s P(G*) is the exact frontier's (the frontier's own scoring) for the frontier's walk,
+    and its expected return is the mean of the returns the environment pays for that walk over α."""
+    from dpp.game.frontier import exact_frontier
+    from dpp.trajectory import Trajectory
+
+    env = gym.make("dpp/DPP-v0", problem=small_problem(), observer="am", budget=1.25).unwrapped
+    best = exact_frontier(env.problem, env.observer, 1.25, env.prefix_range).at(1.25)
+    route = Trajectory.from_cells([tuple(c) for c in best["path"]])
+    value = env.route_value(route)
+    assert value["p_true"] == pytest.approx(best["p_true"], abs=1e-12)
+    assert value["cost_ratio"] == pytest.approx(best["cost_ratio"], abs=1e-12)
+    from dpp.moves import action_between
+
+    moves = [action_between(tuple(c), tuple(d)) for c, d in zip(route.cells[:-1].tolist(), route.cells[1:].tolist())]
+    returns = []
+    for seed in range(300):
+        env.reset(seed=seed)
+        total = 0.0
+        for a in moves:
+            _, r, terminated, _, info = env.step(a)
+            total += r
+        assert terminated
+        returns.append(total)
+    returns = np.array(returns)
+    assert abs(returns.mean() - value["expected_return"]) < 4 * returns.std() / np.sqrt(returns.size) + 1e-9
+    with pytest.raises(DPPError, match="budget"):
+        gym.make("dpp/DPP-v0", problem=small_problem(), observer="am", budget=1.0).unwrapped.route_value(route)
+
+
+@pytest.mark.slow
+def test_the_default_budget_follows_its_rule():
+    """``DEFAULT_BUDGET``'s rule: the smallest budget of 1.05, 1.10, ..., 1.50 at which the exact frontier of
+    drl-21 against a fixed AM observer falls below 0.05."""
+    from dpp.builtin_problems import builtin_problem
+    from dpp.envs import DEFAULT_BUDGET
+    from dpp.game.frontier import exact_frontier
+    from observers import AMObserver
+
+    problem = builtin_problem("drl-21")
+    search = exact_frontier(problem, AMObserver(problem), 1.5)
+    grid = [round(1.0 + 0.05 * k, 2) for k in range(1, 11)]
+    chosen = next(b for b in grid if search.at(b)["p_true"] < 0.05)
+    assert chosen == DEFAULT_BUDGET
