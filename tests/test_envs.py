@@ -311,3 +311,30 @@ def test_the_default_budget_follows_its_rule():
     grid = [round(1.0 + 0.05 * k, 2) for k in range(1, 11)]
     chosen = next(b for b in grid if search.at(b)["p_true"] < 0.05)
     assert chosen == DEFAULT_BUDGET
+
+
+def test_the_maskable_ppo_example_runs_as_written_in_smoke_mode(tmp_path):
+    """``python examples/sb3_maskable_ppo.py --smoke``: MaskablePPO trains a few hundred steps through the
+    action mask and the table puts its greedy walk beside honest and AM, scored exactly."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("sb3_contrib")
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "ppo.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]),
+           "MPLBACKEND": "Agg"}
+    cp = subprocess.run([sys.executable, "examples/sb3_maskable_ppo.py", "--smoke", "--json", str(out)], cwd=root,
+                        env=env, capture_output=True, text=True, timeout=300)
+    assert cp.returncode == 0, cp.stderr[-3000:]
+    assert "maskable_ppo" in cp.stdout and "honest" in cp.stdout and "am " in cp.stdout
+    table = json.loads(out.read_text())
+    rows = table["rows"]
+    assert table["budget"] == dpp.envs.DEFAULT_BUDGET and table["steps"] == 256
+    assert rows["honest"]["cost_ratio"] == pytest.approx(1.0) and rows["honest"]["p_true"] == pytest.approx(0.42213, abs=1e-4)
+    if table["arrived"]:
+        assert 1.0 - 1e-9 <= rows["maskable_ppo"]["cost_ratio"] <= dpp.envs.DEFAULT_BUDGET + 1e-9
+        assert 0.0 <= rows["maskable_ppo"]["p_true"] <= 1.0

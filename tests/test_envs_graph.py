@@ -167,3 +167,23 @@ def test_graph_pictures(problem):
     text = gym.make("dpp/DPP-v0", problem=problem, observer="am", render_mode="ansi").unwrapped
     text.reset(seed=0)
     assert text.render().startswith("walk: 2\n") and "G0*=60" in text.render()
+
+
+def test_a_uniform_street_grid_passes_the_checker_without_warnings():
+    """Every street 100 m: some features are constant on this graph (e.g. a Q-difference of a slot that only
+    corners lack); their box is [v, v + 1], not degenerate."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    H = nx.grid_2d_graph(6, 4)
+    for v in H.nodes:
+        H.nodes[v]["pos"] = v
+    nx.set_edge_attributes(H, 100.0, "length")
+    env = gym.make("dpp/DPP-v0", problem=graph_problem(H, (0, 1), [(5, 0), (5, 3), (2, 3)]), observer="am",
+                   budget=1.5).unwrapped
+    box = env.observation_space["features"]
+    assert np.all(box.high > box.low) and np.all(np.isfinite(box.high))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env)

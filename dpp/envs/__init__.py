@@ -5,8 +5,10 @@ Importing this package registers
 * ``dpp/DPP-v0``: one walk per episode against a fixed observer (:class:`~dpp.envs.rdpp.DPPEnv`);
 * ``dpp/RDPP-v0``: the repeated game, the observer fine-tuned after every walk (:class:`~dpp.envs.rdpp.RDPPEnv`);
 
-with the problem and the observer as options, e.g.
-``gymnasium.make("dpp/RDPP-v0", problem="drl-13", observer="lstm-quick")``.  See :mod:`dpp.envs.rdpp`.
+with the problem (a built-in name, a grid problem or a graph problem) and the observer as options, e.g.
+``gymnasium.make("dpp/RDPP-v0", problem="drl-13", observer="lstm-quick")``, and the cost cap ``budget``
+(default :data:`DEFAULT_BUDGET`).  See :mod:`dpp.envs.rdpp` (the environments), :mod:`dpp.envs.tables`
+(what a walk reads per domain, the graph features) and :mod:`dpp.envs.render` (the pictures).
 """
 
 try:

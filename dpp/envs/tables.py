@@ -111,7 +111,7 @@ class WalkTable:
 
         The cost walked never exceeds the budget (the mask keeps ``walked + c + d_{G*}(s') <= budget ·
         C*``); each divergence is a sum of non-negative snapped Q-differences, at most the largest one
-        times the most moves a walk can make (the step cap, and the budget over the cheapest move).
+        times the most moves a walk can make (the step cap, and the budget over the cheapest move).  A feature that is constant on the problem gets ``[v, v + 1]``.
         """
         rows = self.static_rows()
         reach = np.isfinite(self.dist_true)
@@ -126,6 +126,9 @@ class WalkTable:
         high[:k] = rows.max(axis=0)
         high[k] = budget * (1.0 + 1e-9)
         high[k + 1:] = q.max(axis=0) * moves / self.optimal_cost * (1.0 + 1e-6) + 1e-6
+        # a feature that is constant on this problem (e.g. a slot no node has) gets [v, v + 1], a valid bound
+        # that is not degenerate (Gymnasium warns of a box whose low equals its high)
+        high = np.where(high > low, high, low + 1.0)
         # float32 casts are monotone, so a feature cast from a float64 <= high stays <= high
         return low.astype(np.float32), high.astype(np.float32)
 
