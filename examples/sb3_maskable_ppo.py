@@ -3,7 +3,7 @@ walk beside the honest route, AM's route and the exact frontier at the environme
 
     python examples/sb3_maskable_ppo.py                    # drl-21, 100,000 steps, 4 environments (minutes)
     python examples/sb3_maskable_ppo.py --smoke            # a few hundred steps: the pipeline runs (seconds)
-    python examples/sb3_maskable_ppo.py --steps 20000 --budget 1.25 --json out/ppo.json
+    python examples/sb3_maskable_ppo.py --steps 20000 --budget 1.25 --json out/ppo.json --plot out/ppo.png
 
 Needs the optional extra ``sb3`` (``pip install -c constraints.txt -e ".[sb3]"``: gymnasium, sb3-contrib
 and stable-baselines3).  Every number printed is exact against the fixed observer
@@ -37,6 +37,8 @@ def _args(argv):
     ap.add_argument("--no-frontier", dest="frontier", action="store_false",
                     help="skip the exact frontier at the budget")
     ap.add_argument("--json", metavar="FILE", help="also write the table as JSON")
+    ap.add_argument("--plot", metavar="PNG", help="draw the frontier (budgets 1.05, 1.10 and the budget) with the trained "
+                                                  "walk and the planners as points (builds the route library: a minute)")
     ap.add_argument("--smoke", action="store_true",
                     help="a few hundred steps on 1 environment, no frontier: checks the pipeline in seconds")
     return ap.parse_args(argv)
@@ -131,6 +133,15 @@ def main(argv=None) -> int:
     print(f"{'method':<22}{'cost ratio':>11}{'P(G*|prefix)':>14}{'return':>9}")
     for name, r in rows.items():
         print(f"{name:<22}{r['cost_ratio']:>11.3f}{r['p_true']:>14.3f}{r['expected_return']:>9.3f}")
+    if a.plot:
+        from dpp.game.frontier import plot_frontier, static_frontier
+
+        budgets = sorted({b for b in (1.05, 1.10) if b < env.budget} | {env.budget})
+        result = static_frontier(problem, env.observer, budgets, env.prefix_range, exact=True)
+        if arrived:
+            result.planners["maskable_ppo"] = dict(rows["maskable_ppo"])
+        plot_frontier(result, a.plot)
+        print(f"wrote {a.plot}")
     if a.json:
         with open(a.json, "w", encoding="utf-8") as fh:
             json.dump({"problem": a.problem, "observer": a.observer, "budget": env.budget, "steps": a.steps,
