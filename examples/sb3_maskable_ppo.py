@@ -32,6 +32,8 @@ def _args(argv):
     ap.add_argument("--steps", type=int, default=100_000, help="environment steps of training (default 100000)")
     ap.add_argument("--envs", type=int, default=4, help="parallel environments, one process (default 4)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the environments and the policy (default 0)")
+    ap.add_argument("--gamma", type=float, default=0.99, help="PPO's discount (default 0.99, SB3's)")
+    ap.add_argument("--ent-coef", type=float, default=0.01, help="PPO's entropy bonus (default 0.01)")
     ap.add_argument("--eval-every", type=int, default=None, metavar="N",
                     help="evaluate the greedy walk every N steps (default a quarter of --steps)")
     ap.add_argument("--no-frontier", dest="frontier", action="store_false",
@@ -98,13 +100,13 @@ def main(argv=None) -> int:
     venv = make_vec_env("dpp/DPP-v0", n_envs=a.envs, seed=a.seed, env_kwargs=kwargs)
     n_steps = 64 if a.smoke else 512
     model = MaskablePPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=64 if a.smoke else 256,
-                        ent_coef=0.01, seed=a.seed, device="cpu", verbose=0)
+                        gamma=a.gamma, ent_coef=a.ent_coef, seed=a.seed, device="cpu", verbose=0)
     env = gym.make("dpp/DPP-v0", **kwargs).unwrapped  # the evaluation's copy: the same fixed observer
     curve: list[dict] = []
     every = a.eval_every or max(1, a.steps // 4)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=a.steps, callback=_curve_callback(env, every, curve))
-    train_s = time.perf_counter() - t0
+    train_s, train_cpu_s = time.perf_counter() - t0, time.process_time() - c0
 
     problem = env.problem
     route, arrived = greedy_route(model, env)
@@ -127,7 +129,7 @@ def main(argv=None) -> int:
             own = search.at(min(env.budget, rows["maskable_ppo"]["cost_ratio"] + 1e-12))
             rows["frontier_at_ppo_cost"] = env.route_value(Trajectory.from_cells([tuple(c) for c in own["path"]]))
     print(f"{a.problem} against a fixed {a.observer} observer, budget {env.budget:g} C*; MaskablePPO: {a.steps} "
-          f"steps on {a.envs} environment(s), {train_s:.0f} s{'' if arrived else ' (its greedy walk did not arrive)'}")
+          f"steps on {a.envs} environment(s), {train_s:.0f} s ({train_cpu_s:.0f} s CPU){'' if arrived else ' (its greedy walk did not arrive)'}")
     print("the greedy walk during training:", ", ".join(f"{c['steps']}: P(G*) {c['p_true']:.3f} at {c['cost_ratio']:.3f}"
                                                       for c in curve) or "-")
     print(f"{'method':<22}{'cost ratio':>11}{'P(G*|prefix)':>14}{'return':>9}")
@@ -144,8 +146,9 @@ def main(argv=None) -> int:
         print(f"wrote {a.plot}")
     if a.json:
         with open(a.json, "w", encoding="utf-8") as fh:
-            json.dump({"problem": a.problem, "observer": a.observer, "budget": env.budget, "steps": a.steps,
-                       "envs": a.envs, "seed": a.seed, "train_s": train_s, "arrived": arrived, "rows": rows, "curve": curve}, fh,
+            json.dump({"problem": a.problem, "observer": a.observer, "budget": env.budget, "steps": a.steps, "gamma": a.gamma,
+                       "ent_coef": a.ent_coef,
+                       "envs": a.envs, "seed": a.seed, "train_s": train_s, "train_cpu_s": train_cpu_s, "arrived": arrived, "rows": rows, "curve": curve}, fh,
                       indent=1)
     return 0
 

@@ -187,3 +187,20 @@ def test_a_uniform_street_grid_passes_the_checker_without_warnings():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env)
+
+
+def test_a_graph_without_coordinates_reads_zeros_for_the_position_and_is_drawn_on_a_circle():
+    H = nx.DiGraph()
+    H.add_weighted_edges_from([(0, 1, 2.0), (1, 2, 2.0), (0, 3, 1.0), (3, 2, 4.0), (3, 4, 1.0), (1, 4, 3.0),
+                               (4, 2, 2.5)], weight="length")
+    problem = graph_problem(H, 0, [2, 4], pos=None)
+    env = gym.make("dpp/DPP-v0", problem=problem, observer="am", budget=2.0, render_mode="rgb_array").unwrapped
+    obs, info = env.reset(seed=0)
+    assert obs["features"][:2].tolist() == [0.0, 0.0]
+    assert env.action_space.n == 2 and info["action_mask"].tolist() == [1, 1]  # 0 -> 1 (cost 4 total), 0 -> 3 (5)
+    assert env.render().shape == (480, 480, 3)
+    _, r, terminated, _, info = env.step(0)  # to node 1: C* = 4 (0 -> 1 -> 2)
+    assert r == pytest.approx(-0.5) and not terminated
+    assert info["action_mask"].tolist() == [1, 1]  # 1 -> 2 (cost 4 in all), 1 -> 4 -> 2 (7.5 <= 2 C*)
+    _, _, terminated, _, info = env.step(0)  # slot 0 at node 1 is its out-edge to node 2 (the lower head)
+    assert terminated and info["trajectory"].nodes == [0, 1, 2] and info["record"].cost_ratio == pytest.approx(1.0)
