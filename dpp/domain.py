@@ -1,8 +1,9 @@
 """The domain interface: what the planners, observers, protocol and figures need from a problem.
 
 A *domain* is a kind of world an agent walks in: the 8-connected grid (:class:`dpp.Problem`,
-:class:`dpp.Trajectory`) and the continuous plane (:class:`dpp.continuous.ContinuousProblem`,
-:class:`dpp.continuous.PointTrajectory`) are the two shipped.  Code above the domains never asks which
+:class:`dpp.Trajectory`), the continuous plane (:class:`dpp.continuous.ContinuousProblem`,
+:class:`dpp.continuous.PointTrajectory`) and weighted graphs such as road networks
+(:class:`dpp.graphs.GraphProblem`, :class:`dpp.graphs.GraphTrajectory`) are the three shipped.  Code above the domains never asks which
 domain a problem is in: it asks the problem's :class:`Domain` (``domain_of(problem)``) for what it
 needs, and each domain answers in its own terms.
 
@@ -22,8 +23,9 @@ Terms every method uses, whatever the domain:
 
 How to add a domain
 -------------------
-1. Write its problem type: a frozen dataclass with ``grid`` (the map drawn under it and named in
-   fingerprints; a road graph: the raster its nodes are drawn on), ``start``, ``goals``, ``true_goal``,
+1. Write its problem type: a frozen dataclass with its map (``grid`` for the grid and the plane, the map
+   drawn under it and named in fingerprints; a graph's ``graph``, which its domain's :meth:`Domain.map_entry`
+   names instead), ``start``, ``goals``, ``true_goal``,
    ``name``, ``with_true_goal(i)`` and ``with_start(s)``; :class:`dpp.problem.GoalSet` gives ``n_goals``,
    ``real_goal`` and ``fake_goals``, and :func:`dpp.problem.check_candidates` validates the goals.
 2. Write its trajectory type, with what :class:`dpp.Trajectory` and
@@ -43,9 +45,9 @@ How to add a domain
    Nothing else changes: the planners, observers, protocol, CLI and figures reach the new domain through
    this interface, and records written for the grid and the plane stay as they were.
 
-For a road graph, for instance: positions are node ids; ``validate`` checks that each step follows an
+For a road graph (:mod:`planners.domains.graph`, the third domain, built by these steps): positions are node indices; ``validate`` checks that each step follows an
 out-edge; costs are the sums of edge weights; ``cost_to_go_along`` reads one Dijkstra field per goal
-(``scipy.sparse.csgraph`` on the CSR matrix of reversed edges) at the walk's nodes; ``honest_path``
+(the Numba CSR Dijkstra :func:`planners.kernels.csr_dijkstra` on the reversed edges) at the walk's nodes; ``honest_path``
 follows the field's argmin out-edge (or samples out-edges by ``exp(-beta · Q-difference)``);
 ``observer_features`` measures the groups with the nodes' coordinates; ``ds_strategies`` lists the
 Masters & Sardina strategies its planner supports.

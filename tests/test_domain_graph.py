@@ -1,6 +1,7 @@
-"""The test of the domain interface's design: a third domain (a toy weighted graph) is one
-:class:`~dpp.domain.Domain` implementation registered beside the two shipped ones, and the code above the
-domains (protocol, cost-based and learned observers, the repeated game) then runs on it unchanged."""
+"""The test of the domain interface's design: a new domain (a toy weighted graph, written before the
+shipped graph domain :mod:`planners.domains.graph` existed) is one :class:`~dpp.domain.Domain`
+implementation registered beside the shipped ones, and the code above the domains (protocol, cost-based
+and learned observers, the repeated game) then runs on it unchanged."""
 
 from __future__ import annotations
 
@@ -49,7 +50,7 @@ class RoadProblem(GoalSet):
 class NodeTrajectory:
     nodes: np.ndarray
     info: dict = field(default_factory=dict)
-    RECORD_KEY = "nodes"
+    RECORD_KEY = "toy_nodes"  # not the shipped graph domain's "nodes": records of the two stay apart
     STORE_DTYPE = np.int32
     MAP_UNITS = False
 
