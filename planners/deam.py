@@ -23,6 +23,13 @@ rule follows their published code):
    The original starts ``c`` at −20 (its default; its experiments also use −100 and 0) with decay
    0.975, τ at 1 with decay 0.99, and uses ``c = 0`` at test time.
 
+Domains: the walk and the learning are one set of kernels over ``nbr`` (N, D) and per-position action
+costs (N, D) (:mod:`planners.kernels`' encoding, gathered in a :class:`DEAMWorld`): grid cells with their
+8 moves (:attr:`planners.fields.CostFields.edge_costs`, a broadcast view) and graph nodes with their
+out-edges padded to the largest out-degree (:attr:`dpp.graphs.RoadGraph.padded`), so
+:func:`deam_path` and :meth:`DEAMPlanner.train` run unchanged on a :class:`dpp.graphs.GraphProblem`.
+On a graph an action is an out-edge slot (the ``k``-th out-edge by head index), costs are edge weights.
+
 The walk stops at the true goal.  DEAM may revisit cells, so it is capped at
 ``4 × (steps of an optimal path) + 50`` steps; at the cap it is finished with an optimal path to the
 true goal and ``info["truncated"]`` is True.
@@ -32,7 +39,8 @@ Q sources
 * ``q_source="exact"`` (default): ``Q_g(s, a) = −c(s, a) − d_g(s')``, ``V_g(s) = −d_g(s)`` from the
   Dijkstra fields of :mod:`planners.fields`; the divergence uses the same snapped Q-differences as
   :func:`observers.cost_based.divergence`, so the scores are exactly DEAM's observer entropies.
-* ``q_source="learned"``: one tabular Q-learning sub-agent per goal, an ``(N, 8)`` table each,
+* ``q_source="learned"``: one tabular Q-learning sub-agent per goal, an ``(N, D)`` table each (``D = 8`` moves per
+  cell on a grid, the largest out-degree on a graph),
   reward ``−c(s, a)`` per move plus ``goal_reward`` (100) on entering its goal, where its episode
   ends (γ = 1 by default: every episode is capped).  All sub-agents learn **off-policy from the same
   transitions**, those of DEAM's own training trajectories (:meth:`DEAMPlanner.train`), each with its
@@ -65,6 +73,8 @@ here (``_deam_entropy``); the tests check it against :class:`observers.cost_base
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 from numba import njit
@@ -78,7 +88,8 @@ from . import kernels as K
 from .deam_learned import q_learning_replay, remember, replay_buffer
 from .fields import problem_fields
 
-__all__ = ["DEAMPlanner", "deam_path", "deam_entropy", "MODES", "Q_SOURCES"]
+__all__ = ["DEAMPlanner", "deam_path", "deam_entropy", "DEAMWorld", "deam_world", "grid_deam_world", "graph_deam_world",
+           "MODES", "Q_SOURCES"]
 
 MODES = ("argmax", "softmax")
 Q_SOURCES = ("exact", "learned")
@@ -128,13 +139,13 @@ def _deam_entropy(delta, temperature):
 
 @njit(cache=True)
 def _q(dist, qtab, learned, g, s, a, nbr, costs):
-    """Q_g(s, a): exact ``−c(a) − d_g(s')`` or the learned table entry; −inf for an illegal move."""
+    """Q_g(s, a): exact ``−c(s, a) − d_g(s')`` or the learned table entry; −inf for an illegal move."""
     j = nbr[s, a]
     if j < 0:
         return -np.inf
     if learned:
         return qtab[g, s, a]
-    return -(costs[a] + dist[g, j])
+    return -(costs[s, a] + dist[g, j])
 
 
 @njit(cache=True)
@@ -146,7 +157,7 @@ def _q_difference(dist, qtab, learned, goal_reward, goal_cells, g, s, a, nbr, co
             v = goal_reward
         else:
             v = -np.inf
-            for b in range(8):
+            for b in range(nbr.shape[1]):
                 if nbr[s, b] >= 0 and qtab[g, s, b] > v:
                     v = qtab[g, s, b]
         q = qtab[g, s, a]
@@ -157,7 +168,7 @@ def _q_difference(dist, qtab, learned, goal_reward, goal_cells, g, s, a, nbr, co
     dsp = dist[g, j]
     if np.isinf(ds) or np.isinf(dsp):
         return np.inf
-    return K.snap(costs[a] + dsp - ds)
+    return K.snap(costs[s, a] + dsp - ds)
 
 
 @njit(cache=True, inline="always")
@@ -171,7 +182,7 @@ def _proposal_value(dist, qtab, learned, g, s, a, nbr, costs):
         return qtab[g, s, a]
     if np.isinf(dist[g, j]) or np.isinf(dist[g, s]):
         return -np.inf
-    return -K.snap(costs[a] + dist[g, j] - dist[g, s])
+    return -K.snap(costs[s, a] + dist[g, j] - dist[g, s])
 
 
 @njit(cache=True)
@@ -179,20 +190,20 @@ def _propose(dist, qtab, learned, g, s, nbr, costs, epsilon, u_eps, u_pick, rand
     """Sub-agent g's action at s: greedy (ties random or lowest index), ε-random; −1 if it has none."""
     if learned and epsilon > 0.0 and u_eps < epsilon:
         n_legal = 0
-        for a in range(8):
+        for a in range(nbr.shape[1]):
             if nbr[s, a] >= 0:
                 n_legal += 1
         if n_legal == 0:
             return -1
         k = min(int(u_pick * n_legal), n_legal - 1)
-        for a in range(8):
+        for a in range(nbr.shape[1]):
             if nbr[s, a] >= 0:
                 if k == 0:
                     return a
                 k -= 1
     best = -np.inf
     n_best = 0
-    for a in range(8):
+    for a in range(nbr.shape[1]):
         v = _proposal_value(dist, qtab, learned, g, s, a, nbr, costs)
         if v > best:
             best = v
@@ -204,7 +215,7 @@ def _propose(dist, qtab, learned, g, s, nbr, costs, epsilon, u_eps, u_pick, rand
     k = 0
     if random_ties and n_best > 1:
         k = min(int(u_pick * n_best), n_best - 1)
-    for a in range(8):
+    for a in range(nbr.shape[1]):
         if _proposal_value(dist, qtab, learned, g, s, a, nbr, costs) == best:
             if k == 0:
                 return a
@@ -247,13 +258,14 @@ def _deam_walk(
     n_cand = np.empty(max_steps, dtype=np.int64)
     delta = np.zeros(g_count)
     trial = np.empty(g_count)
-    step_div = np.empty((8, g_count))
+    step_div = np.empty((nbr.shape[1], g_count))
     prop = np.empty(g_count, dtype=np.int64)
     cand = np.empty(g_count, dtype=np.int64)
     cand_h = np.empty(g_count)
     keep = np.empty(g_count, dtype=np.bool_)
     cells[0] = start
     s = start
+    s_prev = -1
     a_prev = -1
     q_prev = 0.0  # Q_rg(s_prev, a_prev)
     t = 0
@@ -282,8 +294,8 @@ def _deam_walk(
                 dsp = dist[real, nbr[s, a]]
                 if np.isinf(dsp):
                     continue  # never leave the region from which the real goal is reachable
-                # Q_rg(s, a) − Q_rg(s_prev, a_prev) = c(a_prev) − (c(a) + d(s') − d(s)), snapped
-                ok = a_prev < 0 or (costs[a_prev] - K.snap(costs[a] + dsp - dist[real, s]) > prune)
+                # Q_rg(s, a) − Q_rg(s_prev, a_prev) = c(s_prev, a_prev) − (c(s, a) + d(s') − d(s)), snapped
+                ok = a_prev < 0 or (costs[s_prev, a_prev] - K.snap(costs[s, a] + dsp - dist[real, s]) > prune)
             if ok:
                 keep[g] = True
                 n_keep += 1
@@ -343,6 +355,7 @@ def _deam_walk(
         for g in range(g_count):
             delta[g] += step_div[a, g]
         q_prev = _q(dist, qtab, learned, real, s, a, nbr, costs)
+        s_prev = s
         a_prev = a
         actions[t] = a
         entropies[t] = cand_h[pick]
@@ -378,10 +391,86 @@ def deam_entropy(delta, temperature: float = 1.0) -> float:
     return float(_deam_entropy(d, float(temperature)))
 
 
-def _step_cap(problem: Problem) -> int:
+@dataclass(frozen=True, eq=False)
+class DEAMWorld:
+    """What a DEAM episode needs from a problem, in the kernels' encoding (:mod:`planners.kernels`): the same
+    walk runs on grid cells (``D = 8`` moves) and on graph nodes (``D`` out-edge slots).
+
+    Attributes
+    ----------
+    dist : ndarray of float64, shape (G, N)
+        Cost-to-go of every cell / node to every goal (``inf`` where unreachable).
+    nbr : ndarray of int64, shape (N, D)
+        The position each action reaches, -1 where illegal.
+    edge_costs : ndarray of float64, shape (N, D)
+        The cost of each action at each position (cost units; a broadcast view on the grid).
+    goal_cells : ndarray of int64, shape (G,)
+        The goals' flat indices.
+    start : int
+        The start's flat index.
+    optimal_steps : int
+        Steps of the optimal walk from the start to the true goal (the default step cap is
+        ``4 × optimal_steps + 50``).
+    key : tuple
+        ``(map object, ...)``: the learned tables fit a problem whose key has the same map object (identity)
+        and equal other entries.
+    where : callable
+        ``where(i)``: position ``i`` as a message shows it (a cell ``(x, y)``, a node's own id).
+    make : callable
+        ``make(flat, info)``: the domain's trajectory through the flat indices ``flat``.
+    """
+
+    dist: np.ndarray
+    nbr: np.ndarray
+    edge_costs: np.ndarray
+    goal_cells: np.ndarray
+    start: int
+    optimal_steps: int
+    key: tuple
+    where: Callable[[int], Any]
+    make: Callable[[np.ndarray, dict], Any]
+
+
+def grid_deam_world(problem: Problem) -> DEAMWorld:
+    """The :class:`DEAMWorld` of a grid problem (its Dijkstra fields, 8 moves per cell)."""
     f = problem_fields(problem)
-    opt = f.optimal_path(problem.start, problem.true_goal)
-    return 4 * len(opt) + 50
+    grid = problem.grid
+    steps = len(f.optimal_path(problem.start, problem.true_goal))
+    return DEAMWorld(f.dist, f.nbr, f.edge_costs, f.goal_cells, grid.index(problem.start), steps,
+                     (grid, problem.goals, problem.diagonal_cost), grid.cell,
+                     lambda flat, info: Trajectory.from_flat(grid, flat, info))
+
+
+def graph_deam_world(problem) -> DEAMWorld:
+    """The :class:`DEAMWorld` of a graph problem (:class:`dpp.graphs.GraphProblem`): its CSR Dijkstra fields
+    (:func:`planners.graph.graph_fields`) and its out-edges padded to the largest out-degree ``D``
+    (:attr:`dpp.graphs.RoadGraph.padded`), so a sub-agent's table is (N, D)."""
+    from .graph import graph_fields, graph_optimal_walk
+
+    f = graph_fields(problem)
+    steps = len(graph_optimal_walk(problem, problem.true_goal, problem.start)) - 1
+    return DEAMWorld(f.dist, f.nbr, f.edge_costs, f.goal_cells, int(problem.start), steps,
+                     (problem.graph, problem.goals), problem.graph.plain_id, problem.walk)
+
+
+#: The domains whose positions are discrete (a cell, a node), so that DEAM's tabular sub-agents have rows.
+_WORLDS: dict[str, Callable[[Any], DEAMWorld]] = {"grid": grid_deam_world, "graph": graph_deam_world}
+
+
+def deam_world(problem) -> DEAMWorld:
+    """The :class:`DEAMWorld` of a grid or graph problem.
+
+    Raises
+    ------
+    InvalidProblemError
+        A problem of another domain (the plane has no cells for DEAM's tables).
+    """
+    d = domain_of(problem)
+    make = _WORLDS.get(d.name)
+    if make is None:
+        raise InvalidProblemError(f"the tabular DEAM walk needs discrete positions (grid cells or graph nodes); the "
+                                  f"{d.name} domain has none: plan with DEAMPlanner(q_source='exact').plan(problem)")
+    return make(problem)
 
 
 class DEAMPlanner:
@@ -434,7 +523,7 @@ class DEAMPlanner:
     ----------
     tau, prune : float
         The current schedule values (they decay with :meth:`end_episode`).
-    q_tables : ndarray of float64, shape (G, N, 8) or None
+    q_tables : ndarray of float64, shape (G, N, D) or None
         The learned tables (``q_source="learned"`` after :meth:`train`); ``-inf`` on illegal moves.
 
     Examples
@@ -552,20 +641,21 @@ class DEAMPlanner:
 
     # learned tables --------------------------------------------------------------------------
 
-    def _key(self, problem: Problem):
-        return (problem.grid, problem.goals, problem.diagonal_cost)
-
-    def _tables_match(self, problem: Problem) -> bool:
+    def _tables_match(self, problem: Problem, world: DEAMWorld | None = None) -> bool:
         k = self._q_key
-        return k is not None and k[0] is problem.grid and k[1:] == self._key(problem)[1:]
+        if k is None:
+            return False
+        key = (world or deam_world(problem)).key
+        return k[0] is key[0] and k[1:] == key[1:]
 
-    def reset_tables(self, problem: Problem) -> np.ndarray:
-        """Fresh learned tables for ``problem``'s map and goals, shape (G, N, 8) (see ``q_init``)."""
-        f = problem_fields(problem)
+    def reset_tables(self, problem: Problem, world: DEAMWorld | None = None) -> np.ndarray:
+        """Fresh learned tables for ``problem``'s map and goals, shape (G, N, D) (see ``q_init``; ``D`` = 8 on a
+        grid, the largest out-degree on a graph)."""
+        f = world or deam_world(problem)
         init = 0.0 if self.q_init == "zero" else self.goal_reward
         q = np.where(f.nbr >= 0, init, -np.inf)[None].repeat(problem.n_goals, axis=0)
         self.q_tables = np.ascontiguousarray(q, dtype=np.float64)
-        self._q_key = self._key(problem)
+        self._q_key = f.key
         self._seen = np.zeros(f.nbr.shape, dtype=np.bool_)
         self._buf_s = np.empty(f.nbr.size, dtype=np.int64)
         self._buf_a = np.empty(f.nbr.size, dtype=np.int64)
@@ -574,12 +664,10 @@ class DEAMPlanner:
 
     # episodes --------------------------------------------------------------------------------
 
-    def _walk(self, problem: Problem, rng, softmax: bool, epsilon: float):
-        f = problem_fields(problem)
-        grid = problem.grid
+    def _walk(self, problem: Problem, f: DEAMWorld, rng, softmax: bool, epsilon: float):
         learned = self.q_source == "learned"
         if learned:
-            if not self._tables_match(problem):
+            if not self._tables_match(problem, f):
                 raise TrainingError(
                     f"the learned DEAM sub-agents have no tables for {problem!r}; call train(problem, epochs, rng) first"
                 )
@@ -590,23 +678,22 @@ class DEAMPlanner:
             raise InvalidProblemError("softmax selection samples: pass rng=np.random.default_rng(seed)")
         if softmax and not (np.isfinite(self.tau) and self.tau > 0):
             raise InvalidProblemError(f"tau has decayed to {self.tau!r}; softmax selection needs tau > 0")
-        cap = _step_cap(problem) if self.max_steps is None else self.max_steps
+        cap = 4 * f.optimal_steps + 50 if self.max_steps is None else self.max_steps
         g_count = problem.n_goals
         if rng is None:
             uniforms = np.zeros((cap, 2 * g_count + 1))
         else:
             uniforms = rng.random((cap, 2 * g_count + 1))
-        start = grid.index(problem.start)
         out = _deam_walk(
             f.dist,
             qtab,
             learned,
             self.goal_reward,
             f.nbr,
-            f.costs,
+            f.edge_costs,
             f.goal_cells,
             problem.true_goal,
-            start,
+            f.start,
             cap,
             softmax,
             self.tau,
@@ -649,24 +736,31 @@ class DEAMPlanner:
 
     def plan_grid(self, problem: Problem, rng: np.random.Generator | None = None) -> Trajectory:
         """:meth:`plan` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.deam_plan`)."""
-        (cells, actions, ent, ncand, status), cap = self._walk(problem, rng, self.mode == "softmax", 0.0)
-        return self._finish(problem, cells, ent, ncand, status, cap)
+        return self.plan_world(problem, grid_deam_world(problem), rng)
 
-    def _finish(self, problem, cells, ent, ncand, status, cap) -> Trajectory:
-        f = problem_fields(problem)
-        grid = problem.grid
+    def plan_graph(self, problem, rng: np.random.Generator | None = None):
+        """:meth:`plan` on a graph problem (the graph domain's :meth:`~dpp.domain.Domain.deam_plan`): the same
+        walk over the nodes' out-edges; returns a :class:`dpp.graphs.GraphTrajectory`."""
+        return self.plan_world(problem, graph_deam_world(problem), rng)
+
+    def plan_world(self, problem, world: DEAMWorld, rng: np.random.Generator | None = None):
+        """:meth:`plan` on ``problem`` seen as ``world`` (its :func:`deam_world`)."""
+        (cells, actions, ent, ncand, status), cap = self._walk(problem, world, rng, self.mode == "softmax", 0.0)
+        return self._finish(problem, world, cells, ent, ncand, status, cap)
+
+    def _finish(self, problem, f: DEAMWorld, cells, ent, ncand, status, cap):
         if status == _STUCK:
-            raise PlanningError(f"DEAM has no legal move at {grid.cell(int(cells[-1]))} on {problem!r}")
+            raise PlanningError(f"DEAM has no legal move at {f.where(int(cells[-1]))} on {problem!r}")
         flat = cells
         truncated = status == _CAPPED
         if truncated:
             last = int(cells[-1])
             if not np.isfinite(f.dist[problem.true_goal, last]):
                 raise PlanningError(
-                    f"DEAM stopped at {grid.cell(last)}, from which the true goal of {problem!r} cannot be reached"
+                    f"DEAM stopped at {f.where(last)}, from which the true goal of {problem!r} cannot be reached"
                 )
             rest = K.greedy_path(
-                f.dist[problem.true_goal], f.nbr, f.edge_costs, last, int(f.goal_cells[problem.true_goal]), grid.n_cells
+                f.dist[problem.true_goal], f.nbr, f.edge_costs, last, int(f.goal_cells[problem.true_goal]), f.nbr.shape[0]
             )
             flat = np.concatenate([cells, rest[1:]])
         info = {
@@ -680,7 +774,7 @@ class DEAMPlanner:
             "entropies": np.asarray(ent, dtype=np.float64),
             "n_candidates": np.asarray(ncand, dtype=np.int64),
         }
-        return Trajectory.from_flat(grid, flat, info)
+        return f.make(flat, info)
 
     def train(self, problem: Problem, epochs: int, rng: np.random.Generator, reset: bool = False) -> dict:
         """Train the learned sub-agents on ``epochs`` softmax-mode DEAM episodes of ``problem``.
@@ -719,9 +813,9 @@ class DEAMPlanner:
         epochs = int(epochs)
         if epochs < 0:
             raise InvalidProblemError(f"epochs must be >= 0, got {epochs}")
-        if reset or not self._tables_match(problem):
-            self.reset_tables(problem)
-        f = problem_fields(problem)
+        f = deam_world(problem)
+        if reset or not self._tables_match(problem, f):
+            self.reset_tables(problem, f)
         log = {
             "steps": np.zeros(epochs, dtype=np.int64),
             "reached": np.zeros(epochs, dtype=bool),
@@ -731,22 +825,22 @@ class DEAMPlanner:
         }
         for ep in range(epochs):
             log["tau"][ep], log["prune"][ep] = self.tau, self.prune
-            (cells, actions, _ent, _nc, status), _cap = self._walk(problem, rng, True, self.epsilon)
+            (cells, actions, _ent, _nc, status), _cap = self._walk(problem, f, rng, True, self.epsilon)
             if status == _STUCK:
-                raise PlanningError(f"DEAM has no legal move at {problem.grid.cell(int(cells[-1]))} on {problem!r}")
+                raise PlanningError(f"DEAM has no legal move at {f.where(int(cells[-1]))} on {problem!r}")
             q_learning_replay(
-                self.q_tables, cells, actions, f.nbr, f.costs, f.goal_cells,
+                self.q_tables, cells, actions, f.nbr, f.edge_costs, f.goal_cells,
                 self.goal_reward, self.gamma, self.alpha, self.sweeps,
             )
             self._n_buf = remember(self._seen, self._buf_s, self._buf_a, self._n_buf, cells, actions)
             if self.replay_sweeps:
                 replay_buffer(
-                    self.q_tables, self._buf_s, self._buf_a, self._n_buf, f.nbr, f.costs, f.goal_cells,
+                    self.q_tables, self._buf_s, self._buf_a, self._n_buf, f.nbr, f.edge_costs, f.goal_cells,
                     self.goal_reward, self.gamma, self.alpha, self.replay_sweeps,
                 )
             log["steps"][ep] = len(actions)
             log["reached"][ep] = status == _REACHED
-            log["cost"][ep] = float(f.costs[actions].sum())
+            log["cost"][ep] = float(f.edge_costs[cells[:-1], actions].sum())
             self.end_episode()
         if np.isnan(self.q_tables).any():
             raise TrainingError(f"the learned DEAM tables of {problem!r} contain NaN; lower alpha or gamma")

@@ -1,8 +1,9 @@
 """The learning of DEAM's model-free sub-agents (``DEAMPlanner(q_source="learned")``): Numba kernels of
 off-policy tabular Q-learning from DEAM's own walks.
 
-Every goal's sub-agent has an ``(N, 8)`` table and learns from the same transitions, each with its own
-reward (``−c(a)`` per move, ``goal_reward`` on entering its goal, where its episode ends):
+Every goal's sub-agent has an ``(N, D)`` table (``D`` actions per position: 8 grid moves, or a graph node's
+out-edge slots; ``costs`` is (N, D)) and learns from the same transitions, each with its own
+reward (``−c(s, a)`` per move, ``goal_reward`` on entering its goal, where its episode ends):
 :func:`q_learning_replay` replays one walk backwards, :func:`remember` keeps the distinct transitions
 seen so far and :func:`replay_buffer` sweeps over them (newest first).  :meth:`planners.deam.DEAMPlanner.train`
 runs them after every training episode; the module docstring of :mod:`planners.deam` says why.
@@ -20,15 +21,15 @@ __all__ = ["q_learning_replay", "remember", "replay_buffer"]
 @njit(cache=True, inline="always")
 def _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma, alpha):
     """One off-policy Q-learning update of every sub-agent g on the transition (s, a, s'):
-    Q_g(s, a) += α (r_g + γ max_b Q_g(s', b) − Q_g(s, a)), r_g = −c(a) (+ goal_reward, and no
+    Q_g(s, a) += α (r_g + γ max_b Q_g(s', b) − Q_g(s, a)), r_g = −c(s, a) (+ goal_reward, and no
     bootstrap, when s' is g's goal: its episode ends there)."""
     for g in range(goal_cells.shape[0]):
-        r = -costs[a]
+        r = -costs[s, a]
         if sp == goal_cells[g]:
             target = r + goal_reward
         else:
             v = -np.inf
-            for b in range(8):
+            for b in range(nbr.shape[1]):
                 if nbr[sp, b] >= 0 and qtab[g, sp, b] > v:
                     v = qtab[g, sp, b]
             target = r + gamma * v
@@ -39,7 +40,7 @@ def _q_learning_step(qtab, s, a, sp, nbr, costs, goal_cells, goal_reward, gamma,
 def q_learning_replay(qtab, cells, actions, nbr, costs, goal_cells, goal_reward, gamma, alpha, sweeps):
     """Off-policy Q-learning of every goal's table from one trajectory, replayed backwards.
 
-    For goal g, the transition ``(s, a, s')`` has reward ``−c(a)`` plus ``goal_reward`` when ``s'`` is
+    For goal g, the transition ``(s, a, s')`` has reward ``−c(s, a)`` plus ``goal_reward`` when ``s'`` is
     g's goal, where g's episode ends (no bootstrap); otherwise the target bootstraps with
     ``γ · max_b Q_g(s', b)``.
     """
