@@ -20,6 +20,11 @@ The truthful test uses the exact Dijkstra fields of :func:`planners.fields.probl
 cell at once; after the 3-decimal rounding they equal the A* costs of the reference code (costs are
 sums of 1 and ``diagonal_cost``, so float noise is ~1e-12, far from a rounding half).  The legs
 themselves always come from the reference A*, so the cells match the original cell for cell.
+
+On a road graph (:class:`dpp.graphs.GraphProblem`) the same definitions hold with exact shortest-path
+costs on the directed graph: ds1, ds2 and ds4 are graph-native, ds3 needs node coordinates, and
+:func:`ds_path`, :func:`deception_plan`, :func:`truthful_mask` and :func:`truthful_fraction` hand a graph
+problem to :mod:`planners.graph.masters_sardina`, which says how each carries over.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import numpy as np
 
 from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, PlanningError
+from dpp.graphs import is_graph_problem
 from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -95,6 +101,8 @@ def truthful_mask(problem: Problem) -> np.ndarray:
     A cell is truthful iff it is not a fake goal and every fake goal's rounded ``costdif`` is strictly
     greater than the real goal's; the real goal is truthful.  Blocked and unreachable cells are not.
 
+    On a graph problem: bool (N,), one per node (:func:`planners.graph.graph_truthful_mask`).
+
     Examples
     --------
     >>> from dpp import GridMap, Problem
@@ -102,6 +110,10 @@ def truthful_mask(problem: Problem) -> np.ndarray:
     >>> truthful_mask(p).astype(int).tolist()
     [[1, 1, 0, 0, 0]]
     """
+    if is_graph_problem(problem):
+        from .graph.masters_sardina import graph_truthful_mask
+
+        return graph_truthful_mask(problem)
     cd = costdif_fields(problem)
     rg = problem.true_goal
     fakes = [i for i in range(problem.n_goals) if i != rg]
@@ -204,7 +216,12 @@ class DeceptionPlan:
 
 
 def deception_plan(problem: Problem) -> DeceptionPlan:
-    """Compute ``g*``, rmp, the truthful cells and the target ``t`` of a problem."""
+    """Compute ``g*``, rmp, the truthful cells and the target ``t`` of a problem (of a graph problem: a
+    :class:`planners.graph.GraphDeceptionPlan`, whose target is a node index)."""
+    if is_graph_problem(problem):
+        from .graph.masters_sardina import graph_deception_plan
+
+        return graph_deception_plan(problem)
     gi = nearest_fake_goal(problem)
     r = radius_of_maximum_probability(problem, gi)
     truthful = truthful_mask(problem)
@@ -240,7 +257,9 @@ def ds_path(problem: Problem, strategy: int, plan: DeceptionPlan | None = None) 
     InvalidProblemError
         ``strategy`` not in 1–4.
     PlanningError
-        ds4 finds no path to ``t`` avoiding every truthful cell (never on the benchmark problems).
+        ds4 finds no path to ``t`` avoiding every truthful cell (never on the benchmark problems); a strategy
+        that does not carry over to the problem's domain (ds3 and ds4 in the plane, ds3 on a graph without
+        node coordinates).
 
     Examples
     --------
@@ -304,6 +323,10 @@ def truthful_fraction(problem: Problem, trajectory: Trajectory, truthful: np.nda
     InvalidTrajectoryError
         The trajectory has no step or leaves the map.
     """
+    if is_graph_problem(problem):
+        from .graph.masters_sardina import graph_truthful_fraction
+
+        return graph_truthful_fraction(problem, trajectory, truthful)
     if len(trajectory) == 0:
         raise InvalidTrajectoryError("truthful_fraction needs a trajectory with at least one step")
     grid = problem.grid

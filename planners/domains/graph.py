@@ -19,6 +19,7 @@ from dpp.errors import InvalidProblemError, PlanningError
 from dpp.graphs import GraphProblem, GraphTrajectory
 
 from ..graph.fields import graph_fields
+from ..graph.masters_sardina import GRAPH_STRATEGIES, graph_cost_differences, graph_ds_path
 from ..graph.walks import graph_am_path, graph_honest_path
 
 __all__ = ["GraphDomain"]
@@ -29,7 +30,7 @@ class GraphDomain(Domain):
 
     name = "graph"
     trajectory_type = GraphTrajectory
-    ds_strategies: tuple[int, ...] = ()
+    ds_strategies: tuple[int, ...] = GRAPH_STRATEGIES  # ds3 needs node coordinates (planners.graph.masters_sardina)
     pretrain_ignored = ("honest_spread",)
 
     def plain_position(self, position) -> int:
@@ -74,15 +75,8 @@ class GraphDomain(Domain):
         return graph_fields(problem).q_differences(trajectory)
 
     def cost_differences(self, problem: GraphProblem, trajectory: GraphTrajectory | None, form: str) -> np.ndarray:
-        if form == "complex":
-            raise InvalidProblemError("the complex cost difference is not implemented on graphs yet; use 'simple' or 'minimal'")
-        if trajectory is None:
-            return np.zeros((0, problem.n_goals))
-        t = trajectory.on(problem.graph)
-        d = self.cost_to_go_along(problem, t)
-        walked = t.arc_length()
-        with np.errstate(invalid="ignore"):
-            return d - d[:1] + (walked[:, None] if form == "simple" else 0.0)
+        # every form carries over; 'complex' avoids the last observed node (one Dijkstra per distinct node)
+        return graph_cost_differences(problem, trajectory, form)
 
     def honest_path(self, problem, goal=None, start=None, tie_break="first", beta=None, rng=None, max_steps=None):
         return graph_honest_path(problem, goal, start, tie_break, beta, rng, max_steps)
@@ -90,11 +84,12 @@ class GraphDomain(Domain):
     def am_path(self, problem: GraphProblem, max_steps: int | None = None) -> GraphTrajectory:
         return graph_am_path(problem, max_steps)
 
-    def deam_plan(self, planner, problem: GraphProblem, rng: np.random.Generator | None = None):
-        raise PlanningError("DEAM is not implemented on graphs yet")
+    def deam_plan(self, planner, problem: GraphProblem, rng: np.random.Generator | None = None) -> GraphTrajectory:
+        # the grid's kernels over the padded out-edges; a learned planner's tables are (G, N, D)
+        return planner.plan_graph(problem, rng)
 
-    def ds_path(self, problem: GraphProblem, strategy: int, plan=None):
-        raise PlanningError(f"Masters & Sardina's strategy ds{strategy} is not implemented on graphs yet")
+    def ds_path(self, problem: GraphProblem, strategy: int, plan=None) -> GraphTrajectory:
+        return graph_ds_path(problem, strategy, plan)  # ds3 raises PlanningError on a graph without coordinates
 
     def observer_tables(self, problem: GraphProblem, need_costs: bool):
         raise PlanningError("the learned observer's features are not implemented on graphs yet")
