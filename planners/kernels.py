@@ -201,9 +201,9 @@ def dijkstra_to_targets(pred, costs, targets, out):
 
 @njit(cache=True)
 def q_values(dist_g, nbr, costs):
-    """Q_g(s, a) = -(c(a) + d_g(s')) for legal moves, -inf otherwise.  Shape (N, 8)."""
+    """Q_g(s, a) = -(c(s, a) + d_g(s')) for legal moves, -inf otherwise.  Shape (N, D), as ``nbr``."""
     n = nbr.shape[0]
-    q = np.full((n, 8), -np.inf)
+    q = np.full((n, nbr.shape[1]), -np.inf)  # D columns: a graph's out-degree may exceed the grid's 8
     for i in range(n):
         for a in range(nbr.shape[1]):
             j = nbr[i, a]
