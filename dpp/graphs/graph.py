@@ -79,7 +79,7 @@ class RoadGraph:
             tail = int(np.searchsorted(ip, e, side="right") - 1)
             raise MapFormatError(
                 f"graph {self.name!r}: edge {_plain(self.node_ids[tail])!r} -> {_plain(self.node_ids[hd[e]])!r} has "
-                f"weight {w[e]!r}; edge costs must be positive and finite (fix or drop that edge)")
+                f"weight {float(w[e])!r}; edge costs must be positive and finite (fix or drop that edge)")
         if self.coords is not None and (self.coords.shape != (n, 2) or not np.all(np.isfinite(self.coords))):
             raise MapFormatError(f"graph {self.name!r}: coordinates must be finite (x, y) for each of the {n} nodes, "
                                  f"got shape {self.coords.shape}")
@@ -117,7 +117,7 @@ class RoadGraph:
             if bad.any():
                 e = int(np.flatnonzero(bad)[0])
                 raise MapFormatError(
-                    f"graph {name!r}: edge {_plain(ids[tails[e]])!r} -> {_plain(ids[heads[e]])!r} has weight {w[e]!r}; "
+                    f"graph {name!r}: edge {_plain(ids[tails[e]])!r} -> {_plain(ids[heads[e]])!r} has weight {float(w[e])!r}; "
                     f"edge costs must be positive and finite (fix or drop that edge)")
         notes: list[str] = []
         loops = tails == heads
