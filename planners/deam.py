@@ -869,5 +869,12 @@ def deam_path(problem: Problem, rng: np.random.Generator | None = None, **kw) ->
     >>> p = builtin_problem("standard-49")
     >>> deam_path(p).end == p.real_goal
     True
+
+    On a graph (nodes 0..4; the fake goal 4 lies beyond node 2, so DEAM goes that way to the real goal 3):
+
+    >>> from dpp.graphs import GraphProblem, RoadGraph
+    >>> g = RoadGraph.from_edges(5, [(0, 1, 1.0), (1, 3, 1.0), (0, 2, 1.0), (2, 4, 1.0), (2, 3, 1.2)], directed=False)
+    >>> deam_path(GraphProblem(g, 0, (3, 4))).to_list()
+    [0, 2, 3]
     """
     return DEAMPlanner(**kw).plan(problem, rng)

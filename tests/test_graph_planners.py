@@ -337,6 +337,20 @@ def test_line_graph_matches_the_grid_strategies():
         assert ds_path(gp, k).to_list() == [x for x, _ in ds_path(grid, k).to_list()]
 
 
+def test_ds3_inflates_the_heuristic_on_the_real_goals_side():
+    # S=(-2, 0) to t=(2, 0) over A=(0, 1) or B=(0, -1), every edge its straight-line length (κ = 1); rg above,
+    # g* below.  Plain A* ties f = g + h exactly and pops A first (lower index), as ds2's walk (lowest slot) goes;
+    # ds3 multiplies h(A) = √5 by 1.5 (A is nearer rg than g*), so B's f (2√5) is popped first and t is reached via B.
+    xy = [(-2, 0), (0, 1), (0, -1), (2, 0), (0, 10), (0, -10)]
+    edges = [(a, b, float(np.hypot(*np.subtract(xy[a], xy[b])))) for a, b in [(0, 1), (1, 3), (0, 2), (2, 3), (3, 4), (3, 5)]]
+    p = GraphProblem(RoadGraph.from_edges(6, edges, coords=xy, directed=False), 0, (4, 5))
+    plan = GraphDeceptionPlan(1, 0.0, 3, np.zeros(6, dtype=bool))
+    assert heuristic_scale(p.graph) == pytest.approx(1.0)
+    assert graph_astar(p.graph, 0, 3, np.hypot(*(np.asarray(xy, float) - xy[3]).T))[0].tolist() == [0, 1, 3]
+    assert ds_path(p, 2, plan).to_list() == [0, 1, 3, 4]
+    assert ds_path(p, 3, plan).to_list() == [0, 2, 3, 4]
+
+
 def test_ds3_needs_coordinates_and_ds4_refuses_when_every_route_is_truthful(y_problem):
     bare = GraphProblem(RoadGraph.from_edges(5, Y_EDGES, directed=False), 0, (3, 4))
     with pytest.raises(PlanningError, match="no node coordinates; use ds1, ds2 or ds4"):
