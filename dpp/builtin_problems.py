@@ -29,6 +29,10 @@ Problem names
 start and goals at the cells' centres, step length 1, a :class:`~dpp.continuous.ContinuousProblem`);
 ``drl-N-cc`` puts them at the cells' top-left corners, as Lewis & Miller's continuous code does
 (six rows have a corner point on an obstacle square and are refused).
+
+``road-NAME-K`` is problem ``K`` on the shipped OpenStreetMap road network ``NAME`` (``road-oakland-1`` ..
+``road-aguascalientes-3``): a :class:`~dpp.graphs.GraphProblem` whose start and goals follow the written
+rule of :mod:`dpp.roads` (node ids ``0 .. N - 1``, costs in metres).
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ from .errors import DPPError
 from .grid import BLOCKED, FREE, GridMap
 from .moves import SQRT2
 from .problem import Problem, region_labels
+from .roads import ROAD_PROBLEMS, road_graph, road_problem
 
 __all__ = [
     "large_obstacles_map",
@@ -193,15 +198,17 @@ def parse_problem_name(name: str) -> tuple[str, int | None]:
 def problem_names() -> tuple[str, ...]:
     """Every base problem name :func:`builtin_problem` knows: the generated problems, then ``drl-1`` ..
     ``drl-40``, then their continuous versions ``drl-1-c`` .. ``drl-40-c`` (``drl-N-cc``, the corner
-    placement, is accepted by :func:`builtin_problem` but not listed)."""
+    placement, is accepted by :func:`builtin_problem` but not listed), then the road problems
+    ``road-NAME-K``."""
     n = len(benchmark_records())
-    return tuple(GENERATED_PROBLEMS) + tuple(f"drl-{k}" for k in range(1, n + 1)) + tuple(f"drl-{k}-c" for k in range(1, n + 1))
+    return (tuple(GENERATED_PROBLEMS) + tuple(f"drl-{k}" for k in range(1, n + 1))
+            + tuple(f"drl-{k}-c" for k in range(1, n + 1)) + tuple(ROAD_PROBLEMS))
 
 
 def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
     """A built-in problem by name: a generated one (``standard-49``, ``standard-100``, ``pirate-49``),
-    ``drl-N`` or ``drl-N-c`` (continuous: a :class:`~dpp.continuous.ContinuousProblem`; ``diagonal_cost``
-    does not apply to it).
+    ``drl-N``, ``drl-N-c`` (continuous: a :class:`~dpp.continuous.ContinuousProblem`) or ``road-NAME-K``
+    (a road network: a :class:`~dpp.graphs.GraphProblem`); ``diagonal_cost`` applies to the grid only.
 
     Parameters
     ----------
@@ -229,6 +236,10 @@ def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
         p = continuous_benchmark_problem(int(m["n"]), "centre" if m["kind"] == "c" else "corner")
         if p.name != name:
             p = dataclasses.replace(p, name=name)
+    elif base in ROAD_PROBLEMS:
+        p = road_problem(base)
+        if p.name != name:
+            p = dataclasses.replace(p, name=name)
     elif _DRL_NAME.fullmatch(base):
         diag = BENCHMARK_DIAGONAL_COST if diagonal_cost is None else diagonal_cost
         p = benchmark_problem(int(base[4:]), diag)  # raises for N outside 1..40
@@ -236,8 +247,8 @@ def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
     else:
         raise DPPError(
             f"unknown problem {name!r}; known: {', '.join(sorted(GENERATED_PROBLEMS))}, drl-1 .. drl-{len(benchmark_records())} "
-            f"(the drl.GR benchmark), drl-N-c (its continuous version), each optionally with /gK to make goal K the "
-            f"true goal"
+            f"(the drl.GR benchmark), drl-N-c (its continuous version), road-NAME-K (road networks: "
+            f"{', '.join(ROAD_PROBLEMS)}), each optionally with /gK to make goal K the true goal"
         )
     if goal is not None:
         if goal >= p.n_goals:
@@ -247,7 +258,9 @@ def builtin_problem(name: str, diagonal_cost: float | None = None) -> Problem:
 
 
 def list_builtins() -> list[dict]:
-    """One record per generated problem: name, map, size, start, goals, true goal, description."""
+    """One record per generated problem (name, map, size, start, goals, true goal, description), then one
+    per road problem (``domain`` ``"graph"``: name, map, nodes, edges, start, goals, true goal,
+    ``optimal_cost`` C* in metres, description)."""
     out = []
     for name, spec in GENERATED_PROBLEMS.items():
         p = builtin_problem(name)
@@ -262,6 +275,23 @@ def list_builtins() -> list[dict]:
                 "goals": [list(g) for g in p.goals],
                 "true_goal": p.true_goal,
                 "description": spec.description,
+            }
+        )
+    for name, spec in ROAD_PROBLEMS.items():
+        g = road_graph(spec.network)
+        out.append(
+            {
+                "name": name,
+                "domain": "graph",
+                "map": spec.network,
+                "nodes": g.n_nodes,
+                "edges": g.n_edges,
+                "start": spec.start,
+                "goals": list(spec.goals),
+                "true_goal": spec.true_goal,
+                "optimal_cost": spec.optimal_cost_m,
+                "description": f"OpenStreetMap roads of {spec.network}, {spec.n_goals} goals within 15% in cost "
+                               f"(C* {spec.optimal_cost_m:.0f} m)",
             }
         )
     return out

@@ -12,6 +12,9 @@ Suite names
     All 40 benchmark problems.
 ``drl-49-c``, ``drl-100-c``, ``drl-all-c``
     The same problems in the continuous domain (``drl-N-c``, :mod:`dpp.continuous`).
+``roads``
+    The road problems on the shipped OpenStreetMap networks, ``road-oakland-1`` .. ``road-oakland-3`` and
+    ``road-aguascalientes-1`` .. ``road-aguascalientes-3`` (the graph domain, :mod:`dpp.roads`).
 any problem name
     A one-problem suite: a generated problem (``standard-49``, ``standard-100``, ``pirate-49``),
     ``drl-N``, or either with a ``/gK`` true-goal suffix (see :func:`dpp.builtin_problems.builtin_problem`).
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 from .errors import DPPError
 from .builtin_problems import GENERATED_PROBLEMS, builtin_problem, parse_problem_name, problem_names
+from .roads import ROAD_PROBLEMS
 
 __all__ = ["SUITES", "GOALS_PREFIX", "suite_problems", "list_suites", "UnknownSuiteError"]
 
@@ -51,6 +55,8 @@ SUITES: dict[str, tuple[tuple[str, ...], str]] = {
         "drl-100 in the continuous domain: points at the cells' centres, step length 1",
     ),
     "drl-all-c": (tuple(f"drl-{n}-c" for n in range(1, 41)), "all 40 problems of drl.GR in the continuous domain"),
+    "roads": (tuple(ROAD_PROBLEMS), "OpenStreetMap road networks (graph domain): road-oakland-1..3, "
+                                    "road-aguascalientes-1..3"),
 }
 
 #: Prefix of the "every candidate goal as the true goal" suites: ``goals:NAME``.
@@ -96,7 +102,7 @@ def suite_problems(name: str) -> tuple[str, ...]:
         return (name,)
     raise UnknownSuiteError(
         f"unknown suite {name!r}; choose one of {', '.join(SUITES)}, a problem name ({', '.join(GENERATED_PROBLEMS)}, "
-        f"drl-1 .. drl-40, drl-1-c .. drl-40-c, optionally NAME/gK), or goals:NAME for every candidate goal as the "
+        f"drl-1 .. drl-40, drl-1-c .. drl-40-c, road-NAME-K, optionally NAME/gK), or goals:NAME for every candidate goal as the "
         f"true goal"
     )
 

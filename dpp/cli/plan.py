@@ -31,11 +31,13 @@ __all__ = ["register", "plan_record"]
 
 
 def register(sub) -> None:
-    p = sub.add_parser("maps", help="list the generated problems, benchmark problems and suites",
+    p = sub.add_parser("maps", help="list the generated problems, benchmark problems, road networks and suites",
                        description="List the generated problems (start, goals, true goal) and their maps, the drl.GR "
-                       "benchmark problems drl-1 .. drl-40, and the named suites of 'python -m dpp experiment'.")
+                       "benchmark problems drl-1 .. drl-40, the shipped OpenStreetMap road networks (nodes, edges) "
+                       "and their problems road-NAME-K, and the named suites of 'python -m dpp experiment'.")
     p.add_argument("--json", action="store_true",
-                   help="one JSON object per generated problem, benchmark problem and suite (key 'kind': generated, benchmark, suite)")
+                   help="one JSON object per generated problem, benchmark problem, road network, road problem and suite "
+                        "(key 'kind': generated, benchmark, road-network, road, suite)")
     p.set_defaults(func=_cmd_maps)
 
     p = sub.add_parser(
@@ -45,7 +47,8 @@ def register(sub) -> None:
         "P(true goal) after every prefix.",
         epilog="examples:\n  python -m dpp plan --problem standard-49 --method am --json\n"
         "  python -m dpp plan --map my.map --start 3,40 --goals 37,39 23,38 36,9 --method ds4 --plot out/p.png\n"
-        "  python -m dpp plan --problems drl --method am --json",
+        "  python -m dpp plan --problems drl --method am --json\n"
+        "  python -m dpp plan --problem road-oakland-1 --method am --plot out/road.png",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_problem_args(p)
@@ -56,7 +59,8 @@ def register(sub) -> None:
     p.add_argument("--observer", default="am", choices=COST_OBSERVERS, help="cost-based observer (default am)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object (one per line with --problems)")
-    p.add_argument("--plot", metavar="FILE.png", help="draw the map, goals and the path coloured by P(true goal)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="draw the map (a road network: its streets), goals and the path coloured by P(true goal)")
     p.set_defaults(func=_cmd_plan)
 
 
@@ -73,7 +77,12 @@ def _benchmark_rows() -> list[dict]:
 
 
 def _cmd_maps(args) -> int:
-    rows = list_builtins()
+    from dpp.roads import list_road_graphs
+
+    everything = list_builtins()
+    rows = [r for r in everything if "domain" not in r]  # the generated grid problems
+    roads = [r for r in everything if r.get("domain") == "graph"]
+    networks = list_road_graphs()
     bench = _benchmark_rows()
     suites = list_suites()
     if args.json:
@@ -81,6 +90,10 @@ def _cmd_maps(args) -> int:
             print_json({"kind": "generated", **r})
         for r in bench:
             print_json(r)
+        for r in networks:
+            print_json({"kind": "road-network", **r})
+        for r in roads:
+            print_json({"kind": "road", **r})
         for r in suites:
             print_json({"kind": "suite", **r})
         return 0
@@ -97,6 +110,14 @@ def _cmd_maps(args) -> int:
     for (m, g), ns in by_map.items():
         span = f"drl-{ns[0]}..{ns[-1]}"
         print(f"  {span:<12} {m:<11} {g} candidate goals")
+    print("\nroad networks (OpenStreetMap, © OpenStreetMap contributors, ODbL; costs in metres):")
+    for r in networks:
+        print(f"  {r['name']:<15} {r['nodes']:>5} nodes {r['edges']:>5} edges {r['length_km']:>7.1f} km  {r['title']}")
+    print("road problems (node ids 0..N-1 of the network):")
+    for r in roads:
+        goals = " ".join(str(g) for g in r["goals"])
+        print(f"  {r['name']:<22} {r['map']:<15} start {r['start']:<5} true goal {r['goals'][r['true_goal']]} "
+              f"(G{r['true_goal']})  C* {r['optimal_cost']:7.1f} m  goals {goals}")
     print("\nsuites (python -m dpp experiment --suite NAME):")
     for r in suites:
         print(f"  {r['name']:<9} {len(r['problems']):>2} problems: {r['description']}")
@@ -177,11 +198,10 @@ def _cmd_plan(args) -> int:
     problem = problem_from_args(args)
     rec, traj, post = plan_record(problem, args.method, args.observer, args.seed)
     if args.plot:
-        from dpp.plotting import plot_paths
+        from dpp.plotting import plot_problem_paths
 
-        plot_paths(args.plot, problem.grid, problem.goals, problem.true_goal, problem.start,
-                   {args.method: traj}, {args.method: post[:, problem.true_goal]},
-                   title=f"{problem.name or problem.grid.name}: {args.method}")
+        plot_problem_paths(args.plot, problem, {args.method: traj}, {args.method: post[:, problem.true_goal]},
+                           title=f"{problem.name or 'problem'}: {args.method}")
     if args.json:
         print_json(rec)
     else:
