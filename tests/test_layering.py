@@ -43,6 +43,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
                           "visibility graph and geodesic cost-to-go (scipy Dijkstra), drl-N-c, point trajectories"),
     "dpp.graphs": (0, "the graph domain's core: weighted directed graphs (CSR), problems on them (graph_problem), node walks"),
     "dpp.suites": (0, "named suites of problems"),
+    "dpp.roads": (0, "the shipped OpenStreetMap road networks, their problems road-NAME-K, the OSM XML reader"),
     "dpp.plotting": (0, "matplotlib drawing of maps and paths"),
     "dpp.data": (0, "the packaged data"),
     "planners": (1, "the one Dijkstra (Numba kernels, cost fields); honest, AM, DEAM, Masters-Sardina"),

@@ -97,7 +97,7 @@ def add_problem_args(parser: argparse.ArgumentParser, required: bool = True) -> 
     """``--problem NAME`` (alias ``--scenario``) or ``--map MAP --start X,Y --goals X,Y ...``, plus ``--true-goal`` and ``--diagonal-cost``."""
     g = parser.add_argument_group("problem (a built-in problem, or a map with start and goals)")
     g.add_argument("--problem", "--scenario", dest="problem", metavar="NAME", help=f"built-in problem: {', '.join(GENERATED_PROBLEMS)}, drl-1 .. drl-40 (the drl.GR "
-                   "benchmark), optionally NAME/gK for goal K as the true goal ('python -m dpp maps' lists them)")
+                   "benchmark), road-NAME-K (OpenStreetMap roads), optionally NAME/gK for goal K as the true goal ('python -m dpp maps' lists them)")
     g.add_argument("--map", help="a MovingAI .map file, a benchmark map (49_low, 49_high, 100_island, 100_maze, empty) or a built-in map name")
     g.add_argument("--start", help="start cell X,Y (x = column, y = row, 0-based from the top left)")
     g.add_argument("--goals", nargs="+", metavar="X,Y", help="candidate goals")
