@@ -2,6 +2,7 @@ import numpy as np
 
 from dpp import builtin_map, builtin_problem, list_builtins
 from dpp.builtin_problems import GENERATED_PROBLEMS, large_obstacles_map, random_obstacles_map
+from dpp.roads import ROAD_PROBLEMS
 from planners import cost_to_go, problem_fields
 
 
@@ -47,7 +48,7 @@ def test_generated_problems_are_well_posed():
         goals = np.array(p.goals)
         sep = np.abs(goals[:, None, :] - goals[None, :, :]).max(axis=2)
         assert sep[~np.eye(5, dtype=bool)].min() >= 0.15 * size
-    assert {r["name"] for r in list_builtins()} == set(GENERATED_PROBLEMS)
+    assert {r["name"] for r in list_builtins()} == set(GENERATED_PROBLEMS) | set(ROAD_PROBLEMS)
 
 
 def test_generators_are_seeded_and_families_differ():
