@@ -284,3 +284,29 @@ def test_osmnx_reads_the_same_network_and_its_graphs_are_problems():
     assert domain_of(q).optimal_cost(q, q.true_goal) == pytest.approx(c_star)
     with pytest.raises(InvalidProblemError, match="not a node"):
         dpp.roads.from_osmnx(M, 1, goals)
+
+
+def test_the_build_script_checks_and_writes(tmp_path, capsys):
+    from dpp.data.roads import build
+    from dpp.roads import load_network
+
+    assert build.main(["--check"]) == 0
+    assert build.main(["--out", str(tmp_path)]) == 0
+    assert build.same_network(load_network(tmp_path / "oakland.npz"), road_network("oakland"))
+    assert build.main(["--check", "--out", str(tmp_path / "none")]) == 1  # no files there: different
+    capsys.readouterr()
+    assert build.main(["--layouts"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(ROAD_PROBLEMS) and all(f"_spec({s.network!r}, {s.k}, {s.start}, " in line
+                                                    for line, s in zip(lines, ROAD_PROBLEMS.values()))
+
+
+def test_the_data_readme_states_the_shipped_numbers():
+    text = (roads_dir() / "README.md").read_text()
+    for name, (n, e) in SIZES.items():
+        assert f"| `{name}` | `{name}.npz` |" in text and f"| {n} | {e} |" in text
+    for name, s in ROAD_PROBLEMS.items():
+        row = (f"| `{name}` | {s.start} | {', '.join(map(str, s.goals))} | G{s.true_goal} ({s.goals[s.true_goal]}) | "
+               f"{s.optimal_cost_m:.3f} |")
+        assert row in text, row
+    assert "© OpenStreetMap contributors" in text and "ODbL" in (roads_dir() / "LICENSE.md").read_text()
