@@ -48,11 +48,22 @@ The problems (:func:`road_problem_layout`)
 2. **Band**: with ``d(s, v)`` the shortest-path cost from the start ``s`` and ``e = max_v d(s, v)`` its
    eccentricity, the eligible goals are the nodes with ``r <= d(s, v) <= 1.15 r``, ``r = 0.5 e``: so every
    goal's optimal cost is within 15 % of every other's (``max C_g <= 1.15 min C_g``).
-3. **Goals far apart**: farthest-point sampling among the eligible nodes in projected metres: goal 0 is
-   the eligible node farthest from the start, each next goal the eligible node farthest from the goals
-   chosen so far (ties: the lowest index).  Goals are listed in the order chosen.
-4. **True goal**: the goal nearest the goals' centroid (ties: the first), so that the other goals lie
+3. **One district**: with ``φ(v)`` the bearing of node ``v`` from the start (projected metres), the
+   sector is the 90° wedge ``|φ(v) - θ*| <= 45°`` whose centre ``θ*`` (whole degrees ``0 .. 359``) holds the
+   most eligible nodes (ties: the smallest ``θ*``); the goals are chosen inside it.  A deceptive route
+   needs routes to the goals that share a corridor for a while (the benchmark maps of the grid place
+   their goals so); goals all around the start make every honest route revealing from its first
+   blocks.
+4. **Goals far apart within the district**: farthest-point sampling among the sector's eligible nodes
+   in projected metres: goal 0 is the node farthest from the start, each next goal the node farthest
+   from the goals chosen so far (ties: the lowest index).  Goals are listed in the order chosen.
+5. **True goal**: the goal nearest the goals' centroid (ties: the first), so that the other goals lie
    around it.
+
+Steps 3's district was added after the first rule (steps 1, 2, 4, 5 without it: goals around the
+whole ring) gave problems no planner could hide: the honest walk's P(G*) under AM's observer at half
+the walk was 1.00 on all three Aguascalientes problems, and AM's walk was the honest one on five of
+the six.  The rule was changed once, on that evidence alone, before any learner ran on roads.
 
 The layouts are stored in :data:`ROAD_PROBLEMS`; ``tests/test_roads.py`` re-runs the rule on the shipped
 networks (and checks its conditions with networkx's Dijkstra).  ``dpp.builtin_problem("road-oakland-1")``
@@ -92,6 +103,7 @@ __all__ = [
     "RoadNetworkSpec",
     "RoadProblemSpec",
     "BAND",
+    "SECTOR_HALF_ANGLE_DEG",
     "is_road",
     "oneway_direction",
     "haversine_m",
@@ -127,6 +139,8 @@ BAND = 1.15
 _RADIUS_FRACTION = 0.5
 #: Step 1: ``p_K`` lies this fraction of the half-extents from the centre.
 _START_OFFSET = 0.5
+#: Half-angle of the district the goals are chosen in, degrees (rule step 3).
+SECTOR_HALF_ANGLE_DEG = 45
 
 
 def is_road(tags: Mapping[str, str]) -> bool:
@@ -458,6 +472,17 @@ def road_problem_layout(graph: RoadGraph, k: int, n_problems: int, n_goals: int)
     if eligible.size < n_goals:
         raise InvalidProblemError(f"graph {graph.name!r}, problem {k}: only {eligible.size} nodes cost between "
                                   f"{r:.0f} and {BAND * r:.0f} m from the start, fewer than {n_goals} goals")
+    bearing = np.degrees(np.arctan2(xy[eligible, 1] - xy[start, 1], xy[eligible, 0] - xy[start, 0]))
+
+    def off(theta: float) -> np.ndarray:  # angular distance of every eligible node's bearing from theta, degrees
+        return np.abs((bearing - theta + 180.0) % 360.0 - 180.0)
+
+    counts = [int((off(t) <= SECTOR_HALF_ANGLE_DEG).sum()) for t in range(360)]
+    theta = int(np.argmax(counts))  # argmax: the smallest of equal counts
+    eligible = eligible[off(theta) <= SECTOR_HALF_ANGLE_DEG]
+    if eligible.size < n_goals:
+        raise InvalidProblemError(f"graph {graph.name!r}, problem {k}: only {eligible.size} eligible nodes in the "
+                                  f"fullest {2 * SECTOR_HALF_ANGLE_DEG}° district, fewer than {n_goals} goals")
     pts = xy[eligible]
     near = np.hypot(*(pts - xy[start]).T)  # distance to the nearest chosen point: the start, for goal 0
     goals: list[int] = []
@@ -495,12 +520,12 @@ def _spec(network: str, k: int, start: int, goals: tuple[int, ...], true_goal: i
 #: The road problems: name -> layout, written once by :func:`road_problem_layout` (the test re-runs it);
 #: ``optimal_cost_m`` is C*, the shortest-path cost from the start to the true goal, metres (rounded to mm).
 ROAD_PROBLEMS: dict[str, RoadProblemSpec] = dict([
-    _spec("oakland", 1, 39, (12, 33, 24), 2, 1027.339),
+    _spec("oakland", 1, 39, (12, 25, 24), 2, 1027.339),
     _spec("oakland", 2, 27, (48, 13, 14), 2, 913.240),
-    _spec("oakland", 3, 46, (12, 38, 25), 2, 1059.463),
-    _spec("aguascalientes", 1, 590, (16, 703, 1203, 415, 1129), 3, 1477.789),
-    _spec("aguascalientes", 2, 587, (908, 703, 629, 880, 807), 4, 1595.541),
-    _spec("aguascalientes", 3, 1014, (956, 577, 913, 599, 642), 3, 1695.839),
+    _spec("oakland", 3, 46, (38, 25, 44), 2, 1001.385),
+    _spec("aguascalientes", 1, 590, (16, 421, 71, 1129, 51), 2, 1486.054),
+    _spec("aguascalientes", 2, 587, (908, 537, 807, 959, 157), 0, 1758.456),
+    _spec("aguascalientes", 3, 1014, (956, 577, 599, 642, 643), 3, 1687.537),
 ])
 
 

@@ -17,7 +17,7 @@ from dpp.cli import main
 from dpp.domain import domain_of
 from dpp.errors import DPPError, InvalidProblemError, MapFormatError
 from dpp.graphs import GraphProblem
-from dpp.roads import (BAND, EARTH_RADIUS_M, ROAD_NETWORKS, ROAD_PROBLEMS, list_road_graphs, read_osm, road_graph,
+from dpp.roads import (BAND, SECTOR_HALF_ANGLE_DEG, EARTH_RADIUS_M, ROAD_NETWORKS, ROAD_PROBLEMS, list_road_graphs, read_osm, road_graph,
                        road_network, road_problem_layout, roads_dir)
 
 SIZES = {"oakland": (78, 156), "aguascalientes": (1276, 2246)}
@@ -154,8 +154,18 @@ def test_a_road_problem_follows_the_written_rule(name):
     p = np.array([(x0 + x1) / 2 + half * (x1 - x0) / 2 * math.cos(theta), (y0 + y1) / 2 + half * (y1 - y0) / 2 * math.sin(theta)])
     gap = np.hypot(*(xy - p).T)
     assert gap[spec.start] == gap.min()
-    # goals far apart: each the eligible node farthest from the start (goal 0) or from the goals before it
+    # one district: the fullest 90° wedge of bearings from the start (whole degrees, the smallest of equal ones)
     eligible = [v for v, c in d.items() if r * (1 - 1e-12) <= c <= BAND * r * (1 + 1e-12)]
+
+    def in_wedge(v, t):
+        phi = math.degrees(math.atan2(xy[v][1] - xy[spec.start][1], xy[v][0] - xy[spec.start][0]))
+        return abs((phi - t + 180.0) % 360.0 - 180.0) <= SECTOR_HALF_ANGLE_DEG
+
+    counts = [sum(in_wedge(v, t) for v in eligible) for t in range(360)]
+    best = counts.index(max(counts))
+    assert all(in_wedge(x, best) for x in spec.goals)
+    eligible = [v for v in eligible if in_wedge(v, best)]
+    # goals far apart: each the district's node farthest from the start (goal 0) or from the goals before it
     for j, goal in enumerate(spec.goals):
         ref = [spec.start] if j == 0 else list(spec.goals[:j])
         far = {v: min(math.dist(xy[v], xy[u]) for u in ref) for v in eligible}
