@@ -91,12 +91,20 @@ class Domain(ABC):
     pretrain_ignored : tuple of str
         Fields of the observer's pretraining data configuration that have no effect here (they are left
         out of the observer's cache key, so observers keep their keys).
+    feature_groups : tuple of str
+        The learned observer's feature groups (:data:`observers.lstm.FEATURE_GROUPS`) this domain's
+        :meth:`observer_features` measures; the observer refuses the others by name.
+    vertex_shape : tuple of int
+        The shape of one vertex of a walk (``(2,)``: a cell or a point; ``()``: a node index), for
+        readers of flattened walks (an observer file's held-out split).
     """
 
     name: str = ""
     trajectory_type: type = object
     ds_strategies: tuple[int, ...] = (1, 2, 3, 4)
     pretrain_ignored: tuple[str, ...] = ()
+    feature_groups: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progress", "costs")
+    vertex_shape: tuple[int, ...] = (2,)
 
     # -- identity ------------------------------------------------------------------------------
     def kind_entry(self) -> dict:
@@ -121,6 +129,38 @@ class Domain(ABC):
         grid = problem.grid
         digest = hashlib.sha1(np.ascontiguousarray(grid.terrain).tobytes()).hexdigest()[:16]
         return {"map": grid.name, "width": grid.width, "height": grid.height, "terrain_sha1": digest}
+
+    def map_sha256(self, problem) -> str:
+        """SHA-256 (64 hex digits) of the map's content, which identifies the map a learned observer was
+        trained on (observer files, cache keys): the grid's (and the plane's raster's) terrain and shape; a
+        graph overrides it (its edges, weights and coordinates)."""
+        import hashlib
+
+        t = problem.grid.terrain
+        h = hashlib.sha256(f"{t.shape[0]}x{t.shape[1]}:".encode())
+        h.update(np.ascontiguousarray(t).tobytes())
+        return h.hexdigest()
+
+    def map_summary(self, problem) -> dict:
+        """The map's name and size as an observer file records them (``map_name``, then the size entries):
+        ``width`` and ``height`` (grid, plane); a graph overrides it (``nodes``, ``edges``)."""
+        g = problem.grid
+        return {"map_name": g.name, "width": g.width, "height": g.height}
+
+    def size_scale(self, problem) -> float:
+        """A cost that measures the map's size (cost units), for settings given as a share of it (the
+        learned observer's varied starts lie ``DataConfig.min_start_cost`` times it from their goal):
+        ``max(width, height)`` of the grid (and of the plane's raster); a graph: its largest finite
+        cost-to-go to a candidate goal."""
+        return float(max(problem.grid.width, problem.grid.height))
+
+    def step_scale(self, problem) -> float:
+        """The cost of a typical step (cost units), which the rationalities ``β`` of the learned observer's
+        pretraining walks and of the rational-observer check's walks are counted in (``β / step_scale``
+        per cost unit): 1 on the grid (a straight move) and in the plane (its ``β`` stay per map unit); a
+        graph: its median edge weight (metres on the shipped roads, where ``β = 1`` per metre would make
+        every noisy walk optimal)."""
+        return 1.0
 
     @abstractmethod
     def parameters(self, problem) -> dict:
@@ -223,6 +263,12 @@ class Domain(ABC):
     def observer_step_width(self, features: Sequence[str], n_goals: int) -> int:
         """Width F of the per-step feature rows of the feature groups ``features``
         (:data:`observers.lstm.FEATURE_GROUPS`) with ``n_goals`` goals."""
+
+    def observer_width(self, problem, features: Sequence[str], tables) -> int:
+        """Width F of the per-step feature rows on ``problem`` (``tables`` its :meth:`observer_tables`):
+        :meth:`observer_step_width`; a domain whose width depends on the map (a graph's out-edge groups,
+        padded to its largest out-degree) overrides it."""
+        return self.observer_step_width(features, problem.n_goals)
 
     @abstractmethod
     def observer_features(self, problem, trajectory, features: Sequence[str], tables) -> tuple[np.ndarray, np.ndarray]:

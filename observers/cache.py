@@ -211,7 +211,8 @@ def pretrained_observer(
             bar.close()
     if log is not None:
         acc = report.accuracy.get(0.5, {}).get("learned", float("nan"))
-        log(f"pretrained the LSTM observer on {problem.name or problem.grid.name} in {time.perf_counter() - t0:.0f} s "
+        where = problem.name or domain_of(problem).map_summary(problem)["map_name"]
+        log(f"pretrained the LSTM observer on {where} in {time.perf_counter() - t0:.0f} s "
             f"(held-out accuracy at 50% of the path {acc * 100:.0f}%)")
     if path is not None:
         try:

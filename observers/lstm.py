@@ -13,7 +13,11 @@ Per-step features (row ``i``, cell ``s_i``), chosen by :attr:`LSTMObserverConfig
 ``progress``  octile-distance decrease towards every goal over the last move / the move's cost, in [-1, 1]
               (G; 0 in row 0): a geometric, map-agnostic proxy for the Q-difference;
 ``costs``     true cost-to-go to every goal / the largest finite cost-to-go (G).  Off by default: it hands
-              the network the cost-based observers' own inputs.
+              the network the cost-based observers' own inputs;
+``edges``     graphs only: the Q-difference of every out-edge of ``s_i`` for every goal, padded to the
+              graph's largest out-degree, with the mask of the slots that hold an edge
+              (:mod:`planners.graph.features`).  A domain refuses the groups it does not offer
+              (:attr:`dpp.domain.Domain.feature_groups`).
 
 The network (:class:`observers.lstm_net.GoalScoringLSTM`) scores each candidate goal from the top LSTM
 state and the goal's own features; a softmax over the goals gives the posterior.
@@ -21,7 +25,11 @@ state and the goal's own features; a softmax over the goals gives the posterior.
 On a continuous problem (:class:`~dpp.continuous.ContinuousProblem`) the observer reads
 :class:`~dpp.continuous.PointTrajectory` walks and the same groups measured in the plane
 (:mod:`planners.continuous.features`: ``move`` is the step vector, distances are Euclidean); its file
-stores the rehearsal walks as points and the step length in place of the diagonal cost.
+stores the rehearsal walks as points and the step length in place of the diagonal cost.  On a graph
+problem (:class:`~dpp.graphs.GraphProblem`) it reads :class:`~dpp.graphs.GraphTrajectory` walks and the
+groups measured with the nodes' coordinates and cost-to-go (:mod:`planners.graph.features`: ``progress``
+is the cost-to-go's decrease there), and its file stores node indices and names the graph by its
+edges, weights and coordinates.
 
 Online learning (the paper's update operator, ``φ^(k+1) = U(φ^(k), τ^(k), G*)``) is :meth:`LSTMObserver.update`:
 ``update_steps`` gradient steps at learning rate ``update_lr`` on the mean negative log-likelihood of G*
@@ -65,7 +73,7 @@ __all__ = [
 ]
 
 #: The per-step feature groups the observer understands (see the module docstring).
-FEATURE_GROUPS: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progress", "costs")
+FEATURE_GROUPS: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progress", "costs", "edges")
 
 
 @dataclass(frozen=True)
@@ -172,16 +180,28 @@ def trajectory_features(
         A position outside the map or blocked.
     """
     domain = domain_of(problem)
+    _check_offered(domain, features)
     tables = _tables or domain.observer_tables(problem, "costs" in features)
     return domain.observer_features(problem, trajectory, features, tables)
+
+
+def _check_offered(domain, features: Sequence[str]) -> None:
+    """Refuse feature groups that ``domain`` does not measure (e.g. ``edges`` off graphs), by name."""
+    missing = [f for f in features if f not in domain.feature_groups]
+    if missing:
+        raise TrainingError(f"the feature groups {missing} are not offered in the {domain.name} domain; choose from "
+                            f"{', '.join(domain.feature_groups)}")
 
 
 def n_step_features(features: Sequence[str], n_goals: int, problem=None) -> int:
     """Width F of the per-step feature rows (of ``problem``'s domain; default a grid problem's)."""
     from planners.domains import GridDomain
 
-    domain = GridDomain() if problem is None else domain_of(problem)
-    return domain.observer_step_width(features, n_goals)
+    if problem is None:
+        return GridDomain().observer_step_width(features, n_goals)
+    domain = domain_of(problem)
+    _check_offered(domain, features)
+    return domain.observer_width(problem, features, domain.observer_tables(problem, "costs" in features))
 
 
 # -- the observer --------------------------------------------------------------------------------
@@ -227,9 +247,10 @@ class LSTMObserver:
         self.problem = problem
         self.config = config or LSTMObserverConfig()
         self._domain = domain_of(problem)
+        _check_offered(self._domain, self.config.features)
         self._tables = self._domain.observer_tables(problem, "costs" in self.config.features)
         c = self.config
-        width = self._domain.observer_step_width(c.features, problem.n_goals)
+        width = self._domain.observer_width(problem, c.features, self._tables)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(c.seed)
             self.net = GoalScoringLSTM(width, problem.n_goals, c.hidden, c.layers, c.head_hidden)
@@ -373,7 +394,7 @@ class LSTMObserver:
         return [self._path_from_array(c) for c in self._rehearsal_cells], self._rehearsal_labels.copy()
 
     def _path_array(self, trajectory) -> np.ndarray:
-        """A walk's vertices as stored: int cells (grid) or float points (continuous)."""
+        """A walk's vertices as stored: int cells (grid), float points (continuous) or node indices (graph)."""
         return np.asarray(trajectory.vertices)
 
     def _path_from_array(self, array: np.ndarray):
@@ -505,9 +526,7 @@ class LSTMObserver:
     def _problem_record(self) -> dict:
         p = self.problem
         return {
-            "map_name": p.grid.name,
-            "width": p.grid.width,
-            "height": p.grid.height,
+            **self._domain.map_summary(p),  # map_name, width, height (grid, plane); map_name, nodes, edges (graph)
             "map_sha256": map_fingerprint(p),
             "goals": [self._domain.plain_position(g) for g in p.goals],
             "start": self._domain.plain_position(p.start),
@@ -536,7 +555,7 @@ class LSTMObserver:
             "rehearsal": {
                 self._domain.trajectory_type.RECORD_KEY: torch.from_numpy(
                     np.concatenate(cells).astype(self._domain.trajectory_type.STORE_DTYPE) if cells
-                    else np.zeros((0, 2), self._domain.trajectory_type.STORE_DTYPE)),
+                    else np.zeros((0, *self._domain.vertex_shape), self._domain.trajectory_type.STORE_DTYPE)),
                 "lengths": torch.tensor(lengths, dtype=torch.int64),
                 "labels": torch.from_numpy(self._rehearsal_labels.astype(np.int64)),
             },

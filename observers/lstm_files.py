@@ -6,12 +6,10 @@ version, trained on this map, domain and goal set).
 
 from __future__ import annotations
 
-import hashlib
 import pickle
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from dpp.domain import domain_of
@@ -26,11 +24,16 @@ FILE_VERSION = 1
 
 
 def map_fingerprint(problem: Problem) -> str:
-    """SHA-256 of the map's terrain and shape: identifies the map an observer was trained on."""
-    t = problem.grid.terrain
-    h = hashlib.sha256(f"{t.shape[0]}x{t.shape[1]}:".encode())
-    h.update(np.ascontiguousarray(t).tobytes())
-    return h.hexdigest()
+    """SHA-256 of the map's content (:meth:`dpp.domain.Domain.map_sha256`: a grid's terrain and shape, a
+    graph's edges, weights and coordinates): identifies the map an observer was trained on."""
+    return domain_of(problem).map_sha256(problem)
+
+
+def _size(rec: dict) -> str:
+    """A recorded map's size in words: ``"49 x 49"`` (grid, plane) or ``"300 nodes, 1100 edges"`` (graph)."""
+    if "width" in rec and "height" in rec:
+        return f"{rec['width']} x {rec['height']}"
+    return ", ".join(f"{rec[k]} {k}" for k in ("nodes", "edges") if k in rec) or "size not recorded"
 
 
 def read_observer_file(path: Path) -> dict:
@@ -75,12 +78,13 @@ def check_trained_for(path: Path, rec: dict, problem: Problem) -> None:
         ``rec`` lacks an entry (the caller reports the file as incomplete).
     """
     if rec["map_sha256"] != map_fingerprint(problem):
-        g = problem.grid
-        if (rec["width"], rec["height"]) == (g.width, g.height):
-            which = (f"another {g.width} x {g.height} map ({rec['map_name']!r}; the terrain differs from "
-                     f"{g.name!r})")
+        here = domain_of(problem).map_summary(problem)
+        name, size = here["map_name"], _size(here)
+        if _size(rec) == size:
+            what = "terrain differs" if "width" in here else "edges, weights or coordinates differ"
+            which = f"another {size} map ({rec['map_name']!r}; the {what} from {name!r})"
         else:
-            which = f"map {rec['map_name']!r} ({rec['width']} x {rec['height']}), not on {g.name!r} ({g.width} x {g.height})"
+            which = f"map {rec['map_name']!r} ({_size(rec)}), not on {name!r} ({size})"
         raise ObserverFileError(f"{path}: observer was trained on {which}; train one for this map")
     domain = domain_of(problem)
     trained = rec.get("kind", "grid")  # files from before the continuous domain carry no kind

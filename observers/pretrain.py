@@ -13,6 +13,9 @@ Data (:func:`generate_pretraining_data`), all from the classical core and seeded
   walks choose among the honest step and 16 headings, the varied starts are random free points, and
   a third of the varied paths are *detours*: from the start through a random free point to the goal
   (:func:`planners.continuous.continuous_detour_path`);
+* on a graph problem (:class:`~dpp.graphs.GraphProblem`) the walks follow out-edges, the rationalities
+  are per typical step (the median edge weight: :func:`planners.graph.pretraining.graph_step_scale`) and
+  the varied starts are random nodes (:mod:`planners.graph.pretraining`);
 
 split into training and held-out parts by distinct path (a path never appears in both).
 
@@ -82,9 +85,11 @@ class DataConfig:
     n_varied : int
         Paths per goal from varied starts (half honest, half noisy).
     betas : tuple of float
-        Rationalities (1 / cost unit) of the noisy paths, drawn uniformly per path.
+        Rationalities of the noisy paths, drawn uniformly per path: per cost unit on the grid and in the
+        plane, per typical step on a graph (:meth:`dpp.domain.Domain.step_scale`, the median edge weight).
     min_start_cost : float
-        Varied starts lie at least ``min_start_cost × max(width, height)`` (cost units) from their goal.
+        Varied starts lie at least ``min_start_cost × max(width, height)`` (cost units) from their goal
+        (on a graph ``× its largest cost-to-go to a goal``: :meth:`dpp.domain.Domain.size_scale`).
     heldout_fraction : float
         Share of the distinct paths kept for the held-out split.
     honest_spread : float
@@ -221,8 +226,9 @@ def generate_pretraining_data(problem: Problem, config: DataConfig | None = None
     """
     c = config or DataConfig()
     rng = np.random.default_rng(c.seed)
-    min_cost = c.min_start_cost * max(problem.grid.width, problem.grid.height)
-    trajs, labels, kinds = domain_of(problem).pretraining_walks(problem, c, rng, min_cost)
+    domain = domain_of(problem)
+    min_cost = c.min_start_cost * domain.size_scale(problem)
+    trajs, labels, kinds = domain.pretraining_walks(problem, c, rng, min_cost)
     return _split(problem, trajs, labels, kinds, c, rng)
 
 
@@ -538,8 +544,10 @@ def heldout_from_info(observer: LSTMObserver) -> TrajectorySet | None:
     rec = observer.info.get("heldout") if isinstance(observer.info, dict) else None
     if not rec:
         return None
-    path_type = domain_of(observer.problem).trajectory_type
-    trajs = [path_type.from_vertices(np.asarray(c).reshape(-1, 2)) for c in rec.get(path_type.RECORD_KEY, [])]
+    domain = domain_of(observer.problem)
+    path_type = domain.trajectory_type
+    shape = (-1, *domain.vertex_shape)  # the walks were recorded flat
+    trajs = [path_type.from_vertices(np.asarray(c).reshape(shape)) for c in rec.get(path_type.RECORD_KEY, [])]
     return TrajectorySet(trajs, np.asarray(rec["labels"]), list(rec["kinds"]))
 
 
@@ -563,16 +571,14 @@ def ends_on_a_route_to_another_goal(problem: Problem, trajectories: Sequence[Tra
     -------
     ndarray of bool, shape (n_paths,)
     """
-    from planners.fields import problem_fields
-
-    f = problem_fields(problem)
-    w = problem.grid.width
+    domain = domain_of(problem)
+    path_type = domain.trajectory_type
+    # the cost-to-go at every goal, through the domain: a one-position walk standing on each goal
+    at_goal = [domain.cost_to_go_along(problem, path_type.from_vertices(np.asarray([g])))[0] for g in problem.goals]
     out = np.zeros(len(trajectories), dtype=bool)
     for i, (t, lab) in enumerate(zip(trajectories, labels)):
-        s = t.cells[0]
-        g = problem.goals[int(lab)]
-        d_s = f.dist[:, int(s[1]) * w + int(s[0])]
-        d_g = f.dist[:, g[1] * w + g[0]]
+        d_s = domain.cost_to_go_along(problem, t.prefix(0))[0]
+        d_g = at_goal[int(lab)]
         out[i] = any(d_s[int(lab)] + d_g[k] <= (1.0 + tolerance) * d_s[k] + 1e-9
                      for k in range(problem.n_goals) if k != int(lab))
     return out

@@ -329,6 +329,8 @@ def trajectory_suite(
         with random tie-breaking; ``"noisy"`` ``n_noisy`` Boltzmann-rational paths (rationality ``beta``).
     n_noisy : int
     beta : float
+        Per typical step (:meth:`dpp.domain.Domain.step_scale`: per cost unit on the grid and in the
+        plane, per median edge weight on a graph).
     seed : int
         Seeds the random tie-breaking and the noisy paths.
 
@@ -349,6 +351,9 @@ def trajectory_suite(
         skipped.append(f"{', '.join(gone)} (they do not carry over to the {domain.name} domain)")
     kinds = [k for k in kinds if k not in gone]
     suite: list[tuple[str, Trajectory, int]] = []
+    # beta is per typical step (1 on the grid and in the plane, the median edge weight of a graph, where a
+    # beta per metre would make every noisy walk optimal): Domain.step_scale
+    beta_per_cost = float(beta) / domain.step_scale(problem)
     for g in range(problem.n_goals):
         pg = problem.with_true_goal(g)
         for kind in kinds:
@@ -356,7 +361,7 @@ def trajectory_suite(
                 suite.append(("honest", honest_path(pg), g))
                 suite.append(("honest", honest_path(pg, tie_break="random", rng=rng), g))
             elif kind == "noisy":
-                suite.extend(("noisy", honest_path(pg, beta=beta, rng=rng), g) for _ in range(n_noisy))
+                suite.extend(("noisy", honest_path(pg, beta=beta_per_cost, rng=rng), g) for _ in range(n_noisy))
             elif kind in planners:
                 try:
                     suite.append((kind, planners[kind](pg), g))
@@ -384,7 +389,8 @@ def rational_check(
     problem : Problem, optional
         Default ``observer.problem``.
     cost_observer : GoalObserver, optional
-        The reference (default ``AMObserver(problem)``).
+        The reference (default AM's observer at ``β = 1`` per typical step: ``AMObserver(problem, 1 / s)``
+        with ``s`` = :meth:`dpp.domain.Domain.step_scale`, 1 on the grid and in the plane).
     suite : sequence of (kind, Trajectory, goal), optional
         Default :func:`trajectory_suite` ``(problem, seed=seed)``.
     heldout : TrajectorySet, optional
@@ -415,7 +421,11 @@ def rational_check(
     from .pretrain import DataConfig, accuracy_at_fractions, generate_pretraining_data, heldout_from_info
 
     problem = problem or observer.problem
-    cost = cost_observer or AMObserver(problem)
+    unit = domain_of(problem).step_scale(problem)
+    cost = cost_observer or AMObserver(problem, beta=1.0 / unit)
+    # the fit's range, widened by the cost unit where a step costs more (or less) than 1: a reference at
+    # beta = 1 per metre needs beta ~ 1 / (median edge weight) (the grid's and the plane's range as it was)
+    bounds = (BETA_BOUNDS[0] / max(1.0, unit), BETA_BOUNDS[1] * max(1.0, 1.0 / unit))
     th = thresholds or RationalThresholds()
     skipped: list[str] = []
     if suite is None:
@@ -440,9 +450,9 @@ def rational_check(
     h_cost = [cost.posterior(t) for t in h_trajs]
     # the reference at its maximum-likelihood temperature on the held-out paths' goals: the same data
     # the learned observer was fitted and calibrated on, and a β the observer under test cannot move
-    beta_label = fit_temperature(h_cost, list(heldout.labels))
+    beta_label = fit_temperature(h_cost, list(heldout.labels), bounds)
     beta = beta_label if fit_beta else None
-    beta_to_learned = fit_temperature(h_cost, h_learned)
+    beta_to_learned = fit_temperature(h_cost, h_learned, bounds)
     ref = [tempered(b, beta) for b in own] if fit_beta else own
     # temperature-free: tempering keeps every row's order
     agree = [_agreement(a, b) for a, b in zip(learned, own)]
@@ -536,7 +546,7 @@ def rational_check(
         n_heldout=len(h_trajs),
         argmax_agreement_by_kind=agreement_by_kind,
         beta=beta,
-        beta_at_bound=beta is not None and not BETA_BOUNDS[0] * 1.01 < beta < BETA_BOUNDS[1] / 1.01,
+        beta_at_bound=beta is not None and not bounds[0] * 1.01 < beta < bounds[1] / 1.01,
         beta_to_learned=beta_to_learned,
         unfitted={**unfitted, "checks": unfitted_checks,
                   # the check as it was: β = 1, no rank agreement, no waiver

@@ -9,16 +9,20 @@ out-degree ``D`` (slot ``k`` is the ``k``-th out-edge by head index).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from typing import Sequence
 
 import numpy as np
 
 from dpp.domain import Domain
-from dpp.errors import InvalidProblemError, PlanningError
+from dpp.errors import InvalidProblemError, PlanningError, TrainingError
 from dpp.graphs import GraphProblem, GraphTrajectory
 
+from ..graph.features import (GRAPH_FEATURE_GROUPS, GraphFeatureTables, graph_size_scale, graph_step_width,
+                              graph_trajectory_features)
 from ..graph.fields import graph_fields
+from ..graph.pretraining import graph_pretraining_walks, graph_step_scale
 from ..graph.walks import graph_am_path, graph_honest_path
 
 __all__ = ["GraphDomain"]
@@ -96,14 +100,43 @@ class GraphDomain(Domain):
     def ds_path(self, problem: GraphProblem, strategy: int, plan=None):
         raise PlanningError(f"Masters & Sardina's strategy ds{strategy} is not implemented on graphs yet")
 
-    def observer_tables(self, problem: GraphProblem, need_costs: bool):
-        raise PlanningError("the learned observer's features are not implemented on graphs yet")
+    # -- the learned observer (planners.graph.features, planners.graph.pretraining) ------------------
+    feature_groups = GRAPH_FEATURE_GROUPS
+    vertex_shape: tuple[int, ...] = ()
+
+    def map_sha256(self, problem: GraphProblem) -> str:
+        g = problem.graph
+        h = hashlib.sha256(f"graph:{g.n_nodes}:{g.n_edges}:".encode())
+        for a in (g.indptr, g.heads, g.weights):
+            h.update(np.ascontiguousarray(a).tobytes())
+        if g.coords is not None:
+            h.update(b"coords:" + np.ascontiguousarray(g.coords).tobytes())
+        return h.hexdigest()
+
+    def map_summary(self, problem: GraphProblem) -> dict:
+        g = problem.graph
+        return {"map_name": g.name, "nodes": g.n_nodes, "edges": g.n_edges}
+
+    def size_scale(self, problem: GraphProblem) -> float:
+        return graph_size_scale(problem)
+
+    def step_scale(self, problem: GraphProblem) -> float:
+        return graph_step_scale(problem)
+
+    def observer_tables(self, problem: GraphProblem, need_costs: bool) -> GraphFeatureTables:
+        return GraphFeatureTables(problem, need_costs)
 
     def observer_step_width(self, features: Sequence[str], n_goals: int) -> int:
-        raise PlanningError("the learned observer's features are not implemented on graphs yet")
+        if "edges" in features:
+            raise TrainingError("the width of the 'edges' feature group depends on the graph's largest out-degree; "
+                                "ask observer_width(problem, features, tables)")
+        return graph_step_width(features, n_goals, 0)
 
-    def observer_features(self, problem, trajectory, features, tables):
-        raise PlanningError("the learned observer's features are not implemented on graphs yet")
+    def observer_width(self, problem: GraphProblem, features: Sequence[str], tables: GraphFeatureTables) -> int:
+        return graph_step_width(features, problem.n_goals, tables.max_degree)
+
+    def observer_features(self, problem, trajectory, features, tables) -> tuple[np.ndarray, np.ndarray]:
+        return graph_trajectory_features(problem, trajectory, features, tables)
 
     def pretraining_walks(self, problem, config, rng, min_cost):
-        raise PlanningError("the learned observer's pretraining walks are not implemented on graphs yet")
+        return graph_pretraining_walks(problem, config, rng, min_cost)
