@@ -37,7 +37,11 @@ How to add a domain
 3. Subclass :class:`Domain` and implement every abstract method (a missing one makes the subclass
    impossible to instantiate; ``tests/test_domain.py`` checks the shipped ones against oracles: run it on
    the new one too).  Its numpy code (features, pretraining walks) lives beside its planners, at the
-   planners' layer, as the grid's does (:mod:`planners.features`, :mod:`planners.pretraining`).
+   planners' layer, as the grid's does (:mod:`planners.features`, :mod:`planners.pretraining`).  The
+   defaults of the other methods read the raster ``problem.grid`` (the map's identity :meth:`Domain.map_sha256`
+   and :meth:`Domain.map_summary`, its size :meth:`Domain.size_scale`) and count a step as one cost unit
+   (:meth:`Domain.step_scale`); a domain whose map is no raster overrides them, as the graph's does
+   (:mod:`planners.graph.features`, :mod:`planners.graph.pretraining`).
 4. Register it beside the two shipped ones, ``register_domain(MyProblem, MyDomain())``, in
    :mod:`planners.domains` (imported with :mod:`planners`, which every layer above the core imports).
    Nothing else changes: the planners, observers, protocol, CLI and figures reach the new domain through

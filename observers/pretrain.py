@@ -100,7 +100,7 @@ class DataConfig:
         of the shortest walk (the data
         before; the copies form one group of the split, so that one goal in five on average had no
         honest walk from the start in its training part).  The default 2 was chosen on tuning seeds
-        (``results/continuous/OBSERVER-DATA.md``).  Not part of a grid observer's cache key.
+        (``results/continuous/OBSERVER-DATA.md``).  Not part of a grid or graph observer's cache key.
     seed : int
     """
 

@@ -55,6 +55,13 @@ closeness figures are reported (``closeness``) but waived
 (:attr:`RationalThresholds.waive_closeness_when_outperformed`); the temperature-free checks and ECE
 still decide.  ``fit_beta=False`` compares at the reference's own temperature.
 
+Cost units.  The suite's noisy walks and the default reference count their rationality per *typical
+step* (:meth:`dpp.domain.Domain.step_scale`): per cost unit on the grid and in the plane, as before, and
+per median edge weight on a graph, whose weights are metres on the shipped roads, where ``β = 1`` per
+metre would make every noisy walk optimal and the reference certain after one step.  The fit's range
+:data:`BETA_BOUNDS` is widened by the same unit there, so that a reference given at ``β = 1`` per metre
+(``--cost-observer am``) can still be tempered to the data.
+
 :class:`RationalThresholds` decide pass or fail (each threshold's reason in its docstring);
 :class:`RationalReport` holds the figures, the per-kind breakdown, the held-out accuracy table and a
 readable :meth:`~RationalReport.summary`.
