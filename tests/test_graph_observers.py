@@ -269,8 +269,7 @@ def test_the_learned_observer_passes_the_check_and_the_shuffled_control_fails(ro
     obs, report = learned
     assert report.accuracy[0.7]["learned"] >= 0.8, report.table()
     suite, skipped = trajectory_suite(road, seed=0)
-    assert {k for k, _, _ in suite} >= {"honest", "noisy", "am"}
-    assert any("do not carry over to the graph domain" in s for s in skipped) or {"ds1", "ds2"} <= {k for k, _, _ in suite}
+    assert {k for k, _, _ in suite} == {"honest", "noisy", "am", "deam", "ds1", "ds2", "ds3", "ds4"} and not skipped
     rep = rational_check(obs, road, suite=suite)
     assert rep.passed, rep.summary()
     assert rep.argmax_agreement >= 0.8 and not rep.beta_at_bound
@@ -382,5 +381,19 @@ def test_cost_based_observers_against_hand_posteriors(hand):
         want = like / like.sum(1, keepdims=True)
         np.testing.assert_allclose(MastersSardinaObserver(hand, form).posterior(walk), want, atol=1e-12)
     assert MastersSardinaObserver(hand, "simple").posterior(walk)[4].tolist() == [0.0, 0.0, 1.0]
-    with pytest.raises(InvalidProblemError, match="complex"):
-        MastersSardinaObserver(hand, "complex")
+    # complex: Δ = optc(s0, O, g) - optc(s0, ¬O, g), the second the cheapest walk avoiding the last node n
+    G = hand_graph()
+    avoid = np.zeros((5, 3))
+    for i, n in enumerate(walk.vertices[1:].tolist(), start=1):
+        H = G.copy()
+        H.remove_node(n)
+        for k, g in enumerate((4, 5, 6)):
+            avoid[i, k] = nx.shortest_path_length(H, 0, g, weight="length") if g in H and nx.has_path(H, 0, g) else np.inf
+    with np.errstate(invalid="ignore"):
+        cd = walked[:, None] + d - avoid
+    cd[0] = 0.0  # nothing observed yet
+    assert np.isinf(cd[4]).all() and cd[4, 2] < 0 < cd[4, 0]  # at the sink: goal 6 reached, 4 and 5 lost
+    with np.errstate(over="ignore"):
+        like = 1.0 / (1.0 + np.exp(0.1 * cd))
+    np.testing.assert_allclose(MastersSardinaObserver(hand, "complex").posterior(walk),
+                               like / like.sum(1, keepdims=True), atol=1e-12)
