@@ -2,7 +2,8 @@
 
 A grid problem acts with its 8 moves (:class:`~learners.action_space.GridMoves`); a continuous one with
 16 headings (:class:`~learners.continuous_agents.Headings`) or, with ``policy="gaussian"``, a step vector
-(:class:`~learners.gaussian.GaussianSteps`).  Every agent built from a problem and settings, and every
+(:class:`~learners.gaussian.GaussianSteps`); a graph problem with its out-edges
+(:class:`~learners.graph_agents.OutEdges`, under the default policy name ``"headings"``).  Every agent built from a problem and settings, and every
 agent file loaded, gets its action space here.
 """
 
@@ -15,6 +16,7 @@ from .action_space import ActionSpace, GridMoves
 from .config import LearnerConfig
 from .continuous_agents import Headings
 from .gaussian import GaussianSteps
+from .graph_agents import OutEdges
 
 __all__ = ["action_strategy", "register_action_space", "ACTION_SPACES", "PLANE_ACTIONS"]
 
@@ -23,6 +25,7 @@ __all__ = ["action_strategy", "register_action_space", "ACTION_SPACES", "PLANE_A
 ACTION_SPACES: dict[str, dict[str, type[ActionSpace]]] = {
     "grid": {"headings": GridMoves},
     "continuous": {"headings": Headings, "gaussian": GaussianSteps},
+    "graph": {"headings": OutEdges},
 }
 #: The action spaces of the continuous plane by ``LearnerConfig.policy``.
 PLANE_ACTIONS = ACTION_SPACES["continuous"]
