@@ -321,8 +321,9 @@ def _shift(p, offset):
 
 
 def _key(trajectory: Trajectory) -> bytes:
-    """A route's identity for its calibration offset: its cells."""
-    return np.ascontiguousarray(trajectory.cells, dtype=np.int64).tobytes()
+    """A route's identity for its calibration offset: its cells (a graph walk's nodes)."""
+    cells = getattr(trajectory, "cells", None)
+    return np.ascontiguousarray(trajectory.vertices if cells is None else cells, dtype=np.int64).tobytes()
 
 
 def _logit(p: float) -> float:
