@@ -268,3 +268,60 @@ def test_save_and_load_on_a_graph(naive, problem, tmp_path, nxgraph):
         load_agent(path, other)
     with pytest.raises(DPPError, match="cannot plan"):
         agent.action.check_problem(other)
+
+
+# -- the anticipating agent on a graph ---------------------------------------------------------------
+def test_the_graph_route_library(problem):
+    from learners.graph_routes import GraphRouteLibrary, waypoint_nodes
+    from planners.graph.walks import graph_am_path
+
+    lib = GraphRouteLibrary.build(problem, budget=1.6)
+    opt = graph_fields(problem).optimal_cost(problem.start, 0)
+    goal = problem.goals[0]
+    assert lib.names[0] == "honest" and lib.cost_ratios[0] == pytest.approx(1.0)
+    am = graph_am_path(problem)
+    assert lib.am_cost_ratio == pytest.approx(am.cost() / opt)
+    assert np.array_equal(lib.routes[lib.names.index("am")].vertices, am.vertices)
+    assert any(n.startswith("via/g1@") for n in lib.names) and any(n.startswith("via/(") for n in lib.names)
+    keys = set()
+    for r, ratio in zip(lib.routes, lib.cost_ratios):
+        r.validate()  # every step an edge
+        assert r.start == problem.start and r.end == goal and list(r.vertices).count(goal) == 1
+        assert ratio == pytest.approx(r.cost() / opt) and ratio <= 1.6 + 1e-9
+        keys.add(r.vertices.tobytes())
+    assert len(keys) == len(lib)
+    # a segment route is the optimal walk toward the decoy, then the optimal walk to the true goal
+    seg = lib.routes[lib.names.index("via/g1@0.5")]
+    to_decoy = graph_optimal_walk(problem, 1, problem.start)
+    k = int(round(0.5 * (to_decoy.size - 1)))
+    assert np.array_equal(seg.vertices[: k + 1], to_decoy[: k + 1])
+    assert np.array_equal(seg.vertices[k:], graph_optimal_walk(problem, 0, int(to_decoy[k])))
+    # against the AM observer the best route is at least as deceptive as the honest and the AM walks
+    best = lib.best_route(AMObserver(problem))
+    assert best["p_true"] <= min(best["honest_p_true"], best["am_p_true"]) and best["p_true"] < 0.3
+    assert len(waypoint_nodes(problem)) > 20 and waypoint_nodes(problem, -1) == []
+
+
+@pytest.mark.slow
+def test_the_anticipating_agent_plays_on_a_graph(problem):
+    """The anticipating agent (its surrogate a quick LSTM observer of the graph) against the protocol's
+    learned observer; skipped while the learned observer's graph features are not there."""
+    from dpp.errors import PlanningError
+    from dpp.game.observers import make_observer
+    from observers.lstm import LSTMObserver
+
+    try:
+        LSTMObserver(problem)
+    except PlanningError as exc:
+        if "not implemented on graphs yet" not in str(exc):
+            raise
+        pytest.skip(f"the learned observer on graphs: {exc}")
+    observer = make_observer("lstm-quick", problem, 11)
+    agent = registry.make_agent("anticipate-h2:surrogate=quick", problem, 0)
+    records = run_rdpp(problem, agent, observer, episodes=3, seed=0)
+    lib, _ = agent.library(problem)
+    for rec in records:
+        assert rec.trajectory.vertices[-1] == problem.goals[0]
+        assert rec.trajectory.info["route"] in lib.names
+        assert np.isfinite(rec.trajectory.info["surrogate_p_true"])
+    assert len(agent.choices) == 3
