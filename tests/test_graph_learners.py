@@ -210,7 +210,7 @@ def test_frozen_naive_and_demp_play_the_protocol(problem, profile):
     """Through the registry and run_rdpp against a fixed AM observer: the learners' policies move,
     the frozen control's does not; every walk is valid and ends on the true goal."""
     thetas = {}
-    for method in ("frozen", "naive", "demp"):
+    for method in ("frozen", "naive", "demp", "demp-fo"):
         agent = registry.make_agent(method, problem, 0, overrides={**TINY, "profile": profile})
         theta0 = {k: v.clone() for k, v in agent.learner.theta.items()}
         records = run_rdpp(problem, agent, AMObserver(problem), episodes=4, seed=1)
@@ -221,8 +221,10 @@ def test_frozen_naive_and_demp_play_the_protocol(problem, profile):
         moved = max(float((agent.learner.theta[k] - theta0[k]).abs().max()) for k in theta0)
         kl = records[-1].info["kl_init"]
         thetas[method] = theta0
+        if method.startswith("demp"):
+            assert len(agent.meta_log) == 4 // agent.config.meta_episodes  # one meta-update per block of M
         if method == "frozen":
-            assert moved == 0.0 and kl == 0.0
+            assert moved == 0.0 and kl == 0.0 and len(agent.buffer) == 0
         else:
             assert moved > 0.0 and kl > 0.0, (method, profile, moved, kl)
     # same seed, same cloning settings: every update rule starts from the same θ(0)
@@ -325,3 +327,30 @@ def test_the_anticipating_agent_plays_on_a_graph(problem):
         assert rec.trajectory.info["route"] in lib.names
         assert np.isfinite(rec.trajectory.info["surrogate_p_true"])
     assert len(agent.choices) == 3
+
+
+def _expected_p_true(agent, problem, theta, n: int = 100, seed: int = 0) -> float:
+    """E[P(G*)] of walks sampled from ``theta``, under the AM observer, over the protocol's α ~ U[0.4, 0.6]."""
+    from dpp.metrics import prefix_index
+
+    rng = np.random.default_rng(seed)
+    policy, observer, out = NumpyPolicy(theta), AMObserver(problem), []
+    for _ in range(n):
+        walk = problem.walk(graph_rollout(agent.action.table(problem), policy, rng).nodes)
+        post = observer.posterior(walk)[:, problem.true_goal]
+        out.append(np.mean([post[prefix_index(len(walk), a)] for a in np.linspace(0.4, 0.6, 9)]))
+    return float(np.mean(out))
+
+
+@pytest.mark.slow
+def test_the_adaptive_naive_agent_learns_to_deceive_the_am_observer(problem):
+    """60 episodes against a fixed AM observer: the adaptive naive adapter's policy reveals the true goal
+    far less than its θ(0) (measured on this graph, seeds 0 and 1: E[P(G*)] 0.44 -> 0.20 and 0.45 -> 0.07;
+    its expected P(G*) after 10, 20, ... episodes is not monotone: the drop comes after 30-50 episodes)."""
+    over = {"hidden": 64, "bc_steps": 400, "bc_starts": 20, "profile": "adaptive"}
+    naive = registry.make_agent("naive", problem, 0, overrides=over)
+    records = run_rdpp(problem, naive, AMObserver(problem), episodes=60, seed=0)
+    assert all(r.cost_ratio <= 2.0 + 1e-9 for r in records)
+    before = _expected_p_true(naive, problem, naive.theta_init)
+    after = _expected_p_true(naive, problem, naive.learner.theta)
+    assert after < before - 0.15, (before, after)
