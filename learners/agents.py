@@ -6,12 +6,13 @@ rules — the naive adapter (baseline 4 of the paper), the frozen control and De
 the learning diagnostics, persistence and cloning.  What depends on the domain and the kind of action is
 in the :class:`~learners.action_space.ActionSpace` it holds (``agent.action``; chosen by
 :func:`learners.actions.action_strategy`): the grid's 8 moves (``GridMoves``), 16 headings in the plane
-(``Headings``) or a step vector (``GaussianSteps``), each with its policy head (``agent.head``: a masked
+(``Headings``) or a step vector (``GaussianSteps``), a graph node's out-edges (``OutEdges``,
+``learners.graph_agents``), each with its policy head (``agent.head``: a masked
 categorical or a tanh-squashed Gaussian), features, rollout, rewards and imitation.  The subclasses
 differ only in how the actor's parameters move (:meth:`SACAgent._actor_update`): :class:`NaiveAgent`,
 :class:`FrozenAgent`, :class:`learners.demp.DeMPAgent`.  Every agent starts as a pretrained DPP agent
 (behaviour cloning of AM, critic warm start: ``learners.imitation``, ``Headings.imitate``,
-``GaussianSteps.imitate``).
+``GaussianSteps.imitate``, ``OutEdges.pretrain``).
 
 After every episode, a learning agent
 1. fills in the episode's rewards (``imitation.episode_rewards``: ``−c/C*`` per move; on arrival

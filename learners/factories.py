@@ -6,7 +6,8 @@ picklable reference.  Each takes ``(problem, seed, profile="paper", **overrides)
 named profile (``learners.config.PROFILES``) changed by ``overrides`` (fields of
 :class:`learners.config.LearnerConfig`).  The problem's domain and the ``policy`` setting choose the
 action space (:func:`learners.actions.action_strategy`): the grid's 8 moves, 16 headings or, with
-``policy="gaussian"``, a step vector in the plane.
+``policy="gaussian"``, a step vector in the plane, a node's out-edges on a graph
+(:class:`learners.graph_agents.OutEdges`; its agents' record class is ``GraphNaiveAgent`` …).
 
 The agents were once nine classes, one per update rule and action space; their names stay as
 constructors of the one agent with that action space (``HeadingNaiveAgent`` …), and in every run header and

@@ -550,9 +550,6 @@ class OutEdges(ActionSpace):
     def describe(self) -> dict:
         return {"out_degree": self.out_degree}
 
-    def walk_info(self, ep: GraphEpisode) -> dict:
-        return {"cost_walked": ep.cost()}
-
     def check_problem(self, problem) -> None:
         own = self.problem
         same = (is_graph_problem(problem) and (problem.graph is own.graph or problem.graph.sha1 == own.graph.sha1)
