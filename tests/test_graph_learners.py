@@ -327,6 +327,16 @@ def test_the_anticipating_agent_plays_on_a_graph(problem):
         assert rec.trajectory.info["route"] in lib.names
         assert np.isfinite(rec.trajectory.info["surrogate_p_true"])
     assert len(agent.choices) == 3
+    # the hook for sampled candidates (a learned policy's walks): noisy-rational walks of the graph here
+    from learners.anticipate import AnticipateConfig, AnticipatingAgent
+    from planners.graph.walks import graph_honest_path
+
+    source = lambda prob, rng: graph_honest_path(prob, beta=2.0, rng=rng)  # noqa: E731
+    sampler = AnticipatingAgent(AnticipateConfig(horizon=0, budget=2.0, surrogate=agent.config.surrogate), 0,
+                                surrogate=agent.surrogate, route_sources=[source], samples_per_source=6)
+    walk = sampler.plan(problem, np.random.default_rng(0))
+    walk.on(problem.graph).validate()
+    assert walk.info["library_size"] > len(sampler.library(problem)[0])
 
 
 def _expected_p_true(agent, problem, theta, n: int = 100, seed: int = 0) -> float:
