@@ -49,7 +49,10 @@ class AMObserver(StaticObserverMixin):
     problem : Problem
         Gives the map and the candidate goals (the true goal index is not used).
     beta : float
-        Rationality (1 / cost unit); 1 in the reference.
+        Rationality per typical step (1 / the cost of a step, :meth:`dpp.domain.Domain.step_scale`): per cost
+        unit on the grid and in the plane, where a step costs 1 (1 in the reference); on a graph per median
+        edge weight, so that ``beta = 1`` means the same on a metre-weighted road network (where 1 per metre
+        would make one block's detour certain) and on any rescaling of its weights.
     prior : array-like of shape (G,), optional
         Prior over the goals; uniform by default.
 
@@ -69,11 +72,13 @@ class AMObserver(StaticObserverMixin):
         self.problem = problem
         self.beta = float(beta)
         self.prior = check_prior(prior, problem.n_goals)
+        unit = domain_of(problem).step_scale(problem)
+        self._beta_per_cost = self.beta if unit == 1.0 else self.beta / unit  # the grid's arithmetic as it was
 
     def posterior(self, trajectory: Trajectory) -> np.ndarray:
         """P(g | cells 0..i) for every prefix i, shape (T + 1, G)."""
         with np.errstate(invalid="ignore"):
-            logits = self.beta * divergence(self.problem, trajectory) + np.log(self.prior)
+            logits = self._beta_per_cost * divergence(self.problem, trajectory) + np.log(self.prior)
         return softmax_rows(logits)
 
     def entropy(self, trajectory: Trajectory) -> np.ndarray:
@@ -95,6 +100,9 @@ class DEAMObserver(StaticObserverMixin):
     def __init__(self, problem: Problem, temperature: float = 1.0) -> None:
         self.problem = problem
         self.temperature = float(temperature)
+        unit = domain_of(problem).step_scale(problem)
+        # per typical step, as AMObserver's beta (the grid's arithmetic as it was)
+        self._temperature_cost = self.temperature if unit == 1.0 else self.temperature * unit
 
     @staticmethod
     def from_divergence(delta: np.ndarray, temperature: float = 1.0) -> np.ndarray:
@@ -106,7 +114,7 @@ class DEAMObserver(StaticObserverMixin):
 
     def posterior(self, trajectory: Trajectory) -> np.ndarray:
         """P(g | cells 0..i) for every prefix i, shape (T + 1, G)."""
-        return self.from_divergence(divergence(self.problem, trajectory), self.temperature)
+        return self.from_divergence(divergence(self.problem, trajectory), self._temperature_cost)
 
     def entropy(self, trajectory: Trajectory) -> np.ndarray:
         return entropy_bits(self.posterior(trajectory))

@@ -76,7 +76,8 @@ class MastersSardinaObserver(StaticObserverMixin):
         The map, start and candidate goals (the true goal index is not used).
     form : {"simple", "minimal", "complex"}
     beta : float
-        Rationality (1 / cost unit), >= 0; 0.1 in the reference.
+        Rationality per typical step (:meth:`dpp.domain.Domain.step_scale`: per cost unit on the grid and
+        in the plane, per median edge weight on a graph), >= 0; 0.1 in the reference.
     prior : array-like of shape (G,), optional
         Prior over the goals; uniform by default.
 
@@ -99,6 +100,8 @@ class MastersSardinaObserver(StaticObserverMixin):
         self.problem = problem
         self.form = form
         self.beta = b
+        unit = domain_of(problem).step_scale(problem)
+        self._beta_per_cost = b if unit == 1.0 else b / unit  # the grid's arithmetic as it was
         self.prior = check_prior(prior, problem.n_goals)
         self.name = f"ms-{form}"
 
@@ -117,7 +120,7 @@ class MastersSardinaObserver(StaticObserverMixin):
         delta = self.costdif(trajectory)
         with np.errstate(invalid="ignore", divide="ignore"):
             # log(e^{-βΔ} / (1 + e^{-βΔ})) = -log(1 + e^{βΔ}); Δ = -inf gives 0, Δ = +inf gives -inf.
-            scaled = self.beta * delta if self.beta > 0 else np.zeros_like(delta)
+            scaled = self._beta_per_cost * delta if self.beta > 0 else np.zeros_like(delta)
             z = -np.logaddexp(0.0, scaled) + np.log(self.prior)[None, :]
         m = z.max(axis=1, keepdims=True)
         dead = ~np.isfinite(m[:, 0])

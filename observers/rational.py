@@ -32,7 +32,7 @@ Spearman ρ and Kendall τ-b (:func:`weighted_spearman`, :func:`weighted_kendall
 
 The reference's temperature, and when nearness to it is no test
 --------------------------------------------------------------
-A cost-based observer has a temperature that nothing in the problem fixes (AM's β = 1 per cost unit),
+A cost-based observer has a temperature that nothing in the problem fixes (AM's β = 1 per typical step),
 and three figures depend on it: ``entropy_spearman``, ``entropy_kendall`` and ``tv_distance``.  They
 are measured against the reference at its *maximum-likelihood temperature on the held-out paths*:
 ``beta`` (:func:`fit_temperature`) maximises the likelihood of the held-out paths' true goals under
@@ -58,9 +58,10 @@ still decide.  ``fit_beta=False`` compares at the reference's own temperature.
 Cost units.  The suite's noisy walks and the default reference count their rationality per *typical
 step* (:meth:`dpp.domain.Domain.step_scale`): per cost unit on the grid and in the plane, as before, and
 per median edge weight on a graph, whose weights are metres on the shipped roads, where ``β = 1`` per
-metre would make every noisy walk optimal and the reference certain after one step.  The fit's range
-:data:`BETA_BOUNDS` is widened by the same unit there, so that a reference given at ``β = 1`` per metre
-(``--cost-observer am``) can still be tempered to the data.
+metre would make every noisy walk optimal and the reference certain after one step (the cost-based
+observers themselves count ``β`` per typical step: :class:`~observers.cost_based.AMObserver`).  The
+fit's range :data:`BETA_BOUNDS` is widened by the same unit there, so that a reference whose ``β`` is
+far from the data's can still be tempered to it.
 
 :class:`RationalThresholds` decide pass or fail (each threshold's reason in its docstring);
 :class:`RationalReport` holds the figures, the per-kind breakdown, the held-out accuracy table and a
@@ -429,9 +430,9 @@ def rational_check(
 
     problem = problem or observer.problem
     unit = domain_of(problem).step_scale(problem)
-    cost = cost_observer or AMObserver(problem, beta=1.0 / unit)
-    # the fit's range, widened by the cost unit where a step costs more (or less) than 1: a reference at
-    # beta = 1 per metre needs beta ~ 1 / (median edge weight) (the grid's and the plane's range as it was)
+    cost = cost_observer or AMObserver(problem)  # beta = 1 per typical step (1 / unit per cost unit)
+    # the fit's range, widened by the cost unit where a step costs more (or less) than 1, so that a
+    # reference far from the data's temperature can still be tempered (the grid's and the plane's range as it was)
     bounds = (BETA_BOUNDS[0] / max(1.0, unit), BETA_BOUNDS[1] * max(1.0, 1.0 / unit))
     th = thresholds or RationalThresholds()
     skipped: list[str] = []

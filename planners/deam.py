@@ -418,6 +418,9 @@ class DEAMWorld:
         ``where(i)``: position ``i`` as a message shows it (a cell ``(x, y)``, a node's own id).
     make : callable
         ``make(flat, info)``: the domain's trajectory through the flat indices ``flat``.
+    cost_unit : float
+        The cost of a typical step (:meth:`dpp.domain.Domain.step_scale`; 1 on the grid): DEAM's observer
+        temperature is per typical step, as the cost-based observers' rationality.
     """
 
     dist: np.ndarray
@@ -429,6 +432,7 @@ class DEAMWorld:
     key: tuple
     where: Callable[[int], Any]
     make: Callable[[np.ndarray, dict], Any]
+    cost_unit: float = 1.0
 
 
 def grid_deam_world(problem: Problem) -> DEAMWorld:
@@ -450,7 +454,8 @@ def graph_deam_world(problem) -> DEAMWorld:
     f = graph_fields(problem)
     steps = len(graph_optimal_walk(problem, problem.true_goal, problem.start)) - 1
     return DEAMWorld(f.dist, f.nbr, f.edge_costs, f.goal_cells, int(problem.start), steps,
-                     (problem.graph, problem.goals), problem.graph.plain_id, problem.walk)
+                     (problem.graph, problem.goals), problem.graph.plain_id, problem.walk,
+                     domain_of(problem).step_scale(problem))
 
 
 #: The domains whose positions are discrete (a cell, a node), so that DEAM's tabular sub-agents have rows.
@@ -497,7 +502,8 @@ class DEAMPlanner:
     q_source : {"exact", "learned"}
         Exact Q from the Dijkstra fields, or tabular Q-learning sub-agents (call :meth:`train` first).
     observer_temperature : float
-        Temperature of DEAM's observer in the entropy scores (1 in the reference).
+        Temperature of DEAM's observer in the entropy scores, per typical step (1 in the reference; on a
+        graph per median edge weight, as :class:`observers.AMObserver`'s rationality).
     max_steps : int, optional
         Step cap; default ``4 × (optimal steps) + 50``.
     goal_reward : float
@@ -698,7 +704,7 @@ class DEAMPlanner:
             softmax,
             self.tau,
             self.prune,
-            self.observer_temperature,
+            self.observer_temperature if f.cost_unit == 1.0 else self.observer_temperature * f.cost_unit,
             epsilon,
             rng is not None,
             uniforms,

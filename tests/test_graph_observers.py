@@ -15,7 +15,7 @@ from dpp import graph_problem
 from dpp.builtin_problems import builtin_problem
 from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, ObserverFileError, TrainingError
-from dpp.graphs import GraphTrajectory
+from dpp.graphs import GraphProblem, GraphTrajectory, RoadGraph
 from observers import AMObserver, DEAMObserver, MastersSardinaObserver
 from observers.lstm import LSTMObserver, LSTMObserverConfig, n_step_features, trajectory_features
 from observers.pretrain import (DataConfig, TrainConfig, TrajectorySet, ends_on_a_route_to_another_goal,
@@ -365,13 +365,22 @@ def test_cost_based_observers_against_hand_posteriors(hand):
     with np.errstate(invalid="ignore"):
         delta = -(walked[:, None] + d - d[:1])  # AM's divergence: minus the summed Q-differences
     delta[4, :2] = -np.inf  # the sink: goals 4 and 5 can no longer be reached
+    # the observers' rationality is per typical step, the median edge weight: beta per step = beta * unit
+    unit = float(np.median(hand.graph.weights))
+    assert domain_of(hand).step_scale(hand) == unit
     for beta in (1.0, 0.3):
         z = np.exp(beta * np.where(np.isfinite(delta), delta, -np.inf))
-        np.testing.assert_allclose(AMObserver(hand, beta=beta).posterior(walk), z / z.sum(1, keepdims=True), atol=1e-12)
+        np.testing.assert_allclose(AMObserver(hand, beta=beta * unit).posterior(walk), z / z.sum(1, keepdims=True), atol=1e-12)
+    # so a change of the weights' unit (metres to millimetres) leaves every cost-based posterior as it was
+    g = hand.graph
+    milli = GraphProblem(RoadGraph(g.indptr, g.heads, g.weights * 1000.0, g.node_ids, g.coords, "milli"),
+                         hand.start, hand.goals, hand.true_goal)
+    for make in (AMObserver, DEAMObserver, lambda p: MastersSardinaObserver(p, "simple")):
+        np.testing.assert_allclose(make(milli).posterior(milli.walk(walk.vertices)), make(hand).posterior(walk), atol=1e-12)
     np.testing.assert_allclose(DEAMObserver(hand).posterior(walk), AMObserver(hand).posterior(walk), atol=1e-12)
     # after 0 -> 1 -> 3 (cost 2.5): goal 5 is on course (Δ = 0), goal 4 is 1 off (2.5 + 2.5 - 4), goal 6 too
     assert delta[2].tolist() == [-1.0, 0.0, -1.0]
-    post = AMObserver(hand).posterior(walk)[2]
+    post = AMObserver(hand, beta=unit).posterior(walk)[2]
     assert post == pytest.approx(np.array([np.e ** -1, 1.0, np.e ** -1]) / (1 + 2 * np.e ** -1))
     # Masters & Sardina: simple Δ = walked + d_g(n) - d_g(s0), minimal Δ = d_g(n) - d_g(s0); likelihood
     # e^{-βΔ} / (1 + e^{-βΔ}) at β = 0.1, 0 where g is unreachable
@@ -379,7 +388,7 @@ def test_cost_based_observers_against_hand_posteriors(hand):
         with np.errstate(over="ignore", invalid="ignore"):
             like = np.where(np.isfinite(cd), 1.0 / (1.0 + np.exp(0.1 * cd)), 0.0)
         want = like / like.sum(1, keepdims=True)
-        np.testing.assert_allclose(MastersSardinaObserver(hand, form).posterior(walk), want, atol=1e-12)
+        np.testing.assert_allclose(MastersSardinaObserver(hand, form, beta=0.1 * unit).posterior(walk), want, atol=1e-12)
     assert MastersSardinaObserver(hand, "simple").posterior(walk)[4].tolist() == [0.0, 0.0, 1.0]
     # complex: Δ = optc(s0, O, g) - optc(s0, ¬O, g), the second the cheapest walk avoiding the last node n
     G = hand_graph()
@@ -395,5 +404,5 @@ def test_cost_based_observers_against_hand_posteriors(hand):
     assert np.isinf(cd[4]).all() and cd[4, 2] < 0 < cd[4, 0]  # at the sink: goal 6 reached, 4 and 5 lost
     with np.errstate(over="ignore"):
         like = 1.0 / (1.0 + np.exp(0.1 * cd))
-    np.testing.assert_allclose(MastersSardinaObserver(hand, "complex").posterior(walk),
+    np.testing.assert_allclose(MastersSardinaObserver(hand, "complex", beta=0.1 * unit).posterior(walk),
                                like / like.sum(1, keepdims=True), atol=1e-12)
