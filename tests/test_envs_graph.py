@@ -204,3 +204,41 @@ def test_a_graph_without_coordinates_reads_zeros_for_the_position_and_is_drawn_o
     assert info["action_mask"].tolist() == [1, 1]  # 1 -> 2 (cost 4 in all), 1 -> 4 -> 2 (7.5 <= 2 C*)
     _, _, terminated, _, info = env.step(0)  # slot 0 at node 1 is its out-edge to node 2 (the lower head)
     assert terminated and info["trajectory"].nodes == [0, 1, 2] and info["record"].cost_ratio == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+def test_the_repeated_game_with_the_learned_observer_on_a_graph(problem, tmp_path):
+    """``RDPP-v0`` with ``lstm-quick`` (pretrained on the graph's features, about 30 s): the checker passes,
+    the observer is fine-tuned after every walk, and the protocol replays the walks to the same records."""
+    from gymnasium.utils.env_checker import check_env
+
+    from dpp.game.protocol import freeze
+
+    env = gym.make("dpp/RDPP-v0", problem=problem, observer="lstm-quick", cache_dir=tmp_path).unwrapped
+    check_env(env)
+
+    def params(o):
+        return np.concatenate([p.detach().numpy().ravel() for p in o.net.parameters()])
+
+    rng = np.random.default_rng(8)
+    before = params(env.observer)
+    walks = []
+    for k in range(3):
+        walks.append(_walk(env, rng, seed=2 if k == 0 else None))
+        after = params(env.observer)
+        assert not np.array_equal(before, after)
+        before = after
+
+    class Replay:
+        def __init__(self):
+            self.k = 0
+
+        def plan(self, _problem, _rng):
+            self.k += 1
+            return walks[self.k - 1][4]["trajectory"]
+
+    records = run_rdpp(problem, PlannerAgent(Replay()), freeze(env._initial_observer), 3, 2, env.prefix_range)
+    for (_, _, _, _, info), rec in zip(walks, records):
+        a, b = info["record"].to_dict(), rec.to_dict()
+        a.pop("timings"), b.pop("timings")
+        assert a == b
