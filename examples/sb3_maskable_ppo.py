@@ -1,7 +1,7 @@
 """Train Stable-Baselines3's MaskablePPO on ``dpp/DPP-v0`` against a fixed AM observer, and put the trained
 walk beside the honest route, AM's route and the exact frontier at the environment's budget.
 
-    python examples/sb3_maskable_ppo.py                    # drl-21, 100,000 steps, 4 environments (minutes)
+    python examples/sb3_maskable_ppo.py                    # drl-21, 200,000 steps, 4 environments (minutes)
     python examples/sb3_maskable_ppo.py --smoke            # a few hundred steps: the pipeline runs (seconds)
     python examples/sb3_maskable_ppo.py --steps 20000 --budget 1.25 --json out/ppo.json --plot out/ppo.png
 
@@ -29,10 +29,12 @@ def _args(argv):
     ap.add_argument("--observer", default="am", help="a static observer: am, deam, ms-... (default am)")
     ap.add_argument("--budget", type=float, default=None,
                     help="the walk's cost cap in multiples of C* (default the environment's, dpp.envs.DEFAULT_BUDGET)")
-    ap.add_argument("--steps", type=int, default=100_000, help="environment steps of training (default 100000)")
+    ap.add_argument("--steps", type=int, default=200_000, help="environment steps of training (default 200000)")
     ap.add_argument("--envs", type=int, default=4, help="parallel environments, one process (default 4)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the environments and the policy (default 0)")
-    ap.add_argument("--gamma", type=float, default=0.99, help="PPO's discount (default 0.99, SB3's)")
+    ap.add_argument("--gamma", type=float, default=1.0,
+                    help="PPO's discount (default 1: the environment's return is undiscounted; SB3's 0.99 discounts "
+                         "the arrival reward of a 45-move walk to 0.64 of its worth and learned far less here)")
     ap.add_argument("--ent-coef", type=float, default=0.01, help="PPO's entropy bonus (default 0.01)")
     ap.add_argument("--eval-every", type=int, default=None, metavar="N",
                     help="evaluate the greedy walk every N steps (default a quarter of --steps)")
