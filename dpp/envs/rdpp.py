@@ -335,7 +335,8 @@ class RDPPEnv(gym.Env):
         with _private_torch(torch_seed):
             post, steps = observe_trajectory(self.observer, traj, self.alpha, self.problem.n_goals)
             pred = post[steps].copy()
-            if arrived:  # the learners' reward of the arriving move, terminal terms included
+            if arrived:  # the learners' reward of the arriving move, terminal terms included; episode_rewards
+                # reads only the walk's move costs and C*, so one function serves the grid and the graph
                 walk = SimpleNamespace(table=SimpleNamespace(fields=SimpleNamespace(costs=np.asarray(self._step_costs)),
                                                              optimal_cost=t.optimal_cost),
                                        actions=np.arange(len(self._step_costs)))
