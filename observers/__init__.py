@@ -2,8 +2,9 @@
 
 Cost-based (imported eagerly, no torch): :class:`AMObserver`, :class:`DEAMObserver`,
 :class:`MastersSardinaObserver`.  Learned (imported on first use, they need torch):
-:class:`LSTMObserver` and its pretraining (``observers.pretrain``) and rational-observer checks
-(``observers.rational``).
+:class:`LSTMObserver` (also the ``gru`` family), :class:`TransformerObserver`, :class:`MemoryObserver`
+(``observers.families``: by family), their pretraining (``observers.pretrain``,
+``observers.memory.pretrain_memory``) and rational-observer checks (``observers.rational``).
 """
 
 from importlib import import_module
@@ -15,6 +16,12 @@ from .masters_sardina import MastersSardinaObserver
 _LAZY = {
     "LSTMObserver": "lstm",
     "LSTMObserverConfig": "lstm",
+    "TransformerObserver": "transformer",
+    "TransformerObserverConfig": "transformer",
+    "MemoryObserver": "memory",
+    "MemoryObserverConfig": "memory",
+    "FAMILIES": "families",
+    "load_observer": "families",
     "pretrain": "pretrain",
     "DataConfig": "pretrain",
     "TrainConfig": "pretrain",

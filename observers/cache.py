@@ -24,6 +24,11 @@ so a run can record it in its header without checking again.
 a cache, so that runs face those very weights instead of pretraining (``python -m dpp experiment
 --observers-from DIR``).
 
+Every function takes the observer's ``family`` (:data:`observers.families.FAMILIES`: ``lstm``, the
+default, ``gru``, ``transformer``, ``memory``): each family is pretrained by its own recipe
+(:func:`observer_configs`) from the same pretraining data generator, and its key names the family
+(an LSTM's key is the one from before the families existed).
+
 Cache folder: ``cache_dir`` if given, else ``$DPP_CACHE_DIR``, else ``$XDG_CACHE_HOME/dpp``, else
 ``~/.cache/dpp``.
 """
@@ -45,9 +50,10 @@ from dpp.errors import ObserverFileError
 from dpp.fileio import to_plain, write_atomic
 from dpp.problem import Problem
 
+from .families import check_family_name, load_observer, pretrain_family
 from .lstm import LSTMObserver, LSTMObserverConfig
 from .lstm_files import FILE_VERSION, map_fingerprint
-from .pretrain import DataConfig, TrainConfig, pretrain
+from .pretrain import DataConfig, TrainConfig
 
 __all__ = ["CHECK_VERSION", "CHECK_SUMMARY_KEYS", "default_cache_dir", "observer_configs", "observer_cache_key",
            "pretrained_observer", "checked_observer", "cached_check", "check_summary", "import_observers"]
@@ -71,19 +77,48 @@ def default_cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "dpp"
 
 
-def observer_configs(seed: int, quick: bool = False) -> tuple[LSTMObserverConfig, DataConfig, TrainConfig]:
-    """The architecture, data and optimisation settings of the observer pretrained for ``seed``.
+def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tuple[object, DataConfig, TrainConfig | None]:
+    """The architecture, data and optimisation settings of the observer of ``family`` pretrained for ``seed``.
 
     One ``SeedSequence(seed, spawn_key=(2,))`` is spawned into the seeds of the initial weights, the
-    data and the batch order.  ``quick`` gives a small network and data set (seconds), for tests and
-    smoke runs.
+    data and the batch order, whatever the family: the families of one seed are pretrained on the very
+    same walks.  ``quick`` gives a small network and data set (seconds), for tests and smoke runs.
+
+    The recipes: ``lstm`` and ``gru`` (:class:`~observers.lstm.LSTMObserverConfig`, hidden 64, 2 layers)
+    and ``transformer`` (:class:`~observers.transformer.TransformerObserverConfig`, d_model 32, 2
+    layers, 4 heads) are trained alike (:class:`~observers.pretrain.TrainConfig`); ``memory``
+    (:class:`~observers.memory.MemoryObserverConfig`) remembers the training walks and fits its
+    parameters on the held-out ones (:func:`observers.memory.pretrain_memory`): no ``TrainConfig``
+    (None).
     """
+    check_family_name(family)
     a, b, c = (int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(int(seed), spawn_key=(2,)).spawn(3))
-    if quick:
-        return (LSTMObserverConfig(hidden=16, head_hidden=16, seed=a),
-                DataConfig(n_honest=6, n_noisy=6, n_varied=8, seed=b),
-                TrainConfig(epochs=6, lr_schedule="constant", seed=c))  # 6 epochs: no time to decay
-    return LSTMObserverConfig(seed=a), DataConfig(seed=b), TrainConfig(seed=c)
+    data = DataConfig(n_honest=6, n_noisy=6, n_varied=8, seed=b) if quick else DataConfig(seed=b)
+    train = TrainConfig(epochs=6, lr_schedule="constant", seed=c) if quick else TrainConfig(seed=c)  # quick: no time to decay
+    if family == "memory":
+        from .memory import MemoryObserverConfig
+
+        return MemoryObserverConfig(seed=a), data, None
+    if family == "transformer":
+        from .transformer import TransformerObserverConfig
+
+        arch = TransformerObserverConfig(d_model=16, heads=2, ff=32, head_hidden=16, seed=a) if quick else \
+            TransformerObserverConfig(seed=a)
+        return arch, data, train
+    cell = {} if family == "lstm" else {"cell": family}
+    arch = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a, **cell) if quick else LSTMObserverConfig(seed=a, **cell)
+    return arch, data, train
+
+
+def _family_of_config(oc) -> str:
+    from .memory import MemoryObserverConfig
+    from .transformer import TransformerObserverConfig
+
+    if isinstance(oc, MemoryObserverConfig):
+        return "memory"
+    if isinstance(oc, TransformerObserverConfig):
+        return "transformer"
+    return oc.cell
 
 
 def _config_dict(cfg) -> dict:
@@ -99,11 +134,12 @@ def _data_config_dict(problem: Problem, dc: DataConfig) -> dict:
     return d
 
 
-def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig, tc: TrainConfig, seed: int) -> str:
+def observer_cache_key(problem: Problem, oc, dc: DataConfig, tc: TrainConfig | None, seed: int) -> str:
     """The cache key of a pretrained observer: a SHA-256 (hex, 24 characters) of its *configuration*.
 
-    It hashes what pretraining is given (map, start, goals, domain parameters, seed, the three
-    configurations, the file and package versions), not the weights: equal keys mean "pretrained from
+    It hashes what pretraining is given (the family (from ``oc``'s class), map, start, goals, domain
+    parameters, seed, the three configurations (the memory observer's fitting grid in place of the
+    optimisation's), the file and package versions), not the weights: equal keys mean "pretrained from
     the same inputs", which gives equal weights only on one machine with one set of versions.  Which
     weights a run faced is :meth:`observers.lstm.LSTMObserver.weights_sha256` (run headers:
     ``observer_weights_sha256``).  The thread count is left out (it does not change the result on one
@@ -116,8 +152,17 @@ def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig,
     """
     from dpp import __version__
 
+    family = _family_of_config(oc)
+    extra: dict = {}
+    if family != "lstm":  # an LSTM's record (and key) is the one from before the families
+        extra["family"] = family
+    if family == "memory":
+        from .memory import FIT_GRID
+
+        extra["fit_grid"] = {k: list(v) for k, v in FIT_GRID.items()}
     record = {
-        "kind": "lstm-observer",
+        "kind": "lstm-observer" if family == "lstm" else f"{family}-observer",
+        **extra,
         "file_version": FILE_VERSION,
         "dpp": __version__,
         "map": map_fingerprint(problem),
@@ -128,7 +173,7 @@ def observer_cache_key(problem: Problem, oc: LSTMObserverConfig, dc: DataConfig,
         "seed": int(seed),
         "observer": _config_dict(oc),
         "data": _data_config_dict(problem, dc),
-        "train": _config_dict(tc),
+        "train": None if tc is None else _config_dict(tc),
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:24]
 
@@ -143,6 +188,7 @@ def pretrained_observer(
     log: Callable[[str], None] | None = None,
     progress: bool = False,
     progress_desc: str = "pretraining observer",
+    family: str = "lstm",
 ) -> tuple[LSTMObserver, str]:
     """A learned observer pretrained on non-deceptive paths of ``problem``'s map, from the cache if there.
 
@@ -163,37 +209,41 @@ def pretrained_observer(
         A tqdm bar on stderr over the pretraining epochs.
     progress_desc : str
         The bar's label.
+    family : str
+        The observer family (:data:`observers.families.FAMILIES`; default the paper's LSTM).
 
     Returns
     -------
-    (LSTMObserver, str)
-        The observer and its cache key (recorded as ``observer_hash`` in run headers).
+    (observer, str)
+        The observer (an :class:`~observers.lstm.LSTMObserver` for ``lstm`` and ``gru``) and its cache
+        key (recorded as ``observer_hash`` in run headers).
 
     Raises
     ------
     ObserverFileError
         The cache folder cannot be created or written (the message names it).
     """
-    oc, dc, tc = observer_configs(seed, quick)
+    oc, dc, tc = observer_configs(seed, quick, family)
     key = observer_cache_key(problem, oc, dc, tc, seed)
+    label = "LSTM" if family == "lstm" else family
     path = None
     if use_cache:
         folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         path = folder / "observers" / f"{key}.pt"
         if path.is_file():
             try:
-                obs = LSTMObserver.load(path, problem)
+                obs = load_observer(path, problem, family)
             except ObserverFileError as exc:  # a damaged entry is retrained, not trusted
                 if log is not None:
                     log(f"ignoring a damaged cached observer ({exc}); pretraining again")
             else:
                 if log is not None:
-                    log(f"loaded the pretrained LSTM observer {key} from {path.parent}")
+                    log(f"loaded the pretrained {label} observer {key} from {path.parent}")
                 return obs, key
     t0 = time.perf_counter()
     bar = None
     callback = None
-    if progress:
+    if progress and tc is not None:
         import sys
 
         from tqdm import tqdm
@@ -205,13 +255,13 @@ def pretrained_observer(
             bar.set_postfix(loss=f"{info.get('heldout_loss', float('nan')):.3f}", refresh=False)
 
     try:
-        obs, report = pretrain(problem, oc, dc, tc, progress=callback)
+        obs, report = pretrain_family(problem, oc, dc, tc, progress=callback)
     finally:
         if bar is not None:
             bar.close()
     if log is not None:
         acc = report.accuracy.get(0.5, {}).get("learned", float("nan"))
-        log(f"pretrained the LSTM observer on {problem.name or problem.grid.name} in {time.perf_counter() - t0:.0f} s "
+        log(f"pretrained the {label} observer on {problem.name or problem.grid.name} in {time.perf_counter() - t0:.0f} s "
             f"(held-out accuracy at 50% of the path {acc * 100:.0f}%)")
     if path is not None:
         try:
@@ -235,6 +285,7 @@ def checked_observer(
     log: Callable[[str], None] | None = None,
     progress: bool = False,
     check_seed: int = 0,
+    family: str = "lstm",
 ) -> tuple[LSTMObserver, str, dict]:
     """:func:`pretrained_observer` plus its rational-observer check, both cached under the same key.
 
@@ -247,7 +298,7 @@ def checked_observer(
 
     Parameters
     ----------
-    problem, seed, quick, cache_dir, use_cache, log, progress
+    problem, seed, quick, cache_dir, use_cache, log, progress, family
         As for :func:`pretrained_observer` (``use_cache=False`` neither reads nor writes either file).
     check_seed : int
         Seed of the check's random suite paths.
@@ -275,7 +326,7 @@ def checked_observer(
     from .rational import rational_check
 
     obs, key = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir, use_cache=use_cache, log=log,
-                                   progress=progress)
+                                   progress=progress, family=family)
     wanted = {**_wanted(key, check_seed), "observer_weights_sha256": obs.weights_sha256()}
     path = None
     if use_cache:
@@ -331,14 +382,14 @@ def _read_check(path: Path, wanted: dict) -> dict | None:
 
 
 def cached_check(problem: Problem, seed: int = 0, *, quick: bool = False, cache_dir: str | os.PathLike | None = None,
-                 check_seed: int = 0) -> dict | None:
+                 check_seed: int = 0, family: str = "lstm") -> dict | None:
     """The cached check report that :func:`checked_observer` would reuse for these arguments, else None.
 
     Neither trains nor checks nor loads the observer: it tells whether :func:`checked_observer` will be
     quick (the observer file must exist as well; see :func:`observer_cache_key`).  A report written
     before reports named their weights (no ``observer_weights_sha256``) is not reused.
     """
-    key = observer_cache_key(problem, *observer_configs(seed, quick), seed)
+    key = observer_cache_key(problem, *observer_configs(seed, quick, family), seed)
     record = _read_check(_check_path(key, cache_dir), _wanted(key, check_seed))
     return record if record is not None and record.get("observer_weights_sha256") else None
 
@@ -351,7 +402,7 @@ def check_summary(report: dict) -> dict:
 
 
 def import_observers(source: str | os.PathLike, wanted: list[tuple[Problem, int]], *, quick: bool = False,
-                     cache_dir: str | os.PathLike | None = None) -> dict[str, str]:
+                     cache_dir: str | os.PathLike | None = None, family: str = "lstm") -> dict[str, str]:
     """Copy the pretrained observers of ``wanted`` from ``source`` into the cache, so that
     :func:`pretrained_observer` loads them instead of pretraining.
 
@@ -365,6 +416,8 @@ def import_observers(source: str | os.PathLike, wanted: list[tuple[Problem, int]
         The (problem, seed) whose observer is needed.
     quick : bool
         The small configuration (``lstm-quick``).
+    family : str
+        The observer family (:data:`observers.families.FAMILIES`).
     cache_dir : path, optional
         The cache to copy into (default :func:`default_cache_dir`).  An entry already there with other
         weights is replaced (and its check, of the other weights, is then made again).
@@ -390,7 +443,7 @@ def import_observers(source: str | os.PathLike, wanted: list[tuple[Problem, int]
     found: dict[str, tuple[Path, Problem]] = {}
     missing = []
     for problem, seed in wanted:
-        key = observer_cache_key(problem, *observer_configs(seed, quick), seed)
+        key = observer_cache_key(problem, *observer_configs(seed, quick, family), seed)
         path = next((c for c in (src / "observers" / f"{key}.pt", src / f"{key}.pt") if c.is_file()), None)
         if path is None:
             missing.append(f"{problem.name} seed {seed} ({key}.pt)")
@@ -401,7 +454,7 @@ def import_observers(source: str | os.PathLike, wanted: list[tuple[Problem, int]
                                 f"--observers-from) or give the folder that holds them")
     out: dict[str, str] = {}
     for key, (path, problem) in found.items():
-        weights = LSTMObserver.load(path, problem).weights_sha256()  # refuses a file of another map or goals
+        weights = load_observer(path, problem, family).weights_sha256()  # refuses another map, goals or family
         dst = folder / "observers" / f"{key}.pt"
         if dst.is_file() and dst.resolve() == path.resolve():
             out[key] = weights

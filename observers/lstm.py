@@ -1,5 +1,9 @@
 """The learned observer of RDPP: a two-layer LSTM goal recogniser with an online update operator.
 
+``LSTMObserverConfig(cell="gru")`` makes the same observer with a GRU in place of the LSTM (the observer
+family ``gru``: same features, head, pretraining, update operator and file); :class:`LSTMObserver` is
+also the machinery the transformer observer (:mod:`observers.transformer`) builds on.
+
 The observer maps an observed trajectory prefix ``s_0 .. s_i`` to P(G | prefix; φ) over the problem's
 candidate goals.  One causal forward pass over the per-step features of a trajectory gives the
 prediction after *every* prefix at once (shape (T + 1, G)): row ``i`` depends on cells ``0..i`` only.
@@ -49,7 +53,7 @@ from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
 from .lstm_files import FILE_FORMAT, FILE_VERSION, check_trained_for, map_fingerprint, read_observer_file
-from .lstm_net import GoalScoringLSTM, batch_nll, pad_sequences
+from .lstm_net import RECURRENT_CELLS, GoalScoringLSTM, batch_nll, pad_sequences
 
 __all__ = [
     "FEATURE_GROUPS",
@@ -58,6 +62,7 @@ __all__ = [
     "LSTMObserverConfig",
     "LSTMObserver",
     "GoalScoringLSTM",
+    "problem_record",
     "trajectory_features",
     "n_step_features",
     "batch_nll",
@@ -95,6 +100,10 @@ class LSTMObserverConfig:
         Gradient-norm clip of every step (0 disables it).
     seed : int
         Seeds the initial weights and the rehearsal sampling.
+    cell : {"lstm", "gru"}
+        The recurrent cell (:data:`observers.lstm_net.RECURRENT_CELLS`); ``"gru"`` is the observer family
+        ``gru``.  Left out of :meth:`to_dict` at ``"lstm"``, so an LSTM's record (and cache key) is the
+        one from before the setting existed.
     """
 
     hidden: int = 64
@@ -107,9 +116,12 @@ class LSTMObserverConfig:
     rehearsal_ratio: float = 0.0
     clip_norm: float = 1.0
     seed: int = 0
+    cell: str = "lstm"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "features", tuple(str(f) for f in self.features))
+        if self.cell not in RECURRENT_CELLS:
+            raise TrainingError(f"LSTMObserverConfig.cell must be one of {', '.join(RECURRENT_CELLS)}, got {self.cell!r}")
         for name in ("hidden", "layers", "head_hidden", "update_steps"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 1:
@@ -129,6 +141,8 @@ class LSTMObserverConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["features"] = list(self.features)
+        if d["cell"] == "lstm":
+            del d["cell"]  # the record of an LSTM from before the setting existed
         return d
 
     @classmethod
@@ -136,7 +150,7 @@ class LSTMObserverConfig:
         names = {f.name for f in fields(cls)}
         unknown = set(d) - names
         if unknown:
-            raise TrainingError(f"unknown LSTMObserverConfig fields {sorted(unknown)}")
+            raise TrainingError(f"unknown {cls.__name__} fields {sorted(unknown)}")
         d = dict(d)
         if "features" in d:
             d["features"] = tuple(d["features"])
@@ -221,18 +235,27 @@ class LSTMObserver:
     True
     """
 
-    name = "lstm"
+    #: The configuration class, and the configuration fields that fix the network (a trained observer
+    #: cannot change them: :meth:`with_config`).
+    config_class = LSTMObserverConfig
+    ARCH_FIELDS = frozenset({"hidden", "layers", "head_hidden", "features", "cell"})
+    #: The families whose files :meth:`load` reads (a file without a family is an LSTM's).
+    FAMILIES: tuple[str, ...] = RECURRENT_CELLS
 
     def __init__(self, problem: Problem, config: LSTMObserverConfig | None = None) -> None:
         self.problem = problem
-        self.config = config or LSTMObserverConfig()
+        self.config = config or self.config_class()
+        if not isinstance(self.config, self.config_class):
+            raise TrainingError(f"{type(self).__name__} takes a {self.config_class.__name__}, got "
+                                f"{type(self.config).__name__}")
+        self.name = self.family
         self._domain = domain_of(problem)
         self._tables = self._domain.observer_tables(problem, "costs" in self.config.features)
         c = self.config
         width = self._domain.observer_step_width(c.features, problem.n_goals)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(c.seed)
-            self.net = GoalScoringLSTM(width, problem.n_goals, c.hidden, c.layers, c.head_hidden)
+            self.net = self._build_net(width)
         self.net.eval()
         self._optimizer: torch.optim.Optimizer | None = None
         self._optimizer_state: dict | None = None  # a loaded state, for the optimiser when it is built
@@ -244,6 +267,16 @@ class LSTMObserver:
         self._rehearsal_cells: tuple[np.ndarray, ...] = ()
 
     # -- construction helpers ------------------------------------------------------------------
+    @property
+    def family(self) -> str:
+        """The observer family: ``"lstm"`` or ``"gru"`` (``config.cell``); saved with the file."""
+        return self.config.cell
+
+    def _build_net(self, width: int) -> nn.Module:
+        """The network for per-step rows of ``width`` numbers (called under the configuration's seed)."""
+        c = self.config
+        return GoalScoringLSTM(width, self.problem.n_goals, c.hidden, c.layers, c.head_hidden, c.cell)
+
     def _make_optimizer(self) -> torch.optim.Optimizer:
         if self.config.update_optimizer == "sgd":
             return torch.optim.SGD(self.net.parameters(), lr=self.config.update_lr)
@@ -290,11 +323,11 @@ class LSTMObserver:
         TrainingError
             If a change touches the architecture (hidden, layers, head_hidden, features).
         """
-        arch = {"hidden", "layers", "head_hidden", "features"} & set(changes)
+        arch = self.ARCH_FIELDS & set(changes)
         if arch:
             raise TrainingError(f"cannot change architecture fields {sorted(arch)} of a trained observer")
         new = self.clone()
-        new.config = LSTMObserverConfig.from_dict({**self.config.to_dict(), **changes})
+        new.config = self.config_class.from_dict({**self.config.to_dict(), **changes})
         new.optimizer = None  # a fresh optimiser with the new settings (built on first use)
         new._rng = np.random.default_rng(new.config.seed)
         return new
@@ -503,18 +536,7 @@ class LSTMObserver:
         return arrays_sha256(arrays) if arrays else None
 
     def _problem_record(self) -> dict:
-        p = self.problem
-        return {
-            "map_name": p.grid.name,
-            "width": p.grid.width,
-            "height": p.grid.height,
-            "map_sha256": map_fingerprint(p),
-            "goals": [self._domain.plain_position(g) for g in p.goals],
-            "start": self._domain.plain_position(p.start),
-            **self._domain.kind_entry(),
-            **self._domain.parameters(p),
-            "name": p.name,
-        }
+        return problem_record(self.problem)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write weights, configuration, optimiser state, rehearsal store and problem identity to one file.
@@ -526,6 +548,7 @@ class LSTMObserver:
         payload = {
             "format": FILE_FORMAT,
             "version": FILE_VERSION,
+            "family": self.family,
             "config": self.config.to_dict(),
             "problem": self._problem_record(),
             "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
@@ -559,10 +582,11 @@ class LSTMObserver:
         path = Path(path)
         payload = read_observer_file(path)
         try:
+            check_family(path, payload, cls.FAMILIES)
             rec = payload["problem"]
             check_trained_for(path, rec, problem)
             domain = domain_of(problem)
-            config = LSTMObserverConfig.from_dict(payload["config"])
+            config = cls.config_class.from_dict(payload["config"])
             mismatch = domain.parameter_mismatch(problem, rec)
             if mismatch is not None:
                 raise ObserverFileError(f"{path}: {mismatch}")
@@ -596,7 +620,42 @@ class LSTMObserver:
 
     def __repr__(self) -> str:
         c = self.config
+        cell = f", cell={c.cell!r}" if c.cell != "lstm" else ""
         return (
-            f"LSTMObserver(problem={self.problem.name!r}, hidden={c.hidden}, layers={c.layers}, "
+            f"LSTMObserver(problem={self.problem.name!r}{cell}, hidden={c.hidden}, layers={c.layers}, "
             f"features={list(c.features)}, updates={self.n_updates})"
+        )
+
+
+def problem_record(problem: Problem) -> dict:
+    """What an observer file records of the problem it was trained for (checked on load by
+    :func:`observers.lstm_files.check_trained_for`): map name, size and fingerprint, goals, start, the
+    domain's kind and parameters, and the problem's name."""
+    domain = domain_of(problem)
+    return {
+        "map_name": problem.grid.name,
+        "width": problem.grid.width,
+        "height": problem.grid.height,
+        "map_sha256": map_fingerprint(problem),
+        "goals": [domain.plain_position(g) for g in problem.goals],
+        "start": domain.plain_position(problem.start),
+        **domain.kind_entry(),
+        **domain.parameters(problem),
+        "name": problem.name,
+    }
+
+
+def check_family(path, payload: dict, families: Sequence[str]) -> None:
+    """Refuse an observer file of another family than ``families`` (a file without one is an LSTM's).
+
+    Raises
+    ------
+    ObserverFileError
+        The message names the file's family and how to load it.
+    """
+    family = payload.get("family", "lstm")
+    if family not in families:
+        raise ObserverFileError(
+            f"{path}: holds a {family!r} observer, not one of {', '.join(families)}; load it with "
+            f"observers.families.load_observer (or give the file as --observer FILE)"
         )

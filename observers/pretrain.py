@@ -365,8 +365,9 @@ def pretrain(
     Parameters
     ----------
     problem : Problem
-    observer_config : LSTMObserverConfig, optional
-        Architecture (and the online-update settings the observer keeps).
+    observer_config : LSTMObserverConfig or TransformerObserverConfig, optional
+        Architecture (and the online-update settings the observer keeps); its class picks the family
+        (LSTM or GRU: ``LSTMObserverConfig.cell``; transformer: :mod:`observers.transformer`).
     data_config : DataConfig, optional
         Data to generate (ignored when ``data`` is given).
     train_config : TrainConfig, optional
@@ -409,6 +410,19 @@ def pretrain(
         torch.set_num_threads(before)
 
 
+def _new_observer(problem: Problem, config) -> LSTMObserver:
+    """The untrained network observer of ``config``'s family: an LSTM or GRU (``LSTMObserverConfig``, the
+    default) or a transformer (:class:`observers.transformer.TransformerObserverConfig`)."""
+    if config is None or isinstance(config, LSTMObserverConfig):
+        return LSTMObserver(problem, config)
+    from .transformer import TransformerObserver, TransformerObserverConfig
+
+    if isinstance(config, TransformerObserverConfig):
+        return TransformerObserver(problem, config)
+    raise TrainingError(f"pretrain trains the network observers (LSTMObserverConfig, TransformerObserverConfig), "
+                        f"not a {type(config).__name__}")
+
+
 def _epoch_lr(tc: TrainConfig, epoch: int) -> float:
     """The learning rate of 1-based ``epoch`` under ``tc.lr_schedule``."""
     if tc.lr_schedule == "constant" or tc.epochs < 2:
@@ -427,7 +441,7 @@ def _pretrain(problem, observer_config, data_config, tc, data, cost_observer, pr
     train, held = data
     if len(train) == 0 or len(held) == 0:
         raise TrainingError("pretraining needs a non-empty training and held-out split")
-    obs = LSTMObserver(problem, observer_config)
+    obs = _new_observer(problem, observer_config)
     obs._check_goal_labels(train.labels)
     obs._check_goal_labels(held.labels)
     train_feats = [obs.features(t) for t in train.trajectories]

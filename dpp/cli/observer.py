@@ -1,8 +1,10 @@
-"""``python -m dpp observer train`` and ``python -m dpp observer check``: the learned observer.
+"""``python -m dpp observer train`` and ``python -m dpp observer check``: the learned observers.
 
-* ``train`` pretrains an LSTM observer on non-deceptive trajectories of a problem's map, saves it, and
+* ``train`` pretrains a learned observer (``--observer lstm``, the default, ``gru``, ``transformer`` or
+  ``memory``: :mod:`observers.families`) on non-deceptive trajectories of a problem's map, saves it, and
   prints the held-out accuracy table (learned beside cost-based); a progress bar goes to stderr.
-* ``check`` runs the rational-observer checks of a saved observer against a cost-based one.
+* ``check`` runs the rational-observer checks of a saved observer (any family), or of a learned
+  observer by name (pretrained, or found in the observer cache), against a cost-based one.
 
 Exit codes: 0 success (``check``: every check passed), 1 (``check`` only) some check failed,
 2 bad input (missing or corrupt file, an observer for other goals, bad arguments), with a one-line
@@ -15,7 +17,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import CLIError, add_problem_args, add_quiet_arg, make_cost_observer, output_file, print_json, problem_from_args
+from .common import (CLIError, add_problem_args, add_quiet_arg, cache_folder, make_cost_observer, output_file, print_json,
+                     problem_from_args)
+
+#: The families ``observer train --observer`` pretrains (:data:`observers.families.FAMILIES`).
+TRAIN_FAMILIES = ("lstm", "gru", "transformer", "memory")
 
 __all__ = ["register"]
 
@@ -23,9 +29,9 @@ __all__ = ["register"]
 def register(sub) -> None:
     p = sub.add_parser(
         "observer",
-        help="train and check the learned (LSTM) observer",
-        description="Pretrain the learned LSTM goal recogniser of a map, or check a saved one against a "
-        "cost-based observer (rational-observer checks).",
+        help="train and check the learned observers (lstm, gru, transformer, memory)",
+        description="Pretrain a learned goal recogniser of a map (the LSTM, a GRU, a causal transformer, or the "
+        "memory observer), or check one against a cost-based observer (rational-observer checks).",
     )
     osub = p.add_subparsers(dest="observer_command", metavar="SUBCOMMAND")
     p.set_defaults(func=lambda args: _no_subcommand(p))
@@ -33,19 +39,24 @@ def register(sub) -> None:
     t = osub.add_parser(
         "train",
         help="pretrain an observer and save it",
-        description="Pretrain an LSTM observer on honest and noisy-honest trajectories of the problem's map "
+        description="Pretrain a learned observer on honest and noisy-honest trajectories of the problem's map "
         "(from its start and from varied starts), save it, and print the held-out accuracy at "
-        "10/30/50/70/100 % of the observed path beside the cost-based observer's.",
+        "10/30/50/70/100 % of the observed path beside the cost-based observer's. The memory observer "
+        "remembers the training paths and fits its bandwidth, window and weights on the held-out ones.",
         epilog="examples (outputs under out/, as everywhere in the README; mkdir -p out first):\n"
         "  python -m dpp observer train --problem standard-49 --out out/s49.pt\n"
+        "  python -m dpp observer train --problem standard-49 --observer transformer --out out/s49-tf.pt\n"
         "  python -m dpp observer train --map my.map --start 3,40 --goals 37,39 23,38 --out out/my.pt --epochs 20",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_problem_args(t)
+    t.add_argument("--observer", default="lstm", choices=TRAIN_FAMILIES,
+                   help="the observer family (default lstm; docs/observers.md)")
     t.add_argument("--out", required=True, metavar="FILE", help="where to save the observer (e.g. obs.pt)")
     t.add_argument("--seed", type=int, default=0, help="seed of the data, weights and batch order (default 0)")
-    t.add_argument("--epochs", type=int, default=None, help="maximum epochs (default 50; cosine learning-rate decay over them, early stopping applies)")
-    t.add_argument("--hidden", type=int, default=None, help="LSTM hidden size (default 64)")
+    t.add_argument("--epochs", type=int, default=None, help="maximum epochs (default 50; cosine learning-rate decay over them, early stopping applies; not for memory)")
+    t.add_argument("--hidden", type=int, default=None,
+                   help="LSTM / GRU hidden size (default 64) or the transformer's d_model (default 32); not for memory")
     t.add_argument("--trajectories", type=int, default=None, metavar="N",
                    help="pretraining paths per goal (default 200: 40 honest, 40 noisy, 120 from varied starts)")
     t.add_argument("--cost-observer", default="am", choices=("am", "deam"), help="comparison observer (default am)")
@@ -57,15 +68,22 @@ def register(sub) -> None:
     c = osub.add_parser(
         "check",
         help="rational-observer checks of a saved observer",
-        description="Compare a saved observer with a cost-based one over a suite of trajectories (honest, "
+        description="Compare a saved observer (or a learned one by name, pretrained here or found in the "
+        "observer cache) with a cost-based one over a suite of trajectories (honest, "
         "noisy-honest, AM, DEAM, ds1-ds4, to every goal): argmax agreement, entropy rank correlation "
         "(Spearman, Kendall), mean total-variation distance, and calibration (ECE) on held-out honest "
         "trajectories. Exit code 0 when every check passes, 1 otherwise.",
-        epilog="example:\n  python -m dpp observer check --observer out/s49.pt --problem standard-49 --json",
+        epilog="examples:\n  python -m dpp observer check --observer out/s49.pt --problem standard-49 --json\n"
+        "  python -m dpp observer check --observer memory --problem drl-13",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    c.add_argument("--observer", required=True, metavar="FILE", help="an observer saved by 'observer train'")
+    c.add_argument("--observer", required=True, metavar="FILE|NAME",
+                   help="an observer saved by 'observer train', or a learned observer's name (lstm, gru, transformer, "
+                        "memory, or NAME-quick) pretrained from --train-seed (cached)")
     add_problem_args(c)
+    c.add_argument("--train-seed", type=int, default=0, help="seed of a named observer's pretraining (default 0)")
+    c.add_argument("--cache-dir", metavar="DIR", help="the observer cache of a named observer (default $DPP_CACHE_DIR, "
+                                                       "else ~/.cache/dpp)")
     c.add_argument("--cost-observer", default="am", choices=("am", "deam"), help="reference observer (default am)")
     c.add_argument("--seed", type=int, default=0, help="seed of the suite's random paths (default 0)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
@@ -82,16 +100,38 @@ def _positive(value, name: str) -> None:
         raise CLIError(f"--{name} must be a positive integer, got {value}")
 
 
-def _cmd_train(args) -> int:
+def _family_config(family: str, seed: int, hidden: int | None):
+    """The observer configuration ``observer train`` pretrains for ``family``."""
+    if family == "memory":
+        from observers.memory import MemoryObserverConfig
+
+        return MemoryObserverConfig(seed=seed)
+    if family == "transformer":
+        from observers.transformer import TransformerObserverConfig
+
+        return TransformerObserverConfig(seed=seed, **({"d_model": hidden} if hidden else {}))
     from observers.lstm import LSTMObserverConfig
-    from observers.pretrain import DataConfig, TrainConfig, pretrain
+
+    return LSTMObserverConfig(seed=seed, **({"hidden": hidden} if hidden else {}), **({"cell": family} if family != "lstm" else {}))
+
+
+def _cmd_train(args) -> int:
+    from observers.families import pretrain_family
+    from observers.pretrain import DataConfig, TrainConfig
+    from dpp.errors import TrainingError
 
     for name in ("epochs", "hidden", "trajectories", "threads"):
         _positive(getattr(args, name), name)
+    family = args.observer
+    if family == "memory" and (args.epochs or args.hidden):
+        raise CLIError("--observer memory remembers routes and fits its parameters: it has no --epochs or --hidden")
     out = output_file(args.out, "--out")
     problem = problem_from_args(args)
     seed = int(args.seed)
-    obs_cfg = LSTMObserverConfig(seed=seed, **({"hidden": args.hidden} if args.hidden else {}))
+    try:
+        obs_cfg = _family_config(family, seed, args.hidden)
+    except TrainingError as exc:
+        raise CLIError(f"--hidden {args.hidden}: {exc}") from None
     if args.trajectories:
         n = int(args.trajectories)
         data_cfg = DataConfig(n_honest=max(1, n // 4), n_noisy=max(1, n // 4), n_varied=max(0, n - 2 * max(1, n // 4)), seed=seed)
@@ -100,7 +140,7 @@ def _cmd_train(args) -> int:
     train_cfg = TrainConfig(seed=seed, threads=args.threads, **({"epochs": args.epochs} if args.epochs else {}))
 
     bar = None
-    if not args.quiet:
+    if not args.quiet and family != "memory":
         from tqdm import tqdm
 
         bar = tqdm(total=train_cfg.epochs, desc="pretraining", unit="epoch", file=sys.stderr, leave=False)
@@ -112,8 +152,8 @@ def _cmd_train(args) -> int:
                             acc50=f"{info['accuracy'][0.5]:.2f}")
 
     try:
-        obs, report = pretrain(problem, obs_cfg, data_cfg, train_cfg,
-                               cost_observer=make_cost_observer(args.cost_observer, problem), progress=progress)
+        obs, report = pretrain_family(problem, obs_cfg, data_cfg, train_cfg,
+                                      cost_observer=make_cost_observer(args.cost_observer, problem), progress=progress)
     finally:
         if bar is not None:
             bar.close()
@@ -123,15 +163,20 @@ def _cmd_train(args) -> int:
         raise CLIError(f"cannot write {out}: {exc.strerror or exc}") from None
     end = _end_of_path_note(problem, obs)
     if args.json:
-        print_json({"out": str(out), "problem": problem.name, **report.to_dict(), "end_ambiguity": end,
+        print_json({"out": str(out), "problem": problem.name, "family": family, **report.to_dict(), "end_ambiguity": end,
                     "observer_weights_sha256": obs.weights_sha256(), "observer_data_sha256": obs.pretraining_data_sha256()})
         return 0
     print(report.table(f"held-out accuracy on {problem.name or 'the problem'} "
                        f"({report.n_heldout} held-out paths, {report.n_train} training paths)"))
     if end:
         print(end["note"])
-    print(f"epochs {report.epochs_run} (best {report.best_epoch}, {report.stopped}); data {report.seconds['data']:.1f} s, "
-          f"training {report.seconds['training']:.1f} s; saved {out} (observer_weights_sha256 {obs.weights_sha256()})")
+    if family == "memory":
+        fitted = ", ".join(f"{k} {v:g}" for k, v in report.fitted.items())
+        done = f"remembered {obs.n_routes} routes, fitted {fitted} (held-out loss {report.heldout_loss:.3f} nats)"
+    else:
+        done = f"epochs {report.epochs_run} (best {report.best_epoch}, {report.stopped})"
+    print(f"{done}; data {report.seconds['data']:.1f} s, training {report.seconds['training']:.1f} s; saved {out} "
+          f"(observer_weights_sha256 {obs.weights_sha256()})")
     return 0
 
 
@@ -157,14 +202,32 @@ def _end_of_path_note(problem, obs) -> dict:
             "misses_on_route": mk, "note": note}
 
 
+def _check_subject(args, problem):
+    """The observer ``observer check`` checks: a learned one by name (pretrained from ``--train-seed``, or
+    from the cache), else the file ``--observer`` (any family)."""
+    from dpp.game.observers import LEARNED_OBSERVERS, pretraining_recipe
+    from observers.families import load_observer
+
+    if args.observer in LEARNED_OBSERVERS and not Path(args.observer).is_file():
+        from observers.cache import pretrained_observer
+
+        folder = cache_folder(args.cache_dir)
+        obs, _ = pretrained_observer(problem, int(args.train_seed), cache_dir=folder,
+                                     log=lambda m: print(m, file=sys.stderr), **pretraining_recipe(args.observer))
+        return obs
+    if args.cache_dir is not None or args.train_seed != 0:
+        raise CLIError("--train-seed and --cache-dir apply to a learned observer by name (lstm, gru, transformer, "
+                       "memory, NAME-quick), not to a file")
+    return load_observer(args.observer, problem)
+
+
 def _cmd_check(args) -> int:
-    from observers.lstm import LSTMObserver
     from observers.rational import rational_check
 
     import torch
 
     problem = problem_from_args(args)
-    obs = LSTMObserver.load(args.observer, problem)
+    obs = _check_subject(args, problem)
     before = torch.get_num_threads()
     torch.set_num_threads(1)  # small LSTMs: one thread is fastest
     try:

@@ -4,8 +4,9 @@ Agents are the static baselines as protocol agents (:func:`make_agent`): ``hones
 (softmax selection with the reference schedules, which continue across episodes) and ``ds1``–``ds4``;
 more can be registered with :func:`register_agent` (the learned policies of ``learners`` do so).
 Observers (:func:`dpp.game.observers.make_observer`): ``lstm`` (the default: a learned observer pretrained here on
-non-deceptive trajectories of the problem's map, seeded from ``--seed``), a saved observer file, or a
-static cost-based observer (``am``, ``deam``, ``ms-*``).
+non-deceptive trajectories of the problem's map, seeded from ``--seed``) or another learned family (``gru``,
+``transformer``, ``memory``, and the ``-quick`` variants), a saved observer file, or a static cost-based
+observer (``am``, ``deam``, ``ms-*``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dpp.game.pirate_capture import run_pirate_study
 from dpp.game.experiment.summary import summarize
 from dpp.game.protocol import run_header, run_rdpp
 from dpp.game.records import finished_records
-from dpp.game.observers import RDPP_REHEARSAL, build_observer, make_observer, observer_identity, with_update_settings
+from dpp.game.observers import LEARNED_OBSERVERS, RDPP_REHEARSAL, build_observer, make_observer, observer_identity, with_update_settings
 from dpp.game.registry import (DEAM_RDPP_SETTINGS, DEAM_RDPP_WARMUP, MethodSpec, agent_methods, make_agent,
                                register_agent)
 
@@ -106,7 +107,8 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                         "NAME:KEY=VALUE[:KEY=VALUE], e.g. demp:M=4 (M = meta_episodes)")
     p.add_argument("--seed", type=int, default=0, help="the one seed of every random choice (default 0)")
     p.add_argument("--observer", default="lstm", metavar="FILE|NAME",
-                   help="a saved observer file, 'lstm' (pretrain one here; default), 'lstm-quick', or a static "
+                   help="a saved observer file, a learned observer pretrained here: 'lstm' (default), 'gru', "
+                        "'transformer', 'memory' (each also as NAME-quick, small; docs/observers.md), or a static "
                         f"cost-based observer: {', '.join(COST_OBSERVERS)}, optionally with its rationality, e.g. "
                         "ms-minimal:beta=1 (deam takes T)")
     p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
@@ -209,7 +211,7 @@ def check_options(args) -> MethodSpec:
     spec = MethodSpec.parse(args.method)  # an unknown method or bad settings in its name: one line, exit 2
     name = spec.name
     learned, anticipating = name in LEARNER_METHODS, name in anticipate_args.METHODS
-    pretrained = args.observer in ("lstm", "lstm-quick")
+    pretrained = args.observer in LEARNED_OBSERVERS
     learner_opts = {opt: vars(args)[dest] is not None for opt, dest in _learner_options(args).items()}
     given = {"--budget": args.budget is not None, "--deam-warmup": args.deam_warmup is not None,
              "--cache-dir": args.cache_dir is not None, "--no-cache": bool(args.no_cache),
@@ -218,8 +220,8 @@ def check_options(args) -> MethodSpec:
     anticipate = "the anticipating agent (--method anticipate, anticipate-h0, anticipate-h2)"
     applies = {"--budget": (learned or anticipating, f"{learners} and {anticipate}"),
                "--deam-warmup": (name == "deam", "--method deam"),
-               "--cache-dir": (pretrained or anticipating, f"a pretrained observer (--observer lstm, lstm-quick) and {anticipate}"),
-               "--no-cache": (pretrained or anticipating, f"a pretrained observer (--observer lstm, lstm-quick) and {anticipate}"),
+               "--cache-dir": (pretrained or anticipating, f"a pretrained observer (--observer lstm, gru, transformer, memory, ...-quick) and {anticipate}"),
+               "--no-cache": (pretrained or anticipating, f"a pretrained observer (--observer lstm, gru, transformer, memory, ...-quick) and {anticipate}"),
                **{opt: (anticipating, anticipate) for opt in anticipate_args.OPTIONS},
                **{opt: (learned, learners) for opt in learner_opts}}
     if name == "naive":

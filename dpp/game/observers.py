@@ -5,10 +5,13 @@ environments all build their observer here, so that one name means one observer 
 
 * a static cost-based observer (:data:`COST_OBSERVERS`, optionally with its rationality in the name:
   ``ms-minimal:beta=1``, :func:`cost_observer_settings`);
-* a learned observer (:data:`LEARNED_OBSERVERS`): ``lstm`` (the paper's LSTM observer) or ``lstm-quick``
-  (a small one for tests and smoke runs), pretrained on the problem's map from a seed, or found in the
-  observer cache (:mod:`observers.cache`), optionally with its rational-observer check;
-* a saved observer file (:meth:`observers.lstm.LSTMObserver.load`).
+* a learned observer (:data:`LEARNED_OBSERVERS`) of one of the families (:mod:`observers.families`):
+  ``lstm`` (the paper's LSTM observer), ``gru`` (the same with a GRU cell), ``transformer`` (a causal
+  transformer encoder), ``memory`` (remembers every route it has seen, with a cost-based prior), each
+  also as ``FAMILY-quick`` (a small one for tests and smoke runs), pretrained on the problem's map from
+  a seed, or found in the observer cache (:mod:`observers.cache`), optionally with its
+  rational-observer check (:func:`pretraining_recipe`: a name's family and size);
+* a saved observer file of any family (:func:`observers.families.load_observer`).
 
 A learned observer is fine-tuned online in the repeated game; :func:`with_update_settings` sets its
 online-update options (the rehearsal default :data:`RDPP_REHEARSAL`).  :func:`observer_identity` is what
@@ -32,6 +35,7 @@ __all__ = [
     "LEARNED_OBSERVERS",
     "OBSERVER_NAMES",
     "RDPP_REHEARSAL",
+    "pretraining_recipe",
     "BuiltObserver",
     "cost_observer_settings",
     "is_cost_observer",
@@ -50,9 +54,10 @@ COST_OBSERVERS = ("am", "deam", "ms-simple", "ms-minimal", "ms-complex")
 COST_OBSERVER_SETTINGS = {"am": ("beta",), "deam": ("T",), "ms-simple": ("beta",), "ms-minimal": ("beta",),
                           "ms-complex": ("beta",)}
 #: The learned observers by name: pretrained on the problem's map once per seed (cached), then
-#: fine-tuned online in the repeated game (``lstm-quick`` is the small configuration for tests and smoke
-#: runs).
-LEARNED_OBSERVERS = ("lstm", "lstm-quick")
+#: fine-tuned online in the repeated game; one per family (:data:`observers.families.FAMILIES`) and its
+#: ``-quick`` variant (the small configuration for tests and smoke runs).
+LEARNED_OBSERVERS = ("lstm", "lstm-quick", "gru", "gru-quick", "transformer", "transformer-quick", "memory",
+                     "memory-quick")
 #: Every observer name (a saved observer file is an observer too, by its path).
 OBSERVER_NAMES = LEARNED_OBSERVERS + COST_OBSERVERS
 #: Rehearsal pretraining paths mixed into each online update of a learned observer in the experiments.
@@ -134,6 +139,29 @@ def make_cost_observer(name: str, problem: Problem):
     return obs
 
 
+def pretraining_recipe(name: str) -> dict:
+    """``{"family": ..., "quick": ...}`` of a learned observer's name (:data:`LEARNED_OBSERVERS`): the
+    keyword arguments of :mod:`observers.cache`'s functions that pretrain, check or find it.
+
+    Raises
+    ------
+    UnknownMethodError
+        Not a learned observer's name.
+
+    Examples
+    --------
+    >>> pretraining_recipe("transformer-quick")
+    {'family': 'transformer', 'quick': True}
+    >>> pretraining_recipe("lstm")
+    {'family': 'lstm', 'quick': False}
+    """
+    text = str(name).strip()
+    if text not in LEARNED_OBSERVERS:
+        raise UnknownMethodError(f"{text!r} is not a learned observer; choose one of {', '.join(LEARNED_OBSERVERS)}")
+    family, _, size = text.partition("-")
+    return {"family": family, "quick": size == "quick"}
+
+
 def with_update_settings(observer, update: Mapping):
     """A learned observer with its online-update settings overridden (rehearsal default :data:`RDPP_REHEARSAL`)."""
     update = dict(update)
@@ -160,15 +188,18 @@ def build_observer(name: str | os.PathLike, problem: Problem, seed: int = 0, *, 
     Parameters
     ----------
     name : str or path
-        A cost-based observer's name (:data:`COST_OBSERVERS`, with settings), ``lstm`` / ``lstm-quick``
-        (pretrained on ``problem``'s map from ``seed``, or loaded from the observer cache), or a saved
-        observer file (a name is never read as a file: a file called ``am`` is given as ``./am``).
+        A cost-based observer's name (:data:`COST_OBSERVERS`, with settings), a learned one
+        (:data:`LEARNED_OBSERVERS`: ``lstm``, ``gru``, ``transformer``, ``memory`` and their ``-quick``
+        variants, pretrained on ``problem``'s map from ``seed``, or loaded from the observer cache), or
+        a saved observer file of any family (a name is never read as a file: a file called ``am`` is
+        given as ``./am``).
     problem : Problem
     seed : int
         Seeds a learned observer's pretraining (initial weights, data, batch order).
     update : mapping, optional
         Online-update overrides of a learned observer (``update_lr``, ``update_steps``,
-        ``rehearsal_ratio``; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`).
+        ``rehearsal_ratio``; ``rehearsal_ratio`` defaults to :data:`RDPP_REHEARSAL`; the memory observer
+        ignores rehearsal and refuses the gradient settings: :meth:`observers.memory.MemoryObserver.with_config`).
     fixed : bool
         Hold a learned observer fixed (:class:`observers.base.FixedObserver`): it never fine-tunes.
     checked : bool
@@ -200,17 +231,17 @@ def build_observer(name: str | os.PathLike, problem: Problem, seed: int = 0, *, 
     if text in LEARNED_OBSERVERS:
         from observers.cache import checked_observer, pretrained_observer
 
-        quick = text == "lstm-quick"
+        recipe = pretraining_recipe(text)
         if checked:
-            observer, key, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir,
-                                                     use_cache=use_cache, log=log, progress=progress)
+            observer, key, report = checked_observer(problem, seed, cache_dir=cache_dir, use_cache=use_cache, log=log,
+                                                     progress=progress, **recipe)
         else:
-            observer, key = pretrained_observer(problem, seed, quick=quick, cache_dir=cache_dir, use_cache=use_cache,
-                                                log=log, progress=progress)
+            observer, key = pretrained_observer(problem, seed, cache_dir=cache_dir, use_cache=use_cache, log=log,
+                                                progress=progress, **recipe)
     elif Path(text).is_file():
-        from observers.lstm import LSTMObserver
+        from observers.families import load_observer
 
-        observer = LSTMObserver.load(Path(text), problem)
+        observer = load_observer(Path(text), problem)
     else:
         raise UnknownMethodError(f"unknown observer {text!r}: neither an observer file nor one of "
                                  f"{', '.join(OBSERVER_NAMES)} (a cost-based one with settings, e.g. ms-minimal:beta=1)")
@@ -237,7 +268,8 @@ def observer_identity(observer) -> dict:
     Returns
     -------
     dict
-        For a learned observer (one with ``weights_sha256()``, e.g. :class:`observers.lstm.LSTMObserver`,
+        For a learned observer (one with ``weights_sha256()``, e.g. :class:`observers.lstm.LSTMObserver`
+        or :class:`observers.memory.MemoryObserver`, whose "weights" are its remembered routes,
         also wrapped in :class:`observers.base.FixedObserver`): ``observer_weights_sha256``, the SHA-256 of
         its weights now (:meth:`observers.lstm.LSTMObserver.weights_sha256`), and
         ``observer_data_sha256``, that of its pretraining data (None when it has none).  For a

@@ -31,8 +31,9 @@ class ExperimentConfig:
     Attributes
     ----------
     observer : str
-        ``lstm`` (the paper's learned observer, pretrained per (problem, seed)), ``lstm-quick`` (a small
-        one for tests), or a static cost-based observer (:data:`~dpp.game.observers.COST_OBSERVERS`, with settings such as
+        ``lstm`` (the paper's learned observer, pretrained per (problem, seed)), another learned family
+        (``gru``, ``transformer``, ``memory``: :data:`~dpp.game.observers.LEARNED_OBSERVERS`), each also as
+        ``NAME-quick`` (a small one for tests), or a static cost-based observer (:data:`~dpp.game.observers.COST_OBSERVERS`, with settings such as
         ``ms-minimal:beta=1``: :func:`~dpp.game.observers.cost_observer_settings`).
     prefix_range : (lo, hi)
         ``α ~ U[lo, hi]``.
@@ -87,7 +88,7 @@ class ExperimentConfig:
             raise ExperimentError(f"fixed_observer must be true or false, got {self.fixed_observer!r}")
         if self.fixed_observer and not learned:
             raise ExperimentError(f"the cost-based observer {self.observer!r} never learns: fixed_observer (--fixed-observer) "
-                                  f"holds a learned one (lstm, lstm-quick) fixed")
+                                  f"holds a learned one (lstm, gru, transformer, memory) fixed")
         if self.fixed_observer and (self.update_lr is not None or self.update_steps is not None):
             raise ExperimentError("a fixed observer takes no online updates; drop --update-lr / --update-steps")
         if learned and self.rehearsal is None:

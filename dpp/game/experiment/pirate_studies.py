@@ -145,7 +145,7 @@ def run_pirate_experiment(
     cache = str(Path(cache_dir) if cache_dir is not None else out)
     say = log or (lambda _msg: None)
     prob = builtin_problem(problem)
-    quick = config.observer == "lstm-quick"
+    quick = config.observer  # the learned observer's name (its family and size: pretraining_recipe)
 
     def paths(m: str, s: int) -> tuple[Path, Path]:
         stem = f"{method_file_name(m)}-seed{s}"

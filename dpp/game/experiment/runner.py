@@ -18,6 +18,7 @@ from dpp.errors import Interrupted
 from dpp.fileio import json_text, to_plain, write_atomic
 from dpp.problem import Problem
 
+from ..observers import pretraining_recipe
 from ..registry import agent_factory
 from dpp.stats import DEFAULT_RESAMPLES
 from .config import ExperimentConfig, ExperimentError, RunSpec, run_file
@@ -150,7 +151,7 @@ def run_experiment(
         from observers.cache import import_observers
 
         imported = import_observers(observers_from, [(problem_of(p), s) for p in names for s in seeds],
-                                    quick=config.observer == "lstm-quick", cache_dir=cache)
+                                    cache_dir=cache, **pretraining_recipe(config.observer))
         if log is not None:
             log(f"using {len(imported)} pretrained observer(s) from {observers_from}")
     todo, results, checks = store.classify(runs, problem_of, cache)
@@ -242,7 +243,7 @@ class _Grid:
         n_pre = sum(1 for kind, _ in self.pending.values() if kind == "pretrain")
         if progress:
             first = (f"; {n_pre} observer(s) to pretrain and check first "
-                     f"({'seconds' if self.config.observer == 'lstm-quick' else 'about a minute'} each)" if n_pre else "")
+                     f"({'seconds' if self.config.observer.endswith('-quick') else 'about a minute'} each)" if n_pre else "")
             torn = sum(1 for kind, what in self.pending.values() for spec in (what if kind == "pretrain" else [what])
                        if run_file(self.store.out, spec).is_file() and run_file(self.store.out, spec).stat().st_size)
             resumed = f"; {torn} of those to do resume from their records" if torn else ""
@@ -273,16 +274,16 @@ class _Grid:
             for spec in todo:
                 self._submit_run(spec)
             return self.pending
-        quick = self.config.observer == "lstm-quick"
+        learned = self.config.observer
         groups: dict[str, list[RunSpec]] = defaultdict(list)
         for spec in todo:  # one pretraining task per observer (cache key), then its runs
-            groups[_observer_key(problem_of(spec.problem), spec.seed, quick)].append(spec)
+            groups[_observer_key(problem_of(spec.problem), spec.seed, learned)].append(spec)
         for specs in groups.values():
-            if _check_ready(problem_of(specs[0].problem), specs[0].seed, quick, self.cache):
+            if _check_ready(problem_of(specs[0].problem), specs[0].seed, learned, self.cache):
                 for spec in specs:
                     self._submit_run(spec)
             else:
-                fut = executor.submit(_pretrain_task, specs[0].problem, specs[0].seed, quick, self.cache)
+                fut = executor.submit(_pretrain_task, specs[0].problem, specs[0].seed, learned, self.cache)
                 self.pending[fut] = ("pretrain", specs)
         return self.pending
 

@@ -309,7 +309,9 @@ class RunStore:
             if checks[spec] is None and self.config.learned:  # a run written before runs recorded their check
                 from observers.cache import cached_check, check_summary
 
-                found = cached_check(problem_of(spec.problem), spec.seed, quick=self.config.observer == "lstm-quick",
+                from ..observers import pretraining_recipe
+
+                found = cached_check(problem_of(spec.problem), spec.seed, **pretraining_recipe(self.config.observer),
                                      cache_dir=cache_dir)
                 checks[spec] = check_summary(found) if found else None
             stamp = self._stamp(spec)

@@ -15,7 +15,7 @@ from dpp.fileio import as_read_back
 from dpp.problem import Problem
 
 from ..protocol import ResumeError, run_rdpp
-from ..observers import build_observer, observer_identity
+from ..observers import build_observer, observer_identity, pretraining_recipe
 from .config import ExperimentConfig, RunSpec, _identity
 from .spec import ExperimentSpec
 from .store import _file_state, _RunLock
@@ -34,36 +34,40 @@ def _one_thread(load: bool = True) -> None:
         torch.set_num_threads(1)
 
 
-def _observer_key(problem: Problem, seed: int, quick: bool) -> str:
+def _observer_key(problem: Problem, seed: int, observer: str) -> str:
+    """The cache key of the learned observer named ``observer`` (``lstm``, ``memory-quick``, ...) of
+    ``(problem, seed)``."""
     from observers.cache import observer_cache_key, observer_configs
 
-    return observer_cache_key(problem, *observer_configs(seed, quick), seed)
+    recipe = pretraining_recipe(observer)
+    return observer_cache_key(problem, *observer_configs(seed, recipe["quick"], recipe["family"]), seed)
 
 
-def _pretrain_task(problem_name: str, seed: int, quick: bool, cache_dir: str) -> dict:
-    """Pretrain and check (or find in the cache) the observer of ``(problem, seed)``; returns its key,
-    the check's summary and where it ran."""
+def _pretrain_task(problem_name: str, seed: int, observer: str, cache_dir: str) -> dict:
+    """Pretrain and check (or find in the cache) the learned observer named ``observer`` of ``(problem,
+    seed)``; returns its key, the check's summary and where it ran."""
     from observers.cache import check_summary, checked_observer
 
     _one_thread()
     t0, c0 = time.perf_counter(), time.process_time()
     problem = builtin_problem(problem_name)
-    key = _observer_key(problem, seed, quick)
+    key = _observer_key(problem, seed, observer)
     cached = (Path(cache_dir) / "observers" / f"{key}.pt").is_file()
-    _, got, report = checked_observer(problem, seed, quick=quick, cache_dir=cache_dir)
+    _, got, report = checked_observer(problem, seed, cache_dir=cache_dir, **pretraining_recipe(observer))
     return {"observer_hash": got, "observer_weights_sha256": report.get("observer_weights_sha256"), "trained": not cached,
             "host": socket.gethostname(), "pid": os.getpid(),
             "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
             "observer_check": check_summary(report)}
 
 
-def _check_ready(problem: Problem, seed: int, quick: bool, cache_dir: str) -> bool:
-    """Whether the observer of ``(problem, seed)`` and its check report are both in the cache."""
+def _check_ready(problem: Problem, seed: int, observer: str, cache_dir: str) -> bool:
+    """Whether the learned observer named ``observer`` of ``(problem, seed)`` and its check report are
+    both in the cache."""
     from observers.cache import cached_check
 
-    key = _observer_key(problem, seed, quick)
+    key = _observer_key(problem, seed, observer)
     return ((Path(cache_dir) / "observers" / f"{key}.pt").is_file()
-            and cached_check(problem, seed, quick=quick, cache_dir=cache_dir) is not None)
+            and cached_check(problem, seed, cache_dir=cache_dir, **pretraining_recipe(observer)) is not None)
 
 
 def _check_line(check: dict | None) -> str:
