@@ -84,9 +84,9 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
     data and the batch order, whatever the family: the families of one seed are pretrained on the very
     same walks.  ``quick`` gives a small network and data set (seconds), for tests and smoke runs.
 
-    The recipes: ``lstm`` and ``gru`` (:class:`~observers.lstm.LSTMObserverConfig`, hidden 64, 2 layers)
-    and ``transformer`` (:class:`~observers.transformer.TransformerObserverConfig`, d_model 32, 2
-    layers, 4 heads) are trained alike (:class:`~observers.pretrain.TrainConfig`); ``memory``
+    The recipes: ``lstm`` (:class:`~observers.lstm.LSTMObserverConfig`, hidden 64, 2 layers), ``gru``
+    (the same with ``cell="gru"`` and hidden 48) and ``transformer`` (:class:`~observers.transformer.TransformerObserverConfig`, d_model 32, 2
+    layers, 2 heads) are trained alike (:class:`~observers.pretrain.TrainConfig`); ``memory``
     (:class:`~observers.memory.MemoryObserverConfig`) remembers the training walks and fits its
     parameters on the held-out ones (:func:`observers.memory.pretrain_memory`): no ``TrainConfig``
     (None).
@@ -105,8 +105,13 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
         arch = TransformerObserverConfig(d_model=16, heads=2, ff=32, head_hidden=16, seed=a) if quick else \
             TransformerObserverConfig(seed=a)
         return arch, data, train
-    cell = {} if family == "lstm" else {"cell": family}
-    arch = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a, **cell) if quick else LSTMObserverConfig(seed=a, **cell)
+    if family == "gru":
+        # hidden 48: torch's GRU takes ~1.8x the LSTM's CPU time per step at the same width, 1.4x at 48
+        # (docs/observers.md), so pretraining stays within 2x the LSTM's; ~24k recurrent weights against its 55k
+        arch = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a, cell="gru") if quick else \
+            LSTMObserverConfig(hidden=48, seed=a, cell="gru")
+        return arch, data, train
+    arch = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a) if quick else LSTMObserverConfig(seed=a)
     return arch, data, train
 
 

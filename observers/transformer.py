@@ -15,8 +15,9 @@ the LSTM's does (:func:`observers.lstm_net.goal_head_logits`):
 Padding needs no mask: a batch is padded at the end, and under the causal mask a valid row never
 attends to a later (padded) one.
 
-Defaults are small (``d_model`` 32, 2 layers, 4 heads, feed-forward 64, dropout 0): on a 49 x 49
-benchmark map its pretraining takes about as long as the LSTM's on one CPU thread (docs/observers.md).
+Defaults are small (``d_model`` 32, 2 layers, 2 heads, feed-forward 64, dropout 0): on a 49 x 49
+benchmark map its pretraining takes 1-2x the LSTM's CPU time on one thread (docs/observers.md; 4 heads
+cost a third more per batch on CPU for no better check).
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ class TransformerObserverConfig:
 
     d_model: int = 32
     layers: int = 2
-    heads: int = 4
+    heads: int = 2
     ff: int = 64
     dropout: float = 0.0
     head_hidden: int = 32
@@ -137,7 +138,7 @@ class GoalScoringTransformer(nn.Module):
     on rows ``0..i`` of the input only.
     """
 
-    def __init__(self, n_features: int, n_goals: int, d_model: int = 32, layers: int = 2, heads: int = 4,
+    def __init__(self, n_features: int, n_goals: int, d_model: int = 32, layers: int = 2, heads: int = 2,
                  ff: int = 64, dropout: float = 0.0, head_hidden: int = 32) -> None:
         super().__init__()
         self.d_model = int(d_model)
