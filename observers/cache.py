@@ -85,7 +85,7 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
     same walks.  ``quick`` gives a small network and data set (seconds), for tests and smoke runs.
 
     The recipes: ``lstm`` (:class:`~observers.lstm.LSTMObserverConfig`, hidden 64, 2 layers), ``gru``
-    (the same with ``cell="gru"`` and hidden 48) and ``transformer`` (:class:`~observers.transformer.TransformerObserverConfig`, d_model 32, 2
+    (the same class with ``cell="gru"``, one layer of 96) and ``transformer`` (:class:`~observers.transformer.TransformerObserverConfig`, d_model 32, 2
     layers, 2 heads) are trained alike (:class:`~observers.pretrain.TrainConfig`); ``memory``
     (:class:`~observers.memory.MemoryObserverConfig`) remembers the training walks and fits its
     parameters on the held-out ones (:func:`observers.memory.pretrain_memory`): no ``TrainConfig``
@@ -106,10 +106,10 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
             TransformerObserverConfig(seed=a)
         return arch, data, train
     if family == "gru":
-        # hidden 48: torch's GRU takes ~1.8x the LSTM's CPU time per step at the same width, 1.4x at 48
-        # (docs/observers.md), so pretraining stays within 2x the LSTM's; ~24k recurrent weights against its 55k
-        arch = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a, cell="gru") if quick else \
-            LSTMObserverConfig(hidden=48, seed=a, cell="gru")
+        # one layer of 96: torch runs the LSTM on a fused CPU kernel and the GRU step by step, so two GRU
+        # layers take ~2x the LSTM's CPU time per epoch at any width; one wider layer ~1.3x (docs/observers.md)
+        arch = LSTMObserverConfig(hidden=16, head_hidden=16, layers=1, seed=a, cell="gru") if quick else \
+            LSTMObserverConfig(hidden=96, layers=1, seed=a, cell="gru")
         return arch, data, train
     arch = LSTMObserverConfig(hidden=16, head_hidden=16, seed=a) if quick else LSTMObserverConfig(seed=a)
     return arch, data, train
