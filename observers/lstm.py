@@ -62,7 +62,7 @@ __all__ = [
     "LSTMObserverConfig",
     "LSTMObserver",
     "GoalScoringLSTM",
-    "problem_record",
+    "check_family",
     "trajectory_features",
     "n_step_features",
     "batch_nll",
@@ -536,7 +536,18 @@ class LSTMObserver:
         return arrays_sha256(arrays) if arrays else None
 
     def _problem_record(self) -> dict:
-        return problem_record(self.problem)
+        p = self.problem
+        return {
+            "map_name": p.grid.name,
+            "width": p.grid.width,
+            "height": p.grid.height,
+            "map_sha256": map_fingerprint(p),
+            "goals": [self._domain.plain_position(g) for g in p.goals],
+            "start": self._domain.plain_position(p.start),
+            **self._domain.kind_entry(),
+            **self._domain.parameters(p),
+            "name": p.name,
+        }
 
     def save(self, path: str | os.PathLike) -> None:
         """Write weights, configuration, optimiser state, rehearsal store and problem identity to one file.
@@ -625,24 +636,6 @@ class LSTMObserver:
             f"LSTMObserver(problem={self.problem.name!r}{cell}, hidden={c.hidden}, layers={c.layers}, "
             f"features={list(c.features)}, updates={self.n_updates})"
         )
-
-
-def problem_record(problem: Problem) -> dict:
-    """What an observer file records of the problem it was trained for (checked on load by
-    :func:`observers.lstm_files.check_trained_for`): map name, size and fingerprint, goals, start, the
-    domain's kind and parameters, and the problem's name."""
-    domain = domain_of(problem)
-    return {
-        "map_name": problem.grid.name,
-        "width": problem.grid.width,
-        "height": problem.grid.height,
-        "map_sha256": map_fingerprint(problem),
-        "goals": [domain.plain_position(g) for g in problem.goals],
-        "start": domain.plain_position(problem.start),
-        **domain.kind_entry(),
-        **domain.parameters(problem),
-        "name": problem.name,
-    }
 
 
 def check_family(path, payload: dict, families: Sequence[str]) -> None:

@@ -417,7 +417,7 @@ class MemoryObserver:
 
         from dpp.fileio import torch_save_atomic
 
-        from .lstm import problem_record
+        from .lstm import LSTMObserver
         from .lstm_files import FILE_FORMAT, FILE_VERSION
 
         payload = {
@@ -425,7 +425,8 @@ class MemoryObserver:
             "version": FILE_VERSION,
             "family": self.family,
             "config": self.config.to_dict(),
-            "problem": problem_record(self.problem),
+            # the one record of an observer file (it reads only .problem and ._domain, which this has too)
+            "problem": LSTMObserver._problem_record(self),
             "memory": {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self._store_arrays().items()},
             "n_pretraining": int(self._n_pretraining),
             "n_updates": int(self.n_updates),

@@ -288,3 +288,25 @@ def test_pretrain_family_dispatches_by_configuration(problem):
     net, rep = pretrain_family(problem, TransformerObserverConfig(d_model=8, heads=2, ff=8, head_hidden=4), TINY_DATA,
                                TrainConfig(epochs=1))
     assert isinstance(net, TransformerObserver) and rep.epochs_run == 1
+
+
+def test_the_command_line_trains_and_checks_a_family(tmp_path, capsys):
+    import json
+
+    from dpp.cli import main
+
+    out = tmp_path / "memory.pt"
+    assert main(["observer", "train", "--problem", "standard-49", "--observer", "memory", "--trajectories", "12",
+                 "--out", str(out), "--quiet", "--json"]) == 0
+    trained = json.loads(capsys.readouterr().out)
+    assert trained["family"] == "memory" and set(trained["fitted"]) == {"bandwidth", "window", "pseudo_count",
+                                                                        "memory_weight"}
+    assert main(["observer", "check", "--observer", str(out), "--problem", "standard-49", "--json"]) in (0, 1)
+    report = json.loads(capsys.readouterr().out)
+    assert report["observer"] == "memory" and report["observer_weights_sha256"] == trained["observer_weights_sha256"]
+    assert main(["observer", "check", "--observer", "memory-quick", "--problem", "standard-49", "--cache-dir",
+                 str(tmp_path / "cache"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["passed"]
+    assert main(["observer", "train", "--problem", "standard-49", "--observer", "memory", "--epochs", "3",
+                 "--out", str(out)]) == 2
+    assert "no --epochs" in capsys.readouterr().err

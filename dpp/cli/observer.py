@@ -208,7 +208,7 @@ def _check_subject(args, problem):
     from dpp.game.observers import LEARNED_OBSERVERS, pretraining_recipe
     from observers.families import load_observer
 
-    if args.observer in LEARNED_OBSERVERS and not Path(args.observer).is_file():
+    if args.observer in LEARNED_OBSERVERS:  # a name is never read as a file (a file called memory: ./memory)
         from observers.cache import pretrained_observer
 
         folder = cache_folder(args.cache_dir)
