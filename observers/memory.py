@@ -148,14 +148,14 @@ def _pool(prior: np.ndarray, counts: np.ndarray, kappa: float, gamma: float) -> 
 
 
 def _windowed_mean(d: np.ndarray, window: int) -> np.ndarray:
-    """Mean of ``d`` (R, L) over the last ``window`` columns up to each column (0: all of them), (R, L)."""
-    csum = np.cumsum(d, axis=1, dtype=np.float64)
-    length = d.shape[1]
-    idx = np.arange(length)
+    """Mean of ``d`` (L, R) over the last ``window`` rows up to each row (0: all of them), (L, R)."""
+    csum = np.cumsum(d, axis=0, dtype=np.float64)
+    length = d.shape[0]
+    idx = np.arange(length)[:, None]
     if window <= 0 or window >= length:
         return csum / (idx + 1)
     out = csum.copy()
-    out[:, window:] -= csum[:, :-window]
+    out[window:] -= csum[:-window]
     return out / np.minimum(idx + 1, window)
 
 
@@ -212,7 +212,8 @@ class MemoryObserver:
         self._prior = None  # AM's observer, built on first use
         g = problem.grid
         self._shape = (g.height, g.width)
-        self._dist = np.zeros((0, g.height * g.width), np.float32)  # rows: D_r over the flat cells
+        # D_r(s) cell-major, (cells, capacity): a walk's cells are rows, read contiguously
+        self._dist = np.zeros((g.height * g.width, 0), np.float32)
         self._n = 0
         self._cells: list[np.ndarray] = []
         self._labels: list[int] = []
@@ -250,11 +251,11 @@ class MemoryObserver:
         if not rows:
             return
         need = self._n + len(rows)
-        if need > self._dist.shape[0]:  # grow by doubling: an update copies the memory O(log R) times in all
-            grown = np.zeros((max(need, 2 * self._dist.shape[0], 16), self._dist.shape[1]), np.float32)
-            grown[: self._n] = self._dist[: self._n]
+        if need > self._dist.shape[1]:  # grow by doubling: an update copies the memory O(log R) times in all
+            grown = np.zeros((self._dist.shape[0], max(need, 2 * self._dist.shape[1], 16)), np.float32)
+            grown[:, : self._n] = self._dist[:, : self._n]
             self._dist = grown
-        self._dist[self._n : need] = np.stack(rows)
+        self._dist[:, self._n : need] = np.stack(rows, axis=1)
         self._n = need
         self._cells.extend(np.asarray(t.cells, np.int64).copy() for t in trajectories)
         self._labels.extend(labels)
@@ -302,9 +303,9 @@ class MemoryObserver:
         flat = self._flat(trajectory)
         if not self._n:
             return np.zeros((flat.shape[0], self.problem.n_goals))
-        d = self._dist[: self._n][:, flat]  # (R, T + 1)
+        d = self._dist[flat, : self._n]  # (T + 1, R)
         match = np.exp(-_windowed_mean(d, w) / h)
-        return (self._goal_matrix() @ match).T
+        return match @ self._goal_matrix().T
 
     def posterior(self, trajectory: Trajectory) -> np.ndarray:
         """P(g | cells 0..i) after every prefix ``i``, shape (T + 1, G), float64.

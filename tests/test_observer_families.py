@@ -135,9 +135,9 @@ def test_update_moves_predictions_toward_the_true_goal(trained, problem, family)
 # -- the memory observer ---------------------------------------------------------------------------
 def test_windowed_mean_against_a_loop():
     rng = np.random.default_rng(0)
-    d = rng.random((3, 9))
+    d = rng.random((9, 3))
     for w in (0, 1, 2, 4, 9, 20):
-        want = np.array([[d[r, max(0, i - w + 1) if w else 0 : i + 1].mean() for i in range(9)] for r in range(3)])
+        want = np.array([[d[max(0, i - w + 1) if w else 0 : i + 1, r].mean() for r in range(3)] for i in range(9)])
         np.testing.assert_allclose(_windowed_mean(d, w), want, atol=1e-12)
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from .common import (CLIError, add_problem_args, add_quiet_arg, cache_folder, make_cost_observer, output_file, print_json,
                      problem_from_args)
