@@ -106,8 +106,8 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
             TransformerObserverConfig(seed=a)
         return arch, data, train
     if family == "gru":
-        # one layer of 96: torch runs the LSTM on a fused CPU kernel and the GRU step by step, so two GRU
-        # layers take ~2x the LSTM's CPU time per epoch at any width; one wider layer ~1.3x (docs/observers.md)
+        # one layer of 96: two GRU layers took ~2x the LSTM's CPU time per epoch at widths 48 and 64, one
+        # layer of 96 1.3-1.7x (docs/observers.md), so its pretraining stays within twice the LSTM's
         arch = LSTMObserverConfig(hidden=16, head_hidden=16, layers=1, seed=a, cell="gru") if quick else \
             LSTMObserverConfig(hidden=96, layers=1, seed=a, cell="gru")
         return arch, data, train

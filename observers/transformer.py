@@ -16,8 +16,8 @@ Padding needs no mask: a batch is padded at the end, and under the causal mask a
 attends to a later (padded) one.
 
 Defaults are small (``d_model`` 32, 2 layers, 2 heads, feed-forward 64, dropout 0): on a 49 x 49
-benchmark map its pretraining takes 1-2x the LSTM's CPU time on one thread (docs/observers.md; 4 heads
-cost a third more per batch on CPU for no better check).
+benchmark map an epoch of its pretraining takes ~1.2x the LSTM's CPU time on one thread, with 4 heads
+~1.7x (docs/observers.md).
 """
 
 from __future__ import annotations
