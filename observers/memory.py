@@ -53,7 +53,7 @@ import copy
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Sequence
 
@@ -505,10 +505,6 @@ class MemoryPretrainReport:
     n_train: int
     n_heldout: int
     cost_observer: str = "am"
-    epochs_run: int = 0
-    best_epoch: int = 0
-    stopped: str = "fitted"
-    train_loss: list = field(default_factory=list)
 
     def table(self, title: str = "") -> str:
         from .pretrain import format_accuracy_table

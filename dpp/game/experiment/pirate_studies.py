@@ -145,7 +145,7 @@ def run_pirate_experiment(
     cache = str(Path(cache_dir) if cache_dir is not None else out)
     say = log or (lambda _msg: None)
     prob = builtin_problem(problem)
-    quick = config.observer  # the learned observer's name (its family and size: pretraining_recipe)
+    learned = config.observer  # the learned observer by name (its family and size: pretraining_recipe)
 
     def paths(m: str, s: int) -> tuple[Path, Path]:
         stem = f"{method_file_name(m)}-seed{s}"
@@ -181,8 +181,8 @@ def run_pirate_experiment(
 
     with make_executor(workers, scheduler) as executor:
         if config.learned:  # one pretraining (and check) per seed before the studies that share it (a failure stops)
-            drain(executor, {executor.submit(_pretrain_task, problem, s, quick, cache): s
-                             for s in sorted({s for _, s in todo}) if not _check_ready(prob, s, quick, cache)}, pretrained)
+            drain(executor, {executor.submit(_pretrain_task, problem, s, learned, cache): s
+                             for s in sorted({s for _, s in todo}) if not _check_ready(prob, s, learned, cache)}, pretrained)
         pending = {}
         for m, s in todo:
             rec, res = paths(m, s)
