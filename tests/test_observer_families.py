@@ -211,6 +211,8 @@ def test_memory_settings_and_bad_input(trained, problem):
         MemoryObserverConfig(window=-1)
     with pytest.raises(InvalidProblemError, match=r"\[0, 4\]"):
         obs.clone().update(honest_path(problem), 7)
+    with pytest.raises(InvalidProblemError, match="continuous problem .*lstm, gru or transformer"):
+        MemoryObserver(builtin_problem("drl-13-c"))  # it remembers cells: grid problems only
     with pytest.raises(TrainingError, match="divisible"):
         TransformerObserverConfig(d_model=30, heads=4)
     with pytest.raises(TrainingError, match="cell"):
