@@ -416,36 +416,88 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
 
 
 @njit(cache=True)
-def csr_dijkstra(indptr, heads, weights, sources, out):
-    """Shortest-path costs from each source over a CSR graph: ``out[k, i]`` = cheapest cost of a walk from
-    ``sources[k]`` to ``i`` along the edges ``u -> heads[e]`` (``e`` in ``indptr[u]:indptr[u + 1]``) of
-    cost ``weights[e]`` (> 0), ``inf`` where unreachable.  Float64 (S, N).
-
-    Lazy binary-heap Dijkstra (a node is pushed whenever its cost drops; a popped entry whose key is no
-    longer the node's cost is stale and skipped), so the heap holds at most ``E + 1`` entries.  Run it
-    on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`) from the goals to get every node's
-    cost-to-go to each goal.  Exact in float64: each ``out[k, i]`` is the minimum over the walk's edges
-    of ``fl(d[u] + w)``, as scipy's and networkx's Dijkstra compute it.
-    """
+def _csr_dijkstra_4ary(indptr, heads, weights, sources, out):
+    """:func:`csr_dijkstra`'s loop, for any integer type of ``heads`` (the wrapper passes int32)."""
     n = indptr.shape[0] - 1
     cap = heads.shape[0] + 1
     hkeys = np.empty(cap, dtype=np.float64)
-    hnodes = np.empty(cap, dtype=np.int64)
+    hnodes = np.empty(cap, dtype=heads.dtype)  # int32 from the wrapper
     for k in range(sources.shape[0]):
         d = out[k]
         for i in range(n):
             d[i] = np.inf
         t = sources[k]
         d[t] = 0.0
-        size = _heap_push(hkeys, hnodes, 0, 0.0, t)
+        hkeys[0] = 0.0
+        hnodes[0] = t
+        size = 1
         while size > 0:
-            du, u, size = _heap_pop(hkeys, hnodes, size)
+            du = hkeys[0]
+            u = hnodes[0]
+            # Pop: sift the last entry down from the root, each step to the smallest of up to 4 children.
+            size -= 1
+            if size > 0:
+                key = hkeys[size]
+                node = hnodes[size]
+                i = 0
+                while True:
+                    c = 4 * i + 1
+                    if c >= size:
+                        break
+                    m = c
+                    mk = hkeys[c]
+                    last = min(c + 4, size)
+                    for j in range(c + 1, last):
+                        if hkeys[j] < mk:
+                            mk = hkeys[j]
+                            m = j
+                    if mk >= key:
+                        break
+                    hkeys[i] = mk
+                    hnodes[i] = hnodes[m]
+                    i = m
+                hkeys[i] = key
+                hnodes[i] = node
             if du != d[u]:
-                continue
+                continue  # stale: u was pushed again with a smaller key, which was popped first
             for e in range(indptr[u], indptr[u + 1]):
                 v = heads[e]
                 nd = du + weights[e]
                 if nd < d[v]:
                     d[v] = nd
-                    size = _heap_push(hkeys, hnodes, size, nd, v)
+                    # Push: sift up from the end (parent of slot i is (i - 1) // 4).
+                    i = size
+                    size += 1
+                    while i > 0:
+                        p = (i - 1) >> 2
+                        if hkeys[p] <= nd:
+                            break
+                        hkeys[i] = hkeys[p]
+                        hnodes[i] = hnodes[p]
+                        i = p
+                    hkeys[i] = nd
+                    hnodes[i] = v
     return out
+
+
+@njit(cache=True)
+def csr_dijkstra(indptr, heads, weights, sources, out):
+    """Shortest-path costs from each source over a CSR graph: ``out[k, i]`` = cheapest cost of a walk from
+    ``sources[k]`` to ``i`` along the edges ``u -> heads[e]`` (``e`` in ``indptr[u]:indptr[u + 1]``) of
+    cost ``weights[e]`` (> 0), ``inf`` where unreachable.  Float64 (S, N).
+
+    Lazy 4-ary-heap Dijkstra: a node is pushed whenever its cost drops, and a popped entry whose key is
+    no longer the node's cost is stale and skipped, so the heap holds at most ``E + 1`` entries and
+    needs no decrease-key.  The heap stores int32 node numbers and the kernel reads an int32 copy of
+    ``heads`` (made once per call, O(E)) when ``N < 2**31``: half the memory traffic of int64 in the
+    inner loop.  On road graphs of 10^5 nodes this is about 1.4x faster than the lazy binary heap with
+    int64 indices it replaced and than ``scipy.sparse.csgraph.dijkstra`` (``benchmarks/README.md``,
+    ``bench_graph_fields.py``).  Run it on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`)
+    from the goals to get every node's cost-to-go to each goal.  Exact in float64: each ``out[k, i]``
+    is the minimum over walks of the left-to-right float sums ``fl(d[u] + w)``, as scipy's and
+    networkx's Dijkstra compute it (``tests/test_graph_dijkstra.py`` checks equality bit for bit).
+    """
+    n = indptr.shape[0] - 1
+    if n < 2147483647:
+        return _csr_dijkstra_4ary(indptr, heads.astype(np.int32), weights, sources, out)
+    return _csr_dijkstra_4ary(indptr, heads, weights, sources, out)
