@@ -33,7 +33,9 @@ What is measured, side by side in one process, after JIT warm-up; results checke
   8-move graph (and scipy on it), 5 goals, on the maps of ``bench_fields.py`` (``49_high``, ``100_maze`` with
   a 5-candidate ``drl.GR`` problem's goals; seeded random 49x49 and 100x100 maps).
 
-Timings are wall-clock (``time.perf_counter``), best and median over the rounds, in milliseconds.
+Timings are wall-clock (``time.perf_counter``) and this thread's CPU time (``time.thread_time``), best and
+median over the rounds, in milliseconds; the verdicts use the best CPU times (on the shared 2-core machine the
+wall clock also counts other jobs' time slices).
 """
 
 from __future__ import annotations
@@ -102,22 +104,32 @@ def binary_heap_dijkstra(indptr, heads, weights, sources, out):
 
 
 def interleaved(fns: dict, repeat: int, every: dict | None = None) -> dict:
-    """(best, median) ms of each ``fns[name]()`` over ``repeat`` rounds of one call each (``every[name] = k``:
-    only every k-th round, at least once)."""
+    """Wall-clock and CPU time of each ``fns[name]()`` over ``repeat`` rounds of one call each (``every[name] = k``:
+    only every k-th round, at least once): ``{name: (wall best, wall median, cpu best, cpu median)}`` in ms.
+    The CPU time is this thread's (``time.thread_time``): on the shared machine it leaves out the time slices
+    other jobs took, which the wall clock counts."""
     every = every or {}
-    ts: dict = {k: [] for k in fns}
+    wall: dict = {k: [] for k in fns}
+    cpu: dict = {k: [] for k in fns}
     for r in range(repeat):
         for k, fn in fns.items():
             if r % every.get(k, 1):
                 continue
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             fn()
-            ts[k].append(time.perf_counter() - t0)
-    return {k: (float(np.min(v) * 1e3), float(np.median(v) * 1e3)) for k, v in ts.items()}
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.thread_time() - c0)
+    return {k: (float(np.min(wall[k]) * 1e3), float(np.median(wall[k]) * 1e3), float(np.min(cpu[k]) * 1e3),
+                float(np.median(cpu[k]) * 1e3)) for k in fns}
 
 
-def fmt(t: tuple[float, float]) -> str:
+def fmt(t: tuple) -> str:
+    """'wall best / median' of an :func:`interleaved` entry."""
     return f"{t[0]:9.2f} / {t[1]:9.2f}"
+
+
+def fmt_cpu(t: tuple) -> str:
+    return f"{t[2]:9.2f} / {t[3]:9.2f}"
 
 
 def largest_scc(graph: RoadGraph) -> np.ndarray:
@@ -193,16 +205,17 @@ def bench_am(p: GraphProblem, repeat: int) -> dict:
 
     path = graph_am_path(p)
     t_fields = interleaved({"f": fields_included}, repeat)["f"]
-    ts = []
+    wall, cpu = [], []
     for _ in range(repeat):
         # A new RoadGraph of the same arrays (built untimed): its reverse and padded are rebuilt in the call.
         GF._FIELD_CACHE.clear()
         g2 = RoadGraph(g.indptr, g.heads, g.weights, g.node_ids, g.coords, g.name)
         p2 = GraphProblem(g2, p.start, p.goals, p.true_goal, p.name)
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         graph_am_path(p2)
-        ts.append(time.perf_counter() - t0)
-    t_fresh = (float(np.min(ts) * 1e3), float(np.median(ts) * 1e3))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    t_fresh = tuple(float(f(x) * 1e3) for x in (wall, cpu) for f in (np.min, np.median))
     graph_am_path(p)
     t_cached = interleaved({"c": cached}, repeat)["c"]
     return {"nodes": g.n_nodes, "edges": g.n_edges, "steps": len(path.vertices) - 1, "fields": t_fields,
@@ -259,31 +272,33 @@ def main(argv: list[str] | None = None) -> int:
         graph, paths = found
         print(f"\nroad graph {graph.name}: {graph.n_nodes:,} nodes, {graph.n_edges:,} arcs, read in "
               f"{time.perf_counter() - t0:.1f} s from " + ", ".join(f"{p.name} (SHA-256 {sha256(p)[:16]}…)" for p in paths))
-        print(f"\n5-goal cost-to-go fields on {graph.name}, ms, best / median of {repeat} interleaved rounds "
+        print(f"\n5-goal cost-to-go fields on {graph.name}, ms, of {repeat} interleaved rounds "
               f"(networkx: {max(1, -(-repeat // 5))})")
         r = bench_road(graph, repeat, 5)
         t = r["times"]
         print(f"goals {r['goals']} (node indices, seed {SEED}); {r['reached']:,} nodes reach all five; "
               f"all results equal bit for bit")
-        hdr = f"{'implementation':<16} | {'best / median':>21} | {'vs ours API':>11}"
+        hdr = f"{'implementation':<16} | {'wall best / median':>21} | {'CPU best / median':>21} | {'/ ours API (wall, CPU)':>22}"
         print(hdr)
         print("-" * len(hdr))
         for k, v in t.items():
-            print(f"{k:<16} | {fmt(v)} | {v[0] / t['ours API'][0]:10.2f}x")
-        sp, nxr = t["scipy"][0] / t["ours API"][0], t["networkx"][0] / t["ours API"][0]
-        print(f"scipy/ours {sp:.2f}x (kernel alone {t['scipy'][0] / t['ours kernel'][0]:.2f}x; target >= 1: "
+            print(f"{k:<16} | {fmt(v)} | {fmt_cpu(v)} | {v[0] / t['ours API'][0]:9.2f}x {v[2] / t['ours API'][2]:9.2f}x")
+        sp, nxr = t["scipy"][2] / t["ours API"][2], t["networkx"][2] / t["ours API"][2]
+        print(f"best CPU times: scipy/ours {sp:.2f}x (kernel alone {t['scipy'][2] / t['ours kernel'][2]:.2f}x; target >= 1: "
               f"{'met' if sp >= 1 else 'MISSED'}), networkx/ours {nxr:.1f}x (target >= 20x: "
-              f"{'met' if nxr >= 20 else 'MISSED'}); the binary heap it replaced: "
-              f"{t['binary heap'][0] / t['ours kernel'][0]:.2f}x the 4-ary heap's time")
+              f"{'met' if nxr >= 20 else 'MISSED'}); the binary heap it replaced takes "
+              f"{t['binary heap'][2] / t['ours kernel'][2]:.2f}x the 4-ary heap's time")
 
         p = am_problem(graph, args.am_nodes)
         am = bench_am(p, max(repeat, 1) * (5 if not args.smoke else 1))
         print(f"\nOne AM walk (graph_am_path) on {p.graph.name} ({am['nodes']:,} nodes, {am['edges']:,} arcs; start "
               f"{p.start}, goals {list(p.goals)}, {am['steps']} steps), ms, best / median")
-        print(f"{'fields included':<40} {fmt(am['fields'])}")
-        print(f"{'fresh RoadGraph (reverse, padded too)':<40} {fmt(am['fresh'])}")
-        print(f"{'fields cached':<40} {fmt(am['cached'])}")
-        print(f"target < 10 ms with the fields (median): {'met' if am['fields'][1] < 10 else 'MISSED'}")
+        print(f"{'':<40} | {'wall best / median':>21} | {'CPU best / median':>21}")
+        for label, key in [("fields included", "fields"), ("fresh RoadGraph (reverse, padded too)", "fresh"),
+                           ("fields cached", "cached")]:
+            print(f"{label:<40} | {fmt(am[key])} | {fmt_cpu(am[key])}")
+        worst = max(am["fields"][1], am["fresh"][1])
+        print(f"target < 10 ms with the fields (wall median): {'met' if worst < 10 else 'MISSED'}")
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MapHeaderWarning)
@@ -294,16 +309,17 @@ def main(argv: list[str] | None = None) -> int:
         cases.append((map_name, g, goals))
         g, goals = random_case(size, seed)
         cases.append((f"random{size} (seed {seed})", g, goals))
-    print(f"\nThe grid's kernel vs csr_dijkstra on the grid's own reversed 8-move graph, 5 goals, ms, best / median "
-          f"of {repeat} interleaved rounds (all equal to scipy bit for bit)")
+    print(f"\nThe grid's kernel vs csr_dijkstra on the grid's own reversed 8-move graph, 5 goals, ms, wall best / median "
+          f"of {5 * repeat} interleaved rounds (all equal to scipy bit for bit)")
     hdr = (f"{'map':<22}{'size':>8}{'free':>6} | {'grid kernel':>21} | {'csr_dijkstra':>21} | {'scipy':>21} | "
-           f"{'csr/grid':>8}")
+           f"{'csr/grid (wall, CPU)':>20}")
     print(hdr)
     print("-" * len(hdr))
     for r in bench_grid(cases, repeat * 5):
         t = r["times"]
         print(f"{r['map']:<22}{r['size']:>8}{r['free']:>6} | {fmt(t['grid kernel'])} | {fmt(t['csr_dijkstra'])} | "
-              f"{fmt(t['scipy'])} | {t['csr_dijkstra'][0] / t['grid kernel'][0]:7.2f}x")
+              f"{fmt(t['scipy'])} | {t['csr_dijkstra'][0] / t['grid kernel'][0]:8.2f}x "
+              f"{t['csr_dijkstra'][2] / t['grid kernel'][2]:8.2f}x")
     return 0
 
 
