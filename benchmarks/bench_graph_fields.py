@@ -278,11 +278,13 @@ def main(argv: list[str] | None = None) -> int:
         t = r["times"]
         print(f"goals {r['goals']} (node indices, seed {SEED}); {r['reached']:,} nodes reach all five; "
               f"all results equal bit for bit")
-        hdr = f"{'implementation':<16} | {'wall best / median':>21} | {'CPU best / median':>21} | {'/ ours API (wall, CPU)':>22}"
+        hdr = (f"{'implementation':<16} | {'wall best / median':>21} | {'CPU best / median':>21} | "
+               f"{'/ ours API: wall best, CPU best, CPU median':>43}")
         print(hdr)
         print("-" * len(hdr))
         for k, v in t.items():
-            print(f"{k:<16} | {fmt(v)} | {fmt_cpu(v)} | {v[0] / t['ours API'][0]:9.2f}x {v[2] / t['ours API'][2]:9.2f}x")
+            o = t["ours API"]
+            print(f"{k:<16} | {fmt(v)} | {fmt_cpu(v)} | {v[0] / o[0]:13.2f}x {v[2] / o[2]:13.2f}x {v[3] / o[3]:13.2f}x")
         sp, nxr = t["scipy"][2] / t["ours API"][2], t["networkx"][2] / t["ours API"][2]
         print(f"best CPU times: scipy/ours {sp:.2f}x (kernel alone {t['scipy'][2] / t['ours kernel'][2]:.2f}x; target >= 1: "
               f"{'met' if sp >= 1 else 'MISSED'}), networkx/ours {nxr:.1f}x (target >= 20x: "
