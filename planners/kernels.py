@@ -490,9 +490,9 @@ def csr_dijkstra(indptr, heads, weights, sources, out):
     no longer the node's cost is stale and skipped, so the heap holds at most ``E + 1`` entries and
     needs no decrease-key.  The heap stores int32 node numbers and the kernel reads an int32 copy of
     ``heads`` (made once per call, O(E)) when ``N < 2**31``: half the memory traffic of int64 in the
-    inner loop.  On road graphs of 10^5 nodes this is about 1.4x faster than the lazy binary heap with
-    int64 indices it replaced and than ``scipy.sparse.csgraph.dijkstra`` (``benchmarks/README.md``,
-    ``bench_graph_fields.py``).  Run it on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`)
+    inner loop.  On a road graph of 126k nodes (``usroads-48``, 5 sources) it took 0.64-0.78 of the time
+    of the lazy binary heap on int64 indices that it replaced, and beat ``scipy.sparse.csgraph.dijkstra``
+    by 1.1-1.5x depending on the machine's load (``benchmarks/README.md``, ``bench_graph_fields.py``).  Run it on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`)
     from the goals to get every node's cost-to-go to each goal.  Exact in float64: each ``out[k, i]``
     is the minimum over walks of the left-to-right float sums ``fl(d[u] + w)``, as scipy's and
     networkx's Dijkstra compute it (``tests/test_graph_dijkstra.py`` checks equality bit for bit).

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import gzip
 import importlib.util
-import sys
 from pathlib import Path
 
 import networkx as nx
@@ -26,7 +25,6 @@ ROOT = Path(__file__).resolve().parents[1]
 def _road_graphs():
     spec = importlib.util.spec_from_file_location("road_graphs", ROOT / "benchmarks" / "road_graphs.py")
     mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("road_graphs", mod)
     spec.loader.exec_module(mod)
     return mod
 
