@@ -34,8 +34,9 @@ What is measured, side by side in one process, after JIT warm-up; results checke
   a 5-candidate ``drl.GR`` problem's goals; seeded random 49x49 and 100x100 maps).
 
 Timings are wall-clock (``time.perf_counter``) and this thread's CPU time (``time.thread_time``), best and
-median over the rounds, in milliseconds; the verdicts use the best CPU times (on the shared 2-core machine the
-wall clock also counts other jobs' time slices).
+median over the rounds, in milliseconds (on the shared 2-core machine the wall clock also counts other jobs'
+time slices, and their cache use slows the memory-bound kernels' CPU time).  The verdicts use paired ratios:
+the median over rounds of the CPU-time ratio of two calls made back to back in one round.
 """
 
 from __future__ import annotations
@@ -103,14 +104,14 @@ def binary_heap_dijkstra(indptr, heads, weights, sources, out):
     return out
 
 
-def interleaved(fns: dict, repeat: int, every: dict | None = None) -> dict:
+def interleaved(fns: dict, repeat: int, every: dict | None = None, raw: dict | None = None) -> dict:
     """Wall-clock and CPU time of each ``fns[name]()`` over ``repeat`` rounds of one call each (``every[name] = k``:
     only every k-th round, at least once): ``{name: (wall best, wall median, cpu best, cpu median)}`` in ms.
     The CPU time is this thread's (``time.thread_time``): on the shared machine it leaves out the time slices
-    other jobs took, which the wall clock counts."""
+    other jobs took, which the wall clock counts.  ``raw``, if given, receives ``{name: {round: cpu ms}}``."""
     every = every or {}
     wall: dict = {k: [] for k in fns}
-    cpu: dict = {k: [] for k in fns}
+    cpu: dict = {k: {} for k in fns}
     for r in range(repeat):
         for k, fn in fns.items():
             if r % every.get(k, 1):
@@ -118,9 +119,17 @@ def interleaved(fns: dict, repeat: int, every: dict | None = None) -> dict:
             c0, t0 = time.thread_time(), time.perf_counter()
             fn()
             wall[k].append(time.perf_counter() - t0)
-            cpu[k].append(time.thread_time() - c0)
-    return {k: (float(np.min(wall[k]) * 1e3), float(np.median(wall[k]) * 1e3), float(np.min(cpu[k]) * 1e3),
-                float(np.median(cpu[k]) * 1e3)) for k in fns}
+            cpu[k][r] = (time.thread_time() - c0) * 1e3
+    if raw is not None:
+        raw.update(cpu)
+    return {k: (float(np.min(wall[k]) * 1e3), float(np.median(wall[k]) * 1e3), float(min(cpu[k].values())),
+                float(np.median(list(cpu[k].values())))) for k in fns}
+
+
+def paired(raw: dict, a: str, b: str) -> float:
+    """Median over the rounds that timed both of CPU time ``a`` / CPU time ``b``: the ratio with the load of each
+    round cancelled (both calls ran back to back)."""
+    return float(np.median([raw[a][r] / raw[b][r] for r in raw[a] if r in raw[b]]))
 
 
 def fmt(t: tuple) -> str:
@@ -167,8 +176,15 @@ def bench_road(graph: RoadGraph, repeat: int, nx_every: int) -> dict:
     for k, lengths in enumerate(fns["networkx"]()):
         assert len(lengths) == int(np.isfinite(ours[k]).sum())
         assert all(ours[k, v] == d for v, d in lengths.items()), "csr_dijkstra differs from networkx"
-    times = interleaved(fns, repeat, {"networkx": nx_every})
-    return {"goals": goals.tolist(), "reached": int(np.isfinite(ours).all(axis=0).sum()), "times": times}
+    raw: dict = {}
+    times = interleaved(fns, repeat, {"networkx": nx_every}, raw)
+    pair = {k: paired(raw, k, "ours API") for k in fns}
+    return {"goals": goals.tolist(), "reached": int(np.isfinite(ours).all(axis=0).sum()), "times": times,
+            "paired": pair}
+
+
+def paired_kernel(r: dict) -> float:
+    return r["paired"]["binary heap"] / r["paired"]["ours kernel"]
 
 
 def am_problem(graph: RoadGraph, n_nodes: int) -> GraphProblem:
@@ -279,17 +295,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"goals {r['goals']} (node indices, seed {SEED}); {r['reached']:,} nodes reach all five; "
               f"all results equal bit for bit")
         hdr = (f"{'implementation':<16} | {'wall best / median':>21} | {'CPU best / median':>21} | "
-               f"{'/ ours API: wall best, CPU best, CPU median':>43}")
+               f"{'/ ours API: wall best, CPU best, CPU median, paired CPU':>56}")
         print(hdr)
         print("-" * len(hdr))
+        pr = r["paired"]
         for k, v in t.items():
             o = t["ours API"]
-            print(f"{k:<16} | {fmt(v)} | {fmt_cpu(v)} | {v[0] / o[0]:13.2f}x {v[2] / o[2]:13.2f}x {v[3] / o[3]:13.2f}x")
+            print(f"{k:<16} | {fmt(v)} | {fmt_cpu(v)} | {v[0] / o[0]:12.2f}x {v[2] / o[2]:12.2f}x {v[3] / o[3]:12.2f}x "
+                  f"{pr[k]:12.2f}x")
         sp, nxr = t["scipy"][2] / t["ours API"][2], t["networkx"][2] / t["ours API"][2]
-        print(f"best CPU times: scipy/ours {sp:.2f}x (kernel alone {t['scipy'][2] / t['ours kernel'][2]:.2f}x; target >= 1: "
-              f"{'met' if sp >= 1 else 'MISSED'}), networkx/ours {nxr:.1f}x (target >= 20x: "
-              f"{'met' if nxr >= 20 else 'MISSED'}); the binary heap it replaced takes "
-              f"{t['binary heap'][2] / t['ours kernel'][2]:.2f}x the 4-ary heap's time")
+        print(f"'paired': the median over rounds of the two calls' CPU-time ratio within a round.  Best CPU times: "
+              f"scipy/ours {sp:.2f}x (kernel alone {t['scipy'][2] / t['ours kernel'][2]:.2f}x), networkx/ours {nxr:.1f}x; "
+              f"paired: scipy/ours {pr['scipy']:.2f}x (target >= 1: {'met' if pr['scipy'] >= 1 else 'MISSED'}), "
+              f"networkx/ours {pr['networkx']:.1f}x (target >= 20x: {'met' if pr['networkx'] >= 20 else 'MISSED'}); "
+              f"the binary heap it replaced takes {paired_kernel(r):.2f}x the 4-ary heap's time (paired)")
 
         p = am_problem(graph, args.am_nodes)
         am = bench_am(p, max(repeat, 1) * (5 if not args.smoke else 1))
