@@ -13,13 +13,15 @@ What is measured, side by side in one process, after JIT warm-up; results checke
 * **5-goal cost-to-go fields on the road graph** (``NY`` or ``usroads-48`` of ``benchmarks/data/``; 5 seeded
   goals in its largest strongly connected component):
 
-  - ``ours kernel``: ``planners.kernels.csr_dijkstra`` on the reversed graph's CSR arrays (``RoadGraph.reverse``);
+  - ``ours kernel``: ``planners.kernels.csr_dijkstra`` on the reversed graph's CSR arrays (``RoadGraph.reverse``),
+    which renumbers a copy of the graph in breadth-first order on every call (N >= 32768, 2+ sources);
   - ``ours API``: ``planners.graph.graph_cost_to_go`` (validation and output allocation included);
   - ``binary heap``: the kernel this one replaced (a lazy binary heap on int64 indices, the
     ``planners.kernels._heap_push`` / ``_heap_pop`` that the grid kernel keeps), for the record;
-  - ``ours, RCM order``: ``csr_dijkstra`` on the same graph with its nodes renumbered in reverse
-    Cuthill-McKee order (``scipy.sparse.csgraph.reverse_cuthill_mckee``, untimed), results mapped back: what a
-    locality-preserving node numbering would buy (the package keeps the networkx order);
+  - ``4-ary, as numbered``: its 4-ary heap loop without the renumbering (``_csr_dijkstra_plain``, int32
+    heads), what the renumbering buys;
+  - ``4-ary, RCM copy``: that loop on a copy renumbered in advance, untimed, in reverse Cuthill-McKee order
+    (``scipy.sparse.csgraph.reverse_cuthill_mckee``): a graph stored in a local numbering, no per-call cost;
   - ``scipy``: ``scipy.sparse.csgraph.dijkstra(csr, indices=goals)`` on a prebuilt CSR matrix of the
     reversed graph;
   - ``networkx``: ``single_source_dijkstra_path_length`` per goal on a prebuilt reversed ``DiGraph``.
@@ -161,23 +163,25 @@ def bench_road(graph: RoadGraph, repeat: int, nx_every: int) -> dict:
     G.add_weighted_edges_from(zip(tails.tolist(), hd.tolist(), w.tolist()))
     out = np.empty((goals.size, graph.n_nodes))
     out2 = np.empty_like(out)
-    # The same graph with its nodes renumbered in reverse Cuthill-McKee order (untimed): a search's frontier
-    # then lies in few cache lines.  Not what the package does (node indices are the networkx order); a
-    # measurement of what a locality-preserving numbering would buy.
+    # The same graph renumbered in advance (untimed) in reverse Cuthill-McKee order: what storing graphs in a
+    # local numbering would buy over csr_dijkstra's per-call breadth-first renumbering.
     perm = reverse_cuthill_mckee(mat, symmetric_mode=False)
     inv = np.empty_like(perm)
     inv[perm] = np.arange(perm.size)
     pm = mat[perm][:, perm].tocsr()
     pm.sort_indices()
-    p_ip, p_hd, p_w = pm.indptr.astype(np.int64), pm.indices.astype(np.int64), pm.data.astype(np.float64)
+    p_ip, p_hd, p_w = pm.indptr.astype(np.int64), pm.indices.astype(np.int32), pm.data.astype(np.float64)
+    hd32 = hd.astype(np.int32)
+    out4 = np.empty_like(out)
     p_goals = inv[goals].astype(np.int64)
     out3 = np.empty_like(out)
 
     fns = {
         "ours kernel": lambda: K.csr_dijkstra(ip, hd, w, goals, out),
         "ours API": lambda: graph_cost_to_go(graph, goals),
+        "4-ary, as numbered": lambda: K._csr_dijkstra_plain(ip, hd32, w, goals, out4),
+        "4-ary, RCM copy": lambda: K._csr_dijkstra_plain(p_ip, p_hd, p_w, p_goals, out3),
         "binary heap": lambda: binary_heap_dijkstra(ip, hd, w, goals, out2),
-        "ours, RCM order": lambda: K.csr_dijkstra(p_ip, p_hd, p_w, p_goals, out3),
         "scipy": lambda: dijkstra(mat, directed=True, indices=goals),
         "networkx": lambda: [nx.single_source_dijkstra_path_length(G, int(g)) for g in goals],
     }
@@ -187,8 +191,10 @@ def bench_road(graph: RoadGraph, repeat: int, nx_every: int) -> dict:
     fns["binary heap"]()
     ref = fns["scipy"]()
     assert np.array_equal(ours, ref), "csr_dijkstra differs from scipy"
-    fns["ours, RCM order"]()
-    assert np.array_equal(out, ref) and np.array_equal(out2, ref) and np.array_equal(out3[:, inv], ref)
+    fns["4-ary, RCM copy"]()
+    fns["4-ary, as numbered"]()
+    assert np.array_equal(out, ref) and np.array_equal(out2, ref) and np.array_equal(out4, ref)
+    assert np.array_equal(out3[:, inv], ref)
     for k, lengths in enumerate(fns["networkx"]()):
         assert len(lengths) == int(np.isfinite(ours[k]).sum())
         assert all(ours[k, v] == d for v, d in lengths.items()), "csr_dijkstra differs from networkx"
@@ -310,21 +316,21 @@ def main(argv: list[str] | None = None) -> int:
         t = r["times"]
         print(f"goals {r['goals']} (node indices, seed {SEED}); {r['reached']:,} nodes reach all five; "
               f"all results equal bit for bit")
-        hdr = (f"{'implementation':<17}| {'wall best / median':>21} | {'CPU best / median':>21} | "
+        hdr = (f"{'implementation':<19}| {'wall best / median':>21} | {'CPU best / median':>21} | "
                f"{'/ ours API: wall best, CPU best, CPU median, paired CPU':>56}")
         print(hdr)
         print("-" * len(hdr))
         pr = r["paired"]
         for k, v in t.items():
             o = t["ours API"]
-            print(f"{k:<17}| {fmt(v)} | {fmt_cpu(v)} | {v[0] / o[0]:12.2f}x {v[2] / o[2]:12.2f}x {v[3] / o[3]:12.2f}x "
+            print(f"{k:<19}| {fmt(v)} | {fmt_cpu(v)} | {v[0] / o[0]:12.2f}x {v[2] / o[2]:12.2f}x {v[3] / o[3]:12.2f}x "
                   f"{pr[k]:12.2f}x")
         sp, nxr = t["scipy"][2] / t["ours API"][2], t["networkx"][2] / t["ours API"][2]
         print(f"'paired': the median over rounds of the two calls' CPU-time ratio within a round.  Best CPU times: "
               f"scipy/ours {sp:.2f}x (kernel alone {t['scipy'][2] / t['ours kernel'][2]:.2f}x), networkx/ours {nxr:.1f}x; "
               f"paired: scipy/ours {pr['scipy']:.2f}x (target >= 1: {'met' if pr['scipy'] >= 1 else 'MISSED'}), "
               f"networkx/ours {pr['networkx']:.1f}x (target >= 20x: {'met' if pr['networkx'] >= 20 else 'MISSED'}); "
-              f"the binary heap it replaced takes {paired_kernel(r):.2f}x the 4-ary heap's time (paired)")
+              f"the binary heap it replaced takes {paired_kernel(r):.2f}x csr_dijkstra's time (paired)")
 
         p = am_problem(graph, args.am_nodes)
         am = bench_am(p, max(repeat, 1) * (5 if not args.smoke else 1))

@@ -415,68 +415,129 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
     return path[:n]
 
 
+#: :func:`csr_dijkstra` renumbers the nodes of graphs with at least this many nodes when it has two or more
+#: sources (below it the arrays fit in cache and renumbering costs more than it saves; ``benchmarks/README.md``).
+CSR_RENUMBER_MIN_NODES = 32768
+
+
 @njit(cache=True)
-def _csr_dijkstra_4ary(indptr, heads, weights, sources, out):
-    """:func:`csr_dijkstra`'s loop, for any integer type of ``heads`` (the wrapper passes int32)."""
+def _csr_dijkstra_one(indptr, heads, weights, t, d, hkeys, hnodes):
+    """One source of :func:`csr_dijkstra`: ``d`` (N,) gets the costs from node ``t``.  ``hkeys``, ``hnodes``
+    (E + 1,) are the heap's storage (``hnodes`` of the type of ``heads``)."""
     n = indptr.shape[0] - 1
+    for i in range(n):
+        d[i] = np.inf
+    d[t] = 0.0
+    hkeys[0] = 0.0
+    hnodes[0] = t
+    size = 1
+    while size > 0:
+        du = hkeys[0]
+        u = hnodes[0]
+        # Pop: sift the last entry down from the root, each step to the smallest of up to 4 children.
+        size -= 1
+        if size > 0:
+            key = hkeys[size]
+            node = hnodes[size]
+            i = 0
+            while True:
+                c = 4 * i + 1
+                if c >= size:
+                    break
+                m = c
+                mk = hkeys[c]
+                last = min(c + 4, size)
+                for j in range(c + 1, last):
+                    if hkeys[j] < mk:
+                        mk = hkeys[j]
+                        m = j
+                if mk >= key:
+                    break
+                hkeys[i] = mk
+                hnodes[i] = hnodes[m]
+                i = m
+            hkeys[i] = key
+            hnodes[i] = node
+        if du != d[u]:
+            continue  # stale: u was pushed again with a smaller key, which was popped first
+        for e in range(indptr[u], indptr[u + 1]):
+            v = heads[e]
+            nd = du + weights[e]
+            if nd < d[v]:
+                d[v] = nd
+                # Push: sift up from the end (the parent of slot i is (i - 1) // 4).
+                i = size
+                size += 1
+                while i > 0:
+                    p = (i - 1) >> 2
+                    if hkeys[p] <= nd:
+                        break
+                    hkeys[i] = hkeys[p]
+                    hnodes[i] = hnodes[p]
+                    i = p
+                hkeys[i] = nd
+                hnodes[i] = v
+    return d
+
+
+@njit(cache=True)
+def _csr_dijkstra_plain(indptr, heads, weights, sources, out):
+    """:func:`csr_dijkstra` in the caller's node numbering, for any integer type of ``heads``."""
     cap = heads.shape[0] + 1
     hkeys = np.empty(cap, dtype=np.float64)
-    hnodes = np.empty(cap, dtype=heads.dtype)  # int32 from the wrapper
+    hnodes = np.empty(cap, dtype=heads.dtype)
     for k in range(sources.shape[0]):
-        d = out[k]
-        for i in range(n):
-            d[i] = np.inf
-        t = sources[k]
-        d[t] = 0.0
-        hkeys[0] = 0.0
-        hnodes[0] = t
-        size = 1
-        while size > 0:
-            du = hkeys[0]
-            u = hnodes[0]
-            # Pop: sift the last entry down from the root, each step to the smallest of up to 4 children.
-            size -= 1
-            if size > 0:
-                key = hkeys[size]
-                node = hnodes[size]
-                i = 0
-                while True:
-                    c = 4 * i + 1
-                    if c >= size:
-                        break
-                    m = c
-                    mk = hkeys[c]
-                    last = min(c + 4, size)
-                    for j in range(c + 1, last):
-                        if hkeys[j] < mk:
-                            mk = hkeys[j]
-                            m = j
-                    if mk >= key:
-                        break
-                    hkeys[i] = mk
-                    hnodes[i] = hnodes[m]
-                    i = m
-                hkeys[i] = key
-                hnodes[i] = node
-            if du != d[u]:
-                continue  # stale: u was pushed again with a smaller key, which was popped first
+        _csr_dijkstra_one(indptr, heads, weights, sources[k], out[k], hkeys, hnodes)
+    return out
+
+
+@njit(cache=True)
+def _csr_dijkstra_renumbered(indptr, heads, weights, sources, out):
+    """:func:`csr_dijkstra` on a copy of the graph renumbered in breadth-first order (from the sources, then
+    from every node not yet numbered), results mapped back.  Needs N < 2**31 (int32 numbers)."""
+    n = indptr.shape[0] - 1
+    m = heads.shape[0]
+    order = np.empty(n, dtype=np.int32)  # order[new] = old
+    newid = np.full(n, -1, dtype=np.int32)  # newid[old] = new
+    count = 0
+    head = 0
+    s_count = sources.shape[0]
+    for r in range(s_count + n):
+        root = sources[r] if r < s_count else r - s_count
+        if newid[root] >= 0:
+            continue
+        newid[root] = count
+        order[count] = root
+        count += 1
+        while head < count:
+            u = order[head]
+            head += 1
             for e in range(indptr[u], indptr[u + 1]):
                 v = heads[e]
-                nd = du + weights[e]
-                if nd < d[v]:
-                    d[v] = nd
-                    # Push: sift up from the end (parent of slot i is (i - 1) // 4).
-                    i = size
-                    size += 1
-                    while i > 0:
-                        p = (i - 1) >> 2
-                        if hkeys[p] <= nd:
-                            break
-                        hkeys[i] = hkeys[p]
-                        hnodes[i] = hnodes[p]
-                        i = p
-                    hkeys[i] = nd
-                    hnodes[i] = v
+                if newid[v] < 0:
+                    newid[v] = count
+                    order[count] = v
+                    count += 1
+    ip2 = np.empty(n + 1, dtype=np.int64)
+    hd2 = np.empty(m, dtype=np.int32)
+    w2 = np.empty(m, dtype=np.float64)
+    ip2[0] = 0
+    a = 0
+    for i in range(n):
+        u = order[i]
+        for e in range(indptr[u], indptr[u + 1]):
+            hd2[a] = newid[heads[e]]
+            w2[a] = weights[e]
+            a += 1
+        ip2[i + 1] = a
+    hkeys = np.empty(m + 1, dtype=np.float64)
+    hnodes = np.empty(m + 1, dtype=np.int32)
+    d = np.empty(n, dtype=np.float64)
+    for k in range(s_count):
+        _csr_dijkstra_one(ip2, hd2, w2, newid[sources[k]], d, hkeys, hnodes)
+        row = out[k]
+        for v in range(n):
+            row[v] = d[newid[v]]
     return out
 
 
@@ -488,16 +549,22 @@ def csr_dijkstra(indptr, heads, weights, sources, out):
 
     Lazy 4-ary-heap Dijkstra: a node is pushed whenever its cost drops, and a popped entry whose key is
     no longer the node's cost is stale and skipped, so the heap holds at most ``E + 1`` entries and
-    needs no decrease-key.  The heap stores int32 node numbers and the kernel reads an int32 copy of
-    ``heads`` (made once per call, O(E)) when ``N < 2**31``: half the memory traffic of int64 in the
-    inner loop.  On a road graph of 126k nodes (``usroads-48``, 5 sources) it took 0.64-0.78 of the time
-    of the lazy binary heap on int64 indices that it replaced, and beat ``scipy.sparse.csgraph.dijkstra``
-    by 1.1-1.5x depending on the machine's load (``benchmarks/README.md``, ``bench_graph_fields.py``).  Run it on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`)
-    from the goals to get every node's cost-to-go to each goal.  Exact in float64: each ``out[k, i]``
-    is the minimum over walks of the left-to-right float sums ``fl(d[u] + w)``, as scipy's and
-    networkx's Dijkstra compute it (``tests/test_graph_dijkstra.py`` checks equality bit for bit).
+    needs no decrease-key.  The heap and the edge heads are int32 (an int32 copy of ``heads``, O(E) per
+    call) when ``N < 2**31``.  On a graph of at least :data:`CSR_RENUMBER_MIN_NODES` nodes with two or
+    more sources the search runs on a copy renumbered in breadth-first order (O(N + E) per call), so that
+    a search's frontier lies in few cache lines: on road graphs the heap stays small (hundreds of
+    entries) and the time goes to reading the CSR rows and the costs, which the numbering makes local.
+    Measured on a 126k-node road graph with 5 sources (``bench_graph_fields.py``, ``benchmarks/README.md``):
+    the renumbered 4-ary heap takes about 0.45 of the time of the lazy binary heap on int64 indices that
+    this replaced, and 0.65 of scipy's.  The result does not depend on the numbering: it is the unique
+    solution of ``d[v] = min over edges u -> v of fl(d[u] + w)``, ``d[source] = 0``, which scipy's and
+    networkx's Dijkstra compute too (``tests/test_graph_dijkstra.py`` checks equality bit for bit).
+    Run it on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`) from the goals to get every
+    node's cost-to-go to each goal.
     """
     n = indptr.shape[0] - 1
-    if n < 2147483647:
-        return _csr_dijkstra_4ary(indptr, heads.astype(np.int32), weights, sources, out)
-    return _csr_dijkstra_4ary(indptr, heads, weights, sources, out)
+    if n >= 2147483647:
+        return _csr_dijkstra_plain(indptr, heads, weights, sources, out)
+    if n >= CSR_RENUMBER_MIN_NODES and sources.shape[0] >= 2:
+        return _csr_dijkstra_renumbered(indptr, heads, weights, sources, out)
+    return _csr_dijkstra_plain(indptr, heads.astype(np.int32), weights, sources, out)

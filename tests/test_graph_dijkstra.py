@@ -92,14 +92,27 @@ def test_ties_dense_graphs_and_repeated_sources():
     assert np.array_equal(ours[0], ours[1])
 
 
-def test_both_index_widths_give_the_same_result():
-    """The wrapper reads an int32 copy of ``heads``; the loop itself also runs on int64 (graphs of 2**31+ nodes)."""
-    indptr, heads, w, mat = random_graph(4, 400, mean_degree=3.0)
-    src = np.array([1, 2], dtype=np.int64)
-    a = K._csr_dijkstra_4ary(indptr, heads, w, src, np.empty((2, 400)))
-    b = K._csr_dijkstra_4ary(indptr, heads.astype(np.int32), w, src, np.empty((2, 400)))
-    assert a.dtype == np.float64 and np.array_equal(a, b)
-    assert np.array_equal(a, dijkstra(mat, directed=True, indices=src))
+@pytest.mark.parametrize("seed", range(4))
+def test_every_code_path_gives_the_same_result(seed):
+    """The plain loop on int64 and int32 heads and the breadth-first-renumbered copy (graphs of
+    ``CSR_RENUMBER_MIN_NODES`` nodes and more, two or more sources) all equal scipy bit for bit."""
+    rng = np.random.default_rng(200 + seed)
+    n = int(rng.integers(100, 800))
+    indptr, heads, w, mat = random_graph(20 + seed, n, mean_degree=float(rng.uniform(1.0, 4.0)))
+    src = rng.choice(n, 4, replace=False).astype(np.int64)
+    ref = dijkstra(mat, directed=True, indices=src)
+    for fn, hd in [(K._csr_dijkstra_plain, heads), (K._csr_dijkstra_plain, heads.astype(np.int32)),
+                   (K._csr_dijkstra_renumbered, heads)]:
+        got = fn(indptr, hd, w, src, np.empty((src.size, n)))
+        assert got.dtype == np.float64 and np.array_equal(got, ref), fn.__name__
+
+
+def test_a_graph_above_the_renumbering_threshold():
+    n = K.CSR_RENUMBER_MIN_NODES + 5000
+    indptr, heads, w, mat = random_graph(7, n, mean_degree=2.5)
+    src = [0, 1, n // 2]
+    assert np.array_equal(run(indptr, heads, w, src), dijkstra(mat, directed=True, indices=src))
+    assert np.array_equal(run(indptr, heads, w, [n - 1]), dijkstra(mat, directed=True, indices=[n - 1]))
 
 
 def test_by_hand():
