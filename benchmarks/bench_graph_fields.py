@@ -14,7 +14,7 @@ What is measured, side by side in one process, after JIT warm-up; results checke
   goals in its largest strongly connected component):
 
   - ``ours kernel``: ``planners.kernels.csr_dijkstra`` on the reversed graph's CSR arrays (``RoadGraph.reverse``),
-    which renumbers a copy of the graph in breadth-first order on every call (N >= 32768, 2+ sources);
+    which renumbers a copy of the graph in breadth-first order on every call (N >= 65536, 2+ sources);
   - ``ours API``: ``planners.graph.graph_cost_to_go`` (validation and output allocation included);
   - ``binary heap``: the kernel this one replaced (a lazy binary heap on int64 indices, the
     ``planners.kernels._heap_push`` / ``_heap_pop`` that the grid kernel keeps), for the record;

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["EPS", "SNAP", "snap", "predecessor_table", "dijkstra_to_targets", "q_values", "q_differences_along",
-           "greedy_path", "am_walk", "sample_path", "csr_dijkstra"]
+           "greedy_path", "am_walk", "sample_path", "csr_dijkstra", "CSR_RENUMBER_MIN_NODES"]
 
 #: Tolerance for comparing costs-to-go (V_g(s') >= V_g(s)) and entropies.
 EPS = 1e-9
@@ -416,8 +416,10 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
 
 
 #: :func:`csr_dijkstra` renumbers the nodes of graphs with at least this many nodes when it has two or more
-#: sources (below it the arrays fit in cache and renumbering costs more than it saves; ``benchmarks/README.md``).
-CSR_RENUMBER_MIN_NODES = 32768
+#: sources.  Measured on subgraphs of a road graph (``benchmarks/README.md``): at 30k nodes the renumbered
+#: search took 1.08x the time for 5 sources (the arrays mostly fit in cache), at 60k 0.97x, at 126k 0.64x;
+#: with one source 1.19x at 60k and 0.92x at 126k.
+CSR_RENUMBER_MIN_NODES = 65536
 
 
 @njit(cache=True)
@@ -499,8 +501,13 @@ def _csr_dijkstra_renumbered(indptr, heads, weights, sources, out):
     m = heads.shape[0]
     order = np.empty(n, dtype=np.int32)  # order[new] = old
     newid = np.full(n, -1, dtype=np.int32)  # newid[old] = new
+    ip2 = np.empty(n + 1, dtype=np.int64)
+    hd2 = np.empty(m, dtype=np.int32)
+    w2 = np.empty(m, dtype=np.float64)
+    ip2[0] = 0
     count = 0
-    head = 0
+    head = 0  # the queue is order[head:count]; node order[i]'s row is written when it leaves the queue
+    a = 0
     s_count = sources.shape[0]
     for r in range(s_count + n):
         root = sources[r] if r < s_count else r - s_count
@@ -511,25 +518,17 @@ def _csr_dijkstra_renumbered(indptr, heads, weights, sources, out):
         count += 1
         while head < count:
             u = order[head]
-            head += 1
             for e in range(indptr[u], indptr[u + 1]):
                 v = heads[e]
                 if newid[v] < 0:
                     newid[v] = count
                     order[count] = v
                     count += 1
-    ip2 = np.empty(n + 1, dtype=np.int64)
-    hd2 = np.empty(m, dtype=np.int32)
-    w2 = np.empty(m, dtype=np.float64)
-    ip2[0] = 0
-    a = 0
-    for i in range(n):
-        u = order[i]
-        for e in range(indptr[u], indptr[u + 1]):
-            hd2[a] = newid[heads[e]]
-            w2[a] = weights[e]
-            a += 1
-        ip2[i + 1] = a
+                hd2[a] = newid[v]
+                w2[a] = weights[e]
+                a += 1
+            head += 1
+            ip2[head] = a
     hkeys = np.empty(m + 1, dtype=np.float64)
     hnodes = np.empty(m + 1, dtype=np.int32)
     d = np.empty(n, dtype=np.float64)
