@@ -550,14 +550,16 @@ def csr_dijkstra(indptr, heads, weights, sources, out):
     no longer the node's cost is stale and skipped, so the heap holds at most ``E + 1`` entries and
     needs no decrease-key.  The heap and the edge heads are int32 (an int32 copy of ``heads``, O(E) per
     call) when ``N < 2**31``.  On a graph of at least :data:`CSR_RENUMBER_MIN_NODES` nodes with two or
-    more sources the search runs on a copy renumbered in breadth-first order (O(N + E) per call), so that
-    a search's frontier lies in few cache lines: on road graphs the heap stays small (hundreds of
-    entries) and the time goes to reading the CSR rows and the costs, which the numbering makes local.
-    Measured on a 126k-node road graph with 5 sources (``bench_graph_fields.py``, ``benchmarks/README.md``):
-    the renumbered 4-ary heap takes about 0.45 of the time of the lazy binary heap on int64 indices that
-    this replaced, and 0.65 of scipy's.  The result does not depend on the numbering: it is the unique
-    solution of ``d[v] = min over edges u -> v of fl(d[u] + w)``, ``d[source] = 0``, which scipy's and
-    networkx's Dijkstra compute too (``tests/test_graph_dijkstra.py`` checks equality bit for bit).
+    more sources the search runs on a copy renumbered in breadth-first order (one O(N + E) pass per
+    call), so that a search's frontier lies in few cache lines: on road graphs the heap stays small
+    (hundreds of entries) and the time goes to reading the CSR rows and the costs.  Measured on a
+    126k-node road graph with 5 sources (``bench_graph_fields.py``, ``benchmarks/README.md``; paired CPU
+    times on the shared machine): 0.5-0.6 of the time of the lazy binary heap on int64 indices that this
+    replaced and 0.74-0.79 of ``scipy.sparse.csgraph.dijkstra``'s; with the renumbering it took 0.63-0.98
+    of the time of the same search in the given numbering (the more other jobs competed for the cache,
+    the more it saved).  The result does not depend on the numbering: it is the unique solution of
+    ``d[v] = min over edges u -> v of fl(d[u] + w)`` with ``d[source] = 0``, which scipy's and networkx's
+    Dijkstra compute too (``tests/test_graph_dijkstra.py`` checks equality bit for bit).
     Run it on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`) from the goals to get every
     node's cost-to-go to each goal.
     """
