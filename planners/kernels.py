@@ -25,6 +25,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from dpp.errors import MapFormatError
+
 __all__ = ["EPS", "SNAP", "snap", "predecessor_table", "dijkstra_to_targets", "q_values", "q_differences_along",
            "greedy_path", "am_walk", "sample_path", "csr_dijkstra", "CSR_RENUMBER_MIN_NODES"]
 
@@ -422,7 +424,7 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
 CSR_RENUMBER_MIN_NODES = 65536
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a process then loads one cached function per path, not two
 def _csr_dijkstra_one(indptr, heads, weights, t, d, hkeys, hnodes):
     """One source of :func:`csr_dijkstra`: ``d`` (N,) gets the costs from node ``t``.  ``hkeys``, ``hnodes``
     (E + 1,) are the heap's storage (``hnodes`` of the type of ``heads``)."""
@@ -484,10 +486,10 @@ def _csr_dijkstra_one(indptr, heads, weights, t, d, hkeys, hnodes):
 
 @njit(cache=True)
 def _csr_dijkstra_plain(indptr, heads, weights, sources, out):
-    """:func:`csr_dijkstra` in the caller's node numbering, for any integer type of ``heads``."""
+    """:func:`csr_dijkstra` in the caller's node numbering (``heads`` int32)."""
     cap = heads.shape[0] + 1
     hkeys = np.empty(cap, dtype=np.float64)
-    hnodes = np.empty(cap, dtype=heads.dtype)
+    hnodes = np.empty(cap, dtype=np.int32)
     for k in range(sources.shape[0]):
         _csr_dijkstra_one(indptr, heads, weights, sources[k], out[k], hkeys, hnodes)
     return out
@@ -540,7 +542,6 @@ def _csr_dijkstra_renumbered(indptr, heads, weights, sources, out):
     return out
 
 
-@njit(cache=True)
 def csr_dijkstra(indptr, heads, weights, sources, out):
     """Shortest-path costs from each source over a CSR graph: ``out[k, i]`` = cheapest cost of a walk from
     ``sources[k]`` to ``i`` along the edges ``u -> heads[e]`` (``e`` in ``indptr[u]:indptr[u + 1]``) of
@@ -549,7 +550,8 @@ def csr_dijkstra(indptr, heads, weights, sources, out):
     Lazy 4-ary-heap Dijkstra: a node is pushed whenever its cost drops, and a popped entry whose key is
     no longer the node's cost is stale and skipped, so the heap holds at most ``E + 1`` entries and
     needs no decrease-key.  The heap and the edge heads are int32 (an int32 copy of ``heads``, O(E) per
-    call) when ``N < 2**31``.  On a graph of at least :data:`CSR_RENUMBER_MIN_NODES` nodes with two or
+    call; a graph of ``2**31 - 1`` nodes or more raises :class:`dpp.errors.MapFormatError`).  A Python dispatcher over two Numba kernels, so that a process compiles (or
+    loads from Numba's cache) only the one it uses.  On a graph of at least :data:`CSR_RENUMBER_MIN_NODES` nodes with two or
     more sources the search runs on a copy renumbered in breadth-first order (one O(N + E) pass per
     call), so that a search's frontier lies in few cache lines: on road graphs the heap stays small
     (hundreds of entries) and the time goes to reading the CSR rows and the costs.  Measured on a
@@ -564,8 +566,8 @@ def csr_dijkstra(indptr, heads, weights, sources, out):
     node's cost-to-go to each goal.
     """
     n = indptr.shape[0] - 1
-    if n >= 2147483647:
-        return _csr_dijkstra_plain(indptr, heads, weights, sources, out)
-    if n >= CSR_RENUMBER_MIN_NODES and sources.shape[0] >= 2:
+    if n >= 2**31 - 1:
+        raise MapFormatError(f"a graph of {n} nodes: csr_dijkstra numbers nodes in int32 (at most 2**31 - 2)")
+    if n >= CSR_RENUMBER_MIN_NODES and len(sources) >= 2:
         return _csr_dijkstra_renumbered(indptr, heads, weights, sources, out)
-    return _csr_dijkstra_plain(indptr, heads.astype(np.int32), weights, sources, out)
+    return _csr_dijkstra_plain(indptr, heads.astype(np.int32, copy=False), weights, sources, out)

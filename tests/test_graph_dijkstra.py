@@ -94,15 +94,15 @@ def test_ties_dense_graphs_and_repeated_sources():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_every_code_path_gives_the_same_result(seed):
-    """The plain loop on int64 and int32 heads and the breadth-first-renumbered copy (graphs of
-    ``CSR_RENUMBER_MIN_NODES`` nodes and more, two or more sources) all equal scipy bit for bit."""
+    """The plain loop (int32 heads) and the breadth-first-renumbered copy (graphs of ``CSR_RENUMBER_MIN_NODES``
+    nodes and more, two or more sources; int64 or int32 heads) all equal scipy bit for bit."""
     rng = np.random.default_rng(200 + seed)
     n = int(rng.integers(100, 800))
     indptr, heads, w, mat = random_graph(20 + seed, n, mean_degree=float(rng.uniform(1.0, 4.0)))
     src = rng.choice(n, 4, replace=False).astype(np.int64)
     ref = dijkstra(mat, directed=True, indices=src)
-    for fn, hd in [(K._csr_dijkstra_plain, heads), (K._csr_dijkstra_plain, heads.astype(np.int32)),
-                   (K._csr_dijkstra_renumbered, heads)]:
+    for fn, hd in [(K._csr_dijkstra_plain, heads.astype(np.int32)), (K._csr_dijkstra_renumbered, heads),
+                   (K._csr_dijkstra_renumbered, heads.astype(np.int32))]:
         got = fn(indptr, hd, w, src, np.empty((src.size, n)))
         assert got.dtype == np.float64 and np.array_equal(got, ref), fn.__name__
 
