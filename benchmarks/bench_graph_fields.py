@@ -4,7 +4,7 @@ an AM walk on a 1,000-node road graph, and the grid's two-queue kernel vs csr_di
 Run from the repository root (with the project's venv active)::
 
     python benchmarks/data/get_road_graph.py      # once: fetch the road graph (benchmarks/data/README.md)
-    python benchmarks/bench_graph_fields.py       # full run (about a minute)
+    python benchmarks/bench_graph_fields.py       # full run (one to two minutes)
     python benchmarks/bench_graph_fields.py --graph NY --repeat 10
     python benchmarks/bench_graph_fields.py --smoke   # the smallest run: checks the script works
 

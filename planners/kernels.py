@@ -556,8 +556,8 @@ def csr_dijkstra(indptr, heads, weights, sources, out):
     call), so that a search's frontier lies in few cache lines: on road graphs the heap stays small
     (hundreds of entries) and the time goes to reading the CSR rows and the costs.  Measured on a
     126k-node road graph with 5 sources (``bench_graph_fields.py``, ``benchmarks/README.md``; paired CPU
-    times on the shared machine): 0.5-0.6 of the time of the lazy binary heap on int64 indices that this
-    replaced and 0.74-0.79 of ``scipy.sparse.csgraph.dijkstra``'s; with the renumbering it took 0.63-0.98
+    times on the shared machine): 0.5-0.7 of the time of the lazy binary heap on int64 indices that this
+    replaced and 0.72-0.79 of ``scipy.sparse.csgraph.dijkstra``'s; with the renumbering it took 0.63-1.09
     of the time of the same search in the given numbering (the more other jobs competed for the cache,
     the more it saved).  The result does not depend on the numbering: it is the unique solution of
     ``d[v] = min over edges u -> v of fl(d[u] + w)`` with ``d[source] = 0``, which scipy's and networkx's
