@@ -25,8 +25,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from dpp.errors import MapFormatError
+
 __all__ = ["EPS", "SNAP", "snap", "predecessor_table", "dijkstra_to_targets", "q_values", "q_differences_along",
-           "greedy_path", "am_walk", "sample_path", "csr_dijkstra"]
+           "greedy_path", "am_walk", "sample_path", "csr_dijkstra", "CSR_RENUMBER_MIN_NODES"]
 
 #: Tolerance for comparing costs-to-go (V_g(s') >= V_g(s)) and entropies.
 EPS = 1e-9
@@ -415,37 +417,157 @@ def sample_path(dist_g, nbr, costs, start, target, beta, uniforms, max_len):
     return path[:n]
 
 
+#: :func:`csr_dijkstra` renumbers the nodes of graphs with at least this many nodes when it has two or more
+#: sources.  Measured on subgraphs of a road graph (``benchmarks/README.md``): at 30k nodes the renumbered
+#: search took 1.08x the time for 5 sources (the arrays mostly fit in cache), at 60k 0.97x, at 126k 0.64x;
+#: with one source 1.19x at 60k and 0.92x at 126k.
+CSR_RENUMBER_MIN_NODES = 65536
+
+
+@njit(cache=True, inline="always")  # inlined: a process then loads one cached function per path, not two
+def _csr_dijkstra_one(indptr, heads, weights, t, d, hkeys, hnodes):
+    """One source of :func:`csr_dijkstra`: ``d`` (N,) gets the costs from node ``t``.  ``hkeys``, ``hnodes``
+    (E + 1,) are the heap's storage (``hnodes`` of the type of ``heads``)."""
+    n = indptr.shape[0] - 1
+    for i in range(n):
+        d[i] = np.inf
+    d[t] = 0.0
+    hkeys[0] = 0.0
+    hnodes[0] = t
+    size = 1
+    while size > 0:
+        du = hkeys[0]
+        u = hnodes[0]
+        # Pop: sift the last entry down from the root, each step to the smallest of up to 4 children.
+        size -= 1
+        if size > 0:
+            key = hkeys[size]
+            node = hnodes[size]
+            i = 0
+            while True:
+                c = 4 * i + 1
+                if c >= size:
+                    break
+                m = c
+                mk = hkeys[c]
+                last = min(c + 4, size)
+                for j in range(c + 1, last):
+                    if hkeys[j] < mk:
+                        mk = hkeys[j]
+                        m = j
+                if mk >= key:
+                    break
+                hkeys[i] = mk
+                hnodes[i] = hnodes[m]
+                i = m
+            hkeys[i] = key
+            hnodes[i] = node
+        if du != d[u]:
+            continue  # stale: u was pushed again with a smaller key, which was popped first
+        for e in range(indptr[u], indptr[u + 1]):
+            v = heads[e]
+            nd = du + weights[e]
+            if nd < d[v]:
+                d[v] = nd
+                # Push: sift up from the end (the parent of slot i is (i - 1) // 4).
+                i = size
+                size += 1
+                while i > 0:
+                    p = (i - 1) >> 2
+                    if hkeys[p] <= nd:
+                        break
+                    hkeys[i] = hkeys[p]
+                    hnodes[i] = hnodes[p]
+                    i = p
+                hkeys[i] = nd
+                hnodes[i] = v
+    return d
+
+
 @njit(cache=True)
+def _csr_dijkstra_plain(indptr, heads, weights, sources, out):
+    """:func:`csr_dijkstra` in the caller's node numbering (``heads`` int32)."""
+    cap = heads.shape[0] + 1
+    hkeys = np.empty(cap, dtype=np.float64)
+    hnodes = np.empty(cap, dtype=np.int32)
+    for k in range(sources.shape[0]):
+        _csr_dijkstra_one(indptr, heads, weights, sources[k], out[k], hkeys, hnodes)
+    return out
+
+
+@njit(cache=True)
+def _csr_dijkstra_renumbered(indptr, heads, weights, sources, out):
+    """:func:`csr_dijkstra` on a copy of the graph renumbered in breadth-first order (from the sources, then
+    from every node not yet numbered), results mapped back.  Needs N < 2**31 (int32 numbers)."""
+    n = indptr.shape[0] - 1
+    m = heads.shape[0]
+    order = np.empty(n, dtype=np.int32)  # order[new] = old
+    newid = np.full(n, -1, dtype=np.int32)  # newid[old] = new
+    ip2 = np.empty(n + 1, dtype=np.int64)
+    hd2 = np.empty(m, dtype=np.int32)
+    w2 = np.empty(m, dtype=np.float64)
+    ip2[0] = 0
+    count = 0
+    head = 0  # the queue is order[head:count]; node order[i]'s row is written when it leaves the queue
+    a = 0
+    s_count = sources.shape[0]
+    for r in range(s_count + n):
+        root = sources[r] if r < s_count else r - s_count
+        if newid[root] >= 0:
+            continue
+        newid[root] = count
+        order[count] = root
+        count += 1
+        while head < count:
+            u = order[head]
+            for e in range(indptr[u], indptr[u + 1]):
+                v = heads[e]
+                if newid[v] < 0:
+                    newid[v] = count
+                    order[count] = v
+                    count += 1
+                hd2[a] = newid[v]
+                w2[a] = weights[e]
+                a += 1
+            head += 1
+            ip2[head] = a
+    hkeys = np.empty(m + 1, dtype=np.float64)
+    hnodes = np.empty(m + 1, dtype=np.int32)
+    d = np.empty(n, dtype=np.float64)
+    for k in range(s_count):
+        _csr_dijkstra_one(ip2, hd2, w2, newid[sources[k]], d, hkeys, hnodes)
+        row = out[k]
+        for v in range(n):
+            row[v] = d[newid[v]]
+    return out
+
+
 def csr_dijkstra(indptr, heads, weights, sources, out):
     """Shortest-path costs from each source over a CSR graph: ``out[k, i]`` = cheapest cost of a walk from
     ``sources[k]`` to ``i`` along the edges ``u -> heads[e]`` (``e`` in ``indptr[u]:indptr[u + 1]``) of
     cost ``weights[e]`` (> 0), ``inf`` where unreachable.  Float64 (S, N).
 
-    Lazy binary-heap Dijkstra (a node is pushed whenever its cost drops; a popped entry whose key is no
-    longer the node's cost is stale and skipped), so the heap holds at most ``E + 1`` entries.  Run it
-    on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`) from the goals to get every node's
-    cost-to-go to each goal.  Exact in float64: each ``out[k, i]`` is the minimum over the walk's edges
-    of ``fl(d[u] + w)``, as scipy's and networkx's Dijkstra compute it.
+    Lazy 4-ary-heap Dijkstra: a node is pushed whenever its cost drops, and a popped entry whose key is
+    no longer the node's cost is stale and skipped, so the heap holds at most ``E + 1`` entries and
+    needs no decrease-key.  The heap and the edge heads are int32 (an int32 copy of ``heads``, O(E) per
+    call; a graph of ``2**31 - 1`` nodes or more raises :class:`dpp.errors.MapFormatError`).  A Python dispatcher over two Numba kernels, so that a process compiles (or
+    loads from Numba's cache) only the one it uses.  On a graph of at least :data:`CSR_RENUMBER_MIN_NODES` nodes with two or
+    more sources the search runs on a copy renumbered in breadth-first order (one O(N + E) pass per
+    call), so that a search's frontier lies in few cache lines: on road graphs the heap stays small
+    (hundreds of entries) and the time goes to reading the CSR rows and the costs.  Measured on a
+    126k-node road graph with 5 sources (``bench_graph_fields.py``, ``benchmarks/README.md``; paired CPU
+    times on the shared machine): 0.5-0.7 of the time of the lazy binary heap on int64 indices that this
+    replaced and 0.72-0.79 of ``scipy.sparse.csgraph.dijkstra``'s; with the renumbering it took 0.63-1.09
+    of the time of the same search in the given numbering (the more other jobs competed for the cache,
+    the more it saved).  The result does not depend on the numbering: it is the unique solution of
+    ``d[v] = min over edges u -> v of fl(d[u] + w)`` with ``d[source] = 0``, which scipy's and networkx's
+    Dijkstra compute too (``tests/test_graph_dijkstra.py`` checks equality bit for bit).
+    Run it on the reversed graph (:attr:`dpp.graphs.RoadGraph.reverse`) from the goals to get every
+    node's cost-to-go to each goal.
     """
     n = indptr.shape[0] - 1
-    cap = heads.shape[0] + 1
-    hkeys = np.empty(cap, dtype=np.float64)
-    hnodes = np.empty(cap, dtype=np.int64)
-    for k in range(sources.shape[0]):
-        d = out[k]
-        for i in range(n):
-            d[i] = np.inf
-        t = sources[k]
-        d[t] = 0.0
-        size = _heap_push(hkeys, hnodes, 0, 0.0, t)
-        while size > 0:
-            du, u, size = _heap_pop(hkeys, hnodes, size)
-            if du != d[u]:
-                continue
-            for e in range(indptr[u], indptr[u + 1]):
-                v = heads[e]
-                nd = du + weights[e]
-                if nd < d[v]:
-                    d[v] = nd
-                    size = _heap_push(hkeys, hnodes, size, nd, v)
-    return out
+    if n >= 2**31 - 1:
+        raise MapFormatError(f"a graph of {n} nodes: csr_dijkstra numbers nodes in int32 (at most 2**31 - 2)")
+    if n >= CSR_RENUMBER_MIN_NODES and len(sources) >= 2:
+        return _csr_dijkstra_renumbered(indptr, heads, weights, sources, out)
+    return _csr_dijkstra_plain(indptr, heads.astype(np.int32, copy=False), weights, sources, out)
