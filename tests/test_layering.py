@@ -56,6 +56,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "dpp.game.frontier": (4, "the static deception-cost frontier: route library, planners' points, exact search"),
     "dpp.game.route_search": (4, "the exact search over every route within a budget (enumeration, dynamic programme)"),
     "dpp.game.plans": (4, "the reproduction plans (quick, paper): the experiments behind the paper's figures"),
+    "dpp.game.observer_bundle": (4, "bundles of pretrained observers with their weight hashes; --observers-from checks them"),
     "dpp.envs": (5, "the Gymnasium environments dpp/DPP-v0 and dpp/RDPP-v0 (the optional extra gym)"),
     "dpp.cli": (5, "python -m dpp"),
     "dpp.studies": (5, "the research studies behind results/: python -m dpp study NAME"),

@@ -112,10 +112,12 @@ def register(sub) -> None:
                    help="pretrained-observer cache of a learned observer (default: OUT itself, i.e. OUT/observers/, so "
                         "that the folder carries its observers, e.g. to a cluster's shared file system; 'rdpp' uses "
                         "one cache for all its runs instead, $DPP_CACHE_DIR or ~/.cache/dpp)")
-    p.add_argument("--observers-from", metavar="DIR",
+    p.add_argument("--observers-from", metavar="DIR|BUNDLE",
                    help="use the pretrained observers in DIR (DIR/observers/<key>.pt or DIR/<key>.pt, e.g. another "
-                        "experiment folder) instead of pretraining: the runs face those very weights (their headers' "
-                        "observer_weights_sha256); a missing one is refused before any run")
+                        "experiment folder) or in a bundle (.tar.xz of 'python -m dpp observer bundle') instead of "
+                        "pretraining: the runs face those very weights (their headers' observer_weights_sha256); a "
+                        "missing one, or one whose weights are not those its manifest or runs recorded, is refused "
+                        "before any run")
     p.add_argument("--extend", action="store_true",
                    help="OUT holds an experiment of another grid (episodes, methods, problems, seeds): grow it on "
                         "purpose to the union of both at the larger episode count, run all of it and summarise all "

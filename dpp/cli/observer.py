@@ -1,12 +1,14 @@
-"""``python -m dpp observer train`` and ``python -m dpp observer check``: the learned observer.
+"""``python -m dpp observer train``, ``check``, ``bundle`` and ``verify``: the learned observer.
 
 * ``train`` pretrains an LSTM observer on non-deceptive trajectories of a problem's map, saves it, and
   prints the held-out accuracy table (learned beside cost-based); a progress bar goes to stderr.
 * ``check`` runs the rational-observer checks of a saved observer against a cost-based one.
+* ``bundle`` packs an experiment folder's pretrained observers into a ``.tar.xz`` with a manifest of
+  their weight hashes; ``verify`` checks one (:mod:`dpp.game.observer_bundle`).
 
 Exit codes: 0 success (``check``: every check passed), 1 (``check`` only) some check failed,
-2 bad input (missing or corrupt file, an observer for other goals, bad arguments), with a one-line
-message on stderr.
+2 bad input (missing or corrupt file, an observer for other goals, a bundle whose files or weights are
+not those of its manifest, bad arguments), with a one-line message on stderr.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ __all__ = ["register"]
 def register(sub) -> None:
     p = sub.add_parser(
         "observer",
-        help="train and check the learned (LSTM) observer",
+        help="train, check and bundle the learned (LSTM) observer",
         description="Pretrain the learned LSTM goal recogniser of a map, or check a saved one against a "
         "cost-based observer (rational-observer checks).",
     )
@@ -70,6 +72,32 @@ def register(sub) -> None:
     c.add_argument("--seed", type=int, default=0, help="seed of the suite's random paths (default 0)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
     c.set_defaults(func=_cmd_check)
+
+    b = osub.add_parser(
+        "bundle",
+        help="pack an experiment folder's pretrained observers into one archive",
+        description="Pack the pretrained observers of an experiment folder (OUT/observers/<key>.pt and their "
+        "check reports) into a .tar.xz with a manifest of their weight hashes (observer_weights_sha256), each "
+        "checked against the hash its runs recorded; 'experiment --observers-from BUNDLE' reruns against "
+        "those very weights on another machine (docs/reproducibility.md).",
+        epilog="example:\n  python -m dpp observer bundle out/eval400/lstm --out out/eval400-observers.tar.xz",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    b.add_argument("folder", metavar="DIR", help="an experiment's output folder (python -m dpp experiment --out DIR)")
+    b.add_argument("--out", required=True, metavar="FILE", help="the bundle to write (.tar.xz, or .tar)")
+    b.add_argument("--json", action="store_true", help="print the manifest as one JSON object")
+    b.set_defaults(func=_cmd_bundle)
+
+    v = osub.add_parser(
+        "verify",
+        help="check a bundle's observers against its manifest",
+        description="Check every observer of a bundle (a .tar.xz of 'observer bundle', or a folder holding its "
+        "manifest.json): the SHA-256 of each file and of its weights. Exit code 0 when all agree, 2 otherwise, "
+        "naming the observer and the hashes.",
+    )
+    v.add_argument("bundle", metavar="BUNDLE", help="a .tar.xz written by 'observer bundle', or a folder with manifest.json")
+    v.add_argument("--json", action="store_true", help="print the manifest as one JSON object")
+    v.set_defaults(func=_cmd_verify)
 
 
 def _no_subcommand(parser: argparse.ArgumentParser) -> int:
@@ -179,3 +207,38 @@ def _cmd_check(args) -> int:
         print(report.summary())
         print(f"observer_weights_sha256 {weights}")
     return 0 if report.passed else 1
+
+
+def _manifest_lines(manifest: dict) -> str:
+    rows = [f"{e['key']}  {e['problem']} seed {e['seed']}  observer_weights_sha256 {e['observer_weights_sha256']}"
+            for e in manifest["observers"]]
+    return "\n".join(rows)
+
+
+def _cmd_bundle(args) -> int:
+    from dpp.game.observer_bundle import write_bundle
+
+    out = output_file(args.out, "--out")
+    if not Path(args.folder).is_dir():
+        raise CLIError(f"{args.folder} is not a folder; give an experiment's output folder")
+    manifest = write_bundle(args.folder, out)
+    if args.json:
+        print_json(manifest)
+    else:
+        print(_manifest_lines(manifest))
+        print(f"{len(manifest['observers'])} {manifest['observer']} observer(s), {out.stat().st_size} bytes: {out}")
+    return 0
+
+
+def _cmd_verify(args) -> int:
+    from dpp.game.observer_bundle import verify_bundle
+
+    if not Path(args.bundle).exists():
+        raise CLIError(f"{args.bundle} does not exist; give a bundle (.tar.xz) or a folder with manifest.json")
+    manifest = verify_bundle(args.bundle)
+    if args.json:
+        print_json(manifest)
+    else:
+        print(_manifest_lines(manifest))
+        print(f"{len(manifest['observers'])} observer(s) verified: every file and weight hash as the manifest says")
+    return 0

@@ -116,10 +116,11 @@ def run_experiment(
         A tqdm bar on stderr over the tasks (observer pretrainings and runs), with a first line saying
         what is about to run; ``log`` lines are written above it.
     observers_from : path, optional
-        A folder holding the pretrained observers to use (``<key>.pt`` or ``observers/<key>.pt``, e.g.
-        another experiment folder): copied into the cache before the runs
-        (:func:`observers.cache.import_observers`), so that every run faces those very weights and none
-        is pretrained here; a missing one is refused before anything runs.
+        The pretrained observers to use: a bundle (``.tar.xz`` of ``python -m dpp observer bundle``), a
+        folder holding ``<key>.pt`` or ``observers/<key>.pt`` (e.g. another experiment folder): copied into
+        the cache before the runs (:func:`dpp.game.observer_bundle.observers_from`), so that every run
+        faces those very weights and none is pretrained here; a missing one, or one whose weights are not
+        those its manifest (or its folder's runs) recorded, is refused before anything runs.
 
     Returns
     -------
@@ -147,7 +148,7 @@ def run_experiment(
     if observers_from is not None:
         if not config.learned:
             raise ExperimentError(f"observers_from applies to a learned observer, not {config.observer!r}")
-        from observers.cache import import_observers
+        from ..observer_bundle import observers_from as import_observers  # checks the weights first
 
         imported = import_observers(observers_from, [(problem_of(p), s) for p in names for s in seeds],
                                     quick=config.observer == "lstm-quick", cache_dir=cache)
