@@ -315,7 +315,7 @@ def observers_from(source: str | os.PathLike, wanted: list[tuple[Problem, int]],
     if (source / MANIFEST).is_file():
         _checked(source, _read_manifest(source, source), keys, wanted, kind, source)
     elif (source / "experiment.json").is_file() and (source / "index.json").is_file():
-        recorded_kind, recorded = _recorded_observers(source)
+        _, recorded = _recorded_observers(source)
         for key, (problem, seed) in zip(keys, wanted):
             rec = recorded.get(key)
             path = source / "observers" / f"{key}.pt"

@@ -27,6 +27,10 @@ CONDITIONS = ("a1", "a2", "avx2", "default", "deterministic")
 CAPABILITIES = ("a1", "avx2", "default")
 METHODS = ("am", "frozen", "demp:profile=adaptive:meta_query=next")
 WINDOWS = ((1, 50), (151, 200), (351, 400))
+#: The folders of ``pretrain.sh``: the observer pretrained under each capability.
+PRETRAININGS = ("pre", "pre-avx2", "pre-default")
+#: The settings of ``cost.sh`` (folders ``cost-SETTING-ROUND``).
+COST_SETTINGS = ("native", "avx2", "default", "deterministic")
 
 
 def _plain(record) -> dict:
@@ -75,6 +79,7 @@ def main(argv=None) -> int:
         row["bit_identical_to_a1"] = not diff
         row["first_differing_episode"] = diff[0] + 1 if diff else ""
         row["first_differing_path"] = same_path[0] + 1 if same_path else ""
+        row["dp_true_episode1_vs_a1"] = float(abs(base[0].p_true - mine[0].p_true))  # the pretrained weights' forward
         row["max_abs_dp_true_vs_a1"] = float(max(abs(x.p_true - y.p_true) for x, y in zip(base, mine)))
     keys = [f"p_true_{a}-{b}" for a, b in WINDOWS] + ["p_true_all", "cost_ratio"]
     spread = {}
@@ -89,11 +94,43 @@ def main(argv=None) -> int:
         if base:
             cost[method] = {r["condition"]: {"cpu_s": r["cpu_s"], "cpu_vs_a1": r["cpu_s"] / base["cpu_s"]}
                             for r in rows if r["method"] == method}
+    bench: dict[str, list] = {}
+    for setting in COST_SETTINGS:
+        for d in sorted(out.glob(f"cost-{setting}-*/index.json")):
+            ((run,),) = [json.loads(d.read_text())["runs"].values()]
+            header, _ = read_records(run_file(d.parent, RunSpec("drl-22", METHODS[-1], 0)))
+            bench.setdefault(setting, []).append({"folder": d.parent.name, "cpu_s": run["cpu_s"], "wall_s": run["wall_s"],
+                                                  "torch_cpu_capability": header["environment"]["torch_cpu_capability"]})
+    base_cpu = np.mean([r["cpu_s"] for r in bench.get("native", [])]) if bench.get("native") else None
+    cost_bench = {k: {"runs": v, "mean_cpu_s": float(np.mean([r["cpu_s"] for r in v])),
+                      "cpu_vs_native": float(np.mean([r["cpu_s"] for r in v]) / base_cpu) if base_cpu else None}
+                  for k, v in bench.items()}
+    print(json.dumps({k: (round(v["mean_cpu_s"], 1), v["cpu_vs_native"]) for k, v in cost_bench.items()}))
+    pretrainings = {}
+    for name in PRETRAININGS:
+        if not (out / name / "index.json").is_file():
+            continue
+        index = json.loads((out / name / "index.json").read_text())
+        ((key, obs),) = index["observers"].items()
+        header, recs = read_records(run_file(out / name, RunSpec("drl-22", "am", 0)))
+        entry = {"observer_hash": key, "observer_weights_sha256": obs["observer_weights_sha256"],
+                 "torch_cpu_capability": header["environment"]["torch_cpu_capability"],
+                 "env": header["environment"]["env"], "pretraining_cpu_s": obs["cpu_s"]}
+        if len(recs) >= 400:
+            p = np.array([r.p_true for r in recs])
+            entry["am"] = {**{f"p_true_{a}-{b}": float(p[a - 1:b].mean()) for a, b in WINDOWS},
+                           "cost_ratio": float(np.mean([r.cost_ratio for r in recs]))}
+        pretrainings[name] = entry
+    print(json.dumps(pretrainings, indent=1))
     summary = {"problem": "drl-22", "seed": 0, "episodes": 400, "methods": list(METHODS), "runs": rows,
-               "spread_across_capabilities": spread, "cost": cost}
+               "spread_across_capabilities": spread, "cost_of_the_400_episode_runs": cost,
+               "cost_benchmark": {"what": "DeMP (adaptive) 60 episodes per run, settings interleaved, 2 rounds",
+                                  "settings": cost_bench},
+               "pretrainings": pretrainings}
     w = csv.writer(sys.stdout, lineterminator="\n")
     cols = ["condition", "method", "torch_cpu_capability"] + keys + ["bit_identical_to_a1", "first_differing_episode",
-                                                                     "first_differing_path", "max_abs_dp_true_vs_a1", "cpu_s"]
+                                                                     "first_differing_path", "dp_true_episode1_vs_a1",
+                                                                     "max_abs_dp_true_vs_a1", "cpu_s"]
     w.writerow(cols)
     for r in rows:
         w.writerow([f"{r[c]:.5f}" if isinstance(r[c], float) else r[c] for c in cols])
