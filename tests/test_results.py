@@ -10,7 +10,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 INDEX = (RESULTS / "README.md").read_text(encoding="utf-8")
-ARCHIVES = sorted(RESULTS.rglob("*.tar.xz"))
+#: Observer bundles (``python -m dpp observer bundle``): weights with a manifest, checked by their own verifier.
+BUNDLES = sorted(RESULTS.rglob("observer-*.tar.xz"))
+#: The per-run study archives.
+ARCHIVES = sorted(set(RESULTS.rglob("*.tar.xz")) - set(BUNDLES))
 
 
 def test_the_index_names_every_result_folder():
@@ -34,3 +37,12 @@ def test_an_archive_unpacks_to_plain_files_inside_its_folder(archive):
     assert files and all(m.isfile() or m.isdir() for m in members)
     assert all(not m.name.startswith(("/", "..")) and ".." not in Path(m.name).parts for m in members)
     assert all(re.search(r"-seed\d+\.json$|pirates\.json$", m.name) for m in files)  # the per-run studies
+
+
+@pytest.mark.parametrize("bundle", BUNDLES, ids=lambda p: p.relative_to(RESULTS).as_posix())
+def test_an_observer_bundle_is_in_the_index_and_verifies(bundle):
+    from dpp.game.observer_bundle import verify_bundle
+
+    assert f"`{bundle.relative_to(RESULTS).as_posix()}`" in INDEX
+    manifest = verify_bundle(bundle)  # every file's SHA-256 and weight hash, or it raises
+    assert manifest["observers"]
