@@ -107,6 +107,8 @@ class Domain(ABC):
 
     name: str = ""
     trajectory_type: type = object
+    #: Whether the problems have a raster map (``problem.grid``) that grid figures (visit heatmaps) draw on.
+    has_raster: bool = True
     ds_strategies: tuple[int, ...] = (1, 2, 3, 4)
     pretrain_ignored: tuple[str, ...] = ()
     feature_groups: tuple[str, ...] = ("cell", "move", "offsets", "distance", "progress", "costs")
@@ -159,6 +161,18 @@ class Domain(ABC):
         ``max(width, height)`` of the grid (and of the plane's raster); a graph: its largest finite
         cost-to-go to a candidate goal."""
         return float(max(problem.grid.width, problem.grid.height))
+
+    def drawing_shape(self, problem) -> tuple[float, float]:
+        """``(width, height)`` of the map as figures and path encodings normalise positions by (a position
+        over ``(width - 1, height - 1)`` is a fraction of the map's side, :func:`dpp.metrics.path_waypoints`):
+        the grid's size (and the plane's raster's); a graph: ``(S + 1, S + 1)``, ``S`` the larger side of its
+        coordinates' bounding box."""
+        return (problem.grid.width, problem.grid.height)
+
+    def bind_walk(self, problem, trajectory):
+        """``trajectory`` as one of ``problem``'s walks, with what drawing and costing it need (a walk read
+        from a record without its problem: a graph walk gets its graph); the walk itself elsewhere."""
+        return trajectory
 
     def step_scale(self, problem) -> float:
         """The cost of a typical step (cost units), which the rationalities ``β`` of the learned observer's

@@ -73,9 +73,11 @@ PREFIX_MODES = ("steps", "length")
 
 
 def path_points(trajectory) -> np.ndarray:
-    """The path's vertices as float (T + 1, 2): a grid path's cells (cell coordinates) or a point
-    trajectory's points (map units)."""
+    """The path's vertices as float (T + 1, 2): a grid path's cells (cell coordinates), a point
+    trajectory's points (map units), a graph walk's node coordinates (its vertices are node indices)."""
     vertices = getattr(trajectory, "vertices", None)  # a walk of any domain, or a plain (T + 1, 2) array
+    if vertices is not None and np.ndim(vertices) == 1:
+        return np.asarray(trajectory.positions(), dtype=np.float64)
     return np.asarray(trajectory if vertices is None else vertices, dtype=np.float64)
 
 

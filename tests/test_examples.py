@@ -120,6 +120,23 @@ _CHEAP = "hidden=8:bc_steps=2:bc_starts=0:bc_start_copies=1:warm_episodes=1:warm
 
 
 @pytest.mark.slow
+def test_reproduce_runs_the_road_suite(tmp_path, capsys, one_torch_thread):
+    """``examples/reproduce.py --suites roads`` (issue 28): the graph domain through the whole pipeline, its
+    figures drawn; the visit heatmap (a grid figure) left out with a note that names the road figure."""
+    reproduce = _load("reproduce")
+    out = tmp_path / "repro"
+    argv = ["--quick", "--suites", "roads", "--out", str(out), "--workers", "0", "--observer", "am", "--max-problems", "1",
+            "--seeds", "1", "--episodes", "4", "--methods", "honest,am,naive,demp", "--ablation-m", "1",
+            "--pirate-interactions", "2", "--pirate-trials", "2", "--learner-settings", _CHEAP, "--quiet"]
+    assert reproduce.main(argv) == 0
+    pngs = {p.name for p in (out / "figures").glob("*.png")}
+    assert {f"roads_{n}" for n in ("fig5a_p_true_over_episodes.png", "fig5b_last_episode.png", "fig5c_cost_ratio.png",
+                                   "fig5d_steps_after_ldp.png")} | {"tsne_paths.png"} <= pngs
+    assert "heatmap_visits.png" not in pngs
+    assert "no raster map (graph domain)" in (out / "figures" / "README.md").read_text()
+
+
+@pytest.mark.slow
 def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_thread):
     """A tiny dry run of the paper grid (both suites, one problem each, one seed, 4 episodes, a cost-based
     observer, tiny learned agents): every figure and its caption; the rerun reuses every run."""

@@ -109,13 +109,14 @@ def tsne_embedding(features: np.ndarray, seed: int = 0, perplexity: float | None
     """A seeded 2-D t-SNE (scikit-learn, PCA initialisation) of the rows of ``features``.
 
     ``perplexity`` defaults to ``min(30, (n − 1) / 3)`` (at least 1), which scikit-learn accepts for any
-    ``n >= 2`` rows.
+    ``n >= 2`` rows.  Rows that are all one point (every path the same) embed at the origin: scikit-learn's
+    PCA initialisation divides by their zero spread (and its Barnes–Hut step then crashes the process).
     """
     from sklearn.manifold import TSNE
 
     x = np.asarray(features, dtype=np.float64)
     n = x.shape[0]
-    if n < 2:
+    if n < 2 or np.ptp(x, axis=0).max() == 0.0:
         return np.zeros((n, 2))
     perp = perplexity if perplexity is not None else max(1.0, min(30.0, (n - 1) / 3.0))
     perp = min(perp, n - 1 - 1e-6)

@@ -40,7 +40,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .paper_tables import pirate_capture, pirate_references, pirates_seeds, tables_markdown
+from dpp.domain import domain_of
+
 from .names import split_settings
 from .plans import ReproductionPlan
 from .registry import MethodSpec, UnknownMethodError
@@ -148,12 +152,12 @@ def _read_runs(exp_dir: Path, keep_paths_of: str | None, episodes: int, spread_w
         w = min(spread_window or 0, episodes // 2)
         if spreads is None or w < 2:  # a spread needs two paths per window
             return
+        problem = builtin_problem(run["problem"])
+        domain = domain_of(problem)
         if run["problem"] not in shapes:
-            grid = builtin_problem(run["problem"]).grid
-            shapes[run["problem"]] = (grid.width, grid.height)
-        trajs = [r.trajectory for r in recs]
-        distinct = len({tuple(map(tuple, t.vertices.tolist()))
-                        for t in trajs}) / len(trajs)
+            shapes[run["problem"]] = domain.drawing_shape(problem)
+        trajs = [domain.bind_walk(problem, r.trajectory) for r in recs]
+        distinct = len({np.asarray(t.vertices).tobytes() for t in trajs}) / len(trajs)
         spreads.setdefault(run["method"], {})[(run["problem"], run["seed"])] = (
             path_spread(trajs[:w], shape=shapes[run["problem"]]), path_spread(trajs[-w:], shape=shapes[run["problem"]]),
             distinct)
@@ -327,26 +331,35 @@ def _draw(plan, out, figs, suites, ablation, pirates, run_methods, labels, notes
                   "bands": F.spread_words(n, "run", kind, grid), "data": f"suite {suite}: {', '.join(problems)}; {k} episodes; "
                   f"methods {', '.join(labels.get(m, m) for m in series)}; {obs}; {check}"})
 
-    # heatmaps: first and last window on the first problem, every seed
+    # heatmaps: first and last window on the first problem, every seed (a grid figure: on a raster map)
     problem = builtin_problem(heat_problem)
+    domain = domain_of(problem)
+    heat_paths = {m: {sd: [domain.bind_walk(problem, t) for t in ts] for sd, ts in by_seed.items()}
+                  for m, by_seed in heat_paths.items()}
     a, b = f"episodes 1-{window}", f"episodes {k - window + 1}-{k}"
-    windows = {labels.get(m, m): {a: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][:window]],
-                                  b: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][k - window:]]}
-               for m in run_methods if m in heat_paths}
-    f = PF.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
-                              figs / "heatmap_visits.png",
-                              title=f"{heat_problem}: cells visited in the first and the last {window} episodes "
-                                    f"(all seeds; observer {plan.observer})")
-    done({"file": f.name, "figure": "state-visit heatmaps (paper, Figure 2)",
-          "shows": f"per method (columns), the share of the paths of episodes 1-{window} (top) and "
-                   f"{k - window + 1}-{k} (bottom) that visit each cell, over all {plan.seeds} seeds; the "
-                   f"window's last path dashed; obstacles dark", "bands": "bands: none (a share per cell)",
-          "data": f"problem {heat_problem}; {obs}"})
+    if domain.has_raster:
+        windows = {labels.get(m, m): {a: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][:window]],
+                                      b: [t for s in sorted(heat_paths[m]) for t in heat_paths[m][s][k - window:]]}
+                   for m in run_methods if m in heat_paths}
+        f = PF.plot_visit_heatmaps(problem.grid, problem.goals, problem.true_goal, problem.start, windows,
+                                  figs / "heatmap_visits.png",
+                                  title=f"{heat_problem}: cells visited in the first and the last {window} episodes "
+                                        f"(all seeds; observer {plan.observer})")
+        done({"file": f.name, "figure": "state-visit heatmaps (paper, Figure 2)",
+              "shows": f"per method (columns), the share of the paths of episodes 1-{window} (top) and "
+                       f"{k - window + 1}-{k} (bottom) that visit each cell, over all {plan.seeds} seeds; the "
+                       f"window's last path dashed; obstacles dark", "bands": "bands: none (a share per cell)",
+              "data": f"problem {heat_problem}; {obs}"})
+    else:
+        notes.append(f"the visit heatmap is left out: {heat_problem} has no raster map ({domain.name} domain); "
+                     f"'python -m dpp plan --problem {heat_problem} --plot F.png' draws its walks")
+        if bar is not None:
+            bar.update(1)
 
     # t-SNE: naive beside DeMP, seed 0 of the first problem
     pair = [m for m in run_methods if labels.get(m, m) in ("naive", "demp")]
     if len(pair) == 2 and all(m in heat_paths and 0 in heat_paths[m] for m in pair):
-        f = PF.plot_tsne({labels[m]: heat_paths[m][0] for m in pair}, (problem.grid.width, problem.grid.height),
+        f = PF.plot_tsne({labels[m]: heat_paths[m][0] for m in pair}, domain.drawing_shape(problem),
                         figs / "tsne_paths.png", plan.waypoints, seed=0,
                         title=f"{heat_problem}, seed 0, {k} episodes each", labels=None)
         done({"file": f.name, "figure": "t-SNE of path features (paper, Figure 6)",

@@ -37,6 +37,15 @@ class GraphDomain(Domain):
     ds_strategies: tuple[int, ...] = GRAPH_STRATEGIES  # ds3 needs node coordinates (planners.graph.masters_sardina)
     pretrain_ignored = ("honest_spread",)
 
+    has_raster = False  # a graph has no raster map: grid figures (visit heatmaps) are left out
+
+    def drawing_shape(self, problem: GraphProblem) -> tuple[float, float]:
+        s = problem.graph.scale
+        return (s + 1.0, s + 1.0)
+
+    def bind_walk(self, problem: GraphProblem, trajectory: GraphTrajectory) -> GraphTrajectory:
+        return trajectory.on(problem.graph)
+
     def plain_position(self, position) -> int:
         return int(position)  # a node index (the shipped graphs' node ids are their indices)
 
