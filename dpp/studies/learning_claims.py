@@ -107,18 +107,20 @@ def add_spread(runs: dict, window: int = 50) -> None:
     """Fill ``spread_first`` / ``spread_last`` (path spread over the first / last ``window`` episodes) of
     the runs whose record file is there."""
     from dpp.builtin_problems import builtin_problem
+    from dpp.domain import domain_of
     from dpp.game.protocol import read_records
     from dpp.metrics import path_spread
 
-    shapes: dict[str, tuple[int, int]] = {}
+    shapes: dict[str, tuple[float, float]] = {}
     for (_, problem, _), r in runs.items():
         if not r.get("file") or not Path(r["file"]).is_file():
             continue
+        p = builtin_problem(problem)
+        domain = domain_of(p)
         if problem not in shapes:
-            g = builtin_problem(problem).grid
-            shapes[problem] = (g.width, g.height)
+            shapes[problem] = domain.drawing_shape(p)
         _, recs = read_records(r["file"])
-        trajs = [rec.trajectory for rec in recs]
+        trajs = [domain.bind_walk(p, rec.trajectory) for rec in recs]
         if len(trajs) >= 2 * window:
             r["spread_first"] = path_spread(trajs[:window], shape=shapes[problem])
             r["spread_last"] = path_spread(trajs[-window:], shape=shapes[problem])
