@@ -35,6 +35,7 @@ from typing import Sequence
 
 import numpy as np
 
+from dpp.domain import domain_of
 from dpp.errors import DPPError, PlanningError
 from dpp.problem import Problem
 from learners.anticipate import RouteLibrary
@@ -246,7 +247,7 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
     stairs = [{"cost_ratio": c, "p_true": p, "name": library.names[i]}
               for c, p, i in pareto_staircase(ratios, d) if within_budget(c, top)]
     planners = _planner_points(problem, observer, methods, prefix_range, opt, budgets, seed)
-    result = FrontierResult(problem.name or problem.grid.name, str(getattr(observer, "name", type(observer).__name__)),
+    result = FrontierResult(problem.name or domain_of(problem).map_summary(problem)["map_name"], str(getattr(observer, "name", type(observer).__name__)),
                             budgets, prefix_range, float(opt), rows, stairs, planners)
     if exact:
         search = exact_frontier(problem, observer, top, prefix_range, exact_route_set, max_exact_routes)

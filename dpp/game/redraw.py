@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 from dpp.builtin_problems import builtin_problem
+from dpp.domain import domain_of
 from dpp.errors import DPPError
 
 from . import figures as F
@@ -242,9 +243,15 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
              ] if left_out else []
     if twice:
         notes.append(f"{len(twice)} run(s) finished in more than one folder: each taken from the first folder given")
-    if paths and k >= 2:
+    first_problem = builtin_problem(first) if paths else None
+    domain = domain_of(first_problem) if paths else None
+    if paths:  # walks read from records, made whole for drawing (a graph walk gets its graph)
+        paths = {m: {s: [domain.bind_walk(first_problem, t) for t in ts] for s, ts in by.items()} for m, by in paths.items()}
+    if paths and k >= 2 and domain.has_raster:
         w = heatmap_window(k, window)
         captions.append(_heatmaps(first, paths, k, w, out, f"every seed; observer {observer}", labels))
+    elif paths and k >= 2:
+        notes.append(f"the visit heatmap is left out: {first} has no raster map ({domain.name} domain)")
     # the t-SNE contrasts the naive adapter's paths with DeMP's (the paper's clustering claim): the first
     # drawn method of each family (DeMP's beta = 0 control is not DeMP)
     parsed = {m: parse_method(m) for m in paths}
@@ -252,8 +259,7 @@ def draw_experiment(exp_dir: str | os.PathLike | Sequence[str | os.PathLike], ou
     demp = next((m for m in paths if parsed[m][0] == "demp" and float(parsed[m][1].get("beta", 1.0)) != 0.0
                  and 0 in paths[m]), None)
     if naive and demp:
-        grid = builtin_problem(first).grid
-        f = PF.plot_tsne({m: paths[m][0] for m in (naive, demp)}, (grid.width, grid.height), out / "tsne_paths.png", 16,
+        f = PF.plot_tsne({m: paths[m][0] for m in (naive, demp)}, domain.drawing_shape(first_problem), out / "tsne_paths.png", 16,
                         seed=0, title=f"{first}, seed 0, {k} episodes each", labels=labels)
         captions.append({"file": f.name, "figure": "t-SNE of path features",
                          "shows": f"every path of the naive agent ({naive}) and of DeMP ({demp}) on {first}, seed 0, "
