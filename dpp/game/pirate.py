@@ -76,7 +76,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dpp.errors import DPPError, InvalidTrajectoryError
+from dpp.domain import domain_of
+from dpp.errors import DPPError, InvalidProblemError, InvalidTrajectoryError
+from dpp.graphs import GraphProblem, RoadGraph
 from dpp.grid import GridMap
 from dpp.metrics import last_deceptive_point, steps_after_ldp
 from dpp.moves import SQRT2, move_costs
@@ -85,6 +87,7 @@ from dpp.stats import wilson_interval
 from dpp.trajectory import Trajectory
 from planners.kernels import SNAP
 from planners.fields import problem_fields
+from planners.graph import graph_fields
 
 __all__ = [
     "PIRATE_RULES",
@@ -95,7 +98,11 @@ __all__ = [
     "PirateRule",
     "pirate_rule",
     "next_step_table",
+    "graph_next_step_table",
     "moves_to_targets",
+    "PirateSpace",
+    "pirate_space",
+    "pirate_rules_for",
     "PirateWorld",
     "PirateTrial",
     "PirateResult",
@@ -180,6 +187,30 @@ def _check_rule(rule: str) -> str:
 
 
 
+def _next_steps(nbr: np.ndarray, costs: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """The next-step table of :func:`next_step_table` for any move encoding, shape (G, N).
+
+    ``nbr`` (N, D): the position each slot leads to (-1: none); ``costs``: each slot's cost, (D,) or
+    (N, D) (broadcast against ``nbr``); ``dist`` (G, N) the cost-to-go fields.  The successor minimises
+    the snapped ``c(a) + d(s') - d(s)``, ties to the lowest slot.
+    """
+    dist = np.atleast_2d(dist)
+    costs = np.asarray(costs, dtype=np.float64)
+    costs = costs[None, :] if costs.ndim == 1 else costs
+    n = nbr.shape[0]
+    table = np.empty(dist.shape, dtype=np.int64)
+    safe = np.where(nbr >= 0, nbr, 0)
+    for g in range(dist.shape[0]):
+        here = np.where(np.isfinite(dist[g]), dist[g], 0.0)[:, None]
+        qdiff = np.where(nbr >= 0, costs + dist[g][safe] - here, np.inf)  # (N, D)
+        through = np.rint(qdiff * SNAP) / SNAP  # inf stays inf
+        best = np.argmin(through, axis=1)
+        nxt = nbr[np.arange(n), best]
+        stay = ~np.isfinite(through[np.arange(n), best]) | (dist[g] == 0) | ~np.isfinite(dist[g])
+        table[g] = np.where(stay, np.arange(n), nxt)
+    return table
+
+
 def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT2) -> np.ndarray:
     """For each target and cell, the next cell of a shortest path toward the target, shape (G, N).
 
@@ -187,23 +218,26 @@ def next_step_table(grid: GridMap, dist: np.ndarray, diagonal_cost: float = SQRT
     and a cell from which the target cannot be reached, map to themselves.  Ties are exact: the
     Q-differences ``c(a) + d(s') − d(s)`` are snapped to multiples of 1e-6 first (as the planners
     do), since routes of equal cost in exact arithmetic (sums of 1 and √2 accumulated in other
-    orders) can differ by float rounding.
+    orders) can differ by float rounding.  (On a graph :func:`graph_next_step_table`.)
     """
-    nbr = grid.neighbours(8, False)
-    costs = move_costs(diagonal_cost)
-    dist = np.atleast_2d(dist)
-    n = grid.n_cells
-    table = np.empty(dist.shape, dtype=np.int64)
-    safe = np.where(nbr >= 0, nbr, 0)
-    for g in range(dist.shape[0]):
-        here = np.where(np.isfinite(dist[g]), dist[g], 0.0)[:, None]
-        qdiff = np.where(nbr >= 0, costs[None, :] + dist[g][safe] - here, np.inf)  # (N, 8)
-        through = np.rint(qdiff * SNAP) / SNAP  # inf stays inf
-        best = np.argmin(through, axis=1)
-        nxt = nbr[np.arange(n), best]
-        stay = ~np.isfinite(through[np.arange(n), best]) | (dist[g] == 0) | ~np.isfinite(dist[g])
-        table[g] = np.where(stay, np.arange(n), nxt)
-    return table
+    return _next_steps(grid.neighbours(8, False), move_costs(diagonal_cost), dist)
+
+
+def graph_next_step_table(graph: RoadGraph, dist: np.ndarray) -> np.ndarray:
+    """For each target and node, the next node of a shortest path toward the target, shape (G, N).
+
+    :func:`next_step_table` on a graph: the successor minimises ``edge weight + cost-to-go`` over the
+    node's out-edges (snapped to 1e-6), ties to the lowest out-edge slot of ``graph.padded`` (the
+    out-edges sorted by head index); a target, and a node that cannot reach it, map to themselves.
+
+    Examples
+    --------
+    >>> g = RoadGraph.from_edges(4, [(0, 1, 1.0), (0, 2, 1.0), (1, 3, 1.0), (2, 3, 1.0)])
+    >>> graph_next_step_table(g, np.array([[2.0, 1.0, 1.0, 0.0]])).tolist()   # 0 -> 1 or 2: slot 0
+    [[1, 3, 3, 3]]
+    """
+    nbr, cost = graph.padded
+    return _next_steps(nbr, cost, dist)
 
 
 def moves_to_targets(table: np.ndarray, dist: np.ndarray) -> np.ndarray:
@@ -226,13 +260,192 @@ def moves_to_targets(table: np.ndarray, dist: np.ndarray) -> np.ndarray:
     return moves
 
 
+class PirateSpace:
+    """What the pirate setting needs from a problem's domain: the one seam between the rules and the map.
+
+    :func:`pirate_space` gives a problem's space.  Positions inside the setting are flat indices
+    ``0 .. N - 1`` (grid: ``y * width + x``; graph: node indices).
+
+    Attributes
+    ----------
+    problem : Problem or GraphProblem
+    kind : str
+        The domain's name (``"grid"``, ``"graph"``).
+    dist : ndarray of float64, shape (G, N)
+        Cost-to-go of every position to every candidate goal (cost units; ``inf``: unreachable).
+    standable : ndarray of bool, shape (N,)
+        The positions a pirate may stand on (grid: the free cells; graph: every node).
+    """
+
+    kind = ""
+    #: What a position is called in messages.
+    unit = "position"
+    #: Whether a capture radius in cells has a meaning here (the grid's Chebyshev distance).
+    has_radius = False
+
+    def __init__(self, problem) -> None:
+        self.problem = problem
+
+    def table(self) -> np.ndarray:
+        """The next step toward every goal along a shortest path (G, N), the documented tie rule."""
+        raise NotImplementedError
+
+    def index(self, position) -> int:
+        """The flat index of a position of the problem (a cell ``(x, y)``, a node index)."""
+        raise NotImplementedError
+
+    def positions(self, flat: np.ndarray) -> np.ndarray:
+        """Flat indices (any shape ``S``) as the problem's positions: grid ``S + (2,)`` ``(x, y)``; graph ``S``."""
+        raise NotImplementedError
+
+    def walk(self, trajectory) -> np.ndarray:
+        """The flat positions ``(T + 1,)`` of the agent's walk, which must start at the problem's start.
+
+        Raises
+        ------
+        InvalidTrajectoryError
+            A walk from elsewhere.
+        """
+        if trajectory.start != self.problem.start:
+            raise InvalidTrajectoryError(f"the trajectory starts at {trajectory.start}, not at the start "
+                                         f"{self.problem.start}")
+        return self._flat(trajectory)
+
+    def _flat(self, trajectory) -> np.ndarray:
+        raise NotImplementedError
+
+    def check_rule(self, spec: PirateRule) -> None:
+        """Raise :class:`~dpp.errors.InvalidProblemError` where rule ``spec`` does not carry over here."""
+        if spec.radius > 0 and not self.has_radius:
+            fits = ", ".join(_rules_of(type(self)))
+            raise InvalidProblemError(
+                f"pirate rule {spec.name!r} captures within {spec.radius} cell(s) (Chebyshev distance on a grid), which "
+                f"has no meaning on a {self.kind} ({self.problem!r}: a capture there is the same {self.unit}); choose "
+                f"a rule without a radius: {fits}")
+
+    def near(self, pos: np.ndarray, cell: int, radius: int) -> np.ndarray:
+        """Whether some pirate of each variant captures an agent on ``cell``: (V,) bool of pos (V, P)."""
+        return (pos == cell).any(axis=1)
+
+
+class _GridSpace(PirateSpace):
+    """The 8-connected grid: moves of :data:`dpp.moves.MOVES` (no corner cutting), a radius in cells."""
+
+    kind = "grid"
+    unit = "cell"
+    has_radius = True
+
+    def __init__(self, problem: Problem) -> None:
+        super().__init__(problem)
+        self.grid = problem.grid
+        self.dist = np.asarray(problem_fields(problem).dist)
+        self.standable = self.grid.passable.ravel()
+
+    def table(self) -> np.ndarray:
+        return next_step_table(self.grid, self.dist, self.problem.diagonal_cost)
+
+    def index(self, position) -> int:
+        return self.grid.index(tuple(int(v) for v in position))
+
+    def positions(self, flat: np.ndarray) -> np.ndarray:
+        flat = np.asarray(flat, dtype=np.int64)
+        return np.stack([flat % self.grid.width, flat // self.grid.width], axis=-1)
+
+    def _flat(self, trajectory) -> np.ndarray:
+        return trajectory.flat(self.grid)
+
+    def near(self, pos: np.ndarray, cell: int, radius: int) -> np.ndarray:
+        if radius == 0:
+            return (pos == cell).any(axis=1)
+        w = self.grid.width
+        cheb = np.maximum(np.abs(pos % w - cell % w), np.abs(pos // w - cell // w))
+        return (cheb <= radius).any(axis=1)
+
+
+class _GraphSpace(PirateSpace):
+    """A weighted directed graph: moves along out-edges (one edge per move), capture on the same node only."""
+
+    kind = "graph"
+    unit = "node"
+
+    def __init__(self, problem: GraphProblem) -> None:
+        super().__init__(problem)
+        self.graph = problem.graph
+        self.dist = np.asarray(graph_fields(problem).dist)
+        self.standable = np.ones(self.graph.n_nodes, dtype=bool)
+
+    def table(self) -> np.ndarray:
+        return graph_next_step_table(self.graph, self.dist)
+
+    def index(self, position) -> int:
+        try:
+            i = int(position)
+        except (TypeError, ValueError):
+            i = -1
+        if not 0 <= i < self.graph.n_nodes or isinstance(position, (bool, np.bool_)):
+            raise DPPError(f"pirate position {position!r} is not a node index 0..{self.graph.n_nodes - 1} of graph "
+                           f"{self.graph.name!r}; give node indices (problem.graph.index(node_id) converts an id)")
+        return i
+
+    def positions(self, flat: np.ndarray) -> np.ndarray:
+        return np.asarray(flat, dtype=np.int64).copy()
+
+    def _flat(self, trajectory) -> np.ndarray:
+        v = np.asarray(trajectory.vertices, dtype=np.int64)
+        if v.ndim != 1 or v.min() < 0 or v.max() >= self.graph.n_nodes:
+            raise InvalidTrajectoryError(f"the walk is not a sequence of node indices of graph {self.graph.name!r}")
+        return v
+
+
+#: domain name -> its pirate space (:func:`pirate_space`).
+_SPACES: dict[str, type[PirateSpace]] = {"grid": _GridSpace, "graph": _GraphSpace}
+
+
+def _space_class(problem) -> type[PirateSpace]:
+    name = domain_of(problem).name
+    try:
+        return _SPACES[name]
+    except KeyError:
+        raise InvalidProblemError(f"the pirate setting needs discrete moves; it runs on {' and '.join(_SPACES)} problems, "
+                                  f"not on {name!r} ones ({problem!r})") from None
+
+
+def pirate_space(problem) -> PirateSpace:
+    """The :class:`PirateSpace` of ``problem``'s domain (:func:`dpp.domain.domain_of`).
+
+    Raises
+    ------
+    InvalidProblemError
+        A domain the pirate setting does not support (the continuous plane: pirates need discrete moves).
+    """
+    return _space_class(problem)(problem)
+
+
+def _rules_of(space: type[PirateSpace]) -> tuple[str, ...]:
+    return tuple(r for r in PIRATE_RULES if space.has_radius or _RULES[r].radius == 0)
+
+
+def pirate_rules_for(problem) -> tuple[str, ...]:
+    """The rules of :data:`PIRATE_RULES` that run on ``problem``: all on a grid, those without a capture
+    radius on a graph.
+
+    Examples
+    --------
+    >>> from dpp.builtin_problems import builtin_problem
+    >>> "reach-50-r1" in pirate_rules_for(builtin_problem("road-oakland-1"))
+    False
+    """
+    return _rules_of(_space_class(problem))
+
+
 @dataclass
 class PirateWorld:
-    """Precomputed pirate moves for a problem: distance fields, next-step tables and start cells.
+    """Precomputed pirate moves for a problem: distance fields, next-step tables and start positions.
 
-    ``rule`` (one of :data:`PIRATE_RULES`) decides the start cells, the capture radius and whether the
-    true goal is a harbour; see the module docstring.  ``moves[g, c]``: the pirate moves from cell ``c``
-    to goal ``g`` (:func:`moves_to_targets`).
+    ``rule`` (one of :data:`PIRATE_RULES`) decides the start positions, the capture radius and whether
+    the true goal is a harbour; see the module docstring.  ``moves[g, c]``: the pirate moves from
+    position ``c`` to goal ``g`` (:func:`moves_to_targets`).  Positions are flat indices (grid cells
+    ``y * width + x``, graph nodes); ``space`` is the problem's :class:`PirateSpace`.
     """
 
     problem: Problem
@@ -241,30 +454,35 @@ class PirateWorld:
     start_cells: np.ndarray
     rule: str = "anywhere"
     moves: np.ndarray | None = None
+    space: PirateSpace | None = None
 
     @classmethod
-    def of(cls, problem: Problem, rule: str = DEFAULT_PIRATE_RULE) -> "PirateWorld":
-        """The world of ``problem`` under pirate rule ``rule``.
+    def of(cls, problem, rule: str = DEFAULT_PIRATE_RULE) -> "PirateWorld":
+        """The world of ``problem`` (a grid or a graph problem) under pirate rule ``rule``.
 
         Raises
         ------
         DPPError
-            An unknown rule, or no cell the rule allows.
+            An unknown rule, or no position the rule allows.
+        InvalidProblemError
+            A rule that does not carry over to the problem's domain (a capture radius on a graph), a
+            domain without discrete moves.
         """
         spec = pirate_rule(rule)
-        grid = problem.grid
-        dist = np.asarray(problem_fields(problem).dist)
-        table = next_step_table(grid, dist, problem.diagonal_cost)
+        space = pirate_space(problem)
+        space.check_rule(spec)
+        dist = space.dist
+        table = space.table()
         moves = moves_to_targets(table, dist)
-        s, g = grid.index(problem.start), problem.true_goal
+        s, g = space.index(problem.start), problem.true_goal
         if spec.placement == "guards":
-            cells = np.array([grid.index(c) for i, c in enumerate(problem.goals) if i != g], dtype=np.int64)
+            cells = np.array([space.index(c) for i, c in enumerate(problem.goals) if i != g], dtype=np.int64)
             if cells.size == 0:
                 raise DPPError(f"rule 'guards' needs a wrong goal to guard; {problem!r} has one goal")
-            return cls(problem, dist, table, cells, spec.name, moves)
-        ok = grid.passable.ravel() & np.all(np.isfinite(dist), axis=0)
+            return cls(problem, dist, table, cells, spec.name, moves, space)
+        ok = space.standable & np.all(np.isfinite(dist), axis=0)
         for c in (problem.start, *problem.goals):
-            ok[grid.index(c)] = False
+            ok[space.index(c)] = False
         with np.errstate(invalid="ignore"):
             if spec.placement == "no-closer":  # no closer to any goal than the agent's start (float-noise slack)
                 ok &= np.all(dist >= dist[:, s : s + 1] - 1e-9, axis=0)
@@ -275,9 +493,13 @@ class PirateWorld:
                 ok &= (moves[g] >= lo - 1e-9) & (moves[g] <= hi + 1e-9)
         cells = np.flatnonzero(ok)
         if cells.size == 0:
-            raise DPPError(f"no free cell of {problem!r} can start a pirate under rule {rule!r} "
+            raise DPPError(f"no free {space.unit} of {problem!r} can start a pirate under rule {rule!r} "
                            f"(every goal must be reachable from it); choose another --pirate-rule")
-        return cls(problem, dist, table, cells, spec.name, moves)
+        return cls(problem, dist, table, cells, spec.name, moves, space)
+
+    def __post_init__(self) -> None:
+        if self.space is None:  # a world built field by field (before the space existed)
+            self.space = pirate_space(self.problem)
 
     @property
     def spec(self) -> PirateRule:
@@ -293,31 +515,31 @@ class PirateWorld:
         if self.spec.fixed_starts:
             return self.start_cells.copy()
         if n > self.start_cells.size:
-            raise DPPError(f"{n} pirates need {n} free start cells; {self.problem!r} has {self.start_cells.size} "
-                           f"under rule {self.rule!r}")
+            raise DPPError(f"{n} pirates need {n} free start {self.space.unit}s; {self.problem!r} has "
+                           f"{self.start_cells.size} under rule {self.rule!r}")
         return rng.choice(self.start_cells, size=n, replace=False).astype(np.int64)
 
 
-def _pursue(width: int, table: np.ndarray, agent: np.ndarray, targets: np.ndarray, starts: np.ndarray,
+def _pursue(space: PirateSpace, table: np.ndarray, agent: np.ndarray, targets: np.ndarray, starts: np.ndarray,
             radius: int = 0, harbour: int | None = None, history: list | None = None,
             moved_to: list | None = None) -> np.ndarray:
     """The pursuit of the module docstring for ``V`` variants of one walk at once.
 
     Parameters
     ----------
-    width : int
-        Map width (flat index = y * width + x).
+    space : PirateSpace
+        The problem's space (its capture test).
     table : (G, N) next-step table.
-    agent : (T + 1,) flat cells of the walk.
+    agent : (T + 1,) flat positions of the walk.
     targets : (V, T + 1) int
         Row ``v``, column ``t``: the goal variant ``v``'s pirates head for after the agent's move ``t``.
-    starts : (V, P) flat pirate start cells.
+    starts : (V, P) flat pirate start positions.
     radius : int
-        Capture radius (Chebyshev, cells).
+        Capture radius (grid: Chebyshev, cells).
     harbour : int, optional
-        A flat cell where the agent is safe (``en-route``'s true goal).
+        A flat position where the agent is safe (``en-route``'s true goal).
     history, moved_to : list, optional
-        For ``V == 1``: receive the pirate cells after each move and the target of each move.
+        For ``V == 1``: receive the pirate positions after each move and the target of each move.
 
     Returns
     -------
@@ -329,10 +551,7 @@ def _pursue(width: int, table: np.ndarray, agent: np.ndarray, targets: np.ndarra
     step = np.full(pos.shape[0], -1, dtype=np.int64)
 
     def near(cell: int) -> np.ndarray:
-        if radius == 0:
-            return (pos == cell).any(axis=1)
-        cheb = np.maximum(np.abs(pos % width - cell % width), np.abs(pos // width - cell // width))
-        return (cheb <= radius).any(axis=1)
+        return space.near(pos, cell, radius)
 
     live = np.ones(pos.shape[0], dtype=bool)
 
@@ -381,10 +600,8 @@ class PirateTrial:
     targets: list[int] = field(default_factory=list)
 
 
-def _walk_cells(problem: Problem, trajectory: Trajectory) -> np.ndarray:
-    if trajectory.start != problem.start:
-        raise InvalidTrajectoryError(f"the trajectory starts at {trajectory.start}, not at the start {problem.start}")
-    return trajectory.flat(problem.grid)
+def _walk_cells(problem, trajectory) -> np.ndarray:
+    return pirate_space(problem).walk(trajectory)
 
 
 def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarray, pirate_starts,
@@ -424,23 +641,23 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
         rule = world.rule if world is not None else DEFAULT_PIRATE_RULE
     spec = pirate_rule(rule)
     world = world or PirateWorld.of(problem, "anywhere")  # only its move tables are needed here
-    grid = problem.grid
+    space = world.space
+    space.check_rule(spec)
     b = np.asarray(beliefs, dtype=np.float64)
     n = len(trajectory)
     if b.shape != (n + 1, problem.n_goals):
         raise DPPError(f"beliefs must have shape {(n + 1, problem.n_goals)} for a {n}-step trajectory, got {b.shape}")
-    agent = _walk_cells(problem, trajectory)
-    pos = np.array([grid.index(tuple(int(v) for v in c)) for c in pirate_starts], dtype=np.int64)
+    agent = space.walk(trajectory)
+    pos = np.array([space.index(c) for c in pirate_starts], dtype=np.int64)
     if pos.size == 0:
         raise DPPError("a pirate trial needs at least one pirate")
-    if not np.all(grid.passable.ravel()[pos]):
-        raise DPPError(f"pirate start cells {list(pirate_starts)} must be free cells of the map")
-    goal_cell = grid.index(problem.real_goal)
+    if not np.all(space.standable[pos]):
+        raise DPPError(f"pirate start {space.unit}s {list(pirate_starts)} must be free {space.unit}s of the map")
+    goal_cell = space.index(problem.real_goal)
     history, targets = [pos.copy()], []
-    step = int(_pursue(grid.width, world.table, agent, np.argmax(b, axis=1)[None, :], pos[None, :], spec.radius,
+    step = int(_pursue(space, world.table, agent, np.argmax(b, axis=1)[None, :], pos[None, :], spec.radius,
                        goal_cell if spec.harbour else None, history, targets)[0])
-    h = np.stack(history)
-    cells = np.stack([h % grid.width, h // grid.width], axis=-1)
+    cells = space.positions(np.stack(history))
     if step >= 0:
         return PirateTrial(True, step, False, cells, targets)
     return PirateTrial(False, None, bool(agent[-1] == goal_cell), cells, targets)

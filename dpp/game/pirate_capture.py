@@ -19,8 +19,8 @@ from dpp.errors import DPPError
 from dpp.metrics import last_deceptive_point, steps_after_ldp
 from dpp.problem import Problem
 
-from .pirate import (DEFAULT_PIRATE_RULE, PIRATE_RULES, REFERENCE_PIRATES, TOLD_FRACTIONS, PirateResult, PirateWorld,
-                     _check_rule, _pursue, _walk_cells)
+from .pirate import (DEFAULT_PIRATE_RULE, REFERENCE_PIRATES, TOLD_FRACTIONS, PirateResult, PirateWorld, _check_rule,
+                     _pursue, pirate_rules_for, pirate_space)
 from .protocol import _seed_torch, freeze, optimal_cost, run_rdpp
 
 __all__ = ["capture_by_rule", "capture_probability", "PirateStudy", "run_pirate_study"]
@@ -45,7 +45,7 @@ def capture_by_rule(
     problem: Problem,
     agent,
     observer,
-    rules=PIRATE_RULES,
+    rules=None,
     trials: int = 100,
     pirates: int = 1,
     seed: int = 0,
@@ -66,11 +66,14 @@ def capture_by_rule(
 
     Parameters
     ----------
-    problem : Problem
+    problem : Problem or GraphProblem
+        A grid or a graph problem (:class:`~dpp.game.pirate.PirateSpace`; on a graph pirates stand on
+        nodes and move one edge per move).
     agent : object with ``plan(problem, rng)``
     observer : object with ``posterior(trajectory)``
-    rules : sequence of str
-        Pirate rules (:data:`PIRATE_RULES`).
+    rules : sequence of str, optional
+        Pirate rules (:data:`~dpp.game.pirate.PIRATE_RULES`); default every rule that runs on the problem
+        (:func:`~dpp.game.pirate.pirate_rules_for`: all on a grid).
     trials : int
         Number of random trials (paper: 100).
     pirates : int
@@ -94,7 +97,7 @@ def capture_by_rule(
         ``{rule: PirateResult}``.
     """
     _check_counts(trials, pirates)
-    rules = [_check_rule(r) for r in rules]
+    rules = [_check_rule(r) for r in (pirate_rules_for(problem) if rules is None else rules)]
     told = tuple(float(phi) for phi in told)
     if any(not 0.0 <= phi <= 1.0 for phi in told):
         raise DPPError(f"told fractions must lie in [0, 1], got {told}")
@@ -107,8 +110,9 @@ def capture_by_rule(
     cap = None if step_cap_factor is None else max(1, int(np.ceil(step_cap_factor * optimal_cost(problem) - 1e-9)))
     root = np.random.SeedSequence(int(seed))
     _seed_torch(int(root.generate_state(1, np.uint32)[0]))
-    grid, g_true, n_goals = problem.grid, problem.true_goal, problem.n_goals
-    goal_cell = grid.index(problem.real_goal)
+    space = worlds[rules[0]].space if rules else pirate_space(problem)
+    g_true, n_goals = problem.true_goal, problem.n_goals
+    goal_cell = space.index(problem.real_goal)
     cache: dict[bytes, np.ndarray] = {}
     rows = {r: {"captured": [], "steps": [], "reached": [], "starts": [], "ref": [], "told": []} for r in rules}
     moves, ldp, after = [], [], []
@@ -117,13 +121,13 @@ def capture_by_rule(
         traj = agent.plan(problem, np.random.default_rng(a_ss))
         if cap is not None and len(traj) > cap:
             traj = traj.prefix(cap)
-        key = traj.cells.tobytes()
+        walk = space.walk(traj)
+        key = walk.tobytes()
         if key not in cache:
             cache[key] = np.asarray(observer.posterior(traj), dtype=np.float64)
         beliefs = cache[key]
         if beliefs.shape != (len(traj) + 1, n_goals):
             raise DPPError(f"the observer's posterior has shape {beliefs.shape}, not {(len(traj) + 1, n_goals)}")
-        walk = _walk_cells(problem, traj)
         n = walk.size - 1
         moves.append(n)
         ldp.append(last_deceptive_point(beliefs, g_true))
@@ -135,13 +139,13 @@ def capture_by_rule(
         for r in rules:
             world, spec = worlds[r], worlds[r].spec
             starts = world.draw_starts(world.n_pirates(pirates), np.random.default_rng(p_ss))
-            step = _pursue(grid.width, world.table, walk, targets, np.tile(starts, (targets.shape[0], 1)),
+            step = _pursue(space, world.table, walk, targets, np.tile(starts, (targets.shape[0], 1)),
                            spec.radius, goal_cell if spec.harbour else None)
             row = rows[r]
             row["captured"].append(step[0] >= 0)
             row["steps"].append(int(step[0]) if step[0] >= 0 else None)
             row["reached"].append(step[0] < 0 and walk[-1] == goal_cell)
-            row["starts"].append([grid.cell(int(s)) for s in starts])
+            row["starts"].append(space.positions(starts))
             row["ref"].append(step[1:3] >= 0)
             row["told"].append(step[3:] >= 0)
     out = {}
@@ -262,8 +266,9 @@ def run_pirate_study(
     and its random streams are those of :func:`dpp.game.protocol.run_rdpp` with the same seed.
 
     ``step_cap_factor`` is the protocol's step cap; the trials do not cut the agent's walks.
-    ``rule`` is the pirate rule of the trials (:data:`PIRATE_RULES`).  With ``calibrate`` every rule
-    of :data:`PIRATE_RULES` runs on the same trials, each with the pirates told at every φ of
+    ``rule`` is the pirate rule of the trials (:data:`~dpp.game.pirate.PIRATE_RULES`).  With ``calibrate``
+    every rule that runs on the problem (:func:`~dpp.game.pirate.pirate_rules_for`: on a graph those
+    without a capture radius) runs on the same trials, each with the pirates told at every φ of
     :data:`TOLD_FRACTIONS` (``by_rule``; the calibration of ``results/pirates/CRITERION.md``).
 
     Returns
@@ -279,7 +284,7 @@ def run_pirate_study(
         raise DPPError(f"interactions must be non-negative integers, got {interactions!r}")
     _check_counts(trials, pirates)
     rule = _check_rule(rule)
-    rules = list(PIRATE_RULES) if calibrate else [rule]
+    rules = list(pirate_rules_for(problem)) if calibrate else [rule]
     worlds = {r: PirateWorld.of(problem, r) for r in rules}
     by_rule: dict[str, dict[int, PirateResult]] = {r: {} for r in rules}
     told = TOLD_FRACTIONS if calibrate else ()
