@@ -68,6 +68,22 @@ Capture probability (paper): agents and observers are frozen after a number of i
 RDPP protocol and random trials are run with the frozen copies: :mod:`dpp.game.pirate_capture`.
 
 Shortest paths come from the planners' Numba cost fields (:func:`planners.fields.problem_fields`).
+
+On a graph
+----------
+The setting runs unchanged on a :class:`~dpp.graphs.GraphProblem` (a road network): pirates stand on
+nodes (any node from which every candidate goal can be reached, other than the start and the goals),
+a move of either side follows one out-edge, and a pirate's next node toward a goal lies on a shortest
+path by edge weight (:func:`planners.graph.graph_fields`), ties to the lowest out-edge slot of
+``graph.padded`` (the out-edges sorted by head index) instead of the lowest action index.  Step counts
+are edges: ``T*`` is the number of edges of the honest walk, so the ``reach-*`` rules keep their
+meaning; the cost-to-go rules (``no-closer``, ``no-head-start``) compare edge-weight costs.  A capture
+is the same node: ``reach-50-r1``'s radius in cells has no meaning there and is refused
+(:class:`~dpp.errors.InvalidProblemError`); :func:`pirate_rules_for` lists the rules a problem runs.
+Everything that depends on the domain (the positions pirates may start on, the next-step table, the
+capture test, how positions are written) sits behind :class:`PirateSpace` (:func:`pirate_space`);
+start positions and pirate positions of the results are node indices on a graph, ``(x, y)`` cells on
+the grid.
 """
 
 from __future__ import annotations
@@ -407,7 +423,7 @@ def _space_class(problem) -> type[PirateSpace]:
         return _SPACES[name]
     except KeyError:
         raise InvalidProblemError(f"the pirate setting needs discrete moves; it runs on {' and '.join(_SPACES)} problems, "
-                                  f"not on {name!r} ones ({problem!r})") from None
+                                  f"not on {name!r} ones (a {type(problem).__name__})") from None
 
 
 def pirate_space(problem) -> PirateSpace:
@@ -587,8 +603,9 @@ class PirateTrial:
         The agent step ``t`` (1-based number of moves made) at which it was captured.
     reached_goal : bool
         The agent arrived at its true goal uncaptured.
-    pirate_cells : ndarray, shape (S + 1, P, 2)
-        ``(x, y)`` of every pirate at the start and after each of its moves.
+    pirate_cells : ndarray, shape (S + 1, P, 2) on a grid, (S + 1, P) on a graph
+        ``(x, y)`` (grid) or the node index (graph) of every pirate at the start and after each of its
+        moves.
     targets : list of int
         The goal the pirates headed for after each agent step.
     """
@@ -610,14 +627,14 @@ def simulate_pirates(problem: Problem, trajectory: Trajectory, beliefs: np.ndarr
 
     Parameters
     ----------
-    problem : Problem
-    trajectory : Trajectory
+    problem : Problem or GraphProblem
+    trajectory : Trajectory or GraphTrajectory
         The agent's walk ``c_0 .. c_T``.
     beliefs : ndarray, shape (T + 1, G)
         Row ``t``: the observer's P(G | c_0..c_t).  (A reference pirate is a one-hot belief: G* in
         every row for the omniscient one.)
-    pirate_starts : sequence of (x, y)
-        One start cell per pirate.
+    pirate_starts : sequence of (x, y), or of node indices on a graph
+        One start position per pirate.
     world : PirateWorld, optional
         Precomputed tables (``PirateWorld.of(problem, rule)``).
     rule : str, optional
@@ -675,8 +692,8 @@ class PirateResult:
     capture_steps : list of int or None
     reached_goal : (trials,) bool
     trials, pirates : int
-    starts : (trials, pirates, 2) int, optional
-        Pirate start cells (x, y).
+    starts : (trials, pirates, 2) int on a grid, (trials, pirates) on a graph, optional
+        Pirate start cells (x, y) or nodes (indices).
     rule : str
     reference : dict
         ``{name: (trials,) bool}``: the reference pirates' captures on the same trials
