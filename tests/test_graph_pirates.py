@@ -14,7 +14,6 @@ import networkx as nx
 import numpy as np
 import pytest
 
-import planners  # noqa: F401  (registers the domains)
 from dpp.builtin_problems import builtin_problem
 from dpp.errors import DPPError, InvalidProblemError
 from dpp.game.pirate import (PIRATE_RULES, PirateWorld, graph_next_step_table, moves_to_targets, pirate_rules_for,

@@ -16,7 +16,7 @@ import sys
 import time
 
 from dpp.problem import Problem
-from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, pirate_rule
+from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES, PirateWorld, pirate_rule, pirate_rules_for
 from dpp.game.pirate_capture import run_pirate_study
 from dpp.game.experiment.summary import summarize
 from dpp.game.protocol import run_header, run_rdpp
@@ -164,7 +164,8 @@ def register(sub) -> None:
         help="capture probability in the pirate setting after 50/200/400 interactions",
         description="Run the RDPP protocol and, after each listed number of interactions, freeze copies of the "
         "agent and the observer and measure over random trials how often pirates, moving toward the "
-        "observer's most probable goal, capture the agent.  Default problem: pirate-49.",
+        "observer's most probable goal, capture the agent.  Default problem: pirate-49; a road problem "
+        "(--problem road-oakland-1) puts the pirates on its nodes.",
         epilog="example:\n  python -m dpp pirate --method am --interactions 50,200,400 --trials 100 --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -176,7 +177,9 @@ def register(sub) -> None:
                    help="number of pirates (default 1; the rule 'guards' places one on every wrong goal)")
     p.add_argument("--pirate-rule", default=None, metavar="NAME",
                    help="where pirates may start and what counts as a capture: one of "
-                        f"{', '.join(PIRATE_RULES)} (default {DEFAULT_PIRATE_RULE}; see dpp.game.pirate)")
+                        f"{', '.join(PIRATE_RULES)} (default {DEFAULT_PIRATE_RULE}; see dpp.game.pirate); on a "
+                        "graph problem (road-NAME-K) pirates stand on nodes and a rule with a capture radius is "
+                        "refused")
     p.add_argument("--out", metavar="FILE.jsonl", help="also stream the protocol's records here")
     p.set_defaults(func=_cmd_pirate, resumable=True)
 
@@ -329,6 +332,8 @@ def _cmd_pirate(args) -> int:
     rule = args.pirate_rule or DEFAULT_PIRATE_RULE
     if rule not in PIRATE_RULES:
         raise CLIError(f"unknown --pirate-rule {rule!r}; choose one of {', '.join(PIRATE_RULES)}")
+    if rule not in pirate_rules_for(problem):  # before any observer is pretrained
+        PirateWorld.of(problem, rule)  # raises the domain's refusal, naming the rules that run
     if args.pirates is not None and pirate_rule(rule).fixed_starts:
         raise CLIError(f"--pirate-rule {rule} places one pirate on every wrong goal; leave out --pirates")
     pirates = 1 if args.pirates is None else args.pirates

@@ -96,7 +96,6 @@ from dpp.domain import domain_of
 from dpp.errors import DPPError, InvalidProblemError, InvalidTrajectoryError
 from dpp.graphs import GraphProblem, RoadGraph
 from dpp.grid import GridMap
-from dpp.metrics import last_deceptive_point, steps_after_ldp
 from dpp.moves import SQRT2, move_costs
 from dpp.problem import Problem
 from dpp.stats import wilson_interval
