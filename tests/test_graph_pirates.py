@@ -198,6 +198,21 @@ def test_reference_pirates_on_a_road(road):
     assert res.probability <= ref["blind"]
 
 
+def test_observer_guided_pirates_tell_honest_from_deceptive():
+    """road-aguascalientes-2 under reach-25: the AM observer names G* early on the honest walk, so its
+    pirates capture it as often as the omniscient one; Masters & Sardina's ds2 keeps a wrong goal the
+    most probable until late, and the same pirates, from the same start nodes, miss it."""
+    from dpp.game.registry import make_agent
+
+    p = builtin_problem("road-aguascalientes-2")
+    obs = AMObserver(p)
+    honest = capture_probability(p, make_agent("honest", p, 0), obs, trials=40, seed=0, rule="reach-25")
+    ds2 = capture_probability(p, make_agent("ds2", p, 0), obs, trials=40, seed=0, rule="reach-25")
+    assert honest.probability >= 0.95 and honest.reference_capture["omniscient"] >= 0.95
+    assert ds2.probability <= 0.05 and ds2.reference_capture["omniscient"] >= 0.95
+    np.testing.assert_array_equal(honest.starts, ds2.starts)  # the same trials' start nodes
+
+
 def test_deterministic_under_a_seed(road):
     agent, obs = PlannerAgent(HonestPlanner(tie_break="random")), AMObserver(road)
     a = capture_by_rule(road, agent, obs, None, trials=25, pirates=2, seed=7, told=(0.5,))
