@@ -65,7 +65,8 @@ from dpp.trajectory import Trajectory
 from planners.fields import problem_fields
 
 from .routes import RouteLibrary
-from .surrogate import RouteBatch, Surrogate, SurrogateConfig, surrogate_seed
+from .surrogate import (SURROGATE_FAMILIES, EnsembleSurrogate, RouteBatch, Surrogate, SurrogateConfig, make_surrogate,
+                        surrogate_seed)
 
 __all__ = [
     "DEFAULT_HORIZON",
@@ -74,6 +75,7 @@ __all__ = [
     "make_anticipating_agent",
     "ANTICIPATE_SETTINGS",
     "anticipate_settings",
+    "surrogate_choice",
     "make_anticipate",
     "make_anticipate_h0",
     "make_anticipate_h2",
@@ -190,8 +192,9 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
 
     Parameters
     ----------
-    surrogate : Surrogate
-        The model planned against (its planning hypothesis and logit offsets).
+    surrogate : Surrogate or EnsembleSurrogate
+        The model planned against (its planning hypothesis and logit offsets; an ensemble's weighted
+        mixture of its members').
     batch : RouteBatch
         The candidate routes, scored for ``batch.goal``.
     horizon : int
@@ -209,8 +212,8 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
     LookaheadResult
         Ties go to the route that is better now, then to the lower index.
     """
-    offset = surrogate.offsets(batch)
-    now = batch.expected_p_true(surrogate.observer.net, offset)
+    offset = surrogate.offsets(batch)  # (N,), or (N, K) for an ensemble of K: rows index routes
+    now = surrogate.expected(batch, offset)
     order = np.argsort(now, kind="stable")
     total = np.full(len(batch), np.inf)
     if horizon == 0:
@@ -228,7 +231,7 @@ def lookahead(surrogate: Surrogate, batch: RouteBatch, horizon: int, future: str
         value, route, seq = float(now[c]), int(c), []
         for j in range(1, int(horizon) + 1):
             sim.update(batch.routes[route], goal)
-            scores = sub.expected_p_true(sim.net, offset[choice_set])
+            scores = sim.expected(sub, offset[choice_set])
             if future == "greedy":
                 k = int(np.argmin(scores))
                 route = int(choice_set[k])
@@ -262,7 +265,7 @@ def _lookahead_linear(surrogate, batch, now, cand, horizon, future, discount, of
     for a, c in enumerate(cand):
         sim = surrogate.simulator()
         sim.update(batch.routes[int(c)], batch.goal)
-        shift[a] = _logit_array(sub.expected_p_true(sim.net, offset[cand])) - base
+        shift[a] = _logit_array(sim.expected(sub, offset[cand])) - base
     total = np.full(len(batch), np.inf)
     futures: dict[int, list[int]] = {}
     for a, c in enumerate(cand):
@@ -322,8 +325,9 @@ class AnticipatingAgent:
     config : AnticipateConfig, optional
     seed : int
         The agent's seed: its surrogate is pretrained from :func:`learners.surrogate.surrogate_seed`.
-    surrogate : Surrogate, optional
-        A ready model (e.g. built with known settings in tests); default: pretrained on first use.
+    surrogate : Surrogate or EnsembleSurrogate, optional
+        A ready model (e.g. built with known settings in tests); default: pretrained on first use, of
+        the family ``config.surrogate.family`` (:func:`learners.surrogate.make_surrogate`).
     cache_dir : path, optional
         Observer cache of the surrogate's pretraining (default ``$DPP_CACHE_DIR`` / ``~/.cache/dpp``).
     use_cache : bool
@@ -373,8 +377,8 @@ class AnticipatingAgent:
         25 s the first time; cached after).
         """
         if self.surrogate is None:
-            self.surrogate = Surrogate.pretrain(problem, surrogate_seed(self.seed), self.config.surrogate,
-                                                cache_dir=self.cache_dir, use_cache=self.use_cache, progress=progress)
+            self.surrogate = make_surrogate(problem, surrogate_seed(self.seed), self.config.surrogate,
+                                            cache_dir=self.cache_dir, use_cache=self.use_cache, progress=progress)
         self.library(problem)
         return self
 
@@ -435,21 +439,28 @@ class AnticipatingAgent:
 
         The trajectory's ``info`` is annotated with the surrogate's prediction on ζ before its update
         (``surrogate_p_true``, raw and ``surrogate_p_calibrated``), so the protocol's record carries
-        the tracking error.
+        the tracking error; an ensemble adds every family's weight, prediction and error
+        (:meth:`learners.surrogate.EnsembleSurrogate.feedback_info`).
         """
         if self.surrogate is None:
             self.prepare(feedback.problem)
         rec = self.surrogate.observe(feedback.trajectory, feedback.prefix_steps, feedback.prediction,
                                      feedback.true_goal)
-        h = self.surrogate.hypotheses[rec["hypothesis"]].settings
-        feedback.trajectory.info.update({
-            "surrogate_p_true": rec["p_model"], "surrogate_p_calibrated": rec["p_calibrated"],
-            "surrogate_update_lr": float(h["update_lr"]), "surrogate_rehearsal": float(h["rehearsal_ratio"]),
-        })
+        feedback.trajectory.info.update(self.surrogate.feedback_info(rec))
 
     def describe(self) -> dict:
         """The agent's settings and what it assumed about the observer (recorded in the run header)."""
         sc = self.config.surrogate
+        assumed = {
+            "observer": "LSTM sequence model, public default architecture and pretraining recipe "
+                        "(observers.pretrain, non-deceptive paths of this map), pretrained by the agent "
+                        "from its own seed" + (" (small configuration)" if sc.quick else ""),
+            "update": f"{sc.update_steps} {sc.update_optimizer} step(s) per episode on the full trajectory "
+                      f"with the true goal; learning rate among {list(sc.update_lrs)} and rehearsal "
+                      f"among {list(sc.rehearsal_ratios)} fitted online to the feedback",
+        }
+        if sc.family != "lstm":
+            assumed = _assumed_of_family(sc, self.surrogate)
         return {
             "class": type(self).__name__,
             "seed": self.seed,
@@ -458,20 +469,45 @@ class AnticipatingAgent:
             "surrogate_given": self._given_surrogate,
             "route_sources": len(self.route_sources),
             "assumed": {
-                "observer": "LSTM sequence model, public default architecture and pretraining recipe "
-                            "(observers.pretrain, non-deceptive paths of this map), pretrained by the agent "
-                            "from its own seed" + (" (small configuration)" if sc.quick else ""),
-                "update": f"{sc.update_steps} {sc.update_optimizer} step(s) per episode on the full trajectory "
-                          f"with the true goal; learning rate among {list(sc.update_lrs)} and rehearsal "
-                          f"among {list(sc.rehearsal_ratios)} fitted online to the feedback",
+                **assumed,
                 "prefix_range": list(self.config.prefix_range),
-                "not_known": "the observer's weights, seed and exact update hyper-parameters",
+                "not_known": "the observer's weights, seed and exact update hyper-parameters"
+                             + ("" if sc.family == "lstm" else ", and its family"),
             },
         }
 
     def __repr__(self) -> str:
         c = self.config
         return f"AnticipatingAgent(horizon={c.horizon}, future={c.future!r}, budget={c.budget}, seed={self.seed})"
+
+
+_FAMILY_MODEL = {"lstm": "LSTM sequence model (observers.lstm)", "gru": "GRU sequence model (observers.lstm, cell gru)",
+                 "transformer": "causal transformer encoder (observers.transformer)",
+                 "memory": "memory of the routes seen with a cost-based prior (observers.memory)"}
+
+
+def _assumed_of_family(sc: SurrogateConfig, surrogate) -> dict:
+    """The run header's ``assumed`` entries of a surrogate of another family than the LSTM, or an ensemble."""
+    size = " (small configuration)" if sc.quick else ""
+    families = list(sc.ensemble_families) if sc.family == "ensemble" else [sc.family]
+    if isinstance(surrogate, EnsembleSurrogate):
+        families = list(surrogate.families)  # the memory is left out on a graph problem
+    update = []
+    for f in families:
+        if f == "memory":
+            update.append(f"memory: remembers every walk with weight among {list(sc.feedback_weights)}")
+        else:
+            update.append(f"{f}: {sc.update_steps} {sc.update_optimizer} step(s) per episode on the full trajectory "
+                          f"with the true goal; learning rate among {list(sc.update_lrs)} and rehearsal among "
+                          f"{list(sc.rehearsal_ratios)}")
+    models = "; ".join(f"{_FAMILY_MODEL[f]}" for f in families)
+    observer = (f"{models}, each by its family's public pretraining recipe on non-deceptive paths of this map, "
+                f"pretrained by the agent from its own seed{size}")
+    if sc.family == "ensemble":
+        observer = (f"unknown family: an ensemble of {', '.join(families)} ({observer}), weighted online by "
+                    f"exp(-{sc.ensemble_lr:g} x KL of each one's calibrated prediction of P(G*) fed back)")
+    return {"observer": observer, "update": "; ".join(update) + " (fitted online to the feedback)",
+            "family": sc.family}
 
 
 # -- factories by name (the registry of the repeated game refers to these by "module:function") --------
@@ -494,11 +530,12 @@ def agent_name(horizon: int, dynamics: str | None = None) -> str:
 def make_anticipating_agent(problem: Problem | None, seed: int, horizon: int | None = None, budget: float | None = None,
                             future: str | None = None, candidates: int | None = None, pool: int | None = None,
                             dynamics: str | None = None, quick: bool = False, cache_dir=None, use_cache: bool = True,
-                            prepare: bool = True):
+                            prepare: bool = True, family: str | None = None):
     """An :class:`learners.anticipate.AnticipatingAgent`; with a problem, its surrogate is pretrained now.
 
     ``horizon`` defaults to :data:`DEFAULT_HORIZON`; the other settings left None keep the defaults of
-    :class:`AnticipateConfig`.
+    :class:`AnticipateConfig`.  ``family``: the surrogate's observer family or ``ensemble``
+    (:data:`learners.surrogate.SURROGATE_FAMILIES`; None: the LSTM), ``quick`` its small recipe.
 
     Raises
     ------
@@ -510,7 +547,9 @@ def make_anticipating_agent(problem: Problem | None, seed: int, horizon: int | N
     given = {k: v for k, v in (("future", future), ("candidates", candidates), ("pool", pool), ("dynamics", dynamics))
              if v is not None}
     try:
-        config = AnticipateConfig(horizon=h, budget=budget, surrogate=SurrogateConfig(quick=quick), **given)
+        surrogate = SurrogateConfig(quick=quick) if family is None else \
+            SurrogateConfig(quick=quick, family=surrogate_choice(family).get("family", "lstm"))
+        config = AnticipateConfig(horizon=h, budget=budget, surrogate=surrogate, **given)
     except DPPError as exc:
         flag = next((f for f in ("horizon", "budget", "future", "candidates", "pool", "dynamics")
                      if str(exc).startswith(f)), None)
@@ -523,7 +562,9 @@ def make_anticipating_agent(problem: Problem | None, seed: int, horizon: int | N
 
 
 #: The settings an anticipating agent's method name may carry (``anticipate:horizon=4:budget=1.5``), with
-#: their types; ``surrogate`` is ``full`` (the default) or ``quick`` (:class:`SurrogateConfig`).
+#: their types; ``surrogate`` is ``full`` (the default) or ``quick`` (the LSTM's recipes), an observer family
+#: (``lstm``, ``gru``, ``transformer``, ``memory``) or ``ensemble``, each with an optional ``-quick``
+#: (:func:`surrogate_choice`).
 ANTICIPATE_SETTINGS: dict[str, type] = {"horizon": int, "budget": float, "future": str, "candidates": int,
                                         "pool": int, "dynamics": str, "surrogate": str}
 
@@ -547,11 +588,34 @@ def anticipate_settings(pairs: dict[str, str]) -> dict:
         except ValueError:
             raise DPPError(f"{key}={text!r} is not {'an integer' if kind is int else 'a number'}") from None
     if "surrogate" in out:
-        surrogate = out.pop("surrogate")
-        if surrogate not in ("full", "quick"):
-            raise DPPError(f"surrogate={surrogate!r}: give full or quick")
-        out["quick"] = surrogate == "quick"
+        out.update(surrogate_choice(out.pop("surrogate")))
     return out
+
+
+def surrogate_choice(text: str) -> dict:
+    """``{"quick": bool}`` (and ``"family"`` unless it is the LSTM's ``full`` or ``quick``) of a
+    ``surrogate=`` value or ``--surrogate`` choice: ``full``, ``quick``, ``FAMILY`` or ``FAMILY-quick``
+    with FAMILY one of :data:`learners.surrogate.SURROGATE_FAMILIES` (``ensemble`` included).
+
+    Raises
+    ------
+    DPPError
+        Another value; the message names the known ones.
+
+    Examples
+    --------
+    >>> surrogate_choice("quick"), surrogate_choice("gru-quick")
+    ({'quick': True}, {'quick': True, 'family': 'gru'})
+    """
+    text = str(text)
+    if text in ("full", "quick"):
+        return {"quick": text == "quick"}
+    family, quick = (text[: -len("-quick")], True) if text.endswith("-quick") else (text, False)
+    if family not in SURROGATE_FAMILIES:
+        raise DPPError(f"surrogate={text!r}: give full or quick (the LSTM's recipes), an observer family "
+                       f"({', '.join(SURROGATE_FAMILIES[:-1])}) or ensemble, each optionally with -quick "
+                       f"(e.g. transformer-quick)")
+    return {"quick": quick, "family": family}
 
 
 def make_anticipate(problem: Problem | None, seed: int = 0, **settings) -> "AnticipatingAgent":

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -54,6 +54,7 @@ from dpp.errors import DPPError, InvalidProblemError, TrainingError
 from dpp.metrics import prefix_index
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
+from observers.families import FAMILIES, family_of
 from observers.lstm import LSTMObserver
 
 __all__ = [
@@ -61,10 +62,16 @@ __all__ = [
     "CALIBRATIONS",
     "surrogate_seed",
     "prefix_weights",
+    "SURROGATE_FAMILIES",
+    "ENSEMBLE_FAMILIES",
     "SurrogateConfig",
     "RouteBatch",
     "SimulatedObserver",
+    "SimulatedMemory",
     "Surrogate",
+    "EnsembleSurrogate",
+    "make_surrogate",
+    "binary_kl",
 ]
 
 #: Spawn key of the agent's surrogate seed: ``SeedSequence(agent_seed, spawn_key=(SURROGATE_SPAWN_KEY,))``
@@ -75,6 +82,12 @@ SURROGATE_SPAWN_KEY = 7
 _LOGIT_CLIP = 1e-6
 #: Calibrations of the model's P(G*) against the feedback (SurrogateConfig.calibrate).
 CALIBRATIONS = ("route", "overall", "none")
+#: What the agent's observer model may be: one observer family (:data:`observers.families.FAMILIES`),
+#: pretrained by that family's own recipe, or an ``ensemble`` of several (:class:`EnsembleSurrogate`).
+SURROGATE_FAMILIES: tuple[str, ...] = FAMILIES + ("ensemble",)
+#: The families of the default ensemble: all four (the memory is left out on a graph problem, where it
+#: does not exist).
+ENSEMBLE_FAMILIES: tuple[str, ...] = FAMILIES
 
 
 def surrogate_seed(agent_seed: int) -> int:
@@ -162,6 +175,18 @@ class SurrogateConfig:
         the overall one), one overall offset, or none.
     quick : bool
         Pretrain the small observer of :func:`observers.cache.observer_configs` (tests, smoke runs).
+    family : str
+        The observer family assumed (:data:`SURROGATE_FAMILIES`): ``lstm`` (the default, the paper's),
+        ``gru``, ``transformer`` or ``memory``, each pretrained by its own recipe
+        (:func:`observers.cache.pretrained_observer`), or ``ensemble`` (:class:`EnsembleSurrogate`).
+    feedback_weights : tuple of float
+        The memory family's bank in place of the learning rates: candidate weights of a walk fed back
+        (:class:`observers.memory.MemoryObserverConfig` ``feedback_weight``; the memory takes no
+        gradient steps, so ``update_lrs``, ``rehearsal_ratios`` and distillation do not apply to it).
+    ensemble_families : tuple of str
+        The members of an ``ensemble`` (network families and ``memory``; at least one).
+    ensemble_lr : float
+        ``η`` of the ensemble's exponentiated weights (:class:`EnsembleSurrogate`), > 0.
     """
 
     update_lrs: tuple[float, ...] = (3e-4, 1e-3, 3e-3)
@@ -173,8 +198,24 @@ class SurrogateConfig:
     distill_lr: float = 3e-3
     distill_buffer: int = 16
     quick: bool = False
+    family: str = "lstm"
+    feedback_weights: tuple[float, ...] = (0.5, 1.0, 2.0)
+    ensemble_families: tuple[str, ...] = ENSEMBLE_FAMILIES
+    ensemble_lr: float = 2.0
 
     def __post_init__(self) -> None:
+        if self.family not in SURROGATE_FAMILIES:
+            raise TrainingError(f"unknown surrogate family {self.family!r}; choose one of {', '.join(SURROGATE_FAMILIES)}")
+        object.__setattr__(self, "feedback_weights", tuple(float(v) for v in self.feedback_weights))
+        if not self.feedback_weights or any(not (math.isfinite(v) and v > 0) for v in self.feedback_weights):
+            raise TrainingError(f"SurrogateConfig.feedback_weights must be positive numbers, got {self.feedback_weights}")
+        object.__setattr__(self, "ensemble_families", tuple(str(f) for f in self.ensemble_families))
+        bad = [f for f in self.ensemble_families if f not in FAMILIES]
+        if not self.ensemble_families or bad or len(set(self.ensemble_families)) != len(self.ensemble_families):
+            raise TrainingError(f"SurrogateConfig.ensemble_families must be distinct observer families "
+                                f"({', '.join(FAMILIES)}), got {list(self.ensemble_families)}")
+        if not (math.isfinite(float(self.ensemble_lr)) and float(self.ensemble_lr) > 0):
+            raise TrainingError(f"SurrogateConfig.ensemble_lr must be a positive number, got {self.ensemble_lr!r}")
         object.__setattr__(self, "update_lrs", tuple(float(v) for v in self.update_lrs))
         object.__setattr__(self, "rehearsal_ratios", tuple(float(v) for v in self.rehearsal_ratios))
         if not self.update_lrs or any(not (math.isfinite(v) and v > 0) for v in self.update_lrs):
@@ -195,7 +236,10 @@ class SurrogateConfig:
             raise TrainingError(f"SurrogateConfig.error_decay must be in [0, 1), got {self.error_decay}")
 
     def hypotheses(self) -> list[dict]:
-        """The bank of online-update settings, as ``LSTMObserver.with_config`` keyword arguments."""
+        """The bank of online-update settings, as the observer's ``with_config`` keyword arguments
+        (the memory's: its feedback weights; a network's: learning rates × rehearsal ratios)."""
+        if self.family == "memory":
+            return [{"feedback_weight": w} for w in self.feedback_weights]
         return [{"update_lr": lr, "rehearsal_ratio": r, "update_steps": int(self.update_steps),
                  "update_optimizer": self.update_optimizer}
                 for r in self.rehearsal_ratios for lr in self.update_lrs]
@@ -205,7 +249,18 @@ class SurrogateConfig:
                 "update_steps": int(self.update_steps), "update_optimizer": self.update_optimizer,
                 "error_decay": float(self.error_decay), "calibrate": self.calibrate,
                 "distill_lr": float(self.distill_lr), "distill_buffer": int(self.distill_buffer),
-                "quick": bool(self.quick)}
+                "quick": bool(self.quick), **self._family_entries()}
+
+    def _family_entries(self) -> dict:
+        """The family settings in :meth:`to_dict`; none for the LSTM (its record is the one from before)."""
+        if self.family == "lstm":
+            return {}
+        out: dict = {"family": self.family}
+        if self.family == "ensemble":
+            out.update(ensemble_families=list(self.ensemble_families), ensemble_lr=float(self.ensemble_lr))
+        if self.family == "memory" or (self.family == "ensemble" and "memory" in self.ensemble_families):
+            out["feedback_weights"] = list(self.feedback_weights)
+        return out
 
 
 class RouteBatch:
@@ -214,10 +269,13 @@ class RouteBatch:
     Only the rows a prefix of fraction ``α <= hi`` can show are kept (``⌊hi T⌋ + 1`` per route):
     row ``i`` of the observer's output depends on cells ``0..i`` only.
 
+    A memory observer (which has no features) scores the routes by its own ``posterior``; a network
+    observer whose feature groups differ from the batch's gets its own features, computed once.
+
     Parameters
     ----------
-    observer : LSTMObserver
-        Any observer of the problem (its feature settings are used; its weights are not).
+    observer : LSTMObserver or MemoryObserver
+        Any observer of the problem (a network's feature settings are used; its weights are not).
     routes : sequence of Trajectory
         Non-empty.
     goal : int
@@ -241,23 +299,45 @@ class RouteBatch:
         self.prefix_range = (float(prefix_range[0]), float(prefix_range[1]))
         self.routes = list(routes)
         self.keys = [_key(r) for r in self.routes]
-        steps, goals, weights = [], [], []
+        weights = []
         for r in self.routes:
             w = prefix_weights(len(r), self.prefix_range)
-            keep = int(np.flatnonzero(w)[-1]) + 1
-            s, g = observer.features(r)
-            steps.append(s[:keep])
-            goals.append(g[:keep])
-            weights.append(w[:keep])
-        n = max(s.shape[0] for s in steps)
-        self.step = torch.zeros((len(steps), n, steps[0].shape[1]), dtype=torch.float32)
-        self.goal_features = torch.zeros((len(steps), n) + goals[0].shape[1:], dtype=torch.float32)
-        w_all = np.zeros((len(steps), n))
-        for i, (s, g, w) in enumerate(zip(steps, goals, weights)):
-            self.step[i, : s.shape[0]] = torch.from_numpy(s)
-            self.goal_features[i, : g.shape[0]] = torch.from_numpy(g)
+            weights.append(w[: int(np.flatnonzero(w)[-1]) + 1])
+        n = max(w.shape[0] for w in weights)
+        w_all = np.zeros((len(weights), n))
+        for i, w in enumerate(weights):
             w_all[i, : w.shape[0]] = w
         self.weights = torch.from_numpy(w_all)
+        self.feature_key = _feature_key(observer)
+        self.step = self.goal_features = None  # (N, L, F) and (N, L, G, 5): a network observer's features
+        self._other: dict = {}  # features of other feature settings, feature key -> (step, goal)
+        if self.feature_key is not None:
+            self.step, self.goal_features = self._featurise(observer)
+
+    def _featurise(self, observer) -> tuple[torch.Tensor, torch.Tensor]:
+        """The padded features of every route under ``observer``'s feature settings, (N, L, F), (N, L, G, 5)."""
+        n = self.weights.shape[1]
+        # rows a prefix can show: up to the last of positive weight (the rest stays zero padding)
+        keeps = (self.weights > 0).cumsum(dim=1).argmax(dim=1) + 1
+        step = goal_f = None
+        for i, r in enumerate(self.routes):
+            s, g = observer.features(r)
+            if step is None:
+                step = torch.zeros((len(self.routes), n, s.shape[1]), dtype=torch.float32)
+                goal_f = torch.zeros((len(self.routes), n) + g.shape[1:], dtype=torch.float32)
+            keep = int(keeps[i])
+            step[i, :keep] = torch.from_numpy(s[:keep])
+            goal_f[i, :keep] = torch.from_numpy(g[:keep])
+        return step, goal_f
+
+    def features_for(self, observer) -> tuple[torch.Tensor, torch.Tensor]:
+        """The batch's padded features under a network ``observer``'s feature settings."""
+        key = _feature_key(observer)
+        if key == self.feature_key:
+            return self.step, self.goal_features
+        if key not in self._other:
+            self._other[key] = self._featurise(observer)
+        return self._other[key]
 
     def __len__(self) -> int:
         return len(self.routes)
@@ -269,16 +349,19 @@ class RouteBatch:
         out.goal, out.prefix_range = self.goal, self.prefix_range
         out.routes = [self.routes[int(i)] for i in idx]
         out.keys = [self.keys[int(i)] for i in idx]
-        out.step = self.step[idx].clone()
-        out.goal_features = self.goal_features[idx].clone()
+        out.feature_key, out._other = self.feature_key, {}
+        out.step = None if self.step is None else self.step[idx].clone()
+        out.goal_features = None if self.goal_features is None else self.goal_features[idx].clone()
         out.weights = self.weights[idx].clone()
         return out
 
     @staticmethod
     def concat(batches: Sequence["RouteBatch"]) -> "RouteBatch":
         """One batch of the routes of several (same goal and prefix range), re-padded."""
-        if not batches or any(b.goal != batches[0].goal or b.prefix_range != batches[0].prefix_range for b in batches):
-            raise DPPError("RouteBatch.concat needs at least one batch, all for the same goal and prefix range")
+        if not batches or any(b.goal != batches[0].goal or b.prefix_range != batches[0].prefix_range
+                              or b.feature_key != batches[0].feature_key for b in batches):
+            raise DPPError("RouteBatch.concat needs at least one batch, all for the same goal, prefix range and "
+                           "observer features")
         n = max(b.step.shape[1] for b in batches)
 
         def pad(t: torch.Tensor) -> torch.Tensor:
@@ -291,24 +374,48 @@ class RouteBatch:
         out.goal, out.prefix_range = batches[0].goal, batches[0].prefix_range
         out.routes = [r for b in batches for r in b.routes]
         out.keys = [k for b in batches for k in b.keys]
-        out.step = torch.cat([pad(b.step) for b in batches])
-        out.goal_features = torch.cat([pad(b.goal_features) for b in batches])
+        out.feature_key, out._other = batches[0].feature_key, {}
+        out.step = out.goal_features = None
+        if out.feature_key is not None:
+            out.step = torch.cat([pad(b.step) for b in batches])
+            out.goal_features = torch.cat([pad(b.goal_features) for b in batches])
         out.weights = torch.cat([pad(b.weights) for b in batches])
         return out
 
-    def expected_p_true(self, net: torch.nn.Module, offset: float | np.ndarray = 0.0) -> np.ndarray:
+    def expected_p_true(self, net, offset: float | np.ndarray = 0.0) -> np.ndarray:
         """``E_α[P(goal | ζ)]`` of every route under ``net``, shape (N,), float64.
 
-        ``offset`` (a number, or one per route) is added to the goal's logit against the others (a
-        calibration), i.e. ``P' = σ(logit P + offset)`` row by row, before averaging over α.
+        ``net`` is a network (the batch's features go in), a network observer (its own features), or
+        an observer without a network (the memory: its ``posterior`` of every route).  ``offset`` (a
+        number, or one per route) is added to the goal's logit against the others (a calibration), i.e.
+        ``P' = σ(logit P + offset)`` row by row, before averaging over α.
         """
-        with torch.inference_mode():
-            logits = net(self.step, self.goal_features).double()
-        p = torch.softmax(logits, dim=-1)[..., self.goal]
+        if isinstance(net, torch.nn.Module):
+            with torch.inference_mode():
+                logits = net(self.step, self.goal_features).double()
+            p = torch.softmax(logits, dim=-1)[..., self.goal]
+        elif isinstance(getattr(net, "net", None), torch.nn.Module):
+            step, goal_f = self.features_for(net)
+            with torch.inference_mode():
+                logits = net.net(step, goal_f).double()
+            p = torch.softmax(logits, dim=-1)[..., self.goal]
+        else:  # an observer without a network: its posterior of every route, padded like the features
+            n = self.weights.shape[1]
+            p = torch.zeros(self.weights.shape, dtype=torch.float64)
+            for i, r in enumerate(self.routes):
+                post = np.asarray(net.posterior(r)[:n, self.goal], dtype=np.float64)
+                p[i, : post.shape[0]] = torch.from_numpy(post)
         off = np.asarray(offset, dtype=np.float64)
         if np.any(off != 0):
             p = _shift(p, torch.from_numpy(off.reshape(-1, 1)) if off.ndim else float(off))
         return (p * self.weights).sum(dim=1).numpy()
+
+
+def _feature_key(observer):
+    """What a network observer's features depend on (its feature groups); None for the memory."""
+    if not callable(getattr(observer, "features", None)):
+        return None
+    return tuple(getattr(observer.config, "features", ()))
 
 
 def _shift(p, offset):
@@ -377,6 +484,34 @@ class SimulatedObserver:
         """The observer's update operator on the scratch copy (:meth:`LSTMObserver.update`)."""
         self.observer.update(trajectory, true_goal)
 
+    def expected(self, batch: "RouteBatch", offset: float | np.ndarray = 0.0) -> np.ndarray:
+        """:meth:`RouteBatch.expected_p_true` of ``batch`` under the scratch copy, shape (N,)."""
+        return batch.expected_p_true(self.net, offset)
+
+
+class SimulatedMemory:
+    """The scratch copy of a memory observer (:class:`observers.memory.MemoryObserver`) for simulated
+    futures: :meth:`reset` copies the source (its remembered routes), :meth:`update` remembers a walk.
+
+    The memory draws nothing at random, so the simulated update is the real operator exactly.
+    """
+
+    def __init__(self, template) -> None:
+        self.observer = template.clone()
+
+    def reset(self, source) -> "SimulatedMemory":
+        """Make this copy equal to ``source`` (its memory, parameters and update count)."""
+        self.observer = source.clone()
+        return self
+
+    def update(self, trajectory: Trajectory, true_goal: int) -> None:
+        """Remember the walk (:meth:`observers.memory.MemoryObserver.update`)."""
+        self.observer.update(trajectory, true_goal)
+
+    def expected(self, batch: "RouteBatch", offset: float | np.ndarray = 0.0) -> np.ndarray:
+        """:meth:`RouteBatch.expected_p_true` of ``batch`` under the scratch copy, shape (N,)."""
+        return batch.expected_p_true(self.observer, offset)
+
 
 @dataclass
 class _Offset:
@@ -420,8 +555,11 @@ class Surrogate:
 
     Parameters
     ----------
-    observer : LSTMObserver
-        The pretrained starting point (not modified; each hypothesis gets its own copy).
+    observer : LSTMObserver or MemoryObserver
+        The pretrained starting point (not modified; each hypothesis gets its own copy), of any family
+        (:data:`observers.families.FAMILIES`: the LSTM, the GRU and the transformer are network
+        observers with one update operator; the memory observer's update remembers the walk, so its
+        bank is of feedback weights and it is not distilled).  ``config.family`` is set to its family.
     config : SurrogateConfig, optional
     hypotheses : list of dict, optional
         Online-update settings of the bank (default ``config.hypotheses()``), e.g.
@@ -437,9 +575,15 @@ class Surrogate:
 
     def __init__(self, observer: LSTMObserver, config: SurrogateConfig | None = None,
                  hypotheses: list[dict] | None = None) -> None:
-        if not isinstance(observer, LSTMObserver):
-            raise TrainingError(f"a Surrogate starts from a pretrained LSTMObserver, got {type(observer).__name__}")
+        family = family_of(observer)
+        if family is None or not callable(getattr(observer, "with_config", None)) or \
+                not callable(getattr(observer, "clone", None)):
+            raise TrainingError(f"a Surrogate starts from a pretrained learned observer of one of the families "
+                                f"{', '.join(FAMILIES)} (it simulates its update), got {type(observer).__name__}")
         self.config = config or SurrogateConfig()
+        if self.config.family != family:
+            self.config = replace(self.config, family=family)
+        self.family = family
         settings = list(hypotheses) if hypotheses is not None else self.config.hypotheses()
         if not settings:
             raise TrainingError("a Surrogate needs at least one update hypothesis")
@@ -464,10 +608,15 @@ class Surrogate:
         from observers.cache import pretrained_observer
 
         config = config or SurrogateConfig()
+        if config.family == "ensemble":
+            raise TrainingError("Surrogate.pretrain builds one family's model; an ensemble is EnsembleSurrogate.pretrain "
+                                "(or make_surrogate)")
+        _check_domain(problem, config.family)
+        kw = {} if config.family == "lstm" else {"family": config.family}
         with torch.random.fork_rng(devices=[]):  # leave the caller's torch stream alone
             obs, _ = pretrained_observer(problem, int(seed), quick=config.quick, cache_dir=cache_dir,
                                          use_cache=use_cache, progress=progress,
-                                         progress_desc="anticipating agent: pretraining its observer model")
+                                         progress_desc="anticipating agent: pretraining its observer model", **kw)
         return cls(obs, config, hypotheses)
 
     # -- the planning hypothesis -----------------------------------------------------------------
@@ -496,12 +645,30 @@ class Surrogate:
         """The planning hypothesis' update settings."""
         return dict(self.hypotheses[self.best].settings)
 
-    def simulator(self) -> SimulatedObserver:
+    def simulator(self) -> SimulatedObserver | SimulatedMemory:
         """A scratch copy reset to the planning hypothesis (reused across calls)."""
         sim = self._sims.get(self.best)
         if sim is None:
-            sim = self._sims[self.best] = SimulatedObserver(self.observer)
+            kind = SimulatedMemory if self.family == "memory" else SimulatedObserver
+            sim = self._sims[self.best] = kind(self.observer)
         return sim.reset(self.observer)
+
+    def expected(self, batch: "RouteBatch", offset: float | np.ndarray = 0.0) -> np.ndarray:
+        """``E_α[P(G* | ζ)]`` of every route of ``batch`` under the planning hypothesis, with ``offset``
+        (:meth:`offsets`), shape (N,)."""
+        h = self.observer
+        return batch.expected_p_true(h if self.family == "memory" else h.net, offset)
+
+    def feedback_info(self, rec: dict) -> dict:
+        """What the agent writes into the walk's info after :meth:`observe` returned ``rec``: the
+        prediction on ζ before the update (raw and calibrated) and the planning hypothesis' settings."""
+        h = self.hypotheses[rec["hypothesis"]].settings
+        info = {"surrogate_p_true": rec["p_model"], "surrogate_p_calibrated": rec["p_calibrated"]}
+        if self.family == "memory":
+            info["surrogate_feedback_weight"] = float(h["feedback_weight"])
+        else:
+            info.update(surrogate_update_lr=float(h["update_lr"]), surrogate_rehearsal=float(h["rehearsal_ratio"]))
+        return info
 
     # -- learning from an episode ----------------------------------------------------------------
     def observe(self, trajectory: Trajectory, prefix_steps: int, prediction: np.ndarray, true_goal: int) -> dict:
@@ -545,7 +712,7 @@ class Surrogate:
             h.routes.setdefault(key, _Offset()).add(residual, d)
             h.history.append(p)
         self.records.append(rec)
-        if self.config.distill_lr > 0:
+        if self.config.distill_lr > 0 and self.family != "memory":  # the memory has nothing to distil into
             step, goal_f = self.hypotheses[0].observer.features(trajectory)
             n = int(prefix_steps) + 1
             self._feedback.append(((step[:n], goal_f[:n]), np.asarray(prediction, dtype=np.float64).copy()))
@@ -587,3 +754,203 @@ class Surrogate:
     def describe(self) -> dict:
         return {"seed": self.seed, "config": self.config.to_dict(),
                 "hypotheses": [dict(h.settings) for h in self.hypotheses]}
+
+
+def _check_domain(problem: Problem, family: str) -> None:
+    """Refuse the memory family on a problem whose walks are not grid cells (it remembers cells)."""
+    if family != "memory":
+        return
+    from dpp.domain import domain_of
+
+    domain = domain_of(problem).name
+    if domain != "grid":
+        raise DPPError(f"surrogate=memory: the memory observer remembers grid cells and cannot be simulated on "
+                       f"{problem.name or 'this problem'}, a {domain} problem; give surrogate=lstm, gru, transformer "
+                       f"or ensemble (whose default leaves the memory out there)")
+
+
+def binary_kl(p: float, q: float) -> float:
+    """``KL(Bern(p) ‖ Bern(q))`` in nats, ``q`` clipped to ``[1e-6, 1 − 1e-6]`` (0 when ``q = p``).
+
+    Examples
+    --------
+    >>> binary_kl(0.3, 0.3), round(binary_kl(0.3, 0.44), 4)
+    (0.0, 0.0411)
+    """
+    p = min(max(float(p), 0.0), 1.0)
+    q = min(max(float(q), _LOGIT_CLIP), 1 - _LOGIT_CLIP)
+    out = 0.0
+    if p > 0:
+        out += p * math.log(p / q)
+    if p < 1:
+        out += (1 - p) * math.log((1 - p) / (1 - q))
+    return max(out, 0.0)
+
+
+class _EnsembleSimulator:
+    """Scratch copies of every member, updated together; scores are the weighted mixture."""
+
+    def __init__(self, sims: list, weights: np.ndarray) -> None:
+        self.sims, self.weights = sims, weights
+
+    def update(self, trajectory: Trajectory, true_goal: int) -> None:
+        for sim in self.sims:
+            sim.update(trajectory, true_goal)
+
+    def expected(self, batch: "RouteBatch", offset: np.ndarray) -> np.ndarray:
+        off = np.asarray(offset, dtype=np.float64).reshape(len(batch), len(self.sims))
+        return sum(w * sim.expected(batch, off[:, k]) for k, (w, sim) in enumerate(zip(self.weights, self.sims)))
+
+
+class EnsembleSurrogate:
+    """Observer models of several families, weighted online by how well each tracks the feedback.
+
+    Every member is a :class:`Surrogate` of one family (pretrained by that family's recipe, its own bank,
+    calibration and distillation), fed every episode's feedback like a lone surrogate.  The agent plans
+    against the **weighted mixture** of the members' calibrated predictions,
+    ``D(r) = Σ_k w_k D_k(r)`` (and the simulated futures update every member).  The weights are
+    exponentiated negative losses (Hedge): after episode ``t``, with ``p_t = P_real(G* | ζ_t)`` the
+    prediction fed back and ``q_{k,t}`` member ``k``'s calibrated prediction of it made *before* the
+    feedback (its planning hypothesis'),
+
+    ``ℓ_{k,t} = KL(Bern(p_t) ‖ Bern(q_{k,t})) = p_t log(p_t / q_{k,t}) + (1 − p_t) log((1 − p_t) / (1 − q_{k,t}))``,
+    ``w_{k,t+1} = w_{k,t} exp(−η ℓ_{k,t}) / Σ_j w_{j,t} exp(−η ℓ_{j,t})``,  ``w_{k,1} = 1 / K``,
+
+    ``η = config.ensemble_lr`` (nats⁻¹).  The loss is 0 for a member that predicts the feedback exactly, so
+    the weight of a member that *is* the real observer grows whenever another errs.  :attr:`records`
+    carries per episode the weights planned with, the weights after, and each member's absolute error
+    ``|q_{k,t} − p_t|`` and loss.
+
+    Parameters
+    ----------
+    members : sequence of Surrogate
+        At least one, of distinct families.
+    config : SurrogateConfig, optional
+        ``family="ensemble"``; ``ensemble_lr`` is ``η``.
+    """
+
+    family = "ensemble"
+
+    def __init__(self, members: Sequence[Surrogate], config: SurrogateConfig | None = None) -> None:
+        members = list(members)
+        families = [m.family for m in members]
+        if not members or len(set(families)) != len(families):
+            raise TrainingError(f"an EnsembleSurrogate needs at least one member, of distinct families; got {families}")
+        self.config = config or SurrogateConfig(family="ensemble")
+        if self.config.family != "ensemble":
+            self.config = replace(self.config, family="ensemble")
+        self.members = members
+        self.families = tuple(families)
+        self.weights = np.full(len(members), 1.0 / len(members))
+        self.records: list[dict] = []
+        self.seed = members[0].seed
+
+    @classmethod
+    def pretrain(cls, problem: Problem, seed: int, config: SurrogateConfig | None = None,
+                 cache_dir: str | os.PathLike | None = None, use_cache: bool = True,
+                 progress: bool = False) -> "EnsembleSurrogate":
+        """Pretrain (or load) one member per family of ``config.ensemble_families`` from ``seed``, each by
+        its family's recipe; on a problem that is not a grid the memory is left out."""
+        from dpp.domain import domain_of
+
+        config = config or SurrogateConfig(family="ensemble")
+        families = [f for f in config.ensemble_families
+                    if not (f == "memory" and domain_of(problem).name != "grid")]
+        if not families:
+            raise DPPError(f"surrogate=ensemble: none of its families {list(config.ensemble_families)} applies to "
+                           f"{problem.name or 'this problem'} (the memory observer needs a grid problem)")
+        members = [Surrogate.pretrain(problem, seed, replace(config, family=f), cache_dir=cache_dir,
+                                      use_cache=use_cache, progress=progress) for f in families]
+        return cls(members, config)
+
+    @property
+    def observer(self):
+        """A member's planning observer (the first network family's, for the route batch's features)."""
+        nets = [m for m in self.members if m.family != "memory"]
+        return (nets or self.members)[0].observer
+
+    @property
+    def problem(self) -> Problem:
+        return self.members[0].problem
+
+    def weight_of(self) -> dict[str, float]:
+        """The current weight of every family."""
+        return {f: float(w) for f, w in zip(self.families, self.weights)}
+
+    def offsets(self, batch: "RouteBatch") -> np.ndarray:
+        """Every member's logit offset of every route, shape (N, K) (rows index routes, as a lone
+        surrogate's (N,))."""
+        return np.stack([m.offsets(batch) for m in self.members], axis=1)
+
+    def expected(self, batch: "RouteBatch", offset: np.ndarray | None = None) -> np.ndarray:
+        """The weighted mixture ``Σ_k w_k D_k(r)`` of every route of ``batch``, shape (N,)."""
+        off = self.offsets(batch) if offset is None else np.asarray(offset, dtype=np.float64)
+        off = off.reshape(len(batch), len(self.members))
+        return sum(w * m.expected(batch, off[:, k]) for k, (w, m) in enumerate(zip(self.weights, self.members)))
+
+    def simulator(self) -> _EnsembleSimulator:
+        """Scratch copies of every member's planning hypothesis, scored with the current weights."""
+        return _EnsembleSimulator([m.simulator() for m in self.members], self.weights.copy())
+
+    def observe(self, trajectory: Trajectory, prefix_steps: int, prediction: np.ndarray, true_goal: int) -> dict:
+        """Every member observes the episode (:meth:`Surrogate.observe`); the weights follow their losses
+        (class docstring).  Returns this episode's entry of :attr:`records`."""
+        before = self.weights.copy()
+        recs = [m.observe(trajectory, prefix_steps, prediction, true_goal) for m in self.members]
+        p_real = recs[0]["p_real"]
+        losses = np.array([binary_kl(p_real, r["p_calibrated"]) for r in recs])
+        logw = np.log(np.maximum(before, 1e-300)) - float(self.config.ensemble_lr) * losses
+        logw -= logw.max()
+        w = np.exp(logw)
+        self.weights = w / w.sum()
+        rec = {"p_real": p_real,
+               "p_model": float(np.dot(before, [r["p_model"] for r in recs])),
+               "p_calibrated": float(np.dot(before, [r["p_calibrated"] for r in recs])),
+               "weights": before.tolist(), "weights_after": self.weights.tolist(),
+               "errors": [abs(r["p_calibrated"] - p_real) for r in recs], "losses": losses.tolist(),
+               "members": recs}
+        self.records.append(rec)
+        return rec
+
+    def feedback_info(self, rec: dict) -> dict:
+        """The walk's info: the mixture's prediction on ζ (raw and calibrated, with the weights planned
+        with), and per family its weight planned with (``ensemble_weight_F``), after this episode
+        (``ensemble_weight_after_F``), its calibrated prediction (``ensemble_p_F``) and its absolute
+        tracking error ``|q − p|`` (``ensemble_error_F``)."""
+        info = {"surrogate_p_true": rec["p_model"], "surrogate_p_calibrated": rec["p_calibrated"]}
+        for k, f in enumerate(self.families):
+            info[f"ensemble_weight_{f}"] = float(rec["weights"][k])
+            info[f"ensemble_weight_after_{f}"] = float(rec["weights_after"][k])
+            info[f"ensemble_p_{f}"] = float(rec["members"][k]["p_calibrated"])
+            info[f"ensemble_error_{f}"] = float(rec["errors"][k])
+        return info
+
+    def tracking_error(self, window: int = 50, calibrated: bool = True) -> list[float]:
+        """Mean ``|P_mix(G*|ζ) − P_real(G*|ζ)|`` per window of ``window`` observed episodes."""
+        key = "p_calibrated" if calibrated else "p_model"
+        e = np.array([abs(r[key] - r["p_real"]) for r in self.records])
+        return [float(e[i : i + window].mean()) for i in range(0, e.size, int(window))]
+
+    def family_errors(self, window: int | None = None) -> dict[str, float]:
+        """Each family's mean absolute calibrated tracking error over the last ``window`` episodes (all)."""
+        recs = self.records[-int(window):] if window else self.records
+        if not recs:
+            return {f: float("nan") for f in self.families}
+        e = np.array([r["errors"] for r in recs])
+        return {f: float(v) for f, v in zip(self.families, e.mean(axis=0))}
+
+    def describe(self) -> dict:
+        return {"seed": self.seed, "config": self.config.to_dict(), "families": list(self.families),
+                "members": [m.describe() for m in self.members], "weights": self.weight_of()}
+
+
+def make_surrogate(problem: Problem, seed: int, config: SurrogateConfig | None = None,
+                   cache_dir: str | os.PathLike | None = None, use_cache: bool = True,
+                   progress: bool = False) -> "Surrogate | EnsembleSurrogate":
+    """The agent's observer model of ``config.family`` pretrained on ``problem``'s map from ``seed``:
+    a :class:`Surrogate` of one family, or an :class:`EnsembleSurrogate`."""
+    config = config or SurrogateConfig()
+    if config.family == "ensemble":
+        return EnsembleSurrogate.pretrain(problem, seed, config, cache_dir=cache_dir, use_cache=use_cache,
+                                          progress=progress)
+    return Surrogate.pretrain(problem, seed, config, cache_dir=cache_dir, use_cache=use_cache, progress=progress)

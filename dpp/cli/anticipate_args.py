@@ -19,7 +19,7 @@ from dpp.problem import Problem
 
 from .common import elapsed_bar
 
-__all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "OPTIONS", "add_args", "agent_from_args"]
+__all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "SURROGATE_CHOICES", "OPTIONS", "add_args", "agent_from_args"]
 
 #: Method names of the anticipating agent (their settings: ``learners.anticipate.ANTICIPATE_METHODS``;
 #: the registry of the repeated game builds them by reference with the defaults).
@@ -31,6 +31,10 @@ DEFAULT_HORIZON = 10
 HELP_DEFAULTS = {"horizon": DEFAULT_HORIZON, "dynamics": "linear", "candidates": 8, "pool": 16}
 #: The flags of the anticipating agent -> their argparse dest (every one defaults to None, so that one given
 #: to another method is refused: ``dpp.cli.rdpp.check_options``).
+#: ``--surrogate`` choices (``learners.anticipate.surrogate_choice`` reads them; listed here so that the
+#: help does not import torch): the LSTM's recipes, then every observer family and the ensemble.
+SURROGATE_CHOICES = ("full", "quick") + tuple(f"{f}{q}" for f in ("lstm", "gru", "transformer", "memory", "ensemble")
+                                            for q in ("", "-quick"))
 OPTIONS = {"--horizon": "horizon", "--future": "future", "--dynamics": "dynamics", "--candidates": "candidates",
            "--pool": "pool", "--surrogate": "surrogate"}
 
@@ -50,8 +54,11 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help=f"routes looked ahead from (default {HELP_DEFAULTS['candidates']})")
     g.add_argument("--pool", type=int, metavar="N",
                    help=f"routes the simulated greedy future chooses from (default {HELP_DEFAULTS['pool']})")
-    g.add_argument("--surrogate", choices=("full", "quick"), default=None,
-                   help="the agent's own observer model: the default recipe (full; default) or the small one (quick; tests)")
+    g.add_argument("--surrogate", choices=SURROGATE_CHOICES, default=None, metavar="MODEL",
+                   help="the agent's own observer model: the LSTM's default recipe (full; default) or its small one "
+                        "(quick; tests); or an observer family (lstm, gru, transformer, memory), pretrained by its own "
+                        "recipe, or ensemble (all four, weighted online by how well each tracks the feedback), each "
+                        "with -quick for the small recipe")
 
 
 def agent_from_args(args: argparse.Namespace, spec: MethodSpec, problem: Problem):
@@ -65,6 +72,9 @@ def agent_from_args(args: argparse.Namespace, spec: MethodSpec, problem: Problem
     overrides = {k: v for k, v in flags.items() if v is not None}
     overrides.update(quick=args.surrogate == "quick", cache_dir=args.cache_dir, use_cache=not args.no_cache,
                      prepare=False)
+    if args.surrogate not in (None, "full", "quick"):  # FAMILY[-quick] or ensemble[-quick]
+        family, quick = (args.surrogate[:-6], True) if args.surrogate.endswith("-quick") else (args.surrogate, False)
+        overrides.update(quick=quick, family=family)
     agent = make_agent(spec, problem, args.seed, overrides=overrides)  # a bad value: DPPError naming the flag
     # its own observer model is pretrained here the first time (about 25 s; cached after): an epoch bar,
     # then a line with the seconds the whole preparation (with the route library) took
