@@ -35,6 +35,17 @@ preallocated ones, which is far cheaper than deep-copying the observer for every
 one forward pass: the expected ``P(G* | ζ)`` over the protocol's prefix fraction ``α ~ U[lo, hi]``
 (:func:`prefix_weights`).
 
+**Families.**  The observer model need not be the LSTM: ``SurrogateConfig(family=...)`` pretrains one
+of any family of :data:`observers.families.FAMILIES` by that family's own recipe
+(:func:`observers.cache.pretrained_observer`), from the agent's seed.  The GRU and the transformer are
+network observers with the LSTM's update operator, bank and distillation; the memory observer
+(:class:`observers.memory.MemoryObserver`) takes no gradient steps (its update remembers the walk), so
+its bank is of feedback weights, it is not distilled, and :class:`SimulatedMemory` simulates it by
+copying its memory; it exists on grid problems only, and a memory surrogate elsewhere is refused.
+``family="ensemble"`` is :class:`EnsembleSurrogate`: one surrogate per family, the agent planning
+against their mixture, weighted online by how well each tracks the predictions fed back (the formula
+is in its docstring).
+
 Given the real observer's seed and update settings (:meth:`Surrogate.pretrain` with ``seed`` and a
 one-hypothesis bank), the surrogate *is* the real observer: same weights, same updates, same rehearsal
 draws, so its predictions on ζ equal the feedback.  The tests check this.

@@ -405,7 +405,9 @@ def register_default_agents() -> None:
     """(Re-)register the learned agents with their default settings, by reference: ``frozen`` (the
     learners' control), ``naive``, ``demp``, ``demp-fo`` (:mod:`learners.factories`, one factory per
     update rule for every domain: the action space comes from :func:`learners.actions.action_strategy`)
-    and ``anticipate``, ``anticipate-h0``, ``anticipate-h2`` (:mod:`learners.anticipate`).
+    and ``anticipate``, ``anticipate-h0``, ``anticipate-h2`` (:mod:`learners.anticipate`; the surrogate it
+    plans against is named by a setting: ``anticipate:surrogate=transformer``, ``surrogate=memory-quick``,
+    ``surrogate=ensemble``: :func:`learners.anticipate.surrogate_choice`).
 
     Done at import; call it again to undo an in-process re-registration.
     """
