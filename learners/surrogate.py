@@ -786,7 +786,7 @@ def binary_kl(p: float, q: float) -> float:
     Examples
     --------
     >>> binary_kl(0.3, 0.3), round(binary_kl(0.3, 0.44), 4)
-    (0.0, 0.0411)
+    (0.0, 0.0413)
     """
     p = min(max(float(p), 0.0), 1.0)
     q = min(max(float(q), _LOGIT_CLIP), 1 - _LOGIT_CLIP)

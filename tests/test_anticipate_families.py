@@ -212,3 +212,32 @@ def test_ensemble_needs_distinct_members(tiny):
         EnsembleSurrogate([m, m])
     with pytest.raises(TrainingError, match="distinct families"):
         EnsembleSurrogate([])
+
+
+def test_binary_kl_is_scipys_relative_entropy():
+    from scipy.special import rel_entr
+
+    for p, q in [(0.3, 0.44), (0.0, 0.2), (1.0, 0.9), (0.55, 0.55), (0.01, 0.99)]:
+        want = float(rel_entr(p, q) + rel_entr(1 - p, 1 - q))
+        assert binary_kl(p, q) == pytest.approx(want, rel=1e-12, abs=1e-15)
+
+
+def test_cli_surrogate_family_and_ensemble_reach_the_records(tmp_path, capsys):
+    from dpp.cli import main
+    from dpp.game.protocol import read_records
+
+    (tmp_path / "tiny.map").write_text(f"type octile\nheight 6\nwidth 10\nmap\n{TINY}\n")
+    base = ["rdpp", "--map", str(tmp_path / "tiny.map"), "--start", "0,3", "--goals", "9,0", "9,5", "5,0",
+            "--observer", "memory-quick", "--episodes", "3", "--json", "--no-progress", "--diagonal-cost", "1.414",
+            "--method", "anticipate-h0"]
+    for choice, key in (("memory-quick", "surrogate_feedback_weight"), ("ensemble-quick", "ensemble_weight_memory")):
+        out = tmp_path / f"{choice}.jsonl"
+        assert main(base + ["--surrogate", choice, "--out", str(out)]) == 0
+        header, recs = read_records(out)
+        assert header["agent_settings"]["config"]["surrogate"]["family"] == choice[:-6]
+        assert all(key in r.info for r in recs)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(base + ["--surrogate", "cnn", "--out", str(tmp_path / "x.jsonl")])
+    assert exc.value.code == 2
+    assert "ensemble-quick" in capsys.readouterr().err  # argparse names the choices
