@@ -530,12 +530,13 @@ def agent_name(horizon: int, dynamics: str | None = None) -> str:
 def make_anticipating_agent(problem: Problem | None, seed: int, horizon: int | None = None, budget: float | None = None,
                             future: str | None = None, candidates: int | None = None, pool: int | None = None,
                             dynamics: str | None = None, quick: bool = False, cache_dir=None, use_cache: bool = True,
-                            prepare: bool = True, family: str | None = None):
+                            prepare: bool = True, family: str | None = None, members: Sequence[str] | None = None):
     """An :class:`learners.anticipate.AnticipatingAgent`; with a problem, its surrogate is pretrained now.
 
     ``horizon`` defaults to :data:`DEFAULT_HORIZON`; the other settings left None keep the defaults of
     :class:`AnticipateConfig`.  ``family``: the surrogate's observer family or ``ensemble``
-    (:data:`learners.surrogate.SURROGATE_FAMILIES`; None: the LSTM), ``quick`` its small recipe.
+    (:data:`learners.surrogate.SURROGATE_FAMILIES`; None: the LSTM), ``quick`` its small recipe;
+    ``members``: the families of an ensemble (default :data:`learners.surrogate.ENSEMBLE_FAMILIES`).
 
     Raises
     ------
@@ -547,8 +548,12 @@ def make_anticipating_agent(problem: Problem | None, seed: int, horizon: int | N
     given = {k: v for k, v in (("future", future), ("candidates", candidates), ("pool", pool), ("dynamics", dynamics))
              if v is not None}
     try:
-        surrogate = SurrogateConfig(quick=quick) if family is None else \
-            SurrogateConfig(quick=quick, family=surrogate_choice(family).get("family", "lstm"))
+        fam = None if family is None else surrogate_choice(family).get("family", "lstm")
+        if members is not None and fam != "ensemble":
+            raise DPPError(f"members={'+'.join(members)} names the families of an ensemble; give surrogate=ensemble "
+                           f"(or ensemble-quick) with it")
+        extra = {} if members is None else {"ensemble_families": tuple(members)}
+        surrogate = SurrogateConfig(quick=quick) if fam is None else SurrogateConfig(quick=quick, family=fam, **extra)
         config = AnticipateConfig(horizon=h, budget=budget, surrogate=surrogate, **given)
     except DPPError as exc:
         flag = next((f for f in ("horizon", "budget", "future", "candidates", "pool", "dynamics")
@@ -564,9 +569,10 @@ def make_anticipating_agent(problem: Problem | None, seed: int, horizon: int | N
 #: The settings an anticipating agent's method name may carry (``anticipate:horizon=4:budget=1.5``), with
 #: their types; ``surrogate`` is ``full`` (the default) or ``quick`` (the LSTM's recipes), an observer family
 #: (``lstm``, ``gru``, ``transformer``, ``memory``) or ``ensemble``, each with an optional ``-quick``
-#: (:func:`surrogate_choice`).
+#: (:func:`surrogate_choice`); ``members`` the families of an ensemble joined by ``+``
+#: (``surrogate=ensemble:members=lstm+gru+transformer+memory``).
 ANTICIPATE_SETTINGS: dict[str, type] = {"horizon": int, "budget": float, "future": str, "candidates": int,
-                                        "pool": int, "dynamics": str, "surrogate": str}
+                                        "pool": int, "dynamics": str, "surrogate": str, "members": str}
 
 
 def anticipate_settings(pairs: dict[str, str]) -> dict:
@@ -589,6 +595,16 @@ def anticipate_settings(pairs: dict[str, str]) -> dict:
             raise DPPError(f"{key}={text!r} is not {'an integer' if kind is int else 'a number'}") from None
     if "surrogate" in out:
         out.update(surrogate_choice(out.pop("surrogate")))
+    if "members" in out:
+        members = tuple(m for m in out["members"].split("+") if m)
+        bad = [m for m in members if m not in SURROGATE_FAMILIES[:-1]]
+        if bad or not members:
+            raise DPPError(f"members={out['members']!r}: give observer families ({', '.join(SURROGATE_FAMILIES[:-1])}) "
+                           f"joined by +, e.g. lstm+gru+transformer+memory")
+        if out.get("family") != "ensemble":
+            raise DPPError("members names the families of an ensemble; give surrogate=ensemble (or ensemble-quick) "
+                           "with it")
+        out["members"] = members
     return out
 
 

@@ -96,9 +96,13 @@ CALIBRATIONS = ("route", "overall", "none")
 #: What the agent's observer model may be: one observer family (:data:`observers.families.FAMILIES`),
 #: pretrained by that family's own recipe, or an ``ensemble`` of several (:class:`EnsembleSurrogate`).
 SURROGATE_FAMILIES: tuple[str, ...] = FAMILIES + ("ensemble",)
-#: The families of the default ensemble: all four (the memory is left out on a graph problem, where it
-#: does not exist).
-ENSEMBLE_FAMILIES: tuple[str, ...] = FAMILIES
+#: The families of the default ensemble: the LSTM, the transformer and the memory (the memory is left out
+#: on a graph problem, where it does not exist).  The GRU is left out by time: its online update costs
+#: about 4x the LSTM's (docs/observers.md), and with it a ``quick`` ensemble at h = 10 on standard-49 took
+#: 4.9x the CPU time of the lone LSTM surrogate against 2.8x without (40 episodes), while it is the LSTM's
+#: recurrent kind and tracked the observers about as well as the LSTM did.  Name it with
+#: ``SurrogateConfig(ensemble_families=...)`` (a method name's ``members=lstm+gru+transformer+memory``).
+ENSEMBLE_FAMILIES: tuple[str, ...] = ("lstm", "transformer", "memory")
 
 
 def surrogate_seed(agent_seed: int) -> int:
@@ -798,6 +802,16 @@ def binary_kl(p: float, q: float) -> float:
     return max(out, 0.0)
 
 
+def _member_offsets(offset, n: int, k: int) -> np.ndarray:
+    """``offset`` as the (N, K) logit offsets of ``k`` members on ``n`` routes (a number: the same for all)."""
+    off = np.asarray(offset, dtype=np.float64)
+    if off.ndim == 0:
+        return np.full((n, k), float(off))
+    if off.shape != (n, k):
+        raise DPPError(f"an ensemble's offsets are (routes, members) = ({n}, {k}), got shape {off.shape}")
+    return off
+
+
 class _EnsembleSimulator:
     """Scratch copies of every member, updated together; scores are the weighted mixture."""
 
@@ -808,8 +822,8 @@ class _EnsembleSimulator:
         for sim in self.sims:
             sim.update(trajectory, true_goal)
 
-    def expected(self, batch: "RouteBatch", offset: np.ndarray) -> np.ndarray:
-        off = np.asarray(offset, dtype=np.float64).reshape(len(batch), len(self.sims))
+    def expected(self, batch: "RouteBatch", offset: float | np.ndarray = 0.0) -> np.ndarray:
+        off = _member_offsets(offset, len(batch), len(self.sims))
         return sum(w * sim.expected(batch, off[:, k]) for k, (w, sim) in enumerate(zip(self.weights, self.sims)))
 
 
@@ -893,10 +907,10 @@ class EnsembleSurrogate:
         surrogate's (N,))."""
         return np.stack([m.offsets(batch) for m in self.members], axis=1)
 
-    def expected(self, batch: "RouteBatch", offset: np.ndarray | None = None) -> np.ndarray:
-        """The weighted mixture ``Σ_k w_k D_k(r)`` of every route of ``batch``, shape (N,)."""
-        off = self.offsets(batch) if offset is None else np.asarray(offset, dtype=np.float64)
-        off = off.reshape(len(batch), len(self.members))
+    def expected(self, batch: "RouteBatch", offset: float | np.ndarray = 0.0) -> np.ndarray:
+        """The weighted mixture ``Σ_k w_k D_k(r)`` of every route of ``batch``, shape (N,); ``offset``: one
+        number, or the members' logit offsets (N, K) (:meth:`offsets`)."""
+        off = _member_offsets(offset, len(batch), len(self.members))
         return sum(w * m.expected(batch, off[:, k]) for k, (w, m) in enumerate(zip(self.weights, self.members)))
 
     def simulator(self) -> _EnsembleSimulator:

@@ -63,6 +63,19 @@ def test_method_names_with_a_family_parse_and_build(value, family, quick):
         assert d["assumed"]["family"] == family and "its family" in d["assumed"]["not_known"]
 
 
+def test_an_ensemble_name_may_list_its_members():
+    from dpp.game.registry import MethodSpec, UnknownMethodError, make_agent
+
+    assert SurrogateConfig(family="ensemble").ensemble_families == ("lstm", "transformer", "memory")
+    sc = make_agent("anticipate:surrogate=ensemble-quick:members=lstm+gru+transformer+memory").config.surrogate
+    assert sc.ensemble_families == ("lstm", "gru", "transformer", "memory") and sc.quick
+    assert sc.to_dict()["ensemble_families"] == ["lstm", "gru", "transformer", "memory"]
+    with pytest.raises(UnknownMethodError, match="give surrogate=ensemble"):
+        MethodSpec.parse("anticipate:surrogate=gru:members=lstm+gru")
+    with pytest.raises(UnknownMethodError, match="observer families .*joined by"):
+        MethodSpec.parse("anticipate:surrogate=ensemble:members=lstm+tcn")
+
+
 def test_the_lstm_names_keep_their_old_meaning():
     from dpp.game.registry import make_agent
 

@@ -57,8 +57,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--surrogate", choices=SURROGATE_CHOICES, default=None, metavar="MODEL",
                    help="the agent's own observer model: the LSTM's default recipe (full; default) or its small one "
                         "(quick; tests); or an observer family (lstm, gru, transformer, memory), pretrained by its own "
-                        "recipe, or ensemble (all four, weighted online by how well each tracks the feedback), each "
-                        "with -quick for the small recipe")
+                        "recipe, or ensemble (lstm, transformer and memory, weighted online by how well each tracks "
+                        "the feedback), each with -quick for the small recipe")
 
 
 def agent_from_args(args: argparse.Namespace, spec: MethodSpec, problem: Problem):
