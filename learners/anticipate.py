@@ -42,6 +42,16 @@ policy: each is called every episode for fresh candidates.  On a graph problem t
 :class:`learners.graph_routes.GraphRouteLibrary`'s, the same kinds of route along the out-edges (the
 surrogate needs the learned observer's graph features, :meth:`dpp.domain.Domain.observer_features`).
 
+Which observer the agent models is a setting (``anticipate:surrogate=...``, ``--surrogate``): the LSTM
+by default (``full``, or ``quick`` for its small recipe), another family of
+:data:`observers.families.FAMILIES` (``gru``, ``transformer``, ``memory``, each pretrained by its own
+recipe; ``-quick`` for the small one), or ``ensemble``: one model per family
+(:data:`learners.surrogate.ENSEMBLE_FAMILIES`, or ``members=lstm+gru+...``), the agent planning against
+their mixture weighted online by how well each tracks the feedback
+(:class:`learners.surrogate.EnsembleSurrogate`; every record carries the weights and each family's
+error).  A real adversary does not know the observer's family; the ensemble is the answer that does
+not assume it.
+
 What the agent knows is only what a real adversary could (the map, the start, the candidates, its
 true goal, the public recipe of the observer, and the feedback): it never sees the observer object,
 and :meth:`AnticipatingAgent.describe` (the run header) records what it assumed.

@@ -254,3 +254,20 @@ def test_cli_surrogate_family_and_ensemble_reach_the_records(tmp_path, capsys):
         main(base + ["--surrogate", "cnn", "--out", str(tmp_path / "x.jsonl")])
     assert exc.value.code == 2
     assert "ensemble-quick" in capsys.readouterr().err  # argparse names the choices
+
+
+@pytest.mark.slow
+def test_the_default_ensemble_on_a_graph_leaves_the_memory_out():
+    from dpp.game.registry import make_agent
+    from dpp.graphs import graph_problem
+
+    g = nx.grid_2d_graph(6, 5)
+    nx.set_edge_attributes(g, 1.0, "length")
+    nx.set_node_attributes(g, {n: (float(n[0]), float(n[1])) for n in g}, "pos")
+    p = graph_problem(g, (0, 2), [(5, 0), (5, 4), (3, 0)])
+    agent = make_agent("anticipate-h0:surrogate=ensemble-quick", p, 1)
+    assert agent.surrogate.families == ("lstm", "transformer")
+    assert "memory" not in agent.describe()["assumed"]["observer"]
+    recs = run_rdpp(p, agent, make_observer("am", p, 0), 3, seed=0)
+    assert all(r.info["ensemble_weight_lstm"] + r.info["ensemble_weight_transformer"] == pytest.approx(1.0)
+               for r in recs)
