@@ -98,9 +98,9 @@ CALIBRATIONS = ("route", "overall", "none")
 SURROGATE_FAMILIES: tuple[str, ...] = FAMILIES + ("ensemble",)
 #: The families of the default ensemble: the LSTM, the transformer and the memory (the memory is left out
 #: on a graph problem, where it does not exist).  The GRU is left out by time: its online update costs
-#: about 4x the LSTM's (docs/observers.md), and with it a ``quick`` ensemble at h = 10 on standard-49 took
-#: 4.9x the CPU time of the lone LSTM surrogate against 2.8x without (40 episodes), while it is the LSTM's
-#: recurrent kind and tracked the observers about as well as the LSTM did.  Name it with
+#: about 4x the LSTM's (docs/observers.md), and with it the ensemble at h = 10 took 3.9x the CPU time of
+#: the lone LSTM surrogate against 2.3x without (drl-1, full recipes, 50 episodes against the LSTM;
+#: ``quick`` ones on standard-49: 4.9x against 2.8x), while it is the LSTM's recurrent kind.  Name it with
 #: ``SurrogateConfig(ensemble_families=...)`` (a method name's ``members=lstm+gru+transformer+memory``).
 ENSEMBLE_FAMILIES: tuple[str, ...] = ("lstm", "transformer", "memory")
 
