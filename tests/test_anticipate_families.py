@@ -173,7 +173,8 @@ def ensemble_run(tiny):
     others (LSTM, transformer, memory) are of the agent's own seed."""
     import torch
 
-    torch.set_num_threads(1)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the one_torch_thread fixture (function-scoped) does for the tests
     own = surrogate_seed(5)
     members = [_member(tiny, "lstm", own), _member(tiny, "gru", 11, [REAL]), _member(tiny, "transformer", own),
                _member(tiny, "memory", own)]
@@ -181,6 +182,7 @@ def ensemble_run(tiny):
     ens = EnsembleSurrogate(members, cfg)
     agent = AnticipatingAgent(AnticipateConfig(horizon=2, candidates=3, pool=4, surrogate=cfg), seed=5, surrogate=ens)
     recs = run_rdpp(tiny, agent, make_observer("gru-quick", tiny, 11), 16, seed=2)
+    torch.set_num_threads(threads)
     return ens, recs
 
 
