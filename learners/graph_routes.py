@@ -117,7 +117,8 @@ class GraphRouteLibrary(RouteLibrary):
         domain = domain_of(problem)
         try:
             am = graph_am_path(problem)
-            am_ratio = am.cost() / opt
+            # a walk costs at least C*: a ratio below 1 is the rounding of summing its edges in another order
+            am_ratio = max(1.0, am.cost() / opt)
         except PlanningError:
             am, am_ratio = None, math.nan
         if budget is None and am is None:

@@ -128,7 +128,8 @@ class RouteLibrary:
         grid, tg = problem.grid, problem.true_goal
         opt = f.optimal_cost(problem.start, tg)
         am = am_path(problem)
-        am_ratio = am.cost(problem.diagonal_cost) / opt
+        # a walk costs at least C*: a ratio below 1 is the rounding of summing its moves in another order
+        am_ratio = max(1.0, am.cost(problem.diagonal_cost) / opt)
         budget = am_ratio if budget is None else float(budget)
         if not budget >= 1.0:
             raise DPPError(f"budget is a cost ratio and must be >= 1, got {budget}")
