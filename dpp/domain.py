@@ -30,7 +30,7 @@ How to add a domain
    ``real_goal`` and ``fake_goals``, and :func:`dpp.problem.check_candidates` validates the goals.
 2. Write its trajectory type, with what :class:`dpp.Trajectory` and
    :class:`dpp.continuous.PointTrajectory` both have: ``vertices``, ``start``, ``end``, ``info``,
-   ``__len__`` (steps), ``prefix(steps)``, ``cost()``, ``to_list()``, ``arc_length()`` (T + 1,),
+   ``__len__`` (steps), ``prefix(steps)``, ``with_info(info)`` (the same walk with an ``info`` of its own), ``cost()``, ``to_list()``, ``arc_length()`` (T + 1,),
    ``positions()`` (float (T + 1, 2) in cell coordinates, for drawing: a graph's node coordinates),
    ``visited_cells(width, height)`` (int (T + 1, 2), for visit heatmaps), and the class attributes
    ``RECORD_KEY`` (the key of the vertices in records, e.g. ``"nodes"``), ``STORE_DTYPE`` (the dtype of

@@ -126,6 +126,10 @@ class Trajectory:
         steps = max(0, min(int(steps), len(self)))
         return Trajectory(self.cells[: steps + 1], self.actions[:steps], dict(self.info))
 
+    def with_info(self, info: dict | None = None) -> "Trajectory":
+        """The same walk with ``info`` of its own (a copy of the dict; the cells and actions are shared)."""
+        return Trajectory(self.cells, self.actions, dict(info or {}))
+
     def invalid_reason(self, grid: GridMap, connectivity: int = 8, corner_cutting: bool = False) -> str | None:
         """Why this walk is illegal on ``grid`` (None when it is legal)."""
         x, y = self.cells[:, 0], self.cells[:, 1]

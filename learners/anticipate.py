@@ -38,9 +38,12 @@ How the future observer is simulated (``dynamics``):
 Candidate routes (:class:`learners.routes.RouteLibrary`, built once per problem and true goal): honest,
 AM, DEAM, Masters & Sardina, each also per decoy, segments and waypoint routes, within the cost budget
 (default: AM's cost ratio on the problem).  ``route_sources`` is the hook for samples of a learned
-policy: each is called every episode for fresh candidates.  On a graph problem the candidates are
+policy: each is called every episode for fresh candidates.  The library is the problem's domain's
+(:func:`learners.routes.route_library_class`): on a graph problem
 :class:`learners.graph_routes.GraphRouteLibrary`'s, the same kinds of route along the out-edges (the
-surrogate needs the learned observer's graph features, :meth:`dpp.domain.Domain.observer_features`).
+surrogate needs the learned observer's graph features, :meth:`dpp.domain.Domain.observer_features`); the
+sampled routes are checked and costed by the domain (:meth:`dpp.domain.Domain.validate`,
+:meth:`~dpp.domain.Domain.path_cost`).
 
 Which observer the agent models is a setting (``anticipate:surrogate=...``, ``--surrogate``): the LSTM
 by default (``full``, or ``quick`` for its small recipe), another family of
@@ -68,13 +71,10 @@ import numpy as np
 
 from dpp.domain import domain_of
 from dpp.errors import DPPError, InvalidTrajectoryError
-from dpp.graphs import GraphTrajectory
-from dpp.graphs.problem import is_graph_problem
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
-from planners.fields import problem_fields
 
-from .routes import RouteLibrary
+from .routes import RouteLibrary, route_library_class
 from .surrogate import (SURROGATE_FAMILIES, EnsembleSurrogate, RouteBatch, Surrogate, SurrogateConfig, make_surrogate,
                         surrogate_seed)
 
@@ -293,38 +293,13 @@ def _lookahead_linear(surrogate, batch, now, cand, horizon, future, discount, of
 
 
 # -- the agent -------------------------------------------------------------------------------------
-def _library_class(problem) -> type[RouteLibrary]:
-    """The route library of ``problem``'s domain: the grid's, or the graph's."""
-    if is_graph_problem(problem):
-        from .graph_routes import GraphRouteLibrary
-
-        return GraphRouteLibrary
-    return RouteLibrary
-
-
-def _library_key(problem) -> tuple:
-    """The identity of ``problem``'s map, start, goals and true goal (the libraries' cache key)."""
-    if is_graph_problem(problem):
-        return (id(problem.graph), problem.start, problem.goals, problem.true_goal)
-    return (id(problem.grid), problem.start, problem.goals, problem.true_goal, problem.diagonal_cost)
-
-
-def _fresh(route, info: dict):
-    """A copy of ``route`` (a grid or graph walk) with ``info`` of its own."""
-    if isinstance(route, GraphTrajectory):
-        return GraphTrajectory(route.vertices, route.graph, dict(info))
-    return Trajectory(route.cells, route.actions, info)
-
-
 def _valid(problem, route) -> bool:
-    """Whether ``route`` is a legal walk on ``problem``'s map."""
-    if is_graph_problem(problem):
-        try:
-            route.on(problem.graph).validate()
-        except InvalidTrajectoryError:
-            return False
-        return True
-    return route.invalid_reason(problem.grid) is None
+    """Whether ``route`` is a legal walk on ``problem``'s map (its domain's :meth:`~dpp.domain.Domain.validate`)."""
+    try:
+        domain_of(problem).validate(problem, route)
+    except InvalidTrajectoryError:
+        return False
+    return True
 
 
 class AnticipatingAgent:
@@ -394,13 +369,14 @@ class AnticipatingAgent:
 
     def library(self, problem: Problem) -> tuple[RouteLibrary, RouteBatch]:
         """The route library of ``problem`` (its true goal) and its featurised batch, built once."""
-        key = _library_key(problem)
+        library_class = route_library_class(problem)
+        key = library_class.cache_key(problem)
         hit = self._libraries.get(key)
         if hit is None:
             if self.surrogate is None:
                 self.prepare(problem)
                 return self._libraries[key]
-            lib = _library_class(problem).build(problem, self.config.budget, self.config.waypoint_spacing)
+            lib = library_class.build(problem, self.config.budget, self.config.waypoint_spacing)
             batch = RouteBatch(self.surrogate.observer, lib.routes, problem.true_goal, self.config.prefix_range)
             hit = self._libraries[key] = (lib, batch)
         return hit
@@ -420,28 +396,23 @@ class AnticipatingAgent:
                 "route_score": float(res.total[i]), "library_size": len(routes)}
         self.choices.append({"route": names[i], "now": float(res.now[i]), "total": float(res.total[i]),
                              "future": [names[j] for j in res.future]})
-        return _fresh(routes[i], info)
+        return routes[i].with_info(info)
 
     def _with_samples(self, problem, lib, batch, rng):
-        graph = is_graph_problem(problem)
-        if graph:
-            opt = domain_of(problem).optimal_cost(problem, problem.true_goal)
-            cost = lambda r: r.on(problem.graph).cost()  # noqa: E731
-        else:
-            opt = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
-            cost = lambda r: r.cost(problem.diagonal_cost)  # noqa: E731
+        domain = domain_of(problem)
+        opt = domain.optimal_cost(problem, problem.true_goal)
         extra, extra_names = [], []
         for si, source in enumerate(self.route_sources):
             for k in range(self.samples_per_source):
                 r = source(problem, rng)
-                if (r.start == problem.start and r.end == (problem.goals[problem.true_goal] if graph else problem.real_goal)
-                        and _valid(problem, r) and cost(r) <= lib.budget * opt + 1e-9):
-                    extra.append(_fresh(r, {}))
+                if (r.start == problem.start and r.end == problem.real_goal and _valid(problem, r)
+                        and domain.path_cost(problem, r) <= lib.budget * opt + 1e-9):
+                    extra.append(domain.bind_walk(problem, r.with_info({})))
                     extra_names.append(f"source{si}/{k}")
         if not extra:
             return batch, lib.routes, lib.names, lib.cost_ratios
         more = RouteBatch(self.surrogate.observer, extra, problem.true_goal, self.config.prefix_range)
-        ratios = np.concatenate([lib.cost_ratios, [cost(r) / opt for r in extra]])
+        ratios = np.concatenate([lib.cost_ratios, [domain.path_cost(problem, r) / opt for r in extra]])
         return RouteBatch.concat([batch, more]), lib.routes + extra, lib.names + extra_names, ratios
 
     def feedback(self, feedback) -> None:

@@ -88,9 +88,9 @@ class GraphRouteLibrary(RouteLibrary):
         self.cost_ratios = np.array([r.cost() / opt for r in self.routes])
 
     @staticmethod
-    def supports(problem) -> bool:
-        """Whether ``problem`` is a graph problem."""
-        return is_graph_problem(problem)
+    def cache_key(problem: GraphProblem) -> tuple:
+        """The identity of ``problem``'s graph, start, goals and true goal (the anticipating agent's cache key)."""
+        return (id(problem.graph), problem.start, problem.goals, problem.true_goal)
 
     @classmethod
     def build(cls, problem: GraphProblem, budget: float | None = None, waypoint_spacing: float = 0) -> "GraphRouteLibrary":

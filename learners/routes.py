@@ -7,16 +7,26 @@ optimally to the true goal); and waypoint routes (optimal legs start → w → t
 w of a coarse lattice).  Only routes whose cost ratio is at most the budget (default: AM's cost ratio
 on the problem) are kept.  :mod:`learners.anticipate` scores them by look-ahead against its surrogate
 of the observer; :mod:`dpp.studies.learning_check` uses the best static route as a reference.
+
+Each domain has its own library class, found by the domain's name (:attr:`dpp.domain.Domain.name`) in
+:data:`ROUTE_LIBRARIES` (:func:`route_library_class`): the grid's :class:`RouteLibrary`, the graph's
+:class:`learners.graph_routes.GraphRouteLibrary`.  A new domain's library (a subclass with the same
+``build``, ``cache_key``, ``routes``, ``names``, ``cost_ratios`` and ``budget``) is added with
+:func:`register_route_library`, as a learned agent's action space is with
+:func:`learners.actions.register_action_space`; the anticipating agent and the static frontier
+(:mod:`dpp.game.frontier`) then reach it with no other change.
 """
 
 from __future__ import annotations
 
 import math
+from importlib import import_module
 from typing import Callable, Sequence
 
 import numpy as np
 
-from dpp.errors import DPPError, PlanningError
+from dpp.domain import domain_of
+from dpp.errors import DPPError, InvalidProblemError, PlanningError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 from planners.am import am_path
@@ -24,7 +34,8 @@ from planners.deam import DEAMPlanner
 from planners.fields import CostFields, problem_fields
 from planners.masters_sardina import ds_path
 
-__all__ = ["SEGMENT_FRACTIONS", "RouteLibrary"]
+__all__ = ["SEGMENT_FRACTIONS", "RouteLibrary", "ROUTE_LIBRARIES", "register_route_library", "route_library_class",
+           "has_route_library"]
 
 #: Fractions of the way to a fake goal at which segment routes turn to the true goal.
 SEGMENT_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
@@ -66,10 +77,10 @@ class RouteLibrary:
         return len(self.routes)
 
     @staticmethod
-    def supports(problem) -> bool:
-        """Whether a library can be built on ``problem``: its routes (:meth:`build`) are cell paths of a
-        grid problem (:class:`dpp.Problem`), which the other domains do not have."""
-        return isinstance(problem, Problem)
+    def cache_key(problem: Problem) -> tuple:
+        """The identity of ``problem``'s map, start, goals, true goal and diagonal cost: two problems with the
+        same key have the same library (the anticipating agent's cache key)."""
+        return (id(problem.grid), problem.start, problem.goals, problem.true_goal, problem.diagonal_cost)
 
     def expected_p_true(self, observer, prefix_range: tuple[float, float] = (0.4, 0.6)) -> np.ndarray:
         """``D(r) = E_α[P(G* | r[0:⌊α T⌋])]`` of every route under a static ``observer``, exactly over
@@ -218,3 +229,58 @@ def _waypoint_routes(problem: Problem, f: CostFields, spacing: int, max_cost: fl
         first = legs.optimal_path(problem.start, j)
         out.append((f"via/({c[0]},{c[1]})", _join(first.cells, f.optimal_path(c, tg).cells)))
     return out
+
+
+#: The route library class of each domain by its name (:attr:`dpp.domain.Domain.name`): a class, or
+#: ``"module:Class"`` imported on first use (the graph's library imports this module).
+ROUTE_LIBRARIES: dict[str, type[RouteLibrary] | str] = {
+    "grid": RouteLibrary,
+    "graph": "learners.graph_routes:GraphRouteLibrary",
+}
+
+
+def register_route_library(domain: str, library: type[RouteLibrary] | str) -> None:
+    """Make ``library`` (a :class:`RouteLibrary` subclass, or ``"module:Class"``) the route library of the
+    problems of the domain named ``domain`` (a new domain's candidate routes for the anticipating agent and
+    the static frontier).
+
+    Raises
+    ------
+    DPPError
+        ``library`` is neither a RouteLibrary subclass nor a ``"module:Class"`` string.
+    """
+    ok = (isinstance(library, str) and library.count(":") == 1) or (
+        isinstance(library, type) and issubclass(library, RouteLibrary))
+    if not ok:
+        raise DPPError(f"register_route_library({domain!r}, ...) needs a RouteLibrary subclass or a 'module:Class' "
+                       f"string, got {library!r}")
+    ROUTE_LIBRARIES[str(domain)] = library
+
+
+def route_library_class(problem) -> type[RouteLibrary]:
+    """The route library class of ``problem``'s domain (:data:`ROUTE_LIBRARIES`).
+
+    Raises
+    ------
+    InvalidProblemError
+        The problem's domain has no route library (e.g. the continuous plane); the message names the
+        problem, its domain and the fix.
+    """
+    name = domain_of(problem).name
+    entry = ROUTE_LIBRARIES.get(name)
+    if entry is None:
+        known = ", ".join(ROUTE_LIBRARIES)
+        label = getattr(problem, "name", "") or type(problem).__name__
+        raise InvalidProblemError(
+            f"{label} is a problem of the {name} domain, which has no route library (the candidate routes of the "
+            f"anticipating agent and the static frontier; domains with one: {known}); use a problem of those "
+            f"domains, or register one with learners.routes.register_route_library({name!r}, YourRouteLibrary)")
+    if isinstance(entry, str):
+        module, _, attr = entry.partition(":")
+        entry = ROUTE_LIBRARIES[name] = getattr(import_module(module), attr)
+    return entry
+
+
+def has_route_library(problem) -> bool:
+    """Whether ``problem``'s domain has a route library (:func:`route_library_class` would return one)."""
+    return domain_of(problem).name in ROUTE_LIBRARIES

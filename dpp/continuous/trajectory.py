@@ -168,6 +168,10 @@ class PointTrajectory:
         steps = max(0, min(int(steps), len(self)))
         return PointTrajectory(self.points[: steps + 1], dict(self.info))
 
+    def with_info(self, info: dict | None = None) -> "PointTrajectory":
+        """The same walk with ``info`` of its own (a copy of the dict; the points are shared)."""
+        return PointTrajectory(self.points, dict(info or {}))
+
     def steps_within_length(self, length: float) -> int:
         """The number of whole steps walked within arc length ``length`` (the prefix by length)."""
         s = self.arc_length()

@@ -13,16 +13,20 @@ route ``r`` from the start to the true goal has
 The frontier at a budget ``b`` (a cost ratio ``>= 1``) is ``min {D(r) : c(r) <= b}``; it is
 non-increasing in ``b``.  :func:`static_frontier` gives
 
-* ``route_library``: the frontier over the anticipating agent's candidate routes
-  (:class:`learners.anticipate.RouteLibrary`: honest, AM, DEAM, ds1–ds4, their single-decoy variants,
-  segment and waypoint routes), the route reaching it, and the whole library's Pareto staircase;
+* ``route_library``: the frontier over the anticipating agent's candidate routes (the route library of
+  the problem's domain, :func:`learners.routes.route_library_class`: on a grid
+  :class:`learners.routes.RouteLibrary`, on a graph :class:`learners.graph_routes.GraphRouteLibrary`;
+  honest, AM, DEAM, ds1–ds4 where the domain has them, their single-decoy variants, segment and
+  waypoint routes), the route reaching it, and the whole library's Pareto staircase;
 * ``planners``: every static planner (:data:`dpp.game.registry.PLANNER_METHODS`) as a point
   ``(c, D)`` of its own planned route, scored the same way, so points and frontier are comparable;
 * ``exact`` (optional): the true optimum over *every* route within the largest budget
   (:func:`exact_frontier`: a dynamic programme against AM, DEAM and ms-minimal, which reaches the 49 × 49
   benchmark maps; an enumeration, small maps only, against any other static observer), and the gap
   ``library − exact`` (``>= 0``: the library's routes are among them), i.e. how far the library is from
-  the optimum.
+  the optimum.  The exact search walks the grid's 8 moves (its dynamic programme counts diagonal moves),
+  so it is for grid problems; on another domain (a road graph) the frontier is the library's and the
+  planners' only.
 
 The library and the exact search are built once at the largest budget; the point at a smaller budget
 is the best route within it (a route library built at that budget holds exactly those routes).
@@ -38,15 +42,14 @@ import numpy as np
 from dpp.domain import domain_of
 from dpp.errors import DPPError, PlanningError
 from dpp.problem import Problem
-from learners.anticipate import RouteLibrary
+from learners.routes import RouteLibrary, route_library_class
 from learners.surrogate import prefix_weights
-from planners.fields import problem_fields
 
 from .registry import PLANNER_METHODS, make_planner
 # the exact search and the scoring it shares with the frontier, re-exported: one import for a user
 from .route_search import (DEFAULT_PREFIX_RANGE, EXACT_ROUTE_SETS, MAX_EXACT_ROUTES, MAX_PROGRAMME_WORK, ExactSearch,
-                           best_within, check_budgets, depends_on_last_cell, exact_frontier, expected_p_true,
-                           pareto_staircase, within_budget)
+                           best_within, check_budgets, check_exact_domain, depends_on_last_cell, exact_frontier,
+                           expected_p_true, pareto_staircase, within_budget)
 
 __all__ = [
     "DEFAULT_BUDGETS",
@@ -153,8 +156,9 @@ def _cost_observer(name: str, problem: Problem):
     return build_observer(name, problem).observer
 
 
-def _planner_points(problem: Problem, observer, methods: Sequence[str], prefix_range, opt: float,
+def _planner_points(problem, observer, methods: Sequence[str], prefix_range, opt: float,
                     budgets: Sequence[float], seed: int) -> dict:
+    domain = domain_of(problem)
     out = {}
     for method in methods:
         try:
@@ -162,7 +166,7 @@ def _planner_points(problem: Problem, observer, methods: Sequence[str], prefix_r
         except PlanningError as exc:
             out[method] = {"cost_ratio": None, "p_true": None, "error": str(exc)}
             continue
-        ratio = route.cost(problem.diagonal_cost) / opt
+        ratio = domain.path_cost(problem, route) / opt
         fits = [b for b in sorted(budgets) if within_budget(ratio, b)]
         out[method] = {"cost_ratio": float(ratio), "p_true": expected_p_true(observer, problem, route, prefix_range),
                        "steps": len(route), "truncated": bool((route.info or {}).get("truncated", False)),
@@ -170,7 +174,7 @@ def _planner_points(problem: Problem, observer, methods: Sequence[str], prefix_r
     return out
 
 
-def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAULT_BUDGETS,
+def static_frontier(problem, observer, budgets: Sequence[float] = DEFAULT_BUDGETS,
                     prefix_range: tuple[float, float] = DEFAULT_PREFIX_RANGE, *,
                     methods: Sequence[str] = PLANNER_METHODS, exact: bool = False, exact_route_set: str = "walks",
                     max_exact_routes: int = MAX_EXACT_ROUTES, seed: int = 0,
@@ -179,8 +183,9 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
 
     Parameters
     ----------
-    problem : Problem
-        A grid problem.
+    problem : Problem or GraphProblem
+        A problem of a domain with a route library (:data:`learners.routes.ROUTE_LIBRARIES`: the grid, a
+        graph); ``exact`` needs a grid problem.
     observer : object or str
         A static observer (``posterior(trajectory)``): a cost-based one, or a learned one held fixed
         (:func:`dpp.game.observers.build_observer` with ``fixed=True``); it is never updated here.  A
@@ -201,7 +206,7 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
     seed : int
         Seeds the planners' random tie-breaks (DEAM's).
     library : RouteLibrary, optional
-        A library built at (at least) the largest budget, reused; default built here.
+        A library of the problem's domain built at (at least) the largest budget, reused; default built here.
 
     Returns
     -------
@@ -211,7 +216,8 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
     ------
     DPPError
         A bad budget or prefix range, an observer name that is not a cost-based observer's, a problem
-        that is not a grid problem, or an exact search over its limits.
+        whose domain has no route library, an exact search on a problem that is not a grid problem or
+        over its limits.
 
     Examples
     --------
@@ -224,20 +230,20 @@ def static_frontier(problem: Problem, observer, budgets: Sequence[float] = DEFAU
     """
     budgets = check_budgets(budgets)
     prefix_weights(1, prefix_range)  # checks the range before any work
-    if not isinstance(problem, Problem):
-        raise DPPError(f"{problem.name or 'this problem'} is a {type(problem).__name__}: the static frontier's route "
-                       f"library and exact search are for grid problems (e.g. drl-N, not drl-N-c)")
+    library_class = route_library_class(problem)  # refuses a domain without one, naming the fix
+    if exact:
+        check_exact_domain(problem)
     if isinstance(observer, str):
         observer = _cost_observer(observer, problem)
     prefix_range = tuple(float(v) for v in prefix_range)
     top = max(budgets)
     if library is None:
-        library = RouteLibrary.build(problem, top)
+        library = library_class.build(problem, top)
     elif library.budget < top * (1 - 1e-12):
         raise DPPError(f"the route library was built for budget {library.budget:g}, below the largest budget {top:g}")
     d = library.expected_p_true(observer, prefix_range)
     ratios = library.cost_ratios
-    opt = problem_fields(problem).optimal_cost(problem.start, problem.true_goal)
+    opt = domain_of(problem).optimal_cost(problem, problem.true_goal)
 
     rows = []
     for b in budgets:

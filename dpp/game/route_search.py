@@ -6,6 +6,9 @@ cost-ratio budget (path cost / optimal cost, dimensionless), not just a library 
 :func:`dpp.game.frontier.static_frontier` can say how far its route library is from the optimum.  Two
 methods: an enumeration (any static observer, small maps) and a dynamic programme (observers whose
 belief depends on the last cell only, :func:`depends_on_last_cell`; the benchmark's 49 × 49 maps).
+Both walk the grid's 8 moves (the programme counts diagonal moves to know a walk's cost), so the exact
+search is for grid problems (:func:`check_exact_domain`); the frontier of another domain (a road graph)
+is its route library's.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from dpp.errors import DPPError
+from dpp.errors import DPPError, InvalidProblemError
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 from learners.surrogate import prefix_weights
@@ -29,6 +32,7 @@ __all__ = [
     "MAX_PROGRAMME_WORK",
     "ExactSearch",
     "check_budgets",
+    "check_exact_domain",
     "within_budget",
     "best_within",
     "expected_p_true",
@@ -71,6 +75,21 @@ def check_budgets(budgets: Sequence[float]) -> tuple[float, ...]:
             raise DPPError(f"budget {b!r} is not a cost ratio >= 1 (path cost / optimal cost; 1 = honest only), "
                            f"e.g. 1.1,1.25,1.5,2.0")
     return out
+
+
+def check_exact_domain(problem) -> None:
+    """Refuse an exact search on a problem that is not a grid problem (module docstring).
+
+    Raises
+    ------
+    InvalidProblemError
+        ``problem`` is not a :class:`dpp.Problem`; the message names it and the alternative.
+    """
+    if not isinstance(problem, Problem):  # an input check: the search's moves are the grid's 8
+        label = getattr(problem, "name", "") or type(problem).__name__
+        raise InvalidProblemError(
+            f"{label} is a {type(problem).__name__}: the exact search walks a grid's 8 moves, so it is for grid "
+            f"problems (e.g. drl-N); leave out --exact (exact=False) for this problem's route-library frontier")
 
 
 def expected_p_true(observer, problem: Problem, route: Trajectory,
@@ -377,6 +396,7 @@ def exact_frontier(problem: Problem, observer, max_budget: float,
         A bad budget, route set or method, the programme asked for where it is not valid, or more than
         ``max_routes`` routes to enumerate (the message says what to shrink).
     """
+    check_exact_domain(problem)
     (max_budget,) = check_budgets([max_budget])
     if route_set not in EXACT_ROUTE_SETS:
         raise DPPError(f"route_set must be one of {', '.join(EXACT_ROUTE_SETS)}, got {route_set!r}")

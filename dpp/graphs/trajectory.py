@@ -84,6 +84,10 @@ class GraphTrajectory:
         """The first ``steps`` steps (``steps + 1`` nodes)."""
         return GraphTrajectory(self.vertices[: max(0, int(steps)) + 1], self.graph, dict(self.info))
 
+    def with_info(self, info: dict | None = None) -> "GraphTrajectory":
+        """The same walk (on the same graph) with ``info`` of its own (a copy of the dict)."""
+        return GraphTrajectory(self.vertices, self.graph, dict(info or {}))
+
     def _graph(self, what: str) -> RoadGraph:
         if self.graph is None:
             raise InvalidTrajectoryError(f"this walk was read without its graph; {what} needs it: use walk.on(problem.graph)")

@@ -118,7 +118,7 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     from dpp.game.registry import make_cost_observer
     from dpp.stats import paired_t_interval
     from dpp.builtin_problems import builtin_problem
-    from learners.routes import RouteLibrary
+    from learners.routes import has_route_library, route_library_class
 
     exp = read_experiment(out_dir)
     inv = exp["experiment"]["invocation"]
@@ -132,11 +132,11 @@ def fixed_observer_table(out_dir: Path, observer: str, budget: float, window: in
     control = control_method(methods)
     for prob_name in problems:
         prob = builtin_problem(prob_name)
-        # the route reference needs an observer that does not learn (none for a learning one) and the
-        # grid's route library (none where its cell paths do not exist: RouteLibrary.supports)
+        # the route reference needs an observer that does not learn (none for a learning one) and a route
+        # library of the problem's domain (none where the domain has none: learners.routes.ROUTE_LIBRARIES)
         ref = None
-        if static and RouteLibrary.supports(prob):
-            library = RouteLibrary.build(prob, budget=budget)
+        if static and has_route_library(prob):
+            library = route_library_class(prob).build(prob, budget=budget)
             if fixed:  # one pretrained observer per seed (the folder's cache): the best route against each
                 from observers.cache import checked_observer
 
