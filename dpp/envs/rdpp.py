@@ -134,7 +134,8 @@ class RDPPEnv(gym.Env):
     ----------
     problem : str, Problem or GraphProblem
         A built-in problem's name (:func:`dpp.builtin_problems.builtin_problem`, e.g. ``standard-49``,
-        ``drl-13/g2``), a grid problem or a graph problem (:func:`dpp.graph_problem`).
+        ``drl-13/g2``), a grid problem, a graph problem (:func:`dpp.graph_problem`), or a problem of any
+        domain with walk tables (:data:`dpp.envs.tables.WALK_TABLES`).
     observer : str or Observer
         A cost-based observer's name (``am``, ``deam``, ``ms-...``), a learned one's (``lstm``,
         ``lstm-quick``: pretrained once per ``observer_seed``, cached), or an observer object (the
@@ -162,7 +163,8 @@ class RDPPEnv(gym.Env):
     Raises
     ------
     DPPError
-        Unknown problem or observer name, bad prefix range, budget, step cap or render mode.
+        Unknown problem or observer name, a problem whose domain has no walk tables (the continuous
+        plane), bad prefix range, budget, step cap or render mode.
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
@@ -175,10 +177,9 @@ class RDPPEnv(gym.Env):
         from learners.config import LearnerConfig
 
         self.problem = builtin_problem(problem) if isinstance(problem, str) else problem
-        if not isinstance(self.problem, (Problem, GraphProblem)):
-            raise DPPError(f"problem must be a built-in problem's name, a Problem or a GraphProblem, got "
-                           f"{type(problem).__name__}")
-        self.is_graph = isinstance(self.problem, GraphProblem)
+        # any problem whose domain has walk tables (dpp.envs.tables.WALK_TABLES); the others are refused by name
+        self._domain = domain_of(self.problem)
+        self._tables = WalkTables(self.problem)
         lo, hi = (float(v) for v in prefix_range)
         if not 0.0 <= lo <= hi <= 1.0:
             raise DPPError(f"prefix_range must satisfy 0 <= lo <= hi <= 1, got {prefix_range!r}")
@@ -210,20 +211,15 @@ class RDPPEnv(gym.Env):
         self.observer = freeze(self._initial_observer)
 
         g = self.problem.n_goals
-        self._domain = domain_of(self.problem)
         self._goal_problems = [self.problem.with_true_goal(k) for k in range(g)]
-        self._tables = WalkTables(self.problem)
         goals = range(g) if self.resample_true_goal else [self.problem.true_goal]
         self._caps = {k: self._step_cap(k) for k in goals}
         bounds = [self._tables.get(self.problem.start, k).feature_bounds(self.budget, self._caps[k]) for k in goals]
         low = np.min([b[0] for b in bounds], axis=0)
         high = np.max([b[1] for b in bounds], axis=0)
         first = self._tables.get(self.problem.start, self.problem.true_goal)
-        where = (spaces.Discrete(self.problem.graph.n_nodes) if self.is_graph else
-                 spaces.MultiDiscrete([self.problem.grid.width, self.problem.grid.height]))
-        self._where_key = "node" if self.is_graph else "cell"
         self.observation_space = spaces.Dict({"features": spaces.Box(low=low, high=high, dtype=np.float32),
-                                              self._where_key: where})
+                                              first.position_key: first.position_space()})
         self.action_space = spaces.Discrete(first.n_actions)
         self._game_seed: int | None = None
         self.episode = -1  # index of the current episode of the repeated game
@@ -389,11 +385,9 @@ class RDPPEnv(gym.Env):
         return {"cost_ratio": float(ratio), "p_true": float(w @ post[:, goal]), "expected_return": float(w @ per_prefix)}
 
     def _observation(self) -> dict:
-        feats = self._table.state(self._pos, self._walked, self._divergence)
-        if self.is_graph:
-            return {"features": feats, "node": np.int64(self._pos)}
-        y, x = divmod(self._pos, self.problem.grid.width)
-        return {"features": feats, "cell": np.array([x, y], dtype=np.int64)}
+        t = self._table
+        return {"features": t.state(self._pos, self._walked, self._divergence),
+                t.position_key: t.position_value(self._pos)}
 
     # -- pictures ------------------------------------------------------------------------------------
     def render(self):

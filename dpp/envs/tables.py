@@ -30,6 +30,12 @@ Graph (:class:`GraphWalkTable`)
     divergence       G      ``Σ_t [c + d_g(s_{t+1}) - d_g(s_t)] / C*`` along the walk so far
     ===============  =====  ======================================================================
 
+Each domain's tables are found by the domain's name (:attr:`dpp.domain.Domain.name`) in
+:data:`WALK_TABLES` (:func:`walk_table_opener`); a new domain's environment side is a :class:`WalkTable`
+subclass and its opener, added with :func:`register_walk_table` (the environment and its observation
+space ask the table, so they need no change).  The continuous plane has none: its actions are not a
+finite set of moves.
+
 Every feature is bounded on a problem: :meth:`WalkTable.feature_bounds` gives the bounds the observation
 space declares (the cell-only blocks: their least and largest value over the map; the cost walked: the
 budget, which the action mask enforces; the divergence: the most any walk within the budget and the step
@@ -39,14 +45,18 @@ cap can accumulate).
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
+from dpp.domain import domain_of
+from dpp.errors import DPPError
 from dpp.graphs import GraphProblem
 from planners.graph import graph_fields
 from planners.kernels import SNAP
 
-__all__ = ["WalkTable", "GridWalkTable", "GraphWalkTable", "WalkTables", "graph_n_features"]
+__all__ = ["WalkTable", "GridWalkTable", "GraphWalkTable", "WalkTables", "WALK_TABLES", "register_walk_table",
+           "walk_table_opener", "graph_n_features"]
 
 
 def graph_n_features(n_goals: int, n_actions: int) -> int:
@@ -73,6 +83,8 @@ class WalkTable:
         The moves that exist and keep the true goal reachable.
     qdiff : ndarray of float64, shape (N, D, G)
         The snapped Q-differences in feature goal order (0 on a move that is not legal).
+    position_key : str
+        The observation's key of the position (``"cell"``, ``"node"``).
     """
 
     n_actions: int
@@ -83,6 +95,15 @@ class WalkTable:
     dist_true: np.ndarray
     legal: np.ndarray
     qdiff: np.ndarray
+    position_key: str
+
+    def position_space(self):
+        """The Gymnasium space of the observation's position entry (:attr:`position_key`)."""
+        raise NotImplementedError
+
+    def position_value(self, s: int):
+        """The observation's position entry at ``s`` (an element of :meth:`position_space`)."""
+        raise NotImplementedError
 
     def next_positions(self, s: int) -> np.ndarray:
         """Where each action leads from ``s``, int64 (D,), -1 where there is no move."""
@@ -140,6 +161,8 @@ class WalkTable:
 class GridWalkTable(WalkTable):
     """A grid problem's walk, on the learned agents' feature tables (:class:`learners.features.StateFeatures`)."""
 
+    position_key = "cell"
+
     def __init__(self, features) -> None:
         self.features = features
         self.grid = features.problem.grid
@@ -149,6 +172,15 @@ class GridWalkTable(WalkTable):
         self.optimal_cost = features.optimal_cost
         self.dist_true, self.legal, self.qdiff = features.dist_true, features.legal, features.qdiff
         self._costs = np.asarray(features.fields.costs, dtype=np.float64)
+
+    def position_space(self):
+        from gymnasium import spaces
+
+        return spaces.MultiDiscrete([self.grid.width, self.grid.height])
+
+    def position_value(self, s: int) -> np.ndarray:
+        y, x = divmod(int(s), self.grid.width)
+        return np.array([x, y], dtype=np.int64)
 
     def next_positions(self, s: int) -> np.ndarray:
         return self.features.fields.nbr[s]
@@ -205,6 +237,8 @@ class _GraphGoalTables:
 class GraphWalkTable(WalkTable):
     """A graph problem's walk (module docstring: the actions are out-edge slots, the features the table's)."""
 
+    position_key = "node"
+
     def __init__(self, problem: GraphProblem, start: int, true_goal: int, tables: _GraphGoalTables) -> None:
         self.problem = problem
         self.graph = problem.graph
@@ -221,6 +255,14 @@ class GraphWalkTable(WalkTable):
             raise ValueError(f"the true goal {true_goal} cannot be reached from node {self.graph.plain_id(self.start)!r}")
         d0 = tables.dist[:, self.start]
         self._ctg_scale = 1.0 / np.where(d0 > 0, d0, 1.0)
+
+    def position_space(self):
+        from gymnasium import spaces
+
+        return spaces.Discrete(self.graph.n_nodes)
+
+    def position_value(self, s: int) -> np.int64:
+        return np.int64(s)
 
     def next_positions(self, s: int) -> np.ndarray:
         return self._nbr[s]
@@ -253,30 +295,76 @@ class GraphWalkTable(WalkTable):
         return float(self.graph.weights.min())
 
 
+def _grid_opener(problem) -> Callable[[object, int], WalkTable]:
+    """The grid's tables: the learned agents' feature tables of each (start, true goal)."""
+    from learners.features import FeatureCache  # the learners' tables, so a walk here is one of their MDP
+
+    features = FeatureCache(problem)
+    return lambda start, true_goal: GridWalkTable(features.get(start, true_goal))
+
+
+def _graph_opener(problem: GraphProblem) -> Callable[[object, int], WalkTable]:
+    """The graph's tables: the start-independent tables once per true goal, a walk table per start."""
+    per_goal: dict[int, _GraphGoalTables] = {}
+
+    def open_table(start, true_goal: int) -> WalkTable:
+        g = per_goal.get(true_goal)
+        if g is None:
+            g = per_goal[true_goal] = _GraphGoalTables(problem, true_goal)
+        return GraphWalkTable(problem, int(start), true_goal, g)
+
+    return open_table
+
+
+#: The walk tables of each domain by its name: ``opener(problem)`` returns ``open(start, true_goal)`` ->
+#: :class:`WalkTable` (what the opener builds once per problem it keeps between calls).
+WALK_TABLES: dict[str, Callable] = {"grid": _grid_opener, "graph": _graph_opener}
+
+
+def register_walk_table(domain: str, opener: Callable) -> None:
+    """Make ``opener`` (``opener(problem) -> open(start, true_goal) -> WalkTable``) the walk tables of the
+    problems of the domain named ``domain``: what the environments need of a new domain."""
+    WALK_TABLES[str(domain)] = opener
+
+
+def walk_table_opener(problem) -> Callable[[object, int], WalkTable]:
+    """``open(start, true_goal) -> WalkTable`` for ``problem``, from its domain's entry of :data:`WALK_TABLES`.
+
+    Raises
+    ------
+    DPPError
+        The problem's domain has no walk tables (e.g. the continuous plane), or no domain at all; the
+        message names the problem and the fix.
+    """
+    name = domain_of(problem).name
+    opener = WALK_TABLES.get(name)
+    if opener is None:
+        label = getattr(problem, "name", "") or type(problem).__name__
+        raise DPPError(f"{label} is a problem of the {name} domain, which the environments do not walk (domains with "
+                       f"walk tables: {', '.join(WALK_TABLES)}): use a problem of those domains, or register its tables "
+                       f"with dpp.envs.tables.register_walk_table({name!r}, opener)")
+    return opener(problem)
+
+
 class WalkTables:
-    """The :class:`WalkTable` of every (start, true goal) of one problem, built on first use (the
-    start-independent tables once per true goal)."""
+    """The :class:`WalkTable` of every (start, true goal) of one problem, built on first use by the problem's
+    domain's opener (:func:`walk_table_opener`).
+
+    Raises
+    ------
+    DPPError
+        The problem's domain has no walk tables.
+    """
 
     def __init__(self, problem) -> None:
         self.problem = problem
-        self._graph = isinstance(problem, GraphProblem)
+        self._open = walk_table_opener(problem)
         self._cache: dict = {}
-        if not self._graph:
-            from learners.features import FeatureCache
-
-            self._features = FeatureCache(problem)
-        self._goal_tables: dict[int, _GraphGoalTables] = {}
 
     def get(self, start, true_goal: int) -> WalkTable:
-        key = (start if self._graph else tuple(start), int(true_goal))
+        # a position as a hashable key whatever its shape: a node index, a cell (x, y)
+        key = (tuple(np.atleast_1d(np.asarray(start)).tolist()), int(true_goal))
         hit = self._cache.get(key)
         if hit is None:
-            if self._graph:
-                g = self._goal_tables.get(key[1])
-                if g is None:
-                    g = self._goal_tables[key[1]] = _GraphGoalTables(self.problem, key[1])
-                hit = GraphWalkTable(self.problem, int(start), key[1], g)
-            else:
-                hit = GridWalkTable(self._features.get(start, key[1]))
-            self._cache[key] = hit
+            hit = self._cache[key] = self._open(start, key[1])
         return hit
