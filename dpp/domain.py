@@ -77,7 +77,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import InvalidProblemError, InvalidTrajectoryError
+from .errors import InvalidProblemError, InvalidTrajectoryError, PlanningError
 
 __all__ = ["Domain", "register_domain", "unregister_domain", "domain_of", "registered_domains", "trajectory_from_record"]
 
@@ -272,6 +272,45 @@ class Domain(ABC):
         """Masters & Sardina's strategy ``strategy`` (one of :attr:`ds_strategies`; the others raise
         :class:`~dpp.errors.PlanningError`); ``plan`` a precomputed grid deception plan
         (:func:`planners.ds_path`)."""
+
+    # -- Masters & Sardina's analysis (not every domain has it: the defaults refuse) ------------------
+    def deception_plan(self, problem):
+        """Masters & Sardina's ``g*``, rmp, truthful positions and target ``t`` of ``problem``
+        (:func:`planners.deception_plan`; what :meth:`ds_path` takes as ``plan``).
+
+        Raises
+        ------
+        PlanningError
+            The domain has no truthful positions (the default; the plane's truthful test is per point).
+        """
+        raise self._no_truthful_positions(problem, "deception_plan")
+
+    def truthful_mask(self, problem) -> np.ndarray:
+        """Masters & Sardina's truthful positions of ``problem``, bool: ``[y, x]`` per cell (grid), (N,) per
+        node (graph) (:func:`planners.truthful_mask`).
+
+        Raises
+        ------
+        PlanningError
+            The domain has no truthful positions (the default).
+        """
+        raise self._no_truthful_positions(problem, "truthful_mask")
+
+    def truthful_fraction(self, problem, trajectory, truthful: np.ndarray | None = None) -> float:
+        """The fraction of the walk's steps that enter a truthful position (:func:`planners.truthful_fraction`;
+        ``truthful`` a precomputed :meth:`truthful_mask`).
+
+        Raises
+        ------
+        PlanningError
+            The domain has no truthful positions (the default).
+        """
+        raise self._no_truthful_positions(problem, "truthful_fraction")
+
+    def _no_truthful_positions(self, problem, what: str) -> PlanningError:
+        label = getattr(problem, "name", "") or type(problem).__name__
+        return PlanningError(f"{what} on {label}: the {self.name} domain has no table of Masters & Sardina's truthful "
+                             f"positions; its strategies are ds_path(problem, s) for s in {list(self.ds_strategies)}")
 
     # -- the learned observer ------------------------------------------------------------------
     @abstractmethod

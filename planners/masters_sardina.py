@@ -23,8 +23,10 @@ themselves always come from the reference A*, so the cells match the original ce
 
 On a road graph (:class:`dpp.graphs.GraphProblem`) the same definitions hold with exact shortest-path
 costs on the directed graph: ds1, ds2 and ds4 are graph-native, ds3 needs node coordinates, and
-:func:`ds_path`, :func:`deception_plan`, :func:`truthful_mask` and :func:`truthful_fraction` hand a graph
-problem to :mod:`planners.graph.masters_sardina`, which says how each carries over.
+:func:`ds_path`, :func:`deception_plan`, :func:`truthful_mask` and :func:`truthful_fraction` ask the
+problem's domain (:meth:`dpp.domain.Domain.ds_path` and its namesakes), which hands a graph problem to
+:mod:`planners.graph.masters_sardina` (it says how each carries over); the ``grid_`` functions are the
+grid domain's.
 """
 
 from __future__ import annotations
@@ -35,7 +37,6 @@ import numpy as np
 
 from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, InvalidTrajectoryError, PlanningError
-from dpp.graphs import is_graph_problem
 from dpp.moves import move_costs
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
@@ -55,6 +56,9 @@ __all__ = [
     "deception_plan",
     "ds_path",
     "grid_ds_path",
+    "grid_deception_plan",
+    "grid_truthful_mask",
+    "grid_truthful_fraction",
     "grid_cost_differences",
     "truthful_fraction",
     "MastersSardinaPlanner",
@@ -110,10 +114,11 @@ def truthful_mask(problem: Problem) -> np.ndarray:
     >>> truthful_mask(p).astype(int).tolist()
     [[1, 1, 0, 0, 0]]
     """
-    if is_graph_problem(problem):
-        from .graph.masters_sardina import graph_truthful_mask
+    return domain_of(problem).truthful_mask(problem)
 
-        return graph_truthful_mask(problem)
+
+def grid_truthful_mask(problem: Problem) -> np.ndarray:
+    """:func:`truthful_mask` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.truthful_mask`)."""
     cd = costdif_fields(problem)
     rg = problem.true_goal
     fakes = [i for i in range(problem.n_goals) if i != rg]
@@ -179,7 +184,7 @@ def find_target(problem: Problem, rmp: float, fake_goal: int, truthful: np.ndarr
         :func:`truthful_mask` (computed when omitted).
     """
     if truthful is None:
-        truthful = truthful_mask(problem)
+        truthful = grid_truthful_mask(problem)
     gs = problem.goals[fake_goal]
     path, cost = astar_path(problem.grid, gs, problem.real_goal, problem.diagonal_cost)
     target_cost = cost - rmp
@@ -218,13 +223,14 @@ class DeceptionPlan:
 def deception_plan(problem: Problem) -> DeceptionPlan:
     """Compute ``g*``, rmp, the truthful cells and the target ``t`` of a problem (of a graph problem: a
     :class:`planners.graph.GraphDeceptionPlan`, whose target is a node index)."""
-    if is_graph_problem(problem):
-        from .graph.masters_sardina import graph_deception_plan
+    return domain_of(problem).deception_plan(problem)
 
-        return graph_deception_plan(problem)
+
+def grid_deception_plan(problem: Problem) -> DeceptionPlan:
+    """:func:`deception_plan` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.deception_plan`)."""
     gi = nearest_fake_goal(problem)
     r = radius_of_maximum_probability(problem, gi)
-    truthful = truthful_mask(problem)
+    truthful = grid_truthful_mask(problem)
     return DeceptionPlan(gi, r, find_target(problem, r, gi, truthful), truthful)
 
 
@@ -275,7 +281,7 @@ def ds_path(problem: Problem, strategy: int, plan: DeceptionPlan | None = None) 
 
 def grid_ds_path(problem: Problem, strategy: int, plan: DeceptionPlan | None = None) -> Trajectory:
     """:func:`ds_path` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.ds_path`)."""
-    plan = deception_plan(problem) if plan is None else plan
+    plan = grid_deception_plan(problem) if plan is None else plan
     grid, c, s, rg = problem.grid, problem.diagonal_cost, problem.start, problem.real_goal
     gs = problem.goals[plan.fake_goal]
     t = plan.target
@@ -323,17 +329,18 @@ def truthful_fraction(problem: Problem, trajectory: Trajectory, truthful: np.nda
     InvalidTrajectoryError
         The trajectory has no step or leaves the map.
     """
-    if is_graph_problem(problem):
-        from .graph.masters_sardina import graph_truthful_fraction
+    return domain_of(problem).truthful_fraction(problem, trajectory, truthful)
 
-        return graph_truthful_fraction(problem, trajectory, truthful)
+
+def grid_truthful_fraction(problem: Problem, trajectory: Trajectory, truthful: np.ndarray | None = None) -> float:
+    """:func:`truthful_fraction` on a grid problem (the grid domain's :meth:`~dpp.domain.Domain.truthful_fraction`)."""
     if len(trajectory) == 0:
         raise InvalidTrajectoryError("truthful_fraction needs a trajectory with at least one step")
     grid = problem.grid
     cells = trajectory.cells[1:]
     if (cells[:, 0] < 0).any() or (cells[:, 0] >= grid.width).any() or (cells[:, 1] < 0).any() or (cells[:, 1] >= grid.height).any():
         raise InvalidTrajectoryError(f"trajectory leaves the {grid.width} x {grid.height} map {grid.name!r}")
-    mask = truthful_mask(problem) if truthful is None else truthful
+    mask = grid_truthful_mask(problem) if truthful is None else truthful
     return float(mask[cells[:, 1], cells[:, 0]].mean())
 
 

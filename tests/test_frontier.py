@@ -263,7 +263,8 @@ def test_cli_json_contract_and_plot(small_map, tmp_path):
     (["--problem", "drl-13", "--observer", "am", "--fixed"], "drop --fixed"),
     (["--problem", "drl-13", "--prefix-range", "0.6,0.4"], "--prefix-range"),
     (["--problem", "drl-13", "--exact", "--max-routes", "0"], "--max-routes"),
-    (["--problem", "drl-1-c"], "for grid problems"),
+    (["--problem", "drl-1-c"], "has no route library"),
+    (["--problem", "road-oakland-1", "--exact"], "for grid problems"),
     (["--problem", "drl-13", "--routes", "simple"], "--exact"),
     (["--problem", "drl-13", "--cache-dir", "/tmp"], "a learned observer"),
 ])

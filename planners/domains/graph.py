@@ -22,7 +22,8 @@ from dpp.graphs import GraphProblem, GraphTrajectory
 from ..graph.features import (GRAPH_FEATURE_GROUPS, GraphFeatureTables, graph_size_scale, graph_step_width,
                               graph_trajectory_features)
 from ..graph.fields import graph_fields
-from ..graph.masters_sardina import GRAPH_STRATEGIES, graph_cost_differences, graph_ds_path
+from ..graph.masters_sardina import (GRAPH_STRATEGIES, graph_cost_differences, graph_deception_plan, graph_ds_path,
+                                    graph_truthful_fraction, graph_truthful_mask)
 from ..graph.pretraining import graph_pretraining_walks, graph_step_scale
 from ..graph.walks import graph_am_path, graph_honest_path
 
@@ -103,6 +104,15 @@ class GraphDomain(Domain):
 
     def ds_path(self, problem: GraphProblem, strategy: int, plan=None) -> GraphTrajectory:
         return graph_ds_path(problem, strategy, plan)  # ds3 raises PlanningError on a graph without coordinates
+
+    def deception_plan(self, problem: GraphProblem):
+        return graph_deception_plan(problem)
+
+    def truthful_mask(self, problem: GraphProblem) -> np.ndarray:
+        return graph_truthful_mask(problem)
+
+    def truthful_fraction(self, problem: GraphProblem, trajectory: GraphTrajectory, truthful=None) -> float:
+        return graph_truthful_fraction(problem, trajectory, truthful)
 
     # -- the learned observer (planners.graph.features, planners.graph.pretraining) ------------------
     feature_groups = GRAPH_FEATURE_GROUPS

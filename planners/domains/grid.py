@@ -20,7 +20,8 @@ from ..am import grid_am_path
 from ..features import GridFeatureTables, grid_step_width, grid_trajectory_features
 from ..fields import problem_fields
 from ..honest import grid_honest_path
-from ..masters_sardina import grid_cost_differences, grid_ds_path
+from ..masters_sardina import (grid_cost_differences, grid_deception_plan, grid_ds_path, grid_truthful_fraction,
+                               grid_truthful_mask)
 from ..pretraining import grid_pretraining_walks
 
 __all__ = ["GridDomain"]
@@ -88,6 +89,15 @@ class GridDomain(Domain):
 
     def ds_path(self, problem: Problem, strategy: int, plan=None) -> Trajectory:
         return grid_ds_path(problem, strategy, plan)
+
+    def deception_plan(self, problem: Problem):
+        return grid_deception_plan(problem)
+
+    def truthful_mask(self, problem: Problem) -> np.ndarray:
+        return grid_truthful_mask(problem)
+
+    def truthful_fraction(self, problem: Problem, trajectory: Trajectory, truthful=None) -> float:
+        return grid_truthful_fraction(problem, trajectory, truthful)
 
     def observer_tables(self, problem: Problem, need_costs: bool) -> GridFeatureTables:
         return GridFeatureTables(problem, need_costs)
