@@ -25,12 +25,14 @@ def register(sub) -> None:
         description="The static deception-cost frontier against an observer that does not learn: at each cost "
         "budget (cost ratio = path cost / optimal cost), the least expected P(true goal | prefix) over the route "
         "library (alpha ~ U[0.4, 0.6] of the way), the route reaching it, and every static planner as a point "
-        "(cost ratio, P(true goal)). --exact also searches every route within the largest budget (small maps) and "
-        "reports how far the library is from that optimum.",
+        "(cost ratio, P(true goal)). The library is the problem's domain's (a grid's or a road graph's). --exact also "
+        "searches every route within the largest budget (grid problems; small maps) and reports how far the "
+        "library is from that optimum.",
         epilog="examples:\n  python -m dpp frontier --problem drl-13 --observer am --budgets 1.1,1.25,1.5,2.0 --json\n"
         "  python -m dpp frontier --problem drl-13 --observer ms-minimal:beta=1 --plot out/frontier.png\n"
         "  python -m dpp frontier --map my.map --start 0,5 --goals 6,0 0,0 --budgets 1.25,1.5 --exact\n"
-        "  python -m dpp frontier --problem standard-49 --observer lstm-quick --fixed --budgets 1.25",
+        "  python -m dpp frontier --problem standard-49 --observer lstm-quick --fixed --budgets 1.25\n"
+        "  python -m dpp frontier --problem road-oakland-1 --observer am --plot out/road-frontier.png",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_problem_args(p)
     p.add_argument("--observer", default="am", metavar="NAME",
@@ -44,8 +46,9 @@ def register(sub) -> None:
     p.add_argument("--prefix-range", default=",".join(f"{v:g}" for v in DEFAULT_PREFIX_RANGE), metavar="LO,HI",
                    help="range of the prefix fraction alpha the observer sees (default %(default)s)")
     p.add_argument("--exact", action="store_true",
-                   help="also search every route within the largest budget: a dynamic programme against am, deam and "
-                        "ms-minimal (the 49x49 maps), else an enumeration (small maps; refused past --max-routes)")
+                   help="also search every route within the largest budget (grid problems): a dynamic programme against am, "
+                        "deam and ms-minimal (the 49x49 maps), else an enumeration (small maps; refused past "
+                        "--max-routes)")
     p.add_argument("--routes", default=None, choices=EXACT_ROUTE_SETS,
                    help="routes of --exact: every walk the game allows (the true optimum) or simple paths only "
                         "(default walks)")
