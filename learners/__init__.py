@@ -11,7 +11,8 @@ policy heads), ``continuous_agents`` (:class:`Headings`), ``gaussian`` (:class:`
 ``actions`` (:func:`action_strategy`, the domain's choice), ``diagnostics`` (how far a policy moved),
 ``factories`` (the agents by name on either domain, :func:`load_agent`), ``surrogate`` (the
 anticipating agent's own model of the observer), ``routes`` (:class:`RouteLibrary`, the candidate
-routes it chooses among) and
+routes it chooses among, and the route library of each domain by name: ``route_library_class``;
+``graph_routes`` the graph's) and
 ``anticipate`` (:class:`AnticipatingAgent`: receding-horizon look-ahead over routes against the
 surrogate's future).  This layer sits above ``planners`` and ``observers`` and below ``dpp.game``,
 which it never imports.  The torch-based modules are imported on first use.
