@@ -233,12 +233,11 @@ def _pyplot():
 
 
 def _colours(names: Iterable[str], colours: Mapping[str, object] | None = None) -> dict:
-    plt = _pyplot()
-    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    names = list(names)
-    out = {m: cycle[i % len(cycle)] for i, m in enumerate(names)}
-    out.update(colours or {})
-    return out
+    """Every method's colour from the one palette of the project (:func:`dpp.game.palette.method_colours`):
+    a method has one colour in every figure, whatever the figure's order of methods."""
+    from .palette import method_colours
+
+    return method_colours(names, colours)
 
 
 def _label(labels: Mapping[str, str] | None, m: str) -> str:

@@ -42,6 +42,9 @@ __all__ = [
     "ldp_correlation",
     "pooled_capture",
     "paired_capture_difference",
+    "seed_capture",
+    "paired_seed_difference",
+    "merge_pirate_studies",
     "format_calibration",
     "format_ldp_correlation",
 ]
@@ -308,6 +311,91 @@ def paired_capture_difference(pirates: dict, method: str, control: str, rule: st
         half = float(stats.t.ppf(0.975, d.size - 1) * d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.nan
         out[int(n)] = (float(d.mean()), float(d.mean()) - half, float(d.mean()) + half, int(d.size))
     return out
+
+
+def _study_capture(study: dict, n, rule: str | None, default_rule: str) -> float:
+    """One study's capture probability at checkpoint ``n`` under ``rule`` (its own rule by default)."""
+    res = study["results"][str(n)] if rule in (None, default_rule) else _by_rule(study)[rule][str(n)]
+    return res["captured"] / res["trials"]
+
+
+def seed_capture(pirates: dict, rule: str | None = None, labels: Mapping[str, str] | None = None) -> dict:
+    """``{method label: {interactions: (mean, lo, hi)}}``: the capture probability of each seed's study
+    (one agent and one observer per seed), averaged over the seeds with the 95 % Student-t interval of
+    that mean (the seeds as the units).
+
+    The trials of one seed share its one learned agent and one observer, so pooling them as independent
+    (:func:`pooled_capture`'s Wilson interval over seeds × trials) understates the seed-to-seed spread;
+    this interval does not.  With one seed the interval is the point itself.
+    """
+    from scipy.stats import t
+
+    labels = labels or {}
+    out: dict = {}
+    for m, by in pirates["results"].items():
+        if not by:
+            continue
+        per: dict = {}
+        for n in pirates["interactions"]:
+            x = np.array([_study_capture(st, n, rule, pirates["rule"]) for st in by.values()], dtype=np.float64)
+            mean = float(x.mean())
+            half = float(t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else 0.0
+            per[int(n)] = (mean, mean - half, mean + half)
+        out[labels.get(m, m)] = per
+    return out
+
+
+def paired_seed_difference(pirates: dict, method: str, control: str, rule: str | None = None) -> dict:
+    """Capture of ``method`` minus that of ``control`` per checkpoint, paired by seed (the same pretrained
+    observer and trial streams), with the 95 % Student-t interval over the seeds both studied.
+
+    Returns
+    -------
+    dict
+        ``{interactions: (difference, lo, hi, seeds)}`` (:func:`dpp.stats.paired_t_interval`).
+    """
+    from dpp.stats import paired_t_interval
+
+    a, b = pirates["results"].get(method), pirates["results"].get(control)
+    if not a or not b:
+        raise DPPError(f"no studies of {method!r} or {control!r}; the studies hold {', '.join(pirates['results'])}")
+    seeds = sorted(set(a) & set(b), key=int)
+    out = {}
+    for n in pirates["interactions"]:
+        r = paired_t_interval([_study_capture(a[s], n, rule, pirates["rule"]) for s in seeds],
+                              [_study_capture(b[s], n, rule, pirates["rule"]) for s in seeds])
+        out[int(n)] = (r["mean"], r["ci_lo"], r["ci_hi"], r["n"])
+    return out
+
+
+def merge_pirate_studies(pirates: dict, studies: Iterable[dict]) -> dict:
+    """``pirates`` (a ``pirates.json``) with more per-seed studies (``<method>-seed<S>.json`` contents) added,
+    e.g. a method studied later in a copy of the same folder.
+
+    Raises
+    ------
+    DPPError
+        A study of another problem, checkpoints, trial count or rule: its trials would not pair.
+    """
+    merged = {**pirates, "results": {m: dict(by) for m, by in pirates["results"].items()},
+              "methods": list(pirates.get("methods", pirates["results"]))}
+    for st in studies:
+        ident = st["identity"]
+        same = (ident["problem"] == pirates["problem"] and [int(n) for n in ident["interactions"]] ==
+                [int(n) for n in pirates["interactions"]] and int(ident["trials"]) == int(pirates["trials"])
+                and st.get("pirate_rule", pirates["rule"]) == pirates["rule"])
+        if not same:
+            raise DPPError(f"the study of {ident['method']!r} seed {ident['seed']} is of {ident['problem']}, "
+                           f"checkpoints {ident['interactions']}, {ident['trials']} trials, rule "
+                           f"{st.get('pirate_rule')!r}; the studies it joins are of {pirates['problem']}, "
+                           f"{pirates['interactions']}, {pirates['trials']} trials, rule {pirates['rule']!r}: "
+                           "run it with the same settings")
+        m = ident["method"]
+        if m not in merged["results"]:
+            merged["results"][m] = {}
+            merged["methods"].append(m)
+        merged["results"][m][str(ident["seed"])] = st
+    return merged
 
 
 def _p(t: tuple) -> str:

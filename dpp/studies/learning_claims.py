@@ -73,7 +73,8 @@ def _float(x) -> float | None:
 
 
 def runs_from_csv(path: Path) -> dict:
-    """``{(method, problem, seed): run}`` from an experiment's ``runs.csv``."""
+    """``{(method, problem, seed): run}`` from an experiment's ``runs.csv`` (or one of :func:`write_runs_csv`,
+    whose CPU seconds and path spreads are read back too)."""
     out = {}
     with open(path, newline="") as fh:
         for row in csv.DictReader(fh):
@@ -81,7 +82,12 @@ def runs_from_csv(path: Path) -> dict:
                 "p_true": {w: _float(row.get(f"p_true_{w}")) for w in WINDOWS},
                 "cost_ratio": _float(row.get("cost_ratio")), "steps_after_ldp": _float(row.get("steps_after_ldp")),
                 "episodes": int(float(row["episodes"])), "observer_hash": row.get("observer_hash") or None,
-                "observer_weights_sha256": row.get("observer_weights_sha256") or None, "source": str(path), "cpu_s": None, "file": None}
+                "observer_weights_sha256": row.get("observer_weights_sha256") or None, "source": str(path),
+                "cpu_s": _float(row.get("cpu_s")), "file": None}
+            # the path spreads of write_runs_csv's files (measured from the records, which may be gone since)
+            for k in ("spread_first", "spread_last"):
+                if _float(row.get(k)) is not None:
+                    out[(row["method"], row["problem"], int(row["seed"]))][k] = _float(row.get(k))
     return out
 
 

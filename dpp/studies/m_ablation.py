@@ -247,46 +247,95 @@ def markdown(res: dict, sources: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The windows of episodes of the figure's right panel (the windows the claims are read over).
+FIGURE_WINDOWS = ("1-50", "151-200", "351-400")
+
+
+def _series_styles(res: dict) -> list[tuple[str, str, dict]]:
+    """``(label, method, matplotlib style)`` of every curve: M on one sequential scale (dark: small M), naive
+    and frozen in their colours of the project's palette (:mod:`dpp.game.palette`, as in Figure 5)."""
+    import matplotlib
+
+    from dpp.game.palette import method_colour
+
+    ms = list(res["methods"])
+    out = [(f"M={m}", meth, dict(color=matplotlib.colormaps["viridis"](0.85 * i / max(1, len(ms) - 1))))
+           for i, (m, meth) in enumerate(res["methods"].items())]
+    out.append(("naive", res["naive"], dict(color=method_colour(res["naive"]) or "tab:orange", lw=2)))
+    out.append(("frozen", res["frozen"], dict(color=method_colour(res["frozen"]) or "0.4", lw=2, ls="--")))
+    return out
+
+
 def draw(res: dict, path: Path, window: int = 25) -> None:
-    """P(G*|ζ) per episode (mean over the pairs, running mean over ``window`` episodes) for every M,
-    naive and frozen: the paper's Figure 7b with its controls."""
+    """The paper's Figure 7b with its controls, in two panels.
+
+    Left: P(G*|ζ) per episode (each run's running mean over ``window`` episodes), the mean over the runs of
+    every M, naive and frozen with its 95 % Student-t band over the runs (:func:`dpp.game.figures.plot_band`),
+    from the run records where they are there.  Right: P(G*|ζ) over each window of :data:`FIGURE_WINDOWS`
+    (each run's mean over the window, from the runs' summaries: ``runs.csv`` suffices), the mean over the
+    runs with its 95 % Student-t interval: the numbers the claims are judged on.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from dpp.game.figures import BAND_MIN_RUNS, ci_half_width, ci_title, plot_band
     from dpp.game.protocol import read_records
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    series = [(f"M={m}", meth) for m, meth in res["methods"].items()] + [("naive", res["naive"]), ("frozen", res["frozen"])]
     runs = res["_runs"]
-    for label, meth in series:
+    series = _series_styles(res)
+    records = any(r.get("file") and Path(r["file"]).is_file() for r in runs.values())
+    if records:
+        fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.5, 4.6), width_ratios=(1.6, 1.0), layout="constrained")
+    else:  # only the runs' summaries (a committed runs.csv): the per-window panel alone, and the figure says so
+        fig, bx = plt.subplots(figsize=(9.0, 4.6), layout="constrained")
+        ax = None
+    n_curves = 0
+    for label, meth, style in (series if records else []):
         curves = []
-        for (mm, _, _), r in runs.items():
+        for (mm, _, _), r in sorted(runs.items()):
             if mm == meth and r.get("file") and Path(r["file"]).is_file():
-                curves.append([rec.p_true for rec in read_records(r["file"])[1]])
+                curves.append(np.array([rec.p_true for rec in read_records(r["file"])[1]], dtype=np.float64))
         if not curves:
             continue
-        n = min(len(c) for c in curves)
-        y = np.mean([c[:n] for c in curves], axis=0)
+        n = min(c.size for c in curves)
         k = min(window, n)
-        y = np.convolve(y, np.ones(k) / k, mode="valid")
-        # M on one sequential scale (dark: small M), the controls in colours of their own
-        ms_drawn = [lab for lab, _ in series if lab.startswith("M=")]
-        style = {"naive": dict(color="tab:orange", lw=2), "frozen": dict(color="0.4", lw=2, ls="--")}.get(
-            label, dict(color=plt.cm.viridis(0.85 * ms_drawn.index(label) / max(1, len(ms_drawn) - 1)))
-            if label in ms_drawn else {})
-        ax.plot(np.arange(k, n + 1), y, label=f"{label} ({len(curves)} runs)", **style)
-    ax.set_xlabel("episode")
-    ax.set_ylabel(f"P(G*|ζ), running mean of {window}")
-    ax.set_title("DeMP's meta-episodes M (adaptive profile) beside naive and frozen")
-    ax.grid(alpha=0.3)
-    if ax.lines:
-        ax.legend(fontsize=8)
-    else:  # the folders' index without their run records (e.g. a copied index.json): say so on the figure
-        ax.text(0.5, 0.5, "no run records found beside the folders' index.json", ha="center", va="center",
-                transform=ax.transAxes)
-    fig.tight_layout()
+        smooth = np.array([np.convolve(c[:n], np.ones(k) / k, mode="valid") for c in curves])
+        plot_band(ax, np.arange(k, n + 1), smooth, f"{label} ({len(curves)} runs)", style["color"])
+        if style.get("ls"):
+            ax.lines[-1].set_linestyle(style["ls"])
+        n_curves = max(n_curves, len(curves))
+    if ax is not None:
+        ax.set_xlabel("episode")
+        ax.set_ylabel(f"P(G*|ζ), running mean of {window} episodes")
+        ax.set_title("per episode", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, title=ci_title(n_curves, "run"), title_fontsize=8)
+    x = np.arange(len(FIGURE_WINDOWS), dtype=float)
+    width = 0.8 / max(1, len(series))
+    n_runs = 0
+    for i, (label, meth, style) in enumerate(series):
+        vals = [[r["p_true"].get(w) for (mm, _, _), r in sorted(runs.items()) if mm == meth] for w in FIGURE_WINDOWS]
+        vals = [np.array([v for v in vs if v is not None], dtype=np.float64) for vs in vals]
+        if not any(v.size for v in vals):
+            continue
+        n_runs = max(n_runs, max(v.size for v in vals))
+        mean = np.array([v.mean() if v.size else np.nan for v in vals])
+        half = np.array([float(ci_half_width(v)) if v.size >= BAND_MIN_RUNS else 0.0 for v in vals])
+        bx.errorbar(x + (i - (len(series) - 1) / 2) * width, mean, yerr=half, fmt="o", ms=4, capsize=3,
+                    color=style["color"], label=f"{label} ({max(v.size for v in vals)} runs)",
+                    mfc="white" if style.get("ls") else style["color"])
+    bx.set_xticks(x, [f"episodes {w}" for w in FIGURE_WINDOWS])
+    bx.set_ylabel("P(G*|ζ), mean over the window")
+    bx.set_title("per window (the windows of the claims; each method's own interval: the claims' paired\n"
+                 "differences, in ablation.md, are narrower)" + ("" if records else
+                 "\ndrawn from the runs' summaries: no run records here, so no per-episode panel"), fontsize=9)
+    bx.grid(alpha=0.3, axis="y")
+    if bx.lines or bx.collections:
+        bx.legend(fontsize=8, title=("error bars: " + ci_title(n_runs, "run")).replace("\n", " "), title_fontsize=8,
+                  loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    fig.suptitle("DeMP's meta-episodes M (adaptive profile) beside naive and frozen", fontsize=11)
     fig.savefig(path, dpi=130)
     plt.close(fig)
 
@@ -294,7 +343,13 @@ def draw(res: dict, path: Path, window: int = 25) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dpp study m_ablation", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    ap.add_argument("--experiment", action="append", default=[], metavar="DIR", required=True,
+    ap.add_argument("--runs", action="append", default=[], metavar="CSV",
+                    help="a runs.csv of an earlier analysis (repeatable; the committed summaries, whose run records "
+                         "may be gone: the figure then has its per-window panel only, and the post-hoc cycle table, "
+                         "which needs the records, is left out)")
+    ap.add_argument("--figure-only", action="store_true",
+                    help="write OUT/ablation_M.png only (e.g. redraw it from a committed runs.csv)")
+    ap.add_argument("--experiment", action="append", default=[], metavar="DIR",
                     help="an experiment folder (repeatable; a run (method, problem, seed) is taken from the last folder holding it; the runs of one (problem, seed) must share one observer)")
     ap.add_argument("--demp", default=BASE, help=f"DeMP at its default M (default {BASE})")
     ap.add_argument("--m", default="1,2,4,8", help="the values of M (default 1,2,4,8)")
@@ -311,7 +366,11 @@ def main(argv=None) -> int:
         ap.error(f"--m {args.m!r} must be integers separated by commas")
     if args.default_m not in ms or any(m < 1 for m in ms):
         ap.error(f"--m must hold positive values including the default M {args.default_m}")
+    if not args.runs and not args.experiment:
+        ap.error("no runs: give --experiment DIR or --runs CSV")
     runs: dict = {}
+    for p in args.runs:
+        runs.update(_claims.runs_from_csv(Path(p)))
     for p in args.experiment:
         runs.update(runs_from_experiment(Path(p)))
     runs, pairing = _claims.pair_by_observer(runs, args.allow_mixed_observers)
@@ -323,7 +382,10 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     draw(res, out / "ablation_M.png")
-    write_outputs(out, "ablation", res, lambda r: markdown(r, args.experiment))
+    if args.figure_only:
+        print(out / "ablation_M.png")
+        return 0
+    write_outputs(out, "ablation", res, lambda r: markdown(r, args.runs + args.experiment))
     return 0
 
 
