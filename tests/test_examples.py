@@ -158,7 +158,8 @@ def test_reproduce_makes_every_figure_and_resumes(tmp_path, capsys, one_torch_th
     assert {c["file"] for c in info["figures"]} == expected
     assert all(c["shows"] and c["bands"] and c["data"] for c in info["figures"])
     assert any("95 % Wilson" in c["bands"] for c in info["figures"])
-    assert sum("Student-t" in c["bands"] or "one run" in c["bands"] for c in info["figures"]) == 9
+    # 8 Figure 5 panels, the M ablation, and the pirates (2 seeds: the t interval over the seeds)
+    assert sum("Student-t" in c["bands"] or "one run" in c["bands"] for c in info["figures"]) == 10
     assert all(c["bands"].startswith(("bands: ", "error bars: ")) for c in info["figures"])
     readme = (out / "figures" / "README.md").read_text()
     assert all(f"`{p}`" in readme for p in expected) and "no rational-observer check" in readme

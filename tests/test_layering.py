@@ -54,6 +54,7 @@ MODULE_MAP: dict[str, tuple[int, str]] = {
     "observers.memory": (2, "the memory observer: remembered routes matched to the prefix, pooled with a cost-based prior"),
     "learners": (3, "discrete SAC, the naive adapter, DeMP, the anticipating agent"),
     "dpp.game": (4, "the repeated game: protocol, pirates, registry of agents, experiment runner, figures"),
+    "dpp.game.palette": (4, "one colour per method, shared by every figure (Figure 5, diagnostics, pirates, M ablation)"),
     "dpp.game.names": (4, "the syntax of a name with settings, NAME:KEY=VALUE (methods and observers)"),
     "dpp.game.observers": (4, "the observers by name and the one function that builds an observer"),
     "dpp.game.experiment.spec": (4, "ExperimentSpec: what an experiment is, saved as its folder's experiment.json"),

@@ -377,8 +377,11 @@ def plot_figure5(results: Mapping[str, Mapping], out_dir: str | Path, title: str
 # -- pirates ----------------------------------------------------------------------------------------
 def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, float]]], path: str | Path,
                         trials: int, title: str = "", labels: Mapping[str, str] | None = None,
-                        note: str = "", references: Mapping[str, Mapping[int, Mapping[str, float]]] | None = None) -> Path:
-    """Capture probability after each number of interactions, per method, with 95 % Wilson intervals.
+                        note: str = "", references: Mapping[str, Mapping[int, Mapping[str, float]]] | None = None,
+                        interval: str | None = None) -> Path:
+    """Capture probability after each number of interactions, per method, with its 95 % interval (by default
+    the Wilson interval over the pooled trials; :func:`dpp.game.pirate_calibration.capture_for_figure`
+    gives the Student-t interval over the seeds and its words).
 
     Parameters
     ----------
@@ -391,6 +394,9 @@ def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, f
     references : {method: {interactions: {"omniscient": p, "blind": p}}}, optional
         The reference pirates on the same trials, drawn beside each method's point (open triangles:
         ▲ omniscient, ▼ blind).
+    interval : str, optional
+        The legend title saying what the error bars are (default: the 95 % Wilson interval over ``trials``
+        trials).
     """
     plt = _pyplot()
     colours = _colours(studies)
@@ -418,7 +424,7 @@ def plot_pirate_capture(studies: Mapping[str, Mapping[int, tuple[float, float, f
            ylabel="capture probability", ylim=(-0.02, 1.02))
     ax.set_title("\n".join(filter(None, [f"{title} pirate capture probability".strip(), note])), fontsize=10)
     ax.set_xlim(-0.5, len(points) - 0.5)
-    ax.legend(title=f"error bars: 95 % Wilson\ninterval over {trials} trials", **_OUTSIDE)
+    ax.legend(title=interval or f"error bars: 95 % Wilson\ninterval over {trials} trials", **_OUTSIDE)
     ax.grid(alpha=0.3, axis="y")
     return _save(fig, Path(path))
 

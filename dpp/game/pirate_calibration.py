@@ -45,6 +45,7 @@ __all__ = [
     "seed_capture",
     "paired_seed_difference",
     "merge_pirate_studies",
+    "capture_for_figure",
     "format_calibration",
     "format_ldp_correlation",
 ]
@@ -366,6 +367,30 @@ def paired_seed_difference(pirates: dict, method: str, control: str, rule: str |
                               [_study_capture(b[s], n, rule, pirates["rule"]) for s in seeds])
         out[int(n)] = (r["mean"], r["ci_lo"], r["ci_hi"], r["n"])
     return out
+
+
+def capture_for_figure(pirates: dict, rule: str | None = None, labels: Mapping[str, str] | None = None
+                       ) -> tuple[dict, dict, str]:
+    """What :func:`dpp.game.figures.plot_pirate_capture` draws: ``(capture, references, words)``.
+
+    With two or more seeds, each method's capture is the mean over the seeds with the 95 % Student-t
+    interval over them (:func:`seed_capture`: one learned agent and one observer per seed, so the seed
+    is the unit); with one seed, the pooled capture with its 95 % Wilson interval over the trials.
+    ``references`` are the omniscient and blind pirates on the same trials (pooled); ``words`` the legend
+    title that says which interval the error bars are.
+    """
+    pooled = pooled_capture(pirates, rule, labels)
+    refs = {m: {n: {k: v[k][0] for k in REFERENCE_PIRATES} for n, v in by.items() if "blind" in v}
+            for m, by in pooled.items()}
+    refs = {m: r for m, r in refs.items() if r}
+    seeds = max((len(by) for by in pirates["results"].values()), default=0)
+    trials = int(pirates["trials"])
+    if seeds >= 2:
+        return (seed_capture(pirates, rule, labels), refs,
+                f"error bars: 95 % Student-t interval\nover the {seeds} seeds (the mean of each\n"
+                f"seed's capture over its {trials} trials)")
+    return ({m: {n: v["observer"] for n, v in by.items()} for m, by in pooled.items()}, refs,
+            f"error bars: 95 % Wilson\ninterval over {trials * seeds} trials")
 
 
 def merge_pirate_studies(pirates: dict, studies: Iterable[dict]) -> dict:

@@ -27,7 +27,8 @@ the mean ± 95 % Student-t interval over the N runs = problems × seeds, or ever
 cells each method visits in the first and the last window of episodes, on the suite's first problem);
 ``tsne_paths.png`` (t-SNE of the paths of the naive agent beside DeMP's, each path encoded by waypoints
 uniformly along it, coloured by episode); ``pirate_capture.png`` (capture probability after 50 / 200 /
-400 interactions, 95 % Wilson intervals); ``ablation_M.png`` (P(G* | ζ) over the episodes for DeMP with
+400 interactions: with several seeds the 95 % Student-t interval over the seeds, the seed being the unit of one
+agent and one observer; with one seed the Wilson interval over its trials); ``ablation_M.png`` (P(G* | ζ) over the episodes for DeMP with
 M = 1, 2, 4, 8).  A method the registry does not know is left out with a note (and appears once it
 exists).
 """
@@ -42,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .paper_tables import pirate_capture, pirate_references, pirates_seeds, tables_markdown
+from .paper_tables import pirates_seeds, tables_markdown
 from dpp.domain import domain_of
 
 from .names import split_settings
@@ -259,20 +260,27 @@ def reproduce(plan: ReproductionPlan, out: Path, workers: int | None = None, sch
 
 
 def pirate_figure(plan: ReproductionPlan, pirates: dict, labels: dict, figs: Path) -> dict:
-    """``figs/pirate_capture.png`` (the study pooled over its seeds, beside the reference pirates) and its
+    """``figs/pirate_capture.png`` (the study's capture per checkpoint, its intervals over the seeds, beside the
+    reference pirates: :func:`dpp.game.pirate_calibration.capture_for_figure`) and its
     caption entry."""
     from . import figures as F
+    from .pirate_calibration import capture_for_figure
 
-    trials = pirates["trials"] * pirates_seeds(pirates)
-    f = F.plot_pirate_capture(pirate_capture(pirates, labels), figs / "pirate_capture.png", trials,
-                              title=pirates["problem"],
+    seeds = pirates_seeds(pirates)
+    trials = pirates["trials"] * seeds
+    capture, refs, words = capture_for_figure(pirates, labels=labels)
+    f = F.plot_pirate_capture(capture, figs / "pirate_capture.png", trials, title=pirates["problem"],
                               note=f"rule {pirates['rule']}, {pirates['pirates']} pirate(s); observer {plan.observer}",
-                              references=pirate_references(pirates, labels) or None)
+                              references=refs or None, interval=words)
+    bars = (f"error bars: 95 % Student-t interval of the mean over the {seeds} seeds (each seed's capture over its "
+            f"{pirates['trials']} trials: one agent and one observer per seed; the 95 % Wilson intervals over the "
+            f"pooled trials are in tables.md)" if seeds >= 2 else
+            f"error bars: 95 % Wilson score interval over the {trials} trials")
     return {"file": f.name, "figure": "pirate capture probability (paper, Figure 7a)",
             "shows": f"share of {trials} random trials in which a pirate guided by the observer's most probable goal "
                      f"captures the agent, with agent and observer frozen after "
                      f"{', '.join(map(str, pirates['interactions']))} interactions (rule {pirates['rule']})",
-            "bands": f"error bars: 95 % Wilson score interval over the {trials} trials; open triangles: the omniscient "
+            "bands": f"{bars}; open triangles: the omniscient "
                      "(▲, heads for the true goal from the first step) and the blind (▼, heads for a random candidate "
                      "goal) reference pirates on the same trials",
             "data": f"problem {pirates['problem']}; {_observer_words(plan.observer)}; "

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from dpp.errors import DPPError
 
-__all__ = ["run", "main"]
+__all__ = ["run", "read_studies", "redraw", "main"]
 
 
 def _capture_rows(pooled: dict) -> list[str]:
@@ -58,7 +58,7 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
     """
     from dpp.game import figures as F
     from dpp.game.experiment import ExperimentConfig, run_pirate_experiment
-    from dpp.game.pirate_calibration import (calibration_rows, choose_rule, format_calibration,
+    from dpp.game.pirate_calibration import (calibration_rows, capture_for_figure, choose_rule, format_calibration,
                                              format_ldp_correlation, ldp_correlation, pooled_capture)
     from dpp.builtin_problems import builtin_problem
     from dpp.game.reproduce import _Stage, _available
@@ -86,11 +86,10 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
     seeds = f"seeds 0-{profile.pirate_seeds - 1}" if profile.pirate_seeds > 1 else "seed 0"
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    F.plot_pirate_capture({m: {n: v["observer"] for n, v in by.items()} for m, by in pooled.items()},
-                          figs / "pirate_capture.png", trials, title=profile.pirate_problem,
-                          note=f"rule {rule}, 1 pirate; observer {profile.observer}; {seeds} pooled",
-                          references={m: {n: {k: v[k][0] for k in ("omniscient", "blind")} for n, v in by.items()}
-                                      for m, by in pooled.items()})
+    capture, refs, words = capture_for_figure(pirates, rule)
+    F.plot_pirate_capture(capture, figs / "pirate_capture.png", trials, title=profile.pirate_problem,
+                          note=f"rule {rule}, 1 pirate; observer {profile.observer}; {seeds}",
+                          references=refs, interval=words)
     F.plot_pirate_calibration(rows, figs / "pirate_calibration.png",
                               title=f"{profile.pirate_problem}: capture of a pirate told G* after a share φ of the "
                                     f"walk, per rule ({trials} trials × {len(profile.pirate_interactions)} "
@@ -124,6 +123,96 @@ def run(profile, out: Path, methods, rule: str, workers: int | None = None, quie
     return info
 
 
+def read_studies(sources) -> dict:
+    """One ``pirates.json`` content from finished studies: folders (their ``pirates.json`` and every
+    ``<method>-seed<S>.json``), ``.json`` files or ``.tar.xz`` archives of them (``results/paper/pirates.tar.xz``,
+    ``results/pirates/demp-next/studies.tar.xz``); studies after the first ``pirates.json`` are added to it
+    (:func:`dpp.game.pirate_calibration.merge_pirate_studies`: they must share its problem, checkpoints,
+    trials and rule).  Nothing is run.
+
+    Raises
+    ------
+    DPPError
+        No ``pirates.json`` among the sources, or a source that is none of the above.
+    """
+    import tarfile
+
+    from dpp.game.pirate_calibration import merge_pirate_studies
+
+    docs: list[tuple[str, dict]] = []
+    for src in map(Path, sources):
+        if src.is_dir():
+            docs += [(f.name, json.loads(f.read_text())) for f in sorted(src.glob("*.json"))]
+        elif src.name.endswith(".tar.xz") and src.is_file():
+            with tarfile.open(src, "r:xz") as tar:
+                for mem in sorted((m for m in tar.getmembers() if m.isfile() and m.name.endswith(".json")),
+                                  key=lambda m: m.name):
+                    docs.append((Path(mem.name).name, json.loads(tar.extractfile(mem).read())))
+        elif src.suffix == ".json" and src.is_file():
+            docs.append((src.name, json.loads(src.read_text())))
+        else:
+            raise DPPError(f"{src}: not a folder, .json or .tar.xz of pirate studies")
+    bases = [d for name, d in docs if name == "pirates.json"]
+    if not bases:
+        raise DPPError("no pirates.json among the sources: give the folder or archive of a pirate study "
+                       "(python -m dpp study pirate_study --out DIR writes DIR/pirates/pirates.json)")
+    base = bases[0]
+    extra = [d for name, d in docs if name != "pirates.json" and "identity" in d
+             and str(d["identity"]["seed"]) not in base["results"].get(d["identity"]["method"], {})]
+    return merge_pirate_studies(base, extra)
+
+
+def redraw(sources, out: Path, focus: str, rule: str | None = None) -> dict:
+    """``OUT/pirate_capture.png`` and ``OUT/capture-by-seed.md`` / ``.json`` from finished studies
+    (:func:`read_studies`): every method's capture per checkpoint with the 95 % Student-t interval over
+    the seeds, and ``focus`` minus every other method paired by seed (the same observer and trial
+    streams per seed).  Nothing is run."""
+    from dpp.game import figures as F
+    from dpp.game.pirate_calibration import capture_for_figure, paired_seed_difference, seed_capture
+    from dpp.studies.learning_claims import LABELS
+
+    pirates = read_studies(sources)
+    if focus not in pirates["results"]:
+        raise DPPError(f"--focus {focus!r} has no studies here; they hold {', '.join(pirates['results'])}")
+    rule = rule or pirates["rule"]
+    labels = {m: LABELS.get(m, m) for m in pirates["results"]}
+    seeds = max(len(by) for by in pirates["results"].values())
+    capture, refs, words = capture_for_figure(pirates, rule)
+    out.mkdir(parents=True, exist_ok=True)
+    F.plot_pirate_capture(capture, out / "pirate_capture.png", pirates["trials"] * seeds, title=pirates["problem"],
+                          labels=labels, references=refs, interval=words,
+                          note=f"rule {rule}, {pirates['pirates']} pirate(s); observer {pirates['config']['observer']}; "
+                               f"seeds {', '.join(sorted({s for by in pirates['results'].values() for s in by}, key=int))}")
+    by_seed = seed_capture(pirates, rule)
+    diffs = {o: paired_seed_difference(pirates, focus, o, rule) for o in pirates["results"] if o != focus}
+    ns = list(pirates["interactions"])
+    lines = [f"# Pirate capture on {pirates['problem']} with the seeds as the units", "",
+             f"Made by `python -m dpp study pirate_study --from-studies ...` (rule `{rule}`, {pirates['trials']} "
+             f"trials per seed and checkpoint). Each seed's study is one learned agent against one observer, so "
+             "the seed is the unit: a method's capture is the mean over its seeds with the 95 % Student-t "
+             "interval over them (the Wilson intervals over the pooled trials, in `calibration.md`, treat the "
+             "trials of one agent as independent and are narrower).", "",
+             "| method | seeds | " + " | ".join(f"after {n}" for n in ns) + " | per seed after " + str(ns[-1]) + " |",
+             "|---|---|" + "---|" * (len(ns) + 1)]
+    for m, by in by_seed.items():
+        per = [pirates["results"][m][s]["results"][str(ns[-1])] if rule == pirates["rule"] else None
+               for s in sorted(pirates["results"][m], key=int)]
+        per_txt = ", ".join(f"{r['captured'] / r['trials']:.2f}" for r in per if r) or "–"
+        lines.append(f"| {labels[m]} | {len(pirates['results'][m])} | "
+                     + " | ".join(f"{v[0]:.3f} [{v[1]:.3f}, {v[2]:.3f}]" for v in by.values()) + f" | {per_txt} |")
+    lines += ["", f"## {labels[focus]} minus every other method, paired by seed (95 % Student-t over the seeds)", "",
+              "| other method | " + " | ".join(f"after {n}" for n in ns) + " |", "|---|" + "---|" * len(ns)]
+    for o, d in diffs.items():
+        lines.append(f"| {labels[o]} | " + " | ".join(f"{v[0]:+.3f} [{v[1]:+.3f}, {v[2]:+.3f}] ({v[3]})"
+                                                       for v in d.values()) + " |")
+    (out / "capture-by-seed.md").write_text("\n".join(lines) + "\n")
+    info = {"problem": pirates["problem"], "rule": rule, "trials": pirates["trials"], "interactions": ns,
+            "focus": focus, "capture": {m: {str(n): v for n, v in by.items()} for m, by in by_seed.items()},
+            "paired": {o: {str(n): v for n, v in d.items()} for o, d in diffs.items()}}
+    (out / "capture-by-seed.json").write_text(json.dumps(info, indent=1) + "\n")
+    return info
+
+
 def main(argv=None) -> int:
     from dpp.game.pirate import DEFAULT_PIRATE_RULE, PIRATE_RULES
     from dpp.game.profiles import PAPER, QUICK
@@ -143,7 +232,25 @@ def main(argv=None) -> int:
     parser.add_argument("--cache-dir", metavar="DIR", help="where the pretrained observers live (default DIR/pirates)")
     parser.add_argument("--workers", type=int, metavar="W", help="local worker processes (default: the cores; 0: inline)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
+    parser.add_argument("--from-studies", nargs="+", metavar="SRC",
+                        help="run nothing: redraw OUT/pirate_capture.png (intervals over the seeds) and write "
+                             "OUT/capture-by-seed.md from finished studies (folders, .json files or .tar.xz "
+                             "archives; the first pirates.json is the base, other per-seed studies join it)")
+    parser.add_argument("--focus", default="demp:profile=adaptive:meta_query=next",
+                        help="with --from-studies: the method paired by seed against every other "
+                             "(default demp:profile=adaptive:meta_query=next)")
     args = parser.parse_args(argv)
+    if args.from_studies:
+        if not args.out:
+            parser.error("--from-studies needs --out DIR")
+        try:
+            info = redraw(args.from_studies, Path(args.out), args.focus,
+                          None if args.rule == DEFAULT_PIRATE_RULE else args.rule)
+        except DPPError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"{Path(args.out) / 'capture-by-seed.md'}: {len(info['capture'])} methods")
+        return 0
     from dataclasses import replace
 
     profile = PAPER if args.paper else QUICK
