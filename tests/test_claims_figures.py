@@ -217,3 +217,23 @@ def test_the_m_ablation_figure_draws_t_intervals_from_the_committed_runs_csv(tmp
     res = m_ablation.ablation(runs, m_ablation.BASE, [1, 2, 4, 8], "naive:profile=adaptive", "frozen")
     assert round(res["claims"]["costlier"]["result"]["mean"], 1) == 38.0
     assert res["claims"]["costlier"]["verdict"] == "held"
+
+
+# -- the claims' matched-cost column ----------------------------------------------------------------
+def test_cost_match_rule_and_the_committed_claims_regenerate_from_runs_csv(tmp_path):
+    """``cost_match`` on hand cases at the margin, and ``eval/claims.md`` made again from its committed
+    ``runs.csv`` gives the committed file (the numbers of ``CLAIMS.md``, with the matched-cost column)."""
+    from dpp.studies import learning_claims as C
+
+    assert C.cost_match({"mean": 0.0, "ci_lo": -0.05, "ci_hi": 0.05}) == "matched"  # the margin is inside
+    assert C.cost_match({"mean": 0.1, "ci_lo": 0.0501, "ci_hi": 0.2}) == "unmatched"
+    assert C.cost_match({"mean": -0.1, "ci_lo": -0.2, "ci_hi": -0.0501}) == "unmatched"
+    assert C.cost_match({"mean": 0.05, "ci_lo": 0.04, "ci_hi": 0.06}) == "undecided"
+    for d in ("eval", "eval-drl-100"):
+        assert C.main(["--runs", str(ROOT / f"results/learning/{d}/runs.csv"), "--demp",
+                       "demp:profile=adaptive:meta_query=next,naive:profile=adaptive,demp", "--out", str(tmp_path / d)]) == 0
+        made = (tmp_path / d / "claims.md").read_text().replace(str(ROOT) + "/", "")
+        assert made == (ROOT / f"results/learning/{d}/claims.md").read_text()
+    text = (tmp_path / "eval-drl-100" / "claims.md").read_text()
+    # DeMP (adaptive) − naive (adaptive) on drl-100: less recognised late, at a far lower cost
+    assert "| naive (adaptive) | 40 | +0.125 [+0.083, +0.168] |" in text and "| -0.457 [-0.490, -0.424] | unmatched |" in text

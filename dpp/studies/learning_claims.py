@@ -260,6 +260,36 @@ def verdict(results: list[dict], sign: int) -> str:
     return "not shown"
 
 
+#: Two sides of a comparison are **cost-matched** when the paired 95 % interval of their cost-ratio difference
+#: lies within ±COST_MARGIN (issue 14's margin, in cost ratio), **unmatched** when it lies wholly outside, and
+#: **undecided** otherwise (:func:`cost_match`).
+COST_MARGIN = 0.05
+
+
+def cost_match(result: dict, margin: float = COST_MARGIN) -> str:
+    """``matched`` / ``unmatched`` / ``undecided`` of a paired cost-ratio difference (:func:`paired`).
+
+    A comparison of deception between two methods whose paths cost differently compares two points on a
+    deception-cost trade-off; this says whether the cost ratios of the two sides are equal within ``margin``
+    (the interval inside ±margin), surely not (the interval wholly outside), or neither.
+
+    Examples
+    --------
+    >>> cost_match({"mean": 0.01, "ci_lo": -0.02, "ci_hi": 0.04}), cost_match({"mean": 0.3, "ci_lo": 0.2, "ci_hi": 0.4})
+    ('matched', 'unmatched')
+    >>> cost_match({"mean": 0.04, "ci_lo": 0.01, "ci_hi": 0.07}), cost_match({"mean": None})
+    ('undecided', 'no data')
+    """
+    if result.get("mean") is None:
+        return "no data"
+    lo, hi = result["ci_lo"], result["ci_hi"]
+    if -margin <= lo and hi <= margin:
+        return "matched"
+    if lo > margin or hi < -margin:
+        return "unmatched"
+    return "undecided"
+
+
 def claims(runs: dict, demp_methods: list[str], window: int = 50) -> dict:
     methods = sorted({m for m, _, _ in runs}, key=lambda m: list(LABELS).index(m) if m in LABELS else 99)
     static = [m for m in ("honest", "am", "deam", "frozen") if m in methods]
@@ -360,7 +390,9 @@ def markdown(res: dict, sources: list[str]) -> str:
              "Differences are paired by run (same problem, seed and pretrained observer), mean with its 95 % "
              "Student-t interval over the runs both methods finished. Verdict: **held** when every interval "
              "of the claim excludes 0 in the claimed direction, **contradicted** when one excludes 0 the other "
-             "way, **not shown** otherwise.", "", "## Means over the runs", "",
+             "way, **not shown** otherwise. Cost matched: the paired interval of the cost-ratio difference (over "
+             f"all episodes) lies within ±{COST_MARGIN:g} (**matched**), wholly outside (**unmatched**), or neither "
+             "(**undecided**).", "", "## Means over the runs", "",
              "| method | runs | P(G*) 1-50 | 151-200 | 351-400 | all | cost ratio | steps after LDP | spread, last 50 | CPU s / run |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     f = lambda x, d=3: "–" if x is None else f"{x:.{d}f}"  # noqa: E731
@@ -371,8 +403,9 @@ def markdown(res: dict, sources: list[str]) -> str:
         if d == "static":
             continue
         lines += ["", f"## {label(d)} against every other method", "",
-                  "| other method | runs | P(G*) 1-50 | 151-200 | 351-400 | all | cost ratio | steps after LDP |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| other method | runs | P(G*) 1-50 | 151-200 | 351-400 | all | cost ratio | "
+                  f"cost matched (±{COST_MARGIN:g}) | steps after LDP |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         by_other: dict[str, dict] = {}
         for r in cl["lowest"]["results"]:
             by_other.setdefault(r["b"], {})[r["window"]] = r
@@ -381,7 +414,7 @@ def markdown(res: dict, sources: list[str]) -> str:
         for o, ws in by_other.items():
             n = max(r["runs"] for r in ws.values())
             lines.append(f"| {label(o)} | {n} | " + " | ".join(_cell(ws[w]) for w in WINDOWS)
-                         + f" | {_cell(cost[o])} | {_cell(ldp[o])} |")
+                         + f" | {_cell(cost[o])} | {cost_match(cost[o])} | {_cell(ldp[o])} |")
         lines += ["", f"Verdicts: lowest P(G*) throughout **{cl['lowest']['verdict']}**; costlier "
                       f"**{cl['costlier']['verdict']}**; fewest steps after LDP **{cl['ldp']['verdict']}**; "
                       f"disperses more than naive **{cl['disperse']['verdict']}**"
