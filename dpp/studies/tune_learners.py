@@ -167,8 +167,16 @@ def main(argv=None) -> int:
     ap.add_argument("--adaptive", default=None, help="stage3: JSON of the adaptive profile's overrides (default: PROFILES)")
     ap.add_argument("--variants", default=None, help="JSON name -> overrides replacing the stage's table (e.g. a carry variant)")
     ap.add_argument("--reference", default="frozen", help="report: the reference variant (frozen, or naive for stage 3)")
+    ap.add_argument("--base", choices=("A", "adaptive"), default="A",
+                    help="stage1/stage2: the settings the variants change: the stage-1 base A (TUNING.md) or the "
+                         "adaptive profile (results/learning/TUNING-BUDGET.md)")
+    ap.add_argument("--budget", type=float, default=None,
+                    help="stage1/stage2: every variant's and the frozen control's cost budget (multiples of the "
+                         "optimal cost; default: the learners' own, 2)")
     ap.add_argument("--out", default="out/tune.jsonl")
     args = ap.parse_args(argv)
+    if args.budget is not None and not 1.0 <= args.budget <= 8.0:
+        ap.error(f"--budget must be in [1, 8] (a cost ratio), got {args.budget}")
     if args.stage == "report":
         print(format_scores(scores(args.files, args.reference), args.reference))
         return 0
@@ -185,8 +193,10 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.stage in ("stage1", "stage2"):
         table = json.loads(args.variants) if args.variants else (STAGE1 if args.stage == "stage1" else STAGE2)
-        variants = {"frozen": (FrozenAgent, {})}
-        variants.update({k: (NaiveAgent, {} if v is None else {**BASE, **v}) for k, v in table.items()})
+        base = BASE if args.base == "A" else PROFILES["adaptive"]
+        budget = {} if args.budget is None else {"budget": args.budget}
+        variants = {"frozen": (FrozenAgent, dict(budget))}
+        variants.update({k: (NaiveAgent, {**budget} if v is None else {**base, **v, **budget}) for k, v in table.items()})
         make_observer = lambda p, seed: AMObserver(p)  # noqa: E731
     else:
         from dpp.game.experiment import ExperimentConfig
