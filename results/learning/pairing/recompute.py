@@ -168,7 +168,8 @@ def effects() -> dict:
         runs = load_runs(R / rel)
         rows = []
         for a, b in ((DEMP, NAIVE), (DEMP, BETA0), (DEMP, "frozen"), (NAIVE, "frozen"),
-                     (DEMP, "honest"), (DEMP, "am"), (DEMP, "deam"), (DEMP, "naive"), ("demp", "frozen"), ("demp", NAIVE)):
+                     (DEMP, "honest"), (DEMP, "am"), (DEMP, "deam"), (DEMP, "naive"), ("demp", "frozen"), ("demp", NAIVE),
+                     ("demp", "naive")):
             for w in WINDOWS:
                 rows.append({**repaired(runs, a, b, lambda r, w=w: r["p_true"][w]), "metric": f"P(G*) {w}"})
             rows.append({**repaired(runs, a, b, lambda r: r["cost_ratio"]), "metric": "cost ratio"})
