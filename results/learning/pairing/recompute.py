@@ -20,6 +20,8 @@ reads only committed files and
 
 Usage, from the repository root: ``python results/learning/pairing/recompute.py [--write DIR]``
 (prints the tables; ``--write`` writes ``recompute.md`` and ``recompute.json`` there).  Nothing is run.
+``--replicate FOLDER`` summarises instead a one-folder rerun of DeMP at M = 1 and M = 2 (``PAIRING.md``'s
+replicate), paired by the weights its run headers record.
 """
 
 from __future__ import annotations
@@ -269,10 +271,31 @@ def markdown(fp: dict, ef: dict) -> str:
     return "\n".join(lines)
 
 
+def replicate(folder: Path) -> dict:
+    """M2 − M1 (and per seed) in one experiment folder run afresh, paired by the weights its headers record."""
+    runs, pairing = lc.pair_by_observer(lc.runs_from_experiment(folder))
+    m1, m2 = m_ablation.m_method(DEMP, 1), DEMP
+    seeds = sorted({(p, s) for m, p, s in runs if m == m1} & {(p, s) for m, p, s in runs if m == m2})
+    return {"folder": str(folder), "pairing": {k: pairing[k] for k in ("n_by_weights", "n_by_configuration_only", "n_mixed")},
+            "M2 - M1": {w: lc.paired(runs, m2, m1, lambda r, w=w: r["p_true"][w]) for w in WINDOWS},
+            "per_seed": {f"{p} seed {s}": {"M1": runs[(m1, p, s)]["p_true"]["351-400"], "M2": runs[(m2, p, s)]["p_true"]["351-400"],
+                                           "weights": runs[(m2, p, s)]["observer_weights_sha256"]} for p, s in seeds},
+            "cpu_s": {m: [runs[(m, p, s)]["cpu_s"] for p, s in seeds] for m in (m1, m2)}}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--write", metavar="DIR", help="write recompute.md and recompute.json there")
+    ap.add_argument("--replicate", metavar="FOLDER", help="only summarise a one-folder rerun of M1 and M2 "
+                    "(printed as JSON; with --write also written to DIR/replicate.json)")
     args = ap.parse_args(argv)
+    if args.replicate:
+        res = to_plain(replicate(Path(args.replicate)), nan_as_none=True, unknown=None)
+        text = json.dumps(res, indent=1, sort_keys=True)
+        print(text)
+        if args.write:
+            Path(args.write, "replicate.json").write_text(text + "\n", encoding="utf-8")
+        return 0
     fp, ef = fingerprints(), effects()
     text = markdown(fp, ef)
     print(text)
