@@ -1,22 +1,19 @@
-"""``results/learning/pairing/recompute.py`` (issue 31 item 5): the committed pairs classified by where their
+"""``python -m dpp study pairing_audit`` (issue 31 item 5): the committed pairs classified by where their
 runs come from, the weight fingerprints, and the re-paired effects, against the committed analyses."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "results" / "learning" / "pairing" / "recompute.py"
 
 
 @pytest.fixture(scope="module")
 def rc():
-    spec = importlib.util.spec_from_file_location("pairing_recompute", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from dpp.studies import pairing_audit
+
+    return pairing_audit
 
 
 @pytest.fixture(scope="module")

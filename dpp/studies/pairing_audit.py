@@ -18,7 +18,7 @@ reads only committed files and
    (:func:`dpp.studies.learning_claims.paired`, :func:`dpp.studies.m_ablation.ablation`,
    :func:`dpp.studies.m8_check.check`), beside the committed pairing (every pair).
 
-Usage, from the repository root: ``python results/learning/pairing/recompute.py [--write DIR]``
+Usage, in a checkout (it reads the committed ``results/``): ``python -m dpp study pairing_audit [--write DIR]``
 (prints the tables; ``--write`` writes ``recompute.md`` and ``recompute.json`` there).  Nothing is run.
 ``--replicate FOLDER`` summarises instead a one-folder rerun of DeMP at M = 1 and M = 2 (``PAIRING.md``'s
 replicate), paired by the weights its run headers record.
@@ -37,7 +37,8 @@ from dpp.fileio import to_plain
 from dpp.studies import learning_claims as lc
 from dpp.studies import m8_check, m_ablation
 
-ROOT = Path(__file__).resolve().parents[3]
+#: The repository root (the committed results are read from ROOT/results).
+ROOT = Path(__file__).resolve().parents[2]
 R = ROOT / "results"
 
 DEMP = "demp:profile=adaptive:meta_query=next"
@@ -216,7 +217,7 @@ def _fmt(r: dict | None) -> str:
 def markdown(fp: dict, ef: dict) -> str:
     lab = lambda m: lc.label(m)  # noqa: E731
     lines = ["# Re-paired: the committed pairs by where their observers come from", "",
-             "Made by `python results/learning/pairing/recompute.py --write results/learning/pairing` from the committed "
+             "Made by `python -m dpp study pairing_audit --write results/learning/pairing` from the committed "
              "`runs.csv` files only (nothing run). Classes: **b** both runs in one folder (one pretraining, one cache "
              "file), **b-copy** two folders, one's observer cache a copy of the other's, **c** two folders that pretrained "
              "separately (configuration only). Intervals: 95 % Student-t over the pairs (`dpp.stats.paired_t_interval`).", "",
@@ -284,7 +285,7 @@ def replicate(folder: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m dpp study pairing_audit", description=__doc__.split("\n\n")[0])
     ap.add_argument("--write", metavar="DIR", help="write recompute.md and recompute.json there")
     ap.add_argument("--replicate", metavar="FOLDER", help="only summarise a one-folder rerun of M1 and M2 "
                     "(printed as JSON; with --write also written to DIR/replicate.json)")
