@@ -180,6 +180,11 @@ def test_budget_two_runs_are_reused_from_a_runs_csv(tmp_path):
     assert res["pairing"]["n_by_configuration_only"] == 6  # the CSV named no weights
     assert pts[lf.method_name("anticipate", 2.0)]["runs"] == 0
     assert "Runs reused from other sources" in (out / "frontier.md").read_text()
+    from dpp.studies.learning_claims import runs_from_csv
+
+    back = runs_from_csv(out / "runs.csv")  # the runs used, under the study's names
+    assert back[(lf.method_name("naive", 2.0), "p1", 0)]["p_true"]["351-400"] == pytest.approx(DATA[("p1", 0)]["naive"][0] - 0.05)
+    assert not any(m == "naive" for m, _, _ in back)
 
 
 def test_mixed_observer_weights_are_refused_or_left_out(tmp_path):

@@ -39,7 +39,8 @@ name their weights, since a configuration key on another machine or torch is ano
 (problem, seed) whose runs faced
 different weights is refused, or with ``--allow-mixed-observers`` left out of every interval and listed.
 
-**The report** (``OUT/frontier.md``, ``OUT/frontier.json``, ``OUT/frontier.png``):
+**The report** (``OUT/frontier.md``, ``OUT/frontier.json``, ``OUT/frontier.png``, and ``OUT/runs.csv``: every
+run used, under the study's method names):
 
 * one point per (method, budget): mean P(G*|ζ) over the window (y) and mean cost ratio over the window
   (x; from the run records, or over all episodes where a reused run's records are absent, counted), each
@@ -76,7 +77,7 @@ from dpp.stats import paired_t_interval
 
 from .compare import _by_problem, _side, window_cost_ratio
 from .learning_claims import (add_pairing_arg, pair_by_observer, paired, pairing_text, runs_from_csv,
-                              runs_from_experiment)
+                              runs_from_experiment, write_runs_csv)
 
 __all__ = ["BUDGETS", "PRIORITY", "LEARNERS", "STATIC", "PAIRS", "WINDOW", "method_name", "canonical",
            "stages", "collect", "window_p_true", "frontier", "markdown", "plot_learning_frontier", "run_grid",
@@ -592,7 +593,8 @@ def _own_runs(out: Path) -> list[dict]:
 def report(out: Path, suite: str, budgets=BUDGETS, static=STATIC, window: str = WINDOW, experiments=(), csvs=(),
            problems=None, seeds=None, allow_mixed: bool = False, intervals: str = "run",
            learners=tuple(LEARNERS)) -> dict:
-    """Read the study's runs and the other sources, and write ``out/frontier.md``, ``.json`` and ``.png``.
+    """Read the study's runs and the other sources, and write ``out/frontier.md``, ``.json``, ``.png`` and
+    ``out/runs.csv`` (the runs used).
 
     Returns
     -------
@@ -611,6 +613,7 @@ def report(out: Path, suite: str, budgets=BUDGETS, static=STATIC, window: str = 
         methods = list(static) + [method_name(k, b) for b in budgets for k in LEARNERS if k in learners]
         res["missing"] = [[m, p, s] for m in methods for p in names for s in seed_list if (m, p, s) not in runs]
     out.mkdir(parents=True, exist_ok=True)
+    write_runs_csv(runs, out / "runs.csv")  # every run used, under the study's names (readable by --runs)
     (out / "frontier.md").write_text(markdown(res))
     clean = json.loads(json.dumps(res, default=lambda o: None))
     (out / "frontier.json").write_text(json.dumps(clean, indent=1) + "\n")
