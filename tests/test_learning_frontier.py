@@ -177,6 +177,7 @@ def test_budget_two_runs_are_reused_from_a_runs_csv(tmp_path):
     v2 = res["verdicts"]["2"][0]
     _check(v2["p_true"]["by_run"], [DATA[k]["demp"][0] - DATA[k]["naive"][0] for k in DATA])
     assert v2["cost_ratio"]["by_run"]["n"] == 0 and v2["cost_ratio_all"]["by_run"]["n"] == 6
+    assert v2["reading"].endswith("(cost over all episodes)") and "at a higher cost" in v2["reading"]
     assert res["pairing"]["n_by_configuration_only"] == 6  # the CSV named no weights
     assert pts[lf.method_name("anticipate", 2.0)]["runs"] == 0
     assert "Runs reused from other sources" in (out / "frontier.md").read_text()
@@ -216,6 +217,7 @@ def test_cli_reports_and_rejects_bad_input(tmp_path, capsys):
     assert "not an experiment folder" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # 14-25 s on a shared 2-core machine (pretraining the small LSTM, then two runs)
 def test_a_tiny_real_grid_runs_and_reports(tmp_path, one_torch_thread):
     """drl-13, one seed, 2 episodes, budget 1.25, frozen and anticipate against the small LSTM: the runs
     land in their stage folder on the shared observer cache, and the report reads them."""

@@ -302,9 +302,11 @@ def _reading(d: dict, budget: float) -> str:
         return f"{na} − {nb} at budget {_budget_text(budget)}: no paired runs"
     if v == "not shown":
         return f"{na} − {nb} at budget {_budget_text(budget)}: not shown (the by-run interval contains 0)"
-    cost = d["cost_ratio"]["by_run"] if d["cost_ratio"]["by_run"]["n"] else d["cost_ratio_all"]["by_run"]
+    windowed = bool(d["cost_ratio"]["by_run"]["n"])  # else the runs' records are absent: cost over all episodes
+    cost = d["cost_ratio"]["by_run"] if windowed else d["cost_ratio_all"]["by_run"]
     return (f"{na} {v} {nb} at budget {_budget_text(budget)} "
-            f"({'by run and by problem' if d['by_problem_too'] else 'by run, not by problem'}), {_cost_phrase(cost)}")
+            f"({'by run and by problem' if d['by_problem_too'] else 'by run, not by problem'}), {_cost_phrase(cost)}"
+            + ("" if windowed else " (cost over all episodes)"))
 
 
 def frontier(runs: dict, budgets=BUDGETS, static=STATIC, window: str = WINDOW, allow_mixed: bool = False,
@@ -604,6 +606,9 @@ def report(out: Path, suite: str, budgets=BUDGETS, static=STATIC, window: str = 
     """
     extra = _sources(experiments, csvs)
     runs, reused = collect(_own_runs(out), extra)
+    wanted = set(static) | {method_name(k, b) for b in budgets for k in LEARNERS if k in learners}
+    runs = {k: r for k, r in runs.items() if k[0] in wanted}  # another method never stops the pairing
+    reused = [r for r in reused if r["as"] in wanted]
     res = frontier(runs, budgets, static, window, allow_mixed, learners)
     res["suite"] = suite
     res["sources"] = [str(out / "runs")] + [str(e) for e in experiments] + [str(c) for c in csvs]
