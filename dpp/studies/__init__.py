@@ -27,7 +27,7 @@ __all__ = ["STUDIES", "summary", "run_study"]
 #: The studies by name (the module of this package that holds each).
 STUDIES: tuple[str, ...] = (
     "learning_check", "learning_claims", "m8_check", "m_ablation", "tune_learners", "observer_agreement",
-    "observer_check_study", "pirate_study", "readme_numbers", "compare",
+    "observer_check_study", "pirate_study", "readme_numbers", "compare", "family_matrix",
 )
 
 
