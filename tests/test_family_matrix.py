@@ -181,6 +181,10 @@ def test_reused_lstm_runs_pair_by_configuration_and_are_checked(tmp_path):
     res = fm.report(tmp_path, {}, {"lstm": [good]}, suite="drl-13")
     assert res["pairing"]["lstm"]["n_by_configuration_only"] == 3 and res["verdict"] == "held"
     assert res["cells"]["frozen"]["lstm"]["n"] == 3 and "3 by its configuration only" in (tmp_path / "matrix.md").read_text()
+    # the seeds every folder ran, where the reused file has more
+    more = _csv(tmp_path / "more.csv", {**old, **{(m, p, 3): v for (m, p, _), v in old.items()}}, lambda p, s: f"cfg-{s}")
+    assert fm.report(tmp_path, {}, {"lstm": [more]}, suite="drl-13")["cells"]["frozen"]["lstm"]["n"] == 4
+    assert fm.report(tmp_path, {}, {"lstm": [more]}, suite="drl-13", seeds=[0, 1, 2])["cells"]["frozen"]["lstm"]["n"] == 3
     bad = _csv(tmp_path / "bad.csv", old, lambda p, s: "another-configuration")
     with pytest.raises(SystemExit, match="different pretrained observers"):
         fm.report(tmp_path, {}, {"lstm": [bad]}, suite="drl-13")

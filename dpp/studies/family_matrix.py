@@ -28,8 +28,9 @@ writes ``OUT/matrix.md``, ``OUT/matrix.json`` and ``OUT/matrix.png``:
 
 * the **matrix**: per agent (row) and observer family (column) the mean P(G*|ζ) over episodes 351–400,
   the mean cost ratio (walked cost over the optimal cost to the true goal, over all episodes) and the
-  number of runs; the row ``anticipate, matched`` repeats each column's matched cell (outlined in the
-  surrogate rows below it); a cell without a finished run is shown as missing;
+  number of runs; rows frozen, naive, DeMP, ``anticipate, matched surrogate`` (each column's matched
+  cell, repeated from the surrogate rows below it, where it is outlined), one row per surrogate family,
+  the ensemble; a cell without a finished run is shown as missing;
 * per family the **paired difference** ensemble − DeMP over the window, by run (over (problem, seed))
   and by problem (over the problems' means), with the cost-ratio differences
   (:func:`dpp.studies.compare.compare_pair`);
@@ -354,7 +355,7 @@ def matrix(family_runs: dict[str, dict], suite: str = "drl-49", window: str = RU
     else:
         verdict = "held" if all(r["holds"] for r in rule.values()) else "not held"
     return {"suite": suite, "problems": problems, "window": window, "families": list(FAMILY_ORDER),
-            "rows": ["matched", *ROWS], "cells": cells, "differences": differences, "seeds": seeds, "rule": rule,
+            "rows": [*ROWS[:3], "matched", *ROWS[3:]], "cells": cells, "differences": differences, "seeds": seeds, "rule": rule,
             "complete": complete, "verdict": verdict, "pairing": pairing, "rule_text": RULE}
 
 
@@ -466,7 +467,9 @@ def draw_matrix(res: dict, path: Path) -> Path:
                     va="center", fontsize=7, color=colour)
             if c["matched"]:
                 ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2.2, ec="#d62728"))
-    ax.axhline(0.5, color="white", lw=3)  # the derived "matched" row apart from the agents
+    m = rows.index("matched")  # the derived row of the matched cells, set apart from the agents' rows
+    for y in (m - 0.5, m + 0.5):
+        ax.axhline(y, color="white", lw=3)
     ax.set_xticks(range(len(fams)), [f"observer {f}" for f in fams], fontsize=8)
     ax.set_yticks(range(len(rows)), [row_label(r) for r in rows], fontsize=8)
     ax.set_title(f"P(G*|ζ), episodes {res['window']}, {res['suite']} (red: matched surrogate); verdict: "
@@ -491,10 +494,15 @@ def _plain(obj):
 
 
 def report(out: Path, experiments: dict, csvs: dict, suite: str = "drl-49", window: str = RULE_WINDOW,
-           allow_mixed: bool = False) -> dict:
+           allow_mixed: bool = False, seeds: list[int] | None = None) -> dict:
     """Read the runs, write ``out/matrix.md``, ``out/matrix.json`` and ``out/matrix.png``; the result of
-    :func:`matrix`."""
+    :func:`matrix` (``seeds``: only the runs of these seeds, e.g. those every folder ran, where a reused
+    ``runs.csv`` has more)."""
     family_runs = load_family_runs(out, experiments, csvs)
+    if seeds is not None:
+        keep = set(seeds)
+        family_runs = {f: {k: v for k, v in runs.items() if k[2] in keep} for f, runs in family_runs.items()}
+        family_runs = {f: runs for f, runs in family_runs.items() if runs}
     if not family_runs:
         raise DPPError(f"no run of the matrix's agents in {out}/FAMILY/ or the sources given; run "
                        f"'python -m dpp study family_matrix run --out {out}' first")
@@ -546,6 +554,8 @@ def main(argv=None) -> int:
     p.add_argument("--suite", default="drl-49")
     p.add_argument("--window", default=RULE_WINDOW, help=f"the P(G*) window, of {', '.join(WINDOWS)} "
                                                           f"(the verdict is given for {RULE_WINDOW} only)")
+    p.add_argument("--seeds", help="only the runs of these seeds (a count N: 0..N-1, a list or a range), e.g. those "
+                                   "the folders ran where a reused runs.csv has more")
     add_pairing_arg(p)
     args = ap.parse_args(argv)
     try:
@@ -560,7 +570,8 @@ def main(argv=None) -> int:
                       f"{d['wall_s']:.1f} s; {d['out']}")
             return 1 if any(d["runs_failed"] for d in done.values()) else 0
         res = report(args.out, _sources(args.experiment, "--experiment"), _sources(args.runs, "--runs"), args.suite,
-                     args.window, args.allow_mixed_observers)
+                     args.window, args.allow_mixed_observers,
+                     parse_seeds(args.seeds) if args.seeds is not None else None)
     except DPPError as e:  # bad input: one line and exit status 2, as every command
         print(f"error: {e}", file=sys.stderr)
         return 2
