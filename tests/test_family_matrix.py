@@ -93,6 +93,9 @@ def test_the_matrix_cells_and_the_paired_difference_by_hand(tmp_path):
     assert saved["verdict"] == "held" and saved["cells"]["demp"]["lstm"]["n"] == 3
     png = (tmp_path / "matrix.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    # the runs read, one file per family, read back as the same runs
+    again = fm.report(tmp_path / "again", {}, {f: [tmp_path / f"runs-{f}.csv"] for f in fm.FAMILY_ORDER}, suite="drl-13")
+    assert again["cells"] == res["cells"] and again["verdict"] == "held"
 
 
 @pytest.mark.parametrize("fam,delta,dcost,fails", [

@@ -24,7 +24,8 @@ of ``--families`` in that order, with ``--agents`` the rows to run (e.g. leave o
 elsewhere); ``--quick`` runs the small ``-quick`` observers and surrogates (smoke runs only).  ``report``
 reads ``OUT/FAMILY/`` (and ``--experiment FAMILY=DIR`` / ``--runs FAMILY=CSV``, e.g. the committed
 runs of the lstm observer, whose pairs with the new runs are checked by observer hash: see below) and
-writes ``OUT/matrix.md``, ``OUT/matrix.json`` and ``OUT/matrix.png``:
+writes ``OUT/matrix.md``, ``OUT/matrix.json``, ``OUT/matrix.png`` and ``OUT/runs-FAMILY.csv`` (every run
+read, one line each: :func:`dpp.studies.learning_claims.write_runs_csv`, readable again by ``--runs``):
 
 * the **matrix**: per agent (row) and observer family (column) the mean P(G*|ζ) over episodes 351–400,
   the mean cost ratio (walked cost over the optimal cost to the true goal, over all episodes) and the
@@ -75,7 +76,8 @@ import numpy as np
 from dpp.errors import DPPError
 
 from .compare import compare_pair
-from .learning_claims import WINDOWS, add_pairing_arg, pair_by_observer, runs_from_csv, runs_from_experiment
+from .learning_claims import (WINDOWS, add_pairing_arg, pair_by_observer, runs_from_csv, runs_from_experiment,
+                              write_runs_csv)
 
 __all__ = ["FAMILY_ORDER", "ROWS", "RULE", "RULE_WINDOW", "MIN_SEEDS", "method_of", "row_of", "row_label",
            "run_matrix", "load_family_runs", "matrix", "markdown", "draw_matrix", "main"]
@@ -495,7 +497,7 @@ def _plain(obj):
 
 def report(out: Path, experiments: dict, csvs: dict, suite: str = "drl-49", window: str = RULE_WINDOW,
            allow_mixed: bool = False, seeds: list[int] | None = None) -> dict:
-    """Read the runs, write ``out/matrix.md``, ``out/matrix.json`` and ``out/matrix.png``; the result of
+    """Read the runs, write ``out/matrix.md``, ``matrix.json``, ``matrix.png`` and ``runs-FAMILY.csv``; the result of
     :func:`matrix` (``seeds``: only the runs of these seeds, e.g. those every folder ran, where a reused
     ``runs.csv`` has more)."""
     family_runs = load_family_runs(out, experiments, csvs)
@@ -513,6 +515,8 @@ def report(out: Path, experiments: dict, csvs: dict, suite: str = "drl-49", wind
     (out / "matrix.md").write_text(markdown(res, sources), encoding="utf-8")
     (out / "matrix.json").write_text(json.dumps(_plain(res), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
     draw_matrix(res, out / "matrix.png")
+    for fam, runs in family_runs.items():  # every run read, one line each: what results/ keeps of the grid
+        write_runs_csv(runs, out / f"runs-{fam}.csv")
     return res
 
 
