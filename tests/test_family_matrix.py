@@ -191,6 +191,13 @@ def test_reused_lstm_runs_pair_by_configuration_and_are_checked(tmp_path):
     bad = _csv(tmp_path / "bad.csv", old, lambda p, s: "another-configuration")
     with pytest.raises(SystemExit, match="different pretrained observers"):
         fm.report(tmp_path, {}, {"lstm": [bad]}, suite="drl-13")
+    # a reused run of an agent outside the claim, behind another observer configuration: refused too
+    odd = _csv(tmp_path / "odd.csv", old, lambda p, s: f"cfg-{s}")
+    text = odd.read_text().replace("frozen,drl-13,1,400,0.9,0.9,0.9,0.9,1.25,10.0,cfg-1", "frozen,drl-13,1,400,0.9,0.9,0.9,0.9,1.25,10.0,cfg-x")
+    assert text != odd.read_text()
+    odd.write_text(text)
+    with pytest.raises(SystemExit, match=r"observer family lstm: the runs of drl-13 seed 1 .*cfg-x in frozen"):
+        fm.report(tmp_path, {}, {"lstm": [odd]}, suite="drl-13")
 
 
 def test_bad_input_through_the_command(tmp_path, capsys):

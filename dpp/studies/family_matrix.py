@@ -41,7 +41,8 @@ Runs pair only within one family's runs and only when they faced one observer
 (:func:`dpp.studies.learning_claims.pair_by_observer`): a (problem, seed) whose runs faced different
 weights is refused (``--allow-mixed-observers``: left out and listed); runs recorded before run headers
 named the weights (the committed lstm runs) pair by their observer's configuration key and are counted
-apart in ``matrix.md``.
+apart in ``matrix.md``; a (problem, seed) whose runs name different configuration keys
+(``observer_hash``) is refused whichever agents they are.
 
 The claim and its rule (fixed on 2026-12-24, before any run of the matrix)
 ------------------------------------------------------------------------------
@@ -282,6 +283,26 @@ def _seeds_by_problem(runs: dict, a: str | None, b: str | None, window: str, pro
             for p in problems}
 
 
+def _check_configuration(runs: dict, fam: str) -> None:
+    """Refuse a (problem, seed) whose runs name different observer configurations (``observer_hash``): every
+    cell of a column must face one observer, the reused runs (no weight hash) included.
+
+    Raises
+    ------
+    SystemExit
+        The message names the (problem, seed), the keys and the runs behind each.
+    """
+    cells: dict[tuple[str, int], dict[str, list[str]]] = {}
+    for (m, p, s), r in runs.items():
+        if r.get("observer_hash"):
+            cells.setdefault((p, s), {}).setdefault(r["observer_hash"], []).append(f"{m} ({r.get('source')})")
+    for (p, s), keys in sorted(cells.items()):
+        if len(keys) > 1:
+            raise SystemExit(f"observer family {fam}: the runs of {p} seed {s} faced different pretrained observers: "
+                             + "; ".join(f"observer_hash {k} in {', '.join(sorted(v))}" for k, v in sorted(keys.items()))
+                             + "; give each family only runs of its own observer configuration")
+
+
 def _judge(diff: dict | None, window: str) -> dict:
     """The rule's two parts for one family (:data:`RULE`)."""
     if diff is None:
@@ -337,6 +358,7 @@ def matrix(family_runs: dict[str, dict], suite: str = "drl-49", window: str = RU
             kept[fam], pairing[fam] = pair_by_observer(runs, allow_mixed=allow_mixed)
         except SystemExit as exc:
             raise SystemExit(f"observer family {fam}: {exc}") from None
+        _check_configuration(kept[fam], fam)
     cells = {row: {} for row in ("matched", *ROWS)}
     differences, seeds, rule = {}, {}, {}
     for fam in FAMILY_ORDER:
