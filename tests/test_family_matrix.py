@@ -64,6 +64,8 @@ def _all_families(root: Path, per_family: dict | None = None) -> None:
 def test_the_module_docstring_states_the_rule_as_implemented():
     norm = lambda s: re.sub(r"\s+", " ", s)  # noqa: E731
     assert norm(fm.RULE) in norm(fm.__doc__)
+    plan = (Path(__file__).resolve().parents[1] / "results" / "families" / "PLAN.md").read_text(encoding="utf-8")
+    assert fm.RULE in plan  # the plan quotes the rule word for word
     assert fm.FAMILY_ORDER == ("lstm", "memory", "transformer", "gru")
     assert [fm.row_of(fm.method_of(r, q)) for q in (False, True) for r in fm.ROWS] == list(fm.ROWS) * 2
 

@@ -1,6 +1,6 @@
 """The agent × observer-family matrix of issue 30 item 3, and the ensemble's claim by its rule.
 
-Every agent against every real observer family, and the ensemble's claim judged by a rule fixed before the runs.
+Every agent against every real observer family, one experiment folder per family.
 
 Each observer family (``lstm``, ``memory``, ``transformer``, ``gru``: :data:`FAMILY_ORDER`) is one
 experiment folder ``OUT/FAMILY/`` (:func:`dpp.game.experiment.run_experiment`), so that every agent of a
@@ -55,9 +55,9 @@ of ``demp:profile=adaptive:meta_query=next``, each run's mean over episodes 351�
 all episodes of each run. For each observer family (lstm, memory, transformer, gru) the P(G*) part
 passes when the mean Δ ≤ −0.1 and the interval's upper end < 0, and the cost part passes when ΔC's
 interval's upper end ≤ 0. The claim is held when both parts pass for all four families, not held when
-one part fails for one of them, and incomplete (not judged) unless every family has at least 3 seeds
-on every problem of the suite with both agents finished. The by-problem intervals are reported, not
-judged.
+one part fails for one of them, and incomplete (not judged, whatever the parts) unless every family has
+at least 3 seeds on every problem of the suite with both agents finished. The by-problem intervals are
+reported, not judged.
 
 "At least 0.1 below" is read on the mean (the interval only has to exclude 0), not on the interval's
 upper end.  The completeness condition counts the two agents of the claim; the other cells of the
@@ -104,7 +104,7 @@ RULE = ("Δ = P(G*|ζ) of ``anticipate:surrogate=ensemble`` minus that of ``demp
         "family (lstm, memory, transformer, gru) the P(G*) part passes when the mean Δ ≤ −0.1 and the "
         "interval's upper end < 0, and the cost part passes when ΔC's interval's upper end ≤ 0. The claim is "
         "held when both parts pass for all four families, not held when one part fails for one of them, and "
-        "incomplete (not judged) unless every family has at least 3 seeds on every problem of the suite with "
+        "incomplete (not judged, whatever the parts) unless every family has at least 3 seeds on every problem of the suite with "
         "both agents finished. The by-problem intervals are reported, not judged.")
 
 
