@@ -561,7 +561,9 @@ def main(argv=None) -> int:
     r = sub.add_parser("run", help="run (or resume) every family's grid into OUT/FAMILY/")
     r.add_argument("--out", type=Path, required=True, help="the matrix folder")
     r.add_argument("--families", default=",".join(FAMILY_ORDER), help="observer families, run in this order")
-    r.add_argument("--agents", default=",".join(ROWS), help=f"rows to run, of {', '.join(ROWS)}")
+    r.add_argument("--agents", default=",".join(ROWS),
+                   help=f"rows to run, of {', '.join(ROWS)} (a family name is anticipate:surrogate=FAMILY, "
+                        "ensemble anticipate:surrogate=ensemble)")
     r.add_argument("--suite", default="drl-49")
     r.add_argument("--problems", help="only these problems of the suite, comma-separated")
     r.add_argument("--seeds", default="3", help="a count N (0..N-1), a list or a range (as the experiment's)")
