@@ -7,8 +7,8 @@ Each study is a module of this package with a ``main(argv) -> int`` that parses 
 with :mod:`dpp.game` and read its records, and they write the tables and verdicts that
 ``results/README.md`` indexes.
 
->>> sorted(STUDIES)[:3]
-['learning_check', 'learning_claims', 'm8_check']
+>>> STUDIES[:3]  # in the order they were added (a new study goes at the end)
+('learning_check', 'learning_claims', 'm8_check')
 >>> summary("m_ablation")
 "DeMP's meta-episodes M, judged by the rule of ``results/learning/M-ABLATION.md``."
 """
