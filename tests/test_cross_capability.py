@@ -1,5 +1,5 @@
-"""The study ``cross_capability`` (issue 31 item 4, formerly ``results/reproducibility/*.sh`` and
-``summarize.py``): the commands and variables of every condition, the resume rule, the runs in processes
+"""The study ``cross_capability`` (issue 31 item 4, formerly shell and Python scripts in
+``results/reproducibility/``): the commands and variables of every condition, the resume rule, the runs in processes
 of their own, the deterministic entry point, and the summary of real runs."""
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "results" / "reproducibility"
 DEMP = "demp:profile=adaptive:meta_query=next"
 
-# The commands of the former scripts, written out from them (pretrain.sh, measure.sh, cost.sh; PY=python;
-# results/reproducibility/deterministic.py is now the module's entry point): VARIABLES, the command.
+# The commands of the former scripts, written out from them (pretrain, measure and cost, with PY=python;
+# their deterministic script is now the module's entry point): VARIABLES, the command.
 _EXP = ("experiment --suite drl-49 --problems drl-22 --methods {methods} --seeds 1 --episodes {episodes} --workers 0 "
         "--quiet --json{observers} --out {out}/{name} > {out}/{name}.json")
 _DPP, _DET = "python -m dpp", "python -m dpp.studies.cross_capability --deterministic-entry"
