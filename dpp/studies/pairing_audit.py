@@ -281,7 +281,31 @@ def replicate(folder: Path) -> dict:
             "M2 - M1": {w: lc.paired(runs, m2, m1, lambda r, w=w: r["p_true"][w]) for w in WINDOWS},
             "per_seed": {f"{p} seed {s}": {"M1": runs[(m1, p, s)]["p_true"]["351-400"], "M2": runs[(m2, p, s)]["p_true"]["351-400"],
                                            "weights": runs[(m2, p, s)]["observer_weights_sha256"]} for p, s in seeds},
-            "cpu_s": {m: [runs[(m, p, s)]["cpu_s"] for p, s in seeds] for m in (m1, m2)}}
+            "cpu_s": {m: [runs[(m, p, s)]["cpu_s"] for p, s in seeds] for m in (m1, m2)},
+            "combined": combined(runs, m1, m2)}
+
+
+def combined(fresh: dict, m1: str, m2: str) -> dict:
+    """The M ablation's claim 2 on pairs that share their weights: the committed class-``b`` pairs of each
+    comparison, with the committed pairs of the problems the one-folder rerun covers replaced by the rerun's
+    (M2 − M1 only: the rerun has M = 1 and M = 2; M4 − M1 and M8 − M1 are class ``b`` on every pair already).
+
+    Each pair still faces one observer (the rerun's pairs by their recorded weights, the committed ones by
+    one folder's cache); different pairs face different draws, as in every paired comparison here."""
+    late = lambda r: r["p_true"]["351-400"]  # noqa: E731
+    committed = load_runs(R / "learning/ablation-M/runs.csv")
+    name = {m: m_ablation.m_method(DEMP, m) for m in (1, 2, 4, 8)}
+    redone = {p for _, p, _ in fresh}
+    cls = classes(committed, name[2], name[1])
+    keep = {k for k, c in cls.items() if c == "b" and k[0] not in redone}
+    runs = {k: v for k, v in only(committed, keep).items() if k[0] in (name[1], name[2])}
+    runs.update({k: v for k, v in fresh.items() if k[0] in (m1, m2)})
+    m21 = lc.paired(runs, m2, m1, late)
+    others = {f"M{m} - M1": repaired(committed, name[m], name[1], late)["one_folder"] for m in (4, 8)}
+    return {"pairs_committed_class_b": len(keep), "pairs_rerun": len({(p, s) for m, p, s in fresh if m == m1}
+                                                                      & {(p, s) for m, p, s in fresh if m == m2}),
+            "M2 - M1": m21, **others,
+            "2. larger M maintains or improves": m_ablation.verdict([m21, others["M4 - M1"], others["M8 - M1"]], -1)}
 
 
 def main(argv=None) -> int:
