@@ -76,3 +76,14 @@ def test_the_fingerprints(rc):
     assert fp["paper_drl49_vs_lstm_fixed"]["ece_differs"] == 40  # the paper grid's observers are other weights
     assert fp["lstm_vs_eval_first_200"]["equal"] == fp["lstm_vs_eval_first_200"]["runs"] == 30
     assert fp["paper_pirates"]["seeds_with_one_observer"] == fp["paper_pirates"]["seeds"] == 5
+
+
+def test_combined_without_a_rerun_is_the_class_b_reading(rc):
+    # no rerun: the combined reading of claim 2 is the committed class-b one (35 pairs), to the digit
+    m1 = rc.m_ablation.m_method(rc.DEMP, 1)
+    res = rc.combined({}, m1, rc.DEMP)
+    one_folder = rc.effects()["m_ablation"]["comparisons"]["M2 - M1"]["one_folder"]
+    assert res["pairs_committed_class_b"] == 35 and res["pairs_rerun"] == 0
+    assert res["M2 - M1"]["n"] == one_folder["n"] == 35
+    assert res["M2 - M1"]["mean"] == pytest.approx(one_folder["mean"], abs=1e-12)
+    assert res["2. larger M maintains or improves"] == "not shown"
