@@ -39,10 +39,18 @@ def test_an_archive_unpacks_to_plain_files_inside_its_folder(archive):
     assert all(re.search(r"-seed\d+\.json$|pirates\.json$", m.name) for m in files)  # the per-run studies
 
 
-@pytest.mark.parametrize("bundle", BUNDLES, ids=lambda p: p.relative_to(RESULTS).as_posix())
-def test_an_observer_bundle_is_in_the_index_and_verifies(bundle):
+def test_every_observer_bundle_is_in_the_index():
+    assert BUNDLES
+    for bundle in BUNDLES:
+        assert f"`{bundle.relative_to(RESULTS).as_posix()}`" in INDEX, bundle
+
+
+# Verifying loads every observer's weights (seconds per MB): the default run verifies the bundles up to
+# 1 MB, ``-m slow`` the larger ones too.
+@pytest.mark.parametrize("bundle", [pytest.param(b, marks=pytest.mark.slow) if b.stat().st_size > 1_000_000 else b
+                                    for b in BUNDLES], ids=lambda p: p.relative_to(RESULTS).as_posix())
+def test_an_observer_bundle_verifies(bundle):
     from dpp.game.observer_bundle import verify_bundle
 
-    assert f"`{bundle.relative_to(RESULTS).as_posix()}`" in INDEX
     manifest = verify_bundle(bundle)  # every file's SHA-256 and weight hash, or it raises
     assert manifest["observers"]
