@@ -239,3 +239,24 @@ def test_a_tiny_real_matrix_runs_resumes_and_reports(tmp_path, monkeypatch):
     hashes = {e["observer_weights_sha256"] for e in index.values()}
     assert len(hashes) == 1 and None not in hashes  # both agents faced one observer
     assert (tmp_path / "m" / "matrix.png").is_file()
+
+
+def test_run_passes_each_familys_observers_to_the_runner(tmp_path, monkeypatch):
+    import dpp.game.experiment as experiment
+
+    seen = {}
+
+    class Done:
+        def to_dict(self):
+            return {"summary": {}, "runs": 0, "runs_skipped": 0, "runs_failed": [], "wall_s": 0.0, "out": "x"}
+
+    def fake_run(suite, methods, seeds, episodes, out, **kw):
+        seen[kw["config"].observer] = kw.get("observers_from")
+        return Done()
+
+    monkeypatch.setattr(experiment, "run_experiment", fake_run)
+    bundle = tmp_path / "observer-x.tar.xz"
+    assert fm.main(["run", "--out", str(tmp_path / "m"), "--families", "lstm,memory", "--seeds", "1",
+                    "--episodes", "1", "--observers-from", f"lstm={bundle}", "--quiet"]) == 0
+    assert seen == {"lstm": bundle, "memory": None}
+    assert fm.main(["run", "--out", str(tmp_path / "m"), "--families", "lstm", "--observers-from", "lstm"]) == 2

@@ -164,7 +164,8 @@ def _parse_list(text: str, choices: tuple[str, ...], what: str) -> list[str]:
 # -- run ----------------------------------------------------------------------------------------------
 def run_matrix(out: Path, families: list[str], seeds, episodes: int, suite: str = "drl-49",
                problems: list[str] | None = None, agents: list[str] | None = None, quick: bool = False,
-               workers: int | None = None, extend: bool = False, log=None, progress: bool = False) -> dict:
+               workers: int | None = None, extend: bool = False, log=None, progress: bool = False,
+               observers_from: dict[str, Path] | None = None) -> dict:
     """Run (or resume) the grid of every family of ``families`` into ``out/FAMILY/``, one after the other.
 
     Parameters
@@ -185,6 +186,10 @@ def run_matrix(out: Path, families: list[str], seeds, episodes: int, suite: str 
         The ``-quick`` observers and surrogates (smoke runs; not the matrix).
     workers, extend, log, progress
         As :func:`dpp.game.experiment.run_experiment`.
+    observers_from : dict, optional
+        ``{family: folder or bundle}``: that family's runs face those pretrained observers (the runner's
+        ``observers_from``, e.g. ``{"lstm": "results/reproducibility/observer-drl-49-seeds0-4.tar.xz"}``), so
+        that they pair by weights with every other run against them.
 
     Returns
     -------
@@ -204,7 +209,7 @@ def run_matrix(out: Path, families: list[str], seeds, episodes: int, suite: str 
             log(f"family_matrix: observer {observer}: {len(methods)} agents into {out / fam}")
         res = run_experiment(suite, methods, seeds, episodes, out / fam, problems=problems,
                              config=ExperimentConfig(observer=observer), workers=workers, extend=extend, log=log,
-                             progress=progress)
+                             progress=progress, observers_from=(observers_from or {}).get(fam))
         d = res.to_dict()
         d.pop("summary")
         done[fam] = d
@@ -576,6 +581,9 @@ def main(argv=None) -> int:
     r.add_argument("--workers", type=int, help="local worker processes (0: in this process)")
     r.add_argument("--quick", action="store_true", help="the -quick observers and surrogates (smoke runs only)")
     r.add_argument("--extend", action="store_true", help="grow a folder of another grid (as the experiment's)")
+    r.add_argument("--observers-from", action="append", default=[], metavar="FAMILY=PATH",
+                   help="that family's runs face these pretrained observers (a folder or a bundle, as the "
+                        "experiment's --observers-from), e.g. lstm=results/reproducibility/observer-drl-49-seeds0-4.tar.xz")
     r.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p = sub.add_parser("report", help="write OUT/matrix.md, matrix.json and matrix.png from the runs")
     p.add_argument("--out", type=Path, required=True, help="the matrix folder (reads OUT/FAMILY/)")
@@ -597,7 +605,8 @@ def main(argv=None) -> int:
             done = run_matrix(args.out, _parse_list(args.families, FAMILY_ORDER, "families"), parse_seeds(args.seeds),
                               args.episodes, args.suite, args.problems.split(",") if args.problems else None,
                               _parse_list(args.agents, ROWS, "agents"), args.quick, args.workers, args.extend,
-                              log=say, progress=not args.quiet)
+                              log=say, progress=not args.quiet,
+                              observers_from={f: p[0] for f, p in _sources(args.observers_from, "--observers-from").items()})
             for fam, d in done.items():
                 print(f"{fam}: {d['runs']} run(s) done, {d['runs_skipped']} skipped, {len(d['runs_failed'])} failed; "
                       f"{d['wall_s']:.1f} s; {d['out']}")
