@@ -89,6 +89,7 @@ __all__ = [
     "make_anticipate",
     "make_anticipate_h0",
     "make_anticipate_h2",
+    "make_anticipate_h10",
     "FUTURES",
     "AnticipateConfig",
     "RouteLibrary",
@@ -133,7 +134,7 @@ class AnticipateConfig:
         How the look-ahead simulates the observer's learning (module docstring).
     """
 
-    horizon: int = 10
+    horizon: int = 0
     budget: float | None = None
     future: str = "greedy"
     candidates: int = 8
@@ -493,9 +494,10 @@ def _assumed_of_family(sc: SurrogateConfig, surrogate) -> dict:
 
 # -- factories by name (the registry of the repeated game refers to these by "module:function") --------
 #: Look-ahead of the method ``anticipate`` when no horizon is given.
-DEFAULT_HORIZON = 10
+DEFAULT_HORIZON = 0
 #: Method names of the anticipating agent: (horizon, dynamics) of each (None: the defaults).
-ANTICIPATE_METHODS = {"anticipate": (None, None), "anticipate-h0": (0, None), "anticipate-h2": (2, "exact")}
+ANTICIPATE_METHODS = {"anticipate-h0": (0, None), "anticipate-h10": (10, None), "anticipate-h2": (2, "exact"),
+                      "anticipate": (None, None)}
 
 
 def agent_name(horizon: int, dynamics: str | None = None) -> str:
@@ -624,6 +626,12 @@ def make_anticipate(problem: Problem | None, seed: int = 0, **settings) -> "Anti
 def make_anticipate_h0(problem: Problem | None, seed: int = 0, **settings) -> "AnticipatingAgent":
     """``anticipate-h0``: the greedy ablation, against the current surrogate only."""
     return make_anticipating_agent(problem, seed, **{"horizon": 0, **settings})
+
+
+def make_anticipate_h10(problem: Problem | None, seed: int = 0, **settings) -> "AnticipatingAgent":
+    """``anticipate-h10``: ten episodes of look-ahead with the linear dynamics (``anticipate``'s default
+    until the look-ahead study, ``results/lookahead/``, found it no better than h = 0)."""
+    return make_anticipating_agent(problem, seed, **{"horizon": 10, **settings})
 
 
 def make_anticipate_h2(problem: Problem | None, seed: int = 0, **settings) -> "AnticipatingAgent":

@@ -443,9 +443,11 @@ def test_cli_method_anticipate(tmp_path, capsys):
 
     from learners.anticipate import agent_name
 
-    assert {"anticipate", "anticipate-h0", "anticipate-h2"} <= set(agent_methods())
-    assert (agent_name(10), agent_name(0, "exact"), agent_name(2, "exact"), agent_name(2)) == (
-        "anticipate", "anticipate-h0", "anticipate-h2", "anticipate-h2-linear")
+    assert {"anticipate", "anticipate-h0", "anticipate-h2", "anticipate-h10"} <= set(agent_methods())
+    # the default is the greedy agent since the look-ahead study (results/lookahead/): it is named as such
+    assert (agent_name(10), agent_name(0), agent_name(0, "exact"), agent_name(2, "exact"), agent_name(2)) == (
+        "anticipate-h10", "anticipate-h0", "anticipate-h0", "anticipate-h2", "anticipate-h2-linear")
+    assert AnticipateConfig().horizon == 0
     assert all(getattr(AnticipateConfig(), k) == v for k, v in HELP_DEFAULTS.items())
 
 

@@ -5,9 +5,11 @@
 reference to :mod:`learners.anticipate`, so the experiment runner's workers can build them); ``--budget``
 is shared with the learned agents (``dpp.cli.learner_args``).
 
-Methods: ``anticipate`` (look-ahead ``h = 10`` with first-order dynamics by default, or ``--horizon``,
-``--dynamics``), ``anticipate-h0`` (the greedy ablation, ``h = 0``) and ``anticipate-h2`` (``h = 2``,
-every future update simulated), so that a comparison can list them without flags.
+Methods: ``anticipate`` (greedy, ``h = 0``, by default, or ``--horizon``, ``--dynamics``: look-ahead was
+found no better than greedy, ``results/lookahead/``), ``anticipate-h0`` (the same greedy agent by name),
+``anticipate-h10`` (``h = 10`` with first-order dynamics, the default until that study) and
+``anticipate-h2`` (``h = 2``, every future update simulated), so that a comparison can list them without
+flags.
 """
 
 from __future__ import annotations
@@ -23,9 +25,11 @@ __all__ = ["METHODS", "DEFAULT_HORIZON", "HELP_DEFAULTS", "SURROGATE_CHOICES", "
 
 #: Method names of the anticipating agent (their settings: ``learners.anticipate.ANTICIPATE_METHODS``;
 #: the registry of the repeated game builds them by reference with the defaults).
-METHODS = ("anticipate", "anticipate-h0", "anticipate-h2")
-#: Look-ahead of ``--method anticipate`` without ``--horizon``.
-DEFAULT_HORIZON = 10
+METHODS = ("anticipate", "anticipate-h0", "anticipate-h2", "anticipate-h10")
+#: Look-ahead of ``--method anticipate`` without ``--horizon``: 0, the greedy agent, since look-ahead
+#: (h = 10) was found no better against the default LSTM, a 10x-rate LSTM and the memory observer
+#: (results/lookahead/README.md); ``anticipate-h10`` is the earlier default.
+DEFAULT_HORIZON = 0
 #: Defaults of :class:`learners.anticipate.AnticipateConfig` shown in ``--help`` (kept equal by a test;
 #: the help does not import torch to read them).
 HELP_DEFAULTS = {"horizon": DEFAULT_HORIZON, "dynamics": "linear", "candidates": 8, "pool": 16}

@@ -415,7 +415,7 @@ def register_default_agents() -> None:
     register_agent("naive", "learners.factories:make_naive", settings="learners.config:naive_settings")
     register_agent("demp", "learners.factories:make_demp", settings="learners.config:demp_settings")
     register_agent("demp-fo", "learners.factories:make_demp_fo", settings="learners.config:demp_fo_settings")
-    for name in ("anticipate", "anticipate-h0", "anticipate-h2"):
+    for name in ("anticipate", "anticipate-h0", "anticipate-h2", "anticipate-h10"):
         register_agent(name, f"learners.anticipate:make_{name.replace('-', '_')}",
                        settings="learners.anticipate:anticipate_settings")
 
