@@ -257,6 +257,8 @@ def test_the_protocol_refuses_grid_paths_on_continuous_problems():
         run_rdpp(p, Wrong(), make_cost_observer("am", p), episodes=1, seed=0)
 
 
+# slow (10-20 s): kept out of the default run to keep it under 5 minutes; CI runs it with -m slow
+@pytest.mark.slow
 def test_the_command_line_plans_and_runs_continuous_problems(tmp_path):
     import json
     import subprocess

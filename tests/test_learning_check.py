@@ -17,6 +17,8 @@ def test_the_control_is_the_one_frozen_method_with_or_without_settings(capsys):
     assert "exactly one frozen control" in capsys.readouterr().err
 
 
+# slow (10-20 s): kept out of the default run to keep it under 5 minutes; CI runs it with -m slow
+@pytest.mark.slow
 def test_the_fixed_observer_table_pairs_each_learner_with_the_control_by_seed(tmp_path):
     out = tmp_path / "check"
     rc = lcheck.main(["--suite", "drl-49", "--problems", "drl-13", "--observers", "am", "--methods",
@@ -34,6 +36,8 @@ def test_the_fixed_observer_table_pairs_each_learner_with_the_control_by_seed(tm
     assert "naive:bc_starts=4 − frozen:bc_starts=4" in md
 
 
+# slow (10-20 s): kept out of the default run to keep it under 5 minutes; CI runs it with -m slow
+@pytest.mark.slow
 def test_a_learned_observer_held_fixed_is_named_and_never_learns(tmp_path, capsys):
     assert lcheck.split_observer("lstm-fixed") == ("lstm", True)
     assert lcheck.split_observer("ms-complex:beta=1") == ("ms-complex:beta=1", False)

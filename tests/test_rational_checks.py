@@ -254,6 +254,8 @@ def _open_observer(problem, hidden, head, n_start, n_varied):
                     data_config=data)[0]
 
 
+# slow (10-20 s): kept out of the default run to keep it under 5 minutes; CI runs it with -m slow
+@pytest.mark.slow
 def test_on_an_open_map_a_sharper_better_observer_passes_and_a_worse_one_fails(open_problem):
     # a sound observer (7 s of training): calibrated, and a better predictor of the held-out goals than
     # AM's observer at any temperature; far from it in TV at β = 1 and at the fitted β alike
