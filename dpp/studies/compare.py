@@ -39,7 +39,7 @@ from dpp.stats import paired_t_interval
 from .learning_claims import (WINDOWS, add_pairing_arg, label, pair_by_observer, pairing_text, paired,
                               runs_from_csv, runs_from_experiment)
 
-__all__ = ["window_cost_ratio", "compare_pair", "compare", "markdown", "main"]
+__all__ = ["window_cost_ratio", "window_mean", "compare_pair", "compare", "markdown", "main"]
 
 
 def _window(w: str, episodes: int) -> tuple[int, int]:
@@ -72,21 +72,29 @@ def window_cost_ratio(run: dict, window: str) -> float | None:
     """
     if window == "all":
         return run.get("cost_ratio")
-    cache = run.setdefault("_cost_ratios", None)
-    if cache is None:
+    return window_mean(run, "cost_ratio", window)
+
+
+def window_mean(run: dict, key: str, window: str) -> float | None:
+    """The mean of the episodes' ``key`` (e.g. ``"p_true"``, ``"cost_ratio"``) over ``window``
+    ("FIRST-LAST", 1-based, or "all") from a run's record file; None without the file or when the run
+    is shorter than the window.  The per-episode values are read once per run and key (cached in ``run``)."""
+    cache = run.setdefault("_episode_values", {})
+    if key not in cache:
         path = run.get("file")
         if not path or not Path(path).is_file():
             return None
-        ratios = []
+        values = []
         with open(path) as fh:
             for line in fh:
                 if '"type": "episode"' in line[:40]:
-                    ratios.append(float(json.loads(line)["cost_ratio"]))
-        run["_cost_ratios"] = cache = np.asarray(ratios, dtype=np.float64)
-    lo, hi = _window(window, len(cache))
-    if hi > len(cache):
+                    values.append(float(json.loads(line)[key]))
+        cache[key] = np.asarray(values, dtype=np.float64)
+    values = cache[key]
+    lo, hi = _window(window, len(values))
+    if hi > len(values) or hi <= lo:
         return None
-    return float(cache[lo:hi].mean())
+    return float(values[lo:hi].mean())
 
 
 def _by_problem(runs: dict, a: str, b: str, value) -> dict:

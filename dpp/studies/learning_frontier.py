@@ -76,7 +76,7 @@ from dpp.errors import DPPError
 from dpp.game.palette import method_colour
 from dpp.stats import paired_t_interval
 
-from .compare import _by_problem, _side, window_cost_ratio
+from .compare import _by_problem, _side, window_cost_ratio, window_mean
 from .learning_claims import (add_pairing_arg, pair_by_observer, paired, pairing_text, runs_from_csv,
                               runs_from_experiment, write_runs_csv)
 
@@ -232,18 +232,7 @@ def window_p_true(run: dict, window: str) -> float | None:
     v = (run.get("p_true") or {}).get(window)
     if v is not None:
         return float(v)
-    path = run.get("file")
-    if not path or not Path(path).is_file():
-        return None
-    from .compare import _window
-
-    ps = []
-    with open(path) as fh:
-        for line in fh:
-            if '"type": "episode"' in line[:40]:
-                ps.append(float(json.loads(line)["p_true"]))
-    lo, hi = _window(window, len(ps))
-    return float(np.mean(ps[lo:hi])) if hi <= len(ps) else None
+    return window_mean(run, "p_true", window)
 
 
 def _interval(xs) -> dict:
