@@ -61,7 +61,7 @@ REPEATED = {"problem": "standard-49", "methods": ["honest", "am", "deam", "naive
             "episodes": 400}
 LABELS = {"honest": "honest", "am": "AM", "deam": "DEAM", "naive": "naive", "demp": "DeMP", "demp-fo": "DeMP, first order"}
 LARGE = ["demp:alpha=0.05:beta=0.005", "demp-fo:alpha=0.05:beta=0.005"]
-ANTICIPATE = ["anticipate-h0", "anticipate-h2", "anticipate"]
+ANTICIPATE = ["anticipate-h0", "anticipate-h2", "anticipate-h10"]
 WINDOWS = ("1-50", "151-200", "351-400")
 
 
@@ -319,7 +319,7 @@ def anticipate(out: Path, seeds: int, episodes: int, observer: str, workers, qui
 def anticipate_md(r: dict) -> str:
     """The page's sentence on the anticipating agent, from :func:`anticipate`'s result."""
     st, rows = r["settings"], r["rows"]
-    labels = {"anticipate-h0": "h = 0", "anticipate-h2": "h = 2 (exact)", "anticipate": "h = 10 (linear)"}
+    labels = {"anticipate-h0": "h = 0", "anticipate-h2": "h = 2 (exact)", "anticipate-h10": "h = 10 (linear)"}
     ws = [w for w in WINDOWS if all(w in rows[m] for m in rows)]
     per = [" / ".join(f"{np.mean(rows[m][w]):.3f}" for w in ws) + f" at {labels[m]}" for m in rows]
     costs = [np.mean(rows[m]["cost_ratio"]) for m in rows]
