@@ -108,6 +108,8 @@ def test_prefix_rows_updates_and_files(problem, learned, tmp_path):
     assert np.allclose(learned.posterior(t), post)  # the clone learned, the original did not
 
 
+# slow (5-7 s, a subprocess): out of the default run to keep it under 5 minutes; CI runs it with -m slow
+@pytest.mark.slow
 def test_observer_check_on_the_command_line(problem, learned, tmp_path):
     path = tmp_path / "obs.pt"
     learned.save(path)

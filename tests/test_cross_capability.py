@@ -131,6 +131,8 @@ def test_each_condition_runs_in_a_niced_process_with_its_variables(tmp_path, mon
     assert "avx2: the run exited with status 3" in captured.err and not (out / "default.json").exists()
 
 
+# slow (5-7 s, a subprocess): out of the default run to keep it under 5 minutes; CI runs it with -m slow
+@pytest.mark.slow
 def test_the_deterministic_entry_sets_the_switch_before_dpp_runs(monkeypatch):
     import torch
 
