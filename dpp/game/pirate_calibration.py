@@ -26,7 +26,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from dpp.errors import DPPError
-from dpp.stats import wilson_interval
+from dpp.stats import paired_t_interval, wilson_interval
 
 from .pirate import PIRATE_RULES, REFERENCE_PIRATES, pirate_rule
 
@@ -329,8 +329,6 @@ def seed_capture(pirates: dict, rule: str | None = None, labels: Mapping[str, st
     (:func:`pooled_capture`'s Wilson interval over seeds × trials) understates the seed-to-seed spread;
     this interval does not.  With one seed the interval is the point itself.
     """
-    from scipy.stats import t
-
     labels = labels or {}
     out: dict = {}
     for m, by in pirates["results"].items():
@@ -338,10 +336,9 @@ def seed_capture(pirates: dict, rule: str | None = None, labels: Mapping[str, st
             continue
         per: dict = {}
         for n in pirates["interactions"]:
-            x = np.array([_study_capture(st, n, rule, pirates["rule"]) for st in by.values()], dtype=np.float64)
-            mean = float(x.mean())
-            half = float(t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else 0.0
-            per[int(n)] = (mean, mean - half, mean + half)
+            x = [_study_capture(st, n, rule, pirates["rule"]) for st in by.values()]
+            r = paired_t_interval(x, [0.0] * len(x))  # the one-sample t interval of the seeds' mean
+            per[int(n)] = (r["mean"], r["ci_lo"], r["ci_hi"])
         out[labels.get(m, m)] = per
     return out
 
@@ -355,8 +352,6 @@ def paired_seed_difference(pirates: dict, method: str, control: str, rule: str |
     dict
         ``{interactions: (difference, lo, hi, seeds)}`` (:func:`dpp.stats.paired_t_interval`).
     """
-    from dpp.stats import paired_t_interval
-
     a, b = pirates["results"].get(method), pirates["results"].get(control)
     if not a or not b:
         raise DPPError(f"no studies of {method!r} or {control!r}; the studies hold {', '.join(pirates['results'])}")
