@@ -101,6 +101,18 @@ def test_method_names_parse_and_reach_the_agents():
         lf.method_name("naive", 0.5)
     with pytest.raises(DPPError, match="unknown learner"):
         lf.stages((1.25,), learners=("sac",))
+    # TUNING-BUDGET.md's choices reach naive and DeMP's episode level at their budgets, not frozen nor other budgets
+    for k in ("naive", "demp"):
+        kw = dict(agent_factory(lf.method_name(k, 1.25), 0).keywords)
+        assert learner_config(kw.pop("profile", "paper"), **kw).alpha == pytest.approx(1e-3)
+        kw = dict(agent_factory(lf.method_name(k, 1.5), 0).keywords)
+        assert learner_config(kw.pop("profile", "paper"), **kw).arrival_reward == pytest.approx(10.0)
+        assert lf.canonical(lf.method_name(k, 1.25)) == (k, 1.25)
+        assert lf.canonical(lf.LEARNERS[k] + ":budget=1.25") is None  # untuned at a tuned budget: another method
+        assert lf.canonical(lf.LEARNERS[k] + ":alpha=1e-3:budget=1.25") == (k, 1.25)  # spelled otherwise
+    assert lf.method_name("naive", 1.1) == "naive:profile=adaptive:budget=1.1"
+    assert lf.method_name("frozen", 1.25) == "frozen:budget=1.25"
+    assert lf.method_name("anticipate", 1.5) == "anticipate:budget=1.5"
     names = [n for n, _ in lf.stages(lf.BUDGETS)]
     assert names == ["static", "budget-1.25", "budget-1.5", "budget-1.1", "budget-2"]
 

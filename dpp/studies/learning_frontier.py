@@ -8,7 +8,9 @@ at a matched cost, who is least often read as heading for the true goal?  This s
 * the learners ``naive:profile=adaptive``, ``demp:profile=adaptive:meta_query=next`` and ``anticipate``
   and their ``frozen`` control, each at every budget of ``--budgets`` (default 1.1, 1.25, 1.5, 2.0; the
   budget caps the walk at ``budget · C*``: :class:`learners.config.LearnerConfig` ``budget``,
-  :class:`learners.anticipate.AnticipateConfig` ``budget``), spelled ``NAME:budget=B``;
+  :class:`learners.anticipate.AnticipateConfig` ``budget``), spelled ``NAME:budget=B``, naive and DeMP with the
+  settings ``results/learning/TUNING-BUDGET.md`` chose for ``B`` (:data:`TUNED`: α = 1e-3 at 1.25,
+  r(G*) = 10 at 1.5);
 * the static methods ``honest``, ``am``, ``deam``, ``ds1`` once each (at their own cost);
 
 and reports P(G*|ζ) over episodes 351–400 against the mean cost ratio over the same episodes::
@@ -80,7 +82,7 @@ from .compare import _by_problem, _side, window_cost_ratio, window_mean
 from .learning_claims import (add_pairing_arg, pair_by_observer, paired, pairing_text, runs_from_csv,
                               runs_from_experiment, write_runs_csv)
 
-__all__ = ["BUDGETS", "PRIORITY", "LEARNERS", "STATIC", "PAIRS", "WINDOW", "method_name", "canonical",
+__all__ = ["BUDGETS", "PRIORITY", "LEARNERS", "TUNED", "TUNED_LEARNERS", "STATIC", "PAIRS", "WINDOW", "method_name", "canonical",
            "stages", "collect", "window_p_true", "frontier", "markdown", "plot_learning_frontier", "run_grid",
            "main"]
 
@@ -91,6 +93,13 @@ PRIORITY: tuple[float, ...] = (1.25, 1.5, 1.1, 2.0)
 #: The learners by short name, as the runner spells them without their budget.
 LEARNERS: dict[str, str] = {"frozen": "frozen", "naive": "naive:profile=adaptive",
                             "demp": "demp:profile=adaptive:meta_query=next", "anticipate": "anticipate"}
+#: The learners' settings chosen for a budget by ``results/learning/TUNING-BUDGET.md``'s rule (written before
+#: its runs, on tuning seeds 100-101 only), added to ``naive`` and ``demp`` (DeMP's episode level) at that
+#: budget; a budget not here keeps ``adaptive`` (b = 2 is ``TUNING.md``'s own).  ``frozen`` and
+#: ``anticipate`` have none (the frozen control never updates; the anticipating agent was not tuned).
+TUNED: dict[float, dict[str, str]] = {1.25: {"alpha": "0.001"}, 1.5: {"arrival_reward": "10"}}
+#: The learners that take :data:`TUNED`'s settings.
+TUNED_LEARNERS: tuple[str, ...] = ("naive", "demp")
 #: The static methods, run once each at their own cost.
 STATIC: tuple[str, ...] = ("honest", "am", "deam", "ds1")
 #: The paired questions at each budget: (A, B) of ``A − B``, by short learner name.
@@ -107,7 +116,8 @@ def _budget_text(b: float) -> str:
 
 
 def method_name(learner: str, budget: float) -> str:
-    """The runner's name of ``learner`` (a key of :data:`LEARNERS`) at ``budget``: ``naive:profile=adaptive:budget=1.25``.
+    """The runner's name of ``learner`` (a key of :data:`LEARNERS`) at ``budget``: ``naive:profile=adaptive:budget=1.1``,
+    with the settings :data:`TUNED` chose for that budget (``naive:profile=adaptive:budget=1.25:alpha=0.001``).
 
     Raises
     ------
@@ -118,7 +128,18 @@ def method_name(learner: str, budget: float) -> str:
         raise DPPError(f"unknown learner {learner!r}; choose one of {', '.join(LEARNERS)}")
     if not (math.isfinite(float(budget)) and float(budget) >= 1.0):
         raise DPPError(f"a budget is a cost ratio >= 1 (1 = the optimal walk only), got {budget!r}")
-    return f"{LEARNERS[learner]}:budget={_budget_text(budget)}"
+    extra = "".join(f":{k}={v}" for k, v in _tuned(learner, budget).items())
+    return f"{LEARNERS[learner]}:budget={_budget_text(budget)}{extra}"
+
+
+def _tuned(learner: str, budget: float) -> dict[str, str]:
+    """The settings :data:`TUNED` adds to ``learner`` at ``budget`` (none for a learner or budget it does not name)."""
+    if learner not in TUNED_LEARNERS:
+        return {}
+    for b, settings in TUNED.items():
+        if math.isclose(float(b), float(budget)):
+            return dict(settings)
+    return {}
 
 
 def _default_budget(learner: str) -> float | None:
@@ -134,13 +155,16 @@ def _default_budget(learner: str) -> float | None:
 def canonical(method: str) -> tuple[str, float | None] | None:
     """``(short name, budget)`` of a run's method when it is one of the study's: ``("naive", 1.25)`` for
     ``naive:profile=adaptive:budget=1.25`` (settings in any order), ``("naive", 2.0)`` for
-    ``naive:profile=adaptive`` (the default budget), ``("am", None)`` for a static method; None for any
-    other method (a learner with other settings, ``naive`` of the paper's profile, ``anticipate`` without a
+    ``naive:profile=adaptive`` (the default budget), ``("am", None)`` for a static method, a learner at a
+    budget of :data:`TUNED` only with its settings; None for any other method (a learner with other settings, ``naive`` of the paper's profile, ``anticipate`` without a
     budget, a static method with settings).
 
     Examples
     --------
-    >>> canonical("demp:meta_query=next:budget=1.5:profile=adaptive")
+    >>> canonical("demp:meta_query=next:budget=1.1:profile=adaptive")
+    ('demp', 1.1)
+    >>> canonical("demp:profile=adaptive:meta_query=next:budget=1.5")  # not TUNED's setting at 1.5
+    >>> canonical("demp:profile=adaptive:meta_query=next:budget=1.5:arrival_reward=10")
     ('demp', 1.5)
     >>> canonical("frozen"), canonical("am"), canonical("demp:profile=adaptive:meta_query=next:beta=0")
     (('frozen', 2.0), ('am', None), None)
@@ -156,17 +180,38 @@ def canonical(method: str) -> tuple[str, float | None] | None:
         return (kind, None) if not settings else None
     for short, base in LEARNERS.items():
         b_kind, b_settings = split_settings(base)
-        rest = {k: v for k, v in settings.items() if k != "budget"}
-        if kind != b_kind or rest != b_settings:
+        if kind != b_kind:
             continue
         if "budget" not in settings:
             budget = _default_budget(short)
-            return None if budget is None else (short, budget)
-        try:
-            return short, float(settings["budget"])
-        except ValueError:
-            return None
+        else:
+            try:
+                budget = float(settings["budget"])
+            except ValueError:
+                return None
+        if budget is None:
+            continue
+        # the study's method at that budget carries exactly the base's settings and TUNED's for it
+        rest = {k: v for k, v in settings.items() if k != "budget"}
+        want = dict(b_settings, **_tuned(short, budget))
+        if _same_settings(rest, want):
+            return short, budget
     return None
+
+
+def _same_settings(a: dict[str, str], b: dict[str, str]) -> bool:
+    """Equal setting dicts, numbers compared as numbers (``alpha=1e-3`` is ``alpha=0.001``)."""
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        if a[k] == b[k]:
+            continue
+        try:
+            if not math.isclose(float(a[k]), float(b[k])):
+                return False
+        except ValueError:
+            return False
+    return True
 
 
 def stages(budgets=BUDGETS, static=STATIC, learners=tuple(LEARNERS)) -> list[tuple[str, list[str]]]:
