@@ -420,6 +420,11 @@ def markdown(res: dict) -> str:
         note = f" ({pt['cost_from_all_episodes']} over all episodes)" if pt["cost_from_all_episodes"] else ""
         lines.append(f"| {name} | {b} | {pt['runs']} | {len(pt['problems'])} | {_iv(pt['p_true'])} | "
                      f"{_iv(pt['p_true_by_problem'])} | {_iv(pt['cost_ratio'])}{note} | {_iv(pt['cost_ratio_by_problem'])} |")
+    tuned = [f"at {_budget_text(b)}: " + ", ".join(f"{k} = {v}" for k, v in st.items()) for b, st in TUNED.items()]
+    lines += ["", "The learners' settings: `adaptive` at every budget, with the change "
+              "`results/learning/TUNING-BUDGET.md` chose for naive and DeMP's episode level on tuning seeds ("
+              + "; ".join(tuned) + "); the points' runner names are `OUT/runs.csv`'s `method` column "
+              "(e.g. `" + method_name("naive", 1.25) + "`)."]
     lines += ["", "## The verdicts at matched cost", "",
               f"Δ = A − B at the same budget, P(G*|ζ) over episodes {w}. Rule (fixed before the runs): A is "
               "*below* B when the by-run interval of Δ lies below 0, *above* when above, *not shown* otherwise; "
