@@ -261,3 +261,25 @@ def test_run_grid_skips_only_methods_reused_with_their_weights(tmp_path):
     assert not (tmp_path / "s" / "runs" / "budget-2").exists()  # nothing ran
     with pytest.raises(DPPError, match="not in suite"):
         lf.run_grid(tmp_path / "s", "drl-49", [2.0], 1, 2, problems=["drl-99"], static=())
+
+
+def test_the_page_redraws_from_its_runs_csv_once_the_records_are_gone(tmp_path):
+    out = _study(tmp_path)
+    first = lf.report(out, "toy", budgets=[B], static=["am"])
+    kept = tmp_path / "kept.csv"
+    kept.write_bytes((out / "runs.csv").read_bytes())
+    from dpp.studies.learning_claims import runs_from_csv
+
+    back = runs_from_csv(kept)
+    demp_key = (lf.method_name("demp", B), "p1", 0)
+    assert back[demp_key]["cost_ratio_window"]["351-400"] == pytest.approx(DATA[("p1", 0)]["demp"][1])
+    again = lf.report(tmp_path / "empty-study", "toy", budgets=[B], static=["am"], csvs=[kept])
+    pts1 = {p["method"]: p for p in first["points"]}
+    pts2 = {p["method"]: p for p in again["points"]}
+    for m, p in pts1.items():
+        for k in ("p_true", "cost_ratio", "p_true_by_problem", "cost_ratio_by_problem"):
+            assert pts2[m][k]["mean"] == pytest.approx(p[k]["mean"]), (m, k)
+        assert pts2[m]["cost_from_all_episodes"] == 0  # the window's cost, not the fallback over all episodes
+    for d1, d2 in zip(first["verdicts"]["1.25"], again["verdicts"]["1.25"]):
+        assert d2["reading"] == d1["reading"]
+        assert d2["cost_ratio"]["by_run"]["mean"] == pytest.approx(d1["cost_ratio"]["by_run"]["mean"])

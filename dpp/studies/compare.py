@@ -68,11 +68,16 @@ def window_cost_ratio(run: dict, window: str) -> float | None:
     Returns
     -------
     float or None
-        Mean of the episodes' ``cost_ratio`` (walked cost / optimal cost to the true goal, dimensionless).
+        Mean of the episodes' ``cost_ratio`` (walked cost / optimal cost to the true goal, dimensionless);
+        without the record file, the run's ``cost_ratio_window[window]`` (read back from a ``runs.csv`` of
+        :func:`dpp.studies.learning_claims.write_runs_csv`), else None.
     """
     if window == "all":
         return run.get("cost_ratio")
-    return window_mean(run, "cost_ratio", window)
+    value = window_mean(run, "cost_ratio", window)
+    if value is None:  # the records are gone: the value a runs.csv of write_runs_csv kept, if any
+        value = (run.get("cost_ratio_window") or {}).get(window)
+    return value
 
 
 def window_mean(run: dict, key: str, window: str) -> float | None:

@@ -88,6 +88,10 @@ def runs_from_csv(path: Path) -> dict:
             for k in ("spread_first", "spread_last"):
                 if _float(row.get(k)) is not None:
                     out[(row["method"], row["problem"], int(row["seed"]))][k] = _float(row.get(k))
+            by_window = {w: _float(row.get(f"cost_ratio_{w}")) for w in WINDOWS if w != "all"}
+            if any(v is not None for v in by_window.values()):
+                out[(row["method"], row["problem"], int(row["seed"]))]["cost_ratio_window"] = {
+                    w: v for w, v in by_window.items() if v is not None}
     return out
 
 
@@ -360,17 +364,22 @@ def draw_diagnostics(runs: dict, path: Path) -> None:
 
 
 def write_runs_csv(runs: dict, path: Path) -> None:
-    """Every run used, one line each (method, problem, seed, its metrics, observer hash, CPU seconds)."""
+    """Every run used, one line each (method, problem, seed, its metrics, observer hash, CPU seconds, and the
+    cost ratio over a window where the caller measured it from the records: ``cost_ratio_351-400`` from
+    ``run["cost_ratio_window"]["351-400"]``, so that a page can be redrawn from this file once the records
+    are gone)."""
+    windows = [x for x in WINDOWS if x != "all"]
     cols = ["method", "problem", "seed", "episodes", *[f"p_true_{w}" for w in WINDOWS], "cost_ratio",
             "steps_after_ldp", "spread_first", "spread_last", "observer_hash", "observer_weights_sha256", "cpu_s",
-            "source"]
+            "source", *[f"cost_ratio_{w}" for w in windows]]
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for (m, p, s), r in sorted(runs.items()):
+            by_window = r.get("cost_ratio_window") or {}
             w.writerow([m, p, s, r["episodes"], *[r["p_true"][x] for x in WINDOWS], r["cost_ratio"],
                         r["steps_after_ldp"], r.get("spread_first"), r.get("spread_last"), r["observer_hash"],
-                        _weights(r), r.get("cpu_s"), r["source"]])
+                        _weights(r), r.get("cpu_s"), r["source"], *[by_window.get(x) for x in windows]])
 
 
 def _mean(xs):

@@ -294,6 +294,8 @@ def _point(runs: dict, name: str, window: str) -> dict | None:
             continue
         pv = window_p_true(r, window)
         cv = window_cost_ratio(r, window)
+        if cv is not None:  # kept in runs.csv (write_runs_csv), so the page redraws once the records are gone
+            r.setdefault("cost_ratio_window", {})[window] = cv
         if cv is None and r.get("cost_ratio") is not None:  # a reused run without its records
             cv, from_all = float(r["cost_ratio"]), from_all + 1
         if pv is None or cv is None:
