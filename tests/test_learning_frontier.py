@@ -110,7 +110,8 @@ def test_method_names_parse_and_reach_the_agents():
         assert lf.canonical(lf.method_name(k, 1.25)) == (k, 1.25)
         assert lf.canonical(lf.LEARNERS[k] + ":budget=1.25") is None  # untuned at a tuned budget: another method
         assert lf.canonical(lf.LEARNERS[k] + ":alpha=1e-3:budget=1.25") == (k, 1.25)  # spelled otherwise
-    assert lf.method_name("naive", 1.1) == "naive:profile=adaptive:budget=1.1"
+    assert lf.method_name("naive", 1.1) == "naive:profile=adaptive:budget=1.1:arrival_reward=1"
+    assert lf.method_name("naive", 2.0) == "naive:profile=adaptive:budget=2"  # TUNING.md's own budget
     assert lf.method_name("frozen", 1.25) == "frozen:budget=1.25"
     assert lf.method_name("anticipate", 1.5) == "anticipate:budget=1.5"
     names = [n for n, _ in lf.stages(lf.BUDGETS)]

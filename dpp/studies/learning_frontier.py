@@ -9,8 +9,8 @@ at a matched cost, who is least often read as heading for the true goal?  This s
   and their ``frozen`` control, each at every budget of ``--budgets`` (default 1.1, 1.25, 1.5, 2.0; the
   budget caps the walk at ``budget · C*``: :class:`learners.config.LearnerConfig` ``budget``,
   :class:`learners.anticipate.AnticipateConfig` ``budget``), spelled ``NAME:budget=B``, naive and DeMP with the
-  settings ``results/learning/TUNING-BUDGET.md`` chose for ``B`` (:data:`TUNED`: α = 1e-3 at 1.25,
-  r(G*) = 10 at 1.5);
+  settings ``results/learning/TUNING-BUDGET.md`` chose for ``B`` (:data:`TUNED`: r(G*) = 1 at 1.1,
+  α = 1e-3 at 1.25, r(G*) = 10 at 1.5);
 * the static methods ``honest``, ``am``, ``deam``, ``ds1`` once each (at their own cost);
 
 and reports P(G*|ζ) over episodes 351–400 against the mean cost ratio over the same episodes::
@@ -97,7 +97,8 @@ LEARNERS: dict[str, str] = {"frozen": "frozen", "naive": "naive:profile=adaptive
 #: its runs, on tuning seeds 100-101 only), added to ``naive`` and ``demp`` (DeMP's episode level) at that
 #: budget; a budget not here keeps ``adaptive`` (b = 2 is ``TUNING.md``'s own).  ``frozen`` and
 #: ``anticipate`` have none (the frozen control never updates; the anticipating agent was not tuned).
-TUNED: dict[float, dict[str, str]] = {1.25: {"alpha": "0.001"}, 1.5: {"arrival_reward": "10"}}
+TUNED: dict[float, dict[str, str]] = {1.1: {"arrival_reward": "1"}, 1.25: {"alpha": "0.001"},
+                                       1.5: {"arrival_reward": "10"}}
 #: The learners that take :data:`TUNED`'s settings.
 TUNED_LEARNERS: tuple[str, ...] = ("naive", "demp")
 #: The static methods, run once each at their own cost.
@@ -161,8 +162,8 @@ def canonical(method: str) -> tuple[str, float | None] | None:
 
     Examples
     --------
-    >>> canonical("demp:meta_query=next:budget=1.1:profile=adaptive")
-    ('demp', 1.1)
+    >>> canonical("demp:meta_query=next:budget=2:profile=adaptive")
+    ('demp', 2.0)
     >>> canonical("demp:profile=adaptive:meta_query=next:budget=1.5")  # not TUNED's setting at 1.5
     >>> canonical("demp:profile=adaptive:meta_query=next:budget=1.5:arrival_reward=10")
     ('demp', 1.5)
