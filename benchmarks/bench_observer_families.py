@@ -12,8 +12,10 @@ Prints
    walks (the seed's pretraining data), measured in rounds that interleave the families, so that a busy
    machine slows them alike; the median and its ratio to the LSTM's (target: at most 2).  Epochs differ by
    family under early stopping; the ratio is of the cost of an epoch.
-2. The memory observer's whole pretraining (remember the walks, fit on the held-out ones), in CPU seconds
-   and in LSTM epochs.
+2. The memory observer's whole pretraining (remember the walks, fit on the held-out ones), and the
+   Bayesian observer's (divergences and fit), in CPU seconds and in LSTM epochs; the Bayesian observer's
+   refit (its projected Newton method) against scipy's L-BFGS-B on the same objective, warm and cold
+   started, CPU ms and the ratio.
 3. Per family: the belief after every prefix of a 150-step walk (one call) and one online update, in ms.
 """
 
@@ -33,6 +35,7 @@ from dpp.builtin_problems import builtin_problem
 from dpp.trajectory import Trajectory
 from observers.cache import observer_configs
 from observers.lstm_net import batch_nll
+from observers.bayes import fit_objective, pretrain_bayes
 from observers.memory import MemoryObserver, pretrain_memory
 from observers.pretrain import _new_observer, generate_pretraining_data
 from planners.honest import honest_path
@@ -74,6 +77,33 @@ def _long_walk(problem) -> Trajectory:
     return Trajectory.from_cells(cells[:151])
 
 
+def _bayes_fit_against_scipy(bayes, repeats: int) -> None:
+    """The Bayesian observer's refit (Newton, exact Hessian) against scipy's L-BFGS-B on one objective:
+    cold (from β = 1, uniform π) and warm (from the optimum moved by one fed-back walk's worth)."""
+    from scipy.optimize import minimize
+
+    delta, labels, weights = bayes._stacked()
+    scale = float(sum(bayes._weights)) + 1.0
+    optimum = np.concatenate([[bayes._log_beta], bayes._logits])
+    starts = {"cold": np.zeros_like(optimum), "warm": optimum + np.r_[0.05, np.linspace(-0.05, 0.05, optimum.size - 1)]}
+    print(f"  bayes refit over {delta.shape[0]} prefixes (CPU ms, median of {repeats}):")
+    for name, x0 in starts.items():
+        newton, lbfgs = [], []
+        for _ in range(repeats):
+            o = bayes.clone()
+            o._log_beta, o._logits = float(x0[0]), x0[1:].copy()
+            c = time.process_time()
+            o.fit()
+            newton.append(time.process_time() - c)
+            c = time.process_time()
+            ref = minimize(fit_objective, x0, args=(delta, labels, weights, bayes.config, scale), jac=True,
+                           method="L-BFGS-B", options={"ftol": 1e-13, "gtol": 1e-9, "maxiter": 500})
+            lbfgs.append(time.process_time() - c)
+        a, b = 1e3 * float(np.median(newton)), 1e3 * float(np.median(lbfgs))
+        print(f"    {name}: newton {a:7.1f}   scipy L-BFGS-B {b:7.1f}   ratio {b / a:5.1f}x   "
+              f"(same optimum: |d beta| {abs(o.beta - np.exp(ref.x[0])):.1e})")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--problem", default="drl-13", help="a built-in problem (default drl-13)")
@@ -84,7 +114,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     problem = builtin_problem("standard-49" if args.smoke else args.problem)
     rounds = 1 if args.smoke else max(1, args.rounds)
-    recipes = {f: observer_configs(args.seed, args.smoke, f) for f in (*NETWORKS, "memory")}
+    recipes = {f: observer_configs(args.seed, args.smoke, f) for f in (*NETWORKS, "memory", "bayes")}
     data = generate_pretraining_data(problem, recipes["lstm"][1])  # every family's data for this seed
     train, _ = data
     labels = torch.from_numpy(train.labels)
@@ -108,9 +138,15 @@ def main(argv=None) -> int:
     mem_s = time.process_time() - c
     print(f"{'memory':<12} {memory.n_routes:7d} routes; whole pretraining {mem_s:.2f} CPU s = {mem_s / base:.1f} LSTM epochs "
           f"(fitted {report.fitted})")
+    c = time.process_time()
+    bayes, breport = pretrain_bayes(problem, recipes["bayes"][0], data=data)
+    bayes_s = time.process_time() - c
+    print(f"{'bayes':<12} {bayes.n_routes:7d} routes; whole pretraining {bayes_s:.2f} CPU s = {bayes_s / base:.1f} LSTM "
+          f"epochs (fitted beta {breport.fitted['beta']:.3f})")
+    _bayes_fit_against_scipy(bayes, 2 if args.smoke else 10)
     walk = _long_walk(problem)
     print(f"\nbelief after every prefix of a {len(walk)}-step walk, and one online update (ms, median):")
-    observers = {**nets, "memory": memory}
+    observers = {**nets, "memory": memory, "bayes": bayes}
     for f, o in observers.items():
         o = o.clone()
         post = _ms(lambda: o.posterior(walk), 3 if args.smoke else 20)

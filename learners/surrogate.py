@@ -95,7 +95,9 @@ _LOGIT_CLIP = 1e-6
 CALIBRATIONS = ("route", "overall", "none")
 #: What the agent's observer model may be: one observer family (:data:`observers.families.FAMILIES`),
 #: pretrained by that family's own recipe, or an ``ensemble`` of several (:class:`EnsembleSurrogate`).
-SURROGATE_FAMILIES: tuple[str, ...] = FAMILIES + ("ensemble",)
+#: The Bayesian cost-based observer (``bayes``) is an adversary only: its update is a refit, which the
+#: surrogate's simulated-update machinery (banks of update settings, preallocated resets) does not model.
+SURROGATE_FAMILIES: tuple[str, ...] = tuple(f for f in FAMILIES if f != "bayes") + ("ensemble",)
 #: The families of the default ensemble: the LSTM, the transformer and the memory (the memory is left out
 #: on a graph problem, where it does not exist).  The GRU is left out by time: its online update costs
 #: about 4x the LSTM's (docs/observers.md), and with it the ensemble at h = 10 took 3.9x the CPU time of
@@ -225,10 +227,10 @@ class SurrogateConfig:
         if not self.feedback_weights or any(not (math.isfinite(v) and v > 0) for v in self.feedback_weights):
             raise TrainingError(f"SurrogateConfig.feedback_weights must be positive numbers, got {self.feedback_weights}")
         object.__setattr__(self, "ensemble_families", tuple(str(f) for f in self.ensemble_families))
-        bad = [f for f in self.ensemble_families if f not in FAMILIES]
+        bad = [f for f in self.ensemble_families if f not in SURROGATE_FAMILIES[:-1]]
         if not self.ensemble_families or bad or len(set(self.ensemble_families)) != len(self.ensemble_families):
             raise TrainingError(f"SurrogateConfig.ensemble_families must be distinct observer families "
-                                f"({', '.join(FAMILIES)}), got {list(self.ensemble_families)}")
+                                f"({', '.join(SURROGATE_FAMILIES[:-1])}), got {list(self.ensemble_families)}")
         if not (math.isfinite(float(self.ensemble_lr)) and float(self.ensemble_lr) > 0):
             raise TrainingError(f"SurrogateConfig.ensemble_lr must be a positive number, got {self.ensemble_lr!r}")
         object.__setattr__(self, "update_lrs", tuple(float(v) for v in self.update_lrs))
@@ -591,10 +593,11 @@ class Surrogate:
     def __init__(self, observer: LSTMObserver, config: SurrogateConfig | None = None,
                  hypotheses: list[dict] | None = None) -> None:
         family = family_of(observer)
-        if family is None or not callable(getattr(observer, "with_config", None)) or \
+        if family not in SURROGATE_FAMILIES[:-1] or not callable(getattr(observer, "with_config", None)) or \
                 not callable(getattr(observer, "clone", None)):
             raise TrainingError(f"a Surrogate starts from a pretrained learned observer of one of the families "
-                                f"{', '.join(FAMILIES)} (it simulates its update), got {type(observer).__name__}")
+                                f"{', '.join(SURROGATE_FAMILIES[:-1])} (it simulates its update), got "
+                                f"{type(observer).__name__}")
         self.config = config or SurrogateConfig()
         if self.config.family != family:
             self.config = replace(self.config, family=family)

@@ -2,9 +2,9 @@
 
 Cost-based (imported eagerly, no torch): :class:`AMObserver`, :class:`DEAMObserver`,
 :class:`MastersSardinaObserver`.  Learned (imported on first use, they need torch):
-:class:`LSTMObserver` (also the ``gru`` family), :class:`TransformerObserver`, :class:`MemoryObserver`
-(``observers.families``: by family), their pretraining (``observers.pretrain``,
-``observers.memory.pretrain_memory``) and rational-observer checks (``observers.rational``).
+:class:`LSTMObserver` (also the ``gru`` family), :class:`TransformerObserver`, :class:`MemoryObserver`,
+:class:`BayesObserver` (``observers.families``: by family), their pretraining (``observers.pretrain``,
+``observers.memory.pretrain_memory``, ``observers.bayes.pretrain_bayes``) and rational-observer checks (``observers.rational``).
 """
 
 from importlib import import_module
@@ -20,6 +20,8 @@ _LAZY = {
     "TransformerObserverConfig": "transformer",
     "MemoryObserver": "memory",
     "MemoryObserverConfig": "memory",
+    "BayesObserver": "bayes",
+    "BayesObserverConfig": "bayes",
     "FAMILIES": "families",
     "load_observer": "families",
     "pretrain": "pretrain",

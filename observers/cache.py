@@ -88,8 +88,9 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
     (the same class with ``cell="gru"``, one layer of 96) and ``transformer`` (:class:`~observers.transformer.TransformerObserverConfig`, d_model 32, 2
     layers, 2 heads) are trained alike (:class:`~observers.pretrain.TrainConfig`); ``memory``
     (:class:`~observers.memory.MemoryObserverConfig`) remembers the training walks and fits its
-    parameters on the held-out ones (:func:`observers.memory.pretrain_memory`): no ``TrainConfig``
-    (None).
+    parameters on the held-out ones (:func:`observers.memory.pretrain_memory`), ``bayes``
+    (:class:`~observers.bayes.BayesObserverConfig`) fits its rationality and goal prior on the training
+    walks (:func:`observers.bayes.pretrain_bayes`): neither has a ``TrainConfig`` (None).
     """
     check_family_name(family)
     a, b, c = (int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(int(seed), spawn_key=(2,)).spawn(3))
@@ -99,6 +100,10 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
         from .memory import MemoryObserverConfig
 
         return MemoryObserverConfig(seed=a), data, None
+    if family == "bayes":
+        from .bayes import BayesObserverConfig
+
+        return BayesObserverConfig(seed=a), data, None
     if family == "transformer":
         from .transformer import TransformerObserverConfig
 
@@ -116,11 +121,14 @@ def observer_configs(seed: int, quick: bool = False, family: str = "lstm") -> tu
 
 
 def _family_of_config(oc) -> str:
+    from .bayes import BayesObserverConfig
     from .memory import MemoryObserverConfig
     from .transformer import TransformerObserverConfig
 
     if isinstance(oc, MemoryObserverConfig):
         return "memory"
+    if isinstance(oc, BayesObserverConfig):
+        return "bayes"
     if isinstance(oc, TransformerObserverConfig):
         return "transformer"
     return oc.cell

@@ -8,6 +8,8 @@ family          observer
 ``gru``         the same observer with a GRU cell (``LSTMObserverConfig(cell="gru")``)
 ``transformer`` :class:`observers.transformer.TransformerObserver` (a causal transformer encoder)
 ``memory``      :class:`observers.memory.MemoryObserver` (remembers every route; non-parametric)
+``bayes``       :class:`observers.bayes.BayesObserver` (AM's recogniser with its rationality and goal prior
+                fitted online to the routes seen)
 =============== ======================================================================================
 
 Every family implements the protocol of :class:`observers.base.GoalObserver` (``posterior`` (T + 1, G),
@@ -28,7 +30,7 @@ from dpp.problem import Problem
 __all__ = ["FAMILIES", "family_of", "check_family_name", "observer_class", "pretrain_family", "load_observer"]
 
 #: The observer families (the names are contracts: ``--observer NAME``).
-FAMILIES: tuple[str, ...] = ("lstm", "gru", "transformer", "memory")
+FAMILIES: tuple[str, ...] = ("lstm", "gru", "transformer", "memory", "bayes")
 
 
 def check_family_name(family: str) -> str:
@@ -55,6 +57,10 @@ def observer_class(family: str) -> type:
         from .memory import MemoryObserver
 
         return MemoryObserver
+    if family == "bayes":
+        from .bayes import BayesObserver
+
+        return BayesObserver
     from .lstm import LSTMObserver
 
     return LSTMObserver
@@ -75,13 +81,17 @@ def pretrain_family(problem: Problem, observer_config, data_config=None, train_c
     by :func:`observers.pretrain.pretrain` (``train_config``, ``progress`` and ``cost_observer`` as
     there); the memory observer (``MemoryObserverConfig``) by :func:`observers.memory.pretrain_memory`
     (``train_config`` and ``progress`` do not apply; its accuracy table compares with AM's observer, its
-    prior).  Both reports have ``accuracy``, ``seconds``, ``n_train``, ``n_heldout``, ``table()`` and
+    prior), the Bayesian observer (``BayesObserverConfig``) by :func:`observers.bayes.pretrain_bayes`
+    (likewise).  Both reports have ``accuracy``, ``seconds``, ``n_train``, ``n_heldout``, ``table()`` and
     ``to_dict()``.
     """
+    from .bayes import BayesObserverConfig, pretrain_bayes
     from .memory import MemoryObserverConfig, pretrain_memory
 
     if isinstance(observer_config, MemoryObserverConfig):
         return pretrain_memory(problem, observer_config, data_config)
+    if isinstance(observer_config, BayesObserverConfig):
+        return pretrain_bayes(problem, observer_config, data_config)
     from .pretrain import pretrain
 
     return pretrain(problem, observer_config, data_config, train_config, cost_observer=cost_observer, progress=progress)

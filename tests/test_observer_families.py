@@ -17,6 +17,7 @@ from dpp.grid import GridMap
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 from observers.base import GoalObserver
+from observers.bayes import BayesObserverConfig, pretrain_bayes
 from observers.cache import observer_cache_key, observer_configs, pretrained_observer
 from observers.cost_based import AMObserver
 from observers.families import FAMILIES, family_of, load_observer, pretrain_family
@@ -34,6 +35,7 @@ CONFIGS = {
     "gru": LSTMObserverConfig(hidden=12, head_hidden=8, cell="gru", seed=1),
     "transformer": TransformerObserverConfig(d_model=16, heads=2, ff=16, head_hidden=8, seed=1),
     "memory": MemoryObserverConfig(seed=1),
+    "bayes": BayesObserverConfig(seed=1),
 }
 
 
@@ -54,6 +56,8 @@ def trained(problem, data):
     for family, config in CONFIGS.items():
         if family == "memory":
             out[family] = pretrain_memory(problem, config, data=data)[0]
+        elif family == "bayes":
+            out[family] = pretrain_bayes(problem, config, data=data)[0]
         else:
             from observers.pretrain import pretrain
 
@@ -116,8 +120,10 @@ def test_the_transformer_mask_is_causal_inside_the_network(problem):
 @pytest.mark.parametrize("family", list(CONFIGS))
 def test_update_moves_predictions_toward_the_true_goal(trained, problem, family):
     obs = trained[family].clone()
-    if family != "memory":
+    if family not in ("memory", "bayes"):
         obs = obs.with_config(update_lr=5e-3, rehearsal_ratio=0.0)
+    elif family == "bayes":  # two numbers refitted to 56 routes: each walk fed back counts as 4 of them
+        obs = obs.with_config(feedback_weight=4.0)
     g = 2
     walk = am_path(problem.with_true_goal(g))  # deceptive: early on it looks like another goal's walk
     before = obs.posterior(walk)[:, g].mean()

@@ -91,7 +91,7 @@ def register(sub) -> None:
     ex.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786, instead of local workers")
     p.add_argument("--observer", default=None, type=_observer_name, metavar="NAME",
                    help="the observer: a learned one pretrained per problem and seed, 'lstm' (default), 'gru', "
-                        "'transformer' or 'memory' (each also as NAME-quick: small, for smoke runs; docs/observers.md), "
+                        "'transformer', 'memory' or 'bayes' (each also as NAME-quick: small, for smoke runs; docs/observers.md), "
                         f"or a static cost-based one: {', '.join(COST_OBSERVERS)}, optionally with its "
                         "rationality, e.g. ms-minimal:beta=1 (deam takes T)")
     p.add_argument("--prefix", default=None, metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
@@ -176,8 +176,8 @@ def _cmd_experiment(args) -> int:
     refuse_inapplicable({"--deam-warmup": args.deam_warmup is not None, "--cache-dir": args.cache_dir is not None,
                          "--observers-from": args.observers_from is not None},
                         {"--deam-warmup": (any(m.name == "deam" for m in spec.methods), "method deam"),
-                         "--cache-dir": (config.learned, "a learned observer (--observer lstm, gru, transformer, memory, ...-quick)"),
-                         "--observers-from": (config.learned, "a learned observer (--observer lstm, gru, transformer, memory, ...-quick)")},
+                         "--cache-dir": (config.learned, "a learned observer (--observer lstm, gru, transformer, memory, bayes, ...-quick)"),
+                         "--observers-from": (config.learned, "a learned observer (--observer lstm, gru, transformer, memory, bayes, ...-quick)")},
                         f"--methods {','.join(spec.method_names)}, --observer {config.observer}")
     out = output_dir(_out_of(args), "--out")
     check_free_space(out, spec.episodes * len(spec.runs))

@@ -23,7 +23,9 @@ from .common import (CLIError, add_problem_args, add_quiet_arg, cache_folder, ma
                      problem_from_args)
 
 #: The families ``observer train --observer`` pretrains (:data:`observers.families.FAMILIES`).
-TRAIN_FAMILIES = ("lstm", "gru", "transformer", "memory")
+TRAIN_FAMILIES = ("lstm", "gru", "transformer", "memory", "bayes")
+#: The families that fit a few parameters instead of training a network (no --epochs, --hidden).
+FITTED_FAMILIES = ("memory", "bayes")
 
 __all__ = ["register"]
 
@@ -31,9 +33,9 @@ __all__ = ["register"]
 def register(sub) -> None:
     p = sub.add_parser(
         "observer",
-        help="train, check and bundle the learned observers (lstm, gru, transformer, memory)",
-        description="Pretrain a learned goal recogniser of a map (the LSTM, a GRU, a causal transformer, or the "
-        "memory observer), check one against a cost-based observer (rational-observer checks), or bundle an "
+        help="train, check and bundle the learned observers (lstm, gru, transformer, memory, bayes)",
+        description="Pretrain a learned goal recogniser of a map (the LSTM, a GRU, a causal transformer, the "
+        "memory observer, or the online Bayesian cost-based observer), check one against a cost-based observer (rational-observer checks), or bundle an "
         "experiment's pretrained observers with their weight hashes.",
     )
     osub = p.add_subparsers(dest="observer_command", metavar="SUBCOMMAND")
@@ -45,7 +47,8 @@ def register(sub) -> None:
         description="Pretrain a learned observer on honest and noisy-honest trajectories of the problem's map "
         "(from its start and from varied starts), save it, and print the held-out accuracy at "
         "10/30/50/70/100 % of the observed path beside the cost-based observer's. The memory observer "
-        "remembers the training paths and fits its bandwidth, window and weights on the held-out ones.",
+        "remembers the training paths and fits its bandwidth, window and weights on the held-out ones; the "
+        "Bayesian observer fits AM's rationality and a goal prior to the training paths.",
         epilog="examples (outputs under out/, as everywhere in the README; mkdir -p out first):\n"
         "  python -m dpp observer train --problem standard-49 --out out/s49.pt\n"
         "  python -m dpp observer train --problem standard-49 --observer transformer --out out/s49-tf.pt\n"
@@ -57,9 +60,9 @@ def register(sub) -> None:
                    help="the observer family (default lstm; docs/observers.md)")
     t.add_argument("--out", required=True, metavar="FILE", help="where to save the observer (e.g. obs.pt)")
     t.add_argument("--seed", type=int, default=0, help="seed of the data, weights and batch order (default 0)")
-    t.add_argument("--epochs", type=int, default=None, help="maximum epochs (default 50; cosine learning-rate decay over them, early stopping applies; not for memory)")
+    t.add_argument("--epochs", type=int, default=None, help="maximum epochs (default 50; cosine learning-rate decay over them, early stopping applies; not for memory, bayes)")
     t.add_argument("--hidden", type=int, default=None,
-                   help="LSTM / GRU hidden size (default 64) or the transformer's d_model (default 32); not for memory")
+                   help="LSTM / GRU hidden size (default 64) or the transformer's d_model (default 32); not for memory, bayes")
     t.add_argument("--trajectories", type=int, default=None, metavar="N",
                    help="pretraining paths per goal (default 200: 40 honest, 40 noisy, 120 from varied starts)")
     t.add_argument("--cost-observer", default="am", choices=("am", "deam"), help="comparison observer (default am)")
@@ -82,7 +85,7 @@ def register(sub) -> None:
     )
     c.add_argument("--observer", required=True, metavar="FILE|NAME",
                    help="an observer saved by 'observer train', or a learned observer's name (lstm, gru, transformer, "
-                        "memory, or NAME-quick) pretrained from --train-seed (cached)")
+                        "memory, bayes, or NAME-quick) pretrained from --train-seed (cached)")
     add_problem_args(c)
     c.add_argument("--train-seed", type=int, default=0, help="seed of a named observer's pretraining (default 0)")
     c.add_argument("--cache-dir", metavar="DIR", help="the observer cache of a named observer (default $DPP_CACHE_DIR, "
@@ -135,6 +138,10 @@ def _family_config(family: str, seed: int, hidden: int | None):
         from observers.memory import MemoryObserverConfig
 
         return MemoryObserverConfig(seed=seed)
+    if family == "bayes":
+        from observers.bayes import BayesObserverConfig
+
+        return BayesObserverConfig(seed=seed)
     if family == "transformer":
         from observers.transformer import TransformerObserverConfig
 
@@ -152,8 +159,9 @@ def _cmd_train(args) -> int:
     for name in ("epochs", "hidden", "trajectories", "threads"):
         _positive(getattr(args, name), name)
     family = args.observer
-    if family == "memory" and (args.epochs or args.hidden):
-        raise CLIError("--observer memory remembers routes and fits its parameters: it has no --epochs or --hidden")
+    if family in FITTED_FAMILIES and (args.epochs or args.hidden):
+        what = "remembers routes and fits its parameters" if family == "memory" else "fits its rationality and goal prior"
+        raise CLIError(f"--observer {family} {what}: it has no --epochs or --hidden")
     out = output_file(args.out, "--out")
     problem = problem_from_args(args)
     seed = int(args.seed)
@@ -169,7 +177,7 @@ def _cmd_train(args) -> int:
     train_cfg = TrainConfig(seed=seed, threads=args.threads, **({"epochs": args.epochs} if args.epochs else {}))
 
     bar = None
-    if not args.quiet and family != "memory":
+    if not args.quiet and family not in FITTED_FAMILIES:
         from tqdm import tqdm
 
         bar = tqdm(total=train_cfg.epochs, desc="pretraining", unit="epoch", file=sys.stderr, leave=False)
@@ -202,6 +210,10 @@ def _cmd_train(args) -> int:
     if family == "memory":
         fitted = ", ".join(f"{k} {v:g}" for k, v in report.fitted.items())
         done = f"remembered {obs.n_routes} routes, fitted {fitted} (held-out loss {report.heldout_loss:.3f} nats)"
+    elif family == "bayes":
+        prior = ", ".join(f"{v:.3f}" for v in report.fitted["goal_prior"])
+        done = (f"fitted beta {report.fitted['beta']:.3f} per step cost and goal prior [{prior}] to {obs.n_routes} routes "
+                f"(held-out loss {report.heldout_loss:.3f} nats, AM's {report.cost_based_heldout_loss:.3f})")
     else:
         done = f"epochs {report.epochs_run} (best {report.best_epoch}, {report.stopped})"
     print(f"{done}; data {report.seconds['data']:.1f} s, training {report.seconds['training']:.1f} s; saved {out} "
@@ -246,7 +258,7 @@ def _check_subject(args, problem):
         return obs
     if args.cache_dir is not None or args.train_seed != 0:
         raise CLIError("--train-seed and --cache-dir apply to a learned observer by name (lstm, gru, transformer, "
-                       "memory, NAME-quick), not to a file")
+                       "memory, bayes, NAME-quick), not to a file")
     return load_observer(args.observer, problem)
 
 

@@ -108,7 +108,7 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="the one seed of every random choice (default 0)")
     p.add_argument("--observer", default="lstm", metavar="FILE|NAME",
                    help="a saved observer file, a learned observer pretrained here: 'lstm' (default), 'gru', "
-                        "'transformer', 'memory' (each also as NAME-quick, small; docs/observers.md), or a static "
+                        "'transformer', 'memory', 'bayes' (each also as NAME-quick, small; docs/observers.md), or a static "
                         f"cost-based observer: {', '.join(COST_OBSERVERS)}, optionally with its rationality, e.g. "
                         "ms-minimal:beta=1 (deam takes T)")
     p.add_argument("--prefix", default="0.4,0.6", metavar="LO,HI", help="range of the observed prefix fraction α (default 0.4,0.6)")
@@ -223,8 +223,8 @@ def check_options(args) -> MethodSpec:
     anticipate = "the anticipating agent (--method anticipate, anticipate-h0, anticipate-h2)"
     applies = {"--budget": (learned or anticipating, f"{learners} and {anticipate}"),
                "--deam-warmup": (name == "deam", "--method deam"),
-               "--cache-dir": (pretrained or anticipating, f"a pretrained observer (--observer lstm, gru, transformer, memory, ...-quick) and {anticipate}"),
-               "--no-cache": (pretrained or anticipating, f"a pretrained observer (--observer lstm, gru, transformer, memory, ...-quick) and {anticipate}"),
+               "--cache-dir": (pretrained or anticipating, f"a pretrained observer (--observer lstm, gru, transformer, memory, bayes, ...-quick) and {anticipate}"),
+               "--no-cache": (pretrained or anticipating, f"a pretrained observer (--observer lstm, gru, transformer, memory, bayes, ...-quick) and {anticipate}"),
                **{opt: (anticipating, anticipate) for opt in anticipate_args.OPTIONS},
                **{opt: (learned, learners) for opt in learner_opts}}
     if name == "naive":

@@ -7,8 +7,9 @@ environments all build their observer here, so that one name means one observer 
   ``ms-minimal:beta=1``, :func:`cost_observer_settings`);
 * a learned observer (:data:`LEARNED_OBSERVERS`) of one of the families (:mod:`observers.families`):
   ``lstm`` (the paper's LSTM observer), ``gru`` (the same with a GRU cell), ``transformer`` (a causal
-  transformer encoder), ``memory`` (remembers every route it has seen, with a cost-based prior), each
-  also as ``FAMILY-quick`` (a small one for tests and smoke runs), pretrained on the problem's map from
+  transformer encoder), ``memory`` (remembers every route it has seen, with a cost-based prior),
+  ``bayes`` (AM's cost-based recogniser with its rationality and goal prior refitted to every route
+  seen), each also as ``FAMILY-quick`` (a small one for tests and smoke runs), pretrained on the problem's map from
   a seed, or found in the observer cache (:mod:`observers.cache`), optionally with its
   rational-observer check (:func:`pretraining_recipe`: a name's family and size);
 * a saved observer file of any family (:func:`observers.families.load_observer`).
@@ -57,7 +58,7 @@ COST_OBSERVER_SETTINGS = {"am": ("beta",), "deam": ("T",), "ms-simple": ("beta",
 #: fine-tuned online in the repeated game; one per family (:data:`observers.families.FAMILIES`) and its
 #: ``-quick`` variant (the small configuration for tests and smoke runs).
 LEARNED_OBSERVERS = ("lstm", "lstm-quick", "gru", "gru-quick", "transformer", "transformer-quick", "memory",
-                     "memory-quick")
+                     "memory-quick", "bayes", "bayes-quick")
 #: Every observer name (a saved observer file is an observer too, by its path).
 OBSERVER_NAMES = LEARNED_OBSERVERS + COST_OBSERVERS
 #: Rehearsal pretraining paths mixed into each online update of a learned observer in the experiments.

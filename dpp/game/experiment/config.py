@@ -88,7 +88,7 @@ class ExperimentConfig:
             raise ExperimentError(f"fixed_observer must be true or false, got {self.fixed_observer!r}")
         if self.fixed_observer and not learned:
             raise ExperimentError(f"the cost-based observer {self.observer!r} never learns: fixed_observer (--fixed-observer) "
-                                  f"holds a learned one (lstm, gru, transformer, memory) fixed")
+                                  f"holds a learned one (lstm, gru, transformer, memory, bayes) fixed")
         if self.fixed_observer and (self.update_lr is not None or self.update_steps is not None):
             raise ExperimentError("a fixed observer takes no online updates; drop --update-lr / --update-steps")
         if learned and self.rehearsal is None:
