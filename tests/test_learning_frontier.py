@@ -264,6 +264,35 @@ def test_run_grid_skips_only_methods_reused_with_their_weights(tmp_path):
         lf.run_grid(tmp_path / "s", "drl-49", [2.0], 1, 2, problems=["drl-99"], static=())
 
 
+def test_run_grid_goes_on_from_the_problems_a_runs_csv_holds(tmp_path, monkeypatch):
+    """A stage cut short: the problems whose every run is in the reused CSV (with weights) are not run
+    again; the others are, every method on them; a run without weights does not count."""
+    import dpp.game.experiment as runner
+
+    calls = []
+
+    class Result:
+        runs, runs_skipped, runs_failed = 3, 0, 0
+
+    monkeypatch.setattr(runner, "run_experiment", lambda suite, methods, seeds, episodes, folder, problems, **kw:
+                        calls.append((list(methods), list(problems))) or Result())
+    names = (lf.method_name("frozen", 2.0), lf.method_name("naive", 2.0))
+    reuse = {(n, p, s): {"observer_weights_sha256": "w"} for n in names for p in ("drl-13", "drl-14") for s in (0, 1)}
+    reuse[(names[1], "drl-14", 1)] = {"observer_weights_sha256": None}  # by configuration only: run again
+    done = lf.run_grid(tmp_path / "s", "drl-49", [2.0], 2, 2, problems=["drl-13", "drl-14", "drl-15"], static=(),
+                       reuse=reuse, learners=("frozen", "naive"))
+    assert calls == [(list(names), ["drl-14", "drl-15"])]
+    assert done[0]["problems_skipped_as_reused"] == ["drl-13"] and done[0]["skipped_as_reused"] == []
+    calls.clear()
+    reuse[(names[1], "drl-14", 1)] = {"observer_weights_sha256": "w"}
+    for n in names:
+        for s in (0, 1):
+            reuse[(n, "drl-15", s)] = {"observer_weights_sha256": "w"}
+    done = lf.run_grid(tmp_path / "s", "drl-49", [2.0], 2, 2, problems=["drl-13", "drl-14", "drl-15"], static=(),
+                       reuse=reuse, learners=("frozen", "naive"))
+    assert calls == [] and done[0]["skipped_as_reused"] == sorted(names)
+
+
 def test_the_page_redraws_from_its_runs_csv_once_the_records_are_gone(tmp_path):
     out = _study(tmp_path)
     first = lf.report(out, "toy", budgets=[B], static=["am"])

@@ -34,7 +34,9 @@ their weights.
 (``frozen``, ``naive:profile=adaptive``, ``demp:profile=adaptive:meta_query=next`` at
 ``LearnerConfig.budget`` = 2; ``anticipate`` without a budget has AM's cost as its budget and is not
 on the grid).  A run of ``OUT/runs`` wins over one of another source; with ``--run``, a method whose
-every (problem, seed) is in another source is not run again.  Runs pair only when they faced one
+every (problem, seed) is in another source is not run again, nor a problem whose every run of a stage's
+other methods is (so a stage cut short, whose records were lost, goes on from the ``runs.csv`` its report
+wrote: ``--run --runs OLD/runs.csv``).  Runs pair only when they faced one
 observer (:func:`dpp.studies.learning_claims.pair_by_observer`: equal weights, or equal configuration
 key where a run predates the weight hashes, said how many; ``--run`` skips only methods whose reused runs
 name their weights, since a configuration key on another machine or torch is another observer): a
@@ -574,7 +576,9 @@ def run_grid(out: Path, suite: str, budgets, seeds, episodes: int, problems=None
         The runner's local workers (0: in this process).
     reuse : dict, optional
         Runs of other sources under canonical names (:func:`collect`): a method whose every (problem, seed)
-        is there, each run naming its observer's weights, is not run.
+        is there, each run naming its observer's weights, is not run; nor is a problem whose every run of
+        the stage's other methods is there (a stage cut short goes on from the ``runs.csv`` its report
+        wrote).
     observers_from : path, optional
         The runner's ``observers_from`` (pretrained observers of another experiment), for the first stage.
     extend : bool
@@ -585,7 +589,8 @@ def run_grid(out: Path, suite: str, budgets, seeds, episodes: int, problems=None
     Returns
     -------
     list of dict
-        Per stage ``{"stage", "methods", "skipped_as_reused", "runs", "runs_skipped", "runs_failed"}``.
+        Per stage ``{"stage", "methods", "skipped_as_reused", "runs", "runs_skipped", "runs_failed"}``, and
+        ``"problems_skipped_as_reused"`` where some problems were.
     """
     from dpp.game.experiment import ExperimentConfig, run_experiment
 
@@ -600,11 +605,19 @@ def run_grid(out: Path, suite: str, budgets, seeds, episodes: int, problems=None
     for stage, methods in stages(budgets, static, learners):
         have = {m for m in methods if cells <= {(p, s) for (mm, p, s) in known if mm == _key(*canonical(m))}}
         todo = [m for m in methods if m not in have]
+        # and the problems whose every run of the remaining methods is reused: the runner works problem by
+        # problem, so a stage cut short (its records lost with the machine) goes on from its runs.csv
+        reused_problems = [p for p in names if todo and all((_key(*canonical(m)), p, s) in known
+                                                            for m in todo for s in seed_list)]
+        todo_problems = [p for p in names if p not in reused_problems]
         entry = {"stage": stage, "methods": todo, "skipped_as_reused": sorted(have)}
-        if todo:
+        if reused_problems:
+            entry["problems_skipped_as_reused"] = reused_problems
+        if todo and todo_problems:
             if log:
-                log(f"stage {stage}: {', '.join(todo)}" + (f" (reused: {', '.join(sorted(have))})" if have else ""))
-            res = run_experiment(suite, todo, seed_list, episodes, out / "runs" / stage, problems=names,
+                log(f"stage {stage}: {', '.join(todo)}" + (f" (reused: {', '.join(sorted(have))})" if have else "")
+                    + (f" (problems reused: {', '.join(reused_problems)})" if reused_problems else ""))
+            res = run_experiment(suite, todo, seed_list, episodes, out / "runs" / stage, problems=todo_problems,
                                  config=ExperimentConfig(observer=observer), workers=workers, cache_dir=out,
                                  observers_from=observers_from if first else None, extend=extend, log=log,
                                  progress=progress)
