@@ -239,6 +239,24 @@ def test_a_tiny_real_matrix_runs_resumes_and_reports(tmp_path, monkeypatch):
     hashes = {e["observer_weights_sha256"] for e in index.values()}
     assert len(hashes) == 1 and None not in hashes  # both agents faced one observer
     assert (tmp_path / "m" / "matrix.png").is_file()
+    # the next session, its records gone: the committed runs-FAMILY.csv files stand for the finished problems
+    reuse = fm.load_family_runs(None, None, {f: [tmp_path / "m" / f"runs-{f}.csv"] for f in ("lstm", "memory")})
+    fresh = fm.run_matrix(tmp_path / "next", ["lstm", "memory"], **kw, reuse=reuse)
+    assert all(d["runs"] == 0 and d["problems_reused"] == ["drl-13"] for d in fresh.values())
+    assert not (tmp_path / "next" / "lstm").exists()
+    # a run that names no weights does not stand for one
+    reuse["memory"] = {k: {**v, "observer_weights_sha256": None} for k, v in reuse["memory"].items()}
+    calls = []
+    import dpp.game.experiment as experiment
+
+    class Done:
+        def to_dict(self):
+            return {"summary": {}, "runs": 2, "runs_skipped": 0, "runs_failed": [], "wall_s": 0.0, "out": "x"}
+
+    monkeypatch.setattr(experiment, "run_experiment", lambda suite, methods, seeds, episodes, out, **k:
+                        calls.append((out.name, k["problems"])) or Done())
+    again = fm.run_matrix(tmp_path / "next", ["lstm", "memory"], **kw, reuse=reuse)
+    assert calls == [("memory", ["drl-13"])] and again["lstm"]["problems_reused"] == ["drl-13"]
 
 
 def test_run_passes_each_familys_observers_to_the_runner(tmp_path, monkeypatch):

@@ -165,7 +165,7 @@ def _parse_list(text: str, choices: tuple[str, ...], what: str) -> list[str]:
 def run_matrix(out: Path, families: list[str], seeds, episodes: int, suite: str = "drl-49",
                problems: list[str] | None = None, agents: list[str] | None = None, quick: bool = False,
                workers: int | None = None, extend: bool = False, log=None, progress: bool = False,
-               observers_from: dict[str, Path] | None = None) -> dict:
+               observers_from: dict[str, Path] | None = None, reuse: dict[str, dict] | None = None) -> dict:
     """Run (or resume) the grid of every family of ``families`` into ``out/FAMILY/``, one after the other.
 
     Parameters
@@ -190,28 +190,50 @@ def run_matrix(out: Path, families: list[str], seeds, episodes: int, suite: str 
         ``{family: folder or bundle}``: that family's runs face those pretrained observers (the runner's
         ``observers_from``, e.g. ``{"lstm": "results/reproducibility/observer-drl-49-seeds0-4.tar.xz"}``), so
         that they pair by weights with every other run against them.
+    reuse : dict, optional
+        ``{family: {(method, problem, seed): run}}`` (:func:`load_family_runs` of the ``runs-FAMILY.csv``
+        an earlier report wrote): a problem whose every run of the agents and seeds asked is there, each
+        naming its observer's weights, is not run again (the runner works problem by problem, so a matrix
+        cut short over several sessions, whose record files were lost with their machines, goes on
+        from its committed ``runs-FAMILY.csv``; every run of one (problem, seed) stays in one folder, so
+        its pairs face one observer).  A family with every problem reused is not run.
 
     Returns
     -------
     dict
-        ``{family: ExperimentResult.to_dict() without the summary}``.
+        ``{family: ExperimentResult.to_dict() without the summary}``, with ``problems_reused`` (the
+        problems not run again); a family with nothing left to run is ``{"problems_reused": [...], "runs":
+        0, ...}``.
     """
     from dpp.game.experiment import ExperimentConfig, run_experiment
+    from dpp.suites import suite_problems
 
     methods = [method_of(r, quick) for r in (agents or ROWS)]
+    seed_list = list(range(int(seeds))) if isinstance(seeds, int) else [int(s) for s in seeds]
+    names = list(problems) if problems else list(suite_problems(suite))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     done = {}
     for fam in families:
         _family(fam)
         observer = f"{fam}-quick" if quick else fam
+        have = (reuse or {}).get(fam, {})
+        reused = [p for p in names if all(have.get((m, p, s), {}).get("observer_weights_sha256")
+                                          for m in methods for s in seed_list)]
+        todo = [p for p in names if p not in reused]
         if log is not None:
-            log(f"family_matrix: observer {observer}: {len(methods)} agents into {out / fam}")
-        res = run_experiment(suite, methods, seeds, episodes, out / fam, problems=problems,
+            log(f"family_matrix: observer {observer}: {len(methods)} agents into {out / fam}"
+                + (f" (reused from a runs.csv: {', '.join(reused)})" if reused else ""))
+        if not todo:
+            done[fam] = {"out": str(out / fam), "runs": 0, "runs_skipped": 0, "runs_failed": [], "wall_s": 0.0,
+                         "problems_reused": reused}
+            continue
+        res = run_experiment(suite, methods, seed_list, episodes, out / fam, problems=todo,
                              config=ExperimentConfig(observer=observer), workers=workers, extend=extend, log=log,
                              progress=progress, observers_from=(observers_from or {}).get(fam))
         d = res.to_dict()
         d.pop("summary")
+        d["problems_reused"] = reused
         done[fam] = d
     return done
 
@@ -584,6 +606,10 @@ def main(argv=None) -> int:
     r.add_argument("--observers-from", action="append", default=[], metavar="FAMILY=PATH",
                    help="that family's runs face these pretrained observers (a folder or a bundle, as the "
                         "experiment's --observers-from), e.g. lstm=results/reproducibility/observer-drl-49-seeds0-4.tar.xz")
+    r.add_argument("--runs", action="append", default=[], metavar="FAMILY=CSV",
+                   help="runs of that family made before (a runs-FAMILY.csv a report wrote, repeatable): a problem "
+                        "whose every run of the agents and seeds asked is there, with its observer's weights, is "
+                        "not run again (a matrix cut short goes on from its committed CSVs)")
     r.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p = sub.add_parser("report", help="write OUT/matrix.md, matrix.json and matrix.png from the runs")
     p.add_argument("--out", type=Path, required=True, help="the matrix folder (reads OUT/FAMILY/)")
@@ -606,7 +632,8 @@ def main(argv=None) -> int:
                               args.episodes, args.suite, args.problems.split(",") if args.problems else None,
                               _parse_list(args.agents, ROWS, "agents"), args.quick, args.workers, args.extend,
                               log=say, progress=not args.quiet,
-                              observers_from={f: p[0] for f, p in _sources(args.observers_from, "--observers-from").items()})
+                              observers_from={f: p[0] for f, p in _sources(args.observers_from, "--observers-from").items()},
+                              reuse=load_family_runs(None, None, _sources(args.runs, "--runs")) if args.runs else None)
             for fam, d in done.items():
                 print(f"{fam}: {d['runs']} run(s) done, {d['runs_skipped']} skipped, {len(d['runs_failed'])} failed; "
                       f"{d['wall_s']:.1f} s; {d['out']}")
