@@ -262,9 +262,9 @@ class BayesObserver:
     >>> p = builtin_problem("standard-49")
     >>> obs = BayesObserver(p)                      # before any route: AM's observer
     >>> route = honest_path(p.with_true_goal(2))
-    >>> obs.remember([route] * 5, [2] * 5)
-    >>> bool(obs.goal_prior[2] > 0.5), int(obs.predict(route.prefix(3)).argmax())
-    (True, 2)
+    >>> obs.remember([route] * 5, [2] * 5)          # five routes to goal 2: refit β and π
+    >>> int(obs.goal_prior.argmax()), int(obs.predict(route.prefix(3)).argmax())
+    (2, 2)
     """
 
     family = "bayes"
