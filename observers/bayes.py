@@ -15,7 +15,8 @@ with ``Δ_g`` the accumulated Q-difference divergence (:func:`observers.cost_bas
 :class:`~observers.cost_based.AMObserver`), ``β > 0`` the rationality and ``π`` the goal prior.  With
 ``β = 1`` and a uniform ``π`` it *is* AM's observer (the tests check it to rounding).
 
-**Fitting** (maximum a posteriori, by L-BFGS-B with the analytic gradient).  It remembers routes
+**Fitting** (maximum a posteriori: projected Newton steps with the exact Hessian, :meth:`BayesObserver.fit`;
+scipy's L-BFGS-B reaches the same optimum, 2.5–2.9x slower).  It remembers routes
 ``r = 1..R`` with goals ``y_r`` and weights ``w_r`` (the pretraining walks weigh 1, every walk fed back
 by :meth:`BayesObserver.update` ``feedback_weight``) and minimises, over ``b = log β`` and the logits ``v``
 of ``π = softmax(v)``,
@@ -28,8 +29,9 @@ symmetric Dirichlet prior on ``π`` with ``κ = pseudo_count`` extra routes per 
 ``π_g = (W_g + κ) / (W + G κ)``, ``W_g`` the weight of the routes to ``g``: the tests check it); the last a
 log-normal prior on ``β`` around ``β_0 = beta_init`` with standard deviation ``s = beta_prior_sd`` in
 ``log β``, so a handful of routes cannot send ``β`` to a bound.  ``β`` is kept in
-``[beta_min, beta_max]``.  Every update refits, warm-started from the current fit (milliseconds: the
-objective is a sum over the remembered prefixes' ``Δ`` rows, which are stored, not recomputed).
+``[beta_min, beta_max]``.  Every update refits, warm-started from the current fit (2–4 Newton steps, a
+few ms: the objective and its derivatives are one Numba pass over the remembered prefixes' ``Δ`` rows,
+which are stored, not recomputed).
 
 In the repeated game the walks fed back all go to the true goal, so ``π_{G*}`` grows with every episode
 (the "base-rate" adversary), and deceptive walks (``Δ_{G*}`` far below the other goals') pull ``β`` down,
