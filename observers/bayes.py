@@ -48,7 +48,6 @@ import math
 import os
 import time
 from dataclasses import asdict, dataclass, fields
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -56,7 +55,7 @@ from numba import njit
 
 from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, ObserverFileError, TrainingError
-from dpp.fileio import arrays_sha256, to_plain
+from dpp.fileio import arrays_sha256
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
@@ -573,23 +572,11 @@ class BayesObserver:
 
         from dpp.fileio import torch_save_atomic
 
-        from .lstm import LSTMObserver
-        from .lstm_files import FILE_FORMAT, FILE_VERSION
+        from .lstm_files import fitted_observer_payload
 
-        payload = {
-            "format": FILE_FORMAT,
-            "version": FILE_VERSION,
-            "family": self.family,
-            "config": self.config.to_dict(),
-            "problem": LSTMObserver._problem_record(self),  # reads .problem and ._domain only
-            "routes": {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self._store_arrays().items()},
-            "fit": torch.from_numpy(np.concatenate([[self._log_beta], self._logits])),
-            "n_pretraining": int(self._n_pretraining),
-            "n_updates": int(self.n_updates),
-            "n_fits": int(self.n_fits),
-            "info": to_plain(self.info),
-        }
-        torch_save_atomic(payload, path)
+        routes = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self._store_arrays().items()}
+        fit = torch.from_numpy(np.concatenate([[self._log_beta], self._logits]))
+        torch_save_atomic(fitted_observer_payload(self, routes=routes, fit=fit, n_fits=int(self.n_fits)), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, problem: Problem) -> "BayesObserver":
@@ -600,15 +587,9 @@ class BayesObserver:
         ObserverFileError
             Missing, unreadable or corrupt file, another family, or an observer of another map or goals.
         """
-        from .lstm import check_family
-        from .lstm_files import check_trained_for, read_observer_file
+        from .lstm_files import load_fitted_observer
 
-        path = Path(path)
-        payload = read_observer_file(path)
-        try:
-            check_family(path, payload, cls.FAMILIES)
-            check_trained_for(path, payload["problem"], problem)
-            obs = cls(problem, BayesObserverConfig.from_dict(payload["config"]))
+        def restore(obs: "BayesObserver", payload: dict) -> None:
             store = {k: v.numpy() for k, v in payload["routes"].items()}
             lengths = store["lengths"].tolist()
             g = problem.n_goals
@@ -623,16 +604,9 @@ class BayesObserver:
             if fit.shape != (1 + g,):
                 raise ObserverFileError(f"{path}: the fit has shape {fit.shape}, not ({1 + g},) (corrupt file)")
             obs._log_beta, obs._logits = float(fit[0]), fit[1:].copy()
-            obs._n_pretraining = int(payload["n_pretraining"])
-            obs.n_updates = int(payload["n_updates"])
             obs.n_fits = int(payload.get("n_fits", 0))
-            obs.info = dict(payload.get("info", {}))
-        except ObserverFileError:
-            raise
-        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, TrainingError, InvalidProblemError) as exc:
-            raise ObserverFileError(f"{path}: Bayesian observer file is incomplete or corrupt ({type(exc).__name__}: "
-                                    f"{exc})"[:300]) from None
-        return obs
+
+        return load_fitted_observer(cls, BayesObserverConfig, path, problem, restore, "Bayesian observer")
 
     def __repr__(self) -> str:
         prior = ", ".join(f"{x:.3f}" for x in self.goal_prior)

@@ -60,7 +60,8 @@ from dpp.fileio import arrays_sha256, plain_rng_state, restore_rng_state, to_pla
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
-from .lstm_files import FILE_FORMAT, FILE_VERSION, check_trained_for, map_fingerprint, read_observer_file
+from .lstm_files import (FILE_FORMAT, FILE_VERSION, check_family, check_trained_for, map_fingerprint, problem_record,
+                         read_observer_file)
 from .lstm_net import RECURRENT_CELLS, GoalScoringLSTM, batch_nll, pad_sequences
 
 __all__ = [
@@ -557,16 +558,7 @@ class LSTMObserver:
         return arrays_sha256(arrays) if arrays else None
 
     def _problem_record(self) -> dict:
-        p = self.problem
-        return {
-            **self._domain.map_summary(p),  # map_name, width, height (grid, plane); map_name, nodes, edges (graph)
-            "map_sha256": map_fingerprint(p),
-            "goals": [self._domain.plain_position(g) for g in p.goals],
-            "start": self._domain.plain_position(p.start),
-            **self._domain.kind_entry(),
-            **self._domain.parameters(p),
-            "name": p.name,
-        }
+        return problem_record(self)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write weights, configuration, optimiser state, rehearsal store and problem identity to one file.
@@ -654,20 +646,4 @@ class LSTMObserver:
         return (
             f"LSTMObserver(problem={self.problem.name!r}{cell}, hidden={c.hidden}, layers={c.layers}, "
             f"features={list(c.features)}, updates={self.n_updates})"
-        )
-
-
-def check_family(path, payload: dict, families: Sequence[str]) -> None:
-    """Refuse an observer file of another family than ``families`` (a file without one is an LSTM's).
-
-    Raises
-    ------
-    ObserverFileError
-        The message names the file's family and how to load it.
-    """
-    family = payload.get("family", "lstm")
-    if family not in families:
-        raise ObserverFileError(
-            f"{path}: holds a {family!r} observer, not one of {', '.join(families)}; load it with "
-            f"observers.families.load_observer (or give the file as --observer FILE)"
         )

@@ -16,7 +16,8 @@ from dpp.domain import domain_of
 from dpp.errors import ObserverFileError
 from dpp.problem import Problem
 
-__all__ = ["FILE_FORMAT", "FILE_VERSION", "map_fingerprint", "read_observer_file", "check_trained_for"]
+__all__ = ["FILE_FORMAT", "FILE_VERSION", "map_fingerprint", "read_observer_file", "check_trained_for",
+           "check_family", "problem_record", "fitted_observer_payload", "load_fitted_observer"]
 
 #: ``format`` tag and version of saved observer files.
 FILE_FORMAT = "dpp.lstm-observer"
@@ -98,3 +99,77 @@ def check_trained_for(path: Path, rec: dict, problem: Problem) -> None:
             f"{path}: observer was trained for goals {rec['goals']}, the problem has goals {goals}; "
             f"give the same candidate goals in the same order"
         )
+
+
+def problem_record(observer) -> dict:
+    """The problem record of an observer file: what ``check_trained_for`` compares (reads only the
+    observer's ``problem`` and ``_domain``)."""
+    d, p = observer._domain, observer.problem
+    return {
+        **d.map_summary(p),  # map_name, width, height (grid, plane); map_name, nodes, edges (graph)
+        "map_sha256": map_fingerprint(p),
+        "goals": [d.plain_position(g) for g in p.goals],
+        "start": d.plain_position(p.start),
+        **d.kind_entry(),
+        **d.parameters(p),
+        "name": p.name,
+    }
+
+
+def check_family(path, payload: dict, families) -> None:
+    """Refuse an observer file of another family than ``families`` (a file without one is an LSTM's).
+
+    Raises
+    ------
+    ObserverFileError
+        The message names the file's family and how to load it.
+    """
+    family = payload.get("family", "lstm")
+    if family not in families:
+        raise ObserverFileError(
+            f"{path}: holds a {family!r} observer, not one of {', '.join(families)}; load it with "
+            f"observers.families.load_observer (or give the file as --observer FILE)"
+        )
+
+
+def fitted_observer_payload(observer, **content) -> dict:
+    """The observer-file payload of a non-network learned observer (memory, bayes): the format header, its
+    family, configuration, problem record, update counts and info, then ``content`` (its own tensors)."""
+    from dpp.fileio import to_plain
+
+    return {
+        "format": FILE_FORMAT,
+        "version": FILE_VERSION,
+        "family": observer.family,
+        "config": observer.config.to_dict(),
+        # the one record of an observer file (it reads only .problem and ._domain, which these have too)
+        "problem": problem_record(observer),
+        **content,
+        "n_pretraining": int(observer._n_pretraining),
+        "n_updates": int(observer.n_updates),
+        "info": to_plain(observer.info),
+    }
+
+
+def load_fitted_observer(cls, config_cls, path, problem: Problem, restore, what: str):
+    """Load a file written from :func:`fitted_observer_payload`: read and check it (family, map and goals),
+    build ``cls(problem, config_cls.from_dict(...))``, let ``restore(observer, payload)`` put back its own
+    content, then the update counts and info.  Any missing or malformed entry is an
+    :class:`~dpp.errors.ObserverFileError` naming ``what`` (e.g. ``"memory observer"``)."""
+    from dpp.errors import DPPError
+
+    path = Path(path)
+    payload = read_observer_file(path)
+    try:
+        check_family(path, payload, cls.FAMILIES)
+        check_trained_for(path, payload["problem"], problem)
+        obs = cls(problem, config_cls.from_dict(payload["config"]))
+        restore(obs, payload)
+        obs._n_pretraining = int(payload["n_pretraining"])
+        obs.n_updates = int(payload["n_updates"])
+        obs.info = dict(payload.get("info", {}))
+    except ObserverFileError:
+        raise
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, DPPError) as exc:
+        raise ObserverFileError(f"{path}: {what} file is incomplete or corrupt ({type(exc).__name__}: {exc})"[:300]) from None
+    return obs

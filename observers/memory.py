@@ -54,7 +54,6 @@ import math
 import os
 import time
 from dataclasses import asdict, dataclass, fields, replace
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -62,7 +61,7 @@ from scipy.ndimage import distance_transform_edt
 
 from dpp.domain import domain_of
 from dpp.errors import InvalidProblemError, ObserverFileError, TrainingError
-from dpp.fileio import arrays_sha256, to_plain
+from dpp.fileio import arrays_sha256
 from dpp.problem import Problem
 from dpp.trajectory import Trajectory
 
@@ -418,22 +417,10 @@ class MemoryObserver:
 
         from dpp.fileio import torch_save_atomic
 
-        from .lstm import LSTMObserver
-        from .lstm_files import FILE_FORMAT, FILE_VERSION
+        from .lstm_files import fitted_observer_payload
 
-        payload = {
-            "format": FILE_FORMAT,
-            "version": FILE_VERSION,
-            "family": self.family,
-            "config": self.config.to_dict(),
-            # the one record of an observer file (it reads only .problem and ._domain, which this has too)
-            "problem": LSTMObserver._problem_record(self),
-            "memory": {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self._store_arrays().items()},
-            "n_pretraining": int(self._n_pretraining),
-            "n_updates": int(self.n_updates),
-            "info": to_plain(self.info),
-        }
-        torch_save_atomic(payload, path)
+        memory = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self._store_arrays().items()}
+        torch_save_atomic(fitted_observer_payload(self, memory=memory), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, problem: Problem) -> "MemoryObserver":
@@ -444,15 +431,9 @@ class MemoryObserver:
         ObserverFileError
             Missing, unreadable or corrupt file, another family, or an observer of another map or goals.
         """
-        from .lstm import check_family
-        from .lstm_files import check_trained_for, read_observer_file
+        from .lstm_files import load_fitted_observer
 
-        path = Path(path)
-        payload = read_observer_file(path)
-        try:
-            check_family(path, payload, cls.FAMILIES)
-            check_trained_for(path, payload["problem"], problem)
-            obs = cls(problem, MemoryObserverConfig.from_dict(payload["config"]))
+        def restore(obs: "MemoryObserver", payload: dict) -> None:
             mem = {k: v.numpy() for k, v in payload["memory"].items()}
             lengths = mem["lengths"].tolist()
             if sum(lengths) != mem["cells"].shape[0] or not len(lengths) == len(mem["labels"]) == len(mem["weights"]):
@@ -460,15 +441,8 @@ class MemoryObserver:
             cuts = np.cumsum([0] + lengths)
             routes = [Trajectory.from_cells(mem["cells"][a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
             obs.remember(routes, mem["labels"].tolist(), mem["weights"].tolist())
-            obs._n_pretraining = int(payload["n_pretraining"])
-            obs.n_updates = int(payload["n_updates"])
-            obs.info = dict(payload.get("info", {}))
-        except ObserverFileError:
-            raise
-        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, TrainingError, InvalidProblemError) as exc:
-            raise ObserverFileError(f"{path}: memory observer file is incomplete or corrupt ({type(exc).__name__}: "
-                                    f"{exc})"[:300]) from None
-        return obs
+
+        return load_fitted_observer(cls, MemoryObserverConfig, path, problem, restore, "memory observer")
 
     def __repr__(self) -> str:
         c = self.config
