@@ -202,6 +202,39 @@ def test_reused_lstm_runs_pair_by_configuration_and_are_checked(tmp_path):
         fm.report(tmp_path, {}, {"lstm": [odd]}, suite="drl-13")
 
 
+def test_baselines_spelled_with_their_default_budget_are_the_rows_agents(tmp_path):
+    """The frontier study's budget-2 runs (``frozen:budget=2``, settings in any order) are the matrix's
+    baselines, keyed by the row's own spelling so that they pair by weights with the folder's agents; a
+    learner at another budget or with other settings, and the anticipating agent at budget 2 (its default
+    budget is AM's cost ratio), are not."""
+    _all_families(tmp_path)
+    weights = lambda p, s: f"w-lstm-{p}-{s}"  # the folder's observers (:func:`_folder`)
+    cols = ["method", "problem", "seed", "episodes", *[f"p_true_{w}" for w in WINDOWS], "cost_ratio",
+            "steps_after_ldp", "observer_hash", "observer_weights_sha256", "cpu_s", "source"]
+    frontier = {("frozen:budget=2", 0.9, 1.25), ("demp:meta_query=next:profile=adaptive:budget=2", None, 1.3),
+                ("naive:profile=adaptive:budget=1.5:arrival_reward=10", 0.1, 1.45), ("anticipate:budget=2", 0.1, 1.2)}
+    path = tmp_path / "frontier.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for m, p_true, cost in sorted(frontier, key=str):
+            for s in (0, 1, 2):
+                p = 0.5 + 0.01 * s if p_true is None else p_true  # DeMP as in :func:`_claim_runs`
+                w.writerow([m, "drl-13", s, 400, *[p] * 4, cost, 10.0, "cfg", weights("drl-13", s), 1.0, "frontier"])
+    ens = {k: v for k, v in _claim_runs(*HELD).items() if k[0] == ENS}
+    _folder(tmp_path, "lstm", ens)
+    runs = fm.load_family_runs(tmp_path, None, {"lstm": [path]})["lstm"]
+    assert {m for m, _, _ in runs} == {"frozen", DEMP, ENS}
+    assert runs[("frozen", "drl-13", 1)]["source"] == str(path)
+    res = fm.report(tmp_path, {}, {"lstm": [path]}, suite="drl-13")
+    assert res["verdict"] == "held" and res["cells"]["frozen"]["lstm"]["n"] == 3
+    assert res["pairing"]["lstm"].get("n_by_configuration_only", 0) == 0
+    # a run of the folder and a reused one of the same agent, (problem, seed): the folder's is kept
+    _folder(tmp_path, "lstm", {**ens, ("frozen", "drl-13", 0): (0.7, 1.2)})
+    runs = fm.load_family_runs(tmp_path, None, {"lstm": [path]})["lstm"]
+    assert runs[("frozen", "drl-13", 0)]["p_true"]["351-400"] == pytest.approx(0.7)
+
+
 def test_bad_input_through_the_command(tmp_path, capsys):
     from dpp.cli import main
 

@@ -17,7 +17,7 @@ when runs are paired).  Every folder runs the same agents (:data:`ROWS`):
 Two subcommands::
 
     python -m dpp study family_matrix run --out OUT --suite drl-49 --seeds 3 --episodes 400 --workers 2
-    python -m dpp study family_matrix report --out OUT --runs lstm=results/learning/eval/runs.csv
+    python -m dpp study family_matrix report --out OUT --runs lstm=results/frontier-learning/drl-49/runs.csv
 
 ``run`` runs (or resumes: the runner skips finished runs and resumes torn ones) the grid of each family
 of ``--families`` in that order, with ``--agents`` the rows to run (e.g. leave out those reused from
@@ -137,13 +137,37 @@ def method_of(row: str, quick: bool = False) -> str:
 def row_of(method: str) -> str | None:
     """The row of agent ``method`` (None: not an agent of the matrix, e.g. a reused folder's other methods).
 
+    A baseline spelled with its default budget written out (``frozen:budget=2``, as the frontier study's
+    budget-2 stage names it, settings in any order) is the same agent as the row's own spelling: the
+    budget reaches ``LearnerConfig.budget``, whose default is 2, and nothing else differs
+    (:func:`dpp.studies.learning_frontier.canonical`).
+
     >>> row_of("anticipate:surrogate=memory-quick"), row_of("naive:profile=adaptive"), row_of("am")
     ('memory', 'naive', None)
+    >>> row_of("frozen:budget=2"), row_of("demp:meta_query=next:profile=adaptive:budget=2.0")
+    ('frozen', 'demp')
+    >>> row_of("naive:profile=adaptive:budget=1.5:arrival_reward=10"), row_of("anticipate:budget=2")
+    (None, None)
     """
     for row in ROWS:
         if method in (method_of(row), method_of(row, quick=True)):
             return row
+    from .learning_frontier import canonical
+
+    key = canonical(method)
+    if key is not None:
+        for row, base in _BASELINES.items():
+            if key == canonical(base):
+                return row
     return None
+
+
+def _row_method(method: str) -> str:
+    """``method`` as its row spells it (the ``-quick`` spelling kept): ``frozen:budget=2`` -> ``frozen``."""
+    row = row_of(method)
+    if row is None or method in (method_of(row), method_of(row, quick=True)):
+        return method
+    return method_of(row)
 
 
 def row_label(row: str) -> str:
@@ -267,7 +291,9 @@ def load_family_runs(out: Path | None, experiments: dict[str, list[Path]] | None
         for folder in folders:
             _check_observer(folder, fam)
             runs.update(runs_from_experiment(Path(folder)))
-        runs = {k: v for k, v in runs.items() if row_of(k[0]) is not None}
+        # one spelling per row: a baseline named with its default budget (a reused frontier run) is
+        # keyed by the row's own method, so that it pairs with the folder's runs
+        runs = {(_row_method(k[0]), k[1], k[2]): v for k, v in runs.items() if row_of(k[0]) is not None}
         if runs:
             res[fam] = runs
     return res
