@@ -235,6 +235,25 @@ def test_baselines_spelled_with_their_default_budget_are_the_rows_agents(tmp_pat
     assert runs[("frozen", "drl-13", 0)]["p_true"]["351-400"] == pytest.approx(0.7)
 
 
+def test_the_runs_csv_keeps_each_windows_cost_ratio_from_the_records(tmp_path):
+    """``runs-FAMILY.csv`` keeps the cost ratio over each window, measured from the record files, so that a
+    later report (the records gone, the file passed back with ``--runs``) still has the window's cost."""
+    _all_families(tmp_path)
+    folder = tmp_path / "lstm"
+    index = json.loads((folder / "index.json").read_text())
+    costs = 1.0 + np.arange(400) / 1000.0  # episode i walks at cost ratio 1 + i/1000
+    rid = f"drl-13|{ENS}|0"
+    (folder / "ens0.jsonl").write_text("\n".join(
+        [json.dumps({"type": "header"})] + [json.dumps({"type": "episode", "cost_ratio": c}) for c in costs]) + "\n")
+    index["runs"][rid]["file"] = "ens0.jsonl"
+    (folder / "index.json").write_text(json.dumps(index))
+    fm.report(tmp_path, {}, {}, suite="drl-13")
+    back = fm.load_family_runs(None, None, {"lstm": [tmp_path / "runs-lstm.csv"]})["lstm"]
+    kept = back[(ENS, "drl-13", 0)]["cost_ratio_window"]
+    assert kept["351-400"] == pytest.approx(costs[350:400].mean()) and kept["1-50"] == pytest.approx(costs[:50].mean())
+    assert not back[(DEMP, "drl-13", 0)].get("cost_ratio_window")  # no records: nothing invented
+
+
 def test_bad_input_through_the_command(tmp_path, capsys):
     from dpp.cli import main
 

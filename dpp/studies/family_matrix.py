@@ -77,7 +77,7 @@ import numpy as np
 
 from dpp.errors import DPPError
 
-from .compare import compare_pair
+from .compare import compare_pair, window_cost_ratio
 from .learning_claims import (WINDOWS, add_pairing_arg, pair_by_observer, runs_from_csv, runs_from_experiment,
                               write_runs_csv)
 
@@ -596,6 +596,11 @@ def report(out: Path, experiments: dict, csvs: dict, suite: str = "drl-49", wind
     (out / "matrix.json").write_text(json.dumps(_plain(res), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
     draw_matrix(res, out / "matrix.png")
     for fam, runs in family_runs.items():  # every run read, one line each: what results/ keeps of the grid
+        for r in runs.values():  # each window's cost ratio from the records, kept so a later report has it
+            for w in WINDOWS:
+                cv = window_cost_ratio(r, w) if w != "all" else None
+                if cv is not None:
+                    r.setdefault("cost_ratio_window", {})[w] = cv
         write_runs_csv(runs, out / f"runs-{fam}.csv")
     return res
 
