@@ -87,8 +87,14 @@ def test_the_matrix_cells_and_the_paired_difference_by_hand(tmp_path):
     assert (d["ci_lo"], d["ci_hi"]) == (pytest.approx(-0.15 - half), pytest.approx(-0.15 + half))
     cost = res["differences"]["lstm"]["cost_ratio_all"]["by_run"]
     assert cost["mean"] == pytest.approx(-0.10) and cost["ci_hi"] == pytest.approx(-0.10 + half)
+    # every other agent − DeMP, reported: frozen 0.9 − (0.50, 0.51, 0.52) = 0.39 (s = 0.01); the ensemble's = Δ
+    v = res["versus_demp"]
+    assert v["frozen"]["gru"]["windows"]["351-400"]["p_true"]["by_run"]["mean"] == pytest.approx(0.39)
+    assert v["ensemble"]["lstm"]["windows"]["351-400"]["p_true"]["by_run"] == d and "demp" not in v
+    assert "naive" not in v and v["transformer"]["transformer"]["windows"]["351-400"]["p_true"]["by_run"]["n"] == 1
     md = (tmp_path / "matrix.md").read_text()
     assert "| frozen | 0.900 · 1.250 (3) |" in md
+    assert f"| frozen | +0.390 [{0.39 - half:+.3f}, {0.39 + half:+.3f}] (n = 3) · -0.050 |" in md
     assert "**0.300 · 1.400 (1)**" in md and "Missing cells" in md and "naive (adaptive) × lstm" in md
     assert "**Verdict: held**" in md and fm.RULE in md
     saved = json.loads((tmp_path / "matrix.json").read_text())

@@ -35,6 +35,7 @@ read, one line each: :func:`dpp.studies.learning_claims.write_runs_csv`, readabl
 * per family the **paired difference** ensemble − DeMP over the window, by run (over (problem, seed))
   and by problem (over the problems' means), with the cost-ratio differences
   (:func:`dpp.studies.compare.compare_pair`);
+* every other agent − DeMP per family, paired the same way (reported, not judged);
 * the **verdict** of the claim by the rule below, and per family which part of it passes.
 
 Runs pair only within one family's runs and only when they faced one observer
@@ -392,7 +393,9 @@ def matrix(family_runs: dict[str, dict], suite: str = "drl-49", window: str = RU
     -------
     dict
         ``cells`` (``{row: {family: cell}}``, a cell ``{method, n, problems, p_true, cost_ratio, matched}``,
-        ``n = 0`` when missing), ``differences`` (``{family: compare_pair result or None}``),
+        ``n = 0`` when missing), ``differences`` (``{family: compare_pair result or None}``: the ensemble
+        − DeMP), ``versus_demp`` (``{row: {family: compare_pair result}}``: every other agent − DeMP where
+        both ran, reported, not judged),
         ``seeds`` (``{family: {problem: [seed, ...]}}``), ``complete``, ``rule`` (``{family: parts}``),
         ``verdict``, ``pairing``.
 
@@ -418,7 +421,7 @@ def matrix(family_runs: dict[str, dict], suite: str = "drl-49", window: str = RU
             raise SystemExit(f"observer family {fam}: {exc}") from None
         _check_configuration(kept[fam], fam)
     cells = {row: {} for row in ("matched", *ROWS)}
-    differences, seeds, rule = {}, {}, {}
+    differences, seeds, rule, versus_demp = {}, {}, {}, {}
     for fam in FAMILY_ORDER:
         runs = kept[fam]
         for row in ROWS:
@@ -429,6 +432,11 @@ def matrix(family_runs: dict[str, dict], suite: str = "drl-49", window: str = RU
         differences[fam] = compare_pair(runs, ens, demp, (window,)) if any(seeds[fam].values()) else None
         rule[fam] = _judge(differences[fam], window)
         rule[fam]["complete"] = all(len(s) >= MIN_SEEDS for s in seeds[fam].values())
+        for row in ROWS:  # every other agent against DeMP too: reported, not judged
+            a = _method_in(runs, row)
+            if row != "demp" and a is not None and demp is not None and any(
+                    _seeds_by_problem(runs, a, demp, window, problems).values()):
+                versus_demp.setdefault(row, {})[fam] = compare_pair(runs, a, demp, (window,))
     complete = all(r["complete"] for r in rule.values())
     if window != RULE_WINDOW:
         verdict = "not judged"
@@ -437,7 +445,7 @@ def matrix(family_runs: dict[str, dict], suite: str = "drl-49", window: str = RU
     else:
         verdict = "held" if all(r["holds"] for r in rule.values()) else "not held"
     return {"suite": suite, "problems": problems, "window": window, "families": list(FAMILY_ORDER),
-            "rows": [*ROWS[:3], "matched", *ROWS[3:]], "cells": cells, "differences": differences, "seeds": seeds, "rule": rule,
+            "rows": [*ROWS[:3], "matched", *ROWS[3:]], "cells": cells, "differences": differences, "versus_demp": versus_demp, "seeds": seeds, "rule": rule,
             "complete": complete, "verdict": verdict, "pairing": pairing, "rule_text": RULE}
 
 
@@ -498,6 +506,17 @@ def markdown(res: dict, sources: dict[str, list[str]]) -> str:
                      f"{_iv(d['cost_ratio_all']['by_run'])} | {_iv(d['cost_ratio_all']['by_problem'])} | "
                      f"{_iv(e['cost_ratio']['by_run'])} | {n_seeds}{'' if r['complete'] else ' (incomplete)'} | "
                      f"{_part(r['p_true_part'])} | {_part(r['cost_part'])} |")
+    lines += ["", f"## Every agent − DeMP (adaptive), paired by run, episodes {w} (reported, not judged)", "",
+              "Each cell: Δ P(G*) by run, mean [95 % t interval] (n), then Δ cost ratio over all episodes by run; "
+              "– where the two agents share no (problem, seed).", "",
+              "| agent − DeMP | " + " | ".join(f"observer {f}" for f in fams) + " |", "|---|" + "---|" * len(fams)]
+    for row in (r for r in ROWS if r != "demp"):
+        out = []
+        for fam in fams:
+            d = res.get("versus_demp", {}).get(row, {}).get(fam)
+            out.append("–" if d is None else f"{_iv(d['windows'][w]['p_true']['by_run'])} · "
+                                             f"{_f(d['cost_ratio_all']['by_run']['mean'], sign=True)}")
+        lines.append(f"| {row_label(row)} | " + " | ".join(out) + " |")
     lines += ["", "## The claim and its verdict", "",
               "The claim: \"the ensemble anticipating agent is at least 0.1 below adaptive DeMP over episodes "
               "351–400 against every observer family, including those it does not share, at no higher cost\".", "",
