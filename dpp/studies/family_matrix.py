@@ -445,7 +445,8 @@ def matrix(family_runs: dict[str, dict], suite: str = "drl-49", window: str = RU
     else:
         verdict = "held" if all(r["holds"] for r in rule.values()) else "not held"
     return {"suite": suite, "problems": problems, "window": window, "families": list(FAMILY_ORDER),
-            "rows": [*ROWS[:3], "matched", *ROWS[3:]], "cells": cells, "differences": differences, "versus_demp": versus_demp, "seeds": seeds, "rule": rule,
+            "rows": [*ROWS[:3], "matched", *ROWS[3:]], "cells": cells, "differences": differences,
+            "versus_demp": versus_demp, "seeds": seeds, "rule": rule,
             "complete": complete, "verdict": verdict, "pairing": pairing, "rule_text": RULE}
 
 
@@ -616,8 +617,8 @@ def report(out: Path, experiments: dict, csvs: dict, suite: str = "drl-49", wind
     draw_matrix(res, out / "matrix.png")
     for fam, runs in family_runs.items():  # every run read, one line each: what results/ keeps of the grid
         for r in runs.values():  # each window's cost ratio from the records, kept so a later report has it
-            for w in WINDOWS:
-                cv = window_cost_ratio(r, w) if w != "all" else None
+            for w in (x for x in WINDOWS if x != "all"):  # "all" is the run's own cost_ratio column
+                cv = window_cost_ratio(r, w)
                 if cv is not None:
                     r.setdefault("cost_ratio_window", {})[w] = cv
         write_runs_csv(runs, out / f"runs-{fam}.csv")
