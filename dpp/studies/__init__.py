@@ -28,7 +28,7 @@ __all__ = ["STUDIES", "summary", "run_study"]
 STUDIES: tuple[str, ...] = (
     "learning_check", "learning_claims", "m8_check", "m_ablation", "tune_learners", "observer_agreement",
     "observer_check_study", "pirate_study", "readme_numbers", "compare", "pairing_audit", "learning_frontier",
-    "family_matrix", "cross_capability",
+    "family_matrix", "cross_capability", "held_out",
 )
 
 
