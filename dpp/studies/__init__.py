@@ -15,6 +15,7 @@ with :mod:`dpp.game` and read its records, and they write the tables and verdict
 
 from __future__ import annotations
 
+import argparse
 import ast
 import importlib
 import importlib.util
@@ -22,7 +23,7 @@ from pathlib import Path
 
 from dpp.errors import DPPError
 
-__all__ = ["STUDIES", "summary", "run_study"]
+__all__ = ["STUDIES", "summary", "run_study", "study_parser"]
 
 #: The studies by name (the module of this package that holds each).
 STUDIES: tuple[str, ...] = (
@@ -86,3 +87,17 @@ def run_study(name: str, argv: list[str] | None = None) -> int:
     """
     module = importlib.import_module(f"{__name__}.{_name(name)}")
     return int(module.main(list(argv or [])) or 0)
+
+
+def study_parser(name: str, doc: str) -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
+    """The option parser of a study with subcommands: ``python -m dpp study NAME``, its docstring's first line as
+    the description and the whole docstring as the epilog (so ``--help`` shows the study's rule), and its
+    required subcommand parsers (``dest="what"``).
+
+    >>> ap, sub = study_parser("held_out", "The held-out check.\\n\\nMore.")
+    >>> ap.prog, ap.description
+    ('python -m dpp study held_out', 'The held-out check.')
+    """
+    ap = argparse.ArgumentParser(prog=f"python -m dpp study {name}", description=doc.split("\n", 1)[0],
+                                 epilog=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    return ap, ap.add_subparsers(dest="what", required=True)

@@ -68,7 +68,6 @@ matrix are reported as they stand.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -625,22 +624,35 @@ def report(out: Path, experiments: dict, csvs: dict, suite: str = "drl-49", wind
     return res
 
 
-def _sources(items: list[str], option: str) -> dict[str, list[Path]]:
+def key_paths(items: list[str], option: str, key=None, form: str = "FAMILY=PATH",
+              example: str = "lstm=results/learning/eval/runs.csv") -> dict[str, list[Path]]:
+    """``{key: [path, ...]}`` of repeated ``KEY=PATH`` options, each key checked by ``key`` (default: an
+    observer family, :func:`_family`), which returns the key kept.
+
+    Raises
+    ------
+    DPPError
+        An item without ``=`` or a path, or a key ``key`` refuses.
+    """
     got: dict[str, list[Path]] = {}
     for item in items:
-        fam, sep, path = item.partition("=")
+        name, sep, path = item.partition("=")
         if not sep or not path:
-            raise DPPError(f"{option} takes FAMILY=PATH (e.g. lstm=results/learning/eval/runs.csv), got {item!r}")
-        got.setdefault(_family(fam), []).append(Path(path))
+            raise DPPError(f"{option} takes {form} (e.g. {example}), got {item!r}")
+        got.setdefault((key or _family)(name), []).append(Path(path))
     return got
+
+
+def _sources(items: list[str], option: str) -> dict[str, list[Path]]:
+    return key_paths(items, option)
 
 
 def main(argv=None) -> int:
     from dpp.cli.common import parse_seeds
 
-    ap = argparse.ArgumentParser(prog="python -m dpp study family_matrix", description=__doc__.split("\n", 1)[0],
-                                 epilog=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="what", required=True)
+    from . import study_parser
+
+    ap, sub = study_parser("family_matrix", __doc__)
     r = sub.add_parser("run", help="run (or resume) every family's grid into OUT/FAMILY/")
     r.add_argument("--out", type=Path, required=True, help="the matrix folder")
     r.add_argument("--families", default=",".join(FAMILY_ORDER), help="observer families, run in this order")

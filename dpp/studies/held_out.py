@@ -36,7 +36,6 @@ passes (the families judged are named; one not run is not judged), **not held** 
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -427,23 +426,16 @@ def report(out: Path, csvs: dict | None = None, agent: str | None = None, allow_
 
 
 def _csvs(items: list[str]) -> dict[str, list[Path]]:
-    got: dict[str, list[Path]] = {}
-    for item in items:
-        name, sep, path = item.partition("=")
-        if not sep or not path:
-            raise DPPError(f"--runs takes MAP-FAMILY=CSV (e.g. empty-lstm=results/families/held-out/runs-empty-lstm.csv), "
-                           f"got {item!r}")
-        _parse_cell(name)
-        got.setdefault(name, []).append(Path(path))
-    return got
+    return fm.key_paths(items, "--runs", key=lambda name: _cell_name(*_parse_cell(name)), form="MAP-FAMILY=CSV",
+                        example="empty-lstm=results/families/held-out/runs-empty-lstm.csv")
 
 
 def main(argv=None) -> int:
     from dpp.cli.common import parse_seeds
 
-    ap = argparse.ArgumentParser(prog="python -m dpp study held_out", description=__doc__.split("\n", 1)[0],
-                                 epilog=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="what", required=True)
+    from . import study_parser
+
+    ap, sub = study_parser("held_out", __doc__)
     b = sub.add_parser("best", help="the matrix's best agent by the plan's rule")
     b.add_argument("--matrix", type=Path, required=True, help="a matrix.json of 'family_matrix report'")
     b.add_argument("--json", action="store_true", help="print the whole result as JSON")
