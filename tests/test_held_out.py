@@ -122,7 +122,7 @@ def test_the_cells_and_verdicts_by_hand(tmp_path):
     assert res["maps"]["island"]["verdict"] == "not run" and res["maps"]["island"]["not_run"] == list(ho.FAMILY_ORDER)
     assert res["agent"] == ENS
     page = (tmp_path / "held-out.md").read_text()
-    assert "**empty: not held** (families judged: lstm, gru; failing: gru" in page
+    assert "**empty: not held** on 2 of 4 families (families judged: lstm, gru; failing: gru" in page
     assert "8 (incomplete)" in page and (tmp_path / "held-out.png").is_file()
     # the cells' CSVs read back to the same result once the folders are gone
     back = ho.held_out(ho.load_cells(None, {n: [tmp_path / f"runs-{n}.csv"] for n in ("empty-lstm", "empty-gru")}))

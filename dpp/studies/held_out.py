@@ -358,7 +358,8 @@ def markdown(res: dict) -> str:
               "351–400, at no higher cost\".", "", f"The rule (fixed before the runs): {res['rule_text']}", ""]
     for map_name, m in res["maps"].items():
         judged = ", ".join(m["judged"]) or "none"
-        lines.append(f"- **{m['map_name']}: {m['verdict']}** (families judged: {judged}"
+        of = f" on {len(m['judged'])} of {len(FAMILY_ORDER)} families" if m["judged"] else ""
+        lines.append(f"- **{m['map_name']}: {m['verdict']}**{of} (families judged: {judged}"
                      + (f"; failing: {', '.join(m['failing'])}" if m["failing"] else "")
                      + (f"; not run or incomplete: {', '.join(m['not_run'])}" if m["not_run"] else "") + ").")
     lines += ["", "## Pairing by observer", ""]
@@ -391,12 +392,14 @@ def draw_held_out(res: dict, path: Path) -> Path:
                 ax.bar(x, m["p_true"], width=0.25, color=colour, alpha=1.0 if c["complete"] else 0.4)
                 ax.text(x, m["p_true"] + 0.01, fm._f(m["cost_ratio"], 2), ha="center", va="bottom", fontsize=6)
         ax.set_xticks(range(len(FAMILY_ORDER)), [f"observer {f}" for f in FAMILY_ORDER], fontsize=8)
+        ax.set_xlim(-0.6, len(FAMILY_ORDER) - 0.4)  # every family's slot, run or not
         ax.set_ylim(0, 1.08)
         ax.set_ylabel(f"mean P(G*|ζ), episodes {res['window']}")
         ax.set_title(f"{MAP_NAMES[map_name]}: {res['maps'][map_name]['verdict']}", fontsize=9)
-    for name, _, colour in labels:
-        axes[0][0].bar([], [], color=colour, label=name)
-    axes[0][0].legend(fontsize=7, loc="upper right")
+    from matplotlib.patches import Patch
+
+    axes[0][0].legend(handles=[Patch(color=colour, label=name) for name, _, colour in labels], fontsize=7,
+                      loc="upper right")
     fig.suptitle(f"held out: {res['agent']} (labels: cost ratio; pale: incomplete)", fontsize=9)
     fig.savefig(path, dpi=120)
     plt.close(fig)
