@@ -320,10 +320,6 @@ def held_out(cells: dict[str, dict], agent: str | None = None, allow_mixed: bool
             "families": list(FAMILY_ORDER), "rule_text": RULE}
 
 
-def _iv(r: dict | None) -> str:
-    return fm._iv(r)
-
-
 def markdown(res: dict) -> str:
     """The held-out page (``held-out.md``)."""
     w = res["window"]
@@ -350,9 +346,9 @@ def markdown(res: dict) -> str:
         e = d["windows"][w]["p_true"] if d else None
         af = c["agent_vs_frozen"]["windows"][w]["p_true"]["by_run"] if c["agent_vs_frozen"] else None
         df = c["demp_vs_frozen"]["windows"][w]["p_true"]["by_run"] if c["demp_vs_frozen"] else None
-        lines.append(f"| {c['map_name']} | {c['family']} | {_iv(e['by_run'] if e else None)} | "
-                     f"{_iv(e['by_problem'] if e else None)} | {_iv(d['cost_ratio_all']['by_run'] if d else None)} | "
-                     f"{_iv(af)} | {_iv(df)} | {fm._part(r['p_true_part'])} | {fm._part(r['cost_part'])} |")
+        lines.append(f"| {c['map_name']} | {c['family']} | {fm._iv(e['by_run'] if e else None)} | "
+                     f"{fm._iv(e['by_problem'] if e else None)} | {fm._iv(d['cost_ratio_all']['by_run'] if d else None)} | "
+                     f"{fm._iv(af)} | {fm._iv(df)} | {fm._part(r['p_true_part'])} | {fm._part(r['cost_part'])} |")
     lines += ["", "## The claim and its verdict", "",
               "The claim (the matrix's, on new maps): \"the best agent is at least 0.1 below adaptive DeMP over episodes "
               "351–400, at no higher cost\".", "", f"The rule (fixed before the runs): {res['rule_text']}", ""]
