@@ -244,9 +244,7 @@ def _agent_in(runs: dict, agent: str | None) -> str | None:
 
 
 def _mean_of(runs: dict, method: str | None, value) -> float | None:
-    xs = [value(r) for (m, _, _), r in runs.items() if m == method]
-    xs = [x for x in xs if x is not None]
-    return float(np.mean(xs)) if xs else None
+    return fm._mean(value(r) for (m, _, _), r in runs.items() if m == method)  # None-skipping mean
 
 
 def held_out(cells: dict[str, dict], agent: str | None = None, allow_mixed: bool = False) -> dict:
